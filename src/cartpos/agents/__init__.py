@@ -1,0 +1,1 @@
+"""Learning agents: tabular Q-learning (reference), its schedules and state keyings."""

@@ -1,0 +1,303 @@
+"""Tabular Q-learning as the paper describes it: the reference implementation.
+
+Algorithm (one run)
+-------------------
+* ``Q`` starts at 0; a state's row is created, all zeros, the first time the state is seen.
+* Action choice at global step ``t`` (counted over all rounds): draw ``u ~ Uniform[0, 1)``;
+  if ``u > eps[t]`` act greedily, otherwise take a uniformly random action. Greedy ties go
+  to the lowest action index (``numpy.argmax``), so an unseen state applies ``voltages[0]``.
+  When ``eps[t] == 0`` the agent is greedy and nothing is drawn.
+* After the step, with reward ``r_t`` of the new position:
+  ``Q[s, a] += lr (r_t + gamma max_a' Q[s', a'] - Q[s, a])``; a step that leaves the bounds
+  is terminal and does not bootstrap (its target is ``r_t``); a round cut at ``steps``
+  (truncation) does bootstrap.
+
+Randomness
+----------
+The run's seed feeds a ``numpy.random.SeedSequence`` spawning two generators: one draws the
+exploration uniforms ``u[t]``, the other the random action indices ``a[t]``, both for every
+step ``t`` at which ``eps[t] > 0``. Indexing them by ``t`` (not by how often they were used)
+is what lets the compiled engine consume exactly the same numbers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cartpos.agents.keying import Keying
+from cartpos.agents.schedules import epsilon_schedule
+from cartpos.config import TrainConfig
+from cartpos.dynamics import advance, integrator_code
+from cartpos.rewards import get_reward
+
+
+def exploration_arrays(config: TrainConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return ``(eps, u, a)`` for a run: the schedule and the random draws it needs.
+
+    Returns
+    -------
+    eps : numpy.ndarray
+        ``float64`` epsilon of every global step up to the last one with ``eps > 0``.
+    u : numpy.ndarray
+        ``float64`` uniforms in ``[0, 1)``, one per entry of ``eps``.
+    a : numpy.ndarray
+        ``int32`` random action indices in ``[0, len(voltages))``, one per entry of ``eps``.
+    """
+    eps = exploration_schedule(config)
+    u, a = draw_exploration(config.seed, eps.size, len(config.voltages))
+    return eps, u, a
+
+
+def exploration_schedule(config: TrainConfig) -> np.ndarray:
+    """Return ``eps[t]`` up to the last step of the run at which it is positive."""
+    eps = epsilon_schedule(
+        config.schedule, config.max_steps, eps0=config.epsilon0, n_train=config.n_train,
+        eps_min=config.eps_min,
+    )
+    positive = np.flatnonzero(eps > 0.0)
+    n = int(positive[-1]) + 1 if positive.size else 0
+    return np.ascontiguousarray(eps[:n])
+
+
+def draw_exploration(seed: int, n: int, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
+    """Draw ``n`` exploration uniforms and ``n`` random actions from ``seed``.
+
+    Two generators are spawned from ``SeedSequence(seed)``: child 0 draws the uniforms, child
+    1 the actions, so changing the action count leaves the uniforms unchanged.
+    """
+    ss_u, ss_a = np.random.SeedSequence(seed).spawn(2)
+    u = np.random.Generator(np.random.PCG64(ss_u)).random(n)
+    a = np.random.Generator(np.random.PCG64(ss_a)).integers(0, n_actions, size=n, dtype=np.int32)
+    return u, a
+
+
+@dataclass
+class Rollout:
+    """One trajectory of the cart.
+
+    Attributes
+    ----------
+    positions, velocities : numpy.ndarray
+        ``n + 1`` values (m, m/s), starting at ``x(0), v(0)``.
+    voltages, rewards : numpy.ndarray
+        ``n`` values: the voltage applied at each step (V) and the reward it earned.
+    terminated : bool
+        Whether the cart left the bounds (the last position is outside).
+    dt : float
+        Step size, in s.
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    voltages: np.ndarray
+    rewards: np.ndarray
+    terminated: bool
+    dt: float
+
+    def to_dict(self) -> dict:
+        """Return the rollout as JSON-ready lists."""
+        return {
+            "positions": self.positions.tolist(),
+            "velocities": self.velocities.tolist(),
+            "voltages": self.voltages.tolist(),
+            "rewards": self.rewards.tolist(),
+            "terminated": bool(self.terminated),
+            "dt": self.dt,
+        }
+
+
+@dataclass
+class TrainResult:
+    """Everything one training run produced.
+
+    Attributes
+    ----------
+    config : TrainConfig
+        The run's configuration.
+    learning_curve : numpy.ndarray
+        Mean total reward of the rounds of each sample, shape ``(samples,)``.
+    round_totals : numpy.ndarray
+        Total reward of every round, shape ``(samples * rounds,)``.
+    round_lengths : numpy.ndarray
+        Steps taken in every round (``int32``).
+    positions, velocities : numpy.ndarray
+        Every round's trajectory, shape ``(samples * rounds, steps + 1)``, NaN after its end.
+    voltages : numpy.ndarray
+        Every round's voltages, shape ``(samples * rounds, steps)``, NaN after its end.
+    q : numpy.ndarray
+        The final Q-table, shape ``(n_states, n_actions)``, rows in order of first visit.
+    keys : numpy.ndarray
+        ``int64`` key pairs of the rows, shape ``(n_states, 2)`` (see
+        :mod:`cartpos.agents.keying`).
+    greedy : Rollout
+        The validation rollout: epsilon 0, no learning, from rest at ``x0``.
+    total_steps : int
+        Agent steps taken in training.
+    """
+
+    config: TrainConfig
+    learning_curve: np.ndarray
+    round_totals: np.ndarray
+    round_lengths: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    voltages: np.ndarray
+    q: np.ndarray
+    keys: np.ndarray
+    greedy: Rollout
+    total_steps: int
+    extras: dict = field(default_factory=dict)
+
+    def policy(self) -> GreedyPolicy:
+        """The greedy policy of the final Q-table."""
+        return GreedyPolicy(self.q, self.keys, self.config.keying, self.config.x_min,
+                            self.config.voltages)
+
+    def sample_rounds(self, sample: int) -> slice:
+        """Rows of the per-round arrays that belong to 1-based ``sample``."""
+        r = self.config.rounds
+        return slice((sample - 1) * r, sample * r)
+
+
+class GreedyPolicy:
+    """The greedy policy of a Q-table: ``V = voltages[argmax Q[key(x, v)]]``.
+
+    An unseen state has an all-zero row and so gets action 0 (ties go to the lowest index),
+    exactly as during training.
+    """
+
+    def __init__(self, q: np.ndarray, keys: np.ndarray, keying: Keying, x_min: float,
+                 voltages: tuple[float, ...]) -> None:
+        self.q = q
+        self.keying = keying
+        self.x_min = x_min
+        self.voltages = voltages
+        self.index = {(int(k1), int(k2)): i for i, (k1, k2) in enumerate(keys)}
+
+    def action(self, x: float, v: float) -> int:
+        """Greedy action index at state ``(x, v)``."""
+        row = self.index.get(self.keying.key(x, v, self.x_min))
+        return 0 if row is None else int(np.argmax(self.q[row]))
+
+    def __call__(self, x: float, v: float, k: int = 0) -> float:
+        """Voltage (V) of the greedy action at ``(x, v)``; ``k`` (step index) is unused."""
+        return self.voltages[self.action(x, v)]
+
+
+def _argmax(row: list[float]) -> int:
+    best, arg = row[0], 0
+    for i in range(1, len(row)):
+        if row[i] > best:
+            best, arg = row[i], i
+    return arg
+
+
+def train_reference(
+    config: TrainConfig, progress: Callable[[int], None] | None = None
+) -> TrainResult:
+    """Train one agent with the paper's protocol, in plain Python.
+
+    Parameters
+    ----------
+    config : TrainConfig
+        The run.
+    progress : callable, optional
+        Called with the number of samples completed after each sample.
+
+    Returns
+    -------
+    TrainResult
+        Learning curve, every round's trajectory, the Q-table and the greedy rollout.
+    """
+    p = config.cart
+    code = integrator_code(config.integrator)
+    zoh = p.zoh
+    dt, alpha, beta, r = p.dt, p.alpha, p.beta, p.target
+    x_min, x_max = p.x_min, p.x_max
+    keying = config.keying
+    reward = get_reward(config.reward)
+    volts = config.voltages
+    n_a = len(volts)
+    lr, gamma = config.lr, config.gamma
+    eps, u, acts = exploration_arrays(config)
+    n_eps = eps.size
+    eps_l, u_l, a_l = eps.tolist(), u.tolist(), acts.tolist()
+
+    n_rounds = config.samples * config.rounds
+    steps = config.steps
+    positions = np.full((n_rounds, steps + 1), np.nan)
+    velocities = np.full((n_rounds, steps + 1), np.nan)
+    voltages = np.full((n_rounds, steps), np.nan)
+    totals = np.zeros(n_rounds)
+    lengths = np.zeros(n_rounds, dtype=np.int32)
+
+    index: dict[tuple[int, int], int] = {}
+    table: list[list[float]] = []
+    keys: list[tuple[int, int]] = []
+
+    def row_of(x: float, v: float) -> int:
+        k = keying.key(x, v, x_min)
+        row = index.get(k)
+        if row is None:
+            row = len(table)
+            index[k] = row
+            table.append([0.0] * n_a)
+            keys.append(k)
+        return row
+
+    t = 0
+    for rnd in range(n_rounds):
+        x, v = p.x0, p.v0
+        s = row_of(x, v)
+        positions[rnd, 0], velocities[rnd, 0] = x, v
+        total = 0.0
+        k = 0
+        while k < steps:
+            if t < n_eps and u_l[t] <= eps_l[t]:
+                a = a_l[t]
+            else:
+                a = _argmax(table[s])
+            V = volts[a]
+            x, v = advance(code, x, v, V, dt, alpha, beta, *zoh)
+            rt = float(reward(x, r))
+            total += rt
+            q_s = table[s]
+            if x < x_min or x > x_max:
+                q_s[a] = q_s[a] + lr * (rt - q_s[a])
+                s2 = -1
+            else:
+                s2 = row_of(x, v)
+                q_s[a] = q_s[a] + lr * (rt + gamma * max(table[s2]) - q_s[a])
+            t += 1
+            k += 1
+            positions[rnd, k], velocities[rnd, k], voltages[rnd, k - 1] = x, v, V
+            if s2 < 0:
+                break
+            s = s2
+        totals[rnd] = total
+        lengths[rnd] = k
+        if progress is not None and (rnd + 1) % config.rounds == 0:
+            progress((rnd + 1) // config.rounds)
+
+    q = np.array(table, dtype=np.float64).reshape(len(table), n_a)
+    key_arr = np.array(keys, dtype=np.int64).reshape(len(keys), 2)
+    result = TrainResult(
+        config=config,
+        learning_curve=totals.reshape(config.samples, config.rounds).mean(axis=1),
+        round_totals=totals,
+        round_lengths=lengths,
+        positions=positions,
+        velocities=velocities,
+        voltages=voltages,
+        q=q,
+        keys=key_arr,
+        greedy=None,  # type: ignore[arg-type]
+        total_steps=t,
+    )
+    from cartpos.rollout import rollout
+
+    result.greedy = rollout(result.policy(), p, config.integrator, steps, reward=reward)
+    return result

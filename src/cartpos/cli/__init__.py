@@ -1,0 +1,1 @@
+"""The ``cartpos`` command line: one module per subcommand, collected by :mod:`.main`."""

@@ -1,0 +1,211 @@
+"""Run configuration: one frozen, validated, plain record per training run.
+
+A :class:`TrainConfig` holds everything that determines a run, including its seed, so that
+``config.to_dict()`` is a complete record a results store can key on, and
+``TrainConfig.from_dict(record)`` rebuilds the same run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from cartpos.agents.keying import Keying, parse_keying
+from cartpos.agents.schedules import SCHEDULES
+from cartpos.dynamics import INTEGRATORS, CartParams, check_stable
+from cartpos.errors import ConfigError, ParameterError, check_choice
+from cartpos.rewards import canonical_reward
+
+
+def voltage_grid(vmax: float = 5.0, step: float = 1.0) -> tuple[float, ...]:
+    """Return the symmetric voltage set ``-vmax, -vmax + step, ..., vmax`` in V.
+
+    Examples
+    --------
+    >>> voltage_grid()
+    (-5.0, -4.0, -3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0)
+    >>> len(voltage_grid(5, 0.1))
+    101
+    """
+    if not (math.isfinite(vmax) and vmax > 0):
+        raise ParameterError(f"vmax must be a finite number > 0 V, got {vmax!r}")
+    if not (math.isfinite(step) and step > 0):
+        raise ParameterError(f"voltage step must be a finite number > 0 V, got {step!r}")
+    n = round(2 * vmax / step)
+    if abs(n * step - 2 * vmax) > 1e-9 * max(1.0, vmax):
+        raise ParameterError(f"voltage step {step!r} does not divide [-{vmax}, {vmax}] evenly")
+    # round to 12 decimals so that 0.1-V grids hold 0.3, not 0.30000000000000004
+    return tuple(float(round(-vmax + i * step, 12)) + 0.0 for i in range(n + 1))
+
+
+def parse_voltages(spec: str) -> tuple[float, ...]:
+    """Parse a voltage set: ``"step:0.5"`` (grid over +-5 V), ``"-5:5:0.5"`` or ``"-1,0,1"``."""
+    try:
+        if spec.startswith("step:"):
+            return voltage_grid(5.0, float(spec[5:]))
+        if spec.count(":") == 2:
+            lo, hi, st = (float(p) for p in spec.split(":"))
+            if lo != -hi:
+                raise ConfigError(f"voltage range {spec!r} must be symmetric (lo = -hi)")
+            return voltage_grid(hi, st)
+        values = tuple(float(p) for p in spec.split(","))
+    except ValueError:
+        raise ConfigError(
+            f"bad voltage set {spec!r}; use 'step:S', 'LO:HI:STEP' or a comma list"
+        ) from None
+    return values
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that determines one tabular Q-learning run.
+
+    Parameters
+    ----------
+    reward : str
+        ``quadratic`` (R1), ``tent`` (R2), ``sparse`` (R3), or ``module:function``.
+    integrator : str
+        One of :data:`cartpos.dynamics.INTEGRATORS`.
+    alpha, beta, target, x_min, x_max, dt, x0, v0 : float
+        The cart (see :class:`cartpos.dynamics.CartParams`), SI units.
+    lr : float
+        Learning rate ``zeta`` in (0, 1]; the paper's 0.05.
+    gamma : float
+        Discount in [0, 1]; the paper's 0.9.
+    epsilon0 : float
+        Starting exploration rate in [0, 1].
+    schedule : str
+        ``lin`` (paper, equation 5), ``linear`` or ``exponential``.
+    n_train : int
+        Schedule horizon in steps (the paper's 30000).
+    eps_min : float
+        Floor of the exponential schedule.
+    state : str
+        State keying: ``exact`` or ``bins:W[,WV]`` (see :mod:`cartpos.agents.keying`).
+    observation : str
+        ``position`` (the paper's) or ``position-velocity``.
+    voltages : tuple of float
+        The action set in V; action ``i`` applies ``voltages[i]``.
+    samples, rounds, steps : int
+        The protocol: ``samples x rounds`` rounds of at most ``steps`` steps (100, 30, 50).
+    seed : int
+        Root seed of the run (a ``numpy.random.SeedSequence`` entropy), ``>= 0``.
+    """
+
+    reward: str = "sparse"
+    integrator: str = "paper-code"
+    alpha: float = -1.0
+    beta: float = 10.0
+    target: float = 10.0
+    x_min: float = -10.0
+    x_max: float = 20.0
+    dt: float = 0.2
+    x0: float = 0.0
+    v0: float = 0.0
+    lr: float = 0.05
+    gamma: float = 0.9
+    epsilon0: float = 1.0
+    schedule: str = "lin"
+    n_train: int = 30000
+    eps_min: float = 0.01
+    state: str = "exact"
+    observation: str = "position"
+    voltages: tuple[float, ...] = voltage_grid()
+    samples: int = 100
+    rounds: int = 30
+    steps: int = 50
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "reward", canonical_reward(self.reward))
+        check_choice("integrator", self.integrator, INTEGRATORS)
+        check_choice("schedule", self.schedule, SCHEDULES)
+        parse_keying(self.state, self.observation)
+        for name in ("lr", "gamma", "epsilon0", "eps_min"):
+            value = getattr(self, name)
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                raise ConfigError(f"{name} must be a number, got {value!r}") from None
+            if not math.isfinite(value):
+                raise ConfigError(f"{name} must be finite, got {value!r}")
+            object.__setattr__(self, name, value)
+        if not 0.0 < self.lr <= 1.0:
+            raise ConfigError(f"lr must lie in (0, 1], got {self.lr!r}")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ConfigError(f"gamma must lie in [0, 1], got {self.gamma!r}")
+        if not 0.0 <= self.epsilon0 <= 1.0:
+            raise ConfigError(f"epsilon0 must lie in [0, 1], got {self.epsilon0!r}")
+        for name in ("n_train", "samples", "rounds", "steps", "seed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise ConfigError(f"{name} must be an integer, got {value!r}")
+            object.__setattr__(self, name, int(value))
+            lowest = 0 if name == "seed" else 1
+            if int(value) < lowest:
+                raise ConfigError(f"{name} must be >= {lowest}, got {value!r}")
+        volts = tuple(float(v) + 0.0 for v in self.voltages)
+        if len(volts) < 2 or not all(math.isfinite(v) for v in volts):
+            raise ConfigError(f"voltages must be at least two finite values, got {volts!r}")
+        if len(set(volts)) != len(volts):
+            raise ConfigError(f"voltages must be distinct, got {volts!r}")
+        object.__setattr__(self, "voltages", volts)
+        check_stable(self.integrator, self.cart)  # also validates the cart parameters
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def cart(self) -> CartParams:
+        """The cart parameters of this run."""
+        return CartParams(
+            alpha=self.alpha, beta=self.beta, target=self.target, x_min=self.x_min,
+            x_max=self.x_max, dt=self.dt, x0=self.x0, v0=self.v0,
+        )
+
+    @property
+    def keying(self) -> Keying:
+        """The parsed state keying."""
+        return parse_keying(self.state, self.observation)
+
+    @property
+    def max_steps(self) -> int:
+        """Upper bound on the number of agent steps of the run (``samples rounds steps``)."""
+        return self.samples * self.rounds * self.steps
+
+    def replace(self, **changes) -> TrainConfig:
+        """Return a validated copy with some fields changed."""
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise ConfigError(f"unknown config field(s): {', '.join(sorted(unknown))}")
+        d = asdict(self)
+        d.update(changes)
+        return TrainConfig(**d)
+
+    def to_dict(self) -> dict:
+        """Return the config as a JSON-ready ``dict`` (voltages as a list)."""
+        d = asdict(self)
+        d["voltages"] = list(self.voltages)
+        return d
+
+    @classmethod
+    def from_dict(cls, record: dict) -> TrainConfig:
+        """Rebuild a config from :meth:`to_dict` output, refusing unknown keys."""
+        if not isinstance(record, dict):
+            raise ConfigError(f"a config must be a mapping, got {type(record).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = set(record) - known
+        if unknown:
+            raise ConfigError(f"unknown config field(s): {', '.join(sorted(unknown))}")
+        d = dict(record)
+        if "voltages" in d:
+            d["voltages"] = tuple(d["voltages"])
+        return cls(**d)
+
+
+PAPER_RUNS: dict[str, dict] = {
+    "R1": {"reward": "quadratic", "dt": 0.2},
+    "R2": {"reward": "tent", "dt": 0.1},
+    "R3": {"reward": "sparse", "dt": 0.2},
+}
+"""The paper's three runs: R2 uses ``dt = 0.1`` s ("because it leads to better results")."""
