@@ -1,8 +1,9 @@
-"""The Gymnasium environment: a thin shell over :mod:`cartpos.dynamics` and :mod:`cartpos.rewards`."""
+"""The Gymnasium environment: a thin shell over the dynamics and the rewards."""
 
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -73,7 +74,7 @@ class CartPositionEnv(gym.Env):
     (10.0, 5.0, 50.0)
     """
 
-    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 5}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array", "ansi"], "render_fps": 5}
 
     def __init__(
         self,

@@ -112,7 +112,9 @@ def get_reward(name: str) -> RewardFn:
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
-        raise UnknownNameError(f"reward {name!r}: cannot import module {module_name!r} ({exc})")
+        raise UnknownNameError(
+            f"reward {name!r}: cannot import module {module_name!r} ({exc})"
+        ) from None
     fn = getattr(module, fn_name, None)
     if not callable(fn):
         raise UnknownNameError(f"reward {name!r}: module {module_name!r} has no function "
