@@ -20,6 +20,9 @@ import numpy as np
 
 from cartpos.errors import ConfigError
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
 
 def _clean(obj):
     """Make ``obj`` JSON-ready: numpy scalars and arrays to Python, NaN/inf to ``None``."""
@@ -48,6 +51,7 @@ def _atomic_write(path: Path, write) -> Path:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give files the usual mode
         with os.fdopen(fd, "wb") as fh:
             write(fh)
         os.replace(tmp, path)
