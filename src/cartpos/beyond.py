@@ -1,0 +1,374 @@
+"""The report's "Beyond the paper" section: finer voltages, robustness maps, deep agents.
+
+:func:`beyond_the_paper` runs the three studies that answer the paper's open questions,
+writes their tables (CSV) and figures (PNG) into one folder, and returns a JSON-ready
+summary with a markdown rendering for the report writer (``cartpos reproduce``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from cartpos import control
+from cartpos.config import PAPER_RUNS, TrainConfig
+from cartpos.dynamics import CartParams
+from cartpos.errors import ConfigError
+from cartpos.finer import (
+    STEP_SIZES,
+    finer_voltage_study,
+    table_markdown,
+    train_runs,
+)
+from cartpos.io import check_writable_dir, write_bytes, write_csv
+from cartpos.robustness import (
+    METRICS,
+    default_axes,
+    map_rows,
+    nominal_index,
+    plot_robustness,
+    robustness_map,
+)
+
+DEEP_SETUPS: tuple[tuple[str, str, str, int], ...] = (
+    ("dqn", "paper-code", "position", 5_000),
+    ("dqn", "euler", "position-velocity", 20_000),
+    ("sac", "euler", "position-velocity", 10_000),
+)
+"""Deep runs of the section: (algo, integrator, observation, budget in env steps)."""
+
+
+def controller_factories(params: CartParams, integrator: str) -> dict[str, object]:
+    """The classical controllers to map: the paper's P (kp 0.2, 0.1) and PD/LQR if present.
+
+    PD and LQR come from :func:`cartpos.control.pd_default` / ``lqr_default`` (designed on
+    the nominal cart and ``integrator``) when :mod:`cartpos.control` provides them.
+    """
+    out: dict[str, object] = {
+        "P kp=0.2": lambda: control.PController(0.2, params.target),
+        "P kp=0.1": lambda: control.PController(0.1, params.target),
+    }
+    for name, attr in (("PD", "pd_default"), ("LQR", "lqr_default")):
+        design = getattr(control, attr, None)
+        if design is None:
+            continue
+        ctrl = design(params, integrator)
+        out[name] = lambda ctrl=ctrl: ctrl
+    return out
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() else "-" for c in text.lower()).strip("-").replace(
+        "--", "-")
+
+
+def _overview_png(maps_by_agent: dict[str, dict], title: str,
+                  nominal: tuple[float, float]) -> bytes:
+    """One figure: the settle-step map of every agent side by side (NaN = never, grey)."""
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    names = list(maps_by_agent)
+    ncol = min(4, len(names))
+    nrow = -(-len(names) // ncol)
+    fig = Figure(figsize=(3.2 * ncol, 2.9 * nrow + 0.4), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    finite = [m["settle_step"][np.isfinite(m["settle_step"])] for m in maps_by_agent.values()]
+    vmax = max([float(f.max()) for f in finite if f.size] or [1.0])
+    mesh = None
+    for k, name in enumerate(names):
+        m = maps_by_agent[name]
+        ax = fig.add_subplot(nrow, ncol, k + 1)
+        ax.set_facecolor("#d9d9d9")
+        a, b = m["alphas"], m["betas"]
+        hb = (b[-1] - b[0]) / (2 * max(b.size - 1, 1)) if b.size > 1 else 0.5
+        ha = (a[-1] - a[0]) / (2 * max(a.size - 1, 1)) if a.size > 1 else 0.5
+        extent = [b[0] - hb, b[-1] + hb, a[0] - ha, a[-1] + ha]
+        mesh = ax.imshow(np.ma.masked_invalid(m["settle_step"]), origin="lower",
+                         aspect="auto", extent=extent, vmin=0, vmax=vmax, cmap="viridis",
+                         interpolation="nearest")
+        ax.plot([nominal[1]], [nominal[0]], marker="x", color="white", markersize=7, mew=2)
+        ax.set_title(f"{name}: {100 * m['share_settled']:.1f}% settle", fontsize=8)
+        ax.tick_params(labelsize=7)
+        if k % ncol == 0:
+            ax.set_ylabel("alpha (1/s)", fontsize=8)
+        else:
+            ax.tick_params(labelleft=False)
+        if k >= (nrow - 1) * ncol:
+            ax.set_xlabel("beta (m/(s² V))", fontsize=8)
+    if mesh is not None:
+        fig.colorbar(mesh, ax=fig.axes, label="settle step (grey: never within ±1 m)",
+                     shrink=0.8)
+    fig.suptitle(title, fontsize=10)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    return buf.getvalue()
+
+
+def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams,
+               setups: Sequence[tuple[str, str, str, int]]) -> tuple[list[dict], dict]:
+    """Train the deep setups; return rows and {(integrator, agent name): map}."""
+    from cartpos.agents.deep import DeepConfig, train_deep
+
+    rows, maps = [], {}
+    for algo, integ, obs, budget in setups:
+        for s in range(int(seeds)):
+            cfg = DeepConfig(algo=algo, integrator=integ, observation=obs,
+                             total_timesteps=budget, seed=s)
+            res = train_deep(cfg)
+            m = res.metrics
+            name = f"{algo.upper()} {obs} seed {s}"
+            t0 = time.perf_counter()
+            mp = robustness_map(res.policy, base, integ, *grid, steps=cfg.horizon,
+                                reward=cfg.reward)
+            maps[(integ, name)] = mp
+            rows.append({
+                "agent": name, "algo": algo, "integrator": integ, "observation": obs,
+                "seed": s, "timesteps": budget, "train_s": res.elapsed_s,
+                "map_s": time.perf_counter() - t0,
+                "total_reward": m["total_reward"], "settle_step": m["settle_step"],
+                "steady_start": m["steady_start"], "steady_width": m["steady_width"],
+                "distance_to_target": m["distance_to_target"],
+                "final_distance": abs(float(res.greedy.positions[-1]) - cfg.target),
+                "share_settled": mp["share_settled"],
+            })
+    return rows, maps
+
+
+def beyond_the_paper(
+    out_dir: Path,
+    seeds: int,
+    integrators: Sequence[str] = ("paper-code", "euler", "exact"),
+    quick: bool = False,
+    *,
+    deep: bool | None = None,
+    deep_seeds: int = 2,
+    deep_setups: Sequence[tuple[str, str, str, int]] = DEEP_SETUPS,
+    grid_n: int | None = None,
+    engine: str = "auto",
+) -> dict:
+    """Run the finer-voltage study, the robustness maps and (optionally) the deep agents.
+
+    Parameters
+    ----------
+    out_dir : Path
+        Folder for ``finer_runs.csv``, ``finer_table.csv``, ``robustness_shares.csv``,
+        ``robustness_cells.csv``, ``robustness/*.png`` (one heatmap per agent, integrator and
+        metric), ``robustness_overview_<integrator>.png`` and, with deep agents,
+        ``deep_runs.csv``. Created if missing.
+    seeds : int
+        Seeds per cell of the finer-voltage study; the robustness maps use the R3 agents of
+        the first ``min(seeds, 3)`` seeds.
+    integrators : sequence of str
+        Integrators of the finer-voltage study and of the controllers' maps. The tabular R3
+        agents are mapped on ``paper-code`` (the paper's dynamics), or on the first
+        integrator if ``paper-code`` is not listed.
+    quick : bool
+        Small version (about 10 s): R3 only, the first integrator only, at most 3 seeds, an
+        11 x 11 grid, one tabular agent, no deep agents.
+    deep : bool, optional
+        Train the deep agents of :data:`DEEP_SETUPS` (``deep_seeds`` seeds each) and map
+        them; default: when the ``deep`` extra is installed and not ``quick``.
+    deep_seeds : int
+        Seeds per deep setup.
+    deep_setups : sequence of (algo, integrator, observation, budget)
+        The deep runs (default :data:`DEEP_SETUPS`); those whose integrator is not in
+        ``integrators`` are skipped.
+    grid_n : int, optional
+        Points per axis of the robustness grid (default 21; 11 when ``quick``).
+    engine : {"auto", "fast", "reference"}
+        Tabular training engine (see :func:`cartpos.finer.train_runs`).
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``finer`` (``table``: rows of medians and intervals, ``engine``,
+        ``budget``, ``elapsed_s``), ``robustness`` (``shares``: one row per agent and
+        integrator, ``grid``, ``figures`` relative to ``out_dir``, ``elapsed_s``), ``deep``
+        (rows, or ``None``), ``files``, ``timings`` and ``markdown`` (the report section).
+    """
+    t_start = time.perf_counter()
+    out = check_writable_dir(Path(out_dir))
+    if int(seeds) != seeds or seeds < 1:
+        raise ConfigError(f"seeds must be a positive integer, got {seeds!r}")
+    integrators = tuple(integrators)
+    if not integrators:
+        raise ConfigError("beyond_the_paper needs at least one integrator")
+    if deep is None:
+        from cartpos.agents.deep import deep_available
+
+        deep = (not quick) and deep_available()
+    deep = bool(deep) and not quick
+    runs = ("R3",) if quick else tuple(PAPER_RUNS)
+    f_integrators = integrators[:1] if quick else integrators
+    f_seeds = min(int(seeds), 3) if quick else int(seeds)
+    n_grid = (11 if quick else 21) if grid_n is None else int(grid_n)
+    files: list[str] = []
+
+    # ---------------------------------------------------------------- finer voltages
+    finer = finer_voltage_study(STEP_SIZES, f_seeds, f_integrators, runs, engine=engine)
+    write_csv(out / "finer_runs.csv", pd.DataFrame(finer["rows"]))
+    write_csv(out / "finer_table.csv", pd.DataFrame(finer["table"]))
+    files += ["finer_runs.csv", "finer_table.csv"]
+
+    # ---------------------------------------------------------------- robustness maps
+    t_rob = time.perf_counter()
+    base = TrainConfig(**PAPER_RUNS["R3"])
+    cart = base.cart
+    grid = default_axes(cart, n=n_grid)
+    agent_integ = "paper-code" if "paper-code" in integrators else integrators[0]
+    n_agents = 1 if quick else min(int(seeds), 3)
+    tab = train_runs([base.replace(integrator=agent_integ, seed=s) for s in range(n_agents)],
+                     engine=engine, policies=True)
+    maps: dict[tuple[str, str], dict] = {}
+    for o in tab:
+        maps[(agent_integ, f"R3 tabular seed {o.config.seed}")] = robustness_map(
+            lambda o=o: o.policy, cart, agent_integ, *grid, steps=base.steps,
+            reward=base.reward)
+    map_integrators = (agent_integ,) if quick else integrators
+    for integ in map_integrators:
+        for name, factory in controller_factories(cart, integ).items():
+            maps[(integ, name)] = robustness_map(factory, cart, integ, *grid,
+                                                 steps=base.steps, reward=base.reward)
+    rob_s = time.perf_counter() - t_rob
+
+    deep_rows = None
+    t_deep = time.perf_counter()
+    if deep:
+        setups = tuple(s for s in deep_setups if s[1] in integrators)
+        deep_rows, deep_maps = _deep_runs(deep_seeds, grid, cart, setups)
+        maps.update(deep_maps)
+        write_csv(out / "deep_runs.csv", pd.DataFrame(deep_rows))
+        files.append("deep_runs.csv")
+    deep_s = time.perf_counter() - t_deep
+
+    t_fig = time.perf_counter()
+    nominal = (cart.alpha, cart.beta)
+    shares, cells, figures = [], [], {}
+    (out / "robustness").mkdir(exist_ok=True)
+    for (integ, name), mp in maps.items():
+        at = nominal_index(mp, cart)
+        shares.append({"agent": name, "integrator": integ,
+                       "share_settled": mp["share_settled"],
+                       "settles_at_nominal": None if at is None else bool(mp["settles"][at])})
+        cells += [{"integrator": integ, **r} for r in map_rows(mp, name)]
+        for metric in METRICS:
+            rel = f"robustness/{_slug(integ)}_{_slug(name)}_{metric}.png"
+            plot_robustness(mp, out / rel, metric, title=f"{name} ({integ}): {metric}",
+                            nominal=nominal)
+            figures[f"{integ}/{name}/{metric}"] = rel
+    overview = {}
+    for integ in dict.fromkeys(i for i, _ in maps):
+        by_agent = {n: m for (i, n), m in maps.items() if i == integ}
+        rel = f"robustness_overview_{_slug(integ)}.png"
+        write_bytes(out / rel, _overview_png(
+            by_agent, f"Settle step within ±1 m of r on a grid of carts ({integ})", nominal))
+        overview[integ] = rel
+    write_csv(out / "robustness_shares.csv", pd.DataFrame(shares))
+    write_csv(out / "robustness_cells.csv", pd.DataFrame(cells))
+    files += ["robustness_shares.csv", "robustness_cells.csv", *overview.values(),
+              *figures.values()]
+    fig_s = time.perf_counter() - t_fig
+
+    grid_info = {"alphas": grid[0].tolist(), "betas": grid[1].tolist(), "n": n_grid,
+                 "steps": base.steps, "band_m": 1.0}
+    result = {
+        "quick": bool(quick),
+        "finer": {"table": finer["table"], "engine": finer["engine"],
+                  "budget": finer["budget"], "n_runs": finer["n_runs"],
+                  "seeds": f_seeds, "runs": list(runs), "integrators": list(f_integrators),
+                  "elapsed_s": finer["elapsed_s"]},
+        "robustness": {"shares": shares, "grid": grid_info, "figures": figures,
+                       "overview": overview, "agent_integrator": agent_integ,
+                       "elapsed_s": rob_s},
+        "deep": None if deep_rows is None else {"rows": deep_rows, "elapsed_s": deep_s,
+                                                "setups": [list(s) for s in deep_setups]},
+        "files": files,
+        "timings": {"finer_s": finer["elapsed_s"], "robustness_s": rob_s, "deep_s": deep_s,
+                    "figures_s": fig_s, "total_s": time.perf_counter() - t_start},
+    }
+    result["markdown"] = beyond_markdown(result)
+    return result
+
+
+def _yes(v) -> str:
+    return "–" if v is None else ("yes" if v else "no")
+
+
+def _num(v, digits: int = 3) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "–"
+    return f"{v:.{digits}g}"
+
+
+def beyond_markdown(result: dict) -> str:
+    """The "Beyond the paper" report section (markdown) of a :func:`beyond_the_paper` result."""
+    f, r, d = result["finer"], result["robustness"], result["deep"]
+    g = r["grid"]
+    lines = [
+        "## Beyond the paper",
+        "",
+        "### Finer voltages",
+        "",
+        f"Tabular Q-learning with the paper's protocol ({f['budget']['samples']} samples x "
+        f"{f['budget']['rounds']} rounds x at most {f['budget']['steps']} steps) and voltage "
+        f"steps of 1, 0.5 and 0.1 V over ±5 V (11, 21, 101 actions), {f['seeds']} seeds per "
+        f"cell ({f['n_runs']} runs, {f['elapsed_s']:.1f} s with the {f['engine']} engine). "
+        "Each criterion of the greedy rollout: median over seeds [95 % bootstrap interval] "
+        "(seeds on which it is defined, i.e. that reach an exact steady cycle / all seeds); "
+        "'settles': seeds whose greedy rollout ends within ±1 m of r.",
+        "",
+        table_markdown(f["table"]),
+        "",
+        "### Robustness maps",
+        "",
+        f"Each agent or controller, trained or designed on the nominal cart (alpha = -1, "
+        f"beta = 10), is rolled for {g['steps']} steps on every cart of a {g['n']} x {g['n']} "
+        f"grid, alpha in [{g['alphas'][0]:g}, {g['alphas'][-1]:g}] 1/s and beta in "
+        f"[{g['betas'][0]:g}, {g['betas'][-1]:g}] m/(s² V)"
+        + ("; the paper's alpha = -1.01 figure is one cell of it" if -1.01 in g["alphas"]
+           else "")
+        + ". The share is the fraction of the grid on which the rollout ends within ±1 m of "
+        "r and stays there from its settle step on.",
+        "",
+        "| agent | integrator | share of grid that settles | settles at nominal |",
+        "|---|---|---|---|",
+    ]
+    for s in r["shares"]:
+        lines.append(f"| {s['agent']} | {s['integrator']} | {100 * s['share_settled']:.1f}% | "
+                     f"{_yes(s['settles_at_nominal'])} |")
+    lines.append("")
+    for integ, rel in r["overview"].items():
+        lines += [f"![settle-step maps, {integ}]({rel})", ""]
+    lines += ["Per-metric heatmaps (settle step, steady width, distance to r) for every agent "
+              "are in `robustness/`; every cell is in `robustness_cells.csv`.", ""]
+    if d is not None:
+        lines += [
+            "### Deep agents",
+            "",
+            "stable-baselines3 on the Gymnasium environment (`pip install 'cartpos[deep]'`, "
+            "CPU torch, one thread), same cart, sparse reward (R3), horizon 50, greedy "
+            "(deterministic) policy scored with the same metrics.",
+            "",
+            "| agent | integrator | budget (steps) | train time (s) | total reward | "
+            "settle step | final distance to r (m) | share of grid that settles |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for row in d["rows"]:
+            lines.append(
+                f"| {row['agent']} | {row['integrator']} | {row['timesteps']} | "
+                f"{row['train_s']:.1f} | {_num(row['total_reward'])} | "
+                f"{_num(row['settle_step'])} | {_num(row['final_distance'])} | "
+                f"{100 * row['share_settled']:.1f}% |")
+        lines.append("")
+    t = result["timings"]
+    lines.append(f"Wall time: finer voltages {t['finer_s']:.1f} s, robustness maps "
+                 f"{t['robustness_s']:.1f} s, deep agents {t['deep_s']:.1f} s, figures "
+                 f"{t['figures_s']:.1f} s; {t['total_s']:.1f} s in all.")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,199 @@
+"""Run the study and write the whole report folder (the body of ``cartpos reproduce``).
+
+Files written into ``out`` (all together, or none: :func:`cartpos.io.output_dir`):
+``report.md``, ``report.html``, ``claims.json``, ``claims.csv``, ``per_seed.csv``,
+``config.json``, ``timings.json`` and ``figures/`` (PNG + CSV per figure).
+``claims.json`` depends only on the settings (no times, paths or versions), so the same
+seeds give the same bytes.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+from tqdm import tqdm
+
+from cartpos.config import PAPER_RUNS
+from cartpos.io import check_writable_dir, output_dir, write_csv, write_json, write_text
+from cartpos.report import claims as claims_mod
+from cartpos.report.figures import draw_all, figure_plan
+from cartpos.report.findings import control_vs_q, dynamics_finding, reward_comparison
+from cartpos.report.hooks import HOOKS
+from cartpos.report.html import markdown_to_html
+from cartpos.report.markdown import PAPER_TITLE, build_markdown
+from cartpos.report.study import (
+    CONTROL_DT,
+    EVAL_ALPHA,
+    KPS,
+    SHOWN_SEED,
+    Settings,
+    Study,
+    run_study,
+    study_tasks,
+)
+
+OUTPUT_FILES: tuple[str, ...] = (
+    "report.md", "report.html", "claims.json", "claims.csv", "per_seed.csv", "config.json",
+    "timings.json", "figures",
+)
+"""Everything :func:`reproduce` writes into ``out``."""
+
+HOOK_TITLES = {"baselines": "Baselines", "beyond": "Beyond the paper"}
+"""Section titles used when a hook fails."""
+
+FIGURES_PER_INTEGRATOR = len(KPS) + 3 * 4 + 1
+"""P-controller figures, (learning curve + 3 samples) per reward, and the alpha figure."""
+
+
+def config_record(study: Study) -> dict:
+    """The run's configuration, for ``config.json``."""
+    s = study.settings
+    runs = {}
+    for run in PAPER_RUNS:
+        d = s.config(run, s.integrators[0], 0).to_dict()
+        d.pop("integrator")
+        d.pop("seed")
+        runs[run] = {**d, "keep_samples": list(s.keep(run))}
+    from cartpos import __version__
+
+    return {
+        "command": "cartpos reproduce",
+        "settings": s.to_dict(),
+        "seeds": list(range(s.seeds)),
+        "runs": runs,
+        "controller": {"kp": list(KPS), "dt": CONTROL_DT, "clip": None, "steps": s.steps},
+        "eval_alpha": EVAL_ALPHA,
+        "shown_seed": SHOWN_SEED,
+        "engine": study.engine,
+        "cartpos_version": __version__,
+        "verdict_rule": {"hold_fraction": claims_mod.HOLD_FRACTION,
+                         "partly_fraction": claims_mod.PARTLY_FRACTION,
+                         "n_boot": claims_mod.N_BOOT, "confidence": claims_mod.CONFIDENCE},
+    }
+
+
+def per_seed_frame(study: Study) -> pd.DataFrame:
+    """Every per-seed metric of every group, one row per (integrator, run, seed)."""
+    frames = []
+    for integ, groups in study.groups.items():
+        for run, g in groups.items():
+            n = g.batch.learning_curves.shape[0]
+            d = {"integrator": [integ] * n, "run": [run] * n, "reward": [g.config.reward] * n,
+                 "dt": [g.config.dt] * n, "seed": list(range(n))}
+            d.update({k: v for k, v in g.per_seed.items()})
+            frames.append(pd.DataFrame(d))
+    return pd.concat(frames, ignore_index=True)
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover
+        return os.cpu_count() or 1
+
+
+def reproduce(
+    settings: Settings,
+    out: Path | str,
+    *,
+    baselines: bool = True,
+    beyond: bool = True,
+    deep: bool = False,
+    progress: bool = True,
+) -> dict:
+    """Run the study and write the report folder.
+
+    Parameters
+    ----------
+    settings : Settings
+        Seeds, integrators and protocol.
+    out : path
+        The folder to write (created if needed; files in it are replaced only on success).
+    baselines, beyond : bool
+        Call the "Baselines" / "Beyond the paper" hooks (:mod:`cartpos.report.hooks`).
+    deep : bool
+        Ask the "Beyond the paper" provider to train its deep agents too (minutes).
+    progress : bool
+        Show a progress bar on stderr.
+
+    Returns
+    -------
+    dict
+        ``out``, ``report`` (path of ``report.md``), ``verdicts`` (integrator -> verdict ->
+        count), ``timings``.
+    """
+    t0 = time.perf_counter()
+    out = check_writable_dir(Path(out))
+    n_fig = FIGURES_PER_INTEGRATOR * len(settings.integrators) + 1
+    n_hooks = int(baselines) + int(beyond)
+    total = study_tasks(settings) + n_fig + n_hooks + 2
+    bar = tqdm(total=total, desc="cartpos reproduce", unit="task", file=sys.stderr,
+               disable=not progress, dynamic_ncols=True)
+    try:
+        bar.set_postfix_str("training")
+        study = run_study(settings, progress=bar.update)
+        t_train = time.perf_counter() - t0
+        with output_dir(out) as stage:
+            bar.set_postfix_str("claims")
+            items = claims_mod.evaluate_claims(study)
+            write_json(stage / "claims.json", items)
+            write_csv(stage / "claims.csv", pd.DataFrame(claims_mod.claims_rows(items)))
+            write_csv(stage / "per_seed.csv", per_seed_frame(study))
+            bar.update(1)
+            bar.set_postfix_str("figures")
+            assert len(figure_plan(study)) == n_fig
+            t_fig = time.perf_counter()
+            figures = draw_all(study, stage, progress=bar.update)
+            t_fig = time.perf_counter() - t_fig
+            dyn = dynamics_finding(study)
+            comp = reward_comparison(study)
+            cvq = control_vs_q(study)
+            context = {"study": study, "out_dir": stage, "seeds": settings.seeds,
+                       "integrators": list(settings.integrators),
+                       "quick": settings.samples < 100 or settings.seeds < 10,
+                       "voltages": study.group(settings.integrators[0], "R1").config.voltages,
+                       "steps": settings.steps, "deep": deep}
+            extra = []
+            hook_s = {}
+            for name, hook in HOOKS.items():
+                if not {"baselines": baselines, "beyond": beyond}[name]:
+                    continue
+                bar.set_postfix_str(name)
+                t_hook = time.perf_counter()
+                try:
+                    section = hook(context)
+                except Exception as exc:  # a section's failure must not lose the report
+                    tqdm.write(f"cartpos reproduce: warning: {name} section failed: "
+                               f"{type(exc).__name__}: {exc}", file=sys.stderr)
+                    section = (f"## {HOOK_TITLES[name]}\n\nThis section failed to build: "
+                               f"`{type(exc).__name__}: {exc}`.\n")
+                if section:
+                    extra.append(section)
+                hook_s[name] = time.perf_counter() - t_hook
+                bar.update(1)
+            bar.set_postfix_str("report")
+            timing = {"total_s": time.perf_counter() - t0, "train_s": t_train,
+                      "figures_s": t_fig, "sections_s": hook_s,
+                      "cores": _cores(), "engine": study.engine,
+                      "runs": settings.seeds * 3 * len(settings.integrators)}
+            md = build_markdown(study, items, dyn, comp, cvq, figures, extra, timing)
+            write_text(stage / "report.md", md)
+            write_text(stage / "report.html", markdown_to_html(md, stage, title=PAPER_TITLE))
+            write_json(stage / "config.json", config_record(study))
+            timing["total_s"] = time.perf_counter() - t0
+            write_json(stage / "timings.json", timing)
+            bar.update(1)
+    finally:
+        bar.close()
+    verdicts = {}
+    for integ in settings.integrators:
+        c = {v: 0 for v in claims_mod.VERDICTS}
+        for it in items:
+            c[it["measured"][integ]["verdict"]] += 1
+        verdicts[integ] = c
+    return {"out": str(out), "report": str(out / "report.md"), "verdicts": verdicts,
+            "timings": timing}

@@ -1,0 +1,214 @@
+"""Hook points where other modules add sections to the report.
+
+Each hook is a function ``hook(context: dict) -> str | None`` returning a markdown section (or
+None to leave it out). The report calls :func:`baselines_section` and :func:`beyond_section`
+unless ``--no-baselines`` / ``--no-beyond`` is given; each imports its provider lazily and
+returns None when the provider is not installed, so the report builds either way.
+
+The ``context`` dict holds:
+
+``study``
+    The :class:`~cartpos.report.study.Study` (settings, controller runs, trained groups).
+``out_dir``
+    The folder being written (a staging folder moved into ``--out`` on success); a hook may
+    write files below it (e.g. ``figures/``) and link them relatively from its markdown.
+``seeds``, ``integrators``, ``quick``
+    The run's seed count, integrators, and whether this is a reduced (test) budget.
+``deep``
+    Whether to train the deep agents too (``--deep``; passed on when the provider takes a
+    ``deep`` keyword).
+``voltages``, ``steps``
+    The agents' voltage set (V) and the round length (steps).
+
+Providers
+---------
+Baselines (issue 5): ``cartpos.optimal.optimum_summary(params, integrator, voltages, steps)``
+(a dict like ``cartpos optimal --json``: ``min_time_steps`` keyed by band, ``best_total_reward``
+keyed by reward name) and ``cartpos.optimal.baseline_rollouts(params, integrator, steps)``
+(``name -> Rollout``).
+Beyond the paper: ``beyond_the_paper(out_dir, seeds, integrators, quick) -> dict`` with key
+``"markdown"``, from the first of :data:`BEYOND_PROVIDERS` that has it. It is given the
+sub-folder :data:`BEYOND_DIR` of the report for its files, and the relative links of its
+markdown are prefixed with that folder. It gets at most :data:`BEYOND_MAX_SEEDS` seeds.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import re
+from pathlib import Path
+
+import numpy as np
+
+from cartpos.config import PAPER_RUNS
+from cartpos.dynamics import CartParams
+from cartpos.metrics import rollout_metrics
+from cartpos.report.fmt import fmt, med_ci_values
+from cartpos.report.study import BAND, Study
+
+BEYOND_PROVIDERS: tuple[str, ...] = ("cartpos.beyond", "cartpos.finer", "cartpos.robustness")
+"""Modules tried, in order, for ``beyond_the_paper``."""
+
+BEYOND_MAX_SEEDS = 30
+"""At most this many seeds are passed to ``beyond_the_paper`` (it trains its own runs)."""
+
+BEYOND_DIR = "beyond"
+"""Sub-folder of the report given to ``beyond_the_paper`` for its files."""
+
+_MD_LINK = re.compile(r"(!?\[[^\]]*\]\()([^)\s]+)(\))")
+
+
+def prefix_links(md: str, prefix: str) -> str:
+    """Prefix every relative markdown image/link target in ``md`` with ``prefix/``."""
+    def fix(m: re.Match) -> str:
+        target = m.group(2)
+        if re.match(r"^[a-z][a-z0-9+.-]*:", target, re.I) or target.startswith(("/", "#")):
+            return m.group(0)
+        return f"{m.group(1)}{prefix}/{target}{m.group(3)}"
+    return _MD_LINK.sub(fix, md)
+
+
+def _fmt(x) -> str:
+    return fmt(x)
+
+
+def _med_ci(values, seed: int) -> str:
+    return med_ci_values(values, seed)
+
+
+def _optimal_module():
+    try:
+        return importlib.import_module("cartpos.optimal")
+    except ImportError:
+        return None
+
+
+PAPER_TOTALS = {"R1": "R1_total_reward", "R2": "R2_final_reward", "R3": "R3_final_reward"}
+"""Keys of :data:`cartpos.report.claims.PAPER` holding each run's published total reward."""
+
+
+def baselines_section(context: dict) -> str | None:
+    """The "Baselines" section: optima per integrator and every agent's gap to them.
+
+    Returns None when :mod:`cartpos.optimal` (or its ``optimum_summary``) is not available.
+    """
+    from cartpos.report.claims import paper
+
+    mod = _optimal_module()
+    if mod is None or not hasattr(mod, "optimum_summary"):
+        return None
+    study: Study = context["study"]
+    voltages, steps = context["voltages"], context["steps"]
+    lines = ["## Baselines: the best achievable under each integrator", "",
+             "The optimum of the paper's own task and voltage set, computed exactly by "
+             "`cartpos.optimal`: the fewest steps after which the cart can stay within "
+             f"r ± {BAND:g} to the end, and the best total reward of each reward function over "
+             f"{steps} steps. Each agent's gap is its validation rollout's value minus the "
+             "optimum, per seed (median [95% bootstrap interval]); \"above optimum\" counts "
+             "seeds that beat it (a sanity check: it must be 0). The paper's own agents' totals "
+             "are shown beside ours.", ""]
+    header = ["integrator", "run", "dt (s)", "fewest steps to r ± 1",
+              "agents: steps to r ± 1 (share that get there)", "gap (steps)",
+              "best total reward", "paper's agent", "our agents", "gap (reward)",
+              "above optimum"]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for integ in study.settings.integrators:
+        for j, run in enumerate(("R1", "R2", "R3")):
+            g = study.group(integ, run)
+            params = CartParams(dt=PAPER_RUNS[run]["dt"])
+            try:
+                opt = mod.optimum_summary(params, integ, voltages, steps)
+            except Exception as exc:  # a provider error must not lose the whole report
+                lines.append(f"| {integ} | {run} | {params.dt:g} | error: "
+                             f"{type(exc).__name__}: {exc} |" + " |" * (len(header) - 4))
+                continue
+            opt = opt if isinstance(opt, dict) else {}
+            tmin = (opt.get("min_time_steps") or {}).get(f"{BAND:g}")
+            best = (opt.get("best_total_reward") or {}).get(g.config.reward)
+            p = g.per_seed
+            reached = p["settle_step"] < steps
+            settle = np.where(reached, p["settle_step"], np.nan)
+            nan = np.full(settle.size, np.nan)
+            gap_t = settle - tmin if tmin is not None else nan
+            gap_r = (best - p["total_reward"]) if best is not None else nan
+            above = int(np.sum(p["total_reward"] > best + 1e-9)) if best is not None else None
+            lines.append(
+                f"| {integ} | {run} | {params.dt:g} | {_fmt(tmin)} | "
+                f"{_med_ci(settle, 3000 + j)} ({np.mean(reached):.0%}) | "
+                f"{_med_ci(gap_t, 3010 + j)} | {_fmt(best)} | {_fmt(paper(PAPER_TOTALS[run]))} | "
+                f"{_med_ci(p['total_reward'], 3020 + j)} | {_med_ci(gap_r, 3030 + j)} | "
+                f"{_fmt(above)} |")
+    if hasattr(mod, "baseline_rollouts"):
+        lines += ["", "Classical controllers on the paper's cart (dt 0.2 s), each under the "
+                  f"integrator it runs on; settle step = first step from which the cart stays "
+                  f"within r ± {BAND:g} (our count):", "",
+                  "| integrator | controller | settle step | steady start | width (m) | "
+                  "peak acceleration (m/s²) |", "|---|---|---|---|---|---|"]
+        verdicts = []
+        for integ in study.settings.integrators:
+            params = CartParams()
+            try:
+                ros = dict(mod.baseline_rollouts(params, integ, steps))
+            except Exception as exc:
+                lines.append(f"| {integ} | error: {type(exc).__name__}: {exc} | | | | |")
+                continue
+            best_name, best_step = None, None
+            for name, ro in ros.items():
+                m = rollout_metrics(ro, params.target, band=BAND)
+                s = m["settle_step"]
+                if s is not None and (best_step is None or s < best_step):
+                    best_name, best_step = name, s
+                lines.append(f"| {integ} | {name} | {_fmt(s)} | "
+                             f"{_fmt(m['steady_start'])} | {_fmt(m['steady_width'])} | "
+                             f"{_fmt(m['peak_acceleration'])} |")
+            p3 = study.group(integ, "R3").per_seed
+            reached = p3["settle_step"] < steps
+            med = float(np.median(p3["settle_step"][reached])) if reached.any() else None
+            if best_name is not None:
+                if med is None:
+                    tail = "while no R3 agent gets there"
+                elif med < best_step:
+                    tail = (f"while the R3 agents get there after {_fmt(med)} (median of the "
+                            f"{np.mean(reached):.0%} that do): learning is faster")
+                else:
+                    tail = (f"while the R3 agents need {_fmt(med)} (median of the "
+                            f"{np.mean(reached):.0%} that get there): the controller is at "
+                            "least as fast")
+                verdicts.append(f"- Under `{integ}` the fastest classical controller "
+                                f"(`{best_name}`) stays within r ± {BAND:g} from step "
+                                f"{best_step}, {tail}.")
+        if verdicts:
+            lines += ["", "\"Q-learning outperforms the theoretical solutions\", re-examined "
+                      "against the best classical controller under the same physics:", "",
+                      *verdicts]
+    return "\n".join(lines) + "\n"
+
+
+def beyond_section(context: dict) -> str | None:
+    """The "Beyond the paper" section from the first provider in :data:`BEYOND_PROVIDERS`."""
+    for name in BEYOND_PROVIDERS:
+        try:
+            mod = importlib.import_module(name)
+        except ImportError:
+            continue
+        fn = getattr(mod, "beyond_the_paper", None)
+        if fn is None:
+            continue
+        out = Path(context["out_dir"]) / BEYOND_DIR
+        seeds = min(int(context["seeds"]), BEYOND_MAX_SEEDS)
+        kwargs = {}
+        if "deep" in inspect.signature(fn).parameters:
+            kwargs["deep"] = bool(context.get("deep", False))
+        res = fn(out, seeds, context["integrators"], context["quick"], **kwargs)
+        md = res.get("markdown") if isinstance(res, dict) else None
+        if md:
+            md = prefix_links(md.strip(), BEYOND_DIR)
+            if not md.startswith("#"):
+                md = "## Beyond the paper\n\n" + md
+            return md + "\n"
+    return None
+
+
+HOOKS = {"baselines": baselines_section, "beyond": beyond_section}
+"""Section name -> hook, in the order the report places them."""

@@ -1,0 +1,227 @@
+"""Robustness maps: a fixed policy rolled on carts whose constants are slightly off.
+
+The paper trains its R3 agent with ``alpha = -1`` and shows one trajectory on a cart with
+``alpha = -1.01`` (its last figure). A robustness map generalises that figure: the policy,
+designed or trained on the nominal cart, is rolled on every cart of a grid of
+``(alpha, beta)`` values around the nominal ones, and each cell records the paper's criteria
+(:func:`cartpos.metrics.rollout_metrics`): the settle step within ``+-band`` of ``r``, the
+steady-state width and the distance from ``r`` of the steady-state motion. One number
+summarises a map: the share of the grid on which the policy still settles within the band.
+
+Maps are plain ``dict`` s of NumPy arrays indexed ``[i, j]`` = ``(alphas[i], betas[j])``;
+undefined values (never settles, no exact steady cycle, cart left the track) are NaN.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from cartpos.dynamics import CartParams
+from cartpos.errors import ParameterError, UnstableStepError
+from cartpos.io import write_bytes
+from cartpos.metrics import rollout_metrics
+from cartpos.rollout import Policy, rollout
+
+METRICS: tuple[str, ...] = ("settle_step", "steady_width", "distance_to_target")
+"""The per-cell criteria that :func:`plot_robustness` draws by default."""
+
+_UNITS = {"settle_step": "steps", "steady_width": "m", "distance_to_target": "m",
+          "steady_start": "steps", "total_reward": "", "final_distance": "m"}
+
+
+def axis_around(value: float, rel: float = 0.1, n: int = 21) -> np.ndarray:
+    """``n`` evenly spaced values over ``value * (1 -+ rel)``, holding ``value`` exactly.
+
+    Values are rounded to 12 decimals so that grids read cleanly (``-1.01``, not
+    ``-1.0100000000000002``), and the centre entry (``n`` odd) is ``value`` itself.
+
+    Examples
+    --------
+    >>> axis_around(-1.0, 0.1, 5).tolist()
+    [-1.1, -1.05, -1.0, -0.95, -0.9]
+    """
+    if int(n) != n or n < 1:
+        raise ParameterError(f"grid size n must be a positive integer, got {n!r}")
+    if not (np.isfinite(rel) and rel >= 0):
+        raise ParameterError(f"rel must be a finite number >= 0, got {rel!r}")
+    lo, hi = sorted((value * (1 - rel), value * (1 + rel)))
+    axis = np.round(np.linspace(lo, hi, int(n)), 12) + 0.0
+    if n % 2 == 1:
+        axis[n // 2] = value
+    return axis
+
+
+def default_axes(base: CartParams, n: int = 21, rel: float = 0.1) -> tuple[np.ndarray, ...]:
+    """``(alphas, betas)``: ``n`` values each within ``+-rel`` (10 %) of the nominal cart.
+
+    For the paper's cart: alpha in [-1.1, -0.9] 1/s and beta in [9, 11] m/(s^2 V), steps of
+    0.01 and 0.1 with ``n = 21``, so the paper's ``alpha = -1.01`` is a grid line.
+    """
+    return axis_around(base.alpha, rel, n), axis_around(base.beta, rel, n)
+
+
+def robustness_map(
+    policy_factory: Callable[[], Policy],
+    base_params: CartParams,
+    integrator: str,
+    alphas: Sequence[float],
+    betas: Sequence[float],
+    steps: int = 50,
+    *,
+    band: float = 1.0,
+    reward=None,
+) -> dict[str, np.ndarray | float]:
+    """Roll a fixed policy on every ``(alpha, beta)`` cart of a grid.
+
+    Parameters
+    ----------
+    policy_factory : callable
+        ``policy_factory() -> policy`` with ``policy(x, v, k) -> V``; called once per cell
+        so that a stateful policy starts fresh. The policy is *not* told the cell's cart:
+        it is the nominal design (or trained table/network) meeting a mis-measured cart.
+    base_params : CartParams
+        The nominal cart; every cell replaces only ``alpha`` and ``beta``.
+    integrator : str
+        One of :data:`cartpos.dynamics.INTEGRATORS`.
+    alphas, betas : sequence of float
+        Grid axes, in 1/s and m/(s^2 V).
+    steps : int
+        Horizon of each rollout (the paper's 50).
+    band : float
+        Settling band half-width, in m.
+    reward : callable or str, optional
+        Reward to report each cell's ``total_reward`` with (NaN if omitted).
+
+    Returns
+    -------
+    dict
+        ``alphas``, ``betas`` (the axes); arrays of shape ``(len(alphas), len(betas))``:
+        ``settle_step``, ``steady_start``, ``steady_width``, ``distance_to_target``,
+        ``total_reward``, ``final_distance`` (``|x_end - r|``, m) as float with NaN for
+        undefined, ``settles``, ``terminated``, ``unstable`` (integrator unstable on that
+        cart; the other entries are NaN) as bool; and ``share_settled``, the fraction of
+        cells that settle within the band (a float in [0, 1]).
+    """
+    alphas = np.asarray(alphas, dtype=np.float64).ravel()
+    betas = np.asarray(betas, dtype=np.float64).ravel()
+    if alphas.size == 0 or betas.size == 0:
+        raise ParameterError("robustness_map needs at least one alpha and one beta")
+    shape = (alphas.size, betas.size)
+    out: dict[str, np.ndarray | float] = {"alphas": alphas, "betas": betas}
+    floats = ("settle_step", "steady_start", "steady_width", "distance_to_target",
+              "total_reward", "final_distance")
+    for name in floats:
+        out[name] = np.full(shape, np.nan)
+    for name in ("settles", "terminated", "unstable"):
+        out[name] = np.zeros(shape, dtype=bool)
+    for i, a in enumerate(alphas):
+        for j, b in enumerate(betas):
+            try:
+                params = base_params.replace(alpha=float(a), beta=float(b))
+                ro = rollout(policy_factory(), params, integrator, steps, reward=reward)
+            except UnstableStepError:
+                out["unstable"][i, j] = True
+                continue
+            m = rollout_metrics(ro, params.target, band=band)
+            for name in floats[:4]:
+                if m[name] is not None:
+                    out[name][i, j] = m[name]
+            if reward is not None:
+                out["total_reward"][i, j] = m["total_reward"]
+            out["final_distance"][i, j] = abs(float(ro.positions[-1]) - params.target)
+            out["settles"][i, j] = m["settle_step"] is not None
+            out["terminated"][i, j] = bool(ro.terminated)
+    out["share_settled"] = float(np.mean(out["settles"]))
+    return out
+
+
+def nominal_index(maps: dict, base_params: CartParams) -> tuple[int, int] | None:
+    """Grid index of the nominal cart, or ``None`` if it is not a grid point."""
+    ia = np.flatnonzero(maps["alphas"] == base_params.alpha)
+    ib = np.flatnonzero(maps["betas"] == base_params.beta)
+    return (int(ia[0]), int(ib[0])) if ia.size and ib.size else None
+
+
+def map_rows(maps: dict, agent: str, metrics: Sequence[str] = (*METRICS, "final_distance")
+             ) -> list[dict]:
+    """The map in long form: one row ``{agent, alpha, beta, settles, <metrics>}`` per cell."""
+    rows = []
+    for i, a in enumerate(maps["alphas"]):
+        for j, b in enumerate(maps["betas"]):
+            row = {"agent": agent, "alpha": float(a), "beta": float(b),
+                   "settles": bool(maps["settles"][i, j]),
+                   "terminated": bool(maps["terminated"][i, j])}
+            for name in metrics:
+                value = float(maps[name][i, j])
+                row[name] = value if np.isfinite(value) else None
+            rows.append(row)
+    return rows
+
+
+def render_robustness(
+    maps: dict,
+    metric: str = "settle_step",
+    *,
+    title: str | None = None,
+    nominal: tuple[float, float] | None = None,
+) -> bytes:
+    """Render one map as a PNG heatmap and return its bytes.
+
+    Alpha runs up the y axis, beta along x. Cells where the metric is undefined (the cart
+    never settles, has no exact steady cycle, or left the track) are drawn grey.
+    ``nominal = (alpha, beta)`` marks the training cart with a white cross.
+    """
+    if metric not in maps or np.ndim(maps[metric]) != 2:
+        raise ParameterError(f"no map named {metric!r}; have "
+                             f"{', '.join(k for k in maps if np.ndim(maps[k]) == 2)}")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    z = np.asarray(maps[metric], dtype=float)
+    alphas, betas = maps["alphas"], maps["betas"]
+    fig = Figure(figsize=(5.2, 4.2), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.set_facecolor("#d9d9d9")
+
+    def edges(c: np.ndarray) -> np.ndarray:
+        if c.size == 1:
+            return np.array([c[0] - 0.5, c[0] + 0.5])
+        mid = (c[1:] + c[:-1]) / 2
+        return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
+
+    masked = np.ma.masked_invalid(z)
+    mesh = ax.pcolormesh(edges(betas), edges(alphas), masked, cmap="viridis", shading="flat")
+    if np.isfinite(z).any():
+        unit = _UNITS.get(metric, "")
+        fig.colorbar(mesh, ax=ax, label=f"{metric} ({unit})" if unit else metric)
+    if nominal is not None:
+        ax.plot([nominal[1]], [nominal[0]], marker="x", color="white", markersize=9, mew=2)
+    share = maps.get("share_settled")
+    ax.set_xlabel("beta (m s$^{-2}$ V$^{-1}$)")
+    ax.set_ylabel("alpha (s$^{-1}$)")
+    head = title or metric
+    if share is not None:
+        head = f"{head}\nsettles within band on {100 * float(share):.1f}% of the grid"
+    ax.set_title(head, fontsize=9)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    return buf.getvalue()
+
+
+def plot_robustness(
+    maps: dict,
+    path: Path,
+    metric: str = "settle_step",
+    *,
+    title: str | None = None,
+    nominal: tuple[float, float] | None = None,
+) -> Path:
+    """Render a map (see :func:`render_robustness`) and write it atomically to ``path``."""
+    data = render_robustness(maps, metric, title=title, nominal=nominal)
+    return write_bytes(Path(path), data)

@@ -1,0 +1,28 @@
+import json
+
+from cartpos.beyond import beyond_the_paper, controller_factories
+from cartpos.dynamics import CartParams
+from cartpos.io import dumps
+
+
+def test_controllers_include_the_papers_p():
+    f = controller_factories(CartParams(), "euler")
+    assert {"P kp=0.2", "P kp=0.1"} <= set(f)
+    assert f["P kp=0.2"]()(0.0, 0.0, 0) == 2.0
+
+
+def test_quick_section(tmp_path):
+    r = beyond_the_paper(tmp_path, seeds=2, quick=True, engine="reference")
+    json.loads(dumps(r))  # JSON-ready
+    assert r["deep"] is None and r["quick"]
+    assert r["markdown"].startswith("## Beyond the paper")
+    assert "| R3 | paper-code | 0.1 | 101 |" in r["markdown"]
+    for rel in r["files"]:
+        assert (tmp_path / rel).is_file(), rel
+    for rel in r["robustness"]["figures"].values():
+        assert not rel.startswith("/") and (tmp_path / rel).read_bytes()[:4] == b"\x89PNG"
+    shares = {s["agent"]: s for s in r["robustness"]["shares"]}
+    assert shares["P kp=0.2"]["share_settled"] == 1.0
+    assert shares["R3 tabular seed 0"]["settles_at_nominal"] is True
+    assert shares["R3 tabular seed 0"]["share_settled"] < 0.1
+    assert all(0.0 <= s["share_settled"] <= 1.0 for s in r["robustness"]["shares"])

@@ -1,0 +1,235 @@
+import json
+import re
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from cartpos.cli.main import main
+from cartpos.config import TrainConfig
+from cartpos.report import OUTPUT_FILES
+from cartpos.report import build as build_mod
+from cartpos.report import runs as runs_mod
+from cartpos.report.claims import CLAIMS, PAPER, verdict
+from cartpos.report.findings import first_step_velocities, orbit_matches
+from cartpos.report.hooks import baselines_section, beyond_section
+from cartpos.report.html import markdown_to_html
+from cartpos.report.study import Settings, run_study
+
+TINY = ["--samples", "4", "--no-progress", "--no-baselines", "--no-beyond"]
+REQUIRED = {"median", "ci_low", "ci_high", "fraction_holding", "verdict"}
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rep") / "results"
+    assert main(["reproduce", "--seeds", "2", "--out", str(out), *TINY]) == 0
+    return out
+
+
+def test_small_run_writes_every_file(small_run):
+    for name in OUTPUT_FILES:
+        assert (small_run / name).exists(), name
+    pngs = sorted((small_run / "figures").glob("*.png"))
+    assert len(pngs) == 46  # 15 paper figures x 3 integrators + the dynamics figure
+    for png in pngs:
+        assert png.with_suffix(".csv").exists()
+    assert not list(small_run.glob(".staging-*"))
+
+
+def test_claims_json_has_every_claim_and_integrator(small_run):
+    items = json.loads((small_run / "claims.json").read_text())
+    assert isinstance(items, list)
+    assert [it["id"] for it in items] == list(range(1, 17))
+    for it in items:
+        assert {"id", "section", "text", "paper", "measured"} <= set(it)
+        assert it["section"].startswith("§")
+        assert set(it["measured"]) == {"paper-code", "euler", "exact"}
+        for m in it["measured"].values():
+            assert REQUIRED <= set(m)
+            assert m["verdict"] in ("holds", "partly", "does not hold")
+            assert 0.0 <= m["fraction_holding"] <= 1.0
+    csv = (small_run / "claims.csv").read_text().splitlines()
+    assert csv[0].startswith("id,section,integrator")
+
+
+def test_controller_claims_match_the_paper_under_euler(small_run):
+    items = {it["id"]: it for it in json.loads((small_run / "claims.json").read_text())}
+    for cid, key in ((1, "kp0.2_steps"), (2, "kp0.1_steps")):
+        m = items[cid]["measured"]["euler"]
+        assert m["median"] == PAPER[key][0]
+        assert m["verdict"] == "holds"
+        assert items[cid]["measured"]["paper-code"]["verdict"] == "does not hold"
+
+
+def test_html_is_self_contained(small_run):
+    html = (small_run / "report.html").read_text()
+    assert html.count("<img") == 46
+    assert not re.search(r"""(src|href)\s*=\s*["']?\s*https?://""", html, re.I)
+    assert "http://" not in html and "https://" not in html
+    assert not re.search(r"<link\b", html, re.I)
+    assert not re.search(r"<script\b[^>]*\bsrc\s*=", html, re.I)
+    srcs = re.findall(r"""<img[^>]*\bsrc="([^"]+)\"""", html)
+    assert srcs and all(s.startswith("data:image/png;base64,") for s in srcs)
+
+
+def test_report_states_seeds_and_definitions(small_run):
+    md = (small_run / "report.md").read_text()
+    assert "2 seeds (0..1)" in md
+    for heading in ("## The dynamics finding", "## The claims", "## Definitions and the verdict",
+                    "## The paper's comparison", "## P-controller against Q-learning"):
+        assert heading in md
+    assert "Converged after k samples" in md and "Changes significantly" in md
+    cfg = json.loads((small_run / "config.json").read_text())
+    assert cfg["settings"]["seeds"] == 2 and cfg["seeds"] == [0, 1]
+
+
+def test_same_seeds_same_claims_bytes(tmp_path):
+    args = ["--seeds", "2", "--integrators", "paper-code", *TINY]
+    assert main(["reproduce", "--out", str(tmp_path / "a"), *args]) == 0
+    assert main(["reproduce", "--out", str(tmp_path / "b"), *args]) == 0
+    a = (tmp_path / "a" / "claims.json").read_bytes()
+    assert a == (tmp_path / "b" / "claims.json").read_bytes()
+    assert b"elapsed" not in a and b"_s\"" not in a
+    items = json.loads(a)
+    assert all(set(it["measured"]) == {"paper-code"} for it in items)
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--seeds", "0"], "--seeds must be an integer >= 1"),
+    (["--seeds", "2", "--integrators", "rk4"], "unknown integrator 'rk4'"),
+    (["--seeds", "2", "--integrators", "euler", "euler"], "repeats"),
+    (["--seeds", "2", "--samples", "0"], "--samples"),
+])
+def test_bad_input_one_line_exit_2_no_files(tmp_path, capsys, args, match):
+    out = tmp_path / "out"
+    assert main(["reproduce", "--out", str(out), "--no-progress", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and match in err
+    assert not out.exists()
+
+
+def test_unwritable_out(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["reproduce", "--out", str(blocker), "--seeds", "1", *TINY]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not a folder" in err
+    assert blocker.read_text() == "x"
+
+
+def test_failure_while_writing_leaves_no_partial_files(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("old")
+
+    def boom(*a, **k):
+        raise RuntimeError("disk on fire")
+
+    monkeypatch.setattr(build_mod, "markdown_to_html", boom)
+    with pytest.raises(RuntimeError, match="disk on fire"):
+        main(["reproduce", "--out", str(out), "--seeds", "1", "--integrators", "paper-code",
+              *TINY])
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+
+
+def test_reference_fallback_matches_engine(monkeypatch):
+    pytest.importorskip("cartpos.engine")
+    configs = [TrainConfig(reward=r, integrator=i, seed=s, samples=3, dt=0.2)
+               for r, i, s in (("sparse", "paper-code", 0), ("quadratic", "euler", 1),
+                               ("tent", "exact", 2))]
+    carts = np.array([[-1.01, 10.0]])
+    fast = runs_mod.train_many(configs, (1, 3), carts)
+    monkeypatch.setattr(runs_mod, "engine_available", lambda: False)
+    for workers in (1, 2):
+        ref = runs_mod.train_many(configs, (1, 3), carts, workers=workers)
+        for name in ("learning_curves", "round_totals", "round_lengths", "kept_positions",
+                     "kept_voltages", "greedy_positions", "greedy_voltages", "greedy_rewards",
+                     "greedy_terminated", "eval_positions", "eval_voltages", "eval_terminated",
+                     "total_steps", "n_states"):
+            np.testing.assert_array_equal(np.asarray(getattr(ref, name)),
+                                          np.asarray(getattr(fast, name)), err_msg=name)
+        r0, f0 = ref.greedy_rollout(0), fast.greedy_rollout(0)
+        np.testing.assert_array_equal(r0.positions, f0.positions)
+
+
+def test_published_cycles_are_orbits_only_of_paper_code():
+    assert orbit_matches((10.0, 8.0), (-1.0, 1.0), 0.2, "paper-code")["matches"]
+    assert orbit_matches((12.0, 13.0, 17.0), (1.0, 4.0, -5.0), 0.1, "paper-code")["matches"]
+    for integ in ("euler", "exact", "semi-implicit"):
+        assert not orbit_matches((10.0, 8.0), (-1.0, 1.0), 0.2, integ)["matches"]
+        assert not orbit_matches((12.0, 13.0, 17.0), (1.0, 4.0, -5.0), 0.1, integ)["matches"]
+    volts = np.arange(-5.0, 6.0)
+    assert 40.0 in first_step_velocities("paper-code", volts)
+    assert np.max(np.abs(first_step_velocities("euler", volts))) == pytest.approx(10.0)
+
+
+def test_verdict_rule():
+    assert verdict(0.6, (30.0, 40.0), 35.0, 0.0) == "holds"
+    assert verdict(0.6, (30.0, 33.0), 35.0, 0.0) == "partly"
+    assert verdict(0.6, (30.0, 33.0), 35.0, 2.0) == "holds"
+    assert verdict(0.3, (30.0, 40.0), 35.0, 0.0) == "partly"
+    assert verdict(0.05, (30.0, 40.0), 35.0, 0.0) == "does not hold"
+    assert verdict(0.5, (np.nan, np.nan), None, 0.0) == "holds"
+    assert [c.id for c in CLAIMS] == list(range(1, 17))
+
+
+@pytest.fixture(scope="module")
+def tiny_study():
+    return run_study(Settings(seeds=2, integrators=("paper-code",), samples=3))
+
+
+def test_hooks_skip_without_providers(tiny_study, tmp_path, monkeypatch):
+    for name in ("cartpos.optimal", "cartpos.beyond", "cartpos.finer", "cartpos.robustness"):
+        monkeypatch.setitem(sys.modules, name, None)  # import raises ImportError
+    ctx = {"study": tiny_study, "out_dir": tmp_path, "seeds": 2, "integrators": ["paper-code"],
+           "quick": True, "voltages": tuple(float(v) for v in range(-5, 6)), "steps": 50}
+    assert baselines_section(ctx) is None
+    assert beyond_section(ctx) is None
+
+
+def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
+    opt = types.ModuleType("cartpos.optimal")
+    opt.optimum_summary = lambda params, integ, volts, steps: {
+        "min_time_steps": {"0.1": 1, "1": 1, "rest": 1},
+        "best_total_reward": {"quadratic": 0.0, "tent": 245.0, "sparse": 250.0}}
+    fin = types.ModuleType("cartpos.beyond")
+    seen = {}
+
+    def beyond(out, seeds, integs, quick):
+        seen["out"] = out
+        return {"markdown": "Finer grids.\n\n![map](maps/a.png)"}
+
+    fin.beyond_the_paper = beyond
+    monkeypatch.setitem(sys.modules, "cartpos.optimal", opt)
+    monkeypatch.setitem(sys.modules, "cartpos.beyond", fin)
+    ctx = {"study": tiny_study, "out_dir": tmp_path, "seeds": 2, "integrators": ["paper-code"],
+           "quick": True, "voltages": tuple(float(v) for v in range(-5, 6)), "steps": 50}
+    md = baselines_section(ctx)
+    assert md.startswith("## Baselines") and "| paper-code | R3 | 0.2 | 1 |" in md
+    expected = "## Beyond the paper\n\nFiner grids.\n\n![map](beyond/maps/a.png)\n"
+    assert beyond_section(ctx) == expected
+    assert seen["out"] == tmp_path / "beyond"
+
+
+def test_markdown_to_html_subset(tmp_path):
+    from PIL import Image
+
+    Image.new("RGB", (2, 2)).save(tmp_path / "a.png")
+    md = ("# Title\n\nSome **bold** and `code` and [a link](https://example.org).\n\n"
+          "| a | b |\n|---|---|\n| 1 \\| 2 | *x* |\n\n- one\n- two\n\n![alt](a.png)\n\n"
+          "![gone](missing.png)\n\n```\nx < y\n```\n")
+    html = markdown_to_html(md, tmp_path, title="t")
+    assert "<h1>Title</h1>" in html and "<strong>bold</strong>" in html
+    assert "<td>1 | 2</td>" in html and "<em>x</em>" in html
+    assert "<ul><li>one</li><li>two</li></ul>" in html
+    assert 'src="data:image/png;base64,' in html and "missing image" in html
+    assert "x &lt; y" in html and "href" not in html
+
+
+def test_shown_seed_rerun_is_the_same_run(tiny_study):
+    for g in tiny_study.groups["paper-code"].values():
+        np.testing.assert_array_equal(g.shown.learning_curves[0], g.batch.learning_curves[0])
+        np.testing.assert_array_equal(g.shown.greedy_positions[0], g.batch.greedy_positions[0])
+        assert len(g.per_seed["final_reward"]) == 2
