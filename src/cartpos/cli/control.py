@@ -6,7 +6,7 @@ import argparse
 
 from cartpos.cli.common import add_cart_args, cart_from_args, print_json
 from cartpos.config import parse_voltages
-from cartpos.control import PController
+from cartpos.control import DEFAULT_CLIP, PController, PDController, lqr_default, pd_default
 from cartpos.errors import ConfigError, check_choice
 from cartpos.metrics import rollout_metrics
 from cartpos.rollout import rollout
@@ -20,9 +20,15 @@ def add_parser(sub) -> None:
     p = sub.add_parser("control", help="run a classical controller", description=__doc__)
     add_cart_args(p, integrator="euler")
     p.add_argument("--controller", default="p", help="p (the paper's), pd or lqr")
-    p.add_argument("--kp", type=float, default=0.2, help="proportional gain, V/m (0.2)")
-    p.add_argument("--kd", type=float, default=None, help="derivative gain, V s/m (pd)")
-    p.add_argument("--clip", type=float, default=None, help="saturate |V| <= CLIP volts")
+    p.add_argument("--kp", type=float, default=None,
+                   help="proportional gain, V/m (p: 0.2; pd: with --kd, else default tuning)")
+    p.add_argument("--kd", type=float, default=None,
+                   help="derivative gain, V s/m (pd; with --kp overrides the default tuning)")
+    p.add_argument("--q-x", type=float, default=None, help="LQR position weight, 1/m^2 (1)")
+    p.add_argument("--q-v", type=float, default=None, help="LQR velocity weight, s^2/m^2 (0)")
+    p.add_argument("--r", type=float, default=None, help="LQR voltage weight, 1/V^2 (0.04)")
+    p.add_argument("--clip", type=float, default=None,
+                   help="saturate |V| <= CLIP volts (p: none; pd, lqr: 5)")
     p.add_argument("--round-to", default=None,
                    help="round V to a voltage set (LO:HI:STEP, step:S or comma list)")
     p.add_argument("--steps", type=int, default=50, help="horizon, steps (50)")
@@ -38,8 +44,38 @@ def build_controller(args: argparse.Namespace, params):
     check_choice("controller", args.controller, names)
     levels = parse_voltages(args.round_to) if args.round_to else None
     if args.controller == "p":
-        return PController(args.kp, params.target, clip=args.clip, levels=levels)
+        kp = 0.2 if args.kp is None else args.kp
+        return PController(kp, params.target, clip=args.clip, levels=levels)
     return CONTROLLERS[args.controller](args, params)
+
+
+def _pd(args: argparse.Namespace, params):
+    """PD: ``--kp`` and ``--kd`` if both given, else the default pole placement."""
+    clip = DEFAULT_CLIP if args.clip is None else args.clip
+    levels = parse_voltages(args.round_to) if args.round_to else None
+    if (args.kp is None) != (args.kd is None):
+        raise ConfigError("pd needs both --kp and --kd, or neither (default tuning)")
+    if args.kp is not None:
+        return PDController(args.kp, args.kd, params.target, clip=clip, levels=levels)
+    return pd_default(params, args.integrator, clip=clip, levels=levels)
+
+
+def _lqr(args: argparse.Namespace, params):
+    """LQR on the integrator's discrete model with ``--q-x``, ``--q-v``, ``--r``."""
+    clip = DEFAULT_CLIP if args.clip is None else args.clip
+    levels = parse_voltages(args.round_to) if args.round_to else None
+    return lqr_default(params, args.integrator, q_x=args.q_x, q_v=args.q_v, r=args.r,
+                       clip=clip, levels=levels)
+
+
+CONTROLLERS["pd"] = _pd
+CONTROLLERS["lqr"] = _lqr
+
+
+def _gains(ctrl) -> dict:
+    """The controller's gains and limits, for the JSON record."""
+    names = ("kp", "kd", "k_x", "k_v", "clip")
+    return {n: getattr(ctrl, n) for n in names if hasattr(ctrl, n)}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -56,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     out = {"controller": args.controller, "integrator": args.integrator,
            "params": params.to_dict(), "positions": ro.positions.tolist(),
            "velocities": ro.velocities.tolist(), "voltages": ro.voltages.tolist(),
-           "metrics": metrics}
+           "metrics": metrics, "gains": _gains(ctrl)}
     if args.json:
         print_json(out)
     else:
