@@ -1,0 +1,77 @@
+"""Numba-compiled copies of the package's own scalar physics and reward functions.
+
+The engine never retypes a formula: :func:`jit_same` compiles *the very function objects* of
+:mod:`cartpos.dynamics` and :mod:`cartpos.rewards` (their code objects), after pointing the
+plain-Python helpers they call (``step_euler``, ``quadratic``, ...) at compiled twins. So the
+compiled kernel and the reference loop evaluate identical source, operation for operation.
+
+:func:`physics_fingerprint` hashes those sources; :mod:`cartpos.engine.kernels` uses it to
+detect a stale on-disk numba cache (numba only checks the kernel's own file).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import types
+
+import numba
+from llvmlite import ir
+from numba.core import types as nbtypes
+from numba.extending import intrinsic
+
+from cartpos import dynamics, rewards
+from cartpos.agents import keying
+
+_JITTED: dict[int, object] = {}
+
+
+def jit_same(fn: types.FunctionType):
+    """Return ``numba.njit(cache=True)`` of ``fn`` itself, compiling its helpers the same way.
+
+    Every global name of ``fn`` that refers to a plain Python function is replaced, in a copy
+    of ``fn.__globals__``, by its compiled twin (recursively); the code object is unchanged.
+    """
+    key = id(fn)
+    if key in _JITTED:
+        return _JITTED[key]
+    glb = dict(fn.__globals__)
+    for name in fn.__code__.co_names:
+        g = glb.get(name)
+        if isinstance(g, types.FunctionType):
+            glb[name] = jit_same(g)
+    clone = types.FunctionType(fn.__code__, glb, fn.__name__, fn.__defaults__, fn.__closure__)
+    clone.__module__ = fn.__module__
+    clone.__qualname__ = fn.__qualname__
+    clone.__doc__ = fn.__doc__
+    jitted = numba.njit(cache=True)(clone)
+    _JITTED[key] = jitted
+    return jitted
+
+
+advance = jit_same(dynamics.advance)
+"""Compiled :func:`cartpos.dynamics.advance`."""
+
+reward_value = jit_same(rewards.reward_value)
+"""Compiled :func:`cartpos.rewards.reward_value`."""
+
+
+@intrinsic
+def float_bits(typingctx, x):
+    """IEEE-754 bit pattern of a ``float64`` as ``int64`` (compiled ``keying.float_bits``)."""
+    if not isinstance(x, nbtypes.Float):
+        return None
+    sig = nbtypes.int64(nbtypes.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return sig, codegen
+
+
+def physics_fingerprint() -> str:
+    """SHA-256 of the sources the compiled kernels embed (dynamics, rewards, keying)."""
+    h = hashlib.sha256()
+    for mod in (dynamics, rewards, keying):
+        h.update(inspect.getsource(mod).encode("utf-8"))
+    return h.hexdigest()

@@ -1,0 +1,391 @@
+"""The compiled Q-learning kernels (numba, ``cache=True``, no fastmath).
+
+One run is :func:`train_run`: the reference loop of
+:func:`cartpos.agents.qlearning.train_reference` transcribed operation for operation, with the
+``dict`` of seen states replaced by an open-addressing hash table over the ``int64`` key
+pairs. Rows are numbered in first-visit order, so the Q-table, its keys and every trajectory
+match the reference to the bit. :func:`batch_kernel` runs many of them in parallel
+(``prange`` over workers, each training every ``workers``-th run in a workspace it reuses);
+:func:`single_kernel` runs one and returns its Q-table.
+
+Hot-path choices (each measured): rows are contiguous in one flat ``q``; each row's largest
+entry and its lowest index are cached (``rmax``/``rarg``, kept exact, rescanned only when the
+greedy entry decreases), so neither the greedy action nor ``max_a' Q(s', a')`` scans a row;
+the hash probe (Fibonacci hashing, linear probing, load <= 1/2) is inlined; storage is grown
+only between rounds (a round adds at most ``steps + 1`` rows), so a round runs on fixed arrays
+with no allocation or reference counting; workspaces are reused across runs, so no run pays
+page faults for fresh memory.
+
+Packed inputs (one row per run; see :mod:`cartpos.engine.batch` for how they are filled)
+---------------------------------------------------------------------------------------
+``ip`` (int64): integrator code, reward code, keying code, use-velocity flag, action count,
+number of exploration steps ``n_eps``, offset of the run's actions in ``acts``.
+``fp`` (float64): dt, alpha, beta, target, x_min, x_max, x0, v0, the four zero-order-hold
+coefficients, lr, gamma, bin widths (position, velocity).
+``acts`` (int32): for every global step ``t < n_eps``, the random action if the run explores
+at ``t`` (``u[t] <= eps[t]``), else -1 (greedy).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from cartpos.engine.jitted import advance, float_bits, reward_value
+
+# columns of the int parameter rows
+IP_INTEGRATOR, IP_REWARD, IP_KEYING, IP_USE_V, IP_N_ACTIONS, IP_N_EPS, IP_OFFSET = range(7)
+N_IP = 7
+# columns of the float parameter rows
+(FP_DT, FP_ALPHA, FP_BETA, FP_TARGET, FP_XMIN, FP_XMAX, FP_X0, FP_V0, FP_XV, FP_XVV, FP_VV,
+ FP_VVV, FP_LR, FP_GAMMA, FP_WIDTH, FP_VWIDTH) = range(16)
+N_FP = 16
+# columns of the eval-cart rows: alpha, beta and their zero-order-hold coefficients
+N_EV = 6
+
+_INIT_ROWS = 64  # rows of a fresh workspace (at least 2 (steps + 1))
+_INIT_LOG2 = 7  # log2 of its hash slots (at least twice the rows: load <= 1/2)
+
+
+@njit(cache=True, inline='always')
+def state_key(kcode, use_v, x, v, x_min, width, vwidth):
+    """Key pair of ``(x, v)``: :func:`cartpos.agents.keying.state_key`, compiled."""
+    if kcode == 0:
+        k1 = float_bits(x + 0.0)
+        k2 = float_bits(v + 0.0) if use_v else np.int64(0)
+    else:
+        k1 = np.int64(math.floor((x - x_min) / width))
+        k2 = np.int64(math.floor(v / vwidth)) if use_v else np.int64(0)
+    return k1, k2
+
+
+@njit(cache=True, inline='always')
+def find_slot(ht, keys, use_v, shift, k1, k2):
+    """Slot of key ``(k1, k2)`` in the table, or of the empty slot where it would go.
+
+    Slot ``j`` holds ``ht[2 j] = k1`` and ``ht[2 j + 1] =`` its row (-1: empty), one 16-byte
+    pair, so a probe touches one cache line; ``k2`` (0 unless the velocity is keyed) is
+    checked against the row's stored key.
+    """
+    h = (np.uint64(k1) ^ (np.uint64(k2) * np.uint64(0xC2B2AE3D27D4EB4F))) \
+        * np.uint64(0x9E3779B97F4A7C15)
+    j = np.int64(h >> np.uint64(shift))
+    mask = ht.size // 2 - 1
+    while True:
+        r = ht[2 * j + 1]
+        if r < 0 or (ht[2 * j] == k1 and (not use_v or keys[2 * r + 1] == k2)):
+            return j
+        j = (j + 1) & mask
+
+
+@njit(cache=True, inline='always')
+def insert_key(k1, k2, ns, keys, rslot, ht, use_v, shift):
+    """Give key ``(k1, k2)`` row ``ns`` (capacity must already suffice)."""
+    keys[2 * ns + 1] = k2
+    j = find_slot(ht, keys, use_v, shift, k1, k2)
+    ht[2 * j] = k1
+    ht[2 * j + 1] = ns
+    keys[2 * ns] = k1
+    keys[2 * ns + 1] = k2
+    rslot[ns] = j
+
+
+@njit(cache=True)
+def new_workspace(rows):
+    """Empty storage for ``rows`` states: ``q`` (11 actions), keys, row caches, hash table."""
+    size = 2 ** _INIT_LOG2
+    shift = np.int64(64 - _INIT_LOG2)
+    while size < 2 * rows:
+        size *= 2
+        shift -= 1
+    return (np.zeros(rows * 11), np.empty(2 * rows, np.int64), np.zeros(rows),
+            np.zeros(rows, np.int64), np.empty(rows, np.int64), np.full(2 * size, -1, np.int64),
+            shift)
+
+
+@njit(cache=True)
+def grow_rows(q, keys, rmax, rarg, rslot, ns, na, rows):
+    """Return ``q, keys, rmax, rarg, rslot`` with room for ``rows`` rows of ``na`` actions."""
+    if rows > rarg.size:
+        keys2 = np.empty(2 * rows, np.int64)
+        keys2[:2 * ns] = keys[:2 * ns]
+        rmax2 = np.zeros(rows)
+        rmax2[:ns] = rmax[:ns]
+        rarg2 = np.zeros(rows, np.int64)
+        rarg2[:ns] = rarg[:ns]
+        rslot2 = np.empty(rows, np.int64)
+        rslot2[:ns] = rslot[:ns]
+        keys, rmax, rarg, rslot = keys2, rmax2, rarg2, rslot2
+    if rows * na > q.size:
+        q2 = np.zeros(rows * na)
+        q2[:ns * na] = q[:ns * na]
+        q = q2
+    return q, keys, rmax, rarg, rslot
+
+
+@njit(cache=True)
+def grow_table(keys, rslot, ns, ht, use_v, shift):
+    """Return ``ht, shift`` with twice the slots, every row re-inserted."""
+    ht = np.full(2 * ht.size, -1, np.int64)
+    shift -= 1
+    for r in range(ns):
+        insert_key(keys[2 * r], keys[2 * r + 1], r, keys, rslot, ht, use_v, shift)
+    return ht, shift
+
+
+@njit(cache=True)
+def clear_workspace(q, rmax, rarg, rslot, ht, ns, na):
+    """Zero the ``ns`` rows a run used and empty their hash slots, for the next run."""
+    q[:ns * na] = 0.0
+    rmax[:ns] = 0.0
+    rarg[:ns] = 0
+    for r in range(ns):
+        ht[2 * rslot[r] + 1] = -1
+
+
+@njit(cache=True, inline='always')
+def row_argmax(q, base, na):
+    """Index of the largest of ``q[base:base + na]``, ties to the lowest (``numpy.argmax``)."""
+    best = q[base]
+    arg = 0
+    for j in range(1, na):
+        y = q[base + j]
+        gt = y > best
+        best = y if gt else best
+        arg = j if gt else arg
+    return arg
+
+
+@njit(cache=True)
+def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, kcode, use_v, steps,
+                   dt, alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, width,
+                   vwidth, pos, vel, vlt, rew):
+    """Roll the greedy policy (unseen state: action 0; nothing inserted); True if it left."""
+    x = x0
+    v = v0
+    pos[0] = x
+    vel[0] = v
+    for k in range(steps):
+        k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
+        row = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
+        a = 0 if row < 0 else row_argmax(q, row * na, na)
+        V = volts[a]
+        x, v = advance(code, x, v, V, dt, alpha, beta, xv, xV, vv, vV)
+        pos[k + 1] = x
+        vel[k + 1] = v
+        vlt[k] = V
+        rew[k] = reward_value(rcode, x, target)
+        if x < x_min or x > x_max:
+            return True
+    return False
+
+
+@njit(cache=True)
+def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t, rnd,
+                n_rounds, rounds, vrow, code, rcode, kcode, use_v, steps, dt, alpha, beta, xv,
+                xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width, vwidth, i,
+                keep_slot, totals, lengths, kpos, kvel, kvlt):
+    """Play training rounds from round ``rnd`` while the storage surely suffices.
+
+    A round adds at most ``steps + 1`` rows, so rounds are played while
+    ``ns + steps + 1 <= capacity`` (rows and hash slots at load 1/2); the caller grows the
+    storage and calls again. ``rmax[s]``/``rarg[s]`` cache the largest entry of row ``s`` and
+    its lowest index (what Python's ``max`` and ``numpy.argmax`` give), kept exact after every
+    update. Returns ``(rnd, t, ns)``: next round, global step count and row count.
+    """
+    cap = min(rarg.size, q.size // na)
+    hcap = ht.size // 2
+    while rnd < n_rounds and ns + steps + 1 <= cap and 2 * (ns + steps + 1) <= hcap:
+        slot = keep_slot[rnd // rounds]
+        rr = rnd % rounds
+        x = x0
+        v = v0
+        k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
+        s = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
+        if s < 0:
+            insert_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+            s = ns
+            ns += 1
+        if slot >= 0:
+            kpos[i, slot, rr, 0] = x
+            kvel[i, slot, rr, 0] = v
+        total = 0.0
+        k = 0
+        while k < steps:
+            base = s * na
+            a = -1
+            if t < n_eps:
+                a = acts[off + t]
+            if a < 0:
+                a = rarg[s]
+            V = vrow[a]
+            x, v = advance(code, x, v, V, dt, alpha, beta, xv, xV, vv, vV)
+            rt = reward_value(rcode, x, target)
+            total += rt
+            qsa = q[base + a]
+            if x < x_min or x > x_max:
+                new = qsa + lr * (rt - qsa)
+                s2 = -1
+            else:
+                k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
+                s2 = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
+                if s2 < 0:
+                    insert_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+                    s2 = ns
+                    ns += 1
+                new = qsa + lr * (rt + gamma * rmax[s2] - qsa)
+            q[base + a] = new
+            m = rmax[s]
+            g = rarg[s]
+            if new > m:
+                rmax[s] = new
+                rarg[s] = a
+            elif a == g:
+                if new < m:
+                    g = row_argmax(q, base, na)
+                    rarg[s] = g
+                    rmax[s] = q[base + g]
+            elif new == m and a < g:
+                rarg[s] = a
+            t += 1
+            k += 1
+            if slot >= 0:
+                kpos[i, slot, rr, k] = x
+                kvel[i, slot, rr, k] = v
+                kvlt[i, slot, rr, k - 1] = V
+            if s2 < 0:
+                break
+            s = s2
+        totals[i, rnd] = total
+        lengths[i, rnd] = k
+        rnd += 1
+    return rnd, t, ns
+
+
+@njit(cache=True)
+def train_run(i, ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals, lengths,
+              kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt, erew,
+              eterm, tsteps, nstates, q, keys, rmax, rarg, rslot, ht, shift):
+    """Train run ``i`` of the packed batch in a clean workspace and fill its outputs.
+
+    The workspace (``q`` flat with row ``s`` at ``q[s * na:(s + 1) * na]``, flat key pairs,
+    row caches, hash table) grows by doubling between rounds so that the rounds run on fixed
+    arrays. Returns the (possibly grown) workspace and the row count ``ns``; the caller reads
+    the Q-table from it, then clears it with :func:`clear_workspace` for the next run.
+    """
+    code = ip[i, IP_INTEGRATOR]
+    rcode = ip[i, IP_REWARD]
+    kcode = ip[i, IP_KEYING]
+    use_v = ip[i, IP_USE_V] != 0
+    na = ip[i, IP_N_ACTIONS]
+    n_eps = ip[i, IP_N_EPS]
+    off = ip[i, IP_OFFSET]
+    dt = fp[i, FP_DT]
+    alpha = fp[i, FP_ALPHA]
+    beta = fp[i, FP_BETA]
+    target = fp[i, FP_TARGET]
+    x_min = fp[i, FP_XMIN]
+    x_max = fp[i, FP_XMAX]
+    x0 = fp[i, FP_X0]
+    v0 = fp[i, FP_V0]
+    xv = fp[i, FP_XV]
+    xV = fp[i, FP_XVV]
+    vv = fp[i, FP_VV]
+    vV = fp[i, FP_VVV]
+    lr = fp[i, FP_LR]
+    gamma = fp[i, FP_GAMMA]
+    width = fp[i, FP_WIDTH]
+    vwidth = fp[i, FP_VWIDTH]
+    vrow = volts[i]
+
+    ns = 0
+    t = 0
+    rnd = 0
+    n_rounds = samples * rounds
+    while rnd < n_rounds:
+        need = ns + steps + 1
+        rows = rarg.size
+        while rows < need:
+            rows *= 2
+        if rows > rarg.size or rows * na > q.size:
+            q, keys, rmax, rarg, rslot = grow_rows(q, keys, rmax, rarg, rslot, ns, na, rows)
+        while 2 * need > ht.size // 2:
+            ht, shift = grow_table(keys, rslot, ns, ht, use_v, shift)
+        rnd, t, ns = play_rounds(
+            q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t,
+            rnd, n_rounds, rounds, vrow, code, rcode, kcode, use_v, steps, dt, alpha, beta,
+            xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width, vwidth, i,
+            keep_slot, totals, lengths, kpos, kvel, kvlt)
+    tsteps[i] = t
+    nstates[i] = ns
+
+    gterm[i] = greedy_rollout(q, na, keys, ht, shift, vrow, code, rcode, kcode, use_v,
+                              steps, dt, alpha, beta, xv, xV, vv, vV, target, x_min, x_max,
+                              x0, v0, width, vwidth, gpos[i], gvel[i], gvlt[i], grew[i])
+    for e in range(ev.shape[1]):
+        eterm[i, e] = greedy_rollout(
+            q, na, keys, ht, shift, vrow, code, rcode, kcode, use_v, steps, dt,
+            ev[i, e, 0], ev[i, e, 1], ev[i, e, 2], ev[i, e, 3], ev[i, e, 4], ev[i, e, 5],
+            target, x_min, x_max, x0, v0, width, vwidth, epos[i, e], evel[i, e], evlt[i, e],
+            erew[i, e])
+    return q, keys, rmax, rarg, rslot, ht, shift, ns
+
+
+@njit(cache=True, parallel=True)
+def batch_kernel(ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals, lengths,
+                 kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt, erew,
+                 eterm, tsteps, nstates, q_out, k_out, workers):
+    """Train every run of the packed batch in parallel (``prange`` over ``workers``).
+
+    Worker ``w`` trains runs ``w, w + workers, ...`` in one workspace it reuses (cleared
+    between runs, grown by doubling as needed), so no run pays for fresh memory. The Q-table
+    of run ``i`` is copied into ``q_out[i]``/``k_out[i]`` when it has at most
+    ``q_out.shape[1]`` rows (``nstates[i]`` tells the caller whether it fitted).
+    """
+    n = ip.shape[0]
+    cap = q_out.shape[1]
+    rows = _INIT_ROWS
+    while rows < 2 * (steps + 1):
+        rows *= 2
+    for w in prange(workers):
+        q, keys, rmax, rarg, rslot, ht, shift = new_workspace(rows)
+        for i in range(w, n, workers):
+            q, keys, rmax, rarg, rslot, ht, shift, ns = train_run(
+                i, ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals, lengths,
+                kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt, erew,
+                eterm, tsteps, nstates, q, keys, rmax, rarg, rslot, ht, shift)
+            na = ip[i, IP_N_ACTIONS]
+            if ns <= cap:
+                for r in range(ns):
+                    for a in range(na):
+                        q_out[i, r, a] = q[r * na + a]
+                    k_out[i, r, 0] = keys[2 * r]
+                    k_out[i, r, 1] = keys[2 * r + 1]
+            clear_workspace(q, rmax, rarg, rslot, ht, ns, na)
+
+
+@njit(cache=True)
+def single_kernel(ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals, lengths,
+                  kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt, erew,
+                  eterm, tsteps, nstates):
+    """Train run 0 of the packed batch on the calling thread; return its trimmed Q-table."""
+    rows = _INIT_ROWS
+    while rows < 2 * (steps + 1):
+        rows *= 2
+    q, keys, rmax, rarg, rslot, ht, shift = new_workspace(rows)
+    q, keys, rmax, rarg, rslot, ht, shift, ns = train_run(
+        0, ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals, lengths, kpos, kvel,
+        kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt, erew, eterm, tsteps,
+        nstates, q, keys, rmax, rarg, rslot, ht, shift)
+    na = ip[0, IP_N_ACTIONS]
+    return q[:ns * na].copy().reshape(ns, na), keys[:2 * ns].copy().reshape(ns, 2)
+
+
+@njit(cache=True)
+def fold_draws(u, eps, a):
+    """In place: ``a[t] = -1`` wherever the reference acts greedily (``u[t] > eps[t]``)."""
+    for t in range(a.size):
+        if not u[t] <= eps[t]:
+            a[t] = -1
