@@ -36,19 +36,21 @@ _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg",
 
 
 def inline(text: str) -> str:
-    """Convert inline markdown (code, bold, italic, links as text) to escaped HTML."""
-    parts = _CODE.split(text)
-    out = []
-    for i, part in enumerate(parts):
-        if i % 2:
-            out.append(f"<code>{html.escape(part)}</code>")
-            continue
-        s = html.escape(part, quote=False)
-        s = _LINK.sub(lambda m: f"{m.group(1)} ({m.group(2)})", s)
-        s = _BOLD.sub(r"<strong>\1</strong>", s)
-        s = _EM.sub(r"<em>\1</em>", s)
-        out.append(s)
-    return "".join(out)
+    """Convert inline markdown (code, bold, italic, links as text) to escaped HTML.
+
+    Code spans are set aside first, so bold or italic may enclose them.
+    """
+    codes: list[str] = []
+
+    def keep(m: re.Match) -> str:
+        codes.append(f"<code>{html.escape(m.group(1))}</code>")
+        return f"\x00{len(codes) - 1}\x00"
+
+    s = html.escape(_CODE.sub(keep, text), quote=False)
+    s = _LINK.sub(lambda m: f"{m.group(1)} ({m.group(2)})", s)
+    s = _BOLD.sub(r"<strong>\1</strong>", s)
+    s = _EM.sub(r"<em>\1</em>", s)
+    return re.sub("\x00(\\d+)\x00", lambda m: codes[int(m.group(1))], s)
 
 
 def _split_row(line: str) -> list[str]:

@@ -45,8 +45,8 @@ from cartpos.rollout import rollout
 STUDY_INTEGRATORS: tuple[str, ...] = ("paper-code", "euler", "exact")
 """Integrators of the default study: the published figures' physics, the text's, the truth."""
 
-DEFAULT_SEEDS_ENGINE = 300
-"""Default number of seeds with the compiled engine (:mod:`cartpos.engine`): about 30 s."""
+DEFAULT_SEEDS_ENGINE = 1000
+"""Default number of seeds with the compiled engine (:mod:`cartpos.engine`): about 45 s."""
 
 DEFAULT_SEEDS_REFERENCE = 20
 """Default number of seeds with the plain-Python reference loop (about 1.5 minutes, 2 cores)."""
