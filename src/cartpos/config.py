@@ -8,15 +8,14 @@ A :class:`TrainConfig` holds everything that determines a run, including its see
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
-
-import numpy as np
+from dataclasses import dataclass
 
 from cartpos.agents.keying import Keying, parse_keying
 from cartpos.agents.schedules import SCHEDULES
 from cartpos.dynamics import INTEGRATORS, CartParams, check_stable
 from cartpos.errors import ConfigError, ParameterError, check_choice
 from cartpos.rewards import canonical_reward
+from cartpos.validate import Record, as_float, as_int, as_voltages
 
 
 def voltage_grid(vmax: float = 5.0, step: float = 1.0) -> tuple[float, ...]:
@@ -59,7 +58,7 @@ def parse_voltages(spec: str) -> tuple[float, ...]:
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(Record):
     """Everything that determines one tabular Q-learning run.
 
     Parameters
@@ -124,14 +123,7 @@ class TrainConfig:
         check_choice("schedule", self.schedule, SCHEDULES)
         parse_keying(self.state, self.observation)
         for name in ("lr", "gamma", "epsilon0", "eps_min"):
-            value = getattr(self, name)
-            try:
-                value = float(value)
-            except (TypeError, ValueError):
-                raise ConfigError(f"{name} must be a number, got {value!r}") from None
-            if not math.isfinite(value):
-                raise ConfigError(f"{name} must be finite, got {value!r}")
-            object.__setattr__(self, name, value)
+            object.__setattr__(self, name, as_float(name, getattr(self, name)))
         if not 0.0 < self.lr <= 1.0:
             raise ConfigError(f"lr must lie in (0, 1], got {self.lr!r}")
         if not 0.0 <= self.gamma <= 1.0:
@@ -139,19 +131,9 @@ class TrainConfig:
         if not 0.0 <= self.epsilon0 <= 1.0:
             raise ConfigError(f"epsilon0 must lie in [0, 1], got {self.epsilon0!r}")
         for name in ("n_train", "samples", "rounds", "steps", "seed"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                raise ConfigError(f"{name} must be an integer, got {value!r}")
-            object.__setattr__(self, name, int(value))
             lowest = 0 if name == "seed" else 1
-            if int(value) < lowest:
-                raise ConfigError(f"{name} must be >= {lowest}, got {value!r}")
-        volts = tuple(float(v) + 0.0 for v in self.voltages)
-        if len(volts) < 2 or not all(math.isfinite(v) for v in volts):
-            raise ConfigError(f"voltages must be at least two finite values, got {volts!r}")
-        if len(set(volts)) != len(volts):
-            raise ConfigError(f"voltages must be distinct, got {volts!r}")
-        object.__setattr__(self, "voltages", volts)
+            object.__setattr__(self, name, as_int(name, getattr(self, name), lowest))
+        object.__setattr__(self, "voltages", as_voltages(self.voltages))
         check_stable(self.integrator, self.cart)  # also validates the cart parameters
 
     # ------------------------------------------------------------------ derived
@@ -172,36 +154,6 @@ class TrainConfig:
     def max_steps(self) -> int:
         """Upper bound on the number of agent steps of the run (``samples rounds steps``)."""
         return self.samples * self.rounds * self.steps
-
-    def replace(self, **changes) -> TrainConfig:
-        """Return a validated copy with some fields changed."""
-        unknown = set(changes) - {f.name for f in fields(self)}
-        if unknown:
-            raise ConfigError(f"unknown config field(s): {', '.join(sorted(unknown))}")
-        d = asdict(self)
-        d.update(changes)
-        return TrainConfig(**d)
-
-    def to_dict(self) -> dict:
-        """Return the config as a JSON-ready ``dict`` (voltages as a list)."""
-        d = asdict(self)
-        d["voltages"] = list(self.voltages)
-        return d
-
-    @classmethod
-    def from_dict(cls, record: dict) -> TrainConfig:
-        """Rebuild a config from :meth:`to_dict` output, refusing unknown keys."""
-        if not isinstance(record, dict):
-            raise ConfigError(f"a config must be a mapping, got {type(record).__name__}")
-        known = {f.name for f in fields(cls)}
-        unknown = set(record) - known
-        if unknown:
-            raise ConfigError(f"unknown config field(s): {', '.join(sorted(unknown))}")
-        d = dict(record)
-        if "voltages" in d:
-            d["voltages"] = tuple(d["voltages"])
-        return cls(**d)
-
 
 PAPER_RUNS: dict[str, dict] = {
     "R1": {"reward": "quadratic", "dt": 0.2},

@@ -27,6 +27,7 @@ import math
 from dataclasses import asdict, dataclass
 
 from cartpos.errors import ParameterError, UnstableStepError, check_choice
+from cartpos.validate import as_float
 
 INTEGRATORS: tuple[str, ...] = ("euler", "semi-implicit", "exact", "paper-code")
 """Names of the integrators, in the order of their integer codes used by the engine."""
@@ -39,13 +40,7 @@ def integrator_code(name: str) -> int:
 
 
 def _finite(name: str, value: float) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(value):
-        raise ParameterError(f"{name} must be finite, got {value!r}")
-    return value
+    return as_float(name, value, ParameterError)
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,8 @@ import math
 import random
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -51,6 +52,7 @@ from cartpos.dynamics import INTEGRATORS, CartParams, check_stable
 from cartpos.errors import CartposError, ConfigError, check_choice
 from cartpos.metrics import rollout_metrics
 from cartpos.rewards import canonical_reward
+from cartpos.validate import Record, as_float, as_int, as_voltages
 
 ALGOS: tuple[str, ...] = ("dqn", "sac", "td3")
 """Deep algorithms: DQN on the discrete voltage set, SAC and TD3 on the continuous voltage."""
@@ -87,7 +89,7 @@ def deep_available() -> bool:
 
 
 @dataclass(frozen=True)
-class DeepConfig:
+class DeepConfig(Record):
     """Everything that determines one deep-RL run (frozen, validated, JSON-ready).
 
     Parameters
@@ -176,6 +178,8 @@ class DeepConfig:
     scale_observations: bool = True
     torch_threads: int = 1
 
+    record_name: ClassVar[str] = "deep config"
+
     def __post_init__(self) -> None:
         check_choice("deep algorithm", self.algo, ALGOS)
         object.__setattr__(self, "reward", canonical_reward(self.reward))
@@ -184,33 +188,19 @@ class DeepConfig:
         for name in ("horizon", "total_timesteps", "seed", "buffer_size", "learning_starts",
                      "batch_size", "train_freq", "gradient_steps", "target_update_interval",
                      "torch_threads"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                raise ConfigError(f"{name} must be an integer, got {value!r}")
             lowest = 0 if name in ("seed", "learning_starts") else 1
-            if int(value) < lowest:
-                raise ConfigError(f"{name} must be >= {lowest}, got {value!r}")
-            object.__setattr__(self, name, int(value))
+            object.__setattr__(self, name, as_int(name, getattr(self, name), lowest))
         for name, lo, hi in (("gamma", 0.0, 1.0), ("exploration_fraction", 0.0, 1.0),
                              ("exploration_final_eps", 0.0, 1.0), ("tau", 0.0, 1.0)):
-            value = getattr(self, name)
-            try:
-                value = float(value)
-            except (TypeError, ValueError):
-                raise ConfigError(f"{name} must be a number, got {value!r}") from None
-            if not (math.isfinite(value) and lo <= value <= hi):
+            value = as_float(name, getattr(self, name))
+            if not lo <= value <= hi:
                 raise ConfigError(f"{name} must lie in [{lo}, {hi}], got {value!r}")
             object.__setattr__(self, name, value)
         lr = self.learning_rate
         if not (isinstance(lr, (int, float)) and math.isfinite(lr) and lr > 0):
             raise ConfigError(f"learning_rate must be a finite number > 0, got {lr!r}")
         object.__setattr__(self, "learning_rate", float(lr))
-        volts = tuple(float(v) + 0.0 for v in self.voltages)
-        if len(volts) < 2 or not all(math.isfinite(v) for v in volts) or \
-                len(set(volts)) != len(volts):
-            raise ConfigError(f"voltages must be at least two distinct finite values, got "
-                              f"{volts!r}")
-        object.__setattr__(self, "voltages", volts)
+        object.__setattr__(self, "voltages", as_voltages(self.voltages))
         arch = tuple(int(w) for w in self.net_arch)
         if not arch or min(arch) < 1:
             raise ConfigError(f"net_arch must be positive layer widths, got {self.net_arch!r}")
@@ -235,35 +225,6 @@ class DeepConfig:
         """Largest voltage magnitude, in V (the continuous action's scale)."""
         return max(abs(v) for v in self.voltages)
 
-    def replace(self, **changes) -> DeepConfig:
-        """Return a validated copy with some fields changed."""
-        unknown = set(changes) - {f.name for f in fields(self)}
-        if unknown:
-            raise ConfigError(f"unknown deep config field(s): {', '.join(sorted(unknown))}")
-        d = asdict(self)
-        d.update(changes)
-        return DeepConfig(**d)
-
-    def to_dict(self) -> dict:
-        """The config as a JSON-ready ``dict`` (tuples as lists)."""
-        d = asdict(self)
-        d["voltages"] = list(self.voltages)
-        d["net_arch"] = list(self.net_arch)
-        return d
-
-    @classmethod
-    def from_dict(cls, record: dict) -> DeepConfig:
-        """Rebuild a config from :meth:`to_dict` output, refusing unknown keys."""
-        if not isinstance(record, dict):
-            raise ConfigError(f"a deep config must be a mapping, got {type(record).__name__}")
-        unknown = set(record) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ConfigError(f"unknown deep config field(s): {', '.join(sorted(unknown))}")
-        d = dict(record)
-        for key in ("voltages", "net_arch"):
-            if key in d:
-                d[key] = tuple(d[key])
-        return cls(**d)
 
 
 # ---------------------------------------------------------------------------- environment

@@ -14,12 +14,12 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
 
 import numpy as np
 
-from cartpos.agents.qlearning import Rollout, TrainResult, train_reference
+from cartpos.agents.qlearning import TrainResult, train_reference
 from cartpos.config import TrainConfig
+from cartpos.engine.batch import BatchResult
 from cartpos.errors import check_choice
 from cartpos.rollout import rollout
 
@@ -45,79 +45,6 @@ def engine_name(engine: str = "auto") -> str:
     return check_choice("engine", engine, ENGINES)
 
 
-@dataclass
-class BatchResult:
-    """Results of many runs, stacked along the first axis (the runs, in ``configs`` order).
-
-    Same attributes as the engine's result. Arrays are NaN-padded after a round or rollout
-    ends (the cart left the bounds). ``steps`` is the round length, ``rounds`` the rounds per
-    sample, ``n_kept = len(kept_samples)``, ``n_eval = len(eval_carts)``.
-
-    Attributes
-    ----------
-    learning_curves : numpy.ndarray, shape (runs, samples)
-        Mean total reward of each sample's rounds.
-    round_totals : numpy.ndarray, shape (runs, samples * rounds)
-        Total reward of every round.
-    round_lengths : numpy.ndarray, shape (runs, samples * rounds), int32
-        Steps taken in every round.
-    kept_samples : numpy.ndarray, shape (n_kept,)
-        1-based sample numbers whose rounds are kept whole.
-    kept_positions, kept_velocities : numpy.ndarray, shape (runs, n_kept, rounds, steps + 1)
-        Their trajectories (m, m/s).
-    kept_voltages : numpy.ndarray, shape (runs, n_kept, rounds, steps)
-        Their voltages (V).
-    greedy_positions, greedy_velocities : numpy.ndarray, shape (runs, steps + 1)
-        The validation rollout (epsilon 0, no learning) of the final Q-table.
-    greedy_voltages, greedy_rewards : numpy.ndarray, shape (runs, steps)
-    greedy_terminated : numpy.ndarray, shape (runs,), bool
-    eval_positions : numpy.ndarray, shape (runs, n_eval, steps + 1)
-        The greedy policy rolled on each cart of ``eval_carts`` (rows ``(alpha, beta)``),
-        everything else as trained.
-    eval_voltages : numpy.ndarray, shape (runs, n_eval, steps)
-    eval_terminated : numpy.ndarray, shape (runs, n_eval), bool
-    total_steps, n_states : numpy.ndarray, shape (runs,)
-        Agent steps taken in training, and rows of the Q-table.
-    elapsed_s : float
-        Wall time of the call, in s.
-    dts : numpy.ndarray, shape (runs,)
-        Step size of each run (s), for :meth:`greedy_rollout`.
-    """
-
-    learning_curves: np.ndarray
-    round_totals: np.ndarray
-    round_lengths: np.ndarray
-    kept_samples: np.ndarray
-    kept_positions: np.ndarray
-    kept_velocities: np.ndarray
-    kept_voltages: np.ndarray
-    greedy_positions: np.ndarray
-    greedy_velocities: np.ndarray
-    greedy_voltages: np.ndarray
-    greedy_rewards: np.ndarray
-    greedy_terminated: np.ndarray
-    eval_positions: np.ndarray
-    eval_voltages: np.ndarray
-    eval_terminated: np.ndarray
-    total_steps: np.ndarray
-    n_states: np.ndarray
-    elapsed_s: float
-    dts: np.ndarray
-
-    def greedy_rollout(self, i: int) -> Rollout:
-        """The validation rollout of run ``i``, trimmed of its NaN padding."""
-        x = self.greedy_positions[i]
-        n = int(np.sum(~np.isnan(x)))
-        return Rollout(
-            positions=x[:n].copy(),
-            velocities=self.greedy_velocities[i, :n].copy(),
-            voltages=self.greedy_voltages[i, : n - 1].copy(),
-            rewards=self.greedy_rewards[i, : n - 1].copy(),
-            terminated=bool(self.greedy_terminated[i]),
-            dt=float(self.dts[i]),
-        )
-
-
 def _pad(a: np.ndarray, n: int) -> np.ndarray:
     out = np.full(n, np.nan)
     out[: a.size] = a
@@ -131,12 +58,14 @@ def _reduce(result: TrainResult, keep: tuple[int, ...], eval_carts: np.ndarray) 
     kept = [result.sample_rounds(s) for s in keep]
     g = result.greedy
     policy = result.policy()
-    ev_x, ev_v, ev_t = [], [], []
+    ev_x, ev_vel, ev_v, ev_r, ev_t = [], [], [], [], []
     for alpha, beta in eval_carts:
         ro = rollout(policy, cfg.cart.replace(alpha=float(alpha), beta=float(beta)),
                      cfg.integrator, steps, reward=cfg.reward)
         ev_x.append(_pad(ro.positions, steps + 1))
+        ev_vel.append(_pad(ro.velocities, steps + 1))
         ev_v.append(_pad(ro.voltages, steps))
+        ev_r.append(_pad(ro.rewards, steps))
         ev_t.append(ro.terminated)
     shape_e = (len(eval_carts),)
     return {
@@ -152,11 +81,12 @@ def _reduce(result: TrainResult, keep: tuple[int, ...], eval_carts: np.ndarray) 
         "greedy_rewards": _pad(g.rewards, steps),
         "greedy_terminated": bool(g.terminated),
         "eval_positions": np.array(ev_x).reshape(*shape_e, steps + 1),
+        "eval_velocities": np.array(ev_vel).reshape(*shape_e, steps + 1),
         "eval_voltages": np.array(ev_v).reshape(*shape_e, steps),
+        "eval_rewards": np.array(ev_r).reshape(*shape_e, steps),
         "eval_terminated": np.array(ev_t, dtype=bool).reshape(shape_e),
         "total_steps": int(result.total_steps),
         "n_states": int(result.q.shape[0]),
-        "dts": float(cfg.dt),
     }
 
 
@@ -173,9 +103,10 @@ def _workers() -> int:
     return max(1, n)
 
 
-def _stack(rows: list[dict], keep: tuple[int, ...], elapsed: float) -> BatchResult:
+def _stack(configs: list[TrainConfig], rows: list[dict], keep: tuple[int, ...],
+           elapsed: float) -> BatchResult:
     fields = {k: np.stack([np.asarray(r[k]) for r in rows]) for k in rows[0]}
-    return BatchResult(kept_samples=np.asarray(keep, dtype=np.int64), elapsed_s=elapsed,
+    return BatchResult(configs=configs, kept_samples=keep, q_tables=None, elapsed_s=elapsed,
                        **fields)
 
 
@@ -207,8 +138,8 @@ def train_many(
     Returns
     -------
     BatchResult
-        The engine's result when :mod:`cartpos.engine` imports, else an identical structure
-        built from the reference loop.
+        :class:`cartpos.engine.batch.BatchResult`, from the engine or built from the
+        reference loop.
     """
     configs = list(configs)
     keep = tuple(int(s) for s in keep_samples)
@@ -243,4 +174,4 @@ def train_many(
                 rows.append(row)
                 if progress is not None:
                     progress(1)
-    return _stack(rows, keep, time.perf_counter() - t0)
+    return _stack(configs, rows, keep, time.perf_counter() - t0)

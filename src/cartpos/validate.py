@@ -1,0 +1,79 @@
+"""Checks shared by every frozen config: numbers, integers, voltage sets, plain-dict records."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, fields
+from typing import ClassVar
+
+import numpy as np
+
+from cartpos.errors import CartposError, ConfigError
+
+
+def as_float(name: str, value, error: type[CartposError] = ConfigError) -> float:
+    """Return ``value`` as a finite ``float``, else raise ``error`` naming it and its value."""
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        raise error(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(f):
+        raise error(f"{name} must be finite, got {value!r}")
+    return f
+
+
+def as_int(name: str, value, lowest: int, error: type[CartposError] = ConfigError) -> int:
+    """Return ``value`` as an ``int >= lowest`` (bools refused), else raise ``error``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise error(f"{name} must be an integer, got {value!r}")
+    if int(value) < lowest:
+        raise error(f"{name} must be >= {lowest}, got {value!r}")
+    return int(value)
+
+
+def as_voltages(values) -> tuple[float, ...]:
+    """Return a voltage set as a tuple of at least two distinct finite floats (V)."""
+    volts = tuple(float(v) + 0.0 for v in values)
+    if len(volts) < 2 or not all(math.isfinite(v) for v in volts) or \
+            len(set(volts)) != len(volts):
+        raise ConfigError(f"voltages must be at least two distinct finite values, got {volts!r}")
+    return volts
+
+
+class Record:
+    """Mixin for frozen config dataclasses: validated copies and plain-``dict`` round trips.
+
+    ``to_dict()`` gives a JSON-ready record (tuples as lists) that a results store can hold
+    and key on; ``from_dict(record)`` rebuilds the same config, refusing unknown keys.
+    """
+
+    record_name: ClassVar[str] = "config"
+    """What the record is called in error messages."""
+
+    def _unknown(self_or_cls, keys) -> None:
+        unknown = set(keys) - {f.name for f in fields(self_or_cls)}
+        if unknown:
+            raise ConfigError(
+                f"unknown {self_or_cls.record_name} field(s): {', '.join(sorted(unknown))}"
+            )
+
+    def replace(self, **changes):
+        """Return a validated copy with some fields changed."""
+        self._unknown(changes)
+        d = asdict(self)
+        d.update(changes)
+        return type(self)(**d)
+
+    def to_dict(self) -> dict:
+        """Return the config as a JSON-ready ``dict`` (tuples as lists)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, record: dict):
+        """Rebuild a config from :meth:`to_dict` output, refusing unknown keys."""
+        if not isinstance(record, dict):
+            raise ConfigError(
+                f"a {cls.record_name} must be a mapping, got {type(record).__name__}"
+            )
+        Record._unknown(cls, record)
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in record.items()})
