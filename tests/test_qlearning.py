@@ -127,6 +127,15 @@ def test_config_roundtrip():
         TrainConfig.from_dict({"rewards": "tent"})
 
 
+def test_record_id_is_stable_and_distinguishes_configs():
+    a, b = TrainConfig(seed=1), TrainConfig(seed=1)
+    assert a.record_id() == b.record_id() and len(a.record_id()) == 16
+    assert a.record_id() != a.replace(seed=2).record_id()
+    assert TrainConfig.from_dict(a.to_dict()).record_id() == a.record_id()
+    with pytest.raises(ConfigError, match="a config must be a mapping, got list"):
+        TrainConfig.from_dict([1, 2])
+
+
 def test_parse_keying():
     k = parse_keying("bins:0.5,2", "position-velocity")
     assert (k.kind, k.width, k.vwidth, k.use_velocity) == ("bins", 0.5, 2.0, True)

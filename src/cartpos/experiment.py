@@ -53,6 +53,7 @@ def run_record(result: TrainResult, band: float = 1.0) -> dict:
     metrics = rollout_metrics(greedy, cfg.target, band=band)
     return {
         "config": cfg.to_dict(),
+        "config_id": cfg.record_id(),
         "learning_curve": result.learning_curve.tolist(),
         "converged_after": converged_after(result.learning_curve),
         "total_steps": int(result.total_steps),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from dataclasses import asdict, fields
 from typing import ClassVar
@@ -67,6 +69,15 @@ class Record:
     def to_dict(self) -> dict:
         """Return the config as a JSON-ready ``dict`` (tuples as lists)."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    def record_id(self) -> str:
+        """Return a stable 16-hex-digit id of the config: a results store's key.
+
+        The SHA-256 of the record's canonical JSON (sorted keys), so equal configs get equal
+        ids on any machine and a resumed sweep can tell which runs it already holds.
+        """
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
     @classmethod
     def from_dict(cls, record: dict):
