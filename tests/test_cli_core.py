@@ -98,3 +98,21 @@ def test_console_script_runs():
     proc = subprocess.run([sys.executable, "-m", "cartpos.cli.main", "control", "--kp", "0.1"],
                           capture_output=True, text=True, check=True)
     assert "paper's count 23" in proc.stdout
+
+
+def test_output_dir_replaces_and_drops_owned_leftovers(tmp_path):
+    from cartpos.io import output_dir, write_text
+
+    (tmp_path / "extra").mkdir()
+    write_text(tmp_path / "extra" / "old.txt", "old")
+    write_text(tmp_path / "keep.txt", "kept")
+    with output_dir(tmp_path, owned=("extra",)) as stage:
+        write_text(stage / "a.txt", "new")
+    assert (tmp_path / "a.txt").read_text() == "new"
+    assert not (tmp_path / "extra").exists()  # owned and not written this time
+    assert (tmp_path / "keep.txt").read_text() == "kept"  # not owned: untouched
+    with pytest.raises(RuntimeError), output_dir(tmp_path) as stage:
+        write_text(stage / "a.txt", "half")
+        raise RuntimeError("boom")
+    assert (tmp_path / "a.txt").read_text() == "new"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".staging-")]

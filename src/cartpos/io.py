@@ -106,12 +106,13 @@ def check_writable_dir(out: Path) -> Path:
 
 
 @contextlib.contextmanager
-def output_dir(out: Path) -> Iterator[Path]:
+def output_dir(out: Path, owned: tuple[str, ...] = ()) -> Iterator[Path]:
     """Stage a group of files and move them into ``out`` only if all were written.
 
     Yields a hidden staging folder inside ``out``; on normal exit each file and sub-folder in
-    it replaces its namesake in ``out``; on an exception the staging folder is removed and
-    ``out`` is left as it was.
+    it replaces its namesake in ``out``, and any name in ``owned`` that this run did not write
+    is removed (so an optional output of an earlier run does not linger as if it were this
+    run's); on an exception the staging folder is removed and ``out`` is left as it was.
     """
     out = check_writable_dir(out)
     stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
@@ -121,6 +122,14 @@ def output_dir(out: Path) -> Iterator[Path]:
         shutil.rmtree(stage, ignore_errors=True)
         raise
     try:
+        for name in owned:
+            old = out / name
+            if (stage / name).exists() or not old.exists():
+                continue
+            if old.is_dir() and not old.is_symlink():
+                shutil.rmtree(old)
+            else:
+                old.unlink()
         for item in sorted(stage.iterdir()):
             dest = out / item.name
             if dest.is_dir() and not dest.is_symlink():

@@ -16,6 +16,7 @@ from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -32,6 +33,7 @@ from cartpos.dynamics import CartParams, check_stable, integrator_code
 from cartpos.engine import kernels as K
 from cartpos.engine.jitted import physics_fingerprint
 from cartpos.errors import ConfigError
+from cartpos.io import write_text
 from cartpos.rewards import reward_code
 
 DEFAULT_CHUNK = 128
@@ -176,8 +178,7 @@ def _check_cache() -> None:
                 pass
     try:
         os.makedirs(path, exist_ok=True)
-        with open(stamp, "w", encoding="ascii") as fh:
-            fh.write(fp + "\n")
+        write_text(Path(stamp), fp + "\n")
     except OSError:  # pragma: no cover - read-only install: nothing cached there either
         pass
 

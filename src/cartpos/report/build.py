@@ -22,7 +22,7 @@ from cartpos.io import check_writable_dir, output_dir, write_csv, write_json, wr
 from cartpos.report import claims as claims_mod
 from cartpos.report.figures import draw_all, figure_plan
 from cartpos.report.findings import control_vs_q, dynamics_finding, reward_comparison
-from cartpos.report.hooks import HOOKS
+from cartpos.report.hooks import BEYOND_DIR, HOOKS
 from cartpos.report.html import markdown_to_html
 from cartpos.report.markdown import PAPER_TITLE, build_markdown
 from cartpos.report.study import (
@@ -137,7 +137,7 @@ def reproduce(
         bar.set_postfix_str("training")
         study = run_study(settings, progress=bar.update)
         t_train = time.perf_counter() - t0
-        with output_dir(out) as stage:
+        with output_dir(out, owned=(BEYOND_DIR,)) as stage:
             bar.set_postfix_str("claims")
             items = claims_mod.evaluate_claims(study)
             write_json(stage / "claims.json", items)
