@@ -27,8 +27,10 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the parser with every available subcommand."""
-    parser = _Parser(prog="cartpos", description=__doc__.splitlines()[0])
-    from cartpos import __version__
+    import cartpos
+
+    parser = _Parser(prog="cartpos", description=cartpos.__doc__.splitlines()[0])
+    __version__ = cartpos.__version__
 
     parser.add_argument("--version", action="version", version=f"cartpos {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
