@@ -11,6 +11,7 @@ stays bounded by the chunk size whatever the number of runs. Each draw is folded
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
@@ -168,9 +169,12 @@ def _check_cache() -> None:
             old = fh.read().strip()
     except OSError:
         old = None
-    if old == fp:
+    if old == fp and any(n.startswith("kernels.batch_kernel-") and n.endswith(".nbc")
+                         for n in os.listdir(path)):
         return
-    if old is not None:
+    sys.stderr.write("cartpos: compiling the training engine (first use after an install or a "
+                     f"physics change, about 30 s; cached in {path})\n")
+    if old is not None and old != fp:
         for d in dispatchers:
             try:
                 d._cache.flush()
