@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from cartpos.agents.keying import Keying, parse_keying
 from cartpos.agents.schedules import SCHEDULES
-from cartpos.dynamics import INTEGRATORS, CartParams, check_stable
+from cartpos.dynamics import INTEGRATORS, CartFields, check_stable
 from cartpos.errors import ConfigError, ParameterError, check_choice
 from cartpos.rewards import canonical_reward
 from cartpos.validate import Record, as_float, as_int, as_voltages
@@ -58,7 +58,7 @@ def parse_voltages(spec: str) -> tuple[float, ...]:
 
 
 @dataclass(frozen=True)
-class TrainConfig(Record):
+class TrainConfig(CartFields, Record):
     """Everything that determines one tabular Q-learning run.
 
     Parameters
@@ -95,14 +95,6 @@ class TrainConfig(Record):
 
     reward: str = "sparse"
     integrator: str = "paper-code"
-    alpha: float = -1.0
-    beta: float = 10.0
-    target: float = 10.0
-    x_min: float = -10.0
-    x_max: float = 20.0
-    dt: float = 0.2
-    x0: float = 0.0
-    v0: float = 0.0
     lr: float = 0.05
     gamma: float = 0.9
     epsilon0: float = 1.0
@@ -137,14 +129,6 @@ class TrainConfig(Record):
         check_stable(self.integrator, self.cart)  # also validates the cart parameters
 
     # ------------------------------------------------------------------ derived
-    @property
-    def cart(self) -> CartParams:
-        """The cart parameters of this run."""
-        return CartParams(
-            alpha=self.alpha, beta=self.beta, target=self.target, x_min=self.x_min,
-            x_max=self.x_max, dt=self.dt, x0=self.x0, v0=self.v0,
-        )
-
     @property
     def keying(self) -> Keying:
         """The parsed state keying."""

@@ -43,8 +43,36 @@ def _finite(name: str, value: float) -> float:
     return as_float(name, value, ParameterError)
 
 
+CART_FIELDS: tuple[str, ...] = ("alpha", "beta", "target", "x_min", "x_max", "dt", "x0", "v0")
+"""Names of the cart's fields, shared by :class:`CartParams` and every run config."""
+
+
 @dataclass(frozen=True)
-class CartParams:
+class CartFields:
+    """The cart's fields with the paper's defaults: the one place those defaults live.
+
+    :class:`CartParams` validates them; the run configs (:class:`cartpos.config.TrainConfig`,
+    :class:`cartpos.agents.deep.DeepConfig`) inherit them flat, so their records stay plain,
+    and build their cart with :attr:`cart`.
+    """
+
+    alpha: float = -1.0
+    beta: float = 10.0
+    target: float = 10.0
+    x_min: float = -10.0
+    x_max: float = 20.0
+    dt: float = 0.2
+    x0: float = 0.0
+    v0: float = 0.0
+
+    @property
+    def cart(self) -> CartParams:
+        """The validated :class:`CartParams` of these fields."""
+        return CartParams(**{f: getattr(self, f) for f in CART_FIELDS})
+
+
+@dataclass(frozen=True)
+class CartParams(CartFields):
     """Frozen, validated parameters of the cart and its task.
 
     Parameters
@@ -79,17 +107,8 @@ class CartParams:
     cartpos.errors.ParameterError: alpha must be < 0 (the paper's plant is damped), got 1.0
     """
 
-    alpha: float = -1.0
-    beta: float = 10.0
-    target: float = 10.0
-    x_min: float = -10.0
-    x_max: float = 20.0
-    dt: float = 0.2
-    x0: float = 0.0
-    v0: float = 0.0
-
     def __post_init__(self) -> None:
-        for name in ("alpha", "beta", "target", "x_min", "x_max", "dt", "x0", "v0"):
+        for name in CART_FIELDS:
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         if self.alpha >= 0:
             raise ParameterError(

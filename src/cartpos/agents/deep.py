@@ -48,7 +48,7 @@ import numpy as np
 from cartpos.agents.keying import OBSERVATIONS
 from cartpos.agents.qlearning import Rollout
 from cartpos.config import voltage_grid
-from cartpos.dynamics import INTEGRATORS, CartParams, check_stable
+from cartpos.dynamics import CART_FIELDS, INTEGRATORS, CartFields, check_stable
 from cartpos.errors import CartposError, ConfigError, check_choice
 from cartpos.metrics import rollout_metrics
 from cartpos.rewards import canonical_reward
@@ -89,7 +89,7 @@ def deep_available() -> bool:
 
 
 @dataclass(frozen=True)
-class DeepConfig(Record):
+class DeepConfig(CartFields, Record):
     """Everything that determines one deep-RL run (frozen, validated, JSON-ready).
 
     Parameters
@@ -150,14 +150,6 @@ class DeepConfig(Record):
     algo: str = "dqn"
     reward: str = "sparse"
     integrator: str = "paper-code"
-    alpha: float = -1.0
-    beta: float = 10.0
-    target: float = 10.0
-    x_min: float = -10.0
-    x_max: float = 20.0
-    dt: float = 0.2
-    x0: float = 0.0
-    v0: float = 0.0
     horizon: int = 50
     observation: str = "position"
     voltages: tuple[float, ...] = voltage_grid()
@@ -207,13 +199,6 @@ class DeepConfig(Record):
         object.__setattr__(self, "net_arch", arch)
         object.__setattr__(self, "scale_observations", bool(self.scale_observations))
         check_stable(self.integrator, self.cart)  # also validates the cart
-
-    @property
-    def cart(self) -> CartParams:
-        """The cart parameters of this run."""
-        return CartParams(alpha=self.alpha, beta=self.beta, target=self.target,
-                          x_min=self.x_min, x_max=self.x_max, dt=self.dt, x0=self.x0,
-                          v0=self.v0)
 
     @property
     def action_type(self) -> str:
@@ -576,7 +561,6 @@ def deep_config_from_args(args, seed: int = 0) -> DeepConfig:
     ``seed``; the tabular-only arguments (``--lr``, ``--schedule``, ``--state``,
     ``--engine``, ...) are ignored.
     """
-    from cartpos.cli.common import CART_FIELDS
     from cartpos.config import parse_voltages
 
     agent = args.agent

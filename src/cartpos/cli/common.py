@@ -6,10 +6,8 @@ import argparse
 import sys
 
 from cartpos.config import TrainConfig, parse_voltages
-from cartpos.dynamics import INTEGRATORS, CartParams
+from cartpos.dynamics import CART_FIELDS, INTEGRATORS, CartParams
 from cartpos.io import dumps
-
-CART_FIELDS = ("alpha", "beta", "target", "x_min", "x_max", "dt", "x0", "v0")
 
 
 def add_cart_args(p: argparse.ArgumentParser, *, integrator: str = "euler") -> None:
