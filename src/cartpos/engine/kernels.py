@@ -92,6 +92,19 @@ def insert_key(k1, k2, ns, keys, rslot, ht, use_v, shift):
     rslot[ns] = j
 
 
+@njit(cache=True, inline='always')
+def row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift):
+    """Row of key ``(k1, k2)``, giving it row ``ns`` if it is new: the reference's ``row_of``.
+
+    Returns ``(row, ns')`` with ``ns'`` the row count after the lookup.
+    """
+    row = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
+    if row >= 0:
+        return row, ns
+    insert_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+    return ns, ns + 1
+
+
 @njit(cache=True)
 def new_workspace(rows):
     """Empty storage for ``rows`` states: ``q`` (11 actions), keys, row caches, hash table."""
@@ -203,11 +216,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
         x = x0
         v = v0
         k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
-        s = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
-        if s < 0:
-            insert_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
-            s = ns
-            ns += 1
+        s, ns = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
         if slot >= 0:
             kpos[i, slot, rr, 0] = x
             kvel[i, slot, rr, 0] = v
@@ -230,11 +239,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 s2 = -1
             else:
                 k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
-                s2 = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
-                if s2 < 0:
-                    insert_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
-                    s2 = ns
-                    ns += 1
+                s2, ns = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
                 new = qsa + lr * (rt + gamma * rmax[s2] - qsa)
             q[base + a] = new
             m = rmax[s]
