@@ -13,7 +13,7 @@ from cartpos.agents.keying import OBSERVATIONS
 from cartpos.config import voltage_grid
 from cartpos.dynamics import CartParams, advance, check_stable, integrator_code
 from cartpos.errors import ConfigError, check_choice
-from cartpos.rewards import get_reward
+from cartpos.rewards import transition_reward
 
 ENV_ID = "cartpos/CartPosition-v0"
 
@@ -103,7 +103,7 @@ class CartPositionEnv(gym.Env):
         self._code = integrator_code(integrator)
         self._zoh = self.params.zoh
         self.reward_name = reward
-        self._reward = get_reward(reward)
+        self._reward = transition_reward(reward)
         check_choice("observation", observation, OBSERVATIONS)
         check_choice("action type", action_type, ACTION_TYPES)
         if int(horizon) != horizon or horizon < 1:
@@ -163,10 +163,11 @@ class CartPositionEnv(gym.Env):
             raise ConfigError(f"action {action!r} is not in {self.action_space}")
         V = self.voltage_of(action)
         p = self.params
+        xb, vb = self._x, self._v
         self._x, self._v = advance(self._code, self._x, self._v, V, p.dt, p.alpha, p.beta,
                                    *self._zoh)
         self._k += 1
-        reward = float(self._reward(self._x, p.target))
+        reward = float(self._reward(xb, vb, V, self._x, self._v, p.target, p.dt))
         terminated = bool(self._x < p.x_min or self._x > p.x_max)
         truncated = bool(self._k >= self.horizon and not terminated)
         return self._obs(), reward, terminated, truncated, self._info(V)

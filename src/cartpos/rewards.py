@@ -15,6 +15,14 @@ all score a step by the position it ends at, including a step that leaves the bo
 User rewards are given as ``"module:function"``; the function takes ``(x, r)`` and returns a
 float. They run in the reference implementation and the environment (the compiled engine
 only knows the built-in three).
+
+Rewards of the whole transition
+-------------------------------
+Every caller scores a step through :func:`transition_reward`, which returns a function of the
+whole transition ``(x, v, V, x_next, v_next, r, dt)`` (see :data:`TRANSITION_ARGS`): the
+position (m) and velocity (m/s) before the step, the voltage (V) held over it, the position
+and velocity after it, the target (m) and the step (s). A position-only reward ``R(x, r)``
+is scored as ``R(x_next, r)``.
 """
 
 from __future__ import annotations
@@ -25,6 +33,13 @@ from collections.abc import Callable
 from cartpos.errors import UnknownNameError
 
 RewardFn = Callable[[float, float], float]
+"""A position-only reward ``R(x_next, r)``."""
+
+TransitionFn = Callable[[float, float, float, float, float, float, float], float]
+"""A reward of the whole transition ``R(x, v, V, x_next, v_next, r, dt)``."""
+
+TRANSITION_ARGS: tuple[str, ...] = ("x", "v", "V", "x_next", "v_next", "r", "dt")
+"""Arguments of a :data:`TransitionFn`, in order: before (m, m/s), voltage (V), after, r, dt."""
 
 REWARDS: tuple[str, ...] = ("quadratic", "tent", "sparse")
 """Built-in reward names, in the order of their integer codes used by the engine."""
@@ -120,3 +135,25 @@ def get_reward(name: str) -> RewardFn:
         raise UnknownNameError(f"reward {name!r}: module {module_name!r} has no function "
                                f"{fn_name!r}")
     return fn
+
+
+def transition_reward(reward: str | RewardFn) -> TransitionFn:
+    """Return the reward ``reward`` as a function of the whole transition.
+
+    Parameters
+    ----------
+    reward : str or callable
+        A name accepted by :func:`get_reward`, or a position-only reward ``R(x_next, r)``.
+
+    Returns
+    -------
+    callable
+        ``score(x, v, V, x_next, v_next, r, dt) -> float`` (see :data:`TRANSITION_ARGS`).
+    """
+    fn = get_reward(reward) if isinstance(reward, str) else reward
+
+    def score(x: float, v: float, V: float, x_next: float, v_next: float, r: float,
+              dt: float) -> float:
+        return fn(x_next, r)
+
+    return score

@@ -9,7 +9,7 @@ import numpy as np
 from cartpos.agents.qlearning import Rollout
 from cartpos.dynamics import CartParams, advance, check_stable, integrator_code
 from cartpos.errors import ParameterError
-from cartpos.rewards import RewardFn, get_reward
+from cartpos.rewards import TransitionFn, transition_reward
 
 Policy = Callable[[float, float, int], float]
 """A policy maps ``(x, v, k)`` (m, m/s, step index) to a voltage in V."""
@@ -21,7 +21,7 @@ def rollout(
     integrator: str = "euler",
     steps: int = 50,
     *,
-    reward: RewardFn | str | None = None,
+    reward: TransitionFn | str | None = None,
     stop_out_of_bounds: bool = True,
 ) -> Rollout:
     """Run ``policy`` on the cart from ``(x0, v0)`` for up to ``steps`` steps.
@@ -37,7 +37,9 @@ def rollout(
     steps : int
         Horizon, in steps.
     reward : callable or str, optional
-        Reward of the position after each step; zeros if omitted.
+        A reward name, or a reward of the whole transition
+        ``R(x, v, V, x_next, v_next, r, dt)`` (see :func:`cartpos.rewards.transition_reward`);
+        zeros if omitted.
     stop_out_of_bounds : bool
         End the rollout at the first position outside ``[x_min, x_max]`` (as training does).
 
@@ -49,18 +51,20 @@ def rollout(
         raise ParameterError(f"steps must be a positive integer, got {steps!r}")
     check_stable(integrator, params)
     code = integrator_code(integrator)
-    rfn = get_reward(reward) if isinstance(reward, str) else reward
+    rfn = transition_reward(reward) if isinstance(reward, str) else reward
     zoh = params.zoh
     x, v = params.x0, params.v0
     xs, vs, us, rs = [x], [v], [], []
     terminated = False
     for k in range(int(steps)):
         V = float(policy(x, v, k))
+        x0, v0 = x, v
         x, v = advance(code, x, v, V, params.dt, params.alpha, params.beta, *zoh)
         xs.append(x)
         vs.append(v)
         us.append(V)
-        rs.append(float(rfn(x, params.target)) if rfn is not None else 0.0)
+        rs.append(float(rfn(x0, v0, V, x, v, params.target, params.dt))
+                  if rfn is not None else 0.0)
         if x < params.x_min or x > params.x_max:
             terminated = True
             if stop_out_of_bounds:

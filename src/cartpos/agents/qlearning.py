@@ -31,7 +31,7 @@ from cartpos.agents.keying import Keying
 from cartpos.agents.schedules import epsilon_schedule
 from cartpos.config import TrainConfig
 from cartpos.dynamics import advance, integrator_code
-from cartpos.rewards import get_reward
+from cartpos.rewards import transition_reward
 
 
 def exploration_arrays(config: TrainConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -218,7 +218,7 @@ def train_reference(
     dt, alpha, beta, r = p.dt, p.alpha, p.beta, p.target
     x_min, x_max = p.x_min, p.x_max
     keying = config.keying
-    reward = get_reward(config.reward)
+    reward = transition_reward(config.reward)
     volts = config.voltages
     n_a = len(volts)
     lr, gamma = config.lr, config.gamma
@@ -261,8 +261,9 @@ def train_reference(
             else:
                 a = _argmax(table[s])
             V = volts[a]
+            xb, vb = x, v
             x, v = advance(code, x, v, V, dt, alpha, beta, *zoh)
-            rt = float(reward(x, r))
+            rt = float(reward(xb, vb, V, x, v, r, dt))
             total += rt
             q_s = table[s]
             if x < x_min or x > x_max:

@@ -21,6 +21,7 @@ or compares against the paper; that is :mod:`cartpos.report.claims`.
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -302,14 +303,9 @@ def group_metrics(group: Group, target: float) -> None:
         ps["eval_terminated"].append(float(term))
         s = None if term else trajectory_metrics(ex, cfg.target, dt, band=BAND)["settle_step"]
         ps["eval_settles"].append(float(s is not None))
-        ps["eval_total_reward"].append(float(sum(_reward(cfg, x) for x in ex[1:])))
+        ps["eval_total_reward"].append(
+            float(sum(r for r in b.eval_rewards[i, 0].tolist() if not math.isnan(r))))
     group.per_seed = {k: np.asarray(v, dtype=float) for k, v in ps.items()}
-
-
-def _reward(cfg: TrainConfig, x: float) -> float:
-    from cartpos.rewards import get_reward
-
-    return float(get_reward(cfg.reward)(float(x), cfg.target))
 
 
 def _left_bounds(positions: np.ndarray, cfg: TrainConfig) -> bool:
