@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -18,6 +19,7 @@ from cartpos import control
 from cartpos.config import PAPER_RUNS, TrainConfig
 from cartpos.dynamics import CartParams
 from cartpos.errors import ConfigError
+from cartpos.figstyle import DPI, MIN_WIDTH_PX, png_bytes
 from cartpos.finer import (
     STEP_SIZES,
     finer_voltage_study,
@@ -26,6 +28,7 @@ from cartpos.finer import (
 )
 from cartpos.io import check_writable_dir, write_bytes, write_csv
 from cartpos.robustness import (
+    METRIC_WORDS,
     METRICS,
     default_axes,
     map_rows,
@@ -33,6 +36,9 @@ from cartpos.robustness import (
     plot_robustness,
     robustness_map,
 )
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 DEEP_SETUPS: tuple[tuple[str, str, str, int], ...] = (
     ("dqn", "paper-code", "position", 5_000),
@@ -66,19 +72,20 @@ def _slug(text: str) -> str:
         "--", "-")
 
 
-def _overview_png(maps_by_agent: dict[str, dict], title: str,
-                  nominal: tuple[float, float]) -> bytes:
-    """One figure: the settle-step map of every agent side by side (NaN = never, grey)."""
-    import io
+def overview_figure(maps_by_agent: dict[str, dict], title: str,
+                    nominal: tuple[float, float]) -> Figure:
+    """The settle-step map of every agent side by side (grey: never settles), as a figure.
 
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    All panels share one colour scale (0 to the largest settle step of any panel, in time
+    steps) and the nominal cart is marked with a white cross.
+    """
     from matplotlib.figure import Figure
 
     names = list(maps_by_agent)
     ncol = min(4, len(names))
     nrow = -(-len(names) // ncol)
-    fig = Figure(figsize=(3.2 * ncol, 2.9 * nrow + 0.4), dpi=100, layout="constrained")
-    FigureCanvasAgg(fig)
+    width = max(2.6 * ncol + 1.2, MIN_WIDTH_PX / DPI)
+    fig = Figure(figsize=(width, 2.5 * nrow + 0.5), layout="constrained")
     finite = [m["settle_step"][np.isfinite(m["settle_step"])] for m in maps_by_agent.values()]
     vmax = max([float(f.max()) for f in finite if f.size] or [1.0])
     mesh = None
@@ -94,7 +101,7 @@ def _overview_png(maps_by_agent: dict[str, dict], title: str,
                          aspect="auto", extent=extent, vmin=0, vmax=vmax, cmap="viridis",
                          interpolation="nearest")
         ax.plot([nominal[1]], [nominal[0]], marker="x", color="white", markersize=7, mew=2)
-        ax.set_title(f"{name}: {100 * m['share_settled']:.1f}% settle", fontsize=8)
+        ax.set_title(f"{name}: settles on {100 * m['share_settled']:.1f}%", fontsize=8)
         ax.tick_params(labelsize=7)
         if k % ncol == 0:
             ax.set_ylabel("alpha (1/s)", fontsize=8)
@@ -103,12 +110,17 @@ def _overview_png(maps_by_agent: dict[str, dict], title: str,
         if k >= (nrow - 1) * ncol:
             ax.set_xlabel("beta (m/(s² V))", fontsize=8)
     if mesh is not None:
-        fig.colorbar(mesh, ax=fig.axes, label="settle step (grey: never within ±1 m)",
-                     shrink=0.8)
+        bar = fig.colorbar(mesh, ax=fig.axes, shrink=0.8)
+        bar.set_label("settle step (time steps); grey: never within ±1 m of r", fontsize=8)
+        bar.ax.tick_params(labelsize=7)
     fig.suptitle(title, fontsize=10)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    return buf.getvalue()
+    return fig
+
+
+def _overview_png(maps_by_agent: dict[str, dict], title: str,
+                  nominal: tuple[float, float]) -> bytes:
+    """:func:`overview_figure` as PNG bytes."""
+    return png_bytes(overview_figure(maps_by_agent, title, nominal), palette=False)
 
 
 def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams,
@@ -260,7 +272,8 @@ def beyond_the_paper(
         cells += [{"integrator": integ, **r} for r in map_rows(mp, name)]
         for metric in METRICS:
             rel = f"robustness/{_slug(integ)}_{_slug(name)}_{metric}.png"
-            plot_robustness(mp, out / rel, metric, title=f"{name} ({integ}): {metric}",
+            plot_robustness(mp, out / rel, metric,
+                            title=f"{name} ({integ}): {METRIC_WORDS[metric]}",
                             nominal=nominal)
             figures[f"{integ}/{name}/{metric}"] = rel
     overview = {}

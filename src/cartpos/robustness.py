@@ -14,17 +14,21 @@ undefined values (never settles, no exact steady cycle, cart left the track) are
 
 from __future__ import annotations
 
-import io
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cartpos.dynamics import CartParams
 from cartpos.errors import ParameterError, UnstableStepError
+from cartpos.figstyle import HEATMAP_TOL_M, colour_range, png_bytes, quantise
 from cartpos.io import write_bytes
 from cartpos.metrics import rollout_metrics
 from cartpos.rollout import Policy, rollout
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 METRICS: tuple[str, ...] = ("settle_step", "steady_width", "distance_to_target")
 """The per-cell criteria that :func:`plot_robustness` draws by default."""
@@ -162,6 +166,85 @@ def map_rows(maps: dict, agent: str, metrics: Sequence[str] = (*METRICS, "final_
     return rows
 
 
+METRIC_WORDS: dict[str, str] = {
+    "settle_step": "settle step (from it on the cart stays within the band)",
+    "steady_start": "start of the steady-state motion",
+    "steady_width": "width of the steady-state motion",
+    "distance_to_target": "distance of the steady-state motion from r",
+    "final_distance": "distance from r at the last step",
+    "total_reward": "total reward of the rollout",
+}
+"""What each per-cell map holds, in words (for titles and colour bars)."""
+
+
+def metric_label(metric: str) -> str:
+    """``"<words> (<unit>)"`` for a map's colour bar, e.g. ``"width of ... (m)"``."""
+    words = METRIC_WORDS.get(metric, metric.replace("_", " "))
+    unit = _UNITS.get(metric, "")
+    return f"{words} ({unit})" if unit else words
+
+
+def _edges(c: np.ndarray) -> np.ndarray:
+    if c.size == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = (c[1:] + c[:-1]) / 2
+    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
+
+
+def robustness_figure(
+    maps: dict,
+    metric: str = "settle_step",
+    *,
+    title: str | None = None,
+    nominal: tuple[float, float] | None = None,
+    tol: float = HEATMAP_TOL_M,
+) -> Figure:
+    """Draw one map as a heatmap (a matplotlib figure; nothing is written).
+
+    Alpha runs up the y axis, beta along x. Cells where the metric is undefined (the cart
+    never settles, has no exact steady cycle, or left the track) are drawn grey.
+    ``nominal = (alpha, beta)`` marks the training cart with a white cross. Maps in metres
+    are rounded to multiples of ``tol`` (m) first (:func:`cartpos.figstyle.quantise`), so
+    that floating-point noise of about ``1e-9`` m is drawn as the 0 m it is; the colour bar
+    says so. The colour scale starts at 0 (:func:`cartpos.figstyle.colour_range`).
+    """
+    if metric not in maps or np.ndim(maps[metric]) != 2:
+        raise ParameterError(f"no map named {metric!r}; have "
+                             f"{', '.join(k for k in maps if np.ndim(maps[k]) == 2)}")
+    from matplotlib.figure import Figure
+
+    z = np.asarray(maps[metric], dtype=float)
+    unit = _UNITS.get(metric, "")
+    label = metric_label(metric)
+    if unit == "m":
+        z = quantise(z, tol)
+        label = f"{label}, to the nearest {tol:g} m"
+    alphas, betas = maps["alphas"], maps["betas"]
+    fig = Figure(figsize=(8.0, 6.0), layout="constrained")
+    ax = fig.add_subplot(1, 1, 1)
+    ax.set_facecolor("#d9d9d9")
+    lo, hi = colour_range(z)
+    mesh = ax.pcolormesh(_edges(betas), _edges(alphas), np.ma.masked_invalid(z),
+                         cmap="viridis", shading="flat", vmin=lo, vmax=hi)
+    finite = z[np.isfinite(z)]
+    if finite.size:
+        fig.colorbar(mesh, ax=ax, label=label)
+    if nominal is not None:
+        ax.plot([nominal[1]], [nominal[0]], marker="x", color="white", markersize=9, mew=2)
+    ax.set_xlabel("beta (m s$^{-2}$ V$^{-1}$)")
+    ax.set_ylabel("alpha (s$^{-1}$)")
+    lines = [title or METRIC_WORDS.get(metric, metric)]
+    share = maps.get("share_settled")
+    if share is not None:
+        lines.append(f"settles within the band on {100 * float(share):.1f}% of the grid")
+    if finite.size and np.all(finite == finite[0]):
+        lines.append(f"every defined cell: {finite[0]:g} {unit}".rstrip())
+    elif not finite.size:
+        lines.append("defined on no cell (grey)")
+    ax.set_title("\n".join(lines), fontsize=10)
+    return fig
+
+
 def render_robustness(
     maps: dict,
     metric: str = "settle_step",
@@ -169,49 +252,9 @@ def render_robustness(
     title: str | None = None,
     nominal: tuple[float, float] | None = None,
 ) -> bytes:
-    """Render one map as a PNG heatmap and return its bytes.
-
-    Alpha runs up the y axis, beta along x. Cells where the metric is undefined (the cart
-    never settles, has no exact steady cycle, or left the track) are drawn grey.
-    ``nominal = (alpha, beta)`` marks the training cart with a white cross.
-    """
-    if metric not in maps or np.ndim(maps[metric]) != 2:
-        raise ParameterError(f"no map named {metric!r}; have "
-                             f"{', '.join(k for k in maps if np.ndim(maps[k]) == 2)}")
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    z = np.asarray(maps[metric], dtype=float)
-    alphas, betas = maps["alphas"], maps["betas"]
-    fig = Figure(figsize=(5.2, 4.2), dpi=100)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    ax.set_facecolor("#d9d9d9")
-
-    def edges(c: np.ndarray) -> np.ndarray:
-        if c.size == 1:
-            return np.array([c[0] - 0.5, c[0] + 0.5])
-        mid = (c[1:] + c[:-1]) / 2
-        return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
-
-    masked = np.ma.masked_invalid(z)
-    mesh = ax.pcolormesh(edges(betas), edges(alphas), masked, cmap="viridis", shading="flat")
-    if np.isfinite(z).any():
-        unit = _UNITS.get(metric, "")
-        fig.colorbar(mesh, ax=ax, label=f"{metric} ({unit})" if unit else metric)
-    if nominal is not None:
-        ax.plot([nominal[1]], [nominal[0]], marker="x", color="white", markersize=9, mew=2)
-    share = maps.get("share_settled")
-    ax.set_xlabel("beta (m s$^{-2}$ V$^{-1}$)")
-    ax.set_ylabel("alpha (s$^{-1}$)")
-    head = title or metric
-    if share is not None:
-        head = f"{head}\nsettles within band on {100 * float(share):.1f}% of the grid"
-    ax.set_title(head, fontsize=9)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    return buf.getvalue()
+    """Render one map as a PNG heatmap (see :func:`robustness_figure`) and return its bytes."""
+    return png_bytes(robustness_figure(maps, metric, title=title, nominal=nominal),
+                     palette=False)
 
 
 def plot_robustness(

@@ -1,0 +1,92 @@
+"""What every cartpos figure shares: resolution, PNG encoding and heatmap quantisation.
+
+The report's figures (:mod:`cartpos.report.figures`), the robustness heatmaps
+(:mod:`cartpos.robustness`) and the "Beyond the paper" overview (:mod:`cartpos.beyond`) are
+all written through :func:`png_bytes`, so they share one resolution (:data:`DPI`) and are
+byte-for-byte reproducible (no software or date stamp in the PNG).
+"""
+
+from __future__ import annotations
+
+import io
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+DPI = 200
+"""Resolution of every PNG (dots per inch): a 9-inch-wide figure is 1800 px wide."""
+
+MIN_WIDTH_PX = 1600
+"""Every figure is at least this many pixels wide (sharp on a current screen)."""
+
+HEATMAP_TOL_M = 1e-6
+"""Heatmap cells in metres are rounded to multiples of this (m) before they are coloured.
+
+The steady-state test allows ``1e-9`` m per step (:data:`cartpos.metrics.STEADY_TOL`), so widths
+and distances of a few ``1e-9`` m are floating-point noise of a cart that sits exactly at
+``r``; rounding at 1 µm draws them as the 0 m they are, while any real offset (a cart that
+settles a millimetre away) keeps its colour.
+"""
+
+
+PALETTE_COLOURS = 256
+"""Colours of the PNG palette of line plots: they need far fewer, and a palette PNG is about a
+third of the size of the full-colour one (30-70 kB for a 1800 x 700 figure)."""
+
+
+def png_bytes(fig: Figure, palette: bool = True) -> bytes:
+    """Encode ``fig`` as a PNG at :data:`DPI`, without metadata (same figure, same bytes).
+
+    With ``palette`` (for line plots) the full-colour rendering is reduced to
+    :data:`PALETTE_COLOURS` colours (fast octree, no dithering), about a third of the size;
+    without it (for heatmaps, whose colour bars are smooth gradients) it stays full colour.
+    """
+    from PIL import Image
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI, facecolor="white", metadata={"Software": None})
+    if not palette:
+        return buf.getvalue()
+    buf.seek(0)
+    with Image.open(buf) as im:
+        rgb = im.convert("RGB")
+    pal = rgb.quantize(PALETTE_COLOURS, method=Image.Quantize.FASTOCTREE,
+                       dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    pal.save(out, format="png")
+    return out.getvalue()
+
+
+def quantise(values, tol: float) -> np.ndarray:
+    """Round ``values`` to the nearest multiple of ``tol`` (NaN stays NaN, -0 becomes 0).
+
+    Examples
+    --------
+    >>> quantise([2.3e-9, 0.25, float("nan")], 1e-6).tolist()
+    [0.0, 0.25, nan]
+    """
+    assert tol > 0, tol
+    z = np.asarray(values, dtype=np.float64)
+    return np.round(z / tol) * tol + 0.0
+
+
+def colour_range(values: np.ndarray) -> tuple[float, float]:
+    """Colour limits of a heatmap: its range widened to include 0, or ``(v, v + 1)`` if flat.
+
+    Anchoring the scale at 0 keeps a map whose cells differ little from stretching that
+    difference over the whole colour bar; NaN cells are ignored.
+
+    Examples
+    --------
+    >>> colour_range(np.array([3.0, 5.0, np.nan])), colour_range(np.zeros(4))
+    ((0.0, 5.0), (0.0, 1.0))
+    """
+    finite = np.asarray(values, dtype=np.float64)
+    finite = finite[np.isfinite(finite)]
+    if not finite.size:
+        return 0.0, 1.0
+    lo, hi = min(0.0, float(finite.min())), max(0.0, float(finite.max()))
+    return (lo, hi) if hi > lo else (lo, lo + 1.0)
