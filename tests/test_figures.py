@@ -163,7 +163,7 @@ def test_heatmap_keeps_real_offsets():
 def test_settle_step_map_is_in_time_steps():
     fig = robustness_figure(_maps(np.zeros((2, 3))), "settle_step")
     (label,) = _colorbar_labels(fig)
-    assert label.endswith("(steps)") and "settle_step" not in label
+    assert label == "settle step, from which the cart stays in the band (time steps)"
 
 
 def test_overview_colour_bar_has_words_and_units():
@@ -178,8 +178,8 @@ def test_quantise_and_colour_range():
     assert quantise([2.4e-9, -3e-9, 0.1234567, np.nan], 1e-6)[:3].tolist() == [0.0, 0.0, 0.123457]
     assert str(quantise([-3e-9], 1e-6)[0]) == "0.0"  # no "-0" cells
     assert colour_range(np.array([np.nan, np.nan])) == (0.0, 1.0)
-    assert colour_range(np.array([-4.0, -2.0])) == (-4.0, 0.0)
-    assert colour_range(np.array([7.0, 7.0])) == (0.0, 7.0)
+    assert colour_range(np.array([-4.0, np.nan, -2.0])) == (-4.0, -2.0)
+    assert colour_range(np.array([7.0, 7.0])) == (7.0, 8.0)
 
 
 def test_docs_script_copies_figures_the_report_writes(study, tmp_path):

@@ -80,6 +80,7 @@ def overview_figure(maps_by_agent: dict[str, dict], title: str,
     steps) and the nominal cart is marked with a white cross.
     """
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     names = list(maps_by_agent)
     ncol = min(4, len(names))
@@ -113,6 +114,7 @@ def overview_figure(maps_by_agent: dict[str, dict], title: str,
         bar = fig.colorbar(mesh, ax=fig.axes, shrink=0.8)
         bar.set_label("settle step (time steps); grey: never within ±1 m of r", fontsize=8)
         bar.ax.tick_params(labelsize=7)
+        bar.ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     fig.suptitle(title, fontsize=10)
     return fig
 

@@ -74,19 +74,20 @@ def quantise(values, tol: float) -> np.ndarray:
 
 
 def colour_range(values: np.ndarray) -> tuple[float, float]:
-    """Colour limits of a heatmap: its range widened to include 0, or ``(v, v + 1)`` if flat.
+    """Colour limits of a heatmap: its finite range, or ``(v, v + 1)`` if every cell is ``v``.
 
-    Anchoring the scale at 0 keeps a map whose cells differ little from stretching that
-    difference over the whole colour bar; NaN cells are ignored.
+    A flat map thus shows one colour at the bottom of its scale instead of a degenerate
+    colour bar; NaN cells are ignored (``(0, 1)`` if there are no others). Quantise first
+    (:func:`quantise`), so that noise below the tolerance cannot make a range.
 
     Examples
     --------
     >>> colour_range(np.array([3.0, 5.0, np.nan])), colour_range(np.zeros(4))
-    ((0.0, 5.0), (0.0, 1.0))
+    ((3.0, 5.0), (0.0, 1.0))
     """
     finite = np.asarray(values, dtype=np.float64)
     finite = finite[np.isfinite(finite)]
     if not finite.size:
         return 0.0, 1.0
-    lo, hi = min(0.0, float(finite.min())), max(0.0, float(finite.max()))
+    lo, hi = float(finite.min()), float(finite.max())
     return (lo, hi) if hi > lo else (lo, lo + 1.0)

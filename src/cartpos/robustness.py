@@ -33,8 +33,8 @@ if TYPE_CHECKING:
 METRICS: tuple[str, ...] = ("settle_step", "steady_width", "distance_to_target")
 """The per-cell criteria that :func:`plot_robustness` draws by default."""
 
-_UNITS = {"settle_step": "steps", "steady_width": "m", "distance_to_target": "m",
-          "steady_start": "steps", "total_reward": "", "final_distance": "m"}
+_UNITS = {"settle_step": "time steps", "steady_width": "m", "distance_to_target": "m",
+          "steady_start": "time steps", "total_reward": "", "final_distance": "m"}
 
 
 def axis_around(value: float, rel: float = 0.1, n: int = 21) -> np.ndarray:
@@ -167,7 +167,7 @@ def map_rows(maps: dict, agent: str, metrics: Sequence[str] = (*METRICS, "final_
 
 
 METRIC_WORDS: dict[str, str] = {
-    "settle_step": "settle step (from it on the cart stays within the band)",
+    "settle_step": "settle step, from which the cart stays in the band",
     "steady_start": "start of the steady-state motion",
     "steady_width": "width of the steady-state motion",
     "distance_to_target": "distance of the steady-state motion from r",
@@ -206,12 +206,14 @@ def robustness_figure(
     ``nominal = (alpha, beta)`` marks the training cart with a white cross. Maps in metres
     are rounded to multiples of ``tol`` (m) first (:func:`cartpos.figstyle.quantise`), so
     that floating-point noise of about ``1e-9`` m is drawn as the 0 m it is; the colour bar
-    says so. The colour scale starts at 0 (:func:`cartpos.figstyle.colour_range`).
+    says so. The colour scale spans the defined cells
+    (:func:`cartpos.figstyle.colour_range`).
     """
     if metric not in maps or np.ndim(maps[metric]) != 2:
         raise ParameterError(f"no map named {metric!r}; have "
                              f"{', '.join(k for k in maps if np.ndim(maps[k]) == 2)}")
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     z = np.asarray(maps[metric], dtype=float)
     unit = _UNITS.get(metric, "")
@@ -228,7 +230,9 @@ def robustness_figure(
                          cmap="viridis", shading="flat", vmin=lo, vmax=hi)
     finite = z[np.isfinite(z)]
     if finite.size:
-        fig.colorbar(mesh, ax=ax, label=label)
+        bar = fig.colorbar(mesh, ax=ax, label=label)
+        if unit == "time steps":
+            bar.ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     if nominal is not None:
         ax.plot([nominal[1]], [nominal[0]], marker="x", color="white", markersize=9, mew=2)
     ax.set_xlabel("beta (m s$^{-2}$ V$^{-1}$)")
