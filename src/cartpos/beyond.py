@@ -19,7 +19,7 @@ from cartpos import control
 from cartpos.config import PAPER_RUNS, TrainConfig
 from cartpos.dynamics import CartParams
 from cartpos.errors import ConfigError
-from cartpos.figstyle import DPI, MIN_WIDTH_PX, png_bytes
+from cartpos.figstyle import DPI, MIN_WIDTH_PX, cell_edges, png_bytes
 from cartpos.finer import (
     STEP_SIZES,
     finer_voltage_study,
@@ -94,10 +94,8 @@ def overview_figure(maps_by_agent: dict[str, dict], title: str,
         m = maps_by_agent[name]
         ax = fig.add_subplot(nrow, ncol, k + 1)
         ax.set_facecolor("#d9d9d9")
-        a, b = m["alphas"], m["betas"]
-        hb = (b[-1] - b[0]) / (2 * max(b.size - 1, 1)) if b.size > 1 else 0.5
-        ha = (a[-1] - a[0]) / (2 * max(a.size - 1, 1)) if a.size > 1 else 0.5
-        extent = [b[0] - hb, b[-1] + hb, a[0] - ha, a[-1] + ha]
+        ea, eb = cell_edges(m["alphas"]), cell_edges(m["betas"])
+        extent = [eb[0], eb[-1], ea[0], ea[-1]]
         mesh = ax.imshow(np.ma.masked_invalid(m["settle_step"]), origin="lower",
                          aspect="auto", extent=extent, vmin=0, vmax=vmax, cmap="viridis",
                          interpolation="nearest")

@@ -73,6 +73,21 @@ def quantise(values, tol: float) -> np.ndarray:
     return np.round(z / tol) * tol + 0.0
 
 
+def cell_edges(centres) -> np.ndarray:
+    """Cell boundaries of a heatmap axis: midpoints between centres, half a step beyond the ends.
+
+    Examples
+    --------
+    >>> cell_edges([-1.0, 0.0, 2.0]).tolist(), cell_edges([3.0]).tolist()
+    ([-1.5, -0.5, 1.0, 3.0], [2.5, 3.5])
+    """
+    c = np.asarray(centres, dtype=np.float64)
+    if c.size == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = (c[1:] + c[:-1]) / 2
+    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
+
+
 def colour_range(values: np.ndarray) -> tuple[float, float]:
     """Colour limits of a heatmap: its finite range, or ``(v, v + 1)`` if every cell is ``v``.
 

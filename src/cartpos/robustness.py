@@ -22,7 +22,7 @@ import numpy as np
 
 from cartpos.dynamics import CartParams
 from cartpos.errors import ParameterError, UnstableStepError
-from cartpos.figstyle import HEATMAP_TOL_M, colour_range, png_bytes, quantise
+from cartpos.figstyle import HEATMAP_TOL_M, cell_edges, colour_range, png_bytes, quantise
 from cartpos.io import write_bytes
 from cartpos.metrics import rollout_metrics
 from cartpos.rollout import Policy, rollout
@@ -184,13 +184,6 @@ def metric_label(metric: str) -> str:
     return f"{words} ({unit})" if unit else words
 
 
-def _edges(c: np.ndarray) -> np.ndarray:
-    if c.size == 1:
-        return np.array([c[0] - 0.5, c[0] + 0.5])
-    mid = (c[1:] + c[:-1]) / 2
-    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
-
-
 def robustness_figure(
     maps: dict,
     metric: str = "settle_step",
@@ -226,7 +219,7 @@ def robustness_figure(
     ax = fig.add_subplot(1, 1, 1)
     ax.set_facecolor("#d9d9d9")
     lo, hi = colour_range(z)
-    mesh = ax.pcolormesh(_edges(betas), _edges(alphas), np.ma.masked_invalid(z),
+    mesh = ax.pcolormesh(cell_edges(betas), cell_edges(alphas), np.ma.masked_invalid(z),
                          cmap="viridis", shading="flat", vmin=lo, vmax=hi)
     finite = z[np.isfinite(z)]
     if finite.size:

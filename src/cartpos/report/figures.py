@@ -36,7 +36,7 @@ from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from cartpos.figstyle import png_bytes
+from cartpos.figstyle import cell_edges, png_bytes
 from cartpos.io import write_bytes, write_csv
 from cartpos.report.study import EVAL_ALPHA, KEEP_SAMPLES, KPS, SHOWN_SEED, Study
 
@@ -223,13 +223,6 @@ def voltage_counts(voltages: np.ndarray, levels) -> np.ndarray:
                      for lv in levels]).astype(np.int64)
 
 
-def _edges(centres: np.ndarray) -> np.ndarray:
-    if centres.size == 1:
-        return np.array([centres[0] - 0.5, centres[0] + 0.5])
-    mid = (centres[1:] + centres[:-1]) / 2
-    return np.concatenate([[2 * centres[0] - mid[0]], mid, [2 * centres[-1] - mid[-1]]])
-
-
 def draw_sample(study: Study, integ: str, run: str, paper_sample: int) -> Drawing:
     """Figures 4-6, 8-10, 12-14: the rounds of one sample of the shown seed.
 
@@ -265,7 +258,7 @@ def draw_sample(study: Study, integ: str, run: str, paper_sample: int) -> Drawin
 
     levels = np.sort(np.asarray(cfg.voltages, dtype=float))
     counts = voltage_counts(vs, levels)
-    mesh = ax_v.pcolormesh(np.arange(vs.shape[1] + 1), _edges(levels),
+    mesh = ax_v.pcolormesh(np.arange(vs.shape[1] + 1), cell_edges(levels),
                            np.ma.masked_equal(counts, 0), shading="flat",
                            cmap=colormaps["viridis"].resampled(rounds), vmin=0.5,
                            vmax=rounds + 0.5)
