@@ -151,6 +151,16 @@ def test_heatmap_draws_float_noise_as_zero_with_a_worded_colour_bar():
     assert ax.get_xlabel().endswith("V$^{-1}$)") and ax.get_ylabel() == "alpha (s$^{-1}$)"
 
 
+def test_heatmap_outlines_the_nominal_cell_without_hiding_it():
+    fig = robustness_figure(_maps(np.zeros((2, 3))), "settle_step", nominal=(-1.0, 10.0))
+    (ax,) = _plot_axes(fig)
+    assert not ax.lines  # no marker drawn over the cell
+    boxes = {(tuple(np.round(p.get_xy(), 6)), round(p.get_width(), 6), round(p.get_height(), 6))
+             for p in ax.patches}
+    assert boxes == {((9.5, -1.005), 1.0, 0.01)}
+    assert all(not p.get_fill() for p in ax.patches)
+
+
 def test_heatmap_keeps_real_offsets():
     fig = robustness_figure(_maps([[0.25, 2e-9, 0.0], [1.5, 0.0, 0.0]]), "steady_width")
     z = _plot_axes(fig)[0].collections[0].get_array()

@@ -19,7 +19,7 @@ from cartpos import control
 from cartpos.config import PAPER_RUNS, TrainConfig
 from cartpos.dynamics import CartParams
 from cartpos.errors import ConfigError
-from cartpos.figstyle import DPI, MIN_WIDTH_PX, cell_edges, png_bytes
+from cartpos.figstyle import DPI, MIN_WIDTH_PX, cell_edges, outline_cell, png_bytes
 from cartpos.finer import (
     STEP_SIZES,
     finer_voltage_study,
@@ -77,7 +77,7 @@ def overview_figure(maps_by_agent: dict[str, dict], title: str,
     """The settle-step map of every agent side by side (grey: never settles), as a figure.
 
     All panels share one colour scale (0 to the largest settle step of any panel, in time
-    steps) and the nominal cart is marked with a white cross.
+    steps) and the nominal cart's cell is outlined.
     """
     from matplotlib.figure import Figure
     from matplotlib.ticker import MaxNLocator
@@ -99,14 +99,14 @@ def overview_figure(maps_by_agent: dict[str, dict], title: str,
         mesh = ax.imshow(np.ma.masked_invalid(m["settle_step"]), origin="lower",
                          aspect="auto", extent=extent, vmin=0, vmax=vmax, cmap="viridis",
                          interpolation="nearest")
-        ax.plot([nominal[1]], [nominal[0]], marker="x", color="white", markersize=7, mew=2)
+        outline_cell(ax, m["betas"], m["alphas"], nominal[1], nominal[0])
         ax.set_title(f"{name}: settles on {100 * m['share_settled']:.1f}%", fontsize=8)
         ax.tick_params(labelsize=7)
         if k % ncol == 0:
             ax.set_ylabel("alpha (1/s)", fontsize=8)
         else:
             ax.tick_params(labelleft=False)
-        if k >= (nrow - 1) * ncol:
+        if k + ncol >= len(names):  # no panel below this one
             ax.set_xlabel("beta (m/(s² V))", fontsize=8)
     if mesh is not None:
         bar = fig.colorbar(mesh, ax=fig.axes, shrink=0.8)

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 DPI = 200
@@ -86,6 +87,22 @@ def cell_edges(centres) -> np.ndarray:
         return np.array([c[0] - 0.5, c[0] + 0.5])
     mid = (c[1:] + c[:-1]) / 2
     return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
+
+
+def outline_cell(ax: Axes, xs, ys, x: float, y: float) -> None:
+    """Outline the heatmap cell nearest ``(x, y)`` (white over black), keeping its colour.
+
+    ``xs`` and ``ys`` are the cell centres along the two axes. Used to mark the nominal
+    cart without hiding the one cell on which a fragile policy still works.
+    """
+    from matplotlib.patches import Rectangle
+
+    ex, ey = cell_edges(xs), cell_edges(ys)
+    i = int(np.argmin(np.abs(np.asarray(xs, dtype=np.float64) - x)))
+    j = int(np.argmin(np.abs(np.asarray(ys, dtype=np.float64) - y)))
+    for colour, lw in (("black", 2.6), ("white", 1.2)):
+        ax.add_patch(Rectangle((ex[i], ey[j]), ex[i + 1] - ex[i], ey[j + 1] - ey[j],
+                               fill=False, ec=colour, lw=lw, zorder=5))
 
 
 def colour_range(values: np.ndarray) -> tuple[float, float]:

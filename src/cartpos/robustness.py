@@ -22,7 +22,14 @@ import numpy as np
 
 from cartpos.dynamics import CartParams
 from cartpos.errors import ParameterError, UnstableStepError
-from cartpos.figstyle import HEATMAP_TOL_M, cell_edges, colour_range, png_bytes, quantise
+from cartpos.figstyle import (
+    HEATMAP_TOL_M,
+    cell_edges,
+    colour_range,
+    outline_cell,
+    png_bytes,
+    quantise,
+)
 from cartpos.io import write_bytes
 from cartpos.metrics import rollout_metrics
 from cartpos.rollout import Policy, rollout
@@ -196,7 +203,7 @@ def robustness_figure(
 
     Alpha runs up the y axis, beta along x. Cells where the metric is undefined (the cart
     never settles, has no exact steady cycle, or left the track) are drawn grey.
-    ``nominal = (alpha, beta)`` marks the training cart with a white cross. Maps in metres
+    ``nominal = (alpha, beta)`` outlines the training cart's cell. Maps in metres
     are rounded to multiples of ``tol`` (m) first (:func:`cartpos.figstyle.quantise`), so
     that floating-point noise of about ``1e-9`` m is drawn as the 0 m it is; the colour bar
     says so. The colour scale spans the defined cells
@@ -227,7 +234,7 @@ def robustness_figure(
         if unit == "time steps":
             bar.ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     if nominal is not None:
-        ax.plot([nominal[1]], [nominal[0]], marker="x", color="white", markersize=9, mew=2)
+        outline_cell(ax, betas, alphas, nominal[1], nominal[0])
     ax.set_xlabel("beta (m s$^{-2}$ V$^{-1}$)")
     ax.set_ylabel("alpha (s$^{-1}$)")
     lines = [title or METRIC_WORDS.get(metric, metric)]
