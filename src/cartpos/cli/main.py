@@ -13,7 +13,7 @@ import sys
 
 from cartpos.errors import CartposError
 
-COMMANDS: tuple[str, ...] = ("train", "control", "optimal", "reproduce")
+COMMANDS: tuple[str, ...] = ("train", "control", "optimal", "reproduce", "study")
 """Subcommand modules of :mod:`cartpos.cli`, in the order ``--help`` lists them."""
 
 

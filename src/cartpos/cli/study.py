@@ -1,0 +1,152 @@
+"""``cartpos study``: run a study file into its store, show its status, report, export.
+
+``FILE`` is a study file (TOML, see :mod:`cartpos.study.spec`) or the name of a built-in study
+(``paper``, ``reward-shaping``, ``hyperparameters``). The store defaults to
+``results/<study name>.sqlite`` below the current folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cartpos.cli.train import parse_seeds
+
+
+def add_parser(sub) -> None:
+    """Register the ``study`` subcommand and its own subcommands."""
+    p = sub.add_parser("study", help="run, report and export studies (grids of runs over seeds)",
+                       description=__doc__)
+    ss = p.add_subparsers(dest="study_command", required=True, parser_class=type(p))
+
+    def common(q) -> None:
+        q.add_argument("file", metavar="FILE", help="study file (TOML) or built-in study name")
+        q.add_argument("--store", default=None,
+                       help="SQLite store (default results/<study name>.sqlite)")
+        q.add_argument("--seeds", default=None, metavar="A:B",
+                       help="override the file's seed range: seeds A .. B-1")
+
+    r = ss.add_parser("run", help="train every missing run into the store (resumable)")
+    common(r)
+    r.add_argument("--chunk-size", type=int, default=None,
+                   help="runs per chunk, each written in one transaction (default: the "
+                        "file's chunk_size, 256)")
+    r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    r.add_argument("--engine", default="auto", choices=("auto", "reference"),
+                   help=argparse.SUPPRESS)
+    r.set_defaults(func=run)
+
+    s = ss.add_parser("status", help="runs done and missing per arm")
+    common(s)
+    s.add_argument("--json", action="store_true", help="print the status as JSON")
+    s.set_defaults(func=status)
+
+    rep = ss.add_parser("report", help="the comparison report (Markdown, HTML, JSON, PNG)")
+    common(rep)
+    rep.add_argument("--out", default=None,
+                     help="report folder (default results/<study name>-report)")
+    rep.set_defaults(func=report)
+
+    e = ss.add_parser("export", help="every run as one tidy table (CSV or Parquet)")
+    common(e)
+    e.add_argument("--format", required=True, choices=("csv", "parquet"), help="csv or parquet")
+    e.add_argument("--out", default=None,
+                   help="output file (default results/<study name>.csv or .parquet)")
+    e.set_defaults(func=export)
+
+
+def _load(args: argparse.Namespace):
+    from cartpos.study.spec import load_study
+
+    seeds = parse_seeds(args.seeds) if args.seeds is not None else None
+    study = load_study(args.file, seeds=seeds)
+    store = Path(args.store) if args.store else study.default_store()
+    return study, store
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``cartpos study run``."""
+    from cartpos.errors import ConfigError
+    from cartpos.study.runner import run_study
+
+    study, store = _load(args)
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise ConfigError(f"--chunk-size must be >= 1, got {args.chunk_size}")
+    res = run_study(study, store, chunk_size=args.chunk_size, progress=not args.no_progress,
+                    engine=args.engine)
+    sys.stdout.write(f"study {study.name}: {res.total} runs in {res.store} ({res.new} new in "
+                     f"{res.chunks} chunks, {res.seconds:.1f} s)\n")
+    return 0
+
+
+def status_record(study, store_path: Path) -> dict:
+    """Runs done and missing per arm and cell, JSON-ready."""
+    from cartpos.study.store import open_reader
+
+    store = open_reader(store_path)
+    try:
+        counts = {}
+        if store is not None:
+            done = store.done({c.config_id for c in study.cells})
+            for cid, seed in done:
+                if seed in study.seeds:
+                    counts[cid] = counts.get(cid, 0) + 1
+    finally:
+        if store is not None:
+            store.close()
+    arms = []
+    for arm in study.arms:
+        cells = [{"stratum": c.stratum, "config_id": c.config_id,
+                  "done": counts.get(c.config_id, 0)} for c in study.arm_cells(arm)]
+        total = len(cells) * len(study.seeds)
+        done = sum(c["done"] for c in cells)
+        arms.append({"arm": arm, "done": done, "missing": total - done, "cells": cells})
+    done = sum(a["done"] for a in arms)
+    return {"study": study.name, "store": str(store_path), "exists": store_path.exists(),
+            "seeds": [study.seeds.start, study.seeds.stop], "done": done,
+            "missing": study.n_runs - done, "total": study.n_runs, "arms": arms}
+
+
+def status(args: argparse.Namespace) -> int:
+    """Run ``cartpos study status``."""
+    from cartpos.cli.common import print_json
+
+    study, store = _load(args)
+    rec = status_record(study, store)
+    if args.json:
+        print_json(rec)
+        return 0
+    where = str(store) if rec["exists"] else f"{store} (not created yet)"
+    lines = [f"study {study.name}: {rec['done']} of {rec['total']} runs done, "
+             f"{rec['missing']} missing (seeds {study.seeds.start}..{study.seeds.stop - 1}; "
+             f"store {where})"]
+    width = max(len(a["arm"]) for a in rec["arms"])
+    for a in rec["arms"]:
+        lines.append(f"  {a['arm']:<{width}}  {a['done']:>7} done  {a['missing']:>7} missing")
+    sys.stdout.write("\n".join(lines) + "\n")
+    return 0
+
+
+def report(args: argparse.Namespace) -> int:
+    """Run ``cartpos study report``."""
+    from cartpos.study.report import write_report
+
+    study, store = _load(args)
+    out = Path(args.out) if args.out else Path("results") / f"{study.name}-report"
+    res = write_report(study, store, out)
+    sys.stdout.write(f"study {study.name}: report of {res['runs']['done']} of "
+                     f"{res['runs']['total']} runs in {out}/report.md (and report.html, "
+                     "report.json, figures/)\n")
+    return 0
+
+
+def export(args: argparse.Namespace) -> int:
+    """Run ``cartpos study export``."""
+    from cartpos.study.export import export as do_export
+
+    study, store = _load(args)
+    out = Path(args.out) if args.out else Path("results") / f"{study.name}.{args.format}"
+    path = do_export(study, store, args.format, out)
+    sys.stdout.write(f"study {study.name}: wrote {path}\n")
+    return 0

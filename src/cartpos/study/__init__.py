@@ -1,0 +1,29 @@
+"""Studies: compare rewards and settings over thousands of runs, from a file, resumable.
+
+:mod:`~cartpos.study.spec` reads a study file (TOML) into cells (configs) and arms,
+:mod:`~cartpos.study.store` is the SQLite results store (one row per run),
+:mod:`~cartpos.study.measure` turns a trained run into a row,
+:mod:`~cartpos.study.runner` plans chunks of missing runs and executes them with a backend,
+:mod:`~cartpos.study.compare` holds the comparison statistics,
+:mod:`~cartpos.study.optimum` the optimality-gap adapter,
+:mod:`~cartpos.study.report` writes the comparison report and
+:mod:`~cartpos.study.export` the tidy table of runs.
+"""
+
+from cartpos.study.runner import Chunk, LocalBackend, execute_chunk, plan_chunks, run_study
+from cartpos.study.spec import Cell, Study, StudyError, load_study
+from cartpos.study.store import open_reader, open_writer
+
+__all__ = [
+    "Cell",
+    "Chunk",
+    "LocalBackend",
+    "Study",
+    "StudyError",
+    "execute_chunk",
+    "load_study",
+    "open_reader",
+    "open_writer",
+    "plan_chunks",
+    "run_study",
+]

@@ -1,0 +1,149 @@
+"""What the runner keeps of each run: summary metrics and compact arrays, as a store row.
+
+Everything a report needs is computed here, once per run, from the training result alone, so
+reports, exports and the paper's claims are computed from store rows without training again.
+
+Metrics (JSON; ``None`` where undefined; times in s, positions in m)
+--------------------------------------------------------------------
+``final_reward``
+    Mean round total of the last sample (the learning curve's last point).
+``converged_after``
+    :func:`cartpos.metrics.converged_after` of the learning curve (``None``: never).
+``total_steps``, ``n_states``
+    Agent steps of training; rows of the final Q-table.
+``eps_zero_sample``
+    The 1-based sample in which epsilon reached 0 (``None``: never).
+greedy rollout (epsilon 0, no learning, on the training cart)
+    every key of :func:`cartpos.metrics.rollout_metrics` (``settle_step``, ``steady_start``,
+    ``steady_period``, ``steady_positions``, ``steady_width``, ``distance_to_target``,
+    ``target_in_range``, ``total_reward``, ``peak_acceleration``, ``control_effort``,
+    ``terminated``, ...), plus ``mean_distance`` (mean ``|x - r|`` over one period of the steady
+    cycle), ``cycle_voltages`` (the voltages of that period), ``v1`` (velocity after the first
+    step, m/s) and ``a1`` (``(v1 - v0) / dt``, m/s^2).
+eval cart ``j`` (``[measure] eval_carts``)
+    ``eval{j}_max_dev`` (largest ``|x_eval - x|`` over the common steps, m; a rollout that ends
+    earlier than the other counts as the track length), ``eval{j}_terminated``,
+    ``eval{j}_settles`` (ends within ``r +- 1``), ``eval{j}_total_reward``.
+
+Arrays (:data:`cartpos.study.store.ARRAYS`)
+-------------------------------------------
+The learning curve (``samples``), the greedy rollout trimmed to its length, the eval rollouts
+(``(n_eval, steps + 1)`` positions and ``(n_eval, steps)`` voltages, NaN padded), and sample 1's
+round lengths and whether each round left the bounds (``rounds`` each), from which the paper's
+"most carts leave within k steps" is computed for any ``k``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cartpos.agents.schedules import epsilon_schedule
+from cartpos.config import TrainConfig
+from cartpos.engine.batch import BatchResult
+from cartpos.io import dumps
+from cartpos.metrics import converged_after, rollout_metrics, trajectory_metrics
+from cartpos.study.store import ARRAYS, Row, encode
+
+BAND = 1.0
+"""Half-width (m) of the settling band ``r +- 1`` of the metrics."""
+
+LIST_METRICS: tuple[str, ...] = ("steady_positions", "cycle_voltages")
+"""Metrics whose values are lists (or ``None``); every other metric is a scalar."""
+
+_ZERO: dict[tuple, int] = {}
+
+
+def epsilon_zero_step(cfg: TrainConfig) -> int:
+    """First global step at which epsilon is 0 under ``cfg``'s schedule (or the horizon)."""
+    n = max(cfg.max_steps, cfg.n_train + 1)
+    key = (cfg.schedule, n, cfg.epsilon0, cfg.n_train, cfg.eps_min)
+    if key not in _ZERO:
+        eps = epsilon_schedule(cfg.schedule, n, eps0=cfg.epsilon0, n_train=cfg.n_train,
+                               eps_min=cfg.eps_min)
+        zero = np.flatnonzero(eps <= 0.0)
+        _ZERO[key] = int(zero[0]) if zero.size else n
+    return _ZERO[key]
+
+
+def left_bounds(positions: np.ndarray, cfg: TrainConfig) -> bool:
+    """Whether a NaN-padded round trajectory ended outside ``[x_min, x_max]``."""
+    x = positions[~np.isnan(positions)]
+    return bool(x.size and (x[-1] < cfg.x_min or x[-1] > cfg.x_max))
+
+
+def _cycle_voltages(voltages: np.ndarray, m: dict) -> list[float] | None:
+    start, period = m["steady_start"], m["steady_period"]
+    if start is None:
+        return None
+    v = voltages[start:start + period]
+    return [float(a) for a in v] if v.size == period else None
+
+
+def run_metrics(batch: BatchResult, i: int) -> dict:
+    """The summary metrics of run ``i`` of ``batch`` (see the module docstring)."""
+    cfg = batch.configs[i]
+    curve = batch.learning_curves[i]
+    ro = batch.greedy_rollout(i)
+    m = rollout_metrics(ro, cfg.target, band=BAND)
+    m["total_reward"] = float(np.sum(ro.rewards))
+    m["cycle_voltages"] = _cycle_voltages(ro.voltages, m)
+    cyc = m["steady_positions"]
+    m["mean_distance"] = (None if cyc is None
+                          else float(np.mean(np.abs(np.asarray(cyc) - cfg.target))))
+    v1 = float(ro.velocities[1]) if ro.velocities.size > 1 else float("nan")
+    m["v1"] = v1
+    m["a1"] = (v1 - float(ro.velocities[0])) / cfg.dt
+    m["final_reward"] = float(curve[-1])
+    m["converged_after"] = converged_after(curve)
+    m["total_steps"] = int(batch.total_steps[i])
+    m["n_states"] = int(batch.n_states[i])
+    cum = np.cumsum(batch.round_lengths[i])
+    hit = np.flatnonzero(cum >= epsilon_zero_step(cfg))
+    m["eps_zero_sample"] = int(hit[0] // cfg.rounds + 1) if hit.size else None
+    n_eval = 0 if batch.eval_positions is None else batch.eval_positions.shape[1]
+    track = cfg.x_max - cfg.x_min
+    for j in range(n_eval):
+        ex = batch.eval_positions[i, j]
+        ex = ex[~np.isnan(ex)]
+        common = min(ex.size, ro.positions.size)
+        dev = float(np.max(np.abs(ex[:common] - ro.positions[:common])))
+        if ex.size != ro.positions.size:
+            dev = max(dev, track)
+        term = bool(batch.eval_terminated[i, j])
+        s = None if term else trajectory_metrics(ex, cfg.target, cfg.dt, band=BAND)["settle_step"]
+        m[f"eval{j}_max_dev"] = dev
+        m[f"eval{j}_terminated"] = term
+        m[f"eval{j}_settles"] = s is not None
+        m[f"eval{j}_total_reward"] = float(
+            sum(r for r in batch.eval_rewards[i, j].tolist() if not math.isnan(r)))
+    return m
+
+
+def run_row(batch: BatchResult, i: int) -> Row:
+    """Run ``i`` of ``batch`` (trained with ``keep_samples`` holding 1 first) as a store row."""
+    cfg = batch.configs[i]
+    assert batch.kept_samples and batch.kept_samples[0] == 1, "sample 1 must be kept first"
+    ro = batch.greedy_rollout(i)
+    first = batch.kept_positions[i, 0]
+    exits = np.array([left_bounds(first[j], cfg) for j in range(cfg.rounds)])
+    n_eval = 0 if batch.eval_positions is None else batch.eval_positions.shape[1]
+    arrays = {
+        "learning_curve": batch.learning_curves[i],
+        "greedy_positions": ro.positions,
+        "greedy_velocities": ro.velocities,
+        "greedy_voltages": ro.voltages,
+        "greedy_rewards": ro.rewards,
+        "eval_positions": (batch.eval_positions[i] if n_eval else np.zeros(0)),
+        "eval_voltages": (batch.eval_voltages[i] if n_eval else np.zeros(0)),
+        "sample1_lengths": batch.round_lengths[i, :cfg.rounds],
+        "sample1_exits": exits,
+    }
+    return Row(
+        config_id=cfg.replace(seed=0).record_id(),
+        seed=cfg.seed,
+        config=dumps(cfg.to_dict(), indent=None),
+        metrics=dumps(run_metrics(batch, i), indent=None),
+        arrays=tuple(encode(name, arrays[name]) for name in ARRAYS),
+    )

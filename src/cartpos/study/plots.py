@@ -1,0 +1,112 @@
+"""Figures of the comparison report (PNG, 150 dpi, axes with units)."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from cartpos.io import write_bytes
+
+DPI = 150
+"""Resolution of the PNGs (dots per inch)."""
+
+
+def save(fig: Figure, path: Path) -> Path:
+    """Write ``fig`` as a PNG atomically (no timestamp metadata: same data, same bytes)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
+    return write_bytes(path, buf.getvalue())
+
+
+def _colors(n: int):
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10" if n <= 10 else "tab20"]
+    return [cmap(i % cmap.N) for i in range(n)]
+
+
+def learning_curves(panels: dict[str, dict[str, tuple]], path: Path) -> Path:
+    """One panel per reward: each arm's median learning curve with its 95% band.
+
+    Parameters
+    ----------
+    panels : dict
+        ``reward label -> arm label -> (median, low, high)`` arrays over samples.
+    """
+    n = len(panels)
+    fig = Figure(figsize=(4.2 * min(n, 3), 3.4 * ((n + 2) // 3)), layout="constrained")
+    axes = np.atleast_1d(fig.subplots((n + 2) // 3, min(n, 3), squeeze=False)).ravel()
+    arms = [a for p in panels.values() for a in p]
+    colors = dict(zip(arms, _colors(len(arms)), strict=True))
+    for ax, (reward, curves) in zip(axes, panels.items(), strict=False):
+        for arm, (med, lo, hi) in curves.items():
+            s = np.arange(1, med.size + 1)
+            ax.fill_between(s, lo, hi, color=colors[arm], alpha=0.25, lw=0)
+            ax.plot(s, med, color=colors[arm], lw=1.2, label=arm)
+        ax.set_title(f"reward {reward}", fontsize=9)
+        ax.set_xlabel("sample (30 rounds each)")
+        ax.set_ylabel("mean total reward per round (reward units)")
+        ax.legend(fontsize=7, loc="lower right")
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    fig.suptitle("Learning curves: median over runs, 95% stratified bootstrap band", fontsize=10)
+    return save(fig, path)
+
+
+def profiles(curves: dict[str, tuple[str, np.ndarray, dict[str, np.ndarray]]],
+             path: Path) -> Path:
+    """Performance profiles: per criterion, the share of each arm's runs at most ``tau``.
+
+    Parameters
+    ----------
+    curves : dict
+        ``criterion -> (axis label with unit, taus, arm label -> shares)``.
+    """
+    n = len(curves)
+    fig = Figure(figsize=(4.2 * n, 3.4), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, n))
+    arms = list(next(iter(curves.values()))[2])
+    colors = dict(zip(arms, _colors(len(arms)), strict=True))
+    for ax, (_, (label, taus, shares)) in zip(axes, curves.items(), strict=True):
+        for arm, y in shares.items():
+            ax.step(taus, y, where="post", color=colors[arm], lw=1.2, label=arm)
+        ax.set_xlabel(label)
+        ax.set_ylabel("share of runs at most tau")
+        ax.set_ylim(-0.02, 1.02)
+    axes[0].legend(fontsize=7, loc="lower right")
+    fig.suptitle("Performance profiles (runs without a steady state count as never)",
+                 fontsize=10)
+    return save(fig, path)
+
+
+def intervals(rows: dict[str, tuple[str, dict[str, dict]]], path: Path) -> Path:
+    """Per criterion, each arm's IQM with its 95% interval (rliable's aggregate plot).
+
+    Parameters
+    ----------
+    rows : dict
+        ``criterion -> (axis label with unit, arm label -> {"value", "low", "high"})``.
+    """
+    n = len(rows)
+    arms = list(next(iter(rows.values()))[1])
+    fig = Figure(figsize=(3.6 * n, 0.9 + 0.32 * len(arms)), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, n, sharey=True))
+    y = np.arange(len(arms))[::-1]
+    for ax, (_, (label, est)) in zip(axes, rows.items(), strict=True):
+        for yi, arm in zip(y, arms, strict=True):
+            e = est[arm]
+            if e["value"] is None:
+                continue
+            lo = e["low"] if e["low"] is not None else e["value"]
+            hi = e["high"] if e["high"] is not None else e["value"]
+            ax.plot([lo, hi], [yi, yi], color="tab:blue", lw=4, alpha=0.45,
+                    solid_capstyle="butt")
+            ax.plot([e["value"]], [yi], "|", color="black", ms=10)
+        ax.set_xlabel(label)
+        ax.grid(axis="x", alpha=0.3)
+    axes[0].set_yticks(y, arms, fontsize=7)
+    fig.suptitle("IQM per arm with 95% stratified bootstrap intervals", fontsize=10)
+    return save(fig, path)

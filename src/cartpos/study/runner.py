@@ -1,0 +1,262 @@
+"""Running a study: plan the missing runs, cut them into chunks, execute, store.
+
+The driver (:func:`run_study`) is the only writer of the store. It asks the store which runs
+are done, turns the rest into :class:`Chunk` objects (plain data: configs and what to measure)
+and hands them to a backend, which executes chunks and yields their rows in any order; the
+driver writes each chunk's rows in one transaction as it arrives.
+
+A chunk's rows depend only on its runs: every run is deterministic from its config and seed
+(:func:`execute_chunk`), whatever else is in the chunk, so a chunk can be cut, reordered,
+retried or run on another machine (issue 10's Ray backend only has to implement
+:class:`Backend`) and the store ends with the same bytes.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from cartpos.config import TrainConfig
+from cartpos.engine.batch import check_engine_config
+from cartpos.errors import ConfigError
+from cartpos.study.measure import run_row
+from cartpos.study.spec import Study
+from cartpos.study.store import Row, open_writer
+
+REFERENCE_CHUNK = 8
+"""Runs per chunk for rewards the compiled engine cannot run (the reference loop is slow)."""
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """A unit of work: runs trained together and written in one transaction.
+
+    Attributes
+    ----------
+    index : int
+        Position in the plan (for messages only; rows do not depend on it).
+    configs : tuple of dict
+        :meth:`TrainConfig.to_dict` of each run (seed included): plain, picklable data.
+    eval_carts : tuple of (float, float)
+        Carts on which each greedy policy is also rolled out.
+    engine : str
+        ``"compiled"`` or ``"reference"``.
+    """
+
+    index: int
+    configs: tuple[dict, ...]
+    eval_carts: tuple[tuple[float, float], ...]
+    engine: str
+
+    @property
+    def work(self) -> int:
+        """Upper bound on the chunk's agent steps (sum of each run's ``max_steps``)."""
+        return sum(c["samples"] * c["rounds"] * c["steps"] for c in self.configs)
+
+    def __len__(self) -> int:
+        return len(self.configs)
+
+
+def engine_for(config: TrainConfig) -> str:
+    """``"compiled"`` if the compiled engine runs ``config``, else ``"reference"``."""
+    try:
+        check_engine_config(config)
+    except ConfigError:
+        return "reference"
+    return "compiled"
+
+
+def execute_chunk(chunk: Chunk) -> list[Row]:
+    """Train every run of ``chunk`` and measure it into store rows (pure: same chunk, same rows).
+
+    Runs go through :func:`cartpos.report.runs.train_many`: the compiled engine, or the
+    reference loop for ``chunk.engine == "reference"``; both give the same bits.
+    """
+    from cartpos.report.runs import train_many
+
+    configs = [TrainConfig.from_dict(c) for c in chunk.configs]
+    carts = np.asarray(chunk.eval_carts, dtype=float).reshape(-1, 2)
+    batch = train_many(configs, (1,), carts, engine=chunk.engine)
+    return [run_row(batch, i) for i in range(len(configs))]
+
+
+class Backend(Protocol):
+    """Executes chunks; yields ``(chunk, rows)`` as each finishes, in any order."""
+
+    def run(self, chunks: Iterable[Chunk]) -> Iterator[tuple[Chunk, list[Row]]]:
+        """Execute ``chunks``."""
+
+
+class LocalBackend:
+    """Executes chunks one after another in this process (the engine uses every core)."""
+
+    name = "local"
+
+    def run(self, chunks: Iterable[Chunk]) -> Iterator[tuple[Chunk, list[Row]]]:
+        """Execute ``chunks`` in order."""
+        for chunk in chunks:
+            yield chunk, execute_chunk(chunk)
+
+
+def missing_runs(study: Study, done: set[tuple[str, int]]) -> list[tuple[TrainConfig, str]]:
+    """The study's runs not in ``done``, as ``(config, engine)``, cells in order, then seeds."""
+    out = []
+    for cell in study.cells:
+        cid = cell.config_id
+        engine = engine_for(cell.config)
+        for seed in study.seeds:
+            if (cid, seed) not in done:
+                out.append((cell.run_config(seed), engine))
+    return out
+
+
+def plan_chunks(study: Study, done: set[tuple[str, int]], chunk_size: int | None = None,
+                engine: str = "auto") -> list[Chunk]:
+    """Cut the missing runs into chunks of one protocol and one engine each.
+
+    Parameters
+    ----------
+    study : Study
+    done : set of (str, int)
+        Keys already stored.
+    chunk_size : int, optional
+        Runs per chunk (default ``study.chunk_size``; :data:`REFERENCE_CHUNK` at most for the
+        reference loop).
+    engine : {"auto", "reference"}
+        ``reference`` forces the plain-Python loop for every run.
+    """
+    size = int(chunk_size or study.chunk_size)
+    if size < 1:
+        raise ConfigError(f"chunk size must be >= 1, got {chunk_size!r}")
+    groups: dict[tuple, list[TrainConfig]] = {}
+    for config, eng in missing_runs(study, done):
+        eng = "reference" if engine == "reference" else eng
+        key = (eng, config.samples, config.rounds, config.steps)
+        groups.setdefault(key, []).append(config)
+    chunks: list[Chunk] = []
+    for (eng, *_), configs in groups.items():
+        step = size if eng == "compiled" else min(size, REFERENCE_CHUNK)
+        for lo in range(0, len(configs), step):
+            chunks.append(Chunk(len(chunks), tuple(c.to_dict() for c in configs[lo:lo + step]),
+                                study.eval_carts, eng))
+    return chunks
+
+
+def warm_up(chunks: list[Chunk], say: Callable[[str], None]) -> float:
+    """Load (or compile, on first use) the compiled engine before any progress bar starts.
+
+    Trains one tiny run; returns the seconds it took. Does nothing if no chunk needs the engine.
+    """
+    if not any(c.engine == "compiled" for c in chunks):
+        return 0.0
+    from cartpos.engine import train_batch
+
+    say("cartpos study: loading the training engine (compiled on first use, about 30 s)...")
+    t0 = time.perf_counter()
+    train_batch([TrainConfig(samples=1, rounds=1, steps=2)], keep_samples=(1,),
+                eval_carts=np.array([[-1.0, 10.0]]))
+    dt = time.perf_counter() - t0
+    say(f"cartpos study: engine ready in {dt:.1f} s")
+    return dt
+
+
+class Progress:
+    """Progress of a study run on stderr: runs done / total, runs/s, ETA weighted by work.
+
+    The bar advances by each chunk's work (its runs' ``max_steps``), so the ETA weighs long
+    and short runs correctly; the counts beside it are runs.
+    """
+
+    def __init__(self, chunks: list[Chunk], show: bool):
+        from tqdm import tqdm
+
+        self.runs = sum(len(c) for c in chunks)
+        self.done = 0
+        self.t0 = time.perf_counter()
+        self.bar = tqdm(total=sum(c.work for c in chunks), file=sys.stderr, disable=not show,
+                        desc="training", dynamic_ncols=True, unit="step", unit_scale=True,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| "
+                                   "[{elapsed}<{remaining}{postfix}]")
+        self._post()
+
+    def _post(self) -> None:
+        el = time.perf_counter() - self.t0
+        rate = self.done / el if el > 0 and self.done else 0.0
+        self.bar.set_postfix_str(f"{self.done}/{self.runs} runs, {rate:.0f} runs/s",
+                                 refresh=False)
+
+    def update(self, chunk: Chunk) -> None:
+        """Count one finished chunk."""
+        self.done += len(chunk)
+        self._post()
+        self.bar.update(chunk.work)
+
+    def close(self) -> None:
+        """Close the bar."""
+        self.bar.close()
+
+
+@dataclass
+class RunSummary:
+    """What :func:`run_study` did."""
+
+    store: Path
+    total: int
+    new: int
+    chunks: int
+    seconds: float
+    warm_up_s: float
+
+
+def run_study(study: Study, store_path: Path | str, *, backend: Backend | None = None,
+              chunk_size: int | None = None, progress: bool = True, engine: str = "auto",
+              say: Callable[[str], None] | None = None) -> RunSummary:
+    """Run every missing run of ``study`` into the store at ``store_path``.
+
+    Parameters
+    ----------
+    study : Study
+    store_path : path
+        The SQLite store (created if missing; refused if another process writes it).
+    backend : Backend, optional
+        Default :class:`LocalBackend`.
+    chunk_size : int, optional
+        Overrides ``study.chunk_size``.
+    progress : bool
+        Show the compile stage and a progress bar on stderr.
+    engine : {"auto", "reference"}
+        ``reference`` trains every run with the plain-Python loop (tests, checks).
+    say : callable, optional
+        Where stage messages go (default stderr when ``progress``).
+
+    Returns
+    -------
+    RunSummary
+    """
+    t0 = time.perf_counter()
+    backend = backend or LocalBackend()
+    if say is None:
+        say = (lambda s: sys.stderr.write(s + "\n")) if progress else (lambda s: None)
+    store_path = Path(store_path)
+    with open_writer(store_path, study.name) as store:
+        store.check_meta({"eval_carts": [list(c) for c in study.eval_carts]})
+        done = store.done({c.config_id for c in study.cells})
+        chunks = plan_chunks(study, done, chunk_size, engine)
+        new = sum(len(c) for c in chunks)
+        warm = warm_up(chunks, say) if chunks else 0.0
+        bar = Progress(chunks, progress and bool(chunks))
+        try:
+            for chunk, rows in backend.run(chunks):
+                assert len(rows) == len(chunk), "a backend must return one row per run"
+                store.write_rows(rows)
+                bar.update(chunk)
+        finally:
+            bar.close()
+    return RunSummary(store_path, study.n_runs, new, len(chunks), time.perf_counter() - t0,
+                      warm)

@@ -1,0 +1,498 @@
+"""Study files: a named grid of Q-learning runs over seeds, read from TOML.
+
+A study file names its arms, a seed range and a grid over any :class:`~cartpos.config.TrainConfig`
+field; every arm is crossed with every grid point and trained for every seed. Example
+(``studies/paper.toml`` is the paper's study)::
+
+    name = "paper"                      # letters, digits, "-", "_", "."; names the store
+    title = "R1-R3 under three integrators"
+    seeds = "0:1000"                    # seeds A .. B-1
+    strata = []                         # grid keys whose values are strata, not arms
+
+    [base]                              # fields shared by every arm (default: the paper's)
+    lr = 0.05
+
+    [grid]                              # every combination is run for every arm
+    integrator = ["paper-code", "euler", "exact"]
+
+    [[arm]]                             # a named arm: its fields override [base]
+    name = "R1"
+    reward = "quadratic"                # or reward_expr = "-(x_next - r)**2 - 0.1*V**2"
+    dt = 0.2
+    exit_within = 10                    # report option: sample 1's exits within 10 steps
+
+    [measure]                           # what the runner measures besides the greedy rollout
+    eval_carts = [[-1.01, 10.0]]        # (alpha 1/s, beta m/(s^2 V)): greedy policy re-run
+    exit_within = 50                    # default of the arms' exit_within (steps)
+
+Arms and labels
+---------------
+The comparison units ("arms" of the report) are the named arms crossed with the grid keys that
+are not ``strata``; a key listed in ``strata`` (for example ``integrator``) makes each arm's runs
+fall into strata that the report's stratified bootstrap resamples separately. An arm's label is
+its name followed by its grid values (``"R1 · paper-code"``, ``"lr=0.1 · gamma=0.9"``); a grid key
+with one value is left out of labels. Each (arm, stratum) is one *cell*: one config, all seeds.
+
+Errors
+------
+Every problem (unknown key, bad type or value, empty grid, reversed seed range, a reward that
+cannot be loaded, duplicate labels or configs) raises :class:`StudyError` with one line naming
+the file, where in it, and the bad value.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+import tomllib
+from dataclasses import dataclass, fields
+from importlib import resources
+from pathlib import Path
+
+from cartpos.config import TrainConfig, parse_voltages
+from cartpos.dynamics import CartParams, check_stable
+from cartpos.errors import CartposError, ConfigError
+from cartpos.rewards import transition_reward
+
+BUILTIN_DIR = "studies"
+"""Folder of :mod:`cartpos.study` holding the shipped study files (package data)."""
+
+TOP_KEYS: tuple[str, ...] = (
+    "name", "title", "description", "seeds", "strata", "chunk_size", "base", "grid", "arm",
+    "measure",
+)
+"""Keys allowed at the top of a study file."""
+
+MEASURE_KEYS: tuple[str, ...] = ("eval_carts", "exit_within")
+"""Keys allowed in ``[measure]``."""
+
+ARM_EXTRA: tuple[str, ...] = ("name", "exit_within")
+"""Keys an ``[[arm]]`` may hold besides config fields."""
+
+EXPR_KEY = "reward_expr"
+"""Study key for an expression reward; becomes ``TrainConfig(reward="expr:<expression>")``."""
+
+DEFAULT_CHUNK_SIZE = 256
+"""Runs per chunk: the unit of work written in one transaction (and lost at most on a kill)."""
+
+FIELD_TYPES: dict[str, str] = {
+    f.name: str(f.type) for f in fields(TrainConfig) if f.name != "seed"
+}
+"""Config fields a study may set, with their annotated types."""
+
+NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+SEP = " · "
+"""Separator of the parts of an arm label."""
+
+_LABEL_BARE = ("reward", "integrator", "schedule", "state", "observation")
+
+
+class StudyError(ConfigError):
+    """A study file is malformed (one line: the file, the place and the bad value)."""
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One config of a study (all seeds): an arm within a stratum.
+
+    Attributes
+    ----------
+    arm : str
+        Label of the arm (comparison unit) it belongs to.
+    stratum : str
+        Label of its stratum (``""`` when the study has no strata).
+    name : str
+        The named arm it comes from (``""`` when the file has no ``[[arm]]``).
+    values : tuple of (str, object)
+        Its grid values, in the grid's order (strata keys included).
+    config : TrainConfig
+        The run config with ``seed = 0``.
+    exit_within : int
+        Steps within which sample 1's exits count (report option).
+    """
+
+    arm: str
+    stratum: str
+    name: str
+    values: tuple[tuple[str, object], ...]
+    config: TrainConfig
+    exit_within: int
+
+    @property
+    def config_id(self) -> str:
+        """Key of the cell's runs in a store: ``record_id()`` of its config with seed 0."""
+        return self.config.record_id()
+
+    def run_config(self, seed: int) -> TrainConfig:
+        """The config of this cell's run with ``seed``."""
+        return self.config.replace(seed=seed)
+
+    def value(self, key: str, default=None):
+        """The cell's grid value of ``key`` (``default`` if ``key`` is not a grid key)."""
+        return dict(self.values).get(key, default)
+
+
+@dataclass(frozen=True)
+class Study:
+    """A parsed, validated study.
+
+    Attributes
+    ----------
+    name, title : str
+    source : str
+        Where it was read from (for messages and reports).
+    seeds : range
+        Seeds of every cell.
+    cells : tuple of Cell
+        Every config, arms in file order, grid in row-major order.
+    arms : tuple of str
+        Arm labels, in order.
+    strata_keys : tuple of str
+        Grid keys that define strata.
+    eval_carts : tuple of (float, float)
+        Carts ``(alpha, beta)`` on which every run's greedy policy is also rolled out.
+    chunk_size : int
+        Runs per chunk.
+    """
+
+    name: str
+    title: str
+    source: str
+    seeds: range
+    cells: tuple[Cell, ...]
+    arms: tuple[str, ...]
+    strata_keys: tuple[str, ...]
+    eval_carts: tuple[tuple[float, float], ...]
+    chunk_size: int
+
+    @property
+    def n_runs(self) -> int:
+        """Number of runs: cells times seeds."""
+        return len(self.cells) * len(self.seeds)
+
+    def arm_cells(self, arm: str) -> list[Cell]:
+        """The cells (one per stratum) of ``arm``."""
+        return [c for c in self.cells if c.arm == arm]
+
+    def find(self, name: str, **values) -> Cell:
+        """The cell of named arm ``name`` with the given grid values."""
+        for c in self.cells:
+            if c.name == name and all(c.value(k) == v for k, v in values.items()):
+                return c
+        raise StudyError(f"study {self.name!r} has no arm {name!r} with {values}")
+
+    def default_store(self) -> Path:
+        """The default store of the study: ``results/<name>.sqlite`` below the working dir."""
+        return Path("results") / f"{self.name}.sqlite"
+
+
+# ---------------------------------------------------------------------- reading
+def builtin_studies() -> dict[str, Path]:
+    """The shipped study files, by name (``paper``, ``reward-shaping``, ``hyperparameters``)."""
+    folder = resources.files("cartpos.study") / BUILTIN_DIR
+    return {Path(str(p)).stem: Path(str(p)) for p in folder.iterdir()
+            if str(p).endswith(".toml")}
+
+
+def resolve_path(spec: str | Path) -> Path:
+    """A study file path: ``spec`` if it exists, else the built-in study of that name."""
+    path = Path(spec)
+    if path.is_file():
+        return path
+    shipped = builtin_studies()
+    if str(spec) in shipped:
+        return shipped[str(spec)]
+    if str(spec).removesuffix(".toml") in shipped and not path.parent.name:
+        return shipped[str(spec).removesuffix(".toml")]
+    raise StudyError(f"study file {str(spec)!r} not found (built-in studies: "
+                     f"{', '.join(sorted(shipped))})")
+
+
+def read_toml(path: Path) -> dict:
+    """Read a study file's TOML, or raise :class:`StudyError` naming the syntax error."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(f"study file {str(path)!r}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise StudyError(f"study file {str(path)!r}: cannot read it ({exc.strerror})") from None
+
+
+def load_study(spec: str | Path, seeds: range | None = None) -> Study:
+    """Read, check and expand a study file (or built-in study name).
+
+    Parameters
+    ----------
+    spec : str or path
+        A TOML file, or the name of a built-in study.
+    seeds : range, optional
+        Overrides the file's seed range.
+    """
+    path = resolve_path(spec)
+    data = read_toml(path)
+    if seeds is not None:
+        data["seeds"] = f"{seeds.start}:{seeds.stop}"
+    return study_from_dict(data, str(path))
+
+
+# ---------------------------------------------------------------------- checking
+def parse_seed_range(text, where: str) -> range:
+    """Parse ``"A:B"`` into ``range(A, B)`` with ``0 <= A < B``."""
+    if not isinstance(text, str):
+        raise StudyError(f"{where} must be a string 'A:B' (B exclusive), got {text!r}")
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        lo, hi = int(parts[0]), int(parts[1])
+    except ValueError:
+        raise StudyError(f"{where} must be 'A:B' with integers (B exclusive), "
+                         f"got {text!r}") from None
+    if lo < 0:
+        raise StudyError(f"{where} {text!r}: seeds must be >= 0")
+    if hi <= lo:
+        raise StudyError(f"{where} {text!r} is reversed or empty: need A < B")
+    return range(lo, hi)
+
+
+def _check_keys(table, allowed, where: str) -> dict:
+    if not isinstance(table, dict):
+        raise StudyError(f"{where} must be a table, got {table!r}")
+    unknown = [k for k in table if k not in allowed]
+    if unknown:
+        raise StudyError(f"{where}: unknown key {unknown[0]!r} (allowed: "
+                         f"{', '.join(allowed)})")
+    return table
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _field_value(key: str, value, where: str):
+    """Check one config value's type and return it as the config wants it."""
+    if key == EXPR_KEY:
+        if not isinstance(value, str) or not value.strip():
+            raise StudyError(f"{where}: {EXPR_KEY} must be a non-empty string, got {value!r}")
+        return "reward", f"expr:{value}"
+    kind = FIELD_TYPES.get(key)
+    if kind is None:
+        raise StudyError(f"{where}: unknown key {key!r} (not a run-config field; allowed: "
+                         f"{', '.join([*FIELD_TYPES, EXPR_KEY])})")
+    if kind == "float":
+        if not _is_number(value):
+            raise StudyError(f"{where}: {key} must be a number, got {value!r}")
+        return key, float(value)
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise StudyError(f"{where}: {key} must be an integer, got {value!r}")
+        return key, value
+    if kind == "str":
+        if not isinstance(value, str):
+            raise StudyError(f"{where}: {key} must be a string, got {value!r}")
+        return key, value
+    # the voltage set: a list of numbers or a spec string ("-5:5:1", "step:0.5", "-1,0,1")
+    if isinstance(value, str):
+        try:
+            return key, parse_voltages(value)
+        except CartposError as exc:
+            raise StudyError(f"{where}: {exc}") from None
+    if isinstance(value, list) and value and all(_is_number(v) for v in value):
+        return key, tuple(float(v) for v in value)
+    raise StudyError(f"{where}: {key} must be a list of numbers or a voltage spec string, "
+                     f"got {value!r}")
+
+
+def _fields(table: dict, where: str, skip: tuple[str, ...] = ()) -> dict:
+    out: dict = {}
+    for key, value in table.items():
+        if key in skip:
+            continue
+        name, v = _field_value(key, value, where)
+        if name in out:
+            raise StudyError(f"{where}: give reward or {EXPR_KEY}, not both")
+        out[name] = v
+    return out
+
+
+def _exit_within(value, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise StudyError(f"{where}: exit_within must be an integer >= 1 (steps), got {value!r}")
+    return value
+
+
+def _value_label(key: str, value) -> str:
+    if key == "reward" and isinstance(value, str) and value.startswith("expr:"):
+        return value[5:]
+    if key in _LABEL_BARE:
+        return str(value)
+    if key == "voltages":
+        return "voltages=" + ",".join(f"{v:g}" for v in value)
+    if isinstance(value, float):
+        return f"{key}={value:g}"
+    return f"{key}={value}"
+
+
+def _check_reward(spec: str, where: str, seen: dict[str, None]) -> None:
+    if spec in seen:
+        return
+    try:
+        transition_reward(spec)
+    except CartposError as exc:
+        raise StudyError(f"{where}: {exc}") from None
+    seen[spec] = None
+
+
+def _eval_carts(value, where: str) -> tuple[tuple[float, float], ...]:
+    if not isinstance(value, list) or not all(
+            isinstance(c, list) and len(c) == 2 and all(_is_number(x) for x in c)
+            for c in value):
+        raise StudyError(f"{where}: eval_carts must be a list of [alpha, beta] pairs, "
+                         f"got {value!r}")
+    return tuple((float(a), float(b)) for a, b in value)
+
+
+def study_from_dict(data: dict, source: str = "<study>") -> Study:
+    """Check a study's parsed TOML and expand it into cells (see the module docstring)."""
+    top = _check_keys(data, TOP_KEYS, f"study file {source!r}")
+    pre = f"study file {source!r}"
+    name = top.get("name")
+    if not isinstance(name, str) or not NAME_RE.match(name):
+        raise StudyError(f"{pre}: name must be a string of letters, digits, '-', '_' or '.', "
+                         f"got {name!r}")
+    title = top.get("title", name)
+    if not isinstance(title, str):
+        raise StudyError(f"{pre}: title must be a string, got {title!r}")
+    if "description" in top and not isinstance(top["description"], str):
+        raise StudyError(f"{pre}: description must be a string, got {top['description']!r}")
+    if "seeds" not in top:
+        raise StudyError(f"{pre}: seeds is missing (give seeds = \"A:B\")")
+    seeds = parse_seed_range(top["seeds"], f"{pre}: seeds")
+    chunk = top.get("chunk_size", DEFAULT_CHUNK_SIZE)
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise StudyError(f"{pre}: chunk_size must be an integer >= 1, got {chunk!r}")
+
+    base = _fields(_check_keys(top.get("base", {}), [*FIELD_TYPES, EXPR_KEY], f"{pre}, [base]"),
+                   f"{pre}, [base]")
+    grid_t = top.get("grid", {})
+    if not isinstance(grid_t, dict):
+        raise StudyError(f"{pre}: [grid] must be a table, got {grid_t!r}")
+    grid: dict[str, list] = {}
+    for key, values in grid_t.items():
+        where = f"{pre}, [grid] {key}"
+        if not isinstance(values, list):
+            raise StudyError(f"{where}: a grid entry must be a list of values, got {values!r}")
+        if not values:
+            raise StudyError(f"{where}: the grid entry is empty (give at least one value)")
+        conv = [_field_value(key, v, where) for v in values]
+        fname = conv[0][0]
+        if fname in grid:
+            raise StudyError(f"{where}: give reward or {EXPR_KEY} in the grid, not both")
+        if fname in base:
+            raise StudyError(f"{where}: {key} is set both in [base] and in [grid]")
+        vals = [v for _, v in conv]
+        if len(set(map(repr, vals))) != len(vals):
+            raise StudyError(f"{where}: the grid entry repeats a value: {values!r}")
+        grid[fname] = vals
+
+    strata = top.get("strata", [])
+    if not isinstance(strata, list) or not all(isinstance(s, str) for s in strata):
+        raise StudyError(f"{pre}: strata must be a list of grid keys, got {strata!r}")
+    strata = ["reward" if s == EXPR_KEY else s for s in strata]
+    for s in strata:
+        if s not in grid:
+            raise StudyError(f"{pre}: strata names {s!r}, which is not a [grid] key")
+
+    measure = _check_keys(top.get("measure", {}), MEASURE_KEYS, f"{pre}, [measure]")
+    carts = _eval_carts(measure.get("eval_carts", []), f"{pre}, [measure]")
+    default_exit = measure.get("exit_within")
+    if default_exit is not None:
+        default_exit = _exit_within(default_exit, f"{pre}, [measure]")
+
+    arms_t = top.get("arm", [{}])
+    if not isinstance(arms_t, list) or not arms_t:
+        raise StudyError(f"{pre}: [[arm]] must be one or more tables")
+    named: list[tuple[str, dict, int | None]] = []
+    for j, arm in enumerate(arms_t):
+        where = f"{pre}, arm {j + 1}"
+        _check_keys(arm, [*ARM_EXTRA, *FIELD_TYPES, EXPR_KEY], where)
+        aname = arm.get("name", "" if len(arms_t) == 1 and "name" not in arm else None)
+        if not isinstance(aname, str) or (len(arms_t) > 1 and not aname.strip()):
+            raise StudyError(f"{where}: every arm needs a name (a non-empty string), "
+                             f"got {arm.get('name')!r}")
+        if aname:
+            where = f"{pre}, arm {aname!r}"
+        f = _fields(arm, where, skip=ARM_EXTRA)
+        for key in f:
+            if key in grid:
+                raise StudyError(f"{where}: {key} is set both by the arm and in [grid]")
+        ew = _exit_within(arm["exit_within"], where) if "exit_within" in arm else None
+        named.append((aname, {**base, **f}, ew))
+    names = [n for n, _, _ in named]
+    if len(set(names)) != len(names):
+        twice = next(n for n in names if names.count(n) > 1)
+        raise StudyError(f"{pre}: two arms are named {twice!r}")
+
+    keys = list(grid)
+    arm_keys = [k for k in keys if k not in strata and len(grid[k]) > 1]
+    cells: list[Cell] = []
+    arms: list[str] = []
+    rewards_seen: dict[str, None] = {}
+    by_id: dict[str, str] = {}
+    for aname, fixed, ew in named:
+        for combo in itertools.product(*(grid[k] for k in keys)):
+            values = tuple(zip(keys, combo, strict=True))
+            where = f"{pre}, arm {aname!r}" if aname else pre
+            if values:
+                where += " at " + ", ".join(f"{k}={v!r}" for k, v in values)
+            try:
+                config = TrainConfig(**{**fixed, **dict(values), "seed": 0})
+            except CartposError as exc:
+                raise StudyError(f"{where}: {exc}") from None
+            _check_reward(config.reward, where, rewards_seen)
+            for a, b in carts:
+                try:
+                    check_stable(config.integrator, CartParams(**{
+                        **{k: getattr(config, k) for k in ("target", "x_min", "x_max", "dt",
+                                                            "x0", "v0")},
+                        "alpha": a, "beta": b}))
+                except CartposError as exc:
+                    raise StudyError(f"{where}: eval cart ({a:g}, {b:g}): {exc}") from None
+            exit_within = ew or default_exit or config.steps
+            if exit_within > config.steps:
+                raise StudyError(f"{where}: exit_within {exit_within} exceeds steps "
+                                 f"{config.steps}")
+            parts = [aname] if aname else []
+            parts += [_value_label(k, v) for k, v in values if k in arm_keys]
+            label = SEP.join(parts) or name
+            stratum = SEP.join(_value_label(k, v) for k, v in values if k in strata)
+            cell = Cell(label, stratum, aname, values, config, exit_within)
+            cid = cell.config_id
+            if cid in by_id:
+                raise StudyError(f"{pre}: arms {by_id[cid]!r} and {label!r} have the same "
+                                 "config (each run is stored once per config and seed)")
+            by_id[cid] = label
+            cells.append(cell)
+            if label not in arms:
+                arms.append(label)
+    return Study(name=name, title=title, source=source, seeds=seeds, cells=tuple(cells),
+                 arms=tuple(arms), strata_keys=tuple(strata), eval_carts=carts,
+                 chunk_size=chunk)
+
+
+def describe_config(config: TrainConfig) -> str:
+    """The fields of ``config`` that differ from :class:`TrainConfig`'s defaults (seed aside)."""
+    default = TrainConfig().to_dict()
+    parts = []
+    for k, v in config.to_dict().items():
+        if k == "seed" or v == default[k]:
+            continue
+        if isinstance(v, float) and math.isfinite(v):
+            parts.append(f"{k}={v:g}")
+        elif isinstance(v, list):
+            parts.append(f"{k}=" + ",".join(f"{x:g}" for x in v))
+        else:
+            parts.append(f"{k}={v}")
+    return ", ".join(parts) or "the paper's defaults"
