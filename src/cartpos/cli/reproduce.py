@@ -41,6 +41,9 @@ def add_parser(sub) -> None:
                    help="leave out the Beyond-the-paper section")
     p.add_argument("--deep", action="store_true",
                    help="also train the deep agents of the Beyond section (several minutes)")
+    p.add_argument("--store", default=None,
+                   help="the paper study's SQLite store (default <out>/paper.sqlite); a "
+                        "rerun trains only the runs it lacks")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=run)
 
@@ -55,10 +58,12 @@ def run(args: argparse.Namespace) -> int:
     settings = Settings(seeds=seeds, integrators=_integrators(args.integrators),
                         samples=args.samples, engine=args.engine)
     res = reproduce(settings, args.out, baselines=not args.no_baselines,
-                    beyond=not args.no_beyond, deep=args.deep, progress=not args.no_progress)
+                    beyond=not args.no_beyond, deep=args.deep, progress=not args.no_progress,
+                    store=args.store)
     t = res["timings"]
     lines = [f"cartpos reproduce: {settings.seeds} seeds x {len(settings.integrators)} "
-             f"integrators ({t['runs']} runs, engine {t['engine']}) in {t['total_s']:.1f} s"]
+             f"integrators ({t['runs']} runs, engine {t['engine']}, store {res['store']}) "
+             f"in {t['total_s']:.1f} s"]
     for integ, c in res["verdicts"].items():
         lines.append(f"  {integ:>13}: " + ", ".join(f"{n} {v}" for v, n in c.items()))
     lines.append(f"report: {res['report']} (and report.html, claims.json, figures/ in "

@@ -1,10 +1,13 @@
 """Run the study and write the whole report folder (the body of ``cartpos reproduce``).
 
-Files written into ``out`` (all together, or none: :func:`cartpos.io.output_dir`):
-``report.md``, ``report.html``, ``claims.json``, ``claims.csv``, ``per_seed.csv``,
-``config.json``, ``timings.json`` and ``figures/`` (PNG + CSV per figure).
-``claims.json`` depends only on the settings (no times, paths or versions), so the same
-seeds give the same bytes.
+The Q-learning runs are the study ``studies/paper.toml``, trained into its SQLite store
+(default ``<out>/paper.sqlite``) by the study runner, so an interrupted or repeated
+``cartpos reproduce`` trains only the runs the store lacks. Files written into ``out`` (all
+together, or none: :func:`cartpos.io.output_dir`): ``report.md``, ``report.html``,
+``claims.json``, ``claims.csv``, ``per_seed.csv``, ``config.json``, ``timings.json``,
+``figures/`` (PNG + CSV per figure) and ``study/`` (the study's comparison report,
+:mod:`cartpos.study.report`). ``claims.json`` depends only on the settings (no times, paths or
+versions), so the same seeds give the same bytes.
 """
 
 from __future__ import annotations
@@ -29,16 +32,20 @@ from cartpos.report.study import (
     CONTROL_DT,
     EVAL_ALPHA,
     KPS,
+    PAPER_STUDY,
     SHOWN_SEED,
     Settings,
     Study,
     run_study,
-    study_tasks,
 )
+from cartpos.study.report import render as render_study
+
+STUDY_DIR = "study"
+"""Sub-folder of the report holding the study's comparison report."""
 
 OUTPUT_FILES: tuple[str, ...] = (
     "report.md", "report.html", "claims.json", "claims.csv", "per_seed.csv", "config.json",
-    "timings.json", "figures",
+    "timings.json", "figures", "study",
 )
 """Everything :func:`reproduce` writes into ``out``."""
 
@@ -96,6 +103,25 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
+def default_store(out: Path | str) -> Path:
+    """The paper study's store of a report folder: ``<out>/paper.sqlite``."""
+    return Path(out) / f"{PAPER_STUDY}.sqlite"
+
+
+def study_section(study: Study, store: Path) -> str:
+    """A short section pointing at the study file, its store and its comparison report."""
+    spec = study.spec
+    return (f"## The study behind this report\n\nThe Q-learning runs are the study "
+            f"`{spec.name}` (`studies/paper.toml`: {len(spec.arms)} arms x "
+            f"{len(spec.seeds)} seeds), trained into the store `{store.name}` by "
+            "`cartpos study run`'s runner: a repeated or interrupted `cartpos reproduce` "
+            "trains only the runs the store lacks. Its comparison report (medians and IQMs "
+            "with stratified bootstrap intervals, the probability of improvement for every "
+            "pair of arms, performance profiles, learning curves and optimality gaps) is "
+            f"`{STUDY_DIR}/report.md` (also `{STUDY_DIR}/report.html` and "
+            f"`{STUDY_DIR}/report.json`).\n")
+
+
 def reproduce(
     settings: Settings,
     out: Path | str,
@@ -104,6 +130,7 @@ def reproduce(
     beyond: bool = True,
     deep: bool = False,
     progress: bool = True,
+    store: Path | str | None = None,
 ) -> dict:
     """Run the study and write the report folder.
 
@@ -119,6 +146,8 @@ def reproduce(
         Ask the "Beyond the paper" provider to train its deep agents too (minutes).
     progress : bool
         Show a progress bar on stderr.
+    store : path, optional
+        The study's SQLite store (default :func:`default_store`).
 
     Returns
     -------
@@ -128,16 +157,16 @@ def reproduce(
     """
     t0 = time.perf_counter()
     out = check_writable_dir(Path(out))
+    store = default_store(out) if store is None else Path(store)
+    study = run_study(settings, store, progress=progress)
+    t_train = time.perf_counter() - t0
     n_fig = FIGURES_PER_INTEGRATOR * len(settings.integrators) + 1
     n_hooks = int(baselines) + int(beyond)
-    total = study_tasks(settings) + n_fig + n_hooks + 2
+    total = n_fig + n_hooks + 3
     bar = tqdm(total=total, desc="cartpos reproduce", unit="task", file=sys.stderr,
                disable=not progress, dynamic_ncols=True)
     try:
-        bar.set_postfix_str("training")
-        study = run_study(settings, progress=bar.update)
-        t_train = time.perf_counter() - t0
-        with output_dir(out, owned=(BEYOND_DIR,)) as stage:
+        with output_dir(out, owned=(BEYOND_DIR, STUDY_DIR)) as stage:
             bar.set_postfix_str("claims")
             items = claims_mod.evaluate_claims(study)
             write_json(stage / "claims.json", items)
@@ -175,6 +204,13 @@ def reproduce(
                     extra.append(section)
                 hook_s[name] = time.perf_counter() - t_hook
                 bar.update(1)
+            bar.set_postfix_str("study report")
+            t_study = time.perf_counter()
+            (stage / STUDY_DIR).mkdir()
+            render_study(study.spec, study.cells, stage / STUDY_DIR, store.name)
+            extra.append(study_section(study, store))
+            hook_s["study"] = time.perf_counter() - t_study
+            bar.update(1)
             bar.set_postfix_str("report")
             timing = {"total_s": time.perf_counter() - t0, "train_s": t_train,
                       "figures_s": t_fig, "sections_s": hook_s,
@@ -195,5 +231,5 @@ def reproduce(
         for it in items:
             c[it["measured"][integ]["verdict"]] += 1
         verdicts[integ] = c
-    return {"out": str(out), "report": str(out / "report.md"), "verdicts": verdicts,
-            "timings": timing}
+    return {"out": str(out), "report": str(out / "report.md"), "store": str(store),
+            "verdicts": verdicts, "timings": timing}

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cartpos.report.study import EXIT_WITHIN, KPS, Study, same_set
+from cartpos.report.study import KPS, Study, same_set
 from cartpos.stats import bootstrap_ci, fraction_holding
 
 HOLD_FRACTION = 0.5
@@ -203,10 +203,11 @@ def _final_reward_claim(study: Study, integ: str):
 def _exit_claim(study: Study, integ: str):
     parts, fr = [], []
     for run in ("R1", "R2", "R3"):
-        f = study.group(integ, run).per_seed["exit_fraction"]
+        g = study.group(integ, run)
+        f = g.per_seed["exit_fraction"]
         fr.append(f)
         parts.append(Part(f"{run}: fraction of sample 1's carts out of bounds within "
-                          f"{EXIT_WITHIN[run]} steps", f, f > 0.5, "most (> 0.5)", ""))
+                          f"{g.exit_within} steps", f, f > 0.5, "most (> 0.5)", ""))
     low = np.min(np.vstack(fr), axis=0)
     return Part("smallest of the three fractions", low, low > 0.5, "> 0.5", ""), parts
 

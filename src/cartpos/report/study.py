@@ -13,27 +13,26 @@ What runs (defaults in brackets)
   rollout) and, for the paper's robustness test, on a cart with ``alpha = -1.01``
   (:data:`EVAL_ALPHA`).
 
-:func:`run_study` returns a :class:`Study` holding the raw results and, per integrator and run,
-one array per metric with one entry per seed (:attr:`Group.per_seed`). Nothing here formats
-or compares against the paper; that is :mod:`cartpos.report.claims`.
+The Q-learning runs are the study file ``studies/paper.toml`` (:func:`paper_study`), run through
+the same store and runner as ``cartpos study run`` (:mod:`cartpos.study`), so a rerun resumes.
+:func:`run_study` returns a :class:`Study` built from the store: per integrator and run, one
+array per metric with one entry per seed (:attr:`Group.per_seed`). Nothing here formats or
+compares against the paper; that is :mod:`cartpos.report.claims`.
 """
 
 from __future__ import annotations
 
-import functools
-import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from cartpos.agents.qlearning import Rollout
-from cartpos.agents.schedules import epsilon_schedule
 from cartpos.config import PAPER_RUNS, TrainConfig
 from cartpos.control import PController
 from cartpos.dynamics import INTEGRATORS, CartParams
 from cartpos.errors import ConfigError, check_choice
-from cartpos.metrics import STEADY_TOL, converged_after, rollout_metrics, trajectory_metrics
+from cartpos.metrics import STEADY_TOL, rollout_metrics
 from cartpos.report.runs import (
     ENGINES,
     BatchResult,
@@ -42,6 +41,11 @@ from cartpos.report.runs import (
     train_many,
 )
 from cartpos.rollout import rollout
+from cartpos.study.measure import epsilon_zero_step
+from cartpos.study.results import CellRuns, load_cells
+from cartpos.study.spec import Study as StudySpec
+from cartpos.study.spec import read_toml, resolve_path, study_from_dict
+from cartpos.study.store import open_reader
 
 STUDY_INTEGRATORS: tuple[str, ...] = ("paper-code", "euler", "exact")
 """Integrators of the default study: the published figures' physics, the text's, the truth."""
@@ -74,8 +78,6 @@ KEEP_SAMPLES: dict[str, tuple[int, ...]] = {
 }
 """The samples whose 30 trajectories the paper plots, per run."""
 
-EXIT_WITHIN: dict[str, int] = {"R1": 10, "R2": 40, "R3": 10}
-"""Steps within which the paper says most carts of sample 1 leave the bounds."""
 
 
 def default_seeds() -> int:
@@ -150,14 +152,17 @@ class Group:
     config : TrainConfig
         The config of seed 0 (the others differ only in ``seed``).
     batch : BatchResult
-        Raw results, one row per seed; only sample 1's rounds are kept (for claim 5).
+        The stored runs, one row per seed (:func:`stored_batch`: no kept rounds).
     shown : BatchResult
         The shown seed (:data:`SHOWN_SEED`) trained again, alone, keeping the rounds of
         every sample the paper plots (identical run: same config, same seed).
     per_seed : dict of str to numpy.ndarray
-        One value per seed for every metric (see :func:`group_metrics`).
+        One value per seed for every metric (see :func:`per_seed_metrics`).
     greedy_metrics : list of dict
-        :func:`cartpos.metrics.rollout_metrics` of each seed's validation rollout.
+        Each seed's stored metrics (:mod:`cartpos.study.measure`): the validation rollout's
+        :func:`cartpos.metrics.rollout_metrics` and more.
+    exit_within : int
+        Steps within which sample 1's exits count (the study file's ``exit_within``).
     """
 
     run: str
@@ -167,6 +172,7 @@ class Group:
     shown: BatchResult
     per_seed: dict[str, np.ndarray] = field(default_factory=dict)
     greedy_metrics: list[dict] = field(default_factory=list)
+    exit_within: int = 50
 
 
 @dataclass
@@ -190,6 +196,9 @@ class Study:
     groups: dict[str, dict[str, Group]]
     epsilon_zero_step: int
     elapsed_train_s: float = 0.0
+    spec: StudySpec | None = None
+    """The study file the runs come from."""
+    cells: dict[str, CellRuns] | None = None
 
     def group(self, integrator: str, run: str) -> Group:
         """The :class:`Group` of ``run`` under ``integrator``."""
@@ -208,14 +217,6 @@ def _num(value) -> float:
     return float("nan") if value is None else float(value)
 
 
-def _cycle_voltages(ro: Rollout, m: dict) -> list[float] | None:
-    start, period = m["steady_start"], m["steady_period"]
-    if start is None:
-        return None
-    v = ro.voltages[start:start + period]
-    return [float(a) for a in v] if v.size == period else None
-
-
 def same_set(values, expected, tol: float = STEADY_TOL) -> bool:
     """Whether the set of ``values`` equals the set ``expected`` (each within ``tol``)."""
     if values is None:
@@ -225,121 +226,154 @@ def same_set(values, expected, tol: float = STEADY_TOL) -> bool:
     return vals.size == exp.size and bool(np.all(np.abs(vals - exp) <= tol + 1e-9))
 
 
-def group_metrics(group: Group, target: float) -> None:
-    """Fill ``group.per_seed`` and ``group.greedy_metrics`` from ``group.batch``.
+PAPER_STUDY = "paper"
+"""The built-in study file (``studies/paper.toml``) that ``cartpos reproduce`` runs."""
 
-    Per-seed metrics (arrays of length ``seeds``; NaN where undefined):
-    ``final_reward`` (average total reward of the last sample), ``converged_after``
-    (:func:`cartpos.metrics.converged_after`, never converged = ``samples``),
-    ``converged`` (0/1), ``exit_fraction`` (fraction of sample 1's rounds that left the bounds
-    within :data:`EXIT_WITHIN` steps), the validation rollout's ``steady_start`` (never =
-    ``steps``), ``steady_time_s``, ``has_steady``, ``steady_width``, ``mean_distance`` (mean
-    ``|x - r|`` over one period of the steady cycle, m), ``distance_to_target``,
-    ``target_in_range``, ``settle_step`` / ``settle_time_s`` (never = horizon), ``total_reward``,
-    ``v1`` (velocity after the first step, m/s), ``a1`` (``v1 / dt``, m/s^2),
-    ``peak_acceleration``, ``terminated``, ``total_steps``, ``n_states``, ``eps_zero_sample``
-    (the sample in which epsilon reached 0, NaN if never), and for the perturbed cart
-    ``eval_max_dev`` (largest ``|x_perturbed - x|`` over the common steps, m; a trajectory
-    that ended counts as 30 m, the track length), ``eval_settles`` (0/1), ``eval_terminated``.
+
+def paper_study(settings: Settings) -> StudySpec:
+    """The paper's study file with the settings' seeds, integrators and protocol.
+
+    The file's arms (R1-R3 with their rewards, step sizes and ``exit_within``) and its
+    ``eval_carts`` are used as they are; the settings replace the seed range, the integrator
+    grid and the protocol sizes.
     """
-    b, cfg = group.batch, group.config
-    n = b.learning_curves.shape[0]
-    steps, dt = cfg.steps, cfg.dt
+    path = resolve_path(PAPER_STUDY)
+    data = read_toml(path)
+    data["seeds"] = f"0:{settings.seeds}"
+    data.setdefault("grid", {})["integrator"] = list(settings.integrators)
+    data.setdefault("base", {}).update(samples=settings.samples, rounds=settings.rounds,
+                                       steps=settings.steps)
+    return study_from_dict(data, str(path))
+
+
+def _pad(a: np.ndarray, n: int) -> np.ndarray:
+    out = np.full(n, np.nan)
+    out[: a.size] = a
+    return out
+
+
+def stored_batch(runs: CellRuns, n_eval: int) -> BatchResult:
+    """The stored runs of one cell as a :class:`BatchResult` (no kept samples, no Q-tables).
+
+    Holds the learning curves, the greedy and eval rollouts (NaN padded, as the engine
+    returns them), the step and state counts: what the figures and findings read.
+    """
+    cell = runs.cell
+    cfg = cell.config
+    n, steps = len(runs), cfg.steps
+    a = runs.arrays
+    term = runs.values("terminated") > 0
+    ev_term = np.array([[bool(m[f"eval{j}_terminated"]) for j in range(n_eval)]
+                        for m in runs.metrics], dtype=bool).reshape(n, n_eval)
+    empty = np.zeros((n, 0, cfg.rounds, steps + 1))
+    return BatchResult(
+        configs=[cell.run_config(int(s)) for s in runs.seeds],
+        learning_curves=runs.stacked("learning_curve").reshape(n, cfg.samples),
+        round_totals=np.zeros((n, 0)),
+        round_lengths=np.zeros((n, 0), np.int32),
+        kept_samples=(),
+        kept_positions=empty,
+        kept_velocities=empty,
+        kept_voltages=np.zeros((n, 0, cfg.rounds, steps)),
+        greedy_positions=np.array([_pad(x, steps + 1) for x in a["greedy_positions"]]
+                                  ).reshape(n, steps + 1),
+        greedy_velocities=np.array([_pad(x, steps + 1) for x in a["greedy_velocities"]]
+                                   ).reshape(n, steps + 1),
+        greedy_voltages=np.array([_pad(x, steps) for x in a["greedy_voltages"]]
+                                 ).reshape(n, steps),
+        greedy_rewards=np.array([_pad(x, steps) for x in a["greedy_rewards"]]
+                                ).reshape(n, steps),
+        greedy_terminated=term,
+        eval_positions=np.array(a["eval_positions"]).reshape(n, n_eval, steps + 1),
+        eval_voltages=np.array(a["eval_voltages"]).reshape(n, n_eval, steps),
+        eval_terminated=ev_term,
+        total_steps=runs.values("total_steps").astype(np.int64),
+        n_states=runs.values("n_states").astype(np.int64),
+        q_tables=None,
+        elapsed_s=0.0,
+    )
+
+
+def per_seed_metrics(runs: CellRuns) -> dict[str, np.ndarray]:
+    """One array per metric, one entry per seed, from the stored runs of one cell.
+
+    Keys (NaN where undefined): ``final_reward``, ``converged_after`` (never converged =
+    ``samples``), ``converged`` (0/1), ``exit_fraction`` (fraction of sample 1's rounds that
+    left the bounds within the cell's ``exit_within`` steps), the validation rollout's
+    ``steady_start`` (never = ``steps``), ``steady_time_s``, ``has_steady``, ``steady_width``,
+    ``mean_distance`` (mean ``|x - r|`` over one period of the steady cycle, m),
+    ``distance_to_target``, ``target_in_range``, ``settle_step`` / ``settle_time_s`` (never =
+    horizon), ``total_reward``, ``v1`` (velocity after the first step, m/s), ``a1``
+    (m/s^2), ``peak_acceleration``, ``terminated``, ``total_steps``, ``n_states``,
+    ``eps_zero_sample`` (the sample in which epsilon reached 0), and for the first eval cart
+    (the perturbed cart) ``eval_max_dev`` (m; a trajectory that ended counts as the track
+    length), ``eval_settles`` (0/1), ``eval_terminated``, ``eval_total_reward``.
+    """
+    cfg = runs.cell.config
+    steps, dt, within = cfg.steps, cfg.dt, runs.cell.exit_within
     ps: dict[str, list] = {k: [] for k in (
         "final_reward", "converged_after", "converged", "exit_fraction", "steady_start",
         "steady_time_s", "has_steady", "steady_width", "mean_distance", "distance_to_target",
         "target_in_range", "settle_step", "settle_time_s", "total_reward", "v1", "a1",
         "peak_acceleration", "terminated", "total_steps", "n_states", "eps_zero_sample",
         "eval_max_dev", "eval_settles", "eval_terminated", "eval_total_reward")}
-    group.greedy_metrics = []
-    eps_zero = _epsilon_zero_step(cfg)
-    within = EXIT_WITHIN[group.run]
-    track = cfg.x_max - cfg.x_min
-    for i in range(n):
-        curve = b.learning_curves[i]
-        k = converged_after(curve)
-        ps["final_reward"].append(float(curve[-1]))
+    lens_all, exits_all = runs.arrays["sample1_lengths"], runs.arrays["sample1_exits"]
+    for i, m in enumerate(runs.metrics):
+        k = m["converged_after"]
+        ps["final_reward"].append(float(m["final_reward"]))
         ps["converged_after"].append(float(cfg.samples if k is None else k))
         ps["converged"].append(float(k is not None))
-        lens = b.round_lengths[i, : cfg.rounds]
-        first = b.kept_positions[i, 0]  # the only kept sample is sample 1
-        left = np.array([_left_bounds(first[j], cfg) for j in range(cfg.rounds)])
-        ps["exit_fraction"].append(float(np.mean(left & (lens <= within))))
-        ro = b.greedy_rollout(i)
-        m = rollout_metrics(ro, cfg.target, band=BAND)
-        m["cycle_voltages"] = _cycle_voltages(ro, m)
-        group.greedy_metrics.append(m)
-        ps["steady_start"].append(float(steps if m["steady_start"] is None else m["steady_start"]))
+        left = exits_all[i].astype(bool)
+        ps["exit_fraction"].append(float(np.mean(left & (lens_all[i] <= within))))
+        ss = m["steady_start"]
+        ps["steady_start"].append(float(steps if ss is None else ss))
         ps["steady_time_s"].append(ps["steady_start"][-1] * dt)
-        ps["has_steady"].append(float(m["steady_start"] is not None))
+        ps["has_steady"].append(float(ss is not None))
         ps["steady_width"].append(_num(m["steady_width"]))
-        cyc = m["steady_positions"]
-        ps["mean_distance"].append(
-            float("nan") if cyc is None else float(np.mean(np.abs(np.asarray(cyc) - target))))
+        ps["mean_distance"].append(_num(m["mean_distance"]))
         ps["distance_to_target"].append(_num(m["distance_to_target"]))
         ps["target_in_range"].append(_num(m["target_in_range"]))
-        ps["settle_step"].append(float(steps if m["settle_step"] is None else m["settle_step"]))
+        st = m["settle_step"]
+        ps["settle_step"].append(float(steps if st is None else st))
         ps["settle_time_s"].append(ps["settle_step"][-1] * dt)
-        ps["total_reward"].append(float(np.sum(ro.rewards)))
-        v1 = float(ro.velocities[1]) if ro.velocities.size > 1 else float("nan")
-        ps["v1"].append(v1)
-        ps["a1"].append((v1 - float(ro.velocities[0])) / dt)
+        ps["total_reward"].append(float(m["total_reward"]))
+        ps["v1"].append(_num(m["v1"]))
+        ps["a1"].append(_num(m["a1"]))
         ps["peak_acceleration"].append(_num(m["peak_acceleration"]))
-        ps["terminated"].append(float(ro.terminated))
-        ps["total_steps"].append(float(b.total_steps[i]))
-        ps["n_states"].append(float(b.n_states[i]))
-        cum = np.cumsum(b.round_lengths[i])
-        hit = np.flatnonzero(cum >= eps_zero)
-        ps["eps_zero_sample"].append(
-            float(hit[0] // cfg.rounds + 1) if hit.size else float("nan"))
-        ex = b.eval_positions[i, 0]
-        ex = ex[~np.isnan(ex)]
-        common = min(ex.size, ro.positions.size)
-        dev = float(np.max(np.abs(ex[:common] - ro.positions[:common])))
-        if ex.size != ro.positions.size:
-            dev = max(dev, track)
-        ps["eval_max_dev"].append(dev)
-        term = bool(b.eval_terminated[i, 0])
-        ps["eval_terminated"].append(float(term))
-        s = None if term else trajectory_metrics(ex, cfg.target, dt, band=BAND)["settle_step"]
-        ps["eval_settles"].append(float(s is not None))
-        ps["eval_total_reward"].append(
-            float(sum(r for r in b.eval_rewards[i, 0].tolist() if not math.isnan(r))))
-    group.per_seed = {k: np.asarray(v, dtype=float) for k, v in ps.items()}
+        ps["terminated"].append(float(m["terminated"]))
+        ps["total_steps"].append(float(m["total_steps"]))
+        ps["n_states"].append(float(m["n_states"]))
+        ps["eps_zero_sample"].append(_num(m["eps_zero_sample"]))
+        ps["eval_max_dev"].append(_num(m.get("eval0_max_dev")))
+        ps["eval_settles"].append(_num(m.get("eval0_settles")))
+        ps["eval_terminated"].append(_num(m.get("eval0_terminated")))
+        ps["eval_total_reward"].append(_num(m.get("eval0_total_reward")))
+    return {k: np.asarray(v, dtype=float) for k, v in ps.items()}
 
 
-def _left_bounds(positions: np.ndarray, cfg: TrainConfig) -> bool:
-    x = positions[~np.isnan(positions)]
-    return bool(x.size and (x[-1] < cfg.x_min or x[-1] > cfg.x_max))
+ARRAYS_READ: tuple[str, ...] = (
+    "learning_curve", "greedy_positions", "greedy_velocities", "greedy_voltages",
+    "greedy_rewards", "eval_positions", "eval_voltages", "sample1_lengths", "sample1_exits")
+"""Store columns the paper's report reads (all but none: the store holds nothing else)."""
 
 
-def _epsilon_zero_step(cfg: TrainConfig) -> int:
-    """First global step at which epsilon is 0 under ``cfg``'s schedule (or ``max_steps``)."""
-    n = max(cfg.max_steps, cfg.n_train + 1)
-    return _zero_step(cfg.schedule, n, cfg.epsilon0, cfg.n_train, cfg.eps_min)
+def run_study(settings: Settings, store: Path | str, progress: bool = False) -> Study:
+    """Run the paper's study through its store and load it for the report.
 
-
-@functools.lru_cache(maxsize=16)
-def _zero_step(schedule: str, n: int, eps0: float, n_train: int, eps_min: float) -> int:
-    eps = epsilon_schedule(schedule, n, eps0=eps0, n_train=n_train, eps_min=eps_min)
-    zero = np.flatnonzero(eps <= 0.0)
-    return int(zero[0]) if zero.size else n
-
-
-def study_tasks(settings: Settings) -> int:
-    """Number of progress-bar units :func:`run_study` reports (runs plus controller rolls)."""
-    return len(settings.integrators) * (len(PAPER_RUNS) * settings.seeds + len(KPS))
-
-
-def run_study(settings: Settings, progress: Callable[[int], None] | None = None) -> Study:
-    """Run the whole study.
+    The Q-learning runs go through :func:`cartpos.study.runner.run_study` (only the runs the
+    store lacks are trained: a rerun resumes); the report reads the store alone, plus the
+    shown seed (:data:`SHOWN_SEED`) of each run trained again, alone, keeping the rounds of
+    every sample the paper plots (the same run: same config, same seed). Memory stays
+    bounded: training holds one chunk at a time and the report about 3.5 KiB per run.
 
     Parameters
     ----------
     settings : Settings
         Seeds, integrators and protocol.
-    progress : callable, optional
-        Called with a number of finished units (see :func:`study_tasks`).
+    store : path
+        The study's SQLite store (created or resumed).
+    progress : bool
+        Show the engine stage and the progress bar on stderr.
 
     Returns
     -------
@@ -347,27 +381,32 @@ def run_study(settings: Settings, progress: Callable[[int], None] | None = None)
     """
     import time
 
-    tick = progress or (lambda k: None)
+    from cartpos.study.runner import run_study as run_cells
+
+    spec = paper_study(settings)
+    t0 = time.perf_counter()
+    run_cells(spec, store, progress=progress, engine=settings.engine)
     control: dict[str, dict[float, Control]] = {}
     for integ in settings.integrators:
-        control[integ] = {}
-        for kp in KPS:
-            control[integ][kp] = run_control(kp, integ, settings.steps)
-            tick(1)
+        control[integ] = {kp: run_control(kp, integ, settings.steps) for kp in KPS}
+    reader = open_reader(store)
+    try:
+        cells = load_cells(spec, reader, ARRAYS_READ)
+    finally:
+        reader.close()
+    carts = np.asarray(spec.eval_carts, dtype=float).reshape(-1, 2)
     groups: dict[str, dict[str, Group]] = {}
-    carts = np.array([[EVAL_ALPHA, CartParams().beta]])
-    t0 = time.perf_counter()
     for integ in settings.integrators:
         groups[integ] = {}
         for run in PAPER_RUNS:
-            configs = [settings.config(run, integ, s) for s in range(settings.seeds)]
-            batch = train_many(configs, (1,), carts, progress=tick, engine=settings.engine)
-            shown = train_many([configs[SHOWN_SEED]], settings.keep(run), carts,
+            cell = spec.find(run, integrator=integ)
+            runs = cells[cell.config_id]
+            assert runs.seeds.tolist() == list(range(settings.seeds)), "store lacks runs"
+            shown = train_many([cell.run_config(SHOWN_SEED)], settings.keep(run), carts,
                                engine=settings.engine)
-            g = Group(run, integ, configs[0], batch, shown)
-            group_metrics(g, configs[0].target)
-            groups[integ][run] = g
-    elapsed = time.perf_counter() - t0
-    eps_zero = _epsilon_zero_step(settings.config("R1", settings.integrators[0], 0))
-    return Study(settings, engine_name(settings.engine), control, groups,
-                 eps_zero, elapsed)
+            groups[integ][run] = Group(
+                run, integ, cell.config, stored_batch(runs, carts.shape[0]), shown,
+                per_seed_metrics(runs), runs.metrics, cell.exit_within)
+    eps_zero = epsilon_zero_step(groups[settings.integrators[0]]["R1"].config)
+    return Study(settings, engine_name(settings.engine), control, groups, eps_zero,
+                 time.perf_counter() - t0, spec, cells)

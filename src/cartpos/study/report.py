@@ -313,6 +313,17 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
     return out
 
 
+def render(study: Study, cells: dict[str, CellRuns], folder: Path, store_label: str) -> dict:
+    """Analyse ``cells`` and write the report's files into ``folder`` (no staging)."""
+    res = analyse(study, cells)
+    figures = draw(study, cells, res, folder / "figures")
+    md = markdown(res, figures, store_label)
+    write_text(folder / "report.md", md)
+    write_text(folder / "report.html", markdown_to_html(md, folder, title=study.title))
+    write_json(folder / "report.json", res)
+    return res
+
+
 def write_report(study: Study, store_path: Path | str, out: Path | str) -> dict:
     """Write ``report.md``, ``report.html``, ``report.json`` and ``figures/`` into ``out``.
 
@@ -330,14 +341,8 @@ def write_report(study: Study, store_path: Path | str, out: Path | str) -> dict:
     finally:
         if store is not None:
             store.close()
-    res = analyse(study, cells)
     with output_dir(Path(out)) as stage:
-        figures = draw(study, cells, res, stage / "figures")
-        md = markdown(res, figures, str(store_path))
-        write_text(stage / "report.md", md)
-        write_text(stage / "report.html", markdown_to_html(md, stage, title=study.title))
-        write_json(stage / "report.json", res)
-    return res
+        return render(study, cells, stage, str(store_path))
 
 
-__all__ = ["METRICS", "analyse", "markdown", "write_report"]
+__all__ = ["METRICS", "analyse", "markdown", "render", "write_report"]
