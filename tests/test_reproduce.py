@@ -15,22 +15,26 @@ from cartpos.report.claims import CLAIMS, PAPER, verdict
 from cartpos.report.findings import first_step_velocities, orbit_matches
 from cartpos.report.hooks import baselines_section, beyond_section
 from cartpos.report.html import markdown_to_html
-from cartpos.report.study import Settings, run_study
+from cartpos.report.study import Settings, paper_study, run_study
+from cartpos.study.store import open_reader
 
-TINY = ["--samples", "4", "--no-progress", "--no-baselines", "--no-beyond"]
+TINY = ["--samples", "4", "--no-progress", "--no-baselines", "--no-beyond", "--no-study-report"]
 REQUIRED = {"median", "ci_low", "ci_high", "fraction_holding", "verdict"}
 
 
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("rep") / "results"
-    assert main(["reproduce", "--seeds", "2", "--out", str(out), *TINY]) == 0
+    assert main(["reproduce", "--seeds", "2", "--out", str(out), *TINY[:-1]]) == 0
     return out
 
 
 def test_small_run_writes_every_file(small_run):
     for name in OUTPUT_FILES:
         assert (small_run / name).exists(), name
+    study = json.loads((small_run / "study" / "report.json").read_text())
+    assert study["runs"] == {"done": 18, "total": 18} and len(study["arms"]) == 9
+    assert "](figures/learning_curves.png)" in (small_run / "study" / "report.md").read_text()
     pngs = sorted((small_run / "figures").glob("*.png"))
     assert len(pngs) == 46  # 15 paper figures x 3 integrators + the dynamics figure
     for png in pngs:
@@ -85,15 +89,23 @@ def test_report_states_seeds_and_definitions(small_run):
     assert cfg["settings"]["seeds"] == 2 and cfg["seeds"] == [0, 1]
 
 
-def test_same_seeds_same_claims_bytes(tmp_path):
-    args = ["--seeds", "2", "--integrators", "paper-code", *TINY]
-    assert main(["reproduce", "--out", str(tmp_path / "a"), *args]) == 0
-    assert main(["reproduce", "--out", str(tmp_path / "b"), *args]) == 0
+def test_same_seeds_same_claims_bytes_and_resume(tmp_path):
+    args = ["--integrators", "paper-code", *TINY]
+    # "a" trains one seed, then resumes with two: only the second seed is trained
+    assert main(["reproduce", "--out", str(tmp_path / "a"), "--seeds", "1", *args]) == 0
+    assert main(["reproduce", "--out", str(tmp_path / "a"), "--seeds", "2", *args]) == 0
+    assert main(["reproduce", "--out", str(tmp_path / "b"), "--seeds", "2", *args]) == 0
+    reader = open_reader(tmp_path / "a" / "paper.sqlite")
+    assert sorted(reader.counts().values()) == [2, 2, 2]
+    reader.close()
     a = (tmp_path / "a" / "claims.json").read_bytes()
     assert a == (tmp_path / "b" / "claims.json").read_bytes()
+    assert (tmp_path / "a" / "per_seed.csv").read_bytes() == \
+        (tmp_path / "b" / "per_seed.csv").read_bytes()
     assert b"elapsed" not in a and b"_s\"" not in a
     items = json.loads(a)
     assert all(set(it["measured"]) == {"paper-code"} for it in items)
+    assert not (tmp_path / "a" / "study").exists()  # --no-study-report
 
 
 @pytest.mark.parametrize("args, match", [
@@ -128,10 +140,15 @@ def test_failure_while_writing_leaves_no_partial_files(tmp_path, monkeypatch):
         raise RuntimeError("disk on fire")
 
     monkeypatch.setattr(build_mod, "markdown_to_html", boom)
+    args = ["reproduce", "--out", str(out), "--seeds", "1", "--integrators", "paper-code", *TINY]
     with pytest.raises(RuntimeError, match="disk on fire"):
-        main(["reproduce", "--out", str(out), "--seeds", "1", "--integrators", "paper-code",
-              *TINY])
-    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+        main(args)
+    # no report file, but the study's store keeps the trained runs for the next try
+    names = sorted(p.name for p in out.iterdir())
+    assert [n for n in names if not n.startswith("paper.sqlite")] == ["keep.txt"]
+    reader = open_reader(out / "paper.sqlite")
+    assert sum(reader.counts().values()) == 3 and reader.integrity() == "ok"
+    reader.close()
 
 
 def test_reference_fallback_matches_engine(monkeypatch):
@@ -176,8 +193,9 @@ def test_verdict_rule():
 
 
 @pytest.fixture(scope="module")
-def tiny_study():
-    return run_study(Settings(seeds=2, integrators=("paper-code",), samples=3))
+def tiny_study(tmp_path_factory):
+    store = tmp_path_factory.mktemp("store") / "paper.sqlite"
+    return run_study(Settings(seeds=2, integrators=("paper-code",), samples=3), store)
 
 
 def test_hooks_skip_without_providers(tiny_study, tmp_path, monkeypatch):
@@ -233,3 +251,14 @@ def test_shown_seed_rerun_is_the_same_run(tiny_study):
         np.testing.assert_array_equal(g.shown.learning_curves[0], g.batch.learning_curves[0])
         np.testing.assert_array_equal(g.shown.greedy_positions[0], g.batch.greedy_positions[0])
         assert len(g.per_seed["final_reward"]) == 2
+
+
+def test_paper_study_file_is_the_papers_protocol():
+    settings = Settings(seeds=3)
+    spec = paper_study(settings)
+    assert spec.n_runs == 3 * 3 * 3 and spec.eval_carts == ((-1.01, 10.0),)
+    for integ in settings.integrators:
+        for run in ("R1", "R2", "R3"):
+            assert spec.find(run, integrator=integ).config == settings.config(run, integ, 0)
+    assert [spec.find(r, integrator="euler").exit_within for r in ("R1", "R2", "R3")] == \
+        [10, 40, 10]

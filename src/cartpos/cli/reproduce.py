@@ -1,4 +1,9 @@
-"""``cartpos reproduce``: run the paper's whole study and write the report."""
+"""``cartpos reproduce``: run the paper's whole study and write the report.
+
+The Q-learning runs are the study file ``studies/paper.toml``, trained into its store
+(``<out>/paper.sqlite`` unless ``--store``) as ``cartpos study run`` would: a rerun trains only
+the runs the store lacks. The claims, figures and sections are computed from the store.
+"""
 
 from __future__ import annotations
 
@@ -25,8 +30,9 @@ def add_parser(sub) -> None:
     """Register the ``reproduce`` subcommand."""
     p = sub.add_parser(
         "reproduce", help="run the paper's whole study and write the report",
-        description=__doc__ + " Writes report.md, report.html, claims.json, claims.csv, "
-        "per_seed.csv, config.json, timings.json and figures/ into --out.")
+        description=__doc__.splitlines()[0] + " Writes report.md, report.html, claims.json, "
+        "claims.csv, per_seed.csv, config.json, timings.json, figures/ and study/ into --out; "
+        "the runs are stored in --store (default <out>/paper.sqlite), so a rerun resumes.")
     p.add_argument("--out", default="results", help="output folder (results)")
     p.add_argument("--seeds", type=int, default=None,
                    help=f"number of seeds 0..N-1 (default {DEFAULT_SEEDS_ENGINE} with the "
@@ -39,6 +45,8 @@ def add_parser(sub) -> None:
                    help="leave out the Baselines section (cartpos.optimal)")
     p.add_argument("--no-beyond", action="store_true",
                    help="leave out the Beyond-the-paper section")
+    p.add_argument("--no-study-report", action="store_true",
+                   help="leave out the study's comparison report (study/)")
     p.add_argument("--deep", action="store_true",
                    help="also train the deep agents of the Beyond section (several minutes)")
     p.add_argument("--store", default=None,
@@ -59,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
                         samples=args.samples, engine=args.engine)
     res = reproduce(settings, args.out, baselines=not args.no_baselines,
                     beyond=not args.no_beyond, deep=args.deep, progress=not args.no_progress,
-                    store=args.store)
+                    store=args.store, study_report=not args.no_study_report)
     t = res["timings"]
     lines = [f"cartpos reproduce: {settings.seeds} seeds x {len(settings.integrators)} "
              f"integrators ({t['runs']} runs, engine {t['engine']}, store {res['store']}) "

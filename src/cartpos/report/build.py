@@ -131,6 +131,7 @@ def reproduce(
     deep: bool = False,
     progress: bool = True,
     store: Path | str | None = None,
+    study_report: bool = True,
 ) -> dict:
     """Run the study and write the report folder.
 
@@ -148,6 +149,8 @@ def reproduce(
         Show a progress bar on stderr.
     store : path, optional
         The study's SQLite store (default :func:`default_store`).
+    study_report : bool
+        Also write the study's comparison report into ``study/``.
 
     Returns
     -------
@@ -162,7 +165,7 @@ def reproduce(
     t_train = time.perf_counter() - t0
     n_fig = FIGURES_PER_INTEGRATOR * len(settings.integrators) + 1
     n_hooks = int(baselines) + int(beyond)
-    total = n_fig + n_hooks + 3
+    total = n_fig + n_hooks + 2 + int(study_report)
     bar = tqdm(total=total, desc="cartpos reproduce", unit="task", file=sys.stderr,
                disable=not progress, dynamic_ncols=True)
     try:
@@ -204,13 +207,14 @@ def reproduce(
                     extra.append(section)
                 hook_s[name] = time.perf_counter() - t_hook
                 bar.update(1)
-            bar.set_postfix_str("study report")
-            t_study = time.perf_counter()
-            (stage / STUDY_DIR).mkdir()
-            render_study(study.spec, study.cells, stage / STUDY_DIR, store.name)
-            extra.append(study_section(study, store))
-            hook_s["study"] = time.perf_counter() - t_study
-            bar.update(1)
+            if study_report:
+                bar.set_postfix_str("study report")
+                t_study = time.perf_counter()
+                (stage / STUDY_DIR).mkdir()
+                render_study(study.spec, study.cells, stage / STUDY_DIR, store.name)
+                extra.append(study_section(study, store))
+                hook_s["study"] = time.perf_counter() - t_study
+                bar.update(1)
             bar.set_postfix_str("report")
             timing = {"total_s": time.perf_counter() - t0, "train_s": t_train,
                       "figures_s": t_fig, "sections_s": hook_s,
