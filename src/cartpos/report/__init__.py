@@ -6,9 +6,23 @@ Modules: :mod:`~cartpos.report.runs` (train many runs: compiled engine or refere
 finding and comparison tables), :mod:`~cartpos.report.figures`,
 :mod:`~cartpos.report.markdown`, :mod:`~cartpos.report.html`, :mod:`~cartpos.report.hooks`
 (where other sections plug in) and :mod:`~cartpos.report.build` (writes the folder).
+
+The names below are imported on first use, so that ``cartpos.report.runs`` (which the study
+runner uses to train) loads without matplotlib and the rest of the report.
 """
 
-from cartpos.report.build import OUTPUT_FILES, reproduce
-from cartpos.report.study import Settings, default_seeds
+from __future__ import annotations
+
+import importlib
+
+_LAZY = {"OUTPUT_FILES": "cartpos.report.build", "reproduce": "cartpos.report.build",
+         "Settings": "cartpos.report.study", "default_seeds": "cartpos.report.study"}
 
 __all__ = ["OUTPUT_FILES", "Settings", "default_seeds", "reproduce"]
+
+
+def __getattr__(name: str):
+    """Import :data:`__all__` names lazily."""
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,216 @@
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cartpos.cli.main import main
+from cartpos.locks import BusyError
+from cartpos.study import spec as spec_mod
+from cartpos.study.runner import execute_chunk, plan_chunks, run_study
+from cartpos.study.spec import study_from_dict
+from cartpos.study.store import ARRAYS, decode, open_reader, open_writer
+
+TINY = {"name": "tiny", "seeds": "0:6", "base": {"samples": 3},
+        "grid": {"integrator": ["paper-code", "euler"]},
+        "arm": [{"name": "R1", "reward": "quadratic"}, {"name": "R3", "reward": "sparse"}],
+        "measure": {"eval_carts": [[-1.01, 10.0]]}}
+
+
+def _toml(d: dict) -> str:
+    lines = [f'name = "{d["name"]}"', f'seeds = "{d["seeds"]}"']
+    if "chunk_size" in d:
+        lines.append(f"chunk_size = {d['chunk_size']}")
+    lines.append("[base]")
+    lines += [f"{k} = {v!r}".replace("'", '"') for k, v in d["base"].items()]
+    lines.append("[grid]")
+    lines += [f"{k} = {v!r}".replace("'", '"') for k, v in d["grid"].items()]
+    for arm in d["arm"]:
+        lines.append("[[arm]]")
+        lines += [f"{k} = {v!r}".replace("'", '"') for k, v in arm.items()]
+    lines += ["[measure]", f"eval_carts = {d['measure']['eval_carts']!r}"]
+    return "\n".join(lines) + "\n"
+
+
+def _dump(path) -> list:
+    r = open_reader(path)
+    try:
+        assert r.integrity() == "ok"
+        return r.dump()
+    finally:
+        r.close()
+
+
+@pytest.fixture(scope="module")
+def tiny_store(tmp_path_factory):
+    path = tmp_path_factory.mktemp("s") / "tiny.sqlite"
+    res = run_study(study_from_dict(TINY), path, progress=False)
+    assert res.new == 24 and res.total == 24
+    return path
+
+
+def test_rows_round_trip_exactly(tiny_store):
+    from cartpos.engine import train_batch
+
+    study = study_from_dict(TINY)
+    cell = study.find("R3", integrator="euler")
+    r = open_reader(tiny_store)
+    (seed, metrics, curve, pos, ev), *_ = list(r.read(
+        cell.config_id, ("metrics", "learning_curve", "greedy_positions", "eval_positions"),
+        seeds=[4]))
+    r.close()
+    b = train_batch([cell.run_config(4)], keep_samples=(1,), eval_carts=[[-1.01, 10.0]])
+    assert seed == 4
+    assert curve.tobytes() == b.learning_curves[0].tobytes()
+    assert pos.tobytes() == b.greedy_rollout(0).positions.tobytes()
+    assert np.array_equal(ev.reshape(1, -1), b.eval_positions[0], equal_nan=True)
+    assert metrics["total_steps"] == int(b.total_steps[0])
+    assert metrics["final_reward"] == float(b.learning_curves[0, -1])
+
+
+def test_rows_do_not_depend_on_chunking_order_or_engine(tiny_store, tmp_path):
+    study = study_from_dict(TINY)
+    chunks = plan_chunks(study, set(), chunk_size=5)
+    assert [len(c) for c in chunks] == [5, 5, 5, 5, 4]
+    rows = {}
+    for c in reversed(chunks):
+        for row in execute_chunk(c):
+            rows[(row.config_id, row.seed)] = row.values()
+    assert sorted(rows.values()) == _dump(tiny_store)
+    # the plain-Python reference loop writes the same bytes
+    small = {**TINY, "seeds": "0:2", "grid": {"integrator": ["euler"]}}
+    ref = tmp_path / "ref.sqlite"
+    fast = tmp_path / "fast.sqlite"
+    run_study(study_from_dict(small), ref, progress=False, engine="reference")
+    run_study(study_from_dict(small), fast, progress=False, chunk_size=1)
+    assert _dump(ref) == _dump(fast)
+
+
+def test_resume_adds_only_missing_seeds_and_arms(tmp_path):
+    path = tmp_path / "s.sqlite"
+    few = {**TINY, "seeds": "0:2"}
+    assert run_study(study_from_dict(few), path, progress=False).new == 8
+    assert run_study(study_from_dict(few), path, progress=False).new == 0
+    assert run_study(study_from_dict({**few, "seeds": "0:3"}), path, progress=False).new == 4
+    more = {**few, "seeds": "0:3", "arm": [*TINY["arm"], {"name": "R2", "reward": "tent"}]}
+    assert run_study(study_from_dict(more), path, progress=False).new == 6
+    r = open_reader(path)
+    assert sorted(r.counts().values()) == [3] * 6
+    r.close()
+
+
+def test_changed_eval_carts_and_other_study_are_refused(tiny_store, capsys):
+    with pytest.raises(ValueError, match="was written with eval_carts"):
+        run_study(study_from_dict({**TINY, "measure": {"eval_carts": []}}), tiny_store,
+                  progress=False)
+    with pytest.raises(ValueError, match="was written with study"):
+        run_study(study_from_dict({**TINY, "name": "other"}), tiny_store, progress=False)
+
+
+def test_second_writer_is_refused_and_readers_work_meanwhile(tmp_path, monkeypatch, capsys):
+    f = tmp_path / "tiny.toml"
+    f.write_text(_toml({**TINY, "seeds": "0:2"}))
+    store = tmp_path / "s.sqlite"
+    monkeypatch.chdir(tmp_path)
+    assert main(["study", "run", str(f), "--store", str(store), "--no-progress"]) == 0
+    capsys.readouterr()
+    with open_writer(store, "tiny"):
+        assert main(["study", "run", str(f), "--store", str(store), "--seeds", "0:3",
+                     "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "in use by another cartpos process" in err
+        with pytest.raises(BusyError):
+            with open_writer(store, "tiny"):
+                pass
+        assert main(["study", "status", str(f), "--store", str(store)]) == 0
+        out = capsys.readouterr().out
+        assert "8 of 8 runs done, 0 missing" in out and "R3 · euler" in out
+    assert len(_dump(store)) == 8
+
+
+def test_user_reward_runs_in_the_reference_loop(tmp_path, monkeypatch):
+    (tmp_path / "my_rewards_mod.py").write_text(
+        "def near(x, r):\n    return 1.0 if abs(x - r) < 0.5 else 0.0\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    d = {**TINY, "seeds": "0:2", "grid": {"integrator": ["paper-code"]},
+         "arm": [{"name": "near", "reward": "my_rewards_mod:near"}]}
+    study = study_from_dict(d)
+    chunks = plan_chunks(study, set())
+    assert [c.engine for c in chunks] == ["reference"]
+    rows = execute_chunk(chunks[0])
+    from cartpos.agents.qlearning import train_reference
+
+    ref = train_reference(study.cells[0].run_config(1))
+    curve = decode("learning_curve", rows[1].arrays[list(ARRAYS).index("learning_curve")])
+    assert curve.tobytes() == ref.learning_curve.tobytes()
+
+
+def test_progress_shows_the_engine_stage_before_the_bar(tmp_path, monkeypatch, capsys):
+    f = tmp_path / "tiny.toml"
+    f.write_text(_toml({**TINY, "seeds": "0:2"}))
+    monkeypatch.chdir(tmp_path)
+    assert main(["study", "run", str(f)]) == 0
+    err = capsys.readouterr().err
+    stage = err.index("loading the training engine")
+    assert "engine ready in" in err and stage < err.index("training:")
+    assert "8/8 runs" in err
+    assert (tmp_path / "results" / "tiny.sqlite").exists()
+
+
+def _count(path: Path) -> int:
+    if not path.exists():
+        return 0
+    try:
+        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5)
+        try:
+            return conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+        finally:
+            conn.close()
+    except sqlite3.OperationalError:  # the table is not created yet
+        return 0
+
+
+def test_sigkill_at_any_moment_loses_nothing_committed(tmp_path):
+    """Kill ``cartpos study run`` with SIGKILL at several moments, rerun, compare to the bit."""
+    d = {**TINY, "seeds": "0:100", "chunk_size": 6, "base": {"samples": 100}}
+    f = tmp_path / "kill.toml"
+    f.write_text(_toml(d))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(Path(spec_mod.__file__).resolve().parents[2]), os.environ.get("PYTHONPATH", "")])}
+    cmd = [sys.executable, "-m", "cartpos.cli.main", "study", "run", str(f), "--no-progress"]
+    whole = tmp_path / "whole.sqlite"
+    subprocess.run([*cmd, "--store", str(whole)], check=True, env=env, capture_output=True)
+    expected = _dump(whole)
+    assert len(expected) == 400
+
+    store = tmp_path / "killed.sqlite"
+    seen: set = set()
+    # moments: during start-up (no row yet), then after a growing number of stored runs
+    for threshold in (None, 1, 200):
+        proc = subprocess.Popen([*cmd, "--store", str(store)], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        t0 = time.monotonic()
+        while proc.poll() is None and time.monotonic() - t0 < 60:
+            if threshold is None and time.monotonic() - t0 > 0.3:
+                break
+            if threshold is not None and _count(store) >= threshold:
+                break
+            time.sleep(0.005)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        if not store.exists():
+            continue
+        rows = _dump(store)  # integrity_check passes after every kill
+        keys = [(r[0], r[1]) for r in rows]
+        assert len(keys) == len(set(keys))  # no duplicate
+        assert seen <= set(keys)  # nothing committed is ever lost
+        assert all(r in expected for r in rows)  # every stored run is final, to the bit
+        seen = set(keys)
+    assert len(seen) < 400  # the kills did interrupt the study
+    subprocess.run([*cmd, "--store", str(store)], check=True, env=env, capture_output=True)
+    assert _dump(store) == expected

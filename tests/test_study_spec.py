@@ -1,0 +1,138 @@
+import re
+from pathlib import Path
+
+import pytest
+
+from cartpos.cli.main import main
+from cartpos.config import TrainConfig
+from cartpos.study.spec import StudyError, builtin_studies, load_study, study_from_dict
+
+GOOD = """
+name = "t"
+seeds = "0:4"
+[base]
+samples = 2
+[grid]
+integrator = ["paper-code", "euler"]
+[[arm]]
+name = "R1"
+reward = "R1"
+[[arm]]
+name = "R3"
+reward = "sparse"
+dt = 0.1
+exit_within = 20
+"""
+
+
+def _expr_supported() -> bool:
+    from cartpos.rewards import get_reward
+
+    try:
+        get_reward("expr:x")
+    except ValueError:
+        return False
+    return True
+
+
+def test_good_file_expands_arms_and_grid(tmp_path):
+    f = tmp_path / "t.toml"
+    f.write_text(GOOD)
+    s = load_study(f)
+    assert s.arms == ("R1 · paper-code", "R1 · euler", "R3 · paper-code", "R3 · euler")
+    assert s.n_runs == 16 and list(s.seeds) == [0, 1, 2, 3]
+    c = s.find("R3", integrator="euler")
+    assert c.config == TrainConfig(reward="sparse", integrator="euler", dt=0.1, samples=2)
+    assert c.exit_within == 20 and s.find("R1", integrator="euler").exit_within == 50
+    assert c.config_id == c.config.record_id() and c.run_config(3).seed == 3
+    assert len({x.config_id for x in s.cells}) == 4
+    assert load_study(f, seeds=range(5, 7)).seeds == range(5, 7)
+
+
+def test_strata_make_cells_of_one_arm():
+    s = study_from_dict({"name": "s", "seeds": "0:2", "strata": ["integrator"],
+                         "grid": {"integrator": ["euler", "exact"], "lr": [0.1, 0.2]}})
+    assert s.arms == ("lr=0.1", "lr=0.2")
+    assert [c.stratum for c in s.arm_cells("lr=0.1")] == ["euler", "exact"]
+
+
+def test_voltage_sets_and_expression_key():
+    s = study_from_dict({"name": "v", "seeds": "0:1",
+                         "grid": {"voltages": ["step:2.5", [-1, 0, 1]]}})
+    assert [c.config.voltages for c in s.cells] == [(-5.0, -2.5, 0.0, 2.5, 5.0),
+                                                    (-1.0, 0.0, 1.0)]
+    assert s.arms == ("voltages=-5,-2.5,0,2.5,5", "voltages=-1,0,1")
+    if _expr_supported():
+        s = study_from_dict({"name": "e", "seeds": "0:1",
+                             "arm": [{"name": "A", "reward_expr": "-(x_next - r)**2"}]})
+        assert s.cells[0].config.reward == "expr:-(x_next - r)**2"
+
+
+def test_builtin_studies_load():
+    shipped = builtin_studies()
+    assert set(shipped) >= {"paper", "reward-shaping", "hyperparameters"}
+    paper = load_study("paper")
+    assert paper.n_runs == 9000 and len(paper.arms) == 9
+    hyper = load_study("hyperparameters")
+    assert len(hyper.arms) == 27 and hyper.arms[0] == "lr=0.02 · gamma=0.5 · n_train=10000"
+    # a checkout's studies/ is the package's folder
+    checkout = Path(__file__).resolve().parents[1] / "studies" / "paper.toml"
+    assert load_study(checkout).cells == paper.cells
+    if _expr_supported():
+        shaping = load_study("reward-shaping")
+        assert shaping.strata_keys == ("integrator",) and len(shaping.arms) == 6
+
+
+BAD = [
+    ('name = "t"\nseeds = "0:4"\nfoo = 1\n', "unknown key 'foo'"),
+    ('name = "t"\nseeds = "0:4"\n[base]\nlearning_rate = 0.1\n', "unknown key 'learning_rate'"),
+    ('name = "t"\nseeds = "0:4"\n[base]\nlr = "fast"\n', "lr must be a number, got 'fast'"),
+    ('name = "t"\nseeds = "0:4"\n[base]\nsamples = 2.5\n', "samples must be an integer"),
+    ('name = "t"\nseeds = "0:4"\n[grid]\nlr = []\n', "[grid] lr: the grid entry is empty"),
+    ('name = "t"\nseeds = "0:4"\n[grid]\nlr = 0.1\n', "must be a list of values"),
+    ('name = "t"\nseeds = "5:2"\n', "'5:2' is reversed or empty"),
+    ('name = "t"\nseeds = "0-4"\n', "seeds must be 'A:B'"),
+    ('name = "t"\n', "seeds is missing"),
+    ('name = "t"\nseeds = "0:4"\n[base]\nlr = 2.0\n', "lr must lie in (0, 1], got 2.0"),
+    ('name = "t"\nseeds = "0:4"\n[base]\nintegrator = "rk4"\n', "unknown integrator 'rk4'"),
+    ('name = "t"\nseeds = "0:4"\n[[arm]]\nname = "A"\nreward = "nosuchmod_xyz:fn"\n',
+     "cannot import module 'nosuchmod_xyz'"),
+    ('name = "t"\nseeds = "0:4"\n[[arm]]\nname = "A"\nreward_expr = "x +* 2"\n', "x +* 2"),
+    ('name = "t"\nseeds = "0:4"\n[[arm]]\nname = "A"\n[[arm]]\nname = "A"\n',
+     "two arms are named 'A'"),
+    ('name = "t"\nseeds = "0:4"\n[[arm]]\nname = "A"\n[[arm]]\nname = "B"\n',
+     "have the same config"),
+    ('name = "t"\nseeds = "0:4"\nstrata = ["lr"]\n', "strata names 'lr'"),
+    ('name = "t"\nseeds = "0:4"\n[measure]\nexit_within = 80\n', "exit_within 80 exceeds"),
+    ('name = "t"\nseeds = "0:4"\n[measure]\neval_carts = [1.0]\n', "eval_carts must be"),
+    ('name = "t"\nseeds = "0:4"\n[base]\nreward = "R1"\nreward_expr = "x"\n',
+     "reward or reward_expr, not both"),
+    ('name = "t"\nseeds = "0:4"\n[base]\nlr = 0.1\n[grid]\nlr = [0.2]\n', "both in [base]"),
+    ('name = "a b"\nseeds = "0:4"\n', "name must be a string of letters"),
+    ('name = "t"\nseeds = "0:4"\n[base\n', "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("text, match", BAD)
+@pytest.mark.parametrize("command", ["run", "status"])
+def test_malformed_study_exits_2_one_line_nothing_written(tmp_path, monkeypatch, capsys,
+                                                          text, match, command):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    monkeypatch.chdir(tmp_path)
+    assert main(["study", command, str(f), "--no-progress"] if command == "run"
+                else ["study", command, str(f)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and match in err, err
+    assert err.startswith(f"cartpos study: error: study file {str(f)!r}")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
+
+
+def test_missing_file_names_the_builtins(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["study", "run", "nope.toml"]) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"study file 'nope.toml' not found \(built-in studies: .*paper", err)
+    with pytest.raises(StudyError, match="seeds"):
+        study_from_dict({"name": "x", "seeds": 3})
+    assert list(tmp_path.iterdir()) == []
