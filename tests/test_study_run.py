@@ -75,7 +75,7 @@ def test_rows_round_trip_exactly(tiny_store):
 
 def test_rows_do_not_depend_on_chunking_order_or_engine(tiny_store, tmp_path):
     study = study_from_dict(TINY)
-    chunks = plan_chunks(study, set(), chunk_size=5)
+    chunks = list(plan_chunks(study, None, chunk_size=5))
     assert [len(c) for c in chunks] == [5, 5, 5, 5, 4]
     rows = {}
     for c in reversed(chunks):
@@ -140,7 +140,7 @@ def test_user_reward_runs_in_the_reference_loop(tmp_path, monkeypatch):
     d = {**TINY, "seeds": "0:2", "grid": {"integrator": ["paper-code"]},
          "arm": [{"name": "near", "reward": "my_rewards_mod:near"}]}
     study = study_from_dict(d)
-    chunks = plan_chunks(study, set())
+    chunks = list(plan_chunks(study))
     assert [c.engine for c in chunks] == ["reference"]
     rows = execute_chunk(chunks[0])
     from cartpos.agents.qlearning import train_reference

@@ -88,10 +88,8 @@ def status_record(study, store_path: Path) -> dict:
     try:
         counts = {}
         if store is not None:
-            done = store.done({c.config_id for c in study.cells})
-            for cid, seed in done:
-                if seed in study.seeds:
-                    counts[cid] = counts.get(cid, 0) + 1
+            for c in study.cells:
+                counts[c.config_id] = len(store.done_seeds(c.config_id, study.seeds))
     finally:
         if store is not None:
             store.close()

@@ -26,8 +26,8 @@ from cartpos.config import TrainConfig
 from cartpos.engine.batch import check_engine_config
 from cartpos.errors import ConfigError
 from cartpos.study.measure import run_row
-from cartpos.study.spec import Study
-from cartpos.study.store import Row, open_writer
+from cartpos.study.spec import Cell, Study
+from cartpos.study.store import Row, Store, open_writer
 
 REFERENCE_CHUNK = 8
 """Runs per chunk for rewards the compiled engine cannot run (the reference loop is slow)."""
@@ -104,29 +104,35 @@ class LocalBackend:
             yield chunk, execute_chunk(chunk)
 
 
-def missing_runs(study: Study, done: set[tuple[str, int]]) -> list[tuple[TrainConfig, str]]:
-    """The study's runs not in ``done``, as ``(config, engine)``, cells in order, then seeds."""
-    out = []
+def _done(store: Store | None, cell: Cell, seeds: range) -> set[int]:
+    return set() if store is None else store.done_seeds(cell.config_id, seeds)
+
+
+def count_missing(study: Study, store: Store | None) -> tuple[int, int]:
+    """Number of missing runs and their work (sum of ``max_steps``)."""
+    runs = work = 0
     for cell in study.cells:
-        cid = cell.config_id
-        engine = engine_for(cell.config)
-        for seed in study.seeds:
-            if (cid, seed) not in done:
-                out.append((cell.run_config(seed), engine))
-    return out
+        n = len(study.seeds) - len(_done(store, cell, study.seeds))
+        runs += n
+        work += n * cell.config.max_steps
+    return runs, work
 
 
-def plan_chunks(study: Study, done: set[tuple[str, int]], chunk_size: int | None = None,
-                engine: str = "auto") -> list[Chunk]:
-    """Cut the missing runs into chunks of one protocol and one engine each.
+def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None = None,
+                engine: str = "auto") -> Iterator[Chunk]:
+    """Cut the runs the store lacks into chunks, lazily (memory: one chunk at a time).
+
+    Runs are taken cell by cell (the file's order), seeds in order; a chunk holds runs of
+    one protocol (``samples``, ``rounds``, ``steps``) and one engine, so a change of either
+    between cells closes it early.
 
     Parameters
     ----------
     study : Study
-    done : set of (str, int)
-        Keys already stored.
+    store : Store, optional
+        Which runs are done (``None``: none).
     chunk_size : int, optional
-        Runs per chunk (default ``study.chunk_size``; :data:`REFERENCE_CHUNK` at most for the
+        Runs per chunk (default ``study.chunk_size``; at most :data:`REFERENCE_CHUNK` for the
         reference loop).
     engine : {"auto", "reference"}
         ``reference`` forces the plain-Python loop for every run.
@@ -134,26 +140,36 @@ def plan_chunks(study: Study, done: set[tuple[str, int]], chunk_size: int | None
     size = int(chunk_size or study.chunk_size)
     if size < 1:
         raise ConfigError(f"chunk size must be >= 1, got {chunk_size!r}")
-    groups: dict[tuple, list[TrainConfig]] = {}
-    for config, eng in missing_runs(study, done):
-        eng = "reference" if engine == "reference" else eng
-        key = (eng, config.samples, config.rounds, config.steps)
-        groups.setdefault(key, []).append(config)
-    chunks: list[Chunk] = []
-    for (eng, *_), configs in groups.items():
-        step = size if eng == "compiled" else min(size, REFERENCE_CHUNK)
-        for lo in range(0, len(configs), step):
-            chunks.append(Chunk(len(chunks), tuple(c.to_dict() for c in configs[lo:lo + step]),
-                                study.eval_carts, eng))
-    return chunks
+    index = 0
+    pending: list[dict] = []
+    key = None
+    for cell in study.cells:
+        eng = "reference" if engine == "reference" else engine_for(cell.config)
+        c = cell.config
+        cell_key = (eng, c.samples, c.rounds, c.steps)
+        limit = size if eng == "compiled" else min(size, REFERENCE_CHUNK)
+        if pending and cell_key != key:
+            yield Chunk(index, tuple(pending), study.eval_carts, key[0])
+            index, pending = index + 1, []
+        key = cell_key
+        done = _done(store, cell, study.seeds)
+        for seed in study.seeds:
+            if seed in done:
+                continue
+            pending.append(cell.run_config(seed).to_dict())
+            if len(pending) == limit:
+                yield Chunk(index, tuple(pending), study.eval_carts, eng)
+                index, pending = index + 1, []
+    if pending:
+        yield Chunk(index, tuple(pending), study.eval_carts, key[0])
 
 
-def warm_up(chunks: list[Chunk], say: Callable[[str], None]) -> float:
+def warm_up(study: Study, say: Callable[[str], None]) -> float:
     """Load (or compile, on first use) the compiled engine before any progress bar starts.
 
-    Trains one tiny run; returns the seconds it took. Does nothing if no chunk needs the engine.
+    Trains one tiny run; returns the seconds it took. Does nothing if no cell needs the engine.
     """
-    if not any(c.engine == "compiled" for c in chunks):
+    if not any(engine_for(c.config) == "compiled" for c in study.cells):
         return 0.0
     from cartpos.engine import train_batch
 
@@ -173,13 +189,13 @@ class Progress:
     and short runs correctly; the counts beside it are runs.
     """
 
-    def __init__(self, chunks: list[Chunk], show: bool):
+    def __init__(self, runs: int, work: int, show: bool):
         from tqdm import tqdm
 
-        self.runs = sum(len(c) for c in chunks)
+        self.runs = runs
         self.done = 0
         self.t0 = time.perf_counter()
-        self.bar = tqdm(total=sum(c.work for c in chunks), file=sys.stderr, disable=not show,
+        self.bar = tqdm(total=work, file=sys.stderr, disable=not show,
                         desc="training", dynamic_ncols=True, unit="step", unit_scale=True,
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| "
                                    "[{elapsed}<{remaining}{postfix}]")
@@ -246,17 +262,17 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
     store_path = Path(store_path)
     with open_writer(store_path, study.name) as store:
         store.check_meta({"eval_carts": [list(c) for c in study.eval_carts]})
-        done = store.done({c.config_id for c in study.cells})
-        chunks = plan_chunks(study, done, chunk_size, engine)
-        new = sum(len(c) for c in chunks)
-        warm = warm_up(chunks, say) if chunks else 0.0
-        bar = Progress(chunks, progress and bool(chunks))
+        new, work = count_missing(study, store)
+        warm = warm_up(study, say) if new and engine != "reference" else 0.0
+        bar = Progress(new, work, progress and bool(new))
+        n_chunks = 0
         try:
-            for chunk, rows in backend.run(chunks):
+            for chunk, rows in backend.run(plan_chunks(study, store, chunk_size, engine)):
                 assert len(rows) == len(chunk), "a backend must return one row per run"
                 store.write_rows(rows)
                 bar.update(chunk)
+                n_chunks += 1
         finally:
             bar.close()
-    return RunSummary(store_path, study.n_runs, new, len(chunks), time.perf_counter() - t0,
+    return RunSummary(store_path, study.n_runs, new, n_chunks, time.perf_counter() - t0,
                       warm)

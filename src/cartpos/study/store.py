@@ -140,13 +140,14 @@ class Store:
                                       fresh.items())
 
     # ------------------------------------------------------------------ runs
-    def done(self, config_ids: Iterable[str] | None = None) -> set[tuple[str, int]]:
-        """Keys ``(config_id, seed)`` of the stored runs (of ``config_ids`` if given)."""
-        rows = self.conn.execute("SELECT config_id, seed FROM runs")
-        if config_ids is None:
-            return {(c, int(s)) for c, s in rows}
-        wanted = set(config_ids)
-        return {(c, int(s)) for c, s in rows if c in wanted}
+    def done_seeds(self, config_id: str, seeds: range | None = None) -> set[int]:
+        """Seeds of ``config_id`` in the store (within ``seeds`` if given)."""
+        sql = "SELECT seed FROM runs WHERE config_id = ?"
+        args: list = [config_id]
+        if seeds is not None:
+            sql += " AND seed >= ? AND seed < ?"
+            args += [seeds.start, seeds.stop]
+        return {int(s) for (s,) in self.conn.execute(sql, args)}
 
     def counts(self) -> dict[str, int]:
         """Number of stored runs per ``config_id``."""
