@@ -35,6 +35,7 @@ round lengths and whether each round left the bounds (``rounds`` each), from whi
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -42,7 +43,6 @@ import numpy as np
 from cartpos.agents.schedules import epsilon_schedule
 from cartpos.config import TrainConfig
 from cartpos.engine.batch import BatchResult
-from cartpos.io import dumps
 from cartpos.metrics import converged_after, rollout_metrics, trajectory_metrics
 from cartpos.study.store import ARRAYS, Row, encode
 
@@ -65,12 +65,6 @@ def epsilon_zero_step(cfg: TrainConfig) -> int:
         zero = np.flatnonzero(eps <= 0.0)
         _ZERO[key] = int(zero[0]) if zero.size else n
     return _ZERO[key]
-
-
-def left_bounds(positions: np.ndarray, cfg: TrainConfig) -> bool:
-    """Whether a NaN-padded round trajectory ended outside ``[x_min, x_max]``."""
-    x = positions[~np.isnan(positions)]
-    return bool(x.size and (x[-1] < cfg.x_min or x[-1] > cfg.x_max))
 
 
 def _cycle_voltages(voltages: np.ndarray, m: dict) -> list[float] | None:
@@ -121,13 +115,33 @@ def run_metrics(batch: BatchResult, i: int) -> dict:
     return m
 
 
-def run_row(batch: BatchResult, i: int) -> Row:
-    """Run ``i`` of ``batch`` (trained with ``keep_samples`` holding 1 first) as a store row."""
+def to_json(metrics: dict) -> str:
+    """Metrics as compact JSON: floats exactly (``repr``), NaN and infinities as ``null``."""
+    return json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                       for k, v in metrics.items()}, sort_keys=True, separators=(",", ":"),
+                      allow_nan=False)
+
+
+def run_row(batch: BatchResult, i: int, config: dict, config_id: str) -> Row:
+    """Run ``i`` of ``batch`` (trained with ``keep_samples`` holding 1 first) as a store row.
+
+    Parameters
+    ----------
+    batch : BatchResult
+    i : int
+    config : dict
+        ``batch.configs[i].to_dict()``.
+    config_id : str
+        Its key: the ``record_id()`` of the config with seed 0.
+    """
     cfg = batch.configs[i]
     assert batch.kept_samples and batch.kept_samples[0] == 1, "sample 1 must be kept first"
+    assert config["seed"] == cfg.seed
     ro = batch.greedy_rollout(i)
+    lengths = batch.round_lengths[i, :cfg.rounds]
     first = batch.kept_positions[i, 0]
-    exits = np.array([left_bounds(first[j], cfg) for j in range(cfg.rounds)])
+    last = first[np.arange(cfg.rounds), lengths]  # round j ends at positions[lengths[j]]
+    exits = (last < cfg.x_min) | (last > cfg.x_max)
     n_eval = 0 if batch.eval_positions is None else batch.eval_positions.shape[1]
     arrays = {
         "learning_curve": batch.learning_curves[i],
@@ -137,13 +151,13 @@ def run_row(batch: BatchResult, i: int) -> Row:
         "greedy_rewards": ro.rewards,
         "eval_positions": (batch.eval_positions[i] if n_eval else np.zeros(0)),
         "eval_voltages": (batch.eval_voltages[i] if n_eval else np.zeros(0)),
-        "sample1_lengths": batch.round_lengths[i, :cfg.rounds],
+        "sample1_lengths": lengths,
         "sample1_exits": exits,
     }
     return Row(
-        config_id=cfg.replace(seed=0).record_id(),
+        config_id=config_id,
         seed=cfg.seed,
-        config=dumps(cfg.to_dict(), indent=None),
-        metrics=dumps(run_metrics(batch, i), indent=None),
+        config=json.dumps(config, sort_keys=True, separators=(",", ":")),
+        metrics=to_json(run_metrics(batch, i)),
         arrays=tuple(encode(name, arrays[name]) for name in ARRAYS),
     )

@@ -13,6 +13,9 @@ from cartpos.io import write_bytes
 DPI = 150
 """Resolution of the PNGs (dots per inch)."""
 
+LINESTYLES = ("-", "--", ":", "-.")
+"""Line styles cycled over arms, so that arms whose curves coincide stay visible."""
+
 
 def save(fig: Figure, path: Path) -> Path:
     """Write ``fig`` as a PNG atomically (no timestamp metadata: same data, same bytes)."""
@@ -71,8 +74,9 @@ def profiles(curves: dict[str, tuple[str, np.ndarray, dict[str, np.ndarray]]],
     arms = list(next(iter(curves.values()))[2])
     colors = dict(zip(arms, _colors(len(arms)), strict=True))
     for ax, (_, (label, taus, shares)) in zip(axes, curves.items(), strict=True):
-        for arm, y in shares.items():
-            ax.step(taus, y, where="post", color=colors[arm], lw=1.2, label=arm)
+        for k, (arm, y) in enumerate(shares.items()):
+            ax.step(taus, y, where="post", color=colors[arm], lw=1.4, alpha=0.85, label=arm,
+                    ls=LINESTYLES[k % len(LINESTYLES)])
         ax.set_xlabel(label)
         ax.set_ylabel("share of runs at most tau")
         ax.set_ylim(-0.02, 1.02)

@@ -147,14 +147,18 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
         poi[key] = {"label": m.label, "unit": m.unit, "lower_is_better": m.lower_is_better,
                     "matrix": matrix}
 
+    def never_as_nan(cid: str, key: str) -> np.ndarray:
+        v = values[cid]
+        return np.where(v["has_steady"] > 0, v[key], np.nan)
+
     profiles = {}
     for key in CRITERIA:
-        allv = np.concatenate([values[c.config_id][key] for c in study.cells])
+        allv = np.concatenate([never_as_nan(c.config_id, key) for c in study.cells])
         finite = allv[np.isfinite(allv)]
         hi = float(finite.max()) if finite.size else 1.0
         taus = np.linspace(0.0, hi if hi > 0 else 1.0, 101)
         profiles[key] = {"taus": taus.tolist(), "arms": {
-            arm: compare.profile([values[c.config_id][key] for c in study.arm_cells(arm)],
+            arm: compare.profile([never_as_nan(c.config_id, key) for c in study.arm_cells(arm)],
                                  taus).tolist() for arm in study.arms}}
     done = sum(len(r) for r in cells.values())
     return {"study": study.name, "title": study.title, "source": study.source,

@@ -43,6 +43,8 @@ class Chunk:
         Position in the plan (for messages only; rows do not depend on it).
     configs : tuple of dict
         :meth:`TrainConfig.to_dict` of each run (seed included): plain, picklable data.
+    config_ids : tuple of str
+        Each run's store key (``record_id()`` of its config with seed 0).
     eval_carts : tuple of (float, float)
         Carts on which each greedy policy is also rolled out.
     engine : str
@@ -51,6 +53,7 @@ class Chunk:
 
     index: int
     configs: tuple[dict, ...]
+    config_ids: tuple[str, ...]
     eval_carts: tuple[tuple[float, float], ...]
     engine: str
 
@@ -83,7 +86,8 @@ def execute_chunk(chunk: Chunk) -> list[Row]:
     configs = [TrainConfig.from_dict(c) for c in chunk.configs]
     carts = np.asarray(chunk.eval_carts, dtype=float).reshape(-1, 2)
     batch = train_many(configs, (1,), carts, engine=chunk.engine)
-    return [run_row(batch, i) for i in range(len(configs))]
+    return [run_row(batch, i, chunk.configs[i], chunk.config_ids[i])
+            for i in range(len(configs))]
 
 
 class Backend(Protocol):
@@ -141,27 +145,33 @@ def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None
     if size < 1:
         raise ConfigError(f"chunk size must be >= 1, got {chunk_size!r}")
     index = 0
-    pending: list[dict] = []
+    pending: list[tuple[dict, str]] = []
     key = None
+
+    def chunk(eng: str) -> Chunk:
+        return Chunk(index, tuple(c for c, _ in pending), tuple(i for _, i in pending),
+                     study.eval_carts, eng)
+
     for cell in study.cells:
         eng = "reference" if engine == "reference" else engine_for(cell.config)
         c = cell.config
         cell_key = (eng, c.samples, c.rounds, c.steps)
         limit = size if eng == "compiled" else min(size, REFERENCE_CHUNK)
         if pending and cell_key != key:
-            yield Chunk(index, tuple(pending), study.eval_carts, key[0])
+            yield chunk(key[0])
             index, pending = index + 1, []
         key = cell_key
+        base, cid = c.to_dict(), cell.config_id
         done = _done(store, cell, study.seeds)
         for seed in study.seeds:
             if seed in done:
                 continue
-            pending.append(cell.run_config(seed).to_dict())
+            pending.append(({**base, "seed": seed}, cid))
             if len(pending) == limit:
-                yield Chunk(index, tuple(pending), study.eval_carts, eng)
+                yield chunk(eng)
                 index, pending = index + 1, []
     if pending:
-        yield Chunk(index, tuple(pending), study.eval_carts, key[0])
+        yield chunk(key[0])
 
 
 def warm_up(study: Study, say: Callable[[str], None]) -> float:

@@ -42,6 +42,7 @@ the file, where in it, and the bad value.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import re
@@ -119,7 +120,7 @@ class Cell:
     config: TrainConfig
     exit_within: int
 
-    @property
+    @functools.cached_property
     def config_id(self) -> str:
         """Key of the cell's runs in a store: ``record_id()`` of its config with seed 0."""
         return self.config.record_id()
