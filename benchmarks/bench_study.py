@@ -39,6 +39,9 @@ ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"),
                                                     os.environ.get("PYTHONPATH", "")]),
        "MPLBACKEND": "Agg"}
 CMD = [sys.executable, "-m", "cartpos.cli.main"]
+sys.path.insert(0, str(ROOT / "src"))
+from cartpos.study.store import count_runs  # noqa: E402
+
 PAPER_RUNS_PER_SEED = 9
 
 
@@ -61,19 +64,6 @@ def child(args: list[str]) -> dict:
             "grew": peak > before}
 
 
-def count(store: Path) -> int:
-    if not store.exists():
-        return 0
-    try:
-        conn = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=5)
-        try:
-            return conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
-        finally:
-            conn.close()
-    except sqlite3.OperationalError:
-        return 0
-
-
 def steps_of(store: Path) -> int:
     conn = sqlite3.connect(f"file:{store}?mode=ro", uri=True)
     try:
@@ -91,7 +81,7 @@ def throughput(tmp: Path, runs: int, small: int) -> dict:
         print(f"  {seeds * PAPER_RUNS_PER_SEED} runs (load {load()}) ...", flush=True)
         r = child(["study", "run", "paper", "--seeds", f"0:{seeds}", "--store", str(store),
                    "--no-progress"])
-        total = count(store)
+        total = count_runs(store)
         steps = steps_of(store)
         out[n] = {"runs": total, "wall_s": r["wall_s"], "runs_per_s": total / r["wall_s"],
                   "agent_steps_per_s": steps / r["wall_s"], "peak_rss_mib": r["peak_rss_mib"],
@@ -111,12 +101,12 @@ def kill_cost(tmp: Path, kills: int, seeds: int = 400) -> dict:
     for k in range(kills):
         proc = subprocess.Popen(args, env=ENV, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
-        start = count(store)
+        start = count_runs(store)
         target = start + (total - start) * (k + 1) // (kills + 2)
         commits: list[tuple[float, int]] = []
         last = start
         while proc.poll() is None:
-            n = count(store)
+            n = count_runs(store)
             if n != last:
                 commits.append((time.perf_counter(), n))
                 last = n
@@ -127,7 +117,7 @@ def kill_cost(tmp: Path, kills: int, seeds: int = 400) -> dict:
         t_kill = time.perf_counter()
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-        n = count(store)
+        n = count_runs(store)
         if n != last:
             commits.append((t_kill, n))
         conn = sqlite3.connect(f"file:{store}?mode=ro", uri=True)
@@ -145,12 +135,11 @@ def kill_cost(tmp: Path, kills: int, seeds: int = 400) -> dict:
               f"work lost {lost_s:.2f} s, one chunk takes up to {chunk_s:.2f} s", flush=True)
     r = child(["study", "run", "paper", "--seeds", f"0:{seeds}", "--store", str(store),
                "--no-progress"])
-    print(f"  rerun: {r['stdout'].strip()}; store now {count(store)} runs", flush=True)
-    return {"kills": records, "final": count(store)}
+    print(f"  rerun: {r['stdout'].strip()}; store now {count_runs(store)} runs", flush=True)
+    return {"kills": records, "final": count_runs(store)}
 
 
 def expr_speed(tmp: Path, seeds: int) -> dict | None:
-    sys.path.insert(0, str(ROOT / "src"))
     from cartpos.rewards import get_reward
 
     try:

@@ -1,6 +1,5 @@
 import os
 import signal
-import sqlite3
 import subprocess
 import sys
 import time
@@ -14,7 +13,7 @@ from cartpos.locks import BusyError
 from cartpos.study import spec as spec_mod
 from cartpos.study.runner import execute_chunk, plan_chunks, run_study
 from cartpos.study.spec import study_from_dict
-from cartpos.study.store import ARRAYS, decode, open_reader, open_writer
+from cartpos.study.store import ARRAYS, count_runs, decode, open_reader, open_writer
 
 TINY = {"name": "tiny", "seeds": "0:6", "base": {"samples": 3},
         "grid": {"integrator": ["paper-code", "euler"]},
@@ -162,19 +161,6 @@ def test_progress_shows_the_engine_stage_before_the_bar(tmp_path, monkeypatch, c
     assert (tmp_path / "results" / "tiny.sqlite").exists()
 
 
-def _count(path: Path) -> int:
-    if not path.exists():
-        return 0
-    try:
-        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5)
-        try:
-            return conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
-        finally:
-            conn.close()
-    except sqlite3.OperationalError:  # the table is not created yet
-        return 0
-
-
 def test_sigkill_at_any_moment_loses_nothing_committed(tmp_path):
     """Kill ``cartpos study run`` with SIGKILL at several moments, rerun, compare to the bit."""
     d = {**TINY, "seeds": "0:100", "chunk_size": 6, "base": {"samples": 100}}
@@ -198,7 +184,7 @@ def test_sigkill_at_any_moment_loses_nothing_committed(tmp_path):
         while proc.poll() is None and time.monotonic() - t0 < 60:
             if threshold is None and time.monotonic() - t0 > 0.3:
                 break
-            if threshold is not None and _count(store) >= threshold:
+            if threshold is not None and count_runs(store) >= threshold:
                 break
             time.sleep(0.005)
         proc.send_signal(signal.SIGKILL)

@@ -11,8 +11,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from cartpos.cli.train import parse_seeds
-
 
 def add_parser(sub) -> None:
     """Register the ``study`` subcommand and its own subcommands."""
@@ -57,9 +55,9 @@ def add_parser(sub) -> None:
 
 
 def _load(args: argparse.Namespace):
-    from cartpos.study.spec import load_study
+    from cartpos.study.spec import load_study, parse_seed_range
 
-    seeds = parse_seeds(args.seeds) if args.seeds is not None else None
+    seeds = parse_seed_range(args.seeds, "--seeds") if args.seeds is not None else None
     study = load_study(args.file, seeds=seeds)
     store = Path(args.store) if args.store else study.default_store()
     return study, store

@@ -36,6 +36,7 @@ from cartpos.metrics import STEADY_TOL, rollout_metrics
 from cartpos.report.runs import (
     ENGINES,
     BatchResult,
+    _pad,
     engine_available,
     engine_name,
     train_many,
@@ -244,12 +245,6 @@ def paper_study(settings: Settings) -> StudySpec:
     data.setdefault("base", {}).update(samples=settings.samples, rounds=settings.rounds,
                                        steps=settings.steps)
     return study_from_dict(data, str(path))
-
-
-def _pad(a: np.ndarray, n: int) -> np.ndarray:
-    out = np.full(n, np.nan)
-    out[: a.size] = a
-    return out
 
 
 def stored_batch(runs: CellRuns, n_eval: int) -> BatchResult:

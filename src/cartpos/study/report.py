@@ -172,22 +172,14 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
 
 
 # ---------------------------------------------------------------------- markdown
-def _est(e: dict | None) -> str:
+def _est(e: dict | None, form=fmt) -> str:
+    """``value [low, high]`` of an estimate, each number through ``form``; a dash if none."""
     if not e or e.get("value") is None:
         return "–"
     v, lo, hi = e["value"], e.get("low"), e.get("high")
     if lo is None or hi is None or lo == hi == v:
-        return fmt(v)
-    return f"{fmt(v)} [{fmt(lo)}, {fmt(hi)}]"
-
-
-def _share(e: dict | None) -> str:
-    if not e or e.get("value") is None:
-        return "–"
-    v, lo, hi = e["value"], e.get("low"), e.get("high")
-    if lo is None or hi is None or lo == hi == v:
-        return pct(v)
-    return f"{pct(v)} [{pct(lo)}, {pct(hi)}]"
+        return form(v)
+    return f"{form(v)} [{form(lo)}, {form(hi)}]"
 
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
@@ -249,7 +241,7 @@ def markdown(res: dict, figures: dict[str, str], store: str) -> str:
             if m["stat"] == "median":
                 row += [_est(est["median"]), _est(est["iqm"])]
             else:
-                row += [_share(est["mean"])]
+                row += [_est(est["mean"], pct)]
         rows.append(row)
     lines += _table(header, rows)
     if "intervals" in figures:

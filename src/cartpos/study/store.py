@@ -275,3 +275,21 @@ def open_reader(path: Path | str) -> Store | None:
         raise StoreError(f"store {str(path)!r} has schema {version}, this cartpos reads "
                          f"{SCHEMA_VERSION}")
     return Store(conn, path, writable=False)
+
+
+def count_runs(path: Path | str) -> int:
+    """Number of runs in the store at ``path`` (0 if it does not exist or holds no table yet).
+
+    A cheap, lock-free read for progress and monitoring; safe while a writer runs.
+    """
+    path = Path(path)
+    if not path.exists():
+        return 0
+    try:
+        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=BUSY_TIMEOUT_MS / 1000)
+        try:
+            return int(conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+        finally:
+            conn.close()
+    except sqlite3.OperationalError:  # no table yet (the writer is creating the file)
+        return 0
