@@ -133,11 +133,11 @@ def test_second_writer_is_refused_and_readers_work_meanwhile(tmp_path, monkeypat
 
 
 def test_user_reward_runs_in_the_reference_loop(tmp_path, monkeypatch):
-    (tmp_path / "my_rewards_mod.py").write_text(
+    (tmp_path / "cartpos_study_test_rewards.py").write_text(
         "def near(x, r):\n    return 1.0 if abs(x - r) < 0.5 else 0.0\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     d = {**TINY, "seeds": "0:2", "grid": {"integrator": ["paper-code"]},
-         "arm": [{"name": "near", "reward": "my_rewards_mod:near"}]}
+         "arm": [{"name": "near", "reward": "cartpos_study_test_rewards:near"}]}
     study = study_from_dict(d)
     chunks = list(plan_chunks(study))
     assert [c.engine for c in chunks] == ["reference"]
