@@ -75,17 +75,24 @@ def engine_for(config: TrainConfig) -> str:
     return "compiled"
 
 
-def execute_chunk(chunk: Chunk) -> list[Row]:
+def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
     """Train every run of ``chunk`` and measure it into store rows (pure: same chunk, same rows).
 
     Runs go through :func:`cartpos.report.runs.train_many`: the compiled engine, or the
     reference loop for ``chunk.engine == "reference"``; both give the same bits.
+
+    Parameters
+    ----------
+    chunk : Chunk
+    workers : int, optional
+        Processes for the reference loop (default: every core; a Ray task passes the CPUs
+        it holds). The compiled engine's threads follow ``NUMBA_NUM_THREADS``.
     """
     from cartpos.report.runs import train_many
 
     configs = [TrainConfig.from_dict(c) for c in chunk.configs]
     carts = np.asarray(chunk.eval_carts, dtype=float).reshape(-1, 2)
-    batch = train_many(configs, (1,), carts, engine=chunk.engine)
+    batch = train_many(configs, (1,), carts, engine=chunk.engine, workers=workers)
     return [run_row(batch, i, chunk.configs[i], chunk.config_ids[i])
             for i in range(len(configs))]
 
@@ -93,8 +100,16 @@ def execute_chunk(chunk: Chunk) -> list[Row]:
 class Backend(Protocol):
     """Executes chunks; yields ``(chunk, rows)`` as each finishes, in any order."""
 
+    name: str
+
+    def prepare(self, study: Study, engine: str, say: Callable[[str], None]) -> float:
+        """Get ready to run ``study`` (before the progress bar); returns the warm-up seconds."""
+
     def run(self, chunks: Iterable[Chunk]) -> Iterator[tuple[Chunk, list[Row]]]:
         """Execute ``chunks``."""
+
+    def progress_note(self) -> str:
+        """Extra text for the progress bar (for example the nodes in use), or ``""``."""
 
 
 class LocalBackend:
@@ -102,10 +117,18 @@ class LocalBackend:
 
     name = "local"
 
+    def prepare(self, study: Study, engine: str, say: Callable[[str], None]) -> float:
+        """Load (or compile) the engine in this process, see :func:`warm_up`."""
+        return warm_up(study, say) if engine != "reference" else 0.0
+
     def run(self, chunks: Iterable[Chunk]) -> Iterator[tuple[Chunk, list[Row]]]:
         """Execute ``chunks`` in order."""
         for chunk in chunks:
             yield chunk, execute_chunk(chunk)
+
+    def progress_note(self) -> str:
+        """Nothing to add: one process on this machine."""
+        return ""
 
 
 def _done(store: Store | None, cell: Cell, seeds: range) -> set[int]:
@@ -174,20 +197,34 @@ def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None
         yield chunk(key[0])
 
 
+def needs_engine(study: Study) -> bool:
+    """Whether any cell of ``study`` trains in the compiled engine."""
+    return any(engine_for(c.config) == "compiled" for c in study.cells)
+
+
+def load_engine() -> float:
+    """Load (or compile, on first use) the compiled engine in this process; returns seconds.
+
+    Trains one tiny run, which loads every kernel a study run needs from numba's cache (or
+    compiles and caches them); later calls in the same process cost about a millisecond.
+    """
+    from cartpos.engine import train_batch
+
+    t0 = time.perf_counter()
+    train_batch([TrainConfig(samples=1, rounds=1, steps=2)], keep_samples=(1,),
+                eval_carts=np.array([[-1.0, 10.0]]))
+    return time.perf_counter() - t0
+
+
 def warm_up(study: Study, say: Callable[[str], None]) -> float:
     """Load (or compile, on first use) the compiled engine before any progress bar starts.
 
     Trains one tiny run; returns the seconds it took. Does nothing if no cell needs the engine.
     """
-    if not any(engine_for(c.config) == "compiled" for c in study.cells):
+    if not needs_engine(study):
         return 0.0
-    from cartpos.engine import train_batch
-
     say("cartpos study: loading the training engine (compiled on first use, about 30 s)...")
-    t0 = time.perf_counter()
-    train_batch([TrainConfig(samples=1, rounds=1, steps=2)], keep_samples=(1,),
-                eval_carts=np.array([[-1.0, 10.0]]))
-    dt = time.perf_counter() - t0
+    dt = load_engine()
     say(f"cartpos study: engine ready in {dt:.1f} s")
     return dt
 
@@ -199,9 +236,11 @@ class Progress:
     and short runs correctly; the counts beside it are runs.
     """
 
-    def __init__(self, runs: int, work: int, show: bool):
+    def __init__(self, runs: int, work: int, show: bool,
+                 note: Callable[[], str] | None = None):
         from tqdm import tqdm
 
+        self.note = note
         self.runs = runs
         self.done = 0
         self.t0 = time.perf_counter()
@@ -214,8 +253,9 @@ class Progress:
     def _post(self) -> None:
         el = time.perf_counter() - self.t0
         rate = self.done / el if el > 0 and self.done else 0.0
-        self.bar.set_postfix_str(f"{self.done}/{self.runs} runs, {rate:.0f} runs/s",
-                                 refresh=False)
+        extra = self.note() if self.note is not None else ""
+        self.bar.set_postfix_str(f"{self.done}/{self.runs} runs, {rate:.0f} runs/s"
+                                 + (f", {extra}" if extra else ""), refresh=False)
 
     def update(self, chunk: Chunk) -> None:
         """Count one finished chunk."""
@@ -251,7 +291,8 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
     store_path : path
         The SQLite store (created if missing; refused if another process writes it).
     backend : Backend, optional
-        Default :class:`LocalBackend`.
+        Default :class:`LocalBackend`; :class:`cartpos.study.ray_backend.RayBackend` runs the
+        chunks on a Ray cluster.
     chunk_size : int, optional
         Overrides ``study.chunk_size``.
     progress : bool
@@ -273,8 +314,8 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
     with open_writer(store_path, study.name) as store:
         store.check_meta({"eval_carts": [list(c) for c in study.eval_carts]})
         new, work = count_missing(study, store)
-        warm = warm_up(study, say) if new and engine != "reference" else 0.0
-        bar = Progress(new, work, progress and bool(new))
+        warm = backend.prepare(study, engine, say) if new else 0.0
+        bar = Progress(new, work, progress and bool(new), backend.progress_note)
         n_chunks = 0
         try:
             for chunk, rows in backend.run(plan_chunks(study, store, chunk_size, engine)):
