@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
@@ -31,6 +32,12 @@ def add_parser(sub) -> None:
                    help="runs per chunk, each written in one transaction (default: the "
                         "file's chunk_size, 256)")
     r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    r.add_argument("--backend", default="local", choices=("local", "ray"),
+                   help="where chunks train: this process (local, default) or Ray tasks "
+                        "(ray; needs pip install 'cartpos[ray]')")
+    r.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="with --backend ray: join the Ray cluster at ADDR (its head's "
+                        "host:port, or auto); default: start a local Ray instance")
     r.add_argument("--engine", default="auto", choices=("auto", "reference"),
                    help=argparse.SUPPRESS)
     r.set_defaults(func=run)
@@ -71,10 +78,20 @@ def run(args: argparse.Namespace) -> int:
     study, store = _load(args)
     if args.chunk_size is not None and args.chunk_size < 1:
         raise ConfigError(f"--chunk-size must be >= 1, got {args.chunk_size}")
-    res = run_study(study, store, chunk_size=args.chunk_size, progress=not args.no_progress,
-                    engine=args.engine)
+    if args.ray_address is not None and args.backend != "ray":
+        raise ConfigError(f"--ray-address {args.ray_address!r} needs --backend ray")
+    with contextlib.ExitStack() as stack:
+        backend = None
+        if args.backend == "ray":
+            from cartpos.study.ray_backend import RayBackend
+
+            backend = stack.enter_context(RayBackend(args.ray_address,
+                                                     log_to_driver=not args.no_progress))
+        res = run_study(study, store, backend=backend, chunk_size=args.chunk_size,
+                        progress=not args.no_progress, engine=args.engine)
+    where = "" if backend is None else f" on {backend.nodes_used()} Ray node(s)"
     sys.stdout.write(f"study {study.name}: {res.total} runs in {res.store} ({res.new} new in "
-                     f"{res.chunks} chunks, {res.seconds:.1f} s)\n")
+                     f"{res.chunks} chunks{where}, {res.seconds:.1f} s)\n")
     return 0
 
 
