@@ -7,6 +7,7 @@ to the bit. ``test_study_ray_cluster.py`` does the same on a two-node cluster.
 import importlib.util
 import os
 import signal
+import socket
 import sys
 import threading
 import time
@@ -64,6 +65,34 @@ def test_ray_address_needs_the_ray_backend(tmp_path, capsys):
                  str(tmp_path / "s.sqlite")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "'127.0.0.1:6379' needs --backend ray" in err
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="needs the [ray] extra")
+def test_unreachable_or_malformed_address_exits_2_before_any_store(tmp_path, capsys):
+    f = tmp_path / "tiny.toml"
+    f.write_text(_toml({**TINY, "seeds": "0:2"}))
+    with socket.socket() as s:  # a loopback port that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    store = tmp_path / "s.sqlite"
+    for addr, msg in ((f"127.0.0.1:{port}", "cannot reach the Ray cluster at"),
+                      ("headnode", "must be host:port, ray://host:port or auto, got 'headnode'")):
+        assert main(["study", "run", str(f), "--backend", "ray", "--ray-address", addr,
+                     "--store", str(store)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and msg in err
+    assert not store.exists()
+
+
+def test_loopback_addresses():
+    assert ray_backend.on_loopback(None) and ray_backend.on_loopback("127.0.0.1:6379")
+    assert ray_backend.on_loopback("ray://localhost:10001")
+    assert ray_backend.on_loopback("[::1]:6379")
+    # parsed only: nothing is contacted
+    assert not ray_backend.on_loopback("head.example:6379")
+    assert not ray_backend.on_loopback("auto")
+    with pytest.raises(ray_backend.RayBackendError, match=r"got 'head\.example:99999'"):
+        ray_backend.split_address("head.example:99999")
 
 
 def test_bad_backend_options_are_refused():
@@ -152,13 +181,14 @@ def _our_workers(title: str) -> list[int]:
     return found
 
 
-def kill_a_worker_mid_chunk(store, killed: list) -> threading.Thread:
-    """Once the store holds a chunk, SIGKILL one of our workers while it trains a chunk."""
+def kill_a_worker_mid_chunk(store, killed: list, after_runs: int = 1) -> threading.Thread:
+    """Once the store holds ``after_runs`` runs, SIGKILL one of our workers while it trains a
+    chunk (``benchmarks/bench_ray.py`` uses it too); the pid killed goes to ``killed``."""
 
     def killer() -> None:
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 60:
-            if count_runs(store) >= 1:
+        while time.monotonic() - t0 < 600:
+            if count_runs(store) >= after_runs:
                 pids = _our_workers("ray::train_chunk")
                 if pids:
                     os.kill(pids[0], signal.SIGKILL)

@@ -37,8 +37,10 @@ reports usage statistics. With one, the driver joins that cluster and talks to i
 from __future__ import annotations
 
 import contextlib
+import ipaddress
 import logging
 import os
+import socket
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -67,15 +69,76 @@ class RayBackendError(CartposError):
     """The Ray cluster cannot be joined, has no CPUs, or a chunk failed on every attempt."""
 
 
+CONNECT_TIMEOUT_S = 5.0
+"""Seconds to wait for a cluster's head to accept a connection before giving up."""
+
+
+def split_address(address: str) -> tuple[str, int] | None:
+    """Host and port of ``host:port`` or ``ray://host:port`` (``None`` for ``auto``).
+
+    Raises
+    ------
+    RayBackendError
+        If ``address`` is none of these.
+    """
+    if address == "auto":
+        return None
+    rest = address.removeprefix("ray://")
+    host, sep, port = rest.rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise RayBackendError(f"--ray-address must be host:port, ray://host:port or auto, got "
+                              f"{address!r}")
+    return host, int(port)
+
+
+def on_loopback(address: str | None) -> bool:
+    """Whether Ray stays on this machine's loopback: no address, or a loopback host."""
+    if address is None:
+        return True
+    where = split_address(address)
+    if where is None:
+        return False
+    if where[0] == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(where[0]).is_loopback
+    except ValueError:
+        return False
+
+
+def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """Refuse, in one line, a cluster whose head does not accept a connection.
+
+    Ray itself would retry for minutes; this opens (and closes) one TCP connection to the
+    address given, and to nothing else. ``auto`` is left to Ray.
+
+    Raises
+    ------
+    RayBackendError
+        If nothing listens there within ``timeout`` seconds.
+    """
+    where = split_address(address)
+    if where is None:
+        return
+    try:
+        socket.create_connection(where, timeout=timeout).close()
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise RayBackendError(f"cannot reach the Ray cluster at {address!r}: {reason}; is its "
+                              "head running (ray start --head)?") from None
+
+
 def import_ray(local: bool = True) -> ModuleType:
     """Import Ray, or say in one line how to install it.
 
     Parameters
     ----------
     local : bool
-        About to start a local instance: before Ray's first import, make it resolve this
-        node's address to the loopback address and disable usage statistics (both only if
-        the environment does not already choose).
+        Ray will run on this machine's loopback only (a local instance, or a cluster at
+        127.0.0.1): before Ray's first import, make it keep 127.0.0.1 as this node's address
+        rather than map it to a "reachable" one. Usage statistics are disabled in any case.
+        Neither overrides a choice the environment already makes.
 
     Raises
     ------
@@ -85,8 +148,8 @@ def import_ray(local: bool = True) -> ModuleType:
     if "ray" not in sys.modules:
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
         if local:
-            # Ray maps a node address of 127.0.0.1 to a "reachable" one unless cluster mode
-            # is off; a local instance has no other node to reach, so keep it on loopback.
+            # Ray maps an address of 127.0.0.1 to a "reachable" one unless its cluster mode
+            # is off; with every node on loopback there is nothing else to reach.
             os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     try:
         import ray
@@ -122,7 +185,7 @@ def init_ray(address: str | None = None, *, num_cpus: int | None = None,
     RayBackendError
         If the cluster cannot be joined.
     """
-    ray = import_ray(local=address is None)
+    ray = import_ray(local=on_loopback(address))
     common = {"logging_level": logging.WARNING, "log_to_driver": log_to_driver}
     if address is None:
         ray.init(address="local", num_cpus=num_cpus, include_dashboard=False,
@@ -238,7 +301,10 @@ class RayBackend:
         self.max_attempts = int(max_attempts)
         self.log_to_driver = log_to_driver
         self.worker_env = {str(k): str(v) for k, v in (worker_env or {}).items()}
-        self._ray = import_ray(local=address is None)  # refuse early, before any store
+        # refuse early, before any store is opened
+        self._ray = import_ray(local=on_loopback(address))
+        if address is not None:
+            check_reachable(address)
         self._owned = False
         self._say: Callable[[str], None] = lambda s: None
         self._nodes: list[dict] = []
