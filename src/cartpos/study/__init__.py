@@ -4,6 +4,7 @@
 :mod:`~cartpos.study.store` is the SQLite results store (one row per run),
 :mod:`~cartpos.study.measure` turns a trained run into a row,
 :mod:`~cartpos.study.runner` plans chunks of missing runs and executes them with a backend,
+:mod:`~cartpos.study.ray_backend` is the backend that runs them as Ray tasks (optional extra),
 :mod:`~cartpos.study.compare` holds the comparison statistics,
 :mod:`~cartpos.study.optimum` the optimality-gap adapter,
 :mod:`~cartpos.study.report` writes the comparison report and

@@ -7,8 +7,8 @@ driver writes each chunk's rows in one transaction as it arrives.
 
 A chunk's rows depend only on its runs: every run is deterministic from its config and seed
 (:func:`execute_chunk`), whatever else is in the chunk, so a chunk can be cut, reordered,
-retried or run on another machine (issue 10's Ray backend only has to implement
-:class:`Backend`) and the store ends with the same bytes.
+retried or run on another machine (:class:`cartpos.study.ray_backend.RayBackend` implements
+:class:`Backend` with Ray tasks) and the store ends with the same bytes.
 """
 
 from __future__ import annotations
