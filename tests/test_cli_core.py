@@ -38,7 +38,7 @@ def test_train_out_files_and_byte_determinism(tmp_path, capsys):
                               "--engine", "reference", "--no-progress", *TINY], capsys)
         assert code == 0
         outs.append(d)
-    names = sorted(p.name for p in outs[0].iterdir())
+    names = sorted(p.name for p in outs[0].iterdir() if not p.name.startswith("."))
     assert names == ["qtable.npz", "rounds.csv", "run.json", "trajectories.csv"]
     for n in names:
         assert (outs[0] / n).read_bytes() == (outs[1] / n).read_bytes(), n
@@ -100,19 +100,23 @@ def test_console_script_runs():
     assert "paper's count 23" in proc.stdout
 
 
-def test_output_dir_replaces_and_drops_owned_leftovers(tmp_path):
+def test_output_dir_replaces_the_set_and_keeps_user_files(tmp_path):
     from cartpos.io import output_dir, write_text
 
-    (tmp_path / "extra").mkdir()
-    write_text(tmp_path / "extra" / "old.txt", "old")
+    with output_dir(tmp_path) as stage:
+        (stage / "extra").mkdir()
+        write_text(stage / "extra" / "old.txt", "old")
+    write_text(tmp_path / "extra" / "mine.txt", "user")  # the user's, inside our folder
     write_text(tmp_path / "keep.txt", "kept")
     with output_dir(tmp_path, owned=("extra",)) as stage:
         write_text(stage / "a.txt", "new")
     assert (tmp_path / "a.txt").read_text() == "new"
-    assert not (tmp_path / "extra").exists()  # owned and not written this time
-    assert (tmp_path / "keep.txt").read_text() == "kept"  # not owned: untouched
+    assert not (tmp_path / "extra" / "old.txt").exists()  # the old set's file is gone
+    assert (tmp_path / "extra" / "mine.txt").read_text() == "user"  # the user's is kept
+    assert (tmp_path / "keep.txt").read_text() == "kept"
     with pytest.raises(RuntimeError), output_dir(tmp_path) as stage:
         write_text(stage / "a.txt", "half")
         raise RuntimeError("boom")
     assert (tmp_path / "a.txt").read_text() == "new"
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".staging-")]
+    assert sorted(p.name for p in (tmp_path / ".cartpos").iterdir())[0] == "current"
+    assert len(list((tmp_path / ".cartpos").iterdir())) == 2  # current and its version
