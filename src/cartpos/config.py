@@ -13,9 +13,13 @@ from dataclasses import dataclass
 from cartpos.agents.keying import Keying, parse_keying
 from cartpos.agents.schedules import SCHEDULES
 from cartpos.dynamics import INTEGRATORS, CartFields, check_stable
-from cartpos.errors import ConfigError, ParameterError, check_choice
+from cartpos.errors import CartposError, ConfigError, ParameterError, check_choice
+from cartpos.resources import check_memory
 from cartpos.rewards import canonical_reward
 from cartpos.validate import Record, as_float, as_int, as_voltages
+
+VOLTAGE_BYTES = 100
+"""Bytes one voltage of a set costs while it is built and checked (floats, tuple, set)."""
 
 
 def voltage_grid(vmax: float = 5.0, step: float = 1.0) -> tuple[float, ...]:
@@ -32,6 +36,10 @@ def voltage_grid(vmax: float = 5.0, step: float = 1.0) -> tuple[float, ...]:
         raise ParameterError(f"vmax must be a finite number > 0 V, got {vmax!r}")
     if not (math.isfinite(step) and step > 0):
         raise ParameterError(f"voltage step must be a finite number > 0 V, got {step!r}")
+    count = 2 * vmax / step + 1  # may be inf for a tiny step
+    check_memory(VOLTAGE_BYTES * count,
+                 f"a voltage set with step {step!r} V over +-{vmax} V ({count:.3g} voltages)",
+                 "use a coarser voltage step")
     n = round(2 * vmax / step)
     if abs(n * step - 2 * vmax) > 1e-9 * max(1.0, vmax):
         raise ParameterError(f"voltage step {step!r} does not divide [-{vmax}, {vmax}] evenly")
@@ -40,7 +48,11 @@ def voltage_grid(vmax: float = 5.0, step: float = 1.0) -> tuple[float, ...]:
 
 
 def parse_voltages(spec: str) -> tuple[float, ...]:
-    """Parse a voltage set: ``"step:0.5"`` (grid over +-5 V), ``"-5:5:0.5"`` or ``"-1,0,1"``."""
+    """Parse a voltage set: ``"step:0.5"`` (grid over +-5 V), ``"-5:5:0.5"`` or ``"-1,0,1"``.
+
+    The result is checked as every voltage set is (:func:`cartpos.validate.as_voltages`: at
+    least two distinct finite values).
+    """
     try:
         if spec.startswith("step:"):
             return voltage_grid(5.0, float(spec[5:]))
@@ -50,11 +62,13 @@ def parse_voltages(spec: str) -> tuple[float, ...]:
                 raise ConfigError(f"voltage range {spec!r} must be symmetric (lo = -hi)")
             return voltage_grid(hi, st)
         values = tuple(float(p) for p in spec.split(","))
+    except CartposError:
+        raise
     except ValueError:
         raise ConfigError(
             f"bad voltage set {spec!r}; use 'step:S', 'LO:HI:STEP' or a comma list"
         ) from None
-    return values
+    return as_voltages(values)
 
 
 @dataclass(frozen=True)

@@ -126,6 +126,11 @@ class CartParams(CartFields):
             raise ParameterError(
                 f"x0 must lie within the bounds [{self.x_min}, {self.x_max}], got {self.x0!r}"
             )
+        if not self.x_min <= self.target <= self.x_max:
+            raise ParameterError(
+                f"target must lie within the bounds [{self.x_min}, {self.x_max}], "
+                f"got {self.target!r}"
+            )
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -201,12 +206,19 @@ class CartParams(CartFields):
         """Coefficients ``(xv, xV, vv, vV)`` of the exact zero-order-hold step.
 
         ``x' = x + xv v + xV V`` and ``v' = vv v + vV V``, where with ``a = alpha``,
-        ``e = exp(a dt) - 1``: ``vv = 1 + e``, ``vV = beta e / a``, ``xv = e / a`` and
-        ``xV = beta (e / a - dt) / a``.
+        ``h = dt``, ``z = a h``: ``vv = e^z``, ``xv = h phi1(z)``, ``vV = beta h phi1(z)``
+        and ``xV = beta h^2 phi2(z)``, with ``phi1(z) = (e^z - 1)/z`` and
+        ``phi2(z) = (e^z - 1 - z)/z^2``. See :func:`zoh_phi` for how they stay accurate as
+        ``alpha -> 0``.
         """
         a, b, h = self.alpha, self.beta, self.dt
-        e = math.expm1(a * h)
-        return (e / a, b * (e / a - h) / a, 1.0 + e, b * e / a)
+        z = a * h
+        e = math.expm1(z)
+        vv = 1.0 + e if z >= -1.0 else math.exp(z)  # 1 + e loses digits once e^z is small
+        if abs(z) >= ZOH_SERIES_BELOW:
+            return (e / a, b * (e / a - h) / a, vv, b * e / a)
+        phi1, phi2 = zoh_phi(z)
+        return (h * phi1, b * h * h * phi2, vv, b * h * phi1)
 
     @property
     def time_constant(self) -> float:
@@ -217,6 +229,31 @@ class CartParams(CartFields):
     def terminal_velocity_per_volt(self) -> float:
         """Steady velocity per volt of a held voltage, ``-beta/alpha``, in m/(s V)."""
         return -self.beta / self.alpha
+
+
+ZOH_SERIES_BELOW = 0.1
+"""``|alpha dt|`` below which :attr:`CartParams.zoh` uses the series of :func:`zoh_phi`."""
+
+
+def zoh_phi(z: float) -> tuple[float, float]:
+    """``phi1(z) = (e^z - 1)/z`` and ``phi2(z) = (e^z - 1 - z)/z^2`` for ``|z| < 0.1``.
+
+    Their Taylor series ``phi1 = sum z^k/(k+1)!`` and ``phi2 = sum z^k/(k+2)!``, summed to 14
+    terms (the next term is below ``1e-16`` of the sum), so both stay accurate to a few units
+    in the last place however small ``z`` is, where the closed forms cancel catastrophically
+    (``e^z - 1 - z`` loses ``log10(2/|z|)`` digits) and ``e / a`` degrades once ``z`` is
+    subnormal. For ``|z| >= 0.1`` the closed forms lose at most a digit, and
+    :attr:`CartParams.zoh` uses them (so the paper's ``alpha dt = -0.2`` and ``-0.1`` keep
+    their exact float values).
+    """
+    phi1 = phi2 = 0.0
+    term1, term2 = 1.0, 0.5  # z^0/1!, z^0/2!
+    for k in range(14):
+        phi1 += term1
+        phi2 += term2
+        term1 *= z / (k + 2)
+        term2 *= z / (k + 3)
+    return phi1, phi2
 
 
 def motor_to_alpha_beta(

@@ -24,12 +24,23 @@ def as_float(name: str, value, error: type[CartposError] = ConfigError) -> float
     return f
 
 
+INT_MAX = 2**63 - 1
+"""Largest integer a config may hold: counts and seeds are packed as int64 for the engine."""
+
+
 def as_int(name: str, value, lowest: int, error: type[CartposError] = ConfigError) -> int:
-    """Return ``value`` as an ``int >= lowest`` (bools refused), else raise ``error``."""
+    """Return ``value`` as an ``int`` in ``[lowest, INT_MAX]`` (bools refused), else ``error``.
+
+    The upper bound is :data:`INT_MAX` (``2**63 - 1``): the engine and the files hold these
+    numbers as 64-bit integers, so a larger one (such as a seed ``2**70``) is refused here
+    rather than overflowing after the work.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise error(f"{name} must be an integer, got {value!r}")
     if int(value) < lowest:
         raise error(f"{name} must be >= {lowest}, got {value!r}")
+    if int(value) > INT_MAX:
+        raise error(f"{name} must be <= 2**63 - 1 = {INT_MAX}, got {value!r}")
     return int(value)
 
 
