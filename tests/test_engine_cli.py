@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -40,33 +41,33 @@ def test_engines_print_the_same_record(capsys):
     assert default == outs[0]
 
 
-def test_seeds_json(capsys):
-    code, out, _ = run_cli(capsys, *TINY, "--seeds", "0:3", "--json")
+def test_seeds_json_is_a_summary_and_jsonl_the_runs(capsys):
+    code, out, _ = run_cli(capsys, *TINY, "--seeds", "0:8", "--json")
     assert code == 0
     rec = json.loads(out)
-    for key in ("config", "seeds", "runs", "total_steps", "elapsed_s", "learning_curves",
-                "greedy_metrics", "run_total_steps", "n_states", "engine"):
+    for key in ("config", "seeds", "runs", "total_steps", "elapsed_s", "steps_per_s",
+                "metrics", "engine"):
         assert key in rec, key
     assert "seed" not in rec["config"]
-    assert rec["seeds"] == [0, 1, 2] and rec["runs"] == 3
-    assert len(rec["learning_curves"]) == 3 and len(rec["learning_curves"][0]) == 4
-    assert rec["total_steps"] == sum(rec["run_total_steps"])
-    assert {"settle_step", "steady_start", "total_reward"} <= set(rec["greedy_metrics"][0])
+    assert rec["seeds"] == {"first": 0, "last": 7, "count": 8} and rec["runs"] == 8
+    m = rec["metrics"]["final_average_reward"]
+    assert m["runs"] == 8 and m["ci_low"] <= m["median"] <= m["ci_high"]
+    assert out.count("\n") < 200  # a summary, not every run
+    code, lines, _ = run_cli(capsys, *TINY, "--seeds", "0:8", "--jsonl")
+    runs = [json.loads(line) for line in lines.splitlines()]
+    assert [r["seed"] for r in runs] == list(range(8))
+    assert rec["total_steps"] == sum(r["total_steps"] for r in runs)
+    curves = [r["learning_curve"] for r in runs]
+    assert m["median"] == float(np.median([c[-1] for c in curves]))
     # the same runs one at a time, and with the reference engine
-    for i, seed in enumerate(rec["seeds"]):
+    for seed in (0, 5):
         one = json.loads(run_cli(capsys, *TINY, "--seed", str(seed), "--json")[1])
-        assert one["learning_curve"] == rec["learning_curves"][i]
-        assert one["greedy"]["metrics"] == rec["greedy_metrics"][i]
-    ref = json.loads(run_cli(capsys, *TINY, "--seeds", "0:3", "--engine", "reference",
-                             "--json")[1])
-    for d in (rec, ref):
-        d.pop("elapsed_s")
-        d.pop("engine")
-    assert ref == rec
-    again = json.loads(run_cli(capsys, *TINY, "--seeds", "0:3", "--json")[1])
-    again.pop("elapsed_s")
-    again.pop("engine")
-    assert again == rec
+        assert one["learning_curve"] == runs[seed]["learning_curve"]
+        assert one["greedy"]["positions"] == runs[seed]["greedy"]["positions"]
+        assert one["greedy"]["metrics"]["steady_start"] == runs[seed]["steady_start"]
+    ref = run_cli(capsys, *TINY, "--seeds", "0:8", "--engine", "reference", "--jsonl")[1]
+    assert ref == lines
+    assert run_cli(capsys, *TINY, "--seeds", "0:8", "--jsonl")[1] == lines
 
 
 def test_seeds_out_files_identical_twice(tmp_path, capsys):
@@ -75,8 +76,9 @@ def test_seeds_out_files_identical_twice(tmp_path, capsys):
         d = tmp_path / name
         code, _, err = run_cli(capsys, *TINY, "--seeds", "2:5", "--out", str(d))
         assert code == 0 and "3 runs" in err
-        outs.append({p.name: p.read_bytes() for p in sorted(d.iterdir())})
-    assert set(outs[0]) == {"runs.json", "learning_curves.csv", "greedy.csv"}
+        outs.append({p.name: p.read_bytes() for p in sorted(d.iterdir())
+                     if not p.name.startswith(".")})
+    assert set(outs[0]) == {"runs.json", "runs.csv", "learning_curves.csv", "greedy.csv"}
     assert outs[0] == outs[1]
     curves = pd.read_csv(tmp_path / "a" / "learning_curves.csv")
     assert list(curves.columns) == ["seed", "sample", "average_reward"]
@@ -84,6 +86,21 @@ def test_seeds_out_files_identical_twice(tmp_path, capsys):
     greedy = pd.read_csv(tmp_path / "a" / "greedy.csv")
     assert list(greedy.columns) == ["seed", "step", "position", "velocity", "voltage", "reward"]
     assert sorted(set(greedy["seed"])) == [2, 3, 4]
+    runs = pd.read_csv(tmp_path / "a" / "runs.csv")
+    assert list(runs["seed"]) == [2, 3, 4] and len(runs.columns) == 20
+    assert runs["seed"].dtype == np.int64  # integers stay integers, not 2.0
+
+
+def test_seeds_are_written_chunk_by_chunk_like_one_batch(tmp_path, capsys, monkeypatch):
+    import cartpos.cli.train as train_cli
+
+    one = tmp_path / "one"
+    assert run_cli(capsys, *TINY, "--seeds", "0:7", "--out", str(one))[0] == 0
+    monkeypatch.setattr(train_cli, "SEEDS_CHUNK", 3)
+    chunked = tmp_path / "chunked"
+    assert run_cli(capsys, *TINY, "--seeds", "0:7", "--out", str(chunked))[0] == 0
+    for name in train_cli.SEEDS_FILES:
+        assert (one / name).read_bytes() == (chunked / name).read_bytes(), name
 
 
 @pytest.mark.parametrize("argv, message", [

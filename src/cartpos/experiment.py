@@ -16,7 +16,7 @@ import pandas as pd
 from cartpos.agents.qlearning import TrainResult, train_reference
 from cartpos.config import TrainConfig
 from cartpos.errors import check_choice
-from cartpos.io import output_dir, write_csv, write_json, write_npz
+from cartpos.io import output_dir, write_csv, write_csv_chunks, write_json, write_npz
 from cartpos.metrics import converged_after, rollout_metrics
 
 ENGINES: tuple[str, ...] = ("reference", "fast")
@@ -68,27 +68,53 @@ def run_record(result: TrainResult, band: float = 1.0) -> dict:
     }
 
 
-def trajectories_frame(result: TrainResult) -> pd.DataFrame:
-    """Every round's trajectory in long form: one row per (round, step) that happened."""
+TRAJECTORY_CHUNK_ROUNDS = 2000
+"""Rounds per chunk when ``trajectories.csv`` is written (bounds the memory of the frames)."""
+
+
+def trajectories_frame(result: TrainResult, rounds: slice = slice(None)) -> pd.DataFrame:
+    """Every round's trajectory in long form: one row per (round, step) that happened.
+
+    Parameters
+    ----------
+    result : TrainResult
+        The run.
+    rounds : slice
+        The rounds (0-based, over all samples) to include; all by default.
+    """
     cfg = result.config
-    n_rounds, width = result.positions.shape
-    rnd, step = np.meshgrid(np.arange(n_rounds), np.arange(width), indexing="ij")
-    valid = step <= result.round_lengths[:, None]
-    volts = np.concatenate([result.voltages, np.full((n_rounds, 1), np.nan)], axis=1)
+    lo, hi, _ = rounds.indices(result.positions.shape[0])
+    width = result.positions.shape[1]
+    rnd, step = np.meshgrid(np.arange(lo, hi), np.arange(width), indexing="ij")
+    valid = step <= result.round_lengths[lo:hi, None]
+    volts = np.concatenate([result.voltages[lo:hi], np.full((hi - lo, 1), np.nan)], axis=1)
     return pd.DataFrame({
         "sample": (rnd[valid] // cfg.rounds + 1).astype(np.int32),
         "round": (rnd[valid] % cfg.rounds + 1).astype(np.int32),
         "step": step[valid].astype(np.int32),
-        "position": result.positions[valid],
-        "velocity": result.velocities[valid],
+        "position": result.positions[lo:hi][valid],
+        "velocity": result.velocities[lo:hi][valid],
         "voltage": volts[valid],
     })
+
+
+def trajectory_chunks(result: TrainResult, chunk: int = TRAJECTORY_CHUNK_ROUNDS):
+    """:func:`trajectories_frame` in pieces of ``chunk`` rounds (their CSVs concatenate)."""
+    n = result.positions.shape[0]
+    for lo in range(0, max(n, 1), chunk):
+        yield trajectories_frame(result, slice(lo, min(n, lo + chunk)))
+
+
+SINGLE_RUN_FILES: tuple[str, ...] = ("run.json", "qtable.npz", "trajectories.csv", "rounds.csv")
+"""What :func:`save_run` writes."""
 
 
 def save_run(result: TrainResult, out: Path, record: dict | None = None) -> list[Path]:
     """Write ``run.json``, ``qtable.npz``, ``trajectories.csv`` and ``rounds.csv`` into ``out``.
 
-    All four appear together or not at all (see :func:`cartpos.io.output_dir`).
+    The four replace the folder's previous outputs as one set, or not at all (see
+    :func:`cartpos.io.output_dir`); ``trajectories.csv`` is streamed in chunks of rounds, so
+    writing it needs little memory beyond the run itself.
     """
     record = run_record(result) if record is None else record
     cfg = result.config
@@ -102,6 +128,6 @@ def save_run(result: TrainResult, out: Path, record: dict | None = None) -> list
         write_json(stage / "run.json", record)
         write_npz(stage / "qtable.npz", q=result.q, keys=result.keys,
                   voltages=np.asarray(cfg.voltages))
-        write_csv(stage / "trajectories.csv", trajectories_frame(result))
+        write_csv_chunks(stage / "trajectories.csv", trajectory_chunks(result))
         write_csv(stage / "rounds.csv", rounds)
-    return [Path(out) / n for n in ("run.json", "qtable.npz", "trajectories.csv", "rounds.csv")]
+    return [Path(out) / n for n in SINGLE_RUN_FILES]

@@ -1,13 +1,26 @@
-"""Arguments shared by several subcommands, and turning them into configs."""
+"""Arguments shared by several subcommands, turning them into configs, and their checks.
+
+Every command validates its arguments with the same functions (:func:`voltages_option`,
+:func:`positive_int`, :func:`seed_option`, :func:`seed_range`, :func:`out_option` and the
+configs' own checks), all before any work starts, so one value is accepted or refused alike
+by ``train``, ``control``, ``optimal`` and ``reproduce``.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from cartpos.config import TrainConfig, parse_voltages
 from cartpos.dynamics import CART_FIELDS, INTEGRATORS, CartParams
-from cartpos.io import dumps
+from cartpos.errors import CartposError, ConfigError
+from cartpos.io import check_out_path, dumps
+from cartpos.validate import INT_MAX
+
+USER_CODE_NOTE = ("a module:function reward is imported, which runs that module's code: "
+                  "use only modules you trust")
+"""Said in ``--help`` wherever a reward may name a module."""
 
 
 def add_cart_args(p: argparse.ArgumentParser, *, integrator: str = "euler") -> None:
@@ -34,7 +47,8 @@ def add_agent_args(p: argparse.ArgumentParser) -> None:
     """Add the Q-learning and protocol arguments (defaults: the paper's)."""
     g = p.add_argument_group("agent and protocol")
     g.add_argument("--reward", default="sparse",
-                   help="quadratic (R1), tent (R2), sparse (R3) or module:function")
+                   help="quadratic (R1), tent (R2), sparse (R3) or module:function "
+                        f"({USER_CODE_NOTE})")
     g.add_argument("--lr", type=float, default=0.05, help="learning rate zeta (0.05)")
     g.add_argument("--gamma", type=float, default=0.9, help="discount (0.9)")
     g.add_argument("--epsilon0", type=float, default=1.0, help="initial epsilon (1)")
@@ -54,12 +68,63 @@ def config_from_args(args: argparse.Namespace, seed: int) -> TrainConfig:
     return TrainConfig(
         reward=args.reward, integrator=args.integrator, lr=args.lr, gamma=args.gamma,
         epsilon0=args.epsilon0, schedule=args.schedule, n_train=args.n_train, state=args.state,
-        observation=args.observation, voltages=parse_voltages(args.voltages),
+        observation=args.observation, voltages=voltages_option("--voltages", args.voltages),
         samples=args.samples, rounds=args.rounds, steps=args.steps, seed=seed,
         **{f: getattr(args, f) for f in CART_FIELDS},
     )
 
 
-def print_json(obj) -> None:
-    """Print ``obj`` as one deterministic JSON document on stdout."""
-    sys.stdout.write(dumps(obj) + "\n")
+def print_json(obj, indent: int | None = 2) -> None:
+    """Print ``obj`` as one deterministic JSON document on stdout (one line if no indent)."""
+    sys.stdout.write(dumps(obj, indent=indent) + "\n")
+
+
+# ---------------------------------------------------------------------- shared checks
+def voltages_option(option: str, spec: str) -> tuple[float, ...]:
+    """Parse a voltage-set option (``--voltages``, ``--round-to``) as ``train`` does.
+
+    ``cartpos.config.parse_voltages`` (``step:S``, ``LO:HI:STEP`` or a comma list) and its
+    check (at least two distinct finite values); the message names ``option``.
+    """
+    try:
+        return parse_voltages(spec)
+    except CartposError as exc:
+        raise type(exc)(f"{option}: {exc}") from None
+
+
+def positive_int(option: str, value: int) -> int:
+    """Return ``value`` if it is an integer in ``[1, 2**63 - 1]``, else :class:`ConfigError`."""
+    if value < 1:
+        raise ConfigError(f"{option} must be an integer >= 1, got {value}")
+    if value > INT_MAX:
+        raise ConfigError(f"{option} must be an integer <= 2**63 - 1, got {value}")
+    return value
+
+
+def seed_option(option: str, value: int) -> int:
+    """Return ``value`` if it is a seed (an integer in ``[0, 2**63 - 1]``)."""
+    if not 0 <= value <= INT_MAX:
+        raise ConfigError(f"{option} must be >= 0 and <= 2**63 - 1, got {value}")
+    return value
+
+
+def seed_range(spec: str, option: str = "--seeds") -> range:
+    """Parse ``"A:B"`` into ``range(A, B)``: ``0 <= A < B``, every seed within 64 bits."""
+    parts = spec.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        lo, hi = int(parts[0]), int(parts[1])
+    except ValueError:
+        raise ConfigError(f"{option} must be A:B (integers, B exclusive), got {spec!r}") from None
+    if lo < 0 or hi <= lo:
+        raise ConfigError(f"{option} A:B needs 0 <= A < B, got {spec!r}")
+    if hi - 1 > INT_MAX:
+        raise ConfigError(f"{option} A:B needs every seed <= 2**63 - 1 (B <= 2**63), "
+                          f"got {spec!r}")
+    return range(lo, hi)
+
+
+def out_option(out: str | None) -> Path | None:
+    """Check ``--out`` without writing anything (:func:`cartpos.io.check_out_path`)."""
+    return None if out is None else check_out_path(out)

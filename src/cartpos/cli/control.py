@@ -4,12 +4,23 @@ from __future__ import annotations
 
 import argparse
 
-from cartpos.cli.common import add_cart_args, cart_from_args, print_json
-from cartpos.config import parse_voltages
+from cartpos.cli.common import (
+    USER_CODE_NOTE,
+    add_cart_args,
+    cart_from_args,
+    positive_int,
+    print_json,
+    voltages_option,
+)
+from cartpos.cli.words import describe_rollout, num
 from cartpos.control import DEFAULT_CLIP, PController, PDController, lqr_default, pd_default
+from cartpos.dynamics import check_stable
 from cartpos.errors import ConfigError, check_choice
 from cartpos.metrics import rollout_metrics
+from cartpos.resources import check_memory, rollout_memory
+from cartpos.rewards import transition_reward
 from cartpos.rollout import rollout
+from cartpos.validate import as_float
 
 CONTROLLERS: dict[str, object] = {}
 """Extra controller factories ``name -> f(args, params)`` registered by other modules."""
@@ -33,7 +44,9 @@ def add_parser(sub) -> None:
                    help="round V to a voltage set (LO:HI:STEP, step:S or comma list)")
     p.add_argument("--steps", type=int, default=50, help="horizon, steps (50)")
     p.add_argument("--band", type=float, default=1.0, help="settling band, m (1)")
-    p.add_argument("--reward", default=None, help="also score with this reward")
+    p.add_argument("--reward", default=None,
+                   help=f"also score with this reward (a name or module:function; "
+                        f"{USER_CODE_NOTE})")
     p.add_argument("--json", action="store_true", help="print positions, voltages, metrics")
     p.set_defaults(func=run)
 
@@ -42,17 +55,22 @@ def build_controller(args: argparse.Namespace, params):
     """The controller named by ``--controller``."""
     names = ("p", *CONTROLLERS)
     check_choice("controller", args.controller, names)
-    levels = parse_voltages(args.round_to) if args.round_to else None
+    levels = _levels(args)
     if args.controller == "p":
         kp = 0.2 if args.kp is None else args.kp
         return PController(kp, params.target, clip=args.clip, levels=levels)
     return CONTROLLERS[args.controller](args, params)
 
 
+def _levels(args: argparse.Namespace) -> tuple[float, ...] | None:
+    """The ``--round-to`` voltage set (checked as ``train --voltages`` is), or ``None``."""
+    return None if args.round_to is None else voltages_option("--round-to", args.round_to)
+
+
 def _pd(args: argparse.Namespace, params):
     """PD: ``--kp`` and ``--kd`` if both given, else the default pole placement."""
     clip = DEFAULT_CLIP if args.clip is None else args.clip
-    levels = parse_voltages(args.round_to) if args.round_to else None
+    levels = _levels(args)
     if (args.kp is None) != (args.kd is None):
         raise ConfigError("pd needs both --kp and --kd, or neither (default tuning)")
     if args.kp is not None:
@@ -63,7 +81,7 @@ def _pd(args: argparse.Namespace, params):
 def _lqr(args: argparse.Namespace, params):
     """LQR on the integrator's discrete model with ``--q-x``, ``--q-v``, ``--r``."""
     clip = DEFAULT_CLIP if args.clip is None else args.clip
-    levels = parse_voltages(args.round_to) if args.round_to else None
+    levels = _levels(args)
     return lqr_default(params, args.integrator, q_x=args.q_x, q_v=args.q_v, r=args.r,
                        clip=clip, levels=levels)
 
@@ -78,16 +96,31 @@ def _gains(ctrl) -> dict:
     return {n: getattr(ctrl, n) for n in names if hasattr(ctrl, n)}
 
 
+def _controller_words(name: str, gains: dict) -> str:
+    units = {"kp": "V/m", "kd": "V s/m", "k_x": "V/m", "k_v": "V s/m", "clip": "V"}
+    shown = [f"{k.replace('_', ' ')} {num(v, units[k])}" for k, v in gains.items()
+             if v is not None]
+    return f"{name} controller" + (f" ({', '.join(shown)})" if shown else "")
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run ``cartpos control``."""
-    if args.steps < 1:
-        raise ConfigError(f"--steps must be >= 1, got {args.steps}")
+    """Run ``cartpos control``: check every argument, then roll the controller."""
+    positive_int("--steps", args.steps)
+    band = as_float("--band", args.band)
+    if band < 0:
+        raise ConfigError(f"--band must be >= 0 m, got {args.band!r}")
     params = cart_from_args(args)
+    check_choice("integrator", args.integrator, ("euler", "semi-implicit", "exact",
+                                                  "paper-code"))
+    check_stable(args.integrator, params)
     ctrl = build_controller(args, params)
-    ro = rollout(ctrl, params, args.integrator, args.steps, reward=args.reward,
+    reward = transition_reward(args.reward) if args.reward is not None else None
+    check_memory(rollout_memory(args.steps, args.json), f"control --steps {args.steps}",
+                 "use fewer steps")
+    ro = rollout(ctrl, params, args.integrator, args.steps, reward=reward,
                  stop_out_of_bounds=False)
-    metrics = rollout_metrics(ro, params.target, band=args.band)
-    if not args.reward:
+    metrics = rollout_metrics(ro, params.target, band=band)
+    if args.reward is None:
         metrics["total_reward"] = None
     out = {"controller": args.controller, "integrator": args.integrator,
            "params": params.to_dict(), "positions": ro.positions.tolist(),
@@ -96,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"{args.controller} controller, {args.integrator}: settle_step "
-              f"{metrics['settle_step']} (paper's count {metrics['settle_step_paper']}), "
-              f"steady_start {metrics['steady_start']}, final x {ro.positions[-1]:.6g} m")
+        print(f"{_controller_words(args.controller, out['gains'])}, {args.integrator}, dt "
+              f"{num(params.dt, 's')}, {args.steps:,} steps: "
+              f"{describe_rollout(metrics, args.steps, band=band)}; final x "
+              f"{num(float(ro.positions[-1]), 'm')}")
     return 0

@@ -1,15 +1,32 @@
 """Entry point of the ``cartpos`` command.
 
 Each subcommand lives in its own module of this package exposing ``add_parser(subparsers)``
-(which sets ``func`` on its parser) and is listed in :data:`COMMANDS`. Input errors
-(:class:`~cartpos.errors.CartposError`, bad arguments) become one line on stderr and exit 2.
+(which sets ``func`` on its parser) and is listed in :data:`COMMANDS`.
+
+Exit codes
+----------
+``0``
+    Done.
+``1``
+    The system failed the command (an ``OSError`` such as a full disk): one line on stderr.
+``2``
+    Bad input, or refused before any work (:class:`~cartpos.errors.CartposError`: a bad
+    argument, an output folder in use, a size that cannot fit): one line on stderr.
+``130``
+    Interrupted (``SIGINT``, Ctrl-C).
+``143``
+    Terminated (``SIGTERM``): handled like ``SIGINT``, so staged files are removed and the
+    output folder keeps its previous set (128 + 15, what a shell reports for a SIGTERM).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
+import threading
 
 from cartpos.errors import CartposError
 
@@ -45,18 +62,47 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread on ``SIGTERM``, so clean-up runs as for Ctrl-C."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """Turn ``SIGTERM`` into :class:`Terminated` for the block (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit code."""
+    """Run the command line; returns the exit code (see the module docstring)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with _sigterm_as_interrupt():
+            return int(args.func(args) or 0)
     except CartposError as exc:
         sys.stderr.write(f"cartpos {args.command}: error: {exc}\n")
         return 2
+    except Terminated:
+        sys.stderr.write("cartpos: terminated\n")
+        return 143
     except KeyboardInterrupt:
         sys.stderr.write("cartpos: interrupted\n")
         return 130
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename else ""
+        sys.stderr.write(f"cartpos {args.command}: error: {exc.strerror or exc}{where}\n")
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

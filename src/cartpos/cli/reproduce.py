@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from cartpos.cli.common import out_option, positive_int
+from cartpos.config import PAPER_RUNS
+from cartpos.io import claim_output
 from cartpos.report.study import (
     DEFAULT_SEEDS_ENGINE,
     DEFAULT_SEEDS_REFERENCE,
@@ -12,6 +15,7 @@ from cartpos.report.study import (
     Settings,
     default_seeds,
 )
+from cartpos.resources import check_memory, study_memory
 
 
 def _integrators(values: list[str]) -> tuple[str, ...]:
@@ -46,16 +50,26 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``cartpos reproduce``."""
+    """Run ``cartpos reproduce``: check every argument, then run the study and the report."""
     from cartpos.report.build import reproduce
 
+    out = out_option(args.out)
     seeds = args.seeds
     if seeds is None:
         seeds = DEFAULT_SEEDS_REFERENCE if args.engine == "reference" else default_seeds()
+    positive_int("--seeds", seeds)
+    positive_int("--samples", args.samples)
     settings = Settings(seeds=seeds, integrators=_integrators(args.integrators),
                         samples=args.samples, engine=args.engine)
-    res = reproduce(settings, args.out, baselines=not args.no_baselines,
-                    beyond=not args.no_beyond, deep=args.deep, progress=not args.no_progress)
+    kept = max(len(settings.keep(run)) for run in PAPER_RUNS)
+    runs = settings.seeds * len(PAPER_RUNS) * len(settings.integrators)
+    check_memory(study_memory(runs, settings.samples, settings.rounds, settings.steps, kept),
+                 f"reproduce --seeds {settings.seeds} ({runs:,} training runs)",
+                 "use fewer seeds or integrators")
+    with claim_output(out):
+        res = reproduce(settings, out, baselines=not args.no_baselines,
+                        beyond=not args.no_beyond, deep=args.deep,
+                        progress=not args.no_progress)
     t = res["timings"]
     lines = [f"cartpos reproduce: {settings.seeds} seeds x {len(settings.integrators)} "
              f"integrators ({t['runs']} runs, engine {t['engine']}) in {t['total_s']:.1f} s"]

@@ -2,12 +2,18 @@
 
 One run (``--seed N``) or many (``--seeds A:B``, the seeds ``A .. B-1``) in one call. The
 compiled engine (``--engine fast``, the default for built-in rewards) gives results identical
-to the plain-Python reference (``--engine reference``), to the bit.
+to the plain-Python reference (``--engine reference``), to the bit. With ``--seeds`` the runs
+are trained and written chunk by chunk, so the number of runs does not decide the memory;
+the command prints a summary (medians with 95% intervals), and keeps every run's record in
+``--out`` (or prints them as JSON Lines with ``--jsonl``).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
+import os
 import sys
 import time
 
@@ -15,13 +21,30 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from cartpos.cli.common import add_agent_args, add_cart_args, config_from_args, print_json
+from cartpos.cli.common import (
+    add_agent_args,
+    add_cart_args,
+    config_from_args,
+    out_option,
+    print_json,
+    seed_option,
+    seed_range,
+)
+from cartpos.cli.words import describe_rollout, plural, rate, reward_label, summary_lines
 from cartpos.config import TrainConfig
 from cartpos.errors import ConfigError
-from cartpos.experiment import ENGINES, run_record, save_run, train
-from cartpos.io import check_writable_dir, output_dir, write_csv, write_json
+from cartpos.experiment import ENGINES, SINGLE_RUN_FILES, run_record, save_run, train
+from cartpos.io import atomic_file, claim_output, csv_text, output_dir, write_json
 from cartpos.metrics import converged_after, trajectory_metrics
+from cartpos.resources import check_disk, check_memory, train_disk, train_memory
 from cartpos.rewards import reward_code
+from cartpos.summary import SUMMARY_METRICS, summarize_runs
+
+SEEDS_CHUNK = 256
+"""Runs trained (and written) per engine call with ``--seeds``."""
+
+SEEDS_FILES: tuple[str, ...] = ("runs.json", "runs.csv", "learning_curves.csv", "greedy.csv")
+"""What ``--seeds --out`` writes."""
 
 
 def add_parser(sub) -> None:
@@ -31,16 +54,23 @@ def add_parser(sub) -> None:
     add_cart_args(p, integrator="paper-code")
     add_agent_args(p)
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--seed", type=int, default=None, help="root seed, >= 0 (0)")
+    g.add_argument("--seed", type=int, default=None, help="root seed, 0 .. 2**63-1 (0)")
     g.add_argument("--seeds", default=None, metavar="A:B",
                    help="train the seeds A, A+1, ..., B-1 in one call")
     p.add_argument("--engine", default=None,
                    help=f"one of {', '.join(ENGINES)} (default fast; reference for a "
                         "user reward)")
     p.add_argument("--out", default=None,
-                   help="folder for run.json, qtable.npz, CSVs (with --seeds: runs.json, "
-                        "learning_curves.csv, greedy.csv)")
-    p.add_argument("--json", action="store_true", help="print the run record on stdout")
+                   help="folder for run.json, qtable.npz, trajectories.csv, rounds.csv (with "
+                        "--seeds: runs.json (the summary), runs.csv (one row per run), "
+                        "learning_curves.csv, greedy.csv); replaced as one set, other files "
+                        "in it are kept")
+    out = p.add_mutually_exclusive_group()
+    out.add_argument("--json", action="store_true",
+                     help="print the run record on stdout (with --seeds: the summary)")
+    out.add_argument("--jsonl", action="store_true",
+                     help="with --seeds: print every run's full record on stdout, one JSON "
+                          "line per run, as the runs finish")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.add_argument("--agent", default="tabular",
                    help="tabular (the paper's), or dqn, sac, td3 (needs cartpos[deep])")
@@ -50,17 +80,8 @@ def add_parser(sub) -> None:
 
 
 def parse_seeds(spec: str) -> range:
-    """Parse ``"A:B"`` into ``range(A, B)`` (``0 <= A < B``)."""
-    parts = spec.split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        lo, hi = int(parts[0]), int(parts[1])
-    except ValueError:
-        raise ConfigError(f"--seeds must be A:B (integers, B exclusive), got {spec!r}") from None
-    if lo < 0 or hi <= lo:
-        raise ConfigError(f"--seeds A:B needs 0 <= A < B, got {spec!r}")
-    return range(lo, hi)
+    """Parse ``"A:B"`` into ``range(A, B)`` (``0 <= A < B <= 2**63``)."""
+    return seed_range(spec)
 
 
 def choose_engine(engine: str | None, config: TrainConfig) -> str:
@@ -73,108 +94,156 @@ def choose_engine(engine: str | None, config: TrainConfig) -> str:
     return engine
 
 
+def _threads() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover
+        return os.cpu_count() or 1
+
+
+def check_sizes(args: argparse.Namespace, config: TrainConfig, engine: str,
+                runs: int) -> None:
+    """Refuse a run whose memory (or ``--out`` disk) cannot fit, with the estimate."""
+    what = (f"train --seeds {args.seeds}" if args.seeds is not None else
+            f"train with {config.samples} samples x {config.rounds} rounds x {config.steps} "
+            f"steps and {len(config.voltages)} voltages")
+    hint = "use fewer samples, rounds, steps or voltages" + (
+        "" if runs == 1 else " (the number of seeds costs only a little per run)")
+    check_memory(train_memory(config, engine, runs=runs, chunk=SEEDS_CHUNK,
+                              threads=_threads(), out=bool(args.out)), what, hint)
+    if args.out:
+        check_disk(args.out, train_disk(config, runs=runs), what,
+                   "write elsewhere or train less")
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run ``cartpos train``."""
+    """Run ``cartpos train``: check every argument, then train and report or save."""
     if getattr(args, "agent", "tabular") != "tabular":  # deep agents: cartpos.agents.deep
         from cartpos.agents.deep import run_cli
 
         return run_cli(args)
-    if args.seed is not None and args.seed < 0:
-        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    if args.seed is not None:
+        seed_option("--seed", args.seed)
     seeds = parse_seeds(args.seeds) if args.seeds is not None else None
+    out = out_option(args.out)
+    if args.jsonl and seeds is None:
+        raise ConfigError("--jsonl prints one line per run of --seeds A:B; for one run use "
+                          "--json")
+    if out is None and not args.json and not args.jsonl:
+        raise ConfigError("nothing to do: give --out DIR and/or --json")
     first = seeds[0] if seeds is not None else (args.seed or 0)
     config = config_from_args(args, first)
     engine = choose_engine(args.engine, config)
-    if args.out is not None:
-        check_writable_dir(args.out)
-    if not args.out and not args.json:
-        raise ConfigError("nothing to do: give --out DIR and/or --json")
-    if seeds is not None:
-        return run_seeds(args, config, seeds, engine)
+    check_sizes(args, config, engine, 1 if seeds is None else len(seeds))
+    with claim_output(out) if out is not None else contextlib.nullcontext():
+        if seeds is not None:
+            return run_seeds(args, config, seeds, engine)
+        return run_one(args, config, engine)
+
+
+def run_one(args: argparse.Namespace, config: TrainConfig, engine: str) -> int:
+    """Train one run; save it to ``--out`` and/or print its record."""
     bar = tqdm(total=config.samples, desc="training", unit="sample", file=sys.stderr,
                delay=0.5, disable=args.no_progress)
+    t0 = time.perf_counter()
     try:
         result = train(config, engine=engine, progress=lambda k: bar.update(k - bar.n))
     finally:
         bar.close()
+    elapsed = time.perf_counter() - t0
     record = run_record(result)
     if args.out:
         save_run(result, args.out, record)
     if args.json:
         print_json(record)
-    else:
-        m = record["greedy"]["metrics"]
-        sys.stderr.write(
-            f"trained {config.reward} / {config.integrator} seed {config.seed}: "
-            f"{result.total_steps} steps, final average reward {result.learning_curve[-1]:.6g}, "
-            f"greedy total {m['total_reward']:.6g}; wrote {args.out}\n"
-        )
+        return 0
+    m = record["greedy"]["metrics"]
+    lines = [
+        f"trained {reward_label(config.reward)} with {config.integrator}, dt {config.dt:g} s, "
+        f"seed {config.seed}, engine {engine}: {result.total_steps:,} steps in "
+        f"{elapsed:.3g} s, {record['n_states']:,} states",
+        f"  average reward of sample {config.samples}: {result.learning_curve[-1]:.4g}"
+        + _converged_words(record["converged_after"]),
+        "  greedy rollout: " + describe_rollout(m, config.steps, band=1.0),
+        f"  wrote {args.out}/ ({', '.join(SINGLE_RUN_FILES)})",
+    ]
+    sys.stderr.write("\n".join(lines) + "\n")
     return 0
 
 
+def _converged_words(k: int | None) -> str:
+    return ("; the learning curve is still changing" if k is None else
+            f"; the learning curve stays at it after {plural(k, 'sample')}")
+
+
 # ---------------------------------------------------------------------- many seeds
-def _train_seeds(configs: list[TrainConfig], engine: str, show: bool) -> dict:
-    """Train every config; return per-run arrays (the fields the records are built from)."""
-    t0 = time.perf_counter()
-    bar = tqdm(total=len(configs), desc="training", unit="run", file=sys.stderr, delay=0.5,
-               disable=not show)
-    try:
-        if engine == "fast":
-            from cartpos.engine import train_batch
+def _train_chunk(configs: list[TrainConfig], engine: str, tick) -> list[dict]:
+    """Train ``configs``; return one dict per run: curve, greedy rollout, steps, states."""
+    if engine == "fast":
+        from cartpos.engine import train_batch
 
-            b = train_batch(configs, progress=lambda k: bar.update(k - bar.n))
-            curves = b.learning_curves
-            greedy = [b.greedy_rollout(i) for i in range(len(configs))]
-            steps, states = b.total_steps.tolist(), b.n_states.tolist()
-        else:
-            curves, greedy, steps, states = [], [], [], []
-            for c in configs:
-                r = train(c, engine="reference")
-                curves.append(r.learning_curve)
-                greedy.append(r.greedy)
-                steps.append(int(r.total_steps))
-                states.append(int(r.q.shape[0]))
-                bar.update(1)
-            curves = np.array(curves)
-    finally:
-        bar.close()
-    return {"curves": np.asarray(curves), "greedy": greedy, "steps": steps, "states": states,
-            "elapsed_s": time.perf_counter() - t0}
+        b = train_batch(configs, progress=tick)
+        return [{"curve": b.learning_curves[i], "greedy": b.greedy_rollout(i),
+                 "steps": int(b.total_steps[i]), "states": int(b.n_states[i])}
+                for i in range(len(configs))]
+    runs = []
+    for k, c in enumerate(configs, 1):
+        r = train(c, engine="reference")
+        runs.append({"curve": r.learning_curve, "greedy": r.greedy,
+                     "steps": int(r.total_steps), "states": int(r.q.shape[0])})
+        tick(k)
+    return runs
 
 
-def seeds_record(config: TrainConfig, seeds: range, engine: str, res: dict) -> dict:
-    """The ``--seeds`` record (without ``elapsed_s``): base config, seeds and per-run data."""
-    base = config.to_dict()
-    base.pop("seed")
-    metrics = [
-        trajectory_metrics(g.positions, config.target, g.dt, voltages=g.voltages,
+def run_summary_row(config: TrainConfig, seed: int, run: dict) -> dict:
+    """One run of ``--seeds`` as a flat record: seed, work, learning and greedy metrics."""
+    g = run["greedy"]
+    m = trajectory_metrics(g.positions, config.target, g.dt, voltages=g.voltages,
                            velocities=g.velocities, rewards=g.rewards, terminated=g.terminated)
-        for g in res["greedy"]
-    ]
-    return {
-        "config": base,
-        "engine": engine,
-        "seeds": list(seeds),
-        "runs": len(seeds),
-        "total_steps": int(sum(res["steps"])),
-        "run_total_steps": [int(s) for s in res["steps"]],
-        "n_states": [int(s) for s in res["states"]],
-        "learning_curves": res["curves"].tolist(),
-        "converged_after": [converged_after(c) for c in res["curves"]],
-        "greedy_metrics": metrics,
-    }
+    return {"seed": seed, "total_steps": run["steps"], "n_states": run["states"],
+            "final_average_reward": float(run["curve"][-1]),
+            "converged_after": converged_after(run["curve"]), **m}
 
 
-def _curves_frame(seeds: range, curves: np.ndarray) -> pd.DataFrame:
-    n_runs, n_samples = curves.shape
+RUNS_COLUMNS: tuple[str, ...] = (
+    "seed", "total_steps", "n_states", "final_average_reward", "converged_after", "n_steps",
+    "terminated", "settle_step", "settle_time_s", "settle_step_paper", "steady_start",
+    "steady_time_s", "steady_period", "steady_width", "distance_to_target", "target_in_range",
+    "steady_positions", "total_reward", "peak_acceleration", "control_effort",
+)
+"""Columns of ``runs.csv``: one row per run (empty cells where a metric is undefined)."""
+
+_INT_COLUMNS = ("seed", "total_steps", "n_states", "converged_after", "n_steps",
+                "settle_step", "settle_step_paper", "steady_start", "steady_period")
+
+
+def runs_frame(rows: list[dict]) -> pd.DataFrame:
+    """``runs.csv`` rows as a frame (nullable integers, lists as JSON text)."""
+    data = {}
+    for col in RUNS_COLUMNS:
+        values = [r[col] for r in rows]
+        if col == "steady_positions":
+            values = [None if v is None else json.dumps(v) for v in values]
+            data[col] = pd.Series(values, dtype="object")
+        elif col in _INT_COLUMNS:
+            data[col] = pd.array(values, dtype="Int64")
+        elif col in ("terminated", "target_in_range"):
+            data[col] = pd.array(values, dtype="boolean")
+        else:
+            data[col] = pd.array([np.nan if v is None else v for v in values], dtype="float64")
+    return pd.DataFrame(data)
+
+
+def _curves_frame(seeds, curves: list[np.ndarray]) -> pd.DataFrame:
+    n_samples = len(curves[0])
     return pd.DataFrame({
         "seed": np.repeat(np.asarray(seeds, dtype=np.int64), n_samples),
-        "sample": np.tile(np.arange(1, n_samples + 1, dtype=np.int32), n_runs),
-        "average_reward": curves.reshape(-1),
+        "sample": np.tile(np.arange(1, n_samples + 1, dtype=np.int32), len(curves)),
+        "average_reward": np.concatenate(curves),
     })
 
 
-def _greedy_frame(seeds: range, greedy: list) -> pd.DataFrame:
+def _greedy_frame(seeds, greedy: list) -> pd.DataFrame:
     rows = []
     for seed, g in zip(seeds, greedy, strict=True):
         n = g.positions.size
@@ -189,23 +258,75 @@ def _greedy_frame(seeds: range, greedy: list) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True)
 
 
+def _jsonl_record(config_id: str, row: dict, run: dict) -> dict:
+    g = run["greedy"]
+    return {"config_id": config_id, **row, "learning_curve": run["curve"],
+            "greedy": {"positions": g.positions, "velocities": g.velocities,
+                       "voltages": g.voltages, "rewards": g.rewards}}
+
+
+def seeds_summary(config: TrainConfig, seeds: range, engine: str, table: dict) -> dict:
+    """The ``--seeds`` summary: base config, seeds, work and each metric's median [95%]."""
+    base = config.to_dict()
+    base.pop("seed")
+    return {
+        "config": base,
+        "engine": engine,
+        "seeds": {"first": seeds.start, "last": seeds.stop - 1, "count": len(seeds)},
+        "runs": len(seeds),
+        "total_steps": int(np.sum(table["total_steps"])),
+        "metrics": summarize_runs(table),
+        "files": list(SEEDS_FILES),
+    }
+
+
 def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engine: str) -> int:
-    """Train ``config`` for every seed of ``seeds`` and report or save the batch."""
-    configs = [config.replace(seed=s) for s in seeds]
-    res = _train_seeds(configs, engine, show=not args.no_progress)
-    record = seeds_record(config, seeds, engine, res)
-    if args.out:
-        with output_dir(args.out) as stage:
-            write_json(stage / "runs.json", record)
-            write_csv(stage / "learning_curves.csv", _curves_frame(seeds, res["curves"]))
-            write_csv(stage / "greedy.csv", _greedy_frame(seeds, res["greedy"]))
+    """Train ``config`` for every seed of ``seeds``, chunk by chunk; summarise and save."""
+    n = len(seeds)
+    table = {name: np.full(n, np.nan) for name in ("total_steps", *SUMMARY_METRICS)}
+    config_id = config.replace(seed=0).record_id()
+    t0 = time.perf_counter()
+    bar = tqdm(total=n, desc="training", unit="run", file=sys.stderr, delay=0.5,
+               disable=args.no_progress)
+    with contextlib.ExitStack() as stack:
+        stack.callback(bar.close)
+        files = {}
+        if args.out:
+            stage = stack.enter_context(output_dir(args.out))
+            files = {name: stack.enter_context(atomic_file(stage / name))
+                     for name in SEEDS_FILES[1:]}
+        for lo in range(0, n, SEEDS_CHUNK):
+            chunk = seeds[lo:lo + SEEDS_CHUNK]
+            configs = [config.replace(seed=s) for s in chunk]
+            runs = _train_chunk(configs, engine, lambda k, lo=lo: bar.update(lo + k - bar.n))
+            rows = [run_summary_row(config, s, r) for s, r in zip(chunk, runs, strict=True)]
+            for name in table:
+                table[name][lo:lo + len(chunk)] = [np.nan if r[name] is None else r[name]
+                                                   for r in rows]
+            header = lo == 0
+            if files:
+                parts = {"runs.csv": runs_frame(rows),
+                         "learning_curves.csv": _curves_frame(chunk, [r["curve"] for r in runs]),
+                         "greedy.csv": _greedy_frame(chunk, [r["greedy"] for r in runs])}
+                for name, frame in parts.items():
+                    files[name].write(csv_text(frame, header=header).encode("utf-8"))
+            if args.jsonl:
+                for row, r in zip(rows, runs, strict=True):
+                    print_json(_jsonl_record(config_id, row, r), indent=None)
+                sys.stdout.flush()
+        summary = seeds_summary(config, seeds, engine, table)
+        if args.out:
+            write_json(stage / "runs.json", summary)
+    elapsed = time.perf_counter() - t0
+    steps_per_s = summary["total_steps"] / max(elapsed, 1e-12)
     if args.json:
-        print_json({**record, "elapsed_s": res["elapsed_s"]})
-    else:
-        rate = record["total_steps"] / max(res["elapsed_s"], 1e-12)
-        sys.stderr.write(
-            f"trained {config.reward} / {config.integrator} seeds {seeds.start}:{seeds.stop} "
-            f"({len(seeds)} runs, engine {engine}): {record['total_steps']} steps in "
-            f"{res['elapsed_s']:.3g} s ({rate:.3g} steps/s); wrote {args.out}\n"
-        )
+        print_json({**summary, "elapsed_s": elapsed, "steps_per_s": steps_per_s})
+        return 0
+    head = (f"trained {reward_label(config.reward)} with {config.integrator}, dt "
+            f"{config.dt:g} s, seeds {seeds.start}:{seeds.stop} ({n:,} runs, engine {engine}): "
+            f"{summary['total_steps']:,} steps in {elapsed:.3g} s ({rate(steps_per_s, 'steps/s')})")
+    lines = [head, *summary_lines(summary["metrics"], n)]
+    if args.out:
+        lines.append(f"  wrote {args.out}/ ({', '.join(SEEDS_FILES)})")
+    sys.stderr.write("\n".join(lines) + "\n")
     return 0
