@@ -47,6 +47,26 @@ def voltage_grid(vmax: float = 5.0, step: float = 1.0) -> tuple[float, ...]:
     return tuple(float(round(-vmax + i * step, 12)) + 0.0 for i in range(n + 1))
 
 
+def grid_spec(spec: str) -> tuple[float, float] | None:
+    """``(vmax, step)`` of a grid voltage spec (``"step:S"``: +-5 V, or ``"-H:H:S"``), else None.
+
+    Lets a caller size a grid before building it (``2 vmax / step + 1`` voltages).
+
+    Raises
+    ------
+    ValueError
+        If a number does not parse; :class:`ConfigError` if the range is not symmetric.
+    """
+    if spec.startswith("step:"):
+        return 5.0, float(spec[5:])
+    if spec.count(":") == 2:
+        lo, hi, st = (float(p) for p in spec.split(":"))
+        if lo != -hi:
+            raise ConfigError(f"voltage range {spec!r} must be symmetric (lo = -hi)")
+        return hi, st
+    return None
+
+
 def parse_voltages(spec: str) -> tuple[float, ...]:
     """Parse a voltage set: ``"step:0.5"`` (grid over +-5 V), ``"-5:5:0.5"`` or ``"-1,0,1"``.
 
@@ -54,14 +74,8 @@ def parse_voltages(spec: str) -> tuple[float, ...]:
     least two distinct finite values).
     """
     try:
-        if spec.startswith("step:"):
-            return voltage_grid(5.0, float(spec[5:]))
-        if spec.count(":") == 2:
-            lo, hi, st = (float(p) for p in spec.split(":"))
-            if lo != -hi:
-                raise ConfigError(f"voltage range {spec!r} must be symmetric (lo = -hi)")
-            return voltage_grid(hi, st)
-        values = tuple(float(p) for p in spec.split(","))
+        grid = grid_spec(spec)
+        values = voltage_grid(*grid) if grid else tuple(float(p) for p in spec.split(","))
     except CartposError:
         raise
     except ValueError:

@@ -147,7 +147,7 @@ def exploration_steps(config) -> int:
     return config.max_steps
 
 
-def _grid_step(voltages) -> float | None:
+def grid_step(voltages) -> float | None:
     """The step ``s`` if every voltage is an integer multiple of one ``s > 0``, else ``None``."""
     v = np.sort(np.asarray(voltages, dtype=float))
     s = float(np.min(np.diff(v)))
@@ -158,15 +158,15 @@ def _grid_step(voltages) -> float | None:
         else None
 
 
-def state_bound(config) -> int:
+def state_bound(config, step: float | None = None) -> int:
     """Upper bound on the Q-table rows of a run.
 
     At most one new state per step (``max_steps + 1``). Fewer when the states are discrete:
     position bins give at most ``(x_max - x_min) / W + 2`` keys; under ``paper-code`` with
     ``alpha = -1`` the velocity forgets its past (``v' = beta V``), so with a voltage grid of
-    step ``s`` every position lies on the lattice ``x0 + dt beta s k`` and at most
-    ``(x_max - x_min) / (dt beta s) + 1`` positions lie on the track (16 for the paper's
-    cart).
+    step ``s`` (``step``, else found from ``config.voltages``) every position lies on the
+    lattice ``x0 + dt beta s k`` and at most ``(x_max - x_min) / (dt beta s) + 1`` positions
+    lie on the track (16 for the paper's cart).
     """
     rows = config.max_steps + 1
     k = config.keying
@@ -174,23 +174,25 @@ def state_bound(config) -> int:
         return rows
     if k.kind == "bins":
         return min(rows, math.floor((config.x_max - config.x_min) / k.width) + 2)
-    step = _grid_step(config.voltages)
-    if config.integrator == "paper-code" and config.alpha == -1.0 and step is not None:
+    step = grid_step(config.voltages) if step is None else step
+    if config.integrator == "paper-code" and config.alpha == -1.0 and step:
         spacing = config.dt * config.beta * step
         return min(rows, math.floor((config.x_max - config.x_min) / spacing) + 1)
     return rows
 
 
-def q_table_bytes(config, engine: str) -> int:
+def q_table_bytes(config, engine: str, voltages: tuple[float, float | None] | None = None
+                  ) -> float:
     """Peak bytes of one run's Q-table, its index and its final copy.
 
     The compiled engine keeps ``8 n_actions + 72`` bytes per row (Q values, keys, row caches,
     hash slots at load 1/2) for ``rows + steps + 1`` rows, grown by doubling (so up to twice
     that); the reference keeps a Python list of floats per row and a ``dict`` entry. Both
-    copy the table into an array at the end.
+    copy the table into an array at the end. ``voltages`` gives ``(count, grid step)`` of a
+    voltage set not built yet (default: ``config.voltages``).
     """
-    rows = state_bound(config)
-    na = len(config.voltages)
+    na, step = (len(config.voltages), None) if voltages is None else voltages
+    rows = state_bound(config, step)
     final = rows * (F8 * na + 16)
     if engine == "fast":
         return 2 * (rows + config.steps + 1) * (F8 * na + 72) + final
@@ -198,7 +200,8 @@ def q_table_bytes(config, engine: str) -> int:
 
 
 def train_memory(config, engine: str, *, runs: int = 1, chunk: int = 1, threads: int = 1,
-                 out: bool = False) -> int:
+                 out: bool = False, voltages: tuple[float, float | None] | None = None
+                 ) -> float:
     """Estimated peak memory of ``cartpos train`` (one run, or ``runs`` seeds in chunks).
 
     Parameters
@@ -215,10 +218,13 @@ def train_memory(config, engine: str, *, runs: int = 1, chunk: int = 1, threads:
         Parallel workers of the compiled engine (each holds one Q-table workspace).
     out : bool
         Whether ``--out`` is written (single run: its trajectory CSV is streamed in chunks).
+    voltages : (float, float or None), optional
+        ``(count, grid step)`` of the voltage set, to size a set before it is built (a set of
+        10^7 voltages takes many seconds to build); default ``config.voltages``.
 
     Returns
     -------
-    int
+    float
         Bytes.
 
     Notes
@@ -235,18 +241,17 @@ def train_memory(config, engine: str, *, runs: int = 1, chunk: int = 1, threads:
     rounds = S * R
     n_eps = exploration_steps(config)
     draws = 20 * n_eps
+    q_table = q_table_bytes(config, engine, voltages)
     if runs == 1:
         schedule = 17 * (config.max_steps if engine == "reference" else n_eps)
         lists = (72 * n_eps) if engine == "reference" else 0  # reference: draws as lists
-        need = (24 * rounds * (T + 1) + 12 * rounds + schedule + draws + lists
-                + q_table_bytes(config, engine))
+        need = 24 * rounds * (T + 1) + 12 * rounds + schedule + draws + lists + q_table
         if out:
             need += 64 * rounds + min(rounds, 5000) * (T + 1) * CSV_ROW  # frames per chunk
-        return int(need)
+        return need
     per_run = 12 * rounds + 4 * n_eps + 64 * (T + 1) + PY_FLOAT * S + (S + T + 1) * CSV_ROW
     workers = threads if engine == "fast" else 1
-    return int(min(chunk, runs) * per_run + workers * (q_table_bytes(config, engine) + draws)
-               + 17 * n_eps + 200 * runs)
+    return min(chunk, runs) * per_run + workers * (q_table + draws) + 17 * n_eps + 200 * runs
 
 
 def train_disk(config, *, runs: int = 1) -> int:

@@ -10,7 +10,6 @@ level; with fewer than 6 finite values no interval reaches 95% and none is given
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 CONFIDENCE = 0.95
 """Two-sided confidence of the intervals."""
@@ -42,6 +41,8 @@ def median_interval(values, confidence: float = CONFIDENCE) -> dict:
     out: dict = {"median": None, "ci_low": None, "ci_high": None, "runs": int(a.size)}
     if a.size == 0:
         return out
+    from scipy import stats  # imported here: it takes a second, and most commands never need it
+
     med = float(np.median(a))
     out["median"] = med
     ci = stats.quantile_test(a, q=med, p=0.5).confidence_interval(confidence)

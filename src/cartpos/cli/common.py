@@ -9,10 +9,11 @@ by ``train``, ``control``, ``optimal`` and ``reproduce``.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
-from cartpos.config import TrainConfig, parse_voltages
+from cartpos.config import TrainConfig, grid_spec, parse_voltages
 from cartpos.dynamics import CART_FIELDS, INTEGRATORS, CartParams
 from cartpos.errors import CartposError, ConfigError
 from cartpos.io import check_out_path, dumps
@@ -63,12 +64,15 @@ def add_agent_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--steps", type=int, default=50, help="max steps per round (50)")
 
 
-def config_from_args(args: argparse.Namespace, seed: int) -> TrainConfig:
-    """The :class:`TrainConfig` named by the arguments, with ``seed``."""
+def config_from_args(args: argparse.Namespace, seed: int,
+                     voltages: tuple[float, ...] | None = None) -> TrainConfig:
+    """The :class:`TrainConfig` named by the arguments, with ``seed`` (and ``voltages``)."""
+    if voltages is None:
+        voltages = voltages_option("--voltages", args.voltages)
     return TrainConfig(
         reward=args.reward, integrator=args.integrator, lr=args.lr, gamma=args.gamma,
         epsilon0=args.epsilon0, schedule=args.schedule, n_train=args.n_train, state=args.state,
-        observation=args.observation, voltages=voltages_option("--voltages", args.voltages),
+        observation=args.observation, voltages=voltages,
         samples=args.samples, rounds=args.rounds, steps=args.steps, seed=seed,
         **{f: getattr(args, f) for f in CART_FIELDS},
     )
@@ -90,6 +94,20 @@ def voltages_option(option: str, spec: str) -> tuple[float, ...]:
         return parse_voltages(spec)
     except CartposError as exc:
         raise type(exc)(f"{option}: {exc}") from None
+
+
+def grid_size(spec: str) -> tuple[float, float] | None:
+    """``(count, step)`` of a grid voltage spec, without building it; ``None`` otherwise.
+
+    ``None`` too for a malformed spec: :func:`voltages_option` then says what is wrong.
+    """
+    try:
+        grid = grid_spec(spec)
+    except ValueError:
+        return None
+    if grid is None or not (grid[1] > 0 and math.isfinite(grid[0])):
+        return None
+    return 2 * grid[0] / grid[1] + 1, grid[1]
 
 
 def positive_int(option: str, value: int) -> int:

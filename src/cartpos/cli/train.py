@@ -25,6 +25,7 @@ from cartpos.cli.common import (
     add_agent_args,
     add_cart_args,
     config_from_args,
+    grid_size,
     out_option,
     print_json,
     seed_option,
@@ -101,16 +102,21 @@ def _threads() -> int:
         return os.cpu_count() or 1
 
 
-def check_sizes(args: argparse.Namespace, config: TrainConfig, engine: str,
-                runs: int) -> None:
-    """Refuse a run whose memory (or ``--out`` disk) cannot fit, with the estimate."""
+def check_sizes(args: argparse.Namespace, config: TrainConfig, engine: str, runs: int,
+                voltages: tuple[float, float] | None = None) -> None:
+    """Refuse a run whose memory (or ``--out`` disk) cannot fit, with the estimate.
+
+    ``voltages`` gives ``(count, step)`` of a voltage grid not built yet (``config`` then
+    holds a stand-in set).
+    """
+    count = len(config.voltages) if voltages is None else voltages[0]
     what = (f"train --seeds {args.seeds}" if args.seeds is not None else
             f"train with {config.samples} samples x {config.rounds} rounds x {config.steps} "
-            f"steps and {len(config.voltages)} voltages")
+            f"steps and {count:.6g} voltages")
     hint = "use fewer samples, rounds, steps or voltages" + (
         "" if runs == 1 else " (the number of seeds costs only a little per run)")
-    check_memory(train_memory(config, engine, runs=runs, chunk=SEEDS_CHUNK,
-                              threads=_threads(), out=bool(args.out)), what, hint)
+    check_memory(train_memory(config, engine, runs=runs, chunk=SEEDS_CHUNK, threads=_threads(),
+                              out=bool(args.out), voltages=voltages), what, hint)
     if args.out:
         check_disk(args.out, train_disk(config, runs=runs), what,
                    "write elsewhere or train less")
@@ -132,9 +138,14 @@ def run(args: argparse.Namespace) -> int:
     if out is None and not args.json and not args.jsonl:
         raise ConfigError("nothing to do: give --out DIR and/or --json")
     first = seeds[0] if seeds is not None else (args.seed or 0)
+    runs = 1 if seeds is None else len(seeds)
+    grid = grid_size(args.voltages)
+    if grid is not None:  # size a voltage grid before building it (10^7 values take long)
+        stand_in = config_from_args(args, first, voltages=(-1.0, 1.0))
+        check_sizes(args, stand_in, choose_engine(args.engine, stand_in), runs, voltages=grid)
     config = config_from_args(args, first)
     engine = choose_engine(args.engine, config)
-    check_sizes(args, config, engine, 1 if seeds is None else len(seeds))
+    check_sizes(args, config, engine, runs)
     with claim_output(out) if out is not None else contextlib.nullcontext():
         if seeds is not None:
             return run_seeds(args, config, seeds, engine)
