@@ -17,8 +17,9 @@ STEPS = 50
 
 
 @pytest.fixture(scope="module")
-def study():
-    return run_study(Settings(seeds=2, samples=4))
+def study(tmp_path_factory):
+    store = tmp_path_factory.mktemp("figures") / "paper.sqlite"
+    return run_study(Settings(seeds=2, samples=4), store)
 
 
 def _png_size(data: bytes) -> tuple[int, int]:
