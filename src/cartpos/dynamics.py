@@ -82,7 +82,7 @@ class CartParams(CartFields):
     beta : float
         Voltage gain, in m/(s^2 V). Must be ``> 0``.
     target : float
-        Desired position ``r``, in m.
+        Desired position ``r``, in m, within the bounds.
     x_min, x_max : float
         Bounds of the track, in m; a round ends when ``x`` leaves ``[x_min, x_max]``.
     dt : float
@@ -125,6 +125,11 @@ class CartParams(CartFields):
         if not self.x_min <= self.x0 <= self.x_max:
             raise ParameterError(
                 f"x0 must lie within the bounds [{self.x_min}, {self.x_max}], got {self.x0!r}"
+            )
+        if not self.x_min <= self.target <= self.x_max:
+            raise ParameterError(
+                f"target must lie within the bounds [{self.x_min}, {self.x_max}], got "
+                f"{self.target!r}"
             )
 
     # ------------------------------------------------------------------ construction
