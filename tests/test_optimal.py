@@ -1,4 +1,3 @@
-import itertools
 import json
 
 import numpy as np
@@ -7,35 +6,49 @@ import pytest
 from cartpos.agents.qlearning import train_reference
 from cartpos.cli.main import main
 from cartpos.config import TrainConfig, voltage_grid
-from cartpos.dynamics import INTEGRATORS, CartParams, simulate
-from cartpos.errors import CartposError, ParameterError, UnknownNameError
+from cartpos.dynamics import INTEGRATORS, CartParams, advance, integrator_code, simulate
+from cartpos.errors import CartposError, ConfigError, ParameterError, UnknownNameError
 from cartpos.optimal import (
     BASELINES,
+    PAPER_DT,
+    OptimumResult,
     baseline_rollouts,
-    best_reward,
+    best_total_reward,
+    kernels,
     min_time,
     optimum_summary,
+    rest,
     rest_time,
     score_sequence,
 )
-from cartpos.optimal import milp as M
-from cartpos.optimal.lattice import Lattice
-from cartpos.optimal.linear import response
-from cartpos.optimal.search import best_sequence
+from cartpos.optimal.verify import band_ok, rest_ok
 from cartpos.rewards import REWARDS
 
 P = CartParams()
 V = voltage_grid()
-PAPER = {"quadratic": 0.2, "tent": 0.1, "sparse": 0.2}
+ITEMS = ("min_time_0.1", "min_time_1", "min_time_rest", "best_quadratic", "best_tent",
+         "best_sparse")
 
 
 @pytest.fixture(scope="module")
 def summaries():
-    out = {}
-    for integ in INTEGRATORS:
-        for dt in (0.2, 0.1):
-            out[integ, dt] = optimum_summary(P.replace(dt=dt), integ, timings=False)
-    return out
+    return {(integ, dt): optimum_summary(P.replace(dt=dt), integ, timings=False)
+            for integ in INTEGRATORS for dt in (0.2, 0.1)}
+
+
+def test_counterexample_of_issue_11():
+    # 5, 1, 1, 1, 1, -4 then 0 puts the euler cart exactly at r = 10 with v = 0 after step 6
+    seq = [5.0, 1.0, 1.0, 1.0, 1.0, -4.0] + [0.0] * 44
+    xs, vs = simulate(seq, P, "euler")
+    assert xs[6] == 10.0 and vs[6] == 0.0 and xs[-1] == 10.0 and vs[-1] == 0.0
+    res = rest_time(P, "euler")
+    assert res.value == 6 and res.proven and res.bound == 6
+    assert rest_ok(res.voltages, P, "euler", 6)
+    # no rest before step 6: the same search over a horizon of 5 steps finds none
+    short = rest_time(P, "euler", steps=5)
+    assert short.value is None and short.proven and short.bound is None
+    # the same mechanism under semi-implicit (whose old answer, 7, was also wrong)
+    assert rest_time(P, "semi-implicit").value == 6
 
 
 def test_paper_code_by_hand():
@@ -48,80 +61,28 @@ def test_paper_code_by_hand():
     assert s["min_time_voltages"]["rest"][:2] == [5.0, 0.0]
     assert s["best_total_reward"] == {"quadratic": 0.0, "tent": 250.0, "sparse": 250.0}
     assert s["best_reward_voltages"]["sparse"] == [5.0] + [0.0] * 49
+    assert s["methods"]["best_sparse"] == "state-graph-dp"
     s = optimum_summary(P.replace(dt=0.1), "paper-code", timings=False, continuous=False)
     # dt 0.1: 5 m per step at most, so two steps, and -(5)^2 = -25 for R1
     assert s["min_time_steps"] == {"0.1": 2, "1": 2, "rest": 3}
     assert s["best_total_reward"] == {"quadratic": -25.0, "tent": 245.0, "sparse": 245.0}
 
 
-def _brute(params, integ, steps):
-    best = dict.fromkeys(REWARDS, -np.inf)
-    first = {b: None for b in (0.1, 1.0)}
-    for seq in itertools.product(V, repeat=steps):
-        for rw in REWARDS:
-            best[rw] = max(best[rw], score_sequence(seq, params, integ, rw))
-        xs = np.array(simulate(seq, params, integ)[0])
-        if np.all((xs[1:] >= params.x_min) & (xs[1:] <= params.x_max)):
-            for b in first:
-                ok = np.flatnonzero(np.abs(xs - params.target) > b)
-                k = 0 if ok.size == 0 else int(ok[-1]) + 1
-                if k <= steps and (first[b] is None or k < first[b]):
-                    first[b] = k
-    return best, first
-
-
-@pytest.mark.parametrize("integ", ["euler", "exact"])
-def test_against_brute_force(integ):
-    steps = 4
-    p = P.replace(target=4.0)
-    best, first = _brute(p, integ, steps)
-    resp = response(p, integ, steps)
-    for rw in REWARDS:
-        got = best_reward(p, integ, rw, V, steps)
-        assert got["complete"] and got["value"] == pytest.approx(best[rw], abs=1e-9)
-    sol = M.sparse_program(resp, V, p, -M.EDGE, False).solve()
-    assert score_sequence(sol.voltages, p, integ, "sparse") == best["sparse"]
-    sol = M.tent_program(resp, V, p, False).solve()
-    assert score_sequence(sol.voltages, p, integ, "tent") == pytest.approx(best["tent"], abs=1e-6)
-    for b, k in first.items():
-        got = min_time(p, integ, b, V, steps)
-        assert got["steps"] == k and (k is None or got["verified"])
-
-
-@pytest.mark.parametrize("integ", ["euler", "semi-implicit"])
-def test_milp_agrees_with_search_full_horizon(integ):
-    for dt, rw in ((0.2, "sparse"), (0.1, "tent")):
-        p = P.replace(dt=dt)
-        resp = response(p, integ, 50)
-        prog = M.sparse_program(resp, V, p, -M.EDGE, False) if rw == "sparse" else \
-            M.tent_program(resp, V, p, False)
-        sol = prog.solve()
-        got = best_reward(p, integ, rw)
-        assert score_sequence(sol.voltages, p, integ, rw) == pytest.approx(got["value"], abs=1e-6)
-        assert sol.bound == pytest.approx(got["value"], abs=1e-6)
-
-
-def test_lattice_agrees_with_search():
-    p = P.replace(dt=0.1)
-    volts = voltage_grid(5, 0.5)
-    lat = Lattice(p, volts, 50)
-    for rw in REWARDS:
-        value, seq = lat.best_reward(rw)
-        _seq2, cost, _, complete = best_sequence(p, "paper-code", rw, volts, 50)
-        assert complete
-        assert value == pytest.approx(-cost, abs=1e-9)
-        assert score_sequence(seq, p, "paper-code", rw) == pytest.approx(value, abs=1e-9)
-
-
 def test_paper_numbers(summaries):
     s = summaries
-    assert s["euler", 0.2]["min_time_steps"] == {"0.1": 5, "1": 4, "rest": 8}
+    assert s["euler", 0.2]["min_time_steps"] == {"0.1": 5, "1": 4, "rest": 6}
+    assert s["semi-implicit", 0.2]["min_time_steps"] == {"0.1": 4, "1": 3, "rest": 6}
+    assert s["exact", 0.2]["min_time_steps"] == {"0.1": 5, "1": 4, "rest": None}
     assert s["euler", 0.2]["best_total_reward"]["sparse"] == 230.0
     assert s["exact", 0.2]["best_total_reward"]["sparse"] == 231.0
-    assert s["exact", 0.2]["min_time_steps"]["rest"] is None
-    assert "Lindemann" in s["exact", 0.2]["proofs"]["min_time_rest"]
+    assert s["euler", 0.1]["best_total_reward"]["tent"] == pytest.approx(219.2805, abs=1e-4)
+    assert "Lindemann" in s["exact", 0.2]["notes"]["min_time_rest"]
+    assert s["exact", 0.2]["methods"]["min_time_rest"] == "theorem"
+    # dt 0.1: q = 0.9 = 9/10 and every |V| < 10, so the search dies after one step
     assert s["euler", 0.1]["min_time_steps"]["rest"] is None
-    assert "denominator" in s["euler", 0.1]["proofs"]["min_time_rest"]
+    for summary in s.values():  # every item of the paper's settings is proven
+        assert all(summary["proven"][item] is True for item in ITEMS)
+        assert all(summary["continuous"]["proven"].values()) is False
 
 
 def test_every_result_reproduces(summaries):
@@ -131,19 +92,18 @@ def test_every_result_reproduces(summaries):
             seq = s["best_reward_voltages"][rw]
             assert set(seq) <= set(V) and len(seq) == 50
             assert score_sequence(seq, p, integ, rw) == s["best_total_reward"][rw]
-            assert s["proofs"][f"best_{rw}"] is True
-            c = s["continuous"]
-            assert c["best_total_reward"][rw] >= s["best_total_reward"][rw] - 1e-9
+            assert s["bounds"][f"best_{rw}"] == s["best_total_reward"][rw]
+            assert s["best_reward_positions"][rw] == simulate(seq, p, integ)[0]
+            assert s["continuous"]["best_total_reward"][rw] >= s["best_total_reward"][rw] - 1e-9
         for key, band in (("0.1", 0.1), ("1", 1.0)):
             k = s["min_time_steps"][key]
-            xs = np.array(s["min_time_positions"][key])
-            assert np.all(np.abs(xs[k:] - 10.0) <= band)
+            assert band_ok(s["min_time_voltages"][key], p, integ, k, band)
+            assert not band_ok(s["min_time_voltages"][key], p, integ, k - 1, band)
+            assert s["bounds"][f"min_time_{key}"] == k
             assert s["continuous"]["min_time_steps"][key] <= k
         k = s["min_time_steps"]["rest"]
         if k is not None:
-            xs, vs = simulate(s["min_time_voltages"]["rest"], p, integ)
-            assert abs(xs[k] - 10) <= 1e-9 and abs(vs[k]) <= 1e-9
-            assert abs(xs[-1] - 10) <= 1e-9 and abs(vs[-1]) <= 1e-9
+            assert rest_ok(s["min_time_voltages"]["rest"], p, integ, k)
 
 
 def _settle(xs, band):
@@ -153,7 +113,7 @@ def _settle(xs, band):
 
 @pytest.mark.parametrize("integ", INTEGRATORS)
 def test_controllers_never_beat_the_optimum(integ, summaries):
-    for rw, dt in PAPER.items():
+    for rw, dt in PAPER_DT.items():
         s = summaries[integ, dt]
         p = P.replace(dt=dt)
         for levels, bound in ((V, s["best_total_reward"][rw]),
@@ -165,13 +125,12 @@ def test_controllers_never_beat_the_optimum(integ, summaries):
                 assert ro.rewards.sum() <= bound + 1e-9
                 if levels is not None and not ro.terminated:
                     for key, band in (("0.1", 0.1), ("1", 1.0)):
-                        k = s["min_time_steps"][key]
-                        assert _settle(ro.positions, band) >= k
+                        assert _settle(ro.positions, band) >= s["min_time_steps"][key]
 
 
 @pytest.mark.parametrize("integ", ["paper-code", "euler"])
 def test_qlearning_never_beats_the_optimum(integ, summaries):
-    for rw, dt in PAPER.items():
+    for rw, dt in PAPER_DT.items():
         best = summaries[integ, dt]["best_total_reward"][rw]
         for seed in (0, 1):
             cfg = TrainConfig(reward=rw, integrator=integ, dt=dt, samples=20, seed=seed)
@@ -180,10 +139,12 @@ def test_qlearning_never_beats_the_optimum(integ, summaries):
             assert res.round_totals.max() <= best + 1e-9
 
 
-def test_rest_euler_exact_rational():
-    r = rest_time(P, "euler")
-    assert r["steps"] == 8 and r["verified"] and r["proven"]
-    assert rest_time(P.replace(dt=0.1), "semi-implicit")["steps"] is None
+def test_paper_settings_score_each_reward_at_the_papers_dt(summaries):
+    s = optimum_summary(P, "euler", timings=False, continuous=False, paper_settings=True)
+    assert s["settings"]["reward_dt"] == {"quadratic": 0.2, "tent": 0.1, "sparse": 0.2}
+    assert s["best_total_reward"]["tent"] == summaries["euler", 0.1]["best_total_reward"]["tent"]
+    assert s["best_total_reward"]["sparse"] == 230.0
+    assert s["min_time_steps"] == summaries["euler", 0.2]["min_time_steps"]
 
 
 def test_deterministic():
@@ -199,49 +160,106 @@ def test_other_voltage_sets():
     for rw in REWARDS:
         assert s["best_total_reward"][rw] <= full["best_total_reward"][rw] + 1e-9
         assert set(s["best_reward_voltages"][rw]) <= {-5.0, 0.0, 2.5, 5.0}
+    for key in ("0.1", "1"):
+        assert s["min_time_steps"][key] >= full["min_time_steps"][key]
+
+
+def test_kernel_step_is_the_simulators_step():
+    rng = np.random.default_rng(5)
+    for integ in INTEGRATORS:
+        p = CartParams(alpha=-0.37, beta=7.3, dt=0.13)
+        for x, v, u in rng.uniform(-20, 20, size=(200, 3)):
+            args = (float(x), float(v), float(u), p.dt, p.alpha, p.beta, *p.zoh)
+            code = integrator_code(integ)
+            assert kernels.step(code, *args) == advance(code, *args)
+
+
+def test_budget_exhaustion_is_not_proven():
+    # a band search with a tiny node budget: achieved (re-simulated), not proven, bounded
+    p = P.replace(dt=0.1)  # the minimum is 9; proving that 8 is impossible takes ~3500 nodes
+    res = min_time(p, "euler", 0.1, node_limit=100)
+    assert not res.proven and res.bound == 8 and res.value >= 9 and "ran out" in res.note
+    assert band_ok(res.voltages, p, "euler", res.value, 0.1)
+    # exhausting k = 8 and a witness for 9 (here from the MILP) is a proof again
+    assert min_time(p, "euler", 0.1, node_limit=5000) == min_time(p, "euler", 0.1)
+    got = best_total_reward(P, "euler", "sparse", node_limit=10)
+    assert not got.proven and got.value <= 230.0 <= got.bound
+    got = best_total_reward(P, "exact", "quadratic", node_limit=10)
+    assert not got.proven and got.value <= -132.09341177656 <= got.bound
+    assert "not a proof" in got.note
+
+
+def test_rest_state_limit_is_not_proven(monkeypatch):
+    monkeypatch.setattr(rest, "MAX_STATES", 3)
+    res = rest_time(P, "euler")
+    assert res.value is None and not res.proven and res.bound is not None and res.bound <= 6
+
+
+def test_result_is_frozen():
+    res = rest_time(P, "paper-code")
+    assert isinstance(res, OptimumResult) and res.to_dict()["voltages"][:2] == [5.0, 0.0]
+    with pytest.raises(AttributeError):
+        res.value = 1
 
 
 def test_cli_optimal_json(capsys):
     assert main(["optimal", "--integrator", "euler", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    for key in ("min_time_steps", "best_total_reward", "min_time_voltages",
-                "best_reward_voltages", "continuous", "timings_s"):
+    for key in ("settings", "min_time_steps", "best_total_reward", "min_time_voltages",
+                "best_reward_voltages", "proven", "bounds", "methods", "continuous",
+                "timings_s"):
         assert key in out
-    assert out["min_time_steps"] == {"0.1": 5, "1": 4, "rest": 8}
-    assert set(out["best_total_reward"]) == set(REWARDS)
-    assert main(["optimal", "--integrator", "paper-code"]) == 0
-    assert "rest 2" in capsys.readouterr().out
+    assert out["min_time_steps"] == {"0.1": 5, "1": 4, "rest": 6}
+    assert all(out["proven"][item] is True for item in ITEMS)
+    assert out["settings"]["integrator"] == "euler" and out["settings"]["cart"]["dt"] == 0.2
+    assert out["settings"]["reward_dt"]["tent"] == 0.2 and out["settings"]["steps"] == 50
+
+
+def test_cli_optimal_human(capsys):
+    assert main(["optimal", "--integrator", "euler", "--no-timings"]) == 0
+    text = capsys.readouterr().out
+    assert "integrator euler, dt 0.2 s, horizon 50 steps (10 s)" in text
+    assert "rest exactly at the target (v = 0): 6 steps (1.2 s), proven" in text
+    assert "R3 sparse: 230 points, proven" in text
+    assert "None" not in text and "{" not in text and "solver results, not proven" in text
+    assert main(["optimal", "--integrator", "exact", "--paper-settings", "--no-continuous",
+                 "--no-timings"]) == 0
+    text = capsys.readouterr().out
+    assert "rest exactly at the target (v = 0): impossible within 50 steps, proven" in text
+    assert "R2 tent (at dt 0.1 s): 220.883 m, proven" in text
+    assert main(["optimal", "--integrator", "euler", "--no-continuous", "--no-timings",
+                 "--steps", "8", "--voltages=-5,0,5"]) == 0
+    assert "voltages: 3 values: -5, 0, 5 V" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("argv, msg", [
     (["optimal", "--integrator", "rk4"], "unknown integrator"),
     (["optimal", "--voltages", "1,x"], "bad voltage set"),
-    (["optimal", "--steps", "0"], "--steps must be"),
+    (["optimal", "--voltages", "3"], "at least two distinct"),
+    (["optimal", "--voltages", "1,1"], "at least two distinct"),
+    (["optimal", "--target", "25"], "target must lie within the bounds"),
+    (["optimal", "--steps", "0"], "--steps must be >= 1"),
     (["optimal", "--dt", "3"], "unstable"),
+    (["train", "--target", "-11", "--samples", "1"], "target must lie within the bounds"),
 ])
 def test_cli_optimal_errors(argv, msg, capsys):
     assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert msg in err and err.count("\n") == 1
+    captured = capsys.readouterr()
+    assert msg in captured.err and captured.err.count("\n") == 1 and captured.out == ""
 
 
 def test_api_errors():
     with pytest.raises(ParameterError, match="band must be"):
         min_time(P, "euler", 0.0)
     with pytest.raises(ParameterError, match="steps must be"):
-        best_reward(P, "euler", "sparse", steps=0)
-    with pytest.raises(ParameterError, match="voltages must be"):
-        best_reward(P, "euler", "sparse", voltages=[float("inf")])
+        best_total_reward(P, "euler", "sparse", steps=0)
+    with pytest.raises(ConfigError, match="at least two distinct finite"):
+        best_total_reward(P, "euler", "sparse", voltages=[1.0, float("inf")])
+    with pytest.raises(ConfigError, match="voltages must be numbers"):
+        rest_time(P, "euler", voltages=["a", "b"])
     with pytest.raises(UnknownNameError):
-        best_reward(P, "euler", "nonsense")
+        best_total_reward(P, "euler", "nonsense")
     with pytest.raises(CartposError):
         optimum_summary(P, "leapfrog")
-
-
-def test_node_limit_fallbacks():
-    got = best_reward(P, "euler", "sparse", node_limit=10)
-    assert got["value"] == 230.0 and got["upper_bound"] == pytest.approx(230.0)
-    assert got["complete"]
-    got = best_reward(P, "exact", "quadratic", node_limit=10)
-    assert not got["complete"]
-    assert got["value"] <= -132.09341177656 <= got["upper_bound"]
+    with pytest.raises(ParameterError, match="target must lie within the bounds"):
+        CartParams(target=20.5)

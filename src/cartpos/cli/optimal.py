@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import argparse
+from itertools import pairwise
 
 from cartpos.cli.common import add_cart_args, cart_from_args, print_json
 from cartpos.config import parse_voltages
 from cartpos.errors import ConfigError
+from cartpos.validate import as_int, as_voltages
+
+UNITS = {"quadratic": "m²", "tent": "m", "sparse": "points"}
+"""Units of each built-in reward's total."""
 
 
 def add_parser(sub) -> None:
@@ -17,6 +22,9 @@ def add_parser(sub) -> None:
     p.add_argument("--voltages", default="-5:5:1",
                    help="voltage set: LO:HI:STEP, step:S or a comma list (-5:5:1)")
     p.add_argument("--steps", type=int, default=50, help="horizon, steps (50)")
+    p.add_argument("--paper-settings", action="store_true",
+                   help="score each reward at the paper's dt (R1, R3: 0.2 s; R2: 0.1 s) "
+                        "instead of --dt; the minimum times stay at --dt")
     p.add_argument("--no-continuous", action="store_true",
                    help="skip the continuous-voltage bounds")
     p.add_argument("--no-timings", action="store_true",
@@ -25,28 +33,89 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _num(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def _voltages(volts: list[float]) -> str:
+    steps = {round(b - a, 12) for a, b in pairwise(volts)}
+    if len(volts) > 3 and len(steps) == 1:
+        return (f"{len(volts)} values, {_num(volts[0])} to {_num(volts[-1])} V in steps of "
+                f"{_num(steps.pop())} V")
+    return f"{len(volts)} values: " + ", ".join(_num(v) for v in volts) + " V"
+
+
+def _status(out: dict, item: str, what: str) -> str:
+    method = out["methods"][item]
+    if out["proven"][item]:
+        return f"proven ({method})"
+    bound = out["bounds"][item]
+    if bound is None:
+        return f"not proven ({method}; no bound known)"
+    return f"not proven ({method}; {what} {_num(bound)})"
+
+
+def _steps(k: int | None, dt: float, horizon: int) -> str:
+    if k is None:
+        return f"impossible within {horizon} steps"
+    return f"{k} steps ({_num(k * dt)} s)"
+
+
+def human(out: dict) -> list[str]:
+    """The summary of :func:`cartpos.optimal.optimum_summary` as lines of text."""
+    s = out["settings"]
+    c, dt, n = s["cart"], s["cart"]["dt"], s["steps"]
+    lines = [
+        f"optimum of the cart task, integrator {s['integrator']}, dt {_num(dt)} s, "
+        f"horizon {n} steps ({_num(s['horizon_s'])} s)",
+        f"  cart: alpha {_num(c['alpha'])} 1/s, beta {_num(c['beta'])} m/(s² V), target "
+        f"{_num(c['target'])} m, track [{_num(c['x_min'])}, {_num(c['x_max'])}] m, start at "
+        f"{_num(c['x0'])} m with {_num(c['v0'])} m/s",
+        f"  voltages: {_voltages(s['voltages'])}",
+    ]
+    mt = out["min_time_steps"]
+    for key, what in (("0.1", "stay within ±0.1 m of the target"),
+                      ("1", "stay within ±1 m of the target"),
+                      ("rest", "rest exactly at the target (v = 0)")):
+        item = f"min_time_{key}"
+        lines.append(f"  fewest steps to {what}: {_steps(mt[key], dt, n)}, "
+                     f"{_status(out, item, 'every k below is impossible: k >=')}")
+    for rw, value in out["best_total_reward"].items():
+        item = f"best_{rw}"
+        at = "" if s["reward_dt"][rw] == dt else f" (at dt {_num(s['reward_dt'][rw])} s)"
+        lines.append(f"  best total reward {s['reward_labels'][rw]} {rw}{at}: "
+                     f"{_num(value)} {UNITS[rw]}, {_status(out, item, 'at most')}")
+    if "continuous" in out:
+        cont = out["continuous"]
+        lo, hi = cont["voltage_range"]
+        cmt = cont["min_time_steps"]
+        bounds = ", ".join(
+            f"{s['reward_labels'][rw]} " + ("none" if b is None else f"{_num(b)} {UNITS[rw]}")
+            for rw, b in cont["best_total_reward"].items())
+        lines += [
+            f"  with any voltage in [{_num(lo)}, {_num(hi)}] V (solver results, not proven):",
+            "    fewest steps: " + ", ".join(
+                f"{label} {'none' if cmt[key] is None else cmt[key]}"
+                for key, label in (("0.1", "±0.1 m"), ("1", "±1 m"), ("rest", "rest"))),
+            f"    best total reward at most: {bounds}",
+        ]
+    if "timings_s" in out:
+        lines.append(f"  computed in {out['timings_s']['total']:.2f} s")
+    return lines
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``cartpos optimal``."""
     from cartpos.optimal import optimum_summary
 
-    if args.steps < 1:
-        raise ConfigError(f"--steps must be >= 1, got {args.steps}")
+    steps = as_int("--steps", args.steps, 1, ConfigError)
     params = cart_from_args(args)
-    volts = parse_voltages(args.voltages)
-    out = optimum_summary(params, args.integrator, volts, args.steps,
-                          continuous=not args.no_continuous, timings=not args.no_timings)
+    volts = as_voltages(parse_voltages(args.voltages))
+    out = optimum_summary(params, args.integrator, volts, steps,
+                          continuous=not args.no_continuous, timings=not args.no_timings,
+                          paper_settings=args.paper_settings)
     if args.json:
         print_json(out)
-        return 0
-    mt, br = out["min_time_steps"], out["best_total_reward"]
-    print(f"optimum, {args.integrator}, dt {params.dt} s, {len(out['voltages'])} voltages, "
-          f"{args.steps} steps")
-    print(f"  min time (steps): +-0.1 m {mt['0.1']}, +-1 m {mt['1']}, rest {mt['rest']}")
-    print("  best total reward: " + ", ".join(f"{k} {v:.6g}" for k, v in br.items()))
-    if "continuous" in out:
-        c = out["continuous"]
-        print(f"  continuous voltages: min time {c['min_time_steps']}, best reward bound "
-              f"{c['best_total_reward']}")
-    if "timings_s" in out:
-        print(f"  computed in {out['timings_s']['total']:.2f} s")
+    else:
+        print("\n".join(human(out)))
     return 0

@@ -7,14 +7,14 @@ sequence. The mixed-integer programs of :mod:`cartpos.optimal.milp` are built on
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from cartpos.dynamics import CartParams, check_stable
-from cartpos.errors import ParameterError
+from cartpos.errors import CartposError, ConfigError, ParameterError
 from cartpos.lqr import discrete_model
+from cartpos.validate import as_int, as_voltages
 
 
 @dataclass(frozen=True)
@@ -54,14 +54,17 @@ def response(params: CartParams, integrator: str, steps: int) -> Response:
 
 
 def check_voltages(voltages) -> tuple[float, ...]:
-    """Validate a voltage set: at least one finite value; return it sorted and distinct."""
+    """Validate a voltage set as ``train`` does (:func:`cartpos.validate.as_voltages`).
+
+    Returns it sorted: at least two distinct finite values (V).
+    """
     try:
-        vals = tuple(sorted({float(v) + 0.0 for v in voltages}))
+        vals = as_voltages(voltages)
+    except CartposError:
+        raise
     except (TypeError, ValueError):
-        raise ParameterError(f"voltages must be numbers, got {voltages!r}") from None
-    if not vals or not all(math.isfinite(v) for v in vals):
-        raise ParameterError(f"voltages must be finite numbers, got {voltages!r}")
-    return vals
+        raise ConfigError(f"voltages must be numbers, got {voltages!r}") from None
+    return tuple(sorted(vals))
 
 
 def grid_step(voltages: tuple[float, ...]) -> float | None:
@@ -75,10 +78,8 @@ def grid_step(voltages: tuple[float, ...]) -> float | None:
 
 
 def check_steps(steps) -> int:
-    """Validate the horizon (an integer >= 1)."""
-    if isinstance(steps, bool) or int(steps) != steps or steps < 1:
-        raise ParameterError(f"steps must be a positive integer, got {steps!r}")
-    return int(steps)
+    """Validate the horizon (an integer >= 1), as ``train`` does."""
+    return as_int("steps", steps, 1, ParameterError)
 
 
 def check_problem(params: CartParams, integrator: str, voltages, steps) -> tuple:

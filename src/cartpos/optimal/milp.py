@@ -1,4 +1,4 @@
-"""Exact optima for general linear dynamics by mixed-integer linear programs (HiGHS).
+"""Mixed-integer and linear programs (HiGHS) over the affine response of the horizon.
 
 Every integrator is linear, so each position ``x_k`` is an affine function of the voltage
 sequence (:mod:`cartpos.optimal.linear`). The voltage of each step is an integer variable
@@ -7,15 +7,15 @@ or a real number in ``[min V, max V]`` (the continuous bound). Band membership, 
 episode's end at the bounds and the piecewise rewards are modelled with binaries and big-M
 rows whose ``M`` come from interval bounds on every ``x_k``, so they never cut a solution.
 
-What is exact
--------------
-HiGHS solves these programs to optimality (``mip_rel_gap = 0``) with feasibility tolerances
-of about 1e-9 m on the rows set here; every returned sequence is re-simulated by the caller
-with :func:`cartpos.dynamics.simulate` and re-scored with the real reward functions, so a
-returned value is always *achieved*. Optimality is proven up to positions lying within the
-solver tolerance (``EDGE`` = 1e-7 m) of a band edge: the value is solved once with the bands
-shrunk by ``EDGE`` (its solution is verified) and once with them grown by ``EDGE`` (a valid
-upper bound); both are returned and agree on every case we ran.
+What these programs are used for
+--------------------------------
+HiGHS works to feasibility tolerances of about 1e-9 and its presolve can declare a program
+with rows that narrow "infeasible" when it is not: rest at step 6 under ``euler`` (issue 11)
+was missed that way. So a solver's verdict is never taken as a proof here. The programs give
+the continuous-voltage bounds (reported as not proven), a witness sequence when an exhaustive
+search runs out of budget (kept only if it re-simulates correctly) and a relaxation bound
+next to an unproven best reward. ``EDGE`` = 1e-7 m shrinks band edges (for a verified
+answer) or grows them (for an upper bound).
 """
 
 from __future__ import annotations
