@@ -25,6 +25,7 @@ from cartpos.optimal.bands import min_time
 from cartpos.optimal.baselines import BASELINES, baseline_controllers, baseline_rollouts
 from cartpos.optimal.best import best_total_reward
 from cartpos.optimal.continuous import BANDS, continuous_optimum
+from cartpos.optimal.reference import exhaustive_reference
 from cartpos.optimal.rest import rest_time
 from cartpos.optimal.result import OptimumResult
 from cartpos.optimal.summary import PAPER_DT, optimum_summary
@@ -32,6 +33,6 @@ from cartpos.optimal.verify import score_sequence
 
 __all__ = [
     "BANDS", "BASELINES", "PAPER_DT", "OptimumResult", "baseline_controllers",
-    "baseline_rollouts", "best_total_reward", "continuous_optimum",
+    "baseline_rollouts", "best_total_reward", "continuous_optimum", "exhaustive_reference",
     "min_time", "optimum_summary", "rest_time", "score_sequence",
 ]
