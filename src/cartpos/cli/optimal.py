@@ -58,7 +58,7 @@ def _status(out: dict, item: str, what: str) -> str:
 def _steps(k: int | None, dt: float, horizon: int) -> str:
     if k is None:
         return f"impossible within {horizon} steps"
-    return f"{k} steps ({_num(k * dt)} s)"
+    return f"{k} step{'' if k == 1 else 's'} ({_num(k * dt)} s)"
 
 
 def human(out: dict) -> list[str]:
