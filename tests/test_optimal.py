@@ -1,4 +1,5 @@
 import json
+import re
 
 import numpy as np
 import pytest
@@ -230,6 +231,24 @@ def test_cli_optimal_human(capsys):
     assert main(["optimal", "--integrator", "euler", "--no-continuous", "--no-timings",
                  "--steps", "8", "--voltages=-5,0,5"]) == 0
     assert "voltages: 3 values: -5, 0, 5 V" in capsys.readouterr().out
+
+
+def test_cli_human_says_what_is_not_proven(monkeypatch):
+    from functools import partial
+
+    from cartpos.cli.optimal import human
+    from cartpos.optimal import bands, summary
+
+    monkeypatch.setattr(summary, "min_time", partial(bands.min_time, node_limit=100))
+    monkeypatch.setattr(summary, "best_total_reward",
+                        partial(summary.best_total_reward, node_limit=10))
+    out = optimum_summary(P.replace(dt=0.1), "euler", continuous=False, timings=False)
+    text = "\n".join(human(out))
+    assert ("±0.1 m of the target: 9 steps (0.9 s), not proven (depth-first search+milp; "
+            "the optimum is at least 8 steps)") in text
+    assert re.search(r"R1 quadratic: -[0-9.]+ m², not proven \(branch-and-bound; the optimum "
+                     r"is at most -[0-9.]+ m²\)", text)
+    assert out["proven"]["min_time_0.1"] is False and out["bounds"]["min_time_0.1"] == 8
 
 
 @pytest.mark.parametrize("argv, msg", [

@@ -45,14 +45,14 @@ def _voltages(volts: list[float]) -> str:
     return f"{len(volts)} values: " + ", ".join(_num(v) for v in volts) + " V"
 
 
-def _status(out: dict, item: str, what: str) -> str:
+def _status(out: dict, item: str, what: str, unit: str) -> str:
     method = out["methods"][item]
     if out["proven"][item]:
         return f"proven ({method})"
     bound = out["bounds"][item]
     if bound is None:
         return f"not proven ({method}; no bound known)"
-    return f"not proven ({method}; {what} {_num(bound)})"
+    return f"not proven ({method}; the optimum is {what} {_num(bound)} {unit})"
 
 
 def _steps(k: int | None, dt: float, horizon: int) -> str:
@@ -79,12 +79,12 @@ def human(out: dict) -> list[str]:
                       ("rest", "rest exactly at the target (v = 0)")):
         item = f"min_time_{key}"
         lines.append(f"  fewest steps to {what}: {_steps(mt[key], dt, n)}, "
-                     f"{_status(out, item, 'every k below is impossible: k >=')}")
+                     f"{_status(out, item, 'at least', 'steps')}")
     for rw, value in out["best_total_reward"].items():
         item = f"best_{rw}"
         at = "" if s["reward_dt"][rw] == dt else f" (at dt {_num(s['reward_dt'][rw])} s)"
         lines.append(f"  best total reward {s['reward_labels'][rw]} {rw}{at}: "
-                     f"{_num(value)} {UNITS[rw]}, {_status(out, item, 'at most')}")
+                     f"{_num(value)} {UNITS[rw]}, {_status(out, item, 'at most', UNITS[rw])}")
     if "continuous" in out:
         cont = out["continuous"]
         lo, hi = cont["voltage_range"]

@@ -34,11 +34,14 @@ NODE_LIMIT = 5_000_000
 
 
 def _search(params: CartParams, integrator: str, volts, steps: int, k: int, band: float,
-            node_limit: int):
-    """One exhaustive search for step ``k``: ``(status, voltages or None, nodes)``."""
+            node_limit: int, horizon: tuple):
+    """One exhaustive search for step ``k``: ``(status, voltages or None, nodes)``.
+
+    ``horizon`` holds the interval tables ``(a, lo, hi)`` of :func:`~.search.tables`.
+    """
     p = params
     v = np.asarray(volts, dtype=float)
-    a, lo, hi = tables(p, integrator, v, steps)
+    a, lo, hi = horizon
     out = np.zeros(steps, dtype=np.int64)
     status, nodes = band_dfs(integrator_code(integrator), p.x0, p.v0, steps, k, v, p.dt,
                              p.alpha, p.beta, *p.zoh, p.target, band, p.x_min, p.x_max, a, lo,
@@ -112,8 +115,10 @@ def min_time(
         raise ParameterError(f"band must be > 0 m, got {band!r}")
     first = 0 if abs(params.x0 - params.target) <= band else 1
     budget = int(node_limit)
+    horizon = tables(params, integrator, volts, steps)
     for k in range(first, steps + 1):
-        status, seq, nodes = _search(params, integrator, volts, steps, k, band, budget)
+        status, seq, nodes = _search(params, integrator, volts, steps, k, band, budget,
+                                     horizon)
         budget -= nodes
         if status == 1:
             assert band_ok(seq, params, integrator, k, band), "band search: re-simulation"

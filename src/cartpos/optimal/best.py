@@ -158,7 +158,7 @@ def best_total_reward(
     if spec in REWARDS:
         return _builtin(params, integrator, spec, volts, steps, node_limit, time_limit)
     if len(volts) ** steps <= _general.EXHAUSTIVE_LEAVES:
-        _, seq = _general.exhaustive(params, integrator, score, volts, steps, name)
+        _, seq = _general.beam(params, integrator, score, volts, steps, None, name)
         value = score_sequence(seq, params, integrator, score)
         return OptimumResult(value, tuple(seq), True, value, "exhaustive")
     _, seq = _general.beam(params, integrator, score, volts, steps, name=name)

@@ -3,7 +3,7 @@
 A reward spec other than the built-in three (``module:function``, a registered name, an
 ``expr:`` expression, see :func:`cartpos.rewards.transition_reward`) is a black box: nothing
 bounds what it pays. So its optimum is proven only by looking at every sequence, directly
-(:func:`exhaustive`, for short horizons) or through a finite graph of states
+(:func:`beam` with no width limit, for short horizons) or through a finite graph of states
 (:class:`cartpos.optimal.lattice.StateGraph`); otherwise :func:`beam` finds a good sequence
 and no bound is claimed.
 """
@@ -53,27 +53,13 @@ def _pad(seq: tuple, steps: int) -> list[float]:
     return list(seq) + [seq[-1]] * (steps - len(seq))
 
 
-def exhaustive(params: CartParams, integrator: str, score, volts, steps: int,
-               name: str = "reward") -> tuple[float, list[float]]:
-    """Best total over *every* sequence (depth first, prefixes shared): ``(total, voltages)``."""
-    expand = _children(params, integrator, [float(V) for V in volts], score, name)
-    best, best_seq = -math.inf, None
-    stack = [(0, params.x0, params.v0, 0.0, ())]
-    while stack:
-        k, x, v, total, seq = stack.pop()
-        for V, x1, v1, rew, left in expand(x, v):
-            t, s2 = total + rew, (*seq, V)
-            if left or k + 1 == steps:
-                if t > best:
-                    best, best_seq = t, s2
-            else:
-                stack.append((k + 1, x1, v1, t, s2))
-    return best, _pad(best_seq, steps)
+def beam(params: CartParams, integrator: str, score, volts, steps: int,
+         width: int | None = BEAM_WIDTH, name: str = "reward") -> tuple[float, list[float]]:
+    """Best total found keeping the ``width`` best partial totals at every step.
 
-
-def beam(params: CartParams, integrator: str, score, volts, steps: int, width: int = BEAM_WIDTH,
-         name: str = "reward") -> tuple[float, list[float]]:
-    """A good sequence (no proof): keep the ``width`` best partial totals at every step."""
+    With ``width=None`` every partial sequence is kept: an exhaustive search (a proof),
+    whose cost grows as ``len(volts) ** steps``. Returns ``(total, voltages)``.
+    """
     expand = _children(params, integrator, [float(V) for V in volts], score, name)
     best, best_seq = -math.inf, None
     level = [(0.0, params.x0, params.v0, ())]
@@ -87,6 +73,8 @@ def beam(params: CartParams, integrator: str, score, volts, steps: int, width: i
                         best, best_seq = t, s2
                 else:
                     nxt.append((t, x1, v1, s2))
-        nxt.sort(key=lambda item: -item[0])
-        level = nxt[:width]
+        if width is not None:
+            nxt.sort(key=lambda item: -item[0])
+            nxt = nxt[:width]
+        level = nxt
     return best, _pad(best_seq, steps)
