@@ -1,0 +1,51 @@
+"""Wall time of the optimum (``cartpos.optimal``) at the paper's settings, per integrator.
+
+Run ``python benchmarks/bench_optimal.py [--repeat N]``. For each integrator it times
+``optimum_summary(..., paper_settings=True, continuous=False)`` (minimum times, rest, the
+three best rewards) after one warm-up call (numba compiles the searches on first use), and
+the independent exhaustive reference (``exhaustive_reference``) on 11 voltages over 4 steps.
+The machine's cores and load are printed beside the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+from cartpos.config import voltage_grid
+from cartpos.dynamics import INTEGRATORS, CartParams
+from cartpos.optimal import exhaustive_reference, optimum_summary
+
+
+def best_of(fn, repeat: int) -> float:
+    """Fastest of ``repeat`` wall times of ``fn()``, in s."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3, help="timings per item (best is kept)")
+    args = ap.parse_args()
+    print(f"machine: {os.cpu_count()} cores, load average "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    p = CartParams()
+    optimum_summary(p, "euler", continuous=False, timings=False)  # compile
+    print("| integrator | optimum, paper settings (s) | all proven | reference, 11^4 (s) |")
+    print("|---|---|---|---|")
+    for integ in INTEGRATORS:
+        out = optimum_summary(p, integ, continuous=False, timings=False, paper_settings=True)
+        t_opt = best_of(lambda i=integ: optimum_summary(p, i, continuous=False, timings=False,
+                                                        paper_settings=True), args.repeat)
+        t_ref = best_of(lambda i=integ: exhaustive_reference(p, i, voltage_grid(), 4), 1)
+        print(f"| {integ} | {t_opt:.3f} | {all(out['proven'].values())} | {t_ref:.2f} |")
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+
+
+if __name__ == "__main__":
+    main()
