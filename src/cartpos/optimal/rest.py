@@ -71,8 +71,9 @@ class _Model:
         else:
             self.q, gain = 1 + self.a * self.h, self.h * self.b
         unit = _unit(self.volts)
+        assert unit > 0, "a checked voltage set holds a nonzero voltage"
         self.scale = gain * unit  # velocity per unit of m
-        self.m_max = max(abs(V) for V in self.volts) / unit if unit else Fraction(0)
+        self.m_max = max(abs(V) for V in self.volts) / unit
 
     def step(self, x: Fraction, v: Fraction, V: Fraction) -> tuple[Fraction, Fraction]:
         """The simulator's own step (:func:`cartpos.dynamics.advance`), run on fractions."""
@@ -82,7 +83,7 @@ class _Model:
         """Necessary condition (the theorem above) for ``v = 0`` within ``left`` steps."""
         if v == 0:
             return True
-        if self.scale == 0 or left == 0:
+        if left == 0:
             return False
         w = v / self.scale
         qa, qb = self.q.numerator, self.q.denominator
