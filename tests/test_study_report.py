@@ -79,7 +79,7 @@ def test_profile_known_answer():
 
 def test_optimum_adapter_is_honest():
     assert best_total(TrainConfig(reward="sparse", integrator="paper-code")) == \
-        {"value": 250.0, "proven": True, "bound": 250.0, "note": "lattice-dp"}
+        {"value": 250.0, "proven": True, "bound": 250.0, "note": "state-graph-dp"}
     user = best_total(TrainConfig(reward="somemod:fn"))
     assert user["value"] is None and not user["proven"]
 
@@ -124,7 +124,7 @@ def test_report_files_and_numbers(study_dir):
     tr = poi["total_reward"]["matrix"]
     assert tr[0][1] is None and tr[1][2] is not None
     gaps = [c["optimum"] for c in res["arms"][1]["cells"]]
-    assert gaps[0] == {"value": 250.0, "proven": True, "bound": 250.0, "note": "lattice-dp"}
+    assert gaps[0] == {"value": 250.0, "proven": True, "bound": 250.0, "note": "state-graph-dp"}
     md = (out / "report.md").read_text()
     assert "## Probability of improvement" in md and "(proven)" in md
     html = (out / "report.html").read_text()

@@ -2,10 +2,11 @@
 
 :func:`best_total` is the only place the study calls :mod:`cartpos.optimal`. It asks for the
 best total reward over the cell's horizon for the cell's cart, integrator, voltage set and
-reward, and returns ``{"value", "proven", "bound", "note"}``: ``proven`` is True only when the
-optimizer proves ``value`` optimal; otherwise ``bound`` is a proven upper bound (or ``None``)
-and the report says "not proven". A reward the optimizer does not know (a user reward or an
-expression) gives ``value = None`` with the reason in ``note``.
+reward (:func:`cartpos.optimal.best_total_reward`, which takes any reward spec), and returns
+``{"value", "proven", "bound", "note"}``: ``proven`` is True only when the optimizer proves
+``value`` optimal; otherwise ``bound`` is a proven upper bound (or ``None``) and the report
+says "not proven". A task the optimizer refuses gives ``value = None`` with the reason in
+``note``.
 """
 
 from __future__ import annotations
@@ -27,11 +28,15 @@ def _solve(params, integrator: str, reward: str, voltages: tuple[float, ...], st
     except ImportError:  # pragma: no cover - optimal is part of the package
         return {"value": None, "proven": False, "bound": None, "note": "cartpos.optimal missing"}
     try:
-        res = optimal.best_reward(params, integrator, reward, voltages, steps)
+        res = optimal.best_total_reward(params, integrator, reward, voltages=voltages,
+                                        steps=steps)
     except CartposError as exc:
         return {"value": None, "proven": False, "bound": None, "note": str(exc)}
-    return {"value": float(res["value"]), "proven": bool(res["complete"]),
-            "bound": res["upper_bound"], "note": res["method"]}
+    if res.value is None:
+        return {"value": None, "proven": False, "bound": res.bound, "note": res.note or res.method}
+    return {"value": float(res.value), "proven": bool(res.proven),
+            "bound": None if res.bound is None else float(res.bound),
+            "note": res.method if res.note is None else f"{res.method}: {res.note}"}
 
 
 def best_total(config: TrainConfig) -> dict:
