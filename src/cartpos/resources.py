@@ -262,15 +262,23 @@ def train_disk(config, *, runs: int = 1) -> int:
     return int(runs * (S * 40 + (T + 1) * 100 + 600))
 
 
-def study_memory(runs: int, samples: int, rounds: int, steps: int, kept: int) -> int:
-    """Estimated peak memory of ``cartpos reproduce``'s training: every run's arrays at once.
+STUDY_CHUNK = 256
+"""Runs a study trains at once (``cartpos.study``'s chunk; each is written to the store)."""
 
-    Per run: round totals and lengths (12 bytes a round), the kept samples' trajectories
-    (``24 (steps + 1)`` bytes a round of each), the greedy and evaluation rollouts and the
-    metrics records (about 4 kB). Measured on the default study (9000 runs): 1.2 GB.
+STUDY_RUN_BYTES = 32 * 1024
+"""Bytes a report keeps per run of the study (measured: ``reproduce --seeds 1000``, 9000
+runs, peaked at 583 MiB, about 300 MiB of it the interpreter and libraries)."""
+
+
+def study_memory(runs: int, samples: int, rounds: int, steps: int, kept: int) -> int:
+    """Estimated peak memory of ``cartpos reproduce``: one chunk of training, the report's runs.
+
+    Training holds :data:`STUDY_CHUNK` runs at a time, each with its round totals and lengths
+    (12 bytes a round) and its kept samples' trajectories (``24 (steps + 1)`` bytes a round of
+    each); the report then keeps :data:`STUDY_RUN_BYTES` per run.
     """
-    per_run = 12 * samples * rounds + 24 * kept * rounds * (steps + 1) + 4096
-    return int(runs * per_run)
+    per_chunk_run = 12 * samples * rounds + 24 * kept * rounds * (steps + 1)
+    return int(min(runs, STUDY_CHUNK) * per_chunk_run + runs * STUDY_RUN_BYTES)
 
 
 def rollout_memory(steps: int, json_output: bool) -> int:

@@ -30,7 +30,7 @@ import threading
 
 from cartpos.errors import CartposError
 
-COMMANDS: tuple[str, ...] = ("train", "control", "optimal", "reproduce")
+COMMANDS: tuple[str, ...] = ("train", "control", "optimal", "reproduce", "study")
 """Subcommand modules of :mod:`cartpos.cli`, in the order ``--help`` lists them."""
 
 

@@ -1,4 +1,9 @@
-"""``cartpos reproduce``: run the paper's whole study and write the report."""
+"""``cartpos reproduce``: run the paper's whole study and write the report.
+
+The Q-learning runs are the study file ``studies/paper.toml``, trained into its store
+(``<out>/paper.sqlite`` unless ``--store``) as ``cartpos study run`` would: a rerun trains only
+the runs the store lacks. The claims, figures and sections are computed from the store.
+"""
 
 from __future__ import annotations
 
@@ -29,8 +34,9 @@ def add_parser(sub) -> None:
     """Register the ``reproduce`` subcommand."""
     p = sub.add_parser(
         "reproduce", help="run the paper's whole study and write the report",
-        description=__doc__ + " Writes report.md, report.html, claims.json, claims.csv, "
-        "per_seed.csv, config.json, timings.json and figures/ into --out.")
+        description=__doc__.splitlines()[0] + " Writes report.md, report.html, claims.json, "
+        "claims.csv, per_seed.csv, config.json, timings.json, figures/ and study/ into --out; "
+        "the runs are stored in --store (default <out>/paper.sqlite), so a rerun resumes.")
     p.add_argument("--out", default="results", help="output folder (results)")
     p.add_argument("--seeds", type=int, default=None,
                    help=f"number of seeds 0..N-1 (default {DEFAULT_SEEDS_ENGINE} with the "
@@ -43,8 +49,13 @@ def add_parser(sub) -> None:
                    help="leave out the Baselines section (cartpos.optimal)")
     p.add_argument("--no-beyond", action="store_true",
                    help="leave out the Beyond-the-paper section")
+    p.add_argument("--no-study-report", action="store_true",
+                   help="leave out the study's comparison report (study/)")
     p.add_argument("--deep", action="store_true",
                    help="also train the deep agents of the Beyond section (several minutes)")
+    p.add_argument("--store", default=None,
+                   help="the paper study's SQLite store (default <out>/paper.sqlite); a "
+                        "rerun trains only the runs it lacks")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=run)
 
@@ -69,10 +80,12 @@ def run(args: argparse.Namespace) -> int:
     with claim_output(out):
         res = reproduce(settings, out, baselines=not args.no_baselines,
                         beyond=not args.no_beyond, deep=args.deep,
-                        progress=not args.no_progress)
+                        progress=not args.no_progress, store=args.store,
+                        study_report=not args.no_study_report)
     t = res["timings"]
     lines = [f"cartpos reproduce: {settings.seeds} seeds x {len(settings.integrators)} "
-             f"integrators ({t['runs']} runs, engine {t['engine']}) in {t['total_s']:.1f} s"]
+             f"integrators ({t['runs']} runs, engine {t['engine']}, store {res['store']}) "
+             f"in {t['total_s']:.1f} s"]
     for integ, c in res["verdicts"].items():
         lines.append(f"  {integ:>13}: " + ", ".join(f"{n} {v}" for v, n in c.items()))
     lines.append(f"report: {res['report']} (and report.html, claims.json, figures/ in "

@@ -135,8 +135,6 @@ def run(args: argparse.Namespace) -> int:
     if args.jsonl and seeds is None:
         raise ConfigError("--jsonl prints one line per run of --seeds A:B; for one run use "
                           "--json")
-    if out is None and not args.json and not args.jsonl:
-        raise ConfigError("nothing to do: give --out DIR and/or --json")
     first = seeds[0] if seeds is not None else (args.seed or 0)
     runs = 1 if seeds is None else len(seeds)
     grid = grid_size(args.voltages)
@@ -145,6 +143,8 @@ def run(args: argparse.Namespace) -> int:
         check_sizes(args, stand_in, choose_engine(args.engine, stand_in), runs, voltages=grid)
     config = config_from_args(args, first)
     engine = choose_engine(args.engine, config)
+    if out is None and not args.json and not args.jsonl:
+        raise ConfigError("nothing to do: give --out DIR and/or --json")
     check_sizes(args, config, engine, runs)
     with claim_output(out) if out is not None else contextlib.nullcontext():
         if seeds is not None:

@@ -1,4 +1,4 @@
-"""Exact optima for general linear dynamics by mixed-integer linear programs (HiGHS).
+"""Mixed-integer and linear programs (HiGHS) over the affine response of the horizon.
 
 Every integrator is linear, so each position ``x_k`` is an affine function of the voltage
 sequence (:mod:`cartpos.optimal.linear`). The voltage of each step is an integer variable
@@ -7,15 +7,15 @@ or a real number in ``[min V, max V]`` (the continuous bound). Band membership, 
 episode's end at the bounds and the piecewise rewards are modelled with binaries and big-M
 rows whose ``M`` come from interval bounds on every ``x_k``, so they never cut a solution.
 
-What is exact
--------------
-HiGHS solves these programs to optimality (``mip_rel_gap = 0``) with feasibility tolerances
-of about 1e-9 m on the rows set here; every returned sequence is re-simulated by the caller
-with :func:`cartpos.dynamics.simulate` and re-scored with the real reward functions, so a
-returned value is always *achieved*. Optimality is proven up to positions lying within the
-solver tolerance (``EDGE`` = 1e-7 m) of a band edge: the value is solved once with the bands
-shrunk by ``EDGE`` (its solution is verified) and once with them grown by ``EDGE`` (a valid
-upper bound); both are returned and agree on every case we ran.
+What these programs are used for
+--------------------------------
+HiGHS works to feasibility tolerances of about 1e-9 and its presolve can declare a program
+with rows that narrow "infeasible" when it is not: rest at step 6 under ``euler`` (issue 11)
+was missed that way. So a solver's verdict is never taken as a proof here. The programs give
+the continuous-voltage bounds (reported as not proven), a witness sequence when an exhaustive
+search runs out of budget (kept only if it re-simulates correctly) and a relaxation bound
+next to an unproven best reward. ``EDGE`` = 1e-7 m shrinks band edges (for a verified
+answer) or grows them (for an upper bound).
 """
 
 from __future__ import annotations
@@ -313,79 +313,3 @@ def tent_program(resp: Response, voltages, params, continuous: bool):
         if k > 1:
             prog.add_row(0.0, [bk, a[k - 2]], [1.0, -1.0], -np.inf, 0.0)
     return prog
-
-
-TANGENTS = np.array([-20.0, -10.0, -5.0, -3.0, -2.0, -1.0, -0.5, -0.2, -0.1, 0.0, 0.1, 0.2,
-                     0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 20.0])
-"""Initial tangent points (m from r) of the outer approximation of R1."""
-
-
-class QuadraticProgram:
-    """Outer approximation of R1 ``-(x - r)^2`` with the episode's end modelled exactly.
-
-    R1 is concave, so every tangent ``p^2 - 2 p (x - r)`` lies above it: maximising a
-    variable ``t_k`` held below a set of tangents gives an upper bound. Exits are modelled
-    (``a_{k-1} - a_k = up_k + dn_k``, ``up_k = 1 => x_k >= x_max`` ...), as leaving the
-    track stops the (negative) rewards and may pay; ``x_k = x_max`` counted as an exit only
-    relaxes the program. :meth:`iterate` adds tangents at the solution until the upper bound
-    meets the re-simulated value.
-    """
-
-    def __init__(self, resp: Response, voltages, params, continuous: bool, exits: bool = True):
-        self.params = params
-        self.exits = exits
-        prog = Program(resp, voltages, continuous)
-        self.prog = prog
-        n, r = prog.n, params.target
-        self.dlo = prog.xlo - r
-        self.dhi = prog.xhi - r
-        worst = float(np.max(np.maximum(self.dlo**2, self.dhi**2)))
-        self.a = None
-        if exits:
-            a = prog.add_vars(n, 0.0, 1.0, integer=True)
-            up = prog.add_vars(n, 0.0, 1.0, integer=True)
-            dn = prog.add_vars(n, 0.0, 1.0, integer=True)
-            self.a = a
-            for k in range(1, n + 1):
-                ak, uk, dk = int(a[k - 1]), int(up[k - 1]), int(dn[k - 1])
-                prev = [] if k == 1 else [int(a[k - 2])]
-                # a_{k-1} - a_k - up_k - dn_k = 0   (a_0 = 1)
-                prog.add_row(0.0 if prev else 1.0, [*prev, ak, uk, dk],
-                             [1.0] * len(prev) + [-1.0, -1.0, -1.0], 0.0, 0.0)
-                prog.indicator_x(k, ak, params.x_min, params.x_max)
-                prog.indicator_x(k, uk, params.x_max, np.inf)
-                prog.indicator_x(k, dk, -np.inf, params.x_min)
-        else:
-            for k in range(1, n + 1):
-                prog.bound_x(k, params.x_min, params.x_max)
-        self.t = prog.add_vars(n, -worst - 1.0, 0.0, integer=False, cost=1.0)
-        for k in range(1, n + 1):
-            lo, hi = self.dlo[k], self.dhi[k]
-            if not exits:
-                lo, hi = max(lo, params.x_min - r), min(hi, params.x_max - r)
-            for p in np.unique(np.clip(TANGENTS, lo, hi)):
-                self.add_tangent(k, float(p))
-
-    def add_tangent(self, k: int, p: float) -> None:
-        """``t_k <= p^2 - 2 p (x_k - r) + M (1 - a_{k-1})``."""
-        prog, r = self.prog, self.params.target
-        c, idx, coef = prog.state(k)
-        tk = int(self.t[k - 1])
-        # M >= max over the range of 2 p d - p^2 so the row is void once the episode ended
-        big = max(0.0, 2 * p * self.dlo[k] - p * p, 2 * p * self.dhi[k] - p * p) + 1.0
-        # t + 2 p (x - r) <= p^2 + M (1 - a_{k-1})
-        if k == 1 or self.a is None:
-            prog.add_row(2 * p * (c - r), np.append(idx, tk), np.append(2 * p * coef, 1.0),
-                         -np.inf, p * p)
-        else:
-            ak = int(self.a[k - 2])
-            prog.add_row(2 * p * (c - r), np.append(idx, [tk, ak]),
-                         np.append(2 * p * coef, [1.0, big]), -np.inf, p * p + big)
-
-    def positions(self, sol: Solution) -> np.ndarray:
-        """Model positions ``x_1..x_N`` at a solution."""
-        x = np.zeros(self.prog.n)
-        for k in range(1, self.prog.n + 1):
-            c, idx, coef = self.prog.state(k)
-            x[k - 1] = c + coef @ sol.x[idx]
-        return x
