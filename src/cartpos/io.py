@@ -35,8 +35,11 @@ A folder is locked (:func:`cartpos.locks.lock_folder`) from :func:`claim_output`
 command starts its work) to the end of the commit, so a second writer is refused with one line.
 A run that dies (``SIGKILL``, power loss of the process) leaves at most a staging folder, a
 half version or ``*.tmp`` files; the next claim of the folder removes them. A failed run that
-created ``out`` removes it again. Process death is covered; surviving a machine crash would
-also need ``fsync`` calls, which these writers do not make.
+created ``out`` removes it again (one killed outright can leave it behind, empty, for the next
+run to reuse). Process death is covered; surviving a machine crash would also need ``fsync``
+calls, which these writers do not make. A reader that lists a folder while a commit deletes
+the previous version can see a name vanish under it, as with any replaced file; files it has
+opened stay readable.
 """
 
 from __future__ import annotations

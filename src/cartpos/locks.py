@@ -109,6 +109,9 @@ def _open_locked(folder: Path, what: str) -> tuple[int, tuple[int, int]]:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 raise _busy(what, _flock_holder(st)) from None
+            except OSError as exc:  # e.g. a network file system without flock on folders
+                raise CartposError(f"cannot lock {what} against other writers "
+                                   f"({exc.strerror}); write to a local folder") from None
             try:
                 now = os.stat(folder)
             except FileNotFoundError:
