@@ -104,8 +104,8 @@ def test_seeds_are_written_chunk_by_chunk_like_one_batch(tmp_path, capsys, monke
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--seeds", "5:5"], "0 <= A < B"),
-    (["--seeds", "x"], "--seeds must be A:B"),
+    (["--seeds", "5:5"], "'5:5' is reversed or empty: need A < B"),
+    (["--seeds", "x"], "--seeds must be 'A:B' with integers"),
     (["--seeds", "0:2", "--engine", "warp"], "unknown engine 'warp'"),
     (["--seed", "1", "--engine", "fast", "--reward", "cartpos.rewards:quadratic"],
      "built-in rewards"),

@@ -19,11 +19,12 @@ LONG = "n" * 300
 BIG = str(2**70)
 
 TRAIN = [
-    (["--seeds", f"{BIG}:{2**70 + 2}"], r"--seeds A:B needs every seed <= 2\*\*63 - 1"),
+    (["--seeds", f"{BIG}:{2**70 + 2}"], r"--seeds '\d+:\d+': seeds must be <= 2\*\*63 - 1"),
     (["--seed", BIG], rf"--seed must be >= 0 and <= 2\*\*63 - 1, got {BIG}"),
     (["--seed", "-3"], "--seed must be >= 0"),
-    (["--seeds", "5:5"], "0 <= A < B, got '5:5'"),
-    (["--seeds", "x"], "--seeds must be A:B"),
+    (["--seeds", "5:5"], "--seeds '5:5' is reversed or empty: need A < B"),
+    (["--seeds=-1:5"], "--seeds '-1:5': seeds must be >= 0"),
+    (["--seeds", "x"], "--seeds must be 'A:B' with integers"),
     (["--out", LONG], "has a name of 300 bytes"),
     (["--out", ""], "--out must not be empty"),
     (["--out", "a/" + LONG + "/b"], "has a name of 300 bytes"),

@@ -44,6 +44,30 @@ def as_int(name: str, value, lowest: int, error: type[CartposError] = ConfigErro
     return int(value)
 
 
+def seed_range(text, where: str, error: type[CartposError] = ConfigError) -> range:
+    """Parse ``"A:B"`` into ``range(A, B)``: seeds ``A .. B-1``, ``0 <= A < B <= 2**63``.
+
+    The one parser of seed ranges (``cartpos train --seeds``, ``cartpos study run --seeds``,
+    a study file's ``seeds``); ``where`` names the value in the message of ``error``.
+    """
+    if not isinstance(text, str):
+        raise error(f"{where} must be a string 'A:B' (B exclusive), got {text!r}")
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        lo, hi = int(parts[0]), int(parts[1])
+    except ValueError:
+        raise error(f"{where} must be 'A:B' with integers (B exclusive), got {text!r}") from None
+    if lo < 0:
+        raise error(f"{where} {text!r}: seeds must be >= 0")
+    if hi <= lo:
+        raise error(f"{where} {text!r} is reversed or empty: need A < B")
+    if hi - 1 > INT_MAX:
+        raise error(f"{where} {text!r}: seeds must be <= 2**63 - 1 (B <= 2**63)")
+    return range(lo, hi)
+
+
 def as_voltages(values) -> tuple[float, ...]:
     """Return a voltage set as a tuple of at least two distinct finite floats (V)."""
     volts = tuple(float(v) + 0.0 for v in values)

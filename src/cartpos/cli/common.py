@@ -13,6 +13,7 @@ import math
 import sys
 from pathlib import Path
 
+from cartpos import validate
 from cartpos.config import TrainConfig, grid_spec, parse_voltages
 from cartpos.dynamics import CART_FIELDS, INTEGRATORS, CartParams
 from cartpos.errors import CartposError, ConfigError
@@ -127,20 +128,8 @@ def seed_option(option: str, value: int) -> int:
 
 
 def seed_range(spec: str, option: str = "--seeds") -> range:
-    """Parse ``"A:B"`` into ``range(A, B)``: ``0 <= A < B``, every seed within 64 bits."""
-    parts = spec.split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        lo, hi = int(parts[0]), int(parts[1])
-    except ValueError:
-        raise ConfigError(f"{option} must be A:B (integers, B exclusive), got {spec!r}") from None
-    if lo < 0 or hi <= lo:
-        raise ConfigError(f"{option} A:B needs 0 <= A < B, got {spec!r}")
-    if hi - 1 > INT_MAX:
-        raise ConfigError(f"{option} A:B needs every seed <= 2**63 - 1 (B <= 2**63), "
-                          f"got {spec!r}")
-    return range(lo, hi)
+    """Parse ``"A:B"`` into ``range(A, B)`` (:func:`cartpos.validate.seed_range`)."""
+    return validate.seed_range(spec, option)
 
 
 def out_option(out: str | None) -> Path | None:

@@ -55,6 +55,7 @@ from cartpos.config import TrainConfig, parse_voltages
 from cartpos.dynamics import CartParams, check_stable
 from cartpos.errors import CartposError, ConfigError
 from cartpos.rewards import transition_reward
+from cartpos.validate import seed_range
 
 BUILTIN_DIR = "studies"
 """Folder of :mod:`cartpos.study` holding the shipped study files (package data)."""
@@ -240,22 +241,8 @@ def load_study(spec: str | Path, seeds: range | None = None) -> Study:
 
 # ---------------------------------------------------------------------- checking
 def parse_seed_range(text, where: str) -> range:
-    """Parse ``"A:B"`` into ``range(A, B)`` with ``0 <= A < B``."""
-    if not isinstance(text, str):
-        raise StudyError(f"{where} must be a string 'A:B' (B exclusive), got {text!r}")
-    parts = text.split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        lo, hi = int(parts[0]), int(parts[1])
-    except ValueError:
-        raise StudyError(f"{where} must be 'A:B' with integers (B exclusive), "
-                         f"got {text!r}") from None
-    if lo < 0:
-        raise StudyError(f"{where} {text!r}: seeds must be >= 0")
-    if hi <= lo:
-        raise StudyError(f"{where} {text!r} is reversed or empty: need A < B")
-    return range(lo, hi)
+    """Parse ``"A:B"`` into ``range(A, B)`` (:func:`cartpos.validate.seed_range`)."""
+    return seed_range(text, where, StudyError)
 
 
 def _check_keys(table, allowed, where: str) -> dict:
