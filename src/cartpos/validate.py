@@ -24,13 +24,48 @@ def as_float(name: str, value, error: type[CartposError] = ConfigError) -> float
     return f
 
 
+INT_MAX = 2**63 - 1
+"""Largest integer a config may hold: counts and seeds are packed as int64 for the engine."""
+
+
 def as_int(name: str, value, lowest: int, error: type[CartposError] = ConfigError) -> int:
-    """Return ``value`` as an ``int >= lowest`` (bools refused), else raise ``error``."""
+    """Return ``value`` as an ``int`` in ``[lowest, INT_MAX]`` (bools refused), else ``error``.
+
+    The upper bound is :data:`INT_MAX` (``2**63 - 1``): the engine and the files hold these
+    numbers as 64-bit integers, so a larger one (such as a seed ``2**70``) is refused here
+    rather than overflowing after the work.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise error(f"{name} must be an integer, got {value!r}")
     if int(value) < lowest:
         raise error(f"{name} must be >= {lowest}, got {value!r}")
+    if int(value) > INT_MAX:
+        raise error(f"{name} must be <= 2**63 - 1 = {INT_MAX}, got {value!r}")
     return int(value)
+
+
+def seed_range(text, where: str, error: type[CartposError] = ConfigError) -> range:
+    """Parse ``"A:B"`` into ``range(A, B)``: seeds ``A .. B-1``, ``0 <= A < B <= 2**63``.
+
+    The one parser of seed ranges (``cartpos train --seeds``, ``cartpos study run --seeds``,
+    a study file's ``seeds``); ``where`` names the value in the message of ``error``.
+    """
+    if not isinstance(text, str):
+        raise error(f"{where} must be a string 'A:B' (B exclusive), got {text!r}")
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        lo, hi = int(parts[0]), int(parts[1])
+    except ValueError:
+        raise error(f"{where} must be 'A:B' with integers (B exclusive), got {text!r}") from None
+    if lo < 0:
+        raise error(f"{where} {text!r}: seeds must be >= 0")
+    if hi <= lo:
+        raise error(f"{where} {text!r} is reversed or empty: need A < B")
+    if hi - 1 > INT_MAX:
+        raise error(f"{where} {text!r}: seeds must be <= 2**63 - 1 (B <= 2**63)")
+    return range(lo, hi)
 
 
 def as_voltages(values) -> tuple[float, ...]:
