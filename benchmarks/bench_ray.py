@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import statistics
 import sys
 import tempfile
@@ -110,27 +109,9 @@ def throughput(tmp: Path, seeds: int, repeats: int) -> dict:
     return out
 
 
-def kill_later(delay_s: float, killed: list, stop: threading.Event) -> threading.Thread:
-    """After ``delay_s``, SIGKILL the first of our workers seen training a chunk."""
-    from test_study_ray import _our_workers
-
-    def killer() -> None:
-        if stop.wait(delay_s):
-            return
-        while not stop.is_set():
-            pids = _our_workers("ray::train_chunk")
-            if pids:
-                os.kill(pids[0], signal.SIGKILL)
-                killed.append(pids[0])
-                return
-            time.sleep(0.002)
-
-    thread = threading.Thread(target=killer, daemon=True)
-    thread.start()
-    return thread
-
-
 def chunk_sweep(tmp: Path, seeds: int, sizes: list[int]) -> list[dict]:
+    from test_study_ray import kill_a_worker_mid_chunk
+
     study = load_study("paper", seeds=range(seeds))
     out = []
     for size in sizes:
@@ -141,7 +122,8 @@ def chunk_sweep(tmp: Path, seeds: int, sizes: list[int]) -> list[dict]:
         killed: list[int] = []
         backend = RayBackend(log_to_driver=False)
         stop = threading.Event()
-        thread = kill_later(clean["warm_up_s"] + clean["train_s"] / 2, killed, stop)
+        at = time.monotonic() + clean["warm_up_s"] + clean["train_s"] / 2
+        thread = kill_a_worker_mid_chunk(killed, lambda at=at: time.monotonic() >= at, stop)
         hit = timed(study, store, backend, size)
         stop.set()
         thread.join()

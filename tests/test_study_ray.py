@@ -181,14 +181,16 @@ def _our_workers(title: str) -> list[int]:
     return found
 
 
-def kill_a_worker_mid_chunk(store, killed: list, after_runs: int = 1) -> threading.Thread:
-    """Once the store holds ``after_runs`` runs, SIGKILL one of our workers while it trains a
-    chunk (``benchmarks/bench_ray.py`` uses it too); the pid killed goes to ``killed``."""
+def kill_a_worker_mid_chunk(killed: list, ready, stop: threading.Event | None = None,
+                            timeout_s: float = 600) -> threading.Thread:
+    """Once ``ready()`` holds, SIGKILL one of our workers while it trains a chunk, in a thread
+    (``benchmarks/bench_ray.py`` uses it too); the pid killed goes to ``killed``."""
+    stop = stop or threading.Event()
 
     def killer() -> None:
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 600:
-            if count_runs(store) >= after_runs:
+        while not stop.is_set() and time.monotonic() - t0 < timeout_s:
+            if ready():
                 pids = _our_workers("ray::train_chunk")
                 if pids:
                     os.kill(pids[0], signal.SIGKILL)
@@ -206,7 +208,7 @@ def test_killed_worker_costs_only_its_chunk(local_ray, tmp_path):
     store = tmp_path / "kill.sqlite"
     killed: list[int] = []
     backend = RayBackend()
-    thread = kill_a_worker_mid_chunk(store, killed)
+    thread = kill_a_worker_mid_chunk(killed, lambda: count_runs(store) >= 1)  # mid-study
     res = run_study(study_from_dict(KILL), store, backend=backend, progress=False)
     thread.join()
     assert len(killed) == 1
