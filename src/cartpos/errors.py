@@ -49,3 +49,11 @@ def check_choice(kind: str, value: str, allowed: list[str] | tuple[str, ...]) ->
             f"unknown {kind} {value!r}; allowed: {', '.join(repr(a) for a in allowed)}"
         )
     return value
+
+
+class RewardError(CartposError):
+    """A user reward failed: it could not be loaded, raised, or returned something not a number."""
+
+
+class NonFiniteError(CartposError):
+    """A state, reward or Q-value became NaN or infinite (or a state key overflowed)."""
