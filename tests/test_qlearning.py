@@ -142,3 +142,17 @@ def test_parse_keying():
     assert k.key(0.0, -0.1, -10.0) == (20, -1)
     e = parse_keying("exact")
     assert e.key(-0.0, 0.0, -10.0) == e.key(0.0, 5.0, -10.0)
+
+
+def test_rollout_and_qlearning_do_not_import_each_other():
+    import subprocess
+    import sys
+
+    code = ("import sys, cartpos.rollout\n"
+            "print('cartpos.agents.qlearning' in sys.modules)\n"
+            "from cartpos.agents.qlearning import Rollout\n"
+            "from cartpos.rollout import Rollout as R2\n"
+            "print(Rollout is R2)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "True"]

@@ -64,7 +64,8 @@ class TrainConfig(CartFields, Record):
     Parameters
     ----------
     reward : str
-        ``quadratic`` (R1), ``tent`` (R2), ``sparse`` (R3), or ``module:function``.
+        ``quadratic`` (R1), ``tent`` (R2), ``sparse`` (R3), ``expr:<expression>``, a
+        registered name or ``module:function`` (see :mod:`cartpos.rewards`).
     integrator : str
         One of :data:`cartpos.dynamics.INTEGRATORS`.
     alpha, beta, target, x_min, x_max, dt, x0, v0 : float
@@ -127,6 +128,7 @@ class TrainConfig(CartFields, Record):
             object.__setattr__(self, name, as_int(name, getattr(self, name), lowest))
         object.__setattr__(self, "voltages", as_voltages(self.voltages))
         check_stable(self.integrator, self.cart)  # also validates the cart parameters
+        self.keying.check_span(self.x_min, self.x_max, self.v0)
 
     # ------------------------------------------------------------------ derived
     @property

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
 
-from cartpos.agents.qlearning import Rollout
 from cartpos.dynamics import CartParams, advance, check_stable, integrator_code
-from cartpos.errors import ParameterError
-from cartpos.rewards import TransitionFn, transition_reward
+from cartpos.errors import ParameterError, RewardError
+from cartpos.finite import REWARD, STATE, rollout_where, transition_error
+from cartpos.rewards import TransitionFn, canonical_reward, transition_reward
+from cartpos.trajectory import Rollout
+
+__all__ = ["Policy", "Rollout", "rollout"]
 
 Policy = Callable[[float, float, int], float]
 """A policy maps ``(x, v, k)`` (m, m/s, step index) to a voltage in V."""
@@ -23,6 +27,7 @@ def rollout(
     *,
     reward: TransitionFn | str | None = None,
     stop_out_of_bounds: bool = True,
+    label: str = "the rollout",
 ) -> Rollout:
     """Run ``policy`` on the cart from ``(x0, v0)`` for up to ``steps`` steps.
 
@@ -37,21 +42,32 @@ def rollout(
     steps : int
         Horizon, in steps.
     reward : callable or str, optional
-        A reward name, or a reward of the whole transition
+        A reward spec, or a reward of the whole transition
         ``R(x, v, V, x_next, v_next, r, dt)`` (see :func:`cartpos.rewards.transition_reward`);
         zeros if omitted.
     stop_out_of_bounds : bool
         End the rollout at the first position outside ``[x_min, x_max]`` (as training does).
+    label : str
+        What the rollout is, for error messages.
 
     Returns
     -------
     Rollout
+
+    Raises
+    ------
+    NonFiniteError
+        At the first step whose state or reward is not finite (see :mod:`cartpos.finite`).
+    RewardError
+        If a user reward raises or returns a non-number.
     """
     if int(steps) != steps or steps < 1:
         raise ParameterError(f"steps must be a positive integer, got {steps!r}")
     check_stable(integrator, params)
     code = integrator_code(integrator)
     rfn = transition_reward(reward) if isinstance(reward, str) else reward
+    name = canonical_reward(reward) if isinstance(reward, str) else \
+        getattr(reward, "__qualname__", repr(reward))
     zoh = params.zoh
     x, v = params.x0, params.v0
     xs, vs, us, rs = [x], [v], [], []
@@ -60,11 +76,21 @@ def rollout(
         V = float(policy(x, v, k))
         x0, v0 = x, v
         x, v = advance(code, x, v, V, params.dt, params.alpha, params.beta, *zoh)
+        if not (math.isfinite(x) and math.isfinite(v)):
+            raise transition_error(STATE, rollout_where(label, k + 1), 0.0, x0, v0, V, x, v)
+        rt = 0.0
+        if rfn is not None:
+            try:
+                rt = float(rfn(x0, v0, V, x, v, params.target, params.dt))
+            except RewardError as exc:
+                raise RewardError(f"{exc} ({rollout_where(label, k + 1)})") from None
+            if not math.isfinite(rt):
+                raise transition_error(REWARD, rollout_where(label, k + 1), rt, x0, v0, V, x,
+                                       v, reward=name)
         xs.append(x)
         vs.append(v)
         us.append(V)
-        rs.append(float(rfn(x0, v0, V, x, v, params.target, params.dt))
-                  if rfn is not None else 0.0)
+        rs.append(rt)
         if x < params.x_min or x > params.x_max:
             terminated = True
             if stop_out_of_bounds:

@@ -12,6 +12,15 @@ same integers, so both number the rows identically.
 ``bins:W`` / ``bins:W,WV``
     Uniform bins: ``k1 = floor((x - x_min) / W)``; for ``position-velocity`` also
     ``k2 = floor(v / WV)`` (``WV`` defaults to ``W``). Widths in m and m/s.
+
+Key range
+---------
+Bin keys must lie within +-:data:`KEY_LIMIT` (2^62), where both engines compute them exactly
+(a float beyond 2^63 has no ``int64``). :meth:`Keying.check_span` refuses, before any work, a
+position width too narrow for the track (and a velocity width too narrow for the start
+velocity); a velocity met in training whose key would leave the range stops the run with a
+:class:`~cartpos.errors.NonFiniteError` in both engines (:func:`key_in_range`). Looking a
+state up (the greedy policy) never stores it: an out-of-range key is simply unseen.
 """
 
 from __future__ import annotations
@@ -23,6 +32,12 @@ from dataclasses import dataclass
 from cartpos.errors import ConfigError
 
 OBSERVATIONS: tuple[str, ...] = ("position", "position-velocity")
+
+KEY_LIMIT = 2 ** 62
+"""Bin keys must satisfy ``|k| < KEY_LIMIT``."""
+
+KEY_OVERFLOW = -(2 ** 63)
+"""The compiled engine's key for a bin index out of range (no stored key can equal it)."""
 
 
 @dataclass(frozen=True)
@@ -54,6 +69,30 @@ class Keying:
     def key(self, x: float, v: float, x_min: float) -> tuple[int, int]:
         """Return the key pair of state ``(x, v)``."""
         return state_key(self.code, self.use_velocity, x, v, x_min, self.width, self.vwidth)
+
+    def check_span(self, x_min: float, x_max: float, v0: float = 0.0) -> None:
+        """Refuse bins whose keys over the track ``[x_min, x_max]`` (m) can leave the range.
+
+        Raises
+        ------
+        ConfigError
+            If ``(x_max - x_min) / width`` or ``|v0| / vwidth`` reaches :data:`KEY_LIMIT`.
+        """
+        if self.kind != "bins":
+            return
+        span = (x_max - x_min) / self.width
+        if not span < KEY_LIMIT:
+            least = (x_max - x_min) / KEY_LIMIT
+            raise ConfigError(
+                f"state keying bins:{self.width:g} is too narrow: the track [{x_min:g}, "
+                f"{x_max:g}] m spans {span:.3g} bins, beyond the 64-bit key range (2^62); "
+                f"use a width above {least:.3g} m"
+            )
+        if self.use_velocity and not abs(v0) / self.vwidth < KEY_LIMIT:
+            raise ConfigError(
+                f"state keying with velocity bins of {self.vwidth:g} m/s is too narrow for "
+                f"the start velocity {v0:g} m/s (key beyond 2^62); use wider bins"
+            )
 
 
 def parse_keying(spec: str, observation: str = "position") -> Keying:
@@ -101,3 +140,11 @@ def state_key(
         k1 = math.floor((x - x_min) / width)
         k2 = math.floor(v / vwidth) if use_velocity else 0
     return k1, k2
+
+
+def key_in_range(key: tuple[int, int]) -> bool:
+    """Whether both integers of a bin key pair lie within +-:data:`KEY_LIMIT`.
+
+    Only bin keys are limited: exact keys are float bit patterns and use every ``int64``.
+    """
+    return -KEY_LIMIT < key[0] < KEY_LIMIT and -KEY_LIMIT < key[1] < KEY_LIMIT

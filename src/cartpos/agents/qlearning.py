@@ -7,10 +7,12 @@ Algorithm (one run)
   if ``u > eps[t]`` act greedily, otherwise take a uniformly random action. Greedy ties go
   to the lowest action index (``numpy.argmax``), so an unseen state applies ``voltages[0]``.
   When ``eps[t] == 0`` the agent is greedy and nothing is drawn.
-* After the step, with reward ``r_t`` of the new position:
+* After the step, with reward ``r_t`` of the transition (see :mod:`cartpos.rewards`):
   ``Q[s, a] += lr (r_t + gamma max_a' Q[s', a'] - Q[s, a])``; a step that leaves the bounds
   is terminal and does not bootstrap (its target is ``r_t``); a round cut at ``steps``
   (truncation) does bootstrap.
+* Every step is checked (:mod:`cartpos.finite`): a state, reward or Q-value that is not
+  finite, or a bin key out of range, stops the run with a one-line error.
 
 Randomness
 ----------
@@ -22,16 +24,33 @@ is what lets the compiled engine consume exactly the same numbers.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from cartpos.agents.keying import Keying
+from cartpos.agents.keying import Keying, key_in_range
 from cartpos.agents.schedules import epsilon_schedule
 from cartpos.config import TrainConfig
 from cartpos.dynamics import advance, integrator_code
-from cartpos.rewards import transition_reward
+from cartpos.errors import RewardError
+from cartpos.finite import (
+    KEY,
+    QVALUE,
+    REWARD,
+    STATE,
+    TOTAL,
+    greedy_label,
+    training_where,
+    transition_error,
+)
+from cartpos.rewards import transition_reward, trial_call
+from cartpos.rollout import rollout
+from cartpos.trajectory import Rollout
+
+__all__ = ["GreedyPolicy", "Rollout", "TrainResult", "draw_exploration", "exploration_arrays",
+           "exploration_schedule", "train_reference"]
 
 
 def exploration_arrays(config: TrainConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -72,41 +91,6 @@ def draw_exploration(seed: int, n: int, n_actions: int) -> tuple[np.ndarray, np.
     u = np.random.Generator(np.random.PCG64(ss_u)).random(n)
     a = np.random.Generator(np.random.PCG64(ss_a)).integers(0, n_actions, size=n, dtype=np.int32)
     return u, a
-
-
-@dataclass
-class Rollout:
-    """One trajectory of the cart.
-
-    Attributes
-    ----------
-    positions, velocities : numpy.ndarray
-        ``n + 1`` values (m, m/s), starting at ``x(0), v(0)``.
-    voltages, rewards : numpy.ndarray
-        ``n`` values: the voltage applied at each step (V) and the reward it earned.
-    terminated : bool
-        Whether the cart left the bounds (the last position is outside).
-    dt : float
-        Step size, in s.
-    """
-
-    positions: np.ndarray
-    velocities: np.ndarray
-    voltages: np.ndarray
-    rewards: np.ndarray
-    terminated: bool
-    dt: float
-
-    def to_dict(self) -> dict:
-        """Return the rollout as JSON-ready lists."""
-        return {
-            "positions": self.positions.tolist(),
-            "velocities": self.velocities.tolist(),
-            "voltages": self.voltages.tolist(),
-            "rewards": self.rewards.tolist(),
-            "terminated": bool(self.terminated),
-            "dt": self.dt,
-        }
 
 
 @dataclass
@@ -218,6 +202,7 @@ def train_reference(
     dt, alpha, beta, r = p.dt, p.alpha, p.beta, p.target
     x_min, x_max = p.x_min, p.x_max
     keying = config.keying
+    trial_call(config.reward, p, config.integrator, config.voltages[0])
     reward = transition_reward(config.reward)
     volts = config.voltages
     n_a = len(volts)
@@ -237,9 +222,10 @@ def train_reference(
     index: dict[tuple[int, int], int] = {}
     table: list[list[float]] = []
     keys: list[tuple[int, int]] = []
+    bins = keying.kind == "bins"
+    isfinite = math.isfinite
 
-    def row_of(x: float, v: float) -> int:
-        k = keying.key(x, v, x_min)
+    def row_of(k: tuple[int, int]) -> int:
         row = index.get(k)
         if row is None:
             row = len(table)
@@ -248,10 +234,16 @@ def train_reference(
             keys.append(k)
         return row
 
+    def fail(kind: int, value: float, rnd: int, k: int, xb: float, vb: float, V: float,
+             x: float, v: float):
+        where = training_where(config.seed, rnd, config.rounds, k)
+        return transition_error(kind, where, value, xb, vb, V, x, v, reward=config.reward,
+                                state=config.state)
+
     t = 0
     for rnd in range(n_rounds):
         x, v = p.x0, p.v0
-        s = row_of(x, v)
+        s = row_of(keying.key(x, v, x_min))
         positions[rnd, 0], velocities[rnd, 0] = x, v
         total = 0.0
         k = 0
@@ -263,15 +255,31 @@ def train_reference(
             V = volts[a]
             xb, vb = x, v
             x, v = advance(code, x, v, V, dt, alpha, beta, *zoh)
-            rt = float(reward(xb, vb, V, x, v, r, dt))
+            if not (isfinite(x) and isfinite(v)):
+                raise fail(STATE, 0.0, rnd, k + 1, xb, vb, V, x, v)
+            try:
+                rt = float(reward(xb, vb, V, x, v, r, dt))
+            except RewardError as exc:
+                where = training_where(config.seed, rnd, config.rounds, k + 1)
+                raise RewardError(f"{exc} ({where})") from None
+            if not isfinite(rt):
+                raise fail(REWARD, rt, rnd, k + 1, xb, vb, V, x, v)
             total += rt
+            if not isfinite(total):
+                raise fail(TOTAL, total, rnd, k + 1, xb, vb, V, x, v)
             q_s = table[s]
             if x < x_min or x > x_max:
-                q_s[a] = q_s[a] + lr * (rt - q_s[a])
+                new = q_s[a] + lr * (rt - q_s[a])
                 s2 = -1
             else:
-                s2 = row_of(x, v)
-                q_s[a] = q_s[a] + lr * (rt + gamma * max(table[s2]) - q_s[a])
+                key = keying.key(x, v, x_min)
+                if bins and not key_in_range(key):
+                    raise fail(KEY, 0.0, rnd, k + 1, xb, vb, V, x, v)
+                s2 = row_of(key)
+                new = q_s[a] + lr * (rt + gamma * max(table[s2]) - q_s[a])
+            if not isfinite(new):
+                raise fail(QVALUE, new, rnd, k + 1, xb, vb, V, x, v)
+            q_s[a] = new
             t += 1
             k += 1
             positions[rnd, k], velocities[rnd, k], voltages[rnd, k - 1] = x, v, V
@@ -298,7 +306,6 @@ def train_reference(
         greedy=None,  # type: ignore[arg-type]
         total_steps=t,
     )
-    from cartpos.rollout import rollout
-
-    result.greedy = rollout(result.policy(), p, config.integrator, steps, reward=reward)
+    result.greedy = rollout(result.policy(), p, config.integrator, steps, reward=config.reward,
+                            label=greedy_label(config.seed))
     return result
