@@ -12,6 +12,7 @@ from cartpos.config import TrainConfig, voltage_grid
 from cartpos.dynamics import INTEGRATORS
 from cartpos.engine import BatchResult, train_batch, train_fast
 from cartpos.engine import batch as engine_batch
+from cartpos.engine import pack as engine_pack
 from cartpos.errors import ConfigError, UnstableStepError
 from cartpos.rewards import REWARDS
 from cartpos.rollout import rollout
@@ -192,7 +193,7 @@ def test_fast_schedule_equals_reference_schedule():
                {"schedule": "exponential", "n_train": 100, "samples": 2},
                {"epsilon0": 0.0}, {"n_train": 10**6, "samples": 3}):
         c = TrainConfig(**kw)
-        assert np.array_equal(engine_batch.fast_schedule(c), exploration_schedule(c)), kw
+        assert np.array_equal(engine_pack.fast_schedule(c), exploration_schedule(c)), kw
 
 
 def test_progress_callback_counts_runs():
@@ -200,14 +201,6 @@ def test_progress_callback_counts_runs():
     train_batch([TrainConfig(seed=s, **SMALL) for s in range(5)], progress=seen.append,
                 chunk_size=2)
     assert seen == [2, 4, 5]
-
-
-def test_user_reward_refused():
-    c = TrainConfig(reward="cartpos.rewards:quadratic", **SMALL)
-    with pytest.raises(ConfigError, match=r"reward 'cartpos.rewards:quadratic'"):
-        train_fast(c)
-    with pytest.raises(ConfigError, match="built-in rewards"):
-        train_batch([TrainConfig(**SMALL), c])
 
 
 def test_batch_errors():
@@ -237,16 +230,48 @@ def test_second_process_loads_kernels_from_disk_cache():
     import sys
 
     code = (
-        "from cartpos.config import TrainConfig\n"
-        "from cartpos.engine import train_batch, kernels\n"
-        "train_batch([TrainConfig(samples=2, rounds=2, steps=5, n_train=10)])\n"
+        "from cartpos.cli.main import main\n"
+        "from cartpos.engine import kernels\n"
+        "main(['train', '--samples', '2', '--rounds', '2', '--steps', '5', '--n-train', '10',"
+        " '--seed', '1', '--json'])\n"
         "s = kernels.batch_kernel.stats\n"
-        "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n"
+        "t = kernels.single_kernel.stats\n"
+        "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()),"
+        " sum(t.cache_hits.values()), sum(t.cache_misses.values()))\n"
     )
     runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                           check=True).stdout.split() for _ in range(2)]
-    hits, misses = map(int, runs[-1])
-    assert hits >= 1 and misses == 0
+                           check=True) for _ in range(2)]
+    hits, misses, single_hits, single_misses = map(int, runs[-1].stdout.split()[-4:])
+    assert hits >= 1 and misses == 0 and single_hits >= 1 and single_misses == 0
+    assert "compil" not in runs[-1].stderr  # nothing compiled: nothing said
+
+
+def test_ensure_compiled_is_a_stage_that_says_so_only_when_it_compiles(tmp_path, monkeypatch,
+                                                                      capsys):
+    import importlib
+    import sys
+
+    from cartpos.engine import compile as engine_compile
+
+    (tmp_path / "cp_tiny_kernel.py").write_text(
+        "from numba import njit\n\n\n@njit(cache=True)\ndef twice(x):\n    return 2.0 * x\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    tiny = importlib.import_module("cp_tiny_kernel")
+    from numba import float64
+
+    monkeypatch.setattr(engine_compile, "kernel_signatures", lambda: [(tiny.twice, (float64,))])
+    monkeypatch.setattr(engine_compile, "_READY", False)
+    assert engine_compile._is_cached(tiny.twice, (float64,)) is False
+    spent = engine_compile.ensure_compiled()
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and spent > 0.0
+    assert err[0].startswith("cartpos: compiling the training engine (first use")
+    assert err[1].startswith("cartpos: compiled the training engine in ")
+    assert engine_compile._is_cached(tiny.twice, (float64,)) is True
+    monkeypatch.setattr(engine_compile, "_READY", False)
+    assert engine_compile.ensure_compiled() == 0.0  # loaded: silent
+    assert capsys.readouterr().err == ""
+    sys.modules.pop("cp_tiny_kernel", None)
 
 
 def test_workspace_reuse_across_runs_of_different_shapes():

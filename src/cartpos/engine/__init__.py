@@ -6,9 +6,14 @@
 runs (any mix of seeds, rewards, integrators, cart and learning parameters, schedules, keyings
 and voltage sets sharing one protocol) in parallel over cores and returns a
 :class:`BatchResult`. The kernels live in :mod:`cartpos.engine.kernels` and are cached on disk
-by numba, so only the first start of a fresh install compiles them.
+by numba, so only the first start of a fresh install compiles them;
+:func:`ensure_compiled` loads or compiles them as a stage of its own (call it before showing
+a progress bar). Rewards: built-ins, expressions (a program interpreted in the kernel) and
+user functions (numba ``cfunc`` objects, :mod:`cartpos.engine.user`) all run in the same kernels.
 """
 
 from cartpos.engine.batch import BatchResult, train_batch, train_fast
+from cartpos.engine.compile import ensure_compiled
+from cartpos.engine.user import compiled_reward
 
-__all__ = ["BatchResult", "train_batch", "train_fast"]
+__all__ = ["BatchResult", "compiled_reward", "ensure_compiled", "train_batch", "train_fast"]

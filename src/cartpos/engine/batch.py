@@ -1,41 +1,35 @@
-"""Driving the compiled kernels: packing configs, drawing randomness, collecting results.
+"""Driving the compiled kernels: the public :func:`train_batch` and :func:`train_fast`.
 
-Randomness is drawn here, outside the kernels, with the reference's own functions
-(:func:`cartpos.agents.qlearning.exploration_schedule` and
-:func:`~cartpos.agents.qlearning.draw_exploration`), one chunk of runs at a time, so memory
-stays bounded by the chunk size whatever the number of runs. Each draw is folded into one
-``int32`` per exploration step: the random action where the reference explores
-(``u[t] <= eps[t]``), else -1.
+A batch may mix every kind of reward. Built-in rewards and expressions run in one kernel call
+per chunk of runs; runs of a user function run in kernel calls of their own (the function is
+the call's ``ufn``); a user function numba cannot compile is trained by the reference
+(:mod:`cartpos.engine.reference`), with one line on stderr saying so. Every run is checked at
+every step (:mod:`cartpos.finite`); the first run, in config order, that fails a check raises
+the reference's error (:mod:`cartpos.engine.failures`).
 """
 
 from __future__ import annotations
 
-import os
 import sys
 import time
-from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from pathlib import Path
 
 import numba
 import numpy as np
 
-from cartpos.agents.qlearning import (
-    Rollout,
-    TrainResult,
-    draw_exploration,
-    exploration_schedule,
-)
-from cartpos.agents.schedules import epsilon_schedule
+from cartpos.agents.qlearning import TrainResult, train_reference
 from cartpos.config import TrainConfig
-from cartpos.dynamics import CartParams, check_stable, integrator_code
 from cartpos.engine import kernels as K
-from cartpos.engine.jitted import physics_fingerprint
+from cartpos.engine.compile import ensure_compiled
+from cartpos.engine.failures import kernel_error
+from cartpos.engine.pack import REFERENCE, Outputs, RewardPlan, draw, eval_params, pack, reward_plan
+from cartpos.engine.reference import reference_outputs
+from cartpos.engine.user import fallback_note
 from cartpos.errors import ConfigError
-from cartpos.io import write_text
-from cartpos.rewards import reward_code
+from cartpos.rewards import trial_call
+from cartpos.trajectory import Rollout
 
 DEFAULT_CHUNK = 128
 """Runs whose random draws are held in memory at once."""
@@ -141,174 +135,63 @@ class BatchResult:
         )
 
 
-# ---------------------------------------------------------------------- stale-cache guard
-_CHECKED = False
+# ---------------------------------------------------------------------- rewards
+def check_engine_config(config: TrainConfig) -> RewardPlan:
+    """Check ``config`` is a :class:`TrainConfig`; return its reward's :class:`RewardPlan`.
 
+    A user reward is loaded, called once on a trial step (:func:`cartpos.rewards.trial_call`)
+    and compiled; its plan's code is :data:`~cartpos.engine.pack.REFERENCE` when numba cannot
+    compile it.
 
-def _check_cache() -> None:
-    """Flush the kernels' on-disk cache if dynamics/rewards/keying changed since it was made.
-
-    numba invalidates a cached function only when *its own* file changes, but the kernels
-    embed the compiled physics of :mod:`cartpos.dynamics` and :mod:`cartpos.rewards`; a stamp
-    of those sources next to the cache keeps a stale kernel from being loaded.
+    Raises
+    ------
+    ConfigError
+        If ``config`` is not a TrainConfig.
+    UnknownNameError, RewardError
+        If a user reward cannot be loaded or fails its trial call.
     """
-    global _CHECKED
-    if _CHECKED:
-        return
-    _CHECKED = True
-    fp = physics_fingerprint()
-    dispatchers = [getattr(K, n) for n in dir(K)]
-    dispatchers = [d for d in dispatchers if isinstance(d, numba.core.registry.CPUDispatcher)]
-    cache = getattr(K.batch_kernel, "_cache", None)
-    path = getattr(cache, "cache_path", None)
-    if not path:
-        return
-    stamp = os.path.join(path, "cartpos_engine_physics.sha256")
-    try:
-        with open(stamp, encoding="ascii") as fh:
-            old = fh.read().strip()
-    except OSError:
-        old = None
-    if old == fp and any(n.startswith("kernels.batch_kernel-") and n.endswith(".nbc")
-                         for n in os.listdir(path)):
-        return
-    sys.stderr.write("cartpos: compiling the training engine (first use after an install or a "
-                     f"physics change, about 30 s; cached in {path})\n")
-    if old is not None and old != fp:
-        for d in dispatchers:
-            try:
-                d._cache.flush()
-            except Exception:  # pragma: no cover - best effort on exotic caches
-                pass
-    try:
-        os.makedirs(path, exist_ok=True)
-        write_text(Path(stamp), fp + "\n")
-    except OSError:  # pragma: no cover - read-only install: nothing cached there either
-        pass
-
-
-# ---------------------------------------------------------------------- packing
-def check_engine_config(config: TrainConfig) -> int:
-    """Return the engine reward code of ``config``, or raise :class:`ConfigError`."""
     if not isinstance(config, TrainConfig):
         raise ConfigError(f"expected a TrainConfig, got {type(config).__name__}")
-    code = reward_code(config.reward)
-    if code < 0:
-        raise ConfigError(
-            f"the fast engine only knows the built-in rewards (quadratic, tent, sparse); "
-            f"reward {config.reward!r} needs engine 'reference'"
-        )
-    return code
+    trial_call(config.reward, config.cart, config.integrator, config.voltages[0])
+    return reward_plan(config.reward)
 
 
-def _pack(configs: Sequence[TrainConfig], na_max: int) -> tuple[np.ndarray, ...]:
-    n = len(configs)
-    ip = np.zeros((n, K.N_IP), np.int64)
-    fp = np.zeros((n, K.N_FP), np.float64)
-    volts = np.zeros((n, na_max), np.float64)
-    for i, c in enumerate(configs):
-        kg = c.keying
-        ip[i, K.IP_INTEGRATOR] = integrator_code(c.integrator)
-        ip[i, K.IP_REWARD] = reward_code(c.reward)
-        ip[i, K.IP_KEYING] = kg.code
-        ip[i, K.IP_USE_V] = int(kg.use_velocity)
-        ip[i, K.IP_N_ACTIONS] = len(c.voltages)
-        p = c.cart
-        xv, xV, vv, vV = p.zoh
-        fp[i] = (p.dt, p.alpha, p.beta, p.target, p.x_min, p.x_max, p.x0, p.v0, xv, xV, vv, vV,
-                 c.lr, c.gamma, kg.width if kg.kind == "bins" else 1.0,
-                 kg.vwidth if kg.kind == "bins" else 1.0)
-        volts[i, :len(c.voltages)] = c.voltages
-    return ip, fp, volts
+def _plans(configs: Sequence[TrainConfig]) -> dict[str, RewardPlan]:
+    plans: dict[str, RewardPlan] = {}
+    for c in configs:
+        if not isinstance(c, TrainConfig):
+            raise ConfigError(f"expected a TrainConfig, got {type(c).__name__}")
+        if c.reward not in plans:
+            plans[c.reward] = check_engine_config(c)
+            if plans[c.reward].code == REFERENCE:
+                fallback_note(c.reward, plans[c.reward].reason)
+    return plans
 
 
-def fast_schedule(c: TrainConfig) -> np.ndarray:
-    """``exploration_schedule(c)``, evaluated only over the steps that can be positive.
+def _groups(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
+            chunk: int) -> list[tuple[RewardPlan | None, np.ndarray]]:
+    """Chunks of run indices (ascending) sharing one kernel call: ``(plan, idx)``.
 
-    The ``lin`` and ``linear`` schedules are 0 from ``t = n_train`` on and every entry is
-    computed on its own, so evaluating ``min(max_steps, n_train + 1)`` steps and trimming as
-    :func:`~cartpos.agents.qlearning.exploration_schedule` does gives the same array.
+    ``plan`` is None for built-ins and expressions (the call's ``ufn`` is unused), the
+    user function's plan, or a REFERENCE plan.
     """
-    if c.schedule in ("lin", "linear"):
-        n = min(c.max_steps, c.n_train + 1)
-        eps = epsilon_schedule(c.schedule, n, eps0=c.epsilon0, n_train=c.n_train,
-                               eps_min=c.eps_min)
-        positive = np.flatnonzero(eps > 0.0)
-        m = int(positive[-1]) + 1 if positive.size else 0
-        return np.ascontiguousarray(eps[:m])
-    return exploration_schedule(c)
-
-
-_SCHEDULES: OrderedDict[tuple, np.ndarray] = OrderedDict()
-_SCHEDULES_MAX = 16
-
-
-def _schedule(c: TrainConfig) -> np.ndarray:
-    """Memoised :func:`fast_schedule` (shared by every seed of a config; read-only)."""
-    key = (c.schedule, c.max_steps, c.epsilon0, c.n_train, c.eps_min)
-    eps = _SCHEDULES.get(key)
-    if eps is None:
-        eps = fast_schedule(c)
-        eps.flags.writeable = False
-        _SCHEDULES[key] = eps
-        while len(_SCHEDULES) > _SCHEDULES_MAX:
-            _SCHEDULES.popitem(last=False)
-    else:
-        _SCHEDULES.move_to_end(key)
-    return eps
-
-
-def _draw(configs: Sequence[TrainConfig], ip: np.ndarray, pool=None) -> np.ndarray:
-    """Fill the exploration columns of ``ip``; return the flat folded action draws.
-
-    ``acts[t]`` is the random action where the reference explores at step ``t``
-    (``u[t] <= eps[t]``) and -1 where it acts greedily. Each run's draws go straight into its
-    slice of one preallocated array; with a thread pool the runs are drawn concurrently
-    (numpy releases the GIL while filling). The numbers do not depend on either.
-    """
-    schedules = [_schedule(c) for c in configs]
-    sizes = np.array([e.size for e in schedules], dtype=np.int64)
-    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
-    ip[:, K.IP_N_EPS] = sizes
-    ip[:, K.IP_OFFSET] = offsets
-    acts = np.zeros(max(int(sizes.sum()), 1), np.int32)
-
-    def one(i: int) -> None:
-        eps = schedules[i]
-        u, a = draw_exploration(configs[i].seed, eps.size, len(configs[i].voltages))
-        K.fold_draws(u, eps, a)
-        acts[offsets[i]:offsets[i] + eps.size] = a
-
-    if pool is not None:
-        list(pool.map(one, range(len(configs))))
-    else:
-        for i in range(len(configs)):
-            one(i)
-    return acts
-
-
-def _eval_params(configs: Sequence[TrainConfig], carts: np.ndarray) -> np.ndarray:
-    """``(runs, n_eval, 6)``: alpha, beta and zero-order-hold coefficients per run and cart."""
-    ev = np.zeros((len(configs), carts.shape[0], K.N_EV))
-    memo: dict[tuple, tuple] = {}
+    order: dict[object, list[int]] = {}
+    plan_of: dict[object, RewardPlan | None] = {}
     for i, c in enumerate(configs):
-        for j, (a, b) in enumerate(carts):
-            key = (c.integrator, c.dt, c.target, c.x_min, c.x_max, c.x0, c.v0, a, b)
-            row = memo.get(key)
-            if row is None:
-                p = CartParams(alpha=float(a), beta=float(b), target=c.target, x_min=c.x_min,
-                               x_max=c.x_max, dt=c.dt, x0=c.x0, v0=c.v0)
-                check_stable(c.integrator, p)
-                row = (p.alpha, p.beta, *p.zoh)
-                memo[key] = row
-            ev[i, j] = row
-    return ev
+        plan = plans[c.reward]
+        key = None if plan.code < K.REWARD_FUNCTION and plan.code != REFERENCE else c.reward
+        order.setdefault(key, []).append(i)
+        plan_of[key] = None if key is None else plan
+    out = []
+    for key, idx in order.items():
+        arr = np.asarray(idx, dtype=np.int64)
+        for lo in range(0, arr.size, chunk):
+            out.append((plan_of[key], arr[lo:lo + chunk]))
+    return out
 
 
 def _progress_callback(progress, total: int):
     if progress is True:
-        import sys
-
         from tqdm import tqdm
 
         bar = tqdm(total=total, desc="training", unit="run", file=sys.stderr, delay=0.5)
@@ -332,13 +215,15 @@ def train_batch(
     """Train many runs with the compiled engine, in parallel over runs.
 
     Every run is bit-identical to :func:`cartpos.agents.qlearning.train_reference` of its
-    config. Configs may mix rewards, integrators, cart parameters, learning parameters,
-    schedules, keyings and voltage sets, but must share ``samples``, ``rounds`` and ``steps``.
+    config. Configs may mix rewards (built-in, expressions, user functions), integrators,
+    cart parameters, learning parameters, schedules, keyings and voltage sets, but must share
+    ``samples``, ``rounds`` and ``steps``. A user function numba cannot compile is trained
+    with the reference engine (one line on stderr says so).
 
     Parameters
     ----------
     configs : sequence of TrainConfig
-        The runs (built-in rewards only).
+        The runs.
     keep_samples : sequence of int
         1-based samples whose round trajectories to keep (all rounds of each).
     eval_carts : array_like, optional
@@ -360,14 +245,18 @@ def train_batch(
     Raises
     ------
     ConfigError
-        On a user reward, mismatched protocols, bad ``keep_samples``/``eval_carts``.
+        On mismatched protocols, bad ``keep_samples``/``eval_carts``/``threads``.
+    RewardError, UnknownNameError
+        If a user reward cannot be loaded, raises or returns a non-number.
+    NonFiniteError
+        At the first run (in config order) whose state, reward or Q-value stops being finite
+        (see :mod:`cartpos.finite`), with the reference's message.
     """
     t_start = time.perf_counter()
     configs = list(configs)
     if not configs:
         raise ConfigError("train_batch needs at least one config")
-    for c in configs:
-        check_engine_config(c)
+    plans = _plans(configs)
     c0 = configs[0]
     samples, rounds, steps = c0.samples, c0.rounds, c0.steps
     for c in configs:
@@ -393,170 +282,180 @@ def train_batch(
                               f"{carts.shape}")
     if threads is not None and (int(threads) != threads or threads < 1):
         raise ConfigError(f"threads must be a positive integer, got {threads!r}")
-    _check_cache()
+    ensure_compiled()
 
     n = len(configs)
     na_max = max(len(c.voltages) for c in configs)
-    n_kept = len(kept)
     keep_slot = np.full(samples, -1, np.int64)
     for j, s in enumerate(kept):
         keep_slot[s - 1] = j
-    n_rounds = samples * rounds
     n_eval = 0 if carts is None else carts.shape[0]
-    nan = np.nan
-    totals = np.zeros((n, n_rounds))
-    lengths = np.zeros((n, n_rounds), np.int32)
-    kpos = np.full((n, n_kept, rounds, steps + 1), nan)
-    kvel = np.full((n, n_kept, rounds, steps + 1), nan)
-    kvlt = np.full((n, n_kept, rounds, steps), nan)
-    gpos = np.full((n, steps + 1), nan)
-    gvel = np.full((n, steps + 1), nan)
-    gvlt = np.full((n, steps), nan)
-    grew = np.full((n, steps), nan)
-    gterm = np.zeros(n, np.bool_)
-    epos = np.full((n, n_eval, steps + 1), nan)
-    evel = np.full((n, n_eval, steps + 1), nan)
-    evlt = np.full((n, n_eval, steps), nan)
-    erew = np.full((n, n_eval, steps), nan)
-    eterm = np.zeros((n, n_eval), np.bool_)
-    tsteps = np.zeros(n, np.int64)
-    nstates = np.zeros(n, np.int64)
+    out = Outputs.empty(n, samples, rounds, steps, len(kept), n_eval)
     q_tables: list | None = [None] * n if return_q else None
+    failed: tuple[int, Exception] | None = None
 
     tick, close = _progress_callback(progress, n)
+    done = 0
     old_threads = numba.get_num_threads()
     n_threads = numba.config.NUMBA_NUM_THREADS if threads is None else \
         min(int(threads), numba.config.NUMBA_NUM_THREADS)
     pool = ThreadPoolExecutor(n_threads) if n_threads > 1 and n > 1 else None
     try:
         numba.set_num_threads(n_threads)
-        for lo in range(0, n, int(chunk_size)):
-            hi = min(n, lo + int(chunk_size))
-            chunk = configs[lo:hi]
-            ip, fp, volts = _pack(chunk, na_max)
-            acts = _draw(chunk, ip, pool)
-            ev = (_eval_params(chunk, carts) if carts is not None
-                  else np.zeros((hi - lo, 0, K.N_EV)))
-            cap = Q_ARENA_ROWS if return_q else 0
-            q_out = np.zeros((hi - lo, cap, na_max))
-            k_out = np.zeros((hi - lo, cap, 2), np.int64)
-            out = (totals[lo:hi], lengths[lo:hi], kpos[lo:hi], kvel[lo:hi], kvlt[lo:hi],
-                   gpos[lo:hi], gvel[lo:hi], gvlt[lo:hi], grew[lo:hi], gterm[lo:hi],
-                   ev, epos[lo:hi], evel[lo:hi], evlt[lo:hi], erew[lo:hi], eterm[lo:hi],
-                   tsteps[lo:hi], nstates[lo:hi])
-            with numba.parallel_chunksize(1):
-                K.batch_kernel(ip, fp, volts, acts, samples, rounds, steps, keep_slot, *out,
-                               q_out, k_out, min(n_threads, hi - lo))
+        for plan, idx in _groups(configs, plans, int(chunk_size)):
+            if failed is not None:  # only runs before the failed one can still fail first
+                idx = idx[idx < failed[0]]
+                if idx.size == 0:
+                    continue
+            chunk = [configs[i] for i in idx]
+            if plan is not None and plan.code == REFERENCE:
+                part, tables, bad = reference_outputs(chunk, kept, carts, return_q)
+                if bad is not None:
+                    failed = (int(idx[bad[0]]), bad[1])
+            else:
+                part, tables = _kernel_chunk(chunk, plans, plan, na_max, samples, rounds,
+                                             steps, keep_slot, carts, return_q, n_threads,
+                                             pool)
+                bad = np.flatnonzero(part.errs[:, 0])
+                if bad.size:
+                    j = int(bad[0])
+                    if failed is None or idx[j] < failed[0]:
+                        failed = (int(idx[j]), kernel_error(chunk[j], part.errs[j],
+                                                            part.errv[j], carts))
+            out.put(idx, part)
             if return_q:
-                for j in range(hi - lo):
-                    ns, na = int(nstates[lo + j]), len(chunk[j].voltages)
-                    if ns <= cap:
-                        q_tables[lo + j] = (q_out[j, :ns, :na].copy(), k_out[j, :ns].copy())
-                    else:  # too big for the copy buffer: train it again, alone, exactly
-                        q_tables[lo + j] = _single(chunk[j])[1:]
-            del acts, q_out, k_out
-            tick(hi)
+                for j, i in enumerate(idx):
+                    q_tables[i] = tables[j]
+            done += idx.size
+            tick(done)
     finally:
         numba.set_num_threads(old_threads)
         if pool is not None:
             pool.shutdown()
         close()
+    if failed is not None:
+        raise failed[1]
 
     curves = np.empty((n, samples))
     for i in range(n):  # the reference's own expression, row by row
-        curves[i] = totals[i].reshape(samples, rounds).mean(axis=1)
+        curves[i] = out.totals[i].reshape(samples, rounds).mean(axis=1)
     has_eval = carts is not None
     return BatchResult(
         configs=configs,
         learning_curves=curves,
-        round_totals=totals,
-        round_lengths=lengths,
+        round_totals=out.totals,
+        round_lengths=out.lengths,
         kept_samples=kept,
-        kept_positions=kpos,
-        kept_velocities=kvel,
-        kept_voltages=kvlt,
-        greedy_positions=gpos,
-        greedy_velocities=gvel,
-        greedy_voltages=gvlt,
-        greedy_rewards=grew,
-        greedy_terminated=gterm,
-        eval_positions=epos if has_eval else None,
-        eval_voltages=evlt if has_eval else None,
-        eval_terminated=eterm if has_eval else None,
-        total_steps=tsteps,
-        n_states=nstates,
+        kept_positions=out.kpos,
+        kept_velocities=out.kvel,
+        kept_voltages=out.kvlt,
+        greedy_positions=out.gpos,
+        greedy_velocities=out.gvel,
+        greedy_voltages=out.gvlt,
+        greedy_rewards=out.grew,
+        greedy_terminated=out.gterm,
+        eval_positions=out.epos if has_eval else None,
+        eval_voltages=out.evlt if has_eval else None,
+        eval_terminated=out.eterm if has_eval else None,
+        total_steps=out.tsteps,
+        n_states=out.nstates,
         q_tables=q_tables,
         elapsed_s=time.perf_counter() - t_start,
-        eval_velocities=evel if has_eval else None,
-        eval_rewards=erew if has_eval else None,
+        eval_velocities=out.evel if has_eval else None,
+        eval_rewards=out.erew if has_eval else None,
     )
 
 
+def _kernel_chunk(chunk: list[TrainConfig], plans: dict[str, RewardPlan],
+                  plan: RewardPlan | None, na_max: int, samples: int, rounds: int, steps: int,
+                  keep_slot: np.ndarray, carts: np.ndarray | None, return_q: bool,
+                  n_threads: int, pool) -> tuple[Outputs, list]:
+    """Train one chunk with :func:`~cartpos.engine.kernels.batch_kernel`."""
+    m = len(chunk)
+    ip, fp, volts, progs, images = pack(chunk, plans, na_max)
+    acts = draw(chunk, ip, pool)
+    ev = eval_params(chunk, carts)
+    n_kept = int(np.count_nonzero(keep_slot >= 0))
+    part = Outputs.empty(m, samples, rounds, steps, n_kept, ev.shape[1])
+    cap = Q_ARENA_ROWS if return_q else 0
+    q_out = np.zeros((m, cap, na_max))
+    k_out = np.zeros((m, cap, 2), np.int64)
+    ufn = K.no_function if plan is None else plan.ufn
+    with numba.parallel_chunksize(1):
+        K.batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps,
+                       keep_slot, *part.kernel_args(ev), q_out, k_out, min(n_threads, m))
+    tables: list = [None] * m
+    if return_q:
+        for j in range(m):
+            ns, na = int(part.nstates[j]), len(chunk[j].voltages)
+            if part.errs[j, 0] != 0:
+                continue
+            if ns <= cap:
+                tables[j] = (q_out[j, :ns, :na].copy(), k_out[j, :ns].copy())
+            else:  # too big for the copy buffer: train it again, alone, exactly
+                tables[j] = _single(chunk[j])[1:]
+    return part, tables
+
+
 def _single(config: TrainConfig):
-    """Train one run on the calling thread, keeping every round; return arrays and Q."""
-    check_engine_config(config)
-    _check_cache()
+    """Train one run on the calling thread, keeping every round; return arrays and Q.
+
+    The reward must run in the compiled engine (its plan's code is not REFERENCE).
+    """
+    plan = check_engine_config(config)
+    assert plan.code != REFERENCE, plan
+    ensure_compiled()
     S, R, T = config.samples, config.rounds, config.steps
-    ip, fp, volts = _pack([config], len(config.voltages))
-    acts = _draw([config], ip)
-    nan = np.nan
-    totals = np.zeros((1, S * R))
-    lengths = np.zeros((1, S * R), np.int32)
-    kpos = np.full((1, S, R, T + 1), nan)
-    kvel = np.full((1, S, R, T + 1), nan)
-    kvlt = np.full((1, S, R, T), nan)
-    gpos = np.full((1, T + 1), nan)
-    gvel = np.full((1, T + 1), nan)
-    gvlt = np.full((1, T), nan)
-    grew = np.full((1, T), nan)
-    gterm = np.zeros(1, np.bool_)
-    ev = np.zeros((1, 0, K.N_EV))
-    e3 = np.zeros((1, 0, T + 1))
-    e2 = np.zeros((1, 0, T))
-    eterm = np.zeros((1, 0), np.bool_)
-    tsteps = np.zeros(1, np.int64)
-    nstates = np.zeros(1, np.int64)
+    ip, fp, volts, progs, images = pack([config], {config.reward: plan}, len(config.voltages))
+    acts = draw([config], ip)
+    ev = eval_params([config], None)
+    part = Outputs.empty(1, S, R, T, S, 0)
     keep_slot = np.arange(S, dtype=np.int64)
-    q, keys = K.single_kernel(ip, fp, volts, acts, S, R, T, keep_slot, totals, lengths, kpos,
-                              kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, e3, e3.copy(),
-                              e2, e2.copy(), eterm, tsteps, nstates)
-    arrays = dict(totals=totals[0], lengths=lengths[0], kpos=kpos[0], kvel=kvel[0],
-                  kvlt=kvlt[0], gpos=gpos[0], gvel=gvel[0], gvlt=gvlt[0], grew=grew[0],
-                  gterm=bool(gterm[0]), total_steps=int(tsteps[0]))
-    return arrays, q, keys
+    ufn = K.no_function if plan.ufn is None else plan.ufn
+    q, keys = K.single_kernel(ip, fp, volts, acts, progs, images, ufn, S, R, T, keep_slot,
+                              *part.kernel_args(ev))
+    if part.errs[0, 0] != 0:
+        raise kernel_error(config, part.errs[0], part.errv[0], None)
+    return part, q, keys
 
 
 def train_fast(config: TrainConfig) -> TrainResult:
     """Train one run with the compiled engine: bit-identical to ``train_reference(config)``.
 
+    A user reward numba cannot compile is trained by the reference (one line on stderr says
+    so).
+
     Raises
     ------
-    ConfigError
-        If the reward is not built in (``reward_code(config.reward) < 0``).
+    RewardError, UnknownNameError, NonFiniteError
+        As :func:`train_batch`.
     """
-    arrays, q, keys = _single(config)
+    plan = check_engine_config(config)
+    if plan.code == REFERENCE:
+        fallback_note(config.reward, plan.reason)
+        return train_reference(config)
+    part, q, keys = _single(config)
     S, R, T = config.samples, config.rounds, config.steps
-    totals = arrays["totals"]
-    n = int(np.count_nonzero(~np.isnan(arrays["gvlt"])))
+    totals = part.totals[0]
+    n = int(np.count_nonzero(~np.isnan(part.gvlt[0])))
     greedy = Rollout(
-        positions=arrays["gpos"][:n + 1].copy(),
-        velocities=arrays["gvel"][:n + 1].copy(),
-        voltages=arrays["gvlt"][:n].copy(),
-        rewards=arrays["grew"][:n].copy(),
-        terminated=arrays["gterm"],
+        positions=part.gpos[0, :n + 1].copy(),
+        velocities=part.gvel[0, :n + 1].copy(),
+        voltages=part.gvlt[0, :n].copy(),
+        rewards=part.grew[0, :n].copy(),
+        terminated=bool(part.gterm[0]),
         dt=config.cart.dt,
     )
     return TrainResult(
         config=config,
         learning_curve=totals.reshape(S, R).mean(axis=1),
         round_totals=totals,
-        round_lengths=arrays["lengths"],
-        positions=arrays["kpos"].reshape(S * R, T + 1),
-        velocities=arrays["kvel"].reshape(S * R, T + 1),
-        voltages=arrays["kvlt"].reshape(S * R, T),
+        round_lengths=part.lengths[0],
+        positions=part.kpos[0].reshape(S * R, T + 1),
+        velocities=part.kvel[0].reshape(S * R, T + 1),
+        voltages=part.kvlt[0].reshape(S * R, T),
         q=q,
         keys=keys,
         greedy=greedy,
-        total_steps=arrays["total_steps"],
+        total_steps=int(part.tsteps[0]),
     )
-

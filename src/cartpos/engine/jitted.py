@@ -2,10 +2,13 @@
 
 The engine never retypes a formula: :func:`jit_same` compiles *the very function objects* of
 :mod:`cartpos.dynamics` and :mod:`cartpos.rewards` (their code objects), after pointing the
-plain-Python helpers they call (``step_euler``, ``quadratic``, ...) at compiled twins. So the
-compiled kernel and the reference loop evaluate identical source, operation for operation.
+plain-Python helpers they call (``step_euler``, ``quadratic``, ``apply_op``, ...) at compiled
+twins. So the compiled kernel and the reference loop evaluate identical source, operation for
+operation: the physics, the built-in rewards and the reward-program interpreter
+(:func:`cartpos.rewards.run_program`). User reward functions are compiled the same way
+(without the on-disk cache) by :mod:`cartpos.engine.user`.
 
-:func:`physics_fingerprint` hashes those sources; :mod:`cartpos.engine.kernels` uses it to
+:func:`physics_fingerprint` hashes those sources; :mod:`cartpos.engine.batch` uses it to
 detect a stale on-disk numba cache (numba only checks the kernel's own file).
 """
 
@@ -20,32 +23,39 @@ from llvmlite import ir
 from numba.core import types as nbtypes
 from numba.extending import intrinsic
 
-from cartpos import dynamics, rewards
+from cartpos import dynamics, finite, rewards
 from cartpos.agents import keying
+from cartpos.rewards import builtin, program
 
-_JITTED: dict[int, object] = {}
+_JITTED: dict[tuple[int, bool], tuple[types.FunctionType, object]] = {}
 
 
-def jit_same(fn: types.FunctionType):
-    """Return ``numba.njit(cache=True)`` of ``fn`` itself, compiling its helpers the same way.
+def jit_same(fn: types.FunctionType, *, cache: bool = True):
+    """Return ``numba.njit(cache=cache)`` of ``fn`` itself, compiling its helpers the same way.
 
     Every global name of ``fn`` that refers to a plain Python function is replaced, in a copy
     of ``fn.__globals__``, by its compiled twin (recursively); the code object is unchanged.
+    The result is memoised per function. A module may declare ``JIT_OPTIONS`` (numba options
+    for its functions) and ``JIT_INLINE`` (names of its functions numba should inline), as
+    :mod:`cartpos.rewards.program` does.
     """
-    key = id(fn)
-    if key in _JITTED:
-        return _JITTED[key]
+    key = (id(fn), cache)
+    if key in _JITTED:  # the entry holds fn itself, so its id cannot be reused
+        return _JITTED[key][1]
     glb = dict(fn.__globals__)
     for name in fn.__code__.co_names:
         g = glb.get(name)
         if isinstance(g, types.FunctionType):
-            glb[name] = jit_same(g)
+            glb[name] = jit_same(g, cache=cache)
     clone = types.FunctionType(fn.__code__, glb, fn.__name__, fn.__defaults__, fn.__closure__)
     clone.__module__ = fn.__module__
     clone.__qualname__ = fn.__qualname__
     clone.__doc__ = fn.__doc__
-    jitted = numba.njit(cache=True)(clone)
-    _JITTED[key] = jitted
+    options = dict(fn.__globals__.get("JIT_OPTIONS", {}))
+    if fn.__name__ in fn.__globals__.get("JIT_INLINE", ()):
+        options["inline"] = "always"
+    jitted = numba.njit(cache=cache, **options)(clone)
+    _JITTED[key] = (fn, jitted)
     return jitted
 
 
@@ -54,6 +64,12 @@ advance = jit_same(dynamics.advance)
 
 reward_value = jit_same(rewards.reward_value)
 """Compiled :func:`cartpos.rewards.reward_value`."""
+
+run_prologue = jit_same(program.run_prologue)
+"""Compiled :func:`cartpos.rewards.program.run_prologue` (once per run)."""
+
+run_body = jit_same(program.run_body)
+"""Compiled :func:`cartpos.rewards.program.run_body` (once per transition)."""
 
 
 @intrinsic
@@ -70,8 +86,8 @@ def float_bits(typingctx, x):
 
 
 def physics_fingerprint() -> str:
-    """SHA-256 of the sources the compiled kernels embed (dynamics, rewards, keying)."""
+    """SHA-256 of the sources the compiled kernels embed (dynamics, rewards, keying, checks)."""
     h = hashlib.sha256()
-    for mod in (dynamics, rewards, keying):
+    for mod in (dynamics, keying, finite, builtin, program):
         h.update(inspect.getsource(mod).encode("utf-8"))
     return h.hexdigest()

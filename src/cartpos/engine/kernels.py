@@ -16,6 +16,20 @@ only between rounds (a round adds at most ``steps + 1`` rows), so a round runs o
 with no allocation or reference counting; workspaces are reused across runs, so no run pays
 page faults for fresh memory.
 
+Rewards (:func:`score`): codes 0-2 are the built-ins (:func:`cartpos.rewards.reward_value`),
+code :data:`REWARD_PROGRAM` runs the run's expression program with the compiled
+:func:`cartpos.rewards.program.run_prologue` (once per run) and
+:func:`~cartpos.rewards.program.run_body` (once per transition), code
+:data:`REWARD_FUNCTION` calls ``ufn``, a first-class function ``float64(float64 x 7)`` (a
+numba ``cfunc`` of the user's reward; one per kernel call). So no reward, expression or
+user function, changes the kernels' types: they are compiled once and cached. The
+program's registers ``regs`` belong to the worker; :func:`train_run` loads each run's.
+
+Checks (:mod:`cartpos.finite`): a step whose state, reward, round total or Q-value is not
+finite, or whose bin key to be stored is out of range, ends the run; ``errs[i]`` gets
+``kind, phase, round, step`` and ``errv[i]`` the transition ``x, v, V, x_next, v_next`` and
+the failing value.
+
 Packed inputs (one row per run; see :mod:`cartpos.engine.batch` for how they are filled)
 ---------------------------------------------------------------------------------------
 ``ip`` (int64): integrator code, reward code, keying code, use-velocity flag, action count,
@@ -24,6 +38,8 @@ number of exploration steps ``n_eps``, offset of the run's actions in ``acts``.
 coefficients, lr, gamma, bin widths (position, velocity).
 ``acts`` (int32): for every global step ``t < n_eps``, the random action if the run explores
 at ``t`` (``u[t] <= eps[t]``), else -1 (greedy).
+``progs`` (int64) and ``images`` (float64): the run's reward program and its initial registers
+(:class:`cartpos.rewards.Program`), zero-padded; unused unless the reward is a program.
 """
 
 from __future__ import annotations
@@ -31,9 +47,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import cfunc, njit, prange
+from numba.core import types as nbtypes
 
-from cartpos.engine.jitted import advance, float_bits, reward_value
+from cartpos.agents.keying import KEY_LIMIT, KEY_OVERFLOW
+from cartpos.engine.jitted import advance, float_bits, reward_value, run_body, run_prologue
+from cartpos.finite import EVAL, GREEDY, KEY, QVALUE, REWARD, STATE, TOTAL, TRAINING
 
 # columns of the int parameter rows
 IP_INTEGRATOR, IP_REWARD, IP_KEYING, IP_USE_V, IP_N_ACTIONS, IP_N_EPS, IP_OFFSET = range(7)
@@ -48,6 +67,27 @@ N_EV = 6
 _INIT_ROWS = 64  # rows of a fresh workspace (at least 2 (steps + 1))
 _INIT_LOG2 = 7  # log2 of its hash slots (at least twice the rows: load <= 1/2)
 
+REWARD_PROGRAM = 3
+"""Reward code of an expression program."""
+REWARD_FUNCTION = 4
+"""Reward code of a user function called through ``ufn``."""
+N_ERR = 4
+"""Columns of ``errs``: kind, phase, round, step."""
+N_ERRV = 6
+"""Columns of ``errv``: x, v, V, x_next, v_next, value."""
+
+_KEY_LIMIT = float(KEY_LIMIT)
+_KEY_OVERFLOW = np.int64(KEY_OVERFLOW)
+
+REWARD_SIGNATURE = nbtypes.float64(*([nbtypes.float64] * 7))
+"""Type of ``ufn``: ``float64(x, v, V, x_next, v_next, r, dt)``."""
+
+
+@cfunc(REWARD_SIGNATURE, cache=True)
+def no_function(x, v, V, x_next, v_next, r, dt):
+    """The ``ufn`` of a kernel call without user functions (never called)."""
+    return math.nan
+
 
 @njit(cache=True, inline='always')
 def state_key(kcode, use_v, x, v, x_min, width, vwidth):
@@ -56,9 +96,41 @@ def state_key(kcode, use_v, x, v, x_min, width, vwidth):
         k1 = float_bits(x + 0.0)
         k2 = float_bits(v + 0.0) if use_v else np.int64(0)
     else:
-        k1 = np.int64(math.floor((x - x_min) / width))
-        k2 = np.int64(math.floor(v / vwidth)) if use_v else np.int64(0)
+        f1 = np.floor((x - x_min) / width)
+        k1 = np.int64(f1) if abs(f1) < _KEY_LIMIT else _KEY_OVERFLOW
+        k2 = np.int64(0)
+        if use_v:
+            f2 = np.floor(v / vwidth)
+            k2 = np.int64(f2) if abs(f2) < _KEY_LIMIT else _KEY_OVERFLOW
     return k1, k2
+
+
+@njit(cache=True, inline='always')
+def score(rcode, prog, regs, ufn, x, v, V, x_next, v_next, r, dt):
+    """Reward of a transition: built-in ``rcode`` 0-2, the run's program, or ``ufn``.
+
+    The program's registers must hold this run's prologue (:func:`train_run` runs it).
+    """
+    if rcode < REWARD_PROGRAM:
+        return reward_value(rcode, x_next, r)
+    if rcode == REWARD_PROGRAM:
+        return run_body(prog, regs, x, v, V, x_next, v_next)
+    return ufn(x, v, V, x_next, v_next, r, dt)
+
+
+@njit(cache=True)
+def record_error(errs, errv, i, kind, phase, rnd, step, x, v, V, x_next, v_next, value):
+    """Note the first failed check of run ``i`` (see the module notes)."""
+    errs[i, 0] = kind
+    errs[i, 1] = phase
+    errs[i, 2] = rnd
+    errs[i, 3] = step
+    errv[i, 0] = x
+    errv[i, 1] = v
+    errv[i, 2] = V
+    errv[i, 3] = x_next
+    errv[i, 4] = v_next
+    errv[i, 5] = value
 
 
 @njit(cache=True, inline='always')
@@ -172,10 +244,13 @@ def row_argmax(q, base, na):
 
 
 @njit(cache=True)
-def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, kcode, use_v, steps,
-                   dt, alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, width,
-                   vwidth, pos, vel, vlt, rew):
-    """Roll the greedy policy (unseen state: action 0; nothing inserted); True if it left."""
+def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, prog, regs, ufn, kcode, use_v,
+                   steps, dt, alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0,
+                   width, vwidth, pos, vel, vlt, rew, i, phase, errs, errv):
+    """Roll the greedy policy (unseen state: action 0; nothing inserted); True if it left.
+
+    A failed check is recorded in ``errs[i]``/``errv[i]`` with ``phase`` (and False returned).
+    """
     x = x0
     v = v0
     pos[0] = x
@@ -185,11 +260,20 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, kcode, use_v, ste
         row = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
         a = 0 if row < 0 else row_argmax(q, row * na, na)
         V = volts[a]
+        xb = x
+        vb = v
         x, v = advance(code, x, v, V, dt, alpha, beta, xv, xV, vv, vV)
+        if not (math.isfinite(x) and math.isfinite(v)):
+            record_error(errs, errv, i, STATE, phase, 0, k + 1, xb, vb, V, x, v, 0.0)
+            return False
+        rt = score(rcode, prog, regs, ufn, xb, vb, V, x, v, target, dt)
+        if not math.isfinite(rt):
+            record_error(errs, errv, i, REWARD, phase, 0, k + 1, xb, vb, V, x, v, rt)
+            return False
         pos[k + 1] = x
         vel[k + 1] = v
         vlt[k] = V
-        rew[k] = reward_value(rcode, x, target)
+        rew[k] = rt
         if x < x_min or x > x_max:
             return True
     return False
@@ -197,16 +281,17 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, kcode, use_v, ste
 
 @njit(cache=True)
 def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t, rnd,
-                n_rounds, rounds, vrow, code, rcode, kcode, use_v, steps, dt, alpha, beta, xv,
-                xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width, vwidth, i,
-                keep_slot, totals, lengths, kpos, kvel, kvlt):
+                n_rounds, rounds, vrow, code, rcode, prog, regs, ufn, kcode, use_v, steps, dt,
+                alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
+                vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv):
     """Play training rounds from round ``rnd`` while the storage surely suffices.
 
     A round adds at most ``steps + 1`` rows, so rounds are played while
     ``ns + steps + 1 <= capacity`` (rows and hash slots at load 1/2); the caller grows the
     storage and calls again. ``rmax[s]``/``rarg[s]`` cache the largest entry of row ``s`` and
     its lowest index (what Python's ``max`` and ``numpy.argmax`` give), kept exact after every
-    update. Returns ``(rnd, t, ns)``: next round, global step count and row count.
+    update. Returns ``(rnd, t, ns)``: next round, global step count and row count. A failed
+    check is recorded in ``errs[i]``/``errv[i]`` and ends the call at once.
     """
     cap = min(rarg.size, q.size // na)
     hcap = ht.size // 2
@@ -230,17 +315,35 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
             if a < 0:
                 a = rarg[s]
             V = vrow[a]
+            xb = x
+            vb = v
             x, v = advance(code, x, v, V, dt, alpha, beta, xv, xV, vv, vV)
-            rt = reward_value(rcode, x, target)
+            if not (math.isfinite(x) and math.isfinite(v)):
+                record_error(errs, errv, i, STATE, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
+                return rnd, t, ns
+            rt = score(rcode, prog, regs, ufn, xb, vb, V, x, v, target, dt)
+            if not math.isfinite(rt):
+                record_error(errs, errv, i, REWARD, TRAINING, rnd, k + 1, xb, vb, V, x, v, rt)
+                return rnd, t, ns
             total += rt
+            if not math.isfinite(total):
+                record_error(errs, errv, i, TOTAL, TRAINING, rnd, k + 1, xb, vb, V, x, v,
+                             total)
+                return rnd, t, ns
             qsa = q[base + a]
             if x < x_min or x > x_max:
                 new = qsa + lr * (rt - qsa)
                 s2 = -1
             else:
                 k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
+                if k1 == _KEY_OVERFLOW or k2 == _KEY_OVERFLOW:
+                    record_error(errs, errv, i, KEY, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
+                    return rnd, t, ns
                 s2, ns = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
                 new = qsa + lr * (rt + gamma * rmax[s2] - qsa)
+            if not math.isfinite(new):
+                record_error(errs, errv, i, QVALUE, TRAINING, rnd, k + 1, xb, vb, V, x, v, new)
+                return rnd, t, ns
             q[base + a] = new
             m = rmax[s]
             g = rarg[s]
@@ -270,15 +373,17 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
 
 
 @njit(cache=True)
-def train_run(i, ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals, lengths,
-              kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt, erew,
-              eterm, tsteps, nstates, q, keys, rmax, rarg, rslot, ht, shift):
+def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds, steps,
+              keep_slot, totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev,
+              epos, evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax, rarg,
+              rslot, ht, shift):
     """Train run ``i`` of the packed batch in a clean workspace and fill its outputs.
 
     The workspace (``q`` flat with row ``s`` at ``q[s * na:(s + 1) * na]``, flat key pairs,
     row caches, hash table) grows by doubling between rounds so that the rounds run on fixed
     arrays. Returns the (possibly grown) workspace and the row count ``ns``; the caller reads
-    the Q-table from it, then clears it with :func:`clear_workspace` for the next run.
+    the Q-table from it, then clears it with :func:`clear_workspace` for the next run. A
+    failed check (``errs[i, 0] != 0``) ends the run there: its outputs are then incomplete.
     """
     code = ip[i, IP_INTEGRATOR]
     rcode = ip[i, IP_REWARD]
@@ -304,6 +409,10 @@ def train_run(i, ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals,
     width = fp[i, FP_WIDTH]
     vwidth = fp[i, FP_VWIDTH]
     vrow = volts[i]
+    prog = progs[i]
+    regs[:] = images[i]
+    if rcode == REWARD_PROGRAM:
+        run_prologue(prog, regs, target, dt)
 
     ns = 0
     t = 0
@@ -320,28 +429,35 @@ def train_run(i, ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals,
             ht, shift = grow_table(keys, rslot, ns, ht, use_v, shift)
         rnd, t, ns = play_rounds(
             q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t,
-            rnd, n_rounds, rounds, vrow, code, rcode, kcode, use_v, steps, dt, alpha, beta,
-            xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width, vwidth, i,
-            keep_slot, totals, lengths, kpos, kvel, kvlt)
+            rnd, n_rounds, rounds, vrow, code, rcode, prog, regs, ufn, kcode, use_v, steps, dt,
+            alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
+            vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv)
+        if errs[i, 0] != 0:
+            break
     tsteps[i] = t
     nstates[i] = ns
+    if errs[i, 0] != 0:
+        return q, keys, rmax, rarg, rslot, ht, shift, ns
 
-    gterm[i] = greedy_rollout(q, na, keys, ht, shift, vrow, code, rcode, kcode, use_v,
-                              steps, dt, alpha, beta, xv, xV, vv, vV, target, x_min, x_max,
-                              x0, v0, width, vwidth, gpos[i], gvel[i], gvlt[i], grew[i])
+    gterm[i] = greedy_rollout(q, na, keys, ht, shift, vrow, code, rcode, prog, regs, ufn,
+                              kcode, use_v, steps, dt, alpha, beta, xv, xV, vv, vV, target,
+                              x_min, x_max, x0, v0, width, vwidth, gpos[i], gvel[i], gvlt[i],
+                              grew[i], i, GREEDY, errs, errv)
     for e in range(ev.shape[1]):
+        if errs[i, 0] != 0:
+            break
         eterm[i, e] = greedy_rollout(
-            q, na, keys, ht, shift, vrow, code, rcode, kcode, use_v, steps, dt,
-            ev[i, e, 0], ev[i, e, 1], ev[i, e, 2], ev[i, e, 3], ev[i, e, 4], ev[i, e, 5],
+            q, na, keys, ht, shift, vrow, code, rcode, prog, regs, ufn, kcode, use_v, steps,
+            dt, ev[i, e, 0], ev[i, e, 1], ev[i, e, 2], ev[i, e, 3], ev[i, e, 4], ev[i, e, 5],
             target, x_min, x_max, x0, v0, width, vwidth, epos[i, e], evel[i, e], evlt[i, e],
-            erew[i, e])
+            erew[i, e], i, EVAL + e, errs, errv)
     return q, keys, rmax, rarg, rslot, ht, shift, ns
 
 
 @njit(cache=True, parallel=True)
-def batch_kernel(ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals, lengths,
-                 kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt, erew,
-                 eterm, tsteps, nstates, q_out, k_out, workers):
+def batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps, keep_slot,
+                 totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos,
+                 evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q_out, k_out, workers):
     """Train every run of the packed batch in parallel (``prange`` over ``workers``).
 
     Worker ``w`` trains runs ``w, w + workers, ...`` in one workspace it reuses (cleared
@@ -356,13 +472,15 @@ def batch_kernel(ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals,
         rows *= 2
     for w in prange(workers):
         q, keys, rmax, rarg, rslot, ht, shift = new_workspace(rows)
+        regs = np.zeros(images.shape[1])
         for i in range(w, n, workers):
             q, keys, rmax, rarg, rslot, ht, shift, ns = train_run(
-                i, ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals, lengths,
-                kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt, erew,
-                eterm, tsteps, nstates, q, keys, rmax, rarg, rslot, ht, shift)
+                i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds, steps,
+                keep_slot, totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm,
+                ev, epos, evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax,
+                rarg, rslot, ht, shift)
             na = ip[i, IP_N_ACTIONS]
-            if ns <= cap:
+            if ns <= cap and errs[i, 0] == 0:
                 for r in range(ns):
                     for a in range(na):
                         q_out[i, r, a] = q[r * na + a]
@@ -372,18 +490,19 @@ def batch_kernel(ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals,
 
 
 @njit(cache=True)
-def single_kernel(ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals, lengths,
-                  kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt, erew,
-                  eterm, tsteps, nstates):
+def single_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps, keep_slot,
+                  totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos,
+                  evel, evlt, erew, eterm, tsteps, nstates, errs, errv):
     """Train run 0 of the packed batch on the calling thread; return its trimmed Q-table."""
     rows = _INIT_ROWS
     while rows < 2 * (steps + 1):
         rows *= 2
     q, keys, rmax, rarg, rslot, ht, shift = new_workspace(rows)
+    regs = np.zeros(images.shape[1])
     q, keys, rmax, rarg, rslot, ht, shift, ns = train_run(
-        0, ip, fp, volts, acts, samples, rounds, steps, keep_slot, totals, lengths, kpos, kvel,
-        kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt, erew, eterm, tsteps,
-        nstates, q, keys, rmax, rarg, rslot, ht, shift)
+        0, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds, steps, keep_slot,
+        totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt,
+        erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax, rarg, rslot, ht, shift)
     na = ip[0, IP_N_ACTIONS]
     return q[:ns * na].copy().reshape(ns, na), keys[:2 * ns].copy().reshape(ns, 2)
 

@@ -1,0 +1,144 @@
+"""Loading the compiled kernels from numba's on-disk cache, or compiling them: a stage of its own.
+
+The kernels take about 30 s to compile on 2 cores, once per install (numba caches them next to
+:mod:`cartpos.engine.kernels`); loading them from the cache takes a fraction of a second.
+:func:`ensure_compiled` does either for every kernel up front, with the argument types the
+engine passes (built by :mod:`cartpos.engine.pack`), and says so on stderr only when it really
+compiles: one line before (so a progress bar never sits at 0 % while numba works) and one with
+the time it took. :func:`cartpos.engine.train_batch` and :func:`~cartpos.engine.train_fast`
+call it themselves; a command that shows a progress bar calls it first.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from cartpos.engine import kernels as K
+from cartpos.engine.jitted import physics_fingerprint
+from cartpos.engine.pack import Outputs, draw, eval_params, pack, reward_plan, schedule
+from cartpos.io import write_text
+
+_CHECKED = False
+_READY = False
+
+
+def cache_path() -> str | None:
+    """The folder of the kernels' numba cache (None if numba has none)."""
+    return getattr(getattr(K.batch_kernel, "_cache", None), "cache_path", None)
+
+
+def _dispatchers() -> list:
+    return [d for d in (getattr(K, n) for n in dir(K))
+            if isinstance(d, numba.core.registry.CPUDispatcher)]
+
+
+def check_cache() -> None:
+    """Flush the kernels' on-disk cache if the physics, rewards or checks changed since.
+
+    numba invalidates a cached function only when *its own* file changes, but the kernels
+    embed the compiled physics of :mod:`cartpos.dynamics`, the rewards and the checks; a
+    stamp of those sources (:func:`~cartpos.engine.jitted.physics_fingerprint`) next to the
+    cache keeps a stale kernel from being loaded.
+    """
+    global _CHECKED
+    if _CHECKED:
+        return
+    _CHECKED = True
+    path = cache_path()
+    if not path:
+        return
+    fp = physics_fingerprint()
+    stamp = os.path.join(path, "cartpos_engine_physics.sha256")
+    try:
+        with open(stamp, encoding="ascii") as fh:
+            old = fh.read().strip()
+    except OSError:
+        old = None
+    if old == fp:
+        return
+    if old is not None:
+        for d in _dispatchers():
+            try:
+                d._cache.flush()
+            except Exception:  # pragma: no cover - best effort on exotic caches
+                pass
+    try:
+        os.makedirs(path, exist_ok=True)
+        write_text(Path(stamp), fp + "\n")
+    except OSError:  # pragma: no cover - read-only install: nothing cached there either
+        pass
+
+
+def kernel_signatures() -> list[tuple[object, tuple]]:
+    """``(dispatcher, argument types)`` of every kernel the engine calls, as it calls them."""
+    from cartpos.config import TrainConfig
+
+    c = TrainConfig(samples=1, rounds=1, steps=1, n_train=1)
+    plans = {c.reward: reward_plan(c.reward)}
+    ip, fp, volts, progs, images = pack([c], plans, len(c.voltages))
+    acts = draw([c], ip)
+    ev = eval_params([c], None)
+    out = Outputs.empty(1, 1, 1, 1, 1, 0)
+    head = (ip, fp, volts, acts, progs, images, K.no_function, 1, 1, 1,
+            np.zeros(1, np.int64))
+    batch = (*head, *out.kernel_args(ev), np.zeros((1, 0, 1)), np.zeros((1, 0, 2), np.int64),
+             1)
+    single = (*head, *out.kernel_args(ev))
+    u = np.zeros(1)
+    fold = (u, schedule(c), np.zeros(1, np.int32))
+    typeof = numba.typeof
+    return [(d, tuple(typeof(a) for a in args)) for d, args in
+            ((K.fold_draws, fold), (K.single_kernel, single), (K.batch_kernel, batch))]
+
+
+def _is_cached(dispatcher, sig: tuple) -> bool | None:
+    """Whether numba's cache index holds ``sig`` for ``dispatcher`` (None: cannot tell)."""
+    try:
+        cache = dispatcher._cache
+        key = cache._index_key(sig, dispatcher.targetctx.codegen())
+        return key in cache._cache_file._load_index()
+    except Exception:  # numba internals changed: do not guess
+        return None
+
+
+def ensure_compiled(*, quiet: bool = False) -> float:
+    """Load the training kernels from numba's cache, or compile them (first use).
+
+    Parameters
+    ----------
+    quiet : bool
+        Say nothing on stderr.
+
+    Returns
+    -------
+    float
+        Seconds spent compiling (0.0 when everything was loaded from the cache, or was ready).
+    """
+    global _READY
+    if _READY:
+        return 0.0
+    check_cache()
+    sigs = kernel_signatures()
+    known = [_is_cached(d, s) for d, s in sigs]
+    announce = not quiet and any(k is False for k in known)
+    if announce:
+        sys.stderr.write("cartpos: compiling the training engine (first use after an install "
+                         "or an engine change; about 30 s on 2 cores) ...\n")
+        sys.stderr.flush()
+    misses = sum(sum(d.stats.cache_misses.values()) for d, _ in sigs)
+    t0 = time.perf_counter()
+    for d, s in sigs:
+        d.compile(s)
+    elapsed = time.perf_counter() - t0
+    compiled = sum(sum(d.stats.cache_misses.values()) for d, _ in sigs) > misses
+    _READY = True
+    if compiled and not quiet:
+        sys.stderr.write(f"cartpos: compiled the training engine in {elapsed:.1f} s (cached "
+                         f"in {cache_path()})\n")
+    return elapsed if compiled else 0.0
