@@ -90,8 +90,8 @@ def test_seeds_out_files_identical_twice(tmp_path, capsys):
     (["--seeds", "5:5"], "0 <= A < B"),
     (["--seeds", "x"], "--seeds must be A:B"),
     (["--seeds", "0:2", "--engine", "warp"], "unknown engine 'warp'"),
-    (["--seed", "1", "--engine", "fast", "--reward", "cartpos.rewards:quadratic"],
-     "built-in rewards"),
+    (["--seed", "1", "--engine", "fast", "--reward", "cartpos.rewards:nosuch"],
+     "module 'cartpos.rewards' has no function 'nosuch'"),
 ])
 def test_cli_errors(capsys, argv, message):
     code, _, err = run_cli(capsys, *TINY, *argv, "--json")
@@ -106,8 +106,11 @@ def test_seed_and_seeds_are_exclusive(capsys):
     assert "not allowed with" in capsys.readouterr().err
 
 
-def test_user_reward_defaults_to_reference(capsys):
-    code, out, _ = run_cli(capsys, *TINY, "--seed", "1", "--reward",
-                           "cartpos.rewards:quadratic", "--json")
-    assert code == 0
-    assert json.loads(out)["config"]["reward"] == "cartpos.rewards:quadratic"
+def test_user_reward_runs_compiled_and_equals_the_builtin(capsys):
+    code, out, err = run_cli(capsys, *TINY, "--seeds", "1:3", "--reward",
+                             "cartpos.rewards:quadratic", "--json")
+    assert code == 0 and err == ""
+    rec = json.loads(out)
+    assert rec["config"]["reward"] == "cartpos.rewards:quadratic" and rec["engine"] == "fast"
+    r1 = json.loads(run_cli(capsys, *TINY, "--seeds", "1:3", "--reward", "R1", "--json")[1])
+    assert rec["learning_curves"] == r1["learning_curves"]

@@ -8,6 +8,7 @@ import sys
 from cartpos.config import TrainConfig, parse_voltages
 from cartpos.dynamics import CART_FIELDS, INTEGRATORS, CartParams
 from cartpos.io import dumps
+from cartpos.rewards import EXPR_PREFIX
 
 
 def add_cart_args(p: argparse.ArgumentParser, *, integrator: str = "euler") -> None:
@@ -33,8 +34,17 @@ def cart_from_args(args: argparse.Namespace) -> CartParams:
 def add_agent_args(p: argparse.ArgumentParser) -> None:
     """Add the Q-learning and protocol arguments (defaults: the paper's)."""
     g = p.add_argument_group("agent and protocol")
-    g.add_argument("--reward", default="sparse",
-                   help="quadratic (R1), tent (R2), sparse (R3) or module:function")
+    r = g.add_mutually_exclusive_group()
+    r.add_argument("--reward", default="sparse",
+                   help="quadratic (R1), tent (R2), sparse (R3), expr:EXPR, or module:function "
+                        "(f(x_next, r) or f(x, v, V, x_next, v_next, r, dt); importing the "
+                        "module runs its code) (sparse)")
+    r.add_argument("--reward-expr", dest="reward", type=_expression, default=argparse.SUPPRESS,
+                   metavar="EXPR",
+                   help="a reward expression over x, v, V, x_next, v_next, r, dt, for example "
+                        "'-(x_next - r)**2 - 0.1*V**2' (numbers, + - * / **, abs, min, max, "
+                        "comparisons, and/or/not, a if c else b); same as --reward expr:EXPR; "
+                        "write --reward-expr=EXPR when EXPR starts with '-' and has no space")
     g.add_argument("--lr", type=float, default=0.05, help="learning rate zeta (0.05)")
     g.add_argument("--gamma", type=float, default=0.9, help="discount (0.9)")
     g.add_argument("--epsilon0", type=float, default=1.0, help="initial epsilon (1)")
@@ -47,6 +57,11 @@ def add_agent_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--samples", type=int, default=100, help="samples (100)")
     g.add_argument("--rounds", type=int, default=30, help="rounds per sample (30)")
     g.add_argument("--steps", type=int, default=50, help="max steps per round (50)")
+
+
+def _expression(text: str) -> str:
+    """``--reward-expr EXPR`` is ``--reward expr:EXPR`` (checked when the config is built)."""
+    return EXPR_PREFIX + text
 
 
 def config_from_args(args: argparse.Namespace, seed: int) -> TrainConfig:

@@ -1,8 +1,10 @@
 """``cartpos train``: train tabular Q-learning with the paper's protocol.
 
 One run (``--seed N``) or many (``--seeds A:B``, the seeds ``A .. B-1``) in one call. The
-compiled engine (``--engine fast``, the default for built-in rewards) gives results identical
-to the plain-Python reference (``--engine reference``), to the bit.
+compiled engine (``--engine fast``, the default) gives results identical to the plain-Python
+reference (``--engine reference``), to the bit, for built-in rewards, reward expressions
+(``--reward-expr``) and ``module:function`` rewards that numba can compile; one it cannot is
+trained with the reference engine, and a line on stderr says so.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from cartpos.errors import ConfigError
 from cartpos.experiment import ENGINES, run_record, save_run, train
 from cartpos.io import check_writable_dir, output_dir, write_csv, write_json
 from cartpos.metrics import converged_after, trajectory_metrics
-from cartpos.rewards import reward_code
+from cartpos.rewards import reward_kind, trial_call
 
 
 def add_parser(sub) -> None:
@@ -36,7 +38,7 @@ def add_parser(sub) -> None:
                    help="train the seeds A, A+1, ..., B-1 in one call")
     p.add_argument("--engine", default=None,
                    help=f"one of {', '.join(ENGINES)} (default fast; reference for a "
-                        "user reward)")
+                        "user reward numba cannot compile)")
     p.add_argument("--out", default=None,
                    help="folder for run.json, qtable.npz, CSVs (with --seeds: runs.json, "
                         "learning_curves.csv, greedy.csv)")
@@ -64,13 +66,30 @@ def parse_seeds(spec: str) -> range:
 
 
 def choose_engine(engine: str | None, config: TrainConfig) -> str:
-    """The engine to use: the one asked for, else fast (reference for a user reward)."""
-    if engine is None:
-        return "fast" if reward_code(config.reward) >= 0 else "reference"
-    if engine not in ENGINES:
+    """The engine to use: the one asked for, else fast.
+
+    A user reward is loaded and called once first (:func:`cartpos.rewards.trial_call`), so a
+    broken one is refused before any work. One that numba cannot compile trains with the
+    reference engine, with one line on stderr saying so, unless ``--engine fast`` was asked
+    for: then it is refused.
+    """
+    if engine is not None and engine not in ENGINES:
         raise ConfigError(f"unknown engine {engine!r}; allowed: "
                           f"{', '.join(repr(e) for e in ENGINES)}")
-    return engine
+    trial_call(config.reward, config.cart, config.integrator, config.voltages[0])
+    if engine == "reference":
+        return engine
+    if reward_kind(config.reward) == "function":
+        from cartpos.engine.user import compiled_reward, fallback_note
+
+        ufn, reason = compiled_reward(config.reward)
+        if ufn is None:
+            if engine == "fast":
+                raise ConfigError(f"--engine fast: reward {config.reward!r} cannot run in the "
+                                  f"compiled engine (numba: {reason}); use --engine reference")
+            fallback_note(config.reward, reason)
+            return "reference"
+    return "fast"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -84,11 +103,15 @@ def run(args: argparse.Namespace) -> int:
     seeds = parse_seeds(args.seeds) if args.seeds is not None else None
     first = seeds[0] if seeds is not None else (args.seed or 0)
     config = config_from_args(args, first)
+    if not args.out and not args.json:
+        raise ConfigError("nothing to do: give --out DIR and/or --json")
     engine = choose_engine(args.engine, config)
     if args.out is not None:
         check_writable_dir(args.out)
-    if not args.out and not args.json:
-        raise ConfigError("nothing to do: give --out DIR and/or --json")
+    if engine == "fast":  # load or compile the kernels before any progress bar
+        from cartpos.engine import ensure_compiled
+
+        ensure_compiled()
     if seeds is not None:
         return run_seeds(args, config, seeds, engine)
     bar = tqdm(total=config.samples, desc="training", unit="sample", file=sys.stderr,
