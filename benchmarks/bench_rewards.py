@@ -1,0 +1,125 @@
+"""Throughput of reward expressions and user functions against the built-in rewards.
+
+Run ``python benchmarks/bench_rewards.py [--runs N] [--repeat K] [--threads T]``. Each reward
+is trained with ``cartpos.engine.train_batch`` on the paper's protocol (100 samples x 30
+rounds x 50 steps, n_train 30000, ``paper-code``) for ``N`` seeds, three ways:
+
+* the built-in reward (``quadratic`` = R1, ``sparse`` = R3);
+* the same reward as an expression (``expr:...``), interpreted in the kernel;
+* the same reward as a ``module:function`` (a numba ``cfunc`` called by the kernel);
+
+plus a transition reward (R1 with an effort penalty) as an expression and as a function. The
+variants are timed in turn, ``K`` times, and the best time of each is reported, next to the
+ratio to the built-in (the goal: an expression at no less than half the built-in's
+throughput). The benchmark also checks that the three forms of one reward train identical
+runs. Figures are agent-steps per second (rounds end early when the cart leaves the track).
+The machine's cores and load average are printed beside the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+MODULE = textwrap.dedent('''
+    def quadratic(x, r):
+        d = x - r
+        return -(d * d)
+
+
+    def sparse(x, r):
+        if r - 0.1 < x < r + 0.1:
+            return 5.0
+        if r - 1.0 <= x <= r + 1.0:
+            return 1.0
+        return 0.0
+
+
+    def effort(x, v, V, x_next, v_next, r, dt):
+        d = x_next - r
+        return -(d * d) - 0.1 * (V * V)
+''')
+
+VARIANTS = [
+    # (label, reward spec, the built-in it equals or None)
+    ("R1 built-in", "quadratic", None),
+    ("R1 expression", "expr:-(x_next - r)**2", "quadratic"),
+    ("R1 function", "bench_rewards_mod:quadratic", "quadratic"),
+    ("R3 built-in", "sparse", None),
+    ("R3 expression", "expr:5 if r - 0.1 < x_next < r + 0.1 else "
+                      "(1 if r - 1 <= x_next <= r + 1 else 0)", "sparse"),
+    ("R3 function", "bench_rewards_mod:sparse", "sparse"),
+    ("R1 + effort expression", "expr:-(x_next - r)**2 - 0.1*V**2", None),
+    ("R1 + effort function", "bench_rewards_mod:effort", "expr:-(x_next - r)**2 - 0.1*V**2"),
+]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=500, help="seeds per reward (500)")
+    ap.add_argument("--repeat", type=int, default=3, help="timings per reward (3)")
+    ap.add_argument("--threads", type=int, default=None, help="numba threads (all)")
+    args = ap.parse_args(argv)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        Path(tmp, "bench_rewards_mod.py").write_text(MODULE)
+        sys.path.insert(0, tmp)
+        return run(args)
+
+
+def run(args) -> int:
+    import numba
+
+    from cartpos.config import TrainConfig
+    from cartpos.engine import ensure_compiled, train_batch
+
+    ensure_compiled()
+    base = TrainConfig(integrator="paper-code")
+    batches = {spec: [base.replace(reward=spec, seed=s) for s in range(args.runs)]
+               for _, spec, _ in VARIANTS}
+    for configs in batches.values():  # compile user functions, warm caches
+        train_batch(configs[:2], threads=args.threads)
+    best: dict[str, float] = {}
+    steps: dict[str, int] = {}
+    totals: dict[str, np.ndarray] = {}
+    for _ in range(args.repeat):
+        for _, spec, _ in VARIANTS:
+            t0 = time.perf_counter()
+            b = train_batch(batches[spec], threads=args.threads)
+            el = time.perf_counter() - t0
+            best[spec] = min(best.get(spec, np.inf), el)
+            steps[spec] = int(b.total_steps.sum())
+            totals[spec] = b.round_totals
+
+    threads = args.threads or numba.config.NUMBA_NUM_THREADS
+    print(f"machine: {os.cpu_count()} cores, numba {numba.__version__}, {threads} threads, "
+          f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"paper protocol, {args.runs} runs per reward, best of {args.repeat}")
+    print(f"{'reward':<26}{'agent-steps/s':>16}{'vs built-in':>14}  identical runs")
+    ok = True
+    for label, spec, equal_to in VARIANTS:
+        rate = steps[spec] / best[spec]
+        ratio = ""
+        builtin = {"R1": "quadratic", "R3": "sparse"}.get(label[:2])
+        if builtin and spec != builtin:
+            r = rate / (steps[builtin] / best[builtin])
+            ratio = f"{r:.2f}x"
+            if spec.startswith("expr:") and r < 0.5:
+                ok = False
+        same = ""
+        if equal_to is not None:
+            same = "yes" if np.array_equal(totals[spec], totals[equal_to]) else "NO"
+        print(f"{label:<26}{rate / 1e6:>14.1f} M{ratio:>14}  {same}")
+    print(f"goal (expressions >= 0.5x the built-in): {'met' if ok else 'NOT met'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
