@@ -9,11 +9,12 @@ rounds x 50 steps, n_train 30000, ``paper-code``) for ``N`` seeds, three ways:
 * the same reward as a ``module:function`` (a numba ``cfunc`` called by the kernel);
 
 plus a transition reward (R1 with an effort penalty) as an expression and as a function. The
-variants are timed in turn, ``K`` times, and the best time of each is reported, next to the
-ratio to the built-in (the goal: an expression at no less than half the built-in's
-throughput). The benchmark also checks that the three forms of one reward train identical
-runs. Figures are agent-steps per second (rounds end early when the cart leaves the track).
-The machine's cores and load average are printed beside the numbers.
+variants are timed in turn, ``K`` times, and the best of each is reported, as agent-steps per
+second of wall time and per CPU-second (the latter moves much less when other work shares the
+machine), next to the ratio to the built-in per CPU-second (the goal: an expression at no less
+than half the built-in's throughput). The benchmark also checks that the three forms of one
+reward train identical runs. Figures are agent-steps (rounds end early when the cart leaves
+the track). The machine's cores and load average are printed beside the numbers.
 """
 
 from __future__ import annotations
@@ -80,21 +81,24 @@ def run(args) -> int:
     from cartpos.config import TrainConfig
     from cartpos.engine import ensure_compiled, train_batch
 
-    ensure_compiled()
+    ensure_compiled(programs=True)
     base = TrainConfig(integrator="paper-code")
     batches = {spec: [base.replace(reward=spec, seed=s) for s in range(args.runs)]
                for _, spec, _ in VARIANTS}
     for configs in batches.values():  # compile user functions, warm caches
         train_batch(configs[:2], threads=args.threads)
     best: dict[str, float] = {}
+    best_cpu: dict[str, float] = {}
     steps: dict[str, int] = {}
     totals: dict[str, np.ndarray] = {}
     for _ in range(args.repeat):
         for _, spec, _ in VARIANTS:
+            c0 = time.process_time()
             t0 = time.perf_counter()
             b = train_batch(batches[spec], threads=args.threads)
             el = time.perf_counter() - t0
             best[spec] = min(best.get(spec, np.inf), el)
+            best_cpu[spec] = min(best_cpu.get(spec, np.inf), time.process_time() - c0)
             steps[spec] = int(b.total_steps.sum())
             totals[spec] = b.round_totals
 
@@ -102,21 +106,23 @@ def run(args) -> int:
     print(f"machine: {os.cpu_count()} cores, numba {numba.__version__}, {threads} threads, "
           f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"paper protocol, {args.runs} runs per reward, best of {args.repeat}")
-    print(f"{'reward':<26}{'agent-steps/s':>16}{'vs built-in':>14}  identical runs")
+    print(f"{'reward':<26}{'steps/s (wall)':>16}{'steps/CPU-s':>14}{'vs built-in':>13}"
+          "  identical runs")
     ok = True
     for label, spec, equal_to in VARIANTS:
         rate = steps[spec] / best[spec]
+        cpu_rate = steps[spec] / best_cpu[spec]
         ratio = ""
         builtin = {"R1": "quadratic", "R3": "sparse"}.get(label[:2])
         if builtin and spec != builtin:
-            r = rate / (steps[builtin] / best[builtin])
+            r = cpu_rate / (steps[builtin] / best_cpu[builtin])
             ratio = f"{r:.2f}x"
             if spec.startswith("expr:") and r < 0.5:
                 ok = False
         same = ""
         if equal_to is not None:
             same = "yes" if np.array_equal(totals[spec], totals[equal_to]) else "NO"
-        print(f"{label:<26}{rate / 1e6:>14.1f} M{ratio:>14}  {same}")
+        print(f"{label:<26}{rate / 1e6:>14.1f} M{cpu_rate / 1e6:>12.1f} M{ratio:>13}  {same}")
     print(f"goal (expressions >= 0.5x the built-in): {'met' if ok else 'NOT met'}")
     return 0
 

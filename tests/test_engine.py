@@ -259,8 +259,9 @@ def test_ensure_compiled_is_a_stage_that_says_so_only_when_it_compiles(tmp_path,
     tiny = importlib.import_module("cp_tiny_kernel")
     from numba import float64
 
-    monkeypatch.setattr(engine_compile, "kernel_signatures", lambda: [(tiny.twice, (float64,))])
-    monkeypatch.setattr(engine_compile, "_READY", False)
+    monkeypatch.setattr(engine_compile, "kernel_signatures",
+                        lambda programs=False: [(tiny.twice, (float64,))])
+    monkeypatch.setattr(engine_compile, "_READY", set())
     assert engine_compile._is_cached(tiny.twice, (float64,)) is False
     spent = engine_compile.ensure_compiled()
     err = capsys.readouterr().err.splitlines()
@@ -268,7 +269,7 @@ def test_ensure_compiled_is_a_stage_that_says_so_only_when_it_compiles(tmp_path,
     assert err[0].startswith("cartpos: compiling the training engine (first use")
     assert err[1].startswith("cartpos: compiled the training engine in ")
     assert engine_compile._is_cached(tiny.twice, (float64,)) is True
-    monkeypatch.setattr(engine_compile, "_READY", False)
+    monkeypatch.setattr(engine_compile, "_READY", set())
     assert engine_compile.ensure_compiled() == 0.0  # loaded: silent
     assert capsys.readouterr().err == ""
     sys.modules.pop("cp_tiny_kernel", None)

@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     if engine == "fast":  # load or compile the kernels before any progress bar
         from cartpos.engine import ensure_compiled
 
-        ensure_compiled()
+        ensure_compiled(programs=reward_kind(config.reward) == "expression")
     if seeds is not None:
         return run_seeds(args, config, seeds, engine)
     bar = tqdm(total=config.samples, desc="training", unit="sample", file=sys.stderr,

@@ -1,8 +1,9 @@
 """Driving the compiled kernels: the public :func:`train_batch` and :func:`train_fast`.
 
-A batch may mix every kind of reward. Built-in rewards and expressions run in one kernel call
-per chunk of runs; runs of a user function run in kernel calls of their own (the function is
-the call's ``ufn``); a user function numba cannot compile is trained by the reference
+A batch may mix every kind of reward. Built-in rewards run in one kernel call per chunk of
+runs, expressions in calls of their own (the kernels' program specialisation), runs of a user
+function in calls of their own (the function is the call's ``ufn``); a user function numba
+cannot compile is trained by the reference
 (:mod:`cartpos.engine.reference`), with one line on stderr saying so. Every run is checked at
 every step (:mod:`cartpos.finite`); the first run, in config order, that fails a check raises
 the reference's error (:mod:`cartpos.engine.failures`).
@@ -172,16 +173,21 @@ def _groups(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
             chunk: int) -> list[tuple[RewardPlan | None, np.ndarray]]:
     """Chunks of run indices (ascending) sharing one kernel call: ``(plan, idx)``.
 
-    ``plan`` is None for built-ins and expressions (the call's ``ufn`` is unused), the
-    user function's plan, or a REFERENCE plan.
+    ``plan`` is None for built-ins and for expressions (the call's ``ufn`` is unused; each
+    chunk holds one kind only), the user function's plan, or a REFERENCE plan.
     """
     order: dict[object, list[int]] = {}
     plan_of: dict[object, RewardPlan | None] = {}
     for i, c in enumerate(configs):
         plan = plans[c.reward]
-        key = None if plan.code < K.REWARD_FUNCTION and plan.code != REFERENCE else c.reward
+        if plan.code < K.REWARD_PROGRAM and plan.code != REFERENCE:
+            key: object = None
+        elif plan.code == K.REWARD_PROGRAM:
+            key = K.REWARD_PROGRAM
+        else:
+            key = c.reward
         order.setdefault(key, []).append(i)
-        plan_of[key] = None if key is None else plan
+        plan_of[key] = plan if isinstance(key, str) else None
     out = []
     for key, idx in order.items():
         arr = np.asarray(idx, dtype=np.int64)
@@ -282,7 +288,7 @@ def train_batch(
                               f"{carts.shape}")
     if threads is not None and (int(threads) != threads or threads < 1):
         raise ConfigError(f"threads must be a positive integer, got {threads!r}")
-    ensure_compiled()
+    ensure_compiled(programs=any(p.code == K.REWARD_PROGRAM for p in plans.values()))
 
     n = len(configs)
     na_max = max(len(c.voltages) for c in configs)
@@ -404,7 +410,7 @@ def _single(config: TrainConfig):
     """
     plan = check_engine_config(config)
     assert plan.code != REFERENCE, plan
-    ensure_compiled()
+    ensure_compiled(programs=plan.code == K.REWARD_PROGRAM)
     S, R, T = config.samples, config.rounds, config.steps
     ip, fp, volts, progs, images = pack([config], {config.reward: plan}, len(config.voltages))
     acts = draw([config], ip)

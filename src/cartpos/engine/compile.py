@@ -1,7 +1,8 @@
 """Loading the compiled kernels from numba's on-disk cache, or compiling them: a stage of its own.
 
 The kernels take about 30 s to compile on 2 cores, once per install (numba caches them next to
-:mod:`cartpos.engine.kernels`); loading them from the cache takes a fraction of a second.
+:mod:`cartpos.engine.kernels`), and as long again the first time a reward expression is used
+(their program specialisation); loading them from the cache takes a fraction of a second.
 :func:`ensure_compiled` does either for every kernel up front, with the argument types the
 engine passes (built by :mod:`cartpos.engine.pack`), and says so on stderr only when it really
 compiles: one line before (so a progress bar never sits at 0 % while numba works) and one with
@@ -25,7 +26,7 @@ from cartpos.engine.pack import Outputs, draw, eval_params, pack, reward_plan, s
 from cartpos.io import write_text
 
 _CHECKED = False
-_READY = False
+_READY: set[bool] = set()
 
 
 def cache_path() -> str | None:
@@ -75,11 +76,15 @@ def check_cache() -> None:
         pass
 
 
-def kernel_signatures() -> list[tuple[object, tuple]]:
-    """``(dispatcher, argument types)`` of every kernel the engine calls, as it calls them."""
+def kernel_signatures(programs: bool = False) -> list[tuple[object, tuple]]:
+    """``(dispatcher, argument types)`` of every kernel the engine calls, as it calls them.
+
+    ``programs``: the specialisation for reward expressions, else the one for the others.
+    """
     from cartpos.config import TrainConfig
 
-    c = TrainConfig(samples=1, rounds=1, steps=1, n_train=1)
+    reward = "expr:x_next" if programs else "sparse"
+    c = TrainConfig(reward=reward, samples=1, rounds=1, steps=1, n_train=1)
     plans = {c.reward: reward_plan(c.reward)}
     ip, fp, volts, progs, images = pack([c], plans, len(c.voltages))
     acts = draw([c], ip)
@@ -107,11 +112,13 @@ def _is_cached(dispatcher, sig: tuple) -> bool | None:
         return None
 
 
-def ensure_compiled(*, quiet: bool = False) -> float:
+def ensure_compiled(*, programs: bool = False, quiet: bool = False) -> float:
     """Load the training kernels from numba's cache, or compile them (first use).
 
     Parameters
     ----------
+    programs : bool
+        Also the kernels' specialisation for reward expressions (``expr:``).
     quiet : bool
         Say nothing on stderr.
 
@@ -120,11 +127,11 @@ def ensure_compiled(*, quiet: bool = False) -> float:
     float
         Seconds spent compiling (0.0 when everything was loaded from the cache, or was ready).
     """
-    global _READY
-    if _READY:
+    wanted = [False, True] if programs else [False]
+    if all(w in _READY for w in wanted):
         return 0.0
     check_cache()
-    sigs = kernel_signatures()
+    sigs = [s for w in wanted if w not in _READY for s in kernel_signatures(w)]
     known = [_is_cached(d, s) for d, s in sigs]
     announce = not quiet and any(k is False for k in known)
     if announce:
@@ -137,7 +144,7 @@ def ensure_compiled(*, quiet: bool = False) -> float:
         d.compile(s)
     elapsed = time.perf_counter() - t0
     compiled = sum(sum(d.stats.cache_misses.values()) for d, _ in sigs) > misses
-    _READY = True
+    _READY.update(wanted)
     if compiled and not quiet:
         sys.stderr.write(f"cartpos: compiled the training engine in {elapsed:.1f} s (cached "
                          f"in {cache_path()})\n")

@@ -16,14 +16,18 @@ only between rounds (a round adds at most ``steps + 1`` rows), so a round runs o
 with no allocation or reference counting; workspaces are reused across runs, so no run pays
 page faults for fresh memory.
 
-Rewards (:func:`score`): codes 0-2 are the built-ins (:func:`cartpos.rewards.reward_value`),
-code :data:`REWARD_PROGRAM` runs the run's expression program with the compiled
-:func:`cartpos.rewards.program.run_prologue` (once per run) and
-:func:`~cartpos.rewards.program.run_body` (once per transition), code
+Rewards: codes 0-2 are the built-ins (:func:`cartpos.rewards.reward_value`), code
 :data:`REWARD_FUNCTION` calls ``ufn``, a first-class function ``float64(float64 x 7)`` (a
-numba ``cfunc`` of the user's reward; one per kernel call). So no reward, expression or
-user function, changes the kernels' types: they are compiled once and cached. The
-program's registers ``regs`` belong to the worker; :func:`train_run` loads each run's.
+numba ``cfunc`` of the user's reward; one per kernel call) (:func:`score`). Expression
+programs (code :data:`REWARD_PROGRAM`) run in the kernels' second specialisation, the one
+whose ``progs`` is an array rather than None: the compiled
+:func:`cartpos.rewards.program.run_prologue` once per run and
+:func:`~cartpos.rewards.program.run_body` once per transition. numba prunes the branch
+``progs is None`` when it compiles, so the built-ins' hot loop holds no program code (which
+would cost them about 30 % of their speed) and a chunk is either all programs or none. So no
+reward, expression or user function, changes the kernels' types: each specialisation is
+compiled once and cached. The program's registers ``regs`` belong to the worker;
+:func:`train_run` loads each run's.
 
 Checks (:mod:`cartpos.finite`): a step whose state, reward, round total or Q-value is not
 finite, or whose bin key to be stored is out of range, ends the run; ``errs[i]`` gets
@@ -39,7 +43,8 @@ coefficients, lr, gamma, bin widths (position, velocity).
 ``acts`` (int32): for every global step ``t < n_eps``, the random action if the run explores
 at ``t`` (``u[t] <= eps[t]``), else -1 (greedy).
 ``progs`` (int64) and ``images`` (float64): the run's reward program and its initial registers
-(:class:`cartpos.rewards.Program`), zero-padded; unused unless the reward is a program.
+(:class:`cartpos.rewards.Program`), zero-padded; ``progs`` is None for a chunk without
+programs.
 """
 
 from __future__ import annotations
@@ -106,15 +111,10 @@ def state_key(kcode, use_v, x, v, x_min, width, vwidth):
 
 
 @njit(cache=True, inline='always')
-def score(rcode, prog, regs, ufn, x, v, V, x_next, v_next, r, dt):
-    """Reward of a transition: built-in ``rcode`` 0-2, the run's program, or ``ufn``.
-
-    The program's registers must hold this run's prologue (:func:`train_run` runs it).
-    """
+def score(rcode, ufn, x, v, V, x_next, v_next, r, dt):
+    """Reward of a transition: built-in ``rcode`` 0-2, else ``ufn``."""
     if rcode < REWARD_PROGRAM:
         return reward_value(rcode, x_next, r)
-    if rcode == REWARD_PROGRAM:
-        return run_body(prog, regs, x, v, V, x_next, v_next)
     return ufn(x, v, V, x_next, v_next, r, dt)
 
 
@@ -244,7 +244,7 @@ def row_argmax(q, base, na):
 
 
 @njit(cache=True)
-def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, prog, regs, ufn, kcode, use_v,
+def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn, kcode, use_v,
                    steps, dt, alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0,
                    width, vwidth, pos, vel, vlt, rew, i, phase, errs, errv):
     """Roll the greedy policy (unseen state: action 0; nothing inserted); True if it left.
@@ -266,7 +266,10 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, prog, regs, ufn, 
         if not (math.isfinite(x) and math.isfinite(v)):
             record_error(errs, errv, i, STATE, phase, 0, k + 1, xb, vb, V, x, v, 0.0)
             return False
-        rt = score(rcode, prog, regs, ufn, xb, vb, V, x, v, target, dt)
+        if progs is None:
+            rt = score(rcode, ufn, xb, vb, V, x, v, target, dt)
+        else:
+            rt = run_body(progs[i], regs, xb, vb, V, x, v)
         if not math.isfinite(rt):
             record_error(errs, errv, i, REWARD, phase, 0, k + 1, xb, vb, V, x, v, rt)
             return False
@@ -281,7 +284,7 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, prog, regs, ufn, 
 
 @njit(cache=True)
 def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t, rnd,
-                n_rounds, rounds, vrow, code, rcode, prog, regs, ufn, kcode, use_v, steps, dt,
+                n_rounds, rounds, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps, dt,
                 alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
                 vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv):
     """Play training rounds from round ``rnd`` while the storage surely suffices.
@@ -321,7 +324,10 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
             if not (math.isfinite(x) and math.isfinite(v)):
                 record_error(errs, errv, i, STATE, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
                 return rnd, t, ns
-            rt = score(rcode, prog, regs, ufn, xb, vb, V, x, v, target, dt)
+            if progs is None:
+                rt = score(rcode, ufn, xb, vb, V, x, v, target, dt)
+            else:
+                rt = run_body(progs[i], regs, xb, vb, V, x, v)
             if not math.isfinite(rt):
                 record_error(errs, errv, i, REWARD, TRAINING, rnd, k + 1, xb, vb, V, x, v, rt)
                 return rnd, t, ns
@@ -409,10 +415,9 @@ def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds,
     width = fp[i, FP_WIDTH]
     vwidth = fp[i, FP_VWIDTH]
     vrow = volts[i]
-    prog = progs[i]
-    regs[:] = images[i]
-    if rcode == REWARD_PROGRAM:
-        run_prologue(prog, regs, target, dt)
+    if progs is not None:
+        regs[:] = images[i]
+        run_prologue(progs[i], regs, target, dt)
 
     ns = 0
     t = 0
@@ -429,7 +434,7 @@ def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds,
             ht, shift = grow_table(keys, rslot, ns, ht, use_v, shift)
         rnd, t, ns = play_rounds(
             q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t,
-            rnd, n_rounds, rounds, vrow, code, rcode, prog, regs, ufn, kcode, use_v, steps, dt,
+            rnd, n_rounds, rounds, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps, dt,
             alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
             vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv)
         if errs[i, 0] != 0:
@@ -439,7 +444,7 @@ def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds,
     if errs[i, 0] != 0:
         return q, keys, rmax, rarg, rslot, ht, shift, ns
 
-    gterm[i] = greedy_rollout(q, na, keys, ht, shift, vrow, code, rcode, prog, regs, ufn,
+    gterm[i] = greedy_rollout(q, na, keys, ht, shift, vrow, code, rcode, progs, regs, ufn,
                               kcode, use_v, steps, dt, alpha, beta, xv, xV, vv, vV, target,
                               x_min, x_max, x0, v0, width, vwidth, gpos[i], gvel[i], gvlt[i],
                               grew[i], i, GREEDY, errs, errv)
@@ -447,7 +452,7 @@ def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds,
         if errs[i, 0] != 0:
             break
         eterm[i, e] = greedy_rollout(
-            q, na, keys, ht, shift, vrow, code, rcode, prog, regs, ufn, kcode, use_v, steps,
+            q, na, keys, ht, shift, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps,
             dt, ev[i, e, 0], ev[i, e, 1], ev[i, e, 2], ev[i, e, 3], ev[i, e, 4], ev[i, e, 5],
             target, x_min, x_max, x0, v0, width, vwidth, epos[i, e], evel[i, e], evlt[i, e],
             erew[i, e], i, EVAL + e, errs, errv)

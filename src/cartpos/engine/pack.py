@@ -71,13 +71,18 @@ def reward_plan(reward: str) -> RewardPlan:
 
 
 def pack(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
-         na_max: int) -> tuple[np.ndarray, ...]:
-    """``ip, fp, volts, progs, images`` of a chunk (see :mod:`cartpos.engine.kernels`)."""
+         na_max: int) -> tuple:
+    """``ip, fp, volts, progs, images`` of a chunk (see :mod:`cartpos.engine.kernels`).
+
+    A chunk's rewards are all expressions (``progs`` an array) or none (``progs`` None).
+    """
     n = len(configs)
     ip = np.zeros((n, K.N_IP), np.int64)
     fp = np.zeros((n, K.N_FP), np.float64)
     volts = np.zeros((n, na_max), np.float64)
     programs = [plans[c.reward].program for c in configs]
+    has = [p is not None for p in programs]
+    assert all(has) or not any(has), "a chunk mixes expressions and other rewards"
     width = max([HEADER] + [len(p.code) for p in programs if p is not None])
     regs = max([N_ARGS] + [len(p.image) for p in programs if p is not None])
     progs = np.zeros((n, width), np.int64)
@@ -99,7 +104,7 @@ def pack(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
         if prog is not None:
             progs[i, :len(prog.code)] = prog.code
             images[i, :len(prog.image)] = prog.image
-    return ip, fp, volts, progs, images
+    return ip, fp, volts, (progs if any(has) else None), images
 
 
 def fast_schedule(c: TrainConfig) -> np.ndarray:
