@@ -15,7 +15,8 @@ from cartpos.cli.main import main
 from cartpos.config import TrainConfig
 from cartpos.engine import compiled_reward, train_batch, train_fast
 from cartpos.engine import user as engine_user
-from cartpos.errors import RewardError, UnknownNameError
+from cartpos.engine.batch import check_engine_config
+from cartpos.errors import ConfigError, RewardError, UnknownNameError
 from cartpos.rewards import register_reward, transition_reward
 from cartpos.rewards.user import arity
 
@@ -148,6 +149,11 @@ def test_batch_mixes_every_kind_of_reward(capsys, monkeypatch):
 def test_compiled_reward_reports_why_not():
     cf, why = compiled_reward("cp_user_rewards:quad_uncompilable")
     assert cf is None and "TypingError" in why and "\n" not in why
+    with pytest.raises(ConfigError, match=r"reward 'cp_user_rewards:quad_uncompilable' cannot "
+                                          r"run in the compiled engine .*needs engine "
+                                          r"'reference'"):
+        check_engine_config(TrainConfig(reward="cp_user_rewards:quad_uncompilable"))
+    assert check_engine_config(TrainConfig(reward="cp_user_rewards:effort")).ufn is not None
     cf, why = compiled_reward("cp_user_rewards:effort")
     assert cf is not None and why == ""
     assert cf(0.0, 0.0, 1.0, 8.0, 0.0, 10.0, 0.2) == -4.1
@@ -266,3 +272,21 @@ def test_reward_expr_errors_and_exclusivity(capsys, tmp_path):
 def test_unknown_names_stay_unknown():
     with pytest.raises(UnknownNameError, match="unknown reward 'R4'"):
         TrainConfig(reward="R4")
+
+
+def test_reward_expr_starting_with_minus(capsys):
+    code, out, err = run_cli(capsys, "--reward-expr=-abs(x_next-r)", "--seed", "0", "--json")
+    assert code == 0, err
+    rec = json.loads(out)
+    assert rec["config"]["reward"] == "expr:-abs(x_next - r)"
+    g = rec["greedy"]
+    assert g["rewards"] == [-abs(x - 10.0) for x in g["positions"][1:]]
+
+
+def test_environment_scores_an_expression_on_the_transition():
+    from cartpos.env import CartPositionEnv
+
+    env = CartPositionEnv(reward="expr:-(x_next - r)**2 - 0.1*V**2", integrator="paper-code")
+    env.reset(seed=0)
+    _, reward, *_ = env.step(6)  # voltages[6] = 1 V: x 0 -> 2 m under paper-code
+    assert reward == -(8.0 * 8.0) - 0.1

@@ -137,7 +137,7 @@ class BatchResult:
 
 
 # ---------------------------------------------------------------------- rewards
-def check_engine_config(config: TrainConfig) -> RewardPlan:
+def engine_plan(config: TrainConfig) -> RewardPlan:
     """Check ``config`` is a :class:`TrainConfig`; return its reward's :class:`RewardPlan`.
 
     A user reward is loaded, called once on a trial step (:func:`cartpos.rewards.trial_call`)
@@ -157,13 +157,31 @@ def check_engine_config(config: TrainConfig) -> RewardPlan:
     return reward_plan(config.reward)
 
 
+def check_engine_config(config: TrainConfig) -> RewardPlan:
+    """The :class:`RewardPlan` of ``config`` if the compiled engine can run it.
+
+    Raises
+    ------
+    ConfigError
+        If ``config`` is not a TrainConfig, or its reward is a user function numba cannot
+        compile (it needs the reference engine; :func:`train_batch` would train it so).
+    UnknownNameError, RewardError
+        As :func:`engine_plan`.
+    """
+    plan = engine_plan(config)
+    if plan.code == REFERENCE:
+        raise ConfigError(f"reward {config.reward!r} cannot run in the compiled engine (numba: "
+                          f"{plan.reason}); it needs engine 'reference'")
+    return plan
+
+
 def _plans(configs: Sequence[TrainConfig]) -> dict[str, RewardPlan]:
     plans: dict[str, RewardPlan] = {}
     for c in configs:
         if not isinstance(c, TrainConfig):
             raise ConfigError(f"expected a TrainConfig, got {type(c).__name__}")
         if c.reward not in plans:
-            plans[c.reward] = check_engine_config(c)
+            plans[c.reward] = engine_plan(c)
             if plans[c.reward].code == REFERENCE:
                 fallback_note(c.reward, plans[c.reward].reason)
     return plans
@@ -409,7 +427,6 @@ def _single(config: TrainConfig):
     The reward must run in the compiled engine (its plan's code is not REFERENCE).
     """
     plan = check_engine_config(config)
-    assert plan.code != REFERENCE, plan
     ensure_compiled(programs=plan.code == K.REWARD_PROGRAM)
     S, R, T = config.samples, config.rounds, config.steps
     ip, fp, volts, progs, images = pack([config], {config.reward: plan}, len(config.voltages))
@@ -436,7 +453,7 @@ def train_fast(config: TrainConfig) -> TrainResult:
     RewardError, UnknownNameError, NonFiniteError
         As :func:`train_batch`.
     """
-    plan = check_engine_config(config)
+    plan = engine_plan(config)
     if plan.code == REFERENCE:
         fallback_note(config.reward, plan.reason)
         return train_reference(config)
