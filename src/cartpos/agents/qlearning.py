@@ -11,8 +11,8 @@ Algorithm (one run)
   ``Q[s, a] += lr (r_t + gamma max_a' Q[s', a'] - Q[s, a])``; a step that leaves the bounds
   is terminal and does not bootstrap (its target is ``r_t``); a round cut at ``steps``
   (truncation) does bootstrap.
-* Every step is checked (:mod:`cartpos.finite`): a state, reward or Q-value that is not
-  finite, or a bin key out of range, stops the run with a one-line error.
+* Every step is checked (:mod:`cartpos.finite`): a state, reward, round total or Q-value
+  that is not finite, or a bin key out of range, stops the run with a one-line error.
 
 Randomness
 ----------
