@@ -107,8 +107,8 @@ def test_seeds_are_written_chunk_by_chunk_like_one_batch(tmp_path, capsys, monke
     (["--seeds", "5:5"], "'5:5' is reversed or empty: need A < B"),
     (["--seeds", "x"], "--seeds must be 'A:B' with integers"),
     (["--seeds", "0:2", "--engine", "warp"], "unknown engine 'warp'"),
-    (["--seed", "1", "--engine", "fast", "--reward", "cartpos.rewards:quadratic"],
-     "built-in rewards"),
+    (["--seed", "1", "--engine", "fast", "--reward", "cartpos.rewards:nosuch"],
+     "module 'cartpos.rewards' has no function 'nosuch'"),
 ])
 def test_cli_errors(capsys, argv, message):
     code, _, err = run_cli(capsys, *TINY, *argv, "--json")
@@ -123,8 +123,15 @@ def test_seed_and_seeds_are_exclusive(capsys):
     assert "not allowed with" in capsys.readouterr().err
 
 
-def test_user_reward_defaults_to_reference(capsys):
-    code, out, _ = run_cli(capsys, *TINY, "--seed", "1", "--reward",
-                           "cartpos.rewards:quadratic", "--json")
-    assert code == 0
-    assert json.loads(out)["config"]["reward"] == "cartpos.rewards:quadratic"
+def test_user_reward_runs_compiled_and_equals_the_builtin(capsys):
+    code, out, err = run_cli(capsys, *TINY, "--seeds", "1:3", "--reward",
+                             "cartpos.rewards:quadratic", "--json")
+    assert code == 0 and err == ""
+    rec = json.loads(out)
+    assert rec["config"]["reward"] == "cartpos.rewards:quadratic" and rec["engine"] == "fast"
+    user = run_cli(capsys, *TINY, "--seeds", "1:3", "--reward", "cartpos.rewards:quadratic",
+                   "--jsonl")[1]
+    r1 = run_cli(capsys, *TINY, "--seeds", "1:3", "--reward", "R1", "--jsonl")[1]
+    curves = [[json.loads(line)["learning_curve"] for line in text.splitlines()]
+              for text in (user, r1)]
+    assert len(curves[0]) == 2 and curves[0] == curves[1]

@@ -55,7 +55,8 @@ TRAIN = [
     (["--samples", "0"], "samples must be >= 1, got 0"),
     (["--n-train", str(10**20)], rf"n_train must be <= 2\*\*63 - 1 = \d+, got {10**20}"),
     (["--engine", "warp"], "unknown engine 'warp'"),
-    (["--engine", "fast", "--reward", "cartpos.rewards:quadratic"], "built-in rewards"),
+    (["--engine", "fast", "--reward", "cartpos.rewards:nosuch"],
+     "module 'cartpos.rewards' has no function 'nosuch'"),
 ]
 """``train`` arguments (with ``--json --out OUT``) and what the message must say."""
 

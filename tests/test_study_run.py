@@ -133,8 +133,10 @@ def test_second_writer_is_refused_and_readers_work_meanwhile(tmp_path, monkeypat
 
 
 def test_user_reward_runs_in_the_reference_loop(tmp_path, monkeypatch):
+    # a global dict: numba cannot compile it, so the chunk falls back to the reference loop
     (tmp_path / "cartpos_study_test_rewards.py").write_text(
-        "def near(x, r):\n    return 1.0 if abs(x - r) < 0.5 else 0.0\n")
+        "BONUS = {'near': 1.0}\n\n\ndef near(x, r):\n"
+        "    return BONUS['near'] if abs(x - r) < 0.5 else 0.0\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     d = {**TINY, "seeds": "0:2", "grid": {"integrator": ["paper-code"]},
          "arm": [{"name": "near", "reward": "cartpos_study_test_rewards:near"}]}

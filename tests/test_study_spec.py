@@ -65,7 +65,7 @@ def test_voltage_sets_and_expression_key():
     if _expr_supported():
         s = study_from_dict({"name": "e", "seeds": "0:1",
                              "arm": [{"name": "A", "reward_expr": "-(x_next - r)**2"}]})
-        assert s.cells[0].config.reward == "expr:-(x_next - r)**2"
+        assert s.cells[0].config.reward == "expr:-(x_next - r) ** 2"  # canonical form
 
 
 def test_builtin_studies_load():

@@ -1,8 +1,10 @@
 """``cartpos train``: train tabular Q-learning with the paper's protocol.
 
 One run (``--seed N``) or many (``--seeds A:B``, the seeds ``A .. B-1``) in one call. The
-compiled engine (``--engine fast``, the default for built-in rewards) gives results identical
-to the plain-Python reference (``--engine reference``), to the bit. With ``--seeds`` the runs
+compiled engine (``--engine fast``, the default) gives results identical to the plain-Python
+reference (``--engine reference``), to the bit, for built-in rewards, reward expressions
+(``--reward-expr``) and ``module:function`` rewards that numba can compile; one it cannot is
+trained with the reference engine, and a line on stderr says so. With ``--seeds`` the runs
 are trained and written chunk by chunk, so the number of runs does not decide the memory;
 the command prints a summary (medians with 95% intervals), and keeps every run's record in
 ``--out`` (or prints them as JSON Lines with ``--jsonl``).
@@ -38,7 +40,7 @@ from cartpos.experiment import ENGINES, SINGLE_RUN_FILES, run_record, save_run, 
 from cartpos.io import atomic_file, claim_output, csv_text, output_dir, write_json
 from cartpos.metrics import converged_after, trajectory_metrics
 from cartpos.resources import check_disk, check_memory, train_disk, train_memory
-from cartpos.rewards import reward_code
+from cartpos.rewards import reward_kind, trial_call
 from cartpos.summary import SUMMARY_METRICS, summarize_runs
 
 SEEDS_CHUNK = 256
@@ -60,7 +62,7 @@ def add_parser(sub) -> None:
                    help="train the seeds A, A+1, ..., B-1 in one call")
     p.add_argument("--engine", default=None,
                    help=f"one of {', '.join(ENGINES)} (default fast; reference for a "
-                        "user reward)")
+                        "user reward numba cannot compile)")
     p.add_argument("--out", default=None,
                    help="folder for run.json, qtable.npz, trajectories.csv, rounds.csv (with "
                         "--seeds: runs.json (the summary), runs.csv (one row per run), "
@@ -86,13 +88,30 @@ def parse_seeds(spec: str) -> range:
 
 
 def choose_engine(engine: str | None, config: TrainConfig) -> str:
-    """The engine to use: the one asked for, else fast (reference for a user reward)."""
-    if engine is None:
-        return "fast" if reward_code(config.reward) >= 0 else "reference"
-    if engine not in ENGINES:
+    """The engine to use: the one asked for, else fast.
+
+    A user reward is loaded and called once first (:func:`cartpos.rewards.trial_call`), so a
+    broken one is refused before any work. One that numba cannot compile trains with the
+    reference engine, with one line on stderr saying so, unless ``--engine fast`` was asked
+    for: then it is refused.
+    """
+    if engine is not None and engine not in ENGINES:
         raise ConfigError(f"unknown engine {engine!r}; allowed: "
                           f"{', '.join(repr(e) for e in ENGINES)}")
-    return engine
+    trial_call(config.reward, config.cart, config.integrator, config.voltages[0])
+    if engine == "reference":
+        return engine
+    if reward_kind(config.reward) == "function":
+        from cartpos.engine.user import compiled_reward, fallback_note
+
+        ufn, reason = compiled_reward(config.reward)
+        if ufn is None:
+            if engine == "fast":
+                raise ConfigError(f"--engine fast: reward {config.reward!r} cannot run in the "
+                                  f"compiled engine (numba: {reason}); use --engine reference")
+            fallback_note(config.reward, reason)
+            return "reference"
+    return "fast"
 
 
 def _threads() -> int:
@@ -140,13 +159,18 @@ def run(args: argparse.Namespace) -> int:
     grid = grid_size(args.voltages)
     if grid is not None:  # size a voltage grid before building it (10^7 values take long)
         stand_in = config_from_args(args, first, voltages=(-1.0, 1.0))
-        check_sizes(args, stand_in, choose_engine(args.engine, stand_in), runs, voltages=grid)
-    config = config_from_args(args, first)
-    engine = choose_engine(args.engine, config)
+        sizing_engine = "reference" if args.engine == "reference" else "fast"
+        check_sizes(args, stand_in, sizing_engine, runs, voltages=grid)
     if out is None and not args.json and not args.jsonl:
         raise ConfigError("nothing to do: give --out DIR and/or --json")
+    config = config_from_args(args, first)
+    engine = choose_engine(args.engine, config)
     check_sizes(args, config, engine, runs)
     with claim_output(out) if out is not None else contextlib.nullcontext():
+        if engine == "fast":  # load or compile the kernels before any progress bar
+            from cartpos.engine import ensure_compiled
+
+            ensure_compiled(programs=reward_kind(config.reward) == "expression")
         if seeds is not None:
             return run_seeds(args, config, seeds, engine)
         return run_one(args, config, engine)
