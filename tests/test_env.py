@@ -1,11 +1,14 @@
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
 import cartpos
-from cartpos.env import CartPositionEnv
-from cartpos.errors import ConfigError, UnknownNameError, UnstableStepError
+from cartpos.env import CART_COLOUR, OFF_TRACK_COLOUR, CartPositionEnv
+from cartpos.errors import ConfigError, ParameterError, UnknownNameError, UnstableStepError
+from cartpos.vector_env import CartPositionVectorEnv
 
 
 @pytest.mark.parametrize("integrator", cartpos.INTEGRATORS)
@@ -84,13 +87,29 @@ def test_render_modes():
     ({"reward": "R9"}, UnknownNameError, "unknown reward"),
     ({"integrator": "rk4"}, UnknownNameError, "unknown integrator"),
     ({"observation": "pixels"}, UnknownNameError, "unknown observation"),
-    ({"horizon": 0}, ConfigError, "horizon must be a positive integer"),
+    ({"horizon": 0}, ConfigError, "horizon must be a positive integer or None, got 0"),
+    ({"horizon": True}, ConfigError, "horizon must be a positive integer or None, got True"),
+    ({"horizon": 2.5}, ConfigError, "horizon must be a positive integer or None, got 2.5"),
     ({"integrator": "euler", "dt": 2.0}, UnstableStepError, "unstable"),
     ({"render_mode": "human"}, UnknownNameError, "render mode"),
+    ({"voltages": (-1, 0, 1, 1)}, ConfigError, r"voltages must be distinct, got 1.0 twice"),
+    ({"voltages": (0, 0.0)}, ConfigError, "voltages must include a nonzero voltage"),
+    ({"voltages": (0,)}, ConfigError, "voltages must include a nonzero voltage"),
+    ({"voltages": (2.0,)}, ConfigError, "voltages must be at least two distinct"),
+    ({"voltages": 5}, ConfigError, "voltages must be a sequence of numbers .V., got 5"),
+    ({"voltages": "ab"}, ConfigError, "voltages must be a sequence of numbers .V., got 'ab'"),
+    ({"voltages": ("a", 1)}, ConfigError, "every entry of voltages must be a number, got 'a'"),
+    ({"voltages": (1, float("nan"))}, ConfigError, "every entry of voltages must be finite"),
+    ({"target": 25.0}, ParameterError, r"target must lie on the track \[-10.0, 20.0\], got 25.0"),
+    ({"target": -10.5}, ParameterError, "target must lie on the track"),
+    ({"x0": 30.0}, ParameterError, "x0 must lie within the bounds"),
+    ({"speed": 3}, ConfigError, "unknown environment argument.s. 'speed'"),
 ])
 def test_bad_env_arguments(kwargs, err, match):
     with pytest.raises(err, match=match):
         CartPositionEnv(**kwargs)
+    with pytest.raises(err, match=match):  # the vector env takes the same arguments
+        CartPositionVectorEnv(num_envs=2, **kwargs)
 
 
 def test_invalid_action():
@@ -98,3 +117,175 @@ def test_invalid_action():
     env.reset()
     with pytest.raises(ConfigError, match="action 11 is not in"):
         env.step(11)
+    with pytest.raises(ConfigError, match=r"action 1\.5 is not in"):
+        env.step(1.5)
+    c = CartPositionEnv(action_type="continuous")
+    c.reset()
+    with pytest.raises(ConfigError, match="must be one finite number"):
+        c.step(np.array([np.nan], dtype=np.float32))
+    with pytest.raises(ConfigError, match="must be one finite number"):
+        c.step(np.array([0.1, 0.2], dtype=np.float32))
+
+
+# ---------------------------------------------------------------- Gymnasium conventions
+def _episode_length(env, action) -> tuple[int, bool, bool]:
+    env.reset(seed=0)
+    n = 0
+    while True:
+        _, _, term, trunc, _ = env.step(action)
+        n += 1
+        if term or trunc:
+            return n, term, trunc
+
+
+def test_time_limit_lives_on_the_spec():
+    assert gym.spec(cartpos.ENV_ID).max_episode_steps == 50
+    env = gym.make(cartpos.ENV_ID, integrator="paper-code")
+    assert env.spec.max_episode_steps == 50
+    assert _episode_length(env, 5) == (50, False, True)  # V = 0 keeps the cart at 0
+    longer = gym.make(cartpos.ENV_ID, integrator="paper-code", max_episode_steps=100)
+    assert _episode_length(longer, 5) == (100, False, True)
+    own = gym.make(cartpos.ENV_ID, integrator="paper-code", horizon=7)
+    assert _episode_length(own, 5) == (7, False, True)
+    bare = CartPositionEnv(integrator="paper-code")  # no TimeLimit: no truncation
+    bare.reset()
+    assert not any(bare.step(5)[3] for _ in range(80))
+
+
+def test_observation_bounds_known_answer_and_attained():
+    # paper-code, alpha = -1: v' = 10 V, so |v| <= 50 m/s and a step moves at most 10 m
+    env = CartPositionEnv(integrator="paper-code", observation="position-velocity")
+    np.testing.assert_allclose(env.observation_space.low, [-20.0, -50.0], rtol=1e-7)
+    np.testing.assert_allclose(env.observation_space.high, [30.0, 50.0], rtol=1e-7)
+    obs, _ = env.reset(options={"x0": -10.0})
+    obs, _, term, _, _ = env.step(0)  # -5 V from the left end: x = -20, the extreme
+    assert term and obs.tolist() == [-20.0, -50.0] and env.observation_space.contains(obs)
+
+
+def _random_config(rng, integrator):
+    alpha = -float(rng.uniform(0.05, 1.9 if integrator == "paper-code" else 60.0))
+    limit = 2.0 / abs(alpha)
+    dt = float(rng.uniform(0.01, 2.0))
+    if integrator in ("euler", "semi-implicit"):
+        dt = float(rng.uniform(0.01, 0.999)) * limit
+    x_min = float(rng.uniform(-50, 0))
+    x_max = x_min + float(rng.uniform(0.5, 60))
+    return dict(integrator=integrator, alpha=alpha, beta=float(rng.uniform(0.1, 1000)), dt=dt,
+                x_min=x_min, x_max=x_max, target=float(rng.uniform(x_min, x_max)),
+                x0=float(rng.uniform(x_min, x_max)), v0=float(rng.uniform(-5000, 5000)),
+                observation="position-velocity")
+
+
+@pytest.mark.parametrize("integrator", cartpos.INTEGRATORS)
+def test_observations_stay_in_the_space_for_legal_configs(integrator):
+    rng = np.random.default_rng(np.random.SeedSequence(12))
+    configs = [_random_config(rng, integrator) for _ in range(40)]
+    configs.append(dict(integrator=integrator, v0=5000.0, observation="position-velocity",
+                        dt=1.0 if integrator in ("exact", "paper-code") else 0.2))
+    configs.append(dict(integrator="exact", alpha=-50.0, beta=1000.0, dt=1.0,
+                        observation="position-velocity"))
+    for kw in configs:
+        for action_type in ("discrete", "continuous"):
+            env = CartPositionEnv(action_type=action_type, **kw)
+            env.action_space.seed(int(rng.integers(1 << 30)))
+            # a bang-bang run at the speed bound, then random actions
+            top = env.settings.speed_limit
+            for start in (None, {"v0": top}, {"v0": -top}):
+                obs, _ = env.reset(options=start)
+                assert env.observation_space.contains(obs), (kw, obs)
+                for k in range(200):
+                    a = env.action_space.sample() if k % 2 else (
+                        env.action_space.n - 1 if action_type == "discrete"
+                        else np.ones(1, np.float32))
+                    obs, _, term, _, _ = env.step(a)
+                    assert env.observation_space.contains(obs), (kw, start, k, obs)
+                    if term:
+                        break
+
+
+def test_continuous_actions_are_clipped_as_pendulum():
+    env = CartPositionEnv(action_type="continuous", integrator="paper-code")
+    assert env.voltage_of(np.array([2.0], np.float32)) == env.voltage_of(np.array([1.0])) == 5.0
+    assert env.voltage_of(np.array([-7.0], np.float32)) == -5.0
+    assert env.voltage_of(0.5) == 2.5
+    env.reset()
+    obs, *_ = env.step(np.array([3.0], dtype=np.float32))
+    assert obs.tolist() == [10.0]
+
+
+def test_step_after_termination_warns_once():
+    env = CartPositionEnv(integrator="paper-code")
+    env.reset()
+    env.step(0)  # -10: on the closed bound
+    _, _, term, _, _ = env.step(0)  # -20: off the track
+    assert term
+    with pytest.warns(UserWarning, match="already returned terminated = True"):
+        env.step(5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env.step(5)  # only once per episode
+        env.reset()
+        env.step(5)  # a new episode: no warning
+
+
+def test_reset_options_x0_v0():
+    env = CartPositionEnv(integrator="paper-code", observation="position-velocity")
+    obs, info = env.reset(options={"x0": 4.0, "v0": -20.0})
+    assert obs.tolist() == [4.0, -20.0] and info["velocity"] == -20.0
+    obs, *_ = env.step(6)  # v' = -20 + (20 + 10) = 10, x' = 4 + 0.2 * 10
+    assert obs.tolist() == [6.0, 10.0]
+    obs, _ = env.reset(options={"x0": 1.5})
+    assert obs.tolist() == [1.5, 0.0]
+    obs, _ = env.reset()  # options apply to that episode only
+    assert obs.tolist() == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("options,match", [
+    ({"x": 1.0}, r"unknown reset option.s. 'x'; allowed: 'x0', 'v0'"),
+    ({"x0": 1.0, "low": 0}, r"unknown reset option.s. 'low'"),
+    ({"x0": 25.0}, r"reset option x0 must lie on the track \[-10.0, 20.0\] m, got 25.0"),
+    ({"x0": "far"}, "reset option x0 must be a number, got 'far'"),
+    ({"v0": float("inf")}, "reset option v0 must be finite"),
+    ({"v0": 51.0}, r"reset option v0 must lie within \+-50 m/s"),
+    ([("x0", 1.0)], "reset options must be a dict"),
+])
+def test_bad_reset_options(options, match):
+    env = CartPositionEnv(integrator="paper-code")
+    with pytest.raises(ConfigError, match=match):
+        env.reset(options=options)
+
+
+def test_render_off_track_and_fps():
+    env = CartPositionEnv(integrator="paper-code", render_mode="rgb_array")
+    env.reset()
+    on = env.render()
+    assert (on == CART_COLOUR).all(axis=2).any() and not (on == OFF_TRACK_COLOUR).all(axis=2).any()
+    for _ in range(3):
+        env.step(10)  # x = 10, 20 (on the closed bound), 30: past the right end
+    off = env.render()
+    red = (off == OFF_TRACK_COLOUR).all(axis=2)
+    assert red.any() and not (off == CART_COLOUR).all(axis=2).any()
+    assert red[:, off.shape[1] // 2:].any() and not red[:, : off.shape[1] // 2].any()
+    txt = CartPositionEnv(integrator="paper-code", render_mode="ansi")
+    txt.reset()
+    assert "OFF TRACK" not in txt.render()
+    txt.step(0)
+    txt.step(0)
+    line = txt.render()
+    assert line.startswith("<#") and "OFF TRACK" in line and "x=-20.000 m" in line
+    assert gym.make(cartpos.ENV_ID).metadata["render_fps"] == 5.0
+    assert gym.make(cartpos.ENV_ID, dt=0.1).metadata["render_fps"] == 10.0
+    assert CartPositionEnv(dt=0.25).metadata["render_fps"] == 4.0
+    assert CartPositionEnv.metadata["render_fps"] == 5  # the class default is untouched
+
+
+@pytest.mark.parametrize("integrator", cartpos.INTEGRATORS)
+@pytest.mark.parametrize("observation", ["position", "position-velocity"])
+@pytest.mark.parametrize("action_type", ["discrete", "continuous"])
+def test_sb3_check_env_every_variant(integrator, observation, action_type):
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make(cartpos.ENV_ID, integrator=integrator, observation=observation,
+                   action_type=action_type)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_checker.check_env(env.unwrapped, warn=True)
