@@ -128,6 +128,7 @@ class CartPositionVectorEnv(VectorEnv):
         self._v = np.full(n, self.params.v0)
         self._k = np.zeros(n, dtype=np.int64)
         self._ended = np.zeros(n, dtype=bool)
+        self._everyone = np.ones(n, dtype=bool)
 
     # ------------------------------------------------------------------ helpers
     def _obs(self) -> np.ndarray:
@@ -142,7 +143,7 @@ class CartPositionVectorEnv(VectorEnv):
         info: dict[str, Any] = {}
         for key in INFO_KEYS:
             if mask is None:
-                info[key], info[f"_{key}"] = values[key], np.ones(self.num_envs, dtype=bool)
+                info[key], info[f"_{key}"] = values[key], self._everyone.copy()
             else:
                 info[key] = np.where(mask, values[key], 0).astype(values[key].dtype)
                 info[f"_{key}"] = mask.copy()
@@ -176,8 +177,8 @@ class CartPositionVectorEnv(VectorEnv):
 
     def _restart(self, mask: np.ndarray, x0, v0) -> None:
         """Put the sub-environments of ``mask`` at ``(x0, v0)`` (numbers or full arrays)."""
-        self._x[mask] = np.broadcast_to(x0, (self.num_envs,))[mask]
-        self._v[mask] = np.broadcast_to(v0, (self.num_envs,))[mask]
+        self._x[mask] = x0 if np.ndim(x0) == 0 else x0[mask]
+        self._v[mask] = v0 if np.ndim(v0) == 0 else v0[mask]
         self._k[mask] = 0
         self._ended[mask] = False
 
@@ -216,14 +217,16 @@ class CartPositionVectorEnv(VectorEnv):
         V = self.voltages_of(actions)
         mode = self.autoreset_mode
         s, p = self.settings, self.params
-        restart = self._ended.copy() if mode is AutoresetMode.NEXT_STEP else None
+        restart = None  # the sub-environments that NEXT_STEP autoreset restarts now
+        if mode is AutoresetMode.NEXT_STEP and self._ended.any():
+            restart = self._ended.copy()
         if mode is AutoresetMode.DISABLED and self._ended.any():
             raise ConfigError(
                 f"sub-environment(s) {np.flatnonzero(self._ended).tolist()} ended; reset them "
                 "with reset(options={'reset_mask': ...}) first (autoreset_mode DISABLED)")
         xb, vb = self._x, self._v
         x, v = advance(s.code, xb, vb, V, p.dt, p.alpha, p.beta, *s.zoh)
-        if restart is not None and restart.any():
+        if restart is not None:
             live = ~restart
             rewards = np.zeros(self.num_envs)
             rewards[live] = self._score(xb[live], vb[live], V[live], x[live], v[live],
