@@ -11,6 +11,7 @@ from cartpos.agents.deep import (
     make_env,
     random_baseline,
     require_deep,
+    train_dqn,
 )
 from cartpos.errors import CartposError, ConfigError, UnknownNameError
 
@@ -20,8 +21,17 @@ def test_config_validates_and_round_trips():
     assert c.action_type == "continuous" and c.vmax == 5.0
     assert DeepConfig.from_dict(json.loads(json.dumps(c.to_dict()))) == c
     assert c.replace(algo="dqn").action_type == "discrete"
-    with pytest.raises(UnknownNameError, match="deep algorithm 'ppo'"):
-        DeepConfig(algo="ppo")
+    with pytest.raises(UnknownNameError, match="deep algorithm 'a2c'"):
+        DeepConfig(algo="a2c")
+    ppo = DeepConfig.for_algo("ppo", seed=2)
+    assert ppo.action_type == "discrete" and ppo.n_envs == 8 and ppo.learning_rate == 3e-4
+    assert ppo.total_timesteps == 50_000 and DeepConfig.for_algo("ppo", n_envs=2).n_envs == 2
+    with pytest.raises(ConfigError, match="n_envs must be >= 1, got 0"):
+        DeepConfig(n_envs=0)
+    with pytest.raises(ConfigError, match=r"clip_range must lie in \(0, 1\]"):
+        DeepConfig(algo="ppo", clip_range=0.0)
+    with pytest.raises(ConfigError, match=r"PPO needs n_steps \* n_envs >= 2, got 1 \* 1"):
+        DeepConfig(algo="ppo", n_steps=1)
     with pytest.raises(UnknownNameError, match="observation 'speed'"):
         DeepConfig(observation="speed")
     with pytest.raises(ConfigError, match="total_timesteps must be >= 1, got 0"):
@@ -60,8 +70,6 @@ def test_random_baseline_is_poor_and_deterministic():
 @pytest.mark.deep
 def test_dqn_learns_the_easy_task():
     pytest.importorskip("stable_baselines3")
-    from cartpos.agents.deep import train_dqn
-
     # paper-code, alpha = -1: +5 V reaches x = r in one step, then 0 V holds it (reward 250)
     c = DeepConfig(total_timesteps=3000, seed=0)
     state = np.random.get_state()[1].copy()  # noqa: NPY002
@@ -103,13 +111,15 @@ def test_cli_deep_agent_json(capsys):
     from cartpos.cli.main import main
 
     code = main(["train", "--agent", "dqn", "--timesteps", "200", "--steps", "10",
-                 "--integrator", "euler", "--observation", "position-velocity", "--json"])
+                 "--integrator", "euler", "--observation", "position-velocity", "--json",
+                 "--n-envs", "2"])
     out, _ = capsys.readouterr()
     assert code == 0
     d = json.loads(out)
     assert {"config", "learning_curve", "greedy"} <= set(d)
     assert {"positions", "voltages", "metrics"} <= set(d["greedy"])
     assert d["config"]["algo"] == "dqn" and d["config"]["total_timesteps"] == 200
+    assert d["config"]["n_envs"] == 2
     assert len(d["greedy"]["positions"]) <= 11
     assert main(["train", "--agent", "dqn", "--seeds", "0:2", "--json"]) == 2
     assert "--seeds is for the tabular agent" in capsys.readouterr().err
@@ -124,4 +134,78 @@ def test_study_summary_from_rows():
     (t,) = summarize_study(rows)
     assert t["seeds"] == 2 and t["settled_share"] == 0.5
     assert t["total_reward_median"] == t["total_reward_ci_low"] == t["total_reward_ci_high"] == 7
-    assert "| DQN | euler | position-velocity | 100 | 2 | 50% |" in study_markdown([t])
+    assert (t["settled_share_ci_low"], t["settled_share_ci_high"]) == (0.0, 1.0)
+    assert ("| DQN | euler | position-velocity | 100 | 2 | 50 [0, 100] % | 7 [7, 7] | "
+            "0.5 [0.5, 0.5] | 2 |") in study_markdown([t])
+
+
+def test_vec_env_adapter_matches_single_envs():
+    pytest.importorskip("stable_baselines3")
+    from cartpos.agents.deep import make_vec_env
+
+    c = DeepConfig(n_envs=3, integrator="euler", observation="position-velocity", horizon=12)
+    venv = make_vec_env(c)
+    singles = [make_env(c) for _ in range(3)]
+    obs = venv.reset()
+    assert obs.dtype == np.float32 and obs.shape == (3, 2)
+    assert obs.tobytes() == np.stack([e.reset(seed=0)[0] for e in singles]).tobytes()
+    rng = np.random.default_rng(4)
+    ends, finished = {"terminated": 0, "truncated": 0}, []
+    for _ in range(60):
+        actions = rng.integers(0, 11, size=3)
+        obs, rewards, dones, infos = venv.step(actions)
+        assert rewards.dtype == np.float32
+        for i, env in enumerate(singles):
+            o, r, term, trunc, _ = env.step(int(actions[i]))
+            assert np.float32(r) == rewards[i] and dones[i] == (term or trunc)
+            assert infos[i]["TimeLimit.truncated"] == (trunc and not term)
+            if term or trunc:
+                ends["terminated" if term else "truncated"] += 1
+                finished.append(env.returns[-1])
+                assert infos[i]["terminal_observation"].tobytes() == o.tobytes()
+                o, _ = env.reset()
+            assert obs[i].tobytes() == o.tobytes()
+    assert min(ends.values()) > 0
+    assert venv.returns == finished  # in the order the episodes ended
+    assert venv.get_attr("render_mode") == [None] * 3 and venv.env_is_wrapped(object) == [False] * 3
+
+
+@pytest.mark.deep
+def test_training_on_the_vector_env_equals_sb3_on_the_single_env():
+    pytest.importorskip("stable_baselines3")
+    import stable_baselines3 as sb3
+    import torch
+
+    from cartpos.agents.deep import build_model
+
+    c = DeepConfig(total_timesteps=700, learning_starts=200, seed=3, integrator="euler",
+                   observation="position-velocity")
+    res = train_dqn(c)  # through the native vector env (n_envs = 1)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        env = make_env(c)
+        model = build_model(c, env, sb3)  # SB3 wraps the single env in its DummyVecEnv
+        model.learn(total_timesteps=c.total_timesteps)
+    finally:
+        torch.set_num_threads(threads)
+    mine, theirs = res.model.policy.state_dict(), model.policy.state_dict()
+    assert all(torch.equal(mine[k], theirs[k]) for k in theirs)
+    assert res.learning_curve.tolist() == env.returns
+
+
+@pytest.mark.deep
+def test_ppo_learns_the_easy_task_on_several_envs():
+    pytest.importorskip("stable_baselines3")
+    from cartpos.agents.deep import train_ppo
+
+    c = DeepConfig.for_algo("ppo", total_timesteps=4096, n_envs=8, n_steps=64,
+                            learning_rate=1e-3, seed=0)
+    res = train_ppo(c)
+    assert res.config.algo == "ppo" and res.model.n_envs == 8
+    assert set(res.greedy.voltages.tolist()) <= set(c.voltages)
+    assert res.metrics["total_reward"] >= random_baseline(c, episodes=20).mean() + 100.0
+    assert res.learning_curve[-10:].mean() > res.learning_curve[:10].mean()
+    again = train_ppo(c.replace(total_timesteps=1024))
+    once_more = train_ppo(c.replace(total_timesteps=1024))
+    assert again.learning_curve.tolist() == once_more.learning_curve.tolist()

@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from cartpos.agents.deep.cli import add_deep_args
 from cartpos.cli.common import add_agent_args, add_cart_args, config_from_args, print_json
 from cartpos.config import TrainConfig
 from cartpos.errors import ConfigError
@@ -42,10 +43,7 @@ def add_parser(sub) -> None:
                         "learning_curves.csv, greedy.csv)")
     p.add_argument("--json", action="store_true", help="print the run record on stdout")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.add_argument("--agent", default="tabular",
-                   help="tabular (the paper's), or dqn, sac, td3 (needs cartpos[deep])")
-    p.add_argument("--timesteps", type=int, default=None,
-                   help="deep agents: training budget in env steps (dqn 20000, sac/td3 10000)")
+    add_deep_args(p)  # --agent, --timesteps, --n-envs (cartpos.agents.deep.cli)
     p.set_defaults(func=run)
 
 

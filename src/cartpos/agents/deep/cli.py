@@ -1,0 +1,80 @@
+"""``cartpos train --agent dqn|ppo|sac|td3``: the deep agents' command-line path."""
+
+from __future__ import annotations
+
+import argparse
+
+from cartpos.agents.deep.config import ALGO_DEFAULTS, ALGOS, DeepConfig
+from cartpos.agents.deep.train import train_deep
+from cartpos.dynamics import CART_FIELDS
+from cartpos.errors import ConfigError, check_choice
+
+
+def add_deep_args(p: argparse.ArgumentParser) -> None:
+    """Add ``--agent``, ``--timesteps`` and ``--n-envs`` to the ``cartpos train`` parser."""
+    budgets = ", ".join(f"{a} {d['total_timesteps']}" for a, d in ALGO_DEFAULTS.items())
+    p.add_argument("--agent", default="tabular",
+                   help=f"tabular (the paper's), or {', '.join(ALGOS)} (needs cartpos[deep])")
+    p.add_argument("--timesteps", type=int, default=None,
+                   help=f"deep agents: training budget in env steps ({budgets})")
+    p.add_argument("--n-envs", type=int, default=None,
+                   help="deep agents: environments stepped together in the native vector env "
+                        "(ppo 8, others 1)")
+
+
+def deep_config_from_args(args, seed: int = 0) -> DeepConfig:
+    """The :class:`DeepConfig` named by ``cartpos train`` arguments (``--agent`` != tabular).
+
+    Uses ``--reward``, ``--integrator``, the cart arguments, ``--observation``,
+    ``--voltages``, ``--steps`` (the horizon), ``--gamma``, ``--timesteps`` and ``--n-envs``
+    (each algorithm's defaults where not given), with ``seed``; the tabular-only arguments
+    (``--lr``, ``--schedule``, ``--state``, ``--engine``, ...) are ignored.
+    """
+    from cartpos.config import parse_voltages
+
+    given = {"total_timesteps": getattr(args, "timesteps", None),
+             "n_envs": getattr(args, "n_envs", None)}
+    return DeepConfig.for_algo(
+        args.agent, reward=args.reward, integrator=args.integrator, horizon=args.steps,
+        observation=args.observation, voltages=parse_voltages(args.voltages),
+        gamma=args.gamma, seed=seed, **{k: v for k, v in given.items() if v is not None},
+        **{f: getattr(args, f) for f in CART_FIELDS},
+    )
+
+
+def run_cli(args) -> int:
+    """``cartpos train --agent dqn|ppo|sac|td3``: train, then print/save the run record."""
+    import sys
+
+    from cartpos.cli.common import print_json
+    from cartpos.io import check_writable_dir, output_dir, write_json
+
+    check_choice("agent", args.agent, ("tabular", *ALGOS))
+    if getattr(args, "seeds", None) is not None:
+        raise ConfigError(f"--seeds is for the tabular agent; run --agent {args.agent} "
+                          "once per --seed")
+    seed = 0 if args.seed is None else args.seed
+    if seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {seed}")
+    config = deep_config_from_args(args, seed)
+    if args.out is not None:
+        check_writable_dir(args.out)
+    if not args.out and not args.json:
+        raise ConfigError("nothing to do: give --out DIR and/or --json")
+    result = train_deep(config)
+    record = result.record()
+    if args.out:
+        with output_dir(args.out) as stage:
+            write_json(stage / "run.json", record)
+    if args.json:
+        print_json(record)
+    else:
+        m = record["greedy"]["metrics"]
+        settle = "never" if m["settle_step"] is None else f"step {m['settle_step']}"
+        sys.stderr.write(
+            f"trained {config.algo} on {config.reward} / {config.integrator} / "
+            f"{config.observation} seed {config.seed} ({config.n_envs} env(s)): "
+            f"{config.total_timesteps} steps in {result.elapsed_s:.1f} s, greedy total reward "
+            f"{m['total_reward']:.6g}, settles within 1 m of r: {settle}; wrote {args.out}\n"
+        )
+    return 0

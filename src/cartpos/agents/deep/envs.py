@@ -1,0 +1,104 @@
+"""The deep agents' view of the cart: scaled observations, single and vector training envs.
+
+:func:`make_env` is one :class:`cartpos.env.CartPositionEnv` with scaled observations that
+records its episodes; :func:`make_vec_env` is ``n_envs`` carts as one native vector env
+(:class:`cartpos.vector_env.CartPositionVectorEnv`) behind stable-baselines3's ``VecEnv``
+API (:class:`cartpos.agents.deep.vecenv.CartposVecEnv`). Per environment both give the same
+observations, rewards and episode ends, to the bit.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from cartpos.agents.deep.config import DeepConfig
+
+
+class ObservationScaler:
+    """The affine map from the env's observation (m, m/s) to the networks' input.
+
+    ``(x - r) / L`` and ``v dt / L`` with ``L = x_max - x_min``, from the *training* cart
+    (so an agent evaluated on another cart sees the same map), or the identity. Works on one
+    observation ``(n,)`` or a batch ``(N, n)``.
+    """
+
+    def __init__(self, config: DeepConfig) -> None:
+        n = 1 if config.observation == "position" else 2
+        span = config.x_max - config.x_min
+        if config.scale_observations:
+            self.center = np.array([config.target, 0.0][:n])
+            self.scale = np.array([span, span / config.dt][:n])
+        else:
+            self.center = np.zeros(n)
+            self.scale = np.ones(n)
+        self.n = n
+
+    def __call__(self, obs) -> np.ndarray:
+        """Scaled ``float32`` observation(s)."""
+        return ((np.asarray(obs, dtype=np.float64) - self.center) / self.scale).astype(
+            np.float32)
+
+    def space(self) -> gym.spaces.Box:
+        """The networks' observation space: an unbounded ``float32`` Box of length ``n``."""
+        return gym.spaces.Box(-np.inf, np.inf, (self.n,), np.float32)
+
+
+class _ScaledObservation(gym.ObservationWrapper):
+    """Apply an :class:`ObservationScaler`."""
+
+    def __init__(self, env: gym.Env, scaler: ObservationScaler) -> None:
+        super().__init__(env)
+        self.scaler = scaler
+        self.observation_space = scaler.space()
+
+    def observation(self, observation):
+        return self.scaler(observation)
+
+
+class _EpisodeRecorder(gym.Wrapper):
+    """Record the return and length of every finished episode (the learning curve)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.returns: list[float] = []
+        self.lengths: list[int] = []
+        self._ret, self._len = 0.0, 0
+
+    def reset(self, **kwargs):
+        self._ret, self._len = 0.0, 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._ret += float(reward)
+        self._len += 1
+        if terminated or truncated:
+            self.returns.append(self._ret)
+            self.lengths.append(self._len)
+        return obs, reward, terminated, truncated, info
+
+
+def make_env(config: DeepConfig) -> gym.Env:
+    """One training environment of ``config``: the cart env, scaled, recording episodes.
+
+    It truncates at ``config.horizon`` itself (no ``TimeLimit``); ``returns`` and
+    ``lengths`` hold the finished episodes.
+    """
+    from cartpos.env import CartPositionEnv
+
+    base = CartPositionEnv(**config.env_kwargs())
+    return _EpisodeRecorder(_ScaledObservation(base, ObservationScaler(config)))
+
+
+def make_vec_env(config: DeepConfig):
+    """``config.n_envs`` training environments as one SB3 ``VecEnv`` over the native vector env.
+
+    Needs the ``deep`` extra; see :class:`cartpos.agents.deep.vecenv.CartposVecEnv`.
+    """
+    from cartpos.agents.deep.extra import require_deep
+
+    require_deep()
+    from cartpos.agents.deep.vecenv import CartposVecEnv
+
+    return CartposVecEnv(config)

@@ -1,0 +1,178 @@
+"""Many deep runs over seeds, and their summary with bootstrap intervals."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from cartpos.agents.deep.config import ALGO_DEFAULTS, DEFAULT_BUDGETS, DeepConfig
+from cartpos.agents.deep.extra import require_deep
+from cartpos.agents.deep.train import DeepResult, train_deep
+
+MIN_SEEDS = 10
+"""Seeds a deep result of the report is given over, at least."""
+
+
+def result_row(res: DeepResult) -> dict:
+    """One JSON-ready row of a finished run: its setup and its greedy rollout's metrics."""
+    config, m = res.config, res.metrics
+    x_end = float(res.greedy.positions[-1])
+    return {
+        "algo": config.algo, "integrator": config.integrator,
+        "observation": config.observation, "reward": config.reward, "seed": config.seed,
+        "timesteps": config.total_timesteps, "n_envs": config.n_envs,
+        "elapsed_s": res.elapsed_s,
+        "total_reward": m["total_reward"], "settle_step": m["settle_step"],
+        "steady_start": m["steady_start"], "steady_width": m["steady_width"],
+        "distance_to_target": m["distance_to_target"], "terminated": m["terminated"],
+        "final_distance": abs(x_end - config.target),
+        "tail_width": float(np.ptp(res.greedy.positions[-10:])),
+        "final_return": float(np.mean(res.learning_curve[-10:]))
+        if res.learning_curve.size else None,
+    }
+
+
+def _study_row(config: DeepConfig) -> dict:
+    return result_row(train_deep(config))
+
+
+def study_configs(
+    seeds: int,
+    algos: tuple[str, ...],
+    integrators: tuple[str, ...],
+    observations: tuple[str, ...],
+    budgets: dict[str, int] | None = None,
+    base: DeepConfig | None = None,
+) -> list[DeepConfig]:
+    """The configs of a study: each algorithm's :data:`ALGO_DEFAULTS` on ``base``, per seed."""
+    base = DeepConfig() if base is None else base
+    budgets = {**DEFAULT_BUDGETS, **(budgets or {})}
+    return [base.replace(**{**ALGO_DEFAULTS[a], "algo": a, "integrator": i, "observation": o,
+                            "seed": s, "total_timesteps": budgets[a]})
+            for a in algos for i in integrators for o in observations
+            for s in range(int(seeds))]
+
+
+def map_runs(fn: Callable, items: list, workers: int = 1,
+             progress: Callable[[int, int], None] | None = None) -> list:
+    """``[fn(item) for item in items]``, on ``workers`` spawned processes if more than one."""
+    if int(workers) <= 1:
+        out = []
+        for n, item in enumerate(items, 1):
+            out.append(fn(item))
+            if progress is not None:
+                progress(n, len(items))
+        return out
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    out = []
+    with ProcessPoolExecutor(int(workers), mp_context=mp.get_context("spawn")) as pool:
+        for n, row in enumerate(pool.map(fn, items), 1):
+            out.append(row)
+            if progress is not None:
+                progress(n, len(items))
+    return out
+
+
+def deep_study(
+    seeds: int = MIN_SEEDS,
+    *,
+    algos: tuple[str, ...] = ("dqn", "ppo", "sac", "td3"),
+    integrators: tuple[str, ...] = ("euler", "exact"),
+    observations: tuple[str, ...] = ("position", "position-velocity"),
+    budgets: dict[str, int] | None = None,
+    base: DeepConfig | None = None,
+    workers: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[dict]:
+    """Train every (algo, integrator, observation, seed) and return one row per run.
+
+    Parameters
+    ----------
+    seeds : int
+        Seeds ``0 .. seeds - 1`` per cell (default :data:`MIN_SEEDS`).
+    algos, integrators, observations : tuple of str
+        The grid of runs.
+    budgets : dict, optional
+        Steps per algorithm (default :data:`DEFAULT_BUDGETS`).
+    base : DeepConfig, optional
+        Everything else (default: the paper's cart, sparse reward, horizon 50); each
+        algorithm's :data:`ALGO_DEFAULTS` (PPO's ``n_envs``, ``learning_rate``) replace
+        ``base``'s.
+    workers : int
+        Processes to spread the runs over (each uses ``base.torch_threads`` threads).
+    progress : callable, optional
+        Called with ``(done, total)`` after each run.
+
+    Returns
+    -------
+    list of dict
+        :func:`result_row` of every run: ``algo, integrator, observation, reward, seed,
+        timesteps, n_envs, elapsed_s, total_reward, settle_step, steady_start, steady_width,
+        distance_to_target, terminated, final_distance`` (m), ``tail_width`` (m, range of
+        the last 10 positions), ``final_return`` (mean of the last 10 training episodes).
+    """
+    require_deep()
+    configs = study_configs(seeds, algos, integrators, observations, budgets, base)
+    return map_runs(_study_row, configs, workers, progress)
+
+
+def summarize_study(rows: list[dict], n_boot: int = 2000, seed: int = 0) -> list[dict]:
+    """Aggregate study rows over seeds: one row per (algo, integrator, observation).
+
+    Keys: ``algo, integrator, observation, timesteps, seeds``; ``settled_share`` (fraction of
+    seeds whose greedy rollout ends, and stays, within +-1 m of r) with its 95 % bootstrap
+    interval ``settled_share_ci_low/high``; ``total_reward_median`` with
+    ``total_reward_ci_low/high``; ``final_distance_median`` (m) with
+    ``final_distance_ci_low/high``; ``elapsed_s_median`` (s).
+    """
+    from cartpos.stats import bootstrap_ci, summarize
+
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["algo"], r["integrator"], r["observation"]), []).append(r)
+    out = []
+    for (algo, integ, obs), rs in groups.items():
+        tot = summarize([r["total_reward"] for r in rs], n_boot=n_boot, seed=seed)
+        dist = summarize([r["final_distance"] for r in rs], n_boot=n_boot, seed=seed)
+        settled = [float(r["settle_step"] is not None) for r in rs]
+        lo, hi = bootstrap_ci(settled, stat=np.mean, n_boot=n_boot, seed=seed)
+        out.append({
+            "algo": algo, "integrator": integ, "observation": obs,
+            "timesteps": rs[0]["timesteps"], "seeds": len(rs),
+            "settled_share": float(np.mean(settled)), "settled_share_ci_low": lo,
+            "settled_share_ci_high": hi,
+            "total_reward_median": tot["median"], "total_reward_ci_low": tot["ci_low"],
+            "total_reward_ci_high": tot["ci_high"],
+            "final_distance_median": dist["median"], "final_distance_ci_low": dist["ci_low"],
+            "final_distance_ci_high": dist["ci_high"],
+            "elapsed_s_median": float(np.median([r["elapsed_s"] for r in rs])),
+        })
+    return out
+
+
+def interval(median: float, low: float, high: float, digits: int = 4) -> str:
+    """``"m [lo, hi]"`` with ``digits`` significant digits."""
+    return f"{median:.{digits}g} [{low:.{digits}g}, {high:.{digits}g}]"
+
+
+def study_markdown(summary: list[dict]) -> str:
+    """:func:`summarize_study` output as a GitHub markdown table."""
+    lines = ["| agent | integrator | observation | budget (steps) | seeds | settles within "
+             "±1 m [95 % CI] | total reward, median [95 % CI] | final distance to r (m), "
+             "median [95 % CI] | train time (s) |", "|" + "---|" * 9]
+    for r in summary:
+        share, tot, dist = (
+            interval(scale * r[center], scale * r[f"{key}_ci_low"], scale * r[f"{key}_ci_high"],
+                     digits)
+            for center, key, scale, digits in (
+                ("settled_share", "settled_share", 100.0, 3),
+                ("total_reward_median", "total_reward", 1.0, 4),
+                ("final_distance_median", "final_distance", 1.0, 2)))
+        lines.append(
+            f"| {r['algo'].upper()} | {r['integrator']} | {r['observation']} | "
+            f"{r['timesteps']} | {r['seeds']} | {share} % | {tot} | {dist} | "
+            f"{r['elapsed_s_median']:.0f} |")
+    return "\n".join(lines)
