@@ -209,3 +209,36 @@ def test_ppo_learns_the_easy_task_on_several_envs():
     again = train_ppo(c.replace(total_timesteps=1024))
     once_more = train_ppo(c.replace(total_timesteps=1024))
     assert again.learning_curve.tolist() == once_more.learning_curve.tolist()
+
+
+@pytest.mark.deep
+def test_beyond_deep_section_is_over_seeds_with_intervals(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from cartpos import beyond
+    from cartpos.dynamics import CartParams
+    from cartpos.robustness import default_axes
+
+    cart = CartParams()
+    setups = (("dqn", "paper-code", "position", 300), ("ppo", "paper-code", "position", 256))
+    rows, summary, maps = beyond._deep_runs(2, default_axes(cart, n=3), cart, setups)
+    assert [(r["algo"], r["seed"]) for r in rows] == [("dqn", 0), ("dqn", 1), ("ppo", 0),
+                                                      ("ppo", 1)]
+    assert [r["n_envs"] for r in rows] == [1, 1, 8, 8]
+    assert rows[2]["trained_steps"] == 2048  # one whole PPO rollout of 256 steps x 8 envs
+    assert set(maps) == {("paper-code", f"{a} position seed {s}") for a in ("DQN", "PPO")
+                         for s in (0, 1)}
+    assert [(s["agent"], s["seeds"]) for s in summary] == [("DQN position", 2),
+                                                           ("PPO position", 2)]
+    for s in summary:
+        mine = [r["total_reward"] for r in rows if r["algo"] == s["algo"]]
+        assert s["total_reward_median"] == np.median(mine)
+        assert min(mine) <= s["total_reward_ci_low"] <= s["total_reward_ci_high"] <= max(mine)
+        assert s["share_settled_ci_low"] <= s["share_settled_median"] <= \
+            s["share_settled_ci_high"]
+    result = beyond.beyond_the_paper(tmp_path, 1, ("paper-code",), quick=True)
+    result["deep"] = {"rows": rows, "summary": summary, "seeds": 2}
+    md = beyond.beyond_markdown(result)
+    assert "median over 2 seeds [95 % bootstrap interval]" in md
+    ppo = summary[1]
+    assert (f"| PPO position | paper-code | 2048 | 2 | {100 * ppo['settled_share']:.3g} "
+            f"[{100 * ppo['settled_share_ci_low']:.3g}, ") in md

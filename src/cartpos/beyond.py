@@ -37,9 +37,16 @@ from cartpos.robustness import (
 DEEP_SETUPS: tuple[tuple[str, str, str, int], ...] = (
     ("dqn", "paper-code", "position", 5_000),
     ("dqn", "euler", "position-velocity", 20_000),
+    ("ppo", "euler", "position-velocity", 50_000),
     ("sac", "euler", "position-velocity", 10_000),
+    ("td3", "euler", "position-velocity", 10_000),
 )
-"""Deep runs of the section: (algo, integrator, observation, budget in env steps)."""
+"""Deep runs of the section: (algo, integrator, observation, budget in env steps); each
+algorithm's other defaults from :data:`cartpos.agents.deep.ALGO_DEFAULTS`."""
+
+DEEP_SEEDS = 10
+"""Seeds per deep setup: every deep result of the report is a median over them, with a 95 %
+bootstrap interval."""
 
 
 def controller_factories(params: CartParams, integrator: str) -> dict[str, object]:
@@ -111,34 +118,64 @@ def _overview_png(maps_by_agent: dict[str, dict], title: str,
     return buf.getvalue()
 
 
-def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams,
-               setups: Sequence[tuple[str, str, str, int]]) -> tuple[list[dict], dict]:
-    """Train the deep setups; return rows and {(integrator, agent name): map}."""
-    from cartpos.agents.deep import DeepConfig, train_deep
+def _deep_task(task: tuple) -> tuple[dict, dict]:
+    """Train one deep config and map its policy over the grid (runs in a worker process)."""
+    from cartpos.agents.deep import result_row, train_deep
 
-    rows, maps = [], {}
-    for algo, integ, obs, budget in setups:
-        for s in range(int(seeds)):
-            cfg = DeepConfig(algo=algo, integrator=integ, observation=obs,
-                             total_timesteps=budget, seed=s)
-            res = train_deep(cfg)
-            m = res.metrics
-            name = f"{algo.upper()} {obs} seed {s}"
-            t0 = time.perf_counter()
-            mp = robustness_map(res.policy, base, integ, *grid, steps=cfg.horizon,
-                                reward=cfg.reward)
-            maps[(integ, name)] = mp
-            rows.append({
-                "agent": name, "algo": algo, "integrator": integ, "observation": obs,
-                "seed": s, "timesteps": budget, "train_s": res.elapsed_s,
-                "map_s": time.perf_counter() - t0,
-                "total_reward": m["total_reward"], "settle_step": m["settle_step"],
-                "steady_start": m["steady_start"], "steady_width": m["steady_width"],
-                "distance_to_target": m["distance_to_target"],
-                "final_distance": abs(float(res.greedy.positions[-1]) - cfg.target),
-                "share_settled": mp["share_settled"],
-            })
-    return rows, maps
+    cfg, grid, base = task
+    res = train_deep(cfg)
+    t0 = time.perf_counter()
+    mp = robustness_map(res.policy, base, cfg.integrator, *grid, steps=cfg.horizon,
+                        reward=cfg.reward)
+    row = {"agent": f"{cfg.algo.upper()} {cfg.observation}", **result_row(res),
+           "train_s": res.elapsed_s, "map_s": time.perf_counter() - t0,
+           "share_settled": mp["share_settled"]}
+    return row, mp
+
+
+def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams,
+               setups: Sequence[tuple[str, str, str, int]], workers: int = 1
+               ) -> tuple[list[dict], list[dict], dict]:
+    """Train and map every deep setup on ``seeds`` seeds.
+
+    Returns
+    -------
+    rows, summary, maps
+        One row per run; one row per setup (medians and 95 % bootstrap intervals over the
+        seeds); ``{(integrator, name): map}`` of every run, the name ending in its seed.
+    """
+    from cartpos.agents.deep import DeepConfig
+    from cartpos.agents.deep.study import map_runs
+
+    configs = [DeepConfig.for_algo(algo, integrator=integ, observation=obs,
+                                   total_timesteps=budget, seed=s)
+               for algo, integ, obs, budget in setups for s in range(int(seeds))]
+    done = map_runs(_deep_task, [(c, grid, base) for c in configs], workers)
+    rows = [row for row, _ in done]
+    maps = {(row["integrator"], f"{row['agent']} seed {row['seed']}"): mp
+            for row, mp in done}
+    return rows, summarize_deep(rows), maps
+
+
+def summarize_deep(rows: list[dict], n_boot: int = 2000) -> list[dict]:
+    """One row per deep setup: medians over seeds with 95 % bootstrap intervals.
+
+    Keys of :func:`cartpos.agents.deep.summarize_study`, plus ``agent`` and
+    ``share_settled_median`` / ``share_settled_ci_low`` / ``share_settled_ci_high`` (the
+    share of the robustness grid on which the policy settles).
+    """
+    from cartpos.agents.deep import summarize_study
+    from cartpos.stats import summarize
+
+    out = []
+    for s in summarize_study(rows, n_boot=n_boot):
+        key = (s["algo"], s["integrator"], s["observation"])
+        mine = [r for r in rows if (r["algo"], r["integrator"], r["observation"]) == key]
+        grid = summarize([r["share_settled"] for r in mine], n_boot=n_boot)
+        out.append({"agent": mine[0]["agent"], **s, "share_settled_median": grid["median"],
+                    "share_settled_ci_low": grid["ci_low"],
+                    "share_settled_ci_high": grid["ci_high"]})
+    return out
 
 
 def beyond_the_paper(
@@ -148,8 +185,9 @@ def beyond_the_paper(
     quick: bool = False,
     *,
     deep: bool | None = None,
-    deep_seeds: int = 2,
+    deep_seeds: int = DEEP_SEEDS,
     deep_setups: Sequence[tuple[str, str, str, int]] = DEEP_SETUPS,
+    deep_workers: int | None = None,
     grid_n: int | None = None,
     engine: str = "auto",
 ) -> dict:
@@ -161,7 +199,8 @@ def beyond_the_paper(
         Folder for ``finer_runs.csv``, ``finer_table.csv``, ``robustness_shares.csv``,
         ``robustness_cells.csv``, ``robustness/*.png`` (one heatmap per agent, integrator and
         metric), ``robustness_overview_<integrator>.png`` and, with deep agents,
-        ``deep_runs.csv``. Created if missing.
+        ``deep_runs.csv`` (one row per run) and ``deep_summary.csv`` (one row per setup).
+        Created if missing.
     seeds : int
         Seeds per cell of the finer-voltage study; the robustness maps use the R3 agents of
         the first ``min(seeds, 3)`` seeds.
@@ -176,10 +215,14 @@ def beyond_the_paper(
         Train the deep agents of :data:`DEEP_SETUPS` (``deep_seeds`` seeds each) and map
         them; default: when the ``deep`` extra is installed and not ``quick``.
     deep_seeds : int
-        Seeds per deep setup.
+        Seeds per deep setup (default :data:`DEEP_SEEDS`, 10): the report gives each deep
+        result as a median over them with a 95 % bootstrap interval.
     deep_setups : sequence of (algo, integrator, observation, budget)
         The deep runs (default :data:`DEEP_SETUPS`); those whose integrator is not in
         ``integrators`` are skipped.
+    deep_workers : int, optional
+        Processes the deep runs are spread over (default: the machine's cores); each trains
+        on one torch thread, so the results do not depend on it.
     grid_n : int, optional
         Points per axis of the robustness grid (default 21; 11 when ``quick``).
     engine : {"auto", "fast", "reference"}
@@ -238,26 +281,37 @@ def beyond_the_paper(
                                                  steps=base.steps, reward=base.reward)
     rob_s = time.perf_counter() - t_rob
 
-    deep_rows = None
+    deep_rows = deep_summary = None
+    deep_maps: dict[tuple[str, str], dict] = {}
     t_deep = time.perf_counter()
     if deep:
+        import os
+
         setups = tuple(s for s in deep_setups if s[1] in integrators)
-        deep_rows, deep_maps = _deep_runs(deep_seeds, grid, cart, setups)
-        maps.update(deep_maps)
+        workers = (os.cpu_count() or 1) if deep_workers is None else int(deep_workers)
+        deep_rows, deep_summary, deep_maps = _deep_runs(deep_seeds, grid, cart, setups,
+                                                        workers)
         write_csv(out / "deep_runs.csv", pd.DataFrame(deep_rows))
-        files.append("deep_runs.csv")
+        write_csv(out / "deep_summary.csv", pd.DataFrame(deep_summary))
+        files += ["deep_runs.csv", "deep_summary.csv"]
     deep_s = time.perf_counter() - t_deep
 
     t_fig = time.perf_counter()
     nominal = (cart.alpha, cart.beta)
     shares, cells, figures = [], [], {}
     (out / "robustness").mkdir(exist_ok=True)
-    for (integ, name), mp in maps.items():
+    for (integ, name), mp in maps.items():  # deep agents: over seeds, in deep_summary
         at = nominal_index(mp, cart)
         shares.append({"agent": name, "integrator": integ,
                        "share_settled": mp["share_settled"],
                        "settles_at_nominal": None if at is None else bool(mp["settles"][at])})
+    for (integ, name), mp in {**maps, **deep_maps}.items():
         cells += [{"integrator": integ, **r} for r in map_rows(mp, name)]
+    # figures: every tabular agent and controller, and seed 0 of each deep setup
+    maps = {**maps, **{(r["integrator"], f"{r['agent']} seed 0"):
+                       deep_maps[(r["integrator"], f"{r['agent']} seed 0")]
+                       for r in (deep_rows or []) if r["seed"] == 0}}
+    for (integ, name), mp in maps.items():
         for metric in METRICS:
             rel = f"robustness/{_slug(integ)}_{_slug(name)}_{metric}.png"
             plot_robustness(mp, out / rel, metric, title=f"{name} ({integ}): {metric}",
@@ -287,8 +341,9 @@ def beyond_the_paper(
         "robustness": {"shares": shares, "grid": grid_info, "figures": figures,
                        "overview": overview, "agent_integrator": agent_integ,
                        "elapsed_s": rob_s},
-        "deep": None if deep_rows is None else {"rows": deep_rows, "elapsed_s": deep_s,
-                                                "setups": [list(s) for s in deep_setups]},
+        "deep": None if deep_rows is None else {
+            "rows": deep_rows, "summary": deep_summary, "seeds": int(deep_seeds),
+            "elapsed_s": deep_s, "setups": [list(s) for s in deep_setups]},
         "files": files,
         "timings": {"finer_s": finer["elapsed_s"], "robustness_s": rob_s, "deep_s": deep_s,
                     "figures_s": fig_s, "total_s": time.perf_counter() - t_start},
@@ -305,6 +360,16 @@ def _num(v, digits: int = 3) -> str:
     if v is None or (isinstance(v, float) and not np.isfinite(v)):
         return "–"
     return f"{v:.{digits}g}"
+
+
+def _num_ci(row: dict, center: str, key: str) -> str:
+    return (f"{_num(row[center])} [{_num(row[f'{key}_ci_low'])}, "
+            f"{_num(row[f'{key}_ci_high'])}]")
+
+
+def _pct_ci(row: dict, center: str, key: str) -> str:
+    pct = {k: 100 * row[k] for k in (center, f"{key}_ci_low", f"{key}_ci_high")}
+    return f"{_num_ci(pct, center, key)} %"
 
 
 def beyond_markdown(result: dict) -> str:
@@ -353,19 +418,26 @@ def beyond_markdown(result: dict) -> str:
             "### Deep agents",
             "",
             "stable-baselines3 on the Gymnasium environment (`pip install 'cartpos[deep]'`, "
-            "CPU torch, one thread), same cart, sparse reward (R3), horizon 50, greedy "
-            "(deterministic) policy scored with the same metrics.",
+            "CPU torch, one thread per run), trained on the native vector env (PPO on 8 carts "
+            "at once, the others on one), same cart, sparse reward (R3), horizon 50, greedy "
+            f"(deterministic) policy scored with the same metrics. Each cell: median over "
+            f"{d['seeds']} seeds [95 % bootstrap interval]; 'settles': share of seeds whose "
+            "greedy rollout ends, and stays, within ±1 m of r; 'grid': share of the "
+            "robustness grid above on which the policy settles. The maps in the figures are "
+            "those of seed 0.",
             "",
-            "| agent | integrator | budget (steps) | train time (s) | total reward | "
-            "settle step | final distance to r (m) | share of grid that settles |",
-            "|---|---|---|---|---|---|---|---|",
+            "| agent | integrator | steps trained | seeds | settles | total reward | "
+            "final distance to r (m) | grid that settles | train time (s) |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
-        for row in d["rows"]:
+        for row in d["summary"]:
             lines.append(
-                f"| {row['agent']} | {row['integrator']} | {row['timesteps']} | "
-                f"{row['train_s']:.1f} | {_num(row['total_reward'])} | "
-                f"{_num(row['settle_step'])} | {_num(row['final_distance'])} | "
-                f"{100 * row['share_settled']:.1f}% |")
+                f"| {row['agent']} | {row['integrator']} | {row['trained_steps']} | "
+                f"{row['seeds']} | {_pct_ci(row, 'settled_share', 'settled_share')} | "
+                f"{_num_ci(row, 'total_reward_median', 'total_reward')} | "
+                f"{_num_ci(row, 'final_distance_median', 'final_distance')} | "
+                f"{_pct_ci(row, 'share_settled_median', 'share_settled')} | "
+                f"{row['elapsed_s_median']:.1f} |")
         lines.append("")
     t = result["timings"]
     lines.append(f"Wall time: finer voltages {t['finer_s']:.1f} s, robustness maps "

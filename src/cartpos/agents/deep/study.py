@@ -21,7 +21,8 @@ def result_row(res: DeepResult) -> dict:
     return {
         "algo": config.algo, "integrator": config.integrator,
         "observation": config.observation, "reward": config.reward, "seed": config.seed,
-        "timesteps": config.total_timesteps, "n_envs": config.n_envs,
+        "timesteps": config.total_timesteps, "trained_steps": res.trained_steps,
+        "n_envs": config.n_envs,
         "elapsed_s": res.elapsed_s,
         "total_reward": m["total_reward"], "settle_step": m["settle_step"],
         "steady_start": m["steady_start"], "steady_width": m["steady_width"],
@@ -110,9 +111,10 @@ def deep_study(
     -------
     list of dict
         :func:`result_row` of every run: ``algo, integrator, observation, reward, seed,
-        timesteps, n_envs, elapsed_s, total_reward, settle_step, steady_start, steady_width,
-        distance_to_target, terminated, final_distance`` (m), ``tail_width`` (m, range of
-        the last 10 positions), ``final_return`` (mean of the last 10 training episodes).
+        timesteps`` (the budget), ``trained_steps, n_envs, elapsed_s, total_reward,
+        settle_step, steady_start, steady_width, distance_to_target, terminated,
+        final_distance`` (m), ``tail_width`` (m, range of the last 10 positions),
+        ``final_return`` (mean of the last 10 training episodes).
     """
     require_deep()
     configs = study_configs(seeds, algos, integrators, observations, budgets, base)
@@ -122,7 +124,8 @@ def deep_study(
 def summarize_study(rows: list[dict], n_boot: int = 2000, seed: int = 0) -> list[dict]:
     """Aggregate study rows over seeds: one row per (algo, integrator, observation).
 
-    Keys: ``algo, integrator, observation, timesteps, seeds``; ``settled_share`` (fraction of
+    Keys: ``algo, integrator, observation, timesteps`` (budget), ``trained_steps`` (the most
+    of any seed), ``seeds``; ``settled_share`` (fraction of
     seeds whose greedy rollout ends, and stays, within +-1 m of r) with its 95 % bootstrap
     interval ``settled_share_ci_low/high``; ``total_reward_median`` with
     ``total_reward_ci_low/high``; ``final_distance_median`` (m) with
@@ -141,7 +144,9 @@ def summarize_study(rows: list[dict], n_boot: int = 2000, seed: int = 0) -> list
         lo, hi = bootstrap_ci(settled, stat=np.mean, n_boot=n_boot, seed=seed)
         out.append({
             "algo": algo, "integrator": integ, "observation": obs,
-            "timesteps": rs[0]["timesteps"], "seeds": len(rs),
+            "timesteps": rs[0]["timesteps"],
+            "trained_steps": max(r.get("trained_steps", r["timesteps"]) for r in rs),
+            "seeds": len(rs),
             "settled_share": float(np.mean(settled)), "settled_share_ci_low": lo,
             "settled_share_ci_high": hi,
             "total_reward_median": tot["median"], "total_reward_ci_low": tot["ci_low"],

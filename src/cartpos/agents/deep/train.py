@@ -69,6 +69,9 @@ class DeepResult:
         Steps of every training episode (``int64``).
     elapsed_s : float
         Wall time of training and evaluation, in s.
+    trained_steps : int
+        Environment steps actually trained on, summed over the environments (PPO rounds
+        the budget up to whole rollouts of ``n_steps * n_envs``).
     model : object
         The trained SB3 model (kept in memory only; never pickled by cartpos).
     """
@@ -79,6 +82,7 @@ class DeepResult:
     learning_curve: np.ndarray
     episode_lengths: np.ndarray
     elapsed_s: float
+    trained_steps: int = 0
     model: object = field(repr=False, default=None)
 
     def policy(self) -> DeepPolicy:
@@ -94,6 +98,7 @@ class DeepResult:
             "learning_curve": self.learning_curve.tolist(),
             "episode_lengths": self.episode_lengths.tolist(),
             "total_steps": int(self.config.total_timesteps),
+            "trained_steps": int(self.trained_steps),
             "elapsed_s": float(self.elapsed_s),
             "greedy": {
                 "positions": g.positions.tolist(),
@@ -173,6 +178,7 @@ def train_deep(config: DeepConfig) -> DeepResult:
         learning_curve=np.asarray(env.returns, dtype=np.float64),
         episode_lengths=np.asarray(env.lengths, dtype=np.int64),
         elapsed_s=time.perf_counter() - t0,
+        trained_steps=int(model.num_timesteps),
         model=model,
     )
 
