@@ -289,3 +289,30 @@ def test_sb3_check_env_every_variant(integrator, observation, action_type):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         sb3_checker.check_env(env.unwrapped, warn=True)
+
+
+def test_envs_pickle_mid_episode():
+    import pickle
+
+    env = gym.make(cartpos.ENV_ID, integrator="exact", reward="tent")
+    env.reset(seed=3)
+    env.step(7)
+    twin = pickle.loads(pickle.dumps(env))
+    assert [twin.step(a)[:4] for a in (2, 9, 4)] == [env.step(a)[:4] for a in (2, 9, 4)]
+    vec = CartPositionVectorEnv(num_envs=2, reward="math:atan2")
+    vec.reset()
+    vec.step(np.array([3, 8]))
+    vtwin = pickle.loads(pickle.dumps(vec))
+    a = np.array([10, 1])
+    assert [x.tobytes() for x in vtwin.step(a)[:4]] == [x.tobytes() for x in vec.step(a)[:4]]
+
+
+def test_docstring_examples_run():
+    import doctest
+
+    import cartpos.env
+    import cartpos.vector_env
+
+    for module in (cartpos.env, cartpos.vector_env):
+        result = doctest.testmod(module)
+        assert result.attempted > 0 and result.failed == 0, module

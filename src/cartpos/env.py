@@ -148,6 +148,14 @@ class EnvSettings(CartFields):
             )
         return cls(**kwargs)
 
+    def __getstate__(self) -> dict:
+        """Pickle the fields only (the derived values, a reward closure among them, are rebuilt)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def __setstate__(self, state: dict) -> None:
+        for name, value in state.items():
+            object.__setattr__(self, name, value)
+
     # ------------------------------------------------------------------ derived
     @cached_property
     def params(self) -> CartParams:
@@ -372,6 +380,15 @@ class CartPositionEnv(gym.Env):
         self._code, self._zoh, self._reward = s.code, s.zoh, s.score
         self._x, self._v, self._k = self.params.x0, self.params.v0, 0
         self._ended = self._warned = False
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_reward"]  # a closure: rebuilt from the settings
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._reward = self.settings.score
 
     def _obs(self) -> np.ndarray:
         if self.observation == "position":

@@ -130,6 +130,15 @@ class CartPositionVectorEnv(VectorEnv):
         self._ended = np.zeros(n, dtype=bool)
         self._everyone = np.ones(n, dtype=bool)
 
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_score"]  # a closure: rebuilt from the settings
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._score = array_reward(self.settings.reward)
+
     # ------------------------------------------------------------------ helpers
     def _obs(self) -> np.ndarray:
         if self.settings.observation == "position":
