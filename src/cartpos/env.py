@@ -31,6 +31,7 @@ from cartpos.dynamics import (
 from cartpos.errors import ConfigError, ParameterError, check_choice
 from cartpos.rewards import TransitionFn, transition_reward
 from cartpos.validate import as_float, as_voltages
+from cartpos.vector_rewards import ArrayReward, array_reward
 
 ENV_ID = "cartpos/CartPosition-v0"
 
@@ -149,7 +150,7 @@ class EnvSettings(CartFields):
         return cls(**kwargs)
 
     def __getstate__(self) -> dict:
-        """Pickle the fields only (the derived values, a reward closure among them, are rebuilt)."""
+        """Pickle the fields only: the derived values (reward closures among them) are rebuilt."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def __setstate__(self, state: dict) -> None:
@@ -176,6 +177,11 @@ class EnvSettings(CartFields):
     def score(self) -> TransitionFn:
         """The reward of one transition (:func:`cartpos.rewards.transition_reward`)."""
         return transition_reward(self.reward)
+
+    @cached_property
+    def array_score(self) -> ArrayReward:
+        """The reward over arrays of transitions (:func:`cartpos.vector_rewards.array_reward`)."""
+        return array_reward(self.reward)
 
     @property
     def vmax(self) -> float:
@@ -377,18 +383,9 @@ class CartPositionEnv(gym.Env):
         self.metadata = {**type(self).metadata, "render_fps": s.render_fps}
         self.observation_space = s.observation_space()
         self.action_space = s.action_space()
-        self._code, self._zoh, self._reward = s.code, s.zoh, s.score
+        self._code, self._zoh = s.code, s.zoh
         self._x, self._v, self._k = self.params.x0, self.params.v0, 0
         self._ended = self._warned = False
-
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        del state["_reward"]  # a closure: rebuilt from the settings
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._reward = self.settings.score
 
     def _obs(self) -> np.ndarray:
         if self.observation == "position":
@@ -440,7 +437,7 @@ class CartPositionEnv(gym.Env):
         self._x, self._v = advance(self._code, self._x, self._v, V, p.dt, p.alpha, p.beta,
                                    *self._zoh)
         self._k += 1
-        reward = float(self._reward(xb, vb, V, self._x, self._v, p.target, p.dt))
+        reward = float(self.settings.score(xb, vb, V, self._x, self._v, p.target, p.dt))
         terminated = bool(self._x < p.x_min or self._x > p.x_max)
         truncated = bool(self.horizon is not None and self._k >= self.horizon
                          and not terminated)

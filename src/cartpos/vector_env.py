@@ -44,7 +44,6 @@ from cartpos.dynamics import advance
 from cartpos.env import RENDER_MODES, EnvSettings, render_ansi, render_rgb
 from cartpos.errors import ConfigError
 from cartpos.validate import as_int
-from cartpos.vector_rewards import array_reward
 
 INFO_KEYS = ("velocity", "voltage", "time", "step")
 """Keys of the per-step info, as in the single environment."""
@@ -121,7 +120,6 @@ class CartPositionVectorEnv(VectorEnv):
         self.single_action_space = s.action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._score = array_reward(s.reward)
         self._volts = np.array(s.voltages, dtype=np.float64)
         n = self.num_envs
         self._x = np.full(n, self.params.x0)
@@ -129,15 +127,6 @@ class CartPositionVectorEnv(VectorEnv):
         self._k = np.zeros(n, dtype=np.int64)
         self._ended = np.zeros(n, dtype=bool)
         self._everyone = np.ones(n, dtype=bool)
-
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        del state["_score"]  # a closure: rebuilt from the settings
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._score = array_reward(self.settings.reward)
 
     # ------------------------------------------------------------------ helpers
     def _obs(self) -> np.ndarray:
@@ -238,11 +227,11 @@ class CartPositionVectorEnv(VectorEnv):
         if restart is not None:
             live = ~restart
             rewards = np.zeros(self.num_envs)
-            rewards[live] = self._score(xb[live], vb[live], V[live], x[live], v[live],
+            rewards[live] = s.array_score(xb[live], vb[live], V[live], x[live], v[live],
                                         p.target, p.dt)
             V = np.where(restart, 0.0, V)
         else:
-            rewards = self._score(xb, vb, V, x, v, p.target, p.dt)
+            rewards = s.array_score(xb, vb, V, x, v, p.target, p.dt)
         self._x, self._v = x, v
         self._k = self._k + 1
         if restart is not None:
