@@ -40,8 +40,7 @@ def add_parser(sub) -> None:
     p.add_argument("--no-beyond", action="store_true",
                    help="leave out the Beyond-the-paper section")
     p.add_argument("--deep", action="store_true",
-                   help="also train the deep agents of the Beyond section: DQN, PPO, SAC and "
-                        "TD3 on 10 seeds each (tens of minutes on 2 cores)")
+                   help="also train the deep agents of the Beyond section (several minutes)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=run)
 
