@@ -100,8 +100,8 @@ def test_render_modes():
     ({"voltages": "ab"}, ConfigError, "voltages must be a sequence of numbers .V., got 'ab'"),
     ({"voltages": ("a", 1)}, ConfigError, "every entry of voltages must be a number, got 'a'"),
     ({"voltages": (1, float("nan"))}, ConfigError, "every entry of voltages must be finite"),
-    ({"target": 25.0}, ParameterError, r"target must lie on the track \[-10.0, 20.0\], got 25.0"),
-    ({"target": -10.5}, ParameterError, "target must lie on the track"),
+    ({"target": 25.0}, ParameterError, r"target must lie .*\[-10.0, 20.0\], got 25.0"),
+    ({"target": -10.5}, ParameterError, r"target must lie .*, got -10.5"),
     ({"x0": 30.0}, ParameterError, "x0 must lie within the bounds"),
     ({"speed": 3}, ConfigError, "unknown environment argument.s. 'speed'"),
 ])
