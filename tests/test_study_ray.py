@@ -123,11 +123,15 @@ def test_store_matches_local_backend_and_engine_loads_once_per_worker(local_ray,
 
 
 def test_ensure_engine_loads_once_with_a_log_line(monkeypatch, capsys):
-    monkeypatch.setattr(ray_backend, "_ENGINE_S", None)
+    monkeypatch.setattr(ray_backend, "_LOADED", set())
     seconds = ray_backend.ensure_engine()
     err = capsys.readouterr().err
     assert seconds > 0 and f"cartpos worker {os.getpid()}: loading the training engine" in err
     assert "engine ready in" in err
+    assert ray_backend.ensure_engine() is None and capsys.readouterr().err == ""
+    assert ray_backend.ensure_engine(programs=True) > 0  # expressions: their kernels, once
+    assert "engine ready in" in capsys.readouterr().err
+    assert ray_backend.ensure_engine(programs=True) is None
     assert ray_backend.ensure_engine() is None and capsys.readouterr().err == ""
 
 

@@ -13,12 +13,10 @@ import sys
 from cartpos.cli.common import out_option, positive_int
 from cartpos.config import PAPER_RUNS
 from cartpos.io import claim_output
-from cartpos.report.study import (
+from cartpos.report.defaults import (
     DEFAULT_SEEDS_ENGINE,
     DEFAULT_SEEDS_REFERENCE,
     STUDY_INTEGRATORS,
-    Settings,
-    default_seeds,
 )
 from cartpos.resources import check_memory, study_memory
 
@@ -63,6 +61,7 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``cartpos reproduce``: check every argument, then run the study and the report."""
     from cartpos.report.build import reproduce
+    from cartpos.report.study import Settings, default_seeds
 
     out = out_option(args.out)
     seeds = args.seeds

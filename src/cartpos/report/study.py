@@ -33,6 +33,11 @@ from cartpos.control import PController
 from cartpos.dynamics import INTEGRATORS, CartParams
 from cartpos.errors import ConfigError, check_choice
 from cartpos.metrics import STEADY_TOL, rollout_metrics
+from cartpos.report.defaults import (
+    DEFAULT_SEEDS_ENGINE,
+    DEFAULT_SEEDS_REFERENCE,
+    STUDY_INTEGRATORS,
+)
 from cartpos.report.runs import (
     ENGINES,
     BatchResult,
@@ -47,15 +52,6 @@ from cartpos.study.results import CellRuns, load_cells
 from cartpos.study.spec import Study as StudySpec
 from cartpos.study.spec import read_toml, resolve_path, study_from_dict
 from cartpos.study.store import open_reader
-
-STUDY_INTEGRATORS: tuple[str, ...] = ("paper-code", "euler", "exact")
-"""Integrators of the default study: the published figures' physics, the text's, the truth."""
-
-DEFAULT_SEEDS_ENGINE = 1000
-"""Default number of seeds with the compiled engine (:mod:`cartpos.engine`): about 45 s."""
-
-DEFAULT_SEEDS_REFERENCE = 20
-"""Default number of seeds with the plain-Python reference loop (about 1.5 minutes, 2 cores)."""
 
 SHOWN_SEED = 0
 """The seed whose single run the trajectory figures show."""

@@ -47,7 +47,14 @@ from collections.abc import Callable, Iterable, Iterator
 from types import ModuleType
 
 from cartpos.errors import CartposError
-from cartpos.study.runner import Chunk, execute_chunk, load_engine, needs_engine
+from cartpos.study.runner import (
+    Chunk,
+    engine_for,
+    execute_chunk,
+    load_engine,
+    needs_engine,
+    uses_programs,
+)
 from cartpos.study.spec import Study
 from cartpos.study.store import Row
 
@@ -200,29 +207,36 @@ def init_ray(address: str | None = None, *, num_cpus: int | None = None,
 
 
 # ---------------------------------------------------------------------------- worker side
-_ENGINE_S: float | None = None
+_LOADED: set[bool] = set()
+"""Which engine kernels this worker process has loaded: ``False`` base, ``True`` programs."""
 """Seconds this process took to load the engine (``None``: not loaded yet)."""
 
 
-def ensure_engine() -> float | None:
+def ensure_engine(programs: bool = False) -> float | None:
     """Load the compiled engine in this worker process once, saying so on stderr.
+
+    Parameters
+    ----------
+    programs : bool
+        Also the kernels' specialisation for reward expressions.
 
     Returns
     -------
     float or None
         The seconds it took, on the call that loaded it; ``None`` on every later call.
     """
-    global _ENGINE_S
-    if _ENGINE_S is not None:
+    if programs in _LOADED:
         return None
     pid = os.getpid()
-    sys.stderr.write(f"cartpos worker {pid}: loading the training engine (compiled on first "
-                     "use, about 30 s)...\n")
+    sys.stderr.write(f"cartpos worker {pid}: loading the training engine ...\n")
     sys.stderr.flush()
-    _ENGINE_S = load_engine()
-    sys.stderr.write(f"cartpos worker {pid}: engine ready in {_ENGINE_S:.1f} s\n")
+    seconds = load_engine(programs)
+    _LOADED.add(programs)
+    if programs:
+        _LOADED.add(False)
+    sys.stderr.write(f"cartpos worker {pid}: engine ready in {seconds:.1f} s\n")
     sys.stderr.flush()
-    return _ENGINE_S
+    return seconds
 
 
 def _where() -> tuple[str, int]:
@@ -231,9 +245,9 @@ def _where() -> tuple[str, int]:
     return ray.get_runtime_context().get_node_id(), os.getpid()
 
 
-def warm_worker() -> tuple[str, int, float | None]:
+def warm_worker(programs: bool = False) -> tuple[str, int, float | None]:
     """Ray task: load the engine in this worker; returns ``(node_id, pid, seconds or None)``."""
-    return (*_where(), ensure_engine())
+    return (*_where(), ensure_engine(programs))
 
 
 def train_chunk(chunk: Chunk, workers: int) -> tuple[str, int, float | None, list[Row]]:
@@ -244,7 +258,8 @@ def train_chunk(chunk: Chunk, workers: int) -> tuple[str, int, float | None, lis
     tuple
         ``(node_id, pid, seconds the engine took to load here or None, rows)``.
     """
-    warm = ensure_engine() if chunk.engine == "compiled" else None
+    warm = (ensure_engine(uses_programs(c["reward"] for c in chunk.configs))
+            if chunk.engine == "compiled" else None)
     return (*_where(), warm, execute_chunk(chunk, workers=workers))
 
 
@@ -382,21 +397,23 @@ class RayBackend:
         say(f"cartpos study: Ray cluster of {len(nodes)} node(s), {cpus:g} CPUs")
         if engine == "reference" or not needs_engine(study):
             return 0.0
-        say(f"cartpos study: loading the training engine on {len(nodes)} node(s) (compiled on "
-            "first use, about 30 s)...")
+        say(f"cartpos study: loading the training engine on {len(nodes)} node(s) (a node's "
+            "first use compiles it) ...")
+        programs = uses_programs(c.config.reward for c in study.cells
+                                 if engine_for(c.config) == "compiled")
         t0 = time.perf_counter()
-        self._warm([n["NodeID"] for n in nodes])
+        self._warm([n["NodeID"] for n in nodes], programs)
         dt = time.perf_counter() - t0
         say(f"cartpos study: engine ready on {len(nodes)} node(s) in {dt:.1f} s")
         return dt
 
-    def _warm(self, nodes: list[str]) -> None:
+    def _warm(self, nodes: list[str], programs: bool) -> None:
         """Load the engine in one worker on each of ``nodes``, at once; wait for them."""
         from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
         task = self._ray.remote(warm_worker)
         refs = [task.options(**self._options(), scheduling_strategy=
-                             NodeAffinitySchedulingStrategy(node, soft=False)).remote()
+                             NodeAffinitySchedulingStrategy(node, soft=False)).remote(programs)
                 for node in nodes]
         for ref in refs:
             try:

@@ -25,6 +25,7 @@ import numpy as np
 from cartpos.config import TrainConfig
 from cartpos.engine.batch import check_engine_config
 from cartpos.errors import ConfigError
+from cartpos.rewards import reward_kind
 from cartpos.study.measure import run_row
 from cartpos.study.spec import Cell, Study
 from cartpos.study.store import Row, Store, open_writer
@@ -202,15 +203,23 @@ def needs_engine(study: Study) -> bool:
     return any(engine_for(c.config) == "compiled" for c in study.cells)
 
 
-def load_engine() -> float:
+def uses_programs(rewards: Iterable[str]) -> bool:
+    """Whether any of these reward specs is an expression (the engine's program kernels)."""
+    return any(reward_kind(r) == "expression" for r in rewards)
+
+
+def load_engine(programs: bool = False) -> float:
     """Load (or compile, on first use) the compiled engine in this process; returns seconds.
 
-    Trains one tiny run, which loads every kernel a study run needs from numba's cache (or
-    compiles and caches them); later calls in the same process cost about a millisecond.
+    :func:`cartpos.engine.ensure_compiled` loads the training kernels (with their
+    specialisation for reward expressions if ``programs``), saying so on stderr only when it
+    compiles; one tiny run then loads the rest from numba's cache. Later calls in the same
+    process cost about a millisecond.
     """
-    from cartpos.engine import train_batch
+    from cartpos.engine import ensure_compiled, train_batch
 
     t0 = time.perf_counter()
+    ensure_compiled(programs=programs)
     train_batch([TrainConfig(samples=1, rounds=1, steps=2)], keep_samples=(1,),
                 eval_carts=np.array([[-1.0, 10.0]]))
     return time.perf_counter() - t0
@@ -219,12 +228,13 @@ def load_engine() -> float:
 def warm_up(study: Study, say: Callable[[str], None]) -> float:
     """Load (or compile, on first use) the compiled engine before any progress bar starts.
 
-    Trains one tiny run; returns the seconds it took. Does nothing if no cell needs the engine.
+    Returns the seconds it took. Does nothing if no cell needs the engine.
     """
     if not needs_engine(study):
         return 0.0
-    say("cartpos study: loading the training engine (compiled on first use, about 30 s)...")
-    dt = load_engine()
+    say("cartpos study: loading the training engine ...")
+    dt = load_engine(uses_programs(c.config.reward for c in study.cells
+                                   if engine_for(c.config) == "compiled"))
     say(f"cartpos study: engine ready in {dt:.1f} s")
     return dt
 

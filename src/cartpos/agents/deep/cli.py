@@ -44,10 +44,11 @@ def deep_config_from_args(args, seed: int = 0) -> DeepConfig:
 
 def run_cli(args) -> int:
     """``cartpos train --agent dqn|ppo|sac|td3``: train, then print/save the run record."""
+    import contextlib
     import sys
 
-    from cartpos.cli.common import print_json
-    from cartpos.io import check_writable_dir, output_dir, write_json
+    from cartpos.cli.common import out_option, print_json
+    from cartpos.io import claim_output, output_dir, write_json
 
     check_choice("agent", args.agent, ("tabular", *ALGOS))
     if getattr(args, "seeds", None) is not None:
@@ -57,15 +58,15 @@ def run_cli(args) -> int:
     if seed < 0:
         raise ConfigError(f"--seed must be >= 0, got {seed}")
     config = deep_config_from_args(args, seed)
-    if args.out is not None:
-        check_writable_dir(args.out)
-    if not args.out and not args.json:
+    out = out_option(args.out)
+    if out is None and not args.json:
         raise ConfigError("nothing to do: give --out DIR and/or --json")
-    result = train_deep(config)
-    record = result.record()
-    if args.out:
-        with output_dir(args.out) as stage:
-            write_json(stage / "run.json", record)
+    with claim_output(out) if out is not None else contextlib.nullcontext():
+        result = train_deep(config)
+        record = result.record()
+        if out is not None:
+            with output_dir(out) as stage:
+                write_json(stage / "run.json", record)
     if args.json:
         print_json(record)
     else:
