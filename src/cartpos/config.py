@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from cartpos.agents.keying import Keying, parse_keying
 from cartpos.agents.schedules import SCHEDULES
-from cartpos.dynamics import INTEGRATORS, CartFields, check_stable
+from cartpos.dynamics import DEFAULT_INTEGRATOR, INTEGRATORS, CartFields, check_stable
 from cartpos.errors import CartposError, ConfigError, ParameterError, check_choice
 from cartpos.resources import check_memory
 from cartpos.rewards import canonical_reward
@@ -123,7 +123,7 @@ class TrainConfig(CartFields, Record):
     """
 
     reward: str = "sparse"
-    integrator: str = "paper-code"
+    integrator: str = DEFAULT_INTEGRATOR
     lr: float = 0.05
     gamma: float = 0.9
     epsilon0: float = 1.0

@@ -32,6 +32,11 @@ from cartpos.validate import as_float
 INTEGRATORS: tuple[str, ...] = ("euler", "semi-implicit", "exact", "paper-code")
 """Names of the integrators, in the order of their integer codes used by the engine."""
 
+DEFAULT_INTEGRATOR = "euler"
+"""The integrator of every command, config and env unless one is named: forward Euler, the
+method the paper's text states (its proportional-controller figures match it). The paper's
+Q-learning figures need ``paper-code`` instead (see the dynamics finding in DEVELOPERS.md)."""
+
 
 def integrator_code(name: str) -> int:
     """Return the integer code of integrator ``name`` (its index in :data:`INTEGRATORS`)."""

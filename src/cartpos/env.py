@@ -22,6 +22,7 @@ from gymnasium import logger, spaces
 from cartpos.agents.keying import OBSERVATIONS
 from cartpos.config import voltage_grid
 from cartpos.dynamics import (
+    DEFAULT_INTEGRATOR,
     CartFields,
     CartParams,
     advance,
@@ -109,7 +110,7 @@ class EnvSettings(CartFields):
     """
 
     reward: str = "sparse"
-    integrator: str = "euler"
+    integrator: str = DEFAULT_INTEGRATOR
     horizon: int | None = None
     voltages: tuple[float, ...] | None = None
     observation: str = "position"
@@ -367,7 +368,8 @@ class CartPositionEnv(gym.Env):
 
     metadata: ClassVar[dict] = {"render_modes": list(RENDER_MODES), "render_fps": 5}
 
-    def __init__(self, reward: str = "sparse", integrator: str = "euler", **kwargs: Any) -> None:
+    def __init__(self, reward: str = "sparse", integrator: str = DEFAULT_INTEGRATOR,
+                 **kwargs: Any) -> None:
         super().__init__()
         s = EnvSettings.from_kwargs(reward=reward, integrator=integrator, **kwargs)
         self.settings = s

@@ -7,7 +7,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cartpos.dynamics import CartParams, advance, check_stable, integrator_code
+from cartpos.dynamics import (
+    DEFAULT_INTEGRATOR,
+    CartParams,
+    advance,
+    check_stable,
+    integrator_code,
+)
 from cartpos.errors import ParameterError, RewardError
 from cartpos.finite import REWARD, STATE, rollout_where, transition_error
 from cartpos.rewards import TransitionFn, canonical_reward, transition_reward
@@ -22,7 +28,7 @@ Policy = Callable[[float, float, int], float]
 def rollout(
     policy: Policy,
     params: CartParams,
-    integrator: str = "euler",
+    integrator: str = DEFAULT_INTEGRATOR,
     steps: int = 50,
     *,
     reward: TransitionFn | str | None = None,

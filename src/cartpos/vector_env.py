@@ -40,7 +40,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from cartpos.dynamics import advance
+from cartpos.dynamics import DEFAULT_INTEGRATOR, advance
 from cartpos.env import RENDER_MODES, EnvSettings, render_ansi, render_rgb
 from cartpos.errors import ConfigError
 from cartpos.validate import as_int
@@ -99,7 +99,7 @@ class CartPositionVectorEnv(VectorEnv):
         self,
         num_envs: int = 1,
         reward: str = "sparse",
-        integrator: str = "euler",
+        integrator: str = DEFAULT_INTEGRATOR,
         *,
         max_episode_steps: int | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,

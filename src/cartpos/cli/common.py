@@ -15,7 +15,7 @@ from pathlib import Path
 
 from cartpos import validate
 from cartpos.config import TrainConfig, grid_spec, parse_voltages
-from cartpos.dynamics import CART_FIELDS, INTEGRATORS, CartParams
+from cartpos.dynamics import CART_FIELDS, DEFAULT_INTEGRATOR, INTEGRATORS, CartParams
 from cartpos.errors import CartposError, ConfigError
 from cartpos.io import check_out_path, dumps
 from cartpos.rewards import EXPR_PREFIX
@@ -26,11 +26,12 @@ USER_CODE_NOTE = ("a module:function reward is imported, which runs that module'
 """Said in ``--help`` wherever a reward may name a module."""
 
 
-def add_cart_args(p: argparse.ArgumentParser, *, integrator: str = "euler") -> None:
+def add_cart_args(p: argparse.ArgumentParser) -> None:
     """Add ``--integrator`` and the cart parameters (defaults: the paper's)."""
     g = p.add_argument_group("cart")
-    g.add_argument("--integrator", default=integrator,
-                   help=f"one of {', '.join(INTEGRATORS)} (default {integrator})")
+    g.add_argument("--integrator", default=DEFAULT_INTEGRATOR,
+                   help=f"one of {', '.join(INTEGRATORS)} (default {DEFAULT_INTEGRATOR}, the "
+                        "paper's text; its Q-learning figures need paper-code)")
     g.add_argument("--alpha", type=float, default=-1.0, help="velocity coefficient, 1/s (-1)")
     g.add_argument("--beta", type=float, default=10.0, help="voltage gain, m/(s^2 V) (10)")
     g.add_argument("--target", type=float, default=10.0, help="target position r, m (10)")

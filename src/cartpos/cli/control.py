@@ -29,7 +29,7 @@ CONTROLLERS: dict[str, object] = {}
 def add_parser(sub) -> None:
     """Register the ``control`` subcommand."""
     p = sub.add_parser("control", help="run a classical controller", description=__doc__)
-    add_cart_args(p, integrator="euler")
+    add_cart_args(p)
     p.add_argument("--controller", default="p", help="p (the paper's), pd or lqr")
     p.add_argument("--kp", type=float, default=None,
                    help="proportional gain, V/m (p: 0.2; pd: with --kd, else default tuning)")

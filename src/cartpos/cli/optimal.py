@@ -18,7 +18,7 @@ def add_parser(sub) -> None:
     """Register the ``optimal`` subcommand."""
     p = sub.add_parser("optimal", help="the exact optimum of the task (min time, best reward)",
                        description=__doc__)
-    add_cart_args(p, integrator="euler")
+    add_cart_args(p)
     p.add_argument("--voltages", default="-5:5:1",
                    help="voltage set: LO:HI:STEP, step:S or a comma list (-5:5:1)")
     p.add_argument("--steps", type=int, default=50, help="horizon, steps (50)")

@@ -55,7 +55,7 @@ def add_parser(sub) -> None:
     """Register the ``train`` subcommand."""
     p = sub.add_parser("train", help="train a Q-learning agent (the paper's protocol)",
                        description=__doc__)
-    add_cart_args(p, integrator="paper-code")
+    add_cart_args(p)
     add_agent_args(p)
     g = p.add_mutually_exclusive_group()
     g.add_argument("--seed", type=int, default=None, help="root seed, 0 .. 2**63-1 (0)")

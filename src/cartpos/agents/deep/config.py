@@ -8,7 +8,13 @@ from typing import Any, ClassVar
 
 from cartpos.agents.keying import OBSERVATIONS
 from cartpos.config import voltage_grid
-from cartpos.dynamics import CART_FIELDS, INTEGRATORS, CartFields, check_stable
+from cartpos.dynamics import (
+    CART_FIELDS,
+    DEFAULT_INTEGRATOR,
+    INTEGRATORS,
+    CartFields,
+    check_stable,
+)
 from cartpos.errors import ConfigError, check_choice
 from cartpos.rewards import canonical_reward
 from cartpos.validate import Record, as_float, as_int, as_voltages
@@ -104,7 +110,7 @@ class DeepConfig(CartFields, Record):
 
     algo: str = "dqn"
     reward: str = "sparse"
-    integrator: str = "paper-code"
+    integrator: str = DEFAULT_INTEGRATOR
     horizon: int = 50
     observation: str = "position"
     voltages: tuple[float, ...] = voltage_grid()
