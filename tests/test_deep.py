@@ -53,7 +53,7 @@ def test_observation_scaling_and_env():
     s = ObservationScaler(DeepConfig(observation="position-velocity"))
     assert s([10.0, 0.0]).tolist() == [0.0, 0.0]
     np.testing.assert_allclose(s([40.0, 150.0]), [1.0, 1.0])  # L = 30 m, L / dt = 150 m/s
-    env = make_env(DeepConfig())
+    env = make_env(DeepConfig(integrator="paper-code"))
     obs, _ = env.reset(seed=0)
     assert obs.dtype == np.float32 and obs.tolist() == pytest.approx([-1 / 3])
     obs, r, *_ = env.step(10)  # +5 V on paper-code: exactly at r
@@ -61,7 +61,7 @@ def test_observation_scaling_and_env():
 
 
 def test_random_baseline_is_poor_and_deterministic():
-    c = DeepConfig()
+    c = DeepConfig(integrator="paper-code")
     a, b = random_baseline(c, episodes=10, seed=1), random_baseline(c, episodes=10, seed=1)
     assert a.tolist() == b.tolist() and a.size == 10
     assert a.mean() < 25.0  # the optimum is 250
@@ -71,7 +71,7 @@ def test_random_baseline_is_poor_and_deterministic():
 def test_dqn_learns_the_easy_task():
     pytest.importorskip("stable_baselines3")
     # paper-code, alpha = -1: +5 V reaches x = r in one step, then 0 V holds it (reward 250)
-    c = DeepConfig(total_timesteps=3000, seed=0)
+    c = DeepConfig(total_timesteps=3000, seed=0, integrator="paper-code")
     state = np.random.get_state()[1].copy()  # noqa: NPY002
     res = train_dqn(c)
     assert (np.random.get_state()[1] == state).all()  # noqa: NPY002 (restored)
@@ -200,7 +200,7 @@ def test_ppo_learns_the_easy_task_on_several_envs():
     from cartpos.agents.deep import train_ppo
 
     c = DeepConfig.for_algo("ppo", total_timesteps=4096, n_envs=8, n_steps=64,
-                            learning_rate=1e-3, seed=0)
+                            learning_rate=1e-3, seed=0, integrator="paper-code")
     res = train_ppo(c)
     assert res.config.algo == "ppo" and res.model.n_envs == 8
     assert set(res.greedy.voltages.tolist()) <= set(c.voltages)

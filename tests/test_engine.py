@@ -214,8 +214,8 @@ def test_batch_errors():
         train_batch([TrainConfig(**SMALL)], keep_samples=(2, 2))
     with pytest.raises(ConfigError, match=r"shape \(n, 2\)"):
         train_batch([TrainConfig(**SMALL)], eval_carts=np.zeros((2, 3)))
-    with pytest.raises(UnstableStepError, match="paper-code"):
-        train_batch([TrainConfig(**SMALL)], eval_carts=[[-2.5, 10.0]])
+    with pytest.raises(UnstableStepError, match="paper-code"):  # |1 + alpha| = 1.5 > 1
+        train_batch([TrainConfig(**SMALL, integrator="paper-code")], eval_carts=[[-2.5, 10.0]])
     with pytest.raises(ConfigError, match="threads"):
         train_batch([TrainConfig(**SMALL)], threads=0)
     with pytest.raises(ConfigError, match="expected a TrainConfig"):

@@ -59,7 +59,7 @@ def test_engine_choice():
 
 
 def test_study_on_the_papers_cart_is_deterministic():
-    base = TrainConfig()
+    base = TrainConfig(integrator="paper-code")
     a = finer_voltage_study((1.0, 0.1), seeds=2, runs=("R3",), engine="reference", base=base)
     again = train_runs([base.replace(voltages=voltage_grid(5.0, 0.1), seed=1)],
                        engine="reference")

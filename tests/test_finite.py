@@ -37,7 +37,7 @@ def errors_of(config: TrainConfig) -> list[str]:
 
 
 @pytest.mark.parametrize("config, match", [
-    (TrainConfig(beta=1e308, **SMALL),
+    (TrainConfig(beta=1e308, integrator="paper-code", **SMALL),  # v_next = beta V: inf
      r"^the cart state is not finite after the step x=0 m, v=0 m/s, V=-?\d V -> x_next=-?inf m,"
      r" v_next=-?inf m/s \(training seed 0, sample 1, round 1, step 1\); the cart parameters"),
     (TrainConfig(reward="expr:x_next if x_next < 14 else 0/0", seed=1, **SMALL),

@@ -38,7 +38,8 @@ def test_paper_protocol_bounds():
 
 
 def test_first_sample_is_random_and_mostly_leaves_bounds_fast():
-    r = train_reference(TrainConfig(reward="quadratic", seed=0))
+    # the paper's sample 1 (claim 5): its carts leave the bounds within 10 steps (paper-code)
+    r = train_reference(TrainConfig(reward="quadratic", integrator="paper-code", seed=0))
     first = r.round_lengths[:30]
     assert np.median(first) <= 10
 
@@ -46,7 +47,8 @@ def test_first_sample_is_random_and_mostly_leaves_bounds_fast():
 def test_q_update_by_hand_one_step():
     # eps0 = 0: greedy from the start; action 0 (V=-5) from x=0 under paper-code goes to -10
     # (inside the closed bounds), then -20: out of bounds, terminal, no bootstrap.
-    cfg = TrainConfig(reward="quadratic", epsilon0=0.0, samples=1, rounds=1, steps=5)
+    cfg = TrainConfig(reward="quadratic", integrator="paper-code", epsilon0=0.0, samples=1,
+                      rounds=1, steps=5)
     r = train_reference(cfg)
     assert r.positions[0, :3].tolist() == [0.0, -10.0, -20.0]
     assert r.round_lengths[0] == 2
@@ -58,8 +60,9 @@ def test_q_update_by_hand_one_step():
 
 
 def test_truncation_bootstraps():
-    # one step per round, greedy: reach x=-10 (inside), truncated, so bootstrap from it
-    cfg = TrainConfig(reward="sparse", epsilon0=0.0, samples=1, rounds=2, steps=1, gamma=0.5)
+    # one step per round, greedy: reach x=-10 (inside, paper-code), truncated, so bootstrap
+    cfg = TrainConfig(reward="sparse", integrator="paper-code", epsilon0=0.0, samples=1,
+                      rounds=2, steps=1, gamma=0.5)
     r = train_reference(cfg)
     assert r.round_lengths.tolist() == [1, 1]
     # first update 0 (sparse reward 0 at -10); second the same: Q stays 0 but rows exist

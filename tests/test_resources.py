@@ -41,19 +41,20 @@ def test_parse_size_and_the_limit_from_the_environment(monkeypatch):
 
 def test_state_bound_is_the_lattice_of_paper_code(capsys):
     # paper-code, alpha = -1: x moves by dt beta V, a lattice of 2 m over [-10, 20]: 16 points
-    assert state_bound(TrainConfig()) == 16
-    assert state_bound(TrainConfig(dt=0.1, reward="tent")) == 31
-    assert state_bound(TrainConfig(voltages=parse_voltages("step:0.5"))) == 31
-    assert state_bound(TrainConfig(integrator="euler")) == TrainConfig().max_steps + 1
-    assert state_bound(TrainConfig(state="bins:0.5")) == 62
-    assert state_bound(TrainConfig(alpha=-0.5)) == TrainConfig().max_steps + 1
+    paper = TrainConfig(integrator="paper-code")
+    assert state_bound(paper) == 16
+    assert state_bound(paper.replace(dt=0.1, reward="tent")) == 31
+    assert state_bound(paper.replace(voltages=parse_voltages("step:0.5"))) == 31
+    assert state_bound(paper.replace(integrator="euler")) == paper.max_steps + 1
+    assert state_bound(paper.replace(state="bins:0.5")) == 62
+    assert state_bound(paper.replace(alpha=-0.5)) == paper.max_steps + 1
     # and a trained run stays within it
-    code = main(["train", "--seed", "2", "--json", *TINY])
+    code = main(["train", "--seed", "2", "--json", "--integrator", "paper-code", *TINY])
     assert code == 0 and json.loads(capsys.readouterr().out)["n_states"] <= 16
 
 
 def test_seeds_memory_grows_only_by_the_summary_numbers():
-    c = TrainConfig()
+    c = TrainConfig(integrator="paper-code")  # the lattice: a Q-table of 16 rows
     small = train_memory(c, "fast", runs=1000, chunk=256, threads=2)
     large = train_memory(c, "fast", runs=1_000_000, chunk=256, threads=2)
     assert large - small == 200 * (1_000_000 - 1000)
@@ -103,6 +104,6 @@ def test_human_output_of_train_and_control(capsys):
     out, err = capsys.readouterr()
     assert len(out.splitlines()) == 8
     assert "None" not in err and "median [95% interval] over runs:" in err
-    assert "trained R3 (sparse) with paper-code, dt 0.2 s, seeds 0:8 (8 runs" in err
+    assert "trained R3 (sparse) with euler, dt 0.2 s, seeds 0:8 (8 runs" in err
     assert main(["train", "--seed", "0", "--json", *TINY]) == 0
     capsys.readouterr()

@@ -202,8 +202,9 @@ def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
 @pytest.mark.parametrize("engine", [[], ["--engine", "reference"]])
 def test_user_reward_failures_are_one_line_exit_2(capsys, tmp_path, reward, message, engine):
     out = tmp_path / "out"
+    # the messages quote the trial step from rest at 0 with V = -5 under paper-code
     code, stdout, err = run_cli(capsys, "--reward", reward, "--seed", "0", *engine,
-                                "--out", str(out))
+                                "--integrator", "paper-code", "--out", str(out))
     assert code == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
