@@ -219,7 +219,7 @@ def test_cli_optimal_json(capsys):
 def test_cli_optimal_human(capsys):
     assert main(["optimal", "--integrator", "euler", "--no-timings"]) == 0
     text = capsys.readouterr().out
-    assert "integrator euler, dt 0.2 s, horizon 50 steps (10 s)" in text
+    assert "task with euler (default), dt 0.2 s, horizon 50 steps (10 s)" in text
     assert "rest exactly at the target (v = 0): 6 steps (1.2 s), proven" in text
     assert "R3 sparse: 230 points, proven" in text
     assert "None" not in text and "{" not in text and "solver results, not proven" in text

@@ -95,15 +95,15 @@ def test_words_not_python_values():
 def test_human_output_of_train_and_control(capsys):
     assert main(["control", "--kp", "0.2"]) == 0
     out = capsys.readouterr().out
-    assert out == ("p controller (kp 0.2 V/m), euler, dt 0.2 s, 50 steps: within r ± 1 m from "
-                   "step 36 (7.2 s) (paper's count 35); no steady state within 50 steps; final "
-                   "x 9.912 m\n")
+    assert out == ("p controller (kp 0.2 V/m) with euler (default), dt 0.2 s, 50 steps: within "
+                   "r ± 1 m from step 36 (7.2 s) (paper's count 35); no steady state within 50 "
+                   "steps; final x 9.912 m\n")
     assert main(["train", "--seeds", "0:8", "--out", "/dev/null/x", *TINY]) == 2
     capsys.readouterr()
     assert main(["train", "--seeds", "0:8", "--jsonl", *TINY]) == 0
     out, err = capsys.readouterr()
     assert len(out.splitlines()) == 8
     assert "None" not in err and "median [95% interval] over runs:" in err
-    assert "trained R3 (sparse) with euler, dt 0.2 s, seeds 0:8 (8 runs" in err
+    assert "trained R3 (sparse) with euler (default), dt 0.2 s, seeds 0:8 (8 runs" in err
     assert main(["train", "--seed", "0", "--json", *TINY]) == 0
     capsys.readouterr()

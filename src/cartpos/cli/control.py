@@ -12,9 +12,9 @@ from cartpos.cli.common import (
     print_json,
     voltages_option,
 )
-from cartpos.cli.words import describe_rollout, num
+from cartpos.cli.words import describe_rollout, num, physics_words
 from cartpos.control import DEFAULT_CLIP, PController, PDController, lqr_default, pd_default
-from cartpos.dynamics import check_stable
+from cartpos.dynamics import INTEGRATORS, check_stable
 from cartpos.errors import ConfigError, check_choice
 from cartpos.metrics import rollout_metrics
 from cartpos.resources import check_memory, rollout_memory
@@ -110,8 +110,7 @@ def run(args: argparse.Namespace) -> int:
     if band < 0:
         raise ConfigError(f"--band must be >= 0 m, got {args.band!r}")
     params = cart_from_args(args)
-    check_choice("integrator", args.integrator, ("euler", "semi-implicit", "exact",
-                                                  "paper-code"))
+    check_choice("integrator", args.integrator, INTEGRATORS)
     check_stable(args.integrator, params)
     ctrl = build_controller(args, params)
     reward = transition_reward(args.reward) if args.reward is not None else None
@@ -129,8 +128,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"{_controller_words(args.controller, out['gains'])}, {args.integrator}, dt "
-              f"{num(params.dt, 's')}, {args.steps:,} steps: "
+        print(f"{_controller_words(args.controller, out['gains'])} "
+              f"{physics_words(args.integrator, params.dt)}, {args.steps:,} steps: "
               f"{describe_rollout(metrics, args.steps, band=band)}; final x "
               f"{num(float(ro.positions[-1]), 'm')}")
     return 0

@@ -6,6 +6,7 @@ import argparse
 from itertools import pairwise
 
 from cartpos.cli.common import add_cart_args, cart_from_args, print_json
+from cartpos.cli.words import physics_words
 from cartpos.config import parse_voltages
 from cartpos.errors import ConfigError
 from cartpos.validate import as_int, as_voltages
@@ -66,7 +67,7 @@ def human(out: dict) -> list[str]:
     s = out["settings"]
     c, dt, n = s["cart"], s["cart"]["dt"], s["steps"]
     lines = [
-        f"optimum of the cart task, integrator {s['integrator']}, dt {_num(dt)} s, "
+        f"optimum of the cart task {physics_words(s['integrator'], dt)}, "
         f"horizon {n} steps ({_num(s['horizon_s'])} s)",
         f"  cart: alpha {_num(c['alpha'])} 1/s, beta {_num(c['beta'])} m/(s² V), target "
         f"{_num(c['target'])} m, track [{_num(c['x_min'])}, {_num(c['x_max'])}] m, start at "
@@ -115,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
                           continuous=not args.no_continuous, timings=not args.no_timings,
                           paper_settings=args.paper_settings)
     if args.json:
-        print_json(out)
+        print_json({"integrator": args.integrator, **out})
     else:
         print("\n".join(human(out)))
     return 0

@@ -90,9 +90,17 @@ def run(args: argparse.Namespace) -> int:
         res = run_study(study, store, backend=backend, chunk_size=args.chunk_size,
                         progress=not args.no_progress, engine=args.engine)
     where = "" if backend is None else f" on {backend.nodes_used()} Ray node(s)"
-    sys.stdout.write(f"study {study.name}: {res.total} runs in {res.store} ({res.new} new in "
-                     f"{res.chunks} chunks{where}, {res.seconds:.1f} s)\n")
+    sys.stdout.write(f"study {study.name} ({_integrators(study)}): {res.total} runs in "
+                     f"{res.store} ({res.new} new in {res.chunks} chunks{where}, "
+                     f"{res.seconds:.1f} s)\n")
     return 0
+
+
+def _integrators(study) -> str:
+    """``"integrators paper-code, euler"``: what the study's runs are integrated with."""
+    from cartpos.study.spec import describe_integrators
+
+    return describe_integrators(study.integrators)
 
 
 def status_record(study, store_path: Path) -> dict:
@@ -110,13 +118,15 @@ def status_record(study, store_path: Path) -> dict:
             store.close()
     arms = []
     for arm in study.arms:
-        cells = [{"stratum": c.stratum, "config_id": c.config_id,
-                  "done": counts.get(c.config_id, 0)} for c in study.arm_cells(arm)]
+        cells = [{"stratum": c.stratum, "integrator": c.config.integrator,
+                  "config_id": c.config_id, "done": counts.get(c.config_id, 0)}
+                 for c in study.arm_cells(arm)]
         total = len(cells) * len(study.seeds)
         done = sum(c["done"] for c in cells)
         arms.append({"arm": arm, "done": done, "missing": total - done, "cells": cells})
     done = sum(a["done"] for a in arms)
     return {"study": study.name, "store": str(store_path), "exists": store_path.exists(),
+            "integrators": list(study.integrators),
             "seeds": [study.seeds.start, study.seeds.stop], "done": done,
             "missing": study.n_runs - done, "total": study.n_runs, "arms": arms}
 
@@ -133,7 +143,7 @@ def status(args: argparse.Namespace) -> int:
     where = str(store) if rec["exists"] else f"{store} (not created yet)"
     lines = [f"study {study.name}: {rec['done']} of {rec['total']} runs done, "
              f"{rec['missing']} missing (seeds {study.seeds.start}..{study.seeds.stop - 1}; "
-             f"store {where})"]
+             f"{_integrators(study)}; store {where})"]
     width = max(len(a["arm"]) for a in rec["arms"])
     for a in rec["arms"]:
         lines.append(f"  {a['arm']:<{width}}  {a['done']:>7} done  {a['missing']:>7} missing")
@@ -148,9 +158,9 @@ def report(args: argparse.Namespace) -> int:
     study, store = _load(args)
     out = Path(args.out) if args.out else Path("results") / f"{study.name}-report"
     res = write_report(study, store, out)
-    sys.stdout.write(f"study {study.name}: report of {res['runs']['done']} of "
-                     f"{res['runs']['total']} runs in {out}/report.md (and report.html, "
-                     "report.json, figures/)\n")
+    sys.stdout.write(f"study {study.name} ({_integrators(study)}): report of "
+                     f"{res['runs']['done']} of {res['runs']['total']} runs in {out}/report.md "
+                     "(and report.html, report.json, figures/)\n")
     return 0
 
 
@@ -161,5 +171,5 @@ def export(args: argparse.Namespace) -> int:
     study, store = _load(args)
     out = Path(args.out) if args.out else Path("results") / f"{study.name}.{args.format}"
     path = do_export(study, store, args.format, out)
-    sys.stdout.write(f"study {study.name}: wrote {path}\n")
+    sys.stdout.write(f"study {study.name} ({_integrators(study)}): wrote {path}\n")
     return 0

@@ -34,7 +34,14 @@ from cartpos.cli.common import (
     seed_option,
     seed_range,
 )
-from cartpos.cli.words import describe_rollout, plural, rate, reward_label, summary_lines
+from cartpos.cli.words import (
+    describe_rollout,
+    physics_words,
+    plural,
+    rate,
+    reward_label,
+    summary_lines,
+)
 from cartpos.config import TrainConfig
 from cartpos.errors import ConfigError
 from cartpos.experiment import ENGINES, SINGLE_RUN_FILES, run_record, save_run, train
@@ -184,7 +191,7 @@ def run_one(args: argparse.Namespace, config: TrainConfig, engine: str) -> int:
     finally:
         bar.close()
     elapsed = time.perf_counter() - t0
-    record = run_record(result)
+    record = {"integrator": config.integrator, **run_record(result)}
     if args.out:
         save_run(result, args.out, record)
     if args.json:
@@ -192,7 +199,7 @@ def run_one(args: argparse.Namespace, config: TrainConfig, engine: str) -> int:
         return 0
     m = record["greedy"]["metrics"]
     lines = [
-        f"trained {reward_label(config.reward)} with {config.integrator}, dt {config.dt:g} s, "
+        f"trained {reward_label(config.reward)} {physics_words(config.integrator, config.dt)}, "
         f"seed {config.seed}, engine {engine}: {result.total_steps:,} steps in "
         f"{elapsed:.3g} s, {record['n_states']:,} states",
         f"  average reward of sample {config.samples}: {result.learning_curve[-1]:.4g}"
@@ -291,18 +298,20 @@ def _greedy_frame(seeds, greedy: list) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True)
 
 
-def _jsonl_record(config_id: str, row: dict, run: dict) -> dict:
+def _jsonl_record(config: TrainConfig, config_id: str, row: dict, run: dict) -> dict:
     g = run["greedy"]
-    return {"config_id": config_id, **row, "learning_curve": run["curve"],
+    return {"integrator": config.integrator, "config_id": config_id, **row,
+            "learning_curve": run["curve"],
             "greedy": {"positions": g.positions, "velocities": g.velocities,
                        "voltages": g.voltages, "rewards": g.rewards}}
 
 
 def seeds_summary(config: TrainConfig, seeds: range, engine: str, table: dict) -> dict:
-    """The ``--seeds`` summary: base config, seeds, work and each metric's median [95%]."""
+    """The ``--seeds`` summary: integrator, base config, seeds, work, each metric's median [95%]."""
     base = config.to_dict()
     base.pop("seed")
     return {
+        "integrator": config.integrator,
         "config": base,
         "engine": engine,
         "seeds": {"first": seeds.start, "last": seeds.stop - 1, "count": len(seeds)},
@@ -345,7 +354,7 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
                     files[name].write(csv_text(frame, header=header).encode("utf-8"))
             if args.jsonl:
                 for row, r in zip(rows, runs, strict=True):
-                    print_json(_jsonl_record(config_id, row, r), indent=None)
+                    print_json(_jsonl_record(config, config_id, row, r), indent=None)
                 sys.stdout.flush()
         summary = seeds_summary(config, seeds, engine, table)
         if args.out:
@@ -355,8 +364,8 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
     if args.json:
         print_json({**summary, "elapsed_s": elapsed, "steps_per_s": steps_per_s})
         return 0
-    head = (f"trained {reward_label(config.reward)} with {config.integrator}, dt "
-            f"{config.dt:g} s, seeds {seeds.start}:{seeds.stop} ({n:,} runs, engine {engine}): "
+    head = (f"trained {reward_label(config.reward)} {physics_words(config.integrator, config.dt)}"
+            f", seeds {seeds.start}:{seeds.stop} ({n:,} runs, engine {engine}): "
             f"{summary['total_steps']:,} steps in {elapsed:.3g} s ({rate(steps_per_s, 'steps/s')})")
     lines = [head, *summary_lines(summary["metrics"], n)]
     if args.out:

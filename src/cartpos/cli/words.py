@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from cartpos.dynamics import DEFAULT_INTEGRATOR
 from cartpos.rewards import PAPER_NAMES
 
 
@@ -28,6 +29,16 @@ def plural(n: int, word: str) -> str:
 def reward_label(reward: str) -> str:
     """``"R3 (sparse)"`` for a built-in reward, else the spec itself."""
     return f"{PAPER_NAMES[reward]} ({reward})" if reward in PAPER_NAMES else reward
+
+
+def integrator_label(name: str) -> str:
+    """``"euler (default)"`` for :data:`cartpos.dynamics.DEFAULT_INTEGRATOR`, else ``name``."""
+    return f"{name} (default)" if name == DEFAULT_INTEGRATOR else name
+
+
+def physics_words(integrator: str, dt: float) -> str:
+    """``"with euler (default), dt 0.2 s"``: the physics a command used, in its output."""
+    return f"with {integrator_label(integrator)}, dt {num(dt, 's')}"
 
 
 def describe_rollout(m: dict, steps: int, band: float = 1.0) -> str:

@@ -34,7 +34,7 @@ from cartpos.rewards import PAPER_NAMES
 from cartpos.study import compare, plots
 from cartpos.study.optimum import best_total
 from cartpos.study.results import CellRuns, load_cells
-from cartpos.study.spec import Study, describe_config
+from cartpos.study.spec import Study, describe_config, describe_integrators
 from cartpos.study.store import open_reader
 
 OPT_TOL = 1e-9
@@ -110,7 +110,8 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
         for c in acells:
             r = cells[c.config_id]
             entry["cells"].append({
-                "stratum": c.stratum, "config_id": c.config_id, "runs": len(r),
+                "stratum": c.stratum, "integrator": c.config.integrator,
+                "config_id": c.config_id, "runs": len(r),
                 "config": describe_config(c.config), "reward": reward_label(c.config.reward),
                 "optimum": optima[c.config_id]})
         for k, m in enumerate(METRICS):
@@ -162,6 +163,7 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
                                  taus).tolist() for arm in study.arms}}
     done = sum(len(r) for r in cells.values())
     return {"study": study.name, "title": study.title, "source": study.source,
+            "integrators": list(study.integrators),
             "seeds": [study.seeds.start, study.seeds.stop], "strata": list(study.strata_keys),
             "runs": {"done": done, "total": study.n_runs},
             "metrics": [{"key": m.key, "label": m.label, "unit": m.unit,
@@ -204,7 +206,8 @@ def markdown(res: dict, figures: dict[str, str], store: str) -> str:
     runs = res["runs"]
     lines = [f"# Study `{res['study']}`: {res['title']}", "",
              f"From `{res['source']}`, store `{store}`: {runs['done']} of {runs['total']} runs "
-             f"(seeds {res['seeds'][0]}..{res['seeds'][1] - 1}). Every number below comes from "
+             f"(seeds {res['seeds'][0]}..{res['seeds'][1] - 1}; "
+             f"{describe_integrators(res['integrators'])}). Every number below comes from "
              "the stored runs; intervals are 95% stratified bootstrap intervals "
              f"({res['n_boot']} resamples"
              + (f", strata: {', '.join(res['strata'])}" if res["strata"] else
@@ -216,10 +219,11 @@ def markdown(res: dict, figures: dict[str, str], store: str) -> str:
     rows = []
     for a in res["arms"]:
         for c in a["cells"]:
-            rows.append([a["label"], c["stratum"] or "–", c["reward"], c["config"],
-                         str(c["runs"]), _optimum_text(c["optimum"]), f"`{c['config_id']}`"])
-    lines += _table(["arm", "stratum", "reward", "config (vs the paper's defaults)", "runs",
-                     "optimum (best greedy total)", "config id"], rows)
+            rows.append([a["label"], c["stratum"] or "–", c["reward"], c["integrator"],
+                         c["config"], str(c["runs"]), _optimum_text(c["optimum"]),
+                         f"`{c['config_id']}`"])
+    lines += _table(["arm", "stratum", "reward", "integrator", "config (vs the paper's defaults)",
+                     "runs", "optimum (best greedy total)", "config id"], rows)
     lines += ["## Per arm: median and IQM", "",
               "Rewards are in each arm's own reward units: compare them only between arms "
               "with the same reward. The criteria and the shares compare across rewards. "

@@ -47,6 +47,7 @@ import itertools
 import math
 import re
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
@@ -172,6 +173,11 @@ class Study:
     def n_runs(self) -> int:
         """Number of runs: cells times seeds."""
         return len(self.cells) * len(self.seeds)
+
+    @property
+    def integrators(self) -> tuple[str, ...]:
+        """The integrators of its cells, each once, in the order the cells first use them."""
+        return tuple(dict.fromkeys(c.config.integrator for c in self.cells))
 
     def arm_cells(self, arm: str) -> list[Cell]:
         """The cells (one per stratum) of ``arm``."""
@@ -484,3 +490,8 @@ def describe_config(config: TrainConfig) -> str:
         else:
             parts.append(f"{k}={v}")
     return ", ".join(parts) or "the paper's defaults"
+
+
+def describe_integrators(names: Sequence[str]) -> str:
+    """``"integrators paper-code, euler"``, or ``"integrator euler"`` for a single one."""
+    return f"integrator{'s' if len(names) > 1 else ''} {', '.join(names)}"

@@ -48,6 +48,7 @@ def run_cli(args) -> int:
     import sys
 
     from cartpos.cli.common import out_option, print_json
+    from cartpos.cli.words import physics_words, reward_label
     from cartpos.io import claim_output, output_dir, write_json
 
     check_choice("agent", args.agent, ("tabular", *ALGOS))
@@ -63,7 +64,7 @@ def run_cli(args) -> int:
         raise ConfigError("nothing to do: give --out DIR and/or --json")
     with claim_output(out) if out is not None else contextlib.nullcontext():
         result = train_deep(config)
-        record = result.record()
+        record = {"integrator": config.integrator, **result.record()}
         if out is not None:
             with output_dir(out) as stage:
                 write_json(stage / "run.json", record)
@@ -73,8 +74,9 @@ def run_cli(args) -> int:
         m = record["greedy"]["metrics"]
         settle = "never" if m["settle_step"] is None else f"step {m['settle_step']}"
         sys.stderr.write(
-            f"trained {config.algo} on {config.reward} / {config.integrator} / "
-            f"{config.observation} seed {config.seed} ({config.n_envs} env(s)): "
+            f"trained {config.algo} on {reward_label(config.reward)} "
+            f"{physics_words(config.integrator, config.dt)}, observation {config.observation}, "
+            f"seed {config.seed} ({config.n_envs} env(s)): "
             f"{config.total_timesteps} steps in {result.elapsed_s:.1f} s, greedy total reward "
             f"{m['total_reward']:.6g}, settles within 1 m of r: {settle}; wrote {args.out}\n"
         )
