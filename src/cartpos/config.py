@@ -95,7 +95,8 @@ class TrainConfig(CartFields, Record):
         ``quadratic`` (R1), ``tent`` (R2), ``sparse`` (R3), ``expr:<expression>``, a
         registered name or ``module:function`` (see :mod:`cartpos.rewards`).
     integrator : str
-        One of :data:`cartpos.dynamics.INTEGRATORS`.
+        One of :data:`cartpos.dynamics.INTEGRATORS` (default
+        :data:`~cartpos.dynamics.DEFAULT_INTEGRATOR`, ``euler``).
     alpha, beta, target, x_min, x_max, dt, x0, v0 : float
         The cart (see :class:`cartpos.dynamics.CartParams`), SI units.
     lr : float

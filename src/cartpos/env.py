@@ -94,7 +94,8 @@ class EnvSettings(CartFields):
         ``quadratic`` (R1), ``tent`` (R2), ``sparse`` (R3), an alias ``R1``..``R3``, a
         registered name or ``"module:function"`` (see :mod:`cartpos.rewards`).
     integrator : str
-        One of :data:`cartpos.dynamics.INTEGRATORS`; must be stable for the cart.
+        One of :data:`cartpos.dynamics.INTEGRATORS` (default
+        :data:`~cartpos.dynamics.DEFAULT_INTEGRATOR`, ``euler``); must be stable for the cart.
     horizon : int or None
         Steps after which the environment truncates an episode itself. ``None`` (default)
         leaves the time limit to the spec's ``TimeLimit`` (``max_episode_steps``, 50).

@@ -44,7 +44,8 @@ def rollout(
     params : CartParams
         The cart.
     integrator : str
-        One of :data:`cartpos.dynamics.INTEGRATORS`.
+        One of :data:`cartpos.dynamics.INTEGRATORS` (default
+        :data:`~cartpos.dynamics.DEFAULT_INTEGRATOR`, ``euler``).
     steps : int
         Horizon, in steps.
     reward : callable or str, optional

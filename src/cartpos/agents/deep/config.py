@@ -47,7 +47,8 @@ class DeepConfig(CartFields, Record):
     reward : str
         ``quadratic`` (R1), ``tent`` (R2), ``sparse`` (R3) or ``module:function``.
     integrator : str
-        One of :data:`cartpos.dynamics.INTEGRATORS`.
+        One of :data:`cartpos.dynamics.INTEGRATORS` (default
+        :data:`~cartpos.dynamics.DEFAULT_INTEGRATOR`, ``euler``).
     alpha, beta, target, x_min, x_max, dt, x0, v0 : float
         The cart (see :class:`cartpos.dynamics.CartParams`), SI units; the paper's defaults.
     horizon : int
