@@ -71,7 +71,10 @@ CONTROL = [
     (["--round-to", "1"], r"--round-to: .* got \(1.0,\)"),
     (["--round-to", "1,1"], r"--round-to: .* got \(1.0, 1.0\)"),
     (["--round-to="], "--round-to: bad voltage set ''"),
-    (["--round-to", "step:1e-15"], "needs about"),
+    (["--round-to", "step:1e-15"], r"--round-to 'step:1e-15' gives 10,000,000,000,000,000 "
+                                   r"voltages; this command takes at most 100,001"),
+    (["--round-to", "step:1e-6"], "gives 10,000,001 voltages; this command takes at most "
+                                  "100,001"),
     (["--target", "50"], r"target must lie within the bounds \[-10.0, 20.0\], got 50.0"),
     (["--steps", "0"], "--steps must be an integer >= 1, got 0"),
     (["--steps", BIG], rf"--steps must be an integer <= 2\*\*63 - 1, got {BIG}"),
@@ -90,6 +93,8 @@ CONTROL = [
 OPTIMAL = [
     (["--voltages", "3"], r"voltages must be at least two distinct finite values, got \(3.0,\)"),
     (["--voltages", "1,nan"], r"got \(1.0, nan\)"),
+    (["--voltages", "step:1e-6"], "--voltages 'step:1e-6' gives 10,000,001 voltages; this "
+                                  "command takes at most 1,001"),
     (["--target", "50"], r"target must lie within the bounds \[-10.0, 20.0\], got 50.0"),
     (["--steps", "0"], "--steps must be >= 1, got 0"),
     (["--alpha", "nan"], "alpha must be finite"),

@@ -100,12 +100,18 @@ def print_json(obj, indent: int | None = 2) -> None:
 
 
 # ---------------------------------------------------------------------- shared checks
-def voltages_option(option: str, spec: str) -> tuple[float, ...]:
+def voltages_option(option: str, spec: str, max_count: int | None = None) -> tuple[float, ...]:
     """Parse a voltage-set option (``--voltages``, ``--round-to``) as ``train`` does.
 
     ``cartpos.config.parse_voltages`` (``step:S``, ``LO:HI:STEP`` or a comma list) and its
-    check (at least two distinct finite values); the message names ``option``.
+    check (at least two distinct finite values); the message names ``option``. With
+    ``max_count``, a grid of more voltages is refused before it is built (a grid of 10^7
+    values takes a minute to build and far longer to use).
     """
+    grid = grid_size(spec)
+    if max_count is not None and grid is not None and grid[0] > max_count:
+        raise ConfigError(f"{option} {spec!r} gives {grid[0]:,.0f} voltages; this command "
+                          f"takes at most {max_count:,}")
     try:
         return parse_voltages(spec)
     except CartposError as exc:

@@ -26,6 +26,9 @@ CONTROLLERS: dict[str, object] = {}
 """Extra controller factories ``name -> f(args, params)`` registered by other modules."""
 
 
+ROUND_TO_MAX = 100_001
+"""Most voltages ``--round-to`` takes (a 1e-4 V grid over +-5 V)."""
+
 def add_parser(sub) -> None:
     """Register the ``control`` subcommand."""
     p = sub.add_parser("control", help="run a classical controller", description=__doc__)
@@ -64,7 +67,8 @@ def build_controller(args: argparse.Namespace, params):
 
 def _levels(args: argparse.Namespace) -> tuple[float, ...] | None:
     """The ``--round-to`` voltage set (checked as ``train --voltages`` is), or ``None``."""
-    return None if args.round_to is None else voltages_option("--round-to", args.round_to)
+    return (None if args.round_to is None else
+            voltages_option("--round-to", args.round_to, max_count=ROUND_TO_MAX))
 
 
 def _pd(args: argparse.Namespace, params):

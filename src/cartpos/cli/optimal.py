@@ -5,14 +5,16 @@ from __future__ import annotations
 import argparse
 from itertools import pairwise
 
-from cartpos.cli.common import add_cart_args, cart_from_args, print_json
-from cartpos.config import parse_voltages
+from cartpos.cli.common import add_cart_args, cart_from_args, print_json, voltages_option
 from cartpos.errors import ConfigError
 from cartpos.validate import as_int, as_voltages
 
 UNITS = {"quadratic": "m²", "tent": "m", "sparse": "points"}
 """Units of each built-in reward's total."""
 
+
+VOLTAGES_MAX = 1001
+"""Most voltages the optimum's searches take (a 0.01 V grid over +-5 V)."""
 
 def add_parser(sub) -> None:
     """Register the ``optimal`` subcommand."""
@@ -110,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
 
     steps = as_int("--steps", args.steps, 1, ConfigError)
     params = cart_from_args(args)
-    volts = as_voltages(parse_voltages(args.voltages))
+    volts = as_voltages(voltages_option("--voltages", args.voltages, max_count=VOLTAGES_MAX))
     out = optimum_summary(params, args.integrator, volts, steps,
                           continuous=not args.no_continuous, timings=not args.no_timings,
                           paper_settings=args.paper_settings)
