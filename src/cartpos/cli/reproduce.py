@@ -50,7 +50,8 @@ def add_parser(sub) -> None:
     p.add_argument("--no-study-report", action="store_true",
                    help="leave out the study's comparison report (study/)")
     p.add_argument("--deep", action="store_true",
-                   help="also train the deep agents of the Beyond section (several minutes)")
+                   help="also train the deep agents of the Beyond section: DQN, PPO, SAC and TD3 "
+                        "on 10 seeds each (about 45 minutes on 2 cores; needs cartpos[deep])")
     p.add_argument("--store", default=None,
                    help="the paper study's SQLite store (default <out>/paper.sqlite); a "
                         "rerun trains only the runs it lacks")

@@ -103,6 +103,24 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
+def _load_average() -> list[float] | None:
+    """The machine's 1, 5 and 15 minute load averages (``None`` where unknown)."""
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except (AttributeError, OSError):  # pragma: no cover - not on Linux
+        return None
+
+
+def _peak_rss_mib() -> float | None:
+    """Peak resident memory of this process so far, in MiB (``None`` where unknown)."""
+    try:
+        import resource
+
+        return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+    except (ImportError, OSError):  # pragma: no cover - not on Linux
+        return None
+
+
 def default_store(out: Path | str) -> Path:
     """The paper study's store of a report folder: ``<out>/paper.sqlite``."""
     return Path(out) / f"{PAPER_STUDY}.sqlite"
@@ -159,6 +177,7 @@ def reproduce(
         count), ``timings``.
     """
     t0 = time.perf_counter()
+    load_start = _load_average()
     out = check_writable_dir(Path(out))
     store = default_store(out) if store is None else Path(store)
     study = run_study(settings, store, progress=progress)
@@ -219,12 +238,14 @@ def reproduce(
             timing = {"total_s": time.perf_counter() - t0, "train_s": t_train,
                       "figures_s": t_fig, "sections_s": hook_s,
                       "cores": _cores(), "engine": study.engine,
-                      "runs": settings.seeds * 3 * len(settings.integrators)}
+                      "runs": settings.seeds * 3 * len(settings.integrators),
+                      "load_average": {"start": load_start, "end": _load_average()}}
             md = build_markdown(study, items, dyn, comp, cvq, figures, extra, timing)
             write_text(stage / "report.md", md)
             write_text(stage / "report.html", markdown_to_html(md, stage, title=PAPER_TITLE))
             write_json(stage / "config.json", config_record(study))
             timing["total_s"] = time.perf_counter() - t0
+            timing["peak_rss_mib"] = _peak_rss_mib()
             write_json(stage / "timings.json", timing)
             bar.update(1)
     finally:

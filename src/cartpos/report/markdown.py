@@ -69,8 +69,11 @@ def header_section(study: Study, items: list[dict], timing: dict | None) -> list
         parts = [f"training and metrics {fmt(timing.get('train_s'), 3)} s",
                  f"figures {fmt(timing.get('figures_s'), 3)} s"]
         parts += [f"{k} section {fmt(v, 3)} s" for k, v in timing.get("sections_s", {}).items()]
+        load = timing.get("load_average") or {}
+        seen = (f"; load average {load['start'][0]:g} at the start, {load['end'][0]:g} at the "
+                "end" if load.get("start") and load.get("end") else "")
         lines += [f"Run time: {fmt(timing.get('total_s'), 3)} s wall on {timing.get('cores')} "
-                  f"cores ({', '.join(parts)}).", ""]
+                  f"cores ({', '.join(parts)}){seen}.", ""]
     counts = []
     for integ in s.integrators:
         c = {v: 0 for v in claims_mod.VERDICTS}
@@ -134,7 +137,7 @@ def claims_section(study: Study, items: list[dict]) -> list[str]:
               "holds).", ""]
     for it in items:
         m0 = it["measured"][integs[0]]
-        lines += [f"**{it['id']}.** {it['text']} ({it['section']})", ""]
+        lines += [f"#### {it['id']}. {it['text']} ({it['section']})", ""]
         rows = [[m0["label"] + (f" ({it['quantity']})" if it["quantity"] else ""),
                  fmt(it["paper"])]
                 + [f"{med_ci(it['measured'][i])} ({pct(it['measured'][i]['fraction_holding'])})"
