@@ -453,7 +453,8 @@ def beyond_markdown(result: dict) -> str:
                 f"{row['elapsed_s_median']:.1f} |")
         lines.append("")
     t = result["timings"]
+    deep = f", deep agents {t['deep_s']:.1f} s" if result.get("deep") else ""
     lines.append(f"Wall time: finer voltages {t['finer_s']:.1f} s, robustness maps "
-                 f"{t['robustness_s']:.1f} s, deep agents {t['deep_s']:.1f} s, figures "
-                 f"{t['figures_s']:.1f} s; {t['total_s']:.1f} s in all.")
+                 f"{t['robustness_s']:.1f} s{deep}, figures {t['figures_s']:.1f} s; "
+                 f"{t['total_s']:.1f} s in all.")
     return "\n".join(lines) + "\n"
