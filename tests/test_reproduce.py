@@ -226,9 +226,18 @@ def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
            "quick": True, "voltages": tuple(float(v) for v in range(-5, 6)), "steps": 50}
     md = baselines_section(ctx)
     assert md.startswith("## Baselines") and "| paper-code | R3 | 0.2 | 1 |" in md
+    assert "| paper-code | 1 | 1 | 1 | none |" in md  # the stub proves nothing
     expected = "## Beyond the paper\n\nFiner grids.\n\n![map](beyond/maps/a.png)\n"
     assert beyond_section(ctx) == expected
     assert seen["out"] == tmp_path / "beyond"
+
+
+def test_baselines_list_the_proven_minimum_times(tiny_study, tmp_path):
+    # the real optimum under paper-code: V = 5 puts the cart at r after one step (10 m in
+    # 0.2 s at 50 m/s); a second step with V = 0 brings the velocity to 0 (v' = v + (-v + 0))
+    ctx = {"study": tiny_study, "out_dir": tmp_path, "seeds": 2, "integrators": ["paper-code"],
+           "quick": True, "voltages": tuple(float(v) for v in range(-5, 6)), "steps": 50}
+    assert "| paper-code | 1 | 1 | 2 | all |" in baselines_section(ctx)
 
 
 def test_markdown_to_html_subset(tmp_path):

@@ -113,6 +113,7 @@ def baselines_section(context: dict) -> str | None:
               "best total reward", "paper's agent", "our agents", "gap (reward)",
               "above optimum"]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    times: dict[str, dict] = {}
     for integ in study.settings.integrators:
         for j, run in enumerate(("R1", "R2", "R3")):
             g = study.group(integ, run)
@@ -124,6 +125,8 @@ def baselines_section(context: dict) -> str | None:
                              f"{type(exc).__name__}: {exc} |" + " |" * (len(header) - 4))
                 continue
             opt = opt if isinstance(opt, dict) else {}
+            if run == "R1":
+                times[integ] = opt
             tmin = (opt.get("min_time_steps") or {}).get(f"{BAND:g}")
             best = (opt.get("best_total_reward") or {}).get(g.config.reward)
             p = g.per_seed
@@ -139,6 +142,24 @@ def baselines_section(context: dict) -> str | None:
                 f"{_med_ci(gap_t, 3010 + j)} | {_fmt(best)} | {_fmt(paper(PAPER_TOTALS[run]))} | "
                 f"{_med_ci(p['total_reward'], 3020 + j)} | {_med_ci(gap_r, 3030 + j)} | "
                 f"{_fmt(above)} |")
+    if times:
+        lines += ["", "The fewest steps after which the cart can stay within r ± 0.1 m, within "
+                  "r ± 1 m, or rest exactly at r (v = 0), at dt 0.2 s (`cartpos optimal "
+                  "--integrator I`); \"proven\" says whether a method proved each number "
+                  "(the tests check the methods against an exhaustive search in exact "
+                  "arithmetic):", "",
+                  "| integrator | within r ± 0.1 m | within r ± 1 m | at rest at r | proven |",
+                  "|---|---|---|---|---|"]
+        for integ, opt in times.items():
+            steps_ = opt.get("min_time_steps") or {}
+            proven = opt.get("proven") or {}
+            keys = [k for k in proven if k.startswith("min_time_")]
+            flag = "all" if keys and all(proven[k] for k in keys) else \
+                ", ".join(k.removeprefix("min_time_") for k in keys if proven[k]) or "none"
+            cells = [_fmt(steps_.get(k)) if steps_.get(k) is not None else
+                     "impossible" if proven.get(f"min_time_{k}") else "none found"
+                     for k in ("0.1", "1", "rest")]
+            lines.append(f"| {integ} | {' | '.join(cells)} | {flag} |")
     if hasattr(mod, "baseline_rollouts"):
         lines += ["", "Classical controllers on the paper's cart (dt 0.2 s), each under the "
                   f"integrator it runs on; settle step = first step from which the cart stays "
