@@ -259,6 +259,20 @@ def test_a_second_writer_is_refused_with_one_line(tmp_path, capsys):
     assert visible(out) == {**NEW, **USER}
 
 
+def test_a_folder_made_meanwhile_by_another_process_is_not_ours(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    real_mkdir = os.mkdir
+
+    def racing_mkdir(path, *args, **kwargs):  # the other process wins the race to create it
+        real_mkdir(path, *args, **kwargs)
+        raise FileExistsError(17, "File exists", str(path))
+
+    monkeypatch.setattr(io.os, "mkdir", racing_mkdir)
+    with pytest.raises(RuntimeError, match="the run fails"), claim_output(out):
+        raise RuntimeError("the run fails")
+    assert out.is_dir()  # not created by this claim, so not removed by its failure
+
+
 def test_two_concurrent_train_commands_on_one_out(tmp_path):
     out = tmp_path / "out"
     cmds = [[sys.executable, "-m", "cartpos.cli.main", "train", "--seeds", f"{a}:{a + 3}",

@@ -281,7 +281,12 @@ def _make_dirs(out: Path) -> list[Path]:
     created = []
     try:
         for d in reversed(missing):
-            os.mkdir(d)
+            try:
+                os.mkdir(d)
+            except FileExistsError:
+                if not os.path.isdir(d):
+                    raise
+                continue  # another process made it meanwhile: it is not ours to remove
             created.append(d)
     except OSError as exc:
         _remove_created(out, created)
@@ -392,25 +397,29 @@ def claim_output(out: Path | str) -> Iterator[Path]:
     created = _make_dirs(out)
     try:
         st = os.stat(out)
-        key = (st.st_dev, st.st_ino)
-        if key in _CLAIMED:
-            _CLAIMED[key] += 1
-            try:
-                yield out
-            finally:
-                _CLAIMED[key] -= 1
-            return
-        with lock_folder(out):
-            _CLAIMED[key] = 1
-            try:
-                _recover(out)
-                yield out
-            finally:
-                del _CLAIMED[key]
-    except BaseException:
-        if created:
-            _remove_created(out, created)
-        raise
+    except OSError as exc:  # removed by another process since: nothing here is ours
+        raise ConfigError(f"--out {str(out)!r} is not writable ({exc.strerror})") from None
+    key = (st.st_dev, st.st_ino)
+    if key in _CLAIMED:
+        _CLAIMED[key] += 1
+        try:
+            yield out
+        finally:
+            _CLAIMED[key] -= 1
+        return
+    # A folder this claim created is removed on failure only while the lock is held: if the
+    # lock is refused, another process made the folder its own and it is left alone.
+    with lock_folder(out):
+        _CLAIMED[key] = 1
+        try:
+            _recover(out)
+            yield out
+        except BaseException:
+            if created:
+                _remove_created(out, created)
+            raise
+        finally:
+            del _CLAIMED[key]
 
 
 # ---------------------------------------------------------------------- committing a set
