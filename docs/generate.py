@@ -161,15 +161,19 @@ def run_time(results: Path) -> str:
     memory = f" and peaked at {peak:.0f} MiB of memory" if peak else ""
     return (f"The default run (1000 seeds) took {timing['total_s']:.0f} s wall on "
             f"{timing['cores']} cores ({', '.join(parts)}{seen}){memory}; the first run after "
-            "an install also compiles the engine, about a minute more.")
+            "an install also compiles the engine, about 30 s more.")
 
 
 def generate(results: Path, deep: Path | None = None, root: Path = ROOT,
-             deep_commit: str | None = None) -> list[Path]:
-    """Write the generated blocks and pages under ``root`` from the run in ``results``."""
+             deep_commit: str | None = None, commit: str | None = None) -> list[Path]:
+    """Write the generated blocks and pages under ``root`` from the run in ``results``.
+
+    ``commit`` and ``deep_commit`` name the commits the runs were made at (default: this
+    checkout's ``HEAD``).
+    """
     results, docs = Path(results), Path(root) / "docs"
     report = sections((results / "report.md").read_text(encoding="utf-8"))
-    note = provenance(results, "cartpos reproduce")
+    note = provenance(results, "cartpos reproduce", commit)
     written = []
     for name, (title, names) in PAGES.items():
         text = page(title, names, report, results, note, docs)
@@ -197,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("results", type=Path, help="output folder of `cartpos reproduce`")
     p.add_argument("--deep", type=Path, default=None,
                    help="output folder of `cartpos reproduce --deep` (adds the deep agents)")
+    p.add_argument("--commit", default=None,
+                   help="the commit the run was made at (default: this checkout's)")
     p.add_argument("--deep-commit", default=None,
                    help="the commit the --deep run was made at (default: this checkout's)")
     args = p.parse_args(argv)
@@ -204,7 +210,8 @@ def main(argv: list[str] | None = None) -> int:
         if folder is not None and not (folder / "report.md").exists():
             sys.stderr.write(f"generate.py: {folder} holds no report.md of cartpos reproduce\n")
             return 2
-    for path in generate(args.results, args.deep, deep_commit=args.deep_commit):
+    for path in generate(args.results, args.deep, deep_commit=args.deep_commit,
+                         commit=args.commit):
         print(f"wrote {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
     return 0
 
