@@ -38,6 +38,14 @@ class ResourceError(CartposError):
     """A command would need more memory or disk than the machine has."""
 
 
+def usable_cores() -> int:
+    """Number of CPUs this process may run on (its affinity set; at least 1)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
 def parse_size(text: str) -> int:
     """Parse ``"2G"``, ``"512M"``, ``"1.5T"`` or ``"1e9"`` (bytes) into bytes (binary units)."""
     m = re.fullmatch(r"\s*([0-9.eE+]+)\s*([KMGT]?)i?B?\s*", str(text), re.IGNORECASE)

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import os
 import sys
 import time
 
@@ -47,7 +46,7 @@ from cartpos.errors import ConfigError
 from cartpos.experiment import ENGINES, SINGLE_RUN_FILES, run_record, save_run, train
 from cartpos.io import atomic_file, claim_output, csv_text, output_dir, write_json
 from cartpos.metrics import converged_after, trajectory_metrics
-from cartpos.resources import check_disk, check_memory, train_disk, train_memory
+from cartpos.resources import check_disk, check_memory, train_disk, train_memory, usable_cores
 from cartpos.rewards import reward_kind, trial_call
 from cartpos.summary import SUMMARY_METRICS, summarize_runs
 
@@ -87,11 +86,6 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def parse_seeds(spec: str) -> range:
-    """Parse ``"A:B"`` into ``range(A, B)`` (``0 <= A < B <= 2**63``)."""
-    return seed_range(spec)
-
-
 def choose_engine(engine: str | None, config: TrainConfig) -> str:
     """The engine to use: the one asked for, else fast.
 
@@ -119,13 +113,6 @@ def choose_engine(engine: str | None, config: TrainConfig) -> str:
     return "fast"
 
 
-def _threads() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover
-        return os.cpu_count() or 1
-
-
 def check_sizes(args: argparse.Namespace, config: TrainConfig, engine: str, runs: int,
                 voltages: tuple[float, float] | None = None) -> None:
     """Refuse a run whose memory (or ``--out`` disk) cannot fit, with the estimate.
@@ -139,7 +126,7 @@ def check_sizes(args: argparse.Namespace, config: TrainConfig, engine: str, runs
             f"steps and {count:.6g} voltages")
     hint = "use fewer samples, rounds, steps or voltages" + (
         "" if runs == 1 else " (the number of seeds costs only a little per run)")
-    check_memory(train_memory(config, engine, runs=runs, chunk=SEEDS_CHUNK, threads=_threads(),
+    check_memory(train_memory(config, engine, runs=runs, chunk=SEEDS_CHUNK, threads=usable_cores(),
                               out=bool(args.out), voltages=voltages), what, hint)
     if args.out:
         check_disk(args.out, train_disk(config, runs=runs), what,
@@ -154,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
         return run_cli(args)
     if args.seed is not None:
         seed_option("--seed", args.seed)
-    seeds = parse_seeds(args.seeds) if args.seeds is not None else None
+    seeds = seed_range(args.seeds) if args.seeds is not None else None
     out = out_option(args.out)
     if args.jsonl and seeds is None:
         raise ConfigError("--jsonl prints one line per run of --seeds A:B; for one run use "

@@ -38,6 +38,7 @@ from cartpos.report.study import (
     Study,
     run_study,
 )
+from cartpos.resources import usable_cores
 from cartpos.study.report import render as render_study
 
 STUDY_DIR = "study"
@@ -94,13 +95,6 @@ def per_seed_frame(study: Study) -> pd.DataFrame:
             d.update({k: v for k, v in g.per_seed.items()})
             frames.append(pd.DataFrame(d))
     return pd.concat(frames, ignore_index=True)
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover
-        return os.cpu_count() or 1
 
 
 def _load_average() -> list[float] | None:
@@ -237,7 +231,7 @@ def reproduce(
             bar.set_postfix_str("report")
             timing = {"total_s": time.perf_counter() - t0, "train_s": t_train,
                       "figures_s": t_fig, "sections_s": hook_s,
-                      "cores": _cores(), "engine": study.engine,
+                      "cores": usable_cores(), "engine": study.engine,
                       "runs": settings.seeds * 3 * len(settings.integrators),
                       "load_average": {"start": load_start, "end": _load_average()}}
             md = build_markdown(study, items, dyn, comp, cvq, figures, extra, timing)

@@ -10,7 +10,6 @@ which path ran; :func:`engine_name` says which one did.
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -21,6 +20,7 @@ from cartpos.agents.qlearning import TrainResult, train_reference
 from cartpos.config import TrainConfig
 from cartpos.engine.batch import BatchResult
 from cartpos.errors import check_choice
+from cartpos.resources import usable_cores
 from cartpos.rollout import rollout
 
 __all__ = ["ENGINES", "BatchResult", "engine_available", "engine_name", "train_many"]
@@ -95,14 +95,6 @@ def _reference_job(args: tuple[dict, tuple[int, ...], np.ndarray]) -> dict:
     return _reduce(train_reference(TrainConfig.from_dict(record)), keep, eval_carts)
 
 
-def _workers() -> int:
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        n = os.cpu_count() or 1
-    return max(1, n)
-
-
 def _stack(configs: list[TrainConfig], rows: list[dict], keep: tuple[int, ...],
            elapsed: float) -> BatchResult:
     fields = {k: np.stack([np.asarray(r[k]) for r in rows]) for k in rows[0]}
@@ -161,7 +153,7 @@ def train_many(
         tick(len(configs))
         return res
     jobs = [(c.to_dict(), keep, carts) for c in configs]
-    n_workers = min(workers or _workers(), len(jobs))
+    n_workers = min(workers or usable_cores(), len(jobs))
     rows: list[dict] = []
     if n_workers <= 1:
         for job in jobs:
