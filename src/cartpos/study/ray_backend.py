@@ -49,10 +49,9 @@ from types import ModuleType
 from cartpos.errors import CartposError
 from cartpos.study.runner import (
     Chunk,
-    engine_for,
+    compiled_rewards,
     execute_chunk,
     load_engine,
-    needs_engine,
     uses_programs,
 )
 from cartpos.study.spec import Study
@@ -395,12 +394,12 @@ class RayBackend:
             raise RayBackendError(f"the Ray cluster has {cpus:g} CPUs on alive nodes, a chunk "
                                   f"needs {self.cpus_per_task}")
         say(f"cartpos study: Ray cluster of {len(nodes)} node(s), {cpus:g} CPUs")
-        if engine == "reference" or not needs_engine(study):
+        rewards = [] if engine == "reference" else compiled_rewards(study)
+        if not rewards:
             return 0.0
         say(f"cartpos study: loading the training engine on {len(nodes)} node(s) (a node's "
             "first use compiles it) ...")
-        programs = uses_programs(c.config.reward for c in study.cells
-                                 if engine_for(c.config) == "compiled")
+        programs = uses_programs(rewards)
         t0 = time.perf_counter()
         self._warm([n["NodeID"] for n in nodes], programs)
         dt = time.perf_counter() - t0

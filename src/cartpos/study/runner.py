@@ -198,9 +198,14 @@ def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None
         yield chunk(key[0])
 
 
+def compiled_rewards(study: Study) -> list[str]:
+    """The reward specs of the cells of ``study`` that train in the compiled engine."""
+    return [c.config.reward for c in study.cells if engine_for(c.config) == "compiled"]
+
+
 def needs_engine(study: Study) -> bool:
     """Whether any cell of ``study`` trains in the compiled engine."""
-    return any(engine_for(c.config) == "compiled" for c in study.cells)
+    return bool(compiled_rewards(study))
 
 
 def uses_programs(rewards: Iterable[str]) -> bool:
@@ -230,11 +235,11 @@ def warm_up(study: Study, say: Callable[[str], None]) -> float:
 
     Returns the seconds it took. Does nothing if no cell needs the engine.
     """
-    if not needs_engine(study):
+    rewards = compiled_rewards(study)
+    if not rewards:
         return 0.0
     say("cartpos study: loading the training engine ...")
-    dt = load_engine(uses_programs(c.config.reward for c in study.cells
-                                   if engine_for(c.config) == "compiled"))
+    dt = load_engine(uses_programs(rewards))
     say(f"cartpos study: engine ready in {dt:.1f} s")
     return dt
 
