@@ -3,9 +3,11 @@
 A lock is an advisory ``fcntl.flock``. The kernel drops it when the holding process ends,
 however it ends (``SIGKILL`` included), so a dead run never leaves a stale lock behind.
 
-* :func:`exclusive` locks a small lock file beside what it guards (a results store). The file
-  keeps the holder's pid for the error message; it is never deleted (deleting a lock file while
-  another process has it open would let two processes hold "the" lock).
+* :func:`exclusive` locks a small lock file beside what it guards. The file keeps the holder's
+  pid for the error message; it is never deleted (deleting a lock file while another process
+  has it open would let two processes hold "the" lock). A results store is not guarded this
+  way: :func:`cartpos.study.store.open_writer` flocks the store file itself (its inode), which
+  no link or deleted file can get around.
 * :func:`lock_folder` locks the output folder itself (its directory inode), so it leaves no
   file behind and a failed first run can remove the folder it created. It is re-entrant within
   one process: :func:`cartpos.io.claim_output` takes it before a command's work starts and
@@ -23,7 +25,7 @@ from pathlib import Path
 
 from cartpos.errors import CartposError
 
-__all__ = ["BusyError", "exclusive", "lock_folder"]
+__all__ = ["BusyError", "exclusive", "flock_holder", "lock_folder"]
 
 
 class BusyError(CartposError):
@@ -97,6 +99,10 @@ def _flock_holder(st: os.stat_result) -> str:
     except OSError:
         pass
     return "unknown"
+
+
+flock_holder = _flock_holder
+"""Public name of :func:`_flock_holder` (the store's writer lock names its holder with it)."""
 
 
 def _open_locked(folder: Path, what: str) -> tuple[int, tuple[int, int]]:

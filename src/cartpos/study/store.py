@@ -17,17 +17,30 @@ Guarantees
   ``INSERT``, so a duplicate is an error, never a second row.
 * **Durability.** WAL journal with ``synchronous = FULL``: a committed chunk survives a killed
   process (``SIGKILL``) and a power cut; the cost is one ``fsync`` per chunk.
-* **One writer.** :func:`open_writer` holds :func:`cartpos.locks.exclusive` on
-  ``<store>.lock`` for as long as it writes; a second writer is refused with
+* **One writer.** :func:`open_writer` holds an exclusive ``flock`` on the store file itself
+  (its inode) for as long as it writes, so a symlink, a hard link or a deleted lock file
+  cannot let a second writer in; a second writer is refused with
   :class:`~cartpos.locks.BusyError`. Readers (:func:`open_reader`) never take that lock: in WAL
   mode they read the last committed state while a writer runs.
+* **Checked on opening.** Every open checks the file (:func:`check_store`): a SQLite header,
+  ``PRAGMA quick_check`` (bounded by :data:`QUICK_CHECK_S`), the exact table layout and the
+  marker :data:`MARKER` in ``meta``. A damaged, foreign or unreadable file is refused with one
+  line and never written; a store of an earlier cartpos (same layout, no marker) is taken as
+  ours and gets the marker on its first write.
+* **One study.** :meth:`Store.check_study` is the one check that a store belongs to a study
+  (its name and ``eval_carts``): the runner and every reader (``status``, ``report``,
+  ``export``) call it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
+import os
 import sqlite3
+import stat
+import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from cartpos.errors import ConfigError
-from cartpos.locks import exclusive
+from cartpos.locks import BusyError, flock_holder
 
 SCHEMA_VERSION = 1
 """Version of the table layout, stored in ``meta``."""
@@ -55,6 +68,22 @@ ARRAYS: dict[str, str] = {
 
 BUSY_TIMEOUT_MS = 10_000
 """How long a reader waits for a checkpoint to finish before giving up (ms)."""
+
+MARKER_KEY = "format"
+MARKER = "cartpos-study-store"
+"""``meta`` entry that marks a SQLite file as a cartpos study store."""
+
+QUICK_CHECK_S = 5.0
+"""Longest time ``PRAGMA quick_check`` may take on opening (s); a larger store is checked
+that long (SQLite checks pages in order), then opened."""
+
+SQLITE_HEADER = b"SQLite format 3\x00"
+
+COLUMNS: tuple[str, ...] = ("config_id", "seed", "config", "metrics", *ARRAYS)
+"""Columns of the ``runs`` table, in order."""
+
+CODE_PREFIX = "reward_code:"
+"""``meta`` keys ``reward_code:<config_id>``: the code identity of a user reward's runs."""
 
 _SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -114,7 +143,7 @@ class Store:
     # ------------------------------------------------------------------ meta
     def meta(self) -> dict[str, str]:
         """Every ``meta`` entry."""
-        return dict(self.conn.execute("SELECT key, value FROM meta"))
+        return dict(self._execute("SELECT key, value FROM meta"))
 
     def check_meta(self, expected: dict[str, object]) -> None:
         """Record ``expected`` in ``meta`` (first write), or refuse a store that differs.
@@ -139,6 +168,48 @@ class Store:
                 self.conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)",
                                       fresh.items())
 
+    def check_study(self, study) -> None:
+        """Refuse the store unless it belongs to ``study`` (its name and ``eval_carts``).
+
+        The one "does this store belong to this study" check: the runner calls it (and a
+        writer records the facts on first use), and so does every reader. ``study`` is a
+        :class:`cartpos.study.spec.Study` (anything with ``name`` and ``eval_carts``).
+
+        Raises
+        ------
+        StoreError
+            If the store was written by another study or with other ``eval_carts``.
+        """
+        expected = {"study": study.name,
+                    "eval_carts": [list(c) for c in study.eval_carts]}
+        if self.writable:
+            self.check_meta(expected)
+            return
+        have = self.meta()
+        for key, value in expected.items():
+            text = json.dumps(value, sort_keys=True)
+            if key in have and have[key] != text:
+                raise StoreError(
+                    f"store {str(self.path)!r} was written with {key} = {have[key]}, the study "
+                    f"now gives {text}; it holds another study's runs (give that study, or "
+                    "another --store)")
+
+    def code_records(self) -> dict[str, dict]:
+        """The recorded code identities of user rewards, by ``config_id``."""
+        out = {}
+        for key, value in self.meta().items():
+            if key.startswith(CODE_PREFIX):
+                with contextlib.suppress(ValueError):
+                    out[key[len(CODE_PREFIX):]] = json.loads(value)
+        return out
+
+    def record_code(self, config_id: str, identity: dict) -> None:
+        """Record the code identity of a user reward's runs under ``config_id`` (once)."""
+        assert self.writable, "store opened read-only"
+        with self.conn:
+            self.conn.execute("INSERT OR IGNORE INTO meta (key, value) VALUES (?, ?)",
+                              (CODE_PREFIX + config_id, json.dumps(identity, sort_keys=True)))
+
     # ------------------------------------------------------------------ runs
     def done_seeds(self, config_id: str, seeds: range | None = None) -> set[int]:
         """Seeds of ``config_id`` in the store (within ``seeds`` if given)."""
@@ -146,20 +217,33 @@ class Store:
         args: list = [config_id]
         if seeds is not None:
             sql += " AND seed >= ? AND seed < ?"
-            args += [seeds.start, seeds.stop]
-        return {int(s) for (s,) in self.conn.execute(sql, args)}
+            args += [seeds.start, min(seeds.stop, 2**63 - 1)]
+        return {int(s) for (s,) in self._execute(sql, args)}
+
+    def _execute(self, sql: str, args=()):
+        """``conn.execute`` with a damaged file turned into one line."""
+        try:
+            return self.conn.execute(sql, args)
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"store {str(self.path)!r} cannot be read ({exc}); it may be "
+                             "damaged: restore it from a copy or use another --store") from None
 
     def counts(self) -> dict[str, int]:
         """Number of stored runs per ``config_id``."""
-        return dict(self.conn.execute("SELECT config_id, COUNT(*) FROM runs GROUP BY config_id"))
+        return dict(self._execute("SELECT config_id, COUNT(*) FROM runs "
+                                  "GROUP BY config_id"))
 
     def write_rows(self, rows: list[Row]) -> None:
         """Insert one chunk of runs in one transaction (all or nothing)."""
         assert self.writable, "store opened read-only"
         cols = ["config_id", "seed", "config", "metrics", *ARRAYS]
         sql = f"INSERT INTO runs ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})"
-        with self.conn:
-            self.conn.executemany(sql, (r.values() for r in rows))
+        try:
+            with self.conn:
+                self.conn.executemany(sql, (r.values() for r in rows))
+        except sqlite3.OperationalError as exc:  # full disk, read-only file, I/O error
+            raise StoreError(f"cannot write store {str(self.path)!r} ({exc}); the chunks "
+                             "committed before are kept, rerun to resume") from None
 
     def read(self, config_id: str, columns: tuple[str, ...] = ("metrics",),
              seeds: Iterable[int] | None = None) -> Iterator[tuple]:
@@ -172,24 +256,42 @@ class Store:
                 raise StoreError(f"unknown store column {c!r}")
         sql = f"SELECT seed, {', '.join(columns)} FROM runs WHERE config_id = ?"
         args: list = [config_id]
-        if seeds is not None:
-            seeds = list(seeds)
+        wanted = None
+        if isinstance(seeds, range) and seeds.step == 1:
             if not seeds:
                 return
-            lo, hi = min(seeds), max(seeds)
-            sql += " AND seed BETWEEN ? AND ?"
-            args += [lo, hi]
+            sql += " AND seed >= ? AND seed < ?"
+            args += [seeds.start, min(seeds.stop, 2**63 - 1)]
+        elif seeds is not None:
             wanted = set(seeds)
-        else:
-            wanted = None
+            if not wanted:
+                return
+            sql += " AND seed BETWEEN ? AND ?"
+            args += [min(wanted), max(wanted)]
         sql += " ORDER BY seed"
-        for row in self.conn.execute(sql, args):
+        for row in self._execute(sql, args):
             if wanted is not None and row[0] not in wanted:
                 continue
             out = [int(row[0])]
             for c, v in zip(columns, row[1:], strict=True):
-                out.append(json.loads(v) if c in ("config", "metrics") else decode(c, v))
+                out.append(self._decode(config_id, row[0], c, v))
             yield tuple(out)
+
+    def _decode(self, config_id: str, seed, column: str, value):
+        """One stored value decoded, or :class:`StoreError` naming the malformed row."""
+        try:
+            if column in ("config", "metrics"):
+                out = json.loads(value)
+                if not isinstance(out, dict):
+                    raise ValueError(f"a JSON {type(out).__name__}, not an object")
+                return out
+            if not isinstance(value, bytes):
+                raise ValueError(f"a {type(value).__name__}, not bytes")
+            return decode(column, value)
+        except (ValueError, TypeError) as exc:
+            raise StoreError(f"store {str(self.path)!r}: the row of config {config_id} seed "
+                             f"{seed} has a malformed {column} ({str(exc)[:80]}); the store is "
+                             "damaged: restore it from a copy or use another --store") from None
 
     def dump(self) -> list[tuple]:
         """Every run row in key order, raw (for comparing two stores to the bit)."""
@@ -216,6 +318,159 @@ def _connect(uri: str, path: Path) -> sqlite3.Connection:
         raise StoreError(f"cannot open store {str(path)!r}: {exc}") from None
 
 
+def _uri(path: Path, **params: str) -> str:
+    """A ``file:`` URI of ``path`` (quoted, so ``?`` and ``#`` in names are kept)."""
+    from urllib.parse import quote
+
+    query = "&".join(f"{k}={v}" for k, v in params.items())
+    return f"file:{quote(str(path))}?{query}"
+
+
+def check_store_path(path: Path | str, option: str = "--store") -> Path:
+    """Check a store's path without creating anything; return it with symlinks resolved.
+
+    Refuses an empty name, a folder, and anything that is not a regular file (a device such
+    as ``/dev/null``, a FIFO, a socket), naming ``option`` and the value.
+    """
+    text = os.fspath(path)
+    if text == "":
+        raise StoreError(f"{option} must not be empty (give the store's file name)")
+    if "\0" in text:
+        raise StoreError(f"{option} {text!r} contains a NUL byte")
+    real = Path(os.path.realpath(text))
+    try:
+        st = os.stat(real)
+    except FileNotFoundError:
+        return real
+    except OSError as exc:
+        raise StoreError(f"{option} {text!r}: cannot read it ({exc.strerror})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise StoreError(f"{option} {text!r} is a folder, not a store file")
+    if not stat.S_ISREG(st.st_mode):
+        raise StoreError(f"{option} {text!r} is not a regular file (a device, FIFO or "
+                         "socket); give a store file")
+    return real
+
+
+def _quick_check(conn: sqlite3.Connection, seconds: float) -> str:
+    """``PRAGMA quick_check`` stopped after ``seconds`` (``"ok"`` if the part checked was)."""
+    deadline = time.monotonic() + seconds
+    conn.set_progress_handler(lambda: int(time.monotonic() > deadline), 10_000)
+    try:
+        rows = conn.execute("PRAGMA quick_check(5)").fetchall()
+    except sqlite3.OperationalError as exc:
+        if "interrupt" in str(exc):
+            return "ok"
+        raise
+    finally:
+        conn.set_progress_handler(None, 0)
+    return "; ".join(str(r[0]) for r in rows)[:160]
+
+
+def check_store(conn: sqlite3.Connection, path: Path, writable: bool) -> str:
+    """Check an open SQLite file: sound, cartpos's layout, our marker.
+
+    Returns
+    -------
+    str
+        ``"new"`` (no tables yet), ``"legacy"`` (a store of an earlier cartpos: the layout,
+        no marker) or ``"ours"``.
+
+    Raises
+    ------
+    StoreError
+        For a damaged file (``quick_check`` fails), a foreign database (other tables or
+        columns, or no marker) or a schema this cartpos does not read.
+    """
+    name = str(path)
+    try:
+        result = _quick_check(conn, QUICK_CHECK_S)
+        tables = {n: sql for n, sql in conn.execute(
+            "SELECT name, sql FROM sqlite_master WHERE type = 'table'")}
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(f"store {name!r} is damaged or not a database ({exc}); restore it "
+                         "from a copy or use another --store") from None
+    if result != "ok":
+        raise StoreError(f"store {name!r} is damaged (quick_check: {result}); restore it "
+                         "from a copy or use another --store")
+    user = {t for t in tables if not t.startswith("sqlite_")}
+    if not user:
+        return "new"
+    if user != {"meta", "runs"}:
+        raise StoreError(f"{name!r} is not a cartpos study store (it holds the tables "
+                         f"{', '.join(sorted(user))}); cartpos never writes a foreign "
+                         "database: give another --store")
+    try:
+        cols = tuple(r[1] for r in conn.execute("PRAGMA table_info(runs)"))
+        meta = dict(conn.execute("SELECT key, value FROM meta"))
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(f"store {name!r} is damaged ({exc}); restore it from a copy or use "
+                         "another --store") from None
+    if cols != COLUMNS:
+        raise StoreError(f"{name!r} is not a cartpos study store (its runs table has other "
+                         "columns); cartpos never writes a foreign database: give another "
+                         "--store")
+    version = meta.get("schema_version")
+    if version is None:
+        raise StoreError(f"{name!r} is not a cartpos study store (no schema_version); "
+                         "cartpos never writes a foreign database: give another --store")
+    if version != json.dumps(SCHEMA_VERSION):
+        raise StoreError(f"store {name!r} has schema {version}, this cartpos reads "
+                         f"{SCHEMA_VERSION}")
+    marker = meta.get(MARKER_KEY)
+    if marker is None:
+        return "legacy"
+    if marker != json.dumps(MARKER):
+        raise StoreError(f"{name!r} is not a cartpos study store (format {marker}); give "
+                         "another --store")
+    return "ours"
+
+
+def _header_ok(fd: int) -> bool:
+    head = os.pread(fd, len(SQLITE_HEADER), 0)
+    return head == b"" or head == SQLITE_HEADER
+
+
+def _check_writable(path: Path, option: str) -> None:
+    """Refuse a read-only store file or folder before any work (SQLite would fail later)."""
+    folder = path.parent
+    if path.exists() and not os.access(path, os.W_OK):
+        raise StoreError(f"store {str(path)!r} is read-only (permission denied); cartpos "
+                         "cannot add runs to it: make it writable or give another --store")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise StoreError(f"store {str(path)!r}: its folder {str(folder)!r} is not writable "
+                         "(permission denied); the store's journal (-wal, -shm) is kept "
+                         "beside it: give a store in a writable folder")
+    with contextlib.suppress(OSError):
+        if os.statvfs(folder).f_flag & os.ST_RDONLY:
+            raise StoreError(f"store {str(path)!r} lies on a read-only file system; give "
+                             "another --store")
+
+
+def _make_folder(path: Path) -> None:
+    anchor = path.parent
+    while not anchor.exists() and anchor != anchor.parent:
+        anchor = anchor.parent
+    if not anchor.is_dir():
+        raise StoreError(f"store {str(path)!r}: {str(anchor)!r} is not a folder")
+    if anchor != path.parent and not os.access(anchor, os.W_OK | os.X_OK):
+        raise StoreError(f"store {str(path)!r}: cannot create its folder, {str(anchor)!r} is "
+                         "not writable (permission denied)")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StoreError(f"cannot create the folder of store {str(path)!r} "
+                         f"({exc.strerror})") from None
+
+
+def check_writer_path(path: Path | str, option: str = "--store") -> Path:
+    """Every check :func:`open_writer` makes before it creates anything (path resolved)."""
+    real = check_store_path(path, option)
+    if real.parent.exists():
+        _check_writable(real, option)
+    return real
+
+
 @contextlib.contextmanager
 def open_writer(path: Path | str, name: str) -> Iterator[Store]:
     """Open (or create) the store for writing, holding its writer lock throughout.
@@ -223,58 +478,111 @@ def open_writer(path: Path | str, name: str) -> Iterator[Store]:
     Parameters
     ----------
     path : path
-        The SQLite file; its folder is created if needed.
+        The SQLite file (a symlink is followed); its folder is created if needed.
     name : str
         The study's name (recorded in ``meta``; a store of another study is refused).
 
     Raises
     ------
     cartpos.locks.BusyError
-        If another process writes this store.
+        If another process writes this store (through any of its names).
     StoreError
-        If the file is not a store of this study.
+        If the file is not a sound store of this study, or cannot be written.
     """
-    path = Path(path)
+    shown = Path(path)
+    real = check_store_path(path)
+    _make_folder(real)
+    _check_writable(real, "--store")
+    created = not real.exists()
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(real, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
     except OSError as exc:
-        raise StoreError(f"cannot create the folder of store {str(path)!r} "
-                         f"({exc.strerror})") from None
-    with exclusive(lock_path(path), f"study store {str(path)!r}"):
-        conn = _connect(f"file:{path}?mode=rwc", path)
+        raise StoreError(f"cannot open store {str(shown)!r} ({exc.strerror})") from None
+    try:
         try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise BusyError(f"study store {str(shown)!r} is in use by another cartpos process "
+                            f"(pid {flock_holder(os.fstat(fd))}); wait for it to finish or "
+                            "write elsewhere") from None
+        st, now = os.fstat(fd), os.stat(real)
+        if (st.st_dev, st.st_ino) != (now.st_dev, now.st_ino):
+            raise BusyError(f"study store {str(shown)!r} was replaced while it was opened; "
+                            "try again")
+        if not _header_ok(fd):
+            raise StoreError(f"{str(shown)!r} is not a SQLite database, so not a cartpos study "
+                             "store; cartpos never overwrites it: give another --store")
+        conn = _connect(_uri(real, mode="rw"), shown)
+        try:
+            kind = check_store(conn, shown, writable=True)
             try:
                 conn.execute("PRAGMA journal_mode = WAL")
                 conn.execute("PRAGMA synchronous = FULL")
-                conn.executescript(_SCHEMA)
-            except sqlite3.DatabaseError as exc:
-                raise StoreError(f"{str(path)!r} is not a cartpos study store ({exc})") from None
-            store = Store(conn, path, writable=True)
-            store.check_meta({"schema_version": SCHEMA_VERSION, "study": name})
+                if kind == "new":
+                    conn.executescript(_SCHEMA)
+                store = Store(conn, shown, writable=True)
+                store.check_meta({"schema_version": SCHEMA_VERSION, MARKER_KEY: MARKER,
+                                  "study": name})
+            except sqlite3.OperationalError as exc:
+                raise StoreError(f"cannot write store {str(shown)!r} ({exc})") from None
+            created = False
             yield store
         finally:
             conn.close()
+    finally:
+        if created and os.fstat(fd).st_size == 0:
+            with contextlib.suppress(OSError):
+                os.unlink(real)
+        os.close(fd)
 
 
-def open_reader(path: Path | str) -> Store | None:
-    """Open the store read-only (``None`` if it does not exist yet).
+def open_reader(path: Path | str, study=None) -> Store | None:
+    """Open the store read-only (``None`` if it does not exist yet), checked.
 
-    Works while a writer runs (WAL): the reader sees the chunks committed so far.
+    Works while a writer runs (WAL): the reader sees the chunks committed so far. In a
+    folder this process cannot write (so no writer can be running there either), a store
+    whose journal was checkpointed is read as an immutable file.
+
+    Parameters
+    ----------
+    path : path
+    study : Study, optional
+        If given, the store must belong to it (:meth:`Store.check_study`).
     """
-    path = Path(path)
-    if not path.exists():
+    shown = Path(path)
+    real = check_store_path(path)
+    if not real.exists():
         return None
-    conn = _connect(f"file:{path}?mode=ro", path)
     try:
-        version = conn.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
-    except sqlite3.DatabaseError as exc:
+        with open(real, "rb") as fh:
+            head = fh.read(len(SQLITE_HEADER))
+    except OSError as exc:
+        raise StoreError(f"cannot read store {str(shown)!r} ({exc.strerror})") from None
+    if head and head != SQLITE_HEADER:
+        raise StoreError(f"{str(shown)!r} is not a SQLite database, so not a cartpos study "
+                         "store")
+    if not head:
+        raise StoreError(f"store {str(shown)!r} is empty (no runs were ever written to it)")
+    conn = _connect(_uri(real, mode="ro"), shown)
+    try:
+        try:
+            kind = check_store(conn, shown, writable=False)
+        except StoreError:
+            wal = real.with_name(real.name + "-wal")
+            if os.access(real.parent, os.W_OK) or wal.exists():
+                raise
+            conn.close()  # a read-only folder: SQLite cannot make the -shm file
+            conn = _connect(_uri(real, mode="ro", immutable="1"), shown)
+            kind = check_store(conn, shown, writable=False)
+        if kind == "new":
+            raise StoreError(f"store {str(shown)!r} holds no tables yet (no runs were written)")
+        store = Store(conn, shown, writable=False)
+        if study is not None:
+            store.check_study(study)
+    except BaseException:
         conn.close()
-        raise StoreError(f"{str(path)!r} is not a cartpos study store ({exc})") from None
-    if version is None or json.loads(version[0]) != SCHEMA_VERSION:
-        conn.close()
-        raise StoreError(f"store {str(path)!r} has schema {version}, this cartpos reads "
-                         f"{SCHEMA_VERSION}")
-    return Store(conn, path, writable=False)
+        raise
+    return store
 
 
 def count_runs(path: Path | str) -> int:
@@ -293,3 +601,20 @@ def count_runs(path: Path | str) -> int:
             conn.close()
     except sqlite3.OperationalError:  # no table yet (the writer is creating the file)
         return 0
+
+
+def row_bytes_estimate(samples: int, rounds: int, steps: int, n_eval: int) -> int:
+    """Bytes one run takes in the store (its arrays, JSON and SQLite's overhead).
+
+    The arrays are the learning curve (``samples`` doubles), the greedy rollout (four
+    arrays of at most ``steps + 1`` doubles), the eval rollouts (``2 (steps + 1)`` doubles
+    each) and sample 1's lengths and exits (5 bytes a round); the config and metrics JSON
+    and the row's index entry add about 2.5 kB (measured 4.2 KiB a run for the paper's
+    protocol with one eval cart).
+    """
+    return int(8 * samples + 32 * (steps + 1) + 16 * n_eval * (steps + 1) + 5 * rounds + 2560)
+
+
+__all__ = ["ARRAYS", "MARKER", "Row", "Store", "StoreError", "check_store", "check_store_path",
+           "check_writer_path", "count_runs", "decode", "encode", "lock_path", "open_reader",
+           "open_writer", "row_bytes_estimate"]
