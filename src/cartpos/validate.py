@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 from dataclasses import asdict, fields
 from typing import ClassVar
 
@@ -44,6 +45,10 @@ def as_int(name: str, value, lowest: int, error: type[CartposError] = ConfigErro
     return int(value)
 
 
+_SEED_RANGE = re.compile(r"(-?[0-9]+):(-?[0-9]+)", re.ASCII)
+"""The grammar of a seed range: ASCII digits, one colon, ASCII digits (nothing else)."""
+
+
 def seed_range(text, where: str, error: type[CartposError] = ConfigError) -> range:
     """Parse ``"A:B"`` into ``range(A, B)``: seeds ``A .. B-1``, ``0 <= A < B <= 2**63``.
 
@@ -52,13 +57,13 @@ def seed_range(text, where: str, error: type[CartposError] = ConfigError) -> ran
     """
     if not isinstance(text, str):
         raise error(f"{where} must be a string 'A:B' (B exclusive), got {text!r}")
-    parts = text.split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        lo, hi = int(parts[0]), int(parts[1])
-    except ValueError:
-        raise error(f"{where} must be 'A:B' with integers (B exclusive), got {text!r}") from None
+    m = _SEED_RANGE.fullmatch(text)
+    if m is None:
+        raise error(f"{where} must be 'A:B' with integers (B exclusive), got {text!r} (only "
+                    "the digits 0-9 and one ':'; no spaces, signs or '_')")
+    if len(m.group(1)) > 40 or len(m.group(2)) > 40:  # int() of a huge string is slow
+        raise error(f"{where} {text[:50]!r}: seeds must be <= 2**63 - 1 (B <= 2**63)")
+    lo, hi = int(m.group(1)), int(m.group(2))
     if lo < 0:
         raise error(f"{where} {text!r}: seeds must be >= 0")
     if hi <= lo:

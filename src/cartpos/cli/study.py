@@ -57,16 +57,33 @@ def add_parser(sub) -> None:
     common(e)
     e.add_argument("--format", required=True, choices=("csv", "parquet"), help="csv or parquet")
     e.add_argument("--out", default=None,
-                   help="output file (default results/<study name>.csv or .parquet)")
+                   help="output file (default results/<study name>.csv or .parquet); a new "
+                        "file or a previous export of cartpos, never the store or the study "
+                        "file")
+    e.add_argument("--force", action="store_true",
+                   help="also replace a regular file that is not a previous export (never "
+                        "a store, a study file, a folder or a device)")
     e.set_defaults(func=export)
 
 
-def _load(args: argparse.Namespace):
+def _load(args: argparse.Namespace, check: bool = True):
+    """The study and its store path, the store (if any) checked.
+
+    With ``check`` the store must also belong to the study
+    (:meth:`cartpos.study.store.Store.check_study`).
+    """
     from cartpos.study.spec import load_study, parse_seed_range
+    from cartpos.study.store import check_store_path, open_reader
 
     seeds = parse_seed_range(args.seeds, "--seeds") if args.seeds is not None else None
+    if args.store is not None:
+        check_store_path(args.store)
     study = load_study(args.file, seeds=seeds)
-    store = Path(args.store) if args.store else study.default_store()
+    store = Path(args.store) if args.store is not None else study.default_store()
+    if check:
+        reader = open_reader(store, study)
+        if reader is not None:
+            reader.close()
     return study, store
 
 
@@ -75,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     from cartpos.errors import ConfigError
     from cartpos.study.runner import run_study
 
-    study, store = _load(args)
+    study, store = _load(args, check=False)  # run_study checks the store
     if args.chunk_size is not None and args.chunk_size < 1:
         raise ConfigError(f"--chunk-size must be >= 1, got {args.chunk_size}")
     if args.ray_address is not None and args.backend != "ray":
@@ -107,7 +124,7 @@ def status_record(study, store_path: Path) -> dict:
     """Runs done and missing per arm and cell, JSON-ready."""
     from cartpos.study.store import open_reader
 
-    store = open_reader(store_path)
+    store = open_reader(store_path, study)
     try:
         counts = {}
         if store is not None:
@@ -169,7 +186,8 @@ def export(args: argparse.Namespace) -> int:
     from cartpos.study.export import export as do_export
 
     study, store = _load(args)
-    out = Path(args.out) if args.out else Path("results") / f"{study.name}.{args.format}"
-    path = do_export(study, store, args.format, out)
+    out = args.out if args.out is not None else \
+        str(Path("results") / f"{study.name}.{args.format}")
+    path = do_export(study, store, args.format, out, force=args.force)
     sys.stdout.write(f"study {study.name} ({_integrators(study)}): wrote {path}\n")
     return 0

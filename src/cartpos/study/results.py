@@ -54,7 +54,7 @@ def load_cells(study: Study, store: Store | None,
                arrays: tuple[str, ...] = ()) -> dict[str, CellRuns]:
     """Every cell's stored runs (within the study's seeds), by ``config_id``."""
     out: dict[str, CellRuns] = {}
-    wanted = set(study.seeds)
+    wanted = study.seeds  # a range: membership is O(1), never a set of every seed
     for cell in study.cells:
         seeds, metrics = [], []
         arr: dict[str, list[np.ndarray]] = {a: [] for a in arrays}

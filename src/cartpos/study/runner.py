@@ -13,6 +13,7 @@ retried or run on another machine (:class:`cartpos.study.ray_backend.RayBackend`
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -28,7 +29,14 @@ from cartpos.errors import ConfigError
 from cartpos.rewards import reward_kind
 from cartpos.study.measure import run_row
 from cartpos.study.spec import Cell, Study
-from cartpos.study.store import Row, Store, open_writer
+from cartpos.study.store import (
+    Row,
+    Store,
+    check_writer_path,
+    open_reader,
+    open_writer,
+    row_bytes_estimate,
+)
 
 REFERENCE_CHUNK = 8
 """Runs per chunk for rewards the compiled engine cannot run (the reference loop is slow)."""
@@ -90,10 +98,13 @@ def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
         it holds). The compiled engine's threads follow ``NUMBA_NUM_THREADS``.
     """
     from cartpos.report.runs import train_many
+    from cartpos.rewards.user import user_stdout_fd
 
     configs = [TrainConfig.from_dict(c) for c in chunk.configs]
     carts = np.asarray(chunk.eval_carts, dtype=float).reshape(-1, 2)
-    batch = train_many(configs, (1,), carts, engine=chunk.engine, workers=workers)
+    users = any(reward_kind(c.reward) == "function" for c in configs)
+    with user_stdout_fd() if users else contextlib.nullcontext():  # user prints to stderr
+        batch = train_many(configs, (1,), carts, engine=chunk.engine, workers=workers)
     return [run_row(batch, i, chunk.configs[i], chunk.config_ids[i])
             for i in range(len(configs))]
 
@@ -283,6 +294,79 @@ class Progress:
         self.bar.close()
 
 
+def check_size(study: Study, store: Store | None, store_path: Path,
+               chunk_size: int | None = None, engine: str = "auto") -> tuple[int, int]:
+    """Refuse a run whose missing runs cannot fit: memory of a chunk, disk of the store.
+
+    Counts the runs ``store`` lacks (all, without a store), estimates the store's growth
+    (:func:`cartpos.study.store.row_bytes_estimate` per run) against the free disk of its
+    folder, and the memory of the largest chunk (:func:`cartpos.resources.train_memory` for
+    the chunk's runs, plus their rows) against the available memory. Nothing is created.
+
+    Returns
+    -------
+    (int, int)
+        Missing runs and their work (as :func:`count_missing`).
+
+    Raises
+    ------
+    cartpos.resources.ResourceError
+        Naming the study, the estimate and what is available.
+    """
+    from cartpos.resources import check_disk, check_memory, train_memory, usable_cores
+
+    size = int(chunk_size or study.chunk_size)
+    n_eval = len(study.eval_carts)
+    runs = work = 0
+    disk = 0.0
+    memory = 0.0
+    worst = None
+    for cell in study.cells:
+        c = cell.config
+        n = len(study.seeds) - len(_done(store, cell, study.seeds))
+        if n <= 0:
+            continue
+        runs += n
+        work += n * c.max_steps
+        row = row_bytes_estimate(c.samples, c.rounds, c.steps, n_eval)
+        disk += n * row
+        eng = "reference" if engine == "reference" else engine_for(c)
+        chunk = min(n, size if eng == "compiled" else min(size, REFERENCE_CHUNK))
+        need = train_memory(c, "fast" if eng == "compiled" else "reference", runs=chunk,
+                            chunk=chunk, threads=usable_cores()) + chunk * 4 * row
+        if need > memory:
+            memory, worst = need, cell
+    what = f"study run {study.name} ({runs:,} missing runs)"
+    if worst is not None:
+        check_memory(memory, f"{what}: a chunk of runs of {worst.arm!r}",
+                     "lower steps, samples or rounds, or --chunk-size")
+    if runs:
+        check_disk(store_path.parent, disk, f"{what} into its store",
+                   "free some space, lower --seeds, or give a --store on a larger disk")
+    return runs, work
+
+
+def _record_codes(study: Study, store: Store, say: Callable[[str], None]) -> None:
+    """Record each user reward's code identity, and say when it changed since stored runs."""
+    from cartpos.rewards.user import describe_change
+
+    cells = [c for c in study.cells if c.reward_identity is not None]
+    if not cells:
+        return
+    old = store.code_records()
+    counts = store.counts() if old else {}
+    for cell in cells:
+        ident = {**cell.reward_identity, "record_id": cell.config.record_id()}
+        for cid, rec in old.items():
+            if cid != cell.config_id and rec.get("record_id") == ident["record_id"] \
+                    and counts.get(cid):
+                say(f"cartpos study: reward {cell.config.reward!r} of {cell.arm!r} changed "
+                    f"since its {counts[cid]} stored runs ({describe_change(rec, ident)}); "
+                    f"its runs are trained again under config {cell.config_id}, the old ones "
+                    f"(config {cid}) stay in the store and are never mixed in")
+        store.record_code(cell.config_id, ident)
+
+
 @dataclass
 class RunSummary:
     """What :func:`run_study` did."""
@@ -326,8 +410,16 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
     if say is None:
         say = (lambda s: sys.stderr.write(s + "\n")) if progress else (lambda s: None)
     store_path = Path(store_path)
+    check_writer_path(store_path)
+    before = open_reader(store_path, study)  # checked: sound, ours, this study's
+    try:
+        check_size(study, before, store_path, chunk_size, engine)
+    finally:
+        if before is not None:
+            before.close()
     with open_writer(store_path, study.name) as store:
-        store.check_meta({"eval_carts": [list(c) for c in study.eval_carts]})
+        store.check_study(study)
+        _record_codes(study, store, lambda s: sys.stderr.write(s + "\n"))
         new, work = count_missing(study, store)
         warm = backend.prepare(study, engine, say) if new else 0.0
         bar = Progress(new, work, progress and bool(new), backend.progress_note)

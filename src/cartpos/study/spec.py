@@ -43,6 +43,7 @@ the file, where in it, and the bad value.
 from __future__ import annotations
 
 import functools
+import hashlib
 import itertools
 import math
 import re
@@ -55,7 +56,8 @@ from pathlib import Path
 from cartpos.config import TrainConfig, parse_voltages
 from cartpos.dynamics import CartParams, check_stable
 from cartpos.errors import CartposError, ConfigError
-from cartpos.rewards import transition_reward
+from cartpos.rewards import reward_kind, transition_reward, user_function
+from cartpos.rewards.user import code_identity
 from cartpos.validate import seed_range
 
 BUILTIN_DIR = "studies"
@@ -83,6 +85,9 @@ FIELD_TYPES: dict[str, str] = {
     f.name: str(f.type) for f in fields(TrainConfig) if f.name != "seed"
 }
 """Config fields a study may set, with their annotated types."""
+
+MAX_CELLS = 10_000
+"""Most cells (configs: arms x grid points) a study may have; counted before expanding."""
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 SEP = " · "
@@ -124,8 +129,13 @@ class Cell:
 
     @functools.cached_property
     def config_id(self) -> str:
-        """Key of the cell's runs in a store: ``record_id()`` of its config with seed 0."""
-        return self.config.record_id()
+        """Key of the cell's runs in a store (:func:`config_key` of its config, seed 0)."""
+        return config_key(self.config)
+
+    @functools.cached_property
+    def reward_identity(self) -> dict | None:
+        """The code identity of the cell's user reward (``None`` for built-ins, ``expr:``)."""
+        return reward_identity(self.config.reward)
 
     def run_config(self, seed: int) -> TrainConfig:
         """The config of this cell's run with ``seed``."""
@@ -195,6 +205,29 @@ class Study:
         return Path("results") / f"{self.name}.sqlite"
 
 
+def reward_identity(reward: str) -> dict | None:
+    """:func:`cartpos.rewards.user.code_identity` of a user reward (``None`` for the others)."""
+    if reward_kind(reward) != "function":
+        return None
+    fn, _ = user_function(reward)
+    return code_identity(fn, reward)
+
+
+def config_key(config: TrainConfig) -> str:
+    """The store key of a config's runs: its ``record_id()``, and for a user reward its code.
+
+    Built-in and expression rewards are keyed by ``record_id()`` alone (so stores and the
+    paper's claims stay as they were); a ``module:function`` reward's key also hashes its
+    :func:`~cartpos.rewards.user.code_identity`, so an edited function (or another module of
+    the same name found first) gives new runs under a new key, never rows mixed with the old.
+    """
+    rid = config.record_id()
+    ident = reward_identity(config.reward)
+    if ident is None:
+        return rid
+    return hashlib.sha256(f"{rid}+code:{ident['code_id']}".encode()).hexdigest()[:16]
+
+
 # ---------------------------------------------------------------------- reading
 def builtin_studies() -> dict[str, Path]:
     """The shipped study files, by name (``paper``, ``reward-shaping``, ``hyperparameters``)."""
@@ -208,6 +241,11 @@ def resolve_path(spec: str | Path) -> Path:
     path = Path(spec)
     if path.is_file():
         return path
+    if path.is_dir():
+        raise StudyError(f"study file {str(spec)!r} is a folder; give a study file (TOML) or "
+                         "a built-in study name")
+    if path.exists():
+        raise StudyError(f"study file {str(spec)!r} is not a regular file")
     shipped = builtin_studies()
     if str(spec) in shipped:
         return shipped[str(spec)]
@@ -224,6 +262,10 @@ def read_toml(path: Path) -> dict:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise StudyError(f"study file {str(path)!r}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise StudyError(f"study file {str(path)!r}: not UTF-8 text (byte "
+                         f"{exc.object[exc.start]:#04x} at offset {exc.start}); a study file "
+                         "is TOML") from None
     except OSError as exc:
         raise StudyError(f"study file {str(path)!r}: cannot read it ({exc.strerror})") from None
 
@@ -430,6 +472,11 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
         raise StudyError(f"{pre}: two arms are named {twice!r}")
 
     keys = list(grid)
+    n_cells = len(named) * math.prod(len(v) for v in grid.values())
+    if n_cells > MAX_CELLS:
+        sizes = " x ".join([f"{len(named)} arm(s)", *(f"{len(grid[k])} {k}" for k in keys)])
+        raise StudyError(f"{pre}: the study has {n_cells:,} cells ({sizes}), more than the "
+                         f"{MAX_CELLS:,} a study may have; split it into several studies")
     arm_keys = [k for k in keys if k not in strata and len(grid[k]) > 1]
     cells: list[Cell] = []
     arms: list[str] = []

@@ -364,7 +364,7 @@ def _quick_check(conn: sqlite3.Connection, seconds: float) -> str:
         raise
     finally:
         conn.set_progress_handler(None, 0)
-    return "; ".join(str(r[0]) for r in rows)[:160]
+    return " ".join("; ".join(str(r[0]) for r in rows).split())[:160]
 
 
 def check_store(conn: sqlite3.Connection, path: Path, writable: bool) -> str:
@@ -537,7 +537,7 @@ def open_writer(path: Path | str, name: str) -> Iterator[Store]:
 
 
 def open_reader(path: Path | str, study=None) -> Store | None:
-    """Open the store read-only (``None`` if it does not exist yet), checked.
+    """Open the store read-only (``None`` if it holds no runs yet: missing, empty), checked.
 
     Works while a writer runs (WAL): the reader sees the chunks committed so far. In a
     folder this process cannot write (so no writer can be running there either), a store
@@ -562,7 +562,7 @@ def open_reader(path: Path | str, study=None) -> Store | None:
         raise StoreError(f"{str(shown)!r} is not a SQLite database, so not a cartpos study "
                          "store")
     if not head:
-        raise StoreError(f"store {str(shown)!r} is empty (no runs were ever written to it)")
+        return None  # an empty file: no runs yet (a writer makes it a store)
     conn = _connect(_uri(real, mode="ro"), shown)
     try:
         try:
@@ -575,7 +575,8 @@ def open_reader(path: Path | str, study=None) -> Store | None:
             conn = _connect(_uri(real, mode="ro", immutable="1"), shown)
             kind = check_store(conn, shown, writable=False)
         if kind == "new":
-            raise StoreError(f"store {str(shown)!r} holds no tables yet (no runs were written)")
+            conn.close()
+            return None  # a SQLite file without tables: no runs yet
         store = Store(conn, shown, writable=False)
         if study is not None:
             store.check_study(study)
