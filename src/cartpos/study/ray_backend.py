@@ -128,11 +128,54 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
     if where is None:
         return
     try:
-        socket.create_connection(where, timeout=timeout).close()
+        conn = socket.create_connection(where, timeout=timeout)
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
         raise RayBackendError(f"cannot reach the Ray cluster at {address!r}: {reason}; is its "
                               "head running (ray start --head)?") from None
+    try:
+        answer = grpc_answer(conn, timeout)
+    finally:
+        conn.close()
+    if answer is not None:
+        raise RayBackendError(f"something listens at {address!r}, but it is not a Ray head "
+                              f"({answer}); give the address of the head's GCS "
+                              "(ray start --head prints it)")
+
+
+HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+"""The HTTP/2 client preface and an empty SETTINGS frame: what a gRPC client sends first."""
+
+
+def grpc_answer(conn: socket.socket, timeout: float) -> str | None:
+    """Why the peer of ``conn`` is not a gRPC server (``None`` if it is one).
+
+    A Ray head's GCS (and a Ray client server) speaks gRPC, which answers the HTTP/2 client
+    preface with a SETTINGS frame. Anything else (silence, an HTTP/1 reply, a closed
+    connection) is refused within ``timeout`` seconds. The wait is cut into short reads, so
+    Ctrl-C and SIGTERM stop it at once.
+    """
+    deadline = time.monotonic() + timeout
+    got = b""
+    try:
+        conn.settimeout(0.2)
+        conn.sendall(HTTP2_PREFACE)
+        while len(got) < 9:
+            if time.monotonic() > deadline:
+                return f"no gRPC answer within {timeout:g} s"
+            try:
+                data = conn.recv(9 - len(got))
+            except TimeoutError:
+                continue
+            if not data:
+                return "it closed the connection without a gRPC answer"
+            got += data
+    except OSError as exc:
+        return f"{exc.strerror or type(exc).__name__} while talking to it"
+    if got[3] != 0x04:  # frame type SETTINGS
+        text = got.decode("ascii", "replace").split("\r")[0].strip()
+        return f"it answered {text[:40]!r}, not gRPC"
+    return None
 
 
 def import_ray(local: bool = True) -> ModuleType:
@@ -316,9 +359,9 @@ class RayBackend:
         self.log_to_driver = log_to_driver
         self.worker_env = {str(k): str(v) for k, v in (worker_env or {}).items()}
         # refuse early, before any store is opened
-        self._ray = import_ray(local=on_loopback(address))
-        if address is not None:
+        if address is not None:  # bounded (CONNECT_TIMEOUT_S) and interruptible
             check_reachable(address)
+        self._ray = import_ray(local=on_loopback(address))
         self._owned = False
         self._say: Callable[[str], None] = lambda s: None
         self._nodes: list[dict] = []
