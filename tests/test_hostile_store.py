@@ -16,11 +16,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from hostile import TINY, listing, refused, snapshot
 
 from cartpos.cli.main import main
 from cartpos.study.spec import study_from_dict
 from cartpos.study.store import MARKER, open_reader, open_writer
+from hostile import TINY, listing, refused, snapshot
 
 COMMANDS = {
     "run": ["--no-progress", "--engine", "reference"],
