@@ -376,7 +376,7 @@ def as_reward(y, name: str, x: float, v: float, V: float, x_next: float,
               v_next: float) -> float:
     """``y`` (a user reward's result) as a float, or :class:`RewardError` saying why not."""
     if isinstance(y, numbers.Real) and not isinstance(y, bool) \
-            and type(y).__name__ != "bool_":
+            and type(y).__name__ not in ("bool", "bool_"):
         try:
             return float(y)
         except OverflowError:
@@ -385,7 +385,7 @@ def as_reward(y, name: str, x: float, v: float, V: float, x_next: float,
             raise RewardError(
                 f"reward {name!r} returned {what}, too large for a float, at "
                 f"{describe_transition(x, v, V, x_next, v_next)}") from None
-    if isinstance(y, bool) or type(y).__name__ == "bool_":
+    if isinstance(y, bool) or type(y).__name__ in ("bool", "bool_"):
         raise RewardError(
             f"reward {name!r} returned the bool {bool(y)!r}, not a number, at "
             f"{describe_transition(x, v, V, x_next, v_next)} (return a float, for example "

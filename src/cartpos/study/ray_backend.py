@@ -40,6 +40,7 @@ import contextlib
 import ipaddress
 import logging
 import os
+import re
 import socket
 import sys
 import time
@@ -79,6 +80,10 @@ CONNECT_TIMEOUT_S = 5.0
 """Seconds to wait for a cluster's head to accept a connection before giving up."""
 
 
+_HOST = re.compile(r"[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?|[0-9A-Fa-f:.]+", re.ASCII)
+"""A host name, an IPv4 address or an IPv6 address (the brackets taken off)."""
+
+
 def split_address(address: str) -> tuple[str, int] | None:
     """Host and port of ``host:port`` or ``ray://host:port`` (``None`` for ``auto``).
 
@@ -92,7 +97,8 @@ def split_address(address: str) -> tuple[str, int] | None:
     rest = address.removeprefix("ray://")
     host, sep, port = rest.rpartition(":")
     host = host.strip("[]")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+    if not sep or not _HOST.fullmatch(host) or not (port.isascii() and port.isdigit()) \
+            or not 0 < int(port) < 65536:
         raise RayBackendError(f"--ray-address must be host:port, ray://host:port or auto, got "
                               f"{address!r}")
     return host, int(port)

@@ -413,10 +413,12 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
     check_writer_path(store_path)
     before = open_reader(store_path, study)  # checked: sound, ours, this study's
     try:
-        check_size(study, before, store_path, chunk_size, engine)
+        missing, _ = check_size(study, before, store_path, chunk_size, engine)
     finally:
         if before is not None:
             before.close()
+    if missing:
+        trial_calls(study)
     with open_writer(store_path, study.name) as store:
         store.check_study(study)
         _record_codes(study, store, lambda s: sys.stderr.write(s + "\n"))
@@ -434,3 +436,21 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
             bar.close()
     return RunSummary(store_path, study.n_runs, new, n_chunks, time.perf_counter() - t0,
                       warm)
+
+
+def trial_calls(study: Study) -> None:
+    """Call each user reward of ``study`` once before the store is opened.
+
+    :func:`cartpos.rewards.trial_call` on each cell's first step: a reward that raises or
+    returns a non-number is refused in one line before anything is created.
+    """
+    from cartpos.rewards import trial_call
+
+    seen = set()
+    for cell in study.cells:
+        c = cell.config
+        key = (c.reward, c.integrator, c.voltages[0], c.x0, c.v0, c.alpha, c.beta, c.dt)
+        if cell.reward_identity is None or key in seen:
+            continue
+        seen.add(key)
+        trial_call(c.reward, c.cart, c.integrator, c.voltages[0])

@@ -491,6 +491,7 @@ def open_writer(path: Path | str, name: str) -> Iterator[Store]:
     """
     shown = Path(path)
     real = check_store_path(path)
+    folders = [p for p in real.parents if not p.exists()]
     _make_folder(real)
     _check_writable(real, "--store")
     created = not real.exists()
@@ -525,14 +526,21 @@ def open_writer(path: Path | str, name: str) -> Iterator[Store]:
                                   "study": name})
             except sqlite3.OperationalError as exc:
                 raise StoreError(f"cannot write store {str(shown)!r} ({exc})") from None
-            created = False
             yield store
+            created = False  # the block ended well: the store is the user's now
         finally:
+            if created:  # a store this call made: keep it only if it holds a run
+                with contextlib.suppress(sqlite3.Error):
+                    created = conn.execute("SELECT 1 FROM runs LIMIT 1").fetchone() is None
             conn.close()
     finally:
-        if created and os.fstat(fd).st_size == 0:
-            with contextlib.suppress(OSError):
-                os.unlink(real)
+        if created:  # made here and failed before its first run: leave nothing behind
+            for suffix in ("", "-wal", "-shm", "-journal"):
+                with contextlib.suppress(OSError):
+                    os.unlink(f"{real}{suffix}")
+            for folder in folders:
+                with contextlib.suppress(OSError):
+                    folder.rmdir()
         os.close(fd)
 
 
