@@ -373,3 +373,15 @@ def test_an_empty_file_becomes_a_store(capsys, tmp_path, monkeypatch):
         __import__("tomllib").loads(TINY)))
     assert sum(r.counts().values()) == 6
     r.close()
+
+
+def test_the_documented_limits_are_the_code_s():
+    from cartpos.study.ray_backend import CONNECT_TIMEOUT_S
+    from cartpos.study.spec import MAX_CELLS
+    from cartpos.study.store import QUICK_CHECK_S
+
+    text = " ".join((Path(__file__).resolve().parent.parent / "docs" / "studies.md")
+                    .read_text().split())
+    assert f"(at most {QUICK_CHECK_S:g} s of it on a very large store)" in text
+    assert f"at most {MAX_CELLS:,} cells, counted before expanding" in text
+    assert f"probed for a gRPC answer for at most {CONNECT_TIMEOUT_S:g} s" in text

@@ -118,6 +118,14 @@ def check_target(out: Path | str, fmt: str, study: Study, store_path: Path | str
         if not is_export(out, fmt) and not force:
             raise ConfigError(f"--out {text!r} exists and is not a previous cartpos {fmt} "
                               "export; give a new file name, or --force to replace it")
+    anchor = Path(os.path.abspath(out)).parent
+    while not anchor.exists() and anchor != anchor.parent:
+        anchor = anchor.parent
+    if not anchor.is_dir():
+        raise ConfigError(f"--out {text!r}: {str(anchor)!r} is not a folder")
+    if not os.access(anchor, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {text!r}: the folder {str(anchor)!r} is not writable "
+                          "(permission denied)")
     return out
 
 
