@@ -334,3 +334,20 @@ def test_the_probe_of_a_silent_listener_is_interruptible():
         signal.signal(signal.SIGALRM, previous)
         lst.close()
     assert time.monotonic() - t0 < 5
+
+
+def test_a_worker_whose_module_differs_refuses_the_chunk(folder):
+    """A chunk carries the code ids the driver keyed; another module on a worker is refused."""
+    from cartpos.errors import RewardError
+    from cartpos.study.runner import execute_chunk, plan_chunks
+
+    name = _module(folder, "planned", "def reward(x_next, r):\n    return -abs(x_next - r)\n")
+    study = study_from_dict({"name": "w", "seeds": "0:1",
+                             "base": {"samples": 1, "rounds": 1, "steps": 2},
+                             "arm": [{"name": "a", "reward": f"{name}:reward"}]})
+    chunk = next(plan_chunks(study, None, engine="reference"))
+    assert chunk.codes == ((f"{name}:reward", study.cells[0].reward_identity["code_id"]),)
+    _module(folder, "planned", "def reward(x_next, r):\n    return -2.0 * abs(x_next - r)\n")
+    with pytest.raises(RewardError, match=rf"reward '{name}:reward' here .* is not the code the "
+                                          "study was planned with"):
+        execute_chunk(chunk)

@@ -58,6 +58,10 @@ class Chunk:
         Carts on which each greedy policy is also rolled out.
     engine : str
         ``"compiled"`` or ``"reference"``.
+    codes : tuple of (str, str)
+        ``(reward, code_id)`` of each user reward of the chunk, as the driver found it
+        (:func:`cartpos.rewards.user.code_identity`); the process that trains the chunk
+        refuses to train a reward whose code differs (another file on a Ray worker).
     """
 
     index: int
@@ -65,6 +69,7 @@ class Chunk:
     config_ids: tuple[str, ...]
     eval_carts: tuple[tuple[float, float], ...]
     engine: str
+    codes: tuple[tuple[str, str], ...] = ()
 
     @property
     def work(self) -> int:
@@ -103,10 +108,32 @@ def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
     configs = [TrainConfig.from_dict(c) for c in chunk.configs]
     carts = np.asarray(chunk.eval_carts, dtype=float).reshape(-1, 2)
     users = any(reward_kind(c.reward) == "function" for c in configs)
+    if chunk.codes:
+        check_codes(chunk.codes)
     with user_stdout_fd() if users else contextlib.nullcontext():  # user prints to stderr
         batch = train_many(configs, (1,), carts, engine=chunk.engine, workers=workers)
     return [run_row(batch, i, chunk.configs[i], chunk.config_ids[i])
             for i in range(len(configs))]
+
+
+def check_codes(codes: Iterable[tuple[str, str]]) -> None:
+    """Refuse to train a user reward whose code here is not the code the driver keyed.
+
+    Raises
+    ------
+    RewardError
+        Naming the reward and both code ids.
+    """
+    from cartpos.errors import RewardError
+    from cartpos.study.spec import reward_identity
+
+    for reward, code_id in codes:
+        here = reward_identity(reward)
+        if here is not None and here["code_id"] != code_id:
+            raise RewardError(
+                f"reward {reward!r} here ({here['file']}) is not the code the study was "
+                f"planned with (code {here['code_id']}, planned {code_id}); give every "
+                "worker the same module")
 
 
 class Backend(Protocol):
@@ -185,7 +212,10 @@ def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None
 
     def chunk(eng: str) -> Chunk:
         return Chunk(index, tuple(c for c, _ in pending), tuple(i for _, i in pending),
-                     study.eval_carts, eng)
+                     study.eval_carts, eng, codes)
+
+    codes = tuple(dict.fromkeys((c.config.reward, c.reward_identity["code_id"])
+                                for c in study.cells if c.reward_identity is not None))
 
     for cell in study.cells:
         eng = "reference" if engine == "reference" else engine_for(cell.config)
