@@ -192,13 +192,7 @@ def code_identity(fn, name: str) -> dict:
     target = getattr(target, "__func__", target)
     module = inspect.getmodule(target)
     file = getattr(module, "__file__", None)
-    module_sha = None
-    if file:
-        try:
-            with open(file, "rb") as fh:
-                module_sha = hashlib.sha256(fh.read()).hexdigest()
-        except OSError:
-            module_sha = None
+    module_sha = _source_sha(module, file)
     h = hashlib.sha256()
     code = getattr(target, "__code__", None)
     if code is not None:
@@ -216,6 +210,26 @@ def code_identity(fn, name: str) -> dict:
             "file": os.path.abspath(file) if file else None, "module_sha256": module_sha,
             "function_sha256": function_sha,
             "code_id": hashlib.sha256(both.encode()).hexdigest()[:16]}
+
+
+_SOURCES: dict[int, tuple[object, str | None]] = {}
+"""Source hash of each module object seen, read once: what was imported, even if the file
+is edited while this process runs (the module in memory is still the old code)."""
+
+
+def _source_sha(module, file: str | None) -> str | None:
+    hit = _SOURCES.get(id(module))
+    if hit is not None and hit[0] is module:
+        return hit[1]
+    sha = None
+    if file:
+        try:
+            with open(file, "rb") as fh:
+                sha = hashlib.sha256(fh.read()).hexdigest()
+        except OSError:
+            sha = None
+    _SOURCES[id(module)] = (module, sha)
+    return sha
 
 
 def describe_change(old: dict, new: dict) -> str:
