@@ -351,3 +351,13 @@ def test_a_worker_whose_module_differs_refuses_the_chunk(folder):
     with pytest.raises(RewardError, match=rf"reward '{name}:reward' here .* is not the code the "
                                           "study was planned with"):
         execute_chunk(chunk)
+
+
+def test_a_printing_reward_is_not_compiled(folder):
+    """numba's print writes to the C stdout; a printing reward trains in the reference loop."""
+    from cartpos.engine.user import compiled_reward
+
+    name = _module(folder, "prints", "def helper(x):\n    print(x)\n    return x\n"
+                                     "def reward(x_next, r):\n    return -abs(helper(x_next) - r)\n")
+    cf, reason = compiled_reward(f"{name}:reward")
+    assert cf is None and "it calls print" in reason

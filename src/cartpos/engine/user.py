@@ -14,8 +14,10 @@ then stops the run, and :mod:`cartpos.engine.batch` calls the Python function at
 transition to report what it raised, in the reference engine's words.
 
 Where numba cannot compile the function (it uses Python objects, an unsupported library,
-``SystemExit``, ...), :func:`compiled_reward` gives ``None`` and the reason; the callers then
-train with the reference engine and say so on stderr in one line (:func:`fallback_note`).
+``SystemExit``, ...), or it calls ``print`` (compiled code would write to the C stdout and mix
+with a command's ``--json`` output; the reference engine sends it to stderr),
+:func:`compiled_reward` gives ``None`` and the reason; the callers then train with the
+reference engine and say so on stderr in one line (:func:`fallback_note`).
 
 Parity: the compiled engine agrees with the reference to the bit whenever numba computes the
 function's floating-point operations exactly as Python does, which holds for ``+ - * /``,
@@ -70,6 +72,23 @@ def _wrap(inner, n_args: int):
     return call
 
 
+def _prints(fn, depth: int = 0) -> bool:
+    """Whether ``fn`` (or a plain function of its module it calls) names ``print``."""
+    code = getattr(fn, "__code__", None)
+    if code is None or depth > 3:
+        return False
+    stack, names = [code], set()
+    while stack:
+        c = stack.pop()
+        names.update(c.co_names)
+        stack += [k for k in c.co_consts if isinstance(k, types.CodeType)]
+    if "print" in names:
+        return True
+    glob = getattr(fn, "__globals__", {})
+    return any(_prints(glob[n], depth + 1) for n in names
+               if isinstance(glob.get(n), types.FunctionType) and glob[n] is not fn)
+
+
 def compiled_reward(reward: str) -> tuple[object | None, str]:
     """The numba ``cfunc`` of a user reward, or ``(None, reason)`` if numba cannot compile it.
 
@@ -97,6 +116,9 @@ def compiled_reward(reward: str) -> tuple[object | None, str]:
         return hit[1], hit[2]
     cf, reason = None, ""
     try:
+        if _prints(getattr(fn, "py_func", fn)):
+            raise TypeError("it calls print, which compiled code would write to stdout "
+                            "(the reference engine sends it to stderr)")
         if isinstance(fn, Dispatcher):
             inner = fn
         elif isinstance(fn, types.FunctionType):
