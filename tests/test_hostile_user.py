@@ -358,6 +358,7 @@ def test_a_printing_reward_is_not_compiled(folder):
     from cartpos.engine.user import compiled_reward
 
     name = _module(folder, "prints", "def helper(x):\n    print(x)\n    return x\n"
-                                     "def reward(x_next, r):\n    return -abs(helper(x_next) - r)\n")
+                                     "def reward(x_next, r):\n"
+                                     "    return -abs(helper(x_next) - r)\n")
     cf, reason = compiled_reward(f"{name}:reward")
     assert cf is None and "it calls print" in reason
