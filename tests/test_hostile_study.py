@@ -183,3 +183,5 @@ def test_status_report_export_take_a_huge_seed_range_in_their_stride(capsys, fol
     assert "6 of 20000000000 runs done" in capsys.readouterr().out
     assert main(["study", "export", str(f), "--format", "csv", *huge]) == 0
     assert len((folder / "results" / "tiny.csv").read_text().splitlines()) == 7
+    assert main(["study", "report", str(f), *huge]) == 0
+    assert "report of 6 of 20000000000 runs" in capsys.readouterr().out
