@@ -311,25 +311,25 @@ def test_a_read_only_store_is_refused_before_training_and_still_read(what, capsy
 
 
 # ---------------------------------------------------------------------- earlier stores
-MAIN_SRC = Path("/work/main/src")
+EARLIER_SRC = os.environ.get("CARTPOS_EARLIER_SRC")
+"""``src`` folder of a checkout of an earlier cartpos (before the marker), if one is given."""
 
 
 def test_a_store_of_the_earlier_cartpos_opens_resumes_and_gets_the_marker(tmp_path, capsys,
                                                                           monkeypatch):
     """A store written before the marker existed (same layout) is ours: read, resumed, marked.
 
-    Made by the earlier code where a checkout of it is at hand; otherwise by this code with
-    the marker row removed, which is the same file the earlier code wrote.
+    Made by the earlier code if ``CARTPOS_EARLIER_SRC`` names its ``src`` folder; otherwise
+    by this code with the marker row removed, which is the file the earlier code wrote.
     """
     monkeypatch.chdir(tmp_path)
     (tmp_path / "tiny.toml").write_text(TINY)
     store = tmp_path / "old.sqlite"
-    if (MAIN_SRC / "cartpos" / "study" / "store.py").exists() and \
-            "MARKER" not in (MAIN_SRC / "cartpos" / "study" / "store.py").read_text():
+    if EARLIER_SRC:
         code = ("from cartpos.study.runner import run_study; from cartpos.study.spec import "
                 f"load_study; run_study(load_study('tiny.toml'), {str(store)!r}, "
                 "progress=False, engine='reference')")
-        env = {**os.environ, "PYTHONPATH": str(MAIN_SRC)}
+        env = {**os.environ, "PYTHONPATH": EARLIER_SRC}
         subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=tmp_path)
     else:
         assert main(["study", "run", "tiny.toml", "--store", str(store),
