@@ -53,16 +53,17 @@ def snapshot(paths) -> dict[Path, bytes | None]:
     return out
 
 
-def refused(argv: list[str], match: str, capsys, folder: Path, keep=()) -> str:
+def refused(argv: list[str], match: str, capsys, folder: Path, keep=(), code: int = 2) -> str:
     """Run ``cartpos argv`` in-process and check it is refused cleanly; returns stderr.
 
-    ``keep`` names files that must be left byte for byte as they were.
+    ``keep`` names files that must be left byte for byte as they were; ``code`` is the exit
+    code (2: refused input; 1 only where the system failed midway, such as a full disk).
     """
     before_files = listing(folder)
     before = snapshot(keep)
-    code = main(argv)
+    got = main(argv)
     out, err = capsys.readouterr()
-    assert code == 2, (argv, code, err)
+    assert got == code, (argv, got, err)
     assert err.count("\n") == 1 and err.endswith("\n"), err
     assert "Traceback" not in err, err
     assert out == "", out

@@ -266,7 +266,8 @@ def test_a_full_disk_is_refused_before_the_store_is_created(capsys, work, monkey
 
 def test_a_write_that_fails_midway_is_one_line_and_keeps_the_committed_chunks(capsys, work,
                                                                              monkeypatch):
-    """SQLite's 'database or disk is full' after the first chunk: one line, chunk 1 kept."""
+    """SQLite's 'database or disk is full' after the first chunk: one line, exit 1 (the
+    system failed, as for any full disk), the committed chunks kept."""
     import cartpos.study.store as st
 
     real = st._connect
@@ -282,7 +283,7 @@ def test_a_write_that_fails_midway_is_one_line_and_keeps_the_committed_chunks(ca
     err = refused(["study", "run", "tiny.toml", "--seeds", "0:400", "--chunk-size", "4",
                    *COMMANDS["run"]], r"cannot write store .*database or disk is full.*"
                   "committed before are kept, rerun to resume", capsys, work,
-                  keep=[work / "tiny.toml"])
+                  keep=[work / "tiny.toml"], code=1)
     assert "Traceback" not in err
     monkeypatch.undo()
     r = open_reader(work / "results" / "tiny.sqlite")

@@ -185,3 +185,24 @@ def test_status_report_export_take_a_huge_seed_range_in_their_stride(capsys, fol
     assert len((folder / "results" / "tiny.csv").read_text().splitlines()) == 7
     assert main(["study", "report", str(f), *huge]) == 0
     assert "report of 6 of 20000000000 runs" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("seeds", BAD_SEEDS)
+def test_bad_seed_option_of_train(seeds, capsys, folder):
+    """``train --seeds`` takes the same one parser, so the same grammar."""
+    refused(["train", f"--seeds={seeds}", "--json", "--no-progress"],
+            r"--seeds .*(only the digits|reversed or empty|>= 0|<= 2\*\*63)", capsys, folder)
+
+
+@pytest.mark.parametrize("case, make, match", [
+    ("foreign", lambda d: (__import__("sqlite3").connect(d / "f.db").execute(
+        "CREATE TABLE t (x)"), "f.db")[1], "not a cartpos study store"),
+    ("text", lambda d: ((d / "t.sqlite").write_text("not a store\n"), "t.sqlite")[1],
+     "is not a SQLite database"),
+    ("device", lambda d: "/dev/null", "is not a regular file"),
+], ids=["foreign", "text", "device"])
+def test_reproduce_refuses_a_bad_store_and_leaves_no_out(case, make, match, capsys, folder):
+    store = make(folder)
+    keep = [folder / store] if (folder / store).is_file() else []
+    refused(["reproduce", "--seeds", "2", "--out", "rr", "--store", store, "--no-progress"],
+            match, capsys, folder, keep=keep)

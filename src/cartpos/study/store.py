@@ -102,6 +102,17 @@ class StoreError(ConfigError):
     """A store cannot be opened, or does not match the study."""
 
 
+class StoreWriteError(OSError):
+    """Writing a chunk failed (a full disk, an I/O error): the system failed, not the input.
+
+    An ``OSError``, so the command line exits 1 with its one line (see :mod:`cartpos.cli.main`).
+    """
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.strerror = message
+
+
 @dataclass(frozen=True)
 class Row:
     """One run as stored: its key, config and metrics (JSON text) and its arrays (bytes)."""
@@ -241,9 +252,9 @@ class Store:
         try:
             with self.conn:
                 self.conn.executemany(sql, (r.values() for r in rows))
-        except sqlite3.OperationalError as exc:  # full disk, read-only file, I/O error
-            raise StoreError(f"cannot write store {str(self.path)!r} ({exc}); the chunks "
-                             "committed before are kept, rerun to resume") from None
+        except sqlite3.OperationalError as exc:  # full disk, I/O error: the system failed
+            raise StoreWriteError(f"cannot write store {str(self.path)!r} ({exc}); the chunks "
+                                  "committed before are kept, rerun to resume") from None
 
     def read(self, config_id: str, columns: tuple[str, ...] = ("metrics",),
              seeds: Iterable[int] | None = None) -> Iterator[tuple]:
@@ -624,6 +635,6 @@ def row_bytes_estimate(samples: int, rounds: int, steps: int, n_eval: int) -> in
     return int(8 * samples + 32 * (steps + 1) + 16 * n_eval * (steps + 1) + 5 * rounds + 2560)
 
 
-__all__ = ["ARRAYS", "MARKER", "Row", "Store", "StoreError", "check_store", "check_store_path",
-           "check_writer_path", "count_runs", "decode", "encode", "lock_path", "open_reader",
-           "open_writer", "row_bytes_estimate"]
+__all__ = ["ARRAYS", "MARKER", "Row", "Store", "StoreError", "StoreWriteError", "check_store",
+           "check_store_path", "check_writer_path", "count_runs", "decode", "encode",
+           "lock_path", "open_reader", "open_writer", "row_bytes_estimate"]
