@@ -232,18 +232,18 @@ def test_a_second_writer_is_refused_through_any_name(route, capsys, work):
     store = work / "results" / "tiny.sqlite"
     name = {"symlink": "sym.sqlite", "hardlink": "hard.sqlite", "deleted-lock": str(store),
             "same-path": str(store), "relative-path": "results/../results/tiny.sqlite"}[route]
-    if route == "symlink":
-        os.symlink(store, work / name)
-    elif route == "hardlink":
-        os.link(store, work / name)
-    with _holder(work):
+    with _holder(work):  # the links are made while it writes
+        if route == "symlink":
+            os.symlink(store, work / name)
+        elif route == "hardlink":
+            os.link(store, work / name)
         if route == "deleted-lock":
             for p in work.rglob("*.lock"):
                 p.unlink()
         before = snapshot([store])
+        match = r"study store '.*' is in use by another cartpos process \(pid"
         refused(["study", "run", "tiny.toml", "--store", name, "--seeds", "0:5", *COMMANDS["run"]],
-                r"study store '.*' is in use by another cartpos process \(pid", capsys, work,
-                keep=[work / "tiny.toml"])
+                match, capsys, work, keep=[work / "tiny.toml"])
         assert snapshot([store]) == before
 
 
@@ -386,3 +386,13 @@ def test_the_documented_limits_are_the_code_s():
     assert f"(at most {QUICK_CHECK_S:g} s of it on a very large store)" in text
     assert f"at most {MAX_CELLS:,} cells, counted before expanding" in text
     assert f"probed for a gRPC answer for at most {CONNECT_TIMEOUT_S:g} s" in text
+
+
+def test_a_hard_linked_store_is_read_but_never_written(capsys, work):
+    store = work / "results" / "tiny.sqlite"
+    os.link(store, work / "backup.sqlite")
+    assert main(["study", "status", "tiny.toml", "--store", "backup.sqlite"]) == 0
+    capsys.readouterr()
+    refused(["study", "run", "tiny.toml", "--seeds", "0:5", *COMMANDS["run"]],
+            r"store 'results/tiny.sqlite' has 2 names \(hard links\)", capsys, work,
+            keep=[store, work / "backup.sqlite"])

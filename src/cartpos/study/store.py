@@ -18,8 +18,9 @@ Guarantees
 * **Durability.** WAL journal with ``synchronous = FULL``: a committed chunk survives a killed
   process (``SIGKILL``) and a power cut; the cost is one ``fsync`` per chunk.
 * **One writer.** :func:`open_writer` holds an exclusive ``flock`` on the store file itself
-  (its inode) for as long as it writes, so a symlink, a hard link or a deleted lock file
-  cannot let a second writer in; a second writer is refused with
+  (its inode) for as long as it writes, so a symlink or a deleted lock file cannot let a
+  second writer in, and refuses a file with several hard links (SQLite names its journal
+  after the path, so two names would keep two journals of one file); a second writer is refused with
   :class:`~cartpos.locks.BusyError`. Readers (:func:`open_reader`) never take that lock: in WAL
   mode they read the last committed state while a writer runs.
 * **Checked on opening.** Every open checks the file (:func:`check_store`): a SQLite header,
@@ -521,6 +522,12 @@ def open_writer(path: Path | str, name: str) -> Iterator[Store]:
         if (st.st_dev, st.st_ino) != (now.st_dev, now.st_ino):
             raise BusyError(f"study store {str(shown)!r} was replaced while it was opened; "
                             "try again")
+        if st.st_nlink > 1:
+            raise StoreError(f"store {str(shown)!r} has {st.st_nlink} names (hard links); "
+                             "SQLite keeps a store's journal beside the name it is opened by, "
+                             "and a write through one name changes every copy, so cartpos "
+                             "writes a store through one name only: copy the file, or remove "
+                             "the other links")
         if not _header_ok(fd):
             raise StoreError(f"{str(shown)!r} is not a SQLite database, so not a cartpos study "
                              "store; cartpos never overwrites it: give another --store")
