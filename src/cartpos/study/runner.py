@@ -212,7 +212,8 @@ def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None
 
     def chunk(eng: str) -> Chunk:
         return Chunk(index, tuple(c for c, _ in pending), tuple(i for _, i in pending),
-                     study.eval_carts, eng, codes)
+                     study.eval_carts, eng,
+                     tuple(x for x in codes if x[0] in {c["reward"] for c, _ in pending}))
 
     codes = tuple(dict.fromkeys((c.config.reward, c.reward_identity["code_id"])
                                 for c in study.cells if c.reward_identity is not None))
@@ -362,8 +363,9 @@ def check_size(study: Study, store: Store | None, store_path: Path,
         disk += n * row
         eng = "reference" if engine == "reference" else engine_for(c)
         chunk = min(n, size if eng == "compiled" else min(size, REFERENCE_CHUNK))
-        need = train_memory(c, "fast" if eng == "compiled" else "reference", runs=chunk,
-                            chunk=chunk, threads=usable_cores()) + chunk * 4 * row
+        need = train_memory(c, "fast" if eng == "compiled" else "reference",
+                            runs=max(2, chunk), chunk=chunk,  # a study keeps sample 1 only
+                            threads=usable_cores()) + chunk * 4 * row
         if need > memory:
             memory, worst = need, cell
     what = f"study run {study.name} ({runs:,} missing runs)"
