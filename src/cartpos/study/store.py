@@ -379,7 +379,23 @@ def _quick_check(conn: sqlite3.Connection, seconds: float) -> str:
     return " ".join("; ".join(str(r[0]) for r in rows).split())[:160]
 
 
-def check_store(conn: sqlite3.Connection, path: Path, writable: bool) -> str:
+_CHECKED: set[tuple] = set()
+"""Files this process found sound, by ``(dev, inode, size, mtime_ns)`` and their journal's:
+opened again unchanged (the runner reads, then writes), they are not checked twice."""
+
+
+def _file_key(real: Path) -> tuple | None:
+    try:
+        st = os.stat(real)
+        wal = os.stat(f"{real}-wal") if os.path.exists(f"{real}-wal") else None
+    except OSError:
+        return None
+    w = (wal.st_size, wal.st_mtime_ns) if wal is not None else None
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, w)
+
+
+def check_store(conn: sqlite3.Connection, path: Path, writable: bool,
+                key: tuple | None = None) -> str:
     """Check an open SQLite file: sound, cartpos's layout, our marker.
 
     Returns
@@ -396,7 +412,8 @@ def check_store(conn: sqlite3.Connection, path: Path, writable: bool) -> str:
     """
     name = str(path)
     try:
-        result = _quick_check(conn, QUICK_CHECK_S)
+        result = "ok" if key is not None and key in _CHECKED else \
+            _quick_check(conn, QUICK_CHECK_S)
         tables = {n: sql for n, sql in conn.execute(
             "SELECT name, sql FROM sqlite_master WHERE type = 'table'")}
     except sqlite3.DatabaseError as exc:
@@ -405,6 +422,8 @@ def check_store(conn: sqlite3.Connection, path: Path, writable: bool) -> str:
     if result != "ok":
         raise StoreError(f"store {name!r} is damaged (quick_check: {result}); restore it "
                          "from a copy or use another --store")
+    if key is not None:
+        _CHECKED.add(key)
     user = {t for t in tables if not t.startswith("sqlite_")}
     if not user:
         return "new"
@@ -533,7 +552,7 @@ def open_writer(path: Path | str, name: str) -> Iterator[Store]:
                              "store; cartpos never overwrites it: give another --store")
         conn = _connect(_uri(real, mode="rw"), shown)
         try:
-            kind = check_store(conn, shown, writable=True)
+            kind = check_store(conn, shown, writable=True, key=_file_key(real))
             try:
                 conn.execute("PRAGMA journal_mode = WAL")
                 conn.execute("PRAGMA synchronous = FULL")
@@ -592,14 +611,14 @@ def open_reader(path: Path | str, study=None) -> Store | None:
     conn = _connect(_uri(real, mode="ro"), shown)
     try:
         try:
-            kind = check_store(conn, shown, writable=False)
+            kind = check_store(conn, shown, writable=False, key=_file_key(real))
         except StoreError:
             wal = real.with_name(real.name + "-wal")
             if os.access(real.parent, os.W_OK) or wal.exists():
                 raise
             conn.close()  # a read-only folder: SQLite cannot make the -shm file
             conn = _connect(_uri(real, mode="ro", immutable="1"), shown)
-            kind = check_store(conn, shown, writable=False)
+            kind = check_store(conn, shown, writable=False, key=_file_key(real))
         if kind == "new":
             conn.close()
             return None  # a SQLite file without tables: no runs yet
