@@ -362,3 +362,24 @@ def test_a_printing_reward_is_not_compiled(folder):
                                      "    return -abs(helper(x_next) - r)\n")
     cf, reason = compiled_reward(f"{name}:reward")
     assert cf is None and "it calls print" in reason
+
+
+def test_a_real_interrupt_inside_a_reward_is_still_an_interrupt():
+    """Ctrl-C while the function runs is the user's (exit 130), not the function's error."""
+    from cartpos.rewards.user import checked_scorer
+
+    def slow(x_next, r):
+        t = time.monotonic()
+        while time.monotonic() - t < 5:
+            pass
+        return 0.0
+
+    score = checked_scorer(slow, 2, "slow")
+    previous = signal.signal(signal.SIGALRM, signal.default_int_handler)
+    signal.setitimer(signal.ITIMER_REAL, 0.3)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            score(0.0, 0.0, 1.0, 0.0, 0.0, 10.0, 0.2)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
