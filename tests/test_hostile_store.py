@@ -396,3 +396,38 @@ def test_a_hard_linked_store_is_read_but_never_written(capsys, work):
     refused(["study", "run", "tiny.toml", "--seeds", "0:5", *COMMANDS["run"]],
             r"store 'results/tiny.sqlite' has 2 names \(hard links\)", capsys, work,
             keep=[store, work / "backup.sqlite"])
+
+
+def test_a_reader_in_a_folder_it_cannot_write_reads_the_store_immutable(capsys, work,
+                                                                       monkeypatch):
+    """SQLite cannot make the -shm file in a read-only folder; the reader then opens the
+    (checkpointed) store as immutable instead of calling a good store foreign. Simulated, as
+    permissions do not bind root: the folder reads as unwritable, and SQLite's plain
+    read-only open fails as it does there."""
+    import cartpos.study.store as st
+
+    real_connect, real_access = st._connect, os.access
+    uris = []
+
+    def connect(uri, path):
+        uris.append(uri)
+        if "mode=ro" in uri and "immutable" not in uri:
+            conn = sqlite3.connect(":memory:")
+            conn.execute("CREATE TABLE x (y)")  # any query on it now fails like a CANTOPEN
+            conn.close()
+            return conn
+        return real_connect(uri, path)
+
+    def access(path, mode):
+        if Path(path) == work / "results" and mode & os.W_OK:
+            return False
+        return real_access(path, mode)
+
+    monkeypatch.setattr(st, "_connect", connect)
+    monkeypatch.setattr(st.os, "access", access)
+    assert main(["study", "status", "tiny.toml"]) == 0
+    assert "6 of 6 runs done" in capsys.readouterr().out
+    assert any("immutable=1" in u for u in uris)
+    refused(["study", "run", "tiny.toml", "--seeds", "0:5", *COMMANDS["run"]],
+            r"its folder .* is not writable \(permission denied\)", capsys, work,
+            keep=[work / "results" / "tiny.sqlite"])
