@@ -11,10 +11,13 @@ protocol or the report::
 What it writes
 --------------
 * ``README.md``: the claims table, between ``<!-- generated: claims -->`` and
-  ``<!-- end generated -->``, and the run's time and load between the ``run-time`` markers.
+  ``<!-- end generated -->``, the run's time and load between the ``run-time`` markers, the
+  findings list (``findings``) and, with ``--install-sizes JSON``, the download sizes of each
+  install (``install-size``, from ``python benchmarks/install_size.py --json JSON``).
 * ``docs/claims.md``, ``docs/findings.md``, ``docs/baselines.md``, ``docs/beyond.md``: whole
   pages, each a few sections of ``report.md`` under a note saying which run they come from;
-  the images they show are copied to ``docs/img/``.
+  the images they show are copied to ``docs/img/``. Without ``--deep`` the ``Deep agents``
+  section of the existing ``beyond.md`` is kept as it was, with its own provenance line.
 """
 
 from __future__ import annotations
@@ -149,6 +152,13 @@ def claims_table(report: dict[str, str]) -> str:
     return "\n".join(lines).strip()
 
 
+def resumed(results: Path) -> bool:
+    """Whether the run trained fewer runs than it reports (a resumed or repeated run)."""
+    timing = json.loads((results / "timings.json").read_text(encoding="utf-8"))
+    trained = timing.get("trained_runs")
+    return trained is not None and trained < timing.get("runs", trained)
+
+
 def run_time(results: Path) -> str:
     """The run's time, load and peak memory, as a paragraph."""
     timing = json.loads((results / "timings.json").read_text(encoding="utf-8"))
@@ -160,16 +170,235 @@ def run_time(results: Path) -> str:
     peak = timing.get("peak_rss_mib")
     memory = f" and peaked at {peak:.0f} MiB of memory" if peak else ""
     return (f"The default run (1000 seeds) took {timing['total_s']:.0f} s wall on "
-            f"{timing['cores']} cores ({', '.join(parts)}{seen}){memory}; the first run after "
-            "an install also compiles the engine, about 30 s more.")
+            f"{timing['cores']} cores ({', '.join(parts)}{seen}){memory}.{compile_note()}")
+
+
+COMPILE_TIMES = ROOT / "benchmarks" / "results" / "compile.json"
+"""The last output of ``python benchmarks/bench_compile.py --json``."""
+
+
+def compile_note(path: Path = COMPILE_TIMES) -> str:
+    """A sentence on what the first run after an install adds: numba compiling the kernels."""
+    if not Path(path).exists():
+        return " The first run after an install also compiles the engine (not measured here)."
+    rec = json.loads(Path(path).read_text(encoding="utf-8"))
+    cases = {c["case"]: c for c in rec["cases"]}
+    parts = [f"{c['compile_cpu_s']:.0f} CPU-s for the {name.split(' (')[0]}"
+             for name, c in cases.items()]
+    load = rec["load_start"][0]
+    return (f" The first run after an install also compiles the engine: "
+            f"{' and '.join(parts)} (`python benchmarks/bench_compile.py` with an empty numba "
+            f"cache, {rec['date']}, {rec['cores']} cores, load average {load:.2g} at the start).")
+
+
+def kept_deep_section(page_path: Path) -> str:
+    """The ``## Deep agents`` section of an existing ``beyond.md``, to keep it as it was.
+
+    A run without ``--deep`` says nothing about the deep agents, so regenerating the page from
+    it must not drop what an earlier ``--deep`` run wrote. Returns ``""`` when the page or the
+    section does not exist.
+    """
+    if not page_path.exists():
+        return ""
+    old = sections(page_path.read_text(encoding="utf-8"), level=2).get(DEEP_SECTION)
+    return f"\n{old.rstrip()}\n" if old else ""
+
+
+PAPER_TOTALS = {"R1": -468.0, "R2": 86.0, "R3": 230.0}
+"""The total reward of the paper's own greedy agent of each run (§5.1-5.3)."""
+
+CYCLE_CLAIMS = {6: "10/8", 8: "12/13/17"}
+"""The claims whose first part is "the steady cycle is the paper's", and the cycle's name."""
+
+
+def _share(x) -> str:
+    """A share in [0, 1] as a whole percentage ("53%")."""
+    return f"{100 * float(x):.0f}%"
+
+
+def _verdict(claims: dict, cid: int, integ: str) -> str:
+    return claims[cid]["measured"][integ]["verdict"]
+
+
+def _optimum(config: dict, run: str) -> tuple[float, bool]:
+    """The best total reward of ``run`` under paper-code (``cartpos.optimal``), and its proof."""
+    from cartpos.dynamics import CartParams
+    from cartpos.optimal import best_total_reward
+
+    c = config["runs"][run]
+    params = CartParams(alpha=c["alpha"], beta=c["beta"], target=c["target"], dt=c["dt"])
+    res = best_total_reward(params, "paper-code", c["reward"], voltages=c["voltages"],
+                            steps=c["steps"])
+    return float(res.value), bool(res.proven)
+
+
+def findings(results: Path) -> str:
+    """The README's "What it finds" list, its numbers cut from the run in ``results``.
+
+    Reads ``claims.json`` (verdicts and shares), ``per_seed.csv`` (each seed's validation
+    rollout) and ``config.json`` (the runs, to compute their optimum with ``cartpos.optimal``).
+    """
+    import pandas as pd
+
+    claims = {c["id"]: c for c in json.loads((results / "claims.json").read_text("utf-8"))}
+    config = json.loads((results / "config.json").read_text(encoding="utf-8"))
+    seeds = pd.read_csv(results / "per_seed.csv")
+    integs = list(dict.fromkeys(seeds["integrator"]))
+    n = int(seeds["seed"].nunique())
+    p_match = [i for i in integs
+               if _verdict(claims, 1, i) == "holds" and _verdict(claims, 2, i) == "holds"]
+    match = ("no integrator" if not p_match else
+             f"`{p_match[0]}` and no other integrator" if len(p_match) == 1 else
+             ", ".join(f"`{i}`" for i in p_match))
+    out = [
+        "- **The paper's figures come from two different physics.** Its text says forward Euler "
+        "with dt = 0.2 s, and its P-controller figures (35 and 23 steps) match "
+        f"{match}. Its Q-learning trajectories cannot come from `euler`. The 10/8 and 12/13/17 "
+        "cycles and the 40 m/s first step arise only from an update whose velocity step omits "
+        "dt, `v <- v + (alpha v + beta V)`, then `x <- x + dt v`. We call it `paper-code`. The "
+        "paper compares an agent and a controller that ran on different physics."]
+    if "paper-code" in integs:
+        pc = seeds[seeds["integrator"] == "paper-code"]
+        best, reach, flat, proven = [], [], [], True
+        for run in ("R1", "R2", "R3"):
+            value, ok = _optimum(config, run)
+            proven &= ok
+            rows = pc[pc["run"] == run]
+            best.append(f"{run} {value:g}")
+            reach.append(_share((rows["total_reward"] >= value - 1e-9).mean()))
+            flat.append(_share((rows["steady_width"] == 0).mean()))
+        cycles = " and ".join(
+            f"{round(claims[c]['measured']['paper-code']['parts'][0]['fraction_holding'] * n)}"
+            f" ({name})" for c, name in CYCLE_CLAIMS.items())
+        lead = ("match or beat the paper's" if all(r != "0%" for r in reach)
+                else "differ from the paper's")
+        out.append(
+            f"- **Under `paper-code` our agents {lead}.** The best totals over 50 steps are "
+            f"{', '.join(best)} ({'proven' if proven else 'not all proven'} by "
+            "`cartpos.optimal`; the paper's agents: "
+            f"{', '.join(f'{v:g}' for v in PAPER_TOTALS.values())}). Our greedy agents reach "
+            f"them on {reach[0]} (R1), {reach[1]} (R2) and {reach[2]} (R3) of {n} seeds, and "
+            f"end at a single position (width 0) on {flat[0]}, {flat[1]} and {flat[2]}. The "
+            f"published cycles appear on {cycles} of {n} seeds, and the claims built on them "
+            "fail.")
+    others = [i for i in integs if i != "paper-code"]
+    if others:
+        r3 = seeds[(seeds["run"] == "R3") & seeds["integrator"].isin(others)]
+        steady = r3.groupby("integrator", sort=False)["has_steady"].mean()
+        steady_text = ("no R3 agent reaches a steady state" if (steady == 0).all() else
+                       "R3 agents reach a steady state on " + ", ".join(
+                           f"{_share(v)} under `{k}`" for k, v in steady.items()) + " of seeds")
+        beats = [i for i in others if _verdict(claims, 13, i) == "holds"]
+        beat_text = ('"Q-learning beats the P-controller" does not hold' if not beats else
+                     '"Q-learning beats the P-controller" holds only under ' +
+                     ", ".join(f"`{i}`" for i in beats))
+        out.append(
+            f"- **Under {' and '.join(f'`{i}`' for i in others)}, tabular Q-learning on exact "
+            f"positions fails.** Every position is new, the table never generalises, "
+            f"{steady_text}, and {beat_text}.")
+    report = sections((results / "report.md").read_text(encoding="utf-8"))
+    steps = int(config["runs"]["R1"]["steps"])
+    settled = (seeds[seeds["integrator"].isin(others)]
+               .assign(settled=lambda d: d["settle_step"] < steps)
+               .groupby(["integrator", "run"], sort=False)["settled"].mean())
+    out.append(control_finding(report, settled))
+    return "\n".join(out)
+
+
+def tables(text: str) -> list[list[dict[str, str]]]:
+    """Every Markdown table in ``text``, each as a list of rows ``{header: cell}``."""
+    found, rows, head = [], [], None
+    for line in [*text.splitlines(), ""]:
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if head is None:
+                head = cells
+            elif not set("".join(cells)) <= set("-: "):
+                rows.append(dict(zip(head, cells, strict=False)))
+        elif head is not None:
+            found.append(rows)
+            rows, head = [], None
+    return found
+
+
+def _find_table(text: str, column: str, where: str) -> list[dict[str, str]]:
+    for t in tables(text):
+        if t and column in t[0]:
+            return t
+    raise SystemExit(f"generate.py: report.md has no table with a column {column!r} in {where}")
+
+
+def control_finding(report: dict[str, str], settled) -> str:
+    """The README's finding on classical control, from the Baselines and Beyond sections.
+
+    ``settled`` is the share of Q-learning runs that settle within r ± 1 m before the horizon,
+    per ``(integrator, run)`` of the integrators other than ``paper-code``.
+    """
+    base = report["Baselines: the best achievable under each integrator"]
+    fewest = {r["integrator"]: r["within r ± 1 m"]
+              for r in _find_table(base, "within r ± 1 m", "the Baselines section")}
+    lqr = {r["integrator"]: r["settle step"]
+           for r in _find_table(base, "controller", "the Baselines section")
+           if r["controller"] == "lqr"}
+    early = all(lqr.get(i) == fewest[i] for i in fewest)
+    steps: dict[str, list[str]] = {}
+    for integ, k in lqr.items():
+        steps.setdefault(k, []).append(f"`{integ}`")
+    when = ", ".join(f"step {k} under {' and '.join(v)}" for k, v in steps.items())
+    lead = ("as early as the proven optimum allows under every integrator" if early else
+            "but not always as early as the proven optimum allows")
+    some = [f"{_share(v)} of the {run} agents under `{integ}`"
+            for (integ, run), v in settled.items() if v > 0]
+    names = " or ".join(f"`{i}`" for i in dict.fromkeys(k[0] for k in settled.index))
+    agents = ("" if settled.empty else
+              f", where no Q-learning agent under {names} ever settles" if not some else
+              f", where of the Q-learning agents under {names} only {', '.join(some)} settle")
+    text = ("- **Classical control does better than the paper says.** A discrete LQR stays "
+            f"within r ± 1 m {lead} (from {when}){agents} "
+            "([baselines.md](docs/baselines.md)).")
+    beyond = report.get("Beyond the paper", "")
+    grid = re.search(r"(\d+) x (\d+) grid", beyond)
+    if grid:
+        shares = _find_table(beyond, "share of grid that settles", "the Beyond section")
+        tab = [r for r in shares if r["agent"].startswith("R3 tabular")]
+        classic = [r for r in shares if not r["agent"].startswith("R3 tabular")]
+        nominal_only = all(r["settles at nominal"] == "yes" and
+                           float(r["share of grid that settles"].rstrip("%")) * int(grid[1])
+                           * int(grid[2]) <= 100.5 for r in tab)
+        all_settle = all(r["share of grid that settles"] == "100.0%" for r in classic)
+        text += (f" The learned R3 table settles "
+                 f"{'only on the nominal cart' if nominal_only else 'on some carts'} of a "
+                 f"{grid[1]} x {grid[2]} grid of carts around it; P, PD and LQR settle on "
+                 f"{'all of them' if all_settle else 'most of them'} "
+                 "([beyond.md](docs/beyond.md)).")
+    return text
+
+
+INSTALL_SIZES = ROOT / "benchmarks" / "results" / "install_sizes.json"
+"""The last output of ``python benchmarks/install_size.py --json``, behind the README's block."""
+
+
+def install_sizes(path: Path = INSTALL_SIZES) -> str:
+    """The README's install-size table, from ``benchmarks/install_size.py --json`` output."""
+    rec = json.loads(Path(path).read_text(encoding="utf-8"))
+    lines = [f"Resolved on {rec['date']} against {rec['index']} for Python {rec['python']} on "
+             f"{rec['platform']}:", "",
+             "| install | packages | download | heaviest |", "|---|---|---|---|"]
+    for t in rec["targets"]:
+        heavy = ", ".join(f"{name} {size / 1e6:.0f} MB" for name, size in t["heaviest"][:3])
+        lines.append(f"| `pip install '{t['target']}'` | {t['packages']} | "
+                     f"{t['bytes'] / 1e9:.2f} GB | {heavy} |")
+    return "\n".join(lines)
 
 
 def generate(results: Path, deep: Path | None = None, root: Path = ROOT,
-             deep_commit: str | None = None, commit: str | None = None) -> list[Path]:
+             deep_commit: str | None = None, commit: str | None = None,
+             install: Path | None = None) -> list[Path]:
     """Write the generated blocks and pages under ``root`` from the run in ``results``.
 
     ``commit`` and ``deep_commit`` name the commits the runs were made at (default: this
-    checkout's ``HEAD``).
+    checkout's ``HEAD``). ``install`` (output of ``benchmarks/install_size.py --json``)
+    rewrites the README's install-size block; without it the block is left as it is.
     """
     results, docs = Path(results), Path(root) / "docs"
     report = sections((results / "report.md").read_text(encoding="utf-8"))
@@ -177,6 +406,8 @@ def generate(results: Path, deep: Path | None = None, root: Path = ROOT,
     written = []
     for name, (title, names) in PAGES.items():
         text = page(title, names, report, results, note, docs)
+        if name == "beyond.md" and deep is None:
+            text += kept_deep_section(docs / name)
         if name == "beyond.md" and deep is not None:
             deep_report = sections((Path(deep) / "report.md").read_text(encoding="utf-8"))
             sub = sections(deep_report["Beyond the paper"], level=3)
@@ -190,7 +421,14 @@ def generate(results: Path, deep: Path | None = None, root: Path = ROOT,
     readme = Path(root) / "README.md"
     text = readme.read_text(encoding="utf-8")
     text = replace_block(text, "claims", claims_table(report))
-    text = replace_block(text, "run-time", run_time(results))
+    if resumed(results):  # a resumed run's time is not what a run costs: keep the old one
+        sys.stderr.write(f"generate.py: {results} was a resumed run; the README's run time "
+                         "is kept as it was (rerun into a fresh --out to measure it)\n")
+    else:
+        text = replace_block(text, "run-time", run_time(results))
+    text = replace_block(text, "findings", findings(results))
+    if install is not None:
+        text = replace_block(text, "install-size", install_sizes(install))
     readme.write_text(text, encoding="utf-8")
     return [*written, readme]
 
@@ -203,6 +441,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="output folder of `cartpos reproduce --deep` (adds the deep agents)")
     p.add_argument("--commit", default=None,
                    help="the commit the run was made at (default: this checkout's)")
+    p.add_argument("--install-sizes", type=Path, default=None, metavar="JSON",
+                   help="output of `benchmarks/install_size.py --json`: rewrite the README's "
+                        "install-size block from it")
     p.add_argument("--deep-commit", default=None,
                    help="the commit the --deep run was made at (default: this checkout's)")
     args = p.parse_args(argv)
@@ -211,7 +452,7 @@ def main(argv: list[str] | None = None) -> int:
             sys.stderr.write(f"generate.py: {folder} holds no report.md of cartpos reproduce\n")
             return 2
     for path in generate(args.results, args.deep, deep_commit=args.deep_commit,
-                         commit=args.commit):
+                         commit=args.commit, install=args.install_sizes):
         print(f"wrote {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
     return 0
 
