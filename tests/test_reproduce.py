@@ -250,9 +250,13 @@ def test_markdown_to_html_subset(tmp_path):
     html = markdown_to_html(md, tmp_path, title="t")
     assert "<h1>Title</h1>" in html and "<strong>bold</strong>" in html
     assert "<td>1 | 2</td>" in html and "<em>x</em>" in html
-    assert "<ul><li>one</li><li>two</li></ul>" in html
+    assert re.search(r"<ul>\s*<li>one</li>\s*<li>two</li>\s*</ul>", html)
     assert 'src="data:image/png;base64,' in html and "missing image" in html
     assert "x &lt; y" in html and "href" not in html
+    assert "a link (https://example.org)" in html
+    # CommonMark (markdown-it-py): a code span keeps ** as it is
+    expr = markdown_to_html("`-(x_next - r)**2 - 0.5*V**2`", tmp_path)
+    assert "<code>-(x_next - r)**2 - 0.5*V**2</code>" in expr and "<strong>" not in expr
 
 
 def test_shown_seed_rerun_is_the_same_run(tiny_study):

@@ -5,11 +5,10 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-from scipy import stats
 
 from cartpos.cli.main import main
 from cartpos.config import TrainConfig
-from cartpos.study import compare
+from cartpos.study import report as report_mod
 from cartpos.study.optimum import best_total
 
 STUDY = """
@@ -31,50 +30,12 @@ reward = "sparse"
 name = "R3 fast"
 reward = "sparse"
 lr = 0.5
+[[arm]]
+name = "R1 + effort"
+reward_expr = "-(x_next - r)**2 - 0.5*V**2"
 [measure]
 eval_carts = [[-1.01, 10.0]]
 """
-
-
-def test_probability_of_improvement_known_answers():
-    # x = 3 beats 1; x = 5 beats 1 and 4 and ties 5: (1 + 2 + 0.5) / 6
-    p = compare.probability_of_improvement([[3, 5]], [[1, 4, 5]])
-    assert p["value"] == pytest.approx(3.5 / 6)
-    q = compare.probability_of_improvement([[3, 5]], [[1, 4, 5]], lower_is_better=True)
-    assert q["value"] == pytest.approx(2.5 / 6)
-    rng = np.random.default_rng(3)
-    x, y = rng.integers(0, 20, 200).astype(float), rng.integers(0, 20, 150).astype(float)
-    u = stats.mannwhitneyu(x, y).statistic / (x.size * y.size)
-    r = compare.probability_of_improvement([x], [y], seed=5)
-    assert r["value"] == pytest.approx(u) and r["low"] < u < r["high"]
-    # strata are averaged: a sure win in one, a sure loss in the other
-    s = compare.probability_of_improvement([[1, 1], [0, 0]], [[0, 0], [1, 1]])
-    assert s["value"] == pytest.approx(0.5)
-    inf = compare.probability_of_improvement([[1, np.inf]], [[2, 2]], lower_is_better=True)
-    assert inf["value"] == pytest.approx(0.5)
-
-
-def test_interval_is_scipys_stratified_bootstrap():
-    rng = np.random.default_rng(0)
-    a, b = rng.normal(size=40), rng.normal(3, 1, size=30)
-    got = compare.interval([a, b], "iqm", seed=11, n_boot=500)
-    assert got["value"] == pytest.approx(stats.trim_mean(np.concatenate([a, b]), 0.25))
-    ref = stats.bootstrap(
-        (a, b), lambda *xs, axis=-1: stats.trim_mean(np.concatenate(xs, axis=axis), 0.25,
-                                                     axis=axis),
-        n_resamples=500, paired=False, vectorized=True, method="percentile", batch=250,
-        rng=np.random.default_rng(np.random.SeedSequence(11)))
-    assert (got["low"], got["high"]) == tuple(map(float, ref.confidence_interval))
-    assert compare.interval([a, b], "iqm", seed=11, n_boot=500) == got
-    assert compare.interval([[np.nan]])["value"] is None
-    assert compare.interval([[2.0, 2.0, 2.0]]) == {"value": 2.0, "low": 2.0, "high": 2.0, "n": 3}
-    assert compare.interval([[1.0, 2.0], [5.0]])["low"] is None  # a stratum of one run
-
-
-def test_profile_known_answer():
-    taus = np.array([0.0, 1.0, 2.0])
-    got = compare.profile([[0.0, 2.0, np.nan], [1.0]], taus)
-    np.testing.assert_allclose(got, [(1 / 3 + 0) / 2, (1 / 3 + 1) / 2, (2 / 3 + 1) / 2])
 
 
 def test_optimum_adapter_is_honest():
@@ -96,47 +57,150 @@ def study_dir(tmp_path_factory):
     return d
 
 
+ARMS = ["R1", "R3", "R3 fast", "R1 + effort"]
+
+
 def test_report_files_and_numbers(study_dir):
     out = study_dir / "results" / "rep-report"
-    for name in ("report.md", "report.html", "report.json", "figures/learning_curves.png",
-                 "figures/profiles.png", "figures/intervals.png"):
+    for name in ("report.md", "report.html", "report.json", "figures/profiles.png"):
         assert (out / name).exists(), name
     res = json.loads((out / "report.json").read_text())
-    assert res["runs"] == {"done": 48, "total": 48}
-    assert [a["label"] for a in res["arms"]] == ["R1", "R3", "R3 fast"]
+    assert res["runs"] == {"done": 64, "total": 64}
+    assert [s["stratum"] for s in res["per_stratum"]] == ["paper-code",
+                                                           "euler"]
     frame = pd.read_csv(study_dir / "results" / "rep.csv")
-    for a in res["arms"]:
-        rows = frame[frame["arm"] == a["label"]]
-        share = a["metrics"]["has_steady"]["mean"]["value"]
-        # strata weigh equally; here both strata hold 8 runs, so it is the plain share
-        assert share == pytest.approx(rows["steady_start"].notna().mean())
-        med = a["metrics"]["final_reward"]["median"]
-        assert med["value"] == pytest.approx(rows["final_reward"].median())
-        assert med["low"] <= med["value"] <= med["high"]
-        assert [c["stratum"] for c in a["cells"]] == ["paper-code", "euler"]
-    poi = res["probability_of_improvement"]
-    m = poi["steady_time"]["matrix"]
-    for i in range(3):
-        for j in range(3):
-            if i != j:
-                assert m[i][j]["value"] + m[j][i]["value"] == pytest.approx(1.0)
-    # greedy reward compared only between arms with the same reward
-    tr = poi["total_reward"]["matrix"]
-    assert tr[0][1] is None and tr[1][2] is not None
-    gaps = [c["optimum"] for c in res["arms"][1]["cells"]]
-    assert gaps[0] == {"value": 250.0, "proven": True, "bound": 250.0, "note": "state-graph-dp"}
+    for s in res["per_stratum"]:
+        assert [a["arm"] for a in s["arms"]] == ARMS
+        for a in s["arms"]:
+            rows = frame[(frame["arm"] == a["arm"]) & (frame["stratum"] == s["stratum"])]
+            share = a["metrics"]["has_steady"]["mean"]["value"]
+            assert share == pytest.approx(rows["steady_start"].notna().mean())
+            med = a["metrics"]["final_reward"]["median"]
+            assert med["value"] == pytest.approx(rows["final_reward"].median())
+            assert med["low"] <= med["value"] <= med["high"]
+        pairs = s["verdict"]["steady_time"]["pairs"]
+        assert len(pairs) == 6 and all(p["p"]["value"] >= 0.5 for p in pairs)
+    r3 = res["per_stratum"][0]["arms"][1]
+    assert r3["optimum"] == {"value": 250.0, "proven": True, "bound": 250.0,
+                             "note": "state-graph-dp"}
+    assert r3["random_policy"]["episodes"] == 1000 and r3["normalized"]
+    assert "total_reward_normalized" in res["aggregate_normalized"]["arms"]["R1"]
     md = (out / "report.md").read_text()
-    assert "## Probability of improvement" in md and "(proven)" in md
+    assert md.index("## Verdict") < md.index("## Stratum: paper-code")
+    assert "(proven)" in md and "no detectable difference" in md
     html = (out / "report.html").read_text()
-    assert html.count('src="data:image/png;base64,') == 3
+    assert html.count('src="data:image/png;base64,') == len(list((out / "figures").glob("*")))
+
+
+def test_html_keeps_reward_expressions_intact(study_dir):
+    from html.parser import HTMLParser
+
+    class Collect(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.stack, self.code, self.strong = [], [], 0
+
+        def handle_starttag(self, tag, attrs):
+            self.stack.append(tag)
+            self.strong += tag == "strong"
+            if tag == "code":
+                self.code.append("")
+
+        def handle_endtag(self, tag):
+            self.stack.pop()
+
+        def handle_data(self, data):
+            if self.stack and self.stack[-1] == "code":
+                self.code[-1] += data
+
+    p = Collect()
+    p.feed((study_dir / "results" / "rep-report" / "report.html").read_text())
+    expr = TrainConfig(reward="expr:-(x_next - r)**2 - 0.5*V**2").reward[5:]
+    assert "**" in expr
+    assert expr in p.code and p.strong == 0
+
+
+def _cells(values: dict):
+    """A two-stratum study of two arms with the given total rewards (no training)."""
+    from cartpos.study.results import CellRuns
+    from cartpos.study.spec import study_from_dict
+
+    study = study_from_dict({"name": "syn", "seeds": "0:6", "strata": ["integrator"],
+                             "grid": {"integrator": ["paper-code", "euler"]},
+                             "arm": [{"name": "A", "reward": "quadratic"},
+                                     {"name": "B", "reward": "quadratic", "lr": 0.1}]},
+                            "syn.toml")
+    cells = {}
+    for c in study.cells:
+        tot = values[(c.arm, c.config.integrator)]
+        ms = [{"total_reward": t, "final_reward": t, "steady_start": 1.0, "steady_time_s": 0.2,
+               "steady_width": 0.0, "mean_distance": 0.0} for t in tot]
+        cells[c.config_id] = CellRuns(c, np.arange(len(tot)), ms)
+    return study, cells
+
+
+REFS = {"paper-code": (-100.0, 0.0), "euler": (-2000.0, -200.0)}
+"""(low, optimum) per integrator for the synthetic normalization."""
+
+
+def _fake_normalizer(config):
+    lo, hi = REFS[config.integrator]
+    return {"optimum": {"value": hi, "proven": True, "bound": hi, "note": "test"},
+            "low": {"value": lo, "low": lo, "high": lo, "n": 1, "method": "test"},
+            "usable": True, "why": ""}
+
+
+def test_per_stratum_first_normalized_aggregate_and_no_pooled_raw(monkeypatch):
+    monkeypatch.setattr(report_mod, "normalizer", _fake_normalizer)
+    rng = np.random.default_rng(4)
+    values = {("A", "paper-code"): np.zeros(6), ("B", "paper-code"): np.zeros(6),
+              ("A", "euler"): np.round(rng.uniform(-1900, -300, 6), 1),
+              ("B", "euler"): np.round(rng.uniform(-1900, -300, 6), 1)}
+    study, cells = _cells(values)
+    res = report_mod.analyse(study, cells)
+    for s, integ in zip(res["per_stratum"], ("paper-code", "euler"), strict=True):
+        for a in s["arms"]:
+            got = a["metrics"]["total_reward"]["median"]["value"]
+            assert got == float(np.median(values[(a["arm"], integ)]))
+    for arm in ("A", "B"):
+        norm = np.concatenate([(values[(arm, g)] - lo) / (hi - lo) for g, (lo, hi) in
+                               REFS.items()])
+        agg = res["aggregate_normalized"]["arms"][arm]["total_reward_normalized"]
+        assert agg["median"]["value"] == pytest.approx(float(np.median(norm)))
+        srt = np.sort(norm)
+        assert agg["iqm"]["value"] == pytest.approx(float(np.mean(srt[3:9])))
+        pooled = float(np.median(np.concatenate([values[(arm, g)] for g in REFS])))
+        text = json.dumps(res)
+        assert repr(pooled) not in text and str(pooled) not in text
+
+
+def test_verdict_no_difference_and_a_clear_winner():
+    rng = np.random.default_rng(9)
+    x = rng.normal(size=40)
+    same = report_mod.compare_arms({"A": [x], "B": [rng.permutation(x)]}, "steady_time", 3)
+    (p,) = same["pairs"]
+    assert not p["detectable"] and p["p"]["value"] == 0.5
+    line = "\n".join(report_mod.verdict_lines(same, "under euler"))
+    assert "no detectable difference" in line
+    apart = report_mod.compare_arms({"A": [x], "B": [x + 6.0]}, "total_reward_normalized", 3)
+    (p,) = apart["pairs"]
+    assert p["detectable"] and p["better"] == "B" and p["p"]["value"] == 1.0
+    assert p["p"]["low"] >= 0.95 and p["iqm_difference"]["value"] == pytest.approx(6.0)
+    line = "\n".join(report_mod.verdict_lines(apart, "under euler"))
+    assert "B scores a higher normalized greedy return than A under euler: P(better) = 1.00" \
+        in line
+    assert [r["arm"] for r in apart["ranking"]] == ["B", "A"]
+    drawn = report_mod.compare_arms({"A": [x], "B": [rng.normal(size=40)]}, "steady_time", 3)
+    assert not drawn["pairs"][0]["detectable"]
+    assert drawn["pairs"][0]["seeds_for_power"] > 40
 
 
 def test_status_json_and_text(study_dir, monkeypatch, capsys):
     monkeypatch.chdir(study_dir)
     assert main(["study", "status", "rep.toml", "--seeds", "0:10", "--json"]) == 0
     rec = json.loads(capsys.readouterr().out)
-    assert (rec["done"], rec["missing"], rec["total"]) == (48, 12, 60)
-    assert [a["missing"] for a in rec["arms"]] == [4, 4, 4]
+    assert (rec["done"], rec["missing"], rec["total"]) == (64, 16, 80)
+    assert [a["missing"] for a in rec["arms"]] == [4, 4, 4, 4]
 
 
 def test_export_csv_and_parquet_have_the_same_columns(study_dir, monkeypatch, capsys):
@@ -147,11 +211,11 @@ def test_export_csv_and_parquet_have_the_same_columns(study_dir, monkeypatch, ca
     csv = pd.read_csv(study_dir / "results" / "rep.csv")
     pq = pd.read_parquet(study_dir / "x" / "runs.parquet")
     assert list(csv.columns) == list(pq.columns)
-    assert len(csv) == len(pq) == 48
+    assert len(csv) == len(pq) == 64
     assert list(csv.columns[:5]) == ["study", "arm", "stratum", "config_id", "seed"]
     np.testing.assert_array_equal(csv["final_reward"].to_numpy(), pq["final_reward"].to_numpy())
     assert sorted(set(zip(csv["arm"], csv["seed"], csv["stratum"], strict=True))) == sorted(
-        (a, s, st) for a in ("R1", "R3", "R3 fast") for s in range(8)
+        (a, s, st) for a in ARMS for s in range(8)
         for st in ("paper-code", "euler"))
 
 
@@ -170,6 +234,6 @@ def test_report_of_an_empty_store(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert main(["study", "report", str(f), "--out", "r"]) == 0
     res = json.loads((tmp_path / "r" / "report.json").read_text())
-    assert res["runs"] == {"done": 0, "total": 48}
-    assert "**Incomplete**: 48 runs are missing" in (tmp_path / "r" / "report.md").read_text()
+    assert res["runs"] == {"done": 0, "total": 64}
+    assert "**Incomplete**: 64 runs are missing" in (tmp_path / "r" / "report.md").read_text()
     assert not (tmp_path / "results").exists()  # a report never creates a store

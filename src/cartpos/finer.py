@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cartpos import criteria as _criteria
 from cartpos.agents.qlearning import GreedyPolicy, Rollout
 from cartpos.config import PAPER_RUNS, TrainConfig, voltage_grid
 from cartpos.errors import ConfigError, check_choice
@@ -30,8 +31,11 @@ from cartpos.stats import summarize
 STEP_SIZES: tuple[float, ...] = (1.0, 0.5, 0.1)
 """Voltage steps studied, in V (11, 21 and 101 actions over +-5 V)."""
 
-CRITERIA: tuple[str, ...] = ("steady_start", "steady_width", "distance_to_target")
-"""The paper's three criteria, from :func:`cartpos.metrics.rollout_metrics`."""
+CRITERIA: tuple[str, ...] = tuple(_criteria.get(n).metric for n in (
+    "steady_start", "steady_width", "cycle_min_distance"))
+"""The criteria of the table (:mod:`cartpos.criteria`), as keys of
+:func:`cartpos.metrics.rollout_metrics`: steps to steady state, width, and the steady cycle's
+smallest distance to r."""
 
 ENGINES: tuple[str, ...] = ("auto", "fast", "reference")
 
@@ -237,8 +241,8 @@ def _fmt(v, digits: int = 2) -> str:
 
 def table_markdown(table: Sequence[dict]) -> str:
     """The summary table as GitHub markdown: median [95 % CI] (n defined / seeds)."""
-    head = ("| run | integrator | step (V) | actions | settles | steady start (steps) "
-            "| steady width (m) | distance to r (m) |")
+    head = ("| run | integrator | step (V) | actions | settles | "
+            + " | ".join(_criteria.label(c) for c in CRITERIA) + " |")
     lines = [head, "|" + "---|" * 8]
     for r in table:
         cells = []

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cartpos import criteria as _criteria
 from cartpos.dynamics import CartParams
 from cartpos.errors import ParameterError, UnstableStepError
 from cartpos.figstyle import (
@@ -40,8 +41,10 @@ if TYPE_CHECKING:
 METRICS: tuple[str, ...] = ("settle_step", "steady_width", "distance_to_target")
 """The per-cell criteria that :func:`plot_robustness` draws by default."""
 
-_UNITS = {"settle_step": "time steps", "steady_width": "m", "distance_to_target": "m",
-          "steady_start": "time steps", "total_reward": "", "final_distance": "m"}
+_UNITS = {m: _criteria.BY_METRIC[m].unit for m in
+          ("settle_step", "steady_width", "distance_to_target", "steady_start", "total_reward",
+           "final_distance")}
+"""Units of the map metrics, from the criteria registry (:mod:`cartpos.criteria`)."""
 
 
 def axis_around(value: float, rel: float = 0.1, n: int = 21) -> np.ndarray:
@@ -173,14 +176,7 @@ def map_rows(maps: dict, agent: str, metrics: Sequence[str] = (*METRICS, "final_
     return rows
 
 
-METRIC_WORDS: dict[str, str] = {
-    "settle_step": "settle step, from which the cart stays in the band",
-    "steady_start": "start of the steady-state motion",
-    "steady_width": "width of the steady-state motion",
-    "distance_to_target": "distance of the steady-state motion from r",
-    "final_distance": "distance from r at the last step",
-    "total_reward": "total reward of the rollout",
-}
+METRIC_WORDS: dict[str, str] = {m: _criteria.BY_METRIC[m].label for m in _UNITS}
 """What each per-cell map holds, in words (for titles and colour bars)."""
 
 

@@ -1,148 +1,635 @@
-"""Summary statistics over many seeds: bootstrap intervals, IQM, fraction holding.
+"""Statistics over many runs: the one module every report, table and claim uses.
 
-Every function here is pure: it takes an array whose first axis is the seeds (one value per
-run, or one row per run) and returns numbers. Randomness (the bootstrap) comes only from a
-:class:`numpy.random.Generator` built from a :class:`numpy.random.SeedSequence`, so the same
-inputs and seed give the same interval, bit for bit.
+Shaped like rliable (Agarwal et al., 2021, "Deep Reinforcement Learning at the Edge of the
+Statistical Precipice"): pure functions over one array of per-run values (``(runs,)``) or one
+array per stratum (a stratum is a task: the runs of one arm in one cell), returning one small
+result type, :class:`Estimate`.
 
-Missing values (NaN) are dropped before any statistic is taken: a run for which a quantity is
-undefined (for example a trajectory that never settles) does not count towards the median.
-Functions say how they treat them.
+Point estimates
+    :func:`median`, :func:`iqm` (interquartile mean: :func:`scipy.stats.trim_mean` cutting 25%
+    per end, i.e. the mean of the values of sorted rank ``[floor(n/4), n - floor(n/4))``) and
+    :func:`mean`; by name in :data:`STATISTICS`.
+Intervals (:func:`estimate` picks one by ``method``)
+    ``"stratified"``: :func:`stratified_bootstrap`, :func:`scipy.stats.bootstrap` with one
+    sample per stratum (each stratum resampled on its own), percentile method, 1000 resamples.
+    ``"percentile"``: :func:`percentile_bootstrap`, the one-sample percentile bootstrap of the
+    paper's claims (2000 resamples, the quantiles of the resampled statistic by
+    :func:`numpy.quantile`); kept bit for bit, since ``claims.json`` is built from it.
+    ``"binomial"``: :func:`binomial_median`, the distribution-free order-statistic interval of a
+    median (:func:`scipy.stats.quantile_test`), which draws nothing and costs one sort.
+Comparisons
+    :func:`probability_of_improvement` (``P(X > Y) + P(X = Y)/2`` per stratum, averaged over
+    strata, with a stratified bootstrap interval), :func:`iqm_difference`, :func:`holm`,
+    :func:`seeds_for_power`, and :func:`performance_profile`.
+
+Randomness (the bootstrap) comes only from a :class:`numpy.random.Generator` built from a
+:class:`numpy.random.SeedSequence` of the ``seed`` argument: the same values and seed give the
+same interval, bit for bit. NaN values (a quantity undefined on a run) are dropped before any
+statistic; each function says how it treats infinities.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from cartpos.errors import ParameterError
 
+N_BOOT = 1000
+"""Resamples of a stratified bootstrap interval (study reports)."""
+
+N_BOOT_PERCENTILE = 2000
+"""Resamples of the one-sample percentile bootstrap (the paper's claims and tables)."""
+
+CONFIDENCE = 0.95
+"""Two-sided coverage of every interval unless told otherwise."""
+
+BATCH = 250
+"""Resamples evaluated at once in scipy's bootstrap (bounds memory: ``BATCH x runs``)."""
+
 __all__ = [
+    "CONFIDENCE",
+    "N_BOOT",
+    "N_BOOT_PERCENTILE",
+    "STATISTICS",
+    "Estimate",
+    "binomial_median",
     "bootstrap_ci",
+    "bootstrap_pvalue",
+    "curve_band",
+    "estimate",
+    "finite",
     "fraction_holding",
+    "holm",
+    "holm_levels",
     "iqm",
+    "iqm_difference",
     "iqr",
+    "mean",
+    "median",
+    "percentile_bootstrap",
+    "performance_profile",
+    "poi_distribution",
+    "probability_of_improvement",
+    "seeds_for_power",
+    "stratified_bootstrap",
     "summarize",
 ]
 
 
-def _finite(values) -> np.ndarray:
-    """Return the finite entries of ``values`` as a flat float array."""
+@dataclass(frozen=True)
+class Estimate:
+    """A statistic over runs with its interval.
+
+    Attributes
+    ----------
+    value : float or None
+        The statistic (``None``: no finite value).
+    low, high : float or None
+        The interval (``None``: undefined, e.g. a stratum of one run). Equal to ``value``
+        when every run has the same value (see :attr:`exact`).
+    n : int
+        Values used (for a probability of improvement: strata used).
+    method : str
+        How the interval was made, in words (e.g. ``"stratified bootstrap, 1000 resamples"``).
+    confidence : float
+        Two-sided coverage of the interval.
+    """
+
+    value: float | None
+    low: float | None
+    high: float | None
+    n: int
+    method: str
+    confidence: float = CONFIDENCE
+
+    @property
+    def exact(self) -> bool:
+        """True when the interval has zero width because every run gave the same value."""
+        return self.value is not None and self.low == self.value == self.high
+
+    @property
+    def has_interval(self) -> bool:
+        """True when both ends of the interval are known."""
+        return self.low is not None and self.high is not None
+
+    def holds(self, x: float) -> bool:
+        """Whether ``x`` lies in the closed interval (False when it is undefined)."""
+        return self.has_interval and self.low <= x <= self.high
+
+    def to_dict(self) -> dict:
+        """JSON-ready ``{"value", "low", "high", "n", "method"}``."""
+        return {"value": self.value, "low": self.low, "high": self.high, "n": self.n,
+                "method": self.method}
+
+
+# ------------------------------------------------------------------------ point estimates
+def finite(values) -> np.ndarray:
+    """The finite entries of ``values`` as a flat float array."""
     a = np.asarray(values, dtype=float).ravel()
     return a[np.isfinite(a)]
 
 
-def bootstrap_ci(
-    values,
-    stat: Callable[[np.ndarray], float] = np.median,
-    n_boot: int = 2000,
-    confidence: float = 0.95,
-    seed: int = 0,
-) -> tuple[float, float]:
-    """Percentile bootstrap interval of a statistic over seeds.
+def _not_nan(values) -> np.ndarray:
+    a = np.asarray(values, dtype=float).ravel()
+    return a[~np.isnan(a)]
+
+
+def median(x, axis: int | None = None):
+    """Median: of the non-NaN values (``axis=None``, ``nan`` if none), or along ``axis``."""
+    if axis is None:
+        a = _not_nan(x)
+        return float(np.median(a)) if a.size else float("nan")
+    return np.median(x, axis=axis)
+
+
+def iqm(x, axis: int | None = None):
+    """Interquartile mean (Agarwal et al. 2021): :func:`scipy.stats.trim_mean`, 25% per end.
+
+    Of ``n`` sorted values, those with rank in ``[floor(n/4), n - floor(n/4))`` are averaged;
+    for ``n < 4`` this is the plain mean. With ``axis=None`` NaN values are dropped (``nan``
+    if none is left); along an ``axis`` the array is used as it is.
+    """
+    from scipy import stats
+
+    if axis is None:
+        a = _not_nan(x)
+        return float(stats.trim_mean(a, 0.25)) if a.size else float("nan")
+    return stats.trim_mean(np.asarray(x, dtype=float), 0.25, axis=axis)
+
+
+def mean(x, axis: int | None = None):
+    """Mean (of 0/1 values: a share); NaN dropped with ``axis=None``."""
+    if axis is None:
+        a = _not_nan(x)
+        return float(np.mean(a)) if a.size else float("nan")
+    return np.mean(x, axis=axis)
+
+
+STATISTICS: dict[str, Callable] = {"median": median, "iqm": iqm, "mean": mean}
+"""Aggregates by name: each ``f(x, axis=None)``."""
+
+
+def _stat_fn(stat) -> Callable:
+    if callable(stat):
+        return stat
+    try:
+        return STATISTICS[stat]
+    except KeyError:
+        raise ParameterError(f"statistic must be one of {sorted(STATISTICS)}, got {stat!r}") \
+            from None
+
+
+def _check(n_boot: int, confidence: float) -> None:
+    if int(n_boot) < 1:
+        raise ParameterError(f"n_boot must be >= 1, got {n_boot!r}")
+    if not (0.0 < float(confidence) < 1.0):
+        raise ParameterError(f"confidence must be in (0, 1), got {confidence!r}")
+
+
+def _rng(seed: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(int(seed)))
+
+
+# ------------------------------------------------------------------------------ intervals
+def percentile_bootstrap(values, stat="median", *, n_boot: int = N_BOOT_PERCENTILE,
+                         confidence: float = CONFIDENCE, seed: int = 0) -> Estimate:
+    """One-sample percentile bootstrap of ``stat`` over the finite ``values``.
+
+    ``n_boot`` resamples of all the values are drawn at once
+    (``rng.integers(0, n, (n_boot, n))``); the interval is the ``(1 - confidence)/2`` and
+    ``(1 + confidence)/2`` quantiles (:func:`numpy.quantile`, linear) of the resampled
+    statistic. This is the interval of the paper's claims; it is kept exactly as it was so that
+    ``claims.json`` does not change (scipy's percentile differs in the last bits).
 
     Parameters
     ----------
-    values : array_like, shape (n,)
-        One value per seed (any unit; the interval has the same unit). NaN entries are dropped.
-    stat : callable, default numpy.median
-        Statistic of a 1-D sample. It is called on arrays of shape ``(n_boot, n)`` with
-        ``axis=1`` when it accepts an ``axis`` keyword (fast path), else row by row.
-    n_boot : int, default 2000
-        Number of bootstrap resamples (>= 1).
-    confidence : float, default 0.95
-        Two-sided coverage, in (0, 1).
-    seed : int, default 0
-        Seed of the resampling generator (``numpy.random.default_rng(SeedSequence(seed))``).
+    values : array_like, shape (runs,)
+        One value per run (any unit; the interval has the same unit). Non-finite dropped.
+    stat : str or callable
+        A name of :data:`STATISTICS` or a callable of a 1-D array; it is called on the
+        ``(n_boot, n)`` resamples with ``axis=1`` when it accepts it, else row by row.
+    n_boot : int
+        Resamples (>= 1).
+    confidence : float
+        In (0, 1).
+    seed : int
+        Seed of the resampling.
 
     Returns
     -------
-    (float, float)
-        ``(lo, hi)``: the ``(1 - confidence)/2`` and ``(1 + confidence)/2`` quantiles of the
-        bootstrap distribution of ``stat``. ``(nan, nan)`` if no finite value is given; a
-        single value ``c`` (or a constant sample) gives ``(c, c)``.
+    Estimate
+        ``value`` = ``stat`` of the finite values (``None`` if none); a constant sample gives
+        ``low = high = value``.
 
     Raises
     ------
     ParameterError
         If ``n_boot < 1`` or ``confidence`` is not in (0, 1).
     """
-    if int(n_boot) < 1:
-        raise ParameterError(f"n_boot must be >= 1, got {n_boot!r}")
-    if not (0.0 < float(confidence) < 1.0):
-        raise ParameterError(f"confidence must be in (0, 1), got {confidence!r}")
-    a = _finite(values)
+    _check(n_boot, confidence)
+    fn = np.median if stat == "median" else (np.mean if stat == "mean" else _stat_fn(stat))
+    method = f"percentile bootstrap, {int(n_boot)} resamples"
+    a = finite(values)
     if a.size == 0:
-        return (float("nan"), float("nan"))
+        return Estimate(None, None, None, 0, method, confidence)
+    value = float(fn(a))
     if np.all(a == a[0]):
-        c = float(stat(a))
-        return (c, c)
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
+        c = float(fn(a))
+        return Estimate(value, c, c, int(a.size), method, confidence)
+    rng = _rng(seed)
     idx = rng.integers(0, a.size, size=(int(n_boot), a.size))
     samples = a[idx]
     try:
-        boots = np.asarray(stat(samples, axis=1), dtype=float)
+        boots = np.asarray(fn(samples, axis=1), dtype=float)
         if boots.shape != (int(n_boot),):
             raise TypeError
     except TypeError:
-        boots = np.array([float(stat(row)) for row in samples])
+        boots = np.array([float(fn(row)) for row in samples])
     alpha = (1.0 - float(confidence)) / 2.0
     lo, hi = np.quantile(boots, [alpha, 1.0 - alpha])
-    return (float(lo), float(hi))
+    return Estimate(value, float(lo), float(hi), int(a.size), method, confidence)
 
 
-def iqm(values, axis: int | None = None) -> float | np.ndarray:
-    """Interquartile mean: the mean of the values between the 25th and 75th percentiles.
+def _clean(strata: Sequence) -> list[np.ndarray]:
+    out = []
+    for s in strata:
+        a = _not_nan(s)
+        if a.size:
+            out.append(a)
+    return out
 
-    The middle 50% is taken by sorted position, as in Agarwal et al. (2021): of ``n`` sorted
-    values, those with rank in ``[floor(n/4), n - floor(n/4))`` are averaged. For ``n < 4`` this
-    is the plain mean. NaN entries are dropped (1-D) or make the slice NaN-aware (``axis``).
+
+def stratified_bootstrap(strata: Sequence, stat="median", *, n_boot: int = N_BOOT,
+                         confidence: float = CONFIDENCE, seed: int = 0) -> Estimate:
+    """``stat`` over all runs of every stratum, with a stratified bootstrap interval.
+
+    :func:`scipy.stats.bootstrap` with one sample per stratum and ``paired=False``: each
+    stratum is resampled on its own (Agarwal et al. 2021), percentile method. Give it the
+    values of ONE stratum (``[values]``) for a per-task interval, or several strata of
+    *normalized* scores for an aggregate: raw scores of tasks with different scales are never
+    to be pooled.
 
     Parameters
     ----------
-    values : array_like
-        Values (one per seed along ``axis``).
-    axis : int or None, default None
-        Axis over which to average; ``None`` flattens.
+    strata : sequence of array_like
+        One array of per-run values per stratum (NaN dropped; ``inf`` kept).
+    stat : {"median", "iqm", "mean"} or callable ``f(x, axis)``
 
     Returns
     -------
-    float or numpy.ndarray
-        The IQM (``nan`` when no finite value).
+    Estimate
+        ``low``/``high`` are ``None`` when a stratum has fewer than two runs; equal to
+        ``value`` when every value is the same.
     """
-    a = np.asarray(values, dtype=float)
-    if axis is None:
-        f = np.sort(_finite(a))
-        if f.size == 0:
-            return float("nan")
-        k = f.size // 4
-        return float(np.mean(f[k : f.size - k]))
-    return np.apply_along_axis(lambda row: iqm(row), axis, a)
+    _check(n_boot, confidence)
+    from scipy import stats
+
+    fn = _stat_fn(stat)
+    method = f"stratified bootstrap, {int(n_boot)} resamples"
+    data = _clean(strata)
+    n = int(sum(a.size for a in data))
+    if not n:
+        return Estimate(None, None, None, 0, method, confidence)
+    pooled = np.concatenate(data)
+    value = float(fn(pooled, axis=-1))
+    if np.all(pooled == pooled[0]):
+        return Estimate(value, value, value, n, method, confidence)
+    if min(a.size for a in data) < 2:
+        return Estimate(value, None, None, n, method, confidence)
+
+    def pooled_stat(*xs, axis=-1):
+        return fn(np.concatenate(xs, axis=axis), axis=axis)
+
+    res = stats.bootstrap(tuple(data), pooled_stat, n_resamples=int(n_boot), vectorized=True,
+                          paired=False, confidence_level=confidence, method="percentile",
+                          batch=BATCH, rng=_rng(seed))
+    lo, hi = res.confidence_interval
+    return Estimate(value, float(lo), float(hi), n, method, confidence)
 
 
-def iqr(values) -> tuple[float, float]:
-    """Return the 25th and 75th percentiles of the finite values (``(nan, nan)`` if none)."""
-    f = _finite(values)
-    if f.size == 0:
-        return (float("nan"), float("nan"))
-    q1, q3 = np.quantile(f, [0.25, 0.75])
-    return (float(q1), float(q3))
+def binomial_median(values, *, confidence: float = CONFIDENCE) -> Estimate:
+    """Median with the exact distribution-free (binomial order-statistic) interval.
+
+    :func:`scipy.stats.quantile_test` ``(q = median, p = 0.5)``: coverage at least
+    ``confidence`` whatever the distribution, no resampling (one sort for any number of runs).
+    With fewer than 6 finite values no interval reaches 95% and none is given.
+    """
+    from scipy import stats
+
+    method = "binomial order-statistic interval"
+    a = finite(values)
+    if a.size == 0:
+        return Estimate(None, None, None, 0, method, confidence)
+    med = float(np.median(a))
+    ci = stats.quantile_test(a, q=med, p=0.5).confidence_interval(confidence)
+    if np.isfinite(ci.low) and np.isfinite(ci.high):
+        return Estimate(med, float(ci.low), float(ci.high), int(a.size), method, confidence)
+    return Estimate(med, None, None, int(a.size), method, confidence)
 
 
-def fraction_holding(holds) -> float:
-    """Fraction of seeds for which a statement holds.
+def estimate(values, stat="median", *, method: str = "stratified", n_boot: int | None = None,
+             confidence: float = CONFIDENCE, seed: int = 0) -> Estimate:
+    """``stat`` with an interval by ``method``: the one entry point.
 
     Parameters
     ----------
-    holds : array_like of bool (or 0/1, NaN for "undefined")
-        One entry per seed. NaN entries count as not holding (the statement could not be
-        checked on that run, so it did not hold there).
+    values : array_like or sequence of array_like
+        ``(runs,)`` values, or (``method="stratified"``) one array per stratum; a 2-D array
+        ``(runs, strata)`` is split into its columns.
+    stat : {"median", "iqm", "mean"} or callable
+    method : {"stratified", "percentile", "binomial"}
+        See the module docstring (``binomial``: the median only).
+    n_boot : int, optional
+        Resamples (default :data:`N_BOOT` or :data:`N_BOOT_PERCENTILE`).
+    """
+    if method == "stratified":
+        if isinstance(values, np.ndarray) and values.ndim == 2:
+            values = [values[:, j] for j in range(values.shape[1])]
+        elif isinstance(values, np.ndarray) or (len(values) and np.ndim(values[0]) == 0):
+            values = [values]
+        return stratified_bootstrap(values, stat, n_boot=n_boot or N_BOOT,
+                                    confidence=confidence, seed=seed)
+    if method == "percentile":
+        return percentile_bootstrap(values, stat, n_boot=n_boot or N_BOOT_PERCENTILE,
+                                    confidence=confidence, seed=seed)
+    if method == "binomial":
+        if stat != "median":
+            raise ParameterError(f"the binomial interval is of the median, not {stat!r}")
+        return binomial_median(values, confidence=confidence)
+    raise ParameterError("method must be 'stratified', 'percentile' or 'binomial', "
+                         f"got {method!r}")
+
+
+# ---------------------------------------------------------------------------- comparisons
+def _codes(x: Sequence, y: Sequence, lower_is_better: bool):
+    """Integer codes of every value in the sorted union (ties share a code)."""
+    union = np.unique(np.concatenate([*x, *y]))
+    cx = [np.searchsorted(union, a).astype(float) for a in x]
+    cy = [np.searchsorted(union, a).astype(float) for a in y]
+    if lower_is_better:
+        top = union.size - 1
+        cx = [top - a for a in cx]
+        cy = [top - a for a in cy]
+    return cx, cy, union.size
+
+
+def _beats(cx: np.ndarray, cy: np.ndarray, u: int) -> np.ndarray:
+    """``P(X > Y) + P(X = Y) / 2`` along the last axis, from integer codes in ``[0, u)``."""
+    lead = cx.shape[:-1]
+    n, m = cx.shape[-1], cy.shape[-1]
+    b = int(np.prod(lead)) if lead else 1
+    off = (np.arange(b, dtype=np.intp) * u)[:, None]
+    hx = np.bincount((cx.reshape(b, n).astype(np.intp) + off).ravel(), minlength=b * u)
+    hy = np.bincount((cy.reshape(b, m).astype(np.intp) + off).ravel(), minlength=b * u)
+    hx, hy = hx.reshape(b, u), hy.reshape(b, u)
+    below = np.cumsum(hy, axis=1) - hy
+    wins = (hx * (below + 0.5 * hy)).sum(axis=1)
+    return (wins / (n * m)).reshape(lead)
+
+
+def _pairs(x_strata: Sequence, y_strata: Sequence) -> list[tuple[np.ndarray, np.ndarray]]:
+    pairs = [(_not_nan(a), _not_nan(b)) for a, b in zip(x_strata, y_strata, strict=True)]
+    return [(a, b) for a, b in pairs if a.size and b.size]
+
+
+def _poi(x_strata, y_strata, lower_is_better, seed, n_boot, confidence):
+    """(value, bootstrap distribution or None, strata) of the probability of improvement."""
+    from scipy import stats
+
+    pairs = _pairs(x_strata, y_strata)
+    if not pairs:
+        return None, None, 0
+    cx, cy, u = _codes([a for a, _ in pairs], [b for _, b in pairs], lower_is_better)
+    k = len(pairs)
+
+    def stat(*codes, axis=-1):
+        assert axis == -1
+        return np.mean([_beats(codes[j], codes[k + j], u) for j in range(k)], axis=0)
+
+    value = float(stat(*cx, *cy))
+    if min(min(a.size, b.size) for a, b in pairs) < 2:
+        return value, None, k
+    allsame = all(np.all(c == c[0]) for c in (*cx, *cy)) and len({float(c[0]) for c in
+                                                                   (*cx, *cy)}) == 1
+    if allsame:
+        return value, np.full(int(n_boot), value), k
+    res = stats.bootstrap((*cx, *cy), stat, n_resamples=int(n_boot), vectorized=True,
+                          paired=False, confidence_level=confidence, method="percentile",
+                          batch=BATCH, rng=_rng(seed))
+    return value, res, k
+
+
+def probability_of_improvement(x_strata: Sequence, y_strata: Sequence, *,
+                               lower_is_better: bool = False, seed: int = 0,
+                               n_boot: int = N_BOOT, confidence: float = CONFIDENCE
+                               ) -> Estimate:
+    """Probability that a run of arm X does better than a run of arm Y, with an interval.
+
+    Per stratum ``P(X better than Y) + P(X = Y) / 2`` (the Mann-Whitney U statistic over
+    ``n m``), averaged over the strata both arms have (Agarwal et al. 2021). Strata are paired
+    by position; ``+inf`` counts as worst when ``lower_is_better`` (``-inf`` otherwise). The
+    interval is a stratified bootstrap (each arm's runs resampled within each stratum).
 
     Returns
     -------
-    float
-        In [0, 1]; ``nan`` for an empty input.
+    Estimate
+        ``n`` is the number of strata used; ``low``/``high`` are ``None`` when a stratum has
+        fewer than two runs of an arm.
+    """
+    _check(n_boot, confidence)
+    method = f"stratified bootstrap, {int(n_boot)} resamples"
+    value, res, k = _poi(x_strata, y_strata, lower_is_better, seed, n_boot, confidence)
+    if res is None:
+        return Estimate(value, None, None, k, method, confidence)
+    if isinstance(res, np.ndarray):
+        return Estimate(value, value, value, k, method, confidence)
+    lo, hi = res.confidence_interval
+    return Estimate(value, float(lo), float(hi), k, method, confidence)
+
+
+def poi_distribution(x_strata: Sequence, y_strata: Sequence, *, lower_is_better: bool = False,
+                     seed: int = 0, n_boot: int = N_BOOT) -> tuple[float | None, np.ndarray | None]:
+    """The probability of improvement and its bootstrap distribution (``n_boot`` values).
+
+    The same resamples as :func:`probability_of_improvement` with the same seed; used to
+    take intervals at several levels (multiple-comparison corrections) and p-values.
+    ``(None, None)`` without data; ``(value, None)`` when a stratum has fewer than 2 runs.
+    """
+    value, res, _ = _poi(x_strata, y_strata, lower_is_better, seed, n_boot, CONFIDENCE)
+    if res is None:
+        return value, None
+    if isinstance(res, np.ndarray):
+        return value, res
+    return value, np.asarray(res.bootstrap_distribution, dtype=float)
+
+
+def iqm_difference(x_strata: Sequence, y_strata: Sequence, *, seed: int = 0,
+                   n_boot: int = N_BOOT, confidence: float = CONFIDENCE) -> Estimate:
+    """``IQM(X) - IQM(Y)`` over the pooled runs of each arm, with a stratified interval.
+
+    Each arm's runs are resampled within each stratum (the arms independently). In the
+    values' unit: give one stratum each for a per-task difference, or normalized scores.
+    NaN dropped; a non-finite IQM gives no value.
+    """
+    _check(n_boot, confidence)
+    from scipy import stats
+
+    method = f"stratified bootstrap, {int(n_boot)} resamples"
+    xs, ys = _clean(x_strata), _clean(y_strata)
+    if not xs or not ys:
+        return Estimate(None, None, None, 0, method, confidence)
+    nx = len(xs)
+    n = int(sum(a.size for a in (*xs, *ys)))
+    value = float(iqm(np.concatenate(xs), axis=-1) - iqm(np.concatenate(ys), axis=-1))
+    if not math.isfinite(value):
+        return Estimate(None, None, None, n, method, confidence)
+    allv = np.concatenate([*xs, *ys])
+    if all(np.all(a == a[0]) for a in (*xs, *ys)):
+        return Estimate(value, value, value, n, method, confidence)
+    if min(a.size for a in (*xs, *ys)) < 2 or not np.all(np.isfinite(allv)):
+        return Estimate(value, None, None, n, method, confidence)
+
+    def diff(*parts, axis=-1):
+        return (iqm(np.concatenate(parts[:nx], axis=axis), axis=axis)
+                - iqm(np.concatenate(parts[nx:], axis=axis), axis=axis))
+
+    res = stats.bootstrap((*xs, *ys), diff, n_resamples=int(n_boot), vectorized=True,
+                          paired=False, confidence_level=confidence, method="percentile",
+                          batch=BATCH, rng=_rng(seed))
+    lo, hi = res.confidence_interval
+    return Estimate(value, float(lo), float(hi), n, method, confidence)
+
+
+def holm(pvalues: Sequence[float], alpha: float = 1.0 - CONFIDENCE) -> list[bool]:
+    """Holm's step-down procedure: which hypotheses are rejected at family-wise ``alpha``.
+
+    Sort the p-values, ``p_(1) <= ... <= p_(m)``; reject ``H_(1) .. H_(k-1)`` where ``k`` is
+    the first rank with ``p_(k) > alpha / (m - k + 1)`` (Holm 1979). Returns one bool per
+    input, in input order.
+    """
+    p = np.asarray(pvalues, dtype=float)
+    m = p.size
+    order = np.argsort(p, kind="stable")
+    out = [False] * m
+    for rank, i in enumerate(order):
+        if not p[i] <= alpha / (m - rank):
+            break
+        out[int(i)] = True
+    return out
+
+
+def holm_levels(pvalues: Sequence[float], alpha: float = 1.0 - CONFIDENCE) -> list[float]:
+    """The level ``alpha / (m - k + 1)`` at which Holm tests each hypothesis (input order).
+
+    A hypothesis past the first one Holm keeps is given the level of that step (the
+    procedure stops there).
+    """
+    p = np.asarray(pvalues, dtype=float)
+    m = p.size
+    order = np.argsort(p, kind="stable")
+    levels = [alpha / m] * m
+    stopped = None
+    for rank, i in enumerate(order):
+        level = alpha / (m - rank) if stopped is None else stopped
+        levels[int(i)] = level
+        if stopped is None and not p[i] <= level:
+            stopped = level
+    return levels
+
+
+def bootstrap_pvalue(boots: np.ndarray, null: float = 0.5) -> float:
+    """Two-sided percentile-bootstrap p-value of ``null``: ``2 min(P(b <= null), P(b >= null))``.
+
+    The smallest ``a`` at which the percentile interval of level ``1 - a`` excludes ``null``
+    (capped at 1).
+    """
+    b = np.asarray(boots, dtype=float)
+    if not b.size:
+        return float("nan")
+    return float(min(1.0, 2.0 * min(np.mean(b <= null), np.mean(b >= null))))
+
+
+def seeds_for_power(p: float, *, alpha: float = 1.0 - CONFIDENCE, power: float = 0.8
+                    ) -> int | None:
+    """Runs per arm for a two-sided rank test to detect ``P(X > Y) = p`` with ``power``.
+
+    Noether's (1987) normal approximation for the Wilcoxon-Mann-Whitney test with equal arms:
+    ``n = (z_{1 - alpha/2} + z_{power})^2 / (6 (p - 1/2)^2)`` per arm, rounded up. ``None``
+    when ``p = 1/2`` (no difference to detect).
+    """
+    from scipy import stats
+
+    d = abs(float(p) - 0.5)
+    if not math.isfinite(d) or d < 1e-12:
+        return None
+    z = stats.norm.ppf(1.0 - alpha / 2.0) + stats.norm.ppf(power)
+    return math.ceil(z * z / (6.0 * d * d))
+
+
+def performance_profile(strata: Sequence, taus, *, lower_is_better: bool = True) -> np.ndarray:
+    """Performance profile: per ``tau``, the share of runs scoring at most (or at least) it.
+
+    ``lower_is_better``: the share with a value ``<= tau`` (NaN counts as never); otherwise
+    rliable's score distribution, the share with a value ``> tau`` (NaN counts as never).
+    Strata weigh equally (the mean over strata of each stratum's share).
+    """
+    taus = np.asarray(taus, dtype=float)
+    shares = []
+    for s in strata:
+        a = np.asarray(s, dtype=float).ravel()
+        if not a.size:
+            continue
+        if lower_is_better:
+            a = np.where(np.isnan(a), np.inf, a)
+            shares.append((a[:, None] <= taus[None, :]).mean(axis=0))
+        else:
+            a = np.where(np.isnan(a), -np.inf, a)
+            shares.append((a[:, None] > taus[None, :]).mean(axis=0))
+    return np.mean(shares, axis=0) if shares else np.full(taus.shape, np.nan)
+
+
+def curve_band(strata: Sequence, seed: int = 0, n_boot: int = 200,
+               confidence: float = CONFIDENCE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Median learning curve over runs with a pointwise stratified bootstrap band.
+
+    Parameters
+    ----------
+    strata : sequence of array_like, each ``(runs, samples)``
+        Give one stratum for a per-task curve.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray, numpy.ndarray)
+        Median, low and high per sample (the band collapses onto the median when a stratum
+        has fewer than two runs or every run is the same).
+    """
+    from scipy import stats
+
+    data = [np.asarray(s, dtype=float) for s in strata if np.asarray(s).shape[0]]
+    pooled = np.concatenate(data, axis=0)
+    med = np.median(pooled, axis=0)
+    if min(a.shape[0] for a in data) < 2 or np.all(pooled == pooled[:1]):
+        return med, med.copy(), med.copy()
+
+    def stat(*xs, axis=-1):
+        return np.median(np.concatenate(xs, axis=axis), axis=axis)
+
+    res = stats.bootstrap(tuple(data), stat, n_resamples=n_boot, vectorized=True, paired=False,
+                          confidence_level=confidence, method="percentile", axis=0, batch=20,
+                          rng=_rng(seed))
+    lo, hi = res.confidence_interval
+    return med, np.asarray(lo, float), np.asarray(hi, float)
+
+
+# ----------------------------------------------------------------------------- shares
+def fraction_holding(holds) -> float:
+    """Fraction of runs on which a statement holds (NaN entries count as not holding).
+
+    Returns ``nan`` for an empty input.
     """
     a = np.asarray(holds, dtype=float).ravel()
     if a.size == 0:
@@ -150,27 +637,38 @@ def fraction_holding(holds) -> float:
     return float(np.mean(np.where(np.isfinite(a), a != 0, False)))
 
 
-def summarize(
-    values,
-    stat: Callable[[np.ndarray], float] = np.median,
-    n_boot: int = 2000,
-    confidence: float = 0.95,
-    seed: int = 0,
-) -> dict[str, float | int]:
-    """Median (or ``stat``), bootstrap interval, IQM and count of finite values.
+def iqr(values) -> tuple[float, float]:
+    """The 25th and 75th percentiles of the finite values (``(nan, nan)`` if none)."""
+    f = finite(values)
+    if f.size == 0:
+        return (float("nan"), float("nan"))
+    q1, q3 = np.quantile(f, [0.25, 0.75])
+    return (float(q1), float(q3))
 
-    Returns
-    -------
-    dict
-        ``{"median", "ci_low", "ci_high", "iqm", "n"}``; ``median`` holds ``stat`` of the
-        finite values (``nan`` if none).
+
+# ------------------------------------------------------------- the older call shapes
+def bootstrap_ci(values, stat: Callable = np.median, n_boot: int = N_BOOT_PERCENTILE,
+                 confidence: float = CONFIDENCE, seed: int = 0) -> tuple[float, float]:
+    """``(low, high)`` of :func:`percentile_bootstrap` (``(nan, nan)`` without a finite value).
+
+    The tuple shape older callers use; same numbers, bit for bit.
     """
-    f = _finite(values)
-    lo, hi = bootstrap_ci(f, stat=stat, n_boot=n_boot, confidence=confidence, seed=seed)
-    return {
-        "median": float(stat(f)) if f.size else float("nan"),
-        "ci_low": lo,
-        "ci_high": hi,
-        "iqm": iqm(f),
-        "n": int(f.size),
-    }
+    e = percentile_bootstrap(values, stat, n_boot=n_boot, confidence=confidence, seed=seed)
+    if e.value is None:
+        return (float("nan"), float("nan"))
+    return (e.low, e.high)
+
+
+def summarize(values, stat: Callable = np.median, n_boot: int = N_BOOT_PERCENTILE,
+              confidence: float = CONFIDENCE, seed: int = 0) -> dict[str, float | int]:
+    """:func:`percentile_bootstrap` as ``{"median", "ci_low", "ci_high", "iqm", "n"}``.
+
+    ``median`` holds ``stat`` of the finite values; ``nan`` where undefined.
+    """
+    f = finite(values)
+    e = percentile_bootstrap(f, stat, n_boot=n_boot, confidence=confidence, seed=seed)
+    nan = float("nan")
+    return {"median": nan if e.value is None else e.value,
+            "ci_low": nan if e.low is None else e.low,
+            "ci_high": nan if e.high is None else e.high,
+            "iqm": iqm(f), "n": int(f.size)}

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cartpos.report.study import KPS, Study, same_set
-from cartpos.stats import bootstrap_ci, fraction_holding
+from cartpos.stats import fraction_holding, percentile_bootstrap
 
 HOLD_FRACTION = 0.5
 """Fraction of seeds on which a statement must hold for the verdict "holds"."""
@@ -490,11 +490,11 @@ def verdict(fraction: float, ci: tuple[float, float], reference: float | None,
 def _summary(part: Part, seed: int) -> dict:
     v = np.asarray(part.values, dtype=float)
     f = v[np.isfinite(v)]
-    lo, hi = bootstrap_ci(f, n_boot=N_BOOT, confidence=CONFIDENCE, seed=seed)
+    e = percentile_bootstrap(f, "median", n_boot=N_BOOT, confidence=CONFIDENCE, seed=seed)
     return {
-        "median": float(np.median(f)) if f.size else None,
-        "ci_low": lo,
-        "ci_high": hi,
+        "median": e.value,
+        "ci_low": float("nan") if e.low is None else e.low,
+        "ci_high": float("nan") if e.high is None else e.high,
         "fraction_holding": fraction_holding(part.holds),
         "n": int(v.size),
         "n_defined": int(f.size),

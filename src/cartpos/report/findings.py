@@ -19,7 +19,7 @@ from cartpos.config import PAPER_RUNS
 from cartpos.dynamics import CartParams, simulate
 from cartpos.report.claims import criteria, paper
 from cartpos.report.study import KPS, Study, same_set
-from cartpos.stats import bootstrap_ci, fraction_holding
+from cartpos.stats import fraction_holding, percentile_bootstrap
 
 ORBIT_TOL = 1e-9
 """Tolerance (m) for a published position to count as reproduced by a periodic orbit."""
@@ -154,8 +154,10 @@ def ci_summary(values, seed: int = 0) -> dict:
     """Median and 95% bootstrap interval of the finite ``values``; counts too."""
     v = np.asarray(values, dtype=float)
     f = v[np.isfinite(v)]
-    lo, hi = bootstrap_ci(f, seed=seed)
-    return {"median": float(np.median(f)) if f.size else None, "ci_low": lo, "ci_high": hi,
+    e = percentile_bootstrap(f, "median", seed=seed)
+    nan = float("nan")
+    return {"median": e.value, "ci_low": nan if e.low is None else e.low,
+            "ci_high": nan if e.high is None else e.high,
             "n_defined": int(f.size), "n": int(v.size)}
 
 

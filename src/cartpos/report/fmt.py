@@ -1,4 +1,9 @@
-"""Number formatting shared by the report's markdown writers."""
+"""Number formatting shared by the report's markdown writers.
+
+One way to print an estimate: :func:`estimate_text` (``value [low, high]``, or
+``value (exact: all N runs equal)``); :func:`med_ci` and :func:`med_ci_values` are its forms
+for the ``median``/``ci_low``/``ci_high`` dicts of the paper's tables.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +11,7 @@ import math
 
 import numpy as np
 
-from cartpos.stats import bootstrap_ci
+from cartpos.stats import Estimate, percentile_bootstrap
 
 
 def fmt(x, digits: int = 4) -> str:
@@ -38,21 +43,35 @@ def pct(x) -> str:
     return f"{100 * float(x):.0f}%"
 
 
+def estimate_text(e: Estimate | dict | None, form=fmt, *, exact_words: bool = False) -> str:
+    """``value [low, high]`` of an :class:`~cartpos.stats.Estimate` (or its dict); a dash if none.
+
+    An interval of zero width (every run equal) prints the value alone, or with
+    ``exact_words`` as ``value (exact: all N runs equal)``.
+    """
+    if e is None:
+        return "–"
+    if isinstance(e, Estimate):
+        e = e.to_dict()
+    v, lo, hi = e.get("value"), e.get("low"), e.get("high")
+    if v is None:
+        return "–"
+    if lo is None or hi is None:
+        return form(v)
+    if lo == hi == v:
+        n = e.get("n")
+        return f"{form(v)} (exact: all {n} runs equal)" if exact_words and n else form(v)
+    return f"{form(v)} [{form(lo)}, {form(hi)}]"
+
+
 def med_ci(summary: dict) -> str:
     """``median [lo, hi]`` from a dict with ``median``, ``ci_low``, ``ci_high``."""
     if summary.get("median") is None:
         return "–"
-    lo, hi = summary.get("ci_low"), summary.get("ci_high")
-    if lo is None or hi is None or lo == hi == summary["median"]:
-        return fmt(summary["median"])
-    return f"{fmt(summary['median'])} [{fmt(lo)}, {fmt(hi)}]"
+    return estimate_text({"value": summary["median"], "low": summary.get("ci_low"),
+                          "high": summary.get("ci_high")})
 
 
 def med_ci_values(values, seed: int = 0) -> str:
-    """``median [lo, hi]`` of the finite entries of ``values`` (95% bootstrap)."""
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return "–"
-    lo, hi = bootstrap_ci(v, seed=seed)
-    return med_ci({"median": float(np.median(v)), "ci_low": lo, "ci_high": hi})
+    """``median [lo, hi]`` of the finite entries of ``values`` (95% percentile bootstrap)."""
+    return estimate_text(percentile_bootstrap(values, "median", seed=seed))

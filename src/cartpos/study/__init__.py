@@ -5,8 +5,8 @@
 :mod:`~cartpos.study.measure` turns a trained run into a row,
 :mod:`~cartpos.study.runner` plans chunks of missing runs and executes them with a backend,
 :mod:`~cartpos.study.ray_backend` is the backend that runs them as Ray tasks (optional extra),
-:mod:`~cartpos.study.compare` holds the comparison statistics,
-:mod:`~cartpos.study.optimum` the optimality-gap adapter,
+:mod:`~cartpos.study.optimum` the optimum and random-policy references of each cell
+(the optimality gap and the normalization; the statistics are :mod:`cartpos.stats`),
 :mod:`~cartpos.study.report` writes the comparison report and
 :mod:`~cartpos.study.export` the tidy table of runs.
 """

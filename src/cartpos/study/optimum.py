@@ -7,6 +7,11 @@ reward (:func:`cartpos.optimal.best_total_reward`, which takes any reward spec),
 ``value`` optimal; otherwise ``bound`` is a proven upper bound (or ``None``) and the report
 says "not proven". A task the optimizer refuses gives ``value = None`` with the reason in
 ``note``.
+
+:func:`random_total` is the other end of the report's normalized scores: the expected total of
+the uniform random policy on the cell (a fixed seed, with an interval), and :func:`normalizer`
+pairs the two: ``(score - low) / (optimum - low)`` is 0 for the random policy and 1 at the
+optimum (Agarwal et al. 2021 normalize Atari scores between random and human the same way).
 """
 
 from __future__ import annotations
@@ -23,10 +28,8 @@ def _key(config: TrainConfig) -> tuple:
 
 @functools.lru_cache(maxsize=256)
 def _solve(params, integrator: str, reward: str, voltages: tuple[float, ...], steps: int) -> dict:
-    try:
-        from cartpos import optimal
-    except ImportError:  # pragma: no cover - optimal is part of the package
-        return {"value": None, "proven": False, "bound": None, "note": "cartpos.optimal missing"}
+    from cartpos import optimal
+
     try:
         res = optimal.best_total_reward(params, integrator, reward, voltages=voltages,
                                         steps=steps)
@@ -42,3 +45,80 @@ def _solve(params, integrator: str, reward: str, voltages: tuple[float, ...], st
 def best_total(config: TrainConfig) -> dict:
     """Best total reward of ``config``'s task (see the module docstring); memoised per task."""
     return dict(_solve(*_key(config)))
+
+
+RANDOM_EPISODES = 1000
+"""Episodes of the uniform random policy per cell for the normalization's low reference."""
+
+RANDOM_SEED = 0
+"""Seed of those episodes (the same for every cell: same cell, same reference, bit for bit)."""
+
+
+@functools.lru_cache(maxsize=256)
+def _random(params, integrator: str, reward: str, voltages: tuple[float, ...], steps: int,
+            episodes: int, seed: int) -> dict:
+    import numpy as np
+
+    from cartpos.rollout import rollout
+    from cartpos.stats import percentile_bootstrap
+
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
+    volts = np.asarray(voltages, dtype=float)
+    picks = rng.integers(0, volts.size, size=(int(episodes), int(steps)))
+    totals = np.empty(int(episodes))
+    try:
+        for i in range(int(episodes)):
+            row = volts[picks[i]]
+            ro = rollout(lambda x, v, k, row=row: row[k], params, integrator, steps,
+                         reward=reward, label="the random-policy reference")
+            totals[i] = float(np.sum(ro.rewards))
+    except CartposError as exc:
+        return {"value": None, "low": None, "high": None, "n": 0, "note": str(exc)}
+    e = percentile_bootstrap(totals, "mean", seed=seed)
+    return {**e.to_dict(), "episodes": int(episodes), "seed": int(seed),
+            "note": f"mean total of {int(episodes)} episodes of the uniform random policy "
+                    f"(seed {int(seed)}; {e.method} of the mean)"}
+
+
+def random_total(config: TrainConfig, episodes: int = RANDOM_EPISODES,
+                 seed: int = RANDOM_SEED) -> dict:
+    """Expected total reward of the uniform random policy on ``config``'s task, with interval.
+
+    ``episodes`` rollouts from the cell's start, each step's voltage drawn uniformly from the
+    cell's voltage set (from ``SeedSequence(seed)``), ending like training does when the cart
+    leaves the track. Returns ``{"value", "low", "high", "n", "method", "episodes", "seed",
+    "note"}`` (the mean total and a 95% percentile-bootstrap interval of it); memoised per task.
+    """
+    return dict(_random(*_key(config), int(episodes), int(seed)))
+
+
+def normalizer(config: TrainConfig) -> dict:
+    """The normalization of a cell: ``(score - low) / (optimum - low)``.
+
+    ``optimum`` is :func:`best_total` (``proven`` says whether it is proven, else it is the
+    optimizer's best found, with its bound); ``low`` is :func:`random_total`. ``usable`` is
+    False (with ``why``) when the optimum is unknown or not above the random policy's mean;
+    such a cell is left out of normalized aggregates.
+    """
+    opt, low = best_total(config), random_total(config)
+    out = {"optimum": opt, "low": low, "usable": False, "why": ""}
+    if opt.get("value") is None:
+        out["why"] = f"optimum unknown ({opt.get('note', '')})"
+    elif low.get("value") is None:
+        out["why"] = f"random-policy reference unknown ({low.get('note', '')})"
+    elif not opt["value"] > low["value"]:
+        out["why"] = "optimum not above the random policy's mean"
+    else:
+        out["usable"] = True
+    return out
+
+
+def normalize(values, norm: dict):
+    """``(values - low) / (optimum - low)`` for a usable :func:`normalizer`, else NaNs."""
+    import numpy as np
+
+    v = np.asarray(values, dtype=float)
+    if not norm["usable"]:
+        return np.full(v.shape, np.nan)
+    lo, hi = norm["low"]["value"], norm["optimum"]["value"]
+    return (v - lo) / (hi - lo)

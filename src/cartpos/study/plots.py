@@ -32,57 +32,73 @@ def _colors(n: int):
 
 
 def learning_curves(panels: dict[str, dict[str, tuple]], path: Path) -> Path:
-    """One panel per reward: each arm's median learning curve with its 95% band.
+    """One panel per stratum: each arm's median normalized learning curve with its 95% band.
 
     Parameters
     ----------
     panels : dict
-        ``reward label -> arm label -> (median, low, high)`` arrays over samples.
+        ``stratum name -> arm label -> (median, low, high)`` arrays over samples, each run's
+        curve normalized within its cell (0 = random policy, 1 = optimum).
     """
     n = len(panels)
-    fig = Figure(figsize=(4.2 * min(n, 3), 3.4 * ((n + 2) // 3)), layout="constrained")
-    axes = np.atleast_1d(fig.subplots((n + 2) // 3, min(n, 3), squeeze=False)).ravel()
-    arms = [a for p in panels.values() for a in p]
+    cols = min(n, 3)
+    fig = Figure(figsize=(4.4 * cols, 3.5 * ((n + 2) // 3)), layout="constrained")
+    axes = np.atleast_1d(fig.subplots((n + 2) // 3, cols, squeeze=False)).ravel()
+    arms = list(dict.fromkeys(a for p in panels.values() for a in p))
     colors = dict(zip(arms, _colors(len(arms)), strict=True))
-    for ax, (reward, curves) in zip(axes, panels.items(), strict=False):
-        for arm, (med, lo, hi) in curves.items():
+    for ax, (stratum, curves) in zip(axes, panels.items(), strict=False):
+        for k, (arm, (med, lo, hi)) in enumerate(curves.items()):
             s = np.arange(1, med.size + 1)
-            ax.fill_between(s, lo, hi, color=colors[arm], alpha=0.25, lw=0)
-            ax.plot(s, med, color=colors[arm], lw=1.2, label=arm)
-        ax.set_title(f"reward {reward}", fontsize=9)
+            ax.fill_between(s, lo, hi, color=colors[arm], alpha=0.2, lw=0)
+            ax.plot(s, med, color=colors[arm], lw=1.2, label=arm,
+                    ls=LINESTYLES[k % len(LINESTYLES)])
+        ax.set_title(stratum, fontsize=9)
         ax.set_xlabel("sample (30 rounds each)")
-        ax.set_ylabel("mean total reward per round (reward units)")
+        ax.set_ylabel("normalized reward per round (0 random, 1 optimum)")
         ax.legend(fontsize=7, loc="lower right")
     for ax in axes[n:]:
         ax.set_visible(False)
-    fig.suptitle("Learning curves: median over runs, 95% stratified bootstrap band", fontsize=10)
+    fig.suptitle("Learning curves per stratum: median over runs, 95% bootstrap band",
+                 fontsize=10)
     return save(fig, path)
 
 
-def profiles(curves: dict[str, tuple[str, np.ndarray, dict[str, np.ndarray]]],
+def profiles(grid: dict[str, tuple[bool, dict[str, tuple[np.ndarray, dict[str, np.ndarray]]]]],
              path: Path) -> Path:
-    """Performance profiles: per criterion, the share of each arm's runs at most ``tau``.
+    """Performance profiles: one row per criterion, one panel per stratum.
 
     Parameters
     ----------
-    curves : dict
-        ``criterion -> (axis label with unit, taus, arm label -> shares)``.
+    grid : dict
+        ``axis label with unit -> (lower_is_better, stratum name -> (taus, arm -> shares))``;
+        the shares are of runs at most ``tau`` (lower is better) or above it.
     """
-    n = len(curves)
-    fig = Figure(figsize=(4.2 * n, 3.4), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, n))
-    arms = list(next(iter(curves.values()))[2])
+    strata = list(dict.fromkeys(s for _, row in grid.values() for s in row))
+    nr, nc = len(grid), len(strata)
+    fig = Figure(figsize=(4.2 * nc, 3.1 * nr), layout="constrained")
+    axes = fig.subplots(nr, nc, squeeze=False)
+    arms = list(dict.fromkeys(a for _, row in grid.values() for _, sh in row.values()
+                              for a in sh))
     colors = dict(zip(arms, _colors(len(arms)), strict=True))
-    for ax, (_, (label, taus, shares)) in zip(axes, curves.items(), strict=True):
-        for k, (arm, y) in enumerate(shares.items()):
-            ax.step(taus, y, where="post", color=colors[arm], lw=1.4, alpha=0.85, label=arm,
-                    ls=LINESTYLES[k % len(LINESTYLES)])
-        ax.set_xlabel(label)
-        ax.set_ylabel("share of runs at most tau")
-        ax.set_ylim(-0.02, 1.02)
-    axes[0].legend(fontsize=7, loc="lower right")
-    fig.suptitle("Performance profiles (runs without a steady state count as never)",
-                 fontsize=10)
+    for i, (label, (lower, row)) in enumerate(grid.items()):
+        for j, stratum in enumerate(strata):
+            ax = axes[i, j]
+            if stratum not in row:
+                ax.set_visible(False)
+                continue
+            taus, shares = row[stratum]
+            for k, (arm, y) in enumerate(shares.items()):
+                ax.step(taus, y, where="post", color=colors[arm], lw=1.4, alpha=0.85,
+                        label=arm, ls=LINESTYLES[k % len(LINESTYLES)])
+            ax.set_xlim(taus[0], taus[-1])
+            ax.set_xlabel(f"{label}: tau")
+            ax.set_ylabel("share of runs " + ("at most tau" if lower else "above tau"),
+                          fontsize=8)
+            ax.set_ylim(-0.02, 1.02)
+            ax.set_title(stratum, fontsize=9)
+    axes[0, 0].legend(fontsize=7, loc="best")
+    fig.suptitle("Performance profiles per stratum (runs without a steady state count as "
+                 "never)", fontsize=10)
     return save(fig, path)
 
 
@@ -112,5 +128,5 @@ def intervals(rows: dict[str, tuple[str, dict[str, dict]]], path: Path) -> Path:
         ax.set_xlabel(label)
         ax.grid(axis="x", alpha=0.3)
     axes[0].set_yticks(y, arms, fontsize=7)
-    fig.suptitle("IQM per arm with 95% stratified bootstrap intervals", fontsize=10)
+    fig.suptitle("Normalized IQM per arm, 95% stratified bootstrap intervals", fontsize=10)
     return save(fig, path)

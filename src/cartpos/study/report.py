@@ -1,38 +1,45 @@
-"""The comparison report of a study, computed from its store alone.
+"""The comparison report of a study, computed from its store alone: per task first, then a verdict.
 
-Per arm: the median and the IQM of the final reward, the greedy total reward, the paper's three
-criteria (time to steady-state motion, its width, its distance to r), the share of runs with a
-steady state and the optimality gap, each with a 95% stratified bootstrap interval
-(:mod:`cartpos.study.compare`); the probability of improvement for every pair of arms on each
-criterion; performance profiles; learning curves with interval bands. Written as ``report.md``,
-``report.html`` (self-contained: figures embedded), ``report.json`` and ``figures/*.png``.
+A *stratum* is a task (the study's ``strata`` keys, e.g. the integrator): raw scores of two
+tasks are never pooled. The report (``report.md``, ``report.html``, ``report.json``,
+``figures/*.png``) gives
 
-Criteria (per run, on the greedy validation rollout)
-----------------------------------------------------
-``steady_time``
-    Time (s) from which the positions repeat (:func:`cartpos.metrics.steady_state`); a run
-    without a steady state counts as the horizon, ``steps dt``.
-``steady_width``, ``distance``
-    Width (m) of the steady cycle and its mean ``|x - r|`` (m), over the runs that have one;
-    in the probability of improvement and the profiles a run without one counts as worst.
-``gap``
-    The optimum's best total reward (:func:`cartpos.study.optimum.best_total`, for the run's
-    cart, integrator, voltages, horizon and reward) minus the run's greedy total reward.
+1. **Verdict** (first): for each criterion of :data:`VERDICT_CRITERIA`, per stratum (and, for
+   the normalized rewards, across strata), the arms ranked by IQM and every pair's
+   probability of improvement (Agarwal et al. 2021) with an interval corrected for the number
+   of pairs by Holm's step-down procedure, the difference of IQMs in the criterion's unit,
+   "exact: all N runs equal" where an arm's runs all score the same, "no detectable
+   difference" where Holm keeps ``P = 0.5``, with the seeds per arm that 80% power would need
+   (:func:`cartpos.stats.seeds_for_power`).
+2. **Per stratum**: a table of every arm (median and IQM with a 95% bootstrap interval over
+   that stratum's runs), the probability of improvement on each criterion, and faceted figures
+   (one panel per stratum): learning curves, performance profiles.
+3. **Across strata, normalized**: each run's reward ``(score - low) / (optimum - low)``, where
+   ``optimum`` is the cell's best total from :mod:`cartpos.optimal` (proven or not, said) and
+   ``low`` the mean total of the uniform random policy on the cell
+   (:func:`cartpos.study.optimum.normalizer`); medians, IQMs with stratified bootstrap
+   intervals and profiles over those. A cell with an unknown optimum is left out, and said.
+
+Criteria come from :mod:`cartpos.criteria`; statistics from :mod:`cartpos.stats`. Nothing
+meaningless is shown: columns without a value are dropped, a figure whose lines coincide is
+replaced by a sentence, profile axes span the values that occur.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import combinations
 from pathlib import Path
 
 import numpy as np
 
+from cartpos import criteria, stats
 from cartpos.io import output_dir, write_json, write_text
-from cartpos.report.fmt import fmt, pct
+from cartpos.report.fmt import estimate_text, fmt, pct
 from cartpos.report.html import markdown_to_html
 from cartpos.rewards import PAPER_NAMES
-from cartpos.study import compare, plots
-from cartpos.study.optimum import best_total
+from cartpos.study import plots
+from cartpos.study.optimum import normalize, normalizer
 from cartpos.study.results import CellRuns, load_cells
 from cartpos.study.spec import Study, describe_config, describe_integrators
 from cartpos.study.store import open_reader
@@ -40,10 +47,16 @@ from cartpos.study.store import open_reader
 OPT_TOL = 1e-9
 """A run whose gap is at most this is at the optimum (reward units)."""
 
+ALPHA = 1.0 - stats.CONFIDENCE
+"""Family-wise error rate of each family of pairwise comparisons (Holm)."""
+
+POWER = 0.8
+"""Power the seed estimate aims at."""
+
 
 @dataclass(frozen=True)
 class Metric:
-    """A per-run quantity the report compares."""
+    """A per-run quantity the report shows: key, words, unit, direction, statistic."""
 
     key: str
     label: str
@@ -51,21 +64,53 @@ class Metric:
     lower_is_better: bool
     stat: str = "median"
 
+    @property
+    def normalized(self) -> bool:
+        """Whether the quantity is a normalized reward (0 random policy, 1 optimum)."""
+        return self.key.endswith("_normalized")
+
+
+def _from_registry(name: str) -> Metric:
+    c = criteria.get(name)
+    return Metric(name, c.label, c.unit, c.lower_is_better)
+
+
+def _normalized(name: str) -> Metric:
+    c = criteria.get(name)
+    return Metric(f"{name}_normalized", f"{c.label}, normalized", "", False)
+
 
 METRICS: tuple[Metric, ...] = (
-    Metric("final_reward", "final reward (mean round total, last sample)", "reward", False),
-    Metric("total_reward", "greedy total reward", "reward", False),
-    Metric("steady_time", "time to steady state", "s", True),
-    Metric("steady_width", "steady width", "m", True),
-    Metric("distance", "distance to r", "m", True),
+    _from_registry("final_reward"),
+    _normalized("final_reward"),
+    _from_registry("total_reward"),
+    _normalized("total_reward"),
+    _from_registry("steady_time"),
     Metric("has_steady", "share with a steady state", "", False, "mean"),
+    _from_registry("steady_width"),
+    _from_registry("cycle_mean_distance"),
     Metric("gap", "optimality gap", "reward", True),
     Metric("at_optimum", "share at the optimum", "", False, "mean"),
 )
-"""The report's per-arm quantities, in table order."""
+"""The report's per-arm quantities, in table order (labels from :mod:`cartpos.criteria`)."""
 
-CRITERIA: tuple[str, ...] = ("steady_time", "steady_width", "distance")
-"""The paper's three criteria (probability of improvement, profiles)."""
+BY_KEY: dict[str, Metric] = {m.key: m for m in METRICS}
+
+VERDICT_CRITERIA: tuple[str, ...] = ("final_reward_normalized", "total_reward_normalized",
+                                     "steady_time", "steady_width", "cycle_mean_distance")
+"""What the verdict compares: the two normalized rewards and the paper's three criteria."""
+
+PROFILE_CRITERIA: tuple[str, ...] = ("total_reward_normalized", "steady_time", "steady_width",
+                                     "cycle_mean_distance")
+"""Criteria with a performance profile, per stratum."""
+
+_VERBS = {
+    "final_reward_normalized": "learns a higher normalized final reward than",
+    "total_reward_normalized": "scores a higher normalized greedy return than",
+    "steady_time": "settles earlier than",
+    "steady_width": "has a narrower steady cycle than",
+    "cycle_mean_distance": "stays closer to r than",
+}
 
 
 def reward_label(reward: str) -> str:
@@ -75,116 +120,238 @@ def reward_label(reward: str) -> str:
     return reward[5:] if reward.startswith("expr:") else reward
 
 
-def cell_values(runs: CellRuns, optimum: dict) -> dict[str, np.ndarray]:
-    """The per-run values of every :data:`METRICS` key for one cell (NaN: undefined)."""
+def cell_values(runs: CellRuns, norm: dict) -> dict[str, np.ndarray]:
+    """The per-run values of every :data:`METRICS` key for one cell (NaN: undefined).
+
+    ``norm`` is the cell's :func:`~cartpos.study.optimum.normalizer`. Time to steady state
+    counts a run without one as the horizon; width and distance are NaN there (ranked worst).
+    """
     cfg = runs.cell.config
-    has = runs.values("steady_start")
-    has = ~np.isnan(has)
+    has = ~np.isnan(runs.values("steady_start"))
     total = runs.values("total_reward")
-    best = optimum.get("value")
+    final = runs.values("final_reward")
+    best = norm["optimum"].get("value")
     gap = (best - total) if best is not None else np.full(total.shape, np.nan)
     return {
-        "final_reward": runs.values("final_reward"),
+        "final_reward": final,
+        "final_reward_normalized": normalize(final, norm),
         "total_reward": total,
-        "steady_time": np.where(has, runs.values("steady_time_s"), cfg.steps * cfg.dt),
+        "total_reward_normalized": normalize(total, norm),
+        "steady_time": criteria.for_ranking(
+            np.where(has, runs.values("steady_time_s"), np.nan), "steady_time",
+            horizon=cfg.steps * cfg.dt),
         "steady_width": np.where(has, runs.values("steady_width"), np.nan),
-        "distance": np.where(has, runs.values("mean_distance"), np.nan),
+        "cycle_mean_distance": np.where(has, runs.values("mean_distance"), np.nan),
         "has_steady": has.astype(float),
         "gap": gap,
-        "at_optimum": (np.where(np.isnan(gap), np.nan, (gap <= OPT_TOL).astype(float))),
+        "at_optimum": np.where(np.isnan(gap), np.nan, (gap <= OPT_TOL).astype(float)),
     }
 
 
-def _worst(values: np.ndarray, lower_is_better: bool) -> np.ndarray:
-    return np.where(np.isnan(values), np.inf if lower_is_better else -np.inf, values)
+def _ranked(values: np.ndarray, key: str) -> np.ndarray:
+    """Values for ranking: an undefined width or distance counts as worst."""
+    if key in ("steady_width", "cycle_mean_distance"):
+        return criteria.for_ranking(values, criteria.get(key).name)
+    return values
+
+
+def _est(strata: list, stat: str, seed: int) -> dict:
+    return stats.stratified_bootstrap(strata, stat, seed=seed).to_dict()
+
+
+def _summary(strata: list, m: Metric, seed: int) -> dict:
+    if m.stat == "mean":
+        return {"mean": _est(strata, "mean", seed)}
+    return {"median": _est(strata, "median", seed), "iqm": _est(strata, "iqm", seed + 1)}
+
+
+def _constant(strata: list) -> float | None:
+    """The one value every run of ``strata`` has, if there is one (NaN ignored)."""
+    a = np.concatenate([np.asarray(s, float)[~np.isnan(np.asarray(s, float))] for s in strata]
+                       ) if strata else np.zeros(0)
+    return float(a[0]) if a.size and np.all(a == a[0]) else None
+
+
+def compare_arms(groups: dict[str, list], key: str, seed: int) -> dict:
+    """Rank arms and compare every pair on criterion ``key``, Holm-corrected.
+
+    Parameters
+    ----------
+    groups : dict
+        ``arm -> list of per-stratum value arrays`` (one array for a per-stratum verdict).
+    key : str
+        A key of :data:`METRICS`.
+
+    Returns
+    -------
+    dict
+        ``ranking`` (arms with their IQM estimate, best first; ``exact`` when all their runs
+        are equal) and ``pairs``: per pair ``better``, ``worse``, ``p`` (P(better beats worse),
+        an estimate with a Holm-adjusted interval), ``level`` (the Holm level used),
+        ``p_value``, ``detectable``, ``iqm_difference`` (better minus worse, in the unit, same
+        level), ``exact`` and ``seeds_for_power``.
+    """
+    m = BY_KEY[key]
+    arms = [a for a, g in groups.items() if sum(np.asarray(x).size for x in g)]
+    ranked = {a: [_ranked(np.asarray(x, float), key) for x in groups[a]] for a in arms}
+    ests = {a: stats.stratified_bootstrap(groups[a], "iqm", seed=seed + k)
+            for k, a in enumerate(arms)}
+    sign = 1.0 if m.lower_is_better else -1.0
+    ranking = []
+    for a in arms:
+        allr = np.concatenate(ranked[a])
+        allr = allr[~np.isnan(allr)]
+        ranking.append({"arm": a, "iqm": ests[a].to_dict(),
+                        "exact": _constant(groups[a]) is not None,
+                        "runs": int(allr.size), "defined": int(ests[a].n),
+                        "order": float(sign * np.median(allr)) if allr.size else np.inf})
+    ranking.sort(key=lambda r: (r["order"], sign * (r["iqm"]["value"] or 0.0)))
+    for r in ranking:
+        r.pop("order")
+    raw = []
+    for i, (a, b) in enumerate(combinations(arms, 2)):
+        v, boots = stats.poi_distribution(ranked[a], ranked[b],
+                                          lower_is_better=m.lower_is_better,
+                                          seed=seed + 1000 + i)
+        raw.append((a, b, v, boots, i))
+    pvals = [stats.bootstrap_pvalue(bt) if bt is not None else 1.0 for *_, bt, _ in raw]
+    pvals = [1.0 if not np.isfinite(p) else p for p in pvals]
+    rejected = stats.holm(pvals, ALPHA) if raw else []
+    levels = stats.holm_levels(pvals, ALPHA) if raw else []
+    pairs = []
+    for (a, b, v, boots, i), p, rej, lvl in zip(raw, pvals, rejected, levels, strict=True):
+        if v is None:
+            continue
+        flip = v < 0.5
+        better, worse = (b, a) if flip else (a, b)
+        pv = 1.0 - v if flip else v
+        if boots is not None:
+            lo, hi = np.quantile(boots, [lvl / 2.0, 1.0 - lvl / 2.0])
+            lo, hi = (1.0 - hi, 1.0 - lo) if flip else (lo, hi)
+            lo, hi = float(lo), float(hi)
+        else:
+            lo = hi = None
+        ca, cb = _constant(groups[a]), _constant(groups[b])
+        exact = ca is not None and cb is not None
+        if exact:
+            lo = hi = pv
+        diff = stats.iqm_difference(groups[better], groups[worse], seed=seed + 5000 + i,
+                                    confidence=1.0 - lvl)
+        detectable = bool(rej) or (exact and ca != cb)
+        pairs.append({
+            "better": better, "worse": worse,
+            "p": {"value": pv, "low": lo, "high": hi, "n": len(groups[a]),
+                  "method": f"stratified bootstrap, {stats.N_BOOT} resamples, Holm-adjusted"},
+            "level": float(lvl), "p_value": float(p), "detectable": detectable,
+            "exact": exact, "iqm_difference": diff.to_dict(),
+            "seeds_for_power": (None if detectable or exact else
+                                stats.seeds_for_power(pv, alpha=ALPHA / len(raw),
+                                                      power=POWER)),
+        })
+    return {"key": key, "label": m.label, "unit": m.unit, "lower_is_better": m.lower_is_better,
+            "ranking": ranking, "pairs": pairs, "family": len(raw)}
+
+
+def _strata(study: Study) -> list[str]:
+    return list(dict.fromkeys(c.stratum for c in study.cells))
+
+
+def _stratum_name(s: str) -> str:
+    return s if s else "all runs (no strata)"
+
+
+def _profile(groups: dict[str, np.ndarray], key: str) -> dict | None:
+    """A performance profile over the values that occur; None if there are none."""
+    m = BY_KEY[key]
+    allv = np.concatenate([np.asarray(v, float) for v in groups.values()]) if groups else []
+    fin = np.asarray(allv)[np.isfinite(allv)] if len(allv) else np.zeros(0)
+    if not fin.size:
+        return None
+    lo, hi = float(fin.min()), float(fin.max())
+    if hi == lo:
+        pad = max(abs(lo) * 0.05, 0.05)
+        lo, hi = lo - pad, hi + pad
+    taus = np.linspace(lo, hi, 101)
+    shares = {a: stats.performance_profile([v], taus, lower_is_better=m.lower_is_better)
+              for a, v in groups.items()}
+    first = next(iter(shares.values()))
+    same = all(np.array_equal(s, first) for s in shares.values())
+    return {"taus": taus.tolist(), "arms": {a: s.tolist() for a, s in shares.items()},
+            "coincide": bool(same)}
 
 
 def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
     """Every number of the report, JSON-ready (see the module docstring)."""
-    optima = {cid: best_total(r.cell.config) for cid, r in cells.items()}
-    values = {cid: cell_values(r, optima[cid]) for cid, r in cells.items()}
-    arms = []
-    for a, arm in enumerate(study.arms):
-        acells = study.arm_cells(arm)
-        entry = {"label": arm, "cells": [], "metrics": {}}
-        for c in acells:
+    norms = {cid: normalizer(r.cell.config) for cid, r in cells.items()}
+    values = {cid: cell_values(r, norms[cid]) for cid, r in cells.items()}
+    strata = _strata(study)
+    cell_of = {(c.arm, c.stratum): c for c in study.cells}
+    per_stratum = []
+    for si, s in enumerate(strata):
+        arms = [a for a in study.arms if (a, s) in cell_of]
+        entry = {"stratum": s, "name": _stratum_name(s), "arms": []}
+        for ai, a in enumerate(arms):
+            c = cell_of[(a, s)]
             r = cells[c.config_id]
-            entry["cells"].append({
-                "stratum": c.stratum, "integrator": c.config.integrator,
-                "config_id": c.config_id, "runs": len(r),
-                "config": describe_config(c.config), "reward": reward_label(c.config.reward),
-                "optimum": optima[c.config_id]})
-        for k, m in enumerate(METRICS):
-            strata = [values[c.config_id][m.key] for c in acells]
-            est = {"median": compare.interval(strata, "median", seed=seed + 100 * a + 2 * k)} \
-                if m.stat == "median" else {}
-            if m.stat == "median":
-                est["iqm"] = compare.interval(strata, "iqm", seed=seed + 100 * a + 2 * k + 1)
-            else:
-                est["mean"] = compare.interval(strata, "mean", seed=seed + 100 * a + 2 * k)
-            entry["metrics"][m.key] = est
-        arms.append(entry)
+            n = norms[c.config_id]
+            row = {"arm": a, "config_id": c.config_id, "runs": len(r),
+                   "integrator": c.config.integrator, "reward": reward_label(c.config.reward),
+                   "config": describe_config(c.config), "optimum": n["optimum"],
+                   "random_policy": n["low"], "normalized": n["usable"], "why": n["why"],
+                   "metrics": {}}
+            for k, m in enumerate(METRICS):
+                row["metrics"][m.key] = _summary([values[c.config_id][m.key]], m,
+                                                 seed + 10_000 * si + 100 * ai + 2 * k)
+            entry["arms"].append(row)
+        entry["verdict"] = {}
+        entry["profiles"] = {}
+        for k, key in enumerate(VERDICT_CRITERIA):
+            groups = {a: [values[cell_of[(a, s)].config_id][key]] for a in arms
+                      if len(cells[cell_of[(a, s)].config_id])}
+            entry["verdict"][key] = compare_arms(groups, key, seed + 200_000 + 20_000 * si
+                                                 + 2000 * k)
+        for key in PROFILE_CRITERIA:
+            groups = {a: values[cell_of[(a, s)].config_id][key] for a in arms
+                      if len(cells[cell_of[(a, s)].config_id])}
+            entry["profiles"][key] = _profile(groups, key)
+        per_stratum.append(entry)
 
-    poi: dict[str, dict] = {}
-    pairs_metrics = [*CRITERIA, "total_reward"]
-    for k, key in enumerate(pairs_metrics):
-        m = next(x for x in METRICS if x.key == key)
-        matrix = []
-        for i, x in enumerate(study.arms):
-            row = []
-            for j, y in enumerate(study.arms):
-                xc, yc = study.arm_cells(x), study.arm_cells(y)
-                same = all(p.config.reward == q.config.reward for p, q in zip(xc, yc,
-                                                                              strict=True))
-                if i == j or (key == "total_reward" and not same):
-                    row.append(None)
-                    continue
-                row.append(compare.probability_of_improvement(
-                    [_worst(values[c.config_id][key], m.lower_is_better) for c in xc],
-                    [_worst(values[c.config_id][key], m.lower_is_better) for c in yc],
-                    lower_is_better=m.lower_is_better,
-                    seed=seed + 10_000 + 1000 * k + len(study.arms) * i + j))
-            matrix.append(row)
-        poi[key] = {"label": m.label, "unit": m.unit, "lower_is_better": m.lower_is_better,
-                    "matrix": matrix}
-
-    def never_as_nan(cid: str, key: str) -> np.ndarray:
-        v = values[cid]
-        return np.where(v["has_steady"] > 0, v[key], np.nan)
-
-    profiles = {}
-    for key in CRITERIA:
-        allv = np.concatenate([never_as_nan(c.config_id, key) for c in study.cells])
-        finite = allv[np.isfinite(allv)]
-        hi = float(finite.max()) if finite.size else 1.0
-        taus = np.linspace(0.0, hi if hi > 0 else 1.0, 101)
-        profiles[key] = {"taus": taus.tolist(), "arms": {
-            arm: compare.profile([never_as_nan(c.config_id, key) for c in study.arm_cells(arm)],
-                                 taus).tolist() for arm in study.arms}}
+    # across strata: normalized scores only, usable cells only
+    left_out = sorted({f"{c.arm} under {_stratum_name(c.stratum)}: {norms[c.config_id]['why']}"
+                       for c in study.cells if not norms[c.config_id]["usable"]})
+    aggregate = {"left_out": left_out, "arms": {}, "verdict": {}}
+    for k, key in enumerate(("final_reward_normalized", "total_reward_normalized")):
+        groups = {}
+        for a in study.arms:
+            g = [values[c.config_id][key] for c in study.arm_cells(a)
+                 if norms[c.config_id]["usable"] and len(cells[c.config_id])]
+            if g:
+                groups[a] = g
+        for ai, (a, g) in enumerate(groups.items()):
+            aggregate["arms"].setdefault(a, {})[key] = _summary(
+                g, BY_KEY[key], seed + 900_000 + 1000 * k + 2 * ai)
+        complete = {a: g for a, g in groups.items() if len(g) == len(strata)}
+        aggregate["verdict"][key] = compare_arms(complete, key, seed + 950_000 + 20_000 * k)
     done = sum(len(r) for r in cells.values())
     return {"study": study.name, "title": study.title, "source": study.source,
             "integrators": list(study.integrators),
             "seeds": [study.seeds.start, study.seeds.stop], "strata": list(study.strata_keys),
             "runs": {"done": done, "total": study.n_runs},
             "metrics": [{"key": m.key, "label": m.label, "unit": m.unit,
-                         "lower_is_better": m.lower_is_better, "stat": m.stat}
-                        for m in METRICS],
-            "arms": arms, "probability_of_improvement": poi, "profiles": profiles,
-            "n_boot": compare.N_BOOT, "confidence": compare.CONFIDENCE}
+                         "lower_is_better": m.lower_is_better, "stat": m.stat,
+                         "normalized": m.normalized} for m in METRICS],
+            "per_stratum": per_stratum, "aggregate_normalized": aggregate,
+            "n_boot": stats.N_BOOT, "confidence": stats.CONFIDENCE, "alpha": ALPHA,
+            "power": POWER}
 
 
 # ---------------------------------------------------------------------- markdown
-def _est(e: dict | None, form=fmt) -> str:
-    """``value [low, high]`` of an estimate, each number through ``form``; a dash if none."""
-    if not e or e.get("value") is None:
-        return "–"
-    v, lo, hi = e["value"], e.get("low"), e.get("high")
-    if lo is None or hi is None or lo == hi == v:
-        return form(v)
-    return f"{form(v)} [{form(lo)}, {form(hi)}]"
-
-
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    """A pipe table; columns whose every cell is a dash are dropped."""
+    keep = [j for j in range(len(header))
+            if j == 0 or any(str(r[j]) not in ("–", "") for r in rows)]
+    header = [header[j] for j in keep]
+    rows = [[r[j] for j in keep] for r in rows]
     esc = [h.replace("|", "\\|") for h in header]
     out = ["| " + " | ".join(esc) + " |", "|" + "---|" * len(header)]
     out += ["| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |" for r in rows]
@@ -201,123 +368,292 @@ def _optimum_text(opt: dict) -> str:
             + ("" if bound is None else f"; bound {fmt(bound)}") + ")")
 
 
-def markdown(res: dict, figures: dict[str, str], store: str) -> str:
-    """The report as markdown (figures linked relatively)."""
+def _unit(m: dict) -> str:
+    return f" {m['unit']}" if m["unit"] and m["unit"] != "reward" else (
+        " (reward units)" if m["unit"] == "reward" else "")
+
+
+def _p_text(p: dict) -> str:
+    return f"P(better) = {estimate_text(p, lambda x: f'{x:.2f}')}"
+
+
+def _diff_text(d: dict, v: dict) -> str:
+    if d.get("value") is None:
+        return ""
+    unit = "" if not v["unit"] or v["unit"] == "reward" else f" {v['unit']}"
+    return f"; IQM difference {estimate_text(d)}{unit}"
+
+
+def verdict_lines(v: dict, where: str) -> list[str]:
+    """The verdict of one criterion in one place (a stratum or across strata), as markdown."""
+    lines = []
+    if len(v["ranking"]) < 2:
+        return [f"- {where}: fewer than two arms with values; nothing to compare.", ""]
+    rank = []
+    for r in v["ranking"]:
+        e = r["iqm"]
+        if e["value"] is None:
+            rank.append(f"{r['arm']}: no run has a value (no steady state)")
+            continue
+        txt = (f"{fmt(e['value'])} (exact: all {r['defined']} runs equal)" if r["exact"]
+               else estimate_text(e))
+        if r["defined"] < r["runs"]:
+            txt += f", over the {r['defined']} of {r['runs']} runs with a steady state"
+        rank.append(f"{r['arm']} {txt}")
+    lines.append(f"- {where}, ranked by IQM: " + "; ".join(rank) + ".")
+    verb = _VERBS[v["key"]]
+    found = [p for p in v["pairs"] if p["detectable"]]
+    none = [p for p in v["pairs"] if not p["detectable"]]
+    for p in found:
+        ex = " (exact: every run of each arm scores the same)" if p["exact"] else ""
+        lines.append(f"  - {p['better']} {verb} {p['worse']} {where}: {_p_text(p['p'])}"
+                     f"{_diff_text(p['iqm_difference'], v)}{ex}.")
+    if none:
+        parts = []
+        for p in none:
+            if p["exact"]:
+                parts.append(f"{p['better']} vs {p['worse']} (exact: all runs of both equal)")
+                continue
+            n = p["seeds_for_power"]
+            need = ("no difference at all to detect" if n is None
+                    else f"about {n} seeds per arm for {POWER:.0%} power")
+            parts.append(f"{p['better']} vs {p['worse']} ({_p_text(p['p'])}; {need})")
+        lines.append("  - no detectable difference: " + "; ".join(parts) + ".")
+    return lines
+
+
+def _verdict_section(res: dict) -> list[str]:
+    lines = ["## Verdict", "",
+             "For each criterion, per stratum (a stratum is a task; raw scores of two tasks are "
+             "never pooled), the arms ranked by their interquartile mean (IQM) with a 95% "
+             "bootstrap interval, then every pair: P(better) is the probability that a run of "
+             "the first arm does better than a run of the second (ties count half; Agarwal et "
+             "al. 2021). Pairwise intervals are corrected for the number of pairs by Holm's "
+             "step-down procedure (each pair's interval at the level Holm tests it at); a pair "
+             "Holm does not separate from P = 0.5 is listed as \"no detectable difference\", "
+             f"with the seeds per arm that {POWER:.0%} power would need (Noether's normal "
+             "approximation for the rank test, at the Bonferroni level). The IQM difference "
+             "is the better arm's minus the other's, in the criterion's unit, at the same "
+             "level as its pair's interval. Normalized rewards: "
+             "0 = the uniform random policy's mean total, 1 = the cell's optimum.", ""]
+    metrics = {m["key"]: m for m in res["metrics"]}
+    agg = res["aggregate_normalized"]
+    for key in VERDICT_CRITERIA:
+        m = metrics[key]
+        lines += [f"### {m['label']} ({'lower' if m['lower_is_better'] else 'higher'} is "
+                  f"better{', ' + m['unit'] if m['unit'] else ''})", ""]
+        for s in res["per_stratum"]:
+            lines += verdict_lines(s["verdict"][key], f"under {s['name']}")
+        if key in agg["verdict"] and len(res["per_stratum"]) > 1:
+            lines += verdict_lines(agg["verdict"][key], "across strata (normalized)")
+        lines.append("")
+    return lines
+
+
+def _stratum_section(s: dict, res: dict, figures: dict) -> list[str]:
+    lines = [f"## Stratum: {s['name']}", ""]
+    rows = []
+    for a in s["arms"]:
+        rows.append([a["arm"], f"`{a['reward']}`", a["integrator"], f"`{a['config']}`",
+                     str(a["runs"]),
+                     _optimum_text(a["optimum"]), estimate_text(a["random_policy"]),
+                     f"`{a['config_id']}`"])
+    lines += _table(["arm", "reward", "integrator", "config (vs the paper's defaults)", "runs",
+                     "optimum (best greedy total)", "random policy (mean total)", "config id"],
+                    rows)
+    header = ["arm"]
+    for m in res["metrics"]:
+        u = f" ({m['unit']})" if m["unit"] else ""
+        header += ([f"{m['label']}{u}: median", "IQM"] if m["stat"] == "median"
+                   else [m["label"]])
+    rows = []
+    for a in s["arms"]:
+        row = [a["arm"]]
+        for m in res["metrics"]:
+            e = a["metrics"][m["key"]]
+            row += ([estimate_text(e["median"]), estimate_text(e["iqm"])]
+                    if m["stat"] == "median" else [estimate_text(e["mean"], pct)])
+        rows.append(row)
+    rewards = {a["reward"] for a in s["arms"]}
+    lines += ["Median and IQM over this stratum's runs, 95% bootstrap intervals. Time to "
+              "steady state counts a run without one as the horizon; width and distance are "
+              "over the runs that have one."
+              + ("" if len(rewards) == 1 else " Raw rewards are each in their arm's own "
+                 "reward units and are not compared between arms with different rewards: "
+                 "their normalized columns are."), ""]
+    lines += _table(header, rows)
+    lines += ["Probability of improvement (row better than column; Holm-adjusted interval):", ""]
+    names = [a["arm"] for a in s["arms"]]
+    for key in VERDICT_CRITERIA:
+        v = s["verdict"][key]
+        if not v["pairs"]:
+            continue
+        cell = {}
+        for p in v["pairs"]:
+            cell[(p["better"], p["worse"])] = estimate_text(p["p"], lambda x: f"{x:.2f}")
+            q = p["p"]
+            flip = {"value": 1 - q["value"],
+                    "low": None if q["high"] is None else 1 - q["high"],
+                    "high": None if q["low"] is None else 1 - q["low"], "n": q["n"]}
+            cell[(p["worse"], p["better"])] = estimate_text(flip, lambda x: f"{x:.2f}")
+        if all(p["p"]["value"] == 0.5 for p in v["pairs"]):
+            lines += [f"- {v['label']}: every pair 0.5 (all arms score alike).", ""]
+            continue
+        lines += [f"{v['label']} ({'lower' if v['lower_is_better'] else 'higher'} is better):",
+                  ""]
+        lines += _table(["P(row > column)", *names],
+                        [[r] + [cell.get((r, c), "–") if r != c else "" for c in names]
+                         for r in names])
+    return lines
+
+
+def markdown(res: dict, figures: dict[str, str], store: str, notes: dict | None = None) -> str:
+    """The report as markdown (figures linked relatively; ``notes``: figures not drawn)."""
+    notes = notes or {}
     runs = res["runs"]
     lines = [f"# Study `{res['study']}`: {res['title']}", "",
              f"From `{res['source']}`, store `{store}`: {runs['done']} of {runs['total']} runs "
              f"(seeds {res['seeds'][0]}..{res['seeds'][1] - 1}; "
-             f"{describe_integrators(res['integrators'])}). Every number below comes from "
-             "the stored runs; intervals are 95% stratified bootstrap intervals "
-             f"({res['n_boot']} resamples"
-             + (f", strata: {', '.join(res['strata'])}" if res["strata"] else
-                ", one stratum per arm") + ").", ""]
+             f"{describe_integrators(res['integrators'])}; "
+             + (f"strata: {', '.join(res['strata'])}" if res["strata"] else "no strata")
+             + f"). Every number below comes from the stored runs; intervals are 95% "
+             f"bootstrap intervals ({res['n_boot']} resamples, `scipy.stats.bootstrap`).", ""]
     if runs["done"] < runs["total"]:
         lines += [f"**Incomplete**: {runs['total'] - runs['done']} runs are missing; "
                   "`cartpos study run` adds them.", ""]
-    lines += ["## Arms", ""]
-    rows = []
-    for a in res["arms"]:
-        for c in a["cells"]:
-            rows.append([a["label"], c["stratum"] or "–", c["reward"], c["integrator"],
-                         c["config"], str(c["runs"]), _optimum_text(c["optimum"]),
-                         f"`{c['config_id']}`"])
-    lines += _table(["arm", "stratum", "reward", "integrator", "config (vs the paper's defaults)",
-                     "runs", "optimum (best greedy total)", "config id"], rows)
-    lines += ["## Per arm: median and IQM", "",
-              "Rewards are in each arm's own reward units: compare them only between arms "
-              "with the same reward. The criteria and the shares compare across rewards. "
-              "Time to steady state counts a run without one as the horizon; width and "
-              "distance are over the runs that have one.", ""]
-    metrics = res["metrics"]
-    header = ["arm"]
-    for m in metrics:
-        unit = f" ({m['unit']})" if m["unit"] else ""
-        if m["stat"] == "median":
-            header += [f"{m['label']}{unit}: median", "IQM"]
-        else:
-            header += [m["label"]]
-    rows = []
-    for a in res["arms"]:
-        row = [a["label"]]
-        for m in metrics:
-            est = a["metrics"][m["key"]]
-            if m["stat"] == "median":
-                row += [_est(est["median"]), _est(est["iqm"])]
-            else:
-                row += [_est(est["mean"], pct)]
-        rows.append(row)
-    lines += _table(header, rows)
-    if "intervals" in figures:
-        lines += [f"![IQM per arm]({figures['intervals']})", ""]
-    lines += ["## Probability of improvement", "",
-              "Each cell: the probability that a run of the row's arm does better than a run of "
-              "the column's arm (ties count half; averaged over strata), with its 95% interval. "
-              "0.5 means no difference. Greedy total reward is compared only between arms "
-              "with the same reward.", ""]
-    names = [a["label"] for a in res["arms"]]
-    for p in res["probability_of_improvement"].values():
-        better = "lower" if p["lower_is_better"] else "higher"
-        unit = f", {p['unit']}" if p["unit"] else ""
-        lines += [f"### {p['label']} ({better} is better{unit})", ""]
-        rows = [[names[i]] + ["–" if e is None else _est(e) for e in row]
-                for i, row in enumerate(p["matrix"])]
-        lines += _table(["P(row better than column)", *names], rows)
-    if "profiles" in figures:
-        lines += ["## Performance profiles", "",
-                  f"![Performance profiles]({figures['profiles']})", ""]
-    if "learning_curves" in figures:
-        lines += ["## Learning curves", "",
-                  f"![Learning curves]({figures['learning_curves']})", ""]
+    lines += _verdict_section(res)
+    for s in res["per_stratum"]:
+        lines += _stratum_section(s, res, figures)
+    lines += ["## Figures per stratum", ""]
+    for name, title in (("learning_curves", "Learning curves (normalized)"),
+                        ("profiles", "Performance profiles")):
+        if name in figures:
+            lines += [f"![{title}]({figures[name]})", ""]
+        if name in notes:
+            lines += [f"{title}: {notes[name]}", ""]
+    agg = res["aggregate_normalized"]
+    lines += ["## Across strata: normalized scores", "",
+              "Each run's reward normalized within its cell, `(score - low) / (optimum - low)`: "
+              "`low` is the mean total of the uniform random policy on the cell, `optimum` the "
+              "best total `cartpos.optimal` gives for it (see the tables above for which are "
+              "proven). Medians and IQMs over every stratum's runs with a stratified bootstrap "
+              "interval (each stratum resampled on its own).", ""]
+    if agg["left_out"]:
+        lines += ["Left out of these aggregates: " + "; ".join(agg["left_out"]) + ".", ""]
+    metrics = {m["key"]: m for m in res["metrics"]}
+    keys = ("final_reward_normalized", "total_reward_normalized")
+    if agg["arms"]:
+        header = ["arm"]
+        for k in keys:
+            header += [f"{metrics[k]['label']}: median", "IQM"]
+        rows = []
+        for a, d in agg["arms"].items():
+            row = [a]
+            for k in keys:
+                e = d.get(k)
+                row += ([estimate_text(e["median"]), estimate_text(e["iqm"])] if e
+                        else ["–", "–"])
+            rows.append(row)
+        lines += _table(header, rows)
+        if "aggregate" in figures:
+            lines += [f"![Normalized IQM per arm]({figures['aggregate']})", ""]
+    else:
+        lines += ["No cell has a known optimum, so no normalized aggregate is given.", ""]
     lines += ["## Files", "",
-              "- `report.json`: every number of this report.",
+              "- `report.json`: every number of this report (normalized values carry "
+              "`normalized` in their key).",
               "- `figures/`: the PNGs (150 dpi).",
               f"- the runs themselves: `cartpos study export {res['source']} --format csv`.", ""]
     return "\n".join(lines)
 
 
+# ---------------------------------------------------------------------- figures
 def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
-         seed: int = 0) -> dict[str, str]:
-    """Draw the report's figures into ``figdir``; return name -> path relative to its parent."""
+         seed: int = 0) -> tuple[dict[str, str], dict[str, str]]:
+    """Draw the report's figures into ``figdir``.
+
+    Returns
+    -------
+    (dict, dict)
+        ``name -> path relative to figdir's parent`` of the figures drawn, and
+        ``name -> sentence`` for the figures left out (nothing to show, or lines coincide).
+    """
     figdir.mkdir(parents=True, exist_ok=True)
     out: dict[str, str] = {}
-    arms = res["arms"]
-    if not any(c["runs"] for a in arms for c in a["cells"]):
-        return out
-    units = {m.key: m for m in METRICS}
-    rows = {}
-    for key in CRITERIA:
-        m = units[key]
-        rows[key] = (f"{m.label} ({m.unit})", {a["label"]: a["metrics"][key]["iqm"]
-                                               for a in arms})
-    plots.intervals(rows, figdir / "intervals.png")
-    out["intervals"] = "figures/intervals.png"
-    prof = {key: (f"{units[key].label} tau ({units[key].unit})",
-                  np.asarray(p["taus"]), {a: np.asarray(v) for a, v in p["arms"].items()})
-            for key, p in res["profiles"].items()}
-    plots.profiles(prof, figdir / "profiles.png")
-    out["profiles"] = "figures/profiles.png"
+    notes: dict[str, str] = {}
+    if not res["runs"]["done"]:
+        return out, notes
+    # learning curves, one panel per stratum, normalized within each cell
     panels: dict[str, dict[str, tuple]] = {}
-    for a, arm in enumerate(study.arms):
-        acells = [c for c in study.arm_cells(arm) if len(cells[c.config_id])]
-        if not acells:
-            continue
-        label = " / ".join(sorted({reward_label(c.config.reward) for c in acells}))
-        strata = [cells[c.config_id].stacked("learning_curve") for c in acells]
-        if len({s.shape[1] for s in strata}) != 1:
-            continue
-        panels.setdefault(label, {})[arm] = compare.curve_band(strata, seed=seed + 50_000 + a)
-    if panels:
+    coincide = []
+    for si, s in enumerate(res["per_stratum"]):
+        curves = {}
+        for ai, a in enumerate(s["arms"]):
+            r = cells[a["config_id"]]
+            if not len(r) or not a["normalized"]:
+                continue
+            lc = r.stacked("learning_curve")
+            if not lc.size:
+                continue
+            norm = {"usable": True, "low": a["random_policy"], "optimum": a["optimum"]}
+            curves[a["arm"]] = stats.curve_band([normalize(lc, norm)],
+                                                seed=seed + 50_000 + 100 * si + ai)
+        if curves:
+            meds = [c[0] for c in curves.values()]
+            same = all(np.array_equal(m, meds[0]) for m in meds)
+            if same and len(curves) > 1:
+                coincide.append(s["name"])
+            panels[s["name"]] = curves
+    if panels and len(coincide) < len(panels):
         plots.learning_curves(panels, figdir / "learning_curves.png")
         out["learning_curves"] = "figures/learning_curves.png"
-    return out
+        if coincide:
+            notes["learning_curves"] = ("every arm's median curve coincides under "
+                                        + ", ".join(coincide) + ".")
+    elif panels:
+        notes["learning_curves"] = "every arm's median curve coincides in every stratum."
+    else:
+        notes["learning_curves"] = "no cell has a known optimum to normalize by."
+    # performance profiles: rows = criteria, columns = strata
+    grid: dict[str, dict[str, tuple]] = {}
+    flat = []
+    for key in PROFILE_CRITERIA:
+        m = BY_KEY[key]
+        row = {}
+        for s in res["per_stratum"]:
+            p = s["profiles"].get(key)
+            if p is None:
+                continue
+            if p["coincide"]:
+                flat.append(f"{m.label} under {s['name']}")
+                continue
+            row[s["name"]] = (np.asarray(p["taus"]),
+                              {a: np.asarray(v) for a, v in p["arms"].items()})
+        if row:
+            unit = f" ({m.unit})" if m.unit else ""
+            grid[f"{m.label}{unit}"] = (m.lower_is_better, row)
+    if grid:
+        plots.profiles(grid, figdir / "profiles.png")
+        out["profiles"] = "figures/profiles.png"
+    if flat:
+        notes["profiles"] = "all arms' profiles coincide for " + "; ".join(flat) + "."
+    agg = res["aggregate_normalized"]["arms"]
+    if agg:
+        rows = {}
+        for key in ("final_reward_normalized", "total_reward_normalized"):
+            est = {a: d[key]["iqm"] for a, d in agg.items() if key in d}
+            if est:
+                rows[BY_KEY[key].label] = (BY_KEY[key].label, est)
+        plots.intervals(rows, figdir / "aggregate.png")
+        out["aggregate"] = "figures/aggregate.png"
+    return out, notes
 
 
 def render(study: Study, cells: dict[str, CellRuns], folder: Path, store_label: str) -> dict:
     """Analyse ``cells`` and write the report's files into ``folder`` (no staging)."""
     res = analyse(study, cells)
-    figures = draw(study, cells, res, folder / "figures")
-    md = markdown(res, figures, store_label)
+    figures, notes = draw(study, cells, res, folder / "figures")
+    md = markdown(res, figures, store_label, notes)
     write_text(folder / "report.md", md)
     write_text(folder / "report.html", markdown_to_html(md, folder, title=study.title))
     write_json(folder / "report.json", res)
@@ -345,4 +681,5 @@ def write_report(study: Study, store_path: Path | str, out: Path | str) -> dict:
         return render(study, cells, stage, str(store_path))
 
 
-__all__ = ["METRICS", "analyse", "markdown", "render", "write_report"]
+__all__ = ["METRICS", "VERDICT_CRITERIA", "analyse", "compare_arms", "markdown", "render",
+           "write_report"]

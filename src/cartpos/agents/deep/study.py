@@ -6,6 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from cartpos import criteria
 from cartpos.agents.deep.config import ALGO_DEFAULTS, DEFAULT_BUDGETS, DeepConfig
 from cartpos.agents.deep.extra import require_deep
 from cartpos.agents.deep.train import DeepResult, train_deep
@@ -166,8 +167,9 @@ def interval(median: float, low: float, high: float, digits: int = 4) -> str:
 def study_markdown(summary: list[dict]) -> str:
     """:func:`summarize_study` output as a GitHub markdown table."""
     lines = ["| agent | integrator | observation | budget (steps) | seeds | settles within "
-             "±1 m [95 % CI] | total reward, median [95 % CI] | final distance to r (m), "
-             "median [95 % CI] | train time (s) |", "|" + "---|" * 9]
+             "±1 m [95 % CI] | total reward, median [95 % CI] | "
+             f"{criteria.label('final_distance')}, median [95 % CI] | train time (s) |",
+             "|" + "---|" * 9]
     for r in summary:
         share, tot, dist = (
             interval(scale * r[center], scale * r[f"{key}_ci_low"], scale * r[f"{key}_ci_high"],
