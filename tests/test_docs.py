@@ -146,3 +146,49 @@ def test_generated_readme_blocks_only(generated):
     assert [r.split("|")[1] for r in rows[0]] == [r.split("|")[1] for r in rows[1]]
     assert len(rows[0]) == 16
     assert "The default run (1000 seeds) took" in committed
+
+
+TINY_STUDY = """
+name = "tiny-shaping"
+seeds = "0:3"
+strata = ["integrator"]
+[base]
+samples = 3
+[grid]
+integrator = ["paper-code", "euler"]
+[[arm]]
+name = "R1"
+reward = "quadratic"
+[[arm]]
+name = "R1 + effort penalty"
+reward_expr = "-(x_next - r)**2 - 0.5*V**2"
+"""
+
+
+def test_study_page_renders_from_a_tiny_run(tmp_path, monkeypatch):
+    """`python docs/generate.py --study-report DIR` writes docs/<study>.md and nothing else."""
+    from cartpos.cli.main import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "tiny.toml").write_text(TINY_STUDY)
+    assert main(["study", "run", "tiny.toml", "--no-progress"]) == 0
+    assert main(["study", "report", "tiny.toml", "--out", "rep"]) == 0
+    root = tmp_path / "root"
+    shutil.copytree(ROOT / "docs", root / "docs")
+    before = {p.name: p.read_bytes() for p in (root / "docs").glob("*.md")}
+    gen = _generator()
+    path = gen.study_page(tmp_path / "rep", root=root, commit="abc1234")
+    assert path == root / "docs" / "tiny-shaping.md"
+    text = path.read_text(encoding="utf-8")
+    heads = _headings(text)
+    assert heads[:3] == ["# Study `tiny-shaping`: tiny-shaping", "## What it shows",
+                         "## Verdict"]
+    assert "## Stratum: paper-code" in heads and "## Stratum: euler" in heads
+    assert "## Files" not in heads and "commit `abc1234`" in text
+    assert "`-(x_next - r) ** 2 - 0.5 * V ** 2`" in text
+    assert table_problems(text) == []
+    for target in re.findall(r"\]\((img/[^)]+)\)", text):
+        assert (root / "docs" / target).exists(), target
+    after = {p.name: p.read_bytes() for p in (root / "docs").glob("*.md")}
+    assert {k: v for k, v in after.items() if k != "tiny-shaping.md"} == before
+    assert str(tmp_path) not in text  # no path of the machine that ran it

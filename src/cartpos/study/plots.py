@@ -54,49 +54,45 @@ def learning_curves(panels: dict[str, dict[str, tuple]], path: Path) -> Path:
                     ls=LINESTYLES[k % len(LINESTYLES)])
         ax.set_title(stratum, fontsize=9)
         ax.set_xlabel("sample (30 rounds each)")
-        ax.set_ylabel("normalized reward per round (0 random, 1 optimum)")
+        ax.set_ylabel("normalized reward per round")
         ax.legend(fontsize=7, loc="lower right")
     for ax in axes[n:]:
         ax.set_visible(False)
-    fig.suptitle("Learning curves per stratum: median over runs, 95% bootstrap band",
-                 fontsize=10)
+    fig.suptitle("Learning curves per stratum (0 = random policy, 1 = optimum): median over "
+                 "runs, 95% bootstrap band", fontsize=10)
     return save(fig, path)
 
 
-def profiles(grid: dict[str, tuple[bool, dict[str, tuple[np.ndarray, dict[str, np.ndarray]]]]],
+def profiles(panels: list[tuple[str, str, bool, np.ndarray, dict[str, np.ndarray]]],
              path: Path) -> Path:
-    """Performance profiles: one row per criterion, one panel per stratum.
+    """Performance profiles, one panel per (criterion, stratum), the stratum named.
 
     Parameters
     ----------
-    grid : dict
-        ``axis label with unit -> (lower_is_better, stratum name -> (taus, arm -> shares))``;
-        the shares are of runs at most ``tau`` (lower is better) or above it.
+    panels : list
+        ``(stratum name, axis label with unit, lower_is_better, taus, arm -> shares)``; the
+        shares are of runs at most ``tau`` (lower is better) or above it.
     """
-    strata = list(dict.fromkeys(s for _, row in grid.values() for s in row))
-    nr, nc = len(grid), len(strata)
-    fig = Figure(figsize=(4.2 * nc, 3.1 * nr), layout="constrained")
-    axes = fig.subplots(nr, nc, squeeze=False)
-    arms = list(dict.fromkeys(a for _, row in grid.values() for _, sh in row.values()
-                              for a in sh))
+    n = len(panels)
+    cols = min(n, 3)
+    rows = (n + cols - 1) // cols
+    fig = Figure(figsize=(4.2 * cols, 3.2 * rows), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    arms = list(dict.fromkeys(a for *_, sh in panels for a in sh))
     colors = dict(zip(arms, _colors(len(arms)), strict=True))
-    for i, (label, (lower, row)) in enumerate(grid.items()):
-        for j, stratum in enumerate(strata):
-            ax = axes[i, j]
-            if stratum not in row:
-                ax.set_visible(False)
-                continue
-            taus, shares = row[stratum]
-            for k, (arm, y) in enumerate(shares.items()):
-                ax.step(taus, y, where="post", color=colors[arm], lw=1.4, alpha=0.85,
-                        label=arm, ls=LINESTYLES[k % len(LINESTYLES)])
-            ax.set_xlim(taus[0], taus[-1])
-            ax.set_xlabel(f"{label}: tau")
-            ax.set_ylabel("share of runs " + ("at most tau" if lower else "above tau"),
-                          fontsize=8)
-            ax.set_ylim(-0.02, 1.02)
-            ax.set_title(stratum, fontsize=9)
-    axes[0, 0].legend(fontsize=7, loc="best")
+    for ax, (stratum, label, lower, taus, shares) in zip(axes, panels, strict=False):
+        for k, (arm, y) in enumerate(shares.items()):
+            ax.step(taus, y, where="post", color=colors[arm], lw=1.4, alpha=0.85,
+                    label=arm, ls=LINESTYLES[k % len(LINESTYLES)])
+        ax.set_xlim(taus[0], taus[-1])
+        ax.set_xlabel(f"tau: {label}", fontsize=8)
+        ax.set_ylabel("share of runs " + ("at most tau" if lower else "above tau"),
+                      fontsize=8)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_title(stratum, fontsize=9)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    axes[0].legend(fontsize=7, loc="best")
     fig.suptitle("Performance profiles per stratum (runs without a steady state count as "
                  "never)", fontsize=10)
     return save(fig, path)

@@ -268,9 +268,8 @@ def _profile(groups: dict[str, np.ndarray], key: str) -> dict | None:
     if not fin.size:
         return None
     lo, hi = float(fin.min()), float(fin.max())
-    if hi == lo:
-        pad = max(abs(lo) * 0.05, 0.05)
-        lo, hi = lo - pad, hi + pad
+    pad = 0.05 * (hi - lo) if hi > lo else max(abs(lo) * 0.05, 0.05)
+    lo, hi = lo - pad, hi + pad  # a step at the smallest or largest value stays visible
     taus = np.linspace(lo, hi, 101)
     shares = {a: stats.performance_profile([v], taus, lower_is_better=m.lower_is_better)
               for a, v in groups.items()}
@@ -389,6 +388,14 @@ def verdict_lines(v: dict, where: str) -> list[str]:
     lines = []
     if len(v["ranking"]) < 2:
         return [f"- {where}: fewer than two arms with values; nothing to compare.", ""]
+    if all(r["iqm"]["value"] is None for r in v["ranking"]):
+        return [f"- {where}: no run of any arm has a value (no steady state); nothing to "
+                "compare."]
+    vals = {r["iqm"]["value"] for r in v["ranking"]}
+    if all(r["exact"] and r["defined"] == r["runs"] for r in v["ranking"]) and len(vals) == 1:
+        n = sum(r["runs"] for r in v["ranking"])
+        return [f"- {where}: every run of every arm scores {fmt(vals.pop())} (exact: all {n} "
+                "runs equal); no difference."]
     rank = []
     for r in v["ranking"]:
         e = r["iqm"]
@@ -408,12 +415,14 @@ def verdict_lines(v: dict, where: str) -> list[str]:
         ex = " (exact: every run of each arm scores the same)" if p["exact"] else ""
         lines.append(f"  - {p['better']} {verb} {p['worse']} {where}: {_p_text(p['p'])}"
                      f"{_diff_text(p['iqm_difference'], v)}{ex}.")
+    ties = [f"{p['better']} = {p['worse']}" for p in none if p["exact"]]
+    if ties:
+        lines.append("  - exactly tied (every run of both arms scores the same): "
+                     + "; ".join(ties) + ".")
+    none = [p for p in none if not p["exact"]]
     if none:
         parts = []
         for p in none:
-            if p["exact"]:
-                parts.append(f"{p['better']} vs {p['worse']} (exact: all runs of both equal)")
-                continue
             n = p["seeds_for_power"]
             need = ("no difference at all to detect" if n is None
                     else f"about {n} seeds per arm for {POWER:.0%} power")
@@ -614,12 +623,11 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
         notes["learning_curves"] = "every arm's median curve coincides in every stratum."
     else:
         notes["learning_curves"] = "no cell has a known optimum to normalize by."
-    # performance profiles: rows = criteria, columns = strata
-    grid: dict[str, dict[str, tuple]] = {}
+    # performance profiles: one panel per criterion and stratum
+    grid: list[tuple] = []
     flat = []
     for key in PROFILE_CRITERIA:
         m = BY_KEY[key]
-        row = {}
         for s in res["per_stratum"]:
             p = s["profiles"].get(key)
             if p is None:
@@ -627,11 +635,10 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
             if p["coincide"]:
                 flat.append(f"{m.label} under {s['name']}")
                 continue
-            row[s["name"]] = (np.asarray(p["taus"]),
-                              {a: np.asarray(v) for a, v in p["arms"].items()})
-        if row:
             unit = f" ({m.unit})" if m.unit else ""
-            grid[f"{m.label}{unit}"] = (m.lower_is_better, row)
+            grid.append((s["name"], f"{m.label}{unit}", m.lower_is_better,
+                         np.asarray(p["taus"]), {a: np.asarray(v) for a, v in
+                                                 p["arms"].items()}))
     if grid:
         plots.profiles(grid, figdir / "profiles.png")
         out["profiles"] = "figures/profiles.png"
