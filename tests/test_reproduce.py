@@ -33,7 +33,8 @@ def test_small_run_writes_every_file(small_run):
     for name in OUTPUT_FILES:
         assert (small_run / name).exists(), name
     study = json.loads((small_run / "study" / "report.json").read_text())
-    assert study["runs"] == {"done": 18, "total": 18} and len(study["arms"]) == 9
+    assert study["runs"] == {"done": 18, "total": 18}
+    assert [len(s["arms"]) for s in study["per_stratum"]] == [9]  # no strata: one, of 9 arms
     assert "](figures/learning_curves.png)" in (small_run / "study" / "report.md").read_text()
     pngs = sorted((small_run / "figures").glob("*.png"))
     assert len(pngs) == 46  # 15 paper figures x 3 integrators + the dynamics figure

@@ -142,6 +142,11 @@ def test_stratified_bootstrap_is_scipys():
         rng=np.random.default_rng(np.random.SeedSequence(11)))
     assert (got.low, got.high) == tuple(map(float, ref.confidence_interval))
     assert cs.stratified_bootstrap([a, b], "iqm", seed=11, n_boot=500) == got
+    # (runs, strata) columns are strata; a flat array is one stratum
+    m = np.column_stack([a[:30], b])
+    assert cs.estimate(m, "mean", seed=2) == cs.stratified_bootstrap([a[:30], b], "mean",
+                                                                      seed=2)
+    assert cs.estimate(b, "mean", seed=2) == cs.stratified_bootstrap([b], "mean", seed=2)
 
 
 def test_performance_profile_known_answer():
