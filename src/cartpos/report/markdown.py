@@ -8,6 +8,7 @@ assembled from those data, so they change when the data do.
 
 from __future__ import annotations
 
+from cartpos import criteria
 from cartpos.report import claims as claims_mod
 from cartpos.report.figures import FigureFile
 from cartpos.report.findings import R1_ORDER, R2_ORDER
@@ -330,8 +331,8 @@ def comparison_section(study: Study, comp: dict) -> list[str]:
             c = comp[integ][run]
             rows.append([run, f"`{integ}`", pct(c["steady"]), med_ci(c["time"]),
                          med_ci(c["width"]), med_ci(c["closeness"])])
-    lines += _table(["reward", "source", "steady state", "time (s)", "width (m)",
-                     "closeness (m)"], rows)
+    lines += _table(["reward", "source", "steady state",
+                     *(criteria.label(n) for n in criteria.PAPER_CRITERIA)], rows)
     return lines
 
 

@@ -384,17 +384,22 @@ def _diff_text(d: dict, v: dict) -> str:
 
 
 def verdict_lines(v: dict, where: str) -> list[str]:
-    """The verdict of one criterion in one place (a stratum or across strata), as markdown."""
+    """The verdict of one criterion in one place (a stratum or across strata), as markdown.
+
+    ``where`` ends each sentence ("under euler"); ``""`` for a study without strata.
+    """
     lines = []
+    head = where or "over all runs"
+    where = f" {where}" if where else ""
     if len(v["ranking"]) < 2:
-        return [f"- {where}: fewer than two arms with values; nothing to compare.", ""]
+        return [f"- {head}: fewer than two arms with values; nothing to compare.", ""]
     if all(r["iqm"]["value"] is None for r in v["ranking"]):
-        return [f"- {where}: no run of any arm has a value (no steady state); nothing to "
+        return [f"- {head}: no run of any arm has a value (no steady state); nothing to "
                 "compare."]
     vals = {r["iqm"]["value"] for r in v["ranking"]}
     if all(r["exact"] and r["defined"] == r["runs"] for r in v["ranking"]) and len(vals) == 1:
         n = sum(r["runs"] for r in v["ranking"])
-        return [f"- {where}: every run of every arm scores {fmt(vals.pop())} (exact: all {n} "
+        return [f"- {head}: every run of every arm scores {fmt(vals.pop())} (exact: all {n} "
                 "runs equal); no difference."]
     rank = []
     for r in v["ranking"]:
@@ -407,13 +412,13 @@ def verdict_lines(v: dict, where: str) -> list[str]:
         if r["defined"] < r["runs"]:
             txt += f", over the {r['defined']} of {r['runs']} runs with a steady state"
         rank.append(f"{r['arm']} {txt}")
-    lines.append(f"- {where}, ranked by IQM: " + "; ".join(rank) + ".")
+    lines.append(f"- {head}, ranked by IQM: " + "; ".join(rank) + ".")
     verb = _VERBS[v["key"]]
     found = [p for p in v["pairs"] if p["detectable"]]
     none = [p for p in v["pairs"] if not p["detectable"]]
     for p in found:
         ex = " (exact: every run of each arm scores the same)" if p["exact"] else ""
-        lines.append(f"  - {p['better']} {verb} {p['worse']} {where}: {_p_text(p['p'])}"
+        lines.append(f"  - {p['better']} {verb} {p['worse']}{where}: {_p_text(p['p'])}"
                      f"{_diff_text(p['iqm_difference'], v)}{ex}.")
     ties = [f"{p['better']} = {p['worse']}" for p in none if p["exact"]]
     if ties:
@@ -452,7 +457,8 @@ def _verdict_section(res: dict) -> list[str]:
         lines += [f"### {m['label']} ({'lower' if m['lower_is_better'] else 'higher'} is "
                   f"better{', ' + m['unit'] if m['unit'] else ''})", ""]
         for s in res["per_stratum"]:
-            lines += verdict_lines(s["verdict"][key], f"under {s['name']}")
+            lines += verdict_lines(s["verdict"][key], f"under {s['name']}" if s["stratum"]
+                                   else "")
         if key in agg["verdict"] and len(res["per_stratum"]) > 1:
             lines += verdict_lines(agg["verdict"][key], "across strata (normalized)")
         lines.append("")
