@@ -237,3 +237,39 @@ def test_report_of_an_empty_store(tmp_path, monkeypatch, capsys):
     assert res["runs"] == {"done": 0, "total": 64}
     assert "**Incomplete**: 64 runs are missing" in (tmp_path / "r" / "report.md").read_text()
     assert not (tmp_path / "results").exists()  # a report never creates a store
+
+
+def test_normalizer_references_and_unknown_optimum():
+    from cartpos.study.optimum import normalize, normalizer, random_total
+
+    cfg = TrainConfig(reward="sparse", integrator="paper-code")
+    low = random_total(cfg, episodes=200, seed=3)
+    assert low == random_total(cfg, episodes=200, seed=3)  # fixed seed, same reference
+    assert low["low"] <= low["value"] <= low["high"] and low["episodes"] == 200
+    n = normalizer(cfg)
+    assert n["usable"] and n["optimum"]["value"] == 250.0 and n["optimum"]["proven"]
+    lo = n["low"]["value"]
+    np.testing.assert_allclose(normalize([lo, 250.0], n), [0.0, 1.0])
+    user = normalizer(TrainConfig(reward="somemod:fn"))
+    assert not user["usable"] and user["why"].startswith("optimum unknown")
+    assert np.isnan(normalize([1.0], user)).all()
+
+
+def test_a_cell_without_an_optimum_is_left_out_and_named(monkeypatch):
+    def fake(config):
+        out = _fake_normalizer(config)
+        if config.integrator == "euler" and config.lr == 0.1:
+            out = {**out, "usable": False, "why": "optimum unknown (test)"}
+        return out
+
+    monkeypatch.setattr(report_mod, "normalizer", fake)
+    vals = {(a, g): np.arange(6.0) - 50.0 for a in ("A", "B") for g in REFS}
+    study, cells = _cells(vals)
+    res = report_mod.analyse(study, cells)
+    agg = res["aggregate_normalized"]
+    assert agg["left_out"] == ["B under euler: optimum unknown (test)"]
+    assert agg["arms"]["B"]["total_reward_normalized"]["median"]["n"] == 6  # paper-code only
+    assert agg["arms"]["A"]["total_reward_normalized"]["median"]["n"] == 12
+    assert [r["arm"] for r in agg["verdict"]["total_reward_normalized"]["ranking"]] == ["A"]
+    md = report_mod.markdown(res, {}, "store")
+    assert "Left out of these aggregates: B under euler: optimum unknown (test)." in md

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cartpos.errors import ParameterError
+from cartpos.metrics import settle_step, steady_state
 
 
 @dataclass(frozen=True)
@@ -76,8 +77,6 @@ def _positions(ro) -> np.ndarray:
 
 
 def _cycle(ro):
-    from cartpos.metrics import steady_state
-
     if ro.terminated:
         return None
     x = _positions(ro)
@@ -115,8 +114,6 @@ def _final_distance(ro, target: float) -> float:
 
 
 def _settle_step(ro, target: float) -> float:
-    from cartpos.metrics import settle_step
-
     s = None if ro.terminated else settle_step(_positions(ro), target, 1.0)
     return float("nan") if s is None else float(s)
 
