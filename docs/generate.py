@@ -224,6 +224,42 @@ def _best_group(v: dict) -> str | None:
     return f"best {names}; detectably behind: {', '.join(behind)}"
 
 
+def _pair_words(v: dict, shaped: str, base: str) -> str | None:
+    """How ``shaped`` fares against ``base`` in the verdict ``v``, in words."""
+    for p in v["pairs"]:
+        if {p["better"], p["worse"]} != {shaped, base}:
+            continue
+        q = p["p"]
+        ci = ("" if q["low"] is None or q["low"] == q["high"] == q["value"]
+              else f" [{q['low']:.2f}, {q['high']:.2f}]")
+        if p["exact"] and not p["detectable"]:
+            return "the same (every run of both scores the same)"
+        if not p["detectable"]:
+            return f"no detectable difference (P = {q['value']:.2f}{ci})"
+        word = "better" if p["better"] == shaped else "worse"
+        return f"{word} (P({p['better']} better) = {q['value']:.2f}{ci})"
+    return None
+
+
+def _shaping_lines(res: dict) -> list[str]:
+    """Each arm named ``"<base> + <shaping>"`` against its base arm, per stratum."""
+    arms = [a["arm"] for a in res["per_stratum"][0]["arms"]] if res["per_stratum"] else []
+    out = []
+    for shaped in arms:
+        base = shaped.split(" + ")[0]
+        if " + " not in shaped or base not in arms:
+            continue
+        parts = []
+        for s in res["per_stratum"]:
+            words = _pair_words(s["verdict"]["total_reward_normalized"], shaped, base)
+            if words:
+                parts.append(f"{words} under {s['name']}")
+        if parts:
+            out.append(f"- {shaped} against {base}, on the normalized greedy return: "
+                       + "; ".join(parts) + ".")
+    return out
+
+
 def study_lede(res: dict) -> str:
     """What the study shows, in a few generated sentences (from its ``report.json``)."""
     lines = ["## What it shows", "",
@@ -242,6 +278,7 @@ def study_lede(res: dict) -> str:
         if alike:
             parts.append(f"no arm is detectably behind the best on {', '.join(alike)}")
         lines.append(f"- Under {s['name']}: " + "; ".join(parts) + ".")
+    lines += _shaping_lines(res)
     agg = res["aggregate_normalized"]
     v = agg["verdict"].get("total_reward_normalized")
     if v and len(res["per_stratum"]) > 1:

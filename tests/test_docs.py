@@ -186,6 +186,7 @@ def test_study_page_renders_from_a_tiny_run(tmp_path, monkeypatch):
     assert "## Stratum: paper-code" in heads and "## Stratum: euler" in heads
     assert "## Files" not in heads and "commit `abc1234`" in text
     assert "`-(x_next - r) ** 2 - 0.5 * V ** 2`" in text
+    assert "- R1 + effort penalty against R1, on the normalized greedy return: " in text
     assert table_problems(text) == []
     for target in re.findall(r"\]\((img/[^)]+)\)", text):
         assert (root / "docs" / target).exists(), target
