@@ -331,6 +331,19 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
                 g, BY_KEY[key], seed + 900_000 + 1000 * k + 2 * ai)
         complete = {a: g for a, g in groups.items() if len(g) == len(strata)}
         aggregate["verdict"][key] = compare_arms(complete, key, seed + 950_000 + 20_000 * k)
+        if key == "total_reward_normalized" and complete:
+            allv = np.concatenate([np.concatenate(g) for g in complete.values()])
+            fin = allv[np.isfinite(allv)]
+            if fin.size:
+                lo, hi = float(fin.min()), float(fin.max())
+                pad = 0.05 * (hi - lo) if hi > lo else 0.05
+                taus = np.linspace(lo - pad, hi + pad, 101)
+                shares = {a: stats.performance_profile(g, taus, lower_is_better=False)
+                          for a, g in complete.items()}
+                first = next(iter(shares.values()))
+                aggregate["profile_normalized"] = {
+                    "taus": taus.tolist(), "arms": {a: v.tolist() for a, v in shares.items()},
+                    "coincide": all(np.array_equal(v, first) for v in shares.values())}
     done = sum(len(r) for r in cells.values())
     return {"study": study.name, "title": study.title, "source": study.source,
             "integrators": list(study.integrators),
@@ -645,6 +658,15 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
             grid.append((s["name"], f"{m.label}{unit}", m.lower_is_better,
                          np.asarray(p["taus"]), {a: np.asarray(v) for a, v in
                                                  p["arms"].items()}))
+    agp = res["aggregate_normalized"].get("profile_normalized")
+    if agp and len(res["per_stratum"]) > 1:
+        m = BY_KEY["total_reward_normalized"]
+        if agp["coincide"]:
+            flat.append(f"{m.label} across strata")
+        else:
+            grid.append(("across strata (normalized; strata weigh equally)", m.label, False,
+                         np.asarray(agp["taus"]), {a: np.asarray(v) for a, v in
+                                                   agp["arms"].items()}))
     if grid:
         plots.profiles(grid, figdir / "profiles.png")
         out["profiles"] = "figures/profiles.png"
