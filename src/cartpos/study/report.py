@@ -385,7 +385,11 @@ def _unit(m: dict) -> str:
         " (reward units)" if m["unit"] == "reward" else "")
 
 
-def _p_text(p: dict) -> str:
+def _p_text(p: dict, exact: bool = False) -> str:
+    """``P(better) = v [lo, hi]``; a zero-width interval is shown unless every run is equal."""
+    lo, hi, v = p.get("low"), p.get("high"), p["value"]
+    if not exact and lo is not None and lo == hi:
+        return f"P(better) = {v:.2f} [{lo:.2f}, {hi:.2f}]"
     return f"P(better) = {estimate_text(p, lambda x: f'{x:.2f}')}"
 
 
@@ -431,7 +435,8 @@ def verdict_lines(v: dict, where: str) -> list[str]:
     none = [p for p in v["pairs"] if not p["detectable"]]
     for p in found:
         ex = " (exact: every run of each arm scores the same)" if p["exact"] else ""
-        lines.append(f"  - {p['better']} {verb} {p['worse']}{where}: {_p_text(p['p'])}"
+        lines.append(f"  - {p['better']} {verb} {p['worse']}{where}: "
+                     f"{_p_text(p['p'], p['exact'])}"
                      f"{_diff_text(p['iqm_difference'], v)}{ex}.")
     ties = [f"{p['better']} = {p['worse']}" for p in none if p["exact"]]
     if ties:
