@@ -147,7 +147,7 @@ def test_heatmap_draws_float_noise_as_zero_with_a_worded_colour_bar():
     assert set(z.compressed().tolist()) == {0.0}
     assert ax.collections[0].get_clim() == (0.0, 1.0)
     (label,) = _colorbar_labels(fig)
-    assert label == f"width of the steady-state motion (m), to the nearest {HEATMAP_TOL_M:g} m"
+    assert label == f"steady-cycle width (m), to the nearest {HEATMAP_TOL_M:g} m"  # criteria
     assert "steady_width" not in label and "every defined cell: 0 m" in ax.get_title()
     assert ax.get_xlabel().endswith("V$^{-1}$)") and ax.get_ylabel() == "alpha (s$^{-1}$)"
 

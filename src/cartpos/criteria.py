@@ -40,7 +40,7 @@ class Criterion:
     label : str
         Words for tables and axes, without the unit.
     unit : str
-        ``"s"``, ``"m"``, ``"steps"``, ``"reward"`` (the run's own reward units), ``""``.
+        ``"s"``, ``"m"``, ``"time steps"``, ``"reward"`` (the run's own reward units), ``""``.
     lower_is_better : bool
     metric : str
         Key of the same value in a run's stored metrics.
@@ -136,7 +136,7 @@ _ALL: tuple[Criterion, ...] = (
               _steady_time, "horizon",
               "Time from which the positions repeat with a period of at most 10 steps "
               "(cartpos.metrics.steady_state); a run without one counts as the horizon."),
-    Criterion("steady_start", "steps to steady state", "steps", True, "steady_start",
+    Criterion("steady_start", "steps to steady state", "time steps", True, "steady_start",
               _steady_start, "horizon",
               "The same in steps: the first index from which the positions repeat."),
     Criterion("steady_width", "steady-cycle width", "m", True, "steady_width",
@@ -151,10 +151,10 @@ _ALL: tuple[Criterion, ...] = (
               "Smallest |x - r| over one period of the steady cycle."),
     Criterion("final_distance", "final distance to r", "m", True, "final_distance",
               _final_distance, "worst", "|x - r| at the last step of the rollout."),
-    Criterion("settle_step", "steps until it stays within r ± 1 m", "steps", True,
-              "settle_step", _settle_step, "horizon",
-              "First index from which the cart stays within r ± 1 m to the end."),
-    Criterion("settle_time", "time until it stays within r ± 1 m", "s", True,
+    Criterion("settle_step", "settle step, from which the cart stays in the band",
+              "time steps", True, "settle_step", _settle_step, "horizon",
+              "First index from which the cart stays within the band r ± 1 m to the end."),
+    Criterion("settle_time", "time from which the cart stays in the band", "s", True,
               "settle_time_s", _settle_time, "horizon",
               "The same in seconds."),
     Criterion("total_reward", "greedy total reward", "reward", False, "total_reward",
