@@ -121,7 +121,7 @@ def intervals(rows: dict[str, tuple[str, dict[str, dict]]], path: Path) -> Path:
             ax.plot([lo, hi], [yi, yi], color="tab:blue", lw=4, alpha=0.45,
                     solid_capstyle="butt")
             ax.plot([e["value"]], [yi], "|", color="black", ms=10)
-        ax.set_xlabel(label)
+        ax.set_xlabel(label, fontsize=8)
         ax.grid(axis="x", alpha=0.3)
     axes[0].set_yticks(y, arms, fontsize=7)
     fig.suptitle("Normalized IQM per arm, 95% stratified bootstrap intervals", fontsize=10)

@@ -683,7 +683,8 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
         for key in ("final_reward_normalized", "total_reward_normalized"):
             est = {a: d[key]["iqm"] for a, d in agg.items() if key in d}
             if est:
-                rows[BY_KEY[key].label] = (BY_KEY[key].label, est)
+                short = BY_KEY[key].label.replace(" (mean round total, last sample)", "")
+                rows[key] = (short, est)
         plots.intervals(rows, figdir / "aggregate.png")
         out["aggregate"] = "figures/aggregate.png"
     return out, notes
