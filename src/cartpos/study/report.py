@@ -354,7 +354,16 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
                          "normalized": m.normalized} for m in METRICS],
             "per_stratum": per_stratum, "aggregate_normalized": aggregate,
             "n_boot": stats.N_BOOT, "confidence": stats.CONFIDENCE, "alpha": ALPHA,
-            "power": POWER}
+            "power": POWER,
+            "methods": {
+                "interval": "percentile stratified bootstrap (scipy.stats.bootstrap)",
+                "correction": "Holm (1979) step-down over the pairs' bootstrap p-values, per "
+                              "criterion and stratum; each pair's interval at its Holm level",
+                "power": "Noether (1987) normal approximation for the rank test, equal arms, "
+                         "at the Bonferroni level alpha / pairs",
+                "normalization": "(score - low) / (optimum - low); low = mean total of the "
+                                 "uniform random policy (cartpos.study.optimum.random_total), "
+                                 "optimum = cartpos.optimal best total"}}
 
 
 # ---------------------------------------------------------------------- markdown
