@@ -115,11 +115,12 @@ def test_study_commands_name_the_integrators(capsys, tmp_path):
     out, _ = run(capsys, "study", "report", str(path), "--store", store, "--out", str(report))
     assert out.startswith("study plain (integrator euler): report of 2 of 2 runs in ")
     rj = json.loads((report / "report.json").read_text())
-    assert rj["integrators"] == ["euler"] and rj["arms"][0]["cells"][0]["integrator"] == "euler"
+    assert rj["integrators"] == ["euler"]
+    assert rj["per_stratum"][0]["arms"][0]["integrator"] == "euler"
     md = (report / "report.md").read_text()
-    assert "(seeds 0..1; integrator euler)" in md
-    assert "| arm | stratum | reward | integrator |" in md
-    assert "| R3 | – | R3 (sparse) | euler |" in md
+    assert "(seeds 0..1; integrator euler; no strata)" in md
+    assert "| arm | reward | integrator |" in md
+    assert "| R3 | `R3 (sparse)` | euler |" in md
     # a study over several integrators names them all, in the order of its cells
     status = run(capsys, "study", "status", "reward-shaping", "--store", store + "-none")[0]
     assert "integrators paper-code, euler; store " in status.splitlines()[0]
