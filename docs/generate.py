@@ -18,6 +18,15 @@ What it writes
   pages, each a few sections of ``report.md`` under a note saying which run they come from;
   the images they show are copied to ``docs/img/``. Without ``--deep`` the ``Deep agents``
   section of the existing ``beyond.md`` is kept as it was, with its own provenance line.
+* with ``--study-report DIR`` (alone, or beside ``RESULTS``): ``docs/<study>.md`` from the
+  report of ``cartpos study report`` in ``DIR`` (the example answer ``docs/reward-shaping.md``)::
+
+      cartpos study run reward-shaping                  # results/reward-shaping.sqlite
+      cartpos study report reward-shaping               # results/reward-shaping-report/
+      python docs/generate.py --study-report results/reward-shaping-report
+
+  Only the pages asked for are written: ``--study-report`` alone leaves every other page and
+  the README as they are.
 """
 
 from __future__ import annotations
@@ -433,10 +442,139 @@ def generate(results: Path, deep: Path | None = None, root: Path = ROOT,
     return [*written, readme]
 
 
+STUDY_SECTIONS_SKIPPED = ("Files",)
+"""Sections of a study report left out of its docs page (they name the run's own files)."""
+
+
+def _best_group(v: dict) -> str | None:
+    """"best: A, B (IQM ...); detectably behind: C" for one criterion in one place."""
+    rank = [r for r in v["ranking"] if r["iqm"]["value"] is not None]
+    if len(rank) < 2:
+        return None
+    top = rank[0]["arm"]
+    undetected = {p["worse"] if p["better"] == top else p["better"] for p in v["pairs"]
+                  if top in (p["better"], p["worse"]) and not p["detectable"]}
+    best = [r for r in rank if r["arm"] == top or r["arm"] in undetected]
+    behind = [r["arm"] for r in rank if r not in best]
+    if not behind:
+        return None
+    names = ", ".join(f"{r['arm']} ({r['iqm']['value']:.3g})" for r in best)
+    return f"best {names}; detectably behind: {', '.join(behind)}"
+
+
+def _pair_words(v: dict, shaped: str, base: str) -> str | None:
+    """How ``shaped`` fares against ``base`` in the verdict ``v``, in words."""
+    for p in v["pairs"]:
+        if {p["better"], p["worse"]} != {shaped, base}:
+            continue
+        q = p["p"]
+        ci = ("" if q["low"] is None or q["low"] == q["high"] == q["value"]
+              else f" [{q['low']:.2f}, {q['high']:.2f}]")
+        if p["exact"] and not p["detectable"]:
+            return "the same (every run of both scores the same)"
+        if not p["detectable"]:
+            return f"no detectable difference (P = {q['value']:.2f}{ci})"
+        word = "better" if p["better"] == shaped else "worse"
+        return f"{word} (P({p['better']} better) = {q['value']:.2f}{ci})"
+    return None
+
+
+def _shaping_lines(res: dict) -> list[str]:
+    """Each arm named ``"<base> + <shaping>"`` against its base arm, per stratum."""
+    arms = [a["arm"] for a in res["per_stratum"][0]["arms"]] if res["per_stratum"] else []
+    out = []
+    for shaped in arms:
+        base = shaped.split(" + ")[0]
+        if " + " not in shaped or base not in arms:
+            continue
+        parts = []
+        for s in res["per_stratum"]:
+            words = _pair_words(s["verdict"]["total_reward_normalized"], shaped, base)
+            if words:
+                parts.append(f"{words} under {s['name']}")
+        if parts:
+            out.append(f"- {shaped} against {base}, on the normalized greedy return: "
+                       + "; ".join(parts) + ".")
+    return out
+
+
+def study_lede(res: dict) -> str:
+    """What the study shows, in a few generated sentences (from its ``report.json``)."""
+    lines = ["## What it shows", "",
+             "Generated from the verdict below: per stratum and criterion, the arms no other "
+             "arm beats detectably (IQM in parentheses) and those behind them.", ""]
+    metrics = [m for m in res["metrics"] if m["key"] in res["per_stratum"][0]["verdict"]] \
+        if res["per_stratum"] else []
+    for s in res["per_stratum"]:
+        parts, alike = [], []
+        for m in metrics:
+            text = _best_group(s["verdict"][m["key"]])
+            if text is None:
+                alike.append(m["label"])
+            else:
+                parts.append(f"on {m['label']}, {text}")
+        if alike:
+            parts.append(f"no arm is detectably behind the best on {', '.join(alike)}")
+        lines.append(f"- Under {s['name']}: " + "; ".join(parts) + ".")
+    lines += _shaping_lines(res)
+    agg = res["aggregate_normalized"]
+    v = agg["verdict"].get("total_reward_normalized")
+    if v and len(res["per_stratum"]) > 1:
+        text = _best_group(v)
+        if text:
+            lines.append("- Across strata, on the greedy return normalized between the random "
+                         f"policy (0) and the optimum (1): {text}.")
+    if agg["left_out"]:
+        lines.append(f"- Left out of the normalized aggregates: {'; '.join(agg['left_out'])}.")
+    return "\n".join(lines) + "\n"
+
+
+def study_page(report_dir: Path, root: Path = ROOT, commit: str | None = None) -> Path:
+    """Write ``docs/<study>.md`` from a ``cartpos study report`` folder; return its path.
+
+    The page: the report's title, where it comes from, generated sentences of what it shows,
+    then every section of ``report.md`` but :data:`STUDY_SECTIONS_SKIPPED`, its figures copied
+    to ``docs/img/<study>-*.png``.
+    """
+    report_dir, docs = Path(report_dir), Path(root) / "docs"
+    res = json.loads((report_dir / "report.json").read_text(encoding="utf-8"))
+    md = (report_dir / "report.md").read_text(encoding="utf-8")
+    name = res["study"]
+    title = md.splitlines()[0].lstrip("# ").strip()
+    secs = sections(md)
+    seeds = f"{res['seeds'][0]}:{res['seeds'][1]}"
+    note = (f"Generated by `python docs/generate.py --study-report` from `cartpos study run "
+            f"{name}` and `cartpos study report {name}` ({res['runs']['done']} runs, seeds "
+            f"{seeds}, commit `{commit or _commit()}`). Every number below comes from that "
+            "run's store; rerun the three commands to check it (the study file is "
+            f"`studies/{name}.toml`).")
+    img = docs / "img"
+
+    def swap(m: re.Match) -> str:
+        src = report_dir / m.group(2)
+        dest = img / f"{name}-{src.name}"
+        img.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src, dest)
+        return f"![{m.group(1)}](img/{dest.name})"
+
+    body = "\n".join(re.sub(r"!\[([^\]]*)\]\((figures/[^)]+\.png)\)", swap, _demote_links(t))
+                     for k, t in secs.items() if k not in STUDY_SECTIONS_SKIPPED)
+    strata = ", ".join(res["strata"]) or "none"
+    intro = (f"{res['runs']['done']} of {res['runs']['total']} runs, seeds {seeds}; strata: "
+             f"{strata}. Intervals are 95% bootstrap intervals ({res['n_boot']} resamples, "
+             "`scipy.stats.bootstrap`); [studies.md](studies.md#the-comparison-report) says how "
+             "each number is made.")
+    path = docs / f"{name}.md"
+    path.write_text(f"# {title}\n\n{note}\n\n{intro}\n\n{study_lede(res)}\n{body}".rstrip()
+                    + "\n", encoding="utf-8")
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Command line: ``python docs/generate.py RESULTS [--deep DEEP_RESULTS]``."""
+    """Command line: ``python docs/generate.py [RESULTS] [--deep DIR] [--study-report DIR]``."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("results", type=Path, help="output folder of `cartpos reproduce`")
+    p.add_argument("results", type=Path, nargs="?", default=None,
+                   help="output folder of `cartpos reproduce`")
     p.add_argument("--deep", type=Path, default=None,
                    help="output folder of `cartpos reproduce --deep` (adds the deep agents)")
     p.add_argument("--commit", default=None,
@@ -446,13 +584,29 @@ def main(argv: list[str] | None = None) -> int:
                         "install-size block from it")
     p.add_argument("--deep-commit", default=None,
                    help="the commit the --deep run was made at (default: this checkout's)")
+    p.add_argument("--study-report", type=Path, default=None, metavar="DIR",
+                   help="output folder of `cartpos study report`: writes docs/<study>.md "
+                        "(and nothing else unless RESULTS is given)")
     args = p.parse_args(argv)
+    if args.results is None and args.study_report is None:
+        p.error("give RESULTS (a `cartpos reproduce` folder), --study-report DIR, or both")
+    if args.results is None and args.deep is not None:
+        p.error("--deep needs RESULTS")
     for folder in (args.results, args.deep):
         if folder is not None and not (folder / "report.md").exists():
             sys.stderr.write(f"generate.py: {folder} holds no report.md of cartpos reproduce\n")
             return 2
-    for path in generate(args.results, args.deep, deep_commit=args.deep_commit,
-                         commit=args.commit, install=args.install_sizes):
+    if args.study_report is not None and not (args.study_report / "report.json").exists():
+        sys.stderr.write(f"generate.py: {args.study_report} holds no report.json of "
+                         "cartpos study report\n")
+        return 2
+    paths = []
+    if args.results is not None:
+        paths += generate(args.results, args.deep, deep_commit=args.deep_commit,
+                          commit=args.commit, install=args.install_sizes)
+    if args.study_report is not None:
+        paths.append(study_page(args.study_report, commit=args.commit))
+    for path in paths:
         print(f"wrote {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
     return 0
 
