@@ -189,7 +189,7 @@ def test_observations_stay_in_the_space_for_legal_configs(integrator):
             env = CartPositionEnv(action_type=action_type, **kw)
             env.action_space.seed(int(rng.integers(1 << 30)))
             # a bang-bang run at the speed bound, then random actions
-            top = env.settings.speed_limit
+            top = env.settings.start_speed_limit
             for start in (None, {"v0": top}, {"v0": -top}):
                 obs, _ = env.reset(options=start)
                 assert env.observation_space.contains(obs), (kw, obs)

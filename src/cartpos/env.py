@@ -10,6 +10,7 @@ arguments because both pass them to :class:`EnvSettings`.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass, fields
 from functools import cached_property
@@ -35,6 +36,17 @@ from cartpos.validate import as_float, as_voltages
 from cartpos.vector_rewards import ArrayReward, array_reward
 
 ENV_ID = "cartpos/CartPosition-v0"
+"""The paper's environment: position observation (float64), a fixed start at rest at 0."""
+
+ENV_VEL_ID = "cartpos/CartPositionVel-v0"
+"""The practitioners' default: position-velocity observation (a Markov state), float32."""
+
+VEL_ID_KWARGS: dict[str, Any] = {"observation": "position-velocity", "dtype": "float32"}
+"""The keyword arguments :data:`ENV_VEL_ID` registers on top of the paper's defaults."""
+
+REWARD_THRESHOLD = 207.0
+"""``reward_threshold`` of :data:`ENV_VEL_ID`: 90% of the proven best R3 return, 230, of its
+default task (sparse, euler, from rest at 0, 50 steps; ``cartpos optimal``; a test checks)."""
 
 MAX_EPISODE_STEPS = 50
 """The time limit registered on the spec (the paper's 50 steps per round)."""
@@ -43,8 +55,27 @@ ACTION_TYPES = ("discrete", "continuous")
 
 RENDER_MODES = ("rgb_array", "ansi")
 
-RESET_OPTIONS = ("x0", "v0")
-"""Keys ``reset(options=...)`` accepts: the start position (m) and velocity (m/s)."""
+RESET_OPTIONS = ("x0", "v0", "x0_range", "v0_range")
+"""Keys ``reset(options=...)`` accepts: a fixed start position (m) and velocity (m/s), or a
+``(low, high)`` range to draw each uniformly from (for that reset only)."""
+
+DTYPES = ("float32", "float64")
+"""Observation dtypes the environments offer."""
+
+HIDDEN_VELOCITY_WARNING = (
+    "cartpos: the 'position' observation hides the cart's velocity under integrator {0!r} "
+    "(the next position depends on it), so the task is partially observed, as in the "
+    "paper. Pass observation='position-velocity', or use 'cartpos/CartPositionVel-v0', "
+    "for a Markov state."
+)
+"""Warned once per process when an environment observes only the position of a cart whose
+velocity carries memory (``euler`` and ``exact`` always; see
+:attr:`EnvSettings.markov_position`)."""
+
+_hidden_velocity_warned: set[str] = set()
+
+_THETAS = (0.25, 0.5, 1.0, 2.0, 4.0)
+"""Thresholds ``theta`` (in units of ``u``) of the track's speed bound; the least bound wins."""
 
 STEP_AFTER_END_WARNING = (
     "You are calling 'step()' even though this environment has already returned "
@@ -108,6 +139,13 @@ class EnvSettings(CartFields):
         ``discrete`` or ``continuous``.
     render_mode : str or None
         ``None``, ``"rgb_array"`` or ``"ansi"``.
+    x0_range, v0_range : (float, float) or None
+        Draw the start position (m, on the track) / velocity (m/s) of every reset uniformly
+        from ``[low, high]`` with the environment's ``np_random``, in place of the fixed
+        ``x0`` / ``v0`` (``None``, the default: the fixed start). Autoreset uses them too.
+    dtype : str or numpy dtype
+        ``float64`` (default) or ``float32``: the dtype of observations and of the
+        observation space (the state itself is always float64).
     """
 
     reward: str = "sparse"
@@ -117,6 +155,9 @@ class EnvSettings(CartFields):
     observation: str = "position"
     action_type: str = "discrete"
     render_mode: str | None = None
+    x0_range: tuple[float, float] | None = None
+    v0_range: tuple[float, float] | None = None
+    dtype: str = "float64"
 
     def __post_init__(self) -> None:
         params = self.params  # validates the cart fields
@@ -138,6 +179,15 @@ class EnvSettings(CartFields):
         check_choice("action type", self.action_type, ACTION_TYPES)
         if self.render_mode is not None:
             check_choice("render mode", self.render_mode, RENDER_MODES)
+        object.__setattr__(self, "dtype", dtype_name(self.dtype))
+        if self.x0_range is not None:
+            lo, hi = start_range("x0_range", self.x0_range, "")
+            if lo < params.x_min or hi > params.x_max:
+                raise ConfigError(f"x0_range must lie on the track [{params.x_min}, "
+                                  f"{params.x_max}] m, got {self.x0_range!r}")
+            object.__setattr__(self, "x0_range", (lo, hi))
+        if self.v0_range is not None:
+            object.__setattr__(self, "v0_range", start_range("v0_range", self.v0_range, ""))
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvSettings:
@@ -211,15 +261,94 @@ class EnvSettings(CartFields):
         return 1.0 + p.alpha * p.dt, p.dt * p.beta
 
     @cached_property
-    def speed_limit(self) -> float:
-        """Largest speed the cart can reach from a legal start, in m/s.
+    def start_speed(self) -> float:
+        """Largest speed of a start the settings give (``|v0|``, the ends of ``v0_range``), m/s."""
+        ends = self.v0_range or ()
+        return max([abs(self.params.v0), *map(abs, ends)])
 
-        With ``v' = c v + g V``, ``|c| < 1`` and ``|V| <= vmax``, every ``|v| <= M`` with
-        ``M = max(|v0|, |g| vmax / (1 - |c|))`` stays within ``M``. A start velocity given to
-        ``reset(options=...)`` must lie within this bound.
-        """
+    @cached_property
+    def _speed_bounds(self) -> tuple[float, float]:
+        """``(bound, start limit)``: see :attr:`speed_limit` and :attr:`start_speed_limit`."""
+        p = self.params
         c, g = self._velocity_map
-        return max(abs(self.params.v0), abs(g) * self.vmax / (1.0 - abs(c)))
+        u = abs(g) * self.vmax
+        m = max(self.start_speed, u / (1.0 - abs(c)))
+        if c < 0.0:
+            return m, m
+        z = max(self.start_speed, u)  # the start speed a reset may give
+        span = (p.x_max - p.x_min) / p.dt
+        bounds = []  # each: max(speed on the track, speed of the step that leaves it)
+        for theta in _THETAS:
+            a = max(z, (1.0 + c * theta) * u)
+            on = math.sqrt(a * a + (2.0 + 1.0 / theta) * u * span)
+            bounds.append(max(on, c * on + u))
+        w = max(z, span)
+        on = {"euler": max(z, c * w + u), "exact": max(w, c * w + u)}.get(self.integrator, w)
+        bounds.append(max(on, c * on + u))
+        b = min(bounds)
+        return (m, m) if m <= b else (b, z)
+
+    @property
+    def speed_limit(self) -> float:
+        """Largest speed the cart can reach from a legal start, in m/s: ``min(M, B)``.
+
+        With ``v' = c v + g V``, ``|c| < 1``, ``|V| <= vmax`` and ``u = |g| vmax``:
+
+        * ``M = max(S, u / (1 - |c|))`` (``S`` = :attr:`start_speed`): every ``|v| <= M``
+          stays within ``M`` (the asymptote of full throttle).
+        * ``B``, for ``c >= 0``, the track's bound, for starts within ``Z = max(S, u)``: the
+          least of the following, each ``max(W, c W + u)`` with ``W`` a bound on the speed
+          while on the track (``L = x_max - x_min``). A step between two positions on
+          the track moves the cart by at most ``L``, and by at least ``dt min(v_k, v_k+1)``
+          while ``v > 0`` (every integrator: the exact one moves by the integral of a
+          velocity monotone between the two), and the step that leaves the track ends at
+          most at ``c v + u``.
+
+          - ``W = sqrt(A**2 + (2 + 1/theta) u L / dt)`` with ``A = max(Z, (1 + c theta)
+            u)``, for ``theta`` in 1/4, 1/2, 1, 2, 4: ``v_k+1**2 - v_k**2 <= (2 + 1/theta) u
+            min(v_k, v_k+1)`` once ``v_k >= theta u``, and from the last step with ``v <
+            theta u`` (``v`` then below ``(1 + c theta) u``), or from the start, to the last
+            step on the track the cart covers at most ``L`` (a long track);
+          - ``W = w = max(Z, L / dt)`` where a step moves by ``dt v_k+1`` (``semi-implicit``,
+            ``paper-code``), ``max(Z, c w + u)`` under ``euler`` (it moves by ``dt v_k``),
+            ``max(w, c w + u)`` under ``exact`` (a short track).
+
+        ``M`` is reached by full throttle on a long track, ``B`` bounds a short one; either is
+        within 2x of what full throttle from one end of the track, from rest or at the
+        largest start speed, reaches (a test checks).
+        """
+        return self._speed_bounds[0]
+
+    @property
+    def start_speed_limit(self) -> float:
+        """Largest start speed ``reset(options=...)`` may give, in m/s.
+
+        :attr:`speed_limit` when it is ``M`` (any start within ``M`` stays within it), else
+        ``Z = max(S, u)``, the start speed the track's bound ``B`` assumes: the constructor's
+        start speed, or what one step of full throttle gives from rest.
+        """
+        return self._speed_bounds[1]
+
+    @property
+    def markov_position(self) -> bool:
+        """Whether the position alone is a Markov state (the next one depends on x and V only).
+
+        True only when the velocity forgets its past (``c = 0``, e.g. ``paper-code`` with
+        ``alpha = -1``) and the position step uses the new velocity (``paper-code``,
+        ``semi-implicit``); never under ``euler`` or ``exact``.
+        """
+        c, _ = self._velocity_map
+        return c == 0.0 and self.integrator in ("paper-code", "semi-implicit")
+
+    def warn_hidden_velocity(self) -> None:
+        """Warn once per process (and integrator) if the observation hides the velocity."""
+        if self.observation != "position" or self.markov_position:
+            return
+        if self.integrator in _hidden_velocity_warned:
+            return
+        _hidden_velocity_warned.add(self.integrator)
+        warnings.warn(HIDDEN_VELOCITY_WARNING.format(self.integrator), UserWarning,
+                      stacklevel=3)
 
     @cached_property
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -244,10 +373,20 @@ class EnvSettings(CartFields):
         high = np.array([p.x_max + reach, m])[: self.n_obs]
         return low, high
 
+    @property
+    def obs_dtype(self) -> np.dtype:
+        """The numpy dtype of observations (:attr:`dtype`)."""
+        return np.dtype(self.dtype)
+
     def observation_space(self) -> spaces.Box:
-        """The observation space of one environment (float64, bounds of every legal run)."""
+        """The observation space of one environment (:attr:`dtype`, bounds of every legal run).
+
+        The float64 bounds are rounded to the dtype (rounding is monotone, so an observation
+        within them stays within them once rounded too).
+        """
         low, high = self.observation_bounds
-        return spaces.Box(low, high, dtype=np.float64)
+        dt = self.obs_dtype
+        return spaces.Box(low.astype(dt), high.astype(dt), dtype=dt)
 
     def action_space(self) -> spaces.Space:
         """``Discrete(len(voltages))`` or ``Box(-1, 1, (1,), float32)``."""
@@ -255,45 +394,148 @@ class EnvSettings(CartFields):
             return spaces.Discrete(len(self.voltages))
         return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
-    def start(self, options: dict | None) -> tuple[Any, Any]:
-        """The start ``(x0, v0)`` of a reset: the settings', or ``options``' (validated).
+    def start(self, options: dict | None) -> Start:
+        """The start of a reset: the settings', or ``options``' for that reset (validated).
 
-        ``options`` may hold ``x0`` (m, on the track) and ``v0`` (m/s, within
-        :attr:`speed_limit`), as numbers or arrays; any other key is refused.
+        ``options`` may hold ``x0`` (m, on the track) or ``x0_range`` (a ``(low, high)`` pair on
+        the track), and ``v0`` (m/s, within :attr:`start_speed_limit`) or ``v0_range``; a fixed
+        value may be an array (the vector environment takes one per sub-environment). A key
+        left out falls back to the settings (their range, else their fixed value); any other
+        key is refused.
+
+        Raises
+        ------
+        ConfigError
+            For options that are not a dict, an unknown key, a value that is not a finite
+            number (or array of them), a range that is not ``(low, high)`` with ``low <=
+            high``, a fixed value and a range of the same variable, or a start off the track
+            or beyond the speed limit. The message names the option and its value.
         """
         p = self.params
+        x, v = Start.of(p.x0, self.x0_range), Start.of(p.v0, self.v0_range)
         if options is None:
-            return p.x0, p.v0
+            return Start(x, v)
         if not isinstance(options, dict):
             raise ConfigError(f"reset options must be a dict, got {options!r}")
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        unknown = sorted(set(options) - set(RESET_OPTIONS), key=str)
         if unknown:
             raise ConfigError(
                 f"unknown reset option(s) {', '.join(map(repr, unknown))}; allowed: "
                 f"{', '.join(map(repr, RESET_OPTIONS))}"
             )
-        x0 = _start_value("x0", options.get("x0", p.x0))
-        v0 = _start_value("v0", options.get("v0", p.v0))
-        if np.any((x0 < p.x_min) | (x0 > p.x_max)):
-            raise ConfigError(
-                f"reset option x0 must lie on the track [{p.x_min}, {p.x_max}] m, got "
-                f"{options['x0']!r}"
-            )
-        if np.any(np.abs(v0) > self.speed_limit):
-            raise ConfigError(
-                f"reset option v0 must lie within +-{self.speed_limit:.6g} m/s (the speed "
-                f"bound of the observation space; pass a larger v0 to the constructor), got "
-                f"{options['v0']!r}"
-            )
-        return x0, v0
+        for name in ("x0", "v0"):
+            if name in options and f"{name}_range" in options:
+                raise ConfigError(f"reset options {name} and {name}_range exclude each other, "
+                                  f"got {name}={options[name]!r} and {name}_range="
+                                  f"{options[name + '_range']!r}")
+        lim = self.start_speed_limit
+        if "x0" in options:
+            x0 = _start_value("x0", options["x0"])
+            if np.any((x0 < p.x_min) | (x0 > p.x_max)):
+                raise ConfigError(
+                    f"reset option x0 must lie on the track [{p.x_min}, {p.x_max}] m, got "
+                    f"{options['x0']!r}"
+                )
+            x = (x0, None)
+        elif "x0_range" in options:
+            lo, hi = start_range("x0_range", options["x0_range"])
+            if lo < p.x_min or hi > p.x_max:
+                raise ConfigError(f"reset option x0_range must lie on the track [{p.x_min}, "
+                                  f"{p.x_max}] m, got {options['x0_range']!r}")
+            x = (None, (lo, hi))
+        if "v0" in options:
+            v0 = _start_value("v0", options["v0"])
+            if np.any(np.abs(v0) > lim):
+                raise ConfigError(
+                    f"reset option v0 must lie within +-{lim:.6g} m/s (the start speeds the "
+                    f"observation space allows; pass a larger v0 or v0_range to the "
+                    f"constructor), got {options['v0']!r}"
+                )
+            v = (v0, None)
+        elif "v0_range" in options:
+            lo, hi = start_range("v0_range", options["v0_range"])
+            if max(abs(lo), abs(hi)) > lim:
+                raise ConfigError(
+                    f"reset option v0_range must lie within +-{lim:.6g} m/s (the start speeds "
+                    f"the observation space allows; pass a larger v0 or v0_range to the "
+                    f"constructor), got {options['v0_range']!r}"
+                )
+            v = (None, (lo, hi))
+        return Start(x, v)
+
+
+@dataclass(frozen=True)
+class Start:
+    """How a reset places the cart: per variable, a fixed value or a uniform range.
+
+    ``x`` and ``v`` are ``(value, None)`` (a number, or an array of one per sub-environment)
+    or ``(None, (low, high))``. :meth:`draw` draws the ranges from a generator, position
+    first, so a vector environment's sub-environment draws what a single one would.
+    """
+
+    x: tuple[Any, tuple[float, float] | None]
+    v: tuple[Any, tuple[float, float] | None]
+
+    @staticmethod
+    def of(value: float, bounds: tuple[float, float] | None) -> tuple:
+        """``(value, None)`` or, when ``bounds`` is given, ``(None, bounds)``."""
+        return (value, None) if bounds is None else (None, bounds)
+
+    @property
+    def random(self) -> bool:
+        """Whether a reset draws anything."""
+        return self.x[1] is not None or self.v[1] is not None
+
+    def draw(self, rng: np.random.Generator) -> tuple[float, float]:
+        """One start ``(x0, v0)``: the fixed values, or uniform draws from ``rng`` (x, then v).
+
+        Only for scalar fixed values (the single environment, or one sub-environment).
+        """
+        x = self.x[0] if self.x[1] is None else float(rng.uniform(*self.x[1]))
+        v = self.v[0] if self.v[1] is None else float(rng.uniform(*self.v[1]))
+        return x, v
+
+
+def dtype_name(value) -> str:
+    """``"float32"`` or ``"float64"`` from a name or a numpy dtype, else a :class:`ConfigError`."""
+    try:
+        name = np.dtype(value).name if not isinstance(value, bool) else None
+    except TypeError:
+        name = None
+    if name not in DTYPES:
+        raise ConfigError(f"dtype must be one of {', '.join(DTYPES)}, got {value!r}")
+    return name
+
+
+def start_range(name: str, value, prefix: str = "reset option ") -> tuple[float, float]:
+    """``value`` as a ``(low, high)`` pair of finite floats with ``low <= high``."""
+    bad = ConfigError(f"{prefix}{name} must be a (low, high) pair of finite numbers with low "
+                      f"<= high, got {value!r}")
+    if isinstance(value, (str, bytes, dict)) or not isinstance(value, Iterable):
+        raise bad
+    items = list(value)
+    if len(items) != 2 or any(isinstance(v, (bool, str, bytes)) for v in items):
+        raise bad
+    try:
+        lo, hi = (float(v) for v in items)
+    except (TypeError, ValueError):
+        raise bad from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+        raise bad
+    return lo + 0.0, hi + 0.0
 
 
 def _start_value(name: str, value) -> Any:
     """``value`` as a float (or a float array), finite, else a :class:`ConfigError`."""
-    try:
-        a = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
+    a = None
+    if not isinstance(value, (str, bytes, bool)):
+        try:
+            a = np.asarray(value)
+        except (TypeError, ValueError):
+            a = None
+    if a is None or a.dtype.kind not in "iuf" or a.ndim > 1:
         raise ConfigError(f"reset option {name} must be a number, got {value!r}") from None
+    a = a.astype(np.float64)
     if not np.all(np.isfinite(a)):
         raise ConfigError(f"reset option {name} must be finite, got {value!r}")
     return float(a) if a.ndim == 0 else a
@@ -322,16 +564,29 @@ class CartPositionEnv(gym.Env):
 
     ``M`` (:attr:`EnvSettings.speed_limit`) bounds the speed of every legal run and ``D`` the
     overshoot of the terminating step (:attr:`EnvSettings.observation_bounds`), so every
-    observation lies in the space whatever the parameters.
+    observation lies in the space whatever the parameters. ``dtype`` is ``float64`` (default
+    of ``cartpos/CartPosition-v0``) or ``float32`` (default of ``cartpos/CartPositionVel-v0``).
+
+    .. warning::
+       The ``position`` observation, the paper's and the default of
+       ``cartpos/CartPosition-v0``, hides the velocity: under ``euler`` (the default) and
+       ``exact`` the next position depends on it, so ``[0.]`` is observed after V = +5 and
+       after V = -5 while the cart moves at +-10 m/s. The task is then partially observed;
+       the environment warns once on construction. ``cartpos/CartPositionVel-v0``
+       (``observation="position-velocity"``, float32) is the Markov version.
 
     ## Rewards
     The reward of the transition, :func:`cartpos.rewards.transition_reward`; the built-in ones
     score the position *after* the step: ``quadratic`` (R1), ``tent`` (R2), ``sparse`` (R3).
 
     ## Starting State
-    ``x = x0``, ``v = v0`` (rest at 0 by default), or the validated ``x0`` / ``v0`` of
-    ``reset(options={"x0": ..., "v0": ...})`` for that episode; unknown option keys are
-    refused. The task is deterministic: ``seed`` only seeds ``self.np_random``.
+    ``x = x0``, ``v = v0`` (rest at 0 by default, the paper's start). ``x0_range=(low, high)``
+    / ``v0_range=(low, high)`` (arguments of ``gym.make``) draw the start of every reset,
+    autoreset included, uniformly from ``self.np_random`` instead, the position first.
+    ``reset(options=...)`` overrides them for that reset: ``x0`` / ``v0`` fix a value,
+    ``x0_range`` / ``v0_range`` draw from a range; every option is validated (one-line
+    :class:`~cartpos.errors.ConfigError`) and unknown keys are refused. The dynamics are
+    deterministic: ``seed`` seeds ``self.np_random``, which only the start draws use.
 
     ## Episode End
     * Termination: the position leaves ``[x_min, x_max]`` (``[-10, 20]`` m by default).
@@ -352,8 +607,8 @@ class CartPositionEnv(gym.Env):
     ``reward="sparse"``, ``integrator="euler"``, any :class:`~cartpos.dynamics.CartParams`
     field (``alpha``, ``beta``, ``target``, ``x_min``, ``x_max``, ``dt``, ``x0``, ``v0``),
     ``horizon=None``, ``voltages=None`` (the integers -5..5), ``observation="position"``,
-    ``action_type="discrete"``, ``render_mode=None | "rgb_array" | "ansi"``; see
-    :class:`EnvSettings`.
+    ``action_type="discrete"``, ``render_mode=None | "rgb_array" | "ansi"``,
+    ``x0_range=None``, ``v0_range=None``, ``dtype="float64"``; see :class:`EnvSettings`.
 
     Examples
     --------
@@ -387,13 +642,15 @@ class CartPositionEnv(gym.Env):
         self.observation_space = s.observation_space()
         self.action_space = s.action_space()
         self._code, self._zoh = s.code, s.zoh
+        self._dtype = s.obs_dtype
         self._x, self._v, self._k = self.params.x0, self.params.v0, 0
         self._ended = self._warned = False
+        s.warn_hidden_velocity()
 
     def _obs(self) -> np.ndarray:
         if self.observation == "position":
-            return np.array([self._x], dtype=np.float64)
-        return np.array([self._x, self._v], dtype=np.float64)
+            return np.array([self._x], dtype=self._dtype)
+        return np.array([self._x, self._v], dtype=self._dtype)
 
     def _info(self, V: float) -> dict:
         return {"velocity": self._v, "voltage": V, "time": self._k * self.params.dt,
@@ -422,9 +679,21 @@ class CartPositionEnv(gym.Env):
         return float(np.clip(a[0], -1.0, 1.0)) * self.vmax
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """Put the cart at ``(x0, v0)`` (or ``options``'); returns ``(observation, info)``."""
+        """Start an episode (see Starting State); returns ``(observation, info)``.
+
+        Raises
+        ------
+        ConfigError
+            For a malformed option (:meth:`EnvSettings.start`), or an array ``x0`` / ``v0``
+            (one environment has one start; the vector environment takes arrays).
+        """
+        start = self.settings.start(options)
+        for name, (value, _) in (("x0", start.x), ("v0", start.v)):
+            if np.ndim(value):
+                raise ConfigError(f"reset option {name} must be one number for a single "
+                                  f"environment, got an array of shape {np.shape(value)}")
         super().reset(seed=seed)
-        x0, v0 = self.settings.start(options)
+        x0, v0 = start.draw(self.np_random)
         self._x, self._v, self._k = float(x0), float(v0), 0
         self._ended = self._warned = False
         return self._obs(), self._info(0.0)
@@ -507,12 +776,19 @@ def render_rgb(params: CartParams, x: float, width: int = 600, height: int = 120
 
 
 def register() -> None:
-    """Register :data:`ENV_ID` with Gymnasium (done on ``import cartpos``).
+    """Register :data:`ENV_ID` and :data:`ENV_VEL_ID` with Gymnasium (on ``import cartpos``).
 
-    The spec carries the time limit (``max_episode_steps = 50``, applied by ``TimeLimit``) and
-    the native vector environment (``vectorization_mode="vector_entry_point"``).
+    The specs carry the time limit (``max_episode_steps = 50``, applied by ``TimeLimit``) and
+    the native vector environment (``vectorization_mode="vector_entry_point"``);
+    :data:`ENV_VEL_ID` also its keyword arguments (:data:`VEL_ID_KWARGS`) and
+    :data:`REWARD_THRESHOLD`.
     """
     if ENV_ID not in gym.envs.registry:
         gym.register(id=ENV_ID, entry_point="cartpos.env:CartPositionEnv",
                      vector_entry_point="cartpos.vector_env:CartPositionVectorEnv",
                      max_episode_steps=MAX_EPISODE_STEPS)
+    if ENV_VEL_ID not in gym.envs.registry:
+        gym.register(id=ENV_VEL_ID, entry_point="cartpos.env:CartPositionEnv",
+                     vector_entry_point="cartpos.vector_env:CartPositionVectorEnv",
+                     max_episode_steps=MAX_EPISODE_STEPS, reward_threshold=REWARD_THRESHOLD,
+                     kwargs=dict(VEL_ID_KWARGS))

@@ -26,6 +26,16 @@ info are in ``info["final_obs"]`` / ``info["final_info"]``. ``DISABLED``: the ca
 ended sub-environments with ``reset(options={"reset_mask": mask})``. The info dicts have
 ``SyncVectorEnv``'s layout (a ``_key`` mask beside every ``key``).
 
+Start states and seeds
+----------------------
+Each sub-environment has its own generator, as each environment of a ``SyncVectorEnv``:
+``reset(seed=s)`` seeds sub-environment ``i`` with ``s + i``, ``reset(seed=[s_0, ...])``
+with ``s_i`` (``None`` entries keep their generator), exactly as ``SyncVectorEnv`` seeds its
+environments. A start range (``x0_range`` / ``v0_range``, as arguments or reset options) is
+drawn per sub-environment from its generator, position first, so the starts are independent
+across sub-environments and sub-environment ``i`` draws what a single environment seeded
+``s_i`` draws, autoresets included.
+
 Time limit
 ----------
 ``max_episode_steps`` (the spec's 50 when built by ``make_vec``) truncates as ``TimeLimit``
@@ -37,11 +47,12 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
+from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from cartpos.dynamics import DEFAULT_INTEGRATOR, advance
-from cartpos.env import RENDER_MODES, EnvSettings, render_ansi, render_rgb
+from cartpos.env import RENDER_MODES, EnvSettings, Start, render_ansi, render_rgb
 from cartpos.errors import ConfigError
 from cartpos.validate import as_int
 
@@ -76,10 +87,13 @@ class CartPositionVectorEnv(VectorEnv):
 
     Notes
     -----
-    ``reset(seed=s)`` seeds :attr:`np_random` (the dynamics are deterministic).
-    ``reset(options=...)`` takes the single environment's ``x0`` and ``v0`` (numbers, or
-    arrays of shape ``(num_envs,)``) and Gymnasium's ``reset_mask`` (a bool array of shape
-    ``(num_envs,)``: reset only those).
+    ``reset(seed=s)`` seeds :attr:`np_random` with ``s`` and sub-environment ``i``'s generator
+    with ``s + i``; ``reset(seed=[s_0, ..., s_n-1])`` seeds sub-environment ``i`` with ``s_i``
+    (and :attr:`np_random` with ``s_0``), as ``SyncVectorEnv`` does. The generators only draw
+    start states (the dynamics are deterministic). ``reset(options=...)`` takes the single
+    environment's ``x0`` and ``v0`` (numbers, or arrays of shape ``(num_envs,)``),
+    ``x0_range`` and ``v0_range`` (drawn per sub-environment), and Gymnasium's
+    ``reset_mask`` (a bool array of shape ``(num_envs,)``: reset only those).
 
     Examples
     --------
@@ -127,12 +141,61 @@ class CartPositionVectorEnv(VectorEnv):
         self._k = np.zeros(n, dtype=np.int64)
         self._ended = np.zeros(n, dtype=bool)
         self._everyone = np.ones(n, dtype=bool)
+        self._dtype = s.obs_dtype
+        self._default_start = s.start(None)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        s.warn_hidden_velocity()
 
     # ------------------------------------------------------------------ helpers
     def _obs(self) -> np.ndarray:
         if self.settings.observation == "position":
-            return self._x[:, None].copy()
-        return np.stack([self._x, self._v], axis=1)
+            return self._x[:, None].astype(self._dtype)
+        return np.stack([self._x, self._v], axis=1).astype(self._dtype, copy=False)
+
+    def sub_rng(self, i: int) -> np.random.Generator:
+        """The generator of sub-environment ``i`` (created unseeded on first use)."""
+        rng = self._rngs[i]
+        if rng is None:
+            rng, _ = seeding.np_random()
+            self._rngs[i] = rng
+        return rng
+
+    def _seed(self, seed, mask: np.ndarray) -> None:
+        """Seed :attr:`np_random` and the generators of ``mask`` (see the class notes)."""
+        n = self.num_envs
+        if seed is None:
+            return
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            seeds = list(seed)
+            if len(seeds) != n or not all(
+                    s is None or (not isinstance(s, bool) and isinstance(s, (int, np.integer))
+                                  and s >= 0) for s in seeds):
+                raise ConfigError(f"seed must be an integer, None or a list of {n} "
+                                  f"non-negative integers (or None), got {seed!r}")
+            first = seeds[0]
+            super().reset(seed=None if first is None else int(first))
+        elif isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ConfigError(f"seed must be an integer or None (or a list of {n}), got "
+                              f"{seed!r}")
+        else:
+            super().reset(seed=int(seed))
+            seeds = [int(seed) + i for i in range(n)]
+        for i in np.flatnonzero(mask):
+            if seeds[i] is not None:
+                self._rngs[i], _ = seeding.np_random(int(seeds[i]))
+
+    def _place(self, mask: np.ndarray, start: Start) -> None:
+        """Restart the sub-environments of ``mask`` at ``start`` (drawn per sub-environment)."""
+        if not start.random:
+            self._restart(mask, start.x[0], start.v[0])
+            return
+        xs, vs = start.x[0], start.v[0]
+        for i in np.flatnonzero(mask):
+            one = Start((xs if np.ndim(xs) == 0 else xs[i], start.x[1]),
+                        (vs if np.ndim(vs) == 0 else vs[i], start.v[1]))
+            self._x[i], self._v[i] = one.draw(self.sub_rng(i))
+        self._k[mask] = 0
+        self._ended[mask] = False
 
     def _info(self, V: np.ndarray, mask: np.ndarray | None = None) -> dict:
         """Info of every sub-environment (``mask``: only these; the others zero, masked)."""
@@ -181,18 +244,25 @@ class CartPositionVectorEnv(VectorEnv):
         self._ended[mask] = False
 
     # ------------------------------------------------------------------ API
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         """Reset every sub-environment (or those of ``options["reset_mask"]``).
+
+        Parameters
+        ----------
+        seed : int, list of int or None
+            ``s`` seeds sub-environment ``i`` with ``s + i``; a list of ``num_envs`` seeds
+            (or ``None`` entries) seeds each sub-environment reset with its own.
+        options : dict or None
+            ``x0``, ``v0`` (numbers or arrays of shape ``(num_envs,)``), ``x0_range``,
+            ``v0_range`` (``(low, high)``), ``reset_mask``.
 
         Returns
         -------
         observations, info
             Observations of all sub-environments, and the info of those reset (masked).
         """
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int,
-                                                                                 np.integer))):
-            raise ConfigError(f"seed must be an integer or None, got {seed!r}")
-        super().reset(seed=None if seed is None else int(seed))
+        if options is not None and not isinstance(options, dict):
+            raise ConfigError(f"reset options must be a dict, got {options!r}")
         opts = dict(options or {})
         mask = opts.pop("reset_mask", None)
         if mask is None:
@@ -202,12 +272,13 @@ class CartPositionVectorEnv(VectorEnv):
             if mask.shape != (self.num_envs,) or mask.dtype != np.bool_ or not mask.any():
                 raise ConfigError(f"reset_mask must be a bool array of shape "
                                   f"({self.num_envs},) with a True entry, got {mask!r}")
-        x0, v0 = self.settings.start(opts if opts else None)
-        for name, value in (("x0", x0), ("v0", v0)):
+        start = self.settings.start(opts if opts else None)
+        for name, (value, _) in (("x0", start.x), ("v0", start.v)):
             if np.ndim(value) and np.shape(value) != (self.num_envs,):
                 raise ConfigError(f"reset option {name} must be a number or an array of "
                                   f"shape ({self.num_envs},), got shape {np.shape(value)}")
-        self._restart(mask, x0, v0)
+        self._seed(seed, mask)
+        self._place(mask, start)
         return self._obs(), self._info(np.zeros(self.num_envs), mask)
 
     def step(self, actions):
@@ -235,7 +306,7 @@ class CartPositionVectorEnv(VectorEnv):
         self._x, self._v = x, v
         self._k = self._k + 1
         if restart is not None:
-            self._restart(restart, p.x0, p.v0)
+            self._place(restart, self._default_start)
         terminated = (self._x < p.x_min) | (self._x > p.x_max)
         truncated = np.zeros(self.num_envs, dtype=bool)
         if s.horizon is not None:
@@ -253,7 +324,7 @@ class CartPositionVectorEnv(VectorEnv):
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"] = self._info(V, done)
             info["_final_info"] = done.copy()
-            self._restart(done, p.x0, p.v0)
+            self._place(done, self._default_start)
             start = self._info(np.zeros(self.num_envs), done)
             for key in INFO_KEYS:
                 info[key] = np.where(done, start[key], info[key])

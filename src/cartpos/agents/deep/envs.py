@@ -4,44 +4,19 @@
 records its episodes; :func:`make_vec_env` is ``n_envs`` carts as one native vector env
 (:class:`cartpos.vector_env.CartPositionVectorEnv`) behind stable-baselines3's ``VecEnv``
 API (:class:`cartpos.agents.deep.vecenv.CartposVecEnv`). Per environment both give the same
-observations, rewards and episode ends, to the bit.
+observations, rewards and episode ends, to the bit. :class:`ObservationScaler` lives in
+:mod:`cartpos.agents.deep.scaling` (re-exported here), which both modules import: ``vecenv``
+no longer imports this module, so the two form no import circle.
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
-import numpy as np
 
 from cartpos.agents.deep.config import DeepConfig
+from cartpos.agents.deep.scaling import ObservationScaler
 
-
-class ObservationScaler:
-    """The affine map from the env's observation (m, m/s) to the networks' input.
-
-    ``(x - r) / L`` and ``v dt / L`` with ``L = x_max - x_min``, from the *training* cart
-    (so an agent evaluated on another cart sees the same map), or the identity. Works on one
-    observation ``(n,)`` or a batch ``(N, n)``.
-    """
-
-    def __init__(self, config: DeepConfig) -> None:
-        n = 1 if config.observation == "position" else 2
-        span = config.x_max - config.x_min
-        if config.scale_observations:
-            self.center = np.array([config.target, 0.0][:n])
-            self.scale = np.array([span, span / config.dt][:n])
-        else:
-            self.center = np.zeros(n)
-            self.scale = np.ones(n)
-        self.n = n
-
-    def __call__(self, obs) -> np.ndarray:
-        """Scaled ``float32`` observation(s)."""
-        return ((np.asarray(obs, dtype=np.float64) - self.center) / self.scale).astype(
-            np.float32)
-
-    def space(self) -> gym.spaces.Box:
-        """The networks' observation space: an unbounded ``float32`` Box of length ``n``."""
-        return gym.spaces.Box(-np.inf, np.inf, (self.n,), np.float32)
+__all__ = ["ObservationScaler", "make_env", "make_vec_env"]
 
 
 class _ScaledObservation(gym.ObservationWrapper):

@@ -1,12 +1,17 @@
 """stable-baselines3's ``VecEnv`` API over the native vector env (needs the ``deep`` extra).
 
-:class:`CartposVecEnv` steps ``n_envs`` carts as one
+:class:`CartposVecEnv` is built from a :class:`~cartpos.agents.deep.config.DeepConfig`, from
+an existing :class:`~cartpos.vector_env.CartPositionVectorEnv` (in ``SAME_STEP`` mode), or
+from the environment's keyword arguments, and steps its carts as one
 :class:`cartpos.vector_env.CartPositionVectorEnv` in Gymnasium's ``SAME_STEP`` autoreset
 mode, which is SB3's convention: an ended environment is reset within the step, its last
 observation goes to ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]``
 says whether the episode was cut by the horizon rather than by leaving the track. Rewards are
 ``float32``, as in SB3's ``DummyVecEnv``; with ``n_envs = 1`` training on it gives the same
-model, to the bit, as SB3 on :func:`cartpos.agents.deep.envs.make_env`.
+model, to the bit, as SB3 on :func:`cartpos.agents.deep.envs.make_env`. ``infos[i]`` also
+holds the single environment's ``velocity`` (m/s), ``voltage`` (V), ``time`` (s) and
+``step`` of the step (for an ended episode, of its last step); ``reset_infos[i]`` the info
+of the reset that autoreset made.
 """
 
 from __future__ import annotations
@@ -19,12 +24,47 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from cartpos.agents.deep.config import DeepConfig
-from cartpos.agents.deep.envs import ObservationScaler
-from cartpos.vector_env import CartPositionVectorEnv
+from cartpos.agents.deep.scaling import ObservationScaler
+from cartpos.env import MAX_EPISODE_STEPS
+from cartpos.errors import ConfigError
+from cartpos.vector_env import INFO_KEYS, CartPositionVectorEnv
+
+
+class _EnvScaler:
+    """:mod:`cartpos.wrappers`' observation scaling (or the identity) for the adapter."""
+
+    def __init__(self, venv: CartPositionVectorEnv, scale: bool) -> None:
+        from cartpos.wrappers import _Scaler
+
+        self.inner = _Scaler(venv.settings) if scale else None
+        self.box = venv.single_observation_space
+        self.n = venv.settings.n_obs
+
+    def __call__(self, obs) -> np.ndarray:
+        return np.asarray(obs) if self.inner is None else self.inner(obs)
+
+    def space(self):
+        return self.box if self.inner is None else self.inner.space(self.box)
 
 
 class CartposVecEnv(VecEnv):
-    """``config.n_envs`` cart environments of ``config`` for SB3, with scaled observations.
+    """Cart environments for SB3: from a config, a vector env or the env's arguments.
+
+    Parameters
+    ----------
+    source : DeepConfig or CartPositionVectorEnv or None
+        A :class:`DeepConfig` (its ``n_envs`` carts, its observation scaling, its horizon);
+        a native vector env in ``SAME_STEP`` autoreset mode (used as it is); or ``None``:
+        build ``CartPositionVectorEnv(num_envs, autoreset_mode=SAME_STEP, **env_kwargs)``
+        with the spec's 50-step limit unless ``max_episode_steps`` is given.
+    num_envs : int
+        Number of environments when ``source`` is ``None`` (default 1).
+    scale_observations : bool
+        With a vector env or keyword arguments: feed SB3 :mod:`cartpos.wrappers`' scaled
+        observations (``(x - r) / L``, ``v dt / L``, in the env's dtype) instead of raw ones
+        (default False). A config brings its own ``scale_observations``.
+    **env_kwargs
+        The environment's keyword arguments (``source`` ``None`` only).
 
     Attributes
     ----------
@@ -33,15 +73,55 @@ class CartposVecEnv(VecEnv):
     returns, lengths : list
         Return and length of every finished episode, in the order they finished (by
         environment index within a step): the learning curve.
+
+    Raises
+    ------
+    ConfigError
+        For a vector env not in ``SAME_STEP`` mode, keyword arguments beside a config or a
+        vector env, or a bad environment argument.
+
+    Examples
+    --------
+    >>> from cartpos.agents.deep.vecenv import CartposVecEnv
+    >>> env = CartposVecEnv(num_envs=4, reward="sparse", observation="position-velocity",
+    ...                     dtype="float32", scale_observations=True)
+    >>> env.reset().shape, env.observation_space.dtype.name
+    ((4, 2), 'float32')
     """
 
-    def __init__(self, config: DeepConfig) -> None:
-        self.venv = CartPositionVectorEnv(num_envs=config.n_envs,
-                                          autoreset_mode=AutoresetMode.SAME_STEP,
-                                          **config.env_kwargs())
-        self.scaler = ObservationScaler(config)
+    def __init__(self, source: DeepConfig | CartPositionVectorEnv | None = None, *,
+                 num_envs: int = 1, scale_observations: bool = False,
+                 **env_kwargs: Any) -> None:
+        if isinstance(source, DeepConfig):
+            if env_kwargs:
+                raise ConfigError(f"CartposVecEnv takes a DeepConfig or environment "
+                                  f"arguments, not both; got {sorted(env_kwargs)}")
+            venv = CartPositionVectorEnv(num_envs=source.n_envs,
+                                         autoreset_mode=AutoresetMode.SAME_STEP,
+                                         **source.env_kwargs())
+            scaler: Any = ObservationScaler(source)
+        elif isinstance(source, CartPositionVectorEnv):
+            if env_kwargs:
+                raise ConfigError(f"CartposVecEnv takes a vector env or environment "
+                                  f"arguments, not both; got {sorted(env_kwargs)}")
+            if source.autoreset_mode is not AutoresetMode.SAME_STEP:
+                raise ConfigError(f"CartposVecEnv needs a vector env in SAME_STEP autoreset "
+                                  f"mode (SB3's convention), got {source.autoreset_mode}")
+            venv = source
+            scaler = _EnvScaler(venv, scale_observations)
+        elif source is None:
+            env_kwargs.setdefault("max_episode_steps", MAX_EPISODE_STEPS)
+            venv = CartPositionVectorEnv(num_envs=num_envs,
+                                         autoreset_mode=AutoresetMode.SAME_STEP,
+                                         **env_kwargs)
+            scaler = _EnvScaler(venv, scale_observations)
+        else:
+            raise ConfigError(f"CartposVecEnv takes a DeepConfig, a CartPositionVectorEnv or "
+                              f"None, got {source!r}")
+        self.venv = venv
+        self.scaler = scaler
         self.render_mode = None
-        super().__init__(config.n_envs, self.scaler.space(), self.venv.single_action_space)
+        super().__init__(venv.num_envs, self.scaler.space(), self.venv.single_action_space)
         self.returns: list[float] = []
         self.lengths: list[int] = []
         self._ret = np.zeros(self.num_envs)
@@ -51,7 +131,9 @@ class CartposVecEnv(VecEnv):
     def reset(self) -> np.ndarray:
         """Reset every environment (with the seed SB3 set, if any); scaled observations."""
         seed = self._seeds[0]
-        obs, _ = self.venv.reset(seed=seed)
+        obs, info = self.venv.reset(seed=seed)
+        self.reset_infos = [{k: info[k][i].item() for k in INFO_KEYS}
+                            for i in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
         self._ret[:] = 0.0
@@ -69,9 +151,13 @@ class CartposVecEnv(VecEnv):
         self._len += 1
         dones = terminated | truncated
         infos: list[dict[str, Any]] = [
-            {"TimeLimit.truncated": bool(truncated[i] and not terminated[i])}
+            {**{k: info[k][i].item() for k in INFO_KEYS},
+             "TimeLimit.truncated": bool(truncated[i] and not terminated[i])}
             for i in range(self.num_envs)]
         for i in np.flatnonzero(dones):
+            final = info["final_info"]
+            infos[i].update({k: final[k][i].item() for k in INFO_KEYS})
+            self.reset_infos[i] = {k: info[k][i].item() for k in INFO_KEYS}
             infos[i]["terminal_observation"] = self.scaler(info["final_obs"][i])
             self.returns.append(float(self._ret[i]))
             self.lengths.append(int(self._len[i]))
