@@ -31,11 +31,11 @@ RECIPES: dict[str, dict[str, Any]] = {
     "sb3-dqn": {
         "env": {"x0_range": None},
         "algo": {"gamma": 0.9, "learning_rate": 1e-3, "buffer_size": 50_000,
-                 "learning_starts": 500, "batch_size": 64, "train_freq": 1,
+                 "learning_starts": 1000, "batch_size": 64, "train_freq": 4,
                  "gradient_steps": 1, "target_update_interval": 250,
-                 "exploration_fraction": 0.3, "exploration_final_eps": 0.02,
+                 "exploration_fraction": 0.2, "exploration_final_eps": 0.02,
                  "policy_kwargs": {"net_arch": [64, 64]}},
-        "steps": 20_000,
+        "steps": 50_000,
     },
     "sb3-ppo": {
         "env": {"x0_range": (-10.0, 20.0)},
@@ -162,6 +162,44 @@ def table(summ: dict, best: float) -> str:
     return "\n".join(lines)
 
 
+def settings_table(recipes: dict) -> str:
+    """The recipes as a Markdown table: environment arguments, settings, budget."""
+    lines = ["| algorithm | environment (beyond R3, euler) | settings (others: the library's "
+             "defaults) | budget |", "|---|---|---|---|"]
+    for name, r in recipes.items():
+        env = ", ".join(f"`{k}={tuple(v) if isinstance(v, list) else v}`"
+                        for k, v in r["env"].items() if v is not None) or "fixed start (rest at 0)"
+        algo = dict(r["algo"])
+        if "n_envs" in r:
+            algo = {"n_envs": r["n_envs"], **algo}
+        settings = ", ".join(f"`{k}={v}`" for k, v in algo.items())
+        lines.append(f"| {name} | {env} | {settings} | {r['steps']} steps |")
+    return "\n".join(lines)
+
+
+def machine_line(data: dict) -> str:
+    """One line naming the machine and the load of a results file."""
+    loads = [r[k] for r in data["runs"] for k in ("load_before", "load_after")]
+    return (f"Measured on {data['cores']} cores shared with other work (load average "
+            f"{min(loads):.1f} to {max(loads):.1f}, sampled before and after each run), "
+            f"torch {data.get('torch', '?')}, stable-baselines3 {data.get('sb3', '?')}, "
+            f"one torch thread per run; {data.get('parallel', 1)} run(s) at a time.")
+
+
+def fill_doc(doc: Path, data: dict) -> str:
+    """``doc`` with its settings, results and machine blocks rebuilt from ``data``."""
+    import re
+
+    text = doc.read_text(encoding="utf-8")
+    blocks = {"settings": settings_table(data["recipes"]),
+              "results": table(summary(data["runs"], data["optimum"]), data["optimum"]),
+              "machine": machine_line(data)}
+    for name, body in blocks.items():
+        text = re.sub(rf"(<!-- {name}: [^>]*-->\n).*?(\n<!-- /{name} -->)",
+                      lambda m, body=body: m.group(1) + body + m.group(2), text, flags=re.S)
+    return text
+
+
 def _value(text: str) -> Any:
     try:
         return json.loads(text)
@@ -179,10 +217,36 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="NAME.KEY=VALUE",
                         help="override a recipe setting, e.g. sb3-ppo.algo.ent_coef=0.01")
     parser.add_argument("--out", type=Path, default=None, help="write the runs as JSON here")
+    parser.add_argument("--parallel", type=int, default=1,
+                        help="how many benchmark processes ran at once (recorded; default 1)")
+    parser.add_argument("--merge", type=Path, nargs="+", default=None, metavar="JSON",
+                        help="merge these results files into --out instead of running")
+    parser.add_argument("--doc", type=Path, default=None, metavar="MD",
+                        help="rebuild this page's settings/results/machine blocks from --out")
     args = parser.parse_args(argv)
     import cartpos  # noqa: F401  (registers the environments)
     from cartpos.io import write_json
 
+    if args.merge:
+        parts = [json.loads(p.read_text(encoding="utf-8")) for p in args.merge]
+        import stable_baselines3
+        import torch
+
+        data = {**parts[0], "recipes": {}, "runs": [], "parallel": args.parallel,
+                "torch": torch.__version__, "sb3": stable_baselines3.__version__}
+        for part in parts:
+            data["recipes"].update(part["recipes"])
+            data["runs"].extend(part["runs"])
+        data["summary"] = summary(data["runs"], data["optimum"])
+        write_json(args.out, data)
+        print(table(data["summary"], data["optimum"]))
+    if args.doc is not None:
+        data = json.loads(args.out.read_text(encoding="utf-8"))
+        from cartpos.io import write_text
+
+        write_text(args.doc, fill_doc(args.doc, data))
+    if args.merge or args.doc is not None:
+        return 0
     recipes = json.loads(json.dumps(RECIPES))
     for item in args.set:
         path, _, value = item.partition("=")
@@ -207,8 +271,13 @@ def main(argv: list[str] | None = None) -> int:
     summ = summary(rows, best)
     print(table(summ, best))
     if args.out is not None:
+        import stable_baselines3
+        import torch
+
         write_json(args.out, {"optimum": best, "recipes": {n: recipes[n] for n in names},
-                              "runs": rows, "summary": summ, "cores": os.cpu_count()})
+                              "runs": rows, "summary": summ, "cores": os.cpu_count(),
+                              "torch": torch.__version__, "sb3": stable_baselines3.__version__,
+                              "parallel": args.parallel})
     return 0
 
 

@@ -312,7 +312,8 @@ def test_docstring_examples_run():
 
     import cartpos.env
     import cartpos.vector_env
+    import cartpos.wrappers
 
-    for module in (cartpos.env, cartpos.vector_env):
+    for module in (cartpos.env, cartpos.vector_env, cartpos.wrappers):
         result = doctest.testmod(module)
         assert result.attempted > 0 and result.failed == 0, module

@@ -144,6 +144,7 @@ class CartPositionVectorEnv(VectorEnv):
         self._dtype = s.obs_dtype
         self._default_start = s.start(None)
         self._rngs: list[np.random.Generator | None] = [None] * n
+        self._rng_seeds: list[int | None] = [None] * n
         s.warn_hidden_velocity()
 
     # ------------------------------------------------------------------ helpers
@@ -153,10 +154,14 @@ class CartPositionVectorEnv(VectorEnv):
         return np.stack([self._x, self._v], axis=1).astype(self._dtype, copy=False)
 
     def sub_rng(self, i: int) -> np.random.Generator:
-        """The generator of sub-environment ``i`` (created unseeded on first use)."""
+        """The generator of sub-environment ``i``, created on first use from its seed.
+
+        Lazily, so that seeding thousands of fixed-start sub-environments costs nothing;
+        unseeded, it is seeded from fresh entropy, as a single environment's.
+        """
         rng = self._rngs[i]
         if rng is None:
-            rng, _ = seeding.np_random()
+            rng, _ = seeding.np_random(self._rng_seeds[i])
             self._rngs[i] = rng
         return rng
 
@@ -182,7 +187,7 @@ class CartPositionVectorEnv(VectorEnv):
             seeds = [int(seed) + i for i in range(n)]
         for i in np.flatnonzero(mask):
             if seeds[i] is not None:
-                self._rngs[i], _ = seeding.np_random(int(seeds[i]))
+                self._rngs[i], self._rng_seeds[i] = None, int(seeds[i])
 
     def _place(self, mask: np.ndarray, start: Start) -> None:
         """Restart the sub-environments of ``mask`` at ``start`` (drawn per sub-environment)."""
