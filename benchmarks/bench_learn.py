@@ -40,15 +40,15 @@ RECIPES: dict[str, dict[str, Any]] = {
     "sb3-ppo": {
         "env": {"x0_range": (-10.0, 20.0)},
         "n_envs": 8,
-        "algo": {"gamma": 0.9, "learning_rate": 1e-3, "n_steps": 128, "batch_size": 256,
+        "algo": {"gamma": 0.8, "learning_rate": 1e-3, "n_steps": 128, "batch_size": 256,
                  "n_epochs": 10, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
                  "policy_kwargs": {"net_arch": [64, 64]}},
         "steps": 50_000,
     },
     "cleanrl-ppo": {
         "env": {"x0_range": (-10.0, 20.0)},
-        "algo": {"gamma": 0.9, "learning_rate": 1e-3, "num_envs": 8, "num_steps": 128,
-                 "num_minibatches": 4, "update_epochs": 10},
+        "algo": {"gamma": 0.8, "learning_rate": 1e-3, "anneal_lr": False, "clip_vloss": False,
+                 "num_envs": 8, "num_steps": 128, "num_minibatches": 4, "update_epochs": 10},
         "steps": 50_000,
     },
 }

@@ -65,6 +65,8 @@ class Args:
     """Passes over each rollout."""
     clip_coef: float = 0.2
     """PPO's clipping parameter."""
+    clip_vloss: bool = True
+    """Clip the value loss as the policy's (CleanRL's default)."""
     ent_coef: float = 0.0
     """Entropy bonus coefficient."""
     vf_coef: float = 0.5
@@ -203,10 +205,12 @@ def train(args: Args) -> dict:
                     a = (a - a.mean()) / (a.std() + 1e-8)
                     pg = torch.max(-a * ratio,
                                    -a * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef))
-                    v_clip = b_val[mb] + (value - b_val[mb]).clamp(-args.clip_coef,
-                                                                   args.clip_coef)
-                    v_loss = 0.5 * torch.max((value - b_ret[mb]) ** 2,
-                                             (v_clip - b_ret[mb]) ** 2).mean()
+                    v_loss = (value - b_ret[mb]) ** 2
+                    if args.clip_vloss:
+                        v_clip = b_val[mb] + (value - b_val[mb]).clamp(-args.clip_coef,
+                                                                       args.clip_coef)
+                        v_loss = torch.max(v_loss, (v_clip - b_ret[mb]) ** 2)
+                    v_loss = 0.5 * v_loss.mean()
                     loss = pg.mean() - args.ent_coef * entropy.mean() + args.vf_coef * v_loss
                     opt.zero_grad()
                     loss.backward()

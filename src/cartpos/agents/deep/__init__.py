@@ -15,8 +15,9 @@ Modules
 -------
 :mod:`~cartpos.agents.deep.config`
     :class:`DeepConfig`, the algorithms and their defaults.
-:mod:`~cartpos.agents.deep.envs`, :mod:`~cartpos.agents.deep.vecenv`
-    Observation scaling, the single training env, the SB3 adapter of the vector env.
+:mod:`~.scaling`, :mod:`~.envs`, :mod:`~.vecenv`
+    Observation scaling, the single training env, the SB3 adapter of the vector env (built
+    from a config, a vector env or the env's arguments).
 :mod:`~cartpos.agents.deep.train`
     :func:`train_deep`, :class:`DeepResult`, :class:`DeepPolicy`, :func:`random_baseline`.
 :mod:`~cartpos.agents.deep.study`
