@@ -156,9 +156,14 @@ def table(summ: dict, best: float) -> str:
         lines.append(
             f"| {name} | {s['steps']} | {len(seeds)} ({seeds[0]}-{seeds[-1]}) | "
             f"{s['median']:.0f} [{s['ci_low']:.0f}, {s['ci_high']:.0f}] | "
-            f"{100 * s['share_of_optimum']:.0f}% of {best:.0f} | "
+            f"{100 * s['share_of_optimum']:.1f}% of {best:.0f} | "
             f"{s['seeds_at_90pct']}/{len(seeds)} | {s['wall_s_median']:.0f} s "
             f"(load {s['load_min']:.1f}-{s['load_max']:.1f}) |")
+    hit = [n for n, s in summ.items() if s["median"] >= 0.9 * best]
+    miss = [n for n in summ if n not in hit]
+    lines.append("")
+    lines.append(f"Median return at or above 90% of the optimum ({0.9 * best:g}): "
+                 f"{', '.join(hit) or 'none'}; below it: {', '.join(miss) or 'none'}.")
     return "\n".join(lines)
 
 
@@ -183,7 +188,7 @@ def machine_line(data: dict) -> str:
     return (f"Measured on {data['cores']} cores shared with other work (load average "
             f"{min(loads):.1f} to {max(loads):.1f}, sampled before and after each run), "
             f"torch {data.get('torch', '?')}, stable-baselines3 {data.get('sb3', '?')}, "
-            f"one torch thread per run; {data.get('parallel', 1)} run(s) at a time.")
+            f"one torch thread per run, up to {data.get('parallel', 1)} runs at a time.")
 
 
 def fill_doc(doc: Path, data: dict) -> str:

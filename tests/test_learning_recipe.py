@@ -1,0 +1,76 @@
+"""The learning recipe: docs/learning.md quotes bench_learn's settings and results (issue 21)."""
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import bench_learn  # noqa: E402
+import cleanrl_ppo  # noqa: E402
+
+DOC = ROOT / "docs" / "learning.md"
+RESULTS = ROOT / "benchmarks" / "results" / "bench_learn.json"
+
+
+def block(name: str) -> str:
+    text = DOC.read_text(encoding="utf-8")
+    m = re.search(rf"<!-- {name}: [^>]*-->\n(.*?)\n<!-- /{name} -->", text, re.S)
+    assert m, name
+    return m.group(1)
+
+
+def test_doc_quotes_the_benchmarked_settings():
+    data = json.loads(RESULTS.read_text(encoding="utf-8"))
+    assert block("settings") == bench_learn.settings_table(data["recipes"])
+    assert block("machine") == bench_learn.machine_line(data)
+    assert data["recipes"] == json.loads(json.dumps(bench_learn.RECIPES))
+
+
+def test_doc_quotes_the_committed_results():
+    data = json.loads(RESULTS.read_text(encoding="utf-8"))
+    assert data["recipes"] == json.loads(json.dumps(bench_learn.RECIPES))
+    summ = bench_learn.summary(data["runs"], data["optimum"])
+    assert block("results") == bench_learn.table(summ, data["optimum"])
+    assert data["optimum"] == 230.0
+    for name, s in summ.items():
+        assert len(s["seeds"]) >= 5 and s["steps"] <= 50_176, name
+
+
+def _literal(value) -> str:
+    return "1e-3" if value == 1e-3 else str(value)
+
+
+@pytest.mark.parametrize("name,skip", [
+    ("sb3-dqn", {"buffer_size", "batch_size", "gradient_steps"}),  # SB3's defaults
+    ("sb3-ppo", {"n_epochs", "gae_lambda", "clip_range", "ent_coef"}),
+])
+def test_doc_recipe_code_uses_the_recipe_settings(name, skip):
+    text = DOC.read_text(encoding="utf-8")
+    recipe = bench_learn.RECIPES[name]
+    for key, value in recipe["algo"].items():
+        if key not in skip and key != "policy_kwargs":
+            assert f"{key}={_literal(value)}" in text, (name, key)
+    assert "n_envs=8" in text and recipe.get("n_envs", 8) == 8
+    if recipe["env"].get("x0_range"):
+        lo, hi = recipe["env"]["x0_range"]
+        assert f"x0_range=({lo:g}, {hi:g})" in text
+
+
+@pytest.mark.deep
+@pytest.mark.slow
+def test_bench_learn_and_cleanrl_run_on_a_tiny_budget(tmp_path, capsys):
+    out = tmp_path / "learn.json"
+    assert bench_learn.main(["--algos", "sb3-ppo,cleanrl-ppo", "--seeds", "0:1", "--steps",
+                             "1024", "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert [r["algo"] for r in data["runs"]] == ["sb3-ppo", "cleanrl-ppo"]
+    assert all(0.0 <= r["greedy_return"] <= data["optimum"] for r in data["runs"])
+    assert "| sb3-ppo | 1024 | 1 (0-0) |" in capsys.readouterr().out
+    one = cleanrl_ppo.train(cleanrl_ppo.Args(total_timesteps=512, num_envs=4, num_steps=64))
+    two = cleanrl_ppo.train(cleanrl_ppo.Args(total_timesteps=512, num_envs=4, num_steps=64))
+    assert one["steps"] == 512 and one["greedy_return"] == two["greedy_return"]
