@@ -14,7 +14,7 @@ import bench_learn  # noqa: E402
 import cleanrl_ppo  # noqa: E402
 
 DOC = ROOT / "docs" / "learning.md"
-RESULTS = ROOT / "benchmarks" / "results" / "bench_learn.json"
+RESULTS = ROOT / "benchmarks" / "bench_learn.json"
 
 
 def block(name: str) -> str:
