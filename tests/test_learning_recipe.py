@@ -46,7 +46,7 @@ def _literal(value) -> str:
 
 
 @pytest.mark.parametrize("name,skip", [
-    ("sb3-dqn", {"buffer_size", "batch_size", "gradient_steps"}),  # SB3's defaults
+    ("sb3-dqn", {"gradient_steps"}),  # SB3's defaults
     ("sb3-ppo", {"n_epochs", "gae_lambda", "clip_range", "ent_coef"}),
 ])
 def test_doc_recipe_code_uses_the_recipe_settings(name, skip):
@@ -74,3 +74,20 @@ def test_bench_learn_and_cleanrl_run_on_a_tiny_budget(tmp_path, capsys):
     one = cleanrl_ppo.train(cleanrl_ppo.Args(total_timesteps=512, num_envs=4, num_steps=64))
     two = cleanrl_ppo.train(cleanrl_ppo.Args(total_timesteps=512, num_envs=4, num_steps=64))
     assert one["steps"] == 512 and one["greedy_return"] == two["greedy_return"]
+
+
+@pytest.mark.deep
+@pytest.mark.slow
+def test_doc_recipe_snippet_runs_on_a_tiny_budget():
+    import torch
+
+    code = re.search(r"```python\n(.*?)```", DOC.read_text(encoding="utf-8"), re.S).group(1)
+    assert code.count("total_timesteps=50_000") == 2
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        scope: dict = {}
+        exec(code.replace("50_000", "1024"), scope)
+    finally:
+        torch.set_num_threads(threads)
+    assert scope["dqn"].num_timesteps == scope["ppo"].num_timesteps == 1024
