@@ -182,7 +182,7 @@ def run_time(results: Path) -> str:
             f"{timing['cores']} cores ({', '.join(parts)}{seen}){memory}.{compile_note()}")
 
 
-COMPILE_TIMES = ROOT / "benchmarks" / "results" / "compile.json"
+COMPILE_TIMES = ROOT / "benchmarks" / "compile.json"
 """The last output of ``python benchmarks/bench_compile.py --json``."""
 
 
@@ -383,7 +383,7 @@ def control_finding(report: dict[str, str], settled) -> str:
     return text
 
 
-INSTALL_SIZES = ROOT / "benchmarks" / "results" / "install_sizes.json"
+INSTALL_SIZES = ROOT / "benchmarks" / "install_sizes.json"
 """The last output of ``python benchmarks/install_size.py --json``, behind the README's block."""
 
 
