@@ -25,7 +25,7 @@ from numba.extending import intrinsic
 
 from cartpos import dynamics, finite, rewards
 from cartpos.agents import keying
-from cartpos.rewards import builtin, program
+from cartpos.rewards import builtin, libm, program
 
 _JITTED: dict[tuple[int, bool], tuple[types.FunctionType, object]] = {}
 
@@ -47,6 +47,8 @@ def jit_same(fn: types.FunctionType, *, cache: bool = True):
         g = glb.get(name)
         if isinstance(g, types.FunctionType):
             glb[name] = jit_same(g, cache=cache)
+        elif libm.is_libm(g):
+            glb[name] = external(g)
     clone = types.FunctionType(fn.__code__, glb, fn.__name__, fn.__defaults__, fn.__closure__)
     clone.__module__ = fn.__module__
     clone.__qualname__ = fn.__qualname__
@@ -57,6 +59,16 @@ def jit_same(fn: types.FunctionType, *, cache: bool = True):
     jitted = numba.njit(cache=cache, **options)(clone)
     _JITTED[key] = (fn, jitted)
     return jitted
+
+
+def external(fn):
+    """The numba external function of a C library function bound in :mod:`cartpos.rewards.libm`.
+
+    The compiled code calls the symbol by name (resolved when it is loaded, so it can be
+    cached), the very function the reference calls through ctypes.
+    """
+    sig = nbtypes.float64(*([nbtypes.float64] * len(fn.argtypes)))
+    return nbtypes.ExternalFunction(fn.__name__, sig)
 
 
 advance = jit_same(dynamics.advance)
@@ -88,6 +100,6 @@ def float_bits(typingctx, x):
 def physics_fingerprint() -> str:
     """SHA-256 of the sources the compiled kernels embed (dynamics, rewards, keying, checks)."""
     h = hashlib.sha256()
-    for mod in (dynamics, keying, finite, builtin, program):
+    for mod in (dynamics, keying, finite, builtin, program, libm):
         h.update(inspect.getsource(mod).encode("utf-8"))
     return h.hexdigest()

@@ -4,14 +4,18 @@ A reward expression is a Python expression over the transition names ``x, v, V, 
 v_next, r, dt`` (see :data:`cartpos.rewards.TRANSITION_ARGS`), for example
 ``-(x_next - r)**2 - 0.1*V**2``. Allowed:
 
-* numbers (``int`` or ``float`` literals; all arithmetic is in double precision);
+* numbers (``int`` or ``float`` literals; all arithmetic is in double precision), and the
+  constants ``pi`` and ``e``;
 * the seven names;
 * ``+ - * / **``, unary ``-`` and ``+``;
 * ``abs(a)``, ``min(a, b, ...)``, ``max(a, b, ...)``;
+* ``exp, log, log1p, expm1, sqrt, tanh, sin, cos, floor, ceil, sign`` of one argument,
+  ``atan2(y, x)``, ``hypot(a, b)`` and ``clip(a, lo, hi)``;
 * comparisons ``< <= > >= == !=`` (chains allowed), giving 1.0 or 0.0;
 * ``a if c else b``, ``and``, ``or``, ``not`` (Python's truth rule: 0.0 is false).
 
-Nothing else: no other names, calls, attributes, indexing, strings, ``%`` or ``//``. The text is
+Nothing else: no other names, calls, attributes, indexing, strings, ``%`` or ``//``; at most
+:data:`MAX_DEPTH` levels of nesting. The text is
 never evaluated by Python: :func:`compile_expression` walks the checked tree and emits a
 :class:`~cartpos.rewards.program.Program` (constant sub-expressions folded with the program's
 own operations), which both engines run with the same interpreter. :func:`canonical_expression`
@@ -37,11 +41,17 @@ MAX_LENGTH = 2000
 MAX_INSTRUCTIONS = 1000
 """Most instructions a compiled expression may have."""
 
+MAX_DEPTH = 100
+"""Deepest nesting of operations accepted (``not not ... x`` counts one level per ``not``)."""
+
 _BINOPS = {ast.Add: P.OP_ADD, ast.Sub: P.OP_SUB, ast.Mult: P.OP_MUL, ast.Div: P.OP_DIV,
            ast.Pow: P.OP_POW}
 _CMPOPS = {ast.Lt: P.OP_LT, ast.LtE: P.OP_LE, ast.Gt: P.OP_GT, ast.GtE: P.OP_GE,
            ast.Eq: P.OP_EQ, ast.NotEq: P.OP_NE}
-_FUNCS = {"abs": P.OP_ABS, "min": P.OP_MIN, "max": P.OP_MAX}
+_FUNCS = {**{name: op for name, (op, _) in P.FUNCTION_OPS.items()}, "min": P.OP_MIN,
+          "max": P.OP_MAX}
+_ARITY = {name: n for name, (_, n) in P.FUNCTION_OPS.items()}
+_FUNC_NAMES = ", ".join(_FUNCS)
 _SYMBOLS = {ast.Mod: "%", ast.FloorDiv: "//", ast.MatMult: "@", ast.BitAnd: "&",
             ast.BitOr: "|", ast.BitXor: "^", ast.LShift: "<<", ast.RShift: ">>",
             ast.Invert: "~", ast.Is: "is", ast.IsNot: "is not", ast.In: "in",
@@ -53,8 +63,8 @@ _NODES = {ast.Attribute: "attribute access", ast.Subscript: "indexing", ast.Lamb
           ast.DictComp: "a comprehension", ast.GeneratorExp: "a generator",
           ast.Starred: "unpacking (*)", ast.Await: "await", ast.Yield: "yield",
           ast.YieldFrom: "yield", ast.Slice: "slicing"}
-_ALLOWED = "numbers, x, v, V, x_next, v_next, r, dt, + - * / **, abs, min, max, " \
-           "comparisons, and/or/not, a if c else b"
+_ALLOWED = "numbers, pi, e, the names, + - * / **, the functions, comparisons, and/or/not, " \
+           "a if c else b"
 
 
 class _Refused(Exception):
@@ -78,12 +88,44 @@ def _where(text: str, node: ast.AST | None) -> str:
     return f" at {place} ({segment!r})" if segment else f" at {place}"
 
 
-def _fail(text: str, problem: str, node: ast.AST | None = None) -> ConfigError:
-    return ConfigError(f"bad reward expression {text!r}{_where(text, node)}: {problem}")
+def _fail(text: str, problem: str, node: ast.AST | None = None,
+          what: str = "reward expression") -> ConfigError:
+    return ConfigError(f"bad {what} {text!r}{_where(text, node)}: {problem}")
 
 
-def parse_expression(text: str) -> ast.Expression:
+def _too_deep(text: str, what: str) -> ConfigError:
+    short = text if len(text) <= 60 else text[:60] + "..."
+    return ConfigError(f"bad {what} {short!r}: nested too deeply (at most {MAX_DEPTH} levels)")
+
+
+def _depth(tree: ast.AST) -> int:
+    """Deepest nesting of expression nodes below ``tree`` (iteratively: no recursion)."""
+    deepest = 0
+    stack = [(tree, 0)]
+    while stack:
+        node, d = stack.pop()
+        deepest = max(deepest, d)
+        if deepest > MAX_DEPTH:
+            return deepest
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.expr):
+                stack.append((child, d + 1))
+    return deepest
+
+
+def parse_expression(text: str, names: tuple[str, ...] = NAMES,
+                     what: str = "reward expression") -> ast.Expression:
     """Parse ``text`` and check every node against the whitelist.
+
+    Parameters
+    ----------
+    text : str
+        The expression.
+    names : tuple of str
+        The transition names it may use (a subset of :data:`NAMES`; a potential uses
+        ``x, v, r``).
+    what : str
+        What the expression is, for messages.
 
     Raises
     ------
@@ -91,32 +133,43 @@ def parse_expression(text: str) -> ast.Expression:
         One line naming the expression, the problem and its column.
     """
     if not isinstance(text, str):
-        raise ConfigError(f"a reward expression must be a string, got {text!r}")
+        raise ConfigError(f"a {what} must be a string, got {text!r}")
     src = text.strip()
     if not src:
-        raise ConfigError("bad reward expression '': it is empty; give for example "
-                          "'-(x_next - r)**2 - 0.1*V**2'")
+        raise ConfigError(f"bad {what} '': it is empty; give for example "
+                          + ("'-(x_next - r)**2 - 0.1*V**2'" if names == NAMES else
+                             "'-abs(x - r)'"))
     if len(src) > MAX_LENGTH:
-        raise ConfigError(f"bad reward expression of {len(src)} characters: at most "
+        raise ConfigError(f"bad {what} of {len(src)} characters: at most "
                           f"{MAX_LENGTH} are allowed")
     try:
         tree = ast.parse(src, mode="eval")
     except SyntaxError as exc:
         col = f" at column {exc.offset}" if exc.offset else " at the end"
-        raise ConfigError(f"bad reward expression {src!r}{col}: {exc.msg}") from None
+        short = src if len(src) <= 80 else src[:80] + "..."
+        raise ConfigError(f"bad {what} {short!r}{col}: {exc.msg}") from None
     except (RecursionError, MemoryError):
-        raise ConfigError(f"bad reward expression {src[:60]!r}...: too deeply nested") from None
+        raise _too_deep(src, what) from None
+    if _depth(tree.body) > MAX_DEPTH:
+        raise _too_deep(src, what)
     try:
-        _check(tree.body)
+        _check(tree.body, names)
     except _Refused as exc:
-        raise _fail(src, exc.problem, exc.node) from None
-    except RecursionError:
-        raise ConfigError(f"bad reward expression {src[:60]!r}...: too deeply nested") from None
+        raise _fail(src, exc.problem, exc.node, what) from None
     return tree
 
 
-def _check(node: ast.AST) -> None:
+def _check(node: ast.AST, names: tuple[str, ...] = NAMES) -> None:
     """Raise :class:`_Refused` at the first node outside the whitelist (depth first)."""
+    _check_node(node, names)
+    for child in ast.iter_child_nodes(node):
+        if isinstance(child, ast.expr) and not (isinstance(node, ast.Call) and
+                                                child is node.func):
+            _check(child, names)
+
+
+def _check_node(node: ast.AST, names: tuple[str, ...]) -> None:
+    """Raise :class:`_Refused` if ``node`` itself is outside the whitelist."""
     if isinstance(node, ast.Constant):
         if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
             raise _Refused(node, f"only numbers are allowed, not {node.value!r}")
@@ -128,56 +181,50 @@ def _check(node: ast.AST) -> None:
             raise _Refused(node, "number too large for a float")
     elif isinstance(node, ast.Name):
         if node.id in _FUNCS:
-            raise _Refused(node, f"{node.id} is a function: call it, as in {node.id}(x_next)")
-        if node.id not in NAMES:
-            raise _Refused(node, f"unknown name {node.id!r} (allowed names: "
-                                 f"{', '.join(NAMES)})")
+            raise _Refused(node, f"{node.id} is a function: call it, as in {node.id}("
+                                 f"{names[-1] if names != NAMES else 'x_next'})")
+        if node.id not in names and node.id not in P.CONSTANTS:
+            extra = "" if names == NAMES else " (a potential is a function of the state)"
+            raise _Refused(node, f"unknown name {node.id!r}{extra} (allowed names: "
+                                 f"{', '.join(names)}, and the constants pi, e)")
     elif isinstance(node, ast.BinOp):
         if type(node.op) not in _BINOPS:
             raise _Refused(node, f"operator {_SYMBOLS.get(type(node.op), '?')!r} is not "
                                  "allowed (allowed: + - * / **)")
-        _check(node.left)
-        _check(node.right)
     elif isinstance(node, ast.UnaryOp):
         if not isinstance(node.op, (ast.USub, ast.UAdd, ast.Not)):
             raise _Refused(node, f"operator {_SYMBOLS.get(type(node.op), '?')!r} is not "
                                  "allowed (allowed unary: -, +, not)")
-        _check(node.operand)
-    elif isinstance(node, ast.BoolOp):
-        for value in node.values:
-            _check(value)
     elif isinstance(node, ast.Compare):
         for op in node.ops:
             if type(op) not in _CMPOPS:
                 raise _Refused(node, f"comparison {_SYMBOLS.get(type(op), '?')!r} is not "
                                      "allowed (allowed: < <= > >= == !=)")
-        _check(node.left)
-        for value in node.comparators:
-            _check(value)
-    elif isinstance(node, ast.IfExp):
-        _check(node.test)
-        _check(node.body)
-        _check(node.orelse)
     elif isinstance(node, ast.Call):
         name = node.func.id if isinstance(node.func, ast.Name) else None
+        if name in P.CONSTANTS:
+            raise _Refused(node, f"{name} is a constant, not a function")
         if name not in _FUNCS:
-            what = f"function {name!r}" if name else f"calling {ast.unparse(node.func)!r}"
-            raise _Refused(node, f"{what} is not allowed (allowed: abs, min, max)")
+            what = f"unknown function {name!r}" if name else \
+                f"calling {ast.unparse(node.func)!r} is not allowed"
+            raise _Refused(node, f"{what} (allowed: {_FUNC_NAMES})")
         if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
             raise _Refused(node, f"{name}() takes plain arguments only")
-        if name == "abs" and len(node.args) != 1:
-            raise _Refused(node, f"abs() takes 1 argument, got {len(node.args)}")
-        if name != "abs" and len(node.args) < 2:
-            raise _Refused(node, f"{name}() takes at least 2 arguments, got {len(node.args)}")
-        for a in node.args:
-            _check(a)
-    else:
+        n = len(node.args)
+        if name in _ARITY and n != _ARITY[name]:
+            want = _ARITY[name]
+            raise _Refused(node, f"{name}() takes {want} argument{'s' if want > 1 else ''}, "
+                                 f"got {n}")
+        if name not in _ARITY and n < 2:
+            raise _Refused(node, f"{name}() takes at least 2 arguments, got {n}")
+    elif not isinstance(node, (ast.BoolOp, ast.IfExp)):
         what = _NODES.get(type(node), type(node).__name__)
         raise _Refused(node, f"{what} is not allowed (allowed: {_ALLOWED})")
 
 
 @functools.lru_cache(maxsize=512)
-def canonical_expression(text: str) -> str:
+def canonical_expression(text: str, names: tuple[str, ...] = NAMES,
+                         what: str = "reward expression") -> str:
     """The canonical form of a valid expression: ``ast.unparse`` of its tree.
 
     Examples
@@ -185,7 +232,7 @@ def canonical_expression(text: str) -> str:
     >>> canonical_expression("-(x_next-r)**2   - 0.1*V**2")
     '-(x_next - r) ** 2 - 0.1 * V ** 2'
     """
-    return ast.unparse(parse_expression(text))
+    return ast.unparse(parse_expression(text, names, what))
 
 
 # ---------------------------------------------------------------------- code generation
@@ -291,6 +338,8 @@ class _Emitter:
         if isinstance(n, ast.Constant):
             return ("const", float(n.value))
         if isinstance(n, ast.Name):
+            if n.id in P.CONSTANTS:
+                return ("const", P.CONSTANTS[n.id])
             return ("arg", NAMES.index(n.id))
         if isinstance(n, ast.BinOp):
             left, right = self.node(n.left), self.node(n.right)
@@ -316,8 +365,13 @@ class _Emitter:
         assert isinstance(n, ast.Call), n  # the whitelist admits nothing else
         args = [self.node(a) for a in n.args]
         op = _FUNCS[n.func.id]
-        if op == P.OP_ABS:
+        arity = _ARITY.get(n.func.id)
+        if arity == 1:
             return self.emit(op, args[0], node=n)
+        if arity == 2:
+            return self.emit(op, args[0], args[1], node=n)
+        if arity == 3:
+            return self.emit3(op, args[0], args[1], args[2], n)
         acc = args[0]
         for a in args[1:]:
             acc = self.emit(op, acc, a, node=n)
@@ -343,7 +397,8 @@ def _key(value: float) -> str:
 
 
 @functools.lru_cache(maxsize=512)
-def compile_expression(text: str) -> P.Program:
+def compile_expression(text: str, names: tuple[str, ...] = NAMES,
+                       what: str = "reward expression") -> P.Program:
     """Check ``text`` and compile it to a :class:`~cartpos.rewards.program.Program`.
 
     Raises
@@ -357,16 +412,13 @@ def compile_expression(text: str) -> P.Program:
     >>> prog.scorer()(0.0, 0.0, 1.0, 8.0, 0.0, 10.0, 0.2)
     -4.1
     """
-    tree = parse_expression(text)
+    tree = parse_expression(text, names, what)
     canon = ast.unparse(tree)
     em = _Emitter()
     try:
         result = em.node(tree.body)
     except _Refused as exc:
-        raise _fail(canon, exc.problem, exc.node) from None
-    except RecursionError:
-        raise ConfigError(f"bad reward expression {canon[:60]!r}...: too deeply nested") \
-            from None
+        raise _fail(canon, exc.problem, exc.node, what) from None
     order = em.schedule(result)
     slot = {old: new for new, old in enumerate(order)}
     values: list[float] = []

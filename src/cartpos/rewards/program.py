@@ -37,12 +37,33 @@ multiplications (``1 / (...)`` for ``n < 0``, 1.0 for ``n = 0``); any other ``a 
 C library's ``pow``, except that a negative base with a non-integer exponent gives NaN, zero
 to a negative power ``inf``, and a result beyond ``exp(`` :data:`LOG_POW_MAX` ``)`` is
 ``+-inf``.
+
+``exp, log, log1p, expm1, sqrt, tanh, sin, cos, floor, ceil, atan2, hypot`` are the C math
+library's functions (:mod:`cartpos.rewards.libm`), called by both engines; a domain error
+gives NaN (``log(-1)``, ``sqrt(-1)``), a pole or an overflow ``+-inf``, never an exception.
+``sign(a)`` is 1.0, -1.0, or ``a`` itself for a zero or NaN; ``clip(a, lo, hi)`` is ``min(max(a,
+lo), hi)`` by the rule above.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+from cartpos.rewards.libm import (
+    c_atan2,
+    c_ceil,
+    c_cos,
+    c_exp,
+    c_expm1,
+    c_floor,
+    c_hypot,
+    c_log,
+    c_log1p,
+    c_sin,
+    c_sqrt,
+    c_tanh,
+)
 
 N_ARGS = 7
 """Registers holding the transition: x, v, V, x_next, v_next, r, dt."""
@@ -70,13 +91,27 @@ LOG_POW_MAX = 709.78
 is 709.7827...; the margin makes the test exact in both engines)."""
 
 (OP_ADD, OP_SUB, OP_MUL, OP_DIV, OP_POW, OP_IPOW, OP_NEG, OP_ABS, OP_MIN, OP_MAX, OP_LT, OP_LE,
- OP_GT, OP_GE, OP_EQ, OP_NE, OP_AND, OP_OR, OP_NOT, OP_SELECT, OP_IN_OO, OP_IN_OC, OP_IN_CO,
- OP_IN_CC) = range(24)
+ OP_GT, OP_GE, OP_EQ, OP_NE, OP_AND, OP_OR, OP_NOT, OP_EXP, OP_LOG, OP_LOG1P, OP_EXPM1, OP_SQRT,
+ OP_TANH, OP_SIN, OP_COS, OP_FLOOR, OP_CEIL, OP_SIGN, OP_ATAN2, OP_HYPOT, OP_SELECT, OP_IN_OO,
+ OP_IN_OC, OP_IN_CO, OP_IN_CC, OP_CLIP) = range(38)
 """Operation codes. ``OP_IN_OO(a, b, c)`` is ``a < b < c`` (1.0 or 0.0), ``OP_IN_OC``
-``a < b <= c``, ``OP_IN_CO`` ``a <= b < c``, ``OP_IN_CC`` ``a <= b <= c``."""
+``a < b <= c``, ``OP_IN_CO`` ``a <= b < c``, ``OP_IN_CC`` ``a <= b <= c``; ``OP_CLIP(a, b,
+c)`` is ``clip(a, b, c)``. Every code from :data:`OP_SELECT` on has three operands."""
 
-THREE_OPERANDS = (OP_SELECT, OP_IN_OO, OP_IN_OC, OP_IN_CO, OP_IN_CC)
+THREE_OPERANDS = (OP_SELECT, OP_IN_OO, OP_IN_OC, OP_IN_CO, OP_IN_CC, OP_CLIP)
 """Operations whose ``c`` is a register."""
+
+FUNCTION_OPS: dict[str, tuple[int, int]] = {
+    "abs": (OP_ABS, 1), "exp": (OP_EXP, 1), "log": (OP_LOG, 1), "log1p": (OP_LOG1P, 1),
+    "expm1": (OP_EXPM1, 1), "sqrt": (OP_SQRT, 1), "tanh": (OP_TANH, 1), "sin": (OP_SIN, 1),
+    "cos": (OP_COS, 1), "floor": (OP_FLOOR, 1), "ceil": (OP_CEIL, 1), "sign": (OP_SIGN, 1),
+    "atan2": (OP_ATAN2, 2), "hypot": (OP_HYPOT, 2), "clip": (OP_CLIP, 3),
+}
+"""Functions of a fixed number of arguments: ``name -> (operation, arguments)`` (``min`` and
+``max`` take two or more)."""
+
+CONSTANTS: dict[str, float] = {"pi": math.pi, "e": math.e}
+"""Named constants an expression may use."""
 
 
 def divide(a: float, b: float) -> float:
@@ -123,6 +158,21 @@ def power(a: float, b: float) -> float:
     return math.pow(a, b)
 
 
+def sign(a: float) -> float:
+    """``1.0`` for ``a > 0``, ``-1.0`` for ``a < 0``, else ``a`` itself (``+-0.0``, NaN)."""
+    if a > 0.0:
+        return 1.0
+    if a < 0.0:
+        return -1.0
+    return a
+
+
+def clip(a: float, lo: float, hi: float) -> float:
+    """``min(max(a, lo), hi)`` with Python's rule for ``min`` and ``max`` (NaN ``a``: NaN)."""
+    y = lo if lo > a else a
+    return hi if hi < y else y
+
+
 def apply_op(op: int, a: float, b: float, n: int) -> float:
     """Apply the two-operand operation ``op`` to ``a`` and ``b``.
 
@@ -167,6 +217,32 @@ def apply_op(op: int, a: float, b: float, n: int) -> float:
         return a if a != 0.0 else b
     if op == OP_NOT:
         return 1.0 if a == 0.0 else 0.0
+    if op == OP_EXP:
+        return c_exp(a)
+    if op == OP_LOG:
+        return c_log(a)
+    if op == OP_SQRT:
+        return c_sqrt(a)
+    if op == OP_TANH:
+        return c_tanh(a)
+    if op == OP_LOG1P:
+        return c_log1p(a)
+    if op == OP_EXPM1:
+        return c_expm1(a)
+    if op == OP_SIN:
+        return c_sin(a)
+    if op == OP_COS:
+        return c_cos(a)
+    if op == OP_FLOOR:
+        return c_floor(a)
+    if op == OP_CEIL:
+        return c_ceil(a)
+    if op == OP_SIGN:
+        return sign(a)
+    if op == OP_ATAN2:
+        return c_atan2(a, b)
+    if op == OP_HYPOT:
+        return c_hypot(a, b)
     return power(a, b)
 
 
@@ -174,6 +250,8 @@ def apply_op3(op: int, a: float, b: float, c: float) -> float:
     """Apply a three-operand operation: ``b if a else c`` or a range test of ``b``."""
     if op == OP_SELECT:
         return b if a != 0.0 else c
+    if op == OP_CLIP:
+        return clip(a, b, c)
     if op == OP_IN_OO:
         return 1.0 if a < b and b < c else 0.0
     if op == OP_IN_CC:
