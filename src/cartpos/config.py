@@ -16,6 +16,7 @@ from cartpos.dynamics import DEFAULT_INTEGRATOR, INTEGRATORS, CartFields, check_
 from cartpos.errors import CartposError, ConfigError, ParameterError, check_choice
 from cartpos.resources import check_memory
 from cartpos.rewards import canonical_reward
+from cartpos.rewards.potential import canonical_potential
 from cartpos.validate import Record, as_float, as_int, as_voltages
 
 VOLTAGE_BYTES = 100
@@ -121,6 +122,12 @@ class TrainConfig(CartFields, Record):
         The protocol: ``samples x rounds`` rounds of at most ``steps`` steps (100, 30, 50).
     seed : int
         Root seed of the run (a ``numpy.random.SeedSequence`` entropy), ``>= 0``.
+    potential : str
+        A shaping potential ``Phi(x, v)`` (an expression of ``x``, ``v`` and ``r``, see
+        :mod:`cartpos.rewards.potential`), or ``""`` (default): none. With one, Q-learning
+        learns from ``reward + gamma Phi(s') - Phi(s)`` (``Phi = 0`` off the track); the
+        run's curves and rollouts keep the base reward. Left out of :meth:`to_dict` (and so
+        of :meth:`record_id`) when empty, so unshaped configs keep their records.
     """
 
     reward: str = "sparse"
@@ -138,9 +145,11 @@ class TrainConfig(CartFields, Record):
     rounds: int = 30
     steps: int = 50
     seed: int = 0
+    potential: str = ""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "reward", canonical_reward(self.reward))
+        object.__setattr__(self, "potential", canonical_potential(self.potential))
         check_choice("integrator", self.integrator, INTEGRATORS)
         check_choice("schedule", self.schedule, SCHEDULES)
         parse_keying(self.state, self.observation)
@@ -158,6 +167,13 @@ class TrainConfig(CartFields, Record):
         object.__setattr__(self, "voltages", as_voltages(self.voltages))
         check_stable(self.integrator, self.cart)  # also validates the cart parameters
         self.keying.check_span(self.x_min, self.x_max, self.v0)
+
+    def to_dict(self) -> dict:
+        """The record (see :class:`~cartpos.validate.Record`); no ``potential`` key if none."""
+        d = super().to_dict()
+        if not d["potential"]:
+            del d["potential"]
+        return d
 
     # ------------------------------------------------------------------ derived
     @property

@@ -23,6 +23,11 @@ from cartpos.rewards.transition import describe_transition
 STATE, REWARD, QVALUE, KEY, TOTAL = 1, 2, 3, 4, 5
 """Kinds of failed check (0: none)."""
 
+POTENTIAL, SHAPED = 6, 7
+"""Kinds of failed check of a shaped run (:mod:`cartpos.rewards.potential`): the potential of
+the state before or after the step is not finite, or the shaped reward is not. Checked after
+the total, before the key."""
+
 TRAINING, GREEDY, EVAL = 0, 1, 2
 """Phases of a run: training rounds, the greedy rollout, rollouts on eval cart ``j``
 (phase ``EVAL + j``)."""
@@ -48,7 +53,7 @@ def rollout_where(label: str, step: int) -> str:
 
 def transition_error(kind: int, where: str, value: float, x: float, v: float, V: float,
                      x_next: float, v_next: float, *, reward: str = "",
-                     state: str = "") -> NonFiniteError:
+                     state: str = "", potential: str = "") -> NonFiniteError:
     """The error of a failed check of ``kind`` (see the module notes).
 
     Parameters
@@ -61,8 +66,8 @@ def transition_error(kind: int, where: str, value: float, x: float, v: float, V:
         The reward, total or Q-value that failed (unused for STATE and KEY).
     x, v, V, x_next, v_next : float
         The transition.
-    reward, state : str
-        The reward spec and the state keying, for the message.
+    reward, state, potential : str
+        The reward spec, the state keying and the potential, for the message.
     """
     at = f"{describe_transition(x, v, V, x_next, v_next)} ({where})"
     if kind == STATE:
@@ -74,6 +79,13 @@ def transition_error(kind: int, where: str, value: float, x: float, v: float, V:
     if kind == TOTAL:
         return NonFiniteError(f"the round's total reward reached {value!r} at {at}; the "
                               f"rewards of {reward!r} are too large in magnitude")
+    if kind == POTENTIAL:
+        return NonFiniteError(f"potential {potential!r} is {value!r} at the state before or "
+                              f"after the step {at}; a potential must be finite on the track")
+    if kind == SHAPED:
+        return NonFiniteError(f"the shaped reward of {reward!r} with potential {potential!r} is "
+                              f"{value!r} at {at}; the reward or the potential is too large "
+                              "in magnitude")
     if kind == QVALUE:
         return NonFiniteError(f"the Q-value update is {value!r} at {at}; the rewards are too "
                               "large in magnitude for a float Q-table")

@@ -37,8 +37,10 @@ from cartpos.dynamics import advance, integrator_code
 from cartpos.errors import RewardError
 from cartpos.finite import (
     KEY,
+    POTENTIAL,
     QVALUE,
     REWARD,
+    SHAPED,
     STATE,
     TOTAL,
     greedy_label,
@@ -46,6 +48,7 @@ from cartpos.finite import (
     transition_error,
 )
 from cartpos.rewards import transition_reward, trial_call
+from cartpos.rewards.potential import potential_function, shaped_reward
 from cartpos.rollout import rollout
 from cartpos.trajectory import Rollout
 
@@ -204,6 +207,7 @@ def train_reference(
     keying = config.keying
     trial_call(config.reward, p, config.integrator, config.voltages[0])
     reward = transition_reward(config.reward)
+    phi = potential_function(config.potential) if config.potential else None
     volts = config.voltages
     n_a = len(volts)
     lr, gamma = config.lr, config.gamma
@@ -238,7 +242,7 @@ def train_reference(
              x: float, v: float):
         where = training_where(config.seed, rnd, config.rounds, k)
         return transition_error(kind, where, value, xb, vb, V, x, v, reward=config.reward,
-                                state=config.state)
+                                state=config.state, potential=config.potential)
 
     t = 0
     for rnd in range(n_rounds):
@@ -246,6 +250,7 @@ def train_reference(
         s = row_of(keying.key(x, v, x_min))
         positions[rnd, 0], velocities[rnd, 0] = x, v
         total = 0.0
+        ps = 0.0 if phi is None else phi(x, v, r, dt)
         k = 0
         while k < steps:
             if t < n_eps and u_l[t] <= eps_l[t]:
@@ -267,16 +272,26 @@ def train_reference(
             total += rt
             if not isfinite(total):
                 raise fail(TOTAL, total, rnd, k + 1, xb, vb, V, x, v)
+            rq = rt
+            if phi is not None:  # learn from the shaped reward; Phi = 0 off the track
+                pn = 0.0 if x < x_min or x > x_max else phi(x, v, r, dt)
+                if not (isfinite(ps) and isfinite(pn)):
+                    raise fail(POTENTIAL, pn if isfinite(ps) else ps, rnd, k + 1, xb, vb, V,
+                               x, v)
+                rq = shaped_reward(rt, gamma, ps, pn)
+                if not isfinite(rq):
+                    raise fail(SHAPED, rq, rnd, k + 1, xb, vb, V, x, v)
+                ps = pn
             q_s = table[s]
             if x < x_min or x > x_max:
-                new = q_s[a] + lr * (rt - q_s[a])
+                new = q_s[a] + lr * (rq - q_s[a])
                 s2 = -1
             else:
                 key = keying.key(x, v, x_min)
                 if bins and not key_in_range(key):
                     raise fail(KEY, 0.0, rnd, k + 1, xb, vb, V, x, v)
                 s2 = row_of(key)
-                new = q_s[a] + lr * (rt + gamma * max(table[s2]) - q_s[a])
+                new = q_s[a] + lr * (rq + gamma * max(table[s2]) - q_s[a])
             if not isfinite(new):
                 raise fail(QVALUE, new, rnd, k + 1, xb, vb, V, x, v)
             q_s[a] = new

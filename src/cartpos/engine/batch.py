@@ -25,7 +25,16 @@ from cartpos.config import TrainConfig
 from cartpos.engine import kernels as K
 from cartpos.engine.compile import ensure_compiled
 from cartpos.engine.failures import kernel_error
-from cartpos.engine.pack import REFERENCE, Outputs, RewardPlan, draw, eval_params, pack, reward_plan
+from cartpos.engine.pack import (
+    REFERENCE,
+    Outputs,
+    RewardPlan,
+    draw,
+    eval_params,
+    pack,
+    pack_potentials,
+    reward_plan,
+)
 from cartpos.engine.reference import reference_outputs
 from cartpos.engine.user import fallback_note
 from cartpos.errors import ConfigError
@@ -204,8 +213,9 @@ def _groups(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
             key = K.REWARD_PROGRAM
         else:
             key = c.reward
+        key = (key, bool(c.potential))  # shaped and unshaped runs in chunks of their own
         order.setdefault(key, []).append(i)
-        plan_of[key] = plan if isinstance(key, str) else None
+        plan_of[key] = plan if isinstance(key[0], str) else None
     out = []
     for key, idx in order.items():
         arr = np.asarray(idx, dtype=np.int64)
@@ -306,7 +316,8 @@ def train_batch(
                               f"{carts.shape}")
     if threads is not None and (int(threads) != threads or threads < 1):
         raise ConfigError(f"threads must be a positive integer, got {threads!r}")
-    ensure_compiled(programs=any(p.code == K.REWARD_PROGRAM for p in plans.values()))
+    ensure_compiled(programs=any(p.code == K.REWARD_PROGRAM for p in plans.values()),
+                    potentials=any(c.potential for c in configs))
 
     n = len(configs)
     na_max = max(len(c.voltages) for c in configs)
@@ -405,9 +416,11 @@ def _kernel_chunk(chunk: list[TrainConfig], plans: dict[str, RewardPlan],
     q_out = np.zeros((m, cap, na_max))
     k_out = np.zeros((m, cap, 2), np.int64)
     ufn = K.no_function if plan is None else plan.ufn
+    pprogs, pimages = pack_potentials(chunk)
     with numba.parallel_chunksize(1):
         K.batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps,
-                       keep_slot, *part.kernel_args(ev), q_out, k_out, min(n_threads, m))
+                       keep_slot, *part.kernel_args(ev), q_out, k_out, min(n_threads, m),
+                       pprogs, pimages)
     tables: list = [None] * m
     if return_q:
         for j in range(m):
@@ -427,7 +440,7 @@ def _single(config: TrainConfig):
     The reward must run in the compiled engine (its plan's code is not REFERENCE).
     """
     plan = check_engine_config(config)
-    ensure_compiled(programs=plan.code == K.REWARD_PROGRAM)
+    ensure_compiled(programs=plan.code == K.REWARD_PROGRAM, potentials=bool(config.potential))
     S, R, T = config.samples, config.rounds, config.steps
     ip, fp, volts, progs, images = pack([config], {config.reward: plan}, len(config.voltages))
     acts = draw([config], ip)
@@ -436,7 +449,7 @@ def _single(config: TrainConfig):
     keep_slot = np.arange(S, dtype=np.int64)
     ufn = K.no_function if plan.ufn is None else plan.ufn
     q, keys = K.single_kernel(ip, fp, volts, acts, progs, images, ufn, S, R, T, keep_slot,
-                              *part.kernel_args(ev))
+                              *part.kernel_args(ev), *pack_potentials([config]))
     if part.errs[0, 0] != 0:
         raise kernel_error(config, part.errs[0], part.errv[0], None)
     return part, q, keys

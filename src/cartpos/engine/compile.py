@@ -22,11 +22,19 @@ import numpy as np
 
 from cartpos.engine import kernels as K
 from cartpos.engine.jitted import physics_fingerprint
-from cartpos.engine.pack import Outputs, draw, eval_params, pack, reward_plan, schedule
+from cartpos.engine.pack import (
+    Outputs,
+    draw,
+    eval_params,
+    pack,
+    pack_potentials,
+    reward_plan,
+    schedule,
+)
 from cartpos.io import write_text
 
 _CHECKED = False
-_READY: set[bool] = set()
+_READY: set[tuple[bool, bool]] = set()
 
 
 def cache_path() -> str | None:
@@ -76,15 +84,18 @@ def check_cache() -> None:
         pass
 
 
-def kernel_signatures(programs: bool = False) -> list[tuple[object, tuple]]:
+def kernel_signatures(programs: bool = False,
+                      potentials: bool = False) -> list[tuple[object, tuple]]:
     """``(dispatcher, argument types)`` of every kernel the engine calls, as it calls them.
 
-    ``programs``: the specialisation for reward expressions, else the one for the others.
+    ``programs``: the specialisation for reward expressions, else the one for the others;
+    ``potentials``: the one for shaped runs, else the one for unshaped runs.
     """
     from cartpos.config import TrainConfig
 
     reward = "expr:x_next" if programs else "sparse"
-    c = TrainConfig(reward=reward, samples=1, rounds=1, steps=1, n_train=1)
+    c = TrainConfig(reward=reward, samples=1, rounds=1, steps=1, n_train=1,
+                    potential="x" if potentials else "")
     plans = {c.reward: reward_plan(c.reward)}
     ip, fp, volts, progs, images = pack([c], plans, len(c.voltages))
     acts = draw([c], ip)
@@ -92,9 +103,10 @@ def kernel_signatures(programs: bool = False) -> list[tuple[object, tuple]]:
     out = Outputs.empty(1, 1, 1, 1, 1, 0)
     head = (ip, fp, volts, acts, progs, images, K.no_function, 1, 1, 1,
             np.zeros(1, np.int64))
+    shaping = pack_potentials([c])
     batch = (*head, *out.kernel_args(ev), np.zeros((1, 0, 1)), np.zeros((1, 0, 2), np.int64),
-             1)
-    single = (*head, *out.kernel_args(ev))
+             1, *shaping)
+    single = (*head, *out.kernel_args(ev), *shaping)
     u = np.zeros(1)
     fold = (u, schedule(c), np.zeros(1, np.int32))
     typeof = numba.typeof
@@ -112,13 +124,16 @@ def _is_cached(dispatcher, sig: tuple) -> bool | None:
         return None
 
 
-def ensure_compiled(*, programs: bool = False, quiet: bool = False) -> float:
+def ensure_compiled(*, programs: bool = False, quiet: bool = False,
+                    potentials: bool = False) -> float:
     """Load the training kernels from numba's cache, or compile them (first use).
 
     Parameters
     ----------
     programs : bool
         Also the kernels' specialisation for reward expressions (``expr:``).
+    potentials : bool
+        Also their specialisations for shaped runs (a ``potential``).
     quiet : bool
         Say nothing on stderr.
 
@@ -127,11 +142,13 @@ def ensure_compiled(*, programs: bool = False, quiet: bool = False) -> float:
     float
         Seconds spent compiling (0.0 when everything was loaded from the cache, or was ready).
     """
-    wanted = [False, True] if programs else [False]
+    wanted = [(p, q) for p in ((False, True) if programs else (False,))
+              for q in ((False, True) if potentials else (False,))]
     if all(w in _READY for w in wanted):
         return 0.0
     check_cache()
-    sigs = [s for w in wanted if w not in _READY for s in kernel_signatures(w)]
+    sigs = [s for w in wanted if w not in _READY
+            for s in (kernel_signatures(*w) if w[1] else kernel_signatures(w[0]))]
     known = [_is_cached(d, s) for d, s in sigs]
     announce = not quiet and any(k is False for k in known)
     if announce:

@@ -25,7 +25,7 @@ from numba.extending import intrinsic
 
 from cartpos import dynamics, finite, rewards
 from cartpos.agents import keying
-from cartpos.rewards import builtin, libm, program
+from cartpos.rewards import builtin, libm, potential, program
 
 _JITTED: dict[tuple[int, bool], tuple[types.FunctionType, object]] = {}
 
@@ -83,6 +83,9 @@ run_prologue = jit_same(program.run_prologue)
 run_body = jit_same(program.run_body)
 """Compiled :func:`cartpos.rewards.program.run_body` (once per transition)."""
 
+shaped_reward = jit_same(potential.shaped_reward)
+"""Compiled :func:`cartpos.rewards.potential.shaped_reward`."""
+
 
 @intrinsic
 def float_bits(typingctx, x):
@@ -100,6 +103,6 @@ def float_bits(typingctx, x):
 def physics_fingerprint() -> str:
     """SHA-256 of the sources the compiled kernels embed (dynamics, rewards, keying, checks)."""
     h = hashlib.sha256()
-    for mod in (dynamics, keying, finite, builtin, program, libm):
+    for mod in (dynamics, keying, finite, builtin, program, libm, potential):
         h.update(inspect.getsource(mod).encode("utf-8"))
     return h.hexdigest()

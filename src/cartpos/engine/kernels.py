@@ -45,6 +45,11 @@ at ``t`` (``u[t] <= eps[t]``), else -1 (greedy).
 ``progs`` (int64) and ``images`` (float64): the run's reward program and its initial registers
 (:class:`cartpos.rewards.Program`), zero-padded; ``progs`` is None for a chunk without
 programs.
+``pprogs`` and ``pimages`` (the last arguments): the same for the runs' shaping potentials
+(:mod:`cartpos.rewards.potential`); ``pprogs`` is None for a chunk of unshaped runs, and numba
+prunes the shaping from that specialisation. With one, the Q-update learns from
+:func:`~cartpos.rewards.potential.shaped_reward` (``Phi = 0`` off the track) while the totals
+keep the base reward.
 """
 
 from __future__ import annotations
@@ -56,8 +61,26 @@ from numba import cfunc, njit, prange
 from numba.core import types as nbtypes
 
 from cartpos.agents.keying import KEY_LIMIT, KEY_OVERFLOW
-from cartpos.engine.jitted import advance, float_bits, reward_value, run_body, run_prologue
-from cartpos.finite import EVAL, GREEDY, KEY, QVALUE, REWARD, STATE, TOTAL, TRAINING
+from cartpos.engine.jitted import (
+    advance,
+    float_bits,
+    reward_value,
+    run_body,
+    run_prologue,
+    shaped_reward,
+)
+from cartpos.finite import (
+    EVAL,
+    GREEDY,
+    KEY,
+    POTENTIAL,
+    QVALUE,
+    REWARD,
+    SHAPED,
+    STATE,
+    TOTAL,
+    TRAINING,
+)
 
 # columns of the int parameter rows
 IP_INTEGRATOR, IP_REWARD, IP_KEYING, IP_USE_V, IP_N_ACTIONS, IP_N_EPS, IP_OFFSET = range(7)
@@ -286,7 +309,8 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn,
 def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t, rnd,
                 n_rounds, rounds, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps, dt,
                 alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
-                vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv):
+                vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv, pprogs,
+                pregs):
     """Play training rounds from round ``rnd`` while the storage surely suffices.
 
     A round adds at most ``steps + 1`` rows, so rounds are played while
@@ -309,6 +333,9 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
             kpos[i, slot, rr, 0] = x
             kvel[i, slot, rr, 0] = v
         total = 0.0
+        ps = 0.0
+        if pprogs is not None:
+            ps = run_body(pprogs[i], pregs, x, v, 0.0, 0.0, 0.0)
         k = 0
         while k < steps:
             base = s * na
@@ -336,9 +363,24 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 record_error(errs, errv, i, TOTAL, TRAINING, rnd, k + 1, xb, vb, V, x, v,
                              total)
                 return rnd, t, ns
+            rq = rt
+            if pprogs is not None:
+                pn = 0.0
+                if not (x < x_min or x > x_max):
+                    pn = run_body(pprogs[i], pregs, x, v, 0.0, 0.0, 0.0)
+                if not (math.isfinite(ps) and math.isfinite(pn)):
+                    record_error(errs, errv, i, POTENTIAL, TRAINING, rnd, k + 1, xb, vb, V, x,
+                                 v, pn if math.isfinite(ps) else ps)
+                    return rnd, t, ns
+                rq = shaped_reward(rt, gamma, ps, pn)
+                if not math.isfinite(rq):
+                    record_error(errs, errv, i, SHAPED, TRAINING, rnd, k + 1, xb, vb, V, x, v,
+                                 rq)
+                    return rnd, t, ns
+                ps = pn
             qsa = q[base + a]
             if x < x_min or x > x_max:
-                new = qsa + lr * (rt - qsa)
+                new = qsa + lr * (rq - qsa)
                 s2 = -1
             else:
                 k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
@@ -346,7 +388,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                     record_error(errs, errv, i, KEY, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
                     return rnd, t, ns
                 s2, ns = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
-                new = qsa + lr * (rt + gamma * rmax[s2] - qsa)
+                new = qsa + lr * (rq + gamma * rmax[s2] - qsa)
             if not math.isfinite(new):
                 record_error(errs, errv, i, QVALUE, TRAINING, rnd, k + 1, xb, vb, V, x, v, new)
                 return rnd, t, ns
@@ -382,7 +424,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
 def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds, steps,
               keep_slot, totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev,
               epos, evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax, rarg,
-              rslot, ht, shift):
+              rslot, ht, shift, pprogs, pimages, pregs):
     """Train run ``i`` of the packed batch in a clean workspace and fill its outputs.
 
     The workspace (``q`` flat with row ``s`` at ``q[s * na:(s + 1) * na]``, flat key pairs,
@@ -418,6 +460,9 @@ def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds,
     if progs is not None:
         regs[:] = images[i]
         run_prologue(progs[i], regs, target, dt)
+    if pprogs is not None:
+        pregs[:] = pimages[i]
+        run_prologue(pprogs[i], pregs, target, dt)
 
     ns = 0
     t = 0
@@ -436,7 +481,7 @@ def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds,
             q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t,
             rnd, n_rounds, rounds, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps, dt,
             alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
-            vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv)
+            vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv, pprogs, pregs)
         if errs[i, 0] != 0:
             break
     tsteps[i] = t
@@ -462,7 +507,8 @@ def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds,
 @njit(cache=True, parallel=True)
 def batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps, keep_slot,
                  totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos,
-                 evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q_out, k_out, workers):
+                 evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q_out, k_out, workers,
+                 pprogs, pimages):
     """Train every run of the packed batch in parallel (``prange`` over ``workers``).
 
     Worker ``w`` trains runs ``w, w + workers, ...`` in one workspace it reuses (cleared
@@ -478,12 +524,13 @@ def batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps
     for w in prange(workers):
         q, keys, rmax, rarg, rslot, ht, shift = new_workspace(rows)
         regs = np.zeros(images.shape[1])
+        pregs = np.zeros(pimages.shape[1])
         for i in range(w, n, workers):
             q, keys, rmax, rarg, rslot, ht, shift, ns = train_run(
                 i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds, steps,
                 keep_slot, totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm,
                 ev, epos, evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax,
-                rarg, rslot, ht, shift)
+                rarg, rslot, ht, shift, pprogs, pimages, pregs)
             na = ip[i, IP_N_ACTIONS]
             if ns <= cap and errs[i, 0] == 0:
                 for r in range(ns):
@@ -497,17 +544,19 @@ def batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps
 @njit(cache=True)
 def single_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps, keep_slot,
                   totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos,
-                  evel, evlt, erew, eterm, tsteps, nstates, errs, errv):
+                  evel, evlt, erew, eterm, tsteps, nstates, errs, errv, pprogs, pimages):
     """Train run 0 of the packed batch on the calling thread; return its trimmed Q-table."""
     rows = _INIT_ROWS
     while rows < 2 * (steps + 1):
         rows *= 2
     q, keys, rmax, rarg, rslot, ht, shift = new_workspace(rows)
     regs = np.zeros(images.shape[1])
+    pregs = np.zeros(pimages.shape[1])
     q, keys, rmax, rarg, rslot, ht, shift, ns = train_run(
         0, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds, steps, keep_slot,
         totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt,
-        erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax, rarg, rslot, ht, shift)
+        erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax, rarg, rslot, ht, shift,
+        pprogs, pimages, pregs)
     na = ip[0, IP_N_ACTIONS]
     return q[:ns * na].copy().reshape(ns, na), keys[:2 * ns].copy().reshape(ns, 2)
 

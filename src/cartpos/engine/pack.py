@@ -26,6 +26,7 @@ from cartpos.config import TrainConfig
 from cartpos.dynamics import CartParams, check_stable, integrator_code
 from cartpos.engine import kernels as K
 from cartpos.rewards import Program, reward_code, reward_kind, reward_program
+from cartpos.rewards.potential import potential_program
 from cartpos.rewards.program import HEADER, N_ARGS
 
 REFERENCE = -1
@@ -105,6 +106,24 @@ def pack(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
             progs[i, :len(prog.code)] = prog.code
             images[i, :len(prog.image)] = prog.image
     return ip, fp, volts, (progs if any(has) else None), images
+
+
+def pack_potentials(configs: Sequence[TrainConfig]) -> tuple[np.ndarray | None, np.ndarray]:
+    """``pprogs, pimages``: the runs' shaping potentials (see :mod:`cartpos.engine.kernels`).
+
+    A chunk's runs all have a potential (``pprogs`` an array) or none (``pprogs`` None).
+    """
+    has = [bool(c.potential) for c in configs]
+    assert all(has) or not any(has), "a chunk mixes shaped and unshaped runs"
+    if not any(has):
+        return None, np.zeros((len(configs), N_ARGS), np.float64)
+    programs = [potential_program(c.potential) for c in configs]
+    pprogs = np.zeros((len(configs), max(len(p.code) for p in programs)), np.int64)
+    pimages = np.zeros((len(configs), max(len(p.image) for p in programs)), np.float64)
+    for i, prog in enumerate(programs):
+        pprogs[i, :len(prog.code)] = prog.code
+        pimages[i, :len(prog.image)] = prog.image
+    return pprogs, pimages
 
 
 def fast_schedule(c: TrainConfig) -> np.ndarray:
