@@ -69,4 +69,4 @@ def kernel_error(config: TrainConfig, errs: np.ndarray, errv: np.ndarray,
             )
         value = y
     return transition_error(kind, where, value, x, v, V, xn, vn, reward=config.reward,
-                            state=config.state)
+                            state=config.state, potential=config.potential)
