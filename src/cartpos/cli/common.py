@@ -58,9 +58,10 @@ def add_agent_args(p: argparse.ArgumentParser) -> None:
     r.add_argument("--reward-expr", dest="reward", type=_expression, default=argparse.SUPPRESS,
                    metavar="EXPR",
                    help="a reward expression over x, v, V, x_next, v_next, r, dt, for example "
-                        "'-(x_next - r)**2 - 0.1*V**2' (numbers, + - * / **, abs, min, max, "
-                        "comparisons, and/or/not, a if c else b); same as --reward expr:EXPR; "
-                        "write --reward-expr=EXPR when EXPR starts with '-' and has no space")
+                        "'-(x_next - r)**2 - 0.1*V**2' (numbers, pi, e, + - * / **, abs, min, "
+                        "max, exp, log, log1p, expm1, sqrt, tanh, sin, cos, atan2, hypot, "
+                        "floor, ceil, sign, clip, comparisons, and/or/not, a if c else b); same "
+                        "as --reward expr:EXPR; taken as written, even when it starts with '-'")
     g.add_argument("--lr", type=float, default=0.05, help="learning rate zeta (0.05)")
     g.add_argument("--gamma", type=float, default=0.9, help="discount (0.9)")
     g.add_argument("--epsilon0", type=float, default=1.0, help="initial epsilon (1)")

@@ -83,7 +83,62 @@ def add_parser(sub) -> None:
                           "line per run, as the runs finish")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     add_deep_args(p)  # --agent, --timesteps, --n-envs (cartpos.agents.deep.cli)
+    p.add_argument("--potential", default="", metavar="PHI",
+                   help="shape the reward with the potential PHI, an expression of x, v and r "
+                        "such as '-abs(x - r)': Q-learning learns from reward + gamma "
+                        "PHI(x_next, v_next) - PHI(x, v), with PHI = 0 off the track, which "
+                        "leaves the optimal policies unchanged (Ng, Harada and Russell 1999); "
+                        "the curves and rollouts report the base reward")
+    take_expressions(p)
     p.set_defaults(func=run)
+
+
+EXPRESSION_OPTIONS: tuple[str, ...] = ("--reward-expr", "--potential")
+"""Options whose value is an expression, taken as written even when it starts with ``-``."""
+
+
+def glue_expressions(argv: list[str],
+                     options: tuple[str, ...] = EXPRESSION_OPTIONS) -> list[str]:
+    """``["--reward-expr", "-x"]`` as ``["--reward-expr=-x"]``, for every option of ``options``.
+
+    argparse takes a value that starts with ``-`` and holds no space for an option of its own
+    ("expected one argument"); the ``=`` form is never read so. Nothing after a bare ``--``
+    is touched.
+
+    Examples
+    --------
+    >>> glue_expressions(["--seed", "0", "--reward-expr", "-(x_next-r)**2", "--json"])
+    ['--seed', '0', '--reward-expr=-(x_next-r)**2', '--json']
+    """
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a == "--":
+            out.extend(argv[i:])
+            break
+        if a in options and i + 1 < len(argv):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
+def take_expressions(parser: argparse.ArgumentParser) -> None:
+    """Make ``parser`` read the value of every :data:`EXPRESSION_OPTIONS` option as written."""
+    parse = parser.parse_known_args
+
+    def parse_known_args(args=None, namespace=None):
+        return parse(glue_expressions(list(sys.argv[1:] if args is None else args)), namespace)
+
+    parser.parse_known_args = parse_known_args  # the subcommand action calls this
+
+
+def shaped_config(args: argparse.Namespace, config: TrainConfig) -> TrainConfig:
+    """``config`` with ``--potential`` (checked: one line naming it if bad)."""
+    return config.replace(potential=args.potential) if args.potential else config
 
 
 def choose_engine(engine: str | None, config: TrainConfig) -> str:
@@ -138,6 +193,10 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "agent", "tabular") != "tabular":  # deep agents: cartpos.agents.deep
         from cartpos.agents.deep import run_cli
 
+        if args.potential:
+            raise ConfigError("--potential shapes tabular Q-learning; the deep agents take a "
+                              "shaped env (cartpos.env: potential=...) instead")
+
         return run_cli(args)
     if args.seed is not None:
         seed_option("--seed", args.seed)
@@ -150,19 +209,20 @@ def run(args: argparse.Namespace) -> int:
     runs = 1 if seeds is None else len(seeds)
     grid = grid_size(args.voltages)
     if grid is not None:  # size a voltage grid before building it (10^7 values take long)
-        stand_in = config_from_args(args, first, voltages=(-1.0, 1.0))
+        stand_in = shaped_config(args, config_from_args(args, first, voltages=(-1.0, 1.0)))
         sizing_engine = "reference" if args.engine == "reference" else "fast"
         check_sizes(args, stand_in, sizing_engine, runs, voltages=grid)
     if out is None and not args.json and not args.jsonl:
         raise ConfigError("nothing to do: give --out DIR and/or --json")
-    config = config_from_args(args, first)
+    config = shaped_config(args, config_from_args(args, first))
     engine = choose_engine(args.engine, config)
     check_sizes(args, config, engine, runs)
     with claim_output(out) if out is not None else contextlib.nullcontext():
         if engine == "fast":  # load or compile the kernels before any progress bar
             from cartpos.engine import ensure_compiled
 
-            ensure_compiled(programs=reward_kind(config.reward) == "expression")
+            ensure_compiled(programs=reward_kind(config.reward) == "expression",
+                            potentials=bool(config.potential))
         if seeds is not None:
             return run_seeds(args, config, seeds, engine)
         return run_one(args, config, engine)
