@@ -31,8 +31,9 @@ from cartpos.dynamics import (
 )
 from cartpos.errors import ConfigError, ParameterError, check_choice
 from cartpos.rewards import TransitionFn, transition_reward
+from cartpos.rewards.potential import canonical_potential
 from cartpos.validate import as_float, as_voltages
-from cartpos.vector_rewards import ArrayReward, array_reward
+from cartpos.vector_rewards import ArrayReward, env_array_reward, env_reward
 
 ENV_ID = "cartpos/CartPosition-v0"
 
@@ -108,6 +109,15 @@ class EnvSettings(CartFields):
         ``discrete`` or ``continuous``.
     render_mode : str or None
         ``None``, ``"rgb_array"`` or ``"ansi"``.
+    gamma : float
+        Discount of the shaping term, in [0, 1] (default the paper's 0.9); used only with a
+        ``potential`` (give the agent's own discount).
+    potential : str or None
+        A shaping potential ``Phi(x, v)``, an expression of ``x``, ``v`` and ``r`` such as
+        ``"-abs(x - r)"`` (:mod:`cartpos.rewards.potential`): each step then returns
+        ``reward + gamma Phi(x', v') - Phi(x, v)``, with ``Phi = 0`` after the cart leaves the
+        track (terminal), which leaves the optimal policies unchanged (Ng, Harada and
+        Russell 1999). None (default): the reward itself.
     """
 
     reward: str = "sparse"
@@ -117,6 +127,8 @@ class EnvSettings(CartFields):
     observation: str = "position"
     action_type: str = "discrete"
     render_mode: str | None = None
+    gamma: float = 0.9
+    potential: str | None = None
 
     def __post_init__(self) -> None:
         params = self.params  # validates the cart fields
@@ -138,6 +150,11 @@ class EnvSettings(CartFields):
         check_choice("action type", self.action_type, ACTION_TYPES)
         if self.render_mode is not None:
             check_choice("render mode", self.render_mode, RENDER_MODES)
+        gamma = as_float("gamma", self.gamma)
+        if not 0.0 <= gamma <= 1.0:
+            raise ConfigError(f"gamma must lie in [0, 1], got {self.gamma!r}")
+        object.__setattr__(self, "gamma", gamma)
+        object.__setattr__(self, "potential", canonical_potential(self.potential) or None)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvSettings:
@@ -177,13 +194,15 @@ class EnvSettings(CartFields):
 
     @cached_property
     def score(self) -> TransitionFn:
-        """The reward of one transition (:func:`cartpos.rewards.transition_reward`)."""
-        return transition_reward(self.reward)
+        """The (shaped) reward of one transition (:func:`cartpos.vector_rewards.env_reward`)."""
+        p = self.params
+        return env_reward(self.reward, self.potential, self.gamma, p.x_min, p.x_max)
 
     @cached_property
     def array_score(self) -> ArrayReward:
-        """The reward over arrays of transitions (:func:`cartpos.vector_rewards.array_reward`)."""
-        return array_reward(self.reward)
+        """The (shaped) reward over arrays (:func:`cartpos.vector_rewards.env_array_reward`)."""
+        p = self.params
+        return env_array_reward(self.reward, self.potential, self.gamma, p.x_min, p.x_max)
 
     @property
     def vmax(self) -> float:
@@ -327,6 +346,9 @@ class CartPositionEnv(gym.Env):
     ## Rewards
     The reward of the transition, :func:`cartpos.rewards.transition_reward`; the built-in ones
     score the position *after* the step: ``quadratic`` (R1), ``tent`` (R2), ``sparse`` (R3).
+    Expressions and user functions run compiled (the training engine's bits). With
+    ``potential=Phi``: ``reward + gamma Phi(x', v') - Phi(x, v)``, ``Phi = 0`` once off the
+    track (potential-based shaping, :mod:`cartpos.rewards.potential`).
 
     ## Starting State
     ``x = x0``, ``v = v0`` (rest at 0 by default), or the validated ``x0`` / ``v0`` of
@@ -352,7 +374,8 @@ class CartPositionEnv(gym.Env):
     ``reward="sparse"``, ``integrator="euler"``, any :class:`~cartpos.dynamics.CartParams`
     field (``alpha``, ``beta``, ``target``, ``x_min``, ``x_max``, ``dt``, ``x0``, ``v0``),
     ``horizon=None``, ``voltages=None`` (the integers -5..5), ``observation="position"``,
-    ``action_type="discrete"``, ``render_mode=None | "rgb_array" | "ansi"``; see
+    ``action_type="discrete"``, ``render_mode=None | "rgb_array" | "ansi"``, ``gamma=0.9``,
+    ``potential=None``; see
     :class:`EnvSettings`.
 
     Examples

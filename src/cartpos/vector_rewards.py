@@ -1,22 +1,30 @@
-"""Rewards over arrays of transitions, for the vector environment.
+"""Rewards over arrays of transitions (the vector environment) and of one (the single one).
 
 :func:`array_reward` is the one place that decides how a reward spec is scored over a batch:
 the built-in rewards have NumPy twins here that perform the scalar functions' operations in
-the same order (so each element equals the scalar reward to the bit); every other spec
-(a registered name, ``module:function``, ``expr:...``) falls back to a loop over the batch
-through :func:`cartpos.rewards.transition_reward`. A vectorised form of another kind of
-reward (expression rewards, for example) plugs in by adding a branch to
-:func:`array_reward`.
+the same order (so each element equals the scalar reward to the bit); an expression runs in
+the engine's compiled interpreter over the batch, and a user function (registered or
+``module:function``) as the engine's ``cfunc`` of it (:mod:`cartpos.engine.envscore`), so
+both give the training kernels' bits at compiled speed. A user function numba cannot compile,
+or a plain callable, falls back to a loop over :func:`cartpos.rewards.transition_reward`; so
+does any transition where a compiled user function gave a non-finite value (to raise its
+error, or give Python's value, as the reference engine does).
+
+:func:`env_array_reward` and :func:`env_reward` add a shaping potential
+(:mod:`cartpos.rewards.potential`): ``reward + gamma Phi(x_next, v_next) - Phi(x, v)``, with
+``Phi = 0`` once the cart is off the track.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
 
 from cartpos import rewards
 from cartpos.rewards import TransitionFn, canonical_reward, transition_reward
+from cartpos.rewards.potential import potential_program, shaped_reward
 
 ArrayReward = Callable[..., np.ndarray]
 """``score(x, v, V, x_next, v_next, r, dt) -> rewards``: arrays of shape ``(n,)`` in, ``r``
@@ -63,6 +71,45 @@ def _scalar_loop(scalar: TransitionFn) -> ArrayReward:
     return score
 
 
+def _columns(*arrays) -> list[np.ndarray]:
+    return [np.ascontiguousarray(a, dtype=np.float64).reshape(-1) for a in arrays]
+
+
+def _program_reward(program) -> ArrayReward:
+    from cartpos.engine.envscore import as_arrays, program_batch
+
+    code, image = as_arrays(program)
+
+    def score(x, v, V, x_next, v_next, r, dt):
+        cols = _columns(x, v, V, x_next, v_next)
+        out = np.empty(cols[0].size)
+        program_batch(code, image, *cols, float(r), float(dt), out)
+        return out
+
+    return score
+
+
+def _function_reward(ufn, scalar: TransitionFn) -> ArrayReward:
+    from cartpos.engine.envscore import function_batch
+
+    def score(x, v, V, x_next, v_next, r, dt):
+        cols = _columns(x, v, V, x_next, v_next)
+        out = np.empty(cols[0].size)
+        function_batch(ufn, *cols, float(r), float(dt), out)
+        for j in np.flatnonzero(~np.isfinite(out)).tolist():  # raise (or agree) as Python does
+            out[j] = float(scalar(*(float(c[j]) for c in cols), r, dt))
+        return out
+
+    return score
+
+
+def _compiled_function(spec: str):
+    """The engine's ``cfunc`` of a user reward spec, or None if numba cannot compile it."""
+    from cartpos.engine.user import compiled_reward
+
+    return compiled_reward(spec)[0]
+
+
 def array_reward(spec) -> ArrayReward:
     """Return reward ``spec`` as a function over arrays of transitions.
 
@@ -81,5 +128,88 @@ def array_reward(spec) -> ArrayReward:
         key = canonical_reward(spec)
         if key in BUILTIN_ARRAY_REWARDS:
             return _position_reward(BUILTIN_ARRAY_REWARDS[key])
+        kind = rewards.reward_kind(key)
+        if kind == "expression":
+            return _program_reward(rewards.reward_program(key))
+        if kind == "function":
+            ufn = _compiled_function(key)
+            if ufn is not None:
+                return _function_reward(ufn, transition_reward(key))
     return _scalar_loop(transition_reward(spec))
+
+
+def env_array_reward(spec, potential: str | None, gamma: float, x_min: float,
+                     x_max: float) -> ArrayReward:
+    """:func:`array_reward` of ``spec``, shaped by ``potential`` if one is given.
+
+    Parameters
+    ----------
+    spec : str or callable
+        The reward.
+    potential : str or None
+        A potential ``Phi(x, v)`` (:mod:`cartpos.rewards.potential`), or None / ``""``.
+    gamma : float
+        The discount of the shaping term.
+    x_min, x_max : float
+        The track (m): ``Phi = 0`` at a next state off it (terminal).
+    """
+    base = array_reward(spec)
+    if not potential:
+        return base
+    from cartpos.engine.envscore import as_arrays, shape_batch
+
+    code, image = as_arrays(potential_program(potential))
+
+    def score(x, v, V, x_next, v_next, r, dt):
+        rew = np.ascontiguousarray(base(x, v, V, x_next, v_next, r, dt), dtype=np.float64)
+        cols = _columns(x, v, x_next, v_next)
+        out = np.empty(rew.size)
+        shape_batch(code, image, gamma, x_min, x_max, *cols, float(r), float(dt), rew, out)
+        return out
+
+    return score
+
+
+def env_reward(spec, potential: str | None, gamma: float, x_min: float,
+               x_max: float) -> TransitionFn:
+    """The reward of one transition for the single environment (see :func:`env_array_reward`).
+
+    A built-in reward is its Python function; an expression runs in the compiled interpreter
+    and a user function as its ``cfunc`` (falling back to Python for a non-finite value, or
+    if numba cannot compile it), so the single and the vector environment agree to the bit.
+    """
+    scalar = transition_reward(spec)
+    fast: TransitionFn | None = None
+    if isinstance(spec, str) and rewards.reward_kind(spec) == "expression":
+        from cartpos.engine.envscore import as_arrays, program_one
+
+        code, image = as_arrays(rewards.reward_program(spec))
+        regs = image.copy()
+
+        def fast(x, v, V, x_next, v_next, r, dt):
+            return program_one(code, regs, x, v, V, x_next, v_next, r, dt)
+    elif isinstance(spec, str) and rewards.reward_kind(spec) == "function":
+        ufn = _compiled_function(spec)
+        if ufn is not None:
+            call = ufn.ctypes
+
+            def fast(x, v, V, x_next, v_next, r, dt):
+                y = call(x, v, V, x_next, v_next, r, dt)
+                return y if math.isfinite(y) else float(scalar(x, v, V, x_next, v_next, r, dt))
+    base = scalar if fast is None else fast
+    if not potential:
+        return base
+    from cartpos.engine.envscore import as_arrays, program_one
+
+    pcode, pimage = as_arrays(potential_program(potential))
+    pregs = pimage.copy()
+
+    def shaped(x, v, V, x_next, v_next, r, dt):
+        rt = float(base(x, v, V, x_next, v_next, r, dt))
+        ps = program_one(pcode, pregs, x, v, 0.0, 0.0, 0.0, r, dt)
+        pn = 0.0 if x_next < x_min or x_next > x_max else \
+            program_one(pcode, pregs, x_next, v_next, 0.0, 0.0, 0.0, r, dt)
+        return shaped_reward(rt, gamma, ps, pn)
+
+    return shaped
 
