@@ -75,18 +75,26 @@ def _columns(*arrays) -> list[np.ndarray]:
     return [np.ascontiguousarray(a, dtype=np.float64).reshape(-1) for a in arrays]
 
 
-def _program_reward(program) -> ArrayReward:
-    from cartpos.engine.envscore import as_arrays, program_batch
+def _kernel_reward(program, potential, gamma: float = 0.0, x_min: float = 0.0,
+                   x_max: float = 0.0, base: ArrayReward | None = None) -> ArrayReward:
+    """The reward program and/or the potential as one compiled kernel over the batch."""
+    from cartpos.engine.envscore import shaped_kernel
 
-    code, image = as_arrays(program)
+    kernel = shaped_kernel(program, potential)
 
     def score(x, v, V, x_next, v_next, r, dt):
         cols = _columns(x, v, V, x_next, v_next)
         out = np.empty(cols[0].size)
-        program_batch(code, image, *cols, float(r), float(dt), out)
+        rew = out if base is None else \
+            np.ascontiguousarray(base(x, v, V, x_next, v_next, r, dt), dtype=np.float64)
+        kernel(*cols, float(r), float(dt), gamma, x_min, x_max, rew, out)
         return out
 
     return score
+
+
+def _program_reward(program) -> ArrayReward:
+    return _kernel_reward(program, None)
 
 
 def _function_reward(ufn, scalar: TransitionFn) -> ArrayReward:
@@ -153,21 +161,12 @@ def env_array_reward(spec, potential: str | None, gamma: float, x_min: float,
     x_min, x_max : float
         The track (m): ``Phi = 0`` at a next state off it (terminal).
     """
-    base = array_reward(spec)
     if not potential:
-        return base
-    from cartpos.engine.envscore import as_arrays, shape_batch
-
-    code, image = as_arrays(potential_program(potential))
-
-    def score(x, v, V, x_next, v_next, r, dt):
-        rew = np.ascontiguousarray(base(x, v, V, x_next, v_next, r, dt), dtype=np.float64)
-        cols = _columns(x, v, x_next, v_next)
-        out = np.empty(rew.size)
-        shape_batch(code, image, gamma, x_min, x_max, *cols, float(r), float(dt), rew, out)
-        return out
-
-    return score
+        return array_reward(spec)
+    pprog = potential_program(potential)
+    if isinstance(spec, str) and rewards.reward_kind(spec) == "expression":
+        return _kernel_reward(rewards.reward_program(spec), pprog, gamma, x_min, x_max)
+    return _kernel_reward(None, pprog, gamma, x_min, x_max, base=array_reward(spec))
 
 
 def env_reward(spec, potential: str | None, gamma: float, x_min: float,
