@@ -20,6 +20,14 @@ greedy rollout (epsilon 0, no learning, on the training cart)
     ``terminated``, ...), plus ``mean_distance`` (mean ``|x - r|`` over one period of the steady
     cycle), ``cycle_voltages`` (the voltages of that period), ``v1`` (velocity after the first
     step, m/s) and ``a1`` (``(v1 - v0) / dt``, m/s^2).
+shaped runs only (a config with a ``potential``; unshaped rows are unchanged)
+    ``final_reward``, ``total_reward`` and the greedy rewards are always the *base* reward's
+    (the config's ``reward``), so a report's optimum, optimality gap and normalization compare
+    shaped and unshaped arms on the task's own reward. A shaped row adds
+    ``shaped_total_reward`` (the greedy rollout's undiscounted total of the shaped rewards
+    the agent learnt from), ``potential_start`` (``Phi(s_0)``) and ``potential_end``
+    (``Phi(s_T)``, 0 if the rollout left the track); the potential itself is in the row's
+    config.
 eval cart ``j`` (``[measure] eval_carts``)
     ``eval{j}_max_dev`` (largest ``|x_eval - x|`` over the common steps, m; a rollout that ends
     earlier than the other counts as the track length), ``eval{j}_terminated``,
@@ -44,6 +52,7 @@ from cartpos.agents.schedules import epsilon_schedule
 from cartpos.config import TrainConfig
 from cartpos.engine.batch import BatchResult
 from cartpos.metrics import converged_after, rollout_metrics, trajectory_metrics
+from cartpos.rewards.potential import potential_function, shaped_reward
 from cartpos.study.store import ARRAYS, Row, encode
 
 BAND = 1.0
@@ -75,6 +84,24 @@ def _cycle_voltages(voltages: np.ndarray, m: dict) -> list[float] | None:
     return [float(a) for a in v] if v.size == period else None
 
 
+def shaping_metrics(cfg: TrainConfig, ro) -> dict:
+    """``shaped_total_reward``, ``potential_start``, ``potential_end`` of a shaped run's rollout.
+
+    The shaped reward of step ``t`` is ``reward_t + gamma Phi(s_{t+1}) - Phi(s_t)`` with
+    ``Phi = 0`` once off the track (:func:`cartpos.rewards.potential.shaped_reward`).
+    """
+    phi = potential_function(cfg.potential)
+    values = [phi(float(x), float(v), cfg.target, cfg.dt)
+              for x, v in zip(ro.positions.tolist(), ro.velocities.tolist(), strict=True)]
+    if ro.terminated:
+        values[-1] = 0.0
+    total = 0.0
+    for t, rt in enumerate(ro.rewards.tolist()):
+        total += shaped_reward(rt, cfg.gamma, values[t], values[t + 1])
+    return {"shaped_total_reward": total, "potential_start": values[0],
+            "potential_end": values[-1]}
+
+
 def run_metrics(batch: BatchResult, i: int) -> dict:
     """The summary metrics of run ``i`` of ``batch`` (see the module docstring)."""
     cfg = batch.configs[i]
@@ -96,6 +123,8 @@ def run_metrics(batch: BatchResult, i: int) -> dict:
     cum = np.cumsum(batch.round_lengths[i])
     hit = np.flatnonzero(cum >= epsilon_zero_step(cfg))
     m["eps_zero_sample"] = int(hit[0] // cfg.rounds + 1) if hit.size else None
+    if cfg.potential:
+        m.update(shaping_metrics(cfg, ro))
     n_eval = 0 if batch.eval_positions is None else batch.eval_positions.shape[1]
     track = cfg.x_max - cfg.x_min
     for j in range(n_eval):
