@@ -11,6 +11,9 @@ Algorithm (one run)
   ``Q[s, a] += lr (r_t + gamma max_a' Q[s', a'] - Q[s, a])``; a step that leaves the bounds
   is terminal and does not bootstrap (its target is ``r_t``); a round cut at ``steps``
   (truncation) does bootstrap.
+* With a shaping potential (``config.potential``, :mod:`cartpos.rewards.potential`) the update
+  uses ``r_t + gamma Phi(s') - Phi(s)`` instead of ``r_t`` (``Phi(s') = 0`` when ``s'`` left
+  the bounds); the round totals and the greedy rollout keep the base reward ``r_t``.
 * Every step is checked (:mod:`cartpos.finite`): a state, reward, round total or Q-value
   that is not finite, or a bin key out of range, stops the run with a one-line error.
 
