@@ -95,7 +95,7 @@ def reward_kinds(n: int, integrator: str, seconds: float, repeat: int) -> list[d
         envs.reset(seed=0)
         for a in actions[:2]:  # compile (or load) the evaluators before timing
             envs.step(a)
-        rows.append({"reward": label, **kw,
+        rows.append({"kind": label, **kw,
                      "steps_per_s": max(steps_per_second(envs, actions, seconds, repeat))})
         envs.close()
     for row in rows:
@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         kinds = reward_kinds(args.reward_envs, args.integrator, args.seconds, args.repeat)
         if not args.json:
             for row in kinds:
-                print(f"N={args.reward_envs:5d}  {row['reward']:<24s} "
+                print(f"N={args.reward_envs:5d}  {row['kind']:<24s} "
                       f"{row['steps_per_s'] / 1e6:8.2f} M/s  {row['ratio_to_builtin']:5.2f}x "
                       "the built-in", flush=True)
     info = {"machine": machine(), "kwargs": kwargs, "seconds": args.seconds,

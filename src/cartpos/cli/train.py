@@ -246,7 +246,8 @@ def run_one(args: argparse.Namespace, config: TrainConfig, engine: str) -> int:
         return 0
     m = record["greedy"]["metrics"]
     lines = [
-        f"trained {reward_label(config.reward)} {physics_words(config.integrator, config.dt)}, "
+        f"trained {reward_label(config.reward)}{_shaping_words(config)} "
+        f"{physics_words(config.integrator, config.dt)}, "
         f"seed {config.seed}, engine {engine}: {result.total_steps:,} steps in "
         f"{elapsed:.3g} s, {record['n_states']:,} states",
         f"  average reward of sample {config.samples}: {result.learning_curve[-1]:.4g}"
@@ -256,6 +257,10 @@ def run_one(args: argparse.Namespace, config: TrainConfig, engine: str) -> int:
     ]
     sys.stderr.write("\n".join(lines) + "\n")
     return 0
+
+
+def _shaping_words(config: TrainConfig) -> str:
+    return f" shaped by Phi = {config.potential}" if config.potential else ""
 
 
 def _converged_words(k: int | None) -> str:
@@ -411,7 +416,8 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
     if args.json:
         print_json({**summary, "elapsed_s": elapsed, "steps_per_s": steps_per_s})
         return 0
-    head = (f"trained {reward_label(config.reward)} {physics_words(config.integrator, config.dt)}"
+    head = (f"trained {reward_label(config.reward)}{_shaping_words(config)} "
+            f"{physics_words(config.integrator, config.dt)}"
             f", seeds {seeds.start}:{seeds.stop} ({n:,} runs, engine {engine}): "
             f"{summary['total_steps']:,} steps in {elapsed:.3g} s ({rate(steps_per_s, 'steps/s')})")
     lines = [head, *summary_lines(summary["metrics"], n)]
