@@ -103,9 +103,9 @@ def _function_reward(ufn, scalar: TransitionFn) -> ArrayReward:
     def score(x, v, V, x_next, v_next, r, dt):
         cols = _columns(x, v, V, x_next, v_next)
         out = np.empty(cols[0].size)
-        function_batch(ufn, *cols, float(r), float(dt), out)
-        for j in np.flatnonzero(~np.isfinite(out)).tolist():  # raise (or agree) as Python does
-            out[j] = float(scalar(*(float(c[j]) for c in cols), r, dt))
+        if function_batch(ufn, *cols, float(r), float(dt), out):
+            for j in np.flatnonzero(~np.isfinite(out)).tolist():  # raise, or agree, as Python
+                out[j] = float(scalar(*(float(c[j]) for c in cols), r, dt))
         return out
 
     return score

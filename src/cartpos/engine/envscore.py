@@ -28,9 +28,17 @@ def program_one(code, regs, x, v, V, x_next, v_next, r, dt):
 
 @njit(cache=True)
 def function_batch(ufn, x, v, V, x_next, v_next, r, dt, out):
-    """``out[j]`` = the compiled user reward ``ufn`` on transition ``j``."""
+    """``out[j]`` = the compiled user reward ``ufn`` on transition ``j``.
+
+    Returns how many of them are not finite (the caller then asks Python about those).
+    """
+    bad = 0
     for j in range(x.size):
-        out[j] = ufn(x[j], v[j], V[j], x_next[j], v_next[j], r, dt)
+        y = ufn(x[j], v[j], V[j], x_next[j], v_next[j], r, dt)
+        out[j] = y
+        if not np.isfinite(y):
+            bad += 1
+    return bad
 
 
 _SOURCES: dict[tuple, object] = {}

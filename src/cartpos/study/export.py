@@ -51,7 +51,8 @@ def runs_frame(study: Study, store_path: Path | str) -> pd.DataFrame:
         base = {"study": study.name, "arm": cell.arm, "stratum": cell.stratum,
                 "config_id": cell.config_id}
         for seed, m in zip(runs.seeds.tolist(), runs.metrics, strict=True):
-            rec = {**base, "seed": seed, **{c: cfg[c] for c in config_cols}}
+            rec = {**base, "seed": seed,  # a field left out of the record at its default
+                   **{c: cfg[c] if c in cfg else getattr(cell.config, c) for c in config_cols}}
             for k in metric_cols:
                 v = m.get(k)
                 rec[k] = float("nan") if v is None else (float(v) if isinstance(v, bool) else v)
