@@ -161,3 +161,29 @@ def test_compiled_user_reward_still_raises_its_error():
     venv.step(np.array([10, 5]))
     with pytest.raises(RewardError, match="too far"):
         venv.step(np.array([10, 5]))
+
+
+@pytest.mark.parametrize("reward, potential", [  # each pair compiles a kernel (seconds)
+    ("5 if r - 0.1 < x_next < r + 0.1 else (1 if r - 1 <= x_next <= r + 1 else 0)", None),
+    ("r / 2", "-abs(x - r) if v > 0 else log1p(x*x)"),
+    ("x_next", "r * 2"),
+    ("clip(x_next, r - 1, r + 1) * (V > 0 or v_next < 0) - sign(v)", "x"),
+    ("min(x, x_next, r) ** 3 - max(V, 0) ** 0.5 + atan2(v, 1 + dt)", "-(x - r)**2 / 10"),
+])
+def test_straight_line_kernel_equals_the_interpreter(reward, potential):
+    from cartpos.engine.envscore import shaped_kernel
+    from cartpos.rewards import compile_expression
+    from cartpos.rewards.potential import potential_program
+
+    rng = np.random.default_rng(np.random.SeedSequence(13))
+    n = 300
+    x, v, V, xn, vn = (rng.uniform(-12, 22, n) for _ in range(5))
+    V[::7] = 0.0
+    prog = compile_expression(reward)
+    pot = None if potential is None else potential_program(potential)
+    out = np.empty(n)
+    shaped_kernel(prog, pot)(x, v, V, xn, vn, 10.0, 0.2, 0.9, -10.0, 20.0, out, out)
+    py = _python_score("expr:" + reward, potential, 0.9, -10.0, 20.0)
+    for j in range(n):
+        want = float(py(x[j], v[j], V[j], xn[j], vn[j], 10.0, 0.2))
+        assert float.hex(out[j]) == float.hex(want) or (math.isnan(out[j]) and math.isnan(want))

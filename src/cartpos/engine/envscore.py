@@ -96,7 +96,7 @@ def shaped_kernel(reward, potential):
     written out as straight-line calls of the interpreter's own operations
     (:func:`~cartpos.rewards.program.apply_op`, inlined and specialised by numba), so the
     kernel gives the interpreter's bits without its dispatch. Compiled once per pair and
-    process (about a second; not cached on disk).
+    process when the environment is built (seconds; not cached on disk).
     """
     key = (None if reward is None else reward.text, None if potential is None else potential.text)
     if key in _SOURCES:
