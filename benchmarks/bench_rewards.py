@@ -8,7 +8,9 @@ rounds x 50 steps, n_train 30000, ``paper-code``) for ``N`` seeds, three ways:
 * the same reward as an expression (``expr:...``), interpreted in the kernel;
 * the same reward as a ``module:function`` (a numba ``cfunc`` called by the kernel);
 
-plus a transition reward (R1 with an effort penalty) as an expression and as a function. The
+plus a transition reward (R1 with an effort penalty) as an expression and as a function, and
+R1 and R3 shaped by the potential ``-abs(x - r)`` (the kernels' shaped specialisation;
+their ratio is to the unshaped built-in). The
 variants are timed in turn, ``K`` times, and the best of each is reported, as agent-steps per
 second of wall time and per CPU-second (the latter moves much less when other work shares the
 machine), next to the ratio to the built-in per CPU-second (the goal: an expression at no less
@@ -59,7 +61,12 @@ VARIANTS = [
     ("R3 function", "bench_rewards_mod:sparse", "sparse"),
     ("R1 + effort expression", "expr:-(x_next - r)**2 - 0.1*V**2", None),
     ("R1 + effort function", "bench_rewards_mod:effort", "expr:-(x_next - r)**2 - 0.1*V**2"),
+    ("R1 built-in + potential", "quadratic", None),
+    ("R3 built-in + potential", "sparse", None),
 ]
+
+POTENTIAL = "-abs(x - r)"
+"""The potential of the shaped variants (those whose label says ``+ potential``)."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -81,10 +88,12 @@ def run(args) -> int:
     from cartpos.config import TrainConfig
     from cartpos.engine import ensure_compiled, train_batch
 
-    ensure_compiled(programs=True)
+    ensure_compiled(programs=True, potentials=True)
     base = TrainConfig(integrator="paper-code")
-    batches = {spec: [base.replace(reward=spec, seed=s) for s in range(args.runs)]
-               for _, spec, _ in VARIANTS}
+    batches = {label: [base.replace(reward=spec, seed=s, potential=POTENTIAL if
+                                    label.endswith("potential") else "")
+                       for s in range(args.runs)]
+               for label, spec, _ in VARIANTS}
     for configs in batches.values():  # compile user functions, warm caches
         train_batch(configs[:2], threads=args.threads)
     best: dict[str, float] = {}
@@ -92,15 +101,15 @@ def run(args) -> int:
     steps: dict[str, int] = {}
     totals: dict[str, np.ndarray] = {}
     for _ in range(args.repeat):
-        for _, spec, _ in VARIANTS:
+        for label, _, _ in VARIANTS:
             c0 = time.process_time()
             t0 = time.perf_counter()
-            b = train_batch(batches[spec], threads=args.threads)
+            b = train_batch(batches[label], threads=args.threads)
             el = time.perf_counter() - t0
-            best[spec] = min(best.get(spec, np.inf), el)
-            best_cpu[spec] = min(best_cpu.get(spec, np.inf), time.process_time() - c0)
-            steps[spec] = int(b.total_steps.sum())
-            totals[spec] = b.round_totals
+            best[label] = min(best.get(label, np.inf), el)
+            best_cpu[label] = min(best_cpu.get(label, np.inf), time.process_time() - c0)
+            steps[label] = int(b.total_steps.sum())
+            totals[label] = b.round_totals
 
     threads = args.threads or numba.config.NUMBA_NUM_THREADS
     print(f"machine: {os.cpu_count()} cores, numba {numba.__version__}, {threads} threads, "
@@ -109,19 +118,20 @@ def run(args) -> int:
     print(f"{'reward':<26}{'steps/s (wall)':>16}{'steps/CPU-s':>14}{'vs built-in':>13}"
           "  identical runs")
     ok = True
+    label_of = {spec: label for label, spec, _ in VARIANTS if "potential" not in label}
     for label, spec, equal_to in VARIANTS:
-        rate = steps[spec] / best[spec]
-        cpu_rate = steps[spec] / best_cpu[spec]
+        rate = steps[label] / best[label]
+        cpu_rate = steps[label] / best_cpu[label]
         ratio = ""
-        builtin = {"R1": "quadratic", "R3": "sparse"}.get(label[:2])
-        if builtin and spec != builtin:
+        builtin = {"R1": "R1 built-in", "R3": "R3 built-in"}.get(label[:2])
+        if builtin and label != builtin:
             r = cpu_rate / (steps[builtin] / best_cpu[builtin])
             ratio = f"{r:.2f}x"
             if spec.startswith("expr:") and r < 0.5:
                 ok = False
         same = ""
         if equal_to is not None:
-            same = "yes" if np.array_equal(totals[spec], totals[equal_to]) else "NO"
+            same = "yes" if np.array_equal(totals[label], totals[label_of[equal_to]]) else "NO"
         print(f"{label:<26}{rate / 1e6:>14.1f} M{cpu_rate / 1e6:>12.1f} M{ratio:>13}  {same}")
     print(f"goal (expressions >= 0.5x the built-in): {'met' if ok else 'NOT met'}")
     return 0

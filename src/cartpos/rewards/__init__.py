@@ -18,10 +18,14 @@ target (m) and the step (s). A config names its reward by a *spec* (:mod:`.spec`
     code. The compiled engine runs it through numba where numba can compile it.
 a registered name
     See :func:`register_reward`.
+
+Any of them may be shaped by a potential ``Phi(x, v)`` (:mod:`.potential`): potential-based
+shaping, ``reward + gamma Phi(s') - Phi(s)``, which leaves the optimal policies unchanged.
 """
 
 from cartpos.rewards.builtin import PAPER_NAMES, REWARDS, quadratic, reward_value, sparse, tent
 from cartpos.rewards.expression import canonical_expression, compile_expression
+from cartpos.rewards.potential import canonical_potential, potential_function, shaped_reward
 from cartpos.rewards.program import Program, run_program
 from cartpos.rewards.spec import (
     EXPR_PREFIX,
@@ -53,10 +57,12 @@ __all__ = [
     "RewardFn",
     "TransitionFn",
     "canonical_expression",
+    "canonical_potential",
     "canonical_reward",
     "compile_expression",
     "describe_transition",
     "get_reward",
+    "potential_function",
     "quadratic",
     "register_reward",
     "reward_code",
@@ -64,6 +70,7 @@ __all__ = [
     "reward_program",
     "reward_value",
     "run_program",
+    "shaped_reward",
     "sparse",
     "tent",
     "transition_reward",
