@@ -11,6 +11,9 @@ Algorithm (one run)
   ``Q[s, a] += lr (r_t + gamma max_a' Q[s', a'] - Q[s, a])``; a step that leaves the bounds
   is terminal and does not bootstrap (its target is ``r_t``); a round cut at ``steps``
   (truncation) does bootstrap.
+* With a shaping potential (``config.potential``, :mod:`cartpos.rewards.potential`) the update
+  uses ``r_t + gamma Phi(s') - Phi(s)`` instead of ``r_t`` (``Phi(s') = 0`` when ``s'`` left
+  the bounds); the round totals and the greedy rollout keep the base reward ``r_t``.
 * Every step is checked (:mod:`cartpos.finite`): a state, reward, round total or Q-value
   that is not finite, or a bin key out of range, stops the run with a one-line error.
 
@@ -37,8 +40,10 @@ from cartpos.dynamics import advance, integrator_code
 from cartpos.errors import RewardError
 from cartpos.finite import (
     KEY,
+    POTENTIAL,
     QVALUE,
     REWARD,
+    SHAPED,
     STATE,
     TOTAL,
     greedy_label,
@@ -46,6 +51,7 @@ from cartpos.finite import (
     transition_error,
 )
 from cartpos.rewards import transition_reward, trial_call
+from cartpos.rewards.potential import potential_function, shaped_reward
 from cartpos.rollout import rollout
 from cartpos.trajectory import Rollout
 
@@ -204,6 +210,7 @@ def train_reference(
     keying = config.keying
     trial_call(config.reward, p, config.integrator, config.voltages[0])
     reward = transition_reward(config.reward)
+    phi = potential_function(config.potential) if config.potential else None
     volts = config.voltages
     n_a = len(volts)
     lr, gamma = config.lr, config.gamma
@@ -238,7 +245,7 @@ def train_reference(
              x: float, v: float):
         where = training_where(config.seed, rnd, config.rounds, k)
         return transition_error(kind, where, value, xb, vb, V, x, v, reward=config.reward,
-                                state=config.state)
+                                state=config.state, potential=config.potential)
 
     t = 0
     for rnd in range(n_rounds):
@@ -246,6 +253,7 @@ def train_reference(
         s = row_of(keying.key(x, v, x_min))
         positions[rnd, 0], velocities[rnd, 0] = x, v
         total = 0.0
+        ps = 0.0 if phi is None else phi(x, v, r, dt)
         k = 0
         while k < steps:
             if t < n_eps and u_l[t] <= eps_l[t]:
@@ -267,16 +275,26 @@ def train_reference(
             total += rt
             if not isfinite(total):
                 raise fail(TOTAL, total, rnd, k + 1, xb, vb, V, x, v)
+            rq = rt
+            if phi is not None:  # learn from the shaped reward; Phi = 0 off the track
+                pn = 0.0 if x < x_min or x > x_max else phi(x, v, r, dt)
+                if not (isfinite(ps) and isfinite(pn)):
+                    raise fail(POTENTIAL, pn if isfinite(ps) else ps, rnd, k + 1, xb, vb, V,
+                               x, v)
+                rq = shaped_reward(rt, gamma, ps, pn)
+                if not isfinite(rq):
+                    raise fail(SHAPED, rq, rnd, k + 1, xb, vb, V, x, v)
+                ps = pn
             q_s = table[s]
             if x < x_min or x > x_max:
-                new = q_s[a] + lr * (rt - q_s[a])
+                new = q_s[a] + lr * (rq - q_s[a])
                 s2 = -1
             else:
                 key = keying.key(x, v, x_min)
                 if bins and not key_in_range(key):
                     raise fail(KEY, 0.0, rnd, k + 1, xb, vb, V, x, v)
                 s2 = row_of(key)
-                new = q_s[a] + lr * (rt + gamma * max(table[s2]) - q_s[a])
+                new = q_s[a] + lr * (rq + gamma * max(table[s2]) - q_s[a])
             if not isfinite(new):
                 raise fail(QVALUE, new, rnd, k + 1, xb, vb, V, x, v)
             q_s[a] = new
