@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 
 from cartpos.cli.main import main
+from conftest import TINY_ARGS, run_main
 
-TINY = ["--samples", "3", "--rounds", "4", "--steps", "10", "--n-train", "100"]
+TINY = TINY_ARGS
 
 
 def run_cli(args, capsys):
-    code = main(args)
-    out, err = capsys.readouterr()
-    return code, out, err
+    return run_main(capsys, *args)
 
 
 def test_train_json_keys(capsys):

@@ -8,15 +8,16 @@ import json
 import pytest
 
 from cartpos.agents.deep import DeepConfig
-from cartpos.cli.main import build_parser, main
+from cartpos.cli.main import build_parser
 from cartpos.cli.words import integrator_label, physics_words
 from cartpos.config import TrainConfig
 from cartpos.dynamics import DEFAULT_INTEGRATOR, CartParams
 from cartpos.env import CartPositionEnv, EnvSettings
 from cartpos.rollout import rollout
 from cartpos.study.spec import describe_integrators, study_from_dict
+from conftest import TINY_ARGS, run_main
 
-TINY = ["--samples", "2", "--rounds", "2", "--steps", "5", "--n-train", "20", "--no-progress"]
+TINY = TINY_ARGS
 HEAD = "with euler (default), dt 0.2 s"
 """What the human output of train, control, optimal and the deep agents says by default."""
 
@@ -26,8 +27,9 @@ STUDY = ('name = "plain"\nseeds = "0:2"\n[base]\nsamples = 2\nrounds = 2\nsteps 
 
 
 def run(capsys, *argv: str) -> tuple[str, str]:
-    assert main(list(argv)) == 0
-    return capsys.readouterr()
+    code, out, err = run_main(capsys, *argv)
+    assert code == 0, err
+    return out, err
 
 
 def _subparsers(parser: argparse.ArgumentParser):

@@ -9,15 +9,13 @@ import pandas as pd
 import pytest
 
 from cartpos.cli.main import main
+from conftest import TINY_ARGS, TINY_BUDGET, run_main
 
-TINY = ["--samples", "4", "--rounds", "3", "--steps", "15", "--n-train", "120",
-        "--no-progress"]
+TINY = TINY_ARGS
 
 
 def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
-    code = main(["train", *argv])
-    out, err = capsys.readouterr()
-    return code, out, err
+    return run_main(capsys, "train", *argv)
 
 
 @pytest.mark.parametrize("engine", ["fast", "reference"])
@@ -82,7 +80,7 @@ def test_seeds_out_files_identical_twice(tmp_path, capsys):
     assert outs[0] == outs[1]
     curves = pd.read_csv(tmp_path / "a" / "learning_curves.csv")
     assert list(curves.columns) == ["seed", "sample", "average_reward"]
-    assert len(curves) == 3 * 4
+    assert len(curves) == 3 * TINY_BUDGET["samples"]  # 3 runs
     greedy = pd.read_csv(tmp_path / "a" / "greedy.csv")
     assert list(greedy.columns) == ["seed", "step", "position", "velocity", "voltage", "reward"]
     assert sorted(set(greedy["seed"])) == [2, 3, 4]

@@ -15,8 +15,9 @@ from cartpos.finer import (
     train_runs,
 )
 from cartpos.stats import bootstrap_ci
+from conftest import TINY_BUDGET
 
-TINY = TrainConfig(samples=3, rounds=4, steps=10, n_train=100)
+TINY = TrainConfig(**TINY_BUDGET)
 
 
 def test_voltage_grids():

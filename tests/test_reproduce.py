@@ -17,8 +17,9 @@ from cartpos.report.hooks import baselines_section, beyond_section
 from cartpos.report.html import markdown_to_html
 from cartpos.report.study import Settings, paper_study, run_study
 from cartpos.study.store import open_reader
+from conftest import TINY_REPRODUCE
 
-TINY = ["--samples", "4", "--no-progress", "--no-baselines", "--no-beyond", "--no-study-report"]
+TINY = TINY_REPRODUCE
 REQUIRED = {"median", "ci_low", "ci_high", "fraction_holding", "verdict"}
 
 

@@ -21,8 +21,9 @@ from cartpos.resources import (
     train_memory,
 )
 from cartpos.summary import median_interval
+from conftest import TINY_ARGS
 
-TINY = ["--samples", "3", "--rounds", "3", "--steps", "10", "--n-train", "60", "--no-progress"]
+TINY = TINY_ARGS
 
 
 def test_parse_size_and_the_limit_from_the_environment(monkeypatch):

@@ -21,7 +21,10 @@ from cartpos.study.ray_backend import RayBackend, init_ray
 from cartpos.study.runner import Chunk, run_study
 from cartpos.study.spec import study_from_dict
 from cartpos.study.store import count_runs
-from test_study_run import TINY, _dump, _toml
+from conftest import TINY_STUDY as TINY
+from conftest import dump_store as _dump
+from conftest import local_dump
+from conftest import study_toml as _toml
 
 os.environ.pop("RAY_ADDRESS", None)  # never join a cluster named by the environment
 
@@ -39,12 +42,6 @@ def local_ray():
     ray = init_ray(None, num_cpus=2)  # imports Ray after setting its loopback switch
     yield ray
     ray.shutdown()
-
-
-def local_dump(tmp_path, d: dict) -> list:
-    path = tmp_path / f"{d['name']}-local.sqlite"
-    run_study(study_from_dict(d), path, progress=False)
-    return _dump(path)
 
 
 def test_without_ray_the_backend_exits_2_with_how_to_install(tmp_path, monkeypatch, capsys):

@@ -19,7 +19,10 @@ from cartpos.study.ray_backend import RayBackend
 from cartpos.study.runner import run_study
 from cartpos.study.spec import study_from_dict
 from cartpos.study.store import count_runs
-from test_study_run import TINY, _dump, _toml
+from conftest import TINY_STUDY as TINY
+from conftest import dump_store as _dump
+from conftest import local_dump
+from conftest import study_toml as _toml
 
 os.environ.pop("RAY_ADDRESS", None)  # never join a cluster named by the environment
 NODE = {"num_cpus": 1, "node_ip_address": "127.0.0.1"}
@@ -43,12 +46,6 @@ def cluster():
     yield c
     ray.shutdown()
     c.shutdown()
-
-
-def local_dump(tmp_path, d: dict) -> list:
-    path = tmp_path / f"{d['name']}-local.sqlite"
-    run_study(study_from_dict(d), path, progress=False)
-    return _dump(path)
 
 
 def test_two_nodes_on_loopback(cluster):

@@ -14,35 +14,11 @@ from cartpos.study import spec as spec_mod
 from cartpos.study.runner import execute_chunk, plan_chunks, run_study
 from cartpos.study.spec import study_from_dict
 from cartpos.study.store import ARRAYS, count_runs, decode, open_reader, open_writer
+from conftest import TINY_STUDY, dump_store, study_toml
 
-TINY = {"name": "tiny", "seeds": "0:6", "base": {"samples": 3},
-        "grid": {"integrator": ["paper-code", "euler"]},
-        "arm": [{"name": "R1", "reward": "quadratic"}, {"name": "R3", "reward": "sparse"}],
-        "measure": {"eval_carts": [[-1.01, 10.0]]}}
-
-
-def _toml(d: dict) -> str:
-    lines = [f'name = "{d["name"]}"', f'seeds = "{d["seeds"]}"']
-    if "chunk_size" in d:
-        lines.append(f"chunk_size = {d['chunk_size']}")
-    lines.append("[base]")
-    lines += [f"{k} = {v!r}".replace("'", '"') for k, v in d["base"].items()]
-    lines.append("[grid]")
-    lines += [f"{k} = {v!r}".replace("'", '"') for k, v in d["grid"].items()]
-    for arm in d["arm"]:
-        lines.append("[[arm]]")
-        lines += [f"{k} = {v!r}".replace("'", '"') for k, v in arm.items()]
-    lines += ["[measure]", f"eval_carts = {d['measure']['eval_carts']!r}"]
-    return "\n".join(lines) + "\n"
-
-
-def _dump(path) -> list:
-    r = open_reader(path)
-    try:
-        assert r.integrity() == "ok"
-        return r.dump()
-    finally:
-        r.close()
+TINY = TINY_STUDY
+_toml = study_toml
+_dump = dump_store
 
 
 @pytest.fixture(scope="module")

@@ -19,10 +19,10 @@ from cartpos.engine.batch import check_engine_config
 from cartpos.errors import ConfigError, RewardError, UnknownNameError
 from cartpos.rewards import register_reward, transition_reward
 from cartpos.rewards.user import arity
+from conftest import TINY_ARGS, run_main
 
 SMALL = {"samples": 6, "rounds": 5, "steps": 20, "n_train": 400}
-TINY = ["--samples", "4", "--rounds", "3", "--steps", "15", "--n-train", "120",
-        "--no-progress"]
+TINY = TINY_ARGS
 EXPR = "expr:-(x_next - r)**2 - 0.1*V**2 - (1 if abs(v_next) > 30 else 0)"
 SOURCE = '''
 import math
@@ -174,9 +174,7 @@ def test_signature_is_recognised_by_arity():
 
 # ---------------------------------------------------------------------- the CLI
 def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
-    code = main(["train", *TINY, *argv])
-    out, err = capsys.readouterr()
-    return code, out, err
+    return run_main(capsys, "train", *TINY, *argv)
 
 
 @pytest.mark.parametrize("reward, message", [

@@ -1,0 +1,112 @@
+"""What the test files share: the tiny budgets, the command-line runner, the store helpers.
+
+The quick loop (about a minute on 2 cores once the engine is compiled) leaves out the tests
+marked ``slow`` (each takes more than a few seconds: whole reproduce runs, Ray clusters,
+exhaustive optimum searches, deep agents)::
+
+    pytest -m "not slow" -q
+
+Constants are imported by name where a test needs them at import time (in a
+``parametrize`` list): ``from conftest import TINY_ARGS``. Everything else is a fixture.
+Other branches may add fixtures here by appending them at the end.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import pytest
+
+from cartpos.cli.main import main
+from cartpos.config import TrainConfig
+
+TINY_BUDGET: dict[str, int] = {"samples": 3, "rounds": 4, "steps": 10, "n_train": 100}
+"""The tiny training budget every quick test uses: 3 samples x 4 rounds x at most 10 steps."""
+
+TINY_ARGS: list[str] = ["--samples", "3", "--rounds", "4", "--steps", "10", "--n-train", "100",
+                        "--no-progress"]
+""":data:`TINY_BUDGET` as ``cartpos train`` options (and no progress bar)."""
+
+TINY_STUDY: dict = {
+    "name": "tiny", "seeds": "0:6", "base": {"samples": 3},
+    "grid": {"integrator": ["paper-code", "euler"]},
+    "arm": [{"name": "R1", "reward": "quadratic"}, {"name": "R3", "reward": "sparse"}],
+    "measure": {"eval_carts": [[-1.01, 10.0]]},
+}
+"""A study of 24 runs (2 arms x 2 integrators x 6 seeds) of 3 samples each."""
+
+TINY_REPRODUCE: list[str] = ["--samples", "4", "--no-progress", "--no-baselines", "--no-beyond",
+                             "--no-study-report"]
+"""``cartpos reproduce`` on 4 samples, without the optional sections (the last one last)."""
+
+
+class CliResult(NamedTuple):
+    """What one ``cartpos`` command gave: exit code, stdout, stderr."""
+
+    code: int
+    out: str
+    err: str
+
+
+def run_main(capsys, *argv: str) -> CliResult:
+    """Run ``cartpos ARGV`` in this process; return its exit code, stdout and stderr."""
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return CliResult(code, out, err)
+
+
+@pytest.fixture
+def cli(capsys):
+    """``cli("train", "--seed", "1", ...)`` runs a command and returns a :class:`CliResult`."""
+    return lambda *argv: run_main(capsys, *argv)
+
+
+@pytest.fixture
+def tiny_config() -> TrainConfig:
+    """The default run (R3, euler, seed 0) on :data:`TINY_BUDGET`."""
+    return TrainConfig(**TINY_BUDGET)
+
+
+@pytest.fixture
+def tiny_args() -> list[str]:
+    """A fresh copy of :data:`TINY_ARGS`."""
+    return list(TINY_ARGS)
+
+
+# ---------------------------------------------------------------------- study files and stores
+def study_toml(d: dict) -> str:
+    """A study dict of the shape of :data:`TINY_STUDY` as a TOML study file."""
+    lines = [f'name = "{d["name"]}"', f'seeds = "{d["seeds"]}"']
+    if "chunk_size" in d:
+        lines.append(f"chunk_size = {d['chunk_size']}")
+    lines.append("[base]")
+    lines += [f"{k} = {v!r}".replace("'", '"') for k, v in d["base"].items()]
+    lines.append("[grid]")
+    lines += [f"{k} = {v!r}".replace("'", '"') for k, v in d["grid"].items()]
+    for arm in d["arm"]:
+        lines.append("[[arm]]")
+        lines += [f"{k} = {v!r}".replace("'", '"') for k, v in arm.items()]
+    lines += ["[measure]", f"eval_carts = {d['measure']['eval_carts']!r}"]
+    return "\n".join(lines) + "\n"
+
+
+def dump_store(path) -> list:
+    """Every row of the study store at ``path``, after its integrity check."""
+    from cartpos.study.store import open_reader
+
+    r = open_reader(path)
+    try:
+        assert r.integrity() == "ok"
+        return r.dump()
+    finally:
+        r.close()
+
+
+def local_dump(tmp_path, d: dict) -> list:
+    """The rows the local backend stores for the study dict ``d`` (to compare a backend with)."""
+    from cartpos.study.runner import run_study
+    from cartpos.study.spec import study_from_dict
+
+    path = tmp_path / f"{d['name']}-local.sqlite"
+    run_study(study_from_dict(d), path, progress=False)
+    return dump_store(path)
