@@ -1,5 +1,7 @@
 import json
 
+import pytest
+
 from cartpos.beyond import beyond_the_paper, controller_factories
 from cartpos.dynamics import CartParams
 from cartpos.io import dumps
@@ -11,6 +13,7 @@ def test_controllers_include_the_papers_p():
     assert f["P kp=0.2"]()(0.0, 0.0, 0) == 2.0
 
 
+@pytest.mark.slow
 def test_quick_section(tmp_path):
     r = beyond_the_paper(tmp_path, seeds=2, quick=True, engine="reference")
     json.loads(dumps(r))  # JSON-ready

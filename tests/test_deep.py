@@ -67,6 +67,7 @@ def test_random_baseline_is_poor_and_deterministic():
     assert a.mean() < 25.0  # the optimum is 250
 
 
+@pytest.mark.slow
 @pytest.mark.deep
 def test_dqn_learns_the_easy_task():
     pytest.importorskip("stable_baselines3")
@@ -170,6 +171,7 @@ def test_vec_env_adapter_matches_single_envs():
     assert venv.get_attr("render_mode") == [None] * 3 and venv.env_is_wrapped(object) == [False] * 3
 
 
+@pytest.mark.slow
 @pytest.mark.deep
 def test_training_on_the_vector_env_equals_sb3_on_the_single_env():
     pytest.importorskip("stable_baselines3")
@@ -194,6 +196,7 @@ def test_training_on_the_vector_env_equals_sb3_on_the_single_env():
     assert res.learning_curve.tolist() == env.returns
 
 
+@pytest.mark.slow
 @pytest.mark.deep
 def test_ppo_learns_the_easy_task_on_several_envs():
     pytest.importorskip("stable_baselines3")
@@ -211,6 +214,7 @@ def test_ppo_learns_the_easy_task_on_several_envs():
     assert again.learning_curve.tolist() == once_more.learning_curve.tolist()
 
 
+@pytest.mark.slow
 @pytest.mark.deep
 def test_beyond_deep_section_is_over_seeds_with_intervals(tmp_path):
     pytest.importorskip("stable_baselines3")

@@ -121,6 +121,7 @@ def generated(tmp_path_factory):
     return gen, root
 
 
+@pytest.mark.slow
 def test_generated_pages_keep_the_committed_structure(generated):
     gen, root = generated
     for name in gen.PAGES:
@@ -135,6 +136,7 @@ def test_generated_pages_keep_the_committed_structure(generated):
             assert (root / "docs" / target).exists(), target
 
 
+@pytest.mark.slow
 def test_generated_readme_blocks_only(generated):
     _, root = generated
     committed = (ROOT / "README.md").read_text(encoding="utf-8")

@@ -225,6 +225,7 @@ def test_batch_errors():
         b.eval_rollout(0, 0)
 
 
+@pytest.mark.slow
 def test_second_process_loads_kernels_from_disk_cache():
     import subprocess
     import sys

@@ -45,6 +45,7 @@ def _trajectory_drawings(study):
     yield F.draw_finding(study)
 
 
+@pytest.mark.slow
 def test_every_trajectory_axis_has_units_and_the_whole_episode(study):
     n = 0
     for d in _trajectory_drawings(study):
@@ -120,6 +121,7 @@ def test_alpha_figure_keeps_the_trained_line_visible(study):
     assert any("leaves the track" in t for t in legend)
 
 
+@pytest.mark.slow
 def test_written_pngs_are_sharp_small_and_reproducible(study, tmp_path):
     f = F.alpha_figure(study, "paper-code", 15, tmp_path)
     data = (tmp_path / Path(f.png).name).read_bytes()
@@ -193,6 +195,7 @@ def test_quantise_and_colour_range():
     assert colour_range(np.array([7.0, 7.0])) == (7.0, 8.0)
 
 
+@pytest.mark.slow
 def test_docs_script_copies_figures_the_report_writes(study, tmp_path):
     spec = importlib.util.spec_from_file_location("make_images", ROOT / "docs/make_images.py")
     mod = importlib.util.module_from_spec(spec)

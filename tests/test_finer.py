@@ -59,6 +59,7 @@ def test_engine_choice():
         engine_in_use("warp")
 
 
+@pytest.mark.slow
 def test_study_on_the_papers_cart_is_deterministic():
     base = TrainConfig(integrator="paper-code")
     a = finer_voltage_study((1.0, 0.1), seeds=2, runs=("R3",), engine="reference", base=base)

@@ -52,6 +52,7 @@ def test_counterexample_of_issue_11():
     assert rest_time(P, "semi-implicit").value == 6
 
 
+@pytest.mark.slow
 def test_paper_code_by_hand():
     # V = 5 moves the cart by dt beta V = 10 m in one step; V = 0 then holds it.
     xs, vs = simulate([5.0, 0.0, 0.0], P, "paper-code")
@@ -69,6 +70,7 @@ def test_paper_code_by_hand():
     assert s["best_total_reward"] == {"quadratic": -25.0, "tent": 245.0, "sparse": 245.0}
 
 
+@pytest.mark.slow
 def test_paper_numbers(summaries):
     s = summaries
     assert s["euler", 0.2]["min_time_steps"] == {"0.1": 5, "1": 4, "rest": 6}
@@ -86,6 +88,7 @@ def test_paper_numbers(summaries):
         assert all(summary["continuous"]["proven"].values()) is False
 
 
+@pytest.mark.slow
 def test_every_result_reproduces(summaries):
     for (integ, dt), s in summaries.items():
         p = P.replace(dt=dt)
@@ -112,6 +115,7 @@ def _settle(xs, band):
     return 0 if out.size == 0 else int(out[-1]) + 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integ", INTEGRATORS)
 def test_controllers_never_beat_the_optimum(integ, summaries):
     for rw, dt in PAPER_DT.items():
@@ -129,6 +133,7 @@ def test_controllers_never_beat_the_optimum(integ, summaries):
                         assert _settle(ro.positions, band) >= s["min_time_steps"][key]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integ", ["paper-code", "euler"])
 def test_qlearning_never_beats_the_optimum(integ, summaries):
     for rw, dt in PAPER_DT.items():
@@ -140,6 +145,7 @@ def test_qlearning_never_beats_the_optimum(integ, summaries):
             assert res.round_totals.max() <= best + 1e-9
 
 
+@pytest.mark.slow
 def test_paper_settings_score_each_reward_at_the_papers_dt(summaries):
     s = optimum_summary(P, "euler", timings=False, continuous=False, paper_settings=True)
     assert s["settings"]["reward_dt"] == {"quadratic": 0.2, "tent": 0.1, "sparse": 0.2}
@@ -148,6 +154,7 @@ def test_paper_settings_score_each_reward_at_the_papers_dt(summaries):
     assert s["min_time_steps"] == summaries["euler", 0.2]["min_time_steps"]
 
 
+@pytest.mark.slow
 def test_deterministic():
     a = optimum_summary(P, "exact", timings=False)
     b = optimum_summary(P, "exact", timings=False)
@@ -233,6 +240,7 @@ def test_cli_optimal_human(capsys):
     assert "voltages: 3 values: -5, 0, 5 V" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_cli_human_says_what_is_not_proven(monkeypatch):
     from functools import partial
 

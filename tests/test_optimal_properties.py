@@ -1,6 +1,7 @@
 """Property tests: random carts, voltage sets and horizons against the reported optima."""
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -43,12 +44,14 @@ def problems(draw, max_leaves=1500):
     return p, integ, volts, steps
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(problems())
 def test_optima_match_the_exhaustive_reference(problem):
     check_against_reference(*problem)
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(problems(max_leaves=10**12), st.integers(0, 2**32 - 1))
 def test_nothing_beats_a_reported_optimum(problem, seed):

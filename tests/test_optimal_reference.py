@@ -55,6 +55,7 @@ def check_against_reference(p, integ, volts, steps):
     return ref
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integ", INTEGRATORS)
 @pytest.mark.parametrize("cart", sorted(CARTS))
 def test_every_optimum_against_the_exhaustive_reference(integ, cart):
@@ -75,6 +76,7 @@ def test_reference_by_hand():
     assert ref.best["quadratic"][0] == -100.0 - 64.0  # x = 0, then x = 2 at best
 
 
+@pytest.mark.slow
 def test_counterexample_in_exact_arithmetic():
     # with every voltage, no rest within 5 steps; with 5, 1, -4 and 0 allowed, rest at 6
     assert exhaustive_reference(CartParams(), "euler", voltage_grid(), 5).rest is None

@@ -140,6 +140,7 @@ def test_interrupting_the_commit_at_every_step(tmp_path, monkeypatch):
     assert outcomes == {"old", "new"}  # interrupted before and after the switch
 
 
+@pytest.mark.slow
 def test_killing_the_process_at_every_step_of_the_commit(tmp_path, monkeypatch):
     n = count_steps(tmp_path, monkeypatch)
     outcomes = set()
@@ -273,6 +274,7 @@ def test_a_folder_made_meanwhile_by_another_process_is_not_ours(tmp_path, monkey
     assert out.is_dir()  # not created by this claim, so not removed by its failure
 
 
+@pytest.mark.slow
 def test_two_concurrent_train_commands_on_one_out(tmp_path):
     out = tmp_path / "out"
     cmds = [[sys.executable, "-m", "cartpos.cli.main", "train", "--seeds", f"{a}:{a + 3}",
@@ -358,6 +360,7 @@ def test_sigterm_to_a_cartpos_process(tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_reproduce_keeps_the_users_files_in_figures_and_beyond(tmp_path, capsys):
     out = tmp_path / "results"
     commit(out, {"report.md": "old report", "figures/old.png": "old figure",

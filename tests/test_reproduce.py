@@ -30,6 +30,7 @@ def small_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_small_run_writes_every_file(small_run):
     for name in OUTPUT_FILES:
         assert (small_run / name).exists(), name
@@ -43,6 +44,7 @@ def test_small_run_writes_every_file(small_run):
     assert not list(small_run.glob(".staging-*"))
 
 
+@pytest.mark.slow
 def test_claims_json_has_every_claim_and_integrator(small_run):
     items = json.loads((small_run / "claims.json").read_text())
     assert isinstance(items, list)
@@ -59,6 +61,7 @@ def test_claims_json_has_every_claim_and_integrator(small_run):
     assert csv[0].startswith("id,section,integrator")
 
 
+@pytest.mark.slow
 def test_controller_claims_match_the_paper_under_euler(small_run):
     items = {it["id"]: it for it in json.loads((small_run / "claims.json").read_text())}
     for cid, key in ((1, "kp0.2_steps"), (2, "kp0.1_steps")):
@@ -68,6 +71,7 @@ def test_controller_claims_match_the_paper_under_euler(small_run):
         assert items[cid]["measured"]["paper-code"]["verdict"] == "does not hold"
 
 
+@pytest.mark.slow
 def test_html_is_self_contained(small_run):
     html = (small_run / "report.html").read_text()
     assert html.count("<img") == 46
@@ -79,6 +83,7 @@ def test_html_is_self_contained(small_run):
     assert srcs and all(s.startswith("data:image/png;base64,") for s in srcs)
 
 
+@pytest.mark.slow
 def test_report_states_seeds_and_definitions(small_run):
     md = (small_run / "report.md").read_text()
     assert "2 seeds (0..1)" in md
@@ -90,6 +95,7 @@ def test_report_states_seeds_and_definitions(small_run):
     assert cfg["settings"]["seeds"] == 2 and cfg["seeds"] == [0, 1]
 
 
+@pytest.mark.slow
 def test_same_seeds_same_claims_bytes_and_resume(tmp_path):
     args = ["--integrators", "paper-code", *TINY]
     # "a" trains one seed, then resumes with two: only the second seed is trained
@@ -132,6 +138,7 @@ def test_unwritable_out(tmp_path, capsys):
     assert blocker.read_text() == "x"
 
 
+@pytest.mark.slow
 def test_failure_while_writing_leaves_no_partial_files(tmp_path, monkeypatch):
     out = tmp_path / "out"
     out.mkdir()
@@ -233,6 +240,7 @@ def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
     assert seen["out"] == tmp_path / "beyond"
 
 
+@pytest.mark.slow
 def test_baselines_list_the_proven_minimum_times(tiny_study, tmp_path):
     # the real optimum under paper-code: V = 5 puts the cart at r after one step (10 m in
     # 0.2 s at 50 m/s); a second step with V = 0 brings the velocity to 0 (v' = v + (-v + 0))

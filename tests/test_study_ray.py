@@ -27,6 +27,7 @@ from conftest import local_dump
 from conftest import study_toml as _toml
 
 os.environ.pop("RAY_ADDRESS", None)  # never join a cluster named by the environment
+pytestmark = pytest.mark.slow  # a Ray instance takes seconds to start
 
 # 240 runs of the paper's protocol (100 samples) in 8 chunks of 30: each chunk trains long
 # enough (a tenth of a second or more) for a worker to be killed in the middle of it.

@@ -25,6 +25,7 @@ from conftest import local_dump
 from conftest import study_toml as _toml
 
 os.environ.pop("RAY_ADDRESS", None)  # never join a cluster named by the environment
+pytestmark = pytest.mark.slow  # a two-node Ray cluster takes seconds to start
 NODE = {"num_cpus": 1, "node_ip_address": "127.0.0.1"}
 SRC = Path(ray_backend.__file__).resolve().parents[2]
 

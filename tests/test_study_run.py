@@ -139,6 +139,7 @@ def test_progress_shows_the_engine_stage_before_the_bar(tmp_path, monkeypatch, c
     assert (tmp_path / "results" / "tiny.sqlite").exists()
 
 
+@pytest.mark.slow
 def test_sigkill_at_any_moment_loses_nothing_committed(tmp_path):
     """Kill ``cartpos study run`` with SIGKILL at several moments, rerun, compare to the bit."""
     d = {**TINY, "seeds": "0:100", "chunk_size": 6, "base": {"samples": 100}}
