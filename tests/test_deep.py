@@ -91,6 +91,7 @@ def test_dqn_learns_the_easy_task():
     assert {"positions", "voltages", "metrics"} <= set(rec["greedy"])
 
 
+@pytest.mark.slow
 @pytest.mark.deep
 def test_sac_acts_on_a_continuous_voltage():
     pytest.importorskip("stable_baselines3")

@@ -71,6 +71,7 @@ def run_parity(mode, n=5, steps=120, seed=0, **kw):
     return ends
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integrator", cartpos.INTEGRATORS)
 @pytest.mark.parametrize("reward", REWARDS)
 def test_bitwise_parity_with_single_envs(integrator, reward):
@@ -79,6 +80,11 @@ def test_bitwise_parity_with_single_envs(integrator, reward):
         ends = run_parity(mode, integrator=integrator, reward=reward, action_type=action_type,
                           observation=observation, max_episode_steps=15)
         assert ends.min() > 0  # both terminations and truncations were crossed
+
+
+def test_bitwise_parity_with_single_envs_one_cell():
+    """One cell of the grid above (marked slow), so the quick loop keeps the parity check."""
+    test_bitwise_parity_with_single_envs("paper-code", "sparse")
 
 
 def test_parity_with_own_horizon_options_and_cart():

@@ -345,6 +345,7 @@ def test_a_signal_during_training_leaves_the_folder_as_it_was(tmp_path, capsys, 
         assert_clean(out)
 
 
+@pytest.mark.slow
 def test_sigterm_to_a_cartpos_process(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "cartpos.cli.main", *LONG_TRAIN, "--out",
