@@ -63,7 +63,7 @@ def test_control_json_paper_numbers(capsys):
     (["train", "--json", "--dt", "-0.2"], "dt must be > 0"),
     (["train", "--json", "--integrator", "euler", "--dt", "2.5"], r"dt < 2/\|alpha\|"),
     (["train", "--json", "--lr", "2"], "lr must lie in"),
-    (["train", "--json", "--samples", "0"], "samples must be >= 1"),
+    (["train", "--json", "--samples", "0"], "--samples must be an integer >= 1"),
     (["train", "--json", "--seed", "-3"], "--seed must be >= 0"),
     (["train", "--out", "/proc/no/such/dir"], "--out '/proc/no/such/dir' is not writable"),
     (["control", "--controller", "zz"], "unknown controller 'zz'"),

@@ -52,7 +52,9 @@ def test_one_default_in_every_config_env_rollout_and_command():
         for action in sub._actions:
             if "--integrator" in action.option_strings:
                 with_option[name] = action
-    assert set(with_option) == {"train", "control", "optimal"}
+    assert set(with_option) == {"train", "control", "optimal", "reproduce"}
+    reproduce = with_option.pop("reproduce")  # repeatable: the study's three integrators
+    assert reproduce.default is None and "(default paper-code, euler, exact)" in reproduce.help
     for name, action in with_option.items():
         assert action.default == DEFAULT_INTEGRATOR, name
         assert "(default euler, the paper's text;" in action.help, name
@@ -67,24 +69,25 @@ def test_words():
 
 
 def test_train_names_the_default_in_every_output(capsys, tmp_path):
-    _, err = run(capsys, "train", *TINY, "--seed", "1", "--out", str(tmp_path / "one"))
-    assert err.startswith(f"trained R3 (sparse) {HEAD}, seed 1, engine fast: ")
+    # the result is on stdout, whatever stderr says first (a cold cache compiles the engine)
+    out, _ = run(capsys, "train", *TINY, "--seed", "1", "--out", str(tmp_path / "one"))
+    assert out.startswith(f"trained R3 (sparse) {HEAD}, seed 1, engine compiled: ")
     saved = json.loads((tmp_path / "one" / "run.json").read_text())
     out, _ = run(capsys, "train", *TINY, "--seed", "1", "--json")
     printed = json.loads(out)
     assert printed["integrator"] == printed["config"]["integrator"] == "euler"
     assert printed == saved  # run.json and --json are the same record
-    _, err = run(capsys, "train", *TINY, "--seeds", "0:2", "--out", str(tmp_path / "many"))
-    assert err.startswith(f"trained R3 (sparse) {HEAD}, seeds 0:2 (2 runs, engine fast): ")
+    out, _ = run(capsys, "train", *TINY, "--seeds", "0:2", "--out", str(tmp_path / "many"))
+    assert out.startswith(f"trained R3 (sparse) {HEAD}, seeds 0:2 (2 runs, engine compiled): ")
     summary = json.loads(run(capsys, "train", *TINY, "--seeds", "0:2", "--json")[0])
     assert summary["integrator"] == summary["config"]["integrator"] == "euler"
     assert json.loads((tmp_path / "many" / "runs.json").read_text())["integrator"] == "euler"
     lines = run(capsys, "train", *TINY, "--seeds", "0:2", "--jsonl")[0].splitlines()
     assert [json.loads(line)["integrator"] for line in lines] == ["euler", "euler"]
     # a named integrator is named, without "(default)"
-    _, err = run(capsys, "train", *TINY, "--seed", "1", "--integrator", "paper-code", "--out",
+    out, _ = run(capsys, "train", *TINY, "--seed", "1", "--integrator", "paper-code", "--out",
                  str(tmp_path / "pc"))
-    assert err.startswith("trained R3 (sparse) with paper-code, dt 0.2 s, seed 1, ")
+    assert out.startswith("trained R3 (sparse) with paper-code, dt 0.2 s, seed 1, ")
 
 
 def test_control_and_optimal_name_the_default(capsys):
@@ -131,8 +134,8 @@ def test_study_commands_name_the_integrators(capsys, tmp_path):
 def test_deep_agent_names_the_default(capsys, tmp_path):
     pytest.importorskip("stable_baselines3")
     argv = ["train", "--agent", "dqn", "--timesteps", "100", "--steps", "5"]
-    _, err = run(capsys, *argv, "--out", str(tmp_path / "dqn"))
-    assert err.startswith(f"trained dqn on R3 (sparse) {HEAD}, observation position, seed 0 ")
+    out, _ = run(capsys, *argv, "--out", str(tmp_path / "dqn"))
+    assert out.startswith(f"trained dqn on R3 (sparse) {HEAD}, observation position, seed 0 ")
     rec = json.loads(run(capsys, *argv, "--json")[0])
     assert rec["integrator"] == rec["config"]["integrator"] == "euler"
     assert json.loads((tmp_path / "dqn" / "run.json").read_text())["integrator"] == "euler"

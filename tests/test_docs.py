@@ -114,7 +114,7 @@ def generated(tmp_path_factory):
     shutil.copy(ROOT / "README.md", root / "README.md")
     shutil.copytree(ROOT / "docs", root / "docs")
     results = root / "results"
-    assert main(["reproduce", "--seeds", "2", "--samples", "4", "--integrators", "paper-code",
+    assert main(["reproduce", "--seeds", "2", "--samples", "4", "--integrator", "paper-code",
                  "--no-progress", "--no-study-report", "--out", str(results)]) == 0
     gen = _generator()
     gen.generate(results, root=root)

@@ -18,7 +18,7 @@ def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
     return run_main(capsys, "train", *argv)
 
 
-@pytest.mark.parametrize("engine", ["fast", "reference"])
+@pytest.mark.parametrize("engine", ["compiled", "reference"])
 def test_single_seed_json_keys_and_bytes(capsys, engine):
     code, out, _ = run_cli(capsys, *TINY, "--seed", "3", "--engine", engine, "--json")
     assert code == 0
@@ -32,7 +32,7 @@ def test_single_seed_json_keys_and_bytes(capsys, engine):
 
 def test_engines_print_the_same_record(capsys):
     outs = [run_cli(capsys, *TINY, "--seed", "1", "--reward", "R1", "--integrator", "exact",
-                    "--engine", e, "--json")[1] for e in ("fast", "reference")]
+                    "--engine", e, "--json")[1] for e in ("compiled", "reference")]
     assert outs[0] == outs[1]
     default = run_cli(capsys, *TINY, "--seed", "1", "--reward", "R1", "--integrator", "exact",
                       "--json")[1]
@@ -72,8 +72,8 @@ def test_seeds_out_files_identical_twice(tmp_path, capsys):
     outs = []
     for name in ("a", "b"):
         d = tmp_path / name
-        code, _, err = run_cli(capsys, *TINY, "--seeds", "2:5", "--out", str(d))
-        assert code == 0 and "3 runs" in err
+        code, out, _ = run_cli(capsys, *TINY, "--seeds", "2:5", "--out", str(d))
+        assert code == 0 and "3 runs" in out
         outs.append({p.name: p.read_bytes() for p in sorted(d.iterdir())
                      if not p.name.startswith(".")})
     assert set(outs[0]) == {"runs.json", "runs.csv", "learning_curves.csv", "greedy.csv"}
@@ -126,7 +126,7 @@ def test_user_reward_runs_compiled_and_equals_the_builtin(capsys):
                              "cartpos.rewards:quadratic", "--json")
     assert code == 0 and err == ""
     rec = json.loads(out)
-    assert rec["config"]["reward"] == "cartpos.rewards:quadratic" and rec["engine"] == "fast"
+    assert rec["config"]["reward"] == "cartpos.rewards:quadratic" and rec["engine"] == "compiled"
     user = run_cli(capsys, *TINY, "--seeds", "1:3", "--reward", "cartpos.rewards:quadratic",
                    "--jsonl")[1]
     r1 = run_cli(capsys, *TINY, "--seeds", "1:3", "--reward", "R1", "--jsonl")[1]

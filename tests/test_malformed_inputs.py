@@ -52,8 +52,8 @@ TRAIN = [
     (["--schedule", "cosine"], "unknown schedule 'cosine'"),
     (["--lr", "2"], "lr must lie in"),
     (["--gamma", "-0.1"], "gamma must lie in"),
-    (["--samples", "0"], "samples must be >= 1, got 0"),
-    (["--n-train", str(10**20)], rf"n_train must be <= 2\*\*63 - 1 = \d+, got {10**20}"),
+    (["--samples", "0"], "--samples must be an integer >= 1, got 0"),
+    (["--n-train", str(10**20)], rf"--n-train must be an integer <= 2\*\*63 - 1, got {10**20}"),
     (["--engine", "warp"], "unknown engine 'warp'"),
     (["--engine", "fast", "--reward", "cartpos.rewards:nosuch"],
      "module 'cartpos.rewards' has no function 'nosuch'"),
@@ -96,7 +96,7 @@ OPTIMAL = [
     (["--voltages", "step:1e-6"], "--voltages 'step:1e-6' gives 10,000,001 voltages; this "
                                   "command takes at most 1,001"),
     (["--target", "50"], r"target must lie within the bounds \[-10.0, 20.0\], got 50.0"),
-    (["--steps", "0"], "--steps must be >= 1, got 0"),
+    (["--steps", "0"], "--steps must be an integer >= 1, got 0"),
     (["--alpha", "nan"], "alpha must be finite"),
     (["--integrator", "rk9"], "unknown integrator 'rk9'"),
 ]
@@ -107,7 +107,9 @@ REPRODUCE = [
     (["--seeds", str(10**9)], r"reproduce --seeds 1000000000 \(9,000,000,000 training runs\) "
                               "needs about .* of memory"),
     (["--samples", "0"], "--samples must be an integer >= 1, got 0"),
-    (["--integrators", "rk4"], "unknown integrator 'rk4'"),
+    (["--integrator", "rk4"], "unknown integrator 'rk4'"),
+    (["--integrator", "euler", "--integrator", "euler"], "repeats"),
+    (["--integrators", "rk4"], "unknown integrator 'rk4'"),  # the old spelling
     (["--integrators", "euler", "euler"], "repeats"),
     (["--engine", "warp"], "unknown engine 'warp'"),
 ]

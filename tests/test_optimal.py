@@ -265,7 +265,7 @@ def test_cli_human_says_what_is_not_proven(monkeypatch):
     (["optimal", "--voltages", "3"], "at least two distinct"),
     (["optimal", "--voltages", "1,1"], "at least two distinct"),
     (["optimal", "--target", "25"], "target must lie within the bounds"),
-    (["optimal", "--steps", "0"], "--steps must be >= 1"),
+    (["optimal", "--steps", "0"], "--steps must be an integer >= 1"),
     (["optimal", "--dt", "3"], "unstable"),
     (["train", "--target", "-11", "--samples", "1"], "target must lie within the bounds"),
 ])

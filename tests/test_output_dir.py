@@ -367,7 +367,7 @@ def test_reproduce_keeps_the_users_files_in_figures_and_beyond(tmp_path, capsys)
     commit(out, {"report.md": "old report", "figures/old.png": "old figure",
                  "beyond/maps/old.png": "old map"})
     write_set(out, {"figures/mine.png": "my figure", "beyond/mine.txt": "my notes"})
-    assert main(["reproduce", "--out", str(out), "--seeds", "1", "--integrators", "paper-code",
+    assert main(["reproduce", "--out", str(out), "--seeds", "1", "--integrator", "paper-code",
                  "--samples", "4", "--no-progress", "--no-baselines", "--no-beyond"]) == 0
     capsys.readouterr()
     seen = visible(out)

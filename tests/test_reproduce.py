@@ -97,7 +97,7 @@ def test_report_states_seeds_and_definitions(small_run):
 
 @pytest.mark.slow
 def test_same_seeds_same_claims_bytes_and_resume(tmp_path):
-    args = ["--integrators", "paper-code", *TINY]
+    args = ["--integrator", "paper-code", *TINY]
     # "a" trains one seed, then resumes with two: only the second seed is trained
     assert main(["reproduce", "--out", str(tmp_path / "a"), "--seeds", "1", *args]) == 0
     assert main(["reproduce", "--out", str(tmp_path / "a"), "--seeds", "2", *args]) == 0
@@ -117,8 +117,12 @@ def test_same_seeds_same_claims_bytes_and_resume(tmp_path):
 
 @pytest.mark.parametrize("args, match", [
     (["--seeds", "0"], "--seeds must be an integer >= 1"),
-    (["--seeds", "2", "--integrators", "rk4"], "unknown integrator 'rk4'"),
-    (["--seeds", "2", "--integrators", "euler", "euler"], "repeats"),
+    (["--seeds", "2", "--integrator", "rk4"], "unknown integrator 'rk4'"),
+    (["--seeds", "2", "--integrator", "euler", "--integrator", "euler"], "repeats"),
+    (["--seeds", "2", "--integrator", "euler,euler"], "repeats"),
+    (["--seeds", "3:5"], "reproduce trains the seeds 0 .. N-1"),
+    (["--seeds", "0:0"], "is reversed or empty"),
+    (["--seeds", "2", "--integrator", "euler", "--integrators", "exact"], "not both"),
     (["--seeds", "2", "--samples", "0"], "--samples"),
 ])
 def test_bad_input_one_line_exit_2_no_files(tmp_path, capsys, args, match):
@@ -148,7 +152,7 @@ def test_failure_while_writing_leaves_no_partial_files(tmp_path, monkeypatch):
         raise RuntimeError("disk on fire")
 
     monkeypatch.setattr(build_mod, "markdown_to_html", boom)
-    args = ["reproduce", "--out", str(out), "--seeds", "1", "--integrators", "paper-code", *TINY]
+    args = ["reproduce", "--out", str(out), "--seeds", "1", "--integrator", "paper-code", *TINY]
     with pytest.raises(RuntimeError, match="disk on fire"):
         main(args)
     # no report file, but the study's store keeps the trained runs for the next try

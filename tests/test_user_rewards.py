@@ -214,7 +214,7 @@ def test_user_reward_failures_are_one_line_exit_2(capsys, tmp_path, reward, mess
 
 def test_failures_read_the_same_in_both_engines(capsys):
     msgs = []
-    for engine in ("fast", "reference"):
+    for engine in ("compiled", "reference"):
         for reward in ("cp_user_rewards:raises_far", "cp_user_rewards:nan_far"):
             code, _, err = run_cli(capsys, "--reward", reward, "--seeds", "0:3", "--engine",
                                    engine, "--json")
@@ -237,8 +237,8 @@ def test_uncompilable_reward_falls_back_with_one_line(capsys, monkeypatch):
     curves = [[json.loads(ln)["learning_curve"] for ln in text.splitlines()] for text in runs]
     assert len(curves[0]) == 2 and curves[0] == curves[1]
     code, _, err = run_cli(capsys, "--reward", "cp_user_rewards:quad_uncompilable",
-                           "--engine", "fast", "--seed", "0", "--json")
-    assert code == 2 and "--engine fast: reward 'cp_user_rewards:quad_uncompilable' cannot " \
+                           "--engine", "fast", "--seed", "0", "--json")  # fast: the old word
+    assert code == 2 and "--engine compiled: reward 'cp_user_rewards:quad_uncompilable' cannot " \
         "run in the compiled engine" in err and err.count("\n") == 1
 
 

@@ -15,11 +15,48 @@ import pandas as pd
 
 from cartpos.agents.qlearning import TrainResult, train_reference
 from cartpos.config import TrainConfig
-from cartpos.errors import check_choice
+from cartpos.errors import ConfigError, check_choice
 from cartpos.io import output_dir, write_csv, write_csv_chunks, write_json, write_npz
 from cartpos.metrics import converged_after, rollout_metrics
 
-ENGINES: tuple[str, ...] = ("reference", "fast")
+ENGINES: tuple[str, ...] = ("auto", "compiled", "reference")
+"""The one engine vocabulary of every command and function: ``compiled`` (the numba engine),
+``reference`` (the plain-Python loop, bit-identical), ``auto`` (compiled unless the reward is a
+``module:function`` numba cannot compile)."""
+
+ENGINE_ALIASES: dict[str, str] = {"fast": "compiled"}
+"""Older words still accepted (``--engine fast``)."""
+
+
+def engine_word(engine: str, allowed: tuple[str, ...] = ENGINES) -> str:
+    """The canonical name of ``engine`` (an alias mapped), or :class:`UnknownNameError`."""
+    return check_choice("engine", ENGINE_ALIASES.get(engine, engine), allowed)
+
+
+def resolve_engine(engine: str, config: TrainConfig) -> str:
+    """``"compiled"`` or ``"reference"``: the engine that trains ``config``.
+
+    ``auto`` is ``compiled``, except for a ``module:function`` reward numba cannot compile,
+    which trains in the reference loop with one line on stderr saying why; asking for
+    ``compiled`` with such a reward is refused (:class:`~cartpos.errors.ConfigError`).
+    """
+    engine = engine_word(engine)
+    if engine == "reference":
+        return engine
+    from cartpos.rewards import reward_kind
+
+    if reward_kind(config.reward) == "function":
+        from cartpos.engine.user import compiled_reward, fallback_note
+
+        ufn, reason = compiled_reward(config.reward)
+        if ufn is None:
+            if engine == "compiled":
+                raise ConfigError(f"--engine compiled: reward {config.reward!r} cannot run in "
+                                  f"the compiled engine (numba: {reason}); use --engine "
+                                  "reference")
+            fallback_note(config.reward, reason)
+            return "reference"
+    return "compiled"
 
 
 def train(
@@ -33,13 +70,16 @@ def train(
     ----------
     config : TrainConfig
         The run.
-    engine : {"reference", "fast"}
-        Plain-Python reference loop, or the compiled engine (bit-identical results).
+    engine : {"reference", "compiled", "auto"}
+        Plain-Python reference loop, or the compiled engine (bit-identical results); ``auto``
+        is :func:`resolve_engine`'s choice. ``"fast"`` is an old name of ``"compiled"``.
     progress : callable, optional
         Called with the number of samples done (reference engine only).
     """
-    check_choice("engine", engine, ENGINES)
-    if engine == "fast":
+    engine = engine_word(engine)
+    if engine != "reference":
+        engine = resolve_engine(engine, config)
+    if engine == "compiled":
         from cartpos.engine import train_fast
 
         return train_fast(config)

@@ -1,22 +1,26 @@
 """Arguments shared by several subcommands, turning them into configs, and their checks.
 
 Every command validates its arguments with the same functions (:func:`voltages_option`,
-:func:`positive_int`, :func:`seed_option`, :func:`seed_range`, :func:`out_option` and the
-configs' own checks), all before any work starts, so one value is accepted or refused alike
-by ``train``, ``control``, ``optimal`` and ``reproduce``.
+:func:`positive_int`, :func:`seed_option`, :func:`seed_range`, :func:`seeds_option`,
+:func:`engine_option`, :func:`integrator_option`, :func:`out_option` and the configs' own
+checks), all before any work starts, so one value is accepted or refused alike by ``train``
+(every agent), ``control``, ``optimal``, ``reproduce`` and ``study``. The options they share
+are added by the ``add_*`` functions here, so they are spelled and explained alike too.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from pathlib import Path
 
 from cartpos import validate
 from cartpos.config import TrainConfig, grid_spec, parse_voltages
 from cartpos.dynamics import CART_FIELDS, DEFAULT_INTEGRATOR, INTEGRATORS, CartParams
-from cartpos.errors import CartposError, ConfigError
+from cartpos.errors import CartposError, ConfigError, check_choice
+from cartpos.experiment import ENGINE_ALIASES, ENGINES, engine_word
 from cartpos.io import check_out_path, dumps
 from cartpos.rewards import EXPR_PREFIX
 from cartpos.validate import INT_MAX
@@ -156,3 +160,82 @@ def seed_range(spec: str, option: str = "--seeds") -> range:
 def out_option(out: str | None) -> Path | None:
     """Check ``--out`` without writing anything (:func:`cartpos.io.check_out_path`)."""
     return None if out is None else check_out_path(out)
+
+
+def integrator_option(value: str, option: str = "--integrator") -> str:
+    """Return ``value`` if it names an integrator (:data:`cartpos.dynamics.INTEGRATORS`)."""
+    return check_choice("integrator", value, INTEGRATORS)
+
+
+def integrators_option(values: list[str] | tuple[str, ...],
+                       option: str = "--integrator") -> tuple[str, ...]:
+    """The integrators of a repeatable ``--integrator`` (each may be a comma list), checked.
+
+    Each name must be known and given once: ``["euler", "paper-code,exact"]`` gives
+    ``("euler", "paper-code", "exact")``.
+    """
+    names: list[str] = []
+    for v in values:
+        names += [p.strip() for p in str(v).split(",") if p.strip()]
+    if not names:
+        raise ConfigError(f"{option} needs at least one integrator")
+    for name in names:
+        integrator_option(name, option)
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{option} repeats a name: {', '.join(names)}")
+    return tuple(names)
+
+
+def add_engine_arg(p: argparse.ArgumentParser, allowed: tuple[str, ...] = ENGINES,
+                   hidden: bool = False) -> None:
+    """Add ``--engine`` (default ``auto``), with the one vocabulary of :data:`ENGINES`."""
+    old = ", ".join(f"{a} = {b}" for a, b in ENGINE_ALIASES.items())
+    text = (f"{', '.join(allowed)} (default auto: the compiled engine, or the reference loop "
+            f"for a reward function numba cannot compile; results are the same to the bit; "
+            f"{old} is accepted)")
+    p.add_argument("--engine", default="auto", metavar="ENGINE",
+                   help=argparse.SUPPRESS if hidden else text)
+
+
+def engine_option(value: str, allowed: tuple[str, ...] = ENGINES) -> str:
+    """The canonical ``--engine`` name (``fast`` is ``compiled``), or :class:`ConfigError`."""
+    return engine_word(value, allowed)
+
+
+def seeds_option(spec: str, option: str = "--seeds", count_ok: bool = False) -> range:
+    """Parse ``--seeds``: ``A:B`` (seeds ``A .. B-1``); with ``count_ok``, also ``N`` (``0:N``).
+
+    The same parser (:func:`seed_range`) and messages in every command.
+    """
+    text = str(spec).strip()
+    if count_ok and re.fullmatch(r"[+-]?\d+", text):
+        n = int(text)
+        positive_int(option, n)
+        return range(0, n)
+    return seed_range(text, option)
+
+
+# ---------------------------------------------------------------------- help in plain words
+_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`([^`]+)`")
+_LITERAL = re.compile(r"``([^`]+)``")
+_DEFAULT_ROLE = re.compile(r"(?<![`\w])`([^`]+)`(?!`)")
+
+
+def plain(text: str | None) -> str | None:
+    """Help text without reST markup: double-backquoted literals lose their quotes.
+
+    A role (``:mod:``, ``:func:``, ``:data:``, ...) becomes the name it points to (its last
+    dotted part when the target starts with ``~``).
+    """
+    if not text:
+        return text
+
+    def role(m: re.Match) -> str:
+        inner = m.group(1)
+        if "<" in inner:  # :class:`words <target>`
+            return inner.split("<", 1)[0].strip()
+        return inner[1:].rsplit(".", 1)[-1] if inner.startswith("~") else inner
+
+    text = _ROLE.sub(role, text)
+    text = _LITERAL.sub(r"\1", text)
+    return _DEFAULT_ROLE.sub(r"\1", text)

@@ -8,13 +8,14 @@ from cartpos.cli.common import (
     USER_CODE_NOTE,
     add_cart_args,
     cart_from_args,
+    integrator_option,
     positive_int,
     print_json,
     voltages_option,
 )
 from cartpos.cli.words import describe_rollout, num, physics_words
 from cartpos.control import DEFAULT_CLIP, PController, PDController, lqr_default, pd_default
-from cartpos.dynamics import INTEGRATORS, check_stable
+from cartpos.dynamics import check_stable
 from cartpos.errors import ConfigError, check_choice
 from cartpos.metrics import rollout_metrics
 from cartpos.resources import check_memory, rollout_memory
@@ -114,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
     if band < 0:
         raise ConfigError(f"--band must be >= 0 m, got {args.band!r}")
     params = cart_from_args(args)
-    check_choice("integrator", args.integrator, INTEGRATORS)
+    integrator_option(args.integrator)
     check_stable(args.integrator, params)
     ctrl = build_controller(args, params)
     reward = transition_reward(args.reward) if args.reward is not None else None

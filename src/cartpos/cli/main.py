@@ -35,11 +35,20 @@ COMMANDS: tuple[str, ...] = ("train", "control", "optimal", "reproduce", "study"
 
 
 class _Parser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` whose errors are one line and exit 2."""
+    """An ``ArgumentParser`` whose errors are one line and exit 2, and whose help is plain words.
+
+    The descriptions are the commands' module docstrings: their reST markup (double
+    backquotes, ``:mod:`` roles) is removed from ``--help`` (:func:`cartpos.cli.common.plain`).
+    """
 
     def error(self, message: str) -> None:  # type: ignore[override]
         sys.stderr.write(f"{self.prog}: error: {message}\n")
         raise SystemExit(2)
+
+    def format_help(self) -> str:
+        from cartpos.cli.common import plain
+
+        return plain(super().format_help())
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -5,10 +5,16 @@ from __future__ import annotations
 import argparse
 from itertools import pairwise
 
-from cartpos.cli.common import add_cart_args, cart_from_args, print_json, voltages_option
+from cartpos.cli.common import (
+    add_cart_args,
+    cart_from_args,
+    integrator_option,
+    positive_int,
+    print_json,
+    voltages_option,
+)
 from cartpos.cli.words import physics_words
-from cartpos.errors import ConfigError
-from cartpos.validate import as_int, as_voltages
+from cartpos.validate import as_voltages
 
 UNITS = {"quadratic": "m²", "tent": "m", "sparse": "points"}
 """Units of each built-in reward's total."""
@@ -111,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
     """Run ``cartpos optimal``."""
     from cartpos.optimal import optimum_summary
 
-    steps = as_int("--steps", args.steps, 1, ConfigError)
+    steps = positive_int("--steps", args.steps)
+    integrator_option(args.integrator)
     params = cart_from_args(args)
     volts = as_voltages(voltages_option("--voltages", args.voltages, max_count=VOLTAGES_MAX))
     out = optimum_summary(params, args.integrator, volts, steps,

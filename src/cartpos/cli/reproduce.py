@@ -10,8 +10,16 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cartpos.cli.common import out_option, positive_int
+from cartpos.cli.common import (
+    add_engine_arg,
+    engine_option,
+    integrators_option,
+    out_option,
+    positive_int,
+    seeds_option,
+)
 from cartpos.config import PAPER_RUNS
+from cartpos.errors import ConfigError
 from cartpos.io import claim_output
 from cartpos.report.defaults import (
     DEFAULT_SEEDS_ENGINE,
@@ -19,13 +27,6 @@ from cartpos.report.defaults import (
     STUDY_INTEGRATORS,
 )
 from cartpos.resources import check_memory, study_memory
-
-
-def _integrators(values: list[str]) -> tuple[str, ...]:
-    names: list[str] = []
-    for v in values:
-        names += [p.strip() for p in v.split(",") if p.strip()]
-    return tuple(names)
 
 
 def add_parser(sub) -> None:
@@ -36,13 +37,17 @@ def add_parser(sub) -> None:
         "claims.csv, per_seed.csv, config.json, timings.json, figures/ and study/ into --out; "
         "the runs are stored in --store (default <out>/paper.sqlite), so a rerun resumes.")
     p.add_argument("--out", default="results", help="output folder (results)")
-    p.add_argument("--seeds", type=int, default=None,
-                   help=f"number of seeds 0..N-1 (default {DEFAULT_SEEDS_ENGINE} with the "
-                        f"compiled engine, {DEFAULT_SEEDS_REFERENCE} without)")
-    p.add_argument("--integrators", nargs="+", default=list(STUDY_INTEGRATORS),
-                   metavar="NAME", help=f"integrators (default {' '.join(STUDY_INTEGRATORS)})")
+    p.add_argument("--seeds", default=None, metavar="0:N",
+                   help=f"the seeds 0 .. N-1, written 0:N or just N (default "
+                        f"{DEFAULT_SEEDS_ENGINE} with the compiled engine, "
+                        f"{DEFAULT_SEEDS_REFERENCE} without)")
+    p.add_argument("--integrator", action="append", default=None, metavar="NAME",
+                   help="an integrator to study; repeat it (or give a comma list) for several "
+                        f"(default {', '.join(STUDY_INTEGRATORS)})")
+    p.add_argument("--integrators", nargs="+", dest="integrators_old", default=None,
+                   metavar="NAME", help=argparse.SUPPRESS)  # the old spelling of --integrator
     p.add_argument("--samples", type=int, default=100, help=argparse.SUPPRESS)
-    p.add_argument("--engine", default="auto", help=argparse.SUPPRESS)
+    add_engine_arg(p, hidden=True)
     p.add_argument("--no-baselines", action="store_true",
                    help="leave out the Baselines section (cartpos.optimal)")
     p.add_argument("--no-beyond", action="store_true",
@@ -65,13 +70,21 @@ def run(args: argparse.Namespace) -> int:
     from cartpos.report.study import Settings, default_seeds
 
     out = out_option(args.out)
-    seeds = args.seeds
-    if seeds is None:
-        seeds = DEFAULT_SEEDS_REFERENCE if args.engine == "reference" else default_seeds()
-    positive_int("--seeds", seeds)
+    engine = engine_option(args.engine)
+    if args.seeds is None:
+        seeds = DEFAULT_SEEDS_REFERENCE if engine == "reference" else default_seeds()
+    else:
+        seeds = seeds_option(args.seeds, count_ok=True)
+        if seeds.start != 0:
+            raise ConfigError(f"--seeds {args.seeds!r}: reproduce trains the seeds 0 .. N-1 "
+                              "(its claims are over them); give --seeds 0:N or N")
+        seeds = len(seeds)
     positive_int("--samples", args.samples)
-    settings = Settings(seeds=seeds, integrators=_integrators(args.integrators),
-                        samples=args.samples, engine=args.engine)
+    if args.integrator is not None and args.integrators_old is not None:
+        raise ConfigError("give --integrator (repeatable) or the old --integrators, not both")
+    names = args.integrator or args.integrators_old or list(STUDY_INTEGRATORS)
+    settings = Settings(seeds=seeds, integrators=integrators_option(names),
+                        samples=args.samples, engine=engine)
     kept = max(len(settings.keep(run)) for run in PAPER_RUNS)
     runs = settings.seeds * len(PAPER_RUNS) * len(settings.integrators)
     check_memory(study_memory(runs, settings.samples, settings.rounds, settings.steps, kept),

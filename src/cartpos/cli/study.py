@@ -12,6 +12,11 @@ import contextlib
 import sys
 from pathlib import Path
 
+from cartpos.cli.common import add_engine_arg, engine_option
+
+STUDY_ENGINES = ("auto", "reference")
+"""The ``--engine`` words ``study run`` takes (the runner picks compiled where it can)."""
+
 
 def add_parser(sub) -> None:
     """Register the ``study`` subcommand and its own subcommands."""
@@ -38,8 +43,7 @@ def add_parser(sub) -> None:
     r.add_argument("--ray-address", default=None, metavar="ADDR",
                    help="with --backend ray: join the Ray cluster at ADDR (its head's "
                         "host:port, or auto); default: start a local Ray instance")
-    r.add_argument("--engine", default="auto", choices=("auto", "reference"),
-                   help=argparse.SUPPRESS)
+    add_engine_arg(r, STUDY_ENGINES, hidden=True)
     r.set_defaults(func=run)
 
     s = ss.add_parser("status", help="runs done and missing per arm")
@@ -88,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
             backend = stack.enter_context(RayBackend(args.ray_address,
                                                      log_to_driver=not args.no_progress))
         res = run_study(study, store, backend=backend, chunk_size=args.chunk_size,
-                        progress=not args.no_progress, engine=args.engine)
+                        progress=not args.no_progress,
+                        engine=engine_option(args.engine, STUDY_ENGINES))
     where = "" if backend is None else f" on {backend.nodes_used()} Ray node(s)"
     sys.stdout.write(f"study {study.name} ({_integrators(study)}): {res.total} runs in "
                      f"{res.store} ({res.new} new in {res.chunks} chunks{where}, "

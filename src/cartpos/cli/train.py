@@ -1,13 +1,14 @@
 """``cartpos train``: train tabular Q-learning with the paper's protocol.
 
 One run (``--seed N``) or many (``--seeds A:B``, the seeds ``A .. B-1``) in one call. The
-compiled engine (``--engine fast``, the default) gives results identical to the plain-Python
-reference (``--engine reference``), to the bit, for built-in rewards, reward expressions
-(``--reward-expr``) and ``module:function`` rewards that numba can compile; one it cannot is
-trained with the reference engine, and a line on stderr says so. With ``--seeds`` the runs
-are trained and written chunk by chunk, so the number of runs does not decide the memory;
-the command prints a summary (medians with 95% intervals), and keeps every run's record in
-``--out`` (or prints them as JSON Lines with ``--jsonl``).
+compiled engine (``--engine compiled``; ``auto``, the default, picks it) gives results
+identical to the plain-Python reference (``--engine reference``), to the bit, for built-in
+rewards, reward expressions (``--reward-expr``) and ``module:function`` rewards that numba can
+compile; one it cannot is trained with the reference engine, and a line on stderr says so.
+With ``--seeds`` the runs are trained and written chunk by chunk, so the number of runs does
+not decide the memory; the command prints a summary (medians with 95% intervals), and keeps
+every run's record in ``--out`` (or prints them as JSON Lines with ``--jsonl``). Results go to
+stdout; progress bars and notices to stderr.
 """
 
 from __future__ import annotations
@@ -26,12 +27,16 @@ from cartpos.agents.deep.cli import add_deep_args
 from cartpos.cli.common import (
     add_agent_args,
     add_cart_args,
+    add_engine_arg,
     config_from_args,
+    engine_option,
     grid_size,
+    integrator_option,
     out_option,
+    positive_int,
     print_json,
     seed_option,
-    seed_range,
+    seeds_option,
 )
 from cartpos.cli.words import (
     describe_rollout,
@@ -43,7 +48,7 @@ from cartpos.cli.words import (
 )
 from cartpos.config import TrainConfig
 from cartpos.errors import ConfigError
-from cartpos.experiment import ENGINES, SINGLE_RUN_FILES, run_record, save_run, train
+from cartpos.experiment import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
 from cartpos.io import atomic_file, claim_output, csv_text, output_dir, write_json
 from cartpos.metrics import converged_after, trajectory_metrics
 from cartpos.resources import check_disk, check_memory, train_disk, train_memory, usable_cores
@@ -67,9 +72,7 @@ def add_parser(sub) -> None:
     g.add_argument("--seed", type=int, default=None, help="root seed, 0 .. 2**63-1 (0)")
     g.add_argument("--seeds", default=None, metavar="A:B",
                    help="train the seeds A, A+1, ..., B-1 in one call")
-    p.add_argument("--engine", default=None,
-                   help=f"one of {', '.join(ENGINES)} (default fast; reference for a "
-                        "user reward numba cannot compile)")
+    add_engine_arg(p)
     p.add_argument("--out", default=None,
                    help="folder for run.json, qtable.npz, trajectories.csv, rounds.csv (with "
                         "--seeds: runs.json (the summary), runs.csv (one row per run), "
@@ -80,37 +83,23 @@ def add_parser(sub) -> None:
                      help="print the run record on stdout (with --seeds: the summary)")
     out.add_argument("--jsonl", action="store_true",
                      help="with --seeds: print every run's full record on stdout, one JSON "
-                          "line per run, as the runs finish")
+                          "line per run, as the runs finish (the summary then goes to stderr)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     add_deep_args(p)  # --agent, --timesteps, --n-envs (cartpos.agents.deep.cli)
     p.set_defaults(func=run)
 
 
 def choose_engine(engine: str | None, config: TrainConfig) -> str:
-    """The engine to use: the one asked for, else fast.
+    """The engine that trains ``config``: ``"compiled"`` or ``"reference"``.
 
     A user reward is loaded and called once first (:func:`cartpos.rewards.trial_call`), so a
-    broken one is refused before any work. One that numba cannot compile trains with the
-    reference engine, with one line on stderr saying so, unless ``--engine fast`` was asked
-    for: then it is refused.
+    broken one is refused before any work. Then :func:`cartpos.experiment.resolve_engine`:
+    ``auto`` trains a reward numba cannot compile with the reference engine, with one line on
+    stderr saying so; ``--engine compiled`` refuses it.
     """
-    if engine is not None and engine not in ENGINES:
-        raise ConfigError(f"unknown engine {engine!r}; allowed: "
-                          f"{', '.join(repr(e) for e in ENGINES)}")
+    engine = engine_option("auto" if engine is None else engine)
     trial_call(config.reward, config.cart, config.integrator, config.voltages[0])
-    if engine == "reference":
-        return engine
-    if reward_kind(config.reward) == "function":
-        from cartpos.engine.user import compiled_reward, fallback_note
-
-        ufn, reason = compiled_reward(config.reward)
-        if ufn is None:
-            if engine == "fast":
-                raise ConfigError(f"--engine fast: reward {config.reward!r} cannot run in the "
-                                  f"compiled engine (numba: {reason}); use --engine reference")
-            fallback_note(config.reward, reason)
-            return "reference"
-    return "fast"
+    return resolve_engine(engine, config)
 
 
 def check_sizes(args: argparse.Namespace, config: TrainConfig, engine: str, runs: int,
@@ -133,33 +122,51 @@ def check_sizes(args: argparse.Namespace, config: TrainConfig, engine: str, runs
                    "write elsewhere or train less")
 
 
+def check_args(args: argparse.Namespace) -> range | None:
+    """The checks every agent's ``cartpos train`` shares, before any work; returns ``--seeds``.
+
+    ``--seed``, ``--seeds``, ``--engine``, ``--integrator``, the budgets (``--samples``,
+    ``--rounds``, ``--steps``, ``--n-train``, ``--timesteps``, ``--n-envs``), ``--out`` and the
+    output options, with the messages every other command gives for the same values.
+    """
+    if args.seed is not None:
+        seed_option("--seed", args.seed)
+    seeds = seeds_option(args.seeds) if args.seeds is not None else None
+    engine_option(args.engine)
+    integrator_option(args.integrator)
+    for name in ("samples", "rounds", "steps", "n_train", "timesteps", "n_envs"):
+        value = getattr(args, name, None)
+        if value is not None:
+            positive_int("--" + name.replace("_", "-"), value)
+    out_option(args.out)
+    if args.jsonl and seeds is None:
+        raise ConfigError("--jsonl prints one line per run of --seeds A:B; for one run use "
+                          "--json")
+    return seeds
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``cartpos train``: check every argument, then train and report or save."""
+    seeds = check_args(args)
     if getattr(args, "agent", "tabular") != "tabular":  # deep agents: cartpos.agents.deep
         from cartpos.agents.deep import run_cli
 
         return run_cli(args)
-    if args.seed is not None:
-        seed_option("--seed", args.seed)
-    seeds = seed_range(args.seeds) if args.seeds is not None else None
     out = out_option(args.out)
-    if args.jsonl and seeds is None:
-        raise ConfigError("--jsonl prints one line per run of --seeds A:B; for one run use "
-                          "--json")
     first = seeds[0] if seeds is not None else (args.seed or 0)
     runs = 1 if seeds is None else len(seeds)
     grid = grid_size(args.voltages)
     if grid is not None:  # size a voltage grid before building it (10^7 values take long)
         stand_in = config_from_args(args, first, voltages=(-1.0, 1.0))
-        sizing_engine = "reference" if args.engine == "reference" else "fast"
+        sizing_engine = "reference" if engine_option(args.engine) == "reference" else "fast"
         check_sizes(args, stand_in, sizing_engine, runs, voltages=grid)
     if out is None and not args.json and not args.jsonl:
         raise ConfigError("nothing to do: give --out DIR and/or --json")
     config = config_from_args(args, first)
     engine = choose_engine(args.engine, config)
-    check_sizes(args, config, engine, runs)
+    check_sizes(args, config, "fast" if engine == "compiled" else engine, runs)
     with claim_output(out) if out is not None else contextlib.nullcontext():
-        if engine == "fast":  # load or compile the kernels before any progress bar
+        if engine == "compiled":  # load or compile the kernels before any progress bar
             from cartpos.engine import ensure_compiled
 
             ensure_compiled(programs=reward_kind(config.reward) == "expression")
@@ -194,7 +201,7 @@ def run_one(args: argparse.Namespace, config: TrainConfig, engine: str) -> int:
         "  greedy rollout: " + describe_rollout(m, config.steps, band=1.0),
         f"  wrote {args.out}/ ({', '.join(SINGLE_RUN_FILES)})",
     ]
-    sys.stderr.write("\n".join(lines) + "\n")
+    sys.stdout.write("\n".join(lines) + "\n")
     return 0
 
 
@@ -206,7 +213,7 @@ def _converged_words(k: int | None) -> str:
 # ---------------------------------------------------------------------- many seeds
 def _train_chunk(configs: list[TrainConfig], engine: str, tick) -> list[dict]:
     """Train ``configs``; return one dict per run: curve, greedy rollout, steps, states."""
-    if engine == "fast":
+    if engine == "compiled":
         from cartpos.engine import train_batch
 
         b = train_batch(configs, progress=tick)
@@ -357,5 +364,6 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
     lines = [head, *summary_lines(summary["metrics"], n)]
     if args.out:
         lines.append(f"  wrote {args.out}/ ({', '.join(SEEDS_FILES)})")
-    sys.stderr.write("\n".join(lines) + "\n")
+    # the summary is the result, on stdout; with --jsonl stdout holds the runs, so it is a notice
+    (sys.stderr if args.jsonl else sys.stdout).write("\n".join(lines) + "\n")
     return 0

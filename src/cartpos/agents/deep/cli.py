@@ -30,20 +30,24 @@ def deep_config_from_args(args, seed: int = 0) -> DeepConfig:
     (each algorithm's defaults where not given), with ``seed``; the tabular-only arguments
     (``--lr``, ``--schedule``, ``--state``, ``--engine``, ...) are ignored.
     """
-    from cartpos.config import parse_voltages
+    from cartpos.cli.common import voltages_option
 
     given = {"total_timesteps": getattr(args, "timesteps", None),
              "n_envs": getattr(args, "n_envs", None)}
     return DeepConfig.for_algo(
         args.agent, reward=args.reward, integrator=args.integrator, horizon=args.steps,
-        observation=args.observation, voltages=parse_voltages(args.voltages),
+        observation=args.observation, voltages=voltages_option("--voltages", args.voltages),
         gamma=args.gamma, seed=seed, **{k: v for k, v in given.items() if v is not None},
         **{f: getattr(args, f) for f in CART_FIELDS},
     )
 
 
 def run_cli(args) -> int:
-    """``cartpos train --agent dqn|ppo|sac|td3``: train, then print/save the run record."""
+    """``cartpos train --agent dqn|ppo|sac|td3``: train, then print/save the run record.
+
+    ``cartpos train`` has checked the arguments every agent shares first
+    (:func:`cartpos.cli.train.check_args`); results go to stdout.
+    """
     import contextlib
     import sys
 
@@ -56,8 +60,6 @@ def run_cli(args) -> int:
         raise ConfigError(f"--seeds is for the tabular agent; run --agent {args.agent} "
                           "once per --seed")
     seed = 0 if args.seed is None else args.seed
-    if seed < 0:
-        raise ConfigError(f"--seed must be >= 0, got {seed}")
     config = deep_config_from_args(args, seed)
     out = out_option(args.out)
     if out is None and not args.json:
@@ -73,7 +75,7 @@ def run_cli(args) -> int:
     else:
         m = record["greedy"]["metrics"]
         settle = "never" if m["settle_step"] is None else f"step {m['settle_step']}"
-        sys.stderr.write(
+        sys.stdout.write(
             f"trained {config.algo} on {reward_label(config.reward)} "
             f"{physics_words(config.integrator, config.dt)}, observation {config.observation}, "
             f"seed {config.seed} ({config.n_envs} env(s)): "
