@@ -48,7 +48,12 @@ class _Parser(argparse.ArgumentParser):
     def format_help(self) -> str:
         from cartpos.cli.common import plain
 
-        return plain(super().format_help())
+        self.description = plain(self.description)
+        for action in self._actions:
+            for a in (action, *getattr(action, "_choices_actions", ())):
+                if isinstance(a.help, str):
+                    a.help = plain(a.help)
+        return super().format_help()
 
 
 def build_parser() -> argparse.ArgumentParser:
