@@ -210,25 +210,17 @@ def tiny_study(tmp_path_factory):
     return run_study(Settings(seeds=2, integrators=("paper-code",), samples=3), store)
 
 
-def test_hooks_skip_without_providers(tiny_study, tmp_path, monkeypatch):
-    for name in ("cartpos.optimal", "cartpos.beyond", "cartpos.finer", "cartpos.robustness"):
-        monkeypatch.setitem(sys.modules, name, None)  # import raises ImportError
-    ctx = {"study": tiny_study, "out_dir": tmp_path, "seeds": 2, "integrators": ["paper-code"],
-           "quick": True, "voltages": tuple(float(v) for v in range(-5, 6)), "steps": 50}
-    assert baselines_section(ctx) is None
-    assert beyond_section(ctx) is None
-
-
 def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
     opt = types.ModuleType("cartpos.optimal")
     opt.optimum_summary = lambda params, integ, volts, steps: {
         "min_time_steps": {"0.1": 1, "1": 1, "rest": 1},
         "best_total_reward": {"quadratic": 0.0, "tent": 245.0, "sparse": 250.0}}
+    opt.baseline_rollouts = lambda params, integ, steps: {}
     fin = types.ModuleType("cartpos.beyond")
     seen = {}
 
-    def beyond(out, seeds, integs, quick):
-        seen["out"] = out
+    def beyond(out, seeds, integs, quick, deep):
+        seen["out"], seen["deep"] = out, deep
         return {"markdown": "Finer grids.\n\n![map](maps/a.png)"}
 
     fin.beyond_the_paper = beyond
@@ -241,7 +233,7 @@ def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
     assert "| paper-code | 1 | 1 | 1 | none |" in md  # the stub proves nothing
     expected = "## Beyond the paper\n\nFiner grids.\n\n![map](beyond/maps/a.png)\n"
     assert beyond_section(ctx) == expected
-    assert seen["out"] == tmp_path / "beyond"
+    assert seen["out"] == tmp_path / "beyond" and seen["deep"] is False
 
 
 @pytest.mark.slow

@@ -225,16 +225,6 @@ class CartParams(CartFields):
         phi1, phi2 = zoh_phi(z)
         return (h * phi1, b * h * h * phi2, vv, b * h * phi1)
 
-    @property
-    def time_constant(self) -> float:
-        """Mechanical time constant ``-1/alpha``, in s."""
-        return -1.0 / self.alpha
-
-    @property
-    def terminal_velocity_per_volt(self) -> float:
-        """Steady velocity per volt of a held voltage, ``-beta/alpha``, in m/(s V)."""
-        return -self.beta / self.alpha
-
 
 ZOH_SERIES_BELOW = 0.1
 """``|alpha dt|`` below which :attr:`CartParams.zoh` uses the series of :func:`zoh_phi`."""

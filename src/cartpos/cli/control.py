@@ -23,10 +23,6 @@ from cartpos.rewards import transition_reward
 from cartpos.rollout import rollout
 from cartpos.validate import as_float
 
-CONTROLLERS: dict[str, object] = {}
-"""Extra controller factories ``name -> f(args, params)`` registered by other modules."""
-
-
 ROUND_TO_MAX = 100_001
 """Most voltages ``--round-to`` takes (a 1e-4 V grid over +-5 V)."""
 
@@ -57,13 +53,14 @@ def add_parser(sub) -> None:
 
 def build_controller(args: argparse.Namespace, params):
     """The controller named by ``--controller``."""
-    names = ("p", *CONTROLLERS)
-    check_choice("controller", args.controller, names)
-    levels = _levels(args)
-    if args.controller == "p":
-        kp = 0.2 if args.kp is None else args.kp
-        return PController(kp, params.target, clip=args.clip, levels=levels)
+    check_choice("controller", args.controller, tuple(CONTROLLERS))
     return CONTROLLERS[args.controller](args, params)
+
+
+def _p(args: argparse.Namespace, params):
+    """P, the paper's: ``--kp`` (0.2 V/m), unsaturated unless ``--clip``."""
+    kp = 0.2 if args.kp is None else args.kp
+    return PController(kp, params.target, clip=args.clip, levels=_levels(args))
 
 
 def _levels(args: argparse.Namespace) -> tuple[float, ...] | None:
@@ -91,8 +88,8 @@ def _lqr(args: argparse.Namespace, params):
                        clip=clip, levels=levels)
 
 
-CONTROLLERS["pd"] = _pd
-CONTROLLERS["lqr"] = _lqr
+CONTROLLERS = {"p": _p, "pd": _pd, "lqr": _lqr}
+"""``--controller`` name -> factory ``f(args, params)``."""
 
 
 def _gains(ctrl) -> dict:

@@ -57,7 +57,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Build the parser with every available subcommand."""
+    """Build the parser with every subcommand of :data:`COMMANDS`."""
     import cartpos
 
     parser = _Parser(prog="cartpos", description=cartpos.__doc__.splitlines()[0])
@@ -66,13 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"cartpos {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"cartpos.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"cartpos.cli.{name}":
-                continue
-            raise
-        module.add_parser(sub)
+        importlib.import_module(f"cartpos.cli.{name}").add_parser(sub)
     return parser
 
 

@@ -5,7 +5,7 @@ Modules: :mod:`~cartpos.report.runs` (train many runs: compiled engine or refere
 (the paper's numbers and the 16 claims), :mod:`~cartpos.report.findings` (the dynamics
 finding and comparison tables), :mod:`~cartpos.report.figures`,
 :mod:`~cartpos.report.markdown`, :mod:`~cartpos.report.html`, :mod:`~cartpos.report.hooks`
-(where other sections plug in) and :mod:`~cartpos.report.build` (writes the folder).
+(the Baselines and Beyond-the-paper sections) and :mod:`~cartpos.report.build` (writes the folder).
 
 The names below are imported on first use, so that ``cartpos.report.runs`` (which the study
 runner uses to train) loads without matplotlib and the rest of the report.

@@ -1,9 +1,9 @@
-"""Hook points where other modules add sections to the report.
+"""The report's two computed sections: "Baselines" and "Beyond the paper".
 
-Each hook is a function ``hook(context: dict) -> str | None`` returning a markdown section (or
-None to leave it out). The report calls :func:`baselines_section` and :func:`beyond_section`
-unless ``--no-baselines`` / ``--no-beyond`` is given; each imports its provider lazily and
-returns None when the provider is not installed, so the report builds either way.
+Each is a function ``section(context: dict) -> str`` returning a markdown section. The report
+calls :func:`baselines_section` and :func:`beyond_section` (listed in :data:`HOOKS`) unless
+``--no-baselines`` / ``--no-beyond`` is given; each imports what it computes with
+(:mod:`cartpos.optimal`, :mod:`cartpos.beyond`) when called, as both ship with cartpos.
 
 The ``context`` dict holds:
 
@@ -15,27 +15,24 @@ The ``context`` dict holds:
 ``seeds``, ``integrators``, ``quick``
     The run's seed count, integrators, and whether this is a reduced (test) budget.
 ``deep``
-    Whether to train the deep agents too (``--deep``; passed on when the provider takes a
-    ``deep`` keyword).
+    Whether to train the deep agents too (``--deep``).
 ``voltages``, ``steps``
     The agents' voltage set (V) and the round length (steps).
 
-Providers
----------
-Baselines (issue 5): ``cartpos.optimal.optimum_summary(params, integrator, voltages, steps)``
-(a dict like ``cartpos optimal --json``: ``min_time_steps`` keyed by band, ``best_total_reward``
-keyed by reward name) and ``cartpos.optimal.baseline_rollouts(params, integrator, steps)``
+What they call
+--------------
+Baselines: ``cartpos.optimal.optimum_summary(params, integrator, voltages, steps)`` (a dict
+like ``cartpos optimal --json``: ``min_time_steps`` keyed by band, ``best_total_reward`` keyed
+by reward name) and ``cartpos.optimal.baseline_rollouts(params, integrator, steps)``
 (``name -> Rollout``).
-Beyond the paper: ``beyond_the_paper(out_dir, seeds, integrators, quick) -> dict`` with key
-``"markdown"``, from the first of :data:`BEYOND_PROVIDERS` that has it. It is given the
-sub-folder :data:`BEYOND_DIR` of the report for its files, and the relative links of its
-markdown are prefixed with that folder. It gets at most :data:`BEYOND_MAX_SEEDS` seeds.
+Beyond the paper: ``cartpos.beyond.beyond_the_paper(out_dir, seeds, integrators, quick,
+deep=...) -> dict`` with key ``"markdown"``. It is given the sub-folder :data:`BEYOND_DIR` of
+the report for its files, and the relative links of its markdown are prefixed with that
+folder. It gets at most :data:`BEYOND_MAX_SEEDS` seeds.
 """
 
 from __future__ import annotations
 
-import importlib
-import inspect
 import re
 from pathlib import Path
 
@@ -46,9 +43,6 @@ from cartpos.dynamics import CartParams
 from cartpos.metrics import rollout_metrics
 from cartpos.report.fmt import fmt, med_ci_values
 from cartpos.report.study import BAND, Study
-
-BEYOND_PROVIDERS: tuple[str, ...] = ("cartpos.beyond", "cartpos.finer", "cartpos.robustness")
-"""Modules tried, in order, for ``beyond_the_paper``."""
 
 BEYOND_MAX_SEEDS = 30
 """At most this many seeds are passed to ``beyond_the_paper`` (it trains its own runs)."""
@@ -69,35 +63,15 @@ def prefix_links(md: str, prefix: str) -> str:
     return _MD_LINK.sub(fix, md)
 
 
-def _fmt(x) -> str:
-    return fmt(x)
-
-
-def _med_ci(values, seed: int) -> str:
-    return med_ci_values(values, seed)
-
-
-def _optimal_module():
-    try:
-        return importlib.import_module("cartpos.optimal")
-    except ImportError:
-        return None
-
-
 PAPER_TOTALS = {"R1": "R1_total_reward", "R2": "R2_final_reward", "R3": "R3_final_reward"}
 """Keys of :data:`cartpos.report.claims.PAPER` holding each run's published total reward."""
 
 
-def baselines_section(context: dict) -> str | None:
-    """The "Baselines" section: optima per integrator and every agent's gap to them.
-
-    Returns None when :mod:`cartpos.optimal` (or its ``optimum_summary``) is not available.
-    """
+def baselines_section(context: dict) -> str:
+    """The "Baselines" section: optima per integrator and every agent's gap to them."""
+    from cartpos.optimal import baseline_rollouts, optimum_summary
     from cartpos.report.claims import paper
 
-    mod = _optimal_module()
-    if mod is None or not hasattr(mod, "optimum_summary"):
-        return None
     study: Study = context["study"]
     voltages, steps = context["voltages"], context["steps"]
     lines = ["## Baselines: the best achievable under each integrator", "",
@@ -119,7 +93,7 @@ def baselines_section(context: dict) -> str | None:
             g = study.group(integ, run)
             params = CartParams(dt=PAPER_RUNS[run]["dt"])
             try:
-                opt = mod.optimum_summary(params, integ, voltages, steps)
+                opt = optimum_summary(params, integ, voltages, steps)
             except Exception as exc:  # a provider error must not lose the whole report
                 lines.append(f"| {integ} | {run} | {params.dt:g} | error: "
                              f"{type(exc).__name__}: {exc} |" + " |" * (len(header) - 4))
@@ -137,11 +111,13 @@ def baselines_section(context: dict) -> str | None:
             gap_r = (best - p["total_reward"]) if best is not None else nan
             above = int(np.sum(p["total_reward"] > best + 1e-9)) if best is not None else None
             lines.append(
-                f"| {integ} | {run} | {params.dt:g} | {_fmt(tmin)} | "
-                f"{_med_ci(settle, 3000 + j)} ({np.mean(reached):.0%}) | "
-                f"{_med_ci(gap_t, 3010 + j)} | {_fmt(best)} | {_fmt(paper(PAPER_TOTALS[run]))} | "
-                f"{_med_ci(p['total_reward'], 3020 + j)} | {_med_ci(gap_r, 3030 + j)} | "
-                f"{_fmt(above)} |")
+                f"| {integ} | {run} | {params.dt:g} | {fmt(tmin)} | "
+                f"{med_ci_values(settle, 3000 + j)} ({np.mean(reached):.0%}) | "
+                f"{med_ci_values(gap_t, 3010 + j)} | {fmt(best)} | "
+                f"{fmt(paper(PAPER_TOTALS[run]))} | "
+                f"{med_ci_values(p['total_reward'], 3020 + j)} | "
+                f"{med_ci_values(gap_r, 3030 + j)} | "
+                f"{fmt(above)} |")
     if times:
         lines += ["", "The fewest steps after which the cart can stay within r ± 0.1 m, within "
                   "r ± 1 m, or rest exactly at r (v = 0), at dt 0.2 s (`cartpos optimal "
@@ -156,79 +132,73 @@ def baselines_section(context: dict) -> str | None:
             keys = [k for k in proven if k.startswith("min_time_")]
             flag = "all" if keys and all(proven[k] for k in keys) else \
                 ", ".join(k.removeprefix("min_time_") for k in keys if proven[k]) or "none"
-            cells = [_fmt(steps_.get(k)) if steps_.get(k) is not None else
+            cells = [fmt(steps_.get(k)) if steps_.get(k) is not None else
                      "impossible" if proven.get(f"min_time_{k}") else "none found"
                      for k in ("0.1", "1", "rest")]
             lines.append(f"| {integ} | {' | '.join(cells)} | {flag} |")
-    if hasattr(mod, "baseline_rollouts"):
-        lines += ["", "Classical controllers on the paper's cart (dt 0.2 s), each under the "
-                  f"integrator it runs on; settle step = first step from which the cart stays "
-                  f"within r ± {BAND:g} (our count):", "",
-                  "| integrator | controller | settle step | steady start | width (m) | "
-                  "peak acceleration (m/s²) |", "|---|---|---|---|---|---|"]
-        verdicts = []
-        for integ in study.settings.integrators:
-            params = CartParams()
-            try:
-                ros = dict(mod.baseline_rollouts(params, integ, steps))
-            except Exception as exc:
-                lines.append(f"| {integ} | error: {type(exc).__name__}: {exc} | | | | |")
-                continue
-            best_name, best_step = None, None
-            for name, ro in ros.items():
-                m = rollout_metrics(ro, params.target, band=BAND)
-                s = m["settle_step"]
-                if s is not None and (best_step is None or s < best_step):
-                    best_name, best_step = name, s
-                lines.append(f"| {integ} | {name} | {_fmt(s)} | "
-                             f"{_fmt(m['steady_start'])} | {_fmt(m['steady_width'])} | "
-                             f"{_fmt(m['peak_acceleration'])} |")
-            p3 = study.group(integ, "R3").per_seed
-            reached = p3["settle_step"] < steps
-            med = float(np.median(p3["settle_step"][reached])) if reached.any() else None
-            if best_name is not None:
-                if med is None:
-                    tail = "while no R3 agent gets there"
-                elif med < best_step:
-                    tail = (f"while the R3 agents get there after {_fmt(med)} (median of the "
-                            f"{np.mean(reached):.0%} that do): learning is faster")
-                else:
-                    tail = (f"while the R3 agents need {_fmt(med)} (median of the "
-                            f"{np.mean(reached):.0%} that get there): the controller is at "
-                            "least as fast")
-                verdicts.append(f"- Under `{integ}` the fastest classical controller "
-                                f"(`{best_name}`) stays within r ± {BAND:g} from step "
-                                f"{best_step}, {tail}.")
-        if verdicts:
-            lines += ["", "\"Q-learning outperforms the theoretical solutions\", re-examined "
-                      "against the best classical controller under the same physics:", "",
-                      *verdicts]
+    lines += ["", "Classical controllers on the paper's cart (dt 0.2 s), each under the "
+              f"integrator it runs on; settle step = first step from which the cart stays "
+              f"within r ± {BAND:g} (our count):", "",
+              "| integrator | controller | settle step | steady start | width (m) | "
+              "peak acceleration (m/s²) |", "|---|---|---|---|---|---|"]
+    verdicts = []
+    for integ in study.settings.integrators:
+        params = CartParams()
+        try:
+            ros = dict(baseline_rollouts(params, integ, steps))
+        except Exception as exc:
+            lines.append(f"| {integ} | error: {type(exc).__name__}: {exc} | | | | |")
+            continue
+        best_name, best_step = None, None
+        for name, ro in ros.items():
+            m = rollout_metrics(ro, params.target, band=BAND)
+            s = m["settle_step"]
+            if s is not None and (best_step is None or s < best_step):
+                best_name, best_step = name, s
+            lines.append(f"| {integ} | {name} | {fmt(s)} | "
+                         f"{fmt(m['steady_start'])} | {fmt(m['steady_width'])} | "
+                         f"{fmt(m['peak_acceleration'])} |")
+        p3 = study.group(integ, "R3").per_seed
+        reached = p3["settle_step"] < steps
+        med = float(np.median(p3["settle_step"][reached])) if reached.any() else None
+        if best_name is not None:
+            if med is None:
+                tail = "while no R3 agent gets there"
+            elif med < best_step:
+                tail = (f"while the R3 agents get there after {fmt(med)} (median of the "
+                        f"{np.mean(reached):.0%} that do): learning is faster")
+            else:
+                tail = (f"while the R3 agents need {fmt(med)} (median of the "
+                        f"{np.mean(reached):.0%} that get there): the controller is at "
+                        "least as fast")
+            verdicts.append(f"- Under `{integ}` the fastest classical controller "
+                            f"(`{best_name}`) stays within r ± {BAND:g} from step "
+                            f"{best_step}, {tail}.")
+    if verdicts:
+        lines += ["", "\"Q-learning outperforms the theoretical solutions\", re-examined "
+                  "against the best classical controller under the same physics:", "",
+                  *verdicts]
     return "\n".join(lines) + "\n"
 
 
 def beyond_section(context: dict) -> str | None:
-    """The "Beyond the paper" section from the first provider in :data:`BEYOND_PROVIDERS`."""
-    for name in BEYOND_PROVIDERS:
-        try:
-            mod = importlib.import_module(name)
-        except ImportError:
-            continue
-        fn = getattr(mod, "beyond_the_paper", None)
-        if fn is None:
-            continue
-        out = Path(context["out_dir"]) / BEYOND_DIR
-        seeds = min(int(context["seeds"]), BEYOND_MAX_SEEDS)
-        kwargs = {}
-        if "deep" in inspect.signature(fn).parameters:
-            kwargs["deep"] = bool(context.get("deep", False))
-        res = fn(out, seeds, context["integrators"], context["quick"], **kwargs)
-        md = res.get("markdown") if isinstance(res, dict) else None
-        if md:
-            md = prefix_links(md.strip(), BEYOND_DIR)
-            if not md.startswith("#"):
-                md = "## Beyond the paper\n\n" + md
-            return md + "\n"
-    return None
+    """The "Beyond the paper" section (:func:`cartpos.beyond.beyond_the_paper`).
+
+    None if it gave no markdown.
+    """
+    from cartpos.beyond import beyond_the_paper
+
+    out = Path(context["out_dir"]) / BEYOND_DIR
+    seeds = min(int(context["seeds"]), BEYOND_MAX_SEEDS)
+    res = beyond_the_paper(out, seeds, context["integrators"], context["quick"],
+                           deep=bool(context.get("deep", False)))
+    md = res.get("markdown") if isinstance(res, dict) else None
+    if not md:
+        return None
+    md = prefix_links(md.strip(), BEYOND_DIR)
+    if not md.startswith("#"):
+        md = "## Beyond the paper\n\n" + md
+    return md + "\n"
 
 
 HOOKS = {"baselines": baselines_section, "beyond": beyond_section}

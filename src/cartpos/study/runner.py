@@ -203,11 +203,6 @@ def compiled_rewards(study: Study) -> list[str]:
     return [c.config.reward for c in study.cells if engine_for(c.config) == "compiled"]
 
 
-def needs_engine(study: Study) -> bool:
-    """Whether any cell of ``study`` trains in the compiled engine."""
-    return bool(compiled_rewards(study))
-
-
 def uses_programs(rewards: Iterable[str]) -> bool:
     """Whether any of these reward specs is an expression (the engine's program kernels)."""
     return any(reward_kind(r) == "expression" for r in rewards)

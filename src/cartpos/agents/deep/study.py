@@ -7,7 +7,6 @@ from collections.abc import Callable
 import numpy as np
 
 from cartpos.agents.deep.config import ALGO_DEFAULTS, DEFAULT_BUDGETS, DeepConfig
-from cartpos.agents.deep.extra import require_deep
 from cartpos.agents.deep.train import DeepResult, train_deep
 
 MIN_SEEDS = 10
@@ -75,50 +74,6 @@ def map_runs(fn: Callable, items: list, workers: int = 1,
             if progress is not None:
                 progress(n, len(items))
     return out
-
-
-def deep_study(
-    seeds: int = MIN_SEEDS,
-    *,
-    algos: tuple[str, ...] = ("dqn", "ppo", "sac", "td3"),
-    integrators: tuple[str, ...] = ("euler", "exact"),
-    observations: tuple[str, ...] = ("position", "position-velocity"),
-    budgets: dict[str, int] | None = None,
-    base: DeepConfig | None = None,
-    workers: int = 1,
-    progress: Callable[[int, int], None] | None = None,
-) -> list[dict]:
-    """Train every (algo, integrator, observation, seed) and return one row per run.
-
-    Parameters
-    ----------
-    seeds : int
-        Seeds ``0 .. seeds - 1`` per cell (default :data:`MIN_SEEDS`).
-    algos, integrators, observations : tuple of str
-        The grid of runs.
-    budgets : dict, optional
-        Steps per algorithm (default :data:`DEFAULT_BUDGETS`).
-    base : DeepConfig, optional
-        Everything else (default: the paper's cart, sparse reward, horizon 50); each
-        algorithm's :data:`ALGO_DEFAULTS` (PPO's ``n_envs``, ``learning_rate``) replace
-        ``base``'s.
-    workers : int
-        Processes to spread the runs over (each uses ``base.torch_threads`` threads).
-    progress : callable, optional
-        Called with ``(done, total)`` after each run.
-
-    Returns
-    -------
-    list of dict
-        :func:`result_row` of every run: ``algo, integrator, observation, reward, seed,
-        timesteps`` (the budget), ``trained_steps, n_envs, elapsed_s, total_reward,
-        settle_step, steady_start, steady_width, distance_to_target, terminated,
-        final_distance`` (m), ``tail_width`` (m, range of the last 10 positions),
-        ``final_return`` (mean of the last 10 training episodes).
-    """
-    require_deep()
-    configs = study_configs(seeds, algos, integrators, observations, budgets, base)
-    return map_runs(_study_row, configs, workers, progress)
 
 
 def summarize_study(rows: list[dict], n_boot: int = 2000, seed: int = 0) -> list[dict]:
