@@ -1,17 +1,44 @@
 """cartpos: reward functions, tabular Q-learning and control for the cart position problem.
 
 Importing the package registers the Gymnasium environment ``cartpos/CartPosition-v0``.
+
+For a notebook: ``cartpos.train`` (one run, either engine), ``cartpos.run_study`` (many runs
+into a resumable store, returned as one table), ``cartpos.rollout`` (any policy on the cart) and
+``cartpos.stats`` (statistics over seeds). ``train``, ``run_study`` and ``stats`` are imported
+on first use, so ``import cartpos`` (and ``cartpos --help``) loads no engine, scipy or pandas.
 """
+
+import importlib
 
 from cartpos.config import TrainConfig, voltage_grid
 from cartpos.dynamics import INTEGRATORS, CartParams, step
 from cartpos.env import ENV_ID, CartPositionEnv, register
 from cartpos.errors import CartposError, ConfigError, ParameterError, UnstableStepError
 from cartpos.rewards import REWARDS, get_reward
+from cartpos.rollout import rollout  # binds the function over the submodule of the same name
 
 __version__ = "0.1.0"
 
 register()
+
+_LAZY = {"train": "cartpos.api", "run_study": "cartpos.api", "stats": None}
+"""Names imported on first use: attribute of that module, or (None) the submodule itself."""
+
+
+def __getattr__(name: str):
+    """Import :data:`_LAZY` names on first use."""
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    where = _LAZY[name]
+    value = (importlib.import_module(f"{__name__}.{name}") if where is None else
+             getattr(importlib.import_module(where), name))
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "ENV_ID",
@@ -26,6 +53,10 @@ __all__ = [
     "UnstableStepError",
     "__version__",
     "get_reward",
+    "rollout",
+    "run_study",
+    "stats",
     "step",
+    "train",
     "voltage_grid",
 ]
