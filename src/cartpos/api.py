@@ -96,6 +96,7 @@ def run_study(study, store: Path | str | None = None, *, seeds: str | range | No
     from cartpos.study.spec import Study, load_study, study_from_dict
     from cartpos.validate import seed_range
 
+    engine = engine_word(engine, ("auto", "reference"))
     if seeds is not None:  # checked as --seeds is
         text = seeds if isinstance(seeds, str) else f"{seeds.start}:{seeds.stop}"
         seeds = seed_range(text, "seeds")
@@ -106,7 +107,6 @@ def run_study(study, store: Path | str | None = None, *, seeds: str | range | No
         study = load_study(study, seeds=seeds)
     elif seeds is not None:
         study = dataclasses.replace(study, seeds=seeds)
-    engine = engine_word(engine, ("auto", "reference"))
     path = Path(store) if store is not None else study.default_store()
     run_into_store(study, path, backend=backend, chunk_size=chunk_size, progress=progress,
                    engine=engine)
