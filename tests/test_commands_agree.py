@@ -106,6 +106,9 @@ def test_study_run_takes_the_same_words(capsys, tmp_path):
     code, _, err = run_main(capsys, "study", "run", "paper", "--seeds", "0:1", "--store",
                             str(tmp_path / "s.sqlite"), "--engine", "warp")
     assert code == 2 and "unknown engine 'warp'; allowed: 'auto', 'reference'" in err
+    code, _, err = run_main(capsys, "study", "run", "paper", "--seeds", "0:1", "--store",
+                            str(tmp_path / "s.sqlite"), "--chunk-size", "0")
+    assert code == 2 and err.endswith("--chunk-size must be an integer >= 1, got 0\n")
     assert not (tmp_path / "s.sqlite").exists()
 
 

@@ -12,7 +12,7 @@ import contextlib
 import sys
 from pathlib import Path
 
-from cartpos.cli.common import add_engine_arg, engine_option
+from cartpos.cli.common import add_engine_arg, engine_option, positive_int
 
 STUDY_ENGINES = ("auto", "reference")
 """The ``--engine`` words ``study run`` takes (the runner picks compiled where it can)."""
@@ -80,8 +80,8 @@ def run(args: argparse.Namespace) -> int:
     from cartpos.study.runner import run_study
 
     study, store = _load(args)
-    if args.chunk_size is not None and args.chunk_size < 1:
-        raise ConfigError(f"--chunk-size must be >= 1, got {args.chunk_size}")
+    if args.chunk_size is not None:
+        positive_int("--chunk-size", args.chunk_size)
     if args.ray_address is not None and args.backend != "ray":
         raise ConfigError(f"--ray-address {args.ray_address!r} needs --backend ray")
     with contextlib.ExitStack() as stack:
