@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 import pytest
 
@@ -88,6 +89,25 @@ def test_train_names_the_default_in_every_output(capsys, tmp_path):
     out, _ = run(capsys, "train", *TINY, "--seed", "1", "--integrator", "paper-code", "--out",
                  str(tmp_path / "pc"))
     assert out.startswith("trained R3 (sparse) with paper-code, dt 0.2 s, seed 1, ")
+
+
+def test_train_output_is_the_same_with_a_cold_engine_cache(capsys, tmp_path, monkeypatch):
+    """On a fresh machine the engine compiles first and says so on stderr: stdout is unchanged."""
+    import cartpos.engine as engine
+
+    warm = run(capsys, "train", *TINY, "--seed", "1", "--json")[0]
+    real = engine.ensure_compiled
+
+    def cold(**kwargs):
+        sys.stderr.write("cartpos: compiling the training engine (first use after an install)\n")
+        return real(**kwargs)
+
+    monkeypatch.setattr(engine, "ensure_compiled", cold)
+    out, err = run(capsys, "train", *TINY, "--seed", "1", "--json")
+    assert err.startswith("cartpos: compiling") and out == warm
+    out, err = run(capsys, "train", *TINY, "--seed", "1", "--out", str(tmp_path / "one"))
+    assert err.startswith("cartpos: compiling")
+    assert out.startswith(f"trained R3 (sparse) {HEAD}, seed 1, engine compiled: ")
 
 
 def test_control_and_optimal_name_the_default(capsys):
