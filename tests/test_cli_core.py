@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 
 from cartpos.cli.main import main
+from conftest import TINY_ARGS, run_main
 
-TINY = ["--samples", "3", "--rounds", "4", "--steps", "10", "--n-train", "100"]
+TINY = TINY_ARGS
 
 
 def run_cli(args, capsys):
-    code = main(args)
-    out, err = capsys.readouterr()
-    return code, out, err
+    return run_main(capsys, *args)
 
 
 def test_train_json_keys(capsys):
@@ -64,7 +63,7 @@ def test_control_json_paper_numbers(capsys):
     (["train", "--json", "--dt", "-0.2"], "dt must be > 0"),
     (["train", "--json", "--integrator", "euler", "--dt", "2.5"], r"dt < 2/\|alpha\|"),
     (["train", "--json", "--lr", "2"], "lr must lie in"),
-    (["train", "--json", "--samples", "0"], "samples must be >= 1"),
+    (["train", "--json", "--samples", "0"], "--samples must be an integer >= 1"),
     (["train", "--json", "--seed", "-3"], "--seed must be >= 0"),
     (["train", "--out", "/proc/no/such/dir"], "--out '/proc/no/such/dir' is not writable"),
     (["control", "--controller", "zz"], "unknown controller 'zz'"),

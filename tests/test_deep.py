@@ -67,6 +67,7 @@ def test_random_baseline_is_poor_and_deterministic():
     assert a.mean() < 25.0  # the optimum is 250
 
 
+@pytest.mark.slow
 @pytest.mark.deep
 def test_dqn_learns_the_easy_task():
     pytest.importorskip("stable_baselines3")
@@ -90,6 +91,7 @@ def test_dqn_learns_the_easy_task():
     assert {"positions", "voltages", "metrics"} <= set(rec["greedy"])
 
 
+@pytest.mark.slow
 @pytest.mark.deep
 def test_sac_acts_on_a_continuous_voltage():
     pytest.importorskip("stable_baselines3")
@@ -170,6 +172,7 @@ def test_vec_env_adapter_matches_single_envs():
     assert venv.get_attr("render_mode") == [None] * 3 and venv.env_is_wrapped(object) == [False] * 3
 
 
+@pytest.mark.slow
 @pytest.mark.deep
 def test_training_on_the_vector_env_equals_sb3_on_the_single_env():
     pytest.importorskip("stable_baselines3")
@@ -194,6 +197,7 @@ def test_training_on_the_vector_env_equals_sb3_on_the_single_env():
     assert res.learning_curve.tolist() == env.returns
 
 
+@pytest.mark.slow
 @pytest.mark.deep
 def test_ppo_learns_the_easy_task_on_several_envs():
     pytest.importorskip("stable_baselines3")
@@ -211,6 +215,7 @@ def test_ppo_learns_the_easy_task_on_several_envs():
     assert again.learning_curve.tolist() == once_more.learning_curve.tolist()
 
 
+@pytest.mark.slow
 @pytest.mark.deep
 def test_beyond_deep_section_is_over_seeds_with_intervals(tmp_path):
     pytest.importorskip("stable_baselines3")

@@ -4,19 +4,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 import pytest
 
 from cartpos.agents.deep import DeepConfig
-from cartpos.cli.main import build_parser, main
+from cartpos.cli.main import build_parser
 from cartpos.cli.words import integrator_label, physics_words
 from cartpos.config import TrainConfig
 from cartpos.dynamics import DEFAULT_INTEGRATOR, CartParams
 from cartpos.env import CartPositionEnv, EnvSettings
 from cartpos.rollout import rollout
 from cartpos.study.spec import describe_integrators, study_from_dict
+from conftest import TINY_ARGS, run_main
 
-TINY = ["--samples", "2", "--rounds", "2", "--steps", "5", "--n-train", "20", "--no-progress"]
+TINY = TINY_ARGS
 HEAD = "with euler (default), dt 0.2 s"
 """What the human output of train, control, optimal and the deep agents says by default."""
 
@@ -26,8 +28,9 @@ STUDY = ('name = "plain"\nseeds = "0:2"\n[base]\nsamples = 2\nrounds = 2\nsteps 
 
 
 def run(capsys, *argv: str) -> tuple[str, str]:
-    assert main(list(argv)) == 0
-    return capsys.readouterr()
+    code, out, err = run_main(capsys, *argv)
+    assert code == 0, err
+    return out, err
 
 
 def _subparsers(parser: argparse.ArgumentParser):
@@ -50,7 +53,9 @@ def test_one_default_in_every_config_env_rollout_and_command():
         for action in sub._actions:
             if "--integrator" in action.option_strings:
                 with_option[name] = action
-    assert set(with_option) == {"train", "control", "optimal"}
+    assert set(with_option) == {"train", "control", "optimal", "reproduce"}
+    reproduce = with_option.pop("reproduce")  # repeatable: the study's three integrators
+    assert reproduce.default is None and "(default paper-code, euler, exact)" in reproduce.help
     for name, action in with_option.items():
         assert action.default == DEFAULT_INTEGRATOR, name
         assert "(default euler, the paper's text;" in action.help, name
@@ -65,24 +70,44 @@ def test_words():
 
 
 def test_train_names_the_default_in_every_output(capsys, tmp_path):
-    _, err = run(capsys, "train", *TINY, "--seed", "1", "--out", str(tmp_path / "one"))
-    assert err.startswith(f"trained R3 (sparse) {HEAD}, seed 1, engine fast: ")
+    # the result is on stdout, whatever stderr says first (a cold cache compiles the engine)
+    out, _ = run(capsys, "train", *TINY, "--seed", "1", "--out", str(tmp_path / "one"))
+    assert out.startswith(f"trained R3 (sparse) {HEAD}, seed 1, engine compiled: ")
     saved = json.loads((tmp_path / "one" / "run.json").read_text())
     out, _ = run(capsys, "train", *TINY, "--seed", "1", "--json")
     printed = json.loads(out)
     assert printed["integrator"] == printed["config"]["integrator"] == "euler"
     assert printed == saved  # run.json and --json are the same record
-    _, err = run(capsys, "train", *TINY, "--seeds", "0:2", "--out", str(tmp_path / "many"))
-    assert err.startswith(f"trained R3 (sparse) {HEAD}, seeds 0:2 (2 runs, engine fast): ")
+    out, _ = run(capsys, "train", *TINY, "--seeds", "0:2", "--out", str(tmp_path / "many"))
+    assert out.startswith(f"trained R3 (sparse) {HEAD}, seeds 0:2 (2 runs, engine compiled): ")
     summary = json.loads(run(capsys, "train", *TINY, "--seeds", "0:2", "--json")[0])
     assert summary["integrator"] == summary["config"]["integrator"] == "euler"
     assert json.loads((tmp_path / "many" / "runs.json").read_text())["integrator"] == "euler"
     lines = run(capsys, "train", *TINY, "--seeds", "0:2", "--jsonl")[0].splitlines()
     assert [json.loads(line)["integrator"] for line in lines] == ["euler", "euler"]
     # a named integrator is named, without "(default)"
-    _, err = run(capsys, "train", *TINY, "--seed", "1", "--integrator", "paper-code", "--out",
+    out, _ = run(capsys, "train", *TINY, "--seed", "1", "--integrator", "paper-code", "--out",
                  str(tmp_path / "pc"))
-    assert err.startswith("trained R3 (sparse) with paper-code, dt 0.2 s, seed 1, ")
+    assert out.startswith("trained R3 (sparse) with paper-code, dt 0.2 s, seed 1, ")
+
+
+def test_train_output_is_the_same_with_a_cold_engine_cache(capsys, tmp_path, monkeypatch):
+    """On a fresh machine the engine compiles first and says so on stderr: stdout is unchanged."""
+    import cartpos.engine as engine
+
+    warm = run(capsys, "train", *TINY, "--seed", "1", "--json")[0]
+    real = engine.ensure_compiled
+
+    def cold(**kwargs):
+        sys.stderr.write("cartpos: compiling the training engine (first use after an install)\n")
+        return real(**kwargs)
+
+    monkeypatch.setattr(engine, "ensure_compiled", cold)
+    out, err = run(capsys, "train", *TINY, "--seed", "1", "--json")
+    assert err.startswith("cartpos: compiling") and out == warm
+    out, err = run(capsys, "train", *TINY, "--seed", "1", "--out", str(tmp_path / "one"))
+    assert err.startswith("cartpos: compiling")
+    assert out.startswith(f"trained R3 (sparse) {HEAD}, seed 1, engine compiled: ")
 
 
 def test_control_and_optimal_name_the_default(capsys):
@@ -130,8 +155,8 @@ def test_study_commands_name_the_integrators(capsys, tmp_path):
 def test_deep_agent_names_the_default(capsys, tmp_path):
     pytest.importorskip("stable_baselines3")
     argv = ["train", "--agent", "dqn", "--timesteps", "100", "--steps", "5"]
-    _, err = run(capsys, *argv, "--out", str(tmp_path / "dqn"))
-    assert err.startswith(f"trained dqn on R3 (sparse) {HEAD}, observation position, seed 0 ")
+    out, _ = run(capsys, *argv, "--out", str(tmp_path / "dqn"))
+    assert out.startswith(f"trained dqn on R3 (sparse) {HEAD}, observation position, seed 0 ")
     rec = json.loads(run(capsys, *argv, "--json")[0])
     assert rec["integrator"] == rec["config"]["integrator"] == "euler"
     assert json.loads((tmp_path / "dqn" / "run.json").read_text())["integrator"] == "euler"

@@ -115,13 +115,14 @@ def generated(tmp_path_factory):
     shutil.copy(ROOT / "README.md", root / "README.md")
     shutil.copytree(ROOT / "docs", root / "docs")
     results = root / "results"
-    assert main(["reproduce", "--seeds", "2", "--samples", "4", "--integrators", "paper-code",
+    assert main(["reproduce", "--seeds", "2", "--samples", "4", "--integrator", "paper-code",
                  "--no-progress", "--no-study-report", "--out", str(results)]) == 0
     gen = _generator()
     gen.generate(results, root=root)
     return gen, root
 
 
+@pytest.mark.slow
 def test_generated_pages_keep_the_committed_structure(generated):
     gen, root = generated
     for name in gen.PAGES:
@@ -135,6 +136,7 @@ def test_generated_pages_keep_the_committed_structure(generated):
             assert (root / "docs" / target).exists(), target
 
 
+@pytest.mark.slow
 def test_generation_without_deep_keeps_the_deep_section(generated):
     gen, root = generated
     deep = f"## {gen.DEEP_SECTION}"
@@ -144,6 +146,7 @@ def test_generation_without_deep_keeps_the_deep_section(generated):
     assert committed[committed.index(deep):] == fresh[fresh.index(deep):]
 
 
+@pytest.mark.slow
 def test_generated_readme_blocks_only(generated):
     _, root = generated
     committed = (ROOT / "README.md").read_text(encoding="utf-8")
@@ -162,6 +165,7 @@ def _block(text: str, name: str) -> str:
     return text[start:text.index("<!-- end generated -->", start)]
 
 
+@pytest.mark.slow
 def test_readme_findings_agree_with_the_run(generated):
     """Each number of the findings block is the run's own, recomputed here from its files."""
     import csv

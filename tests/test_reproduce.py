@@ -17,8 +17,9 @@ from cartpos.report.hooks import baselines_section, beyond_section
 from cartpos.report.html import markdown_to_html
 from cartpos.report.study import Settings, paper_study, run_study
 from cartpos.study.store import open_reader
+from conftest import TINY_REPRODUCE
 
-TINY = ["--samples", "4", "--no-progress", "--no-baselines", "--no-beyond", "--no-study-report"]
+TINY = TINY_REPRODUCE
 REQUIRED = {"median", "ci_low", "ci_high", "fraction_holding", "verdict"}
 
 
@@ -29,6 +30,7 @@ def small_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_small_run_writes_every_file(small_run):
     for name in OUTPUT_FILES:
         assert (small_run / name).exists(), name
@@ -43,6 +45,7 @@ def test_small_run_writes_every_file(small_run):
     assert not list(small_run.glob(".staging-*"))
 
 
+@pytest.mark.slow
 def test_claims_json_has_every_claim_and_integrator(small_run):
     items = json.loads((small_run / "claims.json").read_text())
     assert isinstance(items, list)
@@ -59,6 +62,7 @@ def test_claims_json_has_every_claim_and_integrator(small_run):
     assert csv[0].startswith("id,section,integrator")
 
 
+@pytest.mark.slow
 def test_controller_claims_match_the_paper_under_euler(small_run):
     items = {it["id"]: it for it in json.loads((small_run / "claims.json").read_text())}
     for cid, key in ((1, "kp0.2_steps"), (2, "kp0.1_steps")):
@@ -68,6 +72,7 @@ def test_controller_claims_match_the_paper_under_euler(small_run):
         assert items[cid]["measured"]["paper-code"]["verdict"] == "does not hold"
 
 
+@pytest.mark.slow
 def test_html_is_self_contained(small_run):
     html = (small_run / "report.html").read_text()
     assert html.count("<img") == 46
@@ -79,6 +84,7 @@ def test_html_is_self_contained(small_run):
     assert srcs and all(s.startswith("data:image/png;base64,") for s in srcs)
 
 
+@pytest.mark.slow
 def test_report_states_seeds_and_definitions(small_run):
     md = (small_run / "report.md").read_text()
     assert "2 seeds (0..1)" in md
@@ -90,8 +96,9 @@ def test_report_states_seeds_and_definitions(small_run):
     assert cfg["settings"]["seeds"] == 2 and cfg["seeds"] == [0, 1]
 
 
+@pytest.mark.slow
 def test_same_seeds_same_claims_bytes_and_resume(tmp_path):
-    args = ["--integrators", "paper-code", *TINY]
+    args = ["--integrator", "paper-code", *TINY]
     # "a" trains one seed, then resumes with two: only the second seed is trained
     assert main(["reproduce", "--out", str(tmp_path / "a"), "--seeds", "1", *args]) == 0
     assert main(["reproduce", "--out", str(tmp_path / "a"), "--seeds", "2", *args]) == 0
@@ -111,8 +118,12 @@ def test_same_seeds_same_claims_bytes_and_resume(tmp_path):
 
 @pytest.mark.parametrize("args, match", [
     (["--seeds", "0"], "--seeds must be an integer >= 1"),
-    (["--seeds", "2", "--integrators", "rk4"], "unknown integrator 'rk4'"),
-    (["--seeds", "2", "--integrators", "euler", "euler"], "repeats"),
+    (["--seeds", "2", "--integrator", "rk4"], "unknown integrator 'rk4'"),
+    (["--seeds", "2", "--integrator", "euler", "--integrator", "euler"], "repeats"),
+    (["--seeds", "2", "--integrator", "euler,euler"], "repeats"),
+    (["--seeds", "3:5"], "reproduce trains the seeds 0 .. N-1"),
+    (["--seeds", "0:0"], "is reversed or empty"),
+    (["--seeds", "2", "--integrator", "euler", "--integrators", "exact"], "not both"),
     (["--seeds", "2", "--samples", "0"], "--samples"),
 ])
 def test_bad_input_one_line_exit_2_no_files(tmp_path, capsys, args, match):
@@ -132,6 +143,7 @@ def test_unwritable_out(tmp_path, capsys):
     assert blocker.read_text() == "x"
 
 
+@pytest.mark.slow
 def test_failure_while_writing_leaves_no_partial_files(tmp_path, monkeypatch):
     out = tmp_path / "out"
     out.mkdir()
@@ -141,7 +153,7 @@ def test_failure_while_writing_leaves_no_partial_files(tmp_path, monkeypatch):
         raise RuntimeError("disk on fire")
 
     monkeypatch.setattr(build_mod, "markdown_to_html", boom)
-    args = ["reproduce", "--out", str(out), "--seeds", "1", "--integrators", "paper-code", *TINY]
+    args = ["reproduce", "--out", str(out), "--seeds", "1", "--integrator", "paper-code", *TINY]
     with pytest.raises(RuntimeError, match="disk on fire"):
         main(args)
     # no report file, but the study's store keeps the trained runs for the next try
@@ -199,25 +211,17 @@ def tiny_study(tmp_path_factory):
     return run_study(Settings(seeds=2, integrators=("paper-code",), samples=3), store)
 
 
-def test_hooks_skip_without_providers(tiny_study, tmp_path, monkeypatch):
-    for name in ("cartpos.optimal", "cartpos.beyond", "cartpos.finer", "cartpos.robustness"):
-        monkeypatch.setitem(sys.modules, name, None)  # import raises ImportError
-    ctx = {"study": tiny_study, "out_dir": tmp_path, "seeds": 2, "integrators": ["paper-code"],
-           "quick": True, "voltages": tuple(float(v) for v in range(-5, 6)), "steps": 50}
-    assert baselines_section(ctx) is None
-    assert beyond_section(ctx) is None
-
-
 def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
     opt = types.ModuleType("cartpos.optimal")
     opt.optimum_summary = lambda params, integ, volts, steps: {
         "min_time_steps": {"0.1": 1, "1": 1, "rest": 1},
         "best_total_reward": {"quadratic": 0.0, "tent": 245.0, "sparse": 250.0}}
+    opt.baseline_rollouts = lambda params, integ, steps: {}
     fin = types.ModuleType("cartpos.beyond")
     seen = {}
 
-    def beyond(out, seeds, integs, quick):
-        seen["out"] = out
+    def beyond(out, seeds, integs, quick, deep):
+        seen["out"], seen["deep"] = out, deep
         return {"markdown": "Finer grids.\n\n![map](maps/a.png)"}
 
     fin.beyond_the_paper = beyond
@@ -230,9 +234,10 @@ def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
     assert "| paper-code | 1 | 1 | 1 | none |" in md  # the stub proves nothing
     expected = "## Beyond the paper\n\nFiner grids.\n\n![map](beyond/maps/a.png)\n"
     assert beyond_section(ctx) == expected
-    assert seen["out"] == tmp_path / "beyond"
+    assert seen["out"] == tmp_path / "beyond" and seen["deep"] is False
 
 
+@pytest.mark.slow
 def test_baselines_list_the_proven_minimum_times(tiny_study, tmp_path):
     # the real optimum under paper-code: V = 5 puts the cart at r after one step (10 m in
     # 0.2 s at 50 m/s); a second step with V = 0 brings the velocity to 0 (v' = v + (-v + 0))

@@ -35,15 +35,29 @@ COMMANDS: tuple[str, ...] = ("train", "control", "optimal", "reproduce", "study"
 
 
 class _Parser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` whose errors are one line and exit 2."""
+    """An ``ArgumentParser`` whose errors are one line and exit 2, and whose help is plain words.
+
+    The descriptions are the commands' module docstrings: their reST markup (double
+    backquotes, ``:mod:`` roles) is removed from ``--help`` (:func:`cartpos.cli.common.plain`).
+    """
 
     def error(self, message: str) -> None:  # type: ignore[override]
         sys.stderr.write(f"{self.prog}: error: {message}\n")
         raise SystemExit(2)
 
+    def format_help(self) -> str:
+        from cartpos.cli.common import plain
+
+        self.description = plain(self.description)
+        for action in self._actions:
+            for a in (action, *getattr(action, "_choices_actions", ())):
+                if isinstance(a.help, str):
+                    a.help = plain(a.help)
+        return super().format_help()
+
 
 def build_parser() -> argparse.ArgumentParser:
-    """Build the parser with every available subcommand."""
+    """Build the parser with every subcommand of :data:`COMMANDS`."""
     import cartpos
 
     parser = _Parser(prog="cartpos", description=cartpos.__doc__.splitlines()[0])
@@ -52,13 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"cartpos {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"cartpos.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"cartpos.cli.{name}":
-                continue
-            raise
-        module.add_parser(sub)
+        importlib.import_module(f"cartpos.cli.{name}").add_parser(sub)
     return parser
 
 
