@@ -114,7 +114,8 @@ def test_study_run_takes_the_same_words(capsys, tmp_path):
 
 # ---------------------------------------------------------------------- --seeds and --integrator
 @pytest.mark.parametrize("spec, message", [
-    ("x", "--seeds must be 'A:B' with integers (B exclusive), got 'x'"),
+    ("x", "--seeds must be 'A:B' with integers (B exclusive), got 'x' (only the digits 0-9 "
+          "and one ':'; no spaces, signs or '_')"),
     ("5:5", "--seeds '5:5' is reversed or empty: need A < B"),
     ("-1:3", "--seeds '-1:3': seeds must be >= 0"),
 ])
