@@ -10,7 +10,6 @@ from cartpos.cli.main import main
 from cartpos.config import TrainConfig
 from cartpos.report import OUTPUT_FILES
 from cartpos.report import build as build_mod
-from cartpos.report import runs as runs_mod
 from cartpos.report.claims import CLAIMS, PAPER, verdict
 from cartpos.report.findings import first_step_velocities, orbit_matches
 from cartpos.report.hooks import baselines_section, beyond_section
@@ -151,16 +150,16 @@ def test_failure_while_writing_leaves_no_partial_files(tmp_path, monkeypatch):
     reader.close()
 
 
-def test_reference_fallback_matches_engine(monkeypatch):
-    pytest.importorskip("cartpos.engine")
+def test_reference_engine_matches_compiled():
+    from cartpos.study.runner import train_configs
+
     configs = [TrainConfig(reward=r, integrator=i, seed=s, samples=3, dt=0.2)
                for r, i, s in (("sparse", "paper-code", 0), ("quadratic", "euler", 1),
                                ("tent", "exact", 2))]
     carts = np.array([[-1.01, 10.0]])
-    fast = runs_mod.train_many(configs, (1, 3), carts)
-    monkeypatch.setattr(runs_mod, "engine_available", lambda: False)
+    fast = train_configs(configs, (1, 3), carts)
     for workers in (1, 2):
-        ref = runs_mod.train_many(configs, (1, 3), carts, workers=workers)
+        ref = train_configs(configs, (1, 3), carts, engine="reference", workers=workers)
         for name in ("learning_curves", "round_totals", "round_lengths", "kept_positions",
                      "kept_voltages", "greedy_positions", "greedy_voltages", "greedy_rewards",
                      "greedy_terminated", "eval_positions", "eval_voltages", "eval_terminated",

@@ -1,15 +1,19 @@
-"""Runs the compiled engine cannot take, trained by the reference into the same outputs.
+"""Runs trained by the reference loop, laid out as the compiled engine lays them out.
 
-A user reward that numba cannot compile is trained by
-:func:`cartpos.agents.qlearning.train_reference`; :func:`reference_outputs` lays its results out
-as the kernels do (:class:`~cartpos.engine.pack.Outputs`), with the greedy policy rolled on
-every eval cart by :func:`cartpos.rollout.rollout`, so :func:`cartpos.engine.train_batch` gives
-one :class:`~cartpos.engine.batch.BatchResult` whatever mix of rewards it is given.
+:func:`reference_outputs` trains configs with :func:`cartpos.agents.qlearning.train_reference`
+and lays their results out as the kernels do (:class:`~cartpos.engine.pack.Outputs`), with the
+greedy policy rolled on every eval cart by :func:`cartpos.rollout.rollout`. It is the one
+adapter from the reference loop to the engine's arrays: :func:`cartpos.engine.train_batch`
+uses it for a user reward numba cannot compile, and :func:`reference_batch` (the reference
+engine of the study runner) for every run, spread over processes. Both engines give the same
+bits, so a :class:`~cartpos.engine.batch.BatchResult` does not depend on which one ran.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
@@ -76,3 +80,76 @@ def _put_rollout(ro, pos: np.ndarray, vel: np.ndarray, vlt: np.ndarray,
     vel[:n + 1] = ro.velocities
     vlt[:n] = ro.voltages
     rew[:n] = ro.rewards
+
+
+def _reference_one(args: tuple[dict, tuple[int, ...], np.ndarray | None]):
+    """Train one run (a config record) into :class:`Outputs` (a process-pool job)."""
+    record, kept, carts = args
+    out, _, bad = reference_outputs([TrainConfig.from_dict(record)], kept, carts, False)
+    return out, (None if bad is None else bad[1])
+
+
+def reference_batch(configs: Sequence[TrainConfig], keep_samples: Sequence[int] = (),
+                    eval_carts: np.ndarray | None = None, workers: int = 1):
+    """Train every config with the reference loop into one :class:`BatchResult`.
+
+    The same arrays, to the bit, as :func:`cartpos.engine.train_batch` of the same configs
+    (no Q-tables).
+
+    Parameters
+    ----------
+    configs : sequence of TrainConfig
+        The runs (sharing ``samples``, ``rounds`` and ``steps``).
+    keep_samples : sequence of int
+        1-based samples whose rounds are kept whole.
+    eval_carts : array_like, optional
+        ``(n_eval, 2)`` carts ``(alpha, beta)`` on which each greedy policy is also rolled.
+    workers : int
+        Processes the runs are spread over (1: in this process).
+
+    Raises
+    ------
+    RewardError, NonFiniteError
+        The first run, in config order, that fails a check.
+    """
+    from cartpos.engine.batch import BatchResult
+
+    t0 = time.perf_counter()
+    configs = list(configs)
+    kept = tuple(int(s) for s in keep_samples)
+    carts = None if eval_carts is None else np.asarray(eval_carts, float).reshape(-1, 2)
+    c0 = configs[0]
+    n_eval = 0 if carts is None else carts.shape[0]
+    out = Outputs.empty(len(configs), c0.samples, c0.rounds, c0.steps, len(kept), n_eval)
+    jobs = [(c.to_dict(), kept, carts) for c in configs]
+    n_workers = max(1, min(int(workers), len(jobs)))
+    if n_workers == 1:
+        parts = map(_reference_one, jobs)
+        pool = None
+    else:
+        pool = ProcessPoolExecutor(max_workers=n_workers)
+        parts = pool.map(_reference_one, jobs, chunksize=1)
+    try:
+        for i, (part, error) in enumerate(parts):
+            if error is not None:
+                raise error
+            out.put(np.array([i]), part)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    curves = np.stack([out.totals[i].reshape(c0.samples, c0.rounds).mean(axis=1)
+                       for i in range(len(configs))])
+    has_eval = carts is not None
+    return BatchResult(
+        configs=configs, learning_curves=curves, round_totals=out.totals,
+        round_lengths=out.lengths, kept_samples=kept, kept_positions=out.kpos,
+        kept_velocities=out.kvel, kept_voltages=out.kvlt, greedy_positions=out.gpos,
+        greedy_velocities=out.gvel, greedy_voltages=out.gvlt, greedy_rewards=out.grew,
+        greedy_terminated=out.gterm,
+        eval_positions=out.epos if has_eval else None,
+        eval_voltages=out.evlt if has_eval else None,
+        eval_terminated=out.eterm if has_eval else None,
+        total_steps=out.tsteps, n_states=out.nstates, q_tables=None,
+        elapsed_s=time.perf_counter() - t0,
+        eval_velocities=out.evel if has_eval else None,
+        eval_rewards=out.erew if has_eval else None)

@@ -1,14 +1,14 @@
 """``cartpos reproduce``: the paper's whole study over many seeds, and a report of every claim.
 
-Modules: :mod:`~cartpos.report.runs` (train many runs: compiled engine or reference loop),
-:mod:`~cartpos.report.study` (what runs, per-seed metrics), :mod:`~cartpos.report.claims`
+Modules: :mod:`~cartpos.report.study` (the paper's study through the study runner, per-seed
+metrics), :mod:`~cartpos.report.claims`
 (the paper's numbers and the 16 claims), :mod:`~cartpos.report.findings` (the dynamics
 finding and comparison tables), :mod:`~cartpos.report.figures`,
 :mod:`~cartpos.report.markdown`, :mod:`~cartpos.report.html`, :mod:`~cartpos.report.hooks`
 (where other sections plug in) and :mod:`~cartpos.report.build` (writes the folder).
 
-The names below are imported on first use, so that ``cartpos.report.runs`` (which the study
-runner uses to train) loads without matplotlib and the rest of the report.
+The names below are imported on first use, so that importing one module of the report does
+not load matplotlib and the rest of it.
 """
 
 from __future__ import annotations

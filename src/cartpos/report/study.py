@@ -31,20 +31,12 @@ from cartpos.agents.qlearning import Rollout
 from cartpos.config import PAPER_RUNS, TrainConfig
 from cartpos.control import PController
 from cartpos.dynamics import INTEGRATORS, CartParams
+from cartpos.engine.batch import BatchResult
 from cartpos.errors import ConfigError, check_choice
 from cartpos.metrics import STEADY_TOL, rollout_metrics
 from cartpos.report.defaults import (
     DEFAULT_SEEDS_ENGINE,
-    DEFAULT_SEEDS_REFERENCE,
     STUDY_INTEGRATORS,
-)
-from cartpos.report.runs import (
-    ENGINES,
-    BatchResult,
-    _pad,
-    engine_available,
-    engine_name,
-    train_many,
 )
 from cartpos.rollout import rollout
 from cartpos.study.measure import epsilon_zero_step
@@ -68,6 +60,9 @@ EVAL_ALPHA = -1.01
 BAND = 1.0
 """Half-width (m) of the paper's settling band ``r +- 1``."""
 
+ENGINES: tuple[str, ...] = ("auto", "compiled", "reference")
+"""Choices of :attr:`Settings.engine` (``auto`` is the compiled engine)."""
+
 KEEP_SAMPLES: dict[str, tuple[int, ...]] = {
     "R1": (1, 65, 100),
     "R2": (1, 25, 100),
@@ -78,8 +73,19 @@ KEEP_SAMPLES: dict[str, tuple[int, ...]] = {
 
 
 def default_seeds() -> int:
-    """Default seed count: :data:`DEFAULT_SEEDS_ENGINE` with the engine, else the reference's."""
-    return DEFAULT_SEEDS_ENGINE if engine_available() else DEFAULT_SEEDS_REFERENCE
+    """Default seed count: :data:`DEFAULT_SEEDS_ENGINE` (the compiled engine is always there)."""
+    return DEFAULT_SEEDS_ENGINE
+
+
+def engine_name(engine: str = "auto") -> str:
+    """What ``engine`` resolves to: ``"compiled"`` or ``"reference"`` (plain Python)."""
+    return "compiled" if check_choice("engine", engine, ENGINES) == "auto" else engine
+
+
+def _pad(a: np.ndarray, n: int) -> np.ndarray:
+    out = np.full(n, np.nan)
+    out[: a.size] = a
+    return out
 
 
 @dataclass(frozen=True)
@@ -96,7 +102,7 @@ class Settings:
         The protocol (100, 30, 50). Fewer samples are for tests only; the kept samples are
         then clipped to the last one.
     engine : {"auto", "compiled", "reference"}
-        Training engine (:func:`cartpos.report.runs.train_many`).
+        Training engine (:func:`cartpos.study.runner.train_configs`).
     """
 
     seeds: int
@@ -108,8 +114,6 @@ class Settings:
 
     def __post_init__(self) -> None:
         check_choice("engine", self.engine, ENGINES)
-        if self.engine == "compiled" and not engine_available():
-            raise ConfigError("--engine compiled: cartpos.engine is not importable")
         for name in ("seeds", "samples", "rounds", "steps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
@@ -373,6 +377,7 @@ def run_study(settings: Settings, store: Path | str, progress: bool = False) -> 
     import time
 
     from cartpos.study.runner import run_study as run_cells
+    from cartpos.study.runner import train_configs
 
     spec = paper_study(settings)
     t0 = time.perf_counter()
@@ -393,8 +398,8 @@ def run_study(settings: Settings, store: Path | str, progress: bool = False) -> 
             cell = spec.find(run, integrator=integ)
             runs = cells[cell.config_id]
             assert runs.seeds.tolist() == list(range(settings.seeds)), "store lacks runs"
-            shown = train_many([cell.run_config(SHOWN_SEED)], settings.keep(run), carts,
-                               engine=settings.engine)
+            shown = train_configs([cell.run_config(SHOWN_SEED)], settings.keep(run), carts,
+                                  engine_name(settings.engine))
             groups[integ][run] = Group(
                 run, integ, cell.config, stored_batch(runs, carts.shape[0]), shown,
                 per_seed_metrics(runs), runs.metrics, cell.exit_within)

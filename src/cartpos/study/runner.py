@@ -25,6 +25,7 @@ import numpy as np
 from cartpos.config import TrainConfig
 from cartpos.engine.batch import check_engine_config
 from cartpos.errors import ConfigError
+from cartpos.resources import usable_cores
 from cartpos.rewards import reward_kind
 from cartpos.study.measure import run_row
 from cartpos.study.spec import Cell, Study
@@ -76,24 +77,49 @@ def engine_for(config: TrainConfig) -> str:
     return "compiled"
 
 
+def train_configs(configs: list[TrainConfig], keep_samples=(1,), eval_carts=None,
+                  engine: str = "compiled", workers: int | None = None):
+    """Train ``configs`` (one protocol) into one :class:`~cartpos.engine.BatchResult`.
+
+    The one place the study trains agents: the compiled :func:`cartpos.engine.train_batch`,
+    or for ``engine == "reference"`` the reference loop
+    (:func:`cartpos.engine.reference.reference_batch`, over ``workers`` processes); both give
+    the same bits.
+
+    Parameters
+    ----------
+    configs : list of TrainConfig
+    keep_samples : sequence of int
+        1-based samples whose rounds are kept whole.
+    eval_carts : array_like, optional
+        ``(n_eval, 2)`` carts ``(alpha, beta)`` on which each greedy policy is also rolled.
+    engine : {"compiled", "reference"}
+    workers : int, optional
+        Processes for the reference loop (default: every usable core). The compiled engine's
+        threads follow ``NUMBA_NUM_THREADS``.
+    """
+    carts = None if eval_carts is None else np.asarray(eval_carts, dtype=float).reshape(-1, 2)
+    if engine == "reference":
+        from cartpos.engine.reference import reference_batch
+
+        return reference_batch(configs, keep_samples, carts, workers or usable_cores())
+    from cartpos.engine import train_batch
+
+    return train_batch(configs, keep_samples=tuple(keep_samples), eval_carts=carts)
+
+
 def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
     """Train every run of ``chunk`` and measure it into store rows (pure: same chunk, same rows).
-
-    Runs go through :func:`cartpos.report.runs.train_many`: the compiled engine, or the
-    reference loop for ``chunk.engine == "reference"``; both give the same bits.
 
     Parameters
     ----------
     chunk : Chunk
     workers : int, optional
         Processes for the reference loop (default: every core; a Ray task passes the CPUs
-        it holds). The compiled engine's threads follow ``NUMBA_NUM_THREADS``.
+        it holds), see :func:`train_configs`.
     """
-    from cartpos.report.runs import train_many
-
     configs = [TrainConfig.from_dict(c) for c in chunk.configs]
-    carts = np.asarray(chunk.eval_carts, dtype=float).reshape(-1, 2)
-    batch = train_many(configs, (1,), carts, engine=chunk.engine, workers=workers)
+    batch = train_configs(configs, (1,), chunk.eval_carts, chunk.engine, workers)
     return [run_row(batch, i, chunk.configs[i], chunk.config_ids[i])
             for i in range(len(configs))]
 
@@ -201,11 +227,6 @@ def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None
 def compiled_rewards(study: Study) -> list[str]:
     """The reward specs of the cells of ``study`` that train in the compiled engine."""
     return [c.config.reward for c in study.cells if engine_for(c.config) == "compiled"]
-
-
-def needs_engine(study: Study) -> bool:
-    """Whether any cell of ``study`` trains in the compiled engine."""
-    return bool(compiled_rewards(study))
 
 
 def uses_programs(rewards: Iterable[str]) -> bool:
