@@ -77,7 +77,8 @@ def test_seeds_out_files_identical_twice(tmp_path, capsys):
         code, _, err = run_cli(capsys, *TINY, "--seeds", "2:5", "--out", str(d))
         assert code == 0 and "3 runs" in err
         outs.append({p.name: p.read_bytes() for p in sorted(d.iterdir())
-                     if not p.name.startswith(".")})
+                     if not p.name.startswith(".") and not p.name.startswith("runs.sqlite")})
+        assert (d / "runs.sqlite").is_file()  # the store, beside the output set
     assert set(outs[0]) == {"runs.json", "runs.csv", "learning_curves.csv", "greedy.csv"}
     assert outs[0] == outs[1]
     curves = pd.read_csv(tmp_path / "a" / "learning_curves.csv")
@@ -135,3 +136,89 @@ def test_user_reward_runs_compiled_and_equals_the_builtin(capsys):
     curves = [[json.loads(line)["learning_curve"] for line in text.splitlines()]
               for text in (user, r1)]
     assert len(curves[0]) == 2 and curves[0] == curves[1]
+
+
+# Known values from the code before --seeds ran through the study runner (cli/train.py's own
+# chunk loop over train_batch), so the runner path is checked against the old numbers.
+OLD_SEEDS_RUNS_CSV_HEAD = (
+    "seed,total_steps,n_states,final_average_reward,converged_after,n_steps,terminated,"
+    "settle_step,settle_time_s,settle_step_paper,steady_start,steady_time_s,steady_period,"
+    "steady_width,distance_to_target,target_in_range,steady_positions,total_reward,"
+    "peak_acceleration,control_effort\n"
+    '3,113,16,0,,12,False,,,,0,0,2,10,0,True,"[0.0, 10.0]",30,500,60\n'
+    "4,152,16,1.25,,12,False,1,0.20000000000000001,0,1,0.20000000000000001,1,0,0,True,[10.0],"
+    "60,250,5\n")
+OLD_ARGS = ["--samples", "5", "--rounds", "4", "--steps", "12", "--reward", "sparse",
+            "--integrator", "paper-code", "--no-progress"]
+
+
+def test_seeds_through_the_runner_give_the_old_numbers(tmp_path, capsys):
+    d = tmp_path / "old"
+    assert main(["train", *OLD_ARGS, "--seeds", "3:9", "--out", str(d)]) == 0
+    capsys.readouterr()
+    text = (d / "runs.csv").read_text()
+    assert text.startswith(OLD_SEEDS_RUNS_CSV_HEAD)
+    assert len(text.splitlines()) == 7
+    summary = json.loads((d / "runs.json").read_text())
+    assert summary["total_steps"] == 756
+    assert summary["metrics"]["final_average_reward"]["median"] == 1.25
+
+
+def test_seeds_resume_from_the_store(tmp_path, capsys):
+    d = tmp_path / "a"
+    assert main(["train", *TINY, "--seeds", "0:3", "--out", str(d)]) == 0
+    assert "3 trained now, 0 there before" in capsys.readouterr().err
+    assert main(["train", *TINY, "--seeds", "0:5", "--out", str(d), "--chunk-size", "2"]) == 0
+    assert "2 trained now, 3 there before" in capsys.readouterr().err
+    whole = tmp_path / "b"
+    assert main(["train", *TINY, "--seeds", "0:5", "--out", str(whole)]) == 0
+    for name in ("runs.csv", "learning_curves.csv", "greedy.csv", "runs.json"):
+        assert (d / name).read_bytes() == (whole / name).read_bytes(), name
+
+
+def test_seeds_store_and_chunk_size_need_seeds(capsys):
+    for extra, word in ((["--store", "x.sqlite"], "--store"), (["--chunk-size", "3"],
+                                                               "--chunk-size")):
+        code, _, err = run_cli(capsys, *TINY, "--seed", "1", *extra, "--json")
+        assert code == 2 and f"{word} trains the runs of --seeds" in err
+    code, _, err = run_cli(capsys, *TINY, "--seeds", "0:2", "--chunk-size", "0", "--json")
+    assert code == 2 and "--chunk-size must be an integer >= 1, got 0" in err
+
+
+def test_seeds_killed_then_rerun_give_the_uninterrupted_files(tmp_path):
+    """SIGKILL ``train --seeds`` after some chunks are stored; the rerun finishes them."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    import cartpos
+    from cartpos.study.store import count_runs
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(Path(cartpos.__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")])}
+    cmd = [sys.executable, "-m", "cartpos.cli.main", "train", "--samples", "100", "--rounds",
+           "3", "--steps", "15", "--n-train", "120", "--no-progress", "--seeds", "0:120",
+           "--chunk-size", "4"]
+    whole = tmp_path / "whole"
+    subprocess.run([*cmd, "--out", str(whole)], check=True, env=env, capture_output=True)
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen([*cmd, "--out", str(killed)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t0 = time.monotonic()
+    while proc.poll() is None and time.monotonic() - t0 < 120:
+        if count_runs(killed / "runs.sqlite") >= 8:
+            break
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    stored = count_runs(killed / "runs.sqlite")
+    assert 8 <= stored < 120  # the kill interrupted the training, after some chunks
+    assert not (killed / "runs.csv").exists()  # no half-written output
+    res = subprocess.run([*cmd, "--out", str(killed)], check=True, env=env,
+                         capture_output=True, text=True)
+    assert f"{120 - stored} trained now, {stored} there before" in res.stderr
+    for name in ("runs.csv", "learning_curves.csv", "greedy.csv", "runs.json"):
+        assert (killed / name).read_bytes() == (whole / name).read_bytes(), name

@@ -5,9 +5,11 @@ compiled engine (``--engine fast``, the default) gives results identical to the 
 reference (``--engine reference``), to the bit, for built-in rewards, reward expressions
 (``--reward-expr``) and ``module:function`` rewards that numba can compile; one it cannot is
 trained with the reference engine, and a line on stderr says so. With ``--seeds`` the runs
-are trained and written chunk by chunk, so the number of runs does not decide the memory;
-the command prints a summary (medians with 95% intervals), and keeps every run's record in
-``--out`` (or prints them as JSON Lines with ``--jsonl``).
+are a one-run-config study trained by the study runner into a store (``--store``, default
+``--out/runs.sqlite``) chunk by chunk, so the number of runs does not decide the memory and a
+killed or repeated call trains only the runs the store lacks (``--backend ray`` trains the
+chunks as Ray tasks); the command prints a summary (medians with 95% intervals), and keeps
+every run's record in ``--out`` (or prints them as JSON Lines with ``--jsonl``).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import contextlib
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -29,6 +32,7 @@ from cartpos.cli.common import (
     config_from_args,
     grid_size,
     out_option,
+    positive_int,
     print_json,
     seed_option,
     seed_range,
@@ -56,6 +60,12 @@ SEEDS_CHUNK = 256
 SEEDS_FILES: tuple[str, ...] = ("runs.json", "runs.csv", "learning_curves.csv", "greedy.csv")
 """What ``--seeds --out`` writes."""
 
+SEEDS_STORE = "runs.sqlite"
+"""The store of ``--seeds`` in ``--out`` (beside the output set, not in it: it outlives a kill)."""
+
+SEEDS_STUDY = "train"
+"""Name of the one-cell study ``--seeds`` runs (recorded in its store)."""
+
 
 def add_parser(sub) -> None:
     """Register the ``train`` subcommand."""
@@ -80,8 +90,21 @@ def add_parser(sub) -> None:
                      help="print the run record on stdout (with --seeds: the summary)")
     out.add_argument("--jsonl", action="store_true",
                      help="with --seeds: print every run's full record on stdout, one JSON "
-                          "line per run, as the runs finish")
+                          "line per run, in seed order")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument("--store", default=None, metavar="PATH",
+                   help="with --seeds: the SQLite store the runs are trained into, chunk by "
+                        "chunk; a rerun trains only the runs it lacks (default "
+                        f"--out/{SEEDS_STORE}; without --out, a temporary store)")
+    p.add_argument("--chunk-size", type=int, default=None, metavar="N",
+                   help=f"with --seeds: runs per chunk, trained and stored together "
+                        f"(default {SEEDS_CHUNK}); a kill loses at most the chunks in flight")
+    p.add_argument("--backend", default="local", choices=("local", "ray"),
+                   help="with --seeds: train the chunks in this process (local) or as Ray "
+                        "tasks (ray; needs pip install 'cartpos[ray]')")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="with --backend ray: join the Ray cluster at ADDR (default: start "
+                        "one on this machine)")
     add_deep_args(p)  # --agent, --timesteps, --n-envs (cartpos.agents.deep.cli)
     p.set_defaults(func=run)
 
@@ -146,6 +169,15 @@ def run(args: argparse.Namespace) -> int:
     if args.jsonl and seeds is None:
         raise ConfigError("--jsonl prints one line per run of --seeds A:B; for one run use "
                           "--json")
+    if args.chunk_size is not None:
+        positive_int("--chunk-size", args.chunk_size)
+    for flag, given in (("--store", args.store is not None),
+                        ("--chunk-size", args.chunk_size is not None),
+                        ("--backend ray", args.backend != "local")):
+        if given and seeds is None:
+            raise ConfigError(f"{flag} trains the runs of --seeds A:B; for one run leave it out")
+    if args.ray_address is not None and args.backend != "ray":
+        raise ConfigError(f"--ray-address {args.ray_address!r} needs --backend ray")
     first = seeds[0] if seeds is not None else (args.seed or 0)
     runs = 1 if seeds is None else len(seeds)
     grid = grid_size(args.voltages)
@@ -204,22 +236,52 @@ def _converged_words(k: int | None) -> str:
 
 
 # ---------------------------------------------------------------------- many seeds
-def _train_chunk(configs: list[TrainConfig], engine: str, tick) -> list[dict]:
-    """Train ``configs``; return one dict per run: curve, greedy rollout, steps, states."""
-    if engine == "fast":
-        from cartpos.engine import train_batch
+STORE_COLUMNS: tuple[str, ...] = ("metrics", "learning_curve", "greedy_positions",
+                                  "greedy_velocities", "greedy_voltages", "greedy_rewards")
+"""What ``--seeds`` reads back of each run from its store."""
 
-        b = train_batch(configs, progress=tick)
-        return [{"curve": b.learning_curves[i], "greedy": b.greedy_rollout(i),
-                 "steps": int(b.total_steps[i]), "states": int(b.n_states[i])}
-                for i in range(len(configs))]
-    runs = []
-    for k, c in enumerate(configs, 1):
-        r = train(c, engine="reference")
-        runs.append({"curve": r.learning_curve, "greedy": r.greedy,
-                     "steps": int(r.total_steps), "states": int(r.q.shape[0])})
-        tick(k)
-    return runs
+
+def stored_runs(store, config: TrainConfig, seeds: range):
+    """The runs of ``config`` for ``seeds`` from ``store``, in seed order, one dict each.
+
+    Each dict holds what :func:`run_summary_row` needs: ``seed``, ``curve`` (the learning
+    curve), ``greedy`` (the validation rollout), ``steps`` and ``states``.
+    """
+    from cartpos.trajectory import Rollout
+
+    cid = config.replace(seed=0).record_id()
+    for seed, m, curve, x, v, volts, rew in store.read(cid, STORE_COLUMNS):
+        if seed in seeds:
+            g = Rollout(positions=x, velocities=v, voltages=volts, rewards=rew,
+                        terminated=bool(m["terminated"]), dt=config.dt)
+            yield {"seed": seed, "curve": curve, "greedy": g, "steps": int(m["total_steps"]),
+                   "states": int(m["n_states"])}
+
+
+def train_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engine: str,
+                store_path):
+    """Train every run of ``seeds`` the store lacks, through the study runner.
+
+    The runs are the one-cell study :func:`cartpos.study.spec.config_study`: trained chunk
+    by chunk (:data:`SEEDS_CHUNK` runs) and written one chunk per transaction, so a killed
+    run loses at most its chunks in flight and a rerun resumes.
+    """
+    from cartpos.study.runner import run_study
+    from cartpos.study.spec import config_study
+
+    size = args.chunk_size or SEEDS_CHUNK
+    study = config_study(SEEDS_STUDY, config, seeds, chunk_size=size)
+    with contextlib.ExitStack() as stack:
+        backend = None
+        if args.backend == "ray":
+            from cartpos.study.ray_backend import RayBackend
+
+            backend = stack.enter_context(RayBackend(args.ray_address,
+                                                     log_to_driver=not args.no_progress))
+        return run_study(study, store_path, backend=backend, chunk_size=size,
+                  progress=not args.no_progress,
+                  engine="reference" if engine == "reference" else "auto",
+                  say=lambda text: None)
 
 
 def run_summary_row(config: TrainConfig, seed: int, run: dict) -> dict:
@@ -310,37 +372,48 @@ def seeds_summary(config: TrainConfig, seeds: range, engine: str, table: dict) -
 
 
 def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engine: str) -> int:
-    """Train ``config`` for every seed of ``seeds``, chunk by chunk; summarise and save."""
+    """Train ``config`` for every seed of ``seeds`` into its store; summarise and save."""
+    import tempfile
+
+    from cartpos.study.store import open_reader
+
     n = len(seeds)
     table = {name: np.full(n, np.nan) for name in ("total_steps", *SUMMARY_METRICS)}
     config_id = config.replace(seed=0).record_id()
     t0 = time.perf_counter()
-    bar = tqdm(total=n, desc="training", unit="run", file=sys.stderr, delay=0.5,
-               disable=args.no_progress)
     with contextlib.ExitStack() as stack:
-        stack.callback(bar.close)
+        if args.store is not None:
+            store_path = Path(args.store)
+        elif args.out:
+            store_path = Path(args.out) / SEEDS_STORE
+        else:
+            store_path = Path(stack.enter_context(tempfile.TemporaryDirectory())) / SEEDS_STORE
+        done = train_seeds(args, config, seeds, engine, store_path)
+        store = open_reader(store_path)
+        stack.callback(store.close)
         files = {}
         if args.out:
             stage = stack.enter_context(output_dir(args.out))
             files = {name: stack.enter_context(atomic_file(stage / name))
                      for name in SEEDS_FILES[1:]}
+        runs = stored_runs(store, config, seeds)
         for lo in range(0, n, SEEDS_CHUNK):
             chunk = seeds[lo:lo + SEEDS_CHUNK]
-            configs = [config.replace(seed=s) for s in chunk]
-            runs = _train_chunk(configs, engine, lambda k, lo=lo: bar.update(lo + k - bar.n))
-            rows = [run_summary_row(config, s, r) for s, r in zip(chunk, runs, strict=True)]
+            part = [next(runs) for _ in chunk]
+            assert [r["seed"] for r in part] == list(chunk), "the store lacks runs"
+            rows = [run_summary_row(config, r["seed"], r) for r in part]
             for name in table:
                 table[name][lo:lo + len(chunk)] = [np.nan if r[name] is None else r[name]
                                                    for r in rows]
             header = lo == 0
             if files:
-                parts = {"runs.csv": runs_frame(rows),
-                         "learning_curves.csv": _curves_frame(chunk, [r["curve"] for r in runs]),
-                         "greedy.csv": _greedy_frame(chunk, [r["greedy"] for r in runs])}
-                for name, frame in parts.items():
+                frames = {"runs.csv": runs_frame(rows),
+                          "learning_curves.csv": _curves_frame(chunk, [r["curve"] for r in part]),
+                          "greedy.csv": _greedy_frame(chunk, [r["greedy"] for r in part])}
+                for name, frame in frames.items():
                     files[name].write(csv_text(frame, header=header).encode("utf-8"))
             if args.jsonl:
-                for row, r in zip(rows, runs, strict=True):
+                for row, r in zip(rows, part, strict=True):
                     print_json(_jsonl_record(config, config_id, row, r), indent=None)
                 sys.stdout.flush()
         summary = seeds_summary(config, seeds, engine, table)
@@ -357,5 +430,8 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
     lines = [head, *summary_lines(summary["metrics"], n)]
     if args.out:
         lines.append(f"  wrote {args.out}/ ({', '.join(SEEDS_FILES)})")
+    if args.out or args.store:
+        lines.append(f"  runs in the store {done.store} ({done.new:,} trained now, "
+                     f"{n - done.new:,} there before)")
     sys.stderr.write("\n".join(lines) + "\n")
     return 0

@@ -476,6 +476,33 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
                  chunk_size=chunk)
 
 
+def config_study(name: str, config: TrainConfig, seeds: range, *,
+                 eval_carts: Sequence[tuple[float, float]] = (),
+                 chunk_size: int = DEFAULT_CHUNK_SIZE) -> Study:
+    """A study of one config over ``seeds``: one cell, no grid (``cartpos train --seeds``).
+
+    Parameters
+    ----------
+    name : str
+        The study's name (recorded in its store).
+    config : TrainConfig
+        The runs' config (its seed is ignored).
+    seeds : range
+        Seeds to train.
+    eval_carts : sequence of (float, float)
+        Carts ``(alpha, beta)`` on which each greedy policy is also rolled out.
+    chunk_size : int
+        Runs per chunk.
+    """
+    if not NAME_RE.match(name):
+        raise StudyError(f"study name {name!r} must be letters, digits, '-', '_' or '.'")
+    config = config.replace(seed=0)
+    cell = Cell(name, "", "", (), config, config.steps)
+    return Study(name=name, title=name, source=f"<{name}>", seeds=seeds, cells=(cell,),
+                 arms=(name,), strata_keys=(), eval_carts=tuple(eval_carts),
+                 chunk_size=int(chunk_size))
+
+
 def describe_config(config: TrainConfig) -> str:
     """The fields of ``config`` that differ from :class:`TrainConfig`'s defaults (seed aside)."""
     default = TrainConfig().to_dict()
