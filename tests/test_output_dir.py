@@ -211,11 +211,13 @@ def test_train_never_leaves_one_runs_files_beside_anothers(tmp_path, capsys):
     assert main(["train", "--seed", "1", *tiny]) == 0
     (out / "notes.txt").write_text("mine")
     assert main(["train", "--seeds", "0:2", *tiny]) == 0
-    names = sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
+    names = sorted(p.name for p in out.iterdir()
+                   if not p.name.startswith((".", "runs.sqlite")))  # the store is kept
     assert names == ["greedy.csv", "learning_curves.csv", "notes.txt", "runs.csv", "runs.json"]
     assert main(["train", "--seed", "1", *tiny]) == 0
-    names = sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
+    names = sorted(p.name for p in out.iterdir() if not p.name.startswith((".", "runs.sqlite")))
     assert names == ["notes.txt", "qtable.npz", "rounds.csv", "run.json", "trajectories.csv"]
+    assert (out / "runs.sqlite").is_file()
     capsys.readouterr()
 
 

@@ -46,7 +46,7 @@ from cartpos.cli.words import (
     summary_lines,
 )
 from cartpos.config import TrainConfig
-from cartpos.errors import ConfigError
+from cartpos.errors import CartposError, ConfigError
 from cartpos.experiment import ENGINES, SINGLE_RUN_FILES, run_record, save_run, train
 from cartpos.io import atomic_file, claim_output, csv_text, output_dir, write_json
 from cartpos.metrics import converged_after, trajectory_metrics
@@ -258,6 +258,15 @@ def stored_runs(store, config: TrainConfig, seeds: range):
                    "states": int(m["n_states"])}
 
 
+def remove_store(path: Path) -> None:
+    """Delete the store at ``path`` with its journal and lock files (after a failed call)."""
+    from cartpos.study.store import lock_path
+
+    for p in (path, path.with_name(path.name + "-wal"), path.with_name(path.name + "-shm"),
+              lock_path(path)):
+        p.unlink(missing_ok=True)
+
+
 def train_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engine: str,
                 store_path):
     """Train every run of ``seeds`` the store lacks, through the study runner.
@@ -388,7 +397,13 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
             store_path = Path(args.out) / SEEDS_STORE
         else:
             store_path = Path(stack.enter_context(tempfile.TemporaryDirectory())) / SEEDS_STORE
-        done = train_seeds(args, config, seeds, engine, store_path)
+        fresh = not store_path.exists()
+        try:
+            done = train_seeds(args, config, seeds, engine, store_path)
+        except CartposError:  # a run failed its checks: leave no store this call created
+            if fresh:
+                remove_store(store_path)
+            raise
         store = open_reader(store_path)
         stack.callback(store.close)
         files = {}
