@@ -16,25 +16,22 @@ import numpy as np
 import pandas as pd
 
 from cartpos import control
-from cartpos.config import PAPER_RUNS, TrainConfig
+from cartpos.config import PAPER_RUNS
 from cartpos.dynamics import CartParams
 from cartpos.errors import ConfigError
 from cartpos.figstyle import DPI, MIN_WIDTH_PX, cell_edges, outline_cell, png_bytes
-from cartpos.finer import (
-    STEP_SIZES,
-    finer_voltage_study,
-    table_markdown,
-    train_runs,
-)
+from cartpos.finer import FINER_STUDY, STEP_SIZES, finer_voltage_study, table_markdown
 from cartpos.io import check_writable_dir, write_bytes, write_csv
 from cartpos.robustness import (
     METRIC_WORDS,
     METRICS,
-    default_axes,
+    ROBUSTNESS_STUDY,
+    grid_axes,
     map_rows,
     nominal_index,
     plot_robustness,
     robustness_map,
+    trained_maps,
 )
 
 if TYPE_CHECKING:
@@ -202,8 +199,14 @@ def beyond_the_paper(
     deep_workers: int | None = None,
     grid_n: int | None = None,
     engine: str = "auto",
+    store_dir: Path | str | None = None,
 ) -> dict:
     """Run the finer-voltage study, the robustness maps and (optionally) the deep agents.
+
+    The tabular runs are the study files ``finer-voltages`` and ``robustness``
+    (:func:`cartpos.finer.finer_study`, :func:`cartpos.robustness.robustness_study`), trained
+    by the study runner into their stores in ``store_dir``, so a rerun trains only the runs
+    the stores lack.
 
     Parameters
     ----------
@@ -238,7 +241,10 @@ def beyond_the_paper(
     grid_n : int, optional
         Points per axis of the robustness grid (default 21; 11 when ``quick``).
     engine : {"auto", "fast", "reference"}
-        Tabular training engine (see :func:`cartpos.finer.train_runs`).
+        Tabular training engine (``reference``: the plain-Python loop, same bits).
+    store_dir : path, optional
+        Folder of the stores ``finer-voltages.sqlite`` and ``robustness.sqlite`` (created or
+        resumed; default: temporary stores).
 
     Returns
     -------
@@ -267,25 +273,27 @@ def beyond_the_paper(
     files: list[str] = []
 
     # ---------------------------------------------------------------- finer voltages
-    finer = finer_voltage_study(STEP_SIZES, f_seeds, f_integrators, runs, engine=engine)
+    stores = {}
+    if store_dir is not None:
+        stores = {name: Path(store_dir) / f"{name}.sqlite"
+                  for name in (FINER_STUDY, ROBUSTNESS_STUDY)}
+    finer = finer_voltage_study(STEP_SIZES, f_seeds, f_integrators, runs, engine=engine,
+                                store=stores.get(FINER_STUDY))
     write_csv(out / "finer_runs.csv", pd.DataFrame(finer["rows"]))
     write_csv(out / "finer_table.csv", pd.DataFrame(finer["table"]))
     files += ["finer_runs.csv", "finer_table.csv"]
 
     # ---------------------------------------------------------------- robustness maps
     t_rob = time.perf_counter()
-    base = TrainConfig(**PAPER_RUNS["R3"])
-    cart = base.cart
-    grid = default_axes(cart, n=n_grid)
     agent_integ = "paper-code" if "paper-code" in integrators else integrators[0]
     n_agents = 1 if quick else min(int(seeds), 3)
-    tab = train_runs([base.replace(integrator=agent_integ, seed=s) for s in range(n_agents)],
-                     engine=engine, policies=True)
-    maps: dict[tuple[str, str], dict] = {}
-    for o in tab:
-        maps[(agent_integ, f"R3 tabular seed {o.config.seed}")] = robustness_map(
-            lambda o=o: o.policy, cart, agent_integ, *grid, steps=base.steps,
-            reward=base.reward)
+    rob_study, tab = trained_maps(n_agents, agent_integ, n_grid, engine=engine,
+                                  store=stores.get(ROBUSTNESS_STUDY))
+    base = rob_study.cells[0].config
+    cart = base.cart
+    grid = grid_axes(rob_study)
+    maps: dict[tuple[str, str], dict] = {
+        (agent_integ, f"R3 tabular seed {seed}"): mp for seed, mp in tab.items()}
     map_integrators = (agent_integ,) if quick else integrators
     for integ in map_integrators:
         for name, factory in controller_factories(cart, integ).items():

@@ -2,30 +2,34 @@
 
 The paper's agent picks an integer voltage in [-5, 5]. Its discussion suggests adding
 smaller magnitudes ("0.1, 0.2") so that the R1 agent need not alternate between -1 and +1 V.
-This module trains the paper's protocol with voltage steps of 1, 0.5 and 0.1 V over +-5 V
-(11, 21 and 101 actions; :func:`cartpos.config.voltage_grid`) over many seeds and reports
-the paper's three criteria of the greedy rollout (steady-state start, steady-state width,
-distance of the steady-state motion from ``r``; see :mod:`cartpos.metrics`) as medians with
-95 % bootstrap intervals over seeds (:func:`cartpos.stats.summarize`).
+The study file ``studies/finer-voltages.toml`` trains the paper's protocol with voltage steps
+of 1, 0.5 and 0.1 V over +-5 V (11, 21 and 101 actions; :func:`cartpos.config.voltage_grid`)
+over many seeds; this module reports the paper's three criteria of the greedy rollout
+(steady-state start, steady-state width, distance of the steady-state motion from ``r``; see
+:mod:`cartpos.metrics`) as medians with 95 % bootstrap intervals over seeds
+(:func:`cartpos.stats.summarize`).
 
-Training uses the compiled :func:`cartpos.engine.train_batch` when it is importable and the
-reference loop :func:`cartpos.agents.qlearning.train_reference` otherwise; the two agree to
-the bit, so the numbers do not depend on which ran.
+The runs go through the study runner (:func:`cartpos.study.runner.run_study`) into a store,
+so a rerun trains only the runs the store lacks, and ``cartpos study run finer-voltages``
+(local or on Ray) fills the same store; the rows here are read from it.
 """
 
 from __future__ import annotations
 
+import contextlib
+import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from cartpos.agents.qlearning import GreedyPolicy, Rollout
 from cartpos.config import PAPER_RUNS, TrainConfig, voltage_grid
 from cartpos.errors import ConfigError, check_choice
-from cartpos.metrics import converged_after, rollout_metrics
 from cartpos.stats import summarize
+from cartpos.study.runner import run_study
+from cartpos.study.spec import Study, read_toml, resolve_path, study_from_dict
+from cartpos.study.store import open_reader
 
 STEP_SIZES: tuple[float, ...] = (1.0, 0.5, 0.1)
 """Voltage steps studied, in V (11, 21 and 101 actions over +-5 V)."""
@@ -33,115 +37,44 @@ STEP_SIZES: tuple[float, ...] = (1.0, 0.5, 0.1)
 CRITERIA: tuple[str, ...] = ("steady_start", "steady_width", "distance_to_target")
 """The paper's three criteria, from :func:`cartpos.metrics.rollout_metrics`."""
 
-ENGINES: tuple[str, ...] = ("auto", "fast", "reference")
+FINER_STUDY = "finer-voltages"
+"""The shipped study file (``studies/finer-voltages.toml``) of the finer-voltage study."""
+
+VMAX = 5.0
+"""Largest voltage magnitude of every voltage set, in V."""
 
 
-@dataclass
-class RunOutcome:
-    """What the studies need of one trained tabular run.
-
-    Attributes
-    ----------
-    config : TrainConfig
-        The run.
-    greedy : Rollout
-        Its validation rollout (epsilon 0, from rest).
-    learning_curve : numpy.ndarray
-        Mean round total per sample.
-    policy : GreedyPolicy or None
-        The final greedy policy (when asked for).
-    n_states : int
-        Rows of the final Q-table.
-    """
-
-    config: TrainConfig
-    greedy: Rollout
-    learning_curve: np.ndarray
-    policy: GreedyPolicy | None
-    n_states: int
-
-
-def _batch_engine():
-    """``cartpos.engine.train_batch``, or ``None`` if the compiled engine is not importable."""
-    try:
-        from cartpos.engine import train_batch
-    except ImportError:
-        return None
-    return train_batch
-
-
-def engine_in_use(engine: str = "auto") -> str:
-    """Which engine :func:`train_runs` will use: ``"fast"`` or ``"reference"``."""
-    check_choice("engine", engine, ENGINES)
-    if engine == "reference":
-        return "reference"
-    return "fast" if _batch_engine() is not None else "reference"
-
-
-def train_runs(
-    configs: Sequence[TrainConfig],
-    engine: str = "auto",
-    policies: bool = False,
-) -> list[RunOutcome]:
-    """Train every config (same protocol) and return their outcomes, in order.
-
-    Parameters
-    ----------
-    configs : sequence of TrainConfig
-        The runs; they must share ``samples``, ``rounds`` and ``steps`` for the fast engine.
-    engine : {"auto", "fast", "reference"}
-        ``auto``/``fast``: :func:`cartpos.engine.train_batch` if importable, else the
-        reference loop; ``reference``: always the reference loop.
-    policies : bool
-        Also return each run's greedy policy (needs the Q-tables).
-    """
-    configs = list(configs)
-    if not configs:
-        raise ConfigError("train_runs needs at least one config")
-    train_batch = _batch_engine() if engine_in_use(engine) == "fast" else None
-    if train_batch is not None:
-        batch = train_batch(configs, return_q=policies)
-        out = []
-        for i, c in enumerate(configs):
-            pol = None
-            if policies:
-                q, keys = batch.q_tables[i]
-                pol = GreedyPolicy(q, keys, c.keying, c.x_min, c.voltages)
-            out.append(RunOutcome(c, batch.greedy_rollout(i), batch.learning_curves[i].copy(),
-                                  pol, int(batch.n_states[i])))
-        return out
-    from cartpos.experiment import train
-
-    out = []
-    for c in configs:
-        res = train(c, engine="reference")
-        out.append(RunOutcome(c, res.greedy, res.learning_curve,
-                              res.policy() if policies else None, int(res.q.shape[0])))
-    return out
-
-
-def finer_configs(
+def finer_study(
     step_sizes: Sequence[float] = STEP_SIZES,
     seeds: int = 5,
     integrators: Sequence[str] = ("paper-code",),
     runs: Sequence[str] = ("R1", "R2", "R3"),
-    vmax: float = 5.0,
-    base: TrainConfig | None = None,
-) -> list[TrainConfig]:
-    """The configs of the study: every run x integrator x voltage step x seed.
+    base: dict | None = None,
+) -> Study:
+    """The study file ``finer-voltages`` with these seeds, step sizes, integrators and runs.
 
-    Each is ``base`` (default: the paper's protocol) with the paper run's reward and ``dt``
-    (:data:`cartpos.config.PAPER_RUNS`), the integrator, ``voltage_grid(vmax, step)`` and
-    seed ``0 .. seeds - 1``.
+    Every named run (R1-R3: the paper's reward and ``dt``, :data:`cartpos.config.PAPER_RUNS`)
+    x integrator x voltage step, for seeds ``0 .. seeds - 1``; ``base`` holds further
+    ``[base]`` fields of the file (for example a smaller protocol for tests).
     """
-    base = TrainConfig() if base is None else base
     for r in runs:
         check_choice("paper run", r, tuple(PAPER_RUNS))
-    if int(seeds) != seeds or seeds < 1:
+    if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:
         raise ConfigError(f"seeds must be a positive integer, got {seeds!r}")
-    return [base.replace(**PAPER_RUNS[r], integrator=g, voltages=voltage_grid(vmax, st),
-                         seed=s)
-            for r in runs for g in integrators for st in step_sizes for s in range(int(seeds))]
+    path = resolve_path(FINER_STUDY)
+    data = read_toml(path)
+    data["seeds"] = f"0:{int(seeds)}"
+    data["grid"] = {"integrator": list(integrators),
+                    "voltages": [list(voltage_grid(VMAX, st)) for st in step_sizes]}
+    data["arm"] = [a for a in data["arm"] if a["name"] in runs]
+    data["base"] = {**data.get("base", {}), **(base or {})}
+    return study_from_dict(data, str(path))
+
+
+def _engine_word(engine: str) -> str:
+    """``"reference"`` or ``"fast"`` (the compiled engine) for ``engine``."""
+    check_choice("engine", engine, ("auto", "fast", "reference"))
+    return "reference" if engine == "reference" else "fast"
 
 
 def _run_name(c: TrainConfig) -> str:
@@ -151,18 +84,21 @@ def _run_name(c: TrainConfig) -> str:
     return c.reward
 
 
-def outcome_row(o: RunOutcome) -> dict:
-    """One JSON-ready row per run: identity, the three criteria and a few more metrics."""
-    c = o.config
-    m = rollout_metrics(o.greedy, c.target, band=1.0)
+def stored_row(config: TrainConfig, metrics: dict) -> dict:
+    """One JSON-ready row per run: identity, the three criteria and a few more metrics.
+
+    ``metrics`` are the run's stored metrics (:mod:`cartpos.study.measure`: the greedy
+    rollout's :func:`cartpos.metrics.rollout_metrics` within +-1 m, and more).
+    """
+    c = config
     step = round((max(c.voltages) - min(c.voltages)) / (len(c.voltages) - 1), 12)
     return {
         "run": _run_name(c), "reward": c.reward, "integrator": c.integrator,
         "voltage_step": step, "n_actions": len(c.voltages), "seed": c.seed,
-        **{k: m[k] for k in CRITERIA},
-        "settle_step": m["settle_step"], "target_in_range": m["target_in_range"],
-        "total_reward": m["total_reward"], "terminated": m["terminated"],
-        "converged_after": converged_after(o.learning_curve), "n_states": o.n_states,
+        **{k: metrics[k] for k in CRITERIA},
+        "settle_step": metrics["settle_step"], "target_in_range": metrics["target_in_range"],
+        "total_reward": metrics["total_reward"], "terminated": metrics["terminated"],
+        "converged_after": metrics["converged_after"], "n_states": metrics["n_states"],
     }
 
 
@@ -202,29 +138,50 @@ def finer_voltage_study(
     integrators: Sequence[str] = ("paper-code",),
     runs: Sequence[str] = ("R1", "R2", "R3"),
     engine: str = "auto",
-    base: TrainConfig | None = None,
+    base: dict | None = None,
+    store: Path | str | None = None,
+    progress: bool = False,
 ) -> dict:
-    """Train the study (:func:`finer_configs`) and summarise it.
+    """Run the study (:func:`finer_study`) through the study runner and summarise it.
+
+    Parameters
+    ----------
+    step_sizes, seeds, integrators, runs, base
+        See :func:`finer_study`.
+    engine : {"auto", "fast", "reference"}
+        ``reference`` trains with the plain-Python loop (same bits).
+    store : path, optional
+        The study's SQLite store (created or resumed; default: a temporary one).
+    progress : bool
+        Show the runner's progress bar on stderr.
 
     Returns
     -------
     dict
-        ``rows`` (one per run, :func:`outcome_row`), ``table`` (:func:`summarize_rows`),
+        ``rows`` (one per run, :func:`stored_row`), ``table`` (:func:`summarize_rows`),
         ``engine`` (``fast`` or ``reference``), ``n_runs``, ``elapsed_s`` (wall time, s) and
         ``budget`` (agent steps per run: at most ``samples * rounds * steps``).
     """
     t0 = time.perf_counter()
-    configs = finer_configs(step_sizes, seeds, integrators, runs, base=base)
-    used = engine_in_use(engine)
-    outcomes = train_runs(configs, engine=used)
-    rows = [outcome_row(o) for o in outcomes]
+    used = _engine_word(engine)
+    study = finer_study(step_sizes, seeds, integrators, runs, base)
+    with contextlib.ExitStack() as stack:
+        if store is None:
+            store = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "finer.sqlite"
+        run_study(study, store, progress=progress, say=lambda text: None,
+                  engine="reference" if used == "reference" else "auto")
+        reader = stack.enter_context(contextlib.closing(open_reader(store)))
+        rows = [stored_row(cell.run_config(seed), m)
+                for cell in study.cells
+                for seed, m in reader.read(cell.config_id, ("metrics",), study.seeds)]
+    c0 = study.cells[0].config
     return {
         "rows": rows,
         "table": summarize_rows(rows),
         "engine": used,
-        "n_runs": len(configs),
-        "budget": {"samples": configs[0].samples, "rounds": configs[0].rounds,
-                   "steps": configs[0].steps, "max_steps_per_run": configs[0].max_steps},
+        "n_runs": study.n_runs,
+        "budget": {"samples": c0.samples, "rounds": c0.rounds,
+                   "steps": c0.steps, "max_steps_per_run": c0.max_steps},
         "elapsed_s": time.perf_counter() - t0,
     }
 

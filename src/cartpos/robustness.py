@@ -31,8 +31,9 @@ from cartpos.figstyle import (
     quantise,
 )
 from cartpos.io import write_bytes
-from cartpos.metrics import rollout_metrics
+from cartpos.metrics import rollout_metrics, trajectory_metrics
 from cartpos.rollout import Policy, rollout
+from cartpos.study.spec import Study, read_toml, resolve_path, study_from_dict
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -272,3 +273,118 @@ def plot_robustness(
     """Render a map (see :func:`render_robustness`) and write it atomically to ``path``."""
     data = render_robustness(maps, metric, title=title, nominal=nominal)
     return write_bytes(Path(path), data)
+
+
+# ---------------------------------------------------------------------- trained agents' maps
+ROBUSTNESS_STUDY = "robustness"
+"""The shipped study file (``studies/robustness.toml``): R3 agents mapped on a grid of carts."""
+
+
+def robustness_study(seeds: int = 3, integrator: str = "paper-code", n: int = 21,
+                     rel: float = 0.1, base: dict | None = None) -> Study:
+    """The study file ``robustness`` with these seeds, integrator and grid.
+
+    Its runs are the R3 agents of seeds ``0 .. seeds - 1``; each one's greedy policy is rolled
+    on every cart of the ``n x n`` grid :func:`default_axes` ``(cart, n, rel)`` around the
+    nominal cart (the study's ``[measure] eval_grid``, alpha-major), so the map of a run is
+    read from its stored eval rollouts (:func:`stored_map`). ``base`` holds further
+    ``[base]`` fields (for example a smaller protocol for tests).
+    """
+    if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:
+        raise ParameterError(f"seeds must be a positive integer, got {seeds!r}")
+    path = resolve_path(ROBUSTNESS_STUDY)
+    data = read_toml(path)
+    data["seeds"] = f"0:{int(seeds)}"
+    data["base"] = {**data.get("base", {}), "integrator": integrator, **(base or {})}
+    measure = data.setdefault("measure", {})
+    measure.pop("eval_grid", None)
+    cart = study_from_dict(data, str(path)).cells[0].config.cart
+    alphas, betas = default_axes(cart, n=n, rel=rel)
+    measure["eval_grid"] = {"alphas": alphas.tolist(), "betas": betas.tolist()}
+    return study_from_dict(data, str(path))
+
+
+def grid_axes(study: Study) -> tuple[np.ndarray, np.ndarray]:
+    """``(alphas, betas)`` of a study whose eval carts are one alpha-major grid."""
+    carts = np.asarray(study.eval_carts, dtype=float).reshape(-1, 2)
+    alphas = np.asarray(list(dict.fromkeys(carts[:, 0].tolist())))
+    betas = np.asarray(list(dict.fromkeys(carts[:, 1].tolist())))
+    assert alphas.size * betas.size == carts.shape[0], "eval carts are not one grid"
+    return alphas, betas
+
+
+def stored_map(config, metrics: dict, eval_positions: np.ndarray, alphas: np.ndarray,
+               betas: np.ndarray, *, band: float = 1.0) -> dict[str, np.ndarray | float]:
+    """The robustness map of one stored run (the same dict as :func:`robustness_map`).
+
+    ``eval_positions`` are the run's stored eval rollouts (``(n_eval, steps + 1)`` values,
+    NaN padded) on the carts of ``alphas x betas``, alpha-major; ``metrics`` its stored
+    metrics (``eval{j}_terminated``, ``eval{j}_total_reward``). The engine rolls the greedy
+    policy on each cart exactly as :func:`robustness_map` does, so the two maps agree.
+    """
+    shape = (alphas.size, betas.size)
+    pos = np.asarray(eval_positions, dtype=float).reshape(alphas.size * betas.size, -1)
+    out: dict[str, np.ndarray | float] = {"alphas": alphas, "betas": betas}
+    for name in ("settle_step", "steady_start", "steady_width", "distance_to_target",
+                 "total_reward", "final_distance"):
+        out[name] = np.full(shape, np.nan)
+    for name in ("settles", "terminated", "unstable"):
+        out[name] = np.zeros(shape, dtype=bool)
+    target = config.target
+    for j in range(pos.shape[0]):
+        i, k = divmod(j, betas.size)
+        x = pos[j][~np.isnan(pos[j])]
+        term = bool(metrics[f"eval{j}_terminated"])
+        m = trajectory_metrics(x, target, config.dt, band=band, terminated=term)
+        for name in ("settle_step", "steady_start", "steady_width", "distance_to_target"):
+            if m[name] is not None:
+                out[name][i, k] = m[name]
+        out["total_reward"][i, k] = metrics[f"eval{j}_total_reward"]
+        out["final_distance"][i, k] = abs(float(x[-1]) - target)
+        out["settles"][i, k] = m["settle_step"] is not None
+        out["terminated"][i, k] = term
+    out["share_settled"] = float(np.mean(out["settles"]))
+    return out
+
+
+def trained_maps(seeds: int = 3, integrator: str = "paper-code", n: int = 21, *,
+                 engine: str = "auto", base: dict | None = None,
+                 store: Path | str | None = None, progress: bool = False
+                 ) -> tuple[Study, dict[int, dict]]:
+    """Train the study :func:`robustness_study` through the runner; the map of every seed.
+
+    Parameters
+    ----------
+    seeds, integrator, n, base
+        See :func:`robustness_study`.
+    engine : {"auto", "fast", "reference"}
+        ``reference`` trains with the plain-Python loop (same bits).
+    store : path, optional
+        The study's SQLite store (created or resumed; default: a temporary one).
+    progress : bool
+        Show the runner's progress bar on stderr.
+
+    Returns
+    -------
+    Study, dict
+        The study, and ``seed -> map`` (:func:`stored_map`).
+    """
+    import contextlib
+    import tempfile
+
+    from cartpos.study.runner import run_study
+    from cartpos.study.store import open_reader
+
+    study = robustness_study(seeds, integrator, n, base=base)
+    (cell,) = study.cells
+    alphas, betas = grid_axes(study)
+    with contextlib.ExitStack() as stack:
+        if store is None:
+            store = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "robust.sqlite"
+        run_study(study, store, progress=progress, say=lambda text: None,
+                  engine="reference" if engine == "reference" else "auto")
+        reader = stack.enter_context(contextlib.closing(open_reader(store)))
+        maps = {seed: stored_map(cell.config, m, pos, alphas, betas)
+                for seed, m, pos in reader.read(cell.config_id, ("metrics", "eval_positions"),
+                                                study.seeds)}
+    return study, maps

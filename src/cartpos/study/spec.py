@@ -23,6 +23,8 @@ field; every arm is crossed with every grid point and trained for every seed. Ex
 
     [measure]                           # what the runner measures besides the greedy rollout
     eval_carts = [[-1.01, 10.0]]        # (alpha 1/s, beta m/(s^2 V)): greedy policy re-run
+    # eval_grid = {alphas = [...], betas = [...]}  # or every (alpha, beta) of a grid, after
+    #                                              # eval_carts, alpha-major
     exit_within = 50                    # default of the arms' exit_within (steps)
 
 Arms and labels
@@ -67,7 +69,7 @@ TOP_KEYS: tuple[str, ...] = (
 )
 """Keys allowed at the top of a study file."""
 
-MEASURE_KEYS: tuple[str, ...] = ("eval_carts", "exit_within")
+MEASURE_KEYS: tuple[str, ...] = ("eval_carts", "eval_grid", "exit_within")
 """Keys allowed in ``[measure]``."""
 
 ARM_EXTRA: tuple[str, ...] = ("name", "exit_within")
@@ -323,7 +325,7 @@ def _value_label(key: str, value) -> str:
     if key in _LABEL_BARE:
         return str(value)
     if key == "voltages":
-        return "voltages=" + ",".join(f"{v:g}" for v in value)
+        return _value_label_voltages(value)
     if isinstance(value, float):
         return f"{key}={value:g}"
     return f"{key}={value}"
@@ -346,6 +348,28 @@ def _eval_carts(value, where: str) -> tuple[tuple[float, float], ...]:
         raise StudyError(f"{where}: eval_carts must be a list of [alpha, beta] pairs, "
                          f"got {value!r}")
     return tuple((float(a), float(b)) for a, b in value)
+
+
+def _eval_grid(value, where: str) -> tuple[tuple[float, float], ...]:
+    """The carts of ``[measure] eval_grid = {alphas = [...], betas = [...]}``, alpha-major."""
+    table = _check_keys(value, ("alphas", "betas"), f"{where} eval_grid")
+    axes = []
+    for key in ("alphas", "betas"):
+        axis = table.get(key)
+        if not isinstance(axis, list) or not axis or not all(_is_number(v) for v in axis):
+            raise StudyError(f"{where}: eval_grid {key} must be a non-empty list of numbers, "
+                             f"got {axis!r}")
+        axes.append([float(v) for v in axis])
+    return tuple(itertools.product(*axes))
+
+
+def _value_label_voltages(value) -> str:
+    """``"voltages=-5:5:0.5"`` for an evenly spaced set of more than 3 values, else the list."""
+    step = (value[-1] - value[0]) / (len(value) - 1)
+    if len(value) > 3 and step > 0 and all(
+            math.isclose(b - a, step, rel_tol=1e-9) for a, b in itertools.pairwise(value)):
+        return f"voltages={value[0]:g}:{value[-1]:g}:{step:.6g}"
+    return "voltages=" + ",".join(f"{v:g}" for v in value)
 
 
 def study_from_dict(data: dict, source: str = "<study>") -> Study:
@@ -401,6 +425,8 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
 
     measure = _check_keys(top.get("measure", {}), MEASURE_KEYS, f"{pre}, [measure]")
     carts = _eval_carts(measure.get("eval_carts", []), f"{pre}, [measure]")
+    if "eval_grid" in measure:
+        carts += _eval_grid(measure["eval_grid"], f"{pre}, [measure]")
     default_exit = measure.get("exit_within")
     if default_exit is not None:
         default_exit = _exit_within(default_exit, f"{pre}, [measure]")
