@@ -85,3 +85,45 @@ def test_plot_writes_png(tmp_path):
     with pytest.raises(ParameterError, match="no map named 'nope'"):
         plot_robustness(m, tmp_path / "x.png", "nope")
     assert not (tmp_path / "x.png").exists()
+
+
+# ---------------------------------------------------------------------- the robustness study
+def test_the_study_file_is_the_study_of_the_report():
+    from cartpos.robustness import grid_axes, robustness_study
+    from cartpos.study.spec import load_study
+
+    shipped = load_study("robustness")
+    made = robustness_study(3)
+    assert shipped.eval_carts == made.eval_carts and len(shipped.eval_carts) == 441
+    assert [c.config_id for c in shipped.cells] == [c.config_id for c in made.cells]
+    alphas, betas = grid_axes(shipped)
+    want = default_axes(made.cells[0].config.cart)
+    assert alphas.tolist() == want[0].tolist() and betas.tolist() == want[1].tolist()
+    assert shipped.seeds == range(3) and shipped.cells[0].config.reward == "sparse"
+
+
+@pytest.mark.parametrize("integrator", ["paper-code", "euler"])
+def test_stored_maps_equal_the_maps_of_the_trained_policies(tmp_path, integrator):
+    """The map read from a run's stored eval rollouts is the map of its greedy policy."""
+    from cartpos.robustness import trained_maps
+
+    tiny = {"samples": 20, "rounds": 5, "steps": 20, "n_train": 1500}
+    study, maps = trained_maps(2, integrator, n=5, base=tiny, store=tmp_path / "r.sqlite")
+    cell = study.cells[0]
+    assert sorted(maps) == [0, 1]
+    for seed, stored in maps.items():
+        cfg = cell.run_config(seed)
+        res = train_reference(cfg)
+        direct = robustness_map(res.policy, cfg.cart, integrator, stored["alphas"],
+                                stored["betas"], cfg.steps, reward=cfg.reward)
+        for key, value in direct.items():
+            np.testing.assert_array_equal(np.asarray(stored[key]), np.asarray(value),
+                                          err_msg=key)
+    # a rerun reads the same maps from the store; the reference engine trains the same
+    again = trained_maps(2, integrator, n=5, base=tiny, store=tmp_path / "r.sqlite")[1]
+    ref = trained_maps(2, integrator, n=5, base=tiny, engine="reference")[1]
+    for other in (again, ref):
+        for seed in maps:
+            for key in maps[seed]:
+                np.testing.assert_array_equal(np.asarray(other[seed][key]),
+                                              np.asarray(maps[seed][key]), err_msg=key)

@@ -243,8 +243,9 @@ def beyond_the_paper(
     engine : {"auto", "fast", "reference"}
         Tabular training engine (``reference``: the plain-Python loop, same bits).
     store_dir : path, optional
-        Folder of the stores ``finer-voltages.sqlite`` and ``robustness.sqlite`` (created or
-        resumed; default: temporary stores).
+        Folder of the stores ``finer-voltages.sqlite`` and ``robustness.sqlite``
+        (``robustness-11x11.sqlite`` for another grid size; created or resumed; default:
+        temporary stores).
 
     Returns
     -------
@@ -275,8 +276,9 @@ def beyond_the_paper(
     # ---------------------------------------------------------------- finer voltages
     stores = {}
     if store_dir is not None:
-        stores = {name: Path(store_dir) / f"{name}.sqlite"
-                  for name in (FINER_STUDY, ROBUSTNESS_STUDY)}
+        grid_name = "" if n_grid == 21 else f"-{n_grid}x{n_grid}"  # a store holds one grid
+        stores = {FINER_STUDY: Path(store_dir) / f"{FINER_STUDY}.sqlite",
+                  ROBUSTNESS_STUDY: Path(store_dir) / f"{ROBUSTNESS_STUDY}{grid_name}.sqlite"}
     finer = finer_voltage_study(STEP_SIZES, f_seeds, f_integrators, runs, engine=engine,
                                 store=stores.get(FINER_STUDY))
     write_csv(out / "finer_runs.csv", pd.DataFrame(finer["rows"]))

@@ -141,6 +141,7 @@ def finer_voltage_study(
     base: dict | None = None,
     store: Path | str | None = None,
     progress: bool = False,
+    chunk_size: int | None = None,
 ) -> dict:
     """Run the study (:func:`finer_study`) through the study runner and summarise it.
 
@@ -154,6 +155,8 @@ def finer_voltage_study(
         The study's SQLite store (created or resumed; default: a temporary one).
     progress : bool
         Show the runner's progress bar on stderr.
+    chunk_size : int, optional
+        Runs per chunk (default the study file's).
 
     Returns
     -------
@@ -169,7 +172,7 @@ def finer_voltage_study(
         if store is None:
             store = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "finer.sqlite"
         run_study(study, store, progress=progress, say=lambda text: None,
-                  engine="reference" if used == "reference" else "auto")
+                  chunk_size=chunk_size, engine="reference" if used == "reference" else "auto")
         reader = stack.enter_context(contextlib.closing(open_reader(store)))
         rows = [stored_row(cell.run_config(seed), m)
                 for cell in study.cells

@@ -2,8 +2,9 @@
 
 The Q-learning runs are the study ``studies/paper.toml``, trained into its SQLite store
 (default ``<out>/paper.sqlite``) by the study runner, so an interrupted or repeated
-``cartpos reproduce`` trains only the runs the store lacks. Files written into ``out`` (all
-together, or none: :func:`cartpos.io.output_dir`): ``report.md``, ``report.html``,
+``cartpos reproduce`` trains only the runs the store lacks; the "Beyond the paper" section's
+studies (``finer-voltages``, ``robustness``) keep their stores beside it. Files written into
+``out`` (all together, or none: :func:`cartpos.io.output_dir`): ``report.md``, ``report.html``,
 ``claims.json``, ``claims.csv``, ``per_seed.csv``, ``config.json``, ``timings.json``,
 ``figures/`` (PNG + CSV per figure) and ``study/`` (the study's comparison report,
 :mod:`cartpos.study.report`). ``claims.json`` depends only on the settings (no times, paths or
@@ -201,7 +202,7 @@ def reproduce(
                        "integrators": list(settings.integrators),
                        "quick": settings.samples < 100 or settings.seeds < 10,
                        "voltages": study.group(settings.integrators[0], "R1").config.voltages,
-                       "steps": settings.steps, "deep": deep}
+                       "steps": settings.steps, "deep": deep, "store_dir": store.parent}
             extra = []
             hook_s = {}
             for name, hook in HOOKS.items():

@@ -19,6 +19,10 @@ The ``context`` dict holds:
     ``deep`` keyword).
 ``voltages``, ``steps``
     The agents' voltage set (V) and the round length (steps).
+``store_dir``
+    The folder of the paper study's store, where a section keeps the stores of its own
+    studies (passed on when the provider takes a ``store_dir`` keyword), so that a rerun
+    resumes them.
 
 Providers
 ---------
@@ -221,6 +225,8 @@ def beyond_section(context: dict) -> str | None:
         kwargs = {}
         if "deep" in inspect.signature(fn).parameters:
             kwargs["deep"] = bool(context.get("deep", False))
+        if "store_dir" in inspect.signature(fn).parameters:
+            kwargs["store_dir"] = context.get("store_dir")
         res = fn(out, seeds, context["integrators"], context["quick"], **kwargs)
         md = res.get("markdown") if isinstance(res, dict) else None
         if md:
