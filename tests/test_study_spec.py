@@ -61,7 +61,7 @@ def test_voltage_sets_and_expression_key():
                          "grid": {"voltages": ["step:2.5", [-1, 0, 1]]}})
     assert [c.config.voltages for c in s.cells] == [(-5.0, -2.5, 0.0, 2.5, 5.0),
                                                     (-1.0, 0.0, 1.0)]
-    assert s.arms == ("voltages=-5,-2.5,0,2.5,5", "voltages=-1,0,1")
+    assert s.arms == ("voltages=-5:5:2.5", "voltages=-1,0,1")  # an even grid as LO:HI:STEP
     if _expr_supported():
         s = study_from_dict({"name": "e", "seeds": "0:1",
                              "arm": [{"name": "A", "reward_expr": "-(x_next - r)**2"}]})
@@ -136,3 +136,21 @@ def test_missing_file_names_the_builtins(tmp_path, monkeypatch, capsys):
     with pytest.raises(StudyError, match="seeds"):
         study_from_dict({"name": "x", "seeds": 3})
     assert list(tmp_path.iterdir()) == []
+
+
+def test_eval_grid_adds_every_cart_of_a_grid_after_eval_carts():
+    s = study_from_dict({"name": "g", "seeds": "0:1", "measure": {
+        "eval_carts": [[-1.01, 10.0]], "eval_grid": {"alphas": [-1.1, -0.9], "betas": [9, 11]}}})
+    assert s.eval_carts == ((-1.01, 10.0), (-1.1, 9.0), (-1.1, 11.0), (-0.9, 9.0), (-0.9, 11.0))
+
+
+@pytest.mark.parametrize("grid, match", [
+    ({"alphas": [-1.0]}, "eval_grid betas must be a non-empty list of numbers, got None"),
+    ({"alphas": [], "betas": [10]}, "eval_grid alphas must be a non-empty list of numbers"),
+    ({"alphas": [-1.0], "betas": ["x"]}, r"eval_grid betas .* got \['x'\]"),
+    ({"alphas": [-1.0], "betas": [10], "gammas": [1]}, "unknown key 'gammas'"),
+    ({"alphas": [-20.0], "betas": [10]}, r"eval cart \(-20, 10\)"),
+])
+def test_bad_eval_grid_is_one_line(grid, match):
+    with pytest.raises(StudyError, match=match):
+        study_from_dict({"name": "g", "seeds": "0:1", "measure": {"eval_grid": grid}})
