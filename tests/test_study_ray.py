@@ -219,3 +219,15 @@ def test_killed_worker_costs_only_its_chunk(local_ray, tmp_path):
     assert len(backend.resubmitted) == 1  # only the killed worker's chunk ran again
     assert res.new == 240 and res.chunks == 8
     assert _dump(store) == local_dump(tmp_path, KILL)  # complete, no duplicate, same bits
+
+
+def test_train_seeds_on_ray_writes_the_local_files(local_ray, tmp_path, capsys):
+    """``train --seeds --backend ray`` goes through the same runner: the same files, to the bit."""
+    tiny = ["--samples", "4", "--rounds", "3", "--steps", "15", "--n-train", "120",
+            "--no-progress", "--seeds", "0:6", "--chunk-size", "2"]
+    assert main(["train", *tiny, "--out", str(tmp_path / "local")]) == 0
+    assert main(["train", *tiny, "--backend", "ray", "--out", str(tmp_path / "ray")]) == 0
+    assert "6 trained now, 0 there before" in capsys.readouterr().err
+    for name in ("runs.csv", "learning_curves.csv", "greedy.csv", "runs.json"):
+        assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "local" / name).read_bytes()
+    assert _dump(tmp_path / "ray" / "runs.sqlite") == _dump(tmp_path / "local" / "runs.sqlite")

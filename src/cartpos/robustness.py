@@ -10,6 +10,12 @@ summarises a map: the share of the grid on which the policy still settles within
 
 Maps are plain ``dict`` s of NumPy arrays indexed ``[i, j]`` = ``(alphas[i], betas[j])``;
 undefined values (never settles, no exact steady cycle, cart left the track) are NaN.
+
+A designed controller is mapped by :func:`robustness_map`. Trained tabular agents are the
+study file ``studies/robustness.toml`` (:func:`robustness_study`): its grid of carts is the
+runs' ``[measure] eval_grid``, so the study runner rolls every greedy policy on every cart as
+it trains (resumable, local or on Ray) and :func:`stored_map` reads each run's map from the
+store, equal to :func:`robustness_map` of its policy.
 """
 
 from __future__ import annotations

@@ -6,7 +6,8 @@ and hands them to a backend, which executes chunks and yields their rows in any 
 driver writes each chunk's rows in one transaction as it arrives.
 
 A chunk's rows depend only on its runs: every run is deterministic from its config and seed
-(:func:`execute_chunk`), whatever else is in the chunk, so a chunk can be cut, reordered,
+(:func:`execute_chunk`, which trains through :func:`train_configs`, the one way the package
+trains a batch of tabular runs), whatever else is in the chunk, so a chunk can be cut, reordered,
 retried or run on another machine (:class:`cartpos.study.ray_backend.RayBackend` implements
 :class:`Backend` with Ray tasks) and the store ends with the same bytes.
 """

@@ -199,8 +199,7 @@ class Study:
 
 # ---------------------------------------------------------------------- reading
 def builtin_studies() -> dict[str, Path]:
-    """The shipped study files, by name (``paper``, ``reward-shaping``, ``hyperparameters``,
-    ``finer-voltages``, ``robustness``)."""
+    """The shipped study files, by name (``paper``, ``finer-voltages``, ``robustness``, ...)."""
     folder = resources.files("cartpos.study") / BUILTIN_DIR
     return {Path(str(p)).stem: Path(str(p)) for p in folder.iterdir()
             if str(p).endswith(".toml")}
