@@ -1,5 +1,7 @@
 import json
 
+import pandas as pd
+
 from cartpos.beyond import beyond_the_paper, controller_factories
 from cartpos.dynamics import CartParams
 from cartpos.io import dumps
@@ -25,4 +27,10 @@ def test_quick_section(tmp_path):
     assert shares["P kp=0.2"]["share_settled"] == 1.0
     assert shares["R3 tabular seed 0"]["settles_at_nominal"] is True
     assert shares["R3 tabular seed 0"]["share_settled"] < 0.1
+    # known values of the code before the R3 agents' maps came from the robustness study's store
+    assert shares["R3 tabular seed 0"]["share_settled"] == 1 / 121
+    cells = pd.read_csv(tmp_path / "robustness_cells.csv")
+    r3 = cells[cells["agent"] == "R3 tabular seed 0"]
+    assert len(r3) == 121 and int(r3["settles"].sum()) == 1
+    assert r3["final_distance"].iloc[:2].tolist() == [27.109000000000002, 27.489199999999997]
     assert all(0.0 <= s["share_settled"] <= 1.0 for s in r["robustness"]["shares"])

@@ -5,7 +5,7 @@ compiled engine (``--engine fast``, the default) gives results identical to the 
 reference (``--engine reference``), to the bit, for built-in rewards, reward expressions
 (``--reward-expr``) and ``module:function`` rewards that numba can compile; one it cannot is
 trained with the reference engine, and a line on stderr says so. With ``--seeds`` the runs
-are a one-run-config study trained by the study runner into a store (``--store``, default
+are a study of one config, trained by the study runner into a store (``--store``, default
 ``--out/runs.sqlite``) chunk by chunk, so the number of runs does not decide the memory and a
 killed or repeated call trains only the runs the store lacks (``--backend ray`` trains the
 chunks as Ray tasks); the command prints a summary (medians with 95% intervals), and keeps
