@@ -242,3 +242,31 @@ def test_beyond_deep_section_is_over_seeds_with_intervals(tmp_path):
     ppo = summary[1]
     assert (f"| PPO position | paper-code | 2048 | 2 | {100 * ppo['settled_share']:.3g} "
             f"[{100 * ppo['settled_share_ci_low']:.3g}, ") in md
+
+
+@pytest.mark.deep
+def test_deep_seed_study_runs_through_the_store_with_the_old_numbers(tmp_path):
+    """Deep runs go through the study runner; a rerun reads them back without training."""
+    pytest.importorskip("stable_baselines3")
+    from cartpos.beyond import _deep_runs
+    from cartpos.config import PAPER_RUNS, TrainConfig
+    from cartpos.robustness import default_axes
+    from cartpos.study.store import count_runs
+
+    cart = TrainConfig(**PAPER_RUNS["R3"]).cart
+    grid = default_axes(cart, n=3)
+    setups = (("dqn", "paper-code", "position", 300),)
+    store = tmp_path / "deep.sqlite"
+    rows, summary, maps = _deep_runs(1, grid, cart, setups, workers=1, store=store)
+    assert count_runs(store) == 1 and len(summary) == 1
+    (row,) = rows
+    # known values of the code before deep runs went through the runner (beyond._deep_task)
+    old = {"agent": "DQN position", "algo": "dqn", "integrator": "paper-code", "seed": 0,
+           "timesteps": 300, "trained_steps": 300, "total_reward": 0.0, "settle_step": None,
+           "terminated": True, "final_distance": 14.0, "tail_width": 24.0,
+           "final_return": 4.5, "share_settled": 0.0}
+    assert {k: row[k] for k in old} == old
+    (mp,) = maps.values()
+    assert mp["settle_step"].shape == (3, 3) and not mp["settles"].any()
+    again = _deep_runs(1, grid, cart, setups, workers=1, store=store)
+    assert again[0] == rows  # read from the store: the same row, times included

@@ -202,3 +202,16 @@ def test_sigkill_at_any_moment_loses_nothing_committed(tmp_path):
     assert len(seen) < 400  # the kills did interrupt the study
     subprocess.run([*cmd, "--store", str(store)], check=True, env=env, capture_output=True)
     assert _dump(store) == expected
+
+
+def test_local_worker_processes_write_the_same_store(tmp_path):
+    from cartpos.study.runner import LocalBackend
+
+    study = study_from_dict(TINY)
+    one = tmp_path / "one.sqlite"
+    two = tmp_path / "two.sqlite"
+    run_study(study, one, chunk_size=5, progress=False)
+    res = run_study(study, two, backend=LocalBackend(workers=2), chunk_size=5, progress=False)
+    assert res.new == study.n_runs and _dump(two) == _dump(one)
+    with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
+        LocalBackend(workers=0)

@@ -31,6 +31,7 @@ from cartpos.robustness import (
     nominal_index,
     plot_robustness,
     robustness_map,
+    stored_map,
     trained_maps,
 )
 
@@ -127,25 +128,19 @@ def _overview_png(maps_by_agent: dict[str, dict], title: str,
     return png_bytes(overview_figure(maps_by_agent, title, nominal), palette=False)
 
 
-def _deep_task(task: tuple) -> tuple[dict, dict]:
-    """Train one deep config and map its policy over the grid (runs in a worker process)."""
-    from cartpos.agents.deep import result_row, train_deep
-
-    cfg, grid, base = task
-    res = train_deep(cfg)
-    t0 = time.perf_counter()
-    mp = robustness_map(res.policy, base, cfg.integrator, *grid, steps=cfg.horizon,
-                        reward=cfg.reward)
-    row = {"agent": f"{cfg.algo.upper()} {cfg.observation}", **result_row(res),
-           "train_s": res.elapsed_s, "map_s": time.perf_counter() - t0,
-           "share_settled": mp["share_settled"]}
-    return row, mp
+DEEP_STUDY = "deep-agents"
+"""Name of the deep agents' seed study (and of its store in ``store_dir``)."""
 
 
 def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams,
-               setups: Sequence[tuple[str, str, str, int]], workers: int = 1
-               ) -> tuple[list[dict], list[dict], dict]:
-    """Train and map every deep setup on ``seeds`` seeds.
+               setups: Sequence[tuple[str, str, str, int]], workers: int = 1,
+               store: Path | str | None = None) -> tuple[list[dict], list[dict], dict]:
+    """Train and map every deep setup on ``seeds`` seeds, through the study runner.
+
+    The runs are a deep study (:func:`cartpos.study.deep.deep_study`) whose eval carts are the
+    robustness grid, trained into ``store`` (default: a temporary one) by ``workers``
+    processes; a rerun trains only the runs the store lacks. ``base`` is the nominal cart of
+    the grid (each run rolls on its own config's cart with the grid's alpha and beta).
 
     Returns
     -------
@@ -153,16 +148,37 @@ def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams
         One row per run; one row per setup (medians and 95 % bootstrap intervals over the
         seeds); ``{(integrator, name): map}`` of every run, the name ending in its seed.
     """
+    import contextlib
+    import tempfile
+
     from cartpos.agents.deep import DeepConfig
-    from cartpos.agents.deep.study import map_runs
+    from cartpos.agents.deep.study import RESULT_KEYS
+    from cartpos.study.deep import deep_study
+    from cartpos.study.runner import LocalBackend, run_study
+    from cartpos.study.store import open_reader
 
     configs = [DeepConfig.for_algo(algo, integrator=integ, observation=obs,
-                                   total_timesteps=budget, seed=s)
-               for algo, integ, obs, budget in setups for s in range(int(seeds))]
-    done = map_runs(_deep_task, [(c, grid, base) for c in configs], workers)
-    rows = [row for row, _ in done]
-    maps = {(row["integrator"], f"{row['agent']} seed {row['seed']}"): mp
-            for row, mp in done}
+                                   total_timesteps=budget)
+               for algo, integ, obs, budget in setups]
+    study = deep_study(DEEP_STUDY, configs, range(int(seeds)),
+                       [(a, b) for a in grid[0] for b in grid[1]])
+    rows: list[dict] = []
+    maps: dict[tuple[str, str], dict] = {}
+    with contextlib.ExitStack() as stack:
+        if store is None:
+            store = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "deep.sqlite"
+        run_study(study, store, backend=LocalBackend(max(1, int(workers))), progress=False)
+        reader = stack.enter_context(contextlib.closing(open_reader(store)))
+        for cell in study.cells:
+            for seed, m, pos in reader.read(cell.config_id, ("metrics", "eval_positions"),
+                                            study.seeds):
+                cfg = cell.run_config(seed)
+                mp = stored_map(cfg, m, pos, *grid)
+                row = {"agent": f"{cfg.algo.upper()} {cfg.observation}",
+                       **{k: m[k] for k in RESULT_KEYS}, "train_s": m["train_s"],
+                       "map_s": m["map_s"], "share_settled": mp["share_settled"]}
+                rows.append(row)
+                maps[(row["integrator"], f"{row['agent']} seed {row['seed']}")] = mp
     return rows, summarize_deep(rows), maps
 
 
@@ -204,9 +220,10 @@ def beyond_the_paper(
     """Run the finer-voltage study, the robustness maps and (optionally) the deep agents.
 
     The tabular runs are the study files ``finer-voltages`` and ``robustness``
-    (:func:`cartpos.finer.finer_study`, :func:`cartpos.robustness.robustness_study`), trained
-    by the study runner into their stores in ``store_dir``, so a rerun trains only the runs
-    the stores lack.
+    (:func:`cartpos.finer.finer_study`, :func:`cartpos.robustness.robustness_study`) and the
+    deep runs a deep study (:func:`cartpos.study.deep.deep_study`), all trained by the study
+    runner into their stores in ``store_dir``, so a rerun trains only the runs the stores
+    lack.
 
     Parameters
     ----------
@@ -243,9 +260,9 @@ def beyond_the_paper(
     engine : {"auto", "fast", "reference"}
         Tabular training engine (``reference``: the plain-Python loop, same bits).
     store_dir : path, optional
-        Folder of the stores ``finer-voltages.sqlite`` and ``robustness.sqlite``
-        (``robustness-11x11.sqlite`` for another grid size; created or resumed; default:
-        temporary stores).
+        Folder of the stores ``finer-voltages.sqlite``, ``robustness.sqlite`` and
+        ``deep-agents.sqlite`` (``robustness-11x11.sqlite`` etc. for another grid size;
+        created or resumed; default: temporary stores).
 
     Returns
     -------
@@ -278,7 +295,8 @@ def beyond_the_paper(
     if store_dir is not None:
         grid_name = "" if n_grid == 21 else f"-{n_grid}x{n_grid}"  # a store holds one grid
         stores = {FINER_STUDY: Path(store_dir) / f"{FINER_STUDY}.sqlite",
-                  ROBUSTNESS_STUDY: Path(store_dir) / f"{ROBUSTNESS_STUDY}{grid_name}.sqlite"}
+                  ROBUSTNESS_STUDY: Path(store_dir) / f"{ROBUSTNESS_STUDY}{grid_name}.sqlite",
+                  DEEP_STUDY: Path(store_dir) / f"{DEEP_STUDY}{grid_name}.sqlite"}
     finer = finer_voltage_study(STEP_SIZES, f_seeds, f_integrators, runs, engine=engine,
                                 store=stores.get(FINER_STUDY))
     write_csv(out / "finer_runs.csv", pd.DataFrame(finer["rows"]))
@@ -312,7 +330,7 @@ def beyond_the_paper(
         setups = tuple(s for s in deep_setups if s[1] in integrators)
         workers = (os.cpu_count() or 1) if deep_workers is None else int(deep_workers)
         deep_rows, deep_summary, deep_maps = _deep_runs(deep_seeds, grid, cart, setups,
-                                                        workers)
+                                                        workers, stores.get(DEEP_STUDY))
         write_csv(out / "deep_runs.csv", pd.DataFrame(deep_rows))
         write_csv(out / "deep_summary.csv", pd.DataFrame(deep_summary))
         files += ["deep_runs.csv", "deep_summary.csv"]

@@ -325,8 +325,10 @@ def stored_map(config, metrics: dict, eval_positions: np.ndarray, alphas: np.nda
 
     ``eval_positions`` are the run's stored eval rollouts (``(n_eval, steps + 1)`` values,
     NaN padded) on the carts of ``alphas x betas``, alpha-major; ``metrics`` its stored
-    metrics (``eval{j}_terminated``, ``eval{j}_total_reward``). The engine rolls the greedy
-    policy on each cart exactly as :func:`robustness_map` does, so the two maps agree.
+    metrics (``eval{j}_terminated``, ``eval{j}_total_reward``, and for deep runs
+    ``eval{j}_unstable``). The runner rolls the greedy policy on each cart exactly as
+    :func:`robustness_map` does, so the two maps agree. ``config`` gives ``target`` and
+    ``dt`` (a tabular or a deep run's config).
     """
     shape = (alphas.size, betas.size)
     pos = np.asarray(eval_positions, dtype=float).reshape(alphas.size * betas.size, -1)
@@ -339,6 +341,9 @@ def stored_map(config, metrics: dict, eval_positions: np.ndarray, alphas: np.nda
     target = config.target
     for j in range(pos.shape[0]):
         i, k = divmod(j, betas.size)
+        if metrics.get(f"eval{j}_unstable"):  # the integrator is unstable on this cart
+            out["unstable"][i, k] = True
+            continue
         x = pos[j][~np.isnan(pos[j])]
         term = bool(metrics[f"eval{j}_terminated"])
         m = trajectory_metrics(x, target, config.dt, band=band, terminated=term)

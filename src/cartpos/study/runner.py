@@ -14,6 +14,7 @@ retried or run on another machine (:class:`cartpos.study.ray_backend.RayBackend`
 
 from __future__ import annotations
 
+import itertools
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -28,6 +29,7 @@ from cartpos.engine.batch import check_engine_config
 from cartpos.errors import ConfigError
 from cartpos.resources import usable_cores
 from cartpos.rewards import reward_kind
+from cartpos.study.deep import DEEP_KIND, execute_deep_chunk, is_deep
 from cartpos.study.measure import run_row
 from cartpos.study.spec import Cell, Study
 from cartpos.study.store import Row, Store, open_writer
@@ -51,7 +53,8 @@ class Chunk:
     eval_carts : tuple of (float, float)
         Carts on which each greedy policy is also rolled out.
     engine : str
-        ``"compiled"`` or ``"reference"``.
+        ``"compiled"`` or ``"reference"`` (tabular runs), ``"deep"`` (deep runs:
+        :mod:`cartpos.study.deep`).
     """
 
     index: int
@@ -62,7 +65,9 @@ class Chunk:
 
     @property
     def work(self) -> int:
-        """Upper bound on the chunk's agent steps (sum of each run's ``max_steps``)."""
+        """Upper bound on the chunk's agent steps (sum of each run's budget of steps)."""
+        if self.engine == DEEP_KIND:
+            return sum(c["total_timesteps"] for c in self.configs)
         return sum(c["samples"] * c["rounds"] * c["steps"] for c in self.configs)
 
     def __len__(self) -> int:
@@ -70,7 +75,12 @@ class Chunk:
 
 
 def engine_for(config: TrainConfig) -> str:
-    """``"compiled"`` if the compiled engine runs ``config``, else ``"reference"``."""
+    """``"compiled"`` if the compiled engine runs ``config``, else ``"reference"``.
+
+    ``"deep"`` for a deep run's config (:mod:`cartpos.study.deep`).
+    """
+    if is_deep(config):
+        return DEEP_KIND
     try:
         check_engine_config(config)
     except ConfigError:
@@ -119,6 +129,8 @@ def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
         Processes for the reference loop (default: every core; a Ray task passes the CPUs
         it holds), see :func:`train_configs`.
     """
+    if chunk.engine == DEEP_KIND:
+        return execute_deep_chunk(chunk)
     configs = [TrainConfig.from_dict(c) for c in chunk.configs]
     batch = train_configs(configs, (1,), chunk.eval_carts, chunk.engine, workers)
     return [run_row(batch, i, chunk.configs[i], chunk.config_ids[i])
@@ -141,18 +153,46 @@ class Backend(Protocol):
 
 
 class LocalBackend:
-    """Executes chunks one after another in this process (the engine uses every core)."""
+    """Executes chunks on this machine, in this process or in worker processes.
+
+    With ``workers = 1`` (the default) chunks run one after another here, and the compiled
+    engine uses every core; with more, ``workers`` spawned processes run one chunk each at a
+    time (deep runs train on one core each).
+    """
 
     name = "local"
+
+    def __init__(self, workers: int = 1):
+        if isinstance(workers, bool) or int(workers) != workers or workers < 1:
+            raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
+        self.workers = int(workers)
 
     def prepare(self, study: Study, engine: str, say: Callable[[str], None]) -> float:
         """Load (or compile) the engine in this process, see :func:`warm_up`."""
         return warm_up(study, say) if engine != "reference" else 0.0
 
     def run(self, chunks: Iterable[Chunk]) -> Iterator[tuple[Chunk, list[Row]]]:
-        """Execute ``chunks`` in order."""
-        for chunk in chunks:
-            yield chunk, execute_chunk(chunk)
+        """Execute ``chunks``: in order, or as the worker processes finish them."""
+        if self.workers == 1:
+            for chunk in chunks:
+                yield chunk, execute_chunk(chunk)
+            return
+        import multiprocessing as mp
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+        todo = iter(chunks)
+        with ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn")) as pool:
+            pending = {pool.submit(execute_chunk, c): c
+                       for c in itertools.islice(todo, self.workers)}
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    chunk = pending.pop(future)
+                    rows = future.result()
+                    following = next(todo, None)
+                    if following is not None:
+                        pending[pool.submit(execute_chunk, following)] = following
+                    yield chunk, rows
 
     def progress_note(self) -> str:
         """Nothing to add: one process on this machine."""
@@ -163,13 +203,18 @@ def _done(store: Store | None, cell: Cell, seeds: range) -> set[int]:
     return set() if store is None else store.done_seeds(cell.config_id, seeds)
 
 
+def _budget(config) -> int:
+    """Agent steps a run may take: ``max_steps``, or a deep run's ``total_timesteps``."""
+    return config.total_timesteps if is_deep(config) else config.max_steps
+
+
 def count_missing(study: Study, store: Store | None) -> tuple[int, int]:
     """Number of missing runs and their work (sum of ``max_steps``)."""
     runs = work = 0
     for cell in study.cells:
         n = len(study.seeds) - len(_done(store, cell, study.seeds))
         runs += n
-        work += n * cell.config.max_steps
+        work += n * _budget(cell.config)
     return runs, work
 
 
@@ -204,10 +249,12 @@ def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None
                      study.eval_carts, eng)
 
     for cell in study.cells:
-        eng = "reference" if engine == "reference" else engine_for(cell.config)
         c = cell.config
-        cell_key = (eng, c.samples, c.rounds, c.steps)
-        limit = size if eng == "compiled" else min(size, REFERENCE_CHUNK)
+        eng = engine_for(c)
+        if engine == "reference" and eng != DEEP_KIND:
+            eng = "reference"
+        cell_key = (eng,) if eng == DEEP_KIND else (eng, c.samples, c.rounds, c.steps)
+        limit = size if eng != "reference" else min(size, REFERENCE_CHUNK)
         if pending and cell_key != key:
             yield chunk(key[0])
             index, pending = index + 1, []

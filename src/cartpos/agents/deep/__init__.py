@@ -45,7 +45,6 @@ from cartpos.agents.deep.envs import ObservationScaler, make_env, make_vec_env
 from cartpos.agents.deep.extra import INSTALL_HINT, deep_available, require_deep
 from cartpos.agents.deep.study import (
     MIN_SEEDS,
-    deep_study,
     result_row,
     study_markdown,
     summarize_study,
@@ -75,7 +74,6 @@ __all__ = [
     "build_model",
     "deep_available",
     "deep_config_from_args",
-    "deep_study",
     "make_env",
     "make_vec_env",
     "random_baseline",

@@ -1,17 +1,23 @@
-"""Many deep runs over seeds, and their summary with bootstrap intervals."""
+"""Deep runs over seeds: one row per run, and their summary with bootstrap intervals.
+
+The runs themselves are trained by the study runner (:mod:`cartpos.study.deep`).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
-from cartpos.agents.deep.config import ALGO_DEFAULTS, DEFAULT_BUDGETS, DeepConfig
-from cartpos.agents.deep.extra import require_deep
-from cartpos.agents.deep.train import DeepResult, train_deep
+from cartpos.agents.deep.train import DeepResult
 
 MIN_SEEDS = 10
 """Seeds a deep result of the report is given over, at least."""
+
+
+RESULT_KEYS: tuple[str, ...] = (
+    "algo", "integrator", "observation", "reward", "seed", "timesteps", "trained_steps",
+    "n_envs", "elapsed_s", "total_reward", "settle_step", "steady_start", "steady_width",
+    "distance_to_target", "terminated", "final_distance", "tail_width", "final_return")
+"""The keys of :func:`result_row`, in order."""
 
 
 def result_row(res: DeepResult) -> dict:
@@ -32,93 +38,6 @@ def result_row(res: DeepResult) -> dict:
         "final_return": float(np.mean(res.learning_curve[-10:]))
         if res.learning_curve.size else None,
     }
-
-
-def _study_row(config: DeepConfig) -> dict:
-    return result_row(train_deep(config))
-
-
-def study_configs(
-    seeds: int,
-    algos: tuple[str, ...],
-    integrators: tuple[str, ...],
-    observations: tuple[str, ...],
-    budgets: dict[str, int] | None = None,
-    base: DeepConfig | None = None,
-) -> list[DeepConfig]:
-    """The configs of a study: each algorithm's :data:`ALGO_DEFAULTS` on ``base``, per seed."""
-    base = DeepConfig() if base is None else base
-    budgets = {**DEFAULT_BUDGETS, **(budgets or {})}
-    return [base.replace(**{**ALGO_DEFAULTS[a], "algo": a, "integrator": i, "observation": o,
-                            "seed": s, "total_timesteps": budgets[a]})
-            for a in algos for i in integrators for o in observations
-            for s in range(int(seeds))]
-
-
-def map_runs(fn: Callable, items: list, workers: int = 1,
-             progress: Callable[[int, int], None] | None = None) -> list:
-    """``[fn(item) for item in items]``, on ``workers`` spawned processes if more than one."""
-    if int(workers) <= 1:
-        out = []
-        for n, item in enumerate(items, 1):
-            out.append(fn(item))
-            if progress is not None:
-                progress(n, len(items))
-        return out
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    out = []
-    with ProcessPoolExecutor(int(workers), mp_context=mp.get_context("spawn")) as pool:
-        for n, row in enumerate(pool.map(fn, items), 1):
-            out.append(row)
-            if progress is not None:
-                progress(n, len(items))
-    return out
-
-
-def deep_study(
-    seeds: int = MIN_SEEDS,
-    *,
-    algos: tuple[str, ...] = ("dqn", "ppo", "sac", "td3"),
-    integrators: tuple[str, ...] = ("euler", "exact"),
-    observations: tuple[str, ...] = ("position", "position-velocity"),
-    budgets: dict[str, int] | None = None,
-    base: DeepConfig | None = None,
-    workers: int = 1,
-    progress: Callable[[int, int], None] | None = None,
-) -> list[dict]:
-    """Train every (algo, integrator, observation, seed) and return one row per run.
-
-    Parameters
-    ----------
-    seeds : int
-        Seeds ``0 .. seeds - 1`` per cell (default :data:`MIN_SEEDS`).
-    algos, integrators, observations : tuple of str
-        The grid of runs.
-    budgets : dict, optional
-        Steps per algorithm (default :data:`DEFAULT_BUDGETS`).
-    base : DeepConfig, optional
-        Everything else (default: the paper's cart, sparse reward, horizon 50); each
-        algorithm's :data:`ALGO_DEFAULTS` (PPO's ``n_envs``, ``learning_rate``) replace
-        ``base``'s.
-    workers : int
-        Processes to spread the runs over (each uses ``base.torch_threads`` threads).
-    progress : callable, optional
-        Called with ``(done, total)`` after each run.
-
-    Returns
-    -------
-    list of dict
-        :func:`result_row` of every run: ``algo, integrator, observation, reward, seed,
-        timesteps`` (the budget), ``trained_steps, n_envs, elapsed_s, total_reward,
-        settle_step, steady_start, steady_width, distance_to_target, terminated,
-        final_distance`` (m), ``tail_width`` (m, range of the last 10 positions),
-        ``final_return`` (mean of the last 10 training episodes).
-    """
-    require_deep()
-    configs = study_configs(seeds, algos, integrators, observations, budgets, base)
-    return map_runs(_study_row, configs, workers, progress)
 
 
 def summarize_study(rows: list[dict], n_boot: int = 2000, seed: int = 0) -> list[dict]:
