@@ -18,6 +18,10 @@ The ``context`` dict holds:
     Whether to train the deep agents too (``--deep``).
 ``voltages``, ``steps``
     The agents' voltage set (V) and the round length (steps).
+``store_dir``
+    The folder of the paper study's store, where a section keeps the stores of its own
+    studies (passed on when the provider takes a ``store_dir`` keyword), so that a rerun
+    resumes them.
 
 What they call
 --------------
@@ -184,14 +188,15 @@ def baselines_section(context: dict) -> str:
 def beyond_section(context: dict) -> str | None:
     """The "Beyond the paper" section (:func:`cartpos.beyond.beyond_the_paper`).
 
-    None if it gave no markdown.
+    None if it gave no markdown. Its runs are kept in stores in ``context["store_dir"]``.
     """
     from cartpos.beyond import beyond_the_paper
 
     out = Path(context["out_dir"]) / BEYOND_DIR
     seeds = min(int(context["seeds"]), BEYOND_MAX_SEEDS)
     res = beyond_the_paper(out, seeds, context["integrators"], context["quick"],
-                           deep=bool(context.get("deep", False)))
+                           deep=bool(context.get("deep", False)),
+                           store_dir=context.get("store_dir"))
     md = res.get("markdown") if isinstance(res, dict) else None
     if not md:
         return None
