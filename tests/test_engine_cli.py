@@ -165,9 +165,9 @@ def test_seeds_through_the_runner_give_the_old_numbers(tmp_path, capsys):
 def test_seeds_resume_from_the_store(tmp_path, capsys):
     d = tmp_path / "a"
     assert main(["train", *TINY, "--seeds", "0:3", "--out", str(d)]) == 0
-    assert "3 trained now, 0 there before" in capsys.readouterr().err
+    assert "3 trained now, 0 there before" in capsys.readouterr().out
     assert main(["train", *TINY, "--seeds", "0:5", "--out", str(d), "--chunk-size", "2"]) == 0
-    assert "2 trained now, 3 there before" in capsys.readouterr().err
+    assert "2 trained now, 3 there before" in capsys.readouterr().out
     whole = tmp_path / "b"
     assert main(["train", *TINY, "--seeds", "0:5", "--out", str(whole)]) == 0
     for name in ("runs.csv", "learning_curves.csv", "greedy.csv", "runs.json"):
@@ -217,6 +217,6 @@ def test_seeds_killed_then_rerun_give_the_uninterrupted_files(tmp_path):
     assert not (killed / "runs.csv").exists()  # no half-written output
     res = subprocess.run([*cmd, "--out", str(killed)], check=True, env=env,
                          capture_output=True, text=True)
-    assert f"{120 - stored} trained now, {stored} there before" in res.stderr
+    assert f"{120 - stored} trained now, {stored} there before" in res.stdout
     for name in ("runs.csv", "learning_curves.csv", "greedy.csv", "runs.json"):
         assert (killed / name).read_bytes() == (whole / name).read_bytes(), name

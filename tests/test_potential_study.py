@@ -47,14 +47,16 @@ def shaping_run(tmp_path_factory):
 def test_shaped_arms_have_the_base_rewards_optimum_and_gap(shaping_run):
     res = json.loads((shaping_run / "results" / "potential-shaping-report" /
                       "report.json").read_text())
-    arms = {a["label"]: a for a in res["arms"]}
-    assert len(arms) == 9 and res["runs"]["done"] == 36
-    for base in ("R1", "R2", "R3"):
-        plain = [c["optimum"] for c in arms[base]["cells"]]
-        for label in (f"{base} + Phi = -|x - r|", f"{base} + Phi = -(x - r)^2/10"):
-            assert [c["optimum"] for c in arms[label]["cells"]] == plain
-            assert [c["reward"] for c in arms[label]["cells"]] == \
-                [c["reward"] for c in arms[base]["cells"]]
+    assert res["runs"]["done"] == 36 and len(res["per_stratum"]) == 2
+    for stratum in res["per_stratum"]:
+        arms = {a["arm"]: a for a in stratum["arms"]}
+        assert len(arms) == 9
+        for base in ("R1", "R2", "R3"):
+            for label in (f"{base} + Phi = -|x - r|", f"{base} + Phi = -(x - r)^2/10"):
+                # a shaped arm is scored on its base reward: same optimum, same random low
+                for key in ("optimum", "random_policy", "reward", "normalized"):
+                    assert arms[label][key] == arms[base][key], (label, key)
+            assert arms[base]["optimum"]["value"] is not None
 
 
 def test_shaped_rows_record_the_base_reward_and_the_potential(shaping_run):

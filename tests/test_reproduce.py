@@ -219,7 +219,7 @@ def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
     fin = types.ModuleType("cartpos.beyond")
     seen = {}
 
-    def beyond(out, seeds, integs, quick, deep):
+    def beyond(out, seeds, integs, quick, deep, store_dir=None):
         seen["out"], seen["deep"] = out, deep
         return {"markdown": "Finer grids.\n\n![map](maps/a.png)"}
 

@@ -225,7 +225,7 @@ def test_train_seeds_on_ray_writes_the_local_files(local_ray, tmp_path, capsys):
             "--no-progress", "--seeds", "0:6", "--chunk-size", "2"]
     assert main(["train", *tiny, "--out", str(tmp_path / "local")]) == 0
     assert main(["train", *tiny, "--backend", "ray", "--out", str(tmp_path / "ray")]) == 0
-    assert "6 trained now, 0 there before" in capsys.readouterr().err
+    assert "6 trained now, 0 there before" in capsys.readouterr().out
     for name in ("runs.csv", "learning_curves.csv", "greedy.csv", "runs.json"):
         assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "local" / name).read_bytes()
     assert _dump(tmp_path / "ray" / "runs.sqlite") == _dump(tmp_path / "local" / "runs.sqlite")

@@ -208,8 +208,8 @@ def seeds_option(spec: str, option: str = "--seeds", count_ok: bool = False) -> 
 
     The same parser (:func:`seed_range`) and messages in every command.
     """
-    text = str(spec).strip()
-    if count_ok and re.fullmatch(r"[+-]?\d+", text):
+    text = str(spec)  # no strip: the grammar is strict (ASCII digits, one ':')
+    if count_ok and re.fullmatch(r"[0-9]+", text):
         n = int(text)
         positive_int(option, n)
         return range(0, n)

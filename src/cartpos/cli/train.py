@@ -312,15 +312,14 @@ STORE_COLUMNS: tuple[str, ...] = ("metrics", "learning_curve", "greedy_positions
 """What ``--seeds`` reads back of each run from its store."""
 
 
-def stored_runs(store, config: TrainConfig, seeds: range):
-    """The runs of ``config`` for ``seeds`` from ``store``, in seed order, one dict each.
+def stored_runs(store, config: TrainConfig, seeds: range, cid: str):
+    """The runs of ``config`` (store key ``cid``) for ``seeds``, in seed order, one dict each.
 
     Each dict holds what :func:`run_summary_row` needs: ``seed``, ``curve`` (the learning
     curve), ``greedy`` (the validation rollout), ``steps`` and ``states``.
     """
     from cartpos.trajectory import Rollout
 
-    cid = config.replace(seed=0).record_id()
     for seed, m, curve, x, v, volts, rew in store.read(cid, STORE_COLUMNS):
         if seed in seeds:
             g = Rollout(positions=x, velocities=v, voltages=volts, rewards=rew,
@@ -459,7 +458,10 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
 
     n = len(seeds)
     table = {name: np.full(n, np.nan) for name in ("total_steps", *SUMMARY_METRICS)}
-    config_id = config.replace(seed=0).record_id()
+    from cartpos.study.spec import config_study
+
+    # the store's key: the record id, with a user function's code identity folded in
+    config_id = config_study(SEEDS_STUDY, config, seeds).cells[0].config_id
     t0 = time.perf_counter()
     with contextlib.ExitStack() as stack:
         if args.store is not None:
@@ -482,7 +484,7 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
             stage = stack.enter_context(output_dir(args.out))
             files = {name: stack.enter_context(atomic_file(stage / name))
                      for name in SEEDS_FILES[1:]}
-        runs = stored_runs(store, config, seeds)
+        runs = stored_runs(store, config, seeds, config_id)
         for lo in range(0, n, SEEDS_CHUNK):
             chunk = seeds[lo:lo + SEEDS_CHUNK]
             part = [next(runs) for _ in chunk]

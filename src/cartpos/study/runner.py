@@ -428,7 +428,9 @@ def check_size(study: Study, store: Store | None, store_path: Path,
         if n <= 0:
             continue
         runs += n
-        work += n * c.max_steps
+        work += n * _budget(c)
+        if is_deep(c):  # a deep run: its memory is torch's, not sized here
+            continue
         row = row_bytes_estimate(c.samples, c.rounds, c.steps, n_eval)
         disk += n * row
         eng = "reference" if engine == "reference" else engine_for(c)
