@@ -121,6 +121,29 @@ class TrainConfig(CartFields, Record):
         The protocol: ``samples x rounds`` rounds of at most ``steps`` steps (100, 30, 50).
     seed : int
         Root seed of the run (a ``numpy.random.SeedSequence`` entropy), ``>= 0``.
+    ties : str
+        Greedy tie-breaking among equal Q-values: ``first`` (the lowest action index, what
+        ``numpy.argmax`` does; the default), ``last`` (the highest), or ``random`` (uniformly
+        among the tied actions; see :func:`cartpos.agents.qlearning.tie_key`).
+    reward_of : str
+        Which state a transition's reward is of: ``reached`` (``R(x_{t+1})``, the default) or
+        ``left`` (``R(x_t)``: the reward is called with the state left as its next state).
+    on_leave : str
+        The update of a step that leaves the bounds: ``terminal`` (target ``r_t``, no
+        bootstrap; the default) or ``bootstrap`` (``r_t + gamma max Q(s', .)`` of the state
+        outside, whose row is created as any other). The round ends either way.
+    on_cut : str
+        The update of the last step of a round cut at ``steps``: ``bootstrap`` (the default)
+        or ``terminal`` (target ``r_t``).
+    q_init : float
+        Initial value of every Q-table entry (the paper's 0).
+    eps_clock : str
+        What epsilon's schedule counts: ``step`` (every agent step, the default), ``round`` or
+        ``sample``; ``n_train`` is in those units and epsilon is constant within one.
+    bounds_check : str
+        Where the bounds check sits: ``after`` the reward (a step that leaves is rewarded and
+        updated, the default) or ``before`` it (a step that leaves ends the round with no
+        reward, no update and nothing added to the round's total).
     """
 
     reward: str = "sparse"
@@ -138,9 +161,19 @@ class TrainConfig(CartFields, Record):
     rounds: int = 30
     steps: int = 50
     seed: int = 0
+    ties: str = "first"
+    reward_of: str = "reached"
+    on_leave: str = "terminal"
+    on_cut: str = "bootstrap"
+    q_init: float = 0.0
+    eps_clock: str = "step"
+    bounds_check: str = "after"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "reward", canonical_reward(self.reward))
+        for name, allowed in VARIANT_CHOICES.items():
+            check_choice(name, getattr(self, name), allowed)
+        object.__setattr__(self, "q_init", as_float("q_init", self.q_init) + 0.0)
         check_choice("integrator", self.integrator, INTEGRATORS)
         check_choice("schedule", self.schedule, SCHEDULES)
         parse_keying(self.state, self.observation)
@@ -159,6 +192,22 @@ class TrainConfig(CartFields, Record):
         check_stable(self.integrator, self.cart)  # also validates the cart parameters
         self.keying.check_span(self.x_min, self.x_max, self.v0)
 
+    def to_dict(self) -> dict:
+        """The record of :meth:`Record.to_dict`, without the variant fields at their defaults.
+
+        So a config of the paper's text keeps the record (and :meth:`record_id`, and every
+        store key) it had before the variant fields existed.
+        """
+        d = super().to_dict()
+        for name, default in VARIANT_DEFAULTS.items():
+            if d[name] == default:
+                del d[name]
+        return d
+
+    def variant(self) -> dict:
+        """The implementation variant fields that differ from the paper's text (name: value)."""
+        return {n: getattr(self, n) for n, d in VARIANT_DEFAULTS.items() if getattr(self, n) != d}
+
     # ------------------------------------------------------------------ derived
     @property
     def keying(self) -> Keying:
@@ -169,6 +218,31 @@ class TrainConfig(CartFields, Record):
     def max_steps(self) -> int:
         """Upper bound on the number of agent steps of the run (``samples rounds steps``)."""
         return self.samples * self.rounds * self.steps
+
+VARIANT_CHOICES: dict[str, tuple[str, ...]] = {
+    "ties": ("first", "last", "random"),
+    "reward_of": ("reached", "left"),
+    "on_leave": ("terminal", "bootstrap"),
+    "on_cut": ("bootstrap", "terminal"),
+    "eps_clock": ("step", "round", "sample"),
+    "bounds_check": ("after", "before"),
+}
+"""The implementation-variant switches and their choices; the first is the default."""
+
+VARIANT_DEFAULTS: dict[str, object] = {
+    **{name: choices[0] for name, choices in VARIANT_CHOICES.items()}, "q_init": 0.0,
+}
+"""Every variant field with its default: the reading of the paper's text (see docs/forensics.md)."""
+
+
+def variant_codes(config: TrainConfig) -> tuple[int, int, int, int, int, int]:
+    """The engine's integer codes of ``config``'s switches: the index of each choice.
+
+    In the order ``ties, reward_of, on_leave, on_cut, eps_clock, bounds_check``; all 0 for the
+    paper's text.
+    """
+    return tuple(VARIANT_CHOICES[n].index(getattr(config, n)) for n in VARIANT_CHOICES)
+
 
 PAPER_RUNS: dict[str, dict] = {
     "R1": {"reward": "quadratic", "dt": 0.2},

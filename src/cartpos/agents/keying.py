@@ -12,6 +12,12 @@ same integers, so both number the rows identically.
 ``bins:W`` / ``bins:W,WV``
     Uniform bins: ``k1 = floor((x - x_min) / W)``; for ``position-velocity`` also
     ``k2 = floor(v / WV)`` (``WV`` defaults to ``W``). Widths in m and m/s.
+``round:W`` / ``round:W,WV``
+    The position rounded to the nearest multiple of ``W`` (halves up): ``k1 = floor(x / W +
+    0.5)``, so ``round:1`` keys 9.6 and 10.4 as the same state 10 and ``round:0.1`` keeps one
+    decimal (the figures print positions such as 10.0 and 8.0); likewise the velocity with
+    ``WV`` for ``position-velocity``. An implementation variant of the paper's exact table
+    (:mod:`cartpos.agents.qlearning`).
 
 Key range
 ---------
@@ -36,6 +42,9 @@ OBSERVATIONS: tuple[str, ...] = ("position", "position-velocity")
 KEY_LIMIT = 2 ** 62
 """Bin keys must satisfy ``|k| < KEY_LIMIT``."""
 
+KEYING_CODES: dict[str, int] = {"exact": 0, "bins": 1, "round": 2}
+"""Engine code of each keying kind."""
+
 KEY_OVERFLOW = -(2 ** 63)
 """The compiled engine's key for a bin index out of range (no stored key can equal it)."""
 
@@ -46,8 +55,8 @@ class Keying:
 
     Parameters
     ----------
-    kind : {"exact", "bins"}
-        Exact float keys or uniform bins.
+    kind : {"exact", "bins", "round"}
+        Exact float keys, uniform bins, or positions rounded to a multiple of ``width``.
     width : float
         Position bin width in m (bins only; 0 for exact).
     vwidth : float
@@ -63,8 +72,8 @@ class Keying:
 
     @property
     def code(self) -> int:
-        """Engine code: 0 for exact, 1 for bins."""
-        return 0 if self.kind == "exact" else 1
+        """Engine code: 0 for exact, 1 for bins, 2 for rounded."""
+        return KEYING_CODES[self.kind]
 
     def key(self, x: float, v: float, x_min: float) -> tuple[int, int]:
         """Return the key pair of state ``(x, v)``."""
@@ -78,13 +87,15 @@ class Keying:
         ConfigError
             If ``(x_max - x_min) / width`` or ``|v0| / vwidth`` reaches :data:`KEY_LIMIT`.
         """
-        if self.kind != "bins":
+        if self.kind == "exact":
             return
         span = (x_max - x_min) / self.width
+        if self.kind == "round":  # keys of x_min .. x_max from x_min / width on
+            span = max(abs(x_min), abs(x_max)) / self.width + 1.0
         if not span < KEY_LIMIT:
             least = (x_max - x_min) / KEY_LIMIT
             raise ConfigError(
-                f"state keying bins:{self.width:g} is too narrow: the track [{x_min:g}, "
+                f"state keying {self.kind}:{self.width:g} is too narrow: the track [{x_min:g}, "
                 f"{x_max:g}] m spans {span:.3g} bins, beyond the 64-bit key range (2^62); "
                 f"use a width above {least:.3g} m"
             )
@@ -96,7 +107,7 @@ class Keying:
 
 
 def parse_keying(spec: str, observation: str = "position") -> Keying:
-    """Parse ``"exact"``, ``"bins:W"`` or ``"bins:W,WV"`` for an observation kind.
+    """Parse ``"exact"``, ``"bins:W[,WV]"`` or ``"round:W[,WV]"`` for an observation kind.
 
     Raises
     ------
@@ -110,18 +121,20 @@ def parse_keying(spec: str, observation: str = "position") -> Keying:
     use_v = observation == "position-velocity"
     if spec == "exact":
         return Keying("exact", use_velocity=use_v)
-    if isinstance(spec, str) and spec.startswith("bins:"):
-        parts = spec[5:].split(",")
+    if isinstance(spec, str) and spec.startswith(("bins:", "round:")):
+        kind, _, rest = spec.partition(":")
+        parts = rest.split(",")
         try:
             widths = [float(p) for p in parts]
         except ValueError:
             raise ConfigError(f"bad state keying {spec!r}: widths must be numbers") from None
         if not 1 <= len(widths) <= 2 or not all(math.isfinite(w) and w > 0 for w in widths):
             raise ConfigError(
-                f"bad state keying {spec!r}: expected bins:W or bins:W,WV with widths > 0"
+                f"bad state keying {spec!r}: expected {kind}:W or {kind}:W,WV with widths > 0"
             )
-        return Keying("bins", widths[0], widths[-1], use_v)
-    raise ConfigError(f"unknown state keying {spec!r}; allowed: 'exact', 'bins:W', 'bins:W,WV'")
+        return Keying(kind, widths[0], widths[-1], use_v)
+    raise ConfigError(f"unknown state keying {spec!r}; allowed: 'exact', 'bins:W', 'bins:W,WV', "
+                      "'round:W', 'round:W,WV'")
 
 
 def float_bits(x: float) -> int:
@@ -136,15 +149,18 @@ def state_key(
     if code == 0:
         k1 = float_bits(x + 0.0)
         k2 = float_bits(v + 0.0) if use_velocity else 0
-    else:
+    elif code == 1:
         k1 = math.floor((x - x_min) / width)
         k2 = math.floor(v / vwidth) if use_velocity else 0
+    else:
+        k1 = math.floor(x / width + 0.5)
+        k2 = math.floor(v / vwidth + 0.5) if use_velocity else 0
     return k1, k2
 
 
 def key_in_range(key: tuple[int, int]) -> bool:
     """Whether both integers of a bin key pair lie within +-:data:`KEY_LIMIT`.
 
-    Only bin keys are limited: exact keys are float bit patterns and use every ``int64``.
+    Only bin (and rounded) keys are limited: exact keys are float bit patterns and use every ``int64``.
     """
     return -KEY_LIMIT < key[0] < KEY_LIMIT and -KEY_LIMIT < key[1] < KEY_LIMIT

@@ -17,6 +17,14 @@ both read, so they cannot drift apart.
 ``exponential``
     ``max(eps_min, eps0 decay^t)`` with ``decay = (eps_min/eps0)^(1/n_train)``, so it reaches
     ``eps_min`` (default 0.01) at ``n_train``. It never reaches 0.
+
+Clocks
+------
+The paper updates epsilon "after every time step" (clock ``step``: ``t`` is the global step).
+With clock ``round`` or ``sample`` (implementation variants), ``t`` counts rounds or samples
+instead, ``n_train`` is in those units, and epsilon is constant within one of them:
+:func:`clock_schedule` gives it per *slot* ``j = round * steps + k`` (round ``round`` counted
+over the whole run, step ``k`` of the round), the index the learning loops then use.
 """
 
 from __future__ import annotations
@@ -26,6 +34,9 @@ import numpy as np
 from cartpos.errors import ParameterError, check_choice
 
 SCHEDULES: tuple[str, ...] = ("lin", "linear", "exponential")
+
+CLOCKS: tuple[str, ...] = ("step", "round", "sample")
+"""What an epsilon schedule counts (see the module notes)."""
 
 
 def epsilon_at(t: int, eps0: float, n_train: int) -> float:
@@ -92,3 +103,32 @@ def epsilon_schedule(
         raise ParameterError(f"eps_min must lie in (0, epsilon0], got {eps_min!r}")
     decay = (eps_min / eps0) ** (1.0 / n_train)
     return np.maximum(eps_min, eps0 * decay**t)
+
+
+def clock_schedule(
+    name: str,
+    clock: str,
+    samples: int,
+    rounds: int,
+    steps: int,
+    *,
+    eps0: float = 1.0,
+    n_train: int = 30000,
+    eps_min: float = 0.01,
+) -> np.ndarray:
+    """Epsilon of every slot ``j = round * steps + k`` of a run under a ``round``/``sample`` clock.
+
+    The schedule :func:`epsilon_schedule` is evaluated over rounds (``samples * rounds``
+    values) or samples (``samples`` values), with ``n_train`` in those units, and each value
+    repeated over the ``steps`` slots of a round (``rounds * steps`` of a sample).
+
+    Examples
+    --------
+    >>> clock_schedule("linear", "sample", 2, 1, 2, n_train=2).tolist()
+    [1.0, 1.0, 0.5, 0.5]
+    """
+    check_choice("epsilon clock", clock, CLOCKS[1:])
+    units = samples * rounds if clock == "round" else samples
+    per = steps if clock == "round" else rounds * steps
+    e = epsilon_schedule(name, units, eps0=eps0, n_train=n_train, eps_min=eps_min)
+    return np.repeat(e, per)

@@ -25,7 +25,17 @@ from cartpos.config import TrainConfig
 from cartpos.engine import kernels as K
 from cartpos.engine.compile import ensure_compiled
 from cartpos.engine.failures import kernel_error
-from cartpos.engine.pack import REFERENCE, Outputs, RewardPlan, draw, eval_params, pack, reward_plan
+from cartpos.engine.pack import (
+    REFERENCE,
+    Outputs,
+    RewardPlan,
+    draw,
+    eval_params,
+    pack,
+    reward_plan,
+    variant_args,
+    variant_key,
+)
 from cartpos.engine.reference import reference_outputs
 from cartpos.engine.user import fallback_note
 from cartpos.errors import ConfigError
@@ -199,13 +209,14 @@ def _groups(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
     for i, c in enumerate(configs):
         plan = plans[c.reward]
         if plan.code < K.REWARD_PROGRAM and plan.code != REFERENCE:
-            key: object = None
+            kind: object = None
         elif plan.code == K.REWARD_PROGRAM:
-            key = K.REWARD_PROGRAM
+            kind = K.REWARD_PROGRAM
         else:
-            key = c.reward
+            kind = c.reward
+        key = (kind, variant_key(c))  # one kernel call takes one set of variant switches
         order.setdefault(key, []).append(i)
-        plan_of[key] = plan if isinstance(key, str) else None
+        plan_of[key] = plan if isinstance(kind, str) else None
     out = []
     for key, idx in order.items():
         arr = np.asarray(idx, dtype=np.int64)
@@ -407,7 +418,8 @@ def _kernel_chunk(chunk: list[TrainConfig], plans: dict[str, RewardPlan],
     ufn = K.no_function if plan is None else plan.ufn
     with numba.parallel_chunksize(1):
         K.batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps,
-                       keep_slot, *part.kernel_args(ev), q_out, k_out, min(n_threads, m))
+                       keep_slot, *part.kernel_args(ev), q_out, k_out, min(n_threads, m),
+                       *variant_args(chunk))
     tables: list = [None] * m
     if return_q:
         for j in range(m):
@@ -436,7 +448,7 @@ def _single(config: TrainConfig):
     keep_slot = np.arange(S, dtype=np.int64)
     ufn = K.no_function if plan.ufn is None else plan.ufn
     q, keys = K.single_kernel(ip, fp, volts, acts, progs, images, ufn, S, R, T, keep_slot,
-                              *part.kernel_args(ev))
+                              *part.kernel_args(ev), *variant_args([config]))
     if part.errs[0, 0] != 0:
         raise kernel_error(config, part.errs[0], part.errv[0], None)
     return part, q, keys

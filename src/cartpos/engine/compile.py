@@ -22,7 +22,15 @@ import numpy as np
 
 from cartpos.engine import kernels as K
 from cartpos.engine.jitted import physics_fingerprint
-from cartpos.engine.pack import Outputs, draw, eval_params, pack, reward_plan, schedule
+from cartpos.engine.pack import (
+    Outputs,
+    draw,
+    eval_params,
+    pack,
+    reward_plan,
+    schedule,
+    variant_args,
+)
 from cartpos.io import write_text
 
 _CHECKED = False
@@ -92,9 +100,10 @@ def kernel_signatures(programs: bool = False) -> list[tuple[object, tuple]]:
     out = Outputs.empty(1, 1, 1, 1, 1, 0)
     head = (ip, fp, volts, acts, progs, images, K.no_function, 1, 1, 1,
             np.zeros(1, np.int64))
+    variants = variant_args([c])
     batch = (*head, *out.kernel_args(ev), np.zeros((1, 0, 1)), np.zeros((1, 0, 2), np.int64),
-             1)
-    single = (*head, *out.kernel_args(ev))
+             1, *variants)
+    single = (*head, *out.kernel_args(ev), *variants)
     u = np.zeros(1)
     fold = (u, schedule(c), np.zeros(1, np.int32))
     typeof = numba.typeof

@@ -36,7 +36,8 @@ the failing value.
 
 Packed inputs (one row per run; see :mod:`cartpos.engine.batch` for how they are filled)
 ---------------------------------------------------------------------------------------
-``ip`` (int64): integrator code, reward code, keying code, use-velocity flag, action count,
+``ip`` (int64): integrator code, reward code, keying code (0 exact, 1 bins, 2 rounded),
+use-velocity flag, action count,
 number of exploration steps ``n_eps``, offset of the run's actions in ``acts``.
 ``fp`` (float64): dt, alpha, beta, target, x_min, x_max, x0, v0, the four zero-order-hold
 coefficients, lr, gamma, bin widths (position, velocity).
@@ -101,11 +102,14 @@ def state_key(kcode, use_v, x, v, x_min, width, vwidth):
         k1 = float_bits(x + 0.0)
         k2 = float_bits(v + 0.0) if use_v else np.int64(0)
     else:
-        f1 = np.floor((x - x_min) / width)
+        if kcode == 1:  # bins
+            f1 = np.floor((x - x_min) / width)
+        else:  # rounded to a multiple of width
+            f1 = np.floor(x / width + 0.5)
         k1 = np.int64(f1) if abs(f1) < _KEY_LIMIT else _KEY_OVERFLOW
         k2 = np.int64(0)
         if use_v:
-            f2 = np.floor(v / vwidth)
+            f2 = np.floor(v / vwidth) if kcode == 1 else np.floor(v / vwidth + 0.5)
             k2 = np.int64(f2) if abs(f2) < _KEY_LIMIT else _KEY_OVERFLOW
     return k1, k2
 
@@ -243,13 +247,65 @@ def row_argmax(q, base, na):
     return arg
 
 
+@njit(cache=True, inline='always')
+def mix64(z):
+    """SplitMix64's output function of ``uint64`` ``z``: :func:`cartpos.agents.qlearning.mix64`."""
+    z = z + np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True)
+def tie_pick(q, base, na, ties, tkey, counter):
+    """Greedy action of ``q[base:base + na]`` under tie rule ``ties`` 1 (last) or 2 (random).
+
+    :func:`cartpos.agents.qlearning.pick_action`: the random rule picks the
+    ``mix64(tkey + counter) % m``-th of the ``m`` tied actions. ``base < 0``: an unseen state
+    (every action tied).
+    """
+    if base < 0:
+        if ties == 1:
+            return na - 1
+        return np.int64(mix64(tkey + np.uint64(counter)) % np.uint64(na))
+    best = q[base]
+    for j in range(1, na):
+        best = max(best, q[base + j])
+    m = 0
+    last = 0
+    for j in range(na):
+        if q[base + j] == best:
+            m += 1
+            last = j
+    if ties == 1 or m == 1:
+        return last
+    c = np.int64(mix64(tkey + np.uint64(counter)) % np.uint64(m))
+    for j in range(na):
+        if q[base + j] == best:
+            if c == 0:
+                return j
+            c -= 1
+    return last
+
+
+@njit(cache=True)
+def fill_row(q, rmax, s, na, q0):
+    """Start row ``s`` at ``q0`` (its cached maximum too; the argmax cache stays 0)."""
+    for j in range(na):
+        q[s * na + j] = q0
+    rmax[s] = q0
+
+
 @njit(cache=True)
 def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn, kcode, use_v,
                    steps, dt, alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0,
-                   width, vwidth, pos, vel, vlt, rew, i, phase, errs, errv):
+                   width, vwidth, pos, vel, vlt, rew, i, phase, errs, errv, ties, left, before,
+                   tkey, cbase):
     """Roll the greedy policy (unseen state: action 0; nothing inserted); True if it left.
 
     A failed check is recorded in ``errs[i]``/``errv[i]`` with ``phase`` (and False returned).
+    The variant switches (``ties``, ``left``, ``before``, see :func:`play_rounds`) apply as
+    in training; the random tie draw of step ``k`` uses the counter ``cbase + k``.
     """
     x = x0
     v = v0
@@ -258,7 +314,10 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn,
     for k in range(steps):
         k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
         row = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
-        a = 0 if row < 0 else row_argmax(q, row * na, na)
+        if ties == 0:
+            a = 0 if row < 0 else row_argmax(q, row * na, na)
+        else:
+            a = tie_pick(q, row * na if row >= 0 else -1, na, ties, tkey, cbase + k)
         V = volts[a]
         xb = x
         vb = v
@@ -266,10 +325,14 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn,
         if not (math.isfinite(x) and math.isfinite(v)):
             record_error(errs, errv, i, STATE, phase, 0, k + 1, xb, vb, V, x, v, 0.0)
             return False
-        if progs is None:
-            rt = score(rcode, ufn, xb, vb, V, x, v, target, dt)
+        xr = xb if left else x
+        vr = vb if left else v
+        if before and (x < x_min or x > x_max):
+            rt = 0.0
+        elif progs is None:
+            rt = score(rcode, ufn, xb, vb, V, xr, vr, target, dt)
         else:
-            rt = run_body(progs[i], regs, xb, vb, V, x, v)
+            rt = run_body(progs[i], regs, xb, vb, V, xr, vr)
         if not math.isfinite(rt):
             record_error(errs, errv, i, REWARD, phase, 0, k + 1, xb, vb, V, x, v, rt)
             return False
@@ -286,7 +349,8 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn,
 def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t, rnd,
                 n_rounds, rounds, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps, dt,
                 alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
-                vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv):
+                vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv, ties, left,
+                leave_boot, cut_term, clock, before, q0, tkey):
     """Play training rounds from round ``rnd`` while the storage surely suffices.
 
     A round adds at most ``steps + 1`` rows, so rounds are played while
@@ -295,6 +359,12 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
     its lowest index (what Python's ``max`` and ``numpy.argmax`` give), kept exact after every
     update. Returns ``(rnd, t, ns)``: next round, global step count and row count. A failed
     check is recorded in ``errs[i]``/``errv[i]`` and ends the call at once.
+
+    Variant switches (runtime scalars, all 0 for the paper's text; see
+    :mod:`cartpos.agents.qlearning`): ``ties`` 0 first / 1 last / 2 random (``tkey``);
+    ``left`` reward of the state left; ``leave_boot`` bootstrap after leaving; ``cut_term``
+    no bootstrap on the cut last step; ``clock`` 1-2 index the draws by the slot
+    ``rnd * steps + k``; ``before`` bounds checked before the reward; ``q0`` initial Q-value.
     """
     cap = min(rarg.size, q.size // na)
     hcap = ht.size // 2
@@ -304,7 +374,10 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
         x = x0
         v = v0
         k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
-        s, ns = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+        s, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+        if ns1 != ns and q0 != 0.0:
+            fill_row(q, rmax, s, na, q0)
+        ns = ns1
         if slot >= 0:
             kpos[i, slot, rr, 0] = x
             kvel[i, slot, rr, 0] = v
@@ -313,10 +386,11 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
         while k < steps:
             base = s * na
             a = -1
-            if t < n_eps:
-                a = acts[off + t]
+            j = t if clock == 0 else rnd * steps + k
+            if j < n_eps:
+                a = acts[off + j]
             if a < 0:
-                a = rarg[s]
+                a = rarg[s] if ties == 0 else tie_pick(q, base, na, ties, tkey, t)
             V = vrow[a]
             xb = x
             vb = v
@@ -324,10 +398,21 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
             if not (math.isfinite(x) and math.isfinite(v)):
                 record_error(errs, errv, i, STATE, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
                 return rnd, t, ns
+            out = x < x_min or x > x_max
+            if out and before:  # checked before the reward: no reward, no update
+                t += 1
+                k += 1
+                if slot >= 0:
+                    kpos[i, slot, rr, k] = x
+                    kvel[i, slot, rr, k] = v
+                    kvlt[i, slot, rr, k - 1] = V
+                break
+            xr = xb if left else x
+            vr = vb if left else v
             if progs is None:
-                rt = score(rcode, ufn, xb, vb, V, x, v, target, dt)
+                rt = score(rcode, ufn, xb, vb, V, xr, vr, target, dt)
             else:
-                rt = run_body(progs[i], regs, xb, vb, V, x, v)
+                rt = run_body(progs[i], regs, xb, vb, V, xr, vr)
             if not math.isfinite(rt):
                 record_error(errs, errv, i, REWARD, TRAINING, rnd, k + 1, xb, vb, V, x, v, rt)
                 return rnd, t, ns
@@ -337,16 +422,22 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                              total)
                 return rnd, t, ns
             qsa = q[base + a]
-            if x < x_min or x > x_max:
+            s2 = -1
+            if out and not leave_boot:
                 new = qsa + lr * (rt - qsa)
-                s2 = -1
             else:
                 k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
                 if k1 == _KEY_OVERFLOW or k2 == _KEY_OVERFLOW:
                     record_error(errs, errv, i, KEY, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
                     return rnd, t, ns
-                s2, ns = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
-                new = qsa + lr * (rt + gamma * rmax[s2] - qsa)
+                s2, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+                if ns1 != ns and q0 != 0.0:
+                    fill_row(q, rmax, s2, na, q0)
+                ns = ns1
+                if cut_term and not out and k + 1 == steps:
+                    new = qsa + lr * (rt - qsa)
+                else:
+                    new = qsa + lr * (rt + gamma * rmax[s2] - qsa)
             if not math.isfinite(new):
                 record_error(errs, errv, i, QVALUE, TRAINING, rnd, k + 1, xb, vb, V, x, v, new)
                 return rnd, t, ns
@@ -369,7 +460,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 kpos[i, slot, rr, k] = x
                 kvel[i, slot, rr, k] = v
                 kvlt[i, slot, rr, k - 1] = V
-            if s2 < 0:
+            if out:
                 break
             s = s2
         totals[i, rnd] = total
@@ -382,7 +473,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
 def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds, steps,
               keep_slot, totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev,
               epos, evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax, rarg,
-              rslot, ht, shift):
+              rslot, ht, shift, ties, left, leave_boot, cut_term, clock, before, q0, tkeys):
     """Train run ``i`` of the packed batch in a clean workspace and fill its outputs.
 
     The workspace (``q`` flat with row ``s`` at ``q[s * na:(s + 1) * na]``, flat key pairs,
@@ -390,7 +481,9 @@ def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds,
     arrays. Returns the (possibly grown) workspace and the row count ``ns``; the caller reads
     the Q-table from it, then clears it with :func:`clear_workspace` for the next run. A
     failed check (``errs[i, 0] != 0``) ends the run there: its outputs are then incomplete.
+    The variant switches are :func:`play_rounds`'s; ``tkeys[i]`` is run ``i``'s tie key.
     """
+    tkey = tkeys[i]
     code = ip[i, IP_INTEGRATOR]
     rcode = ip[i, IP_REWARD]
     kcode = ip[i, IP_KEYING]
@@ -436,7 +529,8 @@ def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds,
             q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t,
             rnd, n_rounds, rounds, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps, dt,
             alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
-            vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv)
+            vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv, ties, left,
+            leave_boot, cut_term, clock, before, q0, tkey)
         if errs[i, 0] != 0:
             break
     tsteps[i] = t
@@ -447,7 +541,8 @@ def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds,
     gterm[i] = greedy_rollout(q, na, keys, ht, shift, vrow, code, rcode, progs, regs, ufn,
                               kcode, use_v, steps, dt, alpha, beta, xv, xV, vv, vV, target,
                               x_min, x_max, x0, v0, width, vwidth, gpos[i], gvel[i], gvlt[i],
-                              grew[i], i, GREEDY, errs, errv)
+                              grew[i], i, GREEDY, errs, errv, ties, left, before, tkey,
+                              n_rounds * steps)
     for e in range(ev.shape[1]):
         if errs[i, 0] != 0:
             break
@@ -455,20 +550,23 @@ def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds,
             q, na, keys, ht, shift, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps,
             dt, ev[i, e, 0], ev[i, e, 1], ev[i, e, 2], ev[i, e, 3], ev[i, e, 4], ev[i, e, 5],
             target, x_min, x_max, x0, v0, width, vwidth, epos[i, e], evel[i, e], evlt[i, e],
-            erew[i, e], i, EVAL + e, errs, errv)
+            erew[i, e], i, EVAL + e, errs, errv, ties, left, before, tkey, n_rounds * steps)
     return q, keys, rmax, rarg, rslot, ht, shift, ns
 
 
 @njit(cache=True, parallel=True)
 def batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps, keep_slot,
                  totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos,
-                 evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q_out, k_out, workers):
+                 evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q_out, k_out, workers,
+                 ties, left, leave_boot, cut_term, clock, before, q0, tkeys):
     """Train every run of the packed batch in parallel (``prange`` over ``workers``).
 
     Worker ``w`` trains runs ``w, w + workers, ...`` in one workspace it reuses (cleared
     between runs, grown by doubling as needed), so no run pays for fresh memory. The Q-table
     of run ``i`` is copied into ``q_out[i]``/``k_out[i]`` when it has at most
-    ``q_out.shape[1]`` rows (``nstates[i]`` tells the caller whether it fitted).
+    ``q_out.shape[1]`` rows (``nstates[i]`` tells the caller whether it fitted). The
+    trailing arguments are the chunk's variant switches (:func:`play_rounds`) and the runs'
+    tie keys.
     """
     n = ip.shape[0]
     cap = q_out.shape[1]
@@ -483,7 +581,8 @@ def batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps
                 i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds, steps,
                 keep_slot, totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm,
                 ev, epos, evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax,
-                rarg, rslot, ht, shift)
+                rarg, rslot, ht, shift, ties, left, leave_boot, cut_term, clock, before, q0,
+                tkeys)
             na = ip[i, IP_N_ACTIONS]
             if ns <= cap and errs[i, 0] == 0:
                 for r in range(ns):
@@ -497,7 +596,8 @@ def batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps
 @njit(cache=True)
 def single_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps, keep_slot,
                   totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos,
-                  evel, evlt, erew, eterm, tsteps, nstates, errs, errv):
+                  evel, evlt, erew, eterm, tsteps, nstates, errs, errv, ties, left, leave_boot,
+                  cut_term, clock, before, q0, tkeys):
     """Train run 0 of the packed batch on the calling thread; return its trimmed Q-table."""
     rows = _INIT_ROWS
     while rows < 2 * (steps + 1):
@@ -507,7 +607,8 @@ def single_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, step
     q, keys, rmax, rarg, rslot, ht, shift, ns = train_run(
         0, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds, steps, keep_slot,
         totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt,
-        erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax, rarg, rslot, ht, shift)
+        erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax, rarg, rslot, ht, shift, ties,
+        left, leave_boot, cut_term, clock, before, q0, tkeys)
     na = ip[0, IP_N_ACTIONS]
     return q[:ns * na].copy().reshape(ns, na), keys[:2 * ns].copy().reshape(ns, 2)
 

@@ -20,9 +20,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from cartpos.agents.qlearning import draw_exploration, exploration_schedule
+from cartpos.agents.qlearning import draw_exploration, exploration_schedule, tie_key
 from cartpos.agents.schedules import epsilon_schedule
-from cartpos.config import TrainConfig
+from cartpos.config import TrainConfig, variant_codes
 from cartpos.dynamics import CartParams, check_stable, integrator_code
 from cartpos.engine import kernels as K
 from cartpos.rewards import Program, reward_code, reward_kind, reward_program
@@ -97,8 +97,8 @@ def pack(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
         p = c.cart
         xv, xV, vv, vV = p.zoh
         fp[i] = (p.dt, p.alpha, p.beta, p.target, p.x_min, p.x_max, p.x0, p.v0, xv, xV, vv, vV,
-                 c.lr, c.gamma, kg.width if kg.kind == "bins" else 1.0,
-                 kg.vwidth if kg.kind == "bins" else 1.0)
+                 c.lr, c.gamma, kg.width if kg.kind != "exact" else 1.0,
+                 kg.vwidth if kg.kind != "exact" else 1.0)
         volts[i, :len(c.voltages)] = c.voltages
         prog = programs[i]
         if prog is not None:
@@ -114,7 +114,7 @@ def fast_schedule(c: TrainConfig) -> np.ndarray:
     computed on its own, so evaluating ``min(max_steps, n_train + 1)`` steps and trimming as
     :func:`~cartpos.agents.qlearning.exploration_schedule` does gives the same array.
     """
-    if c.schedule in ("lin", "linear"):
+    if c.schedule in ("lin", "linear") and c.eps_clock == "step":
         n = min(c.max_steps, c.n_train + 1)
         eps = epsilon_schedule(c.schedule, n, eps0=c.epsilon0, n_train=c.n_train,
                                eps_min=c.eps_min)
@@ -131,6 +131,8 @@ _SCHEDULES_MAX = 16
 def schedule(c: TrainConfig) -> np.ndarray:
     """Memoised :func:`fast_schedule` (shared by every seed of a config; read-only)."""
     key = (c.schedule, c.max_steps, c.epsilon0, c.n_train, c.eps_min)
+    if c.eps_clock != "step":
+        key += (c.eps_clock, c.samples, c.rounds, c.steps)
     eps = _SCHEDULES.get(key)
     if eps is None:
         eps = fast_schedule(c)
@@ -141,6 +143,29 @@ def schedule(c: TrainConfig) -> np.ndarray:
     else:
         _SCHEDULES.move_to_end(key)
     return eps
+
+
+def variant_key(c: TrainConfig) -> tuple:
+    """The kernels' variant switches of ``c`` (:func:`cartpos.config.variant_codes`, ``q_init``).
+
+    One kernel call takes one value of each (runtime scalars), so a batch is split by it.
+    """
+    return (*variant_codes(c), c.q_init)
+
+
+def variant_args(configs: Sequence[TrainConfig]) -> tuple:
+    """The trailing kernel arguments of a chunk sharing one :func:`variant_key`.
+
+    ``ties, left, leave_boot, cut_term, clock, before`` (int), ``q0`` (float) and the runs'
+    tie keys (``uint64``, :func:`cartpos.agents.qlearning.tie_key`; 0 unless ties are random).
+    """
+    key = variant_key(configs[0])
+    assert all(variant_key(c) == key for c in configs), "a chunk mixes variants"
+    codes = tuple(int(k) for k in key[:-1])
+    keys = np.zeros(len(configs), np.uint64)
+    if codes[0] == 2:
+        keys[:] = [tie_key(c.seed) for c in configs]
+    return (*codes, float(key[-1]), keys)
 
 
 def draw(configs: Sequence[TrainConfig], ip: np.ndarray, pool=None) -> np.ndarray:

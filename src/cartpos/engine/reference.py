@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from cartpos.agents.qlearning import train_reference
+from cartpos.agents.qlearning import rollout_reward, train_reference
 from cartpos.config import TrainConfig
 from cartpos.engine.pack import Outputs
 from cartpos.errors import NonFiniteError, RewardError
@@ -45,7 +45,7 @@ def reference_outputs(configs: Sequence[TrainConfig], kept: tuple[int, ...],
             for e in range(n_eval):
                 a, b = (float(w) for w in carts[e])
                 runs.append(rollout(res.policy(), c.cart.replace(alpha=a, beta=b),
-                                    c.integrator, c.steps, reward=c.reward,
+                                    c.integrator, c.steps, reward=rollout_reward(c),
                                     label=greedy_label(c.seed, (a, b))))
         except (RewardError, NonFiniteError) as exc:
             return out, tables, (j, exc)
