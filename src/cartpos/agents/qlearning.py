@@ -36,11 +36,11 @@ text says, or the only reading of it that needs no extra assumption:
   next state).
 * ``on_leave``: ``terminal`` (default; leaving the bounds ends the round, so the target is
   ``r_t``) or ``bootstrap`` (``r_t + gamma max Q(s', .)`` of the state outside, its row created
-  as any other's). ``on_cut``: the last step of a round cut at ``steps`` ``bootstrap``\ s
-  (default: the round is cut by a clock, not by the cart) or is ``terminal``.
+  as any other's). ``on_cut``: the last step of a round cut at ``steps`` bootstraps (``bootstrap``,
+  the default: the round is cut by a clock, not by the cart) or is ``terminal``.
 * ``q_init``: every entry starts at this value (default 0, "initialized to 0").
-* ``eps_clock``: epsilon counts ``step``\ s (default, "after every time step"), ``round``\ s or
-  ``sample``\ s (:func:`cartpos.agents.schedules.clock_schedule`); under the last two the
+* ``eps_clock``: epsilon counts steps (``step``, the default: "after every time step"),
+  rounds (``round``) or samples (``sample``; :func:`cartpos.agents.schedules.clock_schedule`); under the last two the
   draws are indexed by the slot ``j = round * steps + k`` instead of ``t``.
 * ``bounds_check``: ``after`` (default) the reward: a leaving step is rewarded, added to the
   total and updated; ``before``: it ends the round with none of those.
