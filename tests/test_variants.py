@@ -23,8 +23,8 @@ from cartpos.agents.qlearning import (
 )
 from cartpos.agents.schedules import clock_schedule
 from cartpos.config import VARIANT_DEFAULTS, TrainConfig
-from cartpos.engine import train_batch, train_fast
 from cartpos.engine import kernels as K
+from cartpos.engine import train_batch, train_fast
 from cartpos.errors import CartposError
 from test_engine import assert_same_result
 
@@ -95,7 +95,7 @@ def test_mix64_is_splitmix64_and_the_kernel_agrees():
 
 
 def test_tie_key_leaves_the_exploration_streams_alone():
-    u, a = draw_exploration(5, 10, 11)
+    u, _ = draw_exploration(5, 10, 11)
     ss = np.random.SeedSequence(5).spawn(3)
     assert np.array_equal(np.random.Generator(np.random.PCG64(ss[0])).random(10), u)
     assert tie_key(5) == int(ss[2].generate_state(1, np.uint64)[0]) != tie_key(6)

@@ -161,6 +161,7 @@ def state_key(
 def key_in_range(key: tuple[int, int]) -> bool:
     """Whether both integers of a bin key pair lie within +-:data:`KEY_LIMIT`.
 
-    Only bin (and rounded) keys are limited: exact keys are float bit patterns and use every ``int64``.
+    Only bin (and rounded) keys are limited: exact keys are float bit patterns and use every
+    ``int64``.
     """
     return -KEY_LIMIT < key[0] < KEY_LIMIT and -KEY_LIMIT < key[1] < KEY_LIMIT

@@ -40,8 +40,8 @@ text says, or the only reading of it that needs no extra assumption:
   the default: the round is cut by a clock, not by the cart) or is ``terminal``.
 * ``q_init``: every entry starts at this value (default 0, "initialized to 0").
 * ``eps_clock``: epsilon counts steps (``step``, the default: "after every time step"),
-  rounds (``round``) or samples (``sample``; :func:`cartpos.agents.schedules.clock_schedule`); under the last two the
-  draws are indexed by the slot ``j = round * steps + k`` instead of ``t``.
+  rounds (``round``) or samples (``sample``; :func:`cartpos.agents.schedules.clock_schedule`);
+  under the last two the draws are indexed by the slot ``j = round * steps + k`` instead of ``t``.
 * ``bounds_check``: ``after`` (default) the reward: a leaving step is rewarded, added to the
   total and updated; ``before``: it ends the round with none of those.
 * State keys rounded to 0.1 m or 1 m are the keyings ``round:0.1`` / ``round:1``

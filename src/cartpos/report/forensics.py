@@ -1,4 +1,4 @@
-"""Forensics: which implementation of the described algorithm gives the paper's published agents?
+"""Forensics: which implementation of the described algorithm gives the published agents.
 
 The paper's Q-learning figures come from the ``paper-code`` update, but under it agents that
 follow the text reach the optimum, not the published behaviour. This module declares a search
@@ -311,7 +311,7 @@ def score(mark: Mark, per_seed: dict, metrics: list[dict], variant: str, integ: 
     ok = np.asarray(mark.holds(per_seed, metrics), dtype=bool)
     q = np.asarray(mark.quantity(per_seed, metrics), dtype=float)
     share = fraction_holding(ok)
-    ci = bootstrap_ci(ok.astype(float), n_boot=1000, seed=seed)
+    ci = bootstrap_ci(ok.astype(float), stat=np.mean, n_boot=1000, seed=seed)
     finite = q[~np.isnan(q)]
     med = float(np.median(finite)) if finite.size else math.nan
     if mark.at_least:
@@ -358,3 +358,205 @@ def variant_of(config: TrainConfig) -> dict:
     if config.state != "exact":
         d["state"] = config.state
     return d
+
+
+# ---------------------------------------------------------------------- the page
+READINGS: tuple[tuple[str, str, str], ...] = (
+    ("greedy ties (`ties`)", "first: the lowest action index",
+     "the text writes argmax_a Q(s_t, a) and nothing on ties; numpy's and Python's argmax "
+     "return the first maximum, and an unseen state then applies -5 V"),
+    ("reward of a transition (`reward_of`)", "of the state reached, R(x_{t+1})",
+     "the update pairs r_t with the move from s_t to s_{t+1}, and the reward functions are "
+     "written of the position the cart is at"),
+    ("leaving the track (`on_leave`)", "terminal: the target is r_t",
+     "\"the round ends if the cart goes out of bounds\": nothing follows to bootstrap from"),
+    ("the 50th step (`on_cut`)", "bootstrap from the state reached",
+     "the round is cut by a clock, not ended by the cart, so the future still counts"),
+    ("initial Q-values (`q_init`)", "0", "\"Q(s, a) is initialized to 0 for all s, a\""),
+    ("epsilon's clock (`eps_clock`)", "per step, n_train = 30000 steps",
+     "\"the equation for updating epsilon after every time step\", \"n_train = 30000 is "
+     "the number of time steps\""),
+    ("state keys (`state`)", "exact: the float position",
+     "\"the state s refers to the position x of the cart\"; no rounding or binning is named"),
+    ("action set (`voltages`)", "the 11 integers -5 .. 5 V",
+     "\"the voltage V(t) is an integer between -5 and 5\""),
+    ("bounds check (`bounds_check`)", "after the reward: the leaving step is rewarded",
+     "the text computes s_{t+1} and its reward at every time step, then ends the round when "
+     "x leaves [-10, 20]"),
+)
+"""What cartpos does today for each open detail, and why that is the reading of the text."""
+
+
+def _pct(x: float) -> str:
+    return "–" if not math.isfinite(x) else f"{100 * x:.0f}%"
+
+
+def _num(x: float) -> str:
+    if math.isnan(x):
+        return "–"
+    if math.isinf(x):
+        return "∞" if x > 0 else "-∞"
+    return f"{x:.4g}"
+
+
+def _label(s: Score) -> str:
+    return f"{s.variant} (`{s.integrator}`)"
+
+
+def per_variant(results: dict[str, list[Score]]) -> dict[tuple[str, str], dict[str, Score]]:
+    """``{(variant, integrator): {mark key: Score}}``."""
+    out: dict[tuple[str, str], dict[str, Score]] = {}
+    for key, scores in results.items():
+        for s in scores:
+            out.setdefault((s.variant, s.integrator), {})[key] = s
+    return out
+
+
+def best_for_claims(results: dict[str, list[Score]]) -> dict[int, tuple[Score | None, float]]:
+    """The best variant of each claim of :data:`CLAIM_MARKS`, and its share.
+
+    The best: the largest smallest share over the claim's marks (ties: the smaller total
+    distance, then the fewer alternatives).
+    """
+    table = per_variant(results)
+    out: dict[int, tuple[Score | None, float]] = {}
+    for cid, keys in CLAIM_MARKS.items():
+        best, best_key = None, None
+        for (variant, integ), marks in table.items():
+            if not all(k in marks for k in keys):
+                continue
+            low = min(marks[k].share for k in keys)
+            dist = sum(marks[k].distance for k in keys)
+            key = (-low, dist, variant.count(" + "), variant, integ)
+            if best_key is None or key < best_key:
+                best, best_key = marks[keys[0]], key
+        out[cid] = (best, -best_key[0] if best_key else 0.0)
+    return out
+
+
+def claim_lines(results: dict[str, list[Score]], partly: float) -> dict[int, str]:
+    """One line per claim about the published agents: its best-matching variant, if any.
+
+    A variant matches when it reproduces the claim's marks on at least ``partly`` of the seeds
+    (the claims' "partly" fraction).
+    """
+    out = {}
+    for cid, (s, share) in best_for_claims(results).items():
+        if s is not None and share >= partly:
+            out[cid] = (f"Best-matching implementation variant ([forensics](forensics.md)): "
+                        f"{_label(s)}, reproducing it on {_pct(share)} of the seeds.")
+        else:
+            out[cid] = (f"Best-matching implementation variant ([forensics](forensics.md)): none "
+                        f"of the declared search reproduces it on {_pct(partly)} of the seeds "
+                        f"(best: {_pct(share)}).")
+    return out
+
+
+def conclusion(results: dict[str, list[Score]], hold: float) -> list[str]:
+    """What was found, plainly: the variants that reproduce every mark, some, or none."""
+    table = per_variant(results)
+    n_marks = len(MARKS)
+    counts = {vi: sum(s.share >= hold for s in marks.values()) for vi, marks in table.items()}
+    top = max(counts.values()) if counts else 0
+    leaders = sorted(vi for vi, c in counts.items() if c == top)
+    names = {m.key: m.text for m in MARKS}
+    never = [names[k] for k, sc in results.items() if all(s.share == 0 for s in sc)]
+    some = [names[k] for k, sc in results.items() if sc and sc[0].share >= hold]
+    lines = []
+    n_var = len({v for v, _ in table})
+    runs = f"{n_var} variants run ({len(table)} with the contrast under `{CONTRAST}`)"
+    if top == n_marks:
+        lines.append(f"**Found.** Of the {runs}, {len(leaders)} reproduce every one of the "
+                     f"{n_marks} published marks on at least {_pct(hold)} of their seeds: "
+                     + "; ".join(f"{v} (`{i}`)" for v, i in leaders) + ".")
+    else:
+        lead = "; ".join(f"{v} (`{i}`)" for v, i in leaders[:5])
+        more = f" and {len(leaders) - 5} more" if len(leaders) > 5 else ""
+        lines.append(
+            f"**None of the {runs} reproduces the paper's agents.** None reproduces all "
+            f"{n_marks} published marks on {_pct(hold)} of its seeds; the best reproduce "
+            f"{top} of {n_marks}: {lead}{more}.")
+    lines.append(f"Marks that some variant reproduces on at least {_pct(hold)} of its seeds "
+                 f"({len(some)} of {n_marks}): " + ("; ".join(some) or "none") + ".")
+    lines.append(f"Marks that no seed of any variant reproduces ({len(never)} of {n_marks}): "
+                 + ("; ".join(never) or "none") + ".")
+    if top < n_marks:
+        lines.append(
+            "So no single detail the text leaves open, and no pair of them, turns the "
+            "described algorithm into the published agents: in this search the published "
+            "figures are not what training typically gives under any of these readings. "
+            "Either they show rare seeds (the shares above bound how rare), or the published "
+            "code differs from the text in more than two of these details at once, or in a "
+            "detail outside this search.")
+    return lines
+
+
+def render(results: dict[str, list[Score]], note: str, hold: float, partly: float,
+           top: int = 5) -> str:
+    """The markdown of ``docs/forensics.md``."""
+    variants = declared_variants()
+    n_pairs = sum(v.size == 2 for v in variants)
+    n_single = sum(v.size == 1 for v in variants)
+    out = ["# Forensics: which implementation gives the published agents?", "", note, "",
+           "Under `paper-code`, agents that follow the paper's text reach the optimum, not the "
+           "behaviour the paper publishes. Which detail of the implementation, left unstated, "
+           "gives the published agents? Each detail is a run setting of `TrainConfig` "
+           "(documented in `cartpos.agents.qlearning`), implemented in both engines to the bit.",
+           "", "## What cartpos does today, and why", "",
+           "| detail | cartpos (the default) | why it is the reading of the text |",
+           "|---|---|---|"]
+    out += [f"| {d} | {v} | {w} |" for d, v, w in READINGS]
+    out += ["", "## The declared search", "",
+            f"Fixed before any run (`studies/forensics.toml`, from "
+            f"`cartpos.report.forensics.DIMENSIONS`): the text, {n_single} single alternatives "
+            f"and {n_pairs} pairs of alternatives from two different details, "
+            f"{len(variants)} variants in all, each for R1 (dt 0.2 s), R2 (dt 0.1 s) and R3 "
+            f"(dt 0.2 s) under `{INTEGRATOR}`; the text and the single alternatives also under "
+            f"`{CONTRAST}`. No continuous parameter is tuned to the paper's numbers.", "",
+            "| detail | alternatives |", "|---|---|"]
+    out += [f"| {dim} | " + "; ".join(label for label, _ in alts) + " |"
+            for dim, alts in DIMENSIONS.items()]
+    out += ["", "A seed *reproduces* a mark under the tolerance the claims report uses for it "
+            "(5% on rewards, ±10 samples on \"after about k samples\", the exact cycle and "
+            "step); each table ranks the variants by the share of seeds that reproduce the mark "
+            "(95% bootstrap interval), then by the distance of their median to the published "
+            "value (for a cycle: the median distance, in m, of the steady positions to the "
+            "published set).", "", "## The marks", ""]
+    for mark in MARKS:
+        scores = results.get(mark.key, [])
+        out += [f"### {mark.text}", ""]
+        if not scores:
+            out += ["No runs.", ""]
+            continue
+        rows = scores[:top]
+        text_rows = [s for s in scores if s.variant == TEXT and s not in rows]
+        unit = f" ({mark.unit})" if mark.unit else ""
+        out += [f"| rank | variant | seeds reproducing | median{unit} | distance to "
+                f"{'> ' if mark.at_least else ''}{mark.published:g} |", "|---|---|---|---|---|"]
+        for s in rows + text_rows:
+            rank = scores.index(s) + 1
+            out.append(f"| {rank} | {_label(s)} | {_pct(s.share)} [{_pct(s.ci[0])}, "
+                       f"{_pct(s.ci[1])}] | {_num(s.median)} | {_num(s.distance)} |")
+        out.append("")
+    out += ["## Conclusion", "", *[line + "\n" for line in conclusion(results, hold)]]
+    return "\n".join(out).rstrip() + "\n"
+
+
+def load_results(store_path, study=STUDY_NAME, seeds: range | None = None):
+    """A forensics study (default: the shipped one) and its scores: ``(spec, scores, runs)``.
+
+    ``scores`` is :func:`evaluate`'s ``{mark key: [Score, ...]}``; ``runs`` the number of
+    stored runs read.
+    """
+    from cartpos.study.results import load_cells
+    from cartpos.study.spec import Study, load_study
+    from cartpos.study.store import open_reader
+
+    spec = study if isinstance(study, Study) else load_study(study, seeds)
+    reader = open_reader(store_path)
+    try:
+        cells = load_cells(spec, reader, ("sample1_lengths", "sample1_exits"))
+    finally:
+        reader.close()
+    n = sum(len(r) for r in cells.values())
+    return spec, evaluate(spec, cells), n
