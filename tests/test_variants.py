@@ -269,3 +269,15 @@ def test_mixed_variant_batch_with_eval_carts():
                      reward=rollout_reward(c))
         assert np.array_equal(b.eval_rollout(i, 0).positions, ev.positions)
         assert np.array_equal(b.eval_rollout(i, 0).rewards, ev.rewards)
+
+
+def test_study_keys_and_description_of_variants():
+    from cartpos.study.spec import describe_config, study_from_dict
+
+    spec = study_from_dict({"name": "v", "seeds": "0:2", "grid": {
+        "ties": ["first", "random"], "q_init": [0.0, 1.0], "state": ["exact", "round:1"]}})
+    assert len(spec.cells) == 8
+    c = spec.cells[-1].config
+    assert (c.ties, c.q_init, c.state) == ("random", 1.0, "round:1")
+    assert describe_config(c) == "state=round:1, ties=random, q_init=1"
+    assert spec.cells[0].config_id == TrainConfig().record_id()

@@ -481,7 +481,7 @@ def describe_config(config: TrainConfig) -> str:
     default = TrainConfig().to_dict()
     parts = []
     for k, v in config.to_dict().items():
-        if k == "seed" or v == default[k]:
+        if k == "seed" or (k in default and v == default[k]):
             continue
         if isinstance(v, float) and math.isfinite(v):
             parts.append(f"{k}={v:g}")
