@@ -206,6 +206,8 @@ class Mark:
     holds: Callable
     quantity: Callable
     at_least: bool = False
+    part: tuple[str, Callable] | None = None
+    """A weaker statement shown beside it: ``(label, holds)`` (for a cycle: any start)."""
 
 
 def _about(values, target: float, tol: float) -> np.ndarray:
@@ -230,8 +232,12 @@ def _cycle(run: str) -> Mark:
     def quantity(p, m):  # the steady cycle's distance to the published one (m; none: inf)
         return np.array([_set_distance(x["steady_positions"], cyc) for x in m])
 
+    def cycle_only(p, m):
+        return np.array([same_set(x["steady_positions"], cyc) for x in m], dtype=bool)
+
     return Mark(f"{run}-cycle", run, f"{run}: steady cycle {{{', '.join(f'{c:g}' for c in cyc)}}}"
-                f" from step {start:g}", 0.0, "m", holds, quantity)
+                f" from step {start:g}", 0.0, "m", holds, quantity,
+                part=("the cycle, from any step", cycle_only))
 
 
 def _set_distance(values, expected) -> float:
@@ -257,7 +263,8 @@ def _r3_at_r() -> Mark:
         return np.where(at_r(m) & (p["has_steady"] > 0), p["steady_start"], 50.0)
 
     return Mark("R3-at-r", "R3", f"R3: at r from step {start:g} and staying", start, "steps",
-                holds, quantity)
+                holds, quantity, part=("at r, from any step", lambda p, m: at_r(m)
+                                        & (p["has_steady"] > 0)))
 
 
 def _exits(run: str) -> Mark:
@@ -289,7 +296,12 @@ CLAIM_MARKS: dict[int, tuple[str, ...]] = {
     6: ("R1-cycle", "R1-total"), 7: ("R2-trained", "R2-total"), 8: ("R2-cycle",),
     9: ("R3-trained", "R3-total"), 10: ("R3-at-r",),
 }
-"""The claims of :mod:`cartpos.report.claims` about the published agents, and their marks."""
+"""The claims of :mod:`cartpos.report.claims` about the published agents, and their marks.
+
+The totals are the validation trajectory's (the paper's "total reward in this trajectory");
+for claims 4, 7 and 9, which speak of the average reward at the end of training, they stand
+for it (under ``paper-code`` the two agree once the agent is greedy).
+"""
 
 
 @dataclass
@@ -303,6 +315,7 @@ class Score:
     median: float
     distance: float
     n: int
+    part: float = math.nan
 
 
 def score(mark: Mark, per_seed: dict, metrics: list[dict], variant: str, integ: str,
@@ -318,7 +331,10 @@ def score(mark: Mark, per_seed: dict, metrics: list[dict], variant: str, integ: 
         dist = max(0.0, mark.published - med) if math.isfinite(med) else math.inf
     else:
         dist = abs(med - mark.published) if not math.isnan(med) else math.inf
-    return Score(variant, integ, share, ci, med, dist, int(ok.size))
+    part = math.nan
+    if mark.part is not None:
+        part = fraction_holding(np.asarray(mark.part[1](per_seed, metrics), dtype=bool))
+    return Score(variant, integ, share, ci, med, dist, int(ok.size), part)
 
 
 def evaluate(spec, cells) -> dict[str, list[Score]]:
@@ -448,7 +464,7 @@ def claim_lines(results: dict[str, list[Score]], partly: float) -> dict[int, str
         else:
             out[cid] = (f"Best-matching implementation variant ([forensics](forensics.md)): none "
                         f"of the declared search reproduces it on {_pct(partly)} of the seeds "
-                        f"(best: {_pct(share)}).")
+                        f"(best: {100 * share:.1f}%).")
     return out
 
 
@@ -480,6 +496,17 @@ def conclusion(results: dict[str, list[Score]], hold: float) -> list[str]:
                  f"({len(some)} of {n_marks}): " + ("; ".join(some) or "none") + ".")
     lines.append(f"Marks that no seed of any variant reproduces ({len(never)} of {n_marks}): "
                  + ("; ".join(never) or "none") + ".")
+    partial = []
+    for mark in MARKS:
+        sc = results.get(mark.key) or []
+        if mark.part is None or not sc:
+            continue
+        best = max(sc, key=lambda x: (x.part, -x.distance))
+        partial.append(f"{mark.part[0]} ({mark.text}): {_pct(best.part)} of the seeds of "
+                       f"{_label(best)}")
+    if partial:
+        lines.append("The weaker statements, without the published step: " + "; ".join(partial)
+                     + ".")
     if top < n_marks:
         lines.append(
             "So no single detail the text leaves open, and no pair of them, turns the "
@@ -531,14 +558,31 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
         rows = scores[:top]
         text_rows = [s for s in scores if s.variant == TEXT and s not in rows]
         unit = f" ({mark.unit})" if mark.unit else ""
+        extra = f" seeds: {mark.part[0]} |" if mark.part else ""
         out += [f"| rank | variant | seeds reproducing | median{unit} | distance to "
-                f"{'> ' if mark.at_least else ''}{mark.published:g} |", "|---|---|---|---|---|"]
+                f"{'> ' if mark.at_least else ''}{mark.published:g} |{extra}",
+                "|---|---|---|---|---|" + ("---|" if mark.part else "")]
         for s in rows + text_rows:
             rank = scores.index(s) + 1
+            tail = f" {_pct(s.part)} |" if mark.part else ""
             out.append(f"| {rank} | {_label(s)} | {_pct(s.share)} [{_pct(s.ci[0])}, "
-                       f"{_pct(s.ci[1])}] | {_num(s.median)} | {_num(s.distance)} |")
+                       f"{_pct(s.ci[1])}] | {_num(s.median)} | {_num(s.distance)} |{tail}")
+        if mark.part:
+            best = max(scores, key=lambda s: (s.part, -s.distance))
+            out += ["", f"Most often {mark.part[0]}: {_label(best)}, {_pct(best.part)} of its "
+                    "seeds."]
         out.append("")
-    out += ["## Conclusion", "", *[line + "\n" for line in conclusion(results, hold)]]
+    table = per_variant(results)
+    counts = sorted(((sum(sc.share >= hold for sc in marks.values()), v, i)
+                     for (v, i), marks in table.items()), key=lambda c: (-c[0], c[1], c[2]))
+    out += ["## Variants by marks reproduced", "",
+            f"The variants that reproduce the most marks, each on at least {_pct(hold)} of its "
+            "seeds:", "", "| variant | marks reproduced | which |", "|---|---|---|"]
+    for n, v, i in counts[:top * 2]:
+        which = [m.key for m in MARKS if table[(v, i)].get(m.key) is not None
+                 and table[(v, i)][m.key].share >= hold]
+        out.append(f"| {v} (`{i}`) | {n} of {len(MARKS)} | {', '.join(which) or '–'} |")
+    out += ["", "## Conclusion", "", *[line + "\n" for line in conclusion(results, hold)]]
     return "\n".join(out).rstrip() + "\n"
 
 
