@@ -300,7 +300,7 @@ CLAIM_MARKS: dict[int, tuple[str, ...]] = {
 
 The totals are the validation trajectory's (the paper's "total reward in this trajectory");
 for claims 4, 7 and 9, which speak of the average reward at the end of training, they stand
-for it (under ``paper-code`` the two agree once the agent is greedy).
+for it.
 """
 
 
