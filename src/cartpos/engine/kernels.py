@@ -365,9 +365,13 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
     ``left`` reward of the state left; ``leave_boot`` bootstrap after leaving; ``cut_term``
     no bootstrap on the cut last step; ``clock`` 1-2 index the draws by the slot
     ``rnd * steps + k``; ``before`` bounds checked before the reward; ``q0`` initial Q-value.
+    With every switch at 0 the rounds run a loop without them (``plain``), so the paper's
+    configs pay nothing for the switches (measured: ``benchmarks/bench_variants.py``).
     """
     cap = min(rarg.size, q.size // na)
     hcap = ht.size // 2
+    plain = (ties == 0 and left == 0 and leave_boot == 0 and cut_term == 0 and clock == 0
+             and before == 0 and q0 == 0.0)
     while rnd < n_rounds and ns + steps + 1 <= cap and 2 * (ns + steps + 1) <= hcap:
         slot = keep_slot[rnd // rounds]
         rr = rnd % rounds
@@ -383,86 +387,150 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
             kvel[i, slot, rr, 0] = v
         total = 0.0
         k = 0
-        while k < steps:
-            base = s * na
-            a = -1
-            j = t if clock == 0 else rnd * steps + k
-            if j < n_eps:
-                a = acts[off + j]
-            if a < 0:
-                a = rarg[s] if ties == 0 else tie_pick(q, base, na, ties, tkey, t)
-            V = vrow[a]
-            xb = x
-            vb = v
-            x, v = advance(code, x, v, V, dt, alpha, beta, xv, xV, vv, vV)
-            if not (math.isfinite(x) and math.isfinite(v)):
-                record_error(errs, errv, i, STATE, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
-                return rnd, t, ns
-            out = x < x_min or x > x_max
-            if out and before:  # checked before the reward: no reward, no update
+        if plain:  # the paper's text: the loop as it was before the switches
+            while k < steps:
+                base = s * na
+                a = -1
+                if t < n_eps:
+                    a = acts[off + t]
+                if a < 0:
+                    a = rarg[s]
+                V = vrow[a]
+                xb = x
+                vb = v
+                x, v = advance(code, x, v, V, dt, alpha, beta, xv, xV, vv, vV)
+                if not (math.isfinite(x) and math.isfinite(v)):
+                    record_error(errs, errv, i, STATE, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
+                    return rnd, t, ns
+                if progs is None:
+                    rt = score(rcode, ufn, xb, vb, V, x, v, target, dt)
+                else:
+                    rt = run_body(progs[i], regs, xb, vb, V, x, v)
+                if not math.isfinite(rt):
+                    record_error(errs, errv, i, REWARD, TRAINING, rnd, k + 1, xb, vb, V, x, v, rt)
+                    return rnd, t, ns
+                total += rt
+                if not math.isfinite(total):
+                    record_error(errs, errv, i, TOTAL, TRAINING, rnd, k + 1, xb, vb, V, x, v,
+                                 total)
+                    return rnd, t, ns
+                qsa = q[base + a]
+                if x < x_min or x > x_max:
+                    new = qsa + lr * (rt - qsa)
+                    s2 = -1
+                else:
+                    k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
+                    if k1 == _KEY_OVERFLOW or k2 == _KEY_OVERFLOW:
+                        record_error(errs, errv, i, KEY, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
+                        return rnd, t, ns
+                    s2, ns = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+                    new = qsa + lr * (rt + gamma * rmax[s2] - qsa)
+                if not math.isfinite(new):
+                    record_error(errs, errv, i, QVALUE, TRAINING, rnd, k + 1, xb, vb, V, x, v, new)
+                    return rnd, t, ns
+                q[base + a] = new
+                m = rmax[s]
+                g = rarg[s]
+                if new > m:
+                    rmax[s] = new
+                    rarg[s] = a
+                elif a == g:
+                    if new < m:
+                        g = row_argmax(q, base, na)
+                        rarg[s] = g
+                        rmax[s] = q[base + g]
+                elif new == m and a < g:
+                    rarg[s] = a
                 t += 1
                 k += 1
                 if slot >= 0:
                     kpos[i, slot, rr, k] = x
                     kvel[i, slot, rr, k] = v
                     kvlt[i, slot, rr, k - 1] = V
-                break
-            xr = xb if left else x
-            vr = vb if left else v
-            if progs is None:
-                rt = score(rcode, ufn, xb, vb, V, xr, vr, target, dt)
-            else:
-                rt = run_body(progs[i], regs, xb, vb, V, xr, vr)
-            if not math.isfinite(rt):
-                record_error(errs, errv, i, REWARD, TRAINING, rnd, k + 1, xb, vb, V, x, v, rt)
-                return rnd, t, ns
-            total += rt
-            if not math.isfinite(total):
-                record_error(errs, errv, i, TOTAL, TRAINING, rnd, k + 1, xb, vb, V, x, v,
-                             total)
-                return rnd, t, ns
-            qsa = q[base + a]
-            s2 = -1
-            if out and not leave_boot:
-                new = qsa + lr * (rt - qsa)
-            else:
-                k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
-                if k1 == _KEY_OVERFLOW or k2 == _KEY_OVERFLOW:
-                    record_error(errs, errv, i, KEY, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
+                if s2 < 0:
+                    break
+                s = s2
+        else:
+            while k < steps:
+                base = s * na
+                a = -1
+                j = t if clock == 0 else rnd * steps + k
+                if j < n_eps:
+                    a = acts[off + j]
+                if a < 0:
+                    a = rarg[s] if ties == 0 else tie_pick(q, base, na, ties, tkey, t)
+                V = vrow[a]
+                xb = x
+                vb = v
+                x, v = advance(code, x, v, V, dt, alpha, beta, xv, xV, vv, vV)
+                if not (math.isfinite(x) and math.isfinite(v)):
+                    record_error(errs, errv, i, STATE, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
                     return rnd, t, ns
-                s2, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
-                if ns1 != ns and q0 != 0.0:
-                    fill_row(q, rmax, s2, na, q0)
-                ns = ns1
-                if cut_term and not out and k + 1 == steps:
+                out = x < x_min or x > x_max
+                if out and before:  # checked before the reward: no reward, no update
+                    t += 1
+                    k += 1
+                    if slot >= 0:
+                        kpos[i, slot, rr, k] = x
+                        kvel[i, slot, rr, k] = v
+                        kvlt[i, slot, rr, k - 1] = V
+                    break
+                xr = xb if left else x
+                vr = vb if left else v
+                if progs is None:
+                    rt = score(rcode, ufn, xb, vb, V, xr, vr, target, dt)
+                else:
+                    rt = run_body(progs[i], regs, xb, vb, V, xr, vr)
+                if not math.isfinite(rt):
+                    record_error(errs, errv, i, REWARD, TRAINING, rnd, k + 1, xb, vb, V, x, v, rt)
+                    return rnd, t, ns
+                total += rt
+                if not math.isfinite(total):
+                    record_error(errs, errv, i, TOTAL, TRAINING, rnd, k + 1, xb, vb, V, x, v,
+                                 total)
+                    return rnd, t, ns
+                qsa = q[base + a]
+                s2 = -1
+                if out and not leave_boot:
                     new = qsa + lr * (rt - qsa)
                 else:
-                    new = qsa + lr * (rt + gamma * rmax[s2] - qsa)
-            if not math.isfinite(new):
-                record_error(errs, errv, i, QVALUE, TRAINING, rnd, k + 1, xb, vb, V, x, v, new)
-                return rnd, t, ns
-            q[base + a] = new
-            m = rmax[s]
-            g = rarg[s]
-            if new > m:
-                rmax[s] = new
-                rarg[s] = a
-            elif a == g:
-                if new < m:
-                    g = row_argmax(q, base, na)
-                    rarg[s] = g
-                    rmax[s] = q[base + g]
-            elif new == m and a < g:
-                rarg[s] = a
-            t += 1
-            k += 1
-            if slot >= 0:
-                kpos[i, slot, rr, k] = x
-                kvel[i, slot, rr, k] = v
-                kvlt[i, slot, rr, k - 1] = V
-            if out:
-                break
-            s = s2
+                    k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
+                    if k1 == _KEY_OVERFLOW or k2 == _KEY_OVERFLOW:
+                        record_error(errs, errv, i, KEY, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
+                        return rnd, t, ns
+                    s2, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+                    if ns1 != ns and q0 != 0.0:
+                        fill_row(q, rmax, s2, na, q0)
+                    ns = ns1
+                    if cut_term and not out and k + 1 == steps:
+                        new = qsa + lr * (rt - qsa)
+                    else:
+                        new = qsa + lr * (rt + gamma * rmax[s2] - qsa)
+                if not math.isfinite(new):
+                    record_error(errs, errv, i, QVALUE, TRAINING, rnd, k + 1, xb, vb, V, x, v, new)
+                    return rnd, t, ns
+                q[base + a] = new
+                m = rmax[s]
+                g = rarg[s]
+                if new > m:
+                    rmax[s] = new
+                    rarg[s] = a
+                elif a == g:
+                    if new < m:
+                        g = row_argmax(q, base, na)
+                        rarg[s] = g
+                        rmax[s] = q[base + g]
+                elif new == m and a < g:
+                    rarg[s] = a
+                t += 1
+                k += 1
+                if slot >= 0:
+                    kpos[i, slot, rr, k] = x
+                    kvel[i, slot, rr, k] = v
+                    kvlt[i, slot, rr, k - 1] = V
+                if out:
+                    break
+                s = s2
         totals[i, rnd] = total
         lengths[i, rnd] = k
         rnd += 1
