@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from cartpos.config import VARIANT_DEFAULTS
 from cartpos.errors import ConfigError
 from cartpos.io import write_bytes, write_csv
 from cartpos.study.measure import LIST_METRICS
@@ -46,7 +47,7 @@ def runs_frame(study: Study, store_path: Path | str) -> pd.DataFrame:
     config_cols = [f for f in FIELD_TYPES]
     for runs in cells.values():
         cell = runs.cell
-        cfg = cell.config.to_dict()
+        cfg = {**VARIANT_DEFAULTS, **cell.config.to_dict()}  # the record omits defaults
         cfg["voltages"] = ",".join(f"{v:g}" for v in cfg["voltages"])
         base = {"study": study.name, "arm": cell.arm, "stratum": cell.stratum,
                 "config_id": cell.config_id}
