@@ -144,6 +144,9 @@ def test_generation_without_deep_keeps_the_deep_section(generated):
     fresh = (root / "docs" / "beyond.md").read_text(encoding="utf-8")
     assert deep in committed
     assert committed[committed.index(deep):] == fresh[fresh.index(deep):]
+    # and the claims page keeps the forensics study's line under each claim
+    kept = gen.kept_variant_lines(ROOT / "docs" / "claims.md")
+    assert kept and gen.kept_variant_lines(root / "docs" / "claims.md") == kept
 
 
 @pytest.mark.slow

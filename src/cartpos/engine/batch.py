@@ -34,6 +34,8 @@ from cartpos.engine.pack import (
     pack,
     pack_potentials,
     reward_plan,
+    variant_args,
+    variant_key,
 )
 from cartpos.engine.reference import reference_outputs
 from cartpos.engine.user import fallback_note
@@ -208,14 +210,15 @@ def _groups(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
     for i, c in enumerate(configs):
         plan = plans[c.reward]
         if plan.code < K.REWARD_PROGRAM and plan.code != REFERENCE:
-            key: object = None
+            kind: object = None
         elif plan.code == K.REWARD_PROGRAM:
-            key = K.REWARD_PROGRAM
+            kind = K.REWARD_PROGRAM
         else:
-            key = c.reward
-        key = (key, bool(c.potential))  # shaped and unshaped runs in chunks of their own
+            kind = c.reward
+        # shaped and unshaped runs, and each set of variant switches, in chunks of their own
+        key = (kind, bool(c.potential), variant_key(c))
         order.setdefault(key, []).append(i)
-        plan_of[key] = plan if isinstance(key[0], str) else None
+        plan_of[key] = plan if isinstance(kind, str) else None
     out = []
     for key, idx in order.items():
         arr = np.asarray(idx, dtype=np.int64)
@@ -420,7 +423,7 @@ def _kernel_chunk(chunk: list[TrainConfig], plans: dict[str, RewardPlan],
     with numba.parallel_chunksize(1):
         K.batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps,
                        keep_slot, *part.kernel_args(ev), q_out, k_out, min(n_threads, m),
-                       pprogs, pimages)
+                       pprogs, pimages, *variant_args(chunk))
     tables: list = [None] * m
     if return_q:
         for j in range(m):
@@ -449,7 +452,8 @@ def _single(config: TrainConfig):
     keep_slot = np.arange(S, dtype=np.int64)
     ufn = K.no_function if plan.ufn is None else plan.ufn
     q, keys = K.single_kernel(ip, fp, volts, acts, progs, images, ufn, S, R, T, keep_slot,
-                              *part.kernel_args(ev), *pack_potentials([config]))
+                              *part.kernel_args(ev), *pack_potentials([config]),
+                              *variant_args([config]))
     if part.errs[0, 0] != 0:
         raise kernel_error(config, part.errs[0], part.errv[0], None)
     return part, q, keys

@@ -30,6 +30,7 @@ from cartpos.engine.pack import (
     pack_potentials,
     reward_plan,
     schedule,
+    variant_args,
 )
 from cartpos.io import write_text
 
@@ -104,9 +105,10 @@ def kernel_signatures(programs: bool = False,
     head = (ip, fp, volts, acts, progs, images, K.no_function, 1, 1, 1,
             np.zeros(1, np.int64))
     shaping = pack_potentials([c])
+    variants = variant_args([c])
     batch = (*head, *out.kernel_args(ev), np.zeros((1, 0, 1)), np.zeros((1, 0, 2), np.int64),
-             1, *shaping)
-    single = (*head, *out.kernel_args(ev), *shaping)
+             1, *shaping, *variants)
+    single = (*head, *out.kernel_args(ev), *shaping, *variants)
     u = np.zeros(1)
     fold = (u, schedule(c), np.zeros(1, np.int32))
     typeof = numba.typeof
