@@ -48,9 +48,9 @@ at ``t`` (``u[t] <= eps[t]``), else -1 (greedy).
 programs.
 ``pprogs`` and ``pimages`` (after ``errv``, before the variant switches): the same for the
 runs' shaping potentials (:mod:`cartpos.rewards.potential`); ``pprogs`` is None for a chunk
-of unshaped runs, and numba prunes the shaping from that specialisation. With one, the Q-update learns from
-:func:`~cartpos.rewards.potential.shaped_reward` (``Phi = 0`` off the track) while the totals
-keep the base reward.
+of unshaped runs, and numba prunes the shaping from that specialisation. With one, the
+Q-update learns from :func:`~cartpos.rewards.potential.shaped_reward` (``Phi = 0`` off the
+track) while the totals keep the base reward.
 """
 
 from __future__ import annotations
