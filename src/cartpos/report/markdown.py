@@ -47,8 +47,19 @@ def _names(items: list[str]) -> str:
     return ", ".join(items[:-1]) + " and " + items[-1]
 
 
-def _cell(m: dict) -> str:
-    return f"{med_ci(m)} · {pct(m['fraction_holding'])} · **{m['verdict']}**"
+CELL_UNITS = {"steps": "steps", "samples": "samples", "m": "m", "s": "s", "m/s": "m/s",
+              "criteria": "of 3 criteria"}
+"""The unit a claims-table cell names after its number, by the claim's ``quantity``."""
+
+
+def _with_unit(text: str, quantity: str | None) -> str:
+    unit = CELL_UNITS.get(quantity or "")
+    return f"{text} {unit}" if unit and text != "–" else text
+
+
+def _cell(m: dict, quantity: str | None = None) -> str:
+    return (f"{_with_unit(med_ci(m), quantity)} · {pct(m['fraction_holding'])} · "
+            f"**{m['verdict']}**")
 
 
 # ----------------------------------------------------------------------------- sections
@@ -130,8 +141,11 @@ def claims_section(study: Study, items: list[dict]) -> list[str]:
              "Each cell: median [95% interval] · fraction of seeds holding · verdict.", ""]
     rows = []
     for it in items:
-        rows.append([str(it["id"]), it["section"], it["text"], fmt(it["paper"])]
-                    + [_cell(it["measured"][i]) for i in integs])
+        paper = fmt(it["paper"])
+        if isinstance(it["paper"], int | float):
+            paper = _with_unit(paper, it["quantity"])
+        rows.append([str(it["id"]), it["section"], it["text"], paper]
+                    + [_cell(it["measured"][i], it["quantity"]) for i in integs])
     lines += _table(["#", "§", "claim", "paper", *[f"`{i}`" for i in integs]], rows)
     lines += ["", "### Claim details", "",
               "Each quantity: median [95% interval] (fraction of seeds on which its statement "
