@@ -16,12 +16,6 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "cartpos"
 
 ALLOWED: dict[tuple[str, str], str] = {
     # Next step (each needs a module moved, and no module may be renamed this session):
-    ("cartpos.config", "cartpos.agents.keying"):
-        "move keying (state keys, observations) below config, beside dynamics",
-    ("cartpos.config", "cartpos.agents.schedules"):
-        "move the epsilon schedules below config, beside keying",
-    ("cartpos.env", "cartpos.agents.keying"):
-        "the env's observation names come from keying: the same move",
     ("cartpos.agents.deep.cli", "cartpos.cli.common"):
         "move the deep agents' command (agents/deep/cli.py) into cartpos.cli",
     ("cartpos.agents.deep.cli", "cartpos.cli.words"):

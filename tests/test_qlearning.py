@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from cartpos.agents.keying import float_bits, parse_keying
 from cartpos.agents.qlearning import draw_exploration, exploration_arrays, train_reference
 from cartpos.config import TrainConfig, voltage_grid
 from cartpos.errors import ConfigError, UnstableStepError
+from cartpos.keying import float_bits, parse_keying
 
 SMALL = dict(samples=4, rounds=5, steps=20, n_train=300)
 

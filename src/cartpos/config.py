@@ -10,13 +10,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cartpos.agents.keying import Keying, parse_keying
-from cartpos.agents.schedules import SCHEDULES
 from cartpos.dynamics import DEFAULT_INTEGRATOR, INTEGRATORS, CartFields, check_stable
 from cartpos.errors import CartposError, ConfigError, ParameterError, check_choice
+from cartpos.keying import Keying, parse_keying
 from cartpos.resources import check_memory
 from cartpos.rewards import canonical_reward
 from cartpos.rewards.potential import canonical_potential
+from cartpos.schedules import SCHEDULES
 from cartpos.validate import Record, as_float, as_int, as_voltages
 
 VOLTAGE_BYTES = 100
@@ -113,7 +113,7 @@ class TrainConfig(CartFields, Record):
     eps_min : float
         Floor of the exponential schedule.
     state : str
-        State keying: ``exact`` or ``bins:W[,WV]`` (see :mod:`cartpos.agents.keying`).
+        State keying: ``exact`` or ``bins:W[,WV]`` (see :mod:`cartpos.keying`).
     observation : str
         ``position`` (the paper's) or ``position-velocity``.
     voltages : tuple of float

@@ -20,7 +20,6 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import logger, spaces
 
-from cartpos.agents.keying import OBSERVATIONS
 from cartpos.config import voltage_grid
 from cartpos.dynamics import (
     DEFAULT_INTEGRATOR,
@@ -31,6 +30,7 @@ from cartpos.dynamics import (
     integrator_code,
 )
 from cartpos.errors import ConfigError, ParameterError, check_choice
+from cartpos.keying import OBSERVATIONS
 from cartpos.rewards import TransitionFn, transition_reward
 from cartpos.rewards.potential import canonical_potential
 from cartpos.validate import as_float, as_voltages

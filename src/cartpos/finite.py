@@ -7,7 +7,7 @@ Training, the greedy rollout and every rollout stop at the first transition wher
   total), or the round's total reward overflows (:data:`TOTAL`);
 * the Q-value update is not finite (:data:`QVALUE`; rewards too large for the discount);
 * a state key to be stored lies beyond +-2^62 (:data:`KEY`; velocity bins too narrow for the
-  velocities met: :mod:`cartpos.agents.keying`).
+  velocities met: :mod:`cartpos.keying`).
 
 The reference loop raises the error where it happens; the compiled engine records the kind,
 the phase (:data:`TRAINING`, :data:`GREEDY`, ``EVAL + j`` for eval cart ``j``), the round,

@@ -33,8 +33,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cartpos.agents.keying import Keying, key_in_range
-from cartpos.agents.schedules import epsilon_schedule
 from cartpos.config import TrainConfig
 from cartpos.dynamics import advance, integrator_code
 from cartpos.errors import RewardError
@@ -50,9 +48,11 @@ from cartpos.finite import (
     training_where,
     transition_error,
 )
+from cartpos.keying import Keying, key_in_range
 from cartpos.rewards import transition_reward, trial_call
 from cartpos.rewards.potential import potential_function, shaped_reward
 from cartpos.rollout import rollout
+from cartpos.schedules import epsilon_schedule
 from cartpos.trajectory import Rollout
 
 __all__ = ["GreedyPolicy", "Rollout", "TrainResult", "draw_exploration", "exploration_arrays",
@@ -121,7 +121,7 @@ class TrainResult:
         The final Q-table, shape ``(n_states, n_actions)``, rows in order of first visit.
     keys : numpy.ndarray
         ``int64`` key pairs of the rows, shape ``(n_states, 2)`` (see
-        :mod:`cartpos.agents.keying`).
+        :mod:`cartpos.keying`).
     greedy : Rollout
         The validation rollout: epsilon 0, no learning, from rest at ``x0``.
     total_steps : int

@@ -23,8 +23,7 @@ from llvmlite import ir
 from numba.core import types as nbtypes
 from numba.extending import intrinsic
 
-from cartpos import dynamics, finite, rewards
-from cartpos.agents import keying
+from cartpos import dynamics, finite, keying, rewards
 from cartpos.rewards import builtin, libm, potential, program
 
 _JITTED: dict[tuple[int, bool], tuple[types.FunctionType, object]] = {}

@@ -60,7 +60,6 @@ import numpy as np
 from numba import cfunc, njit, prange
 from numba.core import types as nbtypes
 
-from cartpos.agents.keying import KEY_LIMIT, KEY_OVERFLOW
 from cartpos.engine.jitted import (
     advance,
     float_bits,
@@ -81,6 +80,7 @@ from cartpos.finite import (
     TOTAL,
     TRAINING,
 )
+from cartpos.keying import KEY_LIMIT, KEY_OVERFLOW
 
 # columns of the int parameter rows
 IP_INTEGRATOR, IP_REWARD, IP_KEYING, IP_USE_V, IP_N_ACTIONS, IP_N_EPS, IP_OFFSET = range(7)
@@ -119,7 +119,7 @@ def no_function(x, v, V, x_next, v_next, r, dt):
 
 @njit(cache=True, inline='always')
 def state_key(kcode, use_v, x, v, x_min, width, vwidth):
-    """Key pair of ``(x, v)``: :func:`cartpos.agents.keying.state_key`, compiled."""
+    """Key pair of ``(x, v)``: :func:`cartpos.keying.state_key`, compiled."""
     if kcode == 0:
         k1 = float_bits(x + 0.0)
         k2 = float_bits(v + 0.0) if use_v else np.int64(0)

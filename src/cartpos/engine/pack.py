@@ -21,13 +21,13 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from cartpos.agents.qlearning import draw_exploration, exploration_schedule
-from cartpos.agents.schedules import epsilon_schedule
 from cartpos.config import TrainConfig
 from cartpos.dynamics import CartParams, check_stable, integrator_code
 from cartpos.engine import kernels as K
 from cartpos.rewards import Program, reward_code, reward_kind, reward_program
 from cartpos.rewards.potential import potential_program
 from cartpos.rewards.program import HEADER, N_ARGS
+from cartpos.schedules import epsilon_schedule
 
 REFERENCE = -1
 """Reward code of a :class:`RewardPlan` that the compiled engine cannot run."""

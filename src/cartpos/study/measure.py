@@ -48,11 +48,11 @@ import math
 
 import numpy as np
 
-from cartpos.agents.schedules import epsilon_schedule
 from cartpos.config import TrainConfig
 from cartpos.engine.batch import BatchResult
 from cartpos.metrics import converged_after, rollout_metrics, trajectory_metrics
 from cartpos.rewards.potential import potential_function, shaped_reward
+from cartpos.schedules import epsilon_schedule
 from cartpos.study.store import ARRAYS, Row, encode
 
 BAND = 1.0

@@ -6,7 +6,6 @@ import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from cartpos.agents.keying import OBSERVATIONS
 from cartpos.config import voltage_grid
 from cartpos.dynamics import (
     CART_FIELDS,
@@ -16,6 +15,7 @@ from cartpos.dynamics import (
     check_stable,
 )
 from cartpos.errors import ConfigError, check_choice
+from cartpos.keying import OBSERVATIONS
 from cartpos.rewards import canonical_reward
 from cartpos.validate import Record, as_float, as_int, as_voltages
 
