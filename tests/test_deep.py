@@ -4,7 +4,7 @@ import sys
 import numpy as np
 import pytest
 
-from cartpos.agents.deep import (
+from cartpos.deep import (
     DeepConfig,
     ObservationScaler,
     deep_available,
@@ -95,7 +95,7 @@ def test_dqn_learns_the_easy_task():
 @pytest.mark.deep
 def test_sac_acts_on_a_continuous_voltage():
     pytest.importorskip("stable_baselines3")
-    from cartpos.agents.deep import train_sac
+    from cartpos.deep import train_sac
     from cartpos.robustness import robustness_map
 
     res = train_sac(DeepConfig(total_timesteps=300, learning_starts=100, seed=1,
@@ -128,7 +128,7 @@ def test_cli_deep_agent_json(capsys):
 
 
 def test_study_summary_from_rows():
-    from cartpos.agents.deep import study_markdown, summarize_study
+    from cartpos.deep import study_markdown, summarize_study
 
     rows = [{"algo": "dqn", "integrator": "euler", "observation": "position-velocity",
              "timesteps": 100, "total_reward": 7.0, "settle_step": s, "final_distance": 0.5,
@@ -143,7 +143,7 @@ def test_study_summary_from_rows():
 
 def test_vec_env_adapter_matches_single_envs():
     pytest.importorskip("stable_baselines3")
-    from cartpos.agents.deep import make_vec_env
+    from cartpos.deep import make_vec_env
 
     c = DeepConfig(n_envs=3, integrator="euler", observation="position-velocity", horizon=12)
     venv = make_vec_env(c)
@@ -179,7 +179,7 @@ def test_training_on_the_vector_env_equals_sb3_on_the_single_env():
     import stable_baselines3 as sb3
     import torch
 
-    from cartpos.agents.deep import build_model
+    from cartpos.deep import build_model
 
     c = DeepConfig(total_timesteps=700, learning_starts=200, seed=3, integrator="euler",
                    observation="position-velocity")
@@ -201,7 +201,7 @@ def test_training_on_the_vector_env_equals_sb3_on_the_single_env():
 @pytest.mark.deep
 def test_ppo_learns_the_easy_task_on_several_envs():
     pytest.importorskip("stable_baselines3")
-    from cartpos.agents.deep import train_ppo
+    from cartpos.deep import train_ppo
 
     c = DeepConfig.for_algo("ppo", total_timesteps=4096, n_envs=8, n_steps=64,
                             learning_rate=1e-3, seed=0, integrator="paper-code")

@@ -17,7 +17,7 @@ from cartpos.wrappers import ScaleObservation
 
 pytest.importorskip("stable_baselines3")
 
-from cartpos.agents.deep.vecenv import CartposVecEnv
+from cartpos.deep.vecenv import CartposVecEnv
 
 
 def _run_against_singles(venv, singles, steps=70, seed=0):
@@ -96,12 +96,12 @@ def test_sb3_trains_on_the_adapter_from_arguments():
 
 def test_deep_modules_import_without_a_circle():
     # vecenv no longer imports envs (which imports vecenv lazily): each imports alone
-    for first in ("cartpos.agents.deep.vecenv", "cartpos.agents.deep.envs",
-                  "cartpos.agents.deep.scaling"):
+    for first in ("cartpos.deep.vecenv", "cartpos.deep.envs",
+                  "cartpos.deep.scaling"):
         out = subprocess.run([sys.executable, "-c", f"import {first}"], capture_output=True,
                              text=True, timeout=120)
         assert out.returncode == 0, out.stderr
-    tree = ast.parse(open(sys.modules["cartpos.agents.deep.vecenv"].__file__).read())
+    tree = ast.parse(open(sys.modules["cartpos.deep.vecenv"].__file__).read())
     imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
-    assert "cartpos.agents.deep.scaling" in imported
-    assert "cartpos.agents.deep.envs" not in imported
+    assert "cartpos.deep.scaling" in imported
+    assert "cartpos.deep.envs" not in imported

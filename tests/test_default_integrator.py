@@ -8,10 +8,10 @@ import sys
 
 import pytest
 
-from cartpos.agents.deep import DeepConfig
 from cartpos.cli.main import build_parser
 from cartpos.cli.words import integrator_label, physics_words
 from cartpos.config import TrainConfig
+from cartpos.deep import DeepConfig
 from cartpos.dynamics import DEFAULT_INTEGRATOR, CartParams
 from cartpos.env import CartPositionEnv, EnvSettings
 from cartpos.rollout import rollout

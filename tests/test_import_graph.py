@@ -16,10 +16,6 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "cartpos"
 
 ALLOWED: dict[tuple[str, str], str] = {
     # Next step (each needs a module moved, and no module may be renamed this session):
-    ("cartpos.agents.deep.cli", "cartpos.cli.common"):
-        "move the deep agents' command (agents/deep/cli.py) into cartpos.cli",
-    ("cartpos.agents.deep.cli", "cartpos.cli.words"):
-        "the same move",
     ("cartpos.study.report", "cartpos.report.fmt"):
         "the study's comparison report is an output: move study/report.py into the output "
         "layer (or its number formatting above study)",

@@ -46,7 +46,7 @@ DEEP_SETUPS: tuple[tuple[str, str, str, int], ...] = (
     ("td3", "euler", "position-velocity", 10_000),
 )
 """Deep runs of the section: (algo, integrator, observation, budget in env steps); each
-algorithm's other defaults from :data:`cartpos.agents.deep.ALGO_DEFAULTS`."""
+algorithm's other defaults from :data:`cartpos.deep.ALGO_DEFAULTS`."""
 
 DEEP_SEEDS = 10
 """Seeds per deep setup: every deep result of the report is a median over them, with a 95 %
@@ -151,8 +151,8 @@ def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams
     import contextlib
     import tempfile
 
-    from cartpos.agents.deep import DeepConfig
-    from cartpos.agents.deep.study import RESULT_KEYS
+    from cartpos.deep import DeepConfig
+    from cartpos.deep.study import RESULT_KEYS
     from cartpos.study.deep import deep_study
     from cartpos.study.runner import LocalBackend, run_study
     from cartpos.study.store import open_reader
@@ -185,11 +185,11 @@ def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams
 def summarize_deep(rows: list[dict], n_boot: int = 2000) -> list[dict]:
     """One row per deep setup: medians over seeds with 95 % bootstrap intervals.
 
-    Keys of :func:`cartpos.agents.deep.summarize_study`, plus ``agent`` and
+    Keys of :func:`cartpos.deep.summarize_study`, plus ``agent`` and
     ``share_settled_median`` / ``share_settled_ci_low`` / ``share_settled_ci_high`` (the
     share of the robustness grid on which the policy settles).
     """
-    from cartpos.agents.deep import summarize_study
+    from cartpos.deep import summarize_study
     from cartpos.stats import summarize
 
     out = []
@@ -280,7 +280,7 @@ def beyond_the_paper(
     if not integrators:
         raise ConfigError("beyond_the_paper needs at least one integrator")
     if deep is None:
-        from cartpos.agents.deep import deep_available
+        from cartpos.deep import deep_available
 
         deep = (not quick) and deep_available()
     deep = bool(deep) and not quick

@@ -57,7 +57,7 @@ class CartFields:
     """The cart's fields with the paper's defaults: the one place those defaults live.
 
     :class:`CartParams` validates them; the run configs (:class:`cartpos.config.TrainConfig`,
-    :class:`cartpos.agents.deep.DeepConfig`) inherit them flat, so their records stay plain,
+    :class:`cartpos.deep.DeepConfig`) inherit them flat, so their records stay plain,
     and build their cart with :attr:`cart`.
     """
 

@@ -10,7 +10,7 @@ feed them
 the distance to the target in track lengths and the step's travel in track lengths: within
 about ``[-1, 1]`` for every cart. The map is affine with positive scales, so the wrapped
 observation space is the image of the environment's (finite, tight bounds) and keeps its
-dtype. It is the map the deep agents use (:class:`cartpos.agents.deep.ObservationScaler`).
+dtype. It is the map the deep agents use (:class:`cartpos.deep.ObservationScaler`).
 
 Examples
 --------

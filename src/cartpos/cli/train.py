@@ -26,7 +26,6 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from cartpos.agents.deep.cli import add_deep_args
 from cartpos.cli.common import (
     add_agent_args,
     add_cart_args,
@@ -41,6 +40,7 @@ from cartpos.cli.common import (
     seed_option,
     seeds_option,
 )
+from cartpos.cli.deep import add_deep_args
 from cartpos.cli.words import (
     describe_rollout,
     physics_words,
@@ -107,7 +107,7 @@ def add_parser(sub) -> None:
     p.add_argument("--ray-address", default=None, metavar="ADDR",
                    help="with --backend ray: join the Ray cluster at ADDR (default: start "
                         "one on this machine)")
-    add_deep_args(p)  # --agent, --timesteps, --n-envs (cartpos.agents.deep.cli)
+    add_deep_args(p)  # --agent, --timesteps, --n-envs (cartpos.cli.deep)
     p.add_argument("--potential", default="", metavar="PHI",
                    help="shape the reward with the potential PHI, an expression of x, v and r "
                         "such as '-abs(x - r)': Q-learning learns from reward + gamma "
@@ -234,8 +234,8 @@ def check_args(args: argparse.Namespace) -> range | None:
 def run(args: argparse.Namespace) -> int:
     """Run ``cartpos train``: check every argument, then train and report or save."""
     seeds = check_args(args)
-    if getattr(args, "agent", "tabular") != "tabular":  # deep agents: cartpos.agents.deep
-        from cartpos.agents.deep import run_cli
+    if getattr(args, "agent", "tabular") != "tabular":  # deep agents: cartpos.deep
+        from cartpos.cli.deep import run_cli
 
         if args.potential:
             raise ConfigError("--potential shapes tabular Q-learning; the deep agents take a "

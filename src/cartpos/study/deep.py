@@ -1,13 +1,13 @@
 """Deep agents' seed studies: deep runs trained by the study runner into a store.
 
 A deep study is a :class:`~cartpos.study.spec.Study` whose cells hold a
-:class:`~cartpos.agents.deep.DeepConfig` (seed 0) instead of a tabular config
+:class:`~cartpos.deep.DeepConfig` (seed 0) instead of a tabular config
 (:func:`deep_study`). The runner plans its runs into chunks of kind ``"deep"``, which a
 backend executes with :func:`execute_deep_chunk` (locally in worker processes, or as Ray
 tasks) while the driver alone writes the store, one chunk per transaction: a killed deep study
 resumes, losing at most its chunks in flight.
 
-A deep row holds :func:`cartpos.agents.deep.study.result_row` of the run (and ``train_s``)
+A deep row holds :func:`cartpos.deep.study.result_row` of the run (and ``train_s``)
 as its metrics, the training returns as ``learning_curve``, the greedy rollout, and the greedy
 policy rolled on every eval cart (:func:`cartpos.rollout.rollout`, as
 :func:`cartpos.robustness.robustness_map` rolls it) with ``eval{j}_terminated``,
@@ -79,8 +79,8 @@ def _pad(a: np.ndarray, n: int) -> np.ndarray:
 
 def deep_row(record: dict, config_id: str, eval_carts) -> Row:
     """Train the deep run ``record`` (a ``DeepConfig.to_dict()``) and measure it into a row."""
-    from cartpos.agents.deep import DeepConfig, train_deep
-    from cartpos.agents.deep.study import result_row
+    from cartpos.deep import DeepConfig, train_deep
+    from cartpos.deep.study import result_row
 
     cfg = DeepConfig.from_dict(record)
     res = train_deep(cfg)

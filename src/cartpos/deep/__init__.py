@@ -13,17 +13,17 @@ as one native vector env (:mod:`cartpos.vector_env`) behind SB3's ``VecEnv`` API
 
 Modules
 -------
-:mod:`~cartpos.agents.deep.config`
+:mod:`~cartpos.deep.config`
     :class:`DeepConfig`, the algorithms and their defaults.
 :mod:`~.scaling`, :mod:`~.envs`, :mod:`~.vecenv`
     Observation scaling, the single training env, the SB3 adapter of the vector env (built
     from a config, a vector env or the env's arguments).
-:mod:`~cartpos.agents.deep.train`
+:mod:`~cartpos.deep.train`
     :func:`train_deep`, :class:`DeepResult`, :class:`DeepPolicy`, :func:`random_baseline`.
-:mod:`~cartpos.agents.deep.study`
+:mod:`~cartpos.deep.study`
     Runs over seeds and their summary with bootstrap intervals.
-:mod:`~cartpos.agents.deep.cli`
-    ``cartpos train --agent dqn|ppo|sac|td3``.
+:mod:`cartpos.cli.deep`
+    ``cartpos train --agent dqn|ppo|sac|td3`` (in the command layer).
 
 Optional dependency
 -------------------
@@ -40,17 +40,16 @@ the second core busy. DQN's default 20000 steps take 30-60 s, SAC's 10000 steps 
 the easy paper-code task (DQN, 5000 steps) 9-10 s.
 """
 
-from cartpos.agents.deep.cli import add_deep_args, deep_config_from_args, run_cli
-from cartpos.agents.deep.config import ALGO_DEFAULTS, ALGOS, DEFAULT_BUDGETS, DeepConfig
-from cartpos.agents.deep.envs import ObservationScaler, make_env, make_vec_env
-from cartpos.agents.deep.extra import INSTALL_HINT, deep_available, require_deep
-from cartpos.agents.deep.study import (
+from cartpos.deep.config import ALGO_DEFAULTS, ALGOS, DEFAULT_BUDGETS, DeepConfig
+from cartpos.deep.envs import ObservationScaler, make_env, make_vec_env
+from cartpos.deep.extra import INSTALL_HINT, deep_available, require_deep
+from cartpos.deep.study import (
     MIN_SEEDS,
     result_row,
     study_markdown,
     summarize_study,
 )
-from cartpos.agents.deep.train import (
+from cartpos.deep.train import (
     DeepPolicy,
     DeepResult,
     build_model,
@@ -71,16 +70,13 @@ __all__ = [
     "DeepPolicy",
     "DeepResult",
     "ObservationScaler",
-    "add_deep_args",
     "build_model",
     "deep_available",
-    "deep_config_from_args",
     "make_env",
     "make_vec_env",
     "random_baseline",
     "require_deep",
     "result_row",
-    "run_cli",
     "study_markdown",
     "summarize_study",
     "train_deep",

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from cartpos.agents.deep.config import ALGO_DEFAULTS, ALGOS, DeepConfig
-from cartpos.agents.deep.train import train_deep
+from cartpos.deep.config import ALGO_DEFAULTS, ALGOS, DeepConfig
+from cartpos.deep.train import train_deep
 from cartpos.dynamics import CART_FIELDS
 from cartpos.errors import ConfigError, check_choice
 

@@ -1,7 +1,7 @@
 """The deep agents' observation map, shared by the single and the vector training envs.
 
-Its own module so that :mod:`cartpos.agents.deep.envs` (which builds the SB3 adapter lazily)
-and :mod:`cartpos.agents.deep.vecenv` (the adapter) both import it without importing each
+Its own module so that :mod:`cartpos.deep.envs` (which builds the SB3 adapter lazily)
+and :mod:`cartpos.deep.vecenv` (the adapter) both import it without importing each
 other.
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from cartpos.agents.deep.config import DeepConfig
+from cartpos.deep.config import DeepConfig
 
 
 class ObservationScaler:

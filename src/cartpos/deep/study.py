@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from cartpos import criteria
-from cartpos.agents.deep.train import DeepResult
+from cartpos.deep.train import DeepResult
 
 MIN_SEEDS = 10
 """Seeds a deep result of the report is given over, at least."""

@@ -3,9 +3,9 @@
 :func:`make_env` is one :class:`cartpos.env.CartPositionEnv` with scaled observations that
 records its episodes; :func:`make_vec_env` is ``n_envs`` carts as one native vector env
 (:class:`cartpos.vector_env.CartPositionVectorEnv`) behind stable-baselines3's ``VecEnv``
-API (:class:`cartpos.agents.deep.vecenv.CartposVecEnv`). Per environment both give the same
+API (:class:`cartpos.deep.vecenv.CartposVecEnv`). Per environment both give the same
 observations, rewards and episode ends, to the bit. :class:`ObservationScaler` lives in
-:mod:`cartpos.agents.deep.scaling` (re-exported here), which both modules import: ``vecenv``
+:mod:`cartpos.deep.scaling` (re-exported here), which both modules import: ``vecenv``
 no longer imports this module, so the two form no import circle.
 """
 
@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from cartpos.agents.deep.config import DeepConfig
-from cartpos.agents.deep.scaling import ObservationScaler
+from cartpos.deep.config import DeepConfig
+from cartpos.deep.scaling import ObservationScaler
 
 __all__ = ["ObservationScaler", "make_env", "make_vec_env"]
 
@@ -69,11 +69,11 @@ def make_env(config: DeepConfig) -> gym.Env:
 def make_vec_env(config: DeepConfig):
     """``config.n_envs`` training environments as one SB3 ``VecEnv`` over the native vector env.
 
-    Needs the ``deep`` extra; see :class:`cartpos.agents.deep.vecenv.CartposVecEnv`.
+    Needs the ``deep`` extra; see :class:`cartpos.deep.vecenv.CartposVecEnv`.
     """
-    from cartpos.agents.deep.extra import require_deep
+    from cartpos.deep.extra import require_deep
 
     require_deep()
-    from cartpos.agents.deep.vecenv import CartposVecEnv
+    from cartpos.deep.vecenv import CartposVecEnv
 
     return CartposVecEnv(config)

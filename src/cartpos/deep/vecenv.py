@@ -1,6 +1,6 @@
 """stable-baselines3's ``VecEnv`` API over the native vector env (needs the ``deep`` extra).
 
-:class:`CartposVecEnv` is built from a :class:`~cartpos.agents.deep.config.DeepConfig`, from
+:class:`CartposVecEnv` is built from a :class:`~cartpos.deep.config.DeepConfig`, from
 an existing :class:`~cartpos.vector_env.CartPositionVectorEnv` (in ``SAME_STEP`` mode), or
 from the environment's keyword arguments, and steps its carts as one
 :class:`cartpos.vector_env.CartPositionVectorEnv` in Gymnasium's ``SAME_STEP`` autoreset
@@ -8,7 +8,7 @@ mode, which is SB3's convention: an ended environment is reset within the step, 
 observation goes to ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]``
 says whether the episode was cut by the horizon rather than by leaving the track. Rewards are
 ``float32``, as in SB3's ``DummyVecEnv``; with ``n_envs = 1`` training on it gives the same
-model, to the bit, as SB3 on :func:`cartpos.agents.deep.envs.make_env`. ``infos[i]`` also
+model, to the bit, as SB3 on :func:`cartpos.deep.envs.make_env`. ``infos[i]`` also
 holds the single environment's ``velocity`` (m/s), ``voltage`` (V), ``time`` (s) and
 ``step`` of the step (for an ended episode, of its last step); ``reset_infos[i]`` the info
 of the reset that autoreset made.
@@ -23,8 +23,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from cartpos.agents.deep.config import DeepConfig
-from cartpos.agents.deep.scaling import ObservationScaler
+from cartpos.deep.config import DeepConfig
+from cartpos.deep.scaling import ObservationScaler
 from cartpos.env import MAX_EPISODE_STEPS
 from cartpos.errors import ConfigError
 from cartpos.vector_env import INFO_KEYS, CartPositionVectorEnv
@@ -82,7 +82,7 @@ class CartposVecEnv(VecEnv):
 
     Examples
     --------
-    >>> from cartpos.agents.deep.vecenv import CartposVecEnv
+    >>> from cartpos.deep.vecenv import CartposVecEnv
     >>> env = CartposVecEnv(num_envs=4, reward="sparse", observation="position-velocity",
     ...                     dtype="float32", scale_observations=True)
     >>> env.reset().shape, env.observation_space.dtype.name

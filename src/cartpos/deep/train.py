@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cartpos.agents.deep.config import DeepConfig
-from cartpos.agents.deep.envs import ObservationScaler, make_env, make_vec_env
-from cartpos.agents.deep.extra import require_deep
 from cartpos.agents.qlearning import Rollout
+from cartpos.deep.config import DeepConfig
+from cartpos.deep.envs import ObservationScaler, make_env, make_vec_env
+from cartpos.deep.extra import require_deep
 from cartpos.metrics import rollout_metrics
 
 
@@ -134,7 +134,7 @@ def train_deep(config: DeepConfig) -> DeepResult:
     """Train ``config.algo`` on ``config.n_envs`` carts for ``config.total_timesteps`` steps.
 
     The carts are one native vector env behind SB3's ``VecEnv`` API
-    (:func:`cartpos.agents.deep.envs.make_vec_env`).
+    (:func:`cartpos.deep.envs.make_vec_env`).
 
     Parameters
     ----------
