@@ -9,7 +9,7 @@ import pytest
 from cartpos.beyond import overview_figure
 from cartpos.figstyle import DPI, HEATMAP_TOL_M, MIN_WIDTH_PX, colour_range, png_bytes, quantise
 from cartpos.report import figures as F
-from cartpos.report.study import EVAL_ALPHA, SHOWN_SEED, Settings, run_study
+from cartpos.report.paper_study import EVAL_ALPHA, SHOWN_SEED, Settings, run_paper_study
 from cartpos.robustness import render_robustness, robustness_figure
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -19,7 +19,7 @@ STEPS = 50
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     store = tmp_path_factory.mktemp("figures") / "paper.sqlite"
-    return run_study(Settings(seeds=2, samples=4), store)
+    return run_paper_study(Settings(seeds=2, samples=4), store)
 
 
 def _png_size(data: bytes) -> tuple[int, int]:

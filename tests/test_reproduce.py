@@ -14,7 +14,7 @@ from cartpos.report.claims import CLAIMS, PAPER, verdict
 from cartpos.report.findings import first_step_velocities, orbit_matches
 from cartpos.report.hooks import baselines_section, beyond_section
 from cartpos.report.html import markdown_to_html
-from cartpos.report.study import Settings, paper_study, run_study
+from cartpos.report.paper_study import Settings, paper_study_spec, run_paper_study
 from cartpos.study.store import open_reader
 from conftest import TINY_REPRODUCE
 
@@ -207,7 +207,7 @@ def test_verdict_rule():
 @pytest.fixture(scope="module")
 def tiny_study(tmp_path_factory):
     store = tmp_path_factory.mktemp("store") / "paper.sqlite"
-    return run_study(Settings(seeds=2, integrators=("paper-code",), samples=3), store)
+    return run_paper_study(Settings(seeds=2, integrators=("paper-code",), samples=3), store)
 
 
 def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
@@ -219,8 +219,8 @@ def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
     fin = types.ModuleType("cartpos.beyond")
     seen = {}
 
-    def beyond(out, seeds, integs, quick, deep):
-        seen["out"], seen["deep"] = out, deep
+    def beyond(out, seeds, integs, quick, deep, store_dir=None):
+        seen["out"], seen["deep"], seen["store_dir"] = out, deep, store_dir
         return {"markdown": "Finer grids.\n\n![map](maps/a.png)"}
 
     fin.beyond_the_paper = beyond
@@ -273,7 +273,7 @@ def test_shown_seed_rerun_is_the_same_run(tiny_study):
 
 def test_paper_study_file_is_the_papers_protocol():
     settings = Settings(seeds=3)
-    spec = paper_study(settings)
+    spec = paper_study_spec(settings)
     assert spec.n_runs == 3 * 3 * 3 and spec.eval_carts == ((-1.01, 10.0),)
     for integ in settings.integrators:
         for run in ("R1", "R2", "R3"):

@@ -67,7 +67,7 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``cartpos reproduce``: check every argument, then run the study and the report."""
     from cartpos.report.build import reproduce
-    from cartpos.report.study import Settings, default_seeds
+    from cartpos.report.paper_study import Settings, default_seeds
 
     out = out_option(args.out)
     engine = engine_option(args.engine)

@@ -1,6 +1,6 @@
 """``cartpos reproduce``: the paper's whole study over many seeds, and a report of every claim.
 
-Modules: :mod:`~cartpos.report.study` (the paper's study through the study runner, per-seed
+Modules: :mod:`~cartpos.report.paper_study` (the paper's study through the study runner, per-seed
 metrics), :mod:`~cartpos.report.claims`
 (the paper's numbers and the 16 claims), :mod:`~cartpos.report.findings` (the dynamics
 finding and comparison tables), :mod:`~cartpos.report.figures`,
@@ -16,7 +16,7 @@ from __future__ import annotations
 import importlib
 
 _LAZY = {"OUTPUT_FILES": "cartpos.report.build", "reproduce": "cartpos.report.build",
-         "Settings": "cartpos.report.study", "default_seeds": "cartpos.report.study"}
+         "Settings": "cartpos.report.paper_study", "default_seeds": "cartpos.report.paper_study"}
 
 __all__ = ["OUTPUT_FILES", "Settings", "default_seeds", "reproduce"]
 

@@ -29,15 +29,15 @@ from cartpos.report.findings import control_vs_q, dynamics_finding, reward_compa
 from cartpos.report.hooks import BEYOND_DIR, HOOKS
 from cartpos.report.html import markdown_to_html
 from cartpos.report.markdown import PAPER_TITLE, build_markdown
-from cartpos.report.study import (
+from cartpos.report.paper_study import (
     CONTROL_DT,
     EVAL_ALPHA,
     KPS,
     PAPER_STUDY,
     SHOWN_SEED,
+    PaperStudy,
     Settings,
-    Study,
-    run_study,
+    run_paper_study,
 )
 from cartpos.resources import usable_cores
 from cartpos.study.report import render as render_study
@@ -58,7 +58,7 @@ FIGURES_PER_INTEGRATOR = len(KPS) + 3 * 4 + 1
 """P-controller figures, (learning curve + 3 samples) per reward, and the alpha figure."""
 
 
-def config_record(study: Study) -> dict:
+def config_record(study: PaperStudy) -> dict:
     """The run's configuration, for ``config.json``."""
     s = study.settings
     runs = {}
@@ -85,7 +85,7 @@ def config_record(study: Study) -> dict:
     }
 
 
-def per_seed_frame(study: Study) -> pd.DataFrame:
+def per_seed_frame(study: PaperStudy) -> pd.DataFrame:
     """Every per-seed metric of every group, one row per (integrator, run, seed)."""
     frames = []
     for integ, groups in study.groups.items():
@@ -121,7 +121,7 @@ def default_store(out: Path | str) -> Path:
     return Path(out) / f"{PAPER_STUDY}.sqlite"
 
 
-def study_section(study: Study, store: Path) -> str:
+def study_section(study: PaperStudy, store: Path) -> str:
     """A short section pointing at the study file, its store and its comparison report."""
     spec = study.spec
     return (f"## The study behind this report\n\nThe Q-learning runs are the study "
@@ -175,7 +175,7 @@ def reproduce(
     load_start = _load_average()
     out = check_writable_dir(Path(out))
     store = default_store(out) if store is None else Path(store)
-    study = run_study(settings, store, progress=progress)
+    study = run_paper_study(settings, store, progress=progress)
     t_train = time.perf_counter() - t0
     n_fig = FIGURES_PER_INTEGRATOR * len(settings.integrators) + 1
     n_hooks = int(baselines) + int(beyond)

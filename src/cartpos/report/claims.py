@@ -3,8 +3,8 @@
 The paper's numbers live in :data:`PAPER` (with the section each comes from) and nowhere else;
 :data:`CLAIMS` says, for each of the 16 claims, which per-seed quantity is summarised, when
 the statement counts as holding on one seed, and which sub-statements ("parts") are reported
-beside it. :func:`evaluate_claims` turns a :class:`~cartpos.report.study.Study` into the
-JSON-ready list written to ``claims.json``.
+beside it. :func:`evaluate_claims` turns a :class:`~cartpos.report.paper_study.PaperStudy`
+into the JSON-ready list written to ``claims.json``.
 
 Definitions used by the claims (also stated in the report)
 ----------------------------------------------------------
@@ -40,7 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cartpos.report.study import KPS, Study, same_set
+from cartpos.report.paper_study import KPS, same_set
+from cartpos.report.paper_study import PaperStudy as Study
 from cartpos.stats import fraction_holding, percentile_bootstrap
 
 HOLD_FRACTION = 0.5

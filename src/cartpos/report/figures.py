@@ -38,7 +38,7 @@ from matplotlib.figure import Figure
 
 from cartpos.figstyle import cell_edges, png_bytes
 from cartpos.io import write_bytes, write_csv
-from cartpos.report.study import EVAL_ALPHA, KEEP_SAMPLES, KPS, SHOWN_SEED, Study
+from cartpos.report.paper_study import EVAL_ALPHA, KEEP_SAMPLES, KPS, SHOWN_SEED, PaperStudy
 
 SIZE = (9.0, 3.5)
 """Size of every figure (inches): 1800 x 700 px at :data:`cartpos.figstyle.DPI`."""
@@ -137,7 +137,7 @@ def _padded(values: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
-def draw_control(study: Study, integ: str, kp: float) -> Drawing:
+def draw_control(study: PaperStudy, integ: str, kp: float) -> Drawing:
     """Figures 1-2: the P-controller trajectory and its voltage."""
     c = study.control[integ][kp]
     ro = c.rollout
@@ -161,12 +161,13 @@ def draw_control(study: Study, integ: str, kp: float) -> Drawing:
     return Drawing(fig, data, title)
 
 
-def control_figure(study: Study, integ: str, kp: float, number: int, figdir: Path) -> FigureFile:
+def control_figure(study: PaperStudy, integ: str, kp: float, number: int,
+                   figdir: Path) -> FigureFile:
     """Figures 1-2: the P-controller trajectory and its voltage."""
     return _write(draw_control(study, integ, kp), number, f"p_kp{kp:g}", integ, figdir)
 
 
-def draw_reward(study: Study, integ: str, run: str) -> Drawing:
+def draw_reward(study: PaperStudy, integ: str, run: str) -> Drawing:
     """Figures 3, 7, 11: average reward per sample over seeds."""
     g = study.group(integ, run)
     curves = g.batch.learning_curves
@@ -191,7 +192,7 @@ def draw_reward(study: Study, integ: str, run: str) -> Drawing:
     return Drawing(fig, data, title)
 
 
-def reward_figure(study: Study, integ: str, run: str, number: int, figdir: Path) -> FigureFile:
+def reward_figure(study: PaperStudy, integ: str, run: str, number: int, figdir: Path) -> FigureFile:
     """Figures 3, 7, 11: average reward per sample over seeds."""
     return _write(draw_reward(study, integ, run), number, f"reward_{run.lower()}", integ,
                   figdir)
@@ -223,7 +224,7 @@ def voltage_counts(voltages: np.ndarray, levels) -> np.ndarray:
                      for lv in levels]).astype(np.int64)
 
 
-def draw_sample(study: Study, integ: str, run: str, paper_sample: int) -> Drawing:
+def draw_sample(study: PaperStudy, integ: str, run: str, paper_sample: int) -> Drawing:
     """Figures 4-6, 8-10, 12-14: the rounds of one sample of the shown seed.
 
     Left, every round's positions (a cross where a cart left the track); right, a heatmap of
@@ -277,14 +278,14 @@ def draw_sample(study: Study, integ: str, run: str, paper_sample: int) -> Drawin
     return Drawing(fig, data, title)
 
 
-def sample_figure(study: Study, integ: str, run: str, paper_sample: int,
+def sample_figure(study: PaperStudy, integ: str, run: str, paper_sample: int,
                   number: int, figdir: Path) -> FigureFile:
     """Figures 4-6, 8-10, 12-14: the rounds of one sample of the shown seed."""
     return _write(draw_sample(study, integ, run, paper_sample), number,
                   f"{run.lower()}_sample{paper_sample}", integ, figdir)
 
 
-def draw_alpha(study: Study, integ: str) -> Drawing:
+def draw_alpha(study: PaperStudy, integ: str) -> Drawing:
     """Figure 15: the shown seed's R3 agent on the training cart and on alpha = -1.01.
 
     The trained cart's line is drawn first, thick and half-transparent, so the target line
@@ -325,12 +326,12 @@ def draw_alpha(study: Study, integ: str) -> Drawing:
     return Drawing(fig, data, title)
 
 
-def alpha_figure(study: Study, integ: str, number: int, figdir: Path) -> FigureFile:
+def alpha_figure(study: PaperStudy, integ: str, number: int, figdir: Path) -> FigureFile:
     """Figure 15: the shown seed's R3 agent on the training cart and on alpha = -1.01."""
     return _write(draw_alpha(study, integ), number, "r3_alpha", integ, figdir)
 
 
-def draw_finding(study: Study) -> Drawing:
+def draw_finding(study: PaperStudy) -> Drawing:
     """Figure 0 (ours): the P-controller (Kp 0.2) and the R3 agent under every integrator.
 
     Left, the controller trajectories with the paper's "35 steps" marked; right, the shown
@@ -374,7 +375,7 @@ def draw_finding(study: Study) -> Drawing:
     return Drawing(fig, pd.DataFrame({"time_step": np.arange(n), **cols}), title)
 
 
-def finding_figure(study: Study, figdir: Path) -> FigureFile:
+def finding_figure(study: PaperStudy, figdir: Path) -> FigureFile:
     """Figure 0 (ours): the P-controller (Kp 0.2) and the R3 agent under every integrator."""
     return _write(draw_finding(study), 0, "dynamics_finding", "all", figdir)
 
@@ -383,7 +384,7 @@ PAPER_SAMPLES = KEEP_SAMPLES
 """The sample numbers of the paper's trajectory figures (labels; runs clip to their length)."""
 
 
-def figure_plan(study: Study) -> list[tuple]:
+def figure_plan(study: PaperStudy) -> list[tuple]:
     """The figures to draw, in order: ``(callable, args)`` pairs, one per PNG."""
     plan: list[tuple] = [(finding_figure, (study,))]
     for integ in study.settings.integrators:
@@ -401,7 +402,7 @@ def figure_plan(study: Study) -> list[tuple]:
     return plan
 
 
-def draw_all(study: Study, out: Path, progress=None) -> list[FigureFile]:
+def draw_all(study: PaperStudy, out: Path, progress=None) -> list[FigureFile]:
     """Draw every figure of :func:`figure_plan` into ``out / "figures"``."""
     figdir = Path(out) / "figures"
     figdir.mkdir(parents=True, exist_ok=True)

@@ -18,7 +18,7 @@ import numpy as np
 from cartpos.config import PAPER_RUNS
 from cartpos.dynamics import CartParams, simulate
 from cartpos.report.claims import criteria, paper
-from cartpos.report.study import KPS, Study, same_set
+from cartpos.report.paper_study import KPS, PaperStudy, same_set
 from cartpos.stats import fraction_holding, percentile_bootstrap
 
 ORBIT_TOL = 1e-9
@@ -107,7 +107,7 @@ R1_ORDER = ((10.0, 8.0), (-1.0, 1.0))
 R2_ORDER = ((12.0, 13.0, 17.0), (1.0, 4.0, -5.0))
 
 
-def dynamics_finding(study: Study) -> dict:
+def dynamics_finding(study: PaperStudy) -> dict:
     """Evidence, per integrator, for which physics produced the paper's figures.
 
     Returns
@@ -161,7 +161,7 @@ def ci_summary(values, seed: int = 0) -> dict:
             "n_defined": int(f.size), "n": int(v.size)}
 
 
-def reward_comparison(study: Study) -> dict:
+def reward_comparison(study: PaperStudy) -> dict:
     """The paper's three criteria per integrator and run, over the seeds with a steady state.
 
     Returns
@@ -185,7 +185,7 @@ def reward_comparison(study: Study) -> dict:
     return out
 
 
-def control_vs_q(study: Study) -> dict:
+def control_vs_q(study: PaperStudy) -> dict:
     """P-controllers and Q-learning agents on the same criteria, per integrator.
 
     Returns

@@ -8,7 +8,8 @@ calls :func:`baselines_section` and :func:`beyond_section` (listed in :data:`HOO
 The ``context`` dict holds:
 
 ``study``
-    The :class:`~cartpos.report.study.Study` (settings, controller runs, trained groups).
+    The :class:`~cartpos.report.paper_study.PaperStudy` (settings, controller runs, trained
+    groups).
 ``out_dir``
     The folder being written (a staging folder moved into ``--out`` on success); a hook may
     write files below it (e.g. ``figures/``) and link them relatively from its markdown.
@@ -46,7 +47,7 @@ from cartpos.config import PAPER_RUNS
 from cartpos.dynamics import CartParams
 from cartpos.metrics import rollout_metrics
 from cartpos.report.fmt import fmt, med_ci_values
-from cartpos.report.study import BAND, Study
+from cartpos.report.paper_study import BAND, PaperStudy
 
 BEYOND_MAX_SEEDS = 30
 """At most this many seeds are passed to ``beyond_the_paper`` (it trains its own runs)."""
@@ -76,7 +77,7 @@ def baselines_section(context: dict) -> str:
     from cartpos.optimal import baseline_rollouts, optimum_summary
     from cartpos.report.claims import paper
 
-    study: Study = context["study"]
+    study: PaperStudy = context["study"]
     voltages, steps = context["voltages"], context["steps"]
     lines = ["## Baselines: the best achievable under each integrator", "",
              "The optimum of the paper's own task and voltage set, computed exactly by "

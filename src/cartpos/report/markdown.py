@@ -13,14 +13,14 @@ from cartpos.report import claims as claims_mod
 from cartpos.report.figures import FigureFile
 from cartpos.report.findings import R1_ORDER, R2_ORDER
 from cartpos.report.fmt import fmt, med_ci, pct
-from cartpos.report.study import (
+from cartpos.report.paper_study import (
     BAND,
     CONTROL_DT,
     EVAL_ALPHA,
     KEEP_SAMPLES,
     KPS,
     SHOWN_SEED,
-    Study,
+    PaperStudy,
 )
 
 PAPER_TITLE = "A Comparison of Reward Functions in Q-Learning Applied to a Cart Position Problem"
@@ -52,7 +52,7 @@ def _cell(m: dict) -> str:
 
 
 # ----------------------------------------------------------------------------- sections
-def header_section(study: Study, items: list[dict], timing: dict | None) -> list[str]:
+def header_section(study: PaperStudy, items: list[dict], timing: dict | None) -> list[str]:
     """Title, what was run, and the verdict counts."""
     s = study.settings
     lines = [f"# Reproducing “{PAPER_TITLE}”", "",
@@ -86,7 +86,7 @@ def header_section(study: Study, items: list[dict], timing: dict | None) -> list
     return lines
 
 
-def definitions_section(study: Study) -> list[str]:
+def definitions_section(study: PaperStudy) -> list[str]:
     """Definitions and the verdict rule, as numbers."""
     c = claims_mod
     return [
@@ -123,7 +123,7 @@ def definitions_section(study: Study) -> list[str]:
         "the table).", ""]
 
 
-def claims_section(study: Study, items: list[dict]) -> list[str]:
+def claims_section(study: PaperStudy, items: list[dict]) -> list[str]:
     """The claims table and the per-claim details."""
     integs = list(study.settings.integrators)
     lines = ["## The claims", "",
@@ -162,7 +162,7 @@ def _tiny(x: float) -> float:
     return 0.0 if abs(x) < 1e-9 else x
 
 
-def dynamics_section(study: Study, dyn: dict, items: list[dict],
+def dynamics_section(study: PaperStudy, dyn: dict, items: list[dict],
                      figures: list[FigureFile] = ()) -> list[str]:
     """"The dynamics finding": which physics reproduces which published result."""
     integs = list(study.settings.integrators)
@@ -274,7 +274,7 @@ def dynamics_section(study: Study, dyn: dict, items: list[dict],
     return lines
 
 
-def _same_physics_sentences(study: Study, dyn: dict, by_id: dict, ctrl: list[str],
+def _same_physics_sentences(study: PaperStudy, dyn: dict, by_id: dict, ctrl: list[str],
                             traj: list[str]) -> list[str]:
     """Sentences on the paper's Q-versus-P conclusion under each figure set's physics."""
     P = claims_mod.paper
@@ -311,7 +311,7 @@ def _same_physics_sentences(study: Study, dyn: dict, by_id: dict, ctrl: list[str
     return [*[s for line in out for s in (line, "")]]
 
 
-def comparison_section(study: Study, comp: dict) -> list[str]:
+def comparison_section(study: PaperStudy, comp: dict) -> list[str]:
     """The paper's comparison of the three rewards on its three criteria, with intervals."""
     P = claims_mod.paper
     integs = list(study.settings.integrators)
@@ -342,7 +342,7 @@ def _paper_closeness(run: str) -> float:
     return sum(abs(x - 10.0) for x in cyc) / len(cyc)
 
 
-def control_section(study: Study, cvq: dict) -> list[str]:
+def control_section(study: PaperStudy, cvq: dict) -> list[str]:
     """P-controller against Q-learning on the same criteria, per integrator."""
     lines = ["## P-controller against Q-learning under the same integrator", "",
              "The paper compares its R3 agent's time to steady state with the controllers' "
@@ -363,7 +363,7 @@ def control_section(study: Study, cvq: dict) -> list[str]:
     return lines
 
 
-def figures_section(study: Study, figures: list[FigureFile]) -> list[str]:
+def figures_section(study: PaperStudy, figures: list[FigureFile]) -> list[str]:
     """Every figure, grouped by the paper's figure number, one image per integrator."""
     lines = ["## Figures", "",
              "One per figure of the paper, under each integrator (the data behind each is the "
@@ -384,7 +384,7 @@ def figures_section(study: Study, figures: list[FigureFile]) -> list[str]:
     return lines
 
 
-def files_section(study: Study) -> list[str]:
+def files_section(study: PaperStudy) -> list[str]:
     """How to rerun, and what the folder holds."""
     s = study.settings
     cmd = f"cartpos reproduce --seeds {s.seeds} --integrators {' '.join(s.integrators)}"
@@ -402,7 +402,7 @@ def files_section(study: Study) -> list[str]:
             "figures.", ""]
 
 
-def build_markdown(study: Study, items: list[dict], dyn: dict, comp: dict, cvq: dict,
+def build_markdown(study: PaperStudy, items: list[dict], dyn: dict, comp: dict, cvq: dict,
                    figures: list[FigureFile], extra_sections: list[str],
                    timing: dict | None = None) -> str:
     """Assemble ``report.md``.

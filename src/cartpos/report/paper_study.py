@@ -13,11 +13,11 @@ What runs (defaults in brackets)
   rollout) and, for the paper's robustness test, on a cart with ``alpha = -1.01``
   (:data:`EVAL_ALPHA`).
 
-The Q-learning runs are the study file ``studies/paper.toml`` (:func:`paper_study`), run through
-the same store and runner as ``cartpos study run`` (:mod:`cartpos.study`), so a rerun resumes.
-:func:`run_study` returns a :class:`Study` built from the store: per integrator and run, one
-array per metric with one entry per seed (:attr:`Group.per_seed`). Nothing here formats or
-compares against the paper; that is :mod:`cartpos.report.claims`.
+The Q-learning runs are the study file ``studies/paper.toml`` (:func:`paper_study_spec`), run
+through the same store and runner as ``cartpos study run`` (:mod:`cartpos.study`), so a rerun
+resumes. :func:`run_paper_study` returns a :class:`PaperStudy` built from the store: per
+integrator and run, one array per metric with one entry per seed (:attr:`Group.per_seed`).
+Nothing here formats or compares against the paper; that is :mod:`cartpos.report.claims`.
 """
 
 from __future__ import annotations
@@ -188,7 +188,7 @@ class Control:
 
 
 @dataclass
-class Study:
+class PaperStudy:
     """Everything the report needs: settings, controller runs and the trained groups."""
 
     settings: Settings
@@ -231,7 +231,7 @@ PAPER_STUDY = "paper"
 """The built-in study file (``studies/paper.toml``) that ``cartpos reproduce`` runs."""
 
 
-def paper_study(settings: Settings) -> StudySpec:
+def paper_study_spec(settings: Settings) -> StudySpec:
     """The paper's study file with the settings' seeds, integrators and protocol.
 
     The file's arms (R1-R3 with their rewards, step sizes and ``exit_within``) and its
@@ -352,7 +352,7 @@ ARRAYS_READ: tuple[str, ...] = (
 """Store columns the paper's report reads (all but none: the store holds nothing else)."""
 
 
-def run_study(settings: Settings, store: Path | str, progress: bool = False) -> Study:
+def run_paper_study(settings: Settings, store: Path | str, progress: bool = False) -> PaperStudy:
     """Run the paper's study through its store and load it for the report.
 
     The Q-learning runs go through :func:`cartpos.study.runner.run_study` (only the runs the
@@ -372,14 +372,14 @@ def run_study(settings: Settings, store: Path | str, progress: bool = False) -> 
 
     Returns
     -------
-    Study
+    PaperStudy
     """
     import time
 
     from cartpos.study.runner import run_study as run_cells
     from cartpos.study.runner import train_configs
 
-    spec = paper_study(settings)
+    spec = paper_study_spec(settings)
     t0 = time.perf_counter()
     run_cells(spec, store, progress=progress, engine=settings.engine)
     control: dict[str, dict[float, Control]] = {}
@@ -404,5 +404,5 @@ def run_study(settings: Settings, store: Path | str, progress: bool = False) -> 
                 run, integ, cell.config, stored_batch(runs, carts.shape[0]), shown,
                 per_seed_metrics(runs), runs.metrics, cell.exit_within)
     eps_zero = epsilon_zero_step(groups[settings.integrators[0]]["R1"].config)
-    return Study(settings, engine_name(settings.engine), control, groups, eps_zero,
+    return PaperStudy(settings, engine_name(settings.engine), control, groups, eps_zero,
                  time.perf_counter() - t0, spec, cells)
