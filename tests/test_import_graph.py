@@ -14,15 +14,9 @@ from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "cartpos"
 
-ALLOWED: dict[tuple[str, str], str] = {
-    # Next step (each needs a module moved, and no module may be renamed this session):
-    ("cartpos.study.report", "cartpos.report.fmt"):
-        "the study's comparison report is an output: move study/report.py into the output "
-        "layer (or its number formatting above study)",
-    ("cartpos.study.report", "cartpos.report.html"):
-        "the same move",
-}
-"""Module-level imports that still close a circle, each with the step that removes it."""
+ALLOWED: dict[tuple[str, str], str] = {}
+"""Imports allowed to close a circle, each with the step that would remove it: none now (the
+list only shrinks; a new entry needs a reason and a plan)."""
 
 
 def _module_name(path: Path) -> tuple[str, bool]:

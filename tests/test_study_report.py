@@ -8,7 +8,7 @@ import pytest
 
 from cartpos.cli.main import main
 from cartpos.config import TrainConfig
-from cartpos.study import report as report_mod
+from cartpos.report import study_report as report_mod
 from cartpos.study.optimum import best_total
 
 STUDY = """

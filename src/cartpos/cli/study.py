@@ -175,7 +175,7 @@ def status(args: argparse.Namespace) -> int:
 
 def report(args: argparse.Namespace) -> int:
     """Run ``cartpos study report``."""
-    from cartpos.study.report import write_report
+    from cartpos.report.study_report import write_report
 
     study, store = _load(args)
     out = Path(args.out) if args.out else Path("results") / f"{study.name}-report"

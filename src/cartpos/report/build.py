@@ -7,8 +7,8 @@ studies (``finer-voltages``, ``robustness``) keep their stores beside it. Files 
 ``out`` (all together, or none: :func:`cartpos.io.output_dir`): ``report.md``, ``report.html``,
 ``claims.json``, ``claims.csv``, ``per_seed.csv``, ``config.json``, ``timings.json``,
 ``figures/`` (PNG + CSV per figure) and ``study/`` (the study's comparison report,
-:mod:`cartpos.study.report`). ``claims.json`` depends only on the settings (no times, paths or
-versions), so the same seeds give the same bytes.
+:mod:`cartpos.report.study_report`). ``claims.json`` depends only on the settings (no times,
+paths or versions), so the same seeds give the same bytes.
 """
 
 from __future__ import annotations
@@ -39,8 +39,8 @@ from cartpos.report.paper_study import (
     Settings,
     run_paper_study,
 )
+from cartpos.report.study_report import render as render_study
 from cartpos.resources import usable_cores
-from cartpos.study.report import render as render_study
 
 STUDY_DIR = "study"
 """Sub-folder of the report holding the study's comparison report."""

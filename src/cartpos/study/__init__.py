@@ -7,8 +7,8 @@
 :mod:`~cartpos.study.ray_backend` is the backend that runs them as Ray tasks (optional extra),
 :mod:`~cartpos.study.optimum` the optimum and random-policy references of each cell
 (the optimality gap and the normalization; the statistics are :mod:`cartpos.stats`),
-:mod:`~cartpos.study.report` writes the comparison report and
-:mod:`~cartpos.study.export` the tidy table of runs.
+:mod:`~cartpos.study.export` the tidy table of runs; the comparison report of a study is
+an output, :mod:`cartpos.report.study_report`.
 """
 
 from cartpos.study.runner import Chunk, LocalBackend, execute_chunk, plan_chunks, run_study

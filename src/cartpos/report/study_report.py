@@ -35,10 +35,10 @@ import numpy as np
 
 from cartpos import criteria, stats
 from cartpos.io import output_dir, write_json, write_text
+from cartpos.report import study_plots
 from cartpos.report.fmt import estimate_text, fmt, pct
 from cartpos.report.html import markdown_to_html
 from cartpos.rewards import PAPER_NAMES
-from cartpos.study import plots
 from cartpos.study.optimum import normalize, normalizer
 from cartpos.study.results import CellRuns, load_cells
 from cartpos.study.spec import Study, describe_config, describe_integrators
@@ -647,7 +647,7 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
                 coincide.append(s["name"])
             panels[s["name"]] = curves
     if panels and len(coincide) < len(panels):
-        plots.learning_curves(panels, figdir / "learning_curves.png")
+        study_plots.learning_curves(panels, figdir / "learning_curves.png")
         out["learning_curves"] = "figures/learning_curves.png"
         if coincide:
             notes["learning_curves"] = ("every arm's median curve coincides under "
@@ -682,7 +682,7 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
                          np.asarray(agp["taus"]), {a: np.asarray(v) for a, v in
                                                    agp["arms"].items()}))
     if grid:
-        plots.profiles(grid, figdir / "profiles.png")
+        study_plots.profiles(grid, figdir / "profiles.png")
         out["profiles"] = "figures/profiles.png"
     if flat:
         notes["profiles"] = "all arms' profiles coincide for " + "; ".join(flat) + "."
@@ -694,7 +694,7 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
             if est:
                 short = BY_KEY[key].label.replace(" (mean round total, last sample)", "")
                 rows[key] = (short, est)
-        plots.intervals(rows, figdir / "aggregate.png")
+        study_plots.intervals(rows, figdir / "aggregate.png")
         out["aggregate"] = "figures/aggregate.png"
     return out, notes
 
