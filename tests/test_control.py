@@ -17,7 +17,7 @@ from cartpos.control import (
 from cartpos.dynamics import INTEGRATORS, CartParams, step
 from cartpos.errors import ParameterError
 from cartpos.lqr import DEFAULT_R, discrete_model, lqr_design, place_double_pole
-from cartpos.rollout import rollout
+from cartpos.trajectory import rollout
 
 P = CartParams()
 

@@ -14,8 +14,8 @@ from cartpos.config import TrainConfig
 from cartpos.deep import DeepConfig
 from cartpos.dynamics import DEFAULT_INTEGRATOR, CartParams
 from cartpos.env import CartPositionEnv, EnvSettings
-from cartpos.rollout import rollout
 from cartpos.study.spec import describe_integrators, study_from_dict
+from cartpos.trajectory import rollout
 from conftest import TINY_ARGS, run_main
 
 TINY = TINY_ARGS

@@ -15,7 +15,7 @@ from cartpos.engine import batch as engine_batch
 from cartpos.engine import pack as engine_pack
 from cartpos.errors import ConfigError, UnstableStepError
 from cartpos.rewards import REWARDS
-from cartpos.rollout import rollout
+from cartpos.trajectory import rollout
 
 SMALL = {"samples": 6, "rounds": 5, "steps": 20, "n_train": 400}
 KEYINGS = [

@@ -11,7 +11,7 @@ from cartpos.metrics import (
     steady_state,
     trajectory_metrics,
 )
-from cartpos.rollout import rollout
+from cartpos.trajectory import rollout
 
 
 @pytest.mark.parametrize("kp,paper", [(0.2, 35), (0.1, 23)])

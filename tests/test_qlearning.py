@@ -151,10 +151,10 @@ def test_rollout_and_qlearning_do_not_import_each_other():
     import subprocess
     import sys
 
-    code = ("import sys, cartpos.rollout\n"
+    code = ("import sys, cartpos.trajectory\n"
             "print('cartpos.agents.qlearning' in sys.modules)\n"
             "from cartpos.agents.qlearning import Rollout\n"
-            "from cartpos.rollout import Rollout as R2\n"
+            "from cartpos.trajectory import Rollout as R2\n"
             "print(Rollout is R2)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()

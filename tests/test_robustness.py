@@ -15,7 +15,7 @@ from cartpos.robustness import (
     plot_robustness,
     robustness_map,
 )
-from cartpos.rollout import rollout
+from cartpos.trajectory import rollout
 
 NOMINAL = CartParams()
 

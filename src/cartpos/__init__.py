@@ -15,7 +15,7 @@ from cartpos.dynamics import INTEGRATORS, CartParams, step
 from cartpos.env import ENV_ID, CartPositionEnv, register
 from cartpos.errors import CartposError, ConfigError, ParameterError, UnstableStepError
 from cartpos.rewards import REWARDS, get_reward
-from cartpos.rollout import rollout  # binds the function over the submodule of the same name
+from cartpos.trajectory import rollout
 
 __version__ = "0.1.0"
 

@@ -1,6 +1,6 @@
 """Classical controllers: the paper's proportional controller (and room for more).
 
-A controller is a policy ``(x, v, k) -> V`` for :func:`cartpos.rollout.rollout`.
+A controller is a policy ``(x, v, k) -> V`` for :func:`cartpos.trajectory.rollout`.
 """
 
 from __future__ import annotations

@@ -39,8 +39,8 @@ from cartpos.figstyle import (
 )
 from cartpos.io import write_bytes
 from cartpos.metrics import rollout_metrics, trajectory_metrics
-from cartpos.rollout import Policy, rollout
 from cartpos.study.spec import Study, read_toml, resolve_path, study_from_dict
+from cartpos.trajectory import Policy, rollout
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

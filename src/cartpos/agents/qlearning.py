@@ -51,9 +51,8 @@ from cartpos.finite import (
 from cartpos.keying import Keying, key_in_range
 from cartpos.rewards import transition_reward, trial_call
 from cartpos.rewards.potential import potential_function, shaped_reward
-from cartpos.rollout import rollout
 from cartpos.schedules import epsilon_schedule
-from cartpos.trajectory import Rollout
+from cartpos.trajectory import Rollout, rollout
 
 __all__ = ["GreedyPolicy", "Rollout", "TrainResult", "draw_exploration", "exploration_arrays",
            "exploration_schedule", "train_reference"]

@@ -20,7 +20,7 @@ from cartpos.errors import ConfigError, check_choice
 from cartpos.metrics import rollout_metrics
 from cartpos.resources import check_memory, rollout_memory
 from cartpos.rewards import transition_reward
-from cartpos.rollout import rollout
+from cartpos.trajectory import rollout
 from cartpos.validate import as_float
 
 ROUND_TO_MAX = 100_001

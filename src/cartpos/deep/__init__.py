@@ -8,7 +8,7 @@ tabular agent never sees the same state twice) and, with SAC or TD3, on a contin
 
 The task is exactly the tabular one: the same cart, reward, horizon and start, and the
 greedy policy is scored by the same :func:`cartpos.metrics.rollout_metrics` on a
-:func:`cartpos.rollout.rollout` of the deterministic policy. Training steps ``n_envs`` carts
+:func:`cartpos.trajectory.rollout` of the deterministic policy. Training steps ``n_envs`` carts
 as one native vector env (:mod:`cartpos.vector_env`) behind SB3's ``VecEnv`` API.
 
 Modules

@@ -152,7 +152,7 @@ def train_deep(config: DeepConfig) -> DeepResult:
         If the ``deep`` extra is not installed.
     """
     torch, sb3 = require_deep()
-    from cartpos.rollout import rollout
+    from cartpos.trajectory import rollout
 
     t0 = time.perf_counter()
     # SB3 seeds the global generators; restore them so the caller's state is untouched.

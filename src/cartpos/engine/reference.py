@@ -2,7 +2,7 @@
 
 :func:`reference_outputs` trains configs with :func:`cartpos.agents.qlearning.train_reference`
 and lays their results out as the kernels do (:class:`~cartpos.engine.pack.Outputs`), with the
-greedy policy rolled on every eval cart by :func:`cartpos.rollout.rollout`. It is the one
+greedy policy rolled on every eval cart by :func:`cartpos.trajectory.rollout`. It is the one
 adapter from the reference loop to the engine's arrays: :func:`cartpos.engine.train_batch`
 uses it for a user reward numba cannot compile, and :func:`reference_batch` (the reference
 engine of the study runner) for every run, spread over processes. Both engines give the same
@@ -22,7 +22,7 @@ from cartpos.config import TrainConfig
 from cartpos.engine.pack import Outputs
 from cartpos.errors import NonFiniteError, RewardError
 from cartpos.finite import greedy_label
-from cartpos.rollout import rollout
+from cartpos.trajectory import rollout
 
 
 def reference_outputs(configs: Sequence[TrainConfig], kept: tuple[int, ...],

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from cartpos.dynamics import CartParams
-from cartpos.rollout import rollout
+from cartpos.trajectory import rollout
 
 BASELINES: tuple[str, ...] = ("p_kp0.2", "p_kp0.1", "pd", "lqr")
 """Names of :func:`baseline_rollouts`, in order."""

@@ -48,7 +48,7 @@ thousand."""
 def _incumbent(params: CartParams, integrator: str, volts, steps: int) -> list[float]:
     """A good first sequence for the search: the default LQR rounded to the voltage set."""
     from cartpos.control import lqr_default
-    from cartpos.rollout import rollout
+    from cartpos.trajectory import rollout
 
     try:
         ctrl = lqr_default(params, integrator, levels=tuple(volts))

@@ -2,7 +2,7 @@
 
 Every value :mod:`cartpos.optimal` reports is the re-simulated value of the sequence it
 returns, computed here with :func:`cartpos.dynamics.simulate` and
-:func:`cartpos.rollout.rollout`, the same code that scores the agents and controllers.
+:func:`cartpos.trajectory.rollout`, the same code that scores the agents and controllers.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from cartpos.dynamics import CartParams, simulate
-from cartpos.rollout import rollout
+from cartpos.trajectory import rollout
 
 REST_TOL = 1e-9
 """Tolerance (m and m/s) of the re-simulated rest check."""

@@ -38,12 +38,12 @@ from cartpos.report.defaults import (
     DEFAULT_SEEDS_ENGINE,
     STUDY_INTEGRATORS,
 )
-from cartpos.rollout import rollout
 from cartpos.study.measure import epsilon_zero_step
 from cartpos.study.results import CellRuns, load_cells
 from cartpos.study.spec import Study as StudySpec
 from cartpos.study.spec import read_toml, resolve_path, study_from_dict
 from cartpos.study.store import open_reader
+from cartpos.trajectory import rollout
 
 SHOWN_SEED = 0
 """The seed whose single run the trajectory figures show."""

@@ -9,7 +9,7 @@ resumes, losing at most its chunks in flight.
 
 A deep row holds :func:`cartpos.deep.study.result_row` of the run (and ``train_s``)
 as its metrics, the training returns as ``learning_curve``, the greedy rollout, and the greedy
-policy rolled on every eval cart (:func:`cartpos.rollout.rollout`, as
+policy rolled on every eval cart (:func:`cartpos.trajectory.rollout`, as
 :func:`cartpos.robustness.robustness_map` rolls it) with ``eval{j}_terminated``,
 ``eval{j}_total_reward`` and ``eval{j}_unstable`` in the metrics, so a robustness map is read
 from the store (:func:`cartpos.robustness.stored_map`).
@@ -25,10 +25,10 @@ import numpy as np
 
 from cartpos.errors import UnstableStepError
 from cartpos.metrics import rollout_metrics
-from cartpos.rollout import rollout
 from cartpos.study.measure import to_json
 from cartpos.study.spec import NAME_RE, Cell, Study, StudyError
 from cartpos.study.store import ARRAYS, Row, encode
+from cartpos.trajectory import rollout
 
 DEEP_KIND = "deep"
 """The chunk kind of deep runs."""

@@ -59,8 +59,8 @@ def _random(params, integrator: str, reward: str, voltages: tuple[float, ...], s
             episodes: int, seed: int) -> dict:
     import numpy as np
 
-    from cartpos.rollout import rollout
     from cartpos.stats import percentile_bootstrap
+    from cartpos.trajectory import rollout
 
     rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
     volts = np.asarray(voltages, dtype=float)
