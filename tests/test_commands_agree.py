@@ -15,7 +15,7 @@ import pytest
 from cartpos.cli.main import build_parser
 from cartpos.config import TrainConfig
 from cartpos.errors import UnknownNameError
-from cartpos.experiment import ENGINES, engine_word, train
+from cartpos.single_run import ENGINES, engine_word, train
 from conftest import TINY_ARGS, TINY_BUDGET, run_main
 
 

@@ -1,7 +1,7 @@
 """The functions a notebook calls: ``cartpos.train`` and ``cartpos.run_study``.
 
 They are exposed at the top level with ``cartpos.rollout`` and the ``cartpos.stats`` module.
-Each is a thin front over the one place its work is done: :func:`cartpos.experiment.train`
+Each is a thin front over the one place its work is done: :func:`cartpos.single_run.train`
 (one run, either engine), :func:`cartpos.study.runner.run_study` (many runs, resumable, in a
 store) with :func:`cartpos.study.export.runs_frame` (the runs as one table). Arguments are
 checked as the commands check them.
@@ -47,7 +47,7 @@ def train(config=None, *, engine: str = "auto", progress: Callable[[int], None] 
         greedy validation rollout (``result.greedy``).
     """
     from cartpos.config import TrainConfig
-    from cartpos.experiment import train as train_one
+    from cartpos.single_run import train as train_one
 
     if config is None:
         config = TrainConfig(**fields)
@@ -90,7 +90,7 @@ def run_study(study, store: Path | str | None = None, *, seeds: str | range | No
         One row per run: study, arm, stratum, config id, seed, the config's fields and every
         measured metric (:func:`cartpos.study.export.runs_frame`).
     """
-    from cartpos.experiment import engine_word
+    from cartpos.single_run import engine_word
     from cartpos.study.export import runs_frame
     from cartpos.study.runner import run_study as run_into_store
     from cartpos.study.spec import Study, load_study, study_from_dict

@@ -20,9 +20,9 @@ from cartpos import validate
 from cartpos.config import TrainConfig, grid_spec, parse_voltages
 from cartpos.dynamics import CART_FIELDS, DEFAULT_INTEGRATOR, INTEGRATORS, CartParams
 from cartpos.errors import CartposError, ConfigError, check_choice
-from cartpos.experiment import ENGINE_ALIASES, ENGINES, engine_word
 from cartpos.io import check_out_path, dumps
 from cartpos.rewards import EXPR_PREFIX
+from cartpos.single_run import ENGINE_ALIASES, ENGINES, engine_word
 from cartpos.validate import INT_MAX
 
 USER_CODE_NOTE = ("a module:function reward is imported, which runs that module's code: "

@@ -51,11 +51,11 @@ from cartpos.cli.words import (
 )
 from cartpos.config import TrainConfig
 from cartpos.errors import CartposError, ConfigError
-from cartpos.experiment import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
 from cartpos.io import atomic_file, claim_output, csv_text, output_dir, write_json
 from cartpos.metrics import converged_after, trajectory_metrics
 from cartpos.resources import check_disk, check_memory, train_disk, train_memory, usable_cores
 from cartpos.rewards import reward_kind, trial_call
+from cartpos.single_run import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
 from cartpos.summary import SUMMARY_METRICS, summarize_runs
 
 SEEDS_CHUNK = 256
@@ -170,7 +170,7 @@ def choose_engine(engine: str | None, config: TrainConfig) -> str:
     """The engine that trains ``config``: ``"compiled"`` or ``"reference"``.
 
     A user reward is loaded and called once first (:func:`cartpos.rewards.trial_call`), so a
-    broken one is refused before any work. Then :func:`cartpos.experiment.resolve_engine`:
+    broken one is refused before any work. Then :func:`cartpos.single_run.resolve_engine`:
     ``auto`` trains a reward numba cannot compile with the reference engine, with one line on
     stderr saying so; ``--engine compiled`` refuses it.
     """

@@ -90,7 +90,7 @@ class DeepResult:
         return DeepPolicy(self.model, self.config)
 
     def record(self) -> dict:
-        """A JSON-ready record with the keys of :func:`cartpos.experiment.run_record`."""
+        """A JSON-ready record with the keys of :func:`cartpos.single_run.run_record`."""
         g = self.greedy
         return {
             "agent": self.config.algo,
