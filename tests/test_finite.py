@@ -14,7 +14,7 @@ from cartpos.config import TrainConfig
 from cartpos.dynamics import CartParams
 from cartpos.engine import train_batch, train_fast
 from cartpos.errors import ConfigError, NonFiniteError
-from cartpos.finite import greedy_label
+from cartpos.finite_checks import greedy_label
 from cartpos.trajectory import rollout
 
 SMALL = {"samples": 6, "rounds": 5, "steps": 20, "n_train": 400}

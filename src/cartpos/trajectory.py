@@ -20,7 +20,7 @@ from cartpos.dynamics import (
     integrator_code,
 )
 from cartpos.errors import ParameterError, RewardError
-from cartpos.finite import REWARD, STATE, rollout_where, transition_error
+from cartpos.finite_checks import REWARD, STATE, rollout_where, transition_error
 from cartpos.rewards import TransitionFn, canonical_reward, transition_reward
 
 __all__ = ["Policy", "Rollout", "rollout"]
@@ -104,7 +104,7 @@ def rollout(
     Raises
     ------
     NonFiniteError
-        At the first step whose state or reward is not finite (see :mod:`cartpos.finite`).
+        At the first step whose state or reward is not finite (see :mod:`cartpos.finite_checks`).
     RewardError
         If a user reward raises or returns a non-number.
     """

@@ -14,7 +14,7 @@ Algorithm (one run)
 * With a shaping potential (``config.potential``, :mod:`cartpos.rewards.potential`) the update
   uses ``r_t + gamma Phi(s') - Phi(s)`` instead of ``r_t`` (``Phi(s') = 0`` when ``s'`` left
   the bounds); the round totals and the greedy rollout keep the base reward ``r_t``.
-* Every step is checked (:mod:`cartpos.finite`): a state, reward, round total or Q-value
+* Every step is checked (:mod:`cartpos.finite_checks`): a state, reward, round total or Q-value
   that is not finite, or a bin key out of range, stops the run with a one-line error.
 
 Randomness
@@ -36,7 +36,7 @@ import numpy as np
 from cartpos.config import TrainConfig
 from cartpos.dynamics import advance, integrator_code
 from cartpos.errors import RewardError
-from cartpos.finite import (
+from cartpos.finite_checks import (
     KEY,
     POTENTIAL,
     QVALUE,

@@ -5,7 +5,7 @@ runs, expressions in calls of their own (the kernels' program specialisation), r
 function in calls of their own (the function is the call's ``ufn``); a user function numba
 cannot compile is trained by the reference
 (:mod:`cartpos.engine.reference`), with one line on stderr saying so. Every run is checked at
-every step (:mod:`cartpos.finite`); the first run, in config order, that fails a check raises
+every step (:mod:`cartpos.finite_checks`); the first run, in config order, that fails a check raises
 the reference's error (:mod:`cartpos.engine.failures`).
 """
 
@@ -284,7 +284,7 @@ def train_batch(
         If a user reward cannot be loaded, raises or returns a non-number.
     NonFiniteError
         At the first run (in config order) whose state, reward or Q-value stops being finite
-        (see :mod:`cartpos.finite`), with the reference's message.
+        (see :mod:`cartpos.finite_checks`), with the reference's message.
     """
     t_start = time.perf_counter()
     configs = list(configs)

@@ -17,7 +17,7 @@ import numpy as np
 
 from cartpos.config import TrainConfig
 from cartpos.errors import CartposError, RewardError
-from cartpos.finite import (
+from cartpos.finite_checks import (
     EVAL,
     GREEDY,
     REWARD,

@@ -23,7 +23,7 @@ from llvmlite import ir
 from numba.core import types as nbtypes
 from numba.extending import intrinsic
 
-from cartpos import dynamics, finite, keying, rewards
+from cartpos import dynamics, finite_checks, keying, rewards
 from cartpos.rewards import builtin, libm, potential, program
 
 _JITTED: dict[tuple[int, bool], tuple[types.FunctionType, object]] = {}
@@ -102,6 +102,6 @@ def float_bits(typingctx, x):
 def physics_fingerprint() -> str:
     """SHA-256 of the sources the compiled kernels embed (dynamics, rewards, keying, checks)."""
     h = hashlib.sha256()
-    for mod in (dynamics, keying, finite, builtin, program, libm, potential):
+    for mod in (dynamics, keying, finite_checks, builtin, program, libm, potential):
         h.update(inspect.getsource(mod).encode("utf-8"))
     return h.hexdigest()

@@ -29,7 +29,7 @@ reward, expression or user function, changes the kernels' types: each specialisa
 compiled once and cached. The program's registers ``regs`` belong to the worker;
 :func:`train_run` loads each run's.
 
-Checks (:mod:`cartpos.finite`): a step whose state, reward, round total or Q-value is not
+Checks (:mod:`cartpos.finite_checks`): a step whose state, reward, round total or Q-value is not
 finite, or whose bin key to be stored is out of range, ends the run; ``errs[i]`` gets
 ``kind, phase, round, step`` and ``errv[i]`` the transition ``x, v, V, x_next, v_next`` and
 the failing value.
@@ -68,7 +68,7 @@ from cartpos.engine.jitted import (
     run_prologue,
     shaped_reward,
 )
-from cartpos.finite import (
+from cartpos.finite_checks import (
     EVAL,
     GREEDY,
     KEY,

@@ -21,7 +21,7 @@ from cartpos.agents.qlearning import train_reference
 from cartpos.config import TrainConfig
 from cartpos.engine.pack import Outputs
 from cartpos.errors import NonFiniteError, RewardError
-from cartpos.finite import greedy_label
+from cartpos.finite_checks import greedy_label
 from cartpos.trajectory import rollout
 
 

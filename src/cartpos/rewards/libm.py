@@ -12,7 +12,7 @@ differ from it in the last bit.)
 None of them raises: a domain error gives NaN (``log(-1)``, ``sqrt(-1)``), a pole ``-inf``
 (``log(0)``) and an overflow ``inf`` (``exp(1000)``), as IEEE 754 and C99 say, so a bad value
 shows up as a non-finite reward, which both engines refuse at the same transition
-(:mod:`cartpos.finite`).
+(:mod:`cartpos.finite_checks`).
 """
 
 from __future__ import annotations
