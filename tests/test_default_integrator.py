@@ -8,8 +8,8 @@ import sys
 
 import pytest
 
+from cartpos.cli.human_text import integrator_label, physics_words
 from cartpos.cli.main import build_parser
-from cartpos.cli.words import integrator_label, physics_words
 from cartpos.config import TrainConfig
 from cartpos.deep import DeepConfig
 from cartpos.dynamics import DEFAULT_INTEGRATOR, CartParams

@@ -11,8 +11,8 @@ from cartpos.config import TrainConfig
 from cartpos.report import OUTPUT_FILES
 from cartpos.report import build as build_mod
 from cartpos.report.claims import CLAIMS, PAPER, verdict
+from cartpos.report.extra_sections import baselines_section, beyond_section
 from cartpos.report.findings import first_step_velocities, orbit_matches
-from cartpos.report.hooks import baselines_section, beyond_section
 from cartpos.report.html import markdown_to_html
 from cartpos.report.paper_study import Settings, paper_study_spec, run_paper_study
 from cartpos.study.store import open_reader

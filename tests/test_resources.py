@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from cartpos.cli.human_text import describe_rollout, num
 from cartpos.cli.main import main
-from cartpos.cli.words import describe_rollout, num
 from cartpos.config import TrainConfig, parse_voltages
 from cartpos.resources import (
     ResourceError,

@@ -13,7 +13,7 @@ from cartpos.cli.common import (
     print_json,
     voltages_option,
 )
-from cartpos.cli.words import describe_rollout, num, physics_words
+from cartpos.cli.human_text import describe_rollout, num, physics_words
 from cartpos.control import DEFAULT_CLIP, PController, PDController, lqr_default, pd_default
 from cartpos.dynamics import check_stable
 from cartpos.errors import ConfigError, check_choice

@@ -52,7 +52,7 @@ def run_cli(args) -> int:
     import sys
 
     from cartpos.cli.common import out_option, print_json
-    from cartpos.cli.words import physics_words, reward_label
+    from cartpos.cli.human_text import physics_words, reward_label
     from cartpos.io import claim_output, output_dir, write_json
 
     check_choice("agent", args.agent, ("tabular", *ALGOS))

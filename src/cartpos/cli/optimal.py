@@ -13,7 +13,7 @@ from cartpos.cli.common import (
     print_json,
     voltages_option,
 )
-from cartpos.cli.words import physics_words
+from cartpos.cli.human_text import physics_words
 from cartpos.validate import as_voltages
 
 UNITS = {"quadratic": "m²", "tent": "m", "sparse": "points"}

@@ -41,7 +41,7 @@ from cartpos.cli.common import (
     seeds_option,
 )
 from cartpos.cli.deep import add_deep_args
-from cartpos.cli.words import (
+from cartpos.cli.human_text import (
     describe_rollout,
     physics_words,
     plural,

@@ -4,7 +4,7 @@ Modules: :mod:`~cartpos.report.paper_study` (the paper's study through the study
 metrics), :mod:`~cartpos.report.claims`
 (the paper's numbers and the 16 claims), :mod:`~cartpos.report.findings` (the dynamics
 finding and comparison tables), :mod:`~cartpos.report.figures`,
-:mod:`~cartpos.report.markdown`, :mod:`~cartpos.report.html`, :mod:`~cartpos.report.hooks`
+:mod:`~cartpos.report.markdown`, :mod:`~cartpos.report.html`, :mod:`~cartpos.report.extra_sections`
 (the Baselines and Beyond-the-paper sections) and :mod:`~cartpos.report.build` (writes the folder).
 
 The names below are imported on first use, so that importing one module of the report does

@@ -24,9 +24,9 @@ from tqdm import tqdm
 from cartpos.config import PAPER_RUNS
 from cartpos.io import check_writable_dir, output_dir, write_csv, write_json, write_text
 from cartpos.report import claims as claims_mod
+from cartpos.report.extra_sections import BEYOND_DIR, EXTRA_SECTIONS
 from cartpos.report.figures import draw_all, figure_plan
 from cartpos.report.findings import control_vs_q, dynamics_finding, reward_comparison
-from cartpos.report.hooks import BEYOND_DIR, HOOKS
 from cartpos.report.html import markdown_to_html
 from cartpos.report.markdown import PAPER_TITLE, build_markdown
 from cartpos.report.paper_study import (
@@ -155,7 +155,7 @@ def reproduce(
     out : path
         The folder to write (created if needed; files in it are replaced only on success).
     baselines, beyond : bool
-        Call the "Baselines" / "Beyond the paper" hooks (:mod:`cartpos.report.hooks`).
+        Call the "Baselines" / "Beyond the paper" hooks (:mod:`cartpos.report.extra_sections`).
     deep : bool
         Ask the "Beyond the paper" provider to train its deep agents too (minutes).
     progress : bool
@@ -205,7 +205,7 @@ def reproduce(
                        "steps": settings.steps, "deep": deep, "store_dir": store.parent}
             extra = []
             hook_s = {}
-            for name, hook in HOOKS.items():
+            for name, hook in EXTRA_SECTIONS.items():
                 if not {"baselines": baselines, "beyond": beyond}[name]:
                     continue
                 bar.set_postfix_str(name)

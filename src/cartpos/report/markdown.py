@@ -12,7 +12,7 @@ from cartpos import criteria
 from cartpos.report import claims as claims_mod
 from cartpos.report.figures import FigureFile
 from cartpos.report.findings import R1_ORDER, R2_ORDER
-from cartpos.report.fmt import fmt, med_ci, pct
+from cartpos.report.number_format import fmt, med_ci, pct
 from cartpos.report.paper_study import (
     BAND,
     CONTROL_DT,
@@ -416,7 +416,7 @@ def build_markdown(study: PaperStudy, items: list[dict], dyn: dict, comp: dict, 
         :func:`~cartpos.report.findings.control_vs_q` outputs.
     figures : list of FigureFile
     extra_sections : list of str
-        Markdown from the hooks (:mod:`cartpos.report.hooks`), placed before the figures.
+        Markdown from the hooks (:mod:`cartpos.report.extra_sections`), placed before the figures.
     timing : dict, optional
         ``total_s``, ``train_s``, ``cores``, shown in the header.
     """

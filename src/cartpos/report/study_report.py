@@ -36,8 +36,8 @@ import numpy as np
 from cartpos import criteria, stats
 from cartpos.io import output_dir, write_json, write_text
 from cartpos.report import study_plots
-from cartpos.report.fmt import estimate_text, fmt, pct
 from cartpos.report.html import markdown_to_html
+from cartpos.report.number_format import estimate_text, fmt, pct
 from cartpos.rewards import PAPER_NAMES
 from cartpos.study.optimum import normalize, normalizer
 from cartpos.study.results import CellRuns, load_cells

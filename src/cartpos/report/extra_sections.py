@@ -1,7 +1,7 @@
 """The report's two computed sections: "Baselines" and "Beyond the paper".
 
 Each is a function ``section(context: dict) -> str`` returning a markdown section. The report
-calls :func:`baselines_section` and :func:`beyond_section` (listed in :data:`HOOKS`) unless
+calls :func:`baselines_section` and :func:`beyond_section` (listed in :data:`EXTRA_SECTIONS`) unless
 ``--no-baselines`` / ``--no-beyond`` is given; each imports what it computes with
 (:mod:`cartpos.optimal`, :mod:`cartpos.beyond`) when called, as both ship with cartpos.
 
@@ -46,7 +46,7 @@ import numpy as np
 from cartpos.config import PAPER_RUNS
 from cartpos.dynamics import CartParams
 from cartpos.metrics import rollout_metrics
-from cartpos.report.fmt import fmt, med_ci_values
+from cartpos.report.number_format import fmt, med_ci_values
 from cartpos.report.paper_study import BAND, PaperStudy
 
 BEYOND_MAX_SEEDS = 30
@@ -207,5 +207,5 @@ def beyond_section(context: dict) -> str | None:
     return md + "\n"
 
 
-HOOKS = {"baselines": baselines_section, "beyond": beyond_section}
+EXTRA_SECTIONS = {"baselines": baselines_section, "beyond": beyond_section}
 """Section name -> hook, in the order the report places them."""
