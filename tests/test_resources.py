@@ -10,6 +10,7 @@ from scipy import stats
 
 from cartpos.cli.human_text import describe_rollout, num
 from cartpos.cli.main import main
+from cartpos.cli.train import median_interval
 from cartpos.config import TrainConfig, parse_voltages
 from cartpos.resources import (
     ResourceError,
@@ -20,7 +21,6 @@ from cartpos.resources import (
     state_bound,
     train_memory,
 )
-from cartpos.summary import median_interval
 from conftest import TINY_ARGS
 
 TINY = TINY_ARGS

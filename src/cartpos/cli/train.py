@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from cartpos import criteria
 from cartpos.cli.common import (
     add_agent_args,
     add_cart_args,
@@ -56,7 +57,7 @@ from cartpos.metrics import converged_after, trajectory_metrics
 from cartpos.resources import check_disk, check_memory, train_disk, train_memory, usable_cores
 from cartpos.rewards import reward_kind, trial_call
 from cartpos.single_run import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
-from cartpos.summary import SUMMARY_METRICS, summarize_runs
+from cartpos.stats import CONFIDENCE, binomial_median
 
 SEEDS_CHUNK = 256
 """Runs trained (and written) per engine call with ``--seeds``."""
@@ -433,6 +434,56 @@ def _jsonl_record(config: TrainConfig, config_id: str, row: dict, run: dict) -> 
             "learning_curve": run["curve"],
             "greedy": {"positions": g.positions, "velocities": g.velocities,
                        "voltages": g.voltages, "rewards": g.rewards}}
+
+
+def _greedy(metric: str) -> tuple[str, str]:
+    c = criteria.BY_METRIC[metric]
+    unit = "" if c.unit == "reward" else c.unit
+    return (f"greedy rollout: {c.label.removeprefix('greedy ')}", unit)
+
+
+SUMMARY_METRICS: dict[str, tuple[str, str]] = {
+    "final_average_reward": ("average reward of the last sample", ""),
+    "converged_after": ("samples until the learning curve stays final", "samples"),
+    "total_reward": _greedy("total_reward"),
+    "settle_step": _greedy("settle_step"),
+    "steady_start": _greedy("steady_start"),
+    "steady_width": _greedy("steady_width"),
+    "distance_to_target": _greedy("distance_to_target"),
+    "n_states": ("Q-table states", ""),
+}
+"""Per-run metrics of the ``--seeds`` summary, with their label and unit (``""``: reward units)."""
+
+
+def median_interval(values, confidence: float = CONFIDENCE) -> dict:
+    """Median, its distribution-free interval and the count of the finite ``values``.
+
+    The number of runs may be large (10^5 and more): the interval of a median is the exact
+    binomial (order-statistic) interval (:func:`cartpos.stats.binomial_median`), which needs no
+    resampling, so it costs one sort whatever the number of runs and draws no random numbers.
+    Its coverage is at least the confidence level; with fewer than 6 finite values no
+    interval reaches 95% and none is given.
+
+    Returns
+    -------
+    dict
+        ``median``, ``ci_low``, ``ci_high`` (``None`` when undefined) and ``runs`` (how many
+        values were finite: a metric can be undefined for a run, e.g. no steady state).
+    """
+    e = binomial_median(values, confidence=confidence)
+    return {"median": e.value, "ci_low": e.low, "ci_high": e.high, "runs": e.n}
+
+
+def summarize_runs(table: dict[str, np.ndarray]) -> dict[str, dict]:
+    """Summarise every metric of :data:`SUMMARY_METRICS` found in ``table`` (one value a run).
+
+    NaN marks a run on which the metric is undefined; ``runs`` counts the others.
+    """
+    out = {}
+    for name, (label, unit) in SUMMARY_METRICS.items():
+        if name in table:
+            out[name] = {**median_interval(table[name]), "label": label, "unit": unit}
+    return out
 
 
 def seeds_summary(config: TrainConfig, seeds: range, engine: str, table: dict) -> dict:
