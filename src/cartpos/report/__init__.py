@@ -1,11 +1,13 @@
-"""``cartpos reproduce``: the paper's whole study over many seeds, and a report of every claim.
+"""The outputs: the paper's report (``cartpos reproduce``) and a study's comparison report.
 
-Modules: :mod:`~cartpos.report.paper_study` (the paper's study through the study runner, per-seed
-metrics), :mod:`~cartpos.report.claims`
-(the paper's numbers and the 16 claims), :mod:`~cartpos.report.findings` (the dynamics
-finding and comparison tables), :mod:`~cartpos.report.figures`,
-:mod:`~cartpos.report.markdown`, :mod:`~cartpos.report.html`, :mod:`~cartpos.report.extra_sections`
-(the Baselines and Beyond-the-paper sections) and :mod:`~cartpos.report.build` (writes the folder).
+The paper's report: :mod:`~cartpos.report.paper_study` (the paper's study through the study
+runner, per-seed metrics), :mod:`~cartpos.report.claims` (the paper's numbers and the 16
+claims), :mod:`~cartpos.report.findings` (the dynamics finding and comparison tables),
+:mod:`~cartpos.report.figures`, :mod:`~cartpos.report.markdown`, :mod:`~cartpos.report.html`,
+:mod:`~cartpos.report.extra_sections` (the Baselines and Beyond-the-paper sections),
+:mod:`~cartpos.report.number_format` and :mod:`~cartpos.report.build` (writes the folder).
+A study's comparison report (``cartpos study report``): :mod:`~cartpos.report.study_report`
+and its figures, :mod:`~cartpos.report.study_plots`.
 
 The names below are imported on first use, so that importing one module of the report does
 not load matplotlib and the rest of it.
