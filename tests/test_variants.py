@@ -21,7 +21,7 @@ from cartpos.agents.qlearning import (
     tie_key,
     train_reference,
 )
-from cartpos.agents.schedules import clock_schedule
+from cartpos.schedules import clock_schedule
 from cartpos.config import VARIANT_DEFAULTS, TrainConfig
 from cartpos.engine import kernels as K
 from cartpos.engine import train_batch, train_fast
@@ -264,7 +264,7 @@ def test_mixed_variant_batch_with_eval_carts():
         assert np.array_equal(b.q_tables[i][0], ref.q)
         assert np.array_equal(b.greedy_rollout(i).rewards, ref.greedy.rewards)
         from cartpos.agents.qlearning import rollout_reward
-        from cartpos.rollout import rollout
+        from cartpos.trajectory import rollout
         ev = rollout(ref.policy(), c.cart.replace(alpha=-1.01), c.integrator, c.steps,
                      reward=rollout_reward(c))
         assert np.array_equal(b.eval_rollout(i, 0).positions, ev.positions)

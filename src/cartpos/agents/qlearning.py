@@ -14,7 +14,7 @@ Algorithm (one run)
 * With a shaping potential (``config.potential``, :mod:`cartpos.rewards.potential`) the update
   uses ``r_t + gamma Phi(s') - Phi(s)`` instead of ``r_t`` (``Phi(s') = 0`` when ``s'`` left
   the bounds); the round totals and the greedy rollout keep the base reward ``r_t``.
-* Every step is checked (:mod:`cartpos.finite`): a state, reward, round total or Q-value
+* Every step is checked (:mod:`cartpos.finite_checks`): a state, reward, round total or Q-value
   that is not finite, or a bin key out of range, stops the run with a one-line error.
 
 Randomness
@@ -43,12 +43,12 @@ text says, or the only reading of it that needs no extra assumption:
   the default: the round is cut by a clock, not by the cart) or is ``terminal``.
 * ``q_init``: every entry starts at this value (default 0, "initialized to 0").
 * ``eps_clock``: epsilon counts steps (``step``, the default: "after every time step"),
-  rounds (``round``) or samples (``sample``; :func:`cartpos.agents.schedules.clock_schedule`);
+  rounds (``round``) or samples (``sample``; :func:`cartpos.schedules.clock_schedule`);
   under the last two the draws are indexed by the slot ``j = round * steps + k`` instead of ``t``.
 * ``bounds_check``: ``after`` (default) the reward: a leaving step is rewarded, added to the
   total and updated; ``before``: it ends the round with none of those.
 * State keys rounded to 0.1 m or 1 m are the keyings ``round:0.1`` / ``round:1``
-  (:mod:`cartpos.agents.keying`), the action set without 0 V is ``voltages``.
+  (:mod:`cartpos.keying`), the action set without 0 V is ``voltages``.
 """
 
 from __future__ import annotations
@@ -59,12 +59,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cartpos.agents.keying import Keying, key_in_range
-from cartpos.agents.schedules import clock_schedule, epsilon_schedule
 from cartpos.config import TrainConfig, variant_codes
 from cartpos.dynamics import advance, integrator_code
 from cartpos.errors import RewardError
-from cartpos.finite import (
+from cartpos.finite_checks import (
     KEY,
     POTENTIAL,
     QVALUE,
@@ -76,10 +74,11 @@ from cartpos.finite import (
     training_where,
     transition_error,
 )
+from cartpos.keying import Keying, key_in_range
 from cartpos.rewards import transition_reward, trial_call
 from cartpos.rewards.potential import potential_function, shaped_reward
-from cartpos.rollout import rollout
-from cartpos.trajectory import Rollout
+from cartpos.schedules import clock_schedule, epsilon_schedule
+from cartpos.trajectory import Rollout, rollout
 
 __all__ = ["GreedyPolicy", "Rollout", "TrainResult", "draw_exploration", "exploration_arrays",
            "exploration_schedule", "mix64", "pick_action", "tie_key", "train_reference"]
@@ -144,7 +143,7 @@ def exploration_schedule(config: TrainConfig) -> np.ndarray:
     """Return ``eps[t]`` up to the last step of the run at which it is positive.
 
     Under a ``round`` or ``sample`` clock (``config.eps_clock``), ``eps[j]`` of every slot
-    ``j = round * steps + k`` instead (:func:`cartpos.agents.schedules.clock_schedule`).
+    ``j = round * steps + k`` instead (:func:`cartpos.schedules.clock_schedule`).
     """
     if config.eps_clock == "step":
         eps = epsilon_schedule(
@@ -194,7 +193,7 @@ class TrainResult:
         The final Q-table, shape ``(n_states, n_actions)``, rows in order of first visit.
     keys : numpy.ndarray
         ``int64`` key pairs of the rows, shape ``(n_states, 2)`` (see
-        :mod:`cartpos.agents.keying`).
+        :mod:`cartpos.keying`).
     greedy : Rollout
         The validation rollout: epsilon 0, no learning, from rest at ``x0``.
     total_steps : int

@@ -13,14 +13,14 @@ from cartpos.cli.common import (
     print_json,
     voltages_option,
 )
-from cartpos.cli.words import describe_rollout, num, physics_words
+from cartpos.cli.human_text import describe_rollout, num, physics_words
 from cartpos.control import DEFAULT_CLIP, PController, PDController, lqr_default, pd_default
 from cartpos.dynamics import check_stable
 from cartpos.errors import ConfigError, check_choice
 from cartpos.metrics import rollout_metrics
 from cartpos.resources import check_memory, rollout_memory
 from cartpos.rewards import transition_reward
-from cartpos.rollout import rollout
+from cartpos.trajectory import rollout
 from cartpos.validate import as_float
 
 ROUND_TO_MAX = 100_001

@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from cartpos.agents.deep.cli import add_deep_args
+from cartpos import criteria
 from cartpos.cli.common import (
     add_agent_args,
     add_cart_args,
@@ -41,7 +41,8 @@ from cartpos.cli.common import (
     seed_option,
     seeds_option,
 )
-from cartpos.cli.words import (
+from cartpos.cli.deep import add_deep_args
+from cartpos.cli.human_text import (
     describe_rollout,
     physics_words,
     plural,
@@ -51,12 +52,12 @@ from cartpos.cli.words import (
 )
 from cartpos.config import TrainConfig
 from cartpos.errors import CartposError, ConfigError
-from cartpos.experiment import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
 from cartpos.io import atomic_file, claim_output, csv_text, output_dir, write_json
 from cartpos.metrics import converged_after, trajectory_metrics
 from cartpos.resources import check_disk, check_memory, train_disk, train_memory, usable_cores
 from cartpos.rewards import reward_kind, trial_call
-from cartpos.summary import SUMMARY_METRICS, summarize_runs
+from cartpos.single_run import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
+from cartpos.stats import CONFIDENCE, binomial_median
 
 SEEDS_CHUNK = 256
 """Runs trained (and written) per engine call with ``--seeds``."""
@@ -107,7 +108,7 @@ def add_parser(sub) -> None:
     p.add_argument("--ray-address", default=None, metavar="ADDR",
                    help="with --backend ray: join the Ray cluster at ADDR (default: start "
                         "one on this machine)")
-    add_deep_args(p)  # --agent, --timesteps, --n-envs (cartpos.agents.deep.cli)
+    add_deep_args(p)  # --agent, --timesteps, --n-envs (cartpos.cli.deep)
     p.add_argument("--potential", default="", metavar="PHI",
                    help="shape the reward with the potential PHI, an expression of x, v and r "
                         "such as '-abs(x - r)': Q-learning learns from reward + gamma "
@@ -170,7 +171,7 @@ def choose_engine(engine: str | None, config: TrainConfig) -> str:
     """The engine that trains ``config``: ``"compiled"`` or ``"reference"``.
 
     A user reward is loaded and called once first (:func:`cartpos.rewards.trial_call`), so a
-    broken one is refused before any work. Then :func:`cartpos.experiment.resolve_engine`:
+    broken one is refused before any work. Then :func:`cartpos.single_run.resolve_engine`:
     ``auto`` trains a reward numba cannot compile with the reference engine, with one line on
     stderr saying so; ``--engine compiled`` refuses it.
     """
@@ -234,8 +235,8 @@ def check_args(args: argparse.Namespace) -> range | None:
 def run(args: argparse.Namespace) -> int:
     """Run ``cartpos train``: check every argument, then train and report or save."""
     seeds = check_args(args)
-    if getattr(args, "agent", "tabular") != "tabular":  # deep agents: cartpos.agents.deep
-        from cartpos.agents.deep import run_cli
+    if getattr(args, "agent", "tabular") != "tabular":  # deep agents: cartpos.deep
+        from cartpos.cli.deep import run_cli
 
         if args.potential:
             raise ConfigError("--potential shapes tabular Q-learning; the deep agents take a "
@@ -432,6 +433,56 @@ def _jsonl_record(config: TrainConfig, config_id: str, row: dict, run: dict) -> 
             "learning_curve": run["curve"],
             "greedy": {"positions": g.positions, "velocities": g.velocities,
                        "voltages": g.voltages, "rewards": g.rewards}}
+
+
+def _greedy(metric: str) -> tuple[str, str]:
+    c = criteria.BY_METRIC[metric]
+    unit = "" if c.unit == "reward" else c.unit
+    return (f"greedy rollout: {c.label.removeprefix('greedy ')}", unit)
+
+
+SUMMARY_METRICS: dict[str, tuple[str, str]] = {
+    "final_average_reward": ("average reward of the last sample", ""),
+    "converged_after": ("samples until the learning curve stays final", "samples"),
+    "total_reward": _greedy("total_reward"),
+    "settle_step": _greedy("settle_step"),
+    "steady_start": _greedy("steady_start"),
+    "steady_width": _greedy("steady_width"),
+    "distance_to_target": _greedy("distance_to_target"),
+    "n_states": ("Q-table states", ""),
+}
+"""Per-run metrics of the ``--seeds`` summary, with their label and unit (``""``: reward units)."""
+
+
+def median_interval(values, confidence: float = CONFIDENCE) -> dict:
+    """Median, its distribution-free interval and the count of the finite ``values``.
+
+    The number of runs may be large (10^5 and more): the interval of a median is the exact
+    binomial (order-statistic) interval (:func:`cartpos.stats.binomial_median`), which needs no
+    resampling, so it costs one sort whatever the number of runs and draws no random numbers.
+    Its coverage is at least the confidence level; with fewer than 6 finite values no
+    interval reaches 95% and none is given.
+
+    Returns
+    -------
+    dict
+        ``median``, ``ci_low``, ``ci_high`` (``None`` when undefined) and ``runs`` (how many
+        values were finite: a metric can be undefined for a run, e.g. no steady state).
+    """
+    e = binomial_median(values, confidence=confidence)
+    return {"median": e.value, "ci_low": e.low, "ci_high": e.high, "runs": e.n}
+
+
+def summarize_runs(table: dict[str, np.ndarray]) -> dict[str, dict]:
+    """Summarise every metric of :data:`SUMMARY_METRICS` found in ``table`` (one value a run).
+
+    NaN marks a run on which the metric is undefined; ``runs`` counts the others.
+    """
+    out = {}
+    for name, (label, unit) in SUMMARY_METRICS.items():
+        if name in table:
+            out[name] = {**median_interval(table[name]), "label": label, "unit": unit}
+    return out
 
 
 def seeds_summary(config: TrainConfig, seeds: range, engine: str, table: dict) -> dict:

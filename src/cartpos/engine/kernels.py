@@ -29,7 +29,7 @@ reward, expression or user function, changes the kernels' types: each specialisa
 compiled once and cached. The program's registers ``regs`` belong to the worker;
 :func:`train_run` loads each run's.
 
-Checks (:mod:`cartpos.finite`): a step whose state, reward, round total or Q-value is not
+Checks (:mod:`cartpos.finite_checks`): a step whose state, reward, round total or Q-value is not
 finite, or whose bin key to be stored is out of range, ends the run; ``errs[i]`` gets
 ``kind, phase, round, step`` and ``errv[i]`` the transition ``x, v, V, x_next, v_next`` and
 the failing value.
@@ -61,7 +61,6 @@ import numpy as np
 from numba import cfunc, njit, prange
 from numba.core import types as nbtypes
 
-from cartpos.agents.keying import KEY_LIMIT, KEY_OVERFLOW
 from cartpos.engine.jitted import (
     advance,
     float_bits,
@@ -70,7 +69,7 @@ from cartpos.engine.jitted import (
     run_prologue,
     shaped_reward,
 )
-from cartpos.finite import (
+from cartpos.finite_checks import (
     EVAL,
     GREEDY,
     KEY,
@@ -82,6 +81,7 @@ from cartpos.finite import (
     TOTAL,
     TRAINING,
 )
+from cartpos.keying import KEY_LIMIT, KEY_OVERFLOW
 
 # columns of the int parameter rows
 IP_INTEGRATOR, IP_REWARD, IP_KEYING, IP_USE_V, IP_N_ACTIONS, IP_N_EPS, IP_OFFSET = range(7)
@@ -120,7 +120,7 @@ def no_function(x, v, V, x_next, v_next, r, dt):
 
 @njit(cache=True, inline='always')
 def state_key(kcode, use_v, x, v, x_min, width, vwidth):
-    """Key pair of ``(x, v)``: :func:`cartpos.agents.keying.state_key`, compiled."""
+    """Key pair of ``(x, v)``: :func:`cartpos.keying.state_key`, compiled."""
     if kcode == 0:
         k1 = float_bits(x + 0.0)
         k2 = float_bits(v + 0.0) if use_v else np.int64(0)

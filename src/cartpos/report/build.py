@@ -7,8 +7,8 @@ studies (``finer-voltages``, ``robustness``) keep their stores beside it. Files 
 ``out`` (all together, or none: :func:`cartpos.io.output_dir`): ``report.md``, ``report.html``,
 ``claims.json``, ``claims.csv``, ``per_seed.csv``, ``config.json``, ``timings.json``,
 ``figures/`` (PNG + CSV per figure) and ``study/`` (the study's comparison report,
-:mod:`cartpos.study.report`). ``claims.json`` depends only on the settings (no times, paths or
-versions), so the same seeds give the same bytes.
+:mod:`cartpos.report.study_report`). ``claims.json`` depends only on the settings (no times,
+paths or versions), so the same seeds give the same bytes.
 """
 
 from __future__ import annotations
@@ -24,23 +24,23 @@ from tqdm import tqdm
 from cartpos.config import PAPER_RUNS
 from cartpos.io import check_writable_dir, output_dir, write_csv, write_json, write_text
 from cartpos.report import claims as claims_mod
+from cartpos.report.extra_sections import BEYOND_DIR, EXTRA_SECTIONS
 from cartpos.report.figures import draw_all, figure_plan
 from cartpos.report.findings import control_vs_q, dynamics_finding, reward_comparison
-from cartpos.report.hooks import BEYOND_DIR, HOOKS
 from cartpos.report.html import markdown_to_html
 from cartpos.report.markdown import PAPER_TITLE, build_markdown
-from cartpos.report.study import (
+from cartpos.report.paper_study import (
     CONTROL_DT,
     EVAL_ALPHA,
     KPS,
     PAPER_STUDY,
     SHOWN_SEED,
+    PaperStudy,
     Settings,
-    Study,
-    run_study,
+    run_paper_study,
 )
+from cartpos.report.study_report import render as render_study
 from cartpos.resources import usable_cores
-from cartpos.study.report import render as render_study
 
 STUDY_DIR = "study"
 """Sub-folder of the report holding the study's comparison report."""
@@ -58,7 +58,7 @@ FIGURES_PER_INTEGRATOR = len(KPS) + 3 * 4 + 1
 """P-controller figures, (learning curve + 3 samples) per reward, and the alpha figure."""
 
 
-def config_record(study: Study) -> dict:
+def config_record(study: PaperStudy) -> dict:
     """The run's configuration, for ``config.json``."""
     s = study.settings
     runs = {}
@@ -85,7 +85,7 @@ def config_record(study: Study) -> dict:
     }
 
 
-def per_seed_frame(study: Study) -> pd.DataFrame:
+def per_seed_frame(study: PaperStudy) -> pd.DataFrame:
     """Every per-seed metric of every group, one row per (integrator, run, seed)."""
     frames = []
     for integ, groups in study.groups.items():
@@ -121,7 +121,7 @@ def default_store(out: Path | str) -> Path:
     return Path(out) / f"{PAPER_STUDY}.sqlite"
 
 
-def study_section(study: Study, store: Path) -> str:
+def study_section(study: PaperStudy, store: Path) -> str:
     """A short section pointing at the study file, its store and its comparison report."""
     spec = study.spec
     return (f"## The study behind this report\n\nThe Q-learning runs are the study "
@@ -155,7 +155,7 @@ def reproduce(
     out : path
         The folder to write (created if needed; files in it are replaced only on success).
     baselines, beyond : bool
-        Call the "Baselines" / "Beyond the paper" hooks (:mod:`cartpos.report.hooks`).
+        Call the "Baselines" / "Beyond the paper" hooks (:mod:`cartpos.report.extra_sections`).
     deep : bool
         Ask the "Beyond the paper" provider to train its deep agents too (minutes).
     progress : bool
@@ -175,7 +175,7 @@ def reproduce(
     load_start = _load_average()
     out = check_writable_dir(Path(out))
     store = default_store(out) if store is None else Path(store)
-    study = run_study(settings, store, progress=progress)
+    study = run_paper_study(settings, store, progress=progress)
     t_train = time.perf_counter() - t0
     n_fig = FIGURES_PER_INTEGRATOR * len(settings.integrators) + 1
     n_hooks = int(baselines) + int(beyond)
@@ -205,7 +205,7 @@ def reproduce(
                        "steps": settings.steps, "deep": deep, "store_dir": store.parent}
             extra = []
             hook_s = {}
-            for name, hook in HOOKS.items():
+            for name, hook in EXTRA_SECTIONS.items():
                 if not {"baselines": baselines, "beyond": beyond}[name]:
                     continue
                 bar.set_postfix_str(name)

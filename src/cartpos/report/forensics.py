@@ -38,7 +38,7 @@ import numpy as np
 
 from cartpos.config import VARIANT_DEFAULTS, TrainConfig
 from cartpos.report.claims import REWARD_REL_TOL, SAMPLES_TOL, paper
-from cartpos.report.study import per_seed_metrics, same_set
+from cartpos.report.paper_study import per_seed_metrics, same_set
 from cartpos.stats import bootstrap_ci, fraction_holding
 
 STUDY_NAME = "forensics"

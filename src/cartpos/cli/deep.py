@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from cartpos.agents.deep.config import ALGO_DEFAULTS, ALGOS, DeepConfig
-from cartpos.agents.deep.train import train_deep
+from cartpos.deep.config import ALGO_DEFAULTS, ALGOS, DeepConfig
+from cartpos.deep.train import train_deep
 from cartpos.dynamics import CART_FIELDS
 from cartpos.errors import ConfigError, check_choice
 
@@ -52,7 +52,7 @@ def run_cli(args) -> int:
     import sys
 
     from cartpos.cli.common import out_option, print_json
-    from cartpos.cli.words import physics_words, reward_label
+    from cartpos.cli.human_text import physics_words, reward_label
     from cartpos.io import claim_output, output_dir, write_json
 
     check_choice("agent", args.agent, ("tabular", *ALGOS))

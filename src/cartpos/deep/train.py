@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cartpos.agents.deep.config import DeepConfig
-from cartpos.agents.deep.envs import ObservationScaler, make_env, make_vec_env
-from cartpos.agents.deep.extra import require_deep
 from cartpos.agents.qlearning import Rollout
+from cartpos.deep.config import DeepConfig
+from cartpos.deep.envs import ObservationScaler, make_env, make_vec_env
+from cartpos.deep.extra import require_deep
 from cartpos.metrics import rollout_metrics
 
 
@@ -90,7 +90,7 @@ class DeepResult:
         return DeepPolicy(self.model, self.config)
 
     def record(self) -> dict:
-        """A JSON-ready record with the keys of :func:`cartpos.experiment.run_record`."""
+        """A JSON-ready record with the keys of :func:`cartpos.single_run.run_record`."""
         g = self.greedy
         return {
             "agent": self.config.algo,
@@ -134,7 +134,7 @@ def train_deep(config: DeepConfig) -> DeepResult:
     """Train ``config.algo`` on ``config.n_envs`` carts for ``config.total_timesteps`` steps.
 
     The carts are one native vector env behind SB3's ``VecEnv`` API
-    (:func:`cartpos.agents.deep.envs.make_vec_env`).
+    (:func:`cartpos.deep.envs.make_vec_env`).
 
     Parameters
     ----------
@@ -152,7 +152,7 @@ def train_deep(config: DeepConfig) -> DeepResult:
         If the ``deep`` extra is not installed.
     """
     torch, sb3 = require_deep()
-    from cartpos.rollout import rollout
+    from cartpos.trajectory import rollout
 
     t0 = time.perf_counter()
     # SB3 seeds the global generators; restore them so the caller's state is untouched.
