@@ -21,11 +21,11 @@ from cartpos.agents.qlearning import (
     tie_key,
     train_reference,
 )
-from cartpos.schedules import clock_schedule
 from cartpos.config import VARIANT_DEFAULTS, TrainConfig
 from cartpos.engine import kernels as K
 from cartpos.engine import train_batch, train_fast
 from cartpos.errors import CartposError
+from cartpos.schedules import clock_schedule
 from test_engine import assert_same_result
 
 HAND = dict(integrator="paper-code", alpha=-1.0, beta=10.0, dt=0.1, x0=0.0, target=1.0,
