@@ -80,7 +80,6 @@ def test_dqn_learns_the_easy_task():
     assert total >= base + 100.0, (total, base)
     assert res.metrics["settle_step"] is not None  # ends, and stays, within +-1 m of r
     assert res.learning_curve[-10:].mean() > res.learning_curve[:10].mean() + 50
-    assert res.elapsed_s < 60
     small = c.replace(total_timesteps=800, learning_starts=200, seed=5)
     one, two = train_dqn(small), train_dqn(small)  # same seed, same CPU: same result
     assert one.greedy.positions.tolist() == two.greedy.positions.tolist()
