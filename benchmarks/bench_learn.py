@@ -1,7 +1,8 @@
 """Do agents learn the cart out of the box? SB3 DQN, SB3 PPO and a CleanRL-style PPO.
 
 Run ``python benchmarks/bench_learn.py [--algos A,B] [--seeds 0:5] [--steps 50000]
-[--set NAME.KEY=VALUE ...] [--out FILE.json]``. Each algorithm trains with the recipe of
+[--set NAME.KEY=VALUE ...] [--out FILE.json [--into]]`` (``--into`` keeps the rows of the
+algorithms not run in an existing ``--out``). Each algorithm trains with the recipe of
 ``docs/learning.md`` (:data:`RECIPES`) on ``cartpos/CartPositionVel-v0`` (R3, ``euler``,
 position-velocity, float32) with :mod:`cartpos.wrappers`' observation scaling, one run per
 seed, torch on one thread; the score of a run is the return of its greedy (deterministic)
@@ -205,6 +206,31 @@ def fill_doc(doc: Path, data: dict) -> str:
     return text
 
 
+def merge(parts: list[dict]) -> dict:
+    """One results file from ``parts``: a later part's algorithms replace an earlier's.
+
+    The runs and recipes of an algorithm come whole from the last part that ran it (the rows
+    of the other algorithms are kept); the algorithms keep the order of :data:`RECIPES`;
+    ``parallel`` is the most runs any part had at a time.
+    """
+    if len({p["optimum"] for p in parts}) != 1 or len({p["cores"] for p in parts}) != 1:
+        raise ValueError("cannot merge results of different tasks or machines")
+    recipes: dict[str, dict] = {}
+    runs: dict[str, list[dict]] = {}
+    for part in parts:
+        for name in part["recipes"]:
+            recipes[name] = part["recipes"][name]
+            runs[name] = [r for r in part["runs"] if r["algo"] == name]
+    order = sorted(recipes, key=lambda n: list(RECIPES).index(n) if n in RECIPES else len(RECIPES))
+    rows = [r for n in order for r in runs[n]]
+    last = parts[-1]
+    data = {"optimum": last["optimum"], "recipes": {n: recipes[n] for n in order},
+            "runs": rows, "cores": last["cores"], "torch": last.get("torch", "?"),
+            "sb3": last.get("sb3", "?"), "parallel": max(p.get("parallel", 1) for p in parts)}
+    data["summary"] = summary(rows, data["optimum"])
+    return data
+
+
 def _value(text: str) -> Any:
     try:
         return json.loads(text)
@@ -225,7 +251,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--parallel", type=int, default=1,
                         help="how many benchmark processes ran at once (recorded; default 1)")
     parser.add_argument("--merge", type=Path, nargs="+", default=None, metavar="JSON",
-                        help="merge these results files into --out instead of running")
+                        help="merge these results files into --out instead of running "
+                             "(a later file's algorithms replace an earlier's)")
+    parser.add_argument("--into", action="store_true",
+                        help="merge the new runs into an existing --out: the algorithms run "
+                             "replace theirs, the other algorithms' rows are kept")
     parser.add_argument("--doc", type=Path, default=None, metavar="MD",
                         help="rebuild this page's settings/results/machine blocks from --out")
     args = parser.parse_args(argv)
@@ -233,16 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     from cartpos.io import write_json
 
     if args.merge:
-        parts = [json.loads(p.read_text(encoding="utf-8")) for p in args.merge]
-        import stable_baselines3
-        import torch
-
-        data = {**parts[0], "recipes": {}, "runs": [], "parallel": args.parallel,
-                "torch": torch.__version__, "sb3": stable_baselines3.__version__}
-        for part in parts:
-            data["recipes"].update(part["recipes"])
-            data["runs"].extend(part["runs"])
-        data["summary"] = summary(data["runs"], data["optimum"])
+        data = merge([json.loads(p.read_text(encoding="utf-8")) for p in args.merge])
         write_json(args.out, data)
         print(table(data["summary"], data["optimum"]))
     if args.doc is not None:
@@ -279,10 +300,13 @@ def main(argv: list[str] | None = None) -> int:
         import stable_baselines3
         import torch
 
-        write_json(args.out, {"optimum": best, "recipes": {n: recipes[n] for n in names},
-                              "runs": rows, "summary": summ, "cores": os.cpu_count(),
-                              "torch": torch.__version__, "sb3": stable_baselines3.__version__,
-                              "parallel": args.parallel})
+        data = {"optimum": best, "recipes": {n: recipes[n] for n in names}, "runs": rows,
+                "summary": summ, "cores": os.cpu_count(), "torch": torch.__version__,
+                "sb3": stable_baselines3.__version__, "parallel": args.parallel}
+        if args.into is not None and args.out.exists():
+            data = merge([json.loads(args.out.read_text(encoding="utf-8")), data])
+            print(table(data["summary"], data["optimum"]))
+        write_json(args.out, data)
     return 0
 
 

@@ -91,3 +91,25 @@ def test_doc_recipe_snippet_runs_on_a_tiny_budget():
     finally:
         torch.set_num_threads(threads)
     assert scope["dqn"].num_timesteps == scope["ppo"].num_timesteps == 1024
+
+
+def _part(algos: dict[str, list[float]], parallel: int) -> dict:
+    runs = [{"algo": a, "seed": s, "greedy_return": g, "steps": 100, "wall_s": 1.0,
+             "load_before": 1.0, "load_after": 2.0}
+            for a, gs in algos.items() for s, g in enumerate(gs)]
+    return {"optimum": 230.0, "cores": 2, "parallel": parallel, "runs": runs,
+            "recipes": {a: {"env": {}, "algo": {"tag": parallel}, "steps": 100} for a in algos}}
+
+
+def test_merge_replaces_the_algorithms_rerun_and_keeps_the_others():
+    old = _part({"sb3-dqn": [1, 2], "sb3-ppo": [230, 230], "cleanrl-ppo": [3, 4]}, 3)
+    new = _part({"cleanrl-ppo": [220, 221, 222], "sb3-dqn": [230, 229, 228]}, 2)
+    data = bench_learn.merge([old, new])
+    assert list(data["recipes"]) == ["sb3-dqn", "sb3-ppo", "cleanrl-ppo"]  # RECIPES order
+    assert [r["greedy_return"] for r in data["runs"]] == [230, 229, 228, 230, 230,
+                                                          220, 221, 222]
+    assert data["recipes"]["sb3-ppo"]["algo"] == {"tag": 3}
+    assert data["recipes"]["sb3-dqn"]["algo"] == {"tag": 2}
+    assert data["parallel"] == 3 and data["summary"]["sb3-dqn"]["median"] == 229
+    with pytest.raises(ValueError, match="different tasks"):
+        bench_learn.merge([old, {**new, "optimum": 250.0}])
