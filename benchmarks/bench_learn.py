@@ -32,7 +32,7 @@ RECIPES: dict[str, dict[str, Any]] = {
     "sb3-dqn": {
         "env": {"x0_range": None},
         "algo": {"gamma": 0.9, "learning_rate": 1e-3, "buffer_size": 50_000,
-                 "learning_starts": 1000, "batch_size": 64, "train_freq": 4,
+                 "learning_starts": 1000, "batch_size": 64, "train_freq": 1,
                  "gradient_steps": 1, "target_update_interval": 250,
                  "exploration_fraction": 0.2, "exploration_final_eps": 0.02,
                  "policy_kwargs": {"net_arch": [64, 64]}},
@@ -49,7 +49,8 @@ RECIPES: dict[str, dict[str, Any]] = {
     "cleanrl-ppo": {
         "env": {"x0_range": (-10.0, 20.0)},
         "algo": {"gamma": 0.8, "learning_rate": 1e-3, "anneal_lr": False, "clip_vloss": False,
-                 "num_envs": 8, "num_steps": 128, "num_minibatches": 4, "update_epochs": 10},
+                 "ent_coef": 0.03, "num_envs": 8, "num_steps": 128, "num_minibatches": 4,
+                 "update_epochs": 10},
         "steps": 50_000,
     },
 }
@@ -57,6 +58,8 @@ RECIPES: dict[str, dict[str, Any]] = {
 algorithm's settings (everything not named is the library's default) and the budget."""
 
 TASK = {"reward": "sparse", "integrator": "euler"}
+PROBES = HERE / "bench_learn_probes.json"
+"""Runs outside the benchmark that chose its settings (``docs/learning.md`` quotes them)."""
 
 
 def optimum() -> float:
@@ -192,6 +195,35 @@ def machine_line(data: dict) -> str:
             f"one torch thread per run, up to {data.get('parallel', 1)} runs at a time.")
 
 
+def recipe_change(name: str, recipe: dict, benchmarked: dict) -> str:
+    """How ``recipe`` differs from the benchmarked recipe of ``name`` (Markdown)."""
+    diff = []
+    for part in ("env", "algo"):
+        mine, theirs = recipe.get(part, {}), benchmarked[name].get(part, {})
+        for k in dict.fromkeys([*theirs, *mine]):
+            if json.dumps(mine.get(k)) != json.dumps(theirs.get(k)):
+                v = mine.get(k)
+                diff.append(f"`{k}={tuple(v) if isinstance(v, list) else v}`"
+                            if k in mine else f"no `{k}` (the default)")
+    if recipe.get("steps") != benchmarked[name]["steps"]:
+        diff.append(f"{recipe.get('steps')} steps")
+    return ", ".join(diff) or "the benchmarked recipe"
+
+
+def probes_table(probes: dict, benchmarked: dict) -> str:
+    """The probes (runs outside the benchmark) as a Markdown table, beside the recipe."""
+    best = probes["optimum"]
+    lines = ["| algorithm | settings, beside the benchmarked recipe | where | greedy return "
+             "by seed | seeds >= 90% |", "|---|---|---|---|---|"]
+    for pr in probes["probes"]:
+        g = [(r["seed"], r["greedy_return"]) for r in pr["runs"]]
+        hit = sum(v >= 0.9 * best for _, v in g)
+        lines.append(f"| {pr['algo']} | {recipe_change(pr['algo'], pr['recipe'], benchmarked)}"
+                     f" | {pr['where']} | {', '.join(f'{s}: {v:.0f}' for s, v in g)} | "
+                     f"{hit}/{len(g)} |")
+    return "\n".join(lines)
+
+
 def fill_doc(doc: Path, data: dict) -> str:
     """``doc`` with its settings, results and machine blocks rebuilt from ``data``."""
     import re
@@ -200,6 +232,9 @@ def fill_doc(doc: Path, data: dict) -> str:
     blocks = {"settings": settings_table(data["recipes"]),
               "results": table(summary(data["runs"], data["optimum"]), data["optimum"]),
               "machine": machine_line(data)}
+    if PROBES.exists():
+        blocks["probes"] = probes_table(json.loads(PROBES.read_text(encoding="utf-8")),
+                                        data["recipes"])
     for name, body in blocks.items():
         text = re.sub(rf"(<!-- {name}: [^>]*-->\n).*?(\n<!-- /{name} -->)",
                       lambda m, body=body: m.group(1) + body + m.group(2), text, flags=re.S)
@@ -207,22 +242,27 @@ def fill_doc(doc: Path, data: dict) -> str:
 
 
 def merge(parts: list[dict]) -> dict:
-    """One results file from ``parts``: a later part's algorithms replace an earlier's.
+    """One results file from ``parts``: the last recipe of each algorithm, and its runs.
 
-    The runs and recipes of an algorithm come whole from the last part that ran it (the rows
-    of the other algorithms are kept); the algorithms keep the order of :data:`RECIPES`;
-    ``parallel`` is the most runs any part had at a time.
+    An algorithm's recipe is that of the last part that ran it; its runs are gathered, by
+    seed, from every part that ran it with that same recipe (a later part's seed replaces an
+    earlier's), so a rerun with a changed recipe replaces the algorithm's old rows whole and
+    the rows of the algorithms not rerun are kept. The algorithms keep the order of
+    :data:`RECIPES`; ``parallel`` is the most runs any part had at a time.
     """
     if len({p["optimum"] for p in parts}) != 1 or len({p["cores"] for p in parts}) != 1:
         raise ValueError("cannot merge results of different tasks or machines")
     recipes: dict[str, dict] = {}
-    runs: dict[str, list[dict]] = {}
     for part in parts:
-        for name in part["recipes"]:
-            recipes[name] = part["recipes"][name]
-            runs[name] = [r for r in part["runs"] if r["algo"] == name]
+        recipes.update(part["recipes"])
     order = sorted(recipes, key=lambda n: list(RECIPES).index(n) if n in RECIPES else len(RECIPES))
-    rows = [r for n in order for r in runs[n]]
+    rows = []
+    for name in order:
+        by_seed: dict[int, dict] = {}
+        for part in parts:
+            if part["recipes"].get(name) == recipes[name]:
+                by_seed.update({r["seed"]: r for r in part["runs"] if r["algo"] == name})
+        rows.extend(by_seed[seed] for seed in sorted(by_seed))
     last = parts[-1]
     data = {"optimum": last["optimum"], "recipes": {n: recipes[n] for n in order},
             "runs": rows, "cores": last["cores"], "torch": last.get("torch", "?"),
@@ -252,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="how many benchmark processes ran at once (recorded; default 1)")
     parser.add_argument("--merge", type=Path, nargs="+", default=None, metavar="JSON",
                         help="merge these results files into --out instead of running "
-                             "(a later file's algorithms replace an earlier's)")
+                             "(an algorithm rerun with a changed recipe replaces its rows)")
     parser.add_argument("--into", action="store_true",
                         help="merge the new runs into an existing --out: the algorithms run "
                              "replace theirs, the other algorithms' rows are kept")

@@ -113,3 +113,51 @@ def test_merge_replaces_the_algorithms_rerun_and_keeps_the_others():
     assert data["parallel"] == 3 and data["summary"]["sb3-dqn"]["median"] == 229
     with pytest.raises(ValueError, match="different tasks"):
         bench_learn.merge([old, {**new, "optimum": 250.0}])
+
+
+def test_merge_gathers_the_seeds_of_one_recipe_from_several_files():
+    one = _part({"sb3-dqn": [10, 11, 12]}, 2)
+    two = _part({"sb3-dqn": [0, 0, 0, 13, 14]}, 2)
+    two["runs"] = two["runs"][3:]  # seeds 3 and 4 only
+    data = bench_learn.merge([_part({"sb3-dqn": [1] * 5}, 3), two, one])
+    assert [(r["seed"], r["greedy_return"]) for r in data["runs"]] == [
+        (0, 10), (1, 11), (2, 12), (3, 13), (4, 14)]
+    assert data["summary"]["sb3-dqn"]["seeds"] == [0, 1, 2, 3, 4]
+
+
+PROBES = ROOT / "benchmarks" / "bench_learn_probes.json"
+
+
+def _stalled(probe: dict, optimum: float) -> str:
+    runs = probe["runs"]
+    return f"{sum(r['greedy_return'] < 0.5 * optimum for r in runs)} of {len(runs)}"
+
+
+def test_doc_quotes_the_probes_that_chose_the_settings():
+    probes = json.loads(PROBES.read_text(encoding="utf-8"))
+    recipes = json.loads(RESULTS.read_text(encoding="utf-8"))["recipes"]
+    assert block("probes") == bench_learn.probes_table(probes, recipes)
+    best = probes["optimum"]
+    by = {(p["algo"], bench_learn.recipe_change(p["algo"], p["recipe"], recipes)): p
+          for p in probes["probes"]}
+    text = " ".join(DOC.read_text(encoding="utf-8").split())
+    # the prose's counts of stalled seeds (below half the optimum) are the probes'
+    assert _stalled(by["sb3-dqn", "`train_freq=4`"], best) == "2 of 5"
+    assert "two seeds of five in the outer band" in text
+    none = by["cleanrl-ppo", "no `ent_coef` (the default)"]
+    assert f"without one, {_stalled(none, best)} seeds stalled in the outer band" in text
+    assert f"with 0.01, {_stalled(by['cleanrl-ppo', '`ent_coef=0.01`'], best)} still did" in text
+    chosen = [p for p in probes["probes"] if p["algo"] == "cleanrl-ppo"
+              and p["recipe"] == recipes["cleanrl-ppo"] and len(p["runs"]) == 10]
+    assert len(chosen) == 1 and _stalled(chosen[0], best) == "0 of 10"
+    assert "with 0.03, none of the 10 seeds probed did" in text
+
+
+def test_recipe_change_names_what_differs():
+    r = bench_learn.RECIPES
+    assert bench_learn.recipe_change("sb3-dqn", r["sb3-dqn"], r) == "the benchmarked recipe"
+    other = json.loads(json.dumps(r["cleanrl-ppo"]))
+    del other["algo"]["ent_coef"]
+    other["env"]["v0_range"] = [-1, 1]
+    assert bench_learn.recipe_change("cleanrl-ppo", other, r) == (
+        "`v0_range=(-1, 1)`, no `ent_coef` (the default)")
