@@ -112,8 +112,7 @@ def run_cleanrl(recipe: dict, seed: int, steps: int) -> dict:
     sys.path.insert(0, str(HERE))
     import cleanrl_ppo
 
-    env = {k: v for k, v in recipe["env"].items() if v is not None}
-    args = cleanrl_ppo.Args(seed=seed, total_timesteps=steps, **recipe["algo"], **env)
+    args = cleanrl_ppo.Args(seed=seed, total_timesteps=steps, **recipe["algo"], **recipe["env"])
     out = cleanrl_ppo.train(args)
     return {"greedy_return": out["greedy_return"], "steps": out["steps"]}
 
@@ -241,6 +240,11 @@ def fill_doc(doc: Path, data: dict) -> str:
     return text
 
 
+def _same(a: Any, b: Any) -> bool:
+    """Equal as JSON (a range read back from a file is a list, a fresh one a tuple)."""
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
 def merge(parts: list[dict]) -> dict:
     """One results file from ``parts``: the last recipe of each algorithm, and its runs.
 
@@ -260,7 +264,7 @@ def merge(parts: list[dict]) -> dict:
     for name in order:
         by_seed: dict[int, dict] = {}
         for part in parts:
-            if part["recipes"].get(name) == recipes[name]:
+            if _same(part["recipes"].get(name), recipes[name]):
                 by_seed.update({r["seed"]: r for r in part["runs"] if r["algo"] == name})
         rows.extend(by_seed[seed] for seed in sorted(by_seed))
     last = parts[-1]

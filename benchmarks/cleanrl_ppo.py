@@ -41,7 +41,7 @@ class Args:
     """The reward (R3 by default)."""
     integrator: str = "euler"
     """The integrator (the paper's text, the default)."""
-    x0_range: tuple[float, float] | None = None
+    x0_range: tuple[float, float] | None = (-10.0, 20.0)
     """Draw each training episode's start position from this range (m); None: rest at 0."""
     v0_range: tuple[float, float] | None = None
     """Draw each training episode's start velocity from this range (m/s)."""
@@ -49,14 +49,14 @@ class Args:
     """Environment steps, summed over the environments."""
     learning_rate: float = 1e-3
     """Adam step size (annealed linearly to 0 when ``anneal_lr``)."""
-    anneal_lr: bool = True
-    """Anneal the learning rate to 0 over the run."""
+    anneal_lr: bool = False
+    """Anneal the learning rate to 0 over the run (CleanRL's default: on)."""
     num_envs: int = 8
     """Environments stepped together (one native vector env)."""
     num_steps: int = 128
     """Steps per environment per rollout."""
-    gamma: float = 0.9
-    """Discount (the paper's)."""
+    gamma: float = 0.8
+    """Discount (the paper's is 0.9)."""
     gae_lambda: float = 0.95
     """GAE parameter."""
     num_minibatches: int = 4
@@ -65,10 +65,10 @@ class Args:
     """Passes over each rollout."""
     clip_coef: float = 0.2
     """PPO's clipping parameter."""
-    clip_vloss: bool = True
-    """Clip the value loss as the policy's (CleanRL's default)."""
-    ent_coef: float = 0.0
-    """Entropy bonus coefficient."""
+    clip_vloss: bool = False
+    """Clip the value loss as the policy's (CleanRL's default: on)."""
+    ent_coef: float = 0.03
+    """Entropy bonus coefficient (CleanRL's default: 0.01)."""
     vf_coef: float = 0.5
     """Value loss coefficient."""
     max_grad_norm: float = 0.5

@@ -71,6 +71,11 @@ def test_bench_learn_and_cleanrl_run_on_a_tiny_budget(tmp_path, capsys):
     assert [r["algo"] for r in data["runs"]] == ["sb3-ppo", "cleanrl-ppo"]
     assert all(0.0 <= r["greedy_return"] <= data["optimum"] for r in data["runs"])
     assert "| sb3-ppo | 1024 | 1 (0-0) |" in capsys.readouterr().out
+    assert bench_learn.main(["--algos", "cleanrl-ppo", "--seeds", "1:2", "--steps", "1024",
+                             "--out", str(out), "--into"]) == 0  # same recipe: seeds gathered
+    data = json.loads(out.read_text())
+    assert [(r["algo"], r["seed"]) for r in data["runs"]] == [
+        ("sb3-ppo", 0), ("cleanrl-ppo", 0), ("cleanrl-ppo", 1)]
     one = cleanrl_ppo.train(cleanrl_ppo.Args(total_timesteps=512, num_envs=4, num_steps=64))
     two = cleanrl_ppo.train(cleanrl_ppo.Args(total_timesteps=512, num_envs=4, num_steps=64))
     assert one["steps"] == 512 and one["greedy_return"] == two["greedy_return"]
@@ -161,3 +166,13 @@ def test_recipe_change_names_what_differs():
     other["env"]["v0_range"] = [-1, 1]
     assert bench_learn.recipe_change("cleanrl-ppo", other, r) == (
         "`v0_range=(-1, 1)`, no `ent_coef` (the default)")
+
+
+def test_cleanrl_defaults_are_the_recipe():
+    import dataclasses
+
+    recipe = bench_learn.RECIPES["cleanrl-ppo"]
+    defaults = {f.name: f.default for f in dataclasses.fields(cleanrl_ppo.Args)}
+    for key, value in {**recipe["algo"], **recipe["env"]}.items():
+        assert defaults[key] == value, key
+    assert defaults["total_timesteps"] == recipe["steps"]
