@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import json
 import os
 import subprocess
 import sys
@@ -74,11 +73,11 @@ def main() -> None:
     record["load_end"] = list(os.getloadavg())
     print(f"load average at the end {' '.join(f'{x:.2f}' for x in record['load_end'])}")
     if args.json:
-        tmp = f"{args.json}.tmp"
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(record, f, indent=2)
-            f.write("\n")
-        os.replace(tmp, args.json)
+        from pathlib import Path
+
+        from cartpos.io import write_json
+
+        write_json(Path(args.json), record)  # atomically
 
 
 if __name__ == "__main__":

@@ -77,11 +77,11 @@ def main() -> None:
                                   "bytes": sum(sizes),
                                   "heaviest": [[n, s] for s, n in named[: args.top]]})
     if args.json:
-        tmp = f"{args.json}.tmp"
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(record, f, indent=2)
-            f.write("\n")
-        os.replace(tmp, args.json)
+        from pathlib import Path
+
+        from cartpos.io import write_json
+
+        write_json(Path(args.json), record)  # atomically
 
 
 if __name__ == "__main__":
