@@ -182,10 +182,12 @@ def main() -> None:
                "--no-progress"])
         print("throughput and peak memory:", flush=True)
         res["throughput"] = throughput(tmp, args.runs, args.small)
-        print("cost of a kill:", flush=True)
-        res["kill"] = kill_cost(tmp, args.kills)
-        print("expression rewards:", flush=True)
-        res["expr"] = expr_speed(tmp, args.expr_runs)
+        if args.kills > 0:
+            print("cost of a kill:", flush=True)
+            res["kill"] = kill_cost(tmp, args.kills)
+        if args.expr_runs > 0:
+            print("expression rewards:", flush=True)
+            res["expr"] = expr_speed(tmp, args.expr_runs)
         if args.reproduce:
             print("cartpos reproduce --seeds 1000:", flush=True)
             r = child(["reproduce", "--seeds", "1000", "--out", str(tmp / "rep"),
@@ -196,7 +198,9 @@ def main() -> None:
     res["load_after"] = load()
     print(f"load average after: {res['load_after']}", flush=True)
     if args.json:
-        Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
+        from cartpos.io import write_json
+
+        write_json(Path(args.json), res)  # atomically
 
 
 if __name__ == "__main__":
