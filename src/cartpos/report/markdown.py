@@ -54,6 +54,8 @@ CELL_UNITS = {"steps": "steps", "samples": "samples", "m": "m", "s": "s", "m/s":
 
 def _with_unit(text: str, quantity: str | None) -> str:
     unit = CELL_UNITS.get(quantity or "")
+    if unit in ("steps", "samples") and text == "1":
+        unit = unit[:-1]
     return f"{text} {unit}" if unit and text != "–" else text
 
 
