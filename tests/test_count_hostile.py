@@ -5,7 +5,10 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import pytest
 
+
+@pytest.mark.slow
 def test_the_hostile_suite_has_at_least_300_cases():
     path = Path(__file__).resolve().parent.parent / "benchmarks" / "count_hostile.py"
     spec = importlib.util.spec_from_file_location("count_hostile", path)

@@ -94,6 +94,7 @@ def test_sb3_trains_on_the_adapter_from_arguments():
     assert model.num_timesteps == 256
 
 
+@pytest.mark.slow
 def test_deep_modules_import_without_a_circle():
     # vecenv no longer imports envs (which imports vecenv lazily): each imports alone
     for first in ("cartpos.deep.vecenv", "cartpos.deep.envs",

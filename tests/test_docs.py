@@ -266,6 +266,7 @@ reward_expr = "-(x_next - r)**2 - 0.5*V**2"
 """
 
 
+@pytest.mark.slow
 def test_study_page_renders_from_a_tiny_run(tmp_path, monkeypatch):
     """`python docs/generate.py --study-report DIR` writes docs/<study>.md and nothing else."""
     from cartpos.cli.main import main

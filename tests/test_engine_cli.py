@@ -183,6 +183,7 @@ def test_seeds_store_and_chunk_size_need_seeds(capsys):
     assert code == 2 and "--chunk-size must be an integer >= 1, got 0" in err
 
 
+@pytest.mark.slow
 def test_seeds_killed_then_rerun_give_the_uninterrupted_files(tmp_path):
     """SIGKILL ``train --seeds`` after some chunks are stored; the rerun finishes them."""
     import os

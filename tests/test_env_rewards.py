@@ -50,6 +50,7 @@ def _python_score(reward: str, potential: str | None, gamma: float, x_min: float
     return score
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integrator", INTEGRATORS)
 @pytest.mark.parametrize("reward", REWARDS)
 @pytest.mark.parametrize("potential", POTENTIALS)
@@ -163,6 +164,7 @@ def test_compiled_user_reward_still_raises_its_error():
         venv.step(np.array([10, 5]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("reward, potential", [  # each pair compiles a kernel (seconds)
     ("5 if r - 0.1 < x_next < r + 0.1 else (1 if r - 1 <= x_next <= r + 1 else 0)", None),
     ("r / 2", "-abs(x - r) if v > 0 else log1p(x*x)"),

@@ -14,6 +14,8 @@ from cartpos.study.results import load_cells
 from cartpos.study.spec import load_study, read_toml, resolve_path, study_from_dict
 from cartpos.study.store import open_reader
 
+pytestmark = pytest.mark.slow  # a study run and its report
+
 
 def _tiny_toml(tmp_path) -> str:
     """The shipped study with 2 seeds and a tiny protocol, written as TOML."""
