@@ -236,14 +236,12 @@ def test_second_process_loads_kernels_from_disk_cache():
         "main(['train', '--samples', '2', '--rounds', '2', '--steps', '5', '--n-train', '10',"
         " '--seed', '1', '--json'])\n"
         "s = kernels.batch_kernel.stats\n"
-        "t = kernels.single_kernel.stats\n"
-        "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()),"
-        " sum(t.cache_hits.values()), sum(t.cache_misses.values()))\n"
+        "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n"
     )
     runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            check=True) for _ in range(2)]
-    hits, misses, single_hits, single_misses = map(int, runs[-1].stdout.split()[-4:])
-    assert hits >= 1 and misses == 0 and single_hits >= 1 and single_misses == 0
+    hits, misses = map(int, runs[-1].stdout.split()[-2:])
+    assert hits >= 1 and misses == 0
     assert "compil" not in runs[-1].stderr  # nothing compiled: nothing said
 
 
@@ -261,7 +259,7 @@ def test_ensure_compiled_is_a_stage_that_says_so_only_when_it_compiles(tmp_path,
     from numba import float64
 
     monkeypatch.setattr(engine_compile, "kernel_signatures",
-                        lambda programs=False: [(tiny.twice, (float64,))])
+                        lambda *specialisation: [(tiny.twice, (float64,))])
     monkeypatch.setattr(engine_compile, "_READY", set())
     assert engine_compile._is_cached(tiny.twice, (float64,)) is False
     spent = engine_compile.ensure_compiled()

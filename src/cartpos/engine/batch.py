@@ -269,7 +269,8 @@ def train_batch(
     return_q : bool
         Also return every run's ``(q, keys)``.
     threads : int, optional
-        numba threads (default: all).
+        Worker threads, each running the kernel without the GIL (default: numba's
+        ``NUMBA_NUM_THREADS``, the cores).
     progress : bool or callable
         ``True`` for a tqdm bar on stderr, or a callable given the number of runs done.
     chunk_size : int
@@ -320,7 +321,8 @@ def train_batch(
     if threads is not None and (int(threads) != threads or threads < 1):
         raise ConfigError(f"threads must be a positive integer, got {threads!r}")
     ensure_compiled(programs=any(p.code == K.REWARD_PROGRAM for p in plans.values()),
-                    potentials=any(c.potential for c in configs))
+                    potentials=any(c.potential for c in configs),
+                    variants=any(variant_args([c])[-1] is not None for c in configs))
 
     n = len(configs)
     na_max = max(len(c.voltages) for c in configs)
@@ -334,12 +336,10 @@ def train_batch(
 
     tick, close = _progress_callback(progress, n)
     done = 0
-    old_threads = numba.get_num_threads()
     n_threads = numba.config.NUMBA_NUM_THREADS if threads is None else \
         min(int(threads), numba.config.NUMBA_NUM_THREADS)
     pool = ThreadPoolExecutor(n_threads) if n_threads > 1 and n > 1 else None
     try:
-        numba.set_num_threads(n_threads)
         for plan, idx in _groups(configs, plans, int(chunk_size)):
             if failed is not None:  # only runs before the failed one can still fail first
                 idx = idx[idx < failed[0]]
@@ -367,7 +367,6 @@ def train_batch(
             done += idx.size
             tick(done)
     finally:
-        numba.set_num_threads(old_threads)
         if pool is not None:
             pool.shutdown()
         close()
@@ -420,10 +419,13 @@ def _kernel_chunk(chunk: list[TrainConfig], plans: dict[str, RewardPlan],
     k_out = np.zeros((m, cap, 2), np.int64)
     ufn = K.no_function if plan is None else plan.ufn
     pprogs, pimages = pack_potentials(chunk)
-    with numba.parallel_chunksize(1):
-        K.batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps,
-                       keep_slot, *part.kernel_args(ev), q_out, k_out, min(n_threads, m),
-                       pprogs, pimages, *variant_args(chunk))
+    args = (ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps, keep_slot,
+            *part.kernel_args(ev), q_out, k_out, pprogs, pimages, *variant_args(chunk))
+    workers = min(n_threads, m)
+    if pool is None or workers == 1:
+        K.batch_kernel(0, 1, *args)
+    else:  # the kernel runs without the GIL: one thread a worker
+        list(pool.map(lambda w: K.batch_kernel(w, workers, *args), range(workers)))
     tables: list = [None] * m
     if return_q:
         for j in range(m):
@@ -443,7 +445,8 @@ def _single(config: TrainConfig):
     The reward must run in the compiled engine (its plan's code is not REFERENCE).
     """
     plan = check_engine_config(config)
-    ensure_compiled(programs=plan.code == K.REWARD_PROGRAM, potentials=bool(config.potential))
+    ensure_compiled(programs=plan.code == K.REWARD_PROGRAM, potentials=bool(config.potential),
+                    variants=variant_args([config])[-1] is not None)
     S, R, T = config.samples, config.rounds, config.steps
     ip, fp, volts, progs, images = pack([config], {config.reward: plan}, len(config.voltages))
     acts = draw([config], ip)
@@ -451,12 +454,14 @@ def _single(config: TrainConfig):
     part = Outputs.empty(1, S, R, T, S, 0)
     keep_slot = np.arange(S, dtype=np.int64)
     ufn = K.no_function if plan.ufn is None else plan.ufn
-    q, keys = K.single_kernel(ip, fp, volts, acts, progs, images, ufn, S, R, T, keep_slot,
-                              *part.kernel_args(ev), *pack_potentials([config]),
-                              *variant_args([config]))
+    na = len(config.voltages)
+    flat_q, flat_keys, ns = K.batch_kernel(
+        0, 1, ip, fp, volts, acts, progs, images, ufn, S, R, T, keep_slot,
+        *part.kernel_args(ev), np.zeros((1, 0, na)), np.zeros((1, 0, 2), np.int64),
+        *pack_potentials([config]), *variant_args([config]))
     if part.errs[0, 0] != 0:
         raise kernel_error(config, part.errs[0], part.errv[0], None)
-    return part, q, keys
+    return part, flat_q[:ns * na].reshape(ns, na).copy(), flat_keys[:2 * ns].reshape(ns, 2).copy()
 
 
 def train_fast(config: TrainConfig) -> TrainResult:

@@ -1,14 +1,14 @@
-"""Loading the compiled kernels from numba's on-disk cache, or compiling them: a stage of its own.
+"""Loading the compiled kernel from numba's on-disk cache, or compiling it: a stage of its own.
 
-The kernels take about 30 s to compile on 2 cores, once per install (numba caches them next to
-:mod:`cartpos.engine.kernels`), and as long again the first time a reward expression is used
-(their program specialisation); loading them from the cache takes a fraction of a second.
-:func:`ensure_compiled` does either for every kernel up front, with the argument types the
-engine passes (built by :mod:`cartpos.engine.pack`), and says so on stderr only when it really
-compiles: one line before (so a progress bar never sits at 0 % while numba works) and one with
-the time it took. :func:`cartpos.engine.train_batch` and :func:`~cartpos.engine.train_fast`
-call it themselves; a command that shows a progress bar calls it first.
-"""
+The first use after an install compiles the kernel's specialisation a command needs (numba
+caches it next to :mod:`cartpos.engine.kernels`; :data:`COMPILE_NOTE` says how long it takes),
+and each other specialisation the first time it is needed (reward expressions, shaping
+potentials, variant switches); loading one from the cache takes a fraction of a second.
+:func:`ensure_compiled` does either up front, with the argument types the engine passes
+(built by :mod:`cartpos.engine.pack`), and says so on stderr only when it really compiles: one
+line before (so a progress bar never sits at 0 % while numba works) and one with the time it
+took. :func:`cartpos.engine.train_batch` and :func:`~cartpos.engine.train_fast` call it
+themselves; a command that shows a progress bar calls it first."""
 
 from __future__ import annotations
 
@@ -35,7 +35,10 @@ from cartpos.engine.pack import (
 from cartpos.io import write_text
 
 _CHECKED = False
-_READY: set[tuple[bool, bool]] = set()
+_READY: set[tuple[bool, bool, bool]] = set()
+
+COMPILE_NOTE = "about 30 s on 2 cores"
+"""How long a first compile takes, measured by ``benchmarks/bench_compile.py`` on this code."""
 
 
 def cache_path() -> str | None:
@@ -85,35 +88,32 @@ def check_cache() -> None:
         pass
 
 
-def kernel_signatures(programs: bool = False,
-                      potentials: bool = False) -> list[tuple[object, tuple]]:
-    """``(dispatcher, argument types)`` of every kernel the engine calls, as it calls them.
+def kernel_signatures(programs: bool = False, potentials: bool = False,
+                      variants: bool = False) -> list[tuple[object, tuple]]:
+    """``(dispatcher, argument types)`` of the kernels the engine calls, as it calls them.
 
     ``programs``: the specialisation for reward expressions, else the one for the others;
-    ``potentials``: the one for shaped runs, else the one for unshaped runs.
+    ``potentials``: the one for shaped runs, else the one for unshaped runs; ``variants``: the
+    one for runs with variant switches (:mod:`cartpos.agents.qlearning`), else the one for
+    the paper's text.
     """
     from cartpos.config import TrainConfig
 
     reward = "expr:x_next" if programs else "sparse"
     c = TrainConfig(reward=reward, samples=1, rounds=1, steps=1, n_train=1,
-                    potential="x" if potentials else "")
+                    potential="x" if potentials else "", ties="last" if variants else "first")
     plans = {c.reward: reward_plan(c.reward)}
     ip, fp, volts, progs, images = pack([c], plans, len(c.voltages))
     acts = draw([c], ip)
     ev = eval_params([c], None)
     out = Outputs.empty(1, 1, 1, 1, 1, 0)
-    head = (ip, fp, volts, acts, progs, images, K.no_function, 1, 1, 1,
-            np.zeros(1, np.int64))
-    shaping = pack_potentials([c])
-    variants = variant_args([c])
-    batch = (*head, *out.kernel_args(ev), np.zeros((1, 0, 1)), np.zeros((1, 0, 2), np.int64),
-             1, *shaping, *variants)
-    single = (*head, *out.kernel_args(ev), *shaping, *variants)
-    u = np.zeros(1)
-    fold = (u, schedule(c), np.zeros(1, np.int32))
+    batch = (0, 1, ip, fp, volts, acts, progs, images, K.no_function, 1, 1, 1,
+             np.zeros(1, np.int64), *out.kernel_args(ev), np.zeros((1, 0, 1)),
+             np.zeros((1, 0, 2), np.int64), *pack_potentials([c]), *variant_args([c]))
+    fold = (np.zeros(1), schedule(c), np.zeros(1, np.int32))
     typeof = numba.typeof
     return [(d, tuple(typeof(a) for a in args)) for d, args in
-            ((K.fold_draws, fold), (K.single_kernel, single), (K.batch_kernel, batch))]
+            ((K.fold_draws, fold), (K.batch_kernel, batch))]
 
 
 def _is_cached(dispatcher, sig: tuple) -> bool | None:
@@ -126,16 +126,21 @@ def _is_cached(dispatcher, sig: tuple) -> bool | None:
         return None
 
 
-def ensure_compiled(*, programs: bool = False, quiet: bool = False,
-                    potentials: bool = False) -> float:
-    """Load the training kernels from numba's cache, or compile them (first use).
+def ensure_compiled(*, programs: bool = False, quiet: bool = False, potentials: bool = False,
+                    variants: bool = False) -> float:
+    """Load the training kernel's specialisations a command needs from the cache, or compile.
+
+    Only what is asked for is compiled: each specialisation is compiled the first time some
+    command needs it, and cached for every later process.
 
     Parameters
     ----------
     programs : bool
-        Also the kernels' specialisation for reward expressions (``expr:``).
+        Also the kernel's specialisation for reward expressions (``expr:``).
     potentials : bool
-        Also their specialisations for shaped runs (a ``potential``).
+        Also its specialisations for shaped runs (a ``potential``).
+    variants : bool
+        Also its specialisations for runs with variant switches.
     quiet : bool
         Say nothing on stderr.
 
@@ -144,18 +149,19 @@ def ensure_compiled(*, programs: bool = False, quiet: bool = False,
     float
         Seconds spent compiling (0.0 when everything was loaded from the cache, or was ready).
     """
-    wanted = [(p, q) for p in ((False, True) if programs else (False,))
-              for q in ((False, True) if potentials else (False,))]
-    if all(w in _READY for w in wanted):
+    wanted = [(p, q, v) for p in ((False, True) if programs else (False,))
+              for q in ((False, True) if potentials else (False,))
+              for v in ((False, True) if variants else (False,))]
+    todo = [w for w in wanted if w not in _READY]
+    if not todo:
         return 0.0
     check_cache()
-    sigs = [s for w in wanted if w not in _READY
-            for s in (kernel_signatures(*w) if w[1] else kernel_signatures(w[0]))]
+    sigs = [s for w in todo for s in kernel_signatures(*w)]
     known = [_is_cached(d, s) for d, s in sigs]
     announce = not quiet and any(k is False for k in known)
     if announce:
         sys.stderr.write("cartpos: compiling the training engine (first use after an install "
-                         "or an engine change; about 30 s on 2 cores) ...\n")
+                         f"or an engine change; {COMPILE_NOTE}) ...\n")
         sys.stderr.flush()
     misses = sum(sum(d.stats.cache_misses.values()) for d, _ in sigs)
     t0 = time.perf_counter()
@@ -163,7 +169,7 @@ def ensure_compiled(*, programs: bool = False, quiet: bool = False,
         d.compile(s)
     elapsed = time.perf_counter() - t0
     compiled = sum(sum(d.stats.cache_misses.values()) for d, _ in sigs) > misses
-    _READY.update(wanted)
+    _READY.update(todo)
     if compiled and not quiet:
         sys.stderr.write(f"cartpos: compiled the training engine in {elapsed:.1f} s (cached "
                          f"in {cache_path()})\n")

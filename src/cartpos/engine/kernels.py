@@ -1,12 +1,12 @@
 """The compiled Q-learning kernels (numba, ``cache=True``, no fastmath).
 
-One run is :func:`train_run`: the reference loop of
+One run (an iteration of :func:`batch_kernel`) is the reference loop of
 :func:`cartpos.agents.qlearning.train_reference` transcribed operation for operation, with the
 ``dict`` of seen states replaced by an open-addressing hash table over the ``int64`` key
 pairs. Rows are numbered in first-visit order, so the Q-table, its keys and every trajectory
-match the reference to the bit. :func:`batch_kernel` runs many of them in parallel
-(``prange`` over workers, each training every ``workers``-th run in a workspace it reuses);
-:func:`single_kernel` runs one and returns its Q-table.
+match the reference to the bit. :func:`batch_kernel` is one worker of many running in parallel
+(threads, without the GIL, each training every ``workers``-th run in a workspace it reuses);
+called for one run, it returns that run's whole Q-table.
 
 Hot-path choices (each measured): rows are contiguous in one flat ``q``; each row's largest
 entry and its lowest index are cached (``rmax``/``rarg``, kept exact, rescanned only when the
@@ -27,7 +27,7 @@ whose ``progs`` is an array rather than None: the compiled
 would cost them about 30 % of their speed) and a chunk is either all programs or none. So no
 reward, expression or user function, changes the kernels' types: each specialisation is
 compiled once and cached. The program's registers ``regs`` belong to the worker;
-:func:`train_run` loads each run's.
+:func:`batch_kernel` loads each run's.
 
 Checks (:mod:`cartpos.finite_checks`): a step whose state, reward, round total or Q-value is not
 finite, or whose bin key to be stored is out of range, ends the run; ``errs[i]`` gets
@@ -58,9 +58,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import cfunc, njit, prange
+from numba import cfunc, njit
 from numba.core import types as nbtypes
 
+from cartpos import finite_checks as _checks
 from cartpos.engine.jitted import (
     advance,
     float_bits,
@@ -68,18 +69,6 @@ from cartpos.engine.jitted import (
     run_body,
     run_prologue,
     shaped_reward,
-)
-from cartpos.finite_checks import (
-    EVAL,
-    GREEDY,
-    KEY,
-    POTENTIAL,
-    QVALUE,
-    REWARD,
-    SHAPED,
-    STATE,
-    TOTAL,
-    TRAINING,
 )
 from cartpos.keying import KEY_LIMIT, KEY_OVERFLOW
 
@@ -104,6 +93,16 @@ N_ERR = 4
 """Columns of ``errs``: kind, phase, round, step."""
 N_ERRV = 6
 """Columns of ``errv``: x, v, V, x_next, v_next, value."""
+
+# The check codes as int64 scalars, not Python ints: numba types an int global (or an int
+# constant argument) as a literal and compiles a callee once per literal it is passed (the
+# kernels once compiled record_error 28 times and the run's loop twice); int64 ones share one.
+EVAL, GREEDY, KEY, POTENTIAL, QVALUE, REWARD, SHAPED, STATE, TOTAL, TRAINING = (
+    np.int64(getattr(_checks, n)) for n in
+    ("EVAL", "GREEDY", "KEY", "POTENTIAL", "QVALUE", "REWARD", "SHAPED", "STATE", "TOTAL",
+     "TRAINING"))
+_ZERO = np.int64(0)
+_EMPTY = np.int64(-1)  # an empty hash slot
 
 _KEY_LIMIT = float(KEY_LIMIT)
 _KEY_OVERFLOW = np.int64(KEY_OVERFLOW)
@@ -205,6 +204,25 @@ def row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift):
 
 
 @njit(cache=True)
+def zeros(n):
+    """``numpy.zeros(n)``: the kernels allocate only with ``numpy.empty``, so a first compile
+    does not also compile numba's ``zeros`` and ``full`` for each type (about 0.8 CPU-s)."""
+    a = np.empty(n)
+    for j in range(n):
+        a[j] = 0.0
+    return a
+
+
+@njit(cache=True)
+def filled(n, value):
+    """``numpy.full(n, value, numpy.int64)`` (see :func:`zeros`)."""
+    a = np.empty(n, np.int64)
+    for j in range(n):
+        a[j] = value
+    return a
+
+
+@njit(cache=True)
 def new_workspace(rows):
     """Empty storage for ``rows`` states: ``q`` (11 actions), keys, row caches, hash table."""
     size = 2 ** _INIT_LOG2
@@ -212,27 +230,32 @@ def new_workspace(rows):
     while size < 2 * rows:
         size *= 2
         shift -= 1
-    return (np.zeros(rows * 11), np.empty(2 * rows, np.int64), np.zeros(rows),
-            np.zeros(rows, np.int64), np.empty(rows, np.int64), np.full(2 * size, -1, np.int64),
+    return (zeros(rows * 11), np.empty(2 * rows, np.int64), zeros(rows), filled(rows, _ZERO),
+            np.empty(rows, np.int64), filled(2 * size, _EMPTY),
             shift)
 
 
 @njit(cache=True)
 def grow_rows(q, keys, rmax, rarg, rslot, ns, na, rows):
     """Return ``q, keys, rmax, rarg, rslot`` with room for ``rows`` rows of ``na`` actions."""
+    # element loops, not slice assignments: those compile numba's shape-mismatch error
+    # formatting (about 3 s of the first compile) for copies whose shapes always agree
     if rows > rarg.size:
         keys2 = np.empty(2 * rows, np.int64)
-        keys2[:2 * ns] = keys[:2 * ns]
-        rmax2 = np.zeros(rows)
-        rmax2[:ns] = rmax[:ns]
-        rarg2 = np.zeros(rows, np.int64)
-        rarg2[:ns] = rarg[:ns]
+        rmax2 = zeros(rows)
+        rarg2 = filled(rows, _ZERO)
         rslot2 = np.empty(rows, np.int64)
-        rslot2[:ns] = rslot[:ns]
+        for r in range(ns):
+            keys2[2 * r] = keys[2 * r]
+            keys2[2 * r + 1] = keys[2 * r + 1]
+            rmax2[r] = rmax[r]
+            rarg2[r] = rarg[r]
+            rslot2[r] = rslot[r]
         keys, rmax, rarg, rslot = keys2, rmax2, rarg2, rslot2
     if rows * na > q.size:
-        q2 = np.zeros(rows * na)
-        q2[:ns * na] = q[:ns * na]
+        q2 = zeros(rows * na)
+        for j in range(ns * na):
+            q2[j] = q[j]
         q = q2
     return q, keys, rmax, rarg, rslot
 
@@ -240,7 +263,7 @@ def grow_rows(q, keys, rmax, rarg, rslot, ns, na, rows):
 @njit(cache=True)
 def grow_table(keys, rslot, ns, ht, use_v, shift):
     """Return ``ht, shift`` with twice the slots, every row re-inserted."""
-    ht = np.full(2 * ht.size, -1, np.int64)
+    ht = filled(2 * ht.size, _EMPTY)
     shift -= 1
     for r in range(ns):
         insert_key(keys[2 * r], keys[2 * r + 1], r, keys, rslot, ht, use_v, shift)
@@ -320,15 +343,31 @@ def fill_row(q, rmax, s, na, q0):
 
 
 @njit(cache=True)
+def enter_state(q, keys, rmax, rslot, ht, shift, ns, na, kcode, use_v, x, v, x_min, width,
+                vwidth, q0):
+    """Row of state ``(x, v)``, giving it row ``ns`` (at ``q0``) if it is new; ``(row, ns')``.
+
+    A call, not inlined: it runs once a round (the start state), and each inlined copy of the
+    key and hash code costs first-compile time.
+    """
+    k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
+    s, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+    if ns1 != ns and q0 != 0.0:
+        fill_row(q, rmax, s, na, q0)
+    return s, ns1
+
+
+@njit(cache=True)
 def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn, kcode, use_v,
                    steps, dt, alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0,
                    width, vwidth, pos, vel, vlt, rew, i, phase, errs, errv, ties, left, before,
-                   tkey, cbase):
+                   tkeys, cbase):
     """Roll the greedy policy (unseen state: action 0; nothing inserted); True if it left.
 
     A failed check is recorded in ``errs[i]``/``errv[i]`` with ``phase`` (and False returned).
     The variant switches (``ties``, ``left``, ``before``, see :func:`play_rounds`) apply as
-    in training; the random tie draw of step ``k`` uses the counter ``cbase + k``.
+    in training; the random tie draw of step ``k`` uses ``tkeys[i]`` and the counter
+    ``cbase + k``.
     """
     x = x0
     v = v0
@@ -337,16 +376,18 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn,
     for k in range(steps):
         k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
         row = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
-        if ties == 0:
+        if tkeys is None:  # the paper's text (numba compiles only this branch for it)
+            a = 0 if row < 0 else row_argmax(q, row * na, na)
+        elif ties == 0:
             a = 0 if row < 0 else row_argmax(q, row * na, na)
         else:
-            a = tie_pick(q, row * na if row >= 0 else -1, na, ties, tkey, cbase + k)
+            a = tie_pick(q, row * na if row >= 0 else -1, na, ties, tkeys[i], cbase + k)
         V = volts[a]
         xb = x
         vb = v
         x, v = advance(code, x, v, V, dt, alpha, beta, xv, xV, vv, vV)
         if not (math.isfinite(x) and math.isfinite(v)):
-            record_error(errs, errv, i, STATE, phase, 0, k + 1, xb, vb, V, x, v, 0.0)
+            record_error(errs, errv, i, STATE, phase, _ZERO, k + 1, xb, vb, V, x, v, 0.0)
             return False
         xr = xb if left else x
         vr = vb if left else v
@@ -357,7 +398,7 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn,
         else:
             rt = run_body(progs[i], regs, xb, vb, V, xr, vr)
         if not math.isfinite(rt):
-            record_error(errs, errv, i, REWARD, phase, 0, k + 1, xb, vb, V, x, v, rt)
+            record_error(errs, errv, i, REWARD, phase, _ZERO, k + 1, xb, vb, V, x, v, rt)
             return False
         pos[k + 1] = x
         vel[k + 1] = v
@@ -373,7 +414,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 n_rounds, rounds, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps, dt,
                 alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
                 vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv, pprogs, pregs,
-                ties, left, leave_boot, cut_term, clock, before, q0, tkey):
+                ties, left, leave_boot, cut_term, clock, before, q0, tkeys):
     """Play training rounds from round ``rnd`` while the storage surely suffices.
 
     A round adds at most ``steps + 1`` rows, so rounds are played while
@@ -384,27 +425,25 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
     check is recorded in ``errs[i]``/``errv[i]`` and ends the call at once.
 
     Variant switches (runtime scalars, all 0 for the paper's text; see
-    :mod:`cartpos.agents.qlearning`): ``ties`` 0 first / 1 last / 2 random (``tkey``);
+    :mod:`cartpos.agents.qlearning`): ``ties`` 0 first / 1 last / 2 random (``tkeys[i]``);
     ``left`` reward of the state left; ``leave_boot`` bootstrap after leaving; ``cut_term``
     no bootstrap on the cut last step; ``clock`` 1-2 index the draws by the slot
     ``rnd * steps + k``; ``before`` bounds checked before the reward; ``q0`` initial Q-value.
-    With every switch at 0 the rounds run a loop without them (``plain``), so the paper's
-    configs pay nothing for the switches (measured: ``benchmarks/bench_variants.py``).
+    With every switch at 0 the tie keys ``tkeys`` are None
+    (:func:`cartpos.engine.pack.variant_args`) and numba compiles only the loop without the
+    switches (``plain``), so the paper's configs pay nothing for them, neither in speed
+    (``benchmarks/bench_variants.py``) nor in compile time; with them it compiles only the
+    loop with them.
     """
     cap = min(rarg.size, q.size // na)
     hcap = ht.size // 2
-    plain = (ties == 0 and left == 0 and leave_boot == 0 and cut_term == 0 and clock == 0
-             and before == 0 and q0 == 0.0)
     while rnd < n_rounds and ns + steps + 1 <= cap and 2 * (ns + steps + 1) <= hcap:
         slot = keep_slot[rnd // rounds]
         rr = rnd % rounds
         x = x0
         v = v0
-        k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
-        s, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
-        if ns1 != ns and q0 != 0.0:
-            fill_row(q, rmax, s, na, q0)
-        ns = ns1
+        s, ns = enter_state(q, keys, rmax, rslot, ht, shift, ns, na, kcode, use_v, x, v,
+                            x_min, width, vwidth, q0)
         if slot >= 0:
             kpos[i, slot, rr, 0] = x
             kvel[i, slot, rr, 0] = v
@@ -413,7 +452,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
         if pprogs is not None:
             ps = run_body(pprogs[i], pregs, x, v, 0.0, 0.0, 0.0)
         k = 0
-        if plain:  # the paper's text: the loop as it was before the switches
+        if tkeys is None:  # the paper's text: the loop without the switches
             while k < steps:
                 base = s * na
                 a = -1
@@ -499,7 +538,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 if j < n_eps:
                     a = acts[off + j]
                 if a < 0:
-                    a = rarg[s] if ties == 0 else tie_pick(q, base, na, ties, tkey, t)
+                    a = rarg[s] if ties == 0 else tie_pick(q, base, na, ties, tkeys[i], t)
                 V = vrow[a]
                 xb = x
                 vb = v
@@ -593,154 +632,123 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
     return rnd, t, ns
 
 
-@njit(cache=True)
-def train_run(i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds, steps,
-              keep_slot, totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev,
-              epos, evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax, rarg,
-              rslot, ht, shift, pprogs, pimages, pregs, ties, left, leave_boot, cut_term, clock,
-              before, q0, tkeys):
-    """Train run ``i`` of the packed batch in a clean workspace and fill its outputs.
-
-    The workspace (``q`` flat with row ``s`` at ``q[s * na:(s + 1) * na]``, flat key pairs,
-    row caches, hash table) grows by doubling between rounds so that the rounds run on fixed
-    arrays. Returns the (possibly grown) workspace and the row count ``ns``; the caller reads
-    the Q-table from it, then clears it with :func:`clear_workspace` for the next run. A
-    failed check (``errs[i, 0] != 0``) ends the run there: its outputs are then incomplete.
-    The variant switches are :func:`play_rounds`'s; ``tkeys[i]`` is run ``i``'s tie key.
-    """
-    tkey = tkeys[i]
-    code = ip[i, IP_INTEGRATOR]
-    rcode = ip[i, IP_REWARD]
-    kcode = ip[i, IP_KEYING]
-    use_v = ip[i, IP_USE_V] != 0
-    na = ip[i, IP_N_ACTIONS]
-    n_eps = ip[i, IP_N_EPS]
-    off = ip[i, IP_OFFSET]
-    dt = fp[i, FP_DT]
-    alpha = fp[i, FP_ALPHA]
-    beta = fp[i, FP_BETA]
-    target = fp[i, FP_TARGET]
-    x_min = fp[i, FP_XMIN]
-    x_max = fp[i, FP_XMAX]
-    x0 = fp[i, FP_X0]
-    v0 = fp[i, FP_V0]
-    xv = fp[i, FP_XV]
-    xV = fp[i, FP_XVV]
-    vv = fp[i, FP_VV]
-    vV = fp[i, FP_VVV]
-    lr = fp[i, FP_LR]
-    gamma = fp[i, FP_GAMMA]
-    width = fp[i, FP_WIDTH]
-    vwidth = fp[i, FP_VWIDTH]
-    vrow = volts[i]
-    if progs is not None:
-        regs[:] = images[i]
-        run_prologue(progs[i], regs, target, dt)
-    if pprogs is not None:
-        pregs[:] = pimages[i]
-        run_prologue(pprogs[i], pregs, target, dt)
-
-    ns = 0
-    t = 0
-    rnd = 0
-    n_rounds = samples * rounds
-    while rnd < n_rounds:
-        need = ns + steps + 1
-        rows = rarg.size
-        while rows < need:
-            rows *= 2
-        if rows > rarg.size or rows * na > q.size:
-            q, keys, rmax, rarg, rslot = grow_rows(q, keys, rmax, rarg, rslot, ns, na, rows)
-        while 2 * need > ht.size // 2:
-            ht, shift = grow_table(keys, rslot, ns, ht, use_v, shift)
-        rnd, t, ns = play_rounds(
-            q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t,
-            rnd, n_rounds, rounds, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps, dt,
-            alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
-            vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv, pprogs, pregs,
-            ties, left, leave_boot, cut_term, clock, before, q0, tkey)
-        if errs[i, 0] != 0:
-            break
-    tsteps[i] = t
-    nstates[i] = ns
-    if errs[i, 0] != 0:
-        return q, keys, rmax, rarg, rslot, ht, shift, ns
-
-    gterm[i] = greedy_rollout(q, na, keys, ht, shift, vrow, code, rcode, progs, regs, ufn,
-                              kcode, use_v, steps, dt, alpha, beta, xv, xV, vv, vV, target,
-                              x_min, x_max, x0, v0, width, vwidth, gpos[i], gvel[i], gvlt[i],
-                              grew[i], i, GREEDY, errs, errv, ties, left, before, tkey,
-                              n_rounds * steps)
-    for e in range(ev.shape[1]):
-        if errs[i, 0] != 0:
-            break
-        eterm[i, e] = greedy_rollout(
-            q, na, keys, ht, shift, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps,
-            dt, ev[i, e, 0], ev[i, e, 1], ev[i, e, 2], ev[i, e, 3], ev[i, e, 4], ev[i, e, 5],
-            target, x_min, x_max, x0, v0, width, vwidth, epos[i, e], evel[i, e], evlt[i, e],
-            erew[i, e], i, EVAL + e, errs, errv, ties, left, before, tkey, n_rounds * steps)
-    return q, keys, rmax, rarg, rslot, ht, shift, ns
-
-
-@njit(cache=True, parallel=True)
-def batch_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps, keep_slot,
-                 totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos,
-                 evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q_out, k_out, workers,
+@njit(cache=True, nogil=True)
+def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps,
+                 keep_slot, totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev,
+                 epos, evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q_out, k_out,
                  pprogs, pimages, ties, left, leave_boot, cut_term, clock, before, q0, tkeys):
-    """Train every run of the packed batch in parallel (``prange`` over ``workers``).
+    """Train runs ``w, w + workers, ...`` of the packed batch (worker ``w`` of ``workers``).
 
-    Worker ``w`` trains runs ``w, w + workers, ...`` in one workspace it reuses (cleared
-    between runs, grown by doubling as needed), so no run pays for fresh memory. The Q-table
-    of run ``i`` is copied into ``q_out[i]``/``k_out[i]`` when it has at most
-    ``q_out.shape[1]`` rows (``nstates[i]`` tells the caller whether it fitted). The
-    trailing arguments are the chunk's variant switches (:func:`play_rounds`) and the runs'
-    tie keys.
+    It runs without the GIL, so :func:`cartpos.engine.batch.train_batch` calls it for every
+    worker at once from a thread pool (numba's ``parallel=True`` did the same with ``prange``,
+    at about 8 CPU-s more of compile time). The worker trains its runs in turn in one
+    workspace (``q`` flat with row ``s`` at ``q[s * na:(s + 1) * na]``, flat key pairs, row
+    caches, hash table), cleared between runs and grown by doubling between rounds (so that
+    the rounds run on fixed arrays), so no run pays for fresh memory; each run writes only
+    its own rows of the outputs. A failed check (``errs[i, 0] != 0``) ends run ``i`` there:
+    its outputs are then incomplete. The Q-table of run ``i`` is copied into
+    ``q_out[i]``/``k_out[i]`` when it has at most ``q_out.shape[1]`` rows (``nstates[i]``
+    tells the caller whether it fitted). The trailing arguments are the chunk's variant
+    switches (:func:`play_rounds`) and the runs' tie keys (``tkeys`` None: the paper's text).
+
+    Returns the workspace of the worker's last run, not cleared: ``(q, keys, ns)`` with row
+    ``r`` at ``q[r * na:(r + 1) * na]`` and its key pair at ``keys[2 r:2 r + 2]``. So one run
+    (``workers = 1``, one row of inputs) gives its whole Q-table whatever its size: what
+    :func:`cartpos.engine.train_fast` returns (one kernel serves both). The run's steps are
+    in this one function, not a function of their own: each level of compiled calls costs
+    its callees' optimisation and machine code once more on the first compile.
     """
     n = ip.shape[0]
     cap = q_out.shape[1]
     rows = _INIT_ROWS
     while rows < 2 * (steps + 1):
         rows *= 2
-    for w in prange(workers):
-        q, keys, rmax, rarg, rslot, ht, shift = new_workspace(rows)
-        regs = np.zeros(images.shape[1])
-        pregs = np.zeros(pimages.shape[1])
-        for i in range(w, n, workers):
-            q, keys, rmax, rarg, rslot, ht, shift, ns = train_run(
-                i, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds, steps,
-                keep_slot, totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm,
-                ev, epos, evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax,
-                rarg, rslot, ht, shift, pprogs, pimages, pregs, ties, left, leave_boot, cut_term,
-                clock, before, q0, tkeys)
-            na = ip[i, IP_N_ACTIONS]
-            if ns <= cap and errs[i, 0] == 0:
-                for r in range(ns):
-                    for a in range(na):
-                        q_out[i, r, a] = q[r * na + a]
-                    k_out[i, r, 0] = keys[2 * r]
-                    k_out[i, r, 1] = keys[2 * r + 1]
-            clear_workspace(q, rmax, rarg, rslot, ht, ns, na)
-
-
-@njit(cache=True)
-def single_kernel(ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps, keep_slot,
-                  totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos,
-                  evel, evlt, erew, eterm, tsteps, nstates, errs, errv, pprogs, pimages, ties,
-                  left, leave_boot, cut_term, clock, before, q0, tkeys):
-    """Train run 0 of the packed batch on the calling thread; return its trimmed Q-table."""
-    rows = _INIT_ROWS
-    while rows < 2 * (steps + 1):
-        rows *= 2
     q, keys, rmax, rarg, rslot, ht, shift = new_workspace(rows)
-    regs = np.zeros(images.shape[1])
-    pregs = np.zeros(pimages.shape[1])
-    q, keys, rmax, rarg, rslot, ht, shift, ns = train_run(
-        0, ip, fp, volts, acts, progs, images, regs, ufn, samples, rounds, steps, keep_slot,
-        totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev, epos, evel, evlt,
-        erew, eterm, tsteps, nstates, errs, errv, q, keys, rmax, rarg, rslot, ht, shift,
-        pprogs, pimages, pregs, ties, left, leave_boot, cut_term, clock, before, q0, tkeys)
-    na = ip[0, IP_N_ACTIONS]
-    return q[:ns * na].copy().reshape(ns, na), keys[:2 * ns].copy().reshape(ns, 2)
+    regs = zeros(images.shape[1])
+    pregs = zeros(pimages.shape[1])
+    ns = _ZERO
+    for i in range(w, n, workers):
+        if i != w:  # the previous run's rows: clear them for this one
+            clear_workspace(q, rmax, rarg, rslot, ht, ns, ip[i - workers, IP_N_ACTIONS])
+        code = ip[i, IP_INTEGRATOR]
+        rcode = ip[i, IP_REWARD]
+        kcode = ip[i, IP_KEYING]
+        use_v = ip[i, IP_USE_V] != 0
+        na = ip[i, IP_N_ACTIONS]
+        n_eps = ip[i, IP_N_EPS]
+        off = ip[i, IP_OFFSET]
+        dt = fp[i, FP_DT]
+        alpha = fp[i, FP_ALPHA]
+        beta = fp[i, FP_BETA]
+        target = fp[i, FP_TARGET]
+        x_min = fp[i, FP_XMIN]
+        x_max = fp[i, FP_XMAX]
+        x0 = fp[i, FP_X0]
+        v0 = fp[i, FP_V0]
+        xv = fp[i, FP_XV]
+        xV = fp[i, FP_XVV]
+        vv = fp[i, FP_VV]
+        vV = fp[i, FP_VVV]
+        lr = fp[i, FP_LR]
+        gamma = fp[i, FP_GAMMA]
+        width = fp[i, FP_WIDTH]
+        vwidth = fp[i, FP_VWIDTH]
+        vrow = volts[i]
+        if progs is not None:
+            for j in range(regs.size):
+                regs[j] = images[i, j]
+            run_prologue(progs[i], regs, target, dt)
+        if pprogs is not None:
+            for j in range(pregs.size):
+                pregs[j] = pimages[i, j]
+            run_prologue(pprogs[i], pregs, target, dt)
+
+        ns = _ZERO
+        t = _ZERO
+        rnd = _ZERO
+        n_rounds = samples * rounds
+        while rnd < n_rounds:
+            need = ns + steps + 1
+            rows = rarg.size
+            while rows < need:
+                rows *= 2
+            if rows > rarg.size or rows * na > q.size:
+                q, keys, rmax, rarg, rslot = grow_rows(q, keys, rmax, rarg, rslot, ns, na,
+                                                       rows)
+            while 2 * need > ht.size // 2:
+                ht, shift = grow_table(keys, rslot, ns, ht, use_v, shift)
+            rnd, t, ns = play_rounds(
+                q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t, rnd,
+                n_rounds, rounds, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps, dt,
+                alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
+                vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv, pprogs,
+                pregs, ties, left, leave_boot, cut_term, clock, before, q0, tkeys)
+            if errs[i, 0] != 0:
+                break
+        tsteps[i] = t
+        nstates[i] = ns
+        if errs[i, 0] == 0:
+            gterm[i] = greedy_rollout(
+                q, na, keys, ht, shift, vrow, code, rcode, progs, regs, ufn, kcode, use_v,
+                steps, dt, alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, width,
+                vwidth, gpos[i], gvel[i], gvlt[i], grew[i], i, GREEDY, errs, errv, ties, left,
+                before, tkeys, n_rounds * steps)
+            for e in range(ev.shape[1]):
+                if errs[i, 0] != 0:
+                    break
+                eterm[i, e] = greedy_rollout(
+                    q, na, keys, ht, shift, vrow, code, rcode, progs, regs, ufn, kcode, use_v,
+                    steps, dt, ev[i, e, 0], ev[i, e, 1], ev[i, e, 2], ev[i, e, 3], ev[i, e, 4],
+                    ev[i, e, 5], target, x_min, x_max, x0, v0, width, vwidth, epos[i, e],
+                    evel[i, e], evlt[i, e], erew[i, e], i, EVAL + e, errs, errv, ties, left,
+                    before, tkeys, n_rounds * steps)
+        if ns <= cap and errs[i, 0] == 0:
+            for r in range(ns):
+                for a in range(na):
+                    q_out[i, r, a] = q[r * na + a]
+                k_out[i, r, 0] = keys[2 * r]
+                k_out[i, r, 1] = keys[2 * r + 1]
+    return q, keys, ns
 
 
 @njit(cache=True)

@@ -177,10 +177,15 @@ def variant_args(configs: Sequence[TrainConfig]) -> tuple:
 
     ``ties, left, leave_boot, cut_term, clock, before`` (int), ``q0`` (float) and the runs'
     tie keys (``uint64``, :func:`cartpos.agents.qlearning.tie_key`; 0 unless ties are random).
+    The tie keys are None for the paper's text (every switch 0): the kernels' specialisation
+    for it holds the training loop without the switches, and is the only one a user of the
+    paper's variant compiles.
     """
     key = variant_key(configs[0])
     assert all(variant_key(c) == key for c in configs), "a chunk mixes variants"
     codes = tuple(int(k) for k in key[:-1])
+    if not any(codes) and float(key[-1]) == 0.0:
+        return (*codes, 0.0, None)
     keys = np.zeros(len(configs), np.uint64)
     if codes[0] == 2:
         keys[:] = [tie_key(c.seed) for c in configs]

@@ -291,7 +291,8 @@ def run_prologue(code, regs, r: float, dt: float) -> None:
     """Set ``r`` (m) and ``dt`` (s) and run the instructions that depend on nothing else."""
     regs[5] = r
     regs[6] = dt
-    run_range(code, regs, 0, code[3])
+    start = code[1] - code[1]  # 0 of the code's integer type: numba compiles run_range once
+    run_range(code, regs, start, code[3])  # for it and run_body (not again for a literal 0)
 
 
 def run_body(code, regs, x: float, v: float, V: float, x_next: float, v_next: float) -> float:
