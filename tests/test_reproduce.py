@@ -105,6 +105,11 @@ def test_same_seeds_same_claims_bytes_and_resume(tmp_path):
     reader = open_reader(tmp_path / "a" / "paper.sqlite")
     assert sorted(reader.counts().values()) == [2, 2, 2]
     reader.close()
+    # the resumed run says it trained 3 of its 6 runs (docs/generate.py keeps a full run's time)
+    timing = json.loads((tmp_path / "a" / "timings.json").read_text())
+    assert (timing["runs"], timing["trained_runs"]) == (6, 3)
+    timing = json.loads((tmp_path / "b" / "timings.json").read_text())
+    assert (timing["runs"], timing["trained_runs"]) == (6, 6)
     a = (tmp_path / "a" / "claims.json").read_bytes()
     assert a == (tmp_path / "b" / "claims.json").read_bytes()
     assert (tmp_path / "a" / "per_seed.csv").read_bytes() == \
@@ -219,7 +224,7 @@ def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
     fin = types.ModuleType("cartpos.beyond")
     seen = {}
 
-    def beyond(out, seeds, integs, quick, deep, store_dir=None):
+    def beyond(out, seeds, integs, quick, deep, store_dir=None, progress=None):
         seen["out"], seen["deep"], seen["store_dir"] = out, deep, store_dir
         return {"markdown": "Finer grids.\n\n![map](maps/a.png)"}
 

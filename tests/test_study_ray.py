@@ -229,3 +229,23 @@ def test_train_seeds_on_ray_writes_the_local_files(local_ray, tmp_path, capsys):
     for name in ("runs.csv", "learning_curves.csv", "greedy.csv", "runs.json"):
         assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "local" / name).read_bytes()
     assert _dump(tmp_path / "ray" / "runs.sqlite") == _dump(tmp_path / "local" / "runs.sqlite")
+
+
+def test_ray_logs_are_plain_when_stderr_is_not_a_terminal(monkeypatch):
+    import io
+
+    from cartpos.study.ray_backend import plain_logs_unless_tty
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    for name in ("RAY_COLOR_PREFIX", "RAY_DEDUP_LOGS"):
+        monkeypatch.delenv(name, raising=False)
+    plain_logs_unless_tty(Terminal())  # a terminal keeps Ray's colours
+    assert "RAY_COLOR_PREFIX" not in os.environ and "RAY_DEDUP_LOGS" not in os.environ
+    plain_logs_unless_tty(io.StringIO())  # a pipe or file: no escape codes
+    assert (os.environ["RAY_COLOR_PREFIX"], os.environ["RAY_DEDUP_LOGS"]) == ("0", "0")
+    monkeypatch.setenv("RAY_COLOR_PREFIX", "1")  # the environment's choice is kept
+    plain_logs_unless_tty(io.StringIO())
+    assert os.environ["RAY_COLOR_PREFIX"] == "1"

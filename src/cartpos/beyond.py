@@ -8,7 +8,7 @@ summary with a markdown rendering for the report writer (``cartpos reproduce``).
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -129,18 +129,25 @@ def _overview_png(maps_by_agent: dict[str, dict], title: str,
 
 
 DEEP_STUDY = "deep-agents"
+
+STAGE_COSTS = {"finer voltages": 3.0, "robustness maps": 1.5, "deep agents": 2700.0,
+               "figures": 14.0}
+"""Seconds each part of :func:`beyond_the_paper` takes in the default run (30 seeds, 2 cores),
+the weights of its ``progress`` fractions (``deep agents``: about 45 min with ``--deep``)."""
 """Name of the deep agents' seed study (and of its store in ``store_dir``)."""
 
 
 def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams,
                setups: Sequence[tuple[str, str, str, int]], workers: int = 1,
-               store: Path | str | None = None) -> tuple[list[dict], list[dict], dict]:
+               store: Path | str | None = None,
+               bar: bool = False) -> tuple[list[dict], list[dict], dict]:
     """Train and map every deep setup on ``seeds`` seeds, through the study runner.
 
     The runs are a deep study (:func:`cartpos.study.deep.deep_study`) whose eval carts are the
     robustness grid, trained into ``store`` (default: a temporary one) by ``workers``
     processes; a rerun trains only the runs the store lacks. ``base`` is the nominal cart of
     the grid (each run rolls on its own config's cart with the grid's alpha and beta).
+    ``bar``: show the runner's progress bar (runs done, ETA) on stderr.
 
     Returns
     -------
@@ -167,7 +174,7 @@ def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams
     with contextlib.ExitStack() as stack:
         if store is None:
             store = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "deep.sqlite"
-        run_study(study, store, backend=LocalBackend(max(1, int(workers))), progress=False)
+        run_study(study, store, backend=LocalBackend(max(1, int(workers))), progress=bar)
         reader = stack.enter_context(contextlib.closing(open_reader(store)))
         for cell in study.cells:
             for seed, m, pos in reader.read(cell.config_id, ("metrics", "eval_positions"),
@@ -216,6 +223,7 @@ def beyond_the_paper(
     grid_n: int | None = None,
     engine: str = "auto",
     store_dir: Path | str | None = None,
+    progress: Callable[..., None] | None = None,
 ) -> dict:
     """Run the finer-voltage study, the robustness maps and (optionally) the deep agents.
 
@@ -263,6 +271,9 @@ def beyond_the_paper(
         Folder of the stores ``finer-voltages.sqlite``, ``robustness.sqlite`` and
         ``deep-agents.sqlite`` (``robustness-11x11.sqlite`` etc. for another grid size;
         created or resumed; default: temporary stores).
+    progress : callable, optional
+        ``progress(fraction, what)``, called as each part starts (fractions weighted by
+        :data:`STAGE_COSTS`); with it the deep runs also show the runner's bar.
 
     Returns
     -------
@@ -289,8 +300,21 @@ def beyond_the_paper(
     f_seeds = min(int(seeds), 3) if quick else int(seeds)
     n_grid = (11 if quick else 21) if grid_n is None else int(grid_n)
     files: list[str] = []
+    parts = {k: (0.0 if k == "deep agents" and not deep else v) for k, v in STAGE_COSTS.items()}
+    done = [0.0]
+
+    def starting(part: str, share: float | None = None) -> None:
+        """Say ``part`` starts, or (``share``) that this much of it, just started, is done."""
+        if share is None:
+            at = done[0]
+            done[0] += parts[part]
+        else:
+            at = done[0] - parts[part] + share * parts[part]
+        if progress is not None:
+            progress(at / sum(parts.values()), part)
 
     # ---------------------------------------------------------------- finer voltages
+    starting("finer voltages")
     stores = {}
     if store_dir is not None:
         grid_name = "" if n_grid == 21 else f"-{n_grid}x{n_grid}"  # a store holds one grid
@@ -304,6 +328,7 @@ def beyond_the_paper(
     files += ["finer_runs.csv", "finer_table.csv"]
 
     # ---------------------------------------------------------------- robustness maps
+    starting("robustness maps")
     t_rob = time.perf_counter()
     agent_integ = "paper-code" if "paper-code" in integrators else integrators[0]
     n_agents = 1 if quick else min(int(seeds), 3)
@@ -327,15 +352,18 @@ def beyond_the_paper(
     if deep:
         import os
 
+        starting("deep agents")
         setups = tuple(s for s in deep_setups if s[1] in integrators)
         workers = (os.cpu_count() or 1) if deep_workers is None else int(deep_workers)
         deep_rows, deep_summary, deep_maps = _deep_runs(deep_seeds, grid, cart, setups,
-                                                        workers, stores.get(DEEP_STUDY))
+                                                        workers, stores.get(DEEP_STUDY),
+                                                        bar=progress is not None)
         write_csv(out / "deep_runs.csv", pd.DataFrame(deep_rows))
         write_csv(out / "deep_summary.csv", pd.DataFrame(deep_summary))
         files += ["deep_runs.csv", "deep_summary.csv"]
     deep_s = time.perf_counter() - t_deep
 
+    starting("figures")
     t_fig = time.perf_counter()
     nominal = (cart.alpha, cart.beta)
     shares, cells, figures = [], [], {}
@@ -351,7 +379,10 @@ def beyond_the_paper(
     maps = {**maps, **{(r["integrator"], f"{r['agent']} seed 0"):
                        deep_maps[(r["integrator"], f"{r['agent']} seed 0")]
                        for r in (deep_rows or []) if r["seed"] == 0}}
-    for (integ, name), mp in maps.items():
+    overview_integs = list(dict.fromkeys(i for i, _ in maps))
+    n_figs = len(maps) + len(overview_integs)
+    for k, ((integ, name), mp) in enumerate(maps.items()):
+        starting("figures", k / n_figs)
         for metric in METRICS:
             rel = f"robustness/{_slug(integ)}_{_slug(name)}_{metric}.png"
             plot_robustness(mp, out / rel, metric,
@@ -359,7 +390,8 @@ def beyond_the_paper(
                             nominal=nominal)
             figures[f"{integ}/{name}/{metric}"] = rel
     overview = {}
-    for integ in dict.fromkeys(i for i, _ in maps):
+    for k, integ in enumerate(overview_integs):
+        starting("figures", (len(maps) + k) / n_figs)
         by_agent = {n: m for (i, n), m in maps.items() if i == integ}
         rel = f"robustness_overview_{_slug(integ)}.png"
         write_bytes(out / rel, _overview_png(

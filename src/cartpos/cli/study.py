@@ -55,6 +55,7 @@ def add_parser(sub) -> None:
     common(rep)
     rep.add_argument("--out", default=None,
                      help="report folder (default results/<study name>-report)")
+    rep.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     rep.set_defaults(func=report)
 
     e = ss.add_parser("export", help="every run as one tidy table (CSV or Parquet)")
@@ -179,7 +180,7 @@ def report(args: argparse.Namespace) -> int:
 
     study, store = _load(args)
     out = Path(args.out) if args.out else Path("results") / f"{study.name}-report"
-    res = write_report(study, store, out)
+    res = write_report(study, store, out, progress=not args.no_progress)
     sys.stdout.write(f"study {study.name} ({_integrators(study)}): report of "
                      f"{res['runs']['done']} of {res['runs']['total']} runs in {out}/report.md "
                      "(and report.html, report.json, figures/)\n")

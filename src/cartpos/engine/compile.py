@@ -8,7 +8,8 @@ potentials, variant switches); loading one from the cache takes a fraction of a 
 (built by :mod:`cartpos.engine.pack`), and says so on stderr only when it really compiles: one
 line before (so a progress bar never sits at 0 % while numba works) and one with the time it
 took. :func:`cartpos.engine.train_batch` and :func:`~cartpos.engine.train_fast` call it
-themselves; a command that shows a progress bar calls it first."""
+themselves; a command that shows a progress bar calls it first.
+"""
 
 from __future__ import annotations
 

@@ -205,8 +205,11 @@ def row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift):
 
 @njit(cache=True)
 def zeros(n):
-    """``numpy.zeros(n)``: the kernels allocate only with ``numpy.empty``, so a first compile
-    does not also compile numba's ``zeros`` and ``full`` for each type (about 0.8 CPU-s)."""
+    """``numpy.zeros(n)`` of ``float64``.
+
+    The kernels allocate only with ``numpy.empty``, so a first compile does not also compile
+    numba's ``zeros`` and ``full`` for each type (about 0.8 CPU-s).
+    """
     a = np.empty(n)
     for j in range(n):
         a[j] = 0.0

@@ -14,12 +14,10 @@ paths or versions), so the same seeds give the same bytes.
 from __future__ import annotations
 
 import os
-import sys
 import time
 from pathlib import Path
 
 import pandas as pd
-from tqdm import tqdm
 
 from cartpos.config import PAPER_RUNS
 from cartpos.io import check_writable_dir, output_dir, write_csv, write_json, write_text
@@ -39,6 +37,7 @@ from cartpos.report.paper_study import (
     Settings,
     run_paper_study,
 )
+from cartpos.report.progress import StageBar, measured_costs
 from cartpos.report.study_report import render as render_study
 from cartpos.resources import usable_cores
 
@@ -178,22 +177,36 @@ def reproduce(
     study = run_paper_study(settings, store, progress=progress)
     t_train = time.perf_counter() - t0
     n_fig = FIGURES_PER_INTEGRATOR * len(settings.integrators) + 1
-    n_hooks = int(baselines) + int(beyond)
-    total = n_fig + n_hooks + 2 + int(study_report)
-    bar = tqdm(total=total, desc="cartpos reproduce", unit="task", file=sys.stderr,
-               disable=not progress, dynamic_ncols=True)
+    runs = settings.seeds * 3 * len(settings.integrators)
+    costs = measured_costs(out, runs)
+    stages = {"claims": costs["claims"], "figures": costs["figures"]}
+    if baselines:
+        stages["baselines"] = costs["baselines"]
+    if beyond:
+        from cartpos.beyond import STAGE_COSTS
+
+        stages["beyond"] = costs["beyond"] + (STAGE_COSTS["deep agents"] if deep else 0.0)
+    if study_report:
+        stages["study report"] = costs["study report"]
+    stages["report"] = costs["report"]
+    bar = StageBar(stages, "cartpos reproduce", disable=not progress)
     try:
         with output_dir(out, owned=(BEYOND_DIR, STUDY_DIR)) as stage:
-            bar.set_postfix_str("claims")
-            items = claims_mod.evaluate_claims(study)
-            write_json(stage / "claims.json", items)
-            write_csv(stage / "claims.csv", pd.DataFrame(claims_mod.claims_rows(items)))
-            write_csv(stage / "per_seed.csv", per_seed_frame(study))
-            bar.update(1)
-            bar.set_postfix_str("figures")
+            with bar.stage("claims"):
+                items = claims_mod.evaluate_claims(study)
+                write_json(stage / "claims.json", items)
+                write_csv(stage / "claims.csv", pd.DataFrame(claims_mod.claims_rows(items)))
+                write_csv(stage / "per_seed.csv", per_seed_frame(study))
             assert len(figure_plan(study)) == n_fig
             t_fig = time.perf_counter()
-            figures = draw_all(study, stage, progress=bar.update)
+            with bar.stage("figures"):
+                drawn = [0]
+
+                def one_figure(k: int = 1) -> None:
+                    drawn[0] += k
+                    bar.part(drawn[0] / n_fig)
+
+                figures = draw_all(study, stage, progress=one_figure)
             t_fig = time.perf_counter() - t_fig
             dyn = dynamics_finding(study)
             comp = reward_comparison(study)
@@ -202,47 +215,47 @@ def reproduce(
                        "integrators": list(settings.integrators),
                        "quick": settings.samples < 100 or settings.seeds < 10,
                        "voltages": study.group(settings.integrators[0], "R1").config.voltages,
-                       "steps": settings.steps, "deep": deep, "store_dir": store.parent}
+                       "steps": settings.steps, "deep": deep, "store_dir": store.parent,
+                       "progress": bar.part}
             extra = []
             hook_s = {}
             for name, hook in EXTRA_SECTIONS.items():
                 if not {"baselines": baselines, "beyond": beyond}[name]:
                     continue
-                bar.set_postfix_str(name)
                 t_hook = time.perf_counter()
-                try:
-                    section = hook(context)
-                except Exception as exc:  # a section's failure must not lose the report
-                    tqdm.write(f"cartpos reproduce: warning: {name} section failed: "
-                               f"{type(exc).__name__}: {exc}", file=sys.stderr)
-                    section = (f"## {HOOK_TITLES[name]}\n\nThis section failed to build: "
-                               f"`{type(exc).__name__}: {exc}`.\n")
+                with bar.stage(name):
+                    try:
+                        section = hook(context)
+                    except Exception as exc:  # a section's failure must not lose the report
+                        bar.write(f"cartpos reproduce: warning: {name} section failed: "
+                                  f"{type(exc).__name__}: {exc}")
+                        section = (f"## {HOOK_TITLES[name]}\n\nThis section failed to build: "
+                                   f"`{type(exc).__name__}: {exc}`.\n")
                 if section:
                     extra.append(section)
                 hook_s[name] = time.perf_counter() - t_hook
-                bar.update(1)
             if study_report:
-                bar.set_postfix_str("study report")
                 t_study = time.perf_counter()
-                (stage / STUDY_DIR).mkdir()
-                render_study(study.spec, study.cells, stage / STUDY_DIR, store.name)
-                extra.append(study_section(study, store))
+                with bar.stage("study report"):
+                    (stage / STUDY_DIR).mkdir()
+                    render_study(study.spec, study.cells, stage / STUDY_DIR, store.name,
+                                 progress=bar.part)
+                    extra.append(study_section(study, store))
                 hook_s["study"] = time.perf_counter() - t_study
-                bar.update(1)
-            bar.set_postfix_str("report")
-            timing = {"total_s": time.perf_counter() - t0, "train_s": t_train,
-                      "figures_s": t_fig, "sections_s": hook_s,
-                      "cores": usable_cores(), "engine": study.engine,
-                      "runs": settings.seeds * 3 * len(settings.integrators),
-                      "load_average": {"start": load_start, "end": _load_average()}}
-            md = build_markdown(study, items, dyn, comp, cvq, figures, extra, timing)
-            write_text(stage / "report.md", md)
-            write_text(stage / "report.html", markdown_to_html(md, stage, title=PAPER_TITLE))
-            write_json(stage / "config.json", config_record(study))
-            timing["total_s"] = time.perf_counter() - t0
-            timing["peak_rss_mib"] = _peak_rss_mib()
-            write_json(stage / "timings.json", timing)
-            bar.update(1)
+            with bar.stage("report"):
+                timing = {"total_s": time.perf_counter() - t0, "train_s": t_train,
+                          "figures_s": t_fig, "sections_s": hook_s,
+                          "cores": usable_cores(), "engine": study.engine, "runs": runs,
+                          "trained_runs": study.trained_runs,
+                          "load_average": {"start": load_start, "end": _load_average()}}
+                md = build_markdown(study, items, dyn, comp, cvq, figures, extra, timing)
+                write_text(stage / "report.md", md)
+                write_text(stage / "report.html",
+                           markdown_to_html(md, stage, title=PAPER_TITLE))
+                write_json(stage / "config.json", config_record(study))
+                timing["total_s"] = time.perf_counter() - t0
+                timing["peak_rss_mib"] = _peak_rss_mib()
+                write_json(stage / "timings.json", timing)
     finally:
         bar.close()
     verdicts = {}

@@ -19,6 +19,9 @@ The ``context`` dict holds:
     Whether to train the deep agents too (``--deep``).
 ``voltages``, ``steps``
     The agents' voltage set (V) and the round length (steps).
+``progress``
+    Optional ``progress(fraction, what)``: how far the section is (0-1) and what it is doing,
+    for the report's progress bar.
 ``store_dir``
     The folder of the paper study's store, where a section keeps the stores of its own
     studies (passed on when the provider takes a ``store_dir`` keyword), so that a rerun
@@ -31,9 +34,9 @@ like ``cartpos optimal --json``: ``min_time_steps`` keyed by band, ``best_total_
 by reward name) and ``cartpos.optimal.baseline_rollouts(params, integrator, steps)``
 (``name -> Rollout``).
 Beyond the paper: ``cartpos.beyond.beyond_the_paper(out_dir, seeds, integrators, quick,
-deep=...) -> dict`` with key ``"markdown"``. It is given the sub-folder :data:`BEYOND_DIR` of
-the report for its files, and the relative links of its markdown are prefixed with that
-folder. It gets at most :data:`BEYOND_MAX_SEEDS` seeds.
+deep=..., store_dir=..., progress=...) -> dict`` with key ``"markdown"``. It is given the
+sub-folder :data:`BEYOND_DIR` of the report for its files, and the relative links of its
+markdown are prefixed with that folder. It gets at most :data:`BEYOND_MAX_SEEDS` seeds.
 """
 
 from __future__ import annotations
@@ -93,8 +96,11 @@ def baselines_section(context: dict) -> str:
               "above optimum"]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     times: dict[str, dict] = {}
-    for integ in study.settings.integrators:
+    progress = context.get("progress") or (lambda fraction, what=None: None)
+    n_rows = 3 * len(study.settings.integrators)
+    for i, integ in enumerate(study.settings.integrators):
         for j, run in enumerate(("R1", "R2", "R3")):
+            progress((3 * i + j) / n_rows, f"{integ} {run}")
             g = study.group(integ, run)
             params = CartParams(dt=PAPER_RUNS[run]["dt"])
             try:
@@ -197,7 +203,7 @@ def beyond_section(context: dict) -> str | None:
     seeds = min(int(context["seeds"]), BEYOND_MAX_SEEDS)
     res = beyond_the_paper(out, seeds, context["integrators"], context["quick"],
                            deep=bool(context.get("deep", False)),
-                           store_dir=context.get("store_dir"))
+                           store_dir=context.get("store_dir"), progress=context.get("progress"))
     md = res.get("markdown") if isinstance(res, dict) else None
     if not md:
         return None

@@ -200,6 +200,8 @@ class PaperStudy:
     spec: StudySpec | None = None
     """The study file the runs come from."""
     cells: dict[str, CellRuns] | None = None
+    trained_runs: int | None = None
+    """Runs trained by this call (the others were in the store already); None: not known."""
 
     def group(self, integrator: str, run: str) -> Group:
         """The :class:`Group` of ``run`` under ``integrator``."""
@@ -381,7 +383,7 @@ def run_paper_study(settings: Settings, store: Path | str, progress: bool = Fals
 
     spec = paper_study_spec(settings)
     t0 = time.perf_counter()
-    run_cells(spec, store, progress=progress, engine=settings.engine)
+    summary = run_cells(spec, store, progress=progress, engine=settings.engine)
     control: dict[str, dict[float, Control]] = {}
     for integ in settings.integrators:
         control[integ] = {kp: run_control(kp, integ, settings.steps) for kp in KPS}
@@ -405,4 +407,4 @@ def run_paper_study(settings: Settings, store: Path | str, progress: bool = Fals
                 per_seed_metrics(runs), runs.metrics, cell.exit_within)
     eps_zero = epsilon_zero_step(groups[settings.integrators[0]]["R1"].config)
     return PaperStudy(settings, engine_name(settings.engine), control, groups, eps_zero,
-                 time.perf_counter() - t0, spec, cells)
+                      time.perf_counter() - t0, spec, cells, summary.new)

@@ -27,6 +27,7 @@ replaced by a sentence, profile axes span the values that occur.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import combinations
 from pathlib import Path
@@ -699,10 +700,22 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
     return out, notes
 
 
-def render(study: Study, cells: dict[str, CellRuns], folder: Path, store_label: str) -> dict:
-    """Analyse ``cells`` and write the report's files into ``folder`` (no staging)."""
+ANALYSIS_SHARE = 0.7
+"""The share of :func:`render`'s time its statistics take (the figures most of the rest)."""
+
+
+def render(study: Study, cells: dict[str, CellRuns], folder: Path, store_label: str, *,
+           progress: Callable[..., None] | None = None) -> dict:
+    """Analyse ``cells`` and write the report's files into ``folder`` (no staging).
+
+    ``progress(fraction, what)``, if given, is called as each part starts.
+    """
+    say = progress or (lambda fraction, what=None: None)
+    say(0.0, "statistics")
     res = analyse(study, cells)
+    say(ANALYSIS_SHARE, "figures")
     figures, notes = draw(study, cells, res, folder / "figures")
+    say(0.97, "writing")
     md = markdown(res, figures, store_label, notes)
     write_text(folder / "report.md", md)
     write_text(folder / "report.html", markdown_to_html(md, folder, title=study.title))
@@ -710,25 +723,35 @@ def render(study: Study, cells: dict[str, CellRuns], folder: Path, store_label: 
     return res
 
 
-def write_report(study: Study, store_path: Path | str, out: Path | str) -> dict:
+def write_report(study: Study, store_path: Path | str, out: Path | str, *,
+                 progress: bool = False) -> dict:
     """Write ``report.md``, ``report.html``, ``report.json`` and ``figures/`` into ``out``.
 
-    All files appear together or not at all (:func:`cartpos.io.output_dir`).
+    All files appear together or not at all (:func:`cartpos.io.output_dir`). ``progress``:
+    a bar on stderr over loading the runs and each part of the report.
 
     Returns
     -------
     dict
         The analysis (:func:`analyse`).
     """
+    from cartpos.report.progress import StageBar
+
     store_path = Path(store_path)
-    store = open_reader(store_path)
+    bar = StageBar({"loading runs": 1.0, "report": 4.0}, "cartpos study report",
+                   disable=not progress)
     try:
-        cells = load_cells(study, store, arrays=("learning_curve",))
+        with bar.stage("loading runs"):
+            store = open_reader(store_path)
+            try:
+                cells = load_cells(study, store, arrays=("learning_curve",))
+            finally:
+                if store is not None:
+                    store.close()
+        with output_dir(Path(out)) as stage, bar.stage("report"):
+            return render(study, cells, stage, str(store_path), progress=bar.part)
     finally:
-        if store is not None:
-            store.close()
-    with output_dir(Path(out)) as stage:
-        return render(study, cells, stage, str(store_path))
+        bar.close()
 
 
 __all__ = ["METRICS", "VERDICT_CRITERIA", "analyse", "compare_arms", "markdown", "render",

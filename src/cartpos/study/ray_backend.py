@@ -200,6 +200,7 @@ def import_ray(local: bool = True) -> ModuleType:
     RayMissingError
         If Ray is not installed.
     """
+    plain_logs_unless_tty(sys.stderr)
     if "ray" not in sys.modules:
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
         if local:
@@ -212,6 +213,21 @@ def import_ray(local: bool = True) -> ModuleType:
         raise RayMissingError(
             f"--backend ray needs Ray, which is not installed: {INSTALL_HINT}") from None
     return ray
+
+
+def plain_logs_unless_tty(stream) -> None:
+    """Ask Ray for log lines without colour codes when ``stream`` is not a terminal.
+
+    Ray colours the ``(pid=...)`` prefix of the workers' lines it prints on the driver and its
+    "repeated across cluster" summaries; piped into a file or CI log those are raw escape
+    codes. ``RAY_COLOR_PREFIX=0`` drops the first, ``RAY_DEDUP_LOGS=0`` the second (each
+    worker's line is printed instead). An environment that sets either keeps its choice.
+    """
+    isatty = getattr(stream, "isatty", None)
+    if callable(isatty) and isatty():
+        return
+    os.environ.setdefault("RAY_COLOR_PREFIX", "0")
+    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
 
 
 def init_ray(address: str | None = None, *, num_cpus: int | None = None,

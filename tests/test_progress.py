@@ -1,0 +1,48 @@
+"""The stage-weighted progress bar of ``cartpos reproduce`` and ``cartpos study report``."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from cartpos.report.progress import DEFAULT_COSTS, StageBar, measured_costs
+
+
+def test_stages_move_the_bar_by_their_cost_and_parts_within_them(capsys):
+    bar = StageBar({"short": 1.0, "long": 3.0}, "test", disable=False)
+    with bar.stage("short"):
+        assert bar.bar.n == 0.0
+    assert bar.bar.n == pytest.approx(1.0)
+    with bar.stage("long"):
+        bar.part(0.5, "half way")
+        assert bar.bar.n == pytest.approx(2.5)  # 1 + 0.5 * 3
+        bar.part(0.25)  # never backwards
+        assert bar.bar.n == pytest.approx(2.5)
+        bar.part(7.0)  # clipped to the stage
+        assert bar.bar.n == pytest.approx(4.0)
+    bar.part(0.5)  # outside a stage: nothing
+    assert bar.bar.n == pytest.approx(4.0)
+    bar.close()
+    err = capsys.readouterr().err
+    assert "long: half way" in err and "100%" in err
+
+
+def test_an_exception_in_a_stage_still_ends_it():
+    bar = StageBar({"a": 2.0}, "test")
+    with pytest.raises(RuntimeError, match="boom"), bar.stage("a"):
+        raise RuntimeError("boom")
+    assert bar.bar.n == pytest.approx(2.0)
+    bar.close()
+
+
+def test_costs_come_from_a_previous_run_of_the_same_size(tmp_path):
+    assert measured_costs(tmp_path, 9000) == DEFAULT_COSTS  # no timings yet
+    (tmp_path / "timings.json").write_text(json.dumps(
+        {"runs": 9000, "figures_s": 30.0, "sections_s": {"beyond": 40.0, "study": -1}}))
+    costs = measured_costs(tmp_path, 9000)
+    assert (costs["figures"], costs["beyond"]) == (30.0, 40.0)
+    assert costs["study report"] == DEFAULT_COSTS["study report"]  # not a cost: ignored
+    assert measured_costs(tmp_path, 450) == DEFAULT_COSTS  # another size of run
+    (tmp_path / "timings.json").write_text("{not json")
+    assert measured_costs(tmp_path, 9000) == DEFAULT_COSTS
