@@ -16,6 +16,8 @@ What it writes
   ``<!-- end generated -->``, the run's time and load between the ``run-time`` markers, the
   findings list (``findings``) and, with ``--install-sizes JSON``, the download sizes of each
   install (``install-size``, from ``python benchmarks/install_size.py --json JSON``).
+* ``docs/benchmarks.md``: the first-compile table (``compile`` block) from
+  ``benchmarks/compile.json`` (``python benchmarks/bench_compile.py --json``).
 * ``docs/claims.md``, ``docs/findings.md``, ``docs/baselines.md``, ``docs/beyond.md``: whole
   pages, each a few sections of ``report.md`` under a note saying which run they come from;
   the images they show are copied to ``docs/img/``. Without ``--deep`` the ``Deep agents``
@@ -177,13 +179,19 @@ def run_time(results: Path) -> str:
     """The run's time, load and peak memory, as a paragraph."""
     timing = json.loads((results / "timings.json").read_text(encoding="utf-8"))
     load = timing.get("load_average") or {}
-    parts = [f"training {timing['train_s']:.0f} s", f"figures {timing['figures_s']:.0f} s"]
+    engine_s = timing.get("engine_s") or 0.0
+    first = engine_s >= 1.0  # it compiled the engine: an empty numba cache
+    parts = [f"compiling the engine {engine_s:.0f} s"] if first else []
+    parts += [f"training {timing['train_s'] - engine_s:.0f} s",
+              f"figures {timing['figures_s']:.0f} s"]
     parts += [f"{k} {v:.0f} s" for k, v in timing.get("sections_s", {}).items()]
     seen = (f"; load average {load['start'][0]:g} at the start, {load['end'][0]:g} at the end"
             if load.get("start") and load.get("end") else "")
     peak = timing.get("peak_rss_mib")
     memory = f" and peaked at {peak:.0f} MiB of memory" if peak else ""
-    return (f"The default run (1000 seeds) took {timing['total_s']:.0f} s wall on "
+    run = ("The default run (1000 seeds), a first run with an empty numba cache,"
+           if first else "The default run (1000 seeds)")
+    return (f"{run} took {timing['total_s']:.0f} s wall on "
             f"{timing['cores']} cores ({', '.join(parts)}{seen}){memory}.{compile_note()}")
 
 
@@ -191,18 +199,52 @@ COMPILE_TIMES = ROOT / "benchmarks" / "compile.json"
 """The last output of ``python benchmarks/bench_compile.py --json``."""
 
 
+def compile_medians(cases: list[dict]) -> dict[str, float]:
+    """Case name -> median compile CPU-s over the repeats of ``bench_compile.py``."""
+    import statistics
+
+    by: dict[str, list[float]] = {}
+    for c in cases:
+        by.setdefault(c["case"], []).append(c["compile_cpu_s"])
+    return {name: statistics.median(v) for name, v in by.items()}
+
+
 def compile_note(path: Path = COMPILE_TIMES) -> str:
     """A sentence on what the first run after an install adds: numba compiling the kernels."""
     if not Path(path).exists():
         return " The first run after an install also compiles the engine (not measured here)."
     rec = json.loads(Path(path).read_text(encoding="utf-8"))
-    cases = {c["case"]: c for c in rec["cases"]}
-    parts = [f"{c['compile_cpu_s']:.0f} CPU-s for the {name.split(' (')[0]}"
-             for name, c in cases.items()]
+    parts = [f"{v:.0f} CPU-s for the {name.split(' (')[0]}"
+             for name, v in compile_medians(rec["cases"]).items()]
     load = rec["load_start"][0]
     return (f" The first run after an install also compiles the engine: "
             f"{' and '.join(parts)} (`python benchmarks/bench_compile.py` with an empty numba "
             f"cache, {rec['date']}, {rec['cores']} cores, load average {load:.2g} at the start).")
+
+
+def compile_block(path: Path = COMPILE_TIMES) -> str:
+    """The first-compile table of ``docs/benchmarks.md`` (before and after, if measured)."""
+    rec = json.loads(Path(path).read_text(encoding="utf-8"))
+    after = compile_medians(rec["cases"])
+    before = compile_medians(rec["before"]["cases"]) if rec.get("before") else None
+    repeats = len(rec["cases"]) // max(len(after), 1)
+    load = f"{rec['load_start'][0]:.2g} at the start, {rec['load_end'][0]:.2g} at the end"
+    cmd = "python benchmarks/bench_compile.py"
+    if before is not None:
+        cmd += f" --before SRC --label {rec['before']['src']}"
+    lines = [f"`{cmd} --repeat {repeats}` on {rec['date']}: CPU-seconds (user + system) a "
+             "fresh process spends compiling, with an empty numba cache, before its first "
+             "result (cold CPU time minus the same command's with the cache filled), median "
+             f"of {repeats} fresh cache(s); {rec['cores']} cores, load average {load}.", ""]
+    if before is None:
+        lines += ["| first result | compile CPU-s |", "|---|---|"]
+        lines += [f"| {name} | {v:.1f} |" for name, v in after.items()]
+    else:
+        lines += [f"| first result | before ({rec['before']['src']}) | after | ratio |",
+                  "|---|---|---|---|"]
+        lines += [f"| {name} | {before[name]:.1f} | {v:.1f} | {before[name] / v:.1f}x |"
+                  for name, v in after.items() if name in before]
+    return "\n".join(lines)
 
 
 def kept_deep_section(page_path: Path) -> str:
@@ -512,7 +554,14 @@ def generate(results: Path, deep: Path | None = None, root: Path = ROOT,
     if install is not None:
         text = replace_block(text, "install-size", install_sizes(install))
     readme.write_text(text, encoding="utf-8")
-    return [*written, readme]
+    written.append(readme)
+    bench = docs / "benchmarks.md"
+    if COMPILE_TIMES.exists() and bench.exists():
+        btext = bench.read_text(encoding="utf-8")
+        if BEGIN.format(name="compile") in btext:
+            bench.write_text(replace_block(btext, "compile", compile_block()), encoding="utf-8")
+            written.append(bench)
+    return written
 
 
 STUDY_SECTIONS_SKIPPED = ("Files",)

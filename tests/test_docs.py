@@ -237,6 +237,37 @@ def test_a_resumed_run_does_not_publish_its_time(tmp_path):
     assert not gen.resumed(tmp_path)
 
 
+def test_a_first_runs_time_says_it_compiled_the_engine(tmp_path):
+    gen = _generator()
+    timing = {"total_s": 90.0, "train_s": 30.0, "figures_s": 20.0, "cores": 2, "runs": 90,
+              "trained_runs": 90, "engine_s": 12.4, "peak_rss_mib": 700.0}
+    (tmp_path / "timings.json").write_text(json.dumps(timing), encoding="utf-8")
+    text = gen.run_time(tmp_path)
+    assert text.startswith("The default run (1000 seeds), a first run with an empty numba "
+                           "cache, took 90 s wall on 2 cores (compiling the engine 12 s, "
+                           "training 18 s, figures 20 s)")
+    assert "peaked at 700 MiB" in text
+    timing["engine_s"] = 0.1  # loaded from the cache
+    (tmp_path / "timings.json").write_text(json.dumps(timing), encoding="utf-8")
+    assert gen.run_time(tmp_path).startswith("The default run (1000 seeds) took 90 s wall on "
+                                             "2 cores (training 30 s, figures 20 s)")
+
+
+def test_compile_table_puts_before_beside_after(tmp_path):
+    gen = _generator()
+    case = {"cold_cpu_s": 0.0, "warm_cpu_s": 0.0, "cold_wall_s": 0.0}
+    rec = {"date": "2026-12-17", "cores": 2, "load_start": [0.31], "load_end": [0.52],
+           "cases": [{**case, "case": "first train", "compile_cpu_s": v} for v in (9.0, 8.0)],
+           "before": {"src": "6e0d243", "cases": [{**case, "case": "first train",
+                                                   "compile_cpu_s": v} for v in (50.0, 48.0)]}}
+    (tmp_path / "c.json").write_text(json.dumps(rec), encoding="utf-8")
+    table = gen.compile_block(tmp_path / "c.json")
+    assert "--before SRC --label 6e0d243 --repeat 2` on 2026-12-17" in table
+    assert "median of 2 fresh cache(s); 2 cores, load average 0.31 at the start, 0.52" in table
+    assert "| first train | 49.0 | 8.5 | 5.8x |" in table
+    assert "8 CPU-s for the first train" in gen.compile_note(tmp_path / "c.json")
+
+
 def test_compile_note_quotes_the_measurement(tmp_path):
     gen = _generator()
     assert "not measured" in gen.compile_note(tmp_path / "missing.json")

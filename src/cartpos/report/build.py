@@ -246,7 +246,7 @@ def reproduce(
                 timing = {"total_s": time.perf_counter() - t0, "train_s": t_train,
                           "figures_s": t_fig, "sections_s": hook_s,
                           "cores": usable_cores(), "engine": study.engine, "runs": runs,
-                          "trained_runs": study.trained_runs,
+                          "trained_runs": study.trained_runs, "engine_s": study.engine_s,
                           "load_average": {"start": load_start, "end": _load_average()}}
                 md = build_markdown(study, items, dyn, comp, cvq, figures, extra, timing)
                 write_text(stage / "report.md", md)

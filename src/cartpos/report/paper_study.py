@@ -202,6 +202,8 @@ class PaperStudy:
     cells: dict[str, CellRuns] | None = None
     trained_runs: int | None = None
     """Runs trained by this call (the others were in the store already); None: not known."""
+    engine_s: float | None = None
+    """Seconds spent loading the compiled engine, or compiling it on a first run."""
 
     def group(self, integrator: str, run: str) -> Group:
         """The :class:`Group` of ``run`` under ``integrator``."""
@@ -407,4 +409,4 @@ def run_paper_study(settings: Settings, store: Path | str, progress: bool = Fals
                 per_seed_metrics(runs), runs.metrics, cell.exit_within)
     eps_zero = epsilon_zero_step(groups[settings.integrators[0]]["R1"].config)
     return PaperStudy(settings, engine_name(settings.engine), control, groups, eps_zero,
-                      time.perf_counter() - t0, spec, cells, summary.new)
+                      time.perf_counter() - t0, spec, cells, summary.new, summary.warm_up_s)
