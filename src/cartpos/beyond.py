@@ -265,7 +265,7 @@ def beyond_the_paper(
         on one torch thread, so the results do not depend on it.
     grid_n : int, optional
         Points per axis of the robustness grid (default 21; 11 when ``quick``).
-    engine : {"auto", "fast", "reference"}
+    engine : {"auto", "compiled", "reference"}
         Tabular training engine (``reference``: the plain-Python loop, same bits).
     store_dir : path, optional
         Folder of the stores ``finer-voltages.sqlite``, ``robustness.sqlite`` and

@@ -27,6 +27,7 @@ import numpy as np
 from cartpos import criteria as _criteria
 from cartpos.config import PAPER_RUNS, TrainConfig, voltage_grid
 from cartpos.errors import ConfigError, check_choice
+from cartpos.single_run import engine_word
 from cartpos.stats import summarize
 from cartpos.study.runner import run_study
 from cartpos.study.spec import Study, read_toml, resolve_path, study_from_dict
@@ -76,9 +77,8 @@ def finer_study(
 
 
 def _engine_word(engine: str) -> str:
-    """``"reference"`` or ``"fast"`` (the compiled engine) for ``engine``."""
-    check_choice("engine", engine, ("auto", "fast", "reference"))
-    return "reference" if engine == "reference" else "fast"
+    """``"reference"`` or ``"compiled"`` for ``engine`` (:data:`cartpos.single_run.ENGINES`)."""
+    return "reference" if engine_word(engine) == "reference" else "compiled"
 
 
 def _run_name(c: TrainConfig) -> str:
@@ -153,7 +153,7 @@ def finer_voltage_study(
     ----------
     step_sizes, seeds, integrators, runs, base
         See :func:`finer_study`.
-    engine : {"auto", "fast", "reference"}
+    engine : {"auto", "compiled", "reference"}
         ``reference`` trains with the plain-Python loop (same bits).
     store : path, optional
         The study's SQLite store (created or resumed; default: a temporary one).
@@ -166,7 +166,7 @@ def finer_voltage_study(
     -------
     dict
         ``rows`` (one per run, :func:`stored_row`), ``table`` (:func:`summarize_rows`),
-        ``engine`` (``fast`` or ``reference``), ``n_runs``, ``elapsed_s`` (wall time, s) and
+        ``engine`` (``compiled`` or ``reference``), ``n_runs``, ``elapsed_s`` (wall time, s) and
         ``budget`` (agent steps per run: at most ``samples * rounds * steps``).
     """
     t0 = time.perf_counter()

@@ -39,6 +39,7 @@ from cartpos.figstyle import (
 )
 from cartpos.io import write_bytes
 from cartpos.metrics import rollout_metrics, trajectory_metrics
+from cartpos.single_run import engine_word
 from cartpos.study.spec import Study, read_toml, resolve_path, study_from_dict
 from cartpos.trajectory import Policy, rollout
 
@@ -364,7 +365,7 @@ def trained_maps(seeds: int = 3, integrator: str = "paper-code", n: int = 21, *,
     ----------
     seeds, integrator, n, base
         See :func:`robustness_study`.
-    engine : {"auto", "fast", "reference"}
+    engine : {"auto", "compiled", "reference"}
         ``reference`` trains with the plain-Python loop (same bits).
     store : path, optional
         The study's SQLite store (created or resumed; default: a temporary one).
@@ -389,7 +390,7 @@ def trained_maps(seeds: int = 3, integrator: str = "paper-code", n: int = 21, *,
         if store is None:
             store = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "robust.sqlite"
         run_study(study, store, progress=progress, say=lambda text: None,
-                  engine="reference" if engine == "reference" else "auto")
+                  engine=engine_word(engine))
         reader = stack.enter_context(contextlib.closing(open_reader(store)))
         maps = {seed: stored_map(cell.config, m, pos, alphas, betas)
                 for seed, m, pos in reader.read(cell.config_id, ("metrics", "eval_positions"),
