@@ -178,7 +178,7 @@ def find_slot(ht, keys, use_v, shift, k1, k2):
         j = (j + 1) & mask
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def insert_key(k1, k2, ns, keys, rslot, ht, use_v, shift):
     """Give key ``(k1, k2)`` row ``ns`` (capacity must already suffice)."""
     keys[2 * ns + 1] = k2
