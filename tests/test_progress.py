@@ -46,3 +46,19 @@ def test_costs_come_from_a_previous_run_of_the_same_size(tmp_path):
     assert measured_costs(tmp_path, 450) == DEFAULT_COSTS  # another size of run
     (tmp_path / "timings.json").write_text("{not json")
     assert measured_costs(tmp_path, 9000) == DEFAULT_COSTS
+
+
+def test_a_failure_clears_the_bar_so_its_error_stays_one_line(capsys):
+    import time
+
+    bar = StageBar({"a": 1.0}, "test")
+    with pytest.raises(RuntimeError, match="bad row"):
+        try:
+            with bar.stage("a"):
+                time.sleep(0.6)  # past the bar's delay: it is on screen
+                bar.part(0.5, "reading")
+                raise RuntimeError("bad row")
+        finally:
+            bar.close()
+    err = capsys.readouterr().err
+    assert "reading" in err and "\n" not in err  # drawn, then cleared with \r, no line left

@@ -56,13 +56,14 @@ class StageBar:
     desc : str
         The bar's label.
     disable : bool
-        No bar (the stages still run).
+        No bar (the stages still run). It appears after half a second, so a command that
+        fails at once prints only its error.
     """
 
     def __init__(self, stages: dict[str, float], desc: str, *, disable: bool = False) -> None:
         self.costs = {k: max(float(v), 1e-3) for k, v in stages.items()}
         self.bar = tqdm(total=sum(self.costs.values()), desc=desc, file=sys.stderr,
-                        disable=disable, dynamic_ncols=True,
+                        disable=disable, dynamic_ncols=True, delay=0.5,
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| "
                                    "[{elapsed}<{remaining}{postfix}]")
         self._base = 0.0  # expected seconds of the stages already done
@@ -100,7 +101,12 @@ class StageBar:
         self.bar.write(text, file=sys.stderr)
 
     def close(self) -> None:
-        """End the bar."""
+        """End the bar; called while an exception propagates, it clears its line instead.
+
+        So a failure's one-line message is not preceded by a half-done bar.
+        """
+        if sys.exc_info()[0] is not None:
+            self.bar.leave = False
         self.bar.close()
 
 
