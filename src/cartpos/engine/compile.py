@@ -38,7 +38,7 @@ from cartpos.io import write_text
 _CHECKED = False
 _READY: set[tuple[bool, bool, bool]] = set()
 
-COMPILE_NOTE = "about 30 s on 2 cores"
+COMPILE_NOTE = "about 8 CPU-s; a first reward expression about 7 more"
 """How long a first compile takes, measured by ``benchmarks/bench_compile.py`` on this code."""
 
 
