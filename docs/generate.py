@@ -118,7 +118,8 @@ def deep_provenance(results: Path, commit: str | None = None) -> str:
             "end" if load.get("start") and load.get("end") else "")
     return (f"This section comes from another run, `cartpos reproduce --deep` (commit "
             f"`{commit or _commit()}`): {timing['total_s']:.0f} s wall on {timing['cores']} "
-            f"cores{seen}, nearly all of it training the deep agents.")
+            f"{'core' if timing['cores'] == 1 else 'cores'}{seen}, nearly all of it training "
+            "the deep agents.")
 
 
 def _images(text: str, results: Path, img_dir: Path) -> str:
@@ -192,7 +193,8 @@ def run_time(results: Path) -> str:
     run = ("The default run (1000 seeds), a first run with an empty numba cache,"
            if first else "The default run (1000 seeds)")
     return (f"{run} took {timing['total_s']:.0f} s wall on "
-            f"{timing['cores']} cores ({', '.join(parts)}{seen}){memory}.{compile_note()}")
+            f"{timing['cores']} cores ({', '.join(parts)}{seen}){memory}."
+            f"{compile_note(first=first)}")
 
 
 COMPILE_TIMES = ROOT / "benchmarks" / "compile.json"
@@ -209,15 +211,20 @@ def compile_medians(cases: list[dict]) -> dict[str, float]:
     return {name: statistics.median(v) for name, v in by.items()}
 
 
-def compile_note(path: Path = COMPILE_TIMES) -> str:
-    """A sentence on what the first run after an install adds: numba compiling the kernels."""
+def compile_note(path: Path = COMPILE_TIMES, first: bool = False) -> str:
+    """A sentence on what the first run after an install adds: numba compiling the kernels.
+
+    ``first``: the run quoted was such a first run (its time includes the compile).
+    """
+    lead = (" Compiling alone costs" if first else
+            " The first run after an install also compiles the engine:")
     if not Path(path).exists():
         return " The first run after an install also compiles the engine (not measured here)."
     rec = json.loads(Path(path).read_text(encoding="utf-8"))
     parts = [f"{v:.0f} CPU-s for the {name.split(' (')[0]}"
              for name, v in compile_medians(rec["cases"]).items()]
     load = rec["load_start"][0]
-    return (f" The first run after an install also compiles the engine: "
+    return (f"{lead} "
             f"{' and '.join(parts)} (`python benchmarks/bench_compile.py` with an empty numba "
             f"cache, {rec['date']}, {rec['cores']} cores, load average {load:.2g} at the start).")
 

@@ -160,7 +160,7 @@ def test_generated_readme_blocks_only(generated):
              if re.match(r"\| \d+ \|", ln)] for text in (committed, fresh)]
     assert [r.split("|")[1] for r in rows[0]] == [r.split("|")[1] for r in rows[1]]
     assert len(rows[0]) == 16
-    assert "The default run (1000 seeds) took" in committed
+    assert "The default run (1000 seeds)" in committed and " s wall on " in committed
 
 
 def _block(text: str, name: str) -> str:
