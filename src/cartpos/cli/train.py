@@ -259,11 +259,11 @@ def run(args: argparse.Namespace) -> int:
     with claim_output(out) if out is not None else contextlib.nullcontext():
         if engine == "compiled":  # load or compile the kernels before any progress bar
             from cartpos.engine import ensure_compiled
-            from cartpos.engine.pack import variant_args
+            from cartpos.engine.pack import has_variants
 
             ensure_compiled(programs=reward_kind(config.reward) == "expression",
                             potentials=bool(config.potential),
-                            variants=variant_args([config])[-1] is not None)
+                            variants=has_variants(config))
         if seeds is not None:
             return run_seeds(args, config, seeds, engine)
         return run_one(args, config, engine)

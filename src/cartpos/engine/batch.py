@@ -31,6 +31,7 @@ from cartpos.engine.pack import (
     RewardPlan,
     draw,
     eval_params,
+    has_variants,
     pack,
     pack_potentials,
     reward_plan,
@@ -322,7 +323,7 @@ def train_batch(
         raise ConfigError(f"threads must be a positive integer, got {threads!r}")
     ensure_compiled(programs=any(p.code == K.REWARD_PROGRAM for p in plans.values()),
                     potentials=any(c.potential for c in configs),
-                    variants=any(variant_args([c])[-1] is not None for c in configs))
+                    variants=any(has_variants(c) for c in configs))
 
     n = len(configs)
     na_max = max(len(c.voltages) for c in configs)
@@ -446,7 +447,7 @@ def _single(config: TrainConfig):
     """
     plan = check_engine_config(config)
     ensure_compiled(programs=plan.code == K.REWARD_PROGRAM, potentials=bool(config.potential),
-                    variants=variant_args([config])[-1] is not None)
+                    variants=has_variants(config))
     S, R, T = config.samples, config.rounds, config.steps
     ip, fp, volts, progs, images = pack([config], {config.reward: plan}, len(config.voltages))
     acts = draw([config], ip)

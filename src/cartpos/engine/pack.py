@@ -172,6 +172,12 @@ def variant_key(c: TrainConfig) -> tuple:
     return (*variant_codes(c), c.q_init)
 
 
+def has_variants(c: TrainConfig) -> bool:
+    """Whether ``c`` sets any variant switch (else the kernels' paper-text specialisation)."""
+    key = variant_key(c)
+    return any(key[:-1]) or float(key[-1]) != 0.0
+
+
 def variant_args(configs: Sequence[TrainConfig]) -> tuple:
     """The trailing kernel arguments of a chunk sharing one :func:`variant_key`.
 
@@ -184,7 +190,7 @@ def variant_args(configs: Sequence[TrainConfig]) -> tuple:
     key = variant_key(configs[0])
     assert all(variant_key(c) == key for c in configs), "a chunk mixes variants"
     codes = tuple(int(k) for k in key[:-1])
-    if not any(codes) and float(key[-1]) == 0.0:
+    if not has_variants(configs[0]):
         return (*codes, 0.0, None)
     keys = np.zeros(len(configs), np.uint64)
     if codes[0] == 2:
