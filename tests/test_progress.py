@@ -44,6 +44,8 @@ def test_costs_come_from_a_previous_run_of_the_same_size(tmp_path):
     assert (costs["figures"], costs["beyond"]) == (30.0, 40.0)
     assert costs["study report"] == DEFAULT_COSTS["study report"]  # not a cost: ignored
     assert measured_costs(tmp_path, 450) == DEFAULT_COSTS  # another size of run
+    deep = measured_costs(tmp_path, 9000, deep=True, deep_cost=100.0)
+    assert deep["beyond"] == DEFAULT_COSTS["beyond"] + 100.0  # that run was not --deep
     (tmp_path / "timings.json").write_text("{not json")
     assert measured_costs(tmp_path, 9000) == DEFAULT_COSTS
 

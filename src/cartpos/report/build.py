@@ -178,14 +178,14 @@ def reproduce(
     t_train = time.perf_counter() - t0
     n_fig = FIGURES_PER_INTEGRATOR * len(settings.integrators) + 1
     runs = settings.seeds * 3 * len(settings.integrators)
-    costs = measured_costs(out, runs)
+    from cartpos.beyond import STAGE_COSTS
+
+    costs = measured_costs(out, runs, deep, STAGE_COSTS["deep agents"])
     stages = {"claims": costs["claims"], "figures": costs["figures"]}
     if baselines:
         stages["baselines"] = costs["baselines"]
     if beyond:
-        from cartpos.beyond import STAGE_COSTS
-
-        stages["beyond"] = costs["beyond"] + (STAGE_COSTS["deep agents"] if deep else 0.0)
+        stages["beyond"] = costs["beyond"]
     if study_report:
         stages["study report"] = costs["study report"]
     stages["report"] = costs["report"]
@@ -247,6 +247,7 @@ def reproduce(
                           "figures_s": t_fig, "sections_s": hook_s,
                           "cores": usable_cores(), "engine": study.engine, "runs": runs,
                           "trained_runs": study.trained_runs, "engine_s": study.engine_s,
+                          "deep": deep,
                           "load_average": {"start": load_start, "end": _load_average()}}
                 md = build_markdown(study, items, dyn, comp, cvq, figures, extra, timing)
                 write_text(stage / "report.md", md)

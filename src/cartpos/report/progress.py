@@ -25,12 +25,17 @@ used until a folder has timings (``--deep`` adds :data:`cartpos.beyond.STAGE_COS
 agents to ``beyond``)."""
 
 
-def measured_costs(out: Path, runs: int) -> dict[str, float]:
+def measured_costs(out: Path, runs: int, deep: bool = False,
+                   deep_cost: float = 0.0) -> dict[str, float]:
     """:data:`DEFAULT_COSTS`, updated by ``out/timings.json`` of a previous run of ``runs`` runs.
 
-    A missing or unreadable file, or one of another size of run, leaves the defaults.
+    A missing or unreadable file, or one of another size of run, leaves the defaults. With
+    ``deep`` (``--deep``) the default ``beyond`` cost grows by ``deep_cost`` (s), and a previous
+    run's ``beyond`` counts only if it had the same ``deep`` setting.
     """
     costs = dict(DEFAULT_COSTS)
+    if deep:
+        costs["beyond"] += deep_cost
     try:
         old = json.loads((Path(out) / "timings.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -39,7 +44,8 @@ def measured_costs(out: Path, runs: int) -> dict[str, float]:
         return costs
     sections = old.get("sections_s") if isinstance(old.get("sections_s"), dict) else {}
     found = {"figures": old.get("figures_s"), "baselines": sections.get("baselines"),
-             "beyond": sections.get("beyond"), "study report": sections.get("study")}
+             "beyond": sections.get("beyond") if bool(old.get("deep")) == deep else None,
+             "study report": sections.get("study")}
     for key, value in found.items():
         if isinstance(value, (int, float)) and value > 0:
             costs[key] = float(value)
