@@ -85,7 +85,7 @@ def test_study_on_the_papers_cart_is_deterministic_and_as_before(tmp_path):
     a = finer_voltage_study((1.0, 0.1), seeds=2, integrators=("paper-code",), runs=("R3",),
                             store=store)
     assert a["n_runs"] == 4 and a["budget"]["max_steps_per_run"] == 150000
-    assert a["engine"] == "fast"
+    assert a["engine"] == "compiled"  # the one engine vocabulary
     for old, row in zip(OLD_R3_ROWS, (a["rows"][0], a["rows"][2], a["rows"][3]), strict=True):
         assert {k: row[k] for k in old} == old
     one_volt = next(r for r in a["table"] if r["voltage_step"] == 1.0)
