@@ -178,9 +178,12 @@ def reproduce(
     t_train = time.perf_counter() - t0
     n_fig = FIGURES_PER_INTEGRATOR * len(settings.integrators) + 1
     runs = settings.seeds * 3 * len(settings.integrators)
-    from cartpos.beyond import STAGE_COSTS
+    deep_cost = 0.0
+    if beyond and deep:
+        from cartpos.beyond import STAGE_COSTS
 
-    costs = measured_costs(out, runs, deep, STAGE_COSTS["deep agents"])
+        deep_cost = STAGE_COSTS["deep agents"]
+    costs = measured_costs(out, runs, deep, deep_cost)
     stages = {"claims": costs["claims"], "figures": costs["figures"]}
     if baselines:
         stages["baselines"] = costs["baselines"]
