@@ -93,7 +93,7 @@ def main() -> None:
     if args.json:
         from pathlib import Path
 
-        from cartpos.io import write_json
+        from cartpos.infra.io import write_json
 
         write_json(Path(args.json), record)  # atomically
 

@@ -4,11 +4,11 @@ Run ``python benchmarks/bench_learn.py [--algos A,B] [--seeds 0:5] [--steps 5000
 [--set NAME.KEY=VALUE ...] [--out FILE.json [--into]]`` (``--into`` keeps the rows of the
 algorithms not run in an existing ``--out``). Each algorithm trains with the recipe of
 ``docs/learning.md`` (:data:`RECIPES`) on ``cartpos/CartPositionVel-v0`` (R3, ``euler``,
-position-velocity, float32) with :mod:`cartpos.wrappers`' observation scaling, one run per
+position-velocity, float32) with :mod:`cartpos.envs.wrappers`' observation scaling, one run per
 seed, torch on one thread; the score of a run is the return of its greedy (deterministic)
 policy over one episode from the paper's start (rest at 0 m), the task whose proven optimum
 ``cartpos optimal`` gives (230 for R3 under ``euler``). Per algorithm it prints the median
-return with a 95% bootstrap interval (:func:`cartpos.stats.summarize`), the share of the
+return with a 95% bootstrap interval (:func:`cartpos.analysis.stats.summarize`), the share of the
 optimum, how many seeds reach 90% of it, and the wall time per run beside the machine's
 cores and load average (measured before and after each run).
 """
@@ -64,15 +64,15 @@ PROBES = HERE / "bench_learn_probes.json"
 
 def optimum() -> float:
     """The proven best R3 return of the evaluation task (``cartpos optimal``)."""
-    from cartpos.dynamics import CartParams
-    from cartpos.optimal.best import best_total_reward
+    from cartpos.control.optimal.best import best_total_reward
+    from cartpos.core.dynamics import CartParams
 
     return float(best_total_reward(CartParams(), "euler", "sparse").value)
 
 
 def _env(env_kwargs: dict, seed: int | None = None):
-    from cartpos.env import ENV_VEL_ID
-    from cartpos.wrappers import ScaleObservation
+    from cartpos.envs.env import ENV_VEL_ID
+    from cartpos.envs.wrappers import ScaleObservation
 
     kw = {k: v for k, v in env_kwargs.items() if v is not None}
     return ScaleObservation(gym.make(ENV_VEL_ID, **TASK, **kw))
@@ -133,7 +133,7 @@ def run_one(name: str, recipe: dict, seed: int, steps: int) -> dict:
 
 def summary(rows: list[dict], best: float) -> dict:
     """Per-algorithm median return with a 95% bootstrap interval, share of the optimum."""
-    from cartpos.stats import summarize
+    from cartpos.analysis.stats import summarize
 
     out = {}
     for name in dict.fromkeys(r["algo"] for r in rows):
@@ -304,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="rebuild this page's settings/results/machine blocks from --out")
     args = parser.parse_args(argv)
     import cartpos  # noqa: F401  (registers the environments)
-    from cartpos.io import write_json
+    from cartpos.infra.io import write_json
 
     if args.merge:
         data = merge([json.loads(p.read_text(encoding="utf-8")) for p in args.merge])
@@ -312,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
         print(table(data["summary"], data["optimum"]))
     if args.doc is not None:
         data = json.loads(args.out.read_text(encoding="utf-8"))
-        from cartpos.io import write_text
+        from cartpos.infra.io import write_text
 
         write_text(args.doc, fill_doc(args.doc, data))
     if args.merge or args.doc is not None:

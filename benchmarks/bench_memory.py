@@ -3,7 +3,7 @@
 Run ``python benchmarks/bench_memory.py [--runs 256 2048 8192]``. Each size runs
 ``cartpos train --seeds 0:N --out DIR`` (the paper's protocol) in a fresh process and reports
 that process's peak resident memory (``ru_maxrss`` from ``wait4``) beside the estimate of
-:func:`cartpos.resources.train_memory` (which leaves the interpreter and libraries out). With
+:func:`cartpos.infra.resources.train_memory` (which leaves the interpreter and libraries out). With
 the runs trained and written chunk by chunk the peak should not grow with ``N`` beyond about
 200 bytes a run. Prints the machine's cores and load average beside the numbers.
 """
@@ -30,8 +30,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, nargs="+", default=[256, 2048, 8192])
     args = ap.parse_args()
-    from cartpos.config import TrainConfig
-    from cartpos.resources import fmt_bytes, train_memory
+    from cartpos.infra.resources import fmt_bytes, train_memory
+    from cartpos.learn.train_config import TrainConfig
 
     cores = len(os.sched_getaffinity(0))
     print(f"cores {cores}, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")

@@ -1,4 +1,4 @@
-"""Wall time of the optimum (``cartpos.optimal``) at the paper's settings, per integrator.
+"""Wall time of the optimum (``cartpos.control.optimal``) at the paper's settings, per integrator.
 
 Run ``python benchmarks/bench_optimal.py [--repeat N]``. For each integrator it times
 ``optimum_summary(..., paper_settings=True, continuous=False)`` (minimum times, rest, the
@@ -13,9 +13,9 @@ import argparse
 import os
 import time
 
-from cartpos.config import voltage_grid
-from cartpos.dynamics import INTEGRATORS, CartParams
-from cartpos.optimal import exhaustive_reference, optimum_summary
+from cartpos.control.optimal import exhaustive_reference, optimum_summary
+from cartpos.core.dynamics import INTEGRATORS, CartParams
+from cartpos.learn.train_config import voltage_grid
 
 
 def best_of(fn, repeat: int) -> float:

@@ -1,7 +1,7 @@
 """Throughput of reward expressions and user functions against the built-in rewards.
 
 Run ``python benchmarks/bench_rewards.py [--runs N] [--repeat K] [--threads T]``. Each reward
-is trained with ``cartpos.engine.train_batch`` on the paper's protocol (100 samples x 30
+is trained with ``cartpos.learn.engine.train_batch`` on the paper's protocol (100 samples x 30
 rounds x 50 steps, n_train 30000, ``paper-code``) for ``N`` seeds, three ways:
 
 * the built-in reward (``quadratic`` = R1, ``sparse`` = R3);
@@ -85,8 +85,8 @@ def main(argv: list[str] | None = None) -> int:
 def run(args) -> int:
     import numba
 
-    from cartpos.config import TrainConfig
-    from cartpos.engine import ensure_compiled, train_batch
+    from cartpos.learn.engine import ensure_compiled, train_batch
+    from cartpos.learn.train_config import TrainConfig
 
     ensure_compiled(programs=True, potentials=True)
     base = TrainConfig(integrator="paper-code")

@@ -197,7 +197,7 @@ def main() -> None:
     res["load_after"] = load()
     print(f"load average after: {res['load_after']}", flush=True)
     if args.json:
-        from cartpos.io import write_json
+        from cartpos.infra.io import write_json
 
         write_json(Path(args.json), res)  # atomically
 

@@ -4,8 +4,8 @@ Run ``python benchmarks/bench_train.py [--runs N]``. Everything is measured in t
 this machine, on the paper's protocol (100 samples x 30 rounds x 50 steps, n_train 30000) with
 R3 (sparse) and the paper-code integrator:
 
-* the engine (``cartpos.engine.train_batch``) on one thread and on all cores, ``N`` seeds;
-* the reference implementation (``cartpos.agents.qlearning.train_reference``);
+* the engine (``cartpos.learn.engine.train_batch``) on one thread and on all cores, ``N`` seeds;
+* the reference implementation (``cartpos.learn.qlearning.train_reference``);
 * a plain Gymnasium loop: ``gym.make("cartpos/CartPosition-v0", integrator="paper-code",
   reward="sparse")`` stepped by a dict-based tabular Q-learning loop as a user would write it;
 * ``cartpos reproduce --seeds 1000`` wall time, compile included, if that command exists;
@@ -32,7 +32,7 @@ import numpy as np
 
 
 def paper_configs(n: int, first_seed: int = 0):
-    from cartpos.config import TrainConfig
+    from cartpos.learn.train_config import TrainConfig
 
     base = TrainConfig(reward="sparse", integrator="paper-code")
     return [base.replace(seed=s) for s in range(first_seed, first_seed + n)]
@@ -42,7 +42,7 @@ def bench_engine(n: int, threads: int | None, repeat: int = 1) -> dict:
     """Engine on ``n`` paper runs; the fastest of ``repeat`` timings (all are recorded)."""
     import numba
 
-    from cartpos.engine import train_batch
+    from cartpos.learn.engine import train_batch
 
     configs = paper_configs(n, first_seed=10_000)
     walls, cpus = [], []
@@ -62,7 +62,7 @@ def bench_engine(n: int, threads: int | None, repeat: int = 1) -> dict:
 
 
 def bench_reference(n: int) -> dict:
-    from cartpos.agents.qlearning import train_reference
+    from cartpos.learn.qlearning import train_reference
 
     steps, el = 0, 0.0
     for c in paper_configs(n):
@@ -158,7 +158,7 @@ def memory_probe(n: int) -> dict:
     """
     import tracemalloc
 
-    from cartpos.engine import train_batch
+    from cartpos.learn.engine import train_batch
 
     configs = paper_configs(n)
     train_batch(paper_configs(2))  # load the kernels from the cache
@@ -217,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import numba
 
-    from cartpos.engine import train_batch
+    from cartpos.learn.engine import train_batch
 
     print(f"machine: {os.cpu_count()} cores, numba {numba.__version__}, "
           f"{numba.config.NUMBA_NUM_THREADS} numba threads; load average "

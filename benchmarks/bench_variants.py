@@ -23,8 +23,8 @@ from pathlib import Path
 
 CHILD = r"""
 import json, sys, time
-from cartpos.config import TrainConfig
-from cartpos.engine import train_batch
+from cartpos.learn.train_config import TrainConfig
+from cartpos.learn.engine import train_batch
 n, changes = int(sys.argv[1]), json.loads(sys.argv[2])
 base = TrainConfig(reward="sparse", integrator="paper-code", **changes)
 configs = [base.replace(seed=s) for s in range(10_000, 10_000 + n)]

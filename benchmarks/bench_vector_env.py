@@ -2,7 +2,7 @@
 
 Run ``python benchmarks/bench_vector_env.py [--seconds S] [--reward R] [--integrator I]``.
 Both are built by ``gymnasium.make_vec("cartpos/CartPosition-v0", num_envs=N, ...)``, with
-``vectorization_mode="vector_entry_point"`` (:class:`cartpos.vector_env.CartPositionVectorEnv`)
+``vectorization_mode="vector_entry_point"`` (:class:`cartpos.envs.vector_env.CartPositionVectorEnv`)
 and ``"sync"`` (``N`` single envs behind ``TimeLimit``), in this one run on this machine, at
 N = 1, 64, 1024 and 4096, stepped with the same pre-drawn uniformly random discrete actions
 (episodes end and autoreset as in training). A figure is env steps (``N`` per ``step`` call)
@@ -11,7 +11,7 @@ The machine's cores and load average are printed beside the numbers.
 
 Then, side by side at ``--reward-envs`` sub-environments (4096) of the native vector env, the
 kinds of reward: the built-in ``sparse``, an expression, a user function (both compiled, by
-:mod:`cartpos.engine.envscore`), and the built-in and the expression shaped by a potential;
+:mod:`cartpos.learn.engine.envscore`), and the built-in and the expression shaped by a potential;
 each with its ratio to the built-in's throughput (``--reward-envs 0`` skips this).
 """
 

@@ -2,7 +2,7 @@
 
 One flat :class:`Args` and one :func:`train` in the manner of CleanRL's ``ppo.py``, written
 against the native vector env (``vectorization_mode="vector_entry_point"``) of
-``cartpos/CartPositionVel-v0`` with :class:`cartpos.wrappers.VectorScaleObservation`. The
+``cartpos/CartPositionVel-v0`` with :class:`cartpos.envs.wrappers.VectorScaleObservation`. The
 environment runs in Gymnasium's ``SAME_STEP`` autoreset mode, so the step that ends an
 episode returns the next episode's first observation; a truncated (not terminated) step
 bootstraps from the value of its final observation (``info["final_obs"]``, scaled by the
@@ -25,8 +25,8 @@ import gymnasium as gym
 import numpy as np
 
 import cartpos  # noqa: F401  (registers the environments)
-from cartpos.env import ENV_VEL_ID
-from cartpos.wrappers import ScaleObservation, VectorScaleObservation
+from cartpos.envs.env import ENV_VEL_ID
+from cartpos.envs.wrappers import ScaleObservation, VectorScaleObservation
 
 
 @dataclass

@@ -284,9 +284,12 @@ def _verdict(claims: dict, cid: int, integ: str) -> str:
 
 
 def _optimum(config: dict, run: str) -> tuple[float, bool]:
-    """The best total reward of ``run`` under paper-code (``cartpos.optimal``), and its proof."""
-    from cartpos.dynamics import CartParams
-    from cartpos.optimal import best_total_reward
+    """The best total reward of ``run`` under paper-code (``cartpos.control.optimal``).
+
+    With whether it is proven.
+    """
+    from cartpos.control.optimal import best_total_reward
+    from cartpos.core.dynamics import CartParams
 
     c = config["runs"][run]
     params = CartParams(alpha=c["alpha"], beta=c["beta"], target=c["target"], dt=c["dt"])
@@ -299,7 +302,8 @@ def findings(results: Path) -> str:
     """The README's "What it finds" list, its numbers cut from the run in ``results``.
 
     Reads ``claims.json`` (verdicts and shares), ``per_seed.csv`` (each seed's validation
-    rollout) and ``config.json`` (the runs, to compute their optimum with ``cartpos.optimal``).
+    rollout) and ``config.json`` (the runs, to compute their optimum with
+    ``cartpos.control.optimal``).
     """
     import pandas as pd
 
@@ -338,7 +342,7 @@ def findings(results: Path) -> str:
         out.append(
             f"- **Under `paper-code` our agents {lead}.** The best totals over 50 steps are "
             f"{', '.join(best)} ({'proven' if proven else 'not all proven'} by "
-            "`cartpos.optimal`; the paper's agents: "
+            "`cartpos.control.optimal`; the paper's agents: "
             f"{', '.join(f'{v:g}' for v in PAPER_TOTALS.values())}). Our greedy agents reach "
             f"them on {reach[0]} (R1), {reach[1]} (R2) and {reach[2]} (R3) of {n} seeds, and "
             f"end at a single position (width 0) on {flat[0]}, {flat[1]} and {flat[2]}. The "

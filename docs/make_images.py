@@ -38,7 +38,7 @@ def png_size(data: bytes) -> tuple[int, int]:
 def make_images(seeds: int = 50, dest: Path = DOCS_IMG) -> list[Path]:
     """Run ``cartpos reproduce`` in a temporary folder and copy :data:`IMAGES` to ``dest``."""
     from cartpos.cli.main import main
-    from cartpos.io import write_bytes
+    from cartpos.infra.io import write_bytes
 
     with tempfile.TemporaryDirectory(prefix="cartpos-docs-") as tmp:
         run = Path(tmp) / "results"

@@ -18,7 +18,7 @@ from typing import NamedTuple
 import pytest
 
 from cartpos.cli.main import main
-from cartpos.config import TrainConfig
+from cartpos.learn.train_config import TrainConfig
 
 TINY_BUDGET: dict[str, int] = {"samples": 3, "rounds": 4, "steps": 10, "n_train": 100}
 """The tiny training budget every quick test uses: 3 samples x 4 rounds x at most 10 steps."""

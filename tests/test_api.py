@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import cartpos
-from cartpos.agents.qlearning import train_reference
-from cartpos.config import TrainConfig
 from cartpos.errors import ConfigError, UnknownNameError
+from cartpos.learn.qlearning import train_reference
+from cartpos.learn.train_config import TrainConfig
 from conftest import TINY_BUDGET, TINY_STUDY
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,13 +34,13 @@ def example(page: Path) -> str:
 def test_import_cartpos_stays_light():
     code = ("import sys, cartpos\n"
             "print(sorted(m for m in ('numba', 'scipy', 'pandas', 'matplotlib', 'torch', "
-            "'cartpos.engine', 'cartpos.api', 'cartpos.stats', 'cartpos.study') "
+            "'cartpos.learn.engine', 'cartpos.api', 'cartpos.analysis.stats', 'cartpos.study') "
             "if m in sys.modules))\n"
             "print(callable(cartpos.train), callable(cartpos.run_study), "
             "callable(cartpos.rollout), cartpos.stats.__name__)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
-    assert res.stdout.splitlines() == ["[]", "True True True cartpos.stats"]
+    assert res.stdout.splitlines() == ["[]", "True True True cartpos.analysis.stats"]
 
 
 def test_public_names():

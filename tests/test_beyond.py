@@ -3,9 +3,9 @@ import json
 import pandas as pd
 import pytest
 
-from cartpos.beyond import beyond_the_paper, controller_factories
-from cartpos.dynamics import CartParams
-from cartpos.io import dumps
+from cartpos.core.dynamics import CartParams
+from cartpos.infra.io import dumps
+from cartpos.report.beyond import beyond_the_paper, controller_factories
 
 
 def test_controllers_include_the_papers_p():

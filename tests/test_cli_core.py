@@ -100,7 +100,7 @@ def test_console_script_runs():
 
 
 def test_output_dir_replaces_the_set_and_keeps_user_files(tmp_path):
-    from cartpos.io import output_dir, write_text
+    from cartpos.infra.io import output_dir, write_text
 
     with output_dir(tmp_path) as stage:
         (stage / "extra").mkdir()

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from cartpos.cli.main import build_parser
-from cartpos.config import TrainConfig
 from cartpos.errors import UnknownNameError
-from cartpos.single_run import ENGINES, engine_word, train
+from cartpos.learn.single_run import ENGINES, engine_word, train
+from cartpos.learn.train_config import TrainConfig
 from conftest import TINY_ARGS, TINY_BUDGET, run_main
 
 
@@ -58,7 +58,7 @@ def test_help_is_plain_words_on_every_command():
 def test_cartpos_help_does_not_import_the_engine():
     code = ("import sys\nfrom cartpos.cli.main import main\ntry:\n    main(['--help'])\n"
             "except SystemExit:\n    pass\n"
-            "print(sorted(m for m in ('numba', 'cartpos.engine', 'torch', 'scipy', 'ray') "
+            "print(sorted(m for m in ('numba', 'cartpos.learn.engine', 'torch', 'scipy', 'ray') "
             "if m in sys.modules))")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)

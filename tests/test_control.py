@@ -6,18 +6,18 @@ import scipy.linalg
 import scipy.signal
 
 from cartpos.cli.main import main
-from cartpos.config import voltage_grid
-from cartpos.control import (
+from cartpos.control.controllers import (
     LQRController,
     PController,
     PDController,
     lqr_default,
     pd_default,
 )
-from cartpos.dynamics import INTEGRATORS, CartParams, step
+from cartpos.control.lqr import DEFAULT_R, discrete_model, lqr_design, place_double_pole
+from cartpos.core.dynamics import INTEGRATORS, CartParams, step
 from cartpos.errors import ParameterError
-from cartpos.lqr import DEFAULT_R, discrete_model, lqr_design, place_double_pole
-from cartpos.trajectory import rollout
+from cartpos.learn.train_config import voltage_grid
+from cartpos.learn.trajectory import rollout
 
 P = CartParams()
 

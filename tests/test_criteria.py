@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from cartpos import criteria
+from cartpos.analysis import criteria
+from cartpos.analysis.metrics import rollout_metrics
 from cartpos.errors import ParameterError
-from cartpos.metrics import rollout_metrics
-from cartpos.trajectory import Rollout
+from cartpos.learn.trajectory import Rollout
 
 
 def _ro(xs, rewards=None, dt=0.2, terminated=False):

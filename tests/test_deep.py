@@ -95,7 +95,7 @@ def test_dqn_learns_the_easy_task():
 def test_sac_acts_on_a_continuous_voltage():
     pytest.importorskip("stable_baselines3")
     from cartpos.deep import train_sac
-    from cartpos.robustness import robustness_map
+    from cartpos.report.robustness import robustness_map
 
     res = train_sac(DeepConfig(total_timesteps=300, learning_starts=100, seed=1,
                                observation="position-velocity", integrator="euler"))
@@ -218,9 +218,9 @@ def test_ppo_learns_the_easy_task_on_several_envs():
 @pytest.mark.deep
 def test_beyond_deep_section_is_over_seeds_with_intervals(tmp_path):
     pytest.importorskip("stable_baselines3")
-    from cartpos import beyond
-    from cartpos.dynamics import CartParams
-    from cartpos.robustness import default_axes
+    from cartpos.core.dynamics import CartParams
+    from cartpos.report import beyond
+    from cartpos.report.robustness import default_axes
 
     cart = CartParams()
     setups = (("dqn", "paper-code", "position", 300), ("ppo", "paper-code", "position", 256))
@@ -252,9 +252,9 @@ def test_beyond_deep_section_is_over_seeds_with_intervals(tmp_path):
 def test_deep_seed_study_runs_through_the_store_with_the_old_numbers(tmp_path):
     """Deep runs go through the study runner; a rerun reads them back without training."""
     pytest.importorskip("stable_baselines3")
-    from cartpos.beyond import _deep_runs
-    from cartpos.config import PAPER_RUNS, TrainConfig
-    from cartpos.robustness import default_axes
+    from cartpos.learn.train_config import PAPER_RUNS, TrainConfig
+    from cartpos.report.beyond import _deep_runs
+    from cartpos.report.robustness import default_axes
     from cartpos.study.store import count_runs
 
     cart = TrainConfig(**PAPER_RUNS["R3"]).cart

@@ -10,10 +10,10 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import cartpos
-from cartpos.env import ENV_VEL_ID
+from cartpos.envs.env import ENV_VEL_ID
+from cartpos.envs.vector_env import INFO_KEYS, CartPositionVectorEnv
+from cartpos.envs.wrappers import ScaleObservation
 from cartpos.errors import ConfigError
-from cartpos.vector_env import INFO_KEYS, CartPositionVectorEnv
-from cartpos.wrappers import ScaleObservation
 
 pytest.importorskip("stable_baselines3")
 
@@ -97,7 +97,7 @@ def test_sb3_trains_on_the_adapter_from_arguments():
 @pytest.mark.slow
 def test_deep_modules_import_without_a_circle():
     # vecenv no longer imports envs (which imports vecenv lazily): each imports alone
-    for first in ("cartpos.deep.vecenv", "cartpos.deep.envs",
+    for first in ("cartpos.deep.vecenv", "cartpos.deep.make_envs",
                   "cartpos.deep.scaling"):
         out = subprocess.run([sys.executable, "-c", f"import {first}"], capture_output=True,
                              text=True, timeout=120)
@@ -105,4 +105,4 @@ def test_deep_modules_import_without_a_circle():
     tree = ast.parse(open(sys.modules["cartpos.deep.vecenv"].__file__).read())
     imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
     assert "cartpos.deep.scaling" in imported
-    assert "cartpos.deep.envs" not in imported
+    assert "cartpos.deep.make_envs" not in imported

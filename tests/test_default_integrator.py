@@ -10,12 +10,12 @@ import pytest
 
 from cartpos.cli.human_text import integrator_label, physics_words
 from cartpos.cli.main import build_parser
-from cartpos.config import TrainConfig
+from cartpos.core.dynamics import DEFAULT_INTEGRATOR, CartParams
 from cartpos.deep import DeepConfig
-from cartpos.dynamics import DEFAULT_INTEGRATOR, CartParams
-from cartpos.env import CartPositionEnv, EnvSettings
+from cartpos.envs.env import CartPositionEnv, EnvSettings
+from cartpos.learn.train_config import TrainConfig
+from cartpos.learn.trajectory import rollout
 from cartpos.study.spec import describe_integrators, study_from_dict
-from cartpos.trajectory import rollout
 from conftest import TINY_ARGS, run_main
 
 TINY = TINY_ARGS
@@ -93,7 +93,7 @@ def test_train_names_the_default_in_every_output(capsys, tmp_path):
 
 def test_train_output_is_the_same_with_a_cold_engine_cache(capsys, tmp_path, monkeypatch):
     """On a fresh machine the engine compiles first and says so on stderr: stdout is unchanged."""
-    import cartpos.engine as engine
+    import cartpos.learn.engine as engine
 
     warm = run(capsys, "train", *TINY, "--seed", "1", "--json")[0]
     real = engine.ensure_compiled

@@ -173,8 +173,8 @@ def test_readme_findings_agree_with_the_run(generated):
     """Each number of the findings block is the run's own, recomputed here from its files."""
     import csv
 
-    from cartpos.dynamics import CartParams
-    from cartpos.optimal import best_total_reward
+    from cartpos.control.optimal import best_total_reward
+    from cartpos.core.dynamics import CartParams
 
     _, root = generated
     results = root / "results"

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.signal import cont2discrete
 
-from cartpos.dynamics import (
+from cartpos.core.dynamics import (
     INTEGRATORS,
     MOTOR_PRESETS,
     CartParams,

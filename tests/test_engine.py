@@ -7,15 +7,15 @@ import itertools
 import numpy as np
 import pytest
 
-from cartpos.agents.qlearning import exploration_schedule, train_reference
-from cartpos.config import TrainConfig, voltage_grid
-from cartpos.dynamics import INTEGRATORS
-from cartpos.engine import BatchResult, train_batch, train_fast
-from cartpos.engine import batch as engine_batch
-from cartpos.engine import pack as engine_pack
+from cartpos.core.dynamics import INTEGRATORS
 from cartpos.errors import ConfigError, UnstableStepError
+from cartpos.learn.engine import BatchResult, train_batch, train_fast
+from cartpos.learn.engine import batch as engine_batch
+from cartpos.learn.engine import pack as engine_pack
+from cartpos.learn.qlearning import exploration_schedule, train_reference
+from cartpos.learn.train_config import TrainConfig, voltage_grid
+from cartpos.learn.trajectory import rollout
 from cartpos.rewards import REWARDS
-from cartpos.trajectory import rollout
 
 SMALL = {"samples": 6, "rounds": 5, "steps": 20, "n_train": 400}
 KEYINGS = [
@@ -232,7 +232,7 @@ def test_second_process_loads_kernels_from_disk_cache():
 
     code = (
         "from cartpos.cli.main import main\n"
-        "from cartpos.engine import kernels\n"
+        "from cartpos.learn.engine import kernels\n"
         "main(['train', '--samples', '2', '--rounds', '2', '--steps', '5', '--n-train', '10',"
         " '--seed', '1', '--json'])\n"
         "s = kernels.batch_kernel.stats\n"
@@ -250,7 +250,7 @@ def test_ensure_compiled_is_a_stage_that_says_so_only_when_it_compiles(tmp_path,
     import importlib
     import sys
 
-    from cartpos.engine import compile as engine_compile
+    from cartpos.learn.engine import compile as engine_compile
 
     (tmp_path / "cp_tiny_kernel.py").write_text(
         "from numba import njit\n\n\n@njit(cache=True)\ndef twice(x):\n    return 2.0 * x\n")
@@ -300,7 +300,7 @@ def test_the_compile_message_quotes_the_committed_measurement():
     import statistics
     from pathlib import Path
 
-    from cartpos.engine.compile import COMPILE_NOTE
+    from cartpos.learn.engine.compile import COMPILE_NOTE
 
     record = json.loads((Path(__file__).resolve().parents[1] / "benchmarks" /
                          "compile.json").read_text(encoding="utf-8"))

@@ -6,9 +6,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import cartpos
-from cartpos.env import CART_COLOUR, OFF_TRACK_COLOUR, CartPositionEnv
+from cartpos.envs.env import CART_COLOUR, OFF_TRACK_COLOUR, CartPositionEnv
+from cartpos.envs.vector_env import CartPositionVectorEnv
 from cartpos.errors import ConfigError, ParameterError, UnknownNameError, UnstableStepError
-from cartpos.vector_env import CartPositionVectorEnv
 
 
 @pytest.mark.parametrize("integrator", cartpos.INTEGRATORS)
@@ -310,10 +310,10 @@ def test_envs_pickle_mid_episode():
 def test_docstring_examples_run():
     import doctest
 
-    import cartpos.env
-    import cartpos.vector_env
-    import cartpos.wrappers
+    import cartpos.envs.env
+    import cartpos.envs.vector_env
+    import cartpos.envs.wrappers
 
-    for module in (cartpos.env, cartpos.vector_env, cartpos.wrappers):
+    for module in (cartpos.envs.env, cartpos.envs.vector_env, cartpos.envs.wrappers):
         result = doctest.testmod(module)
         assert result.attempted > 0 and result.failed == 0, module

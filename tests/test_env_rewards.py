@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import cartpos
-from cartpos.dynamics import INTEGRATORS
-from cartpos.env import CartPositionEnv
+from cartpos.core.dynamics import INTEGRATORS
+from cartpos.envs.env import CartPositionEnv
 from cartpos.errors import ConfigError, RewardError
 from cartpos.rewards import register_reward, transition_reward
 from cartpos.rewards.potential import potential_function, shaped_reward
@@ -173,7 +173,7 @@ def test_compiled_user_reward_still_raises_its_error():
     ("min(x, x_next, r) ** 3 - max(V, 0) ** 0.5 + atan2(v, 1 + dt)", "-(x - r)**2 / 10"),
 ])
 def test_straight_line_kernel_equals_the_interpreter(reward, potential):
-    from cartpos.engine.envscore import shaped_kernel
+    from cartpos.learn.engine.envscore import shaped_kernel
     from cartpos.rewards import compile_expression
     from cartpos.rewards.potential import potential_program
 

@@ -10,11 +10,11 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
 import cartpos
-from cartpos import env as env_module
-from cartpos.env import ENV_VEL_ID, REWARD_THRESHOLD, CartPositionEnv
+from cartpos.envs import env as env_module
+from cartpos.envs.env import ENV_VEL_ID, REWARD_THRESHOLD, CartPositionEnv
+from cartpos.envs.vector_env import CartPositionVectorEnv
+from cartpos.envs.wrappers import ScaleObservation, VectorScaleObservation
 from cartpos.errors import ConfigError
-from cartpos.vector_env import CartPositionVectorEnv
-from cartpos.wrappers import ScaleObservation, VectorScaleObservation
 
 ID = cartpos.ENV_ID
 RANGES = {"x0_range": (-5.0, 15.0), "v0_range": (-3.0, 3.0)}
@@ -180,8 +180,8 @@ def test_markov_id_spec_dtype_and_bounds():
 
 
 def test_reward_threshold_is_ninety_percent_of_the_proven_optimum():
-    from cartpos.dynamics import CartParams
-    from cartpos.optimal.best import best_total_reward
+    from cartpos.control.optimal.best import best_total_reward
+    from cartpos.core.dynamics import CartParams
 
     best = best_total_reward(CartParams(), "euler", "sparse")
     assert best.proven and REWARD_THRESHOLD == pytest.approx(0.9 * best.value)
@@ -240,7 +240,7 @@ def test_both_ids_pass_sb3_check_env_without_precision_warnings(env_id, dtype, i
 
 def _full_throttle_reach(s, v0: float = 0.0) -> float:
     """Largest speed of full throttle from x_min at ``v0`` until it leaves the track."""
-    from cartpos.dynamics import advance
+    from cartpos.core.dynamics import advance
 
     p, best = s.params, abs(v0)
     x, v = p.x_min, v0

@@ -6,9 +6,9 @@ import pytest
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 import cartpos
+from cartpos.envs.vector_env import CartPositionVectorEnv
+from cartpos.envs.vector_rewards import array_reward
 from cartpos.errors import ConfigError
-from cartpos.vector_env import CartPositionVectorEnv
-from cartpos.vector_rewards import array_reward
 
 ID = cartpos.ENV_ID
 REWARDS = ("quadratic", "tent", "sparse", "math:atan2")  # the last: a module:function reward

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from cartpos.agents.qlearning import train_reference
-from cartpos.config import TrainConfig
-from cartpos.engine import train_fast
-from cartpos.engine.jitted import jit_same
 from cartpos.errors import ConfigError, NonFiniteError
+from cartpos.learn.engine import train_fast
+from cartpos.learn.engine.jitted import jit_same
+from cartpos.learn.qlearning import train_reference
+from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import compile_expression, libm, program, transition_reward
 
 compiled_run = jit_same(program.run_program)

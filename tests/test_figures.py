@@ -6,11 +6,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cartpos.beyond import overview_figure
-from cartpos.figstyle import DPI, HEATMAP_TOL_M, MIN_WIDTH_PX, colour_range, png_bytes, quantise
 from cartpos.report import figures as F
+from cartpos.report.beyond import overview_figure
+from cartpos.report.figstyle import (
+    DPI,
+    HEATMAP_TOL_M,
+    MIN_WIDTH_PX,
+    colour_range,
+    png_bytes,
+    quantise,
+)
 from cartpos.report.paper_study import EVAL_ALPHA, SHOWN_SEED, Settings, run_paper_study
-from cartpos.robustness import render_robustness, robustness_figure
+from cartpos.report.robustness import render_robustness, robustness_figure
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 50

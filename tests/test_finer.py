@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import cartpos
-from cartpos.config import TrainConfig, voltage_grid
+from cartpos.analysis.stats import bootstrap_ci
 from cartpos.errors import ConfigError, UnknownNameError
-from cartpos.finer import (
+from cartpos.learn.train_config import TrainConfig, voltage_grid
+from cartpos.report.finer import (
     CRITERIA,
     STEP_SIZES,
     finer_study,
@@ -20,7 +21,6 @@ from cartpos.finer import (
     summarize_rows,
     table_markdown,
 )
-from cartpos.stats import bootstrap_ci
 from cartpos.study.spec import load_study
 from cartpos.study.store import count_runs, open_reader
 from conftest import TINY_BUDGET
@@ -145,7 +145,7 @@ def test_bootstrap_ci_known_answers():
 
 KILLED = """
 import sys
-from cartpos.finer import finer_voltage_study
+from cartpos.report.finer import finer_voltage_study
 finer_voltage_study((1.0, 0.5), seeds=20, runs=("R1", "R3"), store=sys.argv[1], chunk_size=4,
                     base={"samples": 100, "rounds": 3, "steps": 15, "n_train": 120})
 """

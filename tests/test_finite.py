@@ -8,14 +8,14 @@ import re
 import numpy as np
 import pytest
 
-from cartpos.agents.qlearning import train_reference
 from cartpos.cli.main import main
-from cartpos.config import TrainConfig
-from cartpos.dynamics import CartParams
-from cartpos.engine import train_batch, train_fast
+from cartpos.core.dynamics import CartParams
 from cartpos.errors import ConfigError, NonFiniteError
-from cartpos.finite_checks import greedy_label
-from cartpos.trajectory import rollout
+from cartpos.learn.engine import train_batch, train_fast
+from cartpos.learn.finite_checks import greedy_label
+from cartpos.learn.qlearning import train_reference
+from cartpos.learn.train_config import TrainConfig
+from cartpos.learn.trajectory import rollout
 
 SMALL = {"samples": 6, "rounds": 5, "steps": 20, "n_train": 400}
 

@@ -249,7 +249,7 @@ def test_a_second_writer_is_refused_through_any_name(route, capsys, work):
 
 # ---------------------------------------------------------------------- sizes and writes
 def test_a_full_disk_is_refused_before_the_store_is_created(capsys, work, monkeypatch):
-    import cartpos.resources as res
+    import cartpos.infra.resources as res
 
     real = os.statvfs
 

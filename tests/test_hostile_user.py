@@ -355,7 +355,7 @@ def test_a_worker_whose_module_differs_refuses_the_chunk(folder):
 
 def test_a_printing_reward_is_not_compiled(folder):
     """numba's print writes to the C stdout; a printing reward trains in the reference loop."""
-    from cartpos.engine.user import compiled_reward
+    from cartpos.learn.engine.user_cfunc import compiled_reward
 
     name = _module(folder, "prints", "def helper(x):\n    print(x)\n    return x\n"
                                      "def reward(x_next, r):\n"

@@ -1,10 +1,10 @@
 """The import graph between the packages and top-level modules of ``src/cartpos`` has no circle.
 
 Nodes are ``cartpos.<name>``: a subpackage (``cartpos.study``, ``cartpos.report``,
-``cartpos.engine``, ...) or a top-level module (``cartpos.config``, ``cartpos.env``, ...).
-An edge ``A -> B`` means a module of ``A`` imports a module of ``B`` anywhere in its source
-(a function-level import counts: it is a dependency all the same). The graph is built from
-the ``ast`` of every source file, so nothing is imported to build it.
+``cartpos.learn.engine``, ...) or a top-level module (``cartpos.learn.train_config``,
+``cartpos.envs.env``, ...). An edge ``A -> B`` means a module of ``A`` imports a module of ``B``
+anywhere in its source (a function-level import counts: it is a dependency all the same). The graph
+is built from the ``ast`` of every source file, so nothing is imported to build it.
 """
 
 from __future__ import annotations

@@ -1,17 +1,17 @@
 import numpy as np
 import pytest
 
-from cartpos.control import PController
-from cartpos.dynamics import CartParams
-from cartpos.errors import ParameterError
-from cartpos.metrics import (
+from cartpos.analysis.metrics import (
     converged_after,
     rollout_metrics,
     settle_step,
     steady_state,
     trajectory_metrics,
 )
-from cartpos.trajectory import rollout
+from cartpos.control.controllers import PController
+from cartpos.core.dynamics import CartParams
+from cartpos.errors import ParameterError
+from cartpos.learn.trajectory import rollout
 
 
 @pytest.mark.parametrize("kp,paper", [(0.2, 35), (0.1, 23)])

@@ -4,25 +4,25 @@ import re
 import numpy as np
 import pytest
 
-from cartpos.agents.qlearning import train_reference
 from cartpos.cli.main import main
-from cartpos.config import TrainConfig, voltage_grid
-from cartpos.dynamics import INTEGRATORS, CartParams, advance, integrator_code, simulate
-from cartpos.errors import CartposError, ConfigError, ParameterError, UnknownNameError
-from cartpos.optimal import (
+from cartpos.control.optimal import (
     BASELINES,
     PAPER_DT,
     OptimumResult,
     baseline_rollouts,
     best_total_reward,
-    kernels,
     min_time,
     optimum_summary,
     rest,
     rest_time,
     score_sequence,
 )
-from cartpos.optimal.verify import band_ok, rest_ok
+from cartpos.control.optimal import dfs as kernels
+from cartpos.control.optimal.verify import band_ok, rest_ok
+from cartpos.core.dynamics import INTEGRATORS, CartParams, advance, integrator_code, simulate
+from cartpos.errors import CartposError, ConfigError, ParameterError, UnknownNameError
+from cartpos.learn.qlearning import train_reference
+from cartpos.learn.train_config import TrainConfig, voltage_grid
 from cartpos.rewards import REWARDS
 
 P = CartParams()
@@ -245,7 +245,7 @@ def test_cli_human_says_what_is_not_proven(monkeypatch):
     from functools import partial
 
     from cartpos.cli.optimal import human
-    from cartpos.optimal import bands, summary
+    from cartpos.control.optimal import bands, summary
 
     monkeypatch.setattr(summary, "min_time", partial(bands.min_time, node_limit=100))
     monkeypatch.setattr(summary, "best_total_reward",

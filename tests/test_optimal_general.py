@@ -5,11 +5,11 @@ import math
 
 import pytest
 
-from cartpos.config import voltage_grid
-from cartpos.dynamics import CartParams
+from cartpos.control.optimal import best_total_reward, score_sequence
+from cartpos.control.optimal.lattice import StateGraph
+from cartpos.core.dynamics import CartParams
 from cartpos.errors import ParameterError
-from cartpos.optimal import best_total_reward, score_sequence
-from cartpos.optimal.lattice import StateGraph
+from cartpos.learn.train_config import voltage_grid
 from cartpos.rewards import register_reward
 
 P = CartParams()

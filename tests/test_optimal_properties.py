@@ -5,17 +5,17 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from cartpos.agents.qlearning import train_reference
-from cartpos.config import TrainConfig
-from cartpos.dynamics import INTEGRATORS, CartParams, simulate, stability_limit
-from cartpos.optimal import (
+from cartpos.control.optimal import (
     baseline_rollouts,
     best_total_reward,
     min_time,
     rest_time,
     score_sequence,
 )
-from cartpos.optimal.verify import band_ok, rest_ok
+from cartpos.control.optimal.verify import band_ok, rest_ok
+from cartpos.core.dynamics import INTEGRATORS, CartParams, simulate, stability_limit
+from cartpos.learn.qlearning import train_reference
+from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import REWARDS
 from test_optimal_reference import check_against_reference
 

@@ -1,17 +1,17 @@
-"""cartpos.optimal against the independent exhaustive reference in exact arithmetic."""
+"""cartpos.control.optimal against the independent exhaustive reference in exact arithmetic."""
 
 import pytest
 
-from cartpos.config import voltage_grid
-from cartpos.dynamics import INTEGRATORS, CartParams, simulate
-from cartpos.optimal import (
+from cartpos.control.optimal import (
     best_total_reward,
     exhaustive_reference,
     min_time,
     rest_time,
     score_sequence,
 )
-from cartpos.optimal.verify import band_ok
+from cartpos.control.optimal.verify import band_ok
+from cartpos.core.dynamics import INTEGRATORS, CartParams, simulate
+from cartpos.learn.train_config import voltage_grid
 
 BANDS = {"0.1": 0.1, "1": 1.0}
 

@@ -1,6 +1,6 @@
 """Output folders: one atomic switch from the old set to the new, user files kept, one writer.
 
-The kill tests interrupt the final commit of :func:`cartpos.io.output_dir` at every file
+The kill tests interrupt the final commit of :func:`cartpos.infra.io.output_dir` at every file
 system step it takes (each rename, replace, symlink, link, mkdir, unlink, rmdir, including those
 of the atomic writes and tree removals inside it), once by an exception and once by ending the
 process on the spot (``os._exit`` in a forked child, as ``SIGKILL`` would), and check that the
@@ -20,10 +20,10 @@ from pathlib import Path
 
 import pytest
 
-from cartpos import io
 from cartpos.cli.main import main
-from cartpos.io import AREA, claim_output, output_dir, write_text
-from cartpos.locks import BusyError
+from cartpos.infra import io
+from cartpos.infra.io import AREA, claim_output, output_dir, write_text
+from cartpos.infra.locks import BusyError
 
 OLD = {"a.txt": "old a", "run.json": "old run", "figures/1.png": "old 1", "figures/2.png": "old 2"}
 NEW = {"b.txt": "new b", "runs.json": "new runs", "figures/1.png": "new 1"}
@@ -225,7 +225,7 @@ def test_train_never_leaves_one_runs_files_beside_anothers(tmp_path, capsys):
 # ---------------------------------------------------------------------- two writers
 HOLDER = """
 import sys
-from cartpos.io import output_dir, write_text
+from cartpos.infra.io import output_dir, write_text
 with output_dir(sys.argv[1]) as stage:
     write_text(stage / "held.txt", "holder")
     print("ready", flush=True)

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from cartpos.agents.qlearning import train_reference
-from cartpos.config import TrainConfig
-from cartpos.dynamics import INTEGRATORS, CartParams, advance, integrator_code
-from cartpos.engine import train_batch, train_fast
+from cartpos.core.dynamics import INTEGRATORS, CartParams, advance, integrator_code
 from cartpos.errors import ConfigError, NonFiniteError
+from cartpos.learn.engine import train_batch, train_fast
+from cartpos.learn.qlearning import train_reference
+from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import register_reward, transition_reward
 from cartpos.rewards.potential import canonical_potential, potential_function, shaped_reward
 

@@ -9,7 +9,7 @@ import math
 import pytest
 
 from cartpos.cli.main import main
-from cartpos.io import dumps
+from cartpos.infra.io import dumps
 from cartpos.study.results import load_cells
 from cartpos.study.spec import load_study, read_toml, resolve_path, study_from_dict
 from cartpos.study.store import open_reader

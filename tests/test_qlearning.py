@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from cartpos.agents.qlearning import draw_exploration, exploration_arrays, train_reference
-from cartpos.config import TrainConfig, voltage_grid
+from cartpos.core.keying import float_bits, parse_keying
 from cartpos.errors import ConfigError, UnstableStepError
-from cartpos.keying import float_bits, parse_keying
+from cartpos.learn.qlearning import draw_exploration, exploration_arrays, train_reference
+from cartpos.learn.train_config import TrainConfig, voltage_grid
 
 SMALL = dict(samples=4, rounds=5, steps=20, n_train=300)
 
@@ -151,10 +151,10 @@ def test_rollout_and_qlearning_do_not_import_each_other():
     import subprocess
     import sys
 
-    code = ("import sys, cartpos.trajectory\n"
-            "print('cartpos.agents.qlearning' in sys.modules)\n"
-            "from cartpos.agents.qlearning import Rollout\n"
-            "from cartpos.trajectory import Rollout as R2\n"
+    code = ("import sys, cartpos.learn.trajectory\n"
+            "print('cartpos.learn.qlearning' in sys.modules)\n"
+            "from cartpos.learn.qlearning import Rollout\n"
+            "from cartpos.learn.trajectory import Rollout as R2\n"
             "print(Rollout is R2)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cartpos.cli.main import main
-from cartpos.config import TrainConfig
+from cartpos.learn.train_config import TrainConfig
 from cartpos.report import OUTPUT_FILES
 from cartpos.report import build as build_mod
 from cartpos.report.claims import CLAIMS, PAPER, verdict
@@ -216,12 +216,12 @@ def tiny_study(tmp_path_factory):
 
 
 def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
-    opt = types.ModuleType("cartpos.optimal")
+    opt = types.ModuleType("cartpos.control.optimal")
     opt.optimum_summary = lambda params, integ, volts, steps: {
         "min_time_steps": {"0.1": 1, "1": 1, "rest": 1},
         "best_total_reward": {"quadratic": 0.0, "tent": 245.0, "sparse": 250.0}}
     opt.baseline_rollouts = lambda params, integ, steps: {}
-    fin = types.ModuleType("cartpos.beyond")
+    fin = types.ModuleType("cartpos.report.beyond")
     seen = {}
 
     def beyond(out, seeds, integs, quick, deep, store_dir=None, progress=None):
@@ -229,8 +229,8 @@ def test_hooks_render_providers(tiny_study, tmp_path, monkeypatch):
         return {"markdown": "Finer grids.\n\n![map](maps/a.png)"}
 
     fin.beyond_the_paper = beyond
-    monkeypatch.setitem(sys.modules, "cartpos.optimal", opt)
-    monkeypatch.setitem(sys.modules, "cartpos.beyond", fin)
+    monkeypatch.setitem(sys.modules, "cartpos.control.optimal", opt)
+    monkeypatch.setitem(sys.modules, "cartpos.report.beyond", fin)
     ctx = {"study": tiny_study, "out_dir": tmp_path, "seeds": 2, "integrators": ["paper-code"],
            "quick": True, "voltages": tuple(float(v) for v in range(-5, 6)), "steps": 50}
     md = baselines_section(ctx)

@@ -1,4 +1,4 @@
-"""Size estimates (cartpos.resources), the --seeds summary and the commands' words."""
+"""Size estimates (cartpos.infra.resources), the --seeds summary and the commands' words."""
 
 from __future__ import annotations
 
@@ -11,8 +11,7 @@ from scipy import stats
 from cartpos.cli.human_text import describe_rollout, num
 from cartpos.cli.main import main
 from cartpos.cli.train import median_interval
-from cartpos.config import TrainConfig, parse_voltages
-from cartpos.resources import (
+from cartpos.infra.resources import (
     ResourceError,
     available_memory,
     check_memory,
@@ -21,6 +20,7 @@ from cartpos.resources import (
     state_bound,
     train_memory,
 )
+from cartpos.learn.train_config import TrainConfig, parse_voltages
 from conftest import TINY_ARGS
 
 TINY = TINY_ARGS

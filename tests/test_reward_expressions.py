@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from cartpos.config import TrainConfig
-from cartpos.engine.jitted import jit_same
 from cartpos.errors import ConfigError
+from cartpos.learn.engine.jitted import jit_same
+from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import canonical_reward, compile_expression, program, transition_reward
 
 # (expression, the same reward written by hand, over x, v, V, x_next, v_next, r, dt)

@@ -1,13 +1,14 @@
 import numpy as np
 import pytest
 
-from cartpos.agents.qlearning import train_reference
-from cartpos.config import TrainConfig
-from cartpos.control import PController
-from cartpos.dynamics import CartParams
+from cartpos.analysis.metrics import rollout_metrics
+from cartpos.control.controllers import PController
+from cartpos.core.dynamics import CartParams
 from cartpos.errors import ParameterError
-from cartpos.metrics import rollout_metrics
-from cartpos.robustness import (
+from cartpos.learn.qlearning import train_reference
+from cartpos.learn.train_config import TrainConfig
+from cartpos.learn.trajectory import rollout
+from cartpos.report.robustness import (
     axis_around,
     default_axes,
     map_rows,
@@ -15,7 +16,6 @@ from cartpos.robustness import (
     plot_robustness,
     robustness_map,
 )
-from cartpos.trajectory import rollout
 
 NOMINAL = CartParams()
 
@@ -89,7 +89,7 @@ def test_plot_writes_png(tmp_path):
 
 # ---------------------------------------------------------------------- the robustness study
 def test_the_study_file_is_the_study_of_the_report():
-    from cartpos.robustness import grid_axes, robustness_study
+    from cartpos.report.robustness import grid_axes, robustness_study
     from cartpos.study.spec import load_study
 
     shipped = load_study("robustness")
@@ -105,7 +105,7 @@ def test_the_study_file_is_the_study_of_the_report():
 @pytest.mark.parametrize("integrator", ["paper-code", "euler"])
 def test_stored_maps_equal_the_maps_of_the_trained_policies(tmp_path, integrator):
     """The map read from a run's stored eval rollouts is the map of its greedy policy."""
-    from cartpos.robustness import trained_maps
+    from cartpos.report.robustness import trained_maps
 
     tiny = {"samples": 20, "rounds": 5, "steps": 20, "n_train": 1500}
     study, maps = trained_maps(2, integrator, n=5, base=tiny, store=tmp_path / "r.sqlite")

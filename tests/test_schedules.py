@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
+from cartpos.core.schedules import epsilon_at, epsilon_schedule
 from cartpos.errors import ParameterError, UnknownNameError
-from cartpos.schedules import epsilon_at, epsilon_schedule
 
 
 def test_lin_breakpoints():

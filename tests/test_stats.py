@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
+from cartpos.analysis.stats import bootstrap_ci, fraction_holding, iqm, iqr, summarize
 from cartpos.errors import ParameterError
-from cartpos.stats import bootstrap_ci, fraction_holding, iqm, iqr, summarize
 
 
 def test_bootstrap_of_a_constant_is_the_constant():
@@ -70,7 +70,7 @@ def test_summarize():
 # ------------------------------------------------------------------ the unified module
 from scipy import stats as sps  # noqa: E402
 
-from cartpos import stats as cs  # noqa: E402
+from cartpos.analysis import stats as cs  # noqa: E402
 
 
 def _old_bootstrap(values, seed, n_boot=2000, confidence=0.95):

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from cartpos.cli.main import main
-from cartpos.config import TrainConfig
+from cartpos.learn.train_config import TrainConfig
 from cartpos.report import study_report as report_mod
 from cartpos.study.optimum import best_total
 

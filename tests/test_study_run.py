@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cartpos.cli.main import main
-from cartpos.locks import BusyError
+from cartpos.infra.locks import BusyError
 from cartpos.study import spec as spec_mod
 from cartpos.study.runner import execute_chunk, plan_chunks, run_study
 from cartpos.study.spec import study_from_dict
@@ -30,7 +30,7 @@ def tiny_store(tmp_path_factory):
 
 
 def test_rows_round_trip_exactly(tiny_store):
-    from cartpos.engine import train_batch
+    from cartpos.learn.engine import train_batch
 
     study = study_from_dict(TINY)
     cell = study.find("R3", integrator="euler")
@@ -120,7 +120,7 @@ def test_user_reward_runs_in_the_reference_loop(tmp_path, monkeypatch):
     chunks = list(plan_chunks(study))
     assert [c.engine for c in chunks] == ["reference"]
     rows = execute_chunk(chunks[0])
-    from cartpos.agents.qlearning import train_reference
+    from cartpos.learn.qlearning import train_reference
 
     ref = train_reference(study.cells[0].run_config(1))
     curve = decode("learning_curve", rows[1].arrays[list(ARRAYS).index("learning_curve")])

@@ -4,7 +4,7 @@ from pathlib import Path
 import pytest
 
 from cartpos.cli.main import main
-from cartpos.config import TrainConfig
+from cartpos.learn.train_config import TrainConfig
 from cartpos.study.spec import StudyError, builtin_studies, load_study, study_from_dict
 
 GOOD = """

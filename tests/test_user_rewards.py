@@ -10,13 +10,13 @@ import textwrap
 import numpy as np
 import pytest
 
-from cartpos.agents.qlearning import train_reference
 from cartpos.cli.main import main
-from cartpos.config import TrainConfig
-from cartpos.engine import compiled_reward, train_batch, train_fast
-from cartpos.engine import user as engine_user
-from cartpos.engine.batch import check_engine_config
 from cartpos.errors import ConfigError, RewardError, UnknownNameError
+from cartpos.learn.engine import compiled_reward, train_batch, train_fast
+from cartpos.learn.engine import user_cfunc as engine_user
+from cartpos.learn.engine.batch import check_engine_config
+from cartpos.learn.qlearning import train_reference
+from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import register_reward, transition_reward
 from cartpos.rewards.user import arity
 from conftest import TINY_ARGS, run_main
@@ -291,7 +291,7 @@ def test_reward_expr_starting_with_minus(capsys):
 
 
 def test_environment_scores_an_expression_on_the_transition():
-    from cartpos.env import CartPositionEnv
+    from cartpos.envs.env import CartPositionEnv
 
     env = CartPositionEnv(reward="expr:-(x_next - r)**2 - 0.1*V**2", integrator="paper-code")
     env.reset(seed=0)

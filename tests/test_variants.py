@@ -12,7 +12,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cartpos.agents.qlearning import (
+from cartpos.core.schedules import clock_schedule
+from cartpos.errors import CartposError
+from cartpos.learn.engine import kernels as K
+from cartpos.learn.engine import train_batch, train_fast
+from cartpos.learn.qlearning import (
     GreedyPolicy,
     draw_exploration,
     exploration_schedule,
@@ -21,11 +25,7 @@ from cartpos.agents.qlearning import (
     tie_key,
     train_reference,
 )
-from cartpos.config import VARIANT_DEFAULTS, TrainConfig
-from cartpos.engine import kernels as K
-from cartpos.engine import train_batch, train_fast
-from cartpos.errors import CartposError
-from cartpos.schedules import clock_schedule
+from cartpos.learn.train_config import VARIANT_DEFAULTS, TrainConfig
 from test_engine import assert_same_result
 
 HAND = dict(integrator="paper-code", alpha=-1.0, beta=10.0, dt=0.1, x0=0.0, target=1.0,
@@ -263,8 +263,8 @@ def test_mixed_variant_batch_with_eval_carts():
         assert np.array_equal(b.round_totals[i], ref.round_totals)
         assert np.array_equal(b.q_tables[i][0], ref.q)
         assert np.array_equal(b.greedy_rollout(i).rewards, ref.greedy.rewards)
-        from cartpos.agents.qlearning import rollout_reward
-        from cartpos.trajectory import rollout
+        from cartpos.learn.qlearning import rollout_reward
+        from cartpos.learn.trajectory import rollout
         ev = rollout(ref.policy(), c.cart.replace(alpha=-1.01), c.integrator, c.steps,
                      reward=rollout_reward(c))
         assert np.array_equal(b.eval_rollout(i, 0).positions, ev.positions)

@@ -8,7 +8,7 @@ import mpmath
 import numpy as np
 import pytest
 
-from cartpos.dynamics import ZOH_SERIES_BELOW, CartParams, step, zoh_phi
+from cartpos.core.dynamics import ZOH_SERIES_BELOW, CartParams, step, zoh_phi
 
 ALPHAS = [-1e-300, -1e-200, -1e-100, -1e-30, -1e-16, -1e-12, -1e-8, -1e-5, -1e-3, -0.01,
           -0.1, -0.4999, -0.5, -0.5001, -0.9, -1.0, -2.0, -5.0, -10.0, -50.0, -100.0,

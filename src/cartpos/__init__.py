@@ -4,34 +4,36 @@ Importing the package registers the Gymnasium environment ``cartpos/CartPosition
 
 For a notebook: ``cartpos.train`` (one run, either engine), ``cartpos.run_study`` (many runs
 into a resumable store, returned as one table), ``cartpos.rollout`` (any policy on the cart) and
-``cartpos.stats`` (statistics over seeds). ``train``, ``run_study`` and ``stats`` are imported
-on first use, so ``import cartpos`` (and ``cartpos --help``) loads no engine, scipy or pandas.
+``cartpos.stats`` (statistics over seeds, :mod:`cartpos.analysis.stats`). ``train``,
+``run_study`` and ``stats`` are imported on first use, so ``import cartpos`` (and
+``cartpos --help``) loads no engine, scipy or pandas.
 """
 
 import importlib
 
-from cartpos.config import TrainConfig, voltage_grid
-from cartpos.dynamics import INTEGRATORS, CartParams, step
-from cartpos.env import ENV_ID, CartPositionEnv, register
+from cartpos.core.dynamics import INTEGRATORS, CartParams, step
+from cartpos.envs.env import ENV_ID, CartPositionEnv, register
 from cartpos.errors import CartposError, ConfigError, ParameterError, UnstableStepError
+from cartpos.learn.train_config import TrainConfig, voltage_grid
+from cartpos.learn.trajectory import rollout
 from cartpos.rewards import REWARDS, get_reward
-from cartpos.trajectory import rollout
 
 __version__ = "0.1.0"
 
 register()
 
-_LAZY = {"train": "cartpos.api", "run_study": "cartpos.api", "stats": None}
-"""Names imported on first use: attribute of that module, or (None) the submodule itself."""
+_LAZY = {"train": ("cartpos.api", "train"), "run_study": ("cartpos.api", "run_study"),
+         "stats": ("cartpos.analysis.stats", None)}
+"""Names imported on first use: (module, attribute of it), or (module, None) the module itself."""
 
 
 def __getattr__(name: str):
     """Import :data:`_LAZY` names on first use."""
     if name not in _LAZY:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    where = _LAZY[name]
-    value = (importlib.import_module(f"{__name__}.{name}") if where is None else
-             getattr(importlib.import_module(where), name))
+    where, attribute = _LAZY[name]
+    module = importlib.import_module(where)
+    value = module if attribute is None else getattr(module, attribute)
     globals()[name] = value
     return value
 

@@ -1,10 +1,11 @@
 """The functions a notebook calls: ``cartpos.train`` and ``cartpos.run_study``.
 
-They are exposed at the top level with ``cartpos.rollout`` and the ``cartpos.stats`` module.
-Each is a thin front over the one place its work is done: :func:`cartpos.single_run.train`
-(one run, either engine), :func:`cartpos.study.runner.run_study` (many runs, resumable, in a
-store) with :func:`cartpos.study.export.runs_frame` (the runs as one table). Arguments are
-checked as the commands check them.
+They are exposed at the top level with ``cartpos.rollout`` and the ``cartpos.stats`` module
+(:mod:`cartpos.analysis.stats`). Each is a thin front over the one place its work is done:
+:func:`cartpos.learn.single_run.train` (one run, either engine),
+:func:`cartpos.study.runner.run_study` (many runs, resumable, in a store) with
+:func:`cartpos.study.export.runs_frame` (the runs as one table). Arguments are checked as the
+commands check them.
 
 Examples
 --------
@@ -37,8 +38,8 @@ def train(config=None, *, engine: str = "auto", progress: Callable[[int], None] 
     progress : callable, optional
         Called with the number of samples done (reference engine only).
     **fields
-        :class:`~cartpos.config.TrainConfig` fields that replace the config's, for example
-        ``reward="quadratic", seed=3, samples=10``.
+        :class:`~cartpos.learn.train_config.TrainConfig` fields that replace the config's, for
+        example ``reward="quadratic", seed=3, samples=10``.
 
     Returns
     -------
@@ -46,8 +47,8 @@ def train(config=None, *, engine: str = "auto", progress: Callable[[int], None] 
         Q-table, learning curve (average reward per sample), every round's trajectory and the
         greedy validation rollout (``result.greedy``).
     """
-    from cartpos.config import TrainConfig
-    from cartpos.single_run import train as train_one
+    from cartpos.learn.single_run import train as train_one
+    from cartpos.learn.train_config import TrainConfig
 
     if config is None:
         config = TrainConfig(**fields)
@@ -90,11 +91,11 @@ def run_study(study, store: Path | str | None = None, *, seeds: str | range | No
         One row per run: study, arm, stratum, config id, seed, the config's fields and every
         measured metric (:func:`cartpos.study.export.runs_frame`).
     """
-    from cartpos.single_run import engine_word
+    from cartpos.core.validate import seed_range
+    from cartpos.learn.single_run import engine_word
     from cartpos.study.export import runs_frame
     from cartpos.study.runner import run_study as run_into_store
     from cartpos.study.spec import Study, load_study, study_from_dict
-    from cartpos.validate import seed_range
 
     engine = engine_word(engine, ("auto", "reference"))
     if seeds is not None:  # checked as --seeds is

@@ -16,14 +16,14 @@ import re
 import sys
 from pathlib import Path
 
-from cartpos import validate
-from cartpos.config import TrainConfig, grid_spec, parse_voltages
-from cartpos.dynamics import CART_FIELDS, DEFAULT_INTEGRATOR, INTEGRATORS, CartParams
+from cartpos.core import validate
+from cartpos.core.dynamics import CART_FIELDS, DEFAULT_INTEGRATOR, INTEGRATORS, CartParams
+from cartpos.core.validate import INT_MAX
 from cartpos.errors import CartposError, ConfigError, check_choice
-from cartpos.io import check_out_path, dumps
+from cartpos.infra.io import check_out_path, dumps
+from cartpos.learn.single_run import ENGINE_ALIASES, ENGINES, engine_word
+from cartpos.learn.train_config import TrainConfig, grid_spec, parse_voltages
 from cartpos.rewards import EXPR_PREFIX
-from cartpos.single_run import ENGINE_ALIASES, ENGINES, engine_word
-from cartpos.validate import INT_MAX
 
 USER_CODE_NOTE = ("a module:function reward is imported, which runs that module's code: "
                   "use only modules you trust")
@@ -108,8 +108,8 @@ def print_json(obj, indent: int | None = 2) -> None:
 def voltages_option(option: str, spec: str, max_count: int | None = None) -> tuple[float, ...]:
     """Parse a voltage-set option (``--voltages``, ``--round-to``) as ``train`` does.
 
-    ``cartpos.config.parse_voltages`` (``step:S``, ``LO:HI:STEP`` or a comma list) and its
-    check (at least two distinct finite values); the message names ``option``. With
+    ``cartpos.learn.train_config.parse_voltages`` (``step:S``, ``LO:HI:STEP`` or a comma list) and
+    its check (at least two distinct finite values); the message names ``option``. With
     ``max_count``, a grid of more voltages is refused before it is built (a grid of 10^7
     values takes a minute to build and far longer to use).
     """
@@ -154,17 +154,17 @@ def seed_option(option: str, value: int) -> int:
 
 
 def seed_range(spec: str, option: str = "--seeds") -> range:
-    """Parse ``"A:B"`` into ``range(A, B)`` (:func:`cartpos.validate.seed_range`)."""
+    """Parse ``"A:B"`` into ``range(A, B)`` (:func:`cartpos.core.validate.seed_range`)."""
     return validate.seed_range(spec, option)
 
 
 def out_option(out: str | None) -> Path | None:
-    """Check ``--out`` without writing anything (:func:`cartpos.io.check_out_path`)."""
+    """Check ``--out`` without writing anything (:func:`cartpos.infra.io.check_out_path`)."""
     return None if out is None else check_out_path(out)
 
 
 def integrator_option(value: str, option: str = "--integrator") -> str:
-    """Return ``value`` if it names an integrator (:data:`cartpos.dynamics.INTEGRATORS`)."""
+    """Return ``value`` if it names an integrator (:data:`cartpos.core.dynamics.INTEGRATORS`)."""
     return check_choice("integrator", value, INTEGRATORS)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from cartpos.analysis.metrics import rollout_metrics
 from cartpos.cli.common import (
     USER_CODE_NOTE,
     add_cart_args,
@@ -14,14 +15,19 @@ from cartpos.cli.common import (
     voltages_option,
 )
 from cartpos.cli.human_text import describe_rollout, num, physics_words
-from cartpos.control import DEFAULT_CLIP, PController, PDController, lqr_default, pd_default
-from cartpos.dynamics import check_stable
+from cartpos.control.controllers import (
+    DEFAULT_CLIP,
+    PController,
+    PDController,
+    lqr_default,
+    pd_default,
+)
+from cartpos.core.dynamics import check_stable
+from cartpos.core.validate import as_float
 from cartpos.errors import ConfigError, check_choice
-from cartpos.metrics import rollout_metrics
-from cartpos.resources import check_memory, rollout_memory
+from cartpos.infra.resources import check_memory, rollout_memory
+from cartpos.learn.trajectory import rollout
 from cartpos.rewards import transition_reward
-from cartpos.trajectory import rollout
-from cartpos.validate import as_float
 
 ROUND_TO_MAX = 100_001
 """Most voltages ``--round-to`` takes (a 1e-4 V grid over +-5 V)."""

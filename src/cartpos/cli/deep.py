@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
+from cartpos.core.dynamics import CART_FIELDS
+from cartpos.deep.agent import train_deep
 from cartpos.deep.config import ALGO_DEFAULTS, ALGOS, DeepConfig
-from cartpos.deep.train import train_deep
-from cartpos.dynamics import CART_FIELDS
 from cartpos.errors import ConfigError, check_choice
 
 
@@ -53,7 +53,7 @@ def run_cli(args) -> int:
 
     from cartpos.cli.common import out_option, print_json
     from cartpos.cli.human_text import physics_words, reward_label
-    from cartpos.io import claim_output, output_dir, write_json
+    from cartpos.infra.io import claim_output, output_dir, write_json
 
     check_choice("agent", args.agent, ("tabular", *ALGOS))
     if getattr(args, "seeds", None) is not None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from cartpos.dynamics import DEFAULT_INTEGRATOR
+from cartpos.core.dynamics import DEFAULT_INTEGRATOR
 from cartpos.rewards import PAPER_NAMES
 
 
@@ -32,7 +32,7 @@ def reward_label(reward: str) -> str:
 
 
 def integrator_label(name: str) -> str:
-    """``"euler (default)"`` for :data:`cartpos.dynamics.DEFAULT_INTEGRATOR`, else ``name``."""
+    """``"euler (default)"`` for :data:`cartpos.core.dynamics.DEFAULT_INTEGRATOR`, else ``name``."""
     return f"{name} (default)" if name == DEFAULT_INTEGRATOR else name
 
 
@@ -42,7 +42,7 @@ def physics_words(integrator: str, dt: float) -> str:
 
 
 def describe_rollout(m: dict, steps: int, band: float = 1.0) -> str:
-    """Words for the metrics of a rollout (:func:`cartpos.metrics.trajectory_metrics`).
+    """Words for the metrics of a rollout (:func:`cartpos.analysis.metrics.trajectory_metrics`).
 
     Parameters
     ----------

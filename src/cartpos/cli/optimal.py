@@ -14,7 +14,7 @@ from cartpos.cli.common import (
     voltages_option,
 )
 from cartpos.cli.human_text import physics_words
-from cartpos.validate import as_voltages
+from cartpos.core.validate import as_voltages
 
 UNITS = {"quadratic": "m²", "tent": "m", "sparse": "points"}
 """Units of each built-in reward's total."""
@@ -71,7 +71,7 @@ def _steps(k: int | None, dt: float, horizon: int) -> str:
 
 
 def human(out: dict) -> list[str]:
-    """The summary of :func:`cartpos.optimal.optimum_summary` as lines of text."""
+    """The summary of :func:`cartpos.control.optimal.optimum_summary` as lines of text."""
     s = out["settings"]
     c, dt, n = s["cart"], s["cart"]["dt"], s["steps"]
     lines = [
@@ -115,7 +115,7 @@ def human(out: dict) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``cartpos optimal``."""
-    from cartpos.optimal import optimum_summary
+    from cartpos.control.optimal import optimum_summary
 
     steps = positive_int("--steps", args.steps)
     integrator_option(args.integrator)

@@ -18,15 +18,15 @@ from cartpos.cli.common import (
     positive_int,
     seeds_option,
 )
-from cartpos.config import PAPER_RUNS
 from cartpos.errors import ConfigError
-from cartpos.io import claim_output
+from cartpos.infra.io import claim_output
+from cartpos.infra.resources import check_memory, study_memory
+from cartpos.learn.train_config import PAPER_RUNS
 from cartpos.report.defaults import (
     DEFAULT_SEEDS_ENGINE,
     DEFAULT_SEEDS_REFERENCE,
     STUDY_INTEGRATORS,
 )
-from cartpos.resources import check_memory, study_memory
 
 
 def add_parser(sub) -> None:
@@ -49,7 +49,7 @@ def add_parser(sub) -> None:
     p.add_argument("--samples", type=int, default=100, help=argparse.SUPPRESS)
     add_engine_arg(p, hidden=True)
     p.add_argument("--no-baselines", action="store_true",
-                   help="leave out the Baselines section (cartpos.optimal)")
+                   help="leave out the Baselines section (cartpos.control.optimal)")
     p.add_argument("--no-beyond", action="store_true",
                    help="leave out the Beyond-the-paper section")
     p.add_argument("--no-study-report", action="store_true",

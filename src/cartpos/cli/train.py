@@ -26,7 +26,9 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from cartpos import criteria
+from cartpos.analysis import criteria
+from cartpos.analysis.metrics import converged_after, trajectory_metrics
+from cartpos.analysis.stats import CONFIDENCE, binomial_median
 from cartpos.cli.common import (
     add_agent_args,
     add_cart_args,
@@ -50,14 +52,12 @@ from cartpos.cli.human_text import (
     reward_label,
     summary_lines,
 )
-from cartpos.config import TrainConfig
 from cartpos.errors import CartposError, ConfigError
-from cartpos.io import atomic_file, claim_output, csv_text, output_dir, write_json
-from cartpos.metrics import converged_after, trajectory_metrics
-from cartpos.resources import check_disk, check_memory, train_disk, train_memory, usable_cores
+from cartpos.infra.io import atomic_file, claim_output, csv_text, output_dir, write_json
+from cartpos.infra.resources import check_disk, check_memory, train_disk, train_memory, usable_cores
+from cartpos.learn.single_run import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
+from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import reward_kind, trial_call
-from cartpos.single_run import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
-from cartpos.stats import CONFIDENCE, binomial_median
 
 SEEDS_CHUNK = 256
 """Runs trained (and written) per engine call with ``--seeds``."""
@@ -171,7 +171,7 @@ def choose_engine(engine: str | None, config: TrainConfig) -> str:
     """The engine that trains ``config``: ``"compiled"`` or ``"reference"``.
 
     A user reward is loaded and called once first (:func:`cartpos.rewards.trial_call`), so a
-    broken one is refused before any work. Then :func:`cartpos.single_run.resolve_engine`:
+    broken one is refused before any work. Then :func:`cartpos.learn.single_run.resolve_engine`:
     ``auto`` trains a reward numba cannot compile with the reference engine, with one line on
     stderr saying so; ``--engine compiled`` refuses it.
     """
@@ -240,7 +240,7 @@ def run(args: argparse.Namespace) -> int:
 
         if args.potential:
             raise ConfigError("--potential shapes tabular Q-learning; the deep agents take a "
-                              "shaped env (cartpos.env: potential=...) instead")
+                              "shaped env (cartpos.envs.env: potential=...) instead")
 
         return run_cli(args)
     out = out_option(args.out)
@@ -258,8 +258,8 @@ def run(args: argparse.Namespace) -> int:
     check_sizes(args, config, "fast" if engine == "compiled" else engine, runs)
     with claim_output(out) if out is not None else contextlib.nullcontext():
         if engine == "compiled":  # load or compile the kernels before any progress bar
-            from cartpos.engine import ensure_compiled
-            from cartpos.engine.pack import has_variants
+            from cartpos.learn.engine import ensure_compiled
+            from cartpos.learn.engine.pack import has_variants
 
             ensure_compiled(programs=reward_kind(config.reward) == "expression",
                             potentials=bool(config.potential),
@@ -321,7 +321,7 @@ def stored_runs(store, config: TrainConfig, seeds: range, cid: str):
     Each dict holds what :func:`run_summary_row` needs: ``seed``, ``curve`` (the learning
     curve), ``greedy`` (the validation rollout), ``steps`` and ``states``.
     """
-    from cartpos.trajectory import Rollout
+    from cartpos.learn.trajectory import Rollout
 
     for seed, m, curve, x, v, volts, rew in store.read(cid, STORE_COLUMNS):
         if seed in seeds:
@@ -460,9 +460,9 @@ def median_interval(values, confidence: float = CONFIDENCE) -> dict:
     """Median, its distribution-free interval and the count of the finite ``values``.
 
     The number of runs may be large (10^5 and more): the interval of a median is the exact
-    binomial (order-statistic) interval (:func:`cartpos.stats.binomial_median`), which needs no
-    resampling, so it costs one sort whatever the number of runs and draws no random numbers.
-    Its coverage is at least the confidence level; with fewer than 6 finite values no
+    binomial (order-statistic) interval (:func:`cartpos.analysis.stats.binomial_median`), which
+    needs no resampling, so it costs one sort whatever the number of runs and draws no random
+    numbers. Its coverage is at least the confidence level; with fewer than 6 finite values no
     interval reaches 95% and none is given.
 
     Returns

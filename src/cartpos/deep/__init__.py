@@ -7,9 +7,9 @@ tabular agent never sees the same state twice) and, with SAC or TD3, on a contin
 (``Box(-1, 1)`` scaled to ``V = a * vmax``).
 
 The task is exactly the tabular one: the same cart, reward, horizon and start, and the
-greedy policy is scored by the same :func:`cartpos.metrics.rollout_metrics` on a
-:func:`cartpos.trajectory.rollout` of the deterministic policy. Training steps ``n_envs`` carts
-as one native vector env (:mod:`cartpos.vector_env`) behind SB3's ``VecEnv`` API.
+greedy policy is scored by the same :func:`cartpos.analysis.metrics.rollout_metrics` on a
+:func:`cartpos.learn.trajectory.rollout` of the deterministic policy. Training steps ``n_envs``
+carts as one native vector env (:mod:`cartpos.envs.vector_env`) behind SB3's ``VecEnv`` API.
 
 Modules
 -------
@@ -18,9 +18,9 @@ Modules
 :mod:`~.scaling`, :mod:`~.envs`, :mod:`~.vecenv`
     Observation scaling, the single training env, the SB3 adapter of the vector env (built
     from a config, a vector env or the env's arguments).
-:mod:`~cartpos.deep.train`
+:mod:`~cartpos.deep.agent`
     :func:`train_deep`, :class:`DeepResult`, :class:`DeepPolicy`, :func:`random_baseline`.
-:mod:`~cartpos.deep.study`
+:mod:`~cartpos.deep.seed_summary`
     Runs over seeds and their summary with bootstrap intervals.
 :mod:`cartpos.cli.deep`
     ``cartpos train --agent dqn|ppo|sac|td3`` (in the command layer).
@@ -40,16 +40,7 @@ the second core busy. DQN's default 20000 steps take 30-60 s, SAC's 10000 steps 
 the easy paper-code task (DQN, 5000 steps) 9-10 s.
 """
 
-from cartpos.deep.config import ALGO_DEFAULTS, ALGOS, DEFAULT_BUDGETS, DeepConfig
-from cartpos.deep.envs import ObservationScaler, make_env, make_vec_env
-from cartpos.deep.extra import INSTALL_HINT, deep_available, require_deep
-from cartpos.deep.study import (
-    MIN_SEEDS,
-    result_row,
-    study_markdown,
-    summarize_study,
-)
-from cartpos.deep.train import (
+from cartpos.deep.agent import (
     DeepPolicy,
     DeepResult,
     build_model,
@@ -58,6 +49,15 @@ from cartpos.deep.train import (
     train_dqn,
     train_ppo,
     train_sac,
+)
+from cartpos.deep.config import ALGO_DEFAULTS, ALGOS, DEFAULT_BUDGETS, DeepConfig
+from cartpos.deep.extra import INSTALL_HINT, deep_available, require_deep
+from cartpos.deep.make_envs import ObservationScaler, make_env, make_vec_env
+from cartpos.deep.seed_summary import (
+    MIN_SEEDS,
+    result_row,
+    study_markdown,
+    summarize_study,
 )
 
 __all__ = [

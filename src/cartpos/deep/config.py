@@ -6,18 +6,18 @@ import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from cartpos.config import voltage_grid
-from cartpos.dynamics import (
+from cartpos.core.dynamics import (
     CART_FIELDS,
     DEFAULT_INTEGRATOR,
     INTEGRATORS,
     CartFields,
     check_stable,
 )
+from cartpos.core.keying import OBSERVATIONS
+from cartpos.core.validate import Record, as_float, as_int, as_voltages
 from cartpos.errors import ConfigError, check_choice
-from cartpos.keying import OBSERVATIONS
+from cartpos.learn.train_config import voltage_grid
 from cartpos.rewards import canonical_reward
-from cartpos.validate import Record, as_float, as_int, as_voltages
 
 ALGOS: tuple[str, ...] = ("dqn", "ppo", "sac", "td3")
 """Deep algorithms: DQN and PPO on the discrete voltage set, SAC and TD3 on the continuous
@@ -47,10 +47,10 @@ class DeepConfig(CartFields, Record):
     reward : str
         ``quadratic`` (R1), ``tent`` (R2), ``sparse`` (R3) or ``module:function``.
     integrator : str
-        One of :data:`cartpos.dynamics.INTEGRATORS` (default
-        :data:`~cartpos.dynamics.DEFAULT_INTEGRATOR`, ``euler``).
+        One of :data:`cartpos.core.dynamics.INTEGRATORS` (default
+        :data:`~cartpos.core.dynamics.DEFAULT_INTEGRATOR`, ``euler``).
     alpha, beta, target, x_min, x_max, dt, x0, v0 : float
-        The cart (see :class:`cartpos.dynamics.CartParams`), SI units; the paper's defaults.
+        The cart (see :class:`cartpos.core.dynamics.CartParams`), SI units; the paper's defaults.
     horizon : int
         Steps per episode (the paper's 50).
     observation : str
@@ -65,7 +65,7 @@ class DeepConfig(CartFields, Record):
         Seed of SB3 (``random``, NumPy, torch, action space) and of the env's reset.
     n_envs : int
         Environments stepped together, as one native vector env
-        (:class:`cartpos.vector_env.CartPositionVectorEnv`) behind SB3's ``VecEnv`` API
+        (:class:`cartpos.envs.vector_env.CartPositionVectorEnv`) behind SB3's ``VecEnv`` API
         (default 1; PPO's default through :meth:`for_algo` is 8).
     gamma : float
         Discount (default 0.9, the paper's).

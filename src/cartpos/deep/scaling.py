@@ -1,6 +1,6 @@
 """The deep agents' observation map, shared by the single and the vector training envs.
 
-Its own module so that :mod:`cartpos.deep.envs` (which builds the SB3 adapter lazily)
+Its own module so that :mod:`cartpos.deep.make_envs` (which builds the SB3 adapter lazily)
 and :mod:`cartpos.deep.vecenv` (the adapter) both import it without importing each
 other.
 """

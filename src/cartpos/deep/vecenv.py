@@ -1,14 +1,14 @@
 """stable-baselines3's ``VecEnv`` API over the native vector env (needs the ``deep`` extra).
 
 :class:`CartposVecEnv` is built from a :class:`~cartpos.deep.config.DeepConfig`, from
-an existing :class:`~cartpos.vector_env.CartPositionVectorEnv` (in ``SAME_STEP`` mode), or
+an existing :class:`~cartpos.envs.vector_env.CartPositionVectorEnv` (in ``SAME_STEP`` mode), or
 from the environment's keyword arguments, and steps its carts as one
-:class:`cartpos.vector_env.CartPositionVectorEnv` in Gymnasium's ``SAME_STEP`` autoreset
+:class:`cartpos.envs.vector_env.CartPositionVectorEnv` in Gymnasium's ``SAME_STEP`` autoreset
 mode, which is SB3's convention: an ended environment is reset within the step, its last
 observation goes to ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]``
 says whether the episode was cut by the horizon rather than by leaving the track. Rewards are
 ``float32``, as in SB3's ``DummyVecEnv``; with ``n_envs = 1`` training on it gives the same
-model, to the bit, as SB3 on :func:`cartpos.deep.envs.make_env`. ``infos[i]`` also
+model, to the bit, as SB3 on :func:`cartpos.deep.make_envs.make_env`. ``infos[i]`` also
 holds the single environment's ``velocity`` (m/s), ``voltage`` (V), ``time`` (s) and
 ``step`` of the step (for an ended episode, of its last step); ``reset_infos[i]`` the info
 of the reset that autoreset made.
@@ -25,16 +25,16 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from cartpos.deep.config import DeepConfig
 from cartpos.deep.scaling import ObservationScaler
-from cartpos.env import MAX_EPISODE_STEPS
+from cartpos.envs.env import MAX_EPISODE_STEPS
+from cartpos.envs.vector_env import INFO_KEYS, CartPositionVectorEnv
 from cartpos.errors import ConfigError
-from cartpos.vector_env import INFO_KEYS, CartPositionVectorEnv
 
 
 class _EnvScaler:
-    """:mod:`cartpos.wrappers`' observation scaling (or the identity) for the adapter."""
+    """:mod:`cartpos.envs.wrappers`' observation scaling (or the identity) for the adapter."""
 
     def __init__(self, venv: CartPositionVectorEnv, scale: bool) -> None:
-        from cartpos.wrappers import _Scaler
+        from cartpos.envs.wrappers import _Scaler
 
         self.inner = _Scaler(venv.settings) if scale else None
         self.box = venv.single_observation_space
@@ -60,7 +60,7 @@ class CartposVecEnv(VecEnv):
     num_envs : int
         Number of environments when ``source`` is ``None`` (default 1).
     scale_observations : bool
-        With a vector env or keyword arguments: feed SB3 :mod:`cartpos.wrappers`' scaled
+        With a vector env or keyword arguments: feed SB3 :mod:`cartpos.envs.wrappers`' scaled
         observations (``(x - r) / L``, ``v dt / L``, in the env's dtype) instead of raw ones
         (default False). A config brings its own ``scale_observations``.
     **env_kwargs

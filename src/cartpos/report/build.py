@@ -4,9 +4,9 @@ The Q-learning runs are the study ``studies/paper.toml``, trained into its SQLit
 (default ``<out>/paper.sqlite``) by the study runner, so an interrupted or repeated
 ``cartpos reproduce`` trains only the runs the store lacks; the "Beyond the paper" section's
 studies (``finer-voltages``, ``robustness``) keep their stores beside it. Files written into
-``out`` (all together, or none: :func:`cartpos.io.output_dir`): ``report.md``, ``report.html``,
-``claims.json``, ``claims.csv``, ``per_seed.csv``, ``config.json``, ``timings.json``,
-``figures/`` (PNG + CSV per figure) and ``study/`` (the study's comparison report,
+``out`` (all together, or none: :func:`cartpos.infra.io.output_dir`): ``report.md``,
+``report.html``, ``claims.json``, ``claims.csv``, ``per_seed.csv``, ``config.json``,
+``timings.json``, ``figures/`` (PNG + CSV per figure) and ``study/`` (the study's comparison report,
 :mod:`cartpos.report.study_report`). ``claims.json`` depends only on the settings (no times,
 paths or versions), so the same seeds give the same bytes.
 """
@@ -19,8 +19,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from cartpos.config import PAPER_RUNS
-from cartpos.io import check_writable_dir, output_dir, write_csv, write_json, write_text
+from cartpos.infra.io import check_writable_dir, output_dir, write_csv, write_json, write_text
+from cartpos.infra.resources import usable_cores
+from cartpos.learn.train_config import PAPER_RUNS
 from cartpos.report import claims as claims_mod
 from cartpos.report.extra_sections import BEYOND_DIR, EXTRA_SECTIONS
 from cartpos.report.figures import draw_all, figure_plan
@@ -39,7 +40,6 @@ from cartpos.report.paper_study import (
 )
 from cartpos.report.progress import StageBar, measured_costs
 from cartpos.report.study_report import render as render_study
-from cartpos.resources import usable_cores
 
 STUDY_DIR = "study"
 """Sub-folder of the report holding the study's comparison report."""
@@ -180,7 +180,7 @@ def reproduce(
     runs = settings.seeds * 3 * len(settings.integrators)
     deep_cost = 0.0
     if beyond and deep:
-        from cartpos.beyond import STAGE_COSTS
+        from cartpos.report.beyond import STAGE_COSTS
 
         deep_cost = STAGE_COSTS["deep agents"]
     costs = measured_costs(out, runs, deep, deep_cost)

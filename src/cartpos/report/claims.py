@@ -9,13 +9,13 @@ into the JSON-ready list written to ``claims.json``.
 Definitions used by the claims (also stated in the report)
 ----------------------------------------------------------
 converged after k samples
-    :func:`cartpos.metrics.converged_after` with ``tol = 0``: the smallest ``k`` such that
+    :func:`cartpos.analysis.metrics.converged_after` with ``tol = 0``: the smallest ``k`` such that
     every sample after ``k`` has exactly the final sample's average reward and at least 5
     samples end the curve at that level; a run that never converges counts as ``samples``
     (100), i.e. "not before the end".
 steady-state motion after k steps
-    The validation rollout's ``steady_start`` (:mod:`cartpos.metrics`): the first index from
-    which the positions repeat with a period of at most 10 steps (to 1e-9 m); none (counted as
+    The validation rollout's ``steady_start`` (:mod:`cartpos.analysis.metrics`): the first index
+    from which the positions repeat with a period of at most 10 steps (to 1e-9 m); none (counted as
     the 50-step horizon) if the cart leaves the bounds or never repeats.
 closeness to r
     The mean of ``|x - r|`` over one period of the steady cycle (m); the paper's "closest to r".
@@ -40,9 +40,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cartpos.analysis.stats import fraction_holding, percentile_bootstrap
 from cartpos.report.paper_study import KPS, same_set
 from cartpos.report.paper_study import PaperStudy as Study
-from cartpos.stats import fraction_holding, percentile_bootstrap
 
 HOLD_FRACTION = 0.5
 """Fraction of seeds on which a statement must hold for the verdict "holds"."""

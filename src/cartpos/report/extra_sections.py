@@ -3,7 +3,8 @@
 Each is a function ``section(context: dict) -> str`` returning a markdown section. The report
 calls :func:`baselines_section` and :func:`beyond_section` (listed in :data:`EXTRA_SECTIONS`) unless
 ``--no-baselines`` / ``--no-beyond`` is given; each imports what it computes with
-(:mod:`cartpos.optimal`, :mod:`cartpos.beyond`) when called, as both ship with cartpos.
+(:mod:`cartpos.control.optimal`, :mod:`cartpos.report.beyond`) when called, as both ship with
+cartpos.
 
 The ``context`` dict holds:
 
@@ -29,11 +30,11 @@ The ``context`` dict holds:
 
 What they call
 --------------
-Baselines: ``cartpos.optimal.optimum_summary(params, integrator, voltages, steps)`` (a dict
+Baselines: ``cartpos.control.optimal.optimum_summary(params, integrator, voltages, steps)`` (a dict
 like ``cartpos optimal --json``: ``min_time_steps`` keyed by band, ``best_total_reward`` keyed
-by reward name) and ``cartpos.optimal.baseline_rollouts(params, integrator, steps)``
+by reward name) and ``cartpos.control.optimal.baseline_rollouts(params, integrator, steps)``
 (``name -> Rollout``).
-Beyond the paper: ``cartpos.beyond.beyond_the_paper(out_dir, seeds, integrators, quick,
+Beyond the paper: ``cartpos.report.beyond.beyond_the_paper(out_dir, seeds, integrators, quick,
 deep=..., store_dir=..., progress=...) -> dict`` with key ``"markdown"``. It is given the
 sub-folder :data:`BEYOND_DIR` of the report for its files, and the relative links of its
 markdown are prefixed with that folder. It gets at most :data:`BEYOND_MAX_SEEDS` seeds.
@@ -46,9 +47,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cartpos.config import PAPER_RUNS
-from cartpos.dynamics import CartParams
-from cartpos.metrics import rollout_metrics
+from cartpos.analysis.metrics import rollout_metrics
+from cartpos.core.dynamics import CartParams
+from cartpos.learn.train_config import PAPER_RUNS
 from cartpos.report.number_format import fmt, med_ci_values
 from cartpos.report.paper_study import BAND, PaperStudy
 
@@ -77,14 +78,14 @@ PAPER_TOTALS = {"R1": "R1_total_reward", "R2": "R2_final_reward", "R3": "R3_fina
 
 def baselines_section(context: dict) -> str:
     """The "Baselines" section: optima per integrator and every agent's gap to them."""
-    from cartpos.optimal import baseline_rollouts, optimum_summary
+    from cartpos.control.optimal import baseline_rollouts, optimum_summary
     from cartpos.report.claims import paper
 
     study: PaperStudy = context["study"]
     voltages, steps = context["voltages"], context["steps"]
     lines = ["## Baselines: the best achievable under each integrator", "",
              "The optimum of the paper's own task and voltage set, computed exactly by "
-             "`cartpos.optimal`: the fewest steps after which the cart can stay within "
+             "`cartpos.control.optimal`: the fewest steps after which the cart can stay within "
              f"r ± {BAND:g} to the end, and the best total reward of each reward function over "
              f"{steps} steps. Each agent's gap is its validation rollout's value minus the "
              "optimum, per seed (median [95% bootstrap interval]); \"above optimum\" counts "
@@ -193,11 +194,11 @@ def baselines_section(context: dict) -> str:
 
 
 def beyond_section(context: dict) -> str | None:
-    """The "Beyond the paper" section (:func:`cartpos.beyond.beyond_the_paper`).
+    """The "Beyond the paper" section (:func:`cartpos.report.beyond.beyond_the_paper`).
 
     None if it gave no markdown. Its runs are kept in stores in ``context["store_dir"]``.
     """
-    from cartpos.beyond import beyond_the_paper
+    from cartpos.report.beyond import beyond_the_paper
 
     out = Path(context["out_dir"]) / BEYOND_DIR
     seeds = min(int(context["seeds"]), BEYOND_MAX_SEEDS)

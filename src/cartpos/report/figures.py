@@ -36,12 +36,12 @@ from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from cartpos.figstyle import cell_edges, png_bytes
-from cartpos.io import write_bytes, write_csv
+from cartpos.infra.io import write_bytes, write_csv
+from cartpos.report.figstyle import cell_edges, png_bytes
 from cartpos.report.paper_study import EVAL_ALPHA, KEEP_SAMPLES, KPS, SHOWN_SEED, PaperStudy
 
 SIZE = (9.0, 3.5)
-"""Size of every figure (inches): 1800 x 700 px at :data:`cartpos.figstyle.DPI`."""
+"""Size of every figure (inches): 1800 x 700 px at :data:`cartpos.report.figstyle.DPI`."""
 
 RUN_LABEL = {"R1": "reward function 1", "R2": "reward function 2", "R3": "reward function 3"}
 

@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from cartpos.config import PAPER_RUNS
-from cartpos.dynamics import CartParams, simulate
+from cartpos.analysis.stats import fraction_holding, percentile_bootstrap
+from cartpos.core.dynamics import CartParams, simulate
+from cartpos.learn.train_config import PAPER_RUNS
 from cartpos.report.claims import criteria, paper
 from cartpos.report.paper_study import KPS, PaperStudy, same_set
-from cartpos.stats import fraction_holding, percentile_bootstrap
 
 ORBIT_TOL = 1e-9
 """Tolerance (m) for a published position to count as reproduced by a periodic orbit."""

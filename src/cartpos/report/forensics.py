@@ -3,8 +3,8 @@
 The paper's Q-learning figures come from the ``paper-code`` update, but under it agents that
 follow the text reach the optimum, not the published behaviour. This module declares a search
 over the implementation details the text leaves open (the variant switches of
-:class:`cartpos.config.TrainConfig`, documented in :mod:`cartpos.agents.qlearning`), measures
-each variant against every published mark, and renders ``docs/forensics.md``.
+:class:`cartpos.learn.train_config.TrainConfig`, documented in :mod:`cartpos.learn.qlearning`),
+measures each variant against every published mark, and renders ``docs/forensics.md``.
 
 A declared search, not a fit
 ----------------------------
@@ -23,8 +23,8 @@ with the tolerance the claims report uses for it (:mod:`cartpos.report.claims`: 
 +-10 samples on "after about k samples", the claims' cycle and step tests), and a per-seed
 quantity whose median is compared with the published value. :func:`evaluate` gives, for every
 variant and mark, the share of seeds that reproduce it (with its bootstrap interval,
-:func:`cartpos.stats.bootstrap_ci` of the per-seed 0/1) and the distance of the median to the
-published value.
+:func:`cartpos.analysis.stats.bootstrap_ci` of the per-seed 0/1) and the distance of the median to
+the published value.
 """
 
 from __future__ import annotations
@@ -36,10 +36,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cartpos.config import VARIANT_DEFAULTS, TrainConfig
+from cartpos.analysis.stats import bootstrap_ci, fraction_holding
+from cartpos.learn.train_config import VARIANT_DEFAULTS, TrainConfig
 from cartpos.report.claims import REWARD_REL_TOL, SAMPLES_TOL, paper
 from cartpos.report.paper_study import per_seed_metrics, same_set
-from cartpos.stats import bootstrap_ci, fraction_holding
 
 STUDY_NAME = "forensics"
 """The shipped study file's name (``studies/forensics.toml``)."""
@@ -528,7 +528,7 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
            "Under `paper-code`, agents that follow the paper's text reach the optimum, not the "
            "behaviour the paper publishes. Which detail of the implementation, left unstated, "
            "gives the published agents? Each detail is a run setting of `TrainConfig` "
-           "(documented in `cartpos.agents.qlearning`), implemented in both engines to the bit.",
+           "(documented in `cartpos.learn.qlearning`), implemented in both engines to the bit.",
            "", "## What cartpos does today, and why", "",
            "| detail | cartpos (the default) | why it is the reading of the text |",
            "|---|---|---|"]

@@ -8,7 +8,7 @@ assembled from those data, so they change when the data do.
 
 from __future__ import annotations
 
-from cartpos import criteria
+from cartpos.analysis import criteria
 from cartpos.report import claims as claims_mod
 from cartpos.report.figures import FigureFile
 from cartpos.report.findings import R1_ORDER, R2_ORDER
@@ -110,9 +110,10 @@ def definitions_section(study: PaperStudy) -> list[str]:
         "the bounds, or never repeats, has none (counted as the 50-step horizon where a time "
         "is needed). **Width** = max − min of one period of that cycle; **closeness to r** = "
         "mean |x − r| over one period (m).",
-        "- **Converged after k samples**: `cartpos.metrics.converged_after` with tolerance 0: "
-        "the smallest k such that every sample after k has exactly the final sample's average "
-        "reward and at least 5 samples end the curve at that level. A run that never converges "
+        "- **Converged after k samples**: `cartpos.analysis.metrics.converged_after` with "
+        "tolerance 0: the smallest k such that every sample after k has exactly the final "
+        "sample's average reward and at least 5 samples end the curve at that level. A run "
+        "that never converges "
         f"counts as k = {study.settings.samples} (the budget). \"About k\" means within "
         f"±{c.SAMPLES_TOL} samples.",
         f"- **Approximately** (rewards): within ±{c.REWARD_REL_TOL:.0%} of the paper's value.",

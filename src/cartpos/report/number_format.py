@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from cartpos.stats import Estimate, percentile_bootstrap
+from cartpos.analysis.stats import Estimate, percentile_bootstrap
 
 
 def fmt(x, digits: int = 4) -> str:
@@ -44,7 +44,7 @@ def pct(x) -> str:
 
 
 def estimate_text(e: Estimate | dict | None, form=fmt, *, exact_words: bool = False) -> str:
-    """``value [low, high]`` of an :class:`~cartpos.stats.Estimate` (or its dict); a dash if none.
+    """``value [low, high]`` of a :class:`~cartpos.analysis.stats.Estimate` or its dict, or a dash.
 
     An interval of zero width (every run equal) prints the value alone, or with
     ``exact_words`` as ``value (exact: all N runs equal)``.

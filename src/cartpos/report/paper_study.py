@@ -5,7 +5,7 @@ What runs (defaults in brackets)
 * The proportional controller ``V = Kp (r - x)`` at ``Kp`` in :data:`KPS` (0.2 and 0.1 V/m),
   unclipped, 50 steps at ``dt = 0.2`` s, from rest at 0, under each integrator.
 * Tabular Q-learning with the paper's protocol for each of its three runs
-  (:data:`cartpos.config.PAPER_RUNS`: R1 quadratic at dt 0.2 s, R2 tent at dt 0.1 s, R3
+  (:data:`cartpos.learn.train_config.PAPER_RUNS`: R1 quadratic at dt 0.2 s, R2 tent at dt 0.1 s, R3
   sparse at dt 0.2 s) under each integrator, for seeds ``0 .. N-1``: 100 samples x 30 rounds x
   at most 50 steps, learning rate 0.05, discount 0.9, Lin's schedule with ``n_train = 30000``,
   exact state keys, position observation, voltages -5..5 V.
@@ -27,13 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from cartpos.agents.qlearning import Rollout
-from cartpos.config import PAPER_RUNS, TrainConfig
-from cartpos.control import PController
-from cartpos.dynamics import INTEGRATORS, CartParams
-from cartpos.engine.batch import BatchResult
+from cartpos.analysis.metrics import STEADY_TOL, rollout_metrics
+from cartpos.control.controllers import PController
+from cartpos.core.dynamics import INTEGRATORS, CartParams
 from cartpos.errors import ConfigError, check_choice
-from cartpos.metrics import STEADY_TOL, rollout_metrics
+from cartpos.learn.engine.batch import BatchResult
+from cartpos.learn.qlearning import Rollout
+from cartpos.learn.train_config import PAPER_RUNS, TrainConfig
+from cartpos.learn.trajectory import rollout
 from cartpos.report.defaults import (
     DEFAULT_SEEDS_ENGINE,
     STUDY_INTEGRATORS,
@@ -43,7 +44,6 @@ from cartpos.study.results import CellRuns, load_cells
 from cartpos.study.spec import Study as StudySpec
 from cartpos.study.spec import read_toml, resolve_path, study_from_dict
 from cartpos.study.store import open_reader
-from cartpos.trajectory import rollout
 
 SHOWN_SEED = 0
 """The seed whose single run the trajectory figures show."""
@@ -97,7 +97,7 @@ class Settings:
     seeds : int
         Number of seeds, ``>= 1``; seeds ``0 .. seeds-1`` are trained.
     integrators : tuple of str
-        Integrators to study (each in :data:`cartpos.dynamics.INTEGRATORS`).
+        Integrators to study (each in :data:`cartpos.core.dynamics.INTEGRATORS`).
     samples, rounds, steps : int
         The protocol (100, 30, 50). Fewer samples are for tests only; the kept samples are
         then clipped to the last one.
@@ -161,7 +161,7 @@ class Group:
         One value per seed for every metric (see :func:`per_seed_metrics`).
     greedy_metrics : list of dict
         Each seed's stored metrics (:mod:`cartpos.study.measure`): the validation rollout's
-        :func:`cartpos.metrics.rollout_metrics` and more.
+        :func:`cartpos.analysis.metrics.rollout_metrics` and more.
     exit_within : int
         Steps within which sample 1's exits count (the study file's ``exit_within``).
     """

@@ -21,7 +21,7 @@ from tqdm import tqdm
 DEFAULT_COSTS = {"claims": 0.5, "figures": 19.4, "baselines": 3.1, "beyond": 18.5,
                  "study report": 16.2, "report": 1.0}
 """Seconds each stage of ``cartpos reproduce`` took in the default run (1000 seeds, 2 cores),
-used until a folder has timings (``--deep`` adds :data:`cartpos.beyond.STAGE_COSTS`'s deep
+used until a folder has timings (``--deep`` adds :data:`cartpos.report.beyond.STAGE_COSTS`'s deep
 agents to ``beyond``)."""
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from cartpos.io import write_bytes
+from cartpos.infra.io import write_bytes
 
 DPI = 150
 """Resolution of the PNGs (dots per inch)."""

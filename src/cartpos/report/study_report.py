@@ -10,18 +10,18 @@ tasks are never pooled. The report (``report.md``, ``report.html``, ``report.jso
    of pairs by Holm's step-down procedure, the difference of IQMs in the criterion's unit,
    "exact: all N runs equal" where an arm's runs all score the same, "no detectable
    difference" where Holm keeps ``P = 0.5``, with the seeds per arm that 80% power would need
-   (:func:`cartpos.stats.seeds_for_power`).
+   (:func:`cartpos.analysis.stats.seeds_for_power`).
 2. **Per stratum**: a table of every arm (median and IQM with a 95% bootstrap interval over
    that stratum's runs), the probability of improvement on each criterion, and faceted figures
    (one panel per stratum): learning curves, performance profiles.
 3. **Across strata, normalized**: each run's reward ``(score - low) / (optimum - low)``, where
-   ``optimum`` is the cell's best total from :mod:`cartpos.optimal` (proven or not, said) and
-   ``low`` the mean total of the uniform random policy on the cell
+   ``optimum`` is the cell's best total from :mod:`cartpos.control.optimal` (proven or not, said)
+   and ``low`` the mean total of the uniform random policy on the cell
    (:func:`cartpos.study.optimum.normalizer`); medians, IQMs with stratified bootstrap
    intervals and profiles over those. A cell with an unknown optimum is left out, and said.
 
-Criteria come from :mod:`cartpos.criteria`; statistics from :mod:`cartpos.stats`. Nothing
-meaningless is shown: columns without a value are dropped, a figure whose lines coincide is
+Criteria come from :mod:`cartpos.analysis.criteria`; statistics from :mod:`cartpos.analysis.stats`.
+Nothing meaningless is shown: columns without a value are dropped, a figure whose lines coincide is
 replaced by a sentence, profile axes span the values that occur.
 """
 
@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cartpos import criteria, stats
-from cartpos.io import output_dir, write_json, write_text
+from cartpos.analysis import criteria, stats
+from cartpos.infra.io import output_dir, write_json, write_text
 from cartpos.report import study_plots
 from cartpos.report.html import markdown_to_html
 from cartpos.report.number_format import estimate_text, fmt, pct
@@ -93,7 +93,7 @@ METRICS: tuple[Metric, ...] = (
     Metric("gap", "optimality gap", "reward", True),
     Metric("at_optimum", "share at the optimum", "", False, "mean"),
 )
-"""The report's per-arm quantities, in table order (labels from :mod:`cartpos.criteria`)."""
+"""The report's per-arm quantities, in table order (labels: :mod:`cartpos.analysis.criteria`)."""
 
 BY_KEY: dict[str, Metric] = {m.key: m for m in METRICS}
 
@@ -364,7 +364,7 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
                          "at the Bonferroni level alpha / pairs",
                 "normalization": "(score - low) / (optimum - low); low = mean total of the "
                                  "uniform random policy (cartpos.study.optimum.random_total), "
-                                 "optimum = cartpos.optimal best total"}}
+                                 "optimum = cartpos.control.optimal best total"}}
 
 
 # ---------------------------------------------------------------------- markdown
@@ -578,8 +578,8 @@ def markdown(res: dict, figures: dict[str, str], store: str, notes: dict | None 
     lines += ["## Across strata: normalized scores", "",
               "Each run's reward normalized within its cell, `(score - low) / (optimum - low)`: "
               "`low` is the mean total of the uniform random policy on the cell, `optimum` the "
-              "best total `cartpos.optimal` gives for it (see the tables above for which are "
-              "proven). Medians and IQMs over every stratum's runs with a stratified bootstrap "
+              "best total `cartpos.control.optimal` gives for it (see the tables above for which "
+              "are proven). Medians and IQMs over every stratum's runs with a stratified bootstrap "
               "interval (each stratum resampled on its own).", ""]
     if agg["left_out"]:
         lines += ["Left out of these aggregates: " + "; ".join(agg["left_out"]) + ".", ""]
@@ -727,7 +727,7 @@ def write_report(study: Study, store_path: Path | str, out: Path | str, *,
                  progress: bool = False) -> dict:
     """Write ``report.md``, ``report.html``, ``report.json`` and ``figures/`` into ``out``.
 
-    All files appear together or not at all (:func:`cartpos.io.output_dir`). ``progress``:
+    All files appear together or not at all (:func:`cartpos.infra.io.output_dir`). ``progress``:
     a bar on stderr over loading the runs and each part of the report.
 
     Returns

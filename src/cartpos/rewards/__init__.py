@@ -27,7 +27,7 @@ from cartpos.rewards.builtin import PAPER_NAMES, REWARDS, quadratic, reward_valu
 from cartpos.rewards.expression import canonical_expression, compile_expression
 from cartpos.rewards.potential import canonical_potential, potential_function, shaped_reward
 from cartpos.rewards.program import Program, run_program
-from cartpos.rewards.spec import (
+from cartpos.rewards.reward_spec import (
     EXPR_PREFIX,
     KINDS,
     canonical_reward,

@@ -2,7 +2,7 @@
 
 Each function here is the C math library's own (``exp``, ``log``, ... of ``libm``), bound with
 :mod:`ctypes`: the reference engine calls it through ctypes, and
-:func:`cartpos.engine.jitted.jit_same` replaces it, in the compiled twin of every function
+:func:`cartpos.learn.engine.jitted.jit_same` replaces it, in the compiled twin of every function
 that uses it, by a numba external function of the same symbol (resolved when the code is
 loaded, so the kernels stay cacheable). So both engines call one implementation and agree to
 the bit, whatever numba's or CPython's own math functions do. (CPython's ``math`` calls the
@@ -12,7 +12,7 @@ differ from it in the last bit.)
 None of them raises: a domain error gives NaN (``log(-1)``, ``sqrt(-1)``), a pole ``-inf``
 (``log(0)``) and an overflow ``inf`` (``exp(1000)``), as IEEE 754 and C99 say, so a bad value
 shows up as a non-finite reward, which both engines refuse at the same transition
-(:mod:`cartpos.finite_checks`).
+(:mod:`cartpos.learn.finite_checks`).
 """
 
 from __future__ import annotations

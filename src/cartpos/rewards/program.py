@@ -3,7 +3,7 @@
 A reward expression (:mod:`cartpos.rewards.expression`) compiles to a :class:`Program`, a short
 list of register instructions. :func:`run_program` interprets it. The reference engine calls
 :func:`run_program` as plain Python; the compiled engine calls numba's compilation of this very
-function (:func:`cartpos.engine.jitted.jit_same`), so both perform the same floating-point
+function (:func:`cartpos.learn.engine.jitted.jit_same`), so both perform the same floating-point
 operations in the same order and agree to the bit. Every operation is total: nothing raises,
 whatever the operands (a division by zero gives ``inf`` or NaN as IEEE 754 says), so a bad
 value shows up as a non-finite reward, which both engines refuse at the same transition.
@@ -75,7 +75,7 @@ WIDTH = 4
 """Integers per instruction: op, a, b, c."""
 
 JIT_OPTIONS = {"_nrt": False, "error_model": "numpy"}
-"""numba options :func:`cartpos.engine.jitted.jit_same` compiles this module's functions with:
+"""numba options :func:`cartpos.learn.engine.jitted.jit_same` compiles this module's functions with:
 no reference counting (they only index the arrays they are given, so a call from the kernel
 costs no atomic operations) and IEEE division without a zero check (:func:`divide` tests for
 zero itself, so the result is the same)."""

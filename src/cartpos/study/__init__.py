@@ -6,7 +6,7 @@
 :mod:`~cartpos.study.runner` plans chunks of missing runs and executes them with a backend,
 :mod:`~cartpos.study.ray_backend` is the backend that runs them as Ray tasks (optional extra),
 :mod:`~cartpos.study.optimum` the optimum and random-policy references of each cell
-(the optimality gap and the normalization; the statistics are :mod:`cartpos.stats`),
+(the optimality gap and the normalization; the statistics are :mod:`cartpos.analysis.stats`),
 :mod:`~cartpos.study.export` the tidy table of runs; the comparison report of a study is
 an output, :mod:`cartpos.report.study_report`.
 """

@@ -1,10 +1,10 @@
 """A study's runs as one tidy table: one row per run, CSV or Parquet, the same columns.
 
 Columns, in order: ``study``, ``arm``, ``stratum``, ``config_id``, ``seed``; every
-:class:`~cartpos.config.TrainConfig` field except the seed (``voltages`` as a comma list, V);
-then every scalar metric of :mod:`cartpos.study.measure`, sorted by name (list-valued ones,
-such as ``steady_positions``, and the arrays stay in the store). A metric a run lacks is empty.
-Parquet needs pyarrow (``pip install 'cartpos[parquet]'``).
+:class:`~cartpos.learn.train_config.TrainConfig` field except the seed (``voltages`` as a comma
+list, V); then every scalar metric of :mod:`cartpos.study.measure`, sorted by name (list-valued
+ones, such as ``steady_positions``, and the arrays stay in the store). A metric a run lacks is
+empty. Parquet needs pyarrow (``pip install 'cartpos[parquet]'``).
 
 What an export may replace
 --------------------------
@@ -24,9 +24,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from cartpos.config import VARIANT_DEFAULTS
 from cartpos.errors import ConfigError
-from cartpos.io import write_bytes, write_csv
+from cartpos.infra.io import write_bytes, write_csv
+from cartpos.learn.train_config import VARIANT_DEFAULTS
 from cartpos.study.measure import LIST_METRICS
 from cartpos.study.results import load_cells
 from cartpos.study.spec import FIELD_TYPES, Study

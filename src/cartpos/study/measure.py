@@ -8,18 +8,18 @@ Metrics (JSON; ``None`` where undefined; times in s, positions in m)
 ``final_reward``
     Mean round total of the last sample (the learning curve's last point).
 ``converged_after``
-    :func:`cartpos.metrics.converged_after` of the learning curve (``None``: never).
+    :func:`cartpos.analysis.metrics.converged_after` of the learning curve (``None``: never).
 ``total_steps``, ``n_states``
     Agent steps of training; rows of the final Q-table.
 ``eps_zero_sample``
     The 1-based sample in which epsilon reached 0 (``None``: never).
 greedy rollout (epsilon 0, no learning, on the training cart)
-    every key of :func:`cartpos.metrics.rollout_metrics` (``settle_step``, ``steady_start``,
-    ``steady_period``, ``steady_positions``, ``steady_width``, ``distance_to_target``,
-    ``target_in_range``, ``total_reward``, ``peak_acceleration``, ``control_effort``,
-    ``terminated``, ...), plus ``mean_distance`` (mean ``|x - r|`` over one period of the steady
-    cycle), ``cycle_voltages`` (the voltages of that period), ``v1`` (velocity after the first
-    step, m/s) and ``a1`` (``(v1 - v0) / dt``, m/s^2).
+    every key of :func:`cartpos.analysis.metrics.rollout_metrics` (``settle_step``,
+    ``steady_start``, ``steady_period``, ``steady_positions``, ``steady_width``,
+    ``distance_to_target``, ``target_in_range``, ``total_reward``, ``peak_acceleration``,
+    ``control_effort``, ``terminated``, ...), plus ``mean_distance`` (mean ``|x - r|`` over one
+    period of the steady cycle), ``cycle_voltages`` (the voltages of that period), ``v1`` (velocity
+    after the first step, m/s) and ``a1`` (``(v1 - v0) / dt``, m/s^2).
 shaped runs only (a config with a ``potential``; unshaped rows are unchanged)
     ``final_reward``, ``total_reward`` and the greedy rewards are always the *base* reward's
     (the config's ``reward``), so a report's optimum, optimality gap and normalization compare
@@ -48,11 +48,11 @@ import math
 
 import numpy as np
 
-from cartpos.config import TrainConfig
-from cartpos.engine.batch import BatchResult
-from cartpos.metrics import converged_after, rollout_metrics, trajectory_metrics
+from cartpos.analysis.metrics import converged_after, rollout_metrics, trajectory_metrics
+from cartpos.core.schedules import epsilon_schedule
+from cartpos.learn.engine.batch import BatchResult
+from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards.potential import potential_function, shaped_reward
-from cartpos.schedules import epsilon_schedule
 from cartpos.study.store import ARRAYS, Row, encode
 
 BAND = 1.0

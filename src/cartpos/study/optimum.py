@@ -1,8 +1,8 @@
-"""The optimum of a cell's task, for the report's optimality gap: ONE adapter to cartpos.optimal.
+"""The optimum of a cell's task, for the report's optimality gap: ONE adapter to the optimum.
 
-:func:`best_total` is the only place the study calls :mod:`cartpos.optimal`. It asks for the
+:func:`best_total` is the only place the study calls :mod:`cartpos.control.optimal`. It asks for the
 best total reward over the cell's horizon for the cell's cart, integrator, voltage set and
-reward (:func:`cartpos.optimal.best_total_reward`, which takes any reward spec), and returns
+reward (:func:`cartpos.control.optimal.best_total_reward`, which takes any reward spec), and returns
 ``{"value", "proven", "bound", "note"}``: ``proven`` is True only when the optimizer proves
 ``value`` optimal; otherwise ``bound`` is a proven upper bound (or ``None``) and the report
 says "not proven". A task the optimizer refuses gives ``value = None`` with the reason in
@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import functools
 
-from cartpos.config import TrainConfig
 from cartpos.errors import CartposError
+from cartpos.learn.train_config import TrainConfig
 
 
 def _key(config: TrainConfig) -> tuple:
@@ -28,7 +28,7 @@ def _key(config: TrainConfig) -> tuple:
 
 @functools.lru_cache(maxsize=256)
 def _solve(params, integrator: str, reward: str, voltages: tuple[float, ...], steps: int) -> dict:
-    from cartpos import optimal
+    from cartpos.control import optimal
 
     try:
         res = optimal.best_total_reward(params, integrator, reward, voltages=voltages,
@@ -59,8 +59,8 @@ def _random(params, integrator: str, reward: str, voltages: tuple[float, ...], s
             episodes: int, seed: int) -> dict:
     import numpy as np
 
-    from cartpos.stats import percentile_bootstrap
-    from cartpos.trajectory import rollout
+    from cartpos.analysis.stats import percentile_bootstrap
+    from cartpos.learn.trajectory import rollout
 
     rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
     volts = np.asarray(voltages, dtype=float)

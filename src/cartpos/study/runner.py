@@ -25,12 +25,12 @@ from typing import Protocol
 
 import numpy as np
 
-from cartpos.config import TrainConfig
-from cartpos.engine.batch import check_engine_config
 from cartpos.errors import ConfigError
-from cartpos.resources import usable_cores
+from cartpos.infra.resources import usable_cores
+from cartpos.learn.engine.batch import check_engine_config
+from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import reward_kind
-from cartpos.study.deep import DEEP_KIND, execute_deep_chunk, is_deep
+from cartpos.study.deep_runs import DEEP_KIND, execute_deep_chunk, is_deep
 from cartpos.study.measure import run_row
 from cartpos.study.spec import Cell, Study
 from cartpos.study.store import (
@@ -62,7 +62,7 @@ class Chunk:
         Carts on which each greedy policy is also rolled out.
     engine : str
         ``"compiled"`` or ``"reference"`` (tabular runs), ``"deep"`` (deep runs:
-        :mod:`cartpos.study.deep`).
+        :mod:`cartpos.study.deep_runs`).
     codes : tuple of (str, str)
         ``(reward, code_id)`` of each user reward of the chunk, as the driver found it
         (:func:`cartpos.rewards.user.code_identity`); the process that trains the chunk
@@ -90,7 +90,7 @@ class Chunk:
 def engine_for(config: TrainConfig) -> str:
     """``"compiled"`` if the compiled engine runs ``config``, else ``"reference"``.
 
-    ``"deep"`` for a deep run's config (:mod:`cartpos.study.deep`).
+    ``"deep"`` for a deep run's config (:mod:`cartpos.study.deep_runs`).
     """
     if is_deep(config):
         return DEEP_KIND
@@ -103,11 +103,11 @@ def engine_for(config: TrainConfig) -> str:
 
 def train_configs(configs: list[TrainConfig], keep_samples=(1,), eval_carts=None,
                   engine: str = "compiled", workers: int | None = None):
-    """Train ``configs`` (one protocol) into one :class:`~cartpos.engine.BatchResult`.
+    """Train ``configs`` (one protocol) into one :class:`~cartpos.learn.engine.BatchResult`.
 
-    The one place the study trains agents: the compiled :func:`cartpos.engine.train_batch`,
+    The one place the study trains agents: the compiled :func:`cartpos.learn.engine.train_batch`,
     or for ``engine == "reference"`` the reference loop
-    (:func:`cartpos.engine.reference.reference_batch`, over ``workers`` processes); both give
+    (:func:`cartpos.learn.engine.reference.reference_batch`, over ``workers`` processes); both give
     the same bits.
 
     Parameters
@@ -124,10 +124,10 @@ def train_configs(configs: list[TrainConfig], keep_samples=(1,), eval_carts=None
     """
     carts = None if eval_carts is None else np.asarray(eval_carts, dtype=float).reshape(-1, 2)
     if engine == "reference":
-        from cartpos.engine.reference import reference_batch
+        from cartpos.learn.engine.reference import reference_batch
 
         return reference_batch(configs, keep_samples, carts, workers or usable_cores())
-    from cartpos.engine import train_batch
+    from cartpos.learn.engine import train_batch
 
     return train_batch(configs, keep_samples=tuple(keep_samples), eval_carts=carts)
 
@@ -328,12 +328,12 @@ def uses_programs(rewards: Iterable[str]) -> bool:
 def load_engine(programs: bool = False) -> float:
     """Load (or compile, on first use) the compiled engine in this process; returns seconds.
 
-    :func:`cartpos.engine.ensure_compiled` loads the training kernels (with their
+    :func:`cartpos.learn.engine.ensure_compiled` loads the training kernels (with their
     specialisation for reward expressions if ``programs``), saying so on stderr only when it
     compiles; one tiny run then loads the rest from numba's cache. Later calls in the same
     process cost about a millisecond.
     """
-    from cartpos.engine import ensure_compiled, train_batch
+    from cartpos.learn.engine import ensure_compiled, train_batch
 
     t0 = time.perf_counter()
     ensure_compiled(programs=programs)
@@ -401,7 +401,7 @@ def check_size(study: Study, store: Store | None, store_path: Path,
 
     Counts the runs ``store`` lacks (all, without a store), estimates the store's growth
     (:func:`cartpos.study.store.row_bytes_estimate` per run) against the free disk of its
-    folder, and the memory of the largest chunk (:func:`cartpos.resources.train_memory` for
+    folder, and the memory of the largest chunk (:func:`cartpos.infra.resources.train_memory` for
     the chunk's runs, plus their rows) against the available memory. Nothing is created.
 
     Returns
@@ -411,10 +411,10 @@ def check_size(study: Study, store: Store | None, store_path: Path,
 
     Raises
     ------
-    cartpos.resources.ResourceError
+    cartpos.infra.resources.ResourceError
         Naming the study, the estimate and what is available.
     """
-    from cartpos.resources import check_disk, check_memory, train_memory, usable_cores
+    from cartpos.infra.resources import check_disk, check_memory, train_memory, usable_cores
 
     size = int(chunk_size or study.chunk_size)
     n_eval = len(study.eval_carts)

@@ -1,8 +1,8 @@
 """Study files: a named grid of Q-learning runs over seeds, read from TOML.
 
-A study file names its arms, a seed range and a grid over any :class:`~cartpos.config.TrainConfig`
-field; every arm is crossed with every grid point and trained for every seed. Example
-(``studies/paper.toml`` is the paper's study)::
+A study file names its arms, a seed range and a grid over any
+:class:`~cartpos.learn.train_config.TrainConfig` field; every arm is crossed with every grid point
+and trained for every seed. Example (``studies/paper.toml`` is the paper's study)::
 
     name = "paper"                      # letters, digits, "-", "_", "."; names the store
     title = "R1-R3 under three integrators"
@@ -55,12 +55,12 @@ from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
 
-from cartpos.config import TrainConfig, parse_voltages
-from cartpos.dynamics import CartParams, check_stable
+from cartpos.core.dynamics import CartParams, check_stable
+from cartpos.core.validate import seed_range
 from cartpos.errors import CartposError, ConfigError
+from cartpos.learn.train_config import TrainConfig, parse_voltages
 from cartpos.rewards import reward_kind, transition_reward, user_function
 from cartpos.rewards.user import code_identity
-from cartpos.validate import seed_range
 
 BUILTIN_DIR = "studies"
 """Folder of :mod:`cartpos.study` holding the shipped study files (package data)."""
@@ -291,7 +291,7 @@ def load_study(spec: str | Path, seeds: range | None = None) -> Study:
 
 # ---------------------------------------------------------------------- checking
 def parse_seed_range(text, where: str) -> range:
-    """Parse ``"A:B"`` into ``range(A, B)`` (:func:`cartpos.validate.seed_range`)."""
+    """Parse ``"A:B"`` into ``range(A, B)`` (:func:`cartpos.core.validate.seed_range`)."""
     return seed_range(text, where, StudyError)
 
 

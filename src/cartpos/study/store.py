@@ -3,7 +3,7 @@
 Layout
 ------
 ``runs``: one row per run, unique on ``(config_id, seed)`` (``config_id`` is the
-:meth:`~cartpos.validate.Record.record_id` of the run's config with seed 0, so all seeds of
+:meth:`~cartpos.core.validate.Record.record_id` of the run's config with seed 0, so all seeds of
 one config share it). Columns: ``config`` (the full :meth:`TrainConfig.to_dict` as JSON),
 ``metrics`` (the run's summary metrics as JSON, :mod:`cartpos.study.measure`), and one BLOB
 per array (:data:`ARRAYS`): little-endian ``float64`` (or ``int32`` / ``uint8``) bytes, which
@@ -21,8 +21,8 @@ Guarantees
   (its inode) for as long as it writes, so a symlink or a deleted lock file cannot let a
   second writer in, and refuses a file with several hard links (SQLite names its journal
   after the path, so two names would keep two journals of one file); a second writer is refused with
-  :class:`~cartpos.locks.BusyError`. Readers (:func:`open_reader`) never take that lock: in WAL
-  mode they read the last committed state while a writer runs.
+  :class:`~cartpos.infra.locks.BusyError`. Readers (:func:`open_reader`) never take that lock: in
+  WAL mode they read the last committed state while a writer runs.
 * **Checked on opening.** Every open checks the file (:func:`check_store`): a SQLite header,
   ``PRAGMA quick_check`` (bounded by :data:`QUICK_CHECK_S`), the exact table layout and the
   marker :data:`MARKER` in ``meta``. A damaged, foreign or unreadable file is refused with one
@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from cartpos.errors import ConfigError
-from cartpos.locks import BusyError, flock_holder
+from cartpos.infra.locks import BusyError, flock_holder
 
 SCHEMA_VERSION = 1
 """Version of the table layout, stored in ``meta``."""
@@ -515,7 +515,7 @@ def open_writer(path: Path | str, name: str) -> Iterator[Store]:
 
     Raises
     ------
-    cartpos.locks.BusyError
+    cartpos.infra.locks.BusyError
         If another process writes this store (through any of its names).
     StoreError
         If the file is not a sound store of this study, or cannot be written.

@@ -1,1 +1,0 @@
-"""Learning agents: tabular Q-learning (reference), its schedules and state keyings."""

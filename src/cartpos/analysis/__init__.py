@@ -1,0 +1,1 @@
+"""Analysis: pure functions over trajectories (metrics, criteria) and over runs (stats)."""

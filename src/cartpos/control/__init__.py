@@ -1,0 +1,1 @@
+"""Classical control and the proven optimum: P, PD, LQR controllers and optimal/."""

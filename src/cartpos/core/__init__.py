@@ -1,0 +1,1 @@
+"""The cart's core: dynamics (CartParams, the integrators), state keyings, schedules, validation."""

@@ -1,0 +1,1 @@
+"""Gymnasium shells over the cart: the env, the vector env, their wrappers and array rewards."""

@@ -1,0 +1,1 @@
+"""Infrastructure: atomic output sets (io), folder and store locks, resource sizing."""

@@ -1,0 +1,507 @@
+"""Driving the compiled kernels: the public :func:`train_batch` and :func:`train_fast`.
+
+A batch may mix every kind of reward. Built-in rewards run in one kernel call per chunk of
+runs, expressions in calls of their own (the kernels' program specialisation), runs of a user
+function in calls of their own (the function is the call's ``ufn``); a user function numba
+cannot compile is trained by the reference
+(:mod:`cartpos.learn.engine.reference`), with one line on stderr saying so. Every run is checked at
+every step (:mod:`cartpos.learn.finite_checks`); the first run, in config order, that fails a check
+raises the reference's error (:mod:`cartpos.learn.engine.failures`).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from cartpos.errors import ConfigError
+from cartpos.learn.engine import kernels as K
+from cartpos.learn.engine.compile import ensure_compiled
+from cartpos.learn.engine.failures import kernel_error
+from cartpos.learn.engine.pack import (
+    REFERENCE,
+    Outputs,
+    RewardPlan,
+    draw,
+    eval_params,
+    has_variants,
+    pack,
+    pack_potentials,
+    reward_plan,
+    variant_args,
+    variant_key,
+)
+from cartpos.learn.engine.reference import reference_outputs
+from cartpos.learn.engine.user_cfunc import fallback_note
+from cartpos.learn.qlearning import TrainResult, train_reference
+from cartpos.learn.train_config import TrainConfig
+from cartpos.learn.trajectory import Rollout
+from cartpos.rewards import trial_call
+
+DEFAULT_CHUNK = 128
+"""Runs whose random draws are held in memory at once."""
+
+Q_ARENA_ROWS = 1024
+"""Rows per run of the first-pass Q-table copy buffer when ``return_q`` (see train_batch)."""
+
+
+@dataclass
+class BatchResult:
+    """What :func:`train_batch` returns: per-run arrays, one row per config.
+
+    Attributes
+    ----------
+    configs : list of TrainConfig
+        The runs, in order.
+    learning_curves : numpy.ndarray
+        ``(runs, samples)`` mean round total per sample.
+    round_totals : numpy.ndarray
+        ``(runs, samples * rounds)`` total reward of every round.
+    round_lengths : numpy.ndarray
+        ``(runs, samples * rounds)`` ``int32`` steps of every round.
+    kept_samples : tuple of int
+        1-based samples whose rounds' trajectories are kept.
+    kept_positions, kept_velocities : numpy.ndarray
+        ``(runs, len(kept_samples), rounds, steps + 1)`` in m and m/s, NaN after a round ends.
+    kept_voltages : numpy.ndarray
+        ``(runs, len(kept_samples), rounds, steps)`` in V, NaN after a round ends.
+    greedy_positions, greedy_velocities : numpy.ndarray
+        ``(runs, steps + 1)``: the validation rollout (epsilon 0, no learning), NaN padded.
+    greedy_voltages, greedy_rewards : numpy.ndarray
+        ``(runs, steps)``, NaN padded.
+    greedy_terminated : numpy.ndarray
+        ``(runs,)`` bool: the validation rollout left the bounds.
+    eval_positions : numpy.ndarray or None
+        ``(runs, n_eval, steps + 1)``: the greedy policy on cart ``eval_carts[j]``.
+    eval_voltages : numpy.ndarray or None
+        ``(runs, n_eval, steps)``.
+    eval_terminated : numpy.ndarray or None
+        ``(runs, n_eval)`` bool.
+    total_steps : numpy.ndarray
+        ``(runs,)`` ``int64`` agent steps of training.
+    n_states : numpy.ndarray
+        ``(runs,)`` ``int64`` rows of the final Q-table.
+    q_tables : list of (numpy.ndarray, numpy.ndarray) or None
+        ``(q, keys)`` of every run if ``return_q``.
+    elapsed_s : float
+        Wall time of the call, in s.
+    eval_velocities, eval_rewards : numpy.ndarray or None
+        ``(runs, n_eval, steps + 1)`` and ``(runs, n_eval, steps)``, NaN padded.
+    """
+
+    configs: list[TrainConfig]
+    learning_curves: np.ndarray
+    round_totals: np.ndarray
+    round_lengths: np.ndarray
+    kept_samples: tuple[int, ...]
+    kept_positions: np.ndarray
+    kept_velocities: np.ndarray
+    kept_voltages: np.ndarray
+    greedy_positions: np.ndarray
+    greedy_velocities: np.ndarray
+    greedy_voltages: np.ndarray
+    greedy_rewards: np.ndarray
+    greedy_terminated: np.ndarray
+    eval_positions: np.ndarray | None
+    eval_voltages: np.ndarray | None
+    eval_terminated: np.ndarray | None
+    total_steps: np.ndarray
+    n_states: np.ndarray
+    q_tables: list[tuple[np.ndarray, np.ndarray]] | None
+    elapsed_s: float
+    eval_velocities: np.ndarray | None = None
+    eval_rewards: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.configs)
+
+    def greedy_rollout(self, i: int) -> Rollout:
+        """The validation rollout of run ``i``, trimmed, as a :class:`Rollout`."""
+        n = int(np.count_nonzero(~np.isnan(self.greedy_voltages[i])))
+        return Rollout(
+            positions=self.greedy_positions[i, :n + 1].copy(),
+            velocities=self.greedy_velocities[i, :n + 1].copy(),
+            voltages=self.greedy_voltages[i, :n].copy(),
+            rewards=self.greedy_rewards[i, :n].copy(),
+            terminated=bool(self.greedy_terminated[i]),
+            dt=self.configs[i].dt,
+        )
+
+    def eval_rollout(self, i: int, j: int) -> Rollout:
+        """The greedy policy of run ``i`` on eval cart ``j``, trimmed, as a :class:`Rollout`."""
+        if self.eval_positions is None:
+            raise ConfigError("this batch was trained without eval_carts")
+        n = int(np.count_nonzero(~np.isnan(self.eval_voltages[i, j])))
+        return Rollout(
+            positions=self.eval_positions[i, j, :n + 1].copy(),
+            velocities=self.eval_velocities[i, j, :n + 1].copy(),
+            voltages=self.eval_voltages[i, j, :n].copy(),
+            rewards=self.eval_rewards[i, j, :n].copy(),
+            terminated=bool(self.eval_terminated[i, j]),
+            dt=self.configs[i].dt,
+        )
+
+
+# ---------------------------------------------------------------------- rewards
+def engine_plan(config: TrainConfig) -> RewardPlan:
+    """Check ``config`` is a :class:`TrainConfig`; return its reward's :class:`RewardPlan`.
+
+    A user reward is loaded, called once on a trial step (:func:`cartpos.rewards.trial_call`)
+    and compiled; its plan's code is :data:`~cartpos.learn.engine.pack.REFERENCE` when numba cannot
+    compile it.
+
+    Raises
+    ------
+    ConfigError
+        If ``config`` is not a TrainConfig.
+    UnknownNameError, RewardError
+        If a user reward cannot be loaded or fails its trial call.
+    """
+    if not isinstance(config, TrainConfig):
+        raise ConfigError(f"expected a TrainConfig, got {type(config).__name__}")
+    trial_call(config.reward, config.cart, config.integrator, config.voltages[0])
+    return reward_plan(config.reward)
+
+
+def check_engine_config(config: TrainConfig) -> RewardPlan:
+    """The :class:`RewardPlan` of ``config`` if the compiled engine can run it.
+
+    Raises
+    ------
+    ConfigError
+        If ``config`` is not a TrainConfig, or its reward is a user function numba cannot
+        compile (it needs the reference engine; :func:`train_batch` would train it so).
+    UnknownNameError, RewardError
+        As :func:`engine_plan`.
+    """
+    plan = engine_plan(config)
+    if plan.code == REFERENCE:
+        raise ConfigError(f"reward {config.reward!r} cannot run in the compiled engine (numba: "
+                          f"{plan.reason}); it needs engine 'reference'")
+    return plan
+
+
+def _plans(configs: Sequence[TrainConfig]) -> dict[str, RewardPlan]:
+    plans: dict[str, RewardPlan] = {}
+    for c in configs:
+        if not isinstance(c, TrainConfig):
+            raise ConfigError(f"expected a TrainConfig, got {type(c).__name__}")
+        if c.reward not in plans:
+            plans[c.reward] = engine_plan(c)
+            if plans[c.reward].code == REFERENCE:
+                fallback_note(c.reward, plans[c.reward].reason)
+    return plans
+
+
+def _groups(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
+            chunk: int) -> list[tuple[RewardPlan | None, np.ndarray]]:
+    """Chunks of run indices (ascending) sharing one kernel call: ``(plan, idx)``.
+
+    ``plan`` is None for built-ins and for expressions (the call's ``ufn`` is unused; each
+    chunk holds one kind only), the user function's plan, or a REFERENCE plan.
+    """
+    order: dict[object, list[int]] = {}
+    plan_of: dict[object, RewardPlan | None] = {}
+    for i, c in enumerate(configs):
+        plan = plans[c.reward]
+        if plan.code < K.REWARD_PROGRAM and plan.code != REFERENCE:
+            kind: object = None
+        elif plan.code == K.REWARD_PROGRAM:
+            kind = K.REWARD_PROGRAM
+        else:
+            kind = c.reward
+        # shaped and unshaped runs, and each set of variant switches, in chunks of their own
+        key = (kind, bool(c.potential), variant_key(c))
+        order.setdefault(key, []).append(i)
+        plan_of[key] = plan if isinstance(kind, str) else None
+    out = []
+    for key, idx in order.items():
+        arr = np.asarray(idx, dtype=np.int64)
+        for lo in range(0, arr.size, chunk):
+            out.append((plan_of[key], arr[lo:lo + chunk]))
+    return out
+
+
+def _progress_callback(progress, total: int):
+    if progress is True:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc="training", unit="run", file=sys.stderr, delay=0.5)
+        return (lambda k: bar.update(k - bar.n)), bar.close
+    if callable(progress):
+        return progress, (lambda: None)
+    return (lambda k: None), (lambda: None)
+
+
+# ---------------------------------------------------------------------- public API
+def train_batch(
+    configs: Sequence[TrainConfig],
+    *,
+    keep_samples: Sequence[int] = (),
+    eval_carts: np.ndarray | None = None,
+    return_q: bool = False,
+    threads: int | None = None,
+    progress: bool | Callable[[int], None] = False,
+    chunk_size: int = DEFAULT_CHUNK,
+) -> BatchResult:
+    """Train many runs with the compiled engine, in parallel over runs.
+
+    Every run is bit-identical to :func:`cartpos.learn.qlearning.train_reference` of its
+    config. Configs may mix rewards (built-in, expressions, user functions), integrators,
+    cart parameters, learning parameters, schedules, keyings and voltage sets, but must share
+    ``samples``, ``rounds`` and ``steps``. A user function numba cannot compile is trained
+    with the reference engine (one line on stderr says so).
+
+    Parameters
+    ----------
+    configs : sequence of TrainConfig
+        The runs.
+    keep_samples : sequence of int
+        1-based samples whose round trajectories to keep (all rounds of each).
+    eval_carts : array_like, optional
+        ``(n_eval, 2)`` carts ``(alpha, beta)`` (1/s, m/(s^2 V)) on which to roll each run's
+        greedy policy, with the run's integrator, dt, target, bounds and start.
+    return_q : bool
+        Also return every run's ``(q, keys)``.
+    threads : int, optional
+        Worker threads, each running the kernel without the GIL (default: numba's
+        ``NUMBA_NUM_THREADS``, the cores).
+    progress : bool or callable
+        ``True`` for a tqdm bar on stderr, or a callable given the number of runs done.
+    chunk_size : int
+        Runs whose random draws are held at once (bounds memory).
+
+    Returns
+    -------
+    BatchResult
+
+    Raises
+    ------
+    ConfigError
+        On mismatched protocols, bad ``keep_samples``/``eval_carts``/``threads``.
+    RewardError, UnknownNameError
+        If a user reward cannot be loaded, raises or returns a non-number.
+    NonFiniteError
+        At the first run (in config order) whose state, reward or Q-value stops being finite
+        (see :mod:`cartpos.learn.finite_checks`), with the reference's message.
+    """
+    t_start = time.perf_counter()
+    configs = list(configs)
+    if not configs:
+        raise ConfigError("train_batch needs at least one config")
+    plans = _plans(configs)
+    c0 = configs[0]
+    samples, rounds, steps = c0.samples, c0.rounds, c0.steps
+    for c in configs:
+        if (c.samples, c.rounds, c.steps) != (samples, rounds, steps):
+            raise ConfigError(
+                "all configs of a batch must share samples/rounds/steps: "
+                f"({samples}, {rounds}, {steps}) vs ({c.samples}, {c.rounds}, {c.steps}) "
+                f"(seed {c.seed})"
+            )
+    kept = tuple(int(s) for s in keep_samples)
+    for s in kept:
+        if not 1 <= s <= samples:
+            raise ConfigError(f"keep_samples entry {s} is outside 1..{samples}")
+    if len(set(kept)) != len(kept):
+        raise ConfigError(f"keep_samples has duplicates: {kept}")
+    if int(chunk_size) != chunk_size or chunk_size < 1:
+        raise ConfigError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    carts = None
+    if eval_carts is not None:
+        carts = np.asarray(eval_carts, dtype=np.float64)
+        if carts.ndim != 2 or carts.shape[1] != 2:
+            raise ConfigError(f"eval_carts must have shape (n, 2) of (alpha, beta), got "
+                              f"{carts.shape}")
+    if threads is not None and (int(threads) != threads or threads < 1):
+        raise ConfigError(f"threads must be a positive integer, got {threads!r}")
+    ensure_compiled(programs=any(p.code == K.REWARD_PROGRAM for p in plans.values()),
+                    potentials=any(c.potential for c in configs),
+                    variants=any(has_variants(c) for c in configs))
+
+    n = len(configs)
+    na_max = max(len(c.voltages) for c in configs)
+    keep_slot = np.full(samples, -1, np.int64)
+    for j, s in enumerate(kept):
+        keep_slot[s - 1] = j
+    n_eval = 0 if carts is None else carts.shape[0]
+    out = Outputs.empty(n, samples, rounds, steps, len(kept), n_eval)
+    q_tables: list | None = [None] * n if return_q else None
+    failed: tuple[int, Exception] | None = None
+
+    tick, close = _progress_callback(progress, n)
+    done = 0
+    n_threads = numba.config.NUMBA_NUM_THREADS if threads is None else \
+        min(int(threads), numba.config.NUMBA_NUM_THREADS)
+    pool = ThreadPoolExecutor(n_threads) if n_threads > 1 and n > 1 else None
+    try:
+        for plan, idx in _groups(configs, plans, int(chunk_size)):
+            if failed is not None:  # only runs before the failed one can still fail first
+                idx = idx[idx < failed[0]]
+                if idx.size == 0:
+                    continue
+            chunk = [configs[i] for i in idx]
+            if plan is not None and plan.code == REFERENCE:
+                part, tables, bad = reference_outputs(chunk, kept, carts, return_q)
+                if bad is not None:
+                    failed = (int(idx[bad[0]]), bad[1])
+            else:
+                part, tables = _kernel_chunk(chunk, plans, plan, na_max, samples, rounds,
+                                             steps, keep_slot, carts, return_q, n_threads,
+                                             pool)
+                bad = np.flatnonzero(part.errs[:, 0])
+                if bad.size:
+                    j = int(bad[0])
+                    if failed is None or idx[j] < failed[0]:
+                        failed = (int(idx[j]), kernel_error(chunk[j], part.errs[j],
+                                                            part.errv[j], carts))
+            out.put(idx, part)
+            if return_q:
+                for j, i in enumerate(idx):
+                    q_tables[i] = tables[j]
+            done += idx.size
+            tick(done)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+        close()
+    if failed is not None:
+        raise failed[1]
+
+    curves = np.empty((n, samples))
+    for i in range(n):  # the reference's own expression, row by row
+        curves[i] = out.totals[i].reshape(samples, rounds).mean(axis=1)
+    has_eval = carts is not None
+    return BatchResult(
+        configs=configs,
+        learning_curves=curves,
+        round_totals=out.totals,
+        round_lengths=out.lengths,
+        kept_samples=kept,
+        kept_positions=out.kpos,
+        kept_velocities=out.kvel,
+        kept_voltages=out.kvlt,
+        greedy_positions=out.gpos,
+        greedy_velocities=out.gvel,
+        greedy_voltages=out.gvlt,
+        greedy_rewards=out.grew,
+        greedy_terminated=out.gterm,
+        eval_positions=out.epos if has_eval else None,
+        eval_voltages=out.evlt if has_eval else None,
+        eval_terminated=out.eterm if has_eval else None,
+        total_steps=out.tsteps,
+        n_states=out.nstates,
+        q_tables=q_tables,
+        elapsed_s=time.perf_counter() - t_start,
+        eval_velocities=out.evel if has_eval else None,
+        eval_rewards=out.erew if has_eval else None,
+    )
+
+
+def _kernel_chunk(chunk: list[TrainConfig], plans: dict[str, RewardPlan],
+                  plan: RewardPlan | None, na_max: int, samples: int, rounds: int, steps: int,
+                  keep_slot: np.ndarray, carts: np.ndarray | None, return_q: bool,
+                  n_threads: int, pool) -> tuple[Outputs, list]:
+    """Train one chunk with :func:`~cartpos.learn.engine.kernels.batch_kernel`."""
+    m = len(chunk)
+    ip, fp, volts, progs, images = pack(chunk, plans, na_max)
+    acts = draw(chunk, ip, pool)
+    ev = eval_params(chunk, carts)
+    n_kept = int(np.count_nonzero(keep_slot >= 0))
+    part = Outputs.empty(m, samples, rounds, steps, n_kept, ev.shape[1])
+    cap = Q_ARENA_ROWS if return_q else 0
+    q_out = np.zeros((m, cap, na_max))
+    k_out = np.zeros((m, cap, 2), np.int64)
+    ufn = K.no_function if plan is None else plan.ufn
+    pprogs, pimages = pack_potentials(chunk)
+    args = (ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps, keep_slot,
+            *part.kernel_args(ev), q_out, k_out, pprogs, pimages, *variant_args(chunk))
+    workers = min(n_threads, m)
+    if pool is None or workers == 1:
+        K.batch_kernel(0, 1, *args)
+    else:  # the kernel runs without the GIL: one thread a worker
+        list(pool.map(lambda w: K.batch_kernel(w, workers, *args), range(workers)))
+    tables: list = [None] * m
+    if return_q:
+        for j in range(m):
+            ns, na = int(part.nstates[j]), len(chunk[j].voltages)
+            if part.errs[j, 0] != 0:
+                continue
+            if ns <= cap:
+                tables[j] = (q_out[j, :ns, :na].copy(), k_out[j, :ns].copy())
+            else:  # too big for the copy buffer: train it again, alone, exactly
+                tables[j] = _single(chunk[j])[1:]
+    return part, tables
+
+
+def _single(config: TrainConfig):
+    """Train one run on the calling thread, keeping every round; return arrays and Q.
+
+    The reward must run in the compiled engine (its plan's code is not REFERENCE).
+    """
+    plan = check_engine_config(config)
+    ensure_compiled(programs=plan.code == K.REWARD_PROGRAM, potentials=bool(config.potential),
+                    variants=has_variants(config))
+    S, R, T = config.samples, config.rounds, config.steps
+    ip, fp, volts, progs, images = pack([config], {config.reward: plan}, len(config.voltages))
+    acts = draw([config], ip)
+    ev = eval_params([config], None)
+    part = Outputs.empty(1, S, R, T, S, 0)
+    keep_slot = np.arange(S, dtype=np.int64)
+    ufn = K.no_function if plan.ufn is None else plan.ufn
+    na = len(config.voltages)
+    flat_q, flat_keys, ns = K.batch_kernel(
+        0, 1, ip, fp, volts, acts, progs, images, ufn, S, R, T, keep_slot,
+        *part.kernel_args(ev), np.zeros((1, 0, na)), np.zeros((1, 0, 2), np.int64),
+        *pack_potentials([config]), *variant_args([config]))
+    if part.errs[0, 0] != 0:
+        raise kernel_error(config, part.errs[0], part.errv[0], None)
+    return part, flat_q[:ns * na].reshape(ns, na).copy(), flat_keys[:2 * ns].reshape(ns, 2).copy()
+
+
+def train_fast(config: TrainConfig) -> TrainResult:
+    """Train one run with the compiled engine: bit-identical to ``train_reference(config)``.
+
+    A user reward numba cannot compile is trained by the reference (one line on stderr says
+    so).
+
+    Raises
+    ------
+    RewardError, UnknownNameError, NonFiniteError
+        As :func:`train_batch`.
+    """
+    plan = engine_plan(config)
+    if plan.code == REFERENCE:
+        fallback_note(config.reward, plan.reason)
+        return train_reference(config)
+    part, q, keys = _single(config)
+    S, R, T = config.samples, config.rounds, config.steps
+    totals = part.totals[0]
+    n = int(np.count_nonzero(~np.isnan(part.gvlt[0])))
+    greedy = Rollout(
+        positions=part.gpos[0, :n + 1].copy(),
+        velocities=part.gvel[0, :n + 1].copy(),
+        voltages=part.gvlt[0, :n].copy(),
+        rewards=part.grew[0, :n].copy(),
+        terminated=bool(part.gterm[0]),
+        dt=config.cart.dt,
+    )
+    return TrainResult(
+        config=config,
+        learning_curve=totals.reshape(S, R).mean(axis=1),
+        round_totals=totals,
+        round_lengths=part.lengths[0],
+        positions=part.kpos[0].reshape(S * R, T + 1),
+        velocities=part.kvel[0].reshape(S * R, T + 1),
+        voltages=part.kvlt[0].reshape(S * R, T),
+        q=q,
+        keys=keys,
+        greedy=greedy,
+        total_steps=int(part.tsteps[0]),
+    )

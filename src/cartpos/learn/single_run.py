@@ -1,0 +1,173 @@
+"""The paper's protocol as runs: train, summarise as a plain record, save to disk.
+
+Data flows one way: :class:`~cartpos.learn.train_config.TrainConfig` -> training (reference loop or
+compiled engine) -> :class:`~cartpos.learn.qlearning.TrainResult` -> :func:`run_record`
+(a JSON-ready dict of config, metrics and learning curve) -> files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from cartpos.analysis.metrics import converged_after, rollout_metrics
+from cartpos.errors import ConfigError, check_choice
+from cartpos.infra.io import output_dir, write_csv, write_csv_chunks, write_json, write_npz
+from cartpos.learn.qlearning import TrainResult, train_reference
+from cartpos.learn.train_config import TrainConfig
+
+ENGINES: tuple[str, ...] = ("auto", "compiled", "reference")
+"""The one engine vocabulary of every command and function: ``compiled`` (the numba engine),
+``reference`` (the plain-Python loop, bit-identical), ``auto`` (compiled unless the reward is a
+``module:function`` numba cannot compile)."""
+
+ENGINE_ALIASES: dict[str, str] = {"fast": "compiled"}
+"""Older words still accepted (``--engine fast``)."""
+
+
+def engine_word(engine: str, allowed: tuple[str, ...] = ENGINES) -> str:
+    """The canonical name of ``engine`` (an alias mapped), or :class:`UnknownNameError`."""
+    return check_choice("engine", ENGINE_ALIASES.get(engine, engine), allowed)
+
+
+def resolve_engine(engine: str, config: TrainConfig) -> str:
+    """``"compiled"`` or ``"reference"``: the engine that trains ``config``.
+
+    ``auto`` is ``compiled``, except for a ``module:function`` reward numba cannot compile,
+    which trains in the reference loop with one line on stderr saying why; asking for
+    ``compiled`` with such a reward is refused (:class:`~cartpos.errors.ConfigError`).
+    """
+    engine = engine_word(engine)
+    if engine == "reference":
+        return engine
+    from cartpos.rewards import reward_kind
+
+    if reward_kind(config.reward) == "function":
+        from cartpos.learn.engine.user_cfunc import compiled_reward, fallback_note
+
+        ufn, reason = compiled_reward(config.reward)
+        if ufn is None:
+            if engine == "compiled":
+                raise ConfigError(f"--engine compiled: reward {config.reward!r} cannot run in "
+                                  f"the compiled engine (numba: {reason}); use --engine "
+                                  "reference")
+            fallback_note(config.reward, reason)
+            return "reference"
+    return "compiled"
+
+
+def train(
+    config: TrainConfig,
+    engine: str = "reference",
+    progress: Callable[[int], None] | None = None,
+) -> TrainResult:
+    """Train one agent on ``config`` with the chosen engine.
+
+    Parameters
+    ----------
+    config : TrainConfig
+        The run.
+    engine : {"reference", "compiled", "auto"}
+        Plain-Python reference loop, or the compiled engine (bit-identical results); ``auto``
+        is :func:`resolve_engine`'s choice. ``"fast"`` is an old name of ``"compiled"``.
+    progress : callable, optional
+        Called with the number of samples done (reference engine only).
+    """
+    engine = engine_word(engine)
+    if engine != "reference":
+        engine = resolve_engine(engine, config)
+    if engine == "compiled":
+        from cartpos.learn.engine import train_fast
+
+        return train_fast(config)
+    return train_reference(config, progress=progress)
+
+
+def run_record(result: TrainResult, band: float = 1.0) -> dict:
+    """Summarise a run as a plain record: config, learning curve, greedy rollout and metrics."""
+    cfg = result.config
+    greedy = result.greedy
+    metrics = rollout_metrics(greedy, cfg.target, band=band)
+    return {
+        "config": cfg.to_dict(),
+        "config_id": cfg.record_id(),
+        "learning_curve": result.learning_curve.tolist(),
+        "converged_after": converged_after(result.learning_curve),
+        "total_steps": int(result.total_steps),
+        "n_states": int(result.q.shape[0]),
+        "greedy": {
+            "positions": greedy.positions.tolist(),
+            "velocities": greedy.velocities.tolist(),
+            "voltages": greedy.voltages.tolist(),
+            "rewards": greedy.rewards.tolist(),
+            "metrics": metrics,
+        },
+    }
+
+
+TRAJECTORY_CHUNK_ROUNDS = 2000
+"""Rounds per chunk when ``trajectories.csv`` is written (bounds the memory of the frames)."""
+
+
+def trajectories_frame(result: TrainResult, rounds: slice = slice(None)) -> pd.DataFrame:
+    """Every round's trajectory in long form: one row per (round, step) that happened.
+
+    Parameters
+    ----------
+    result : TrainResult
+        The run.
+    rounds : slice
+        The rounds (0-based, over all samples) to include; all by default.
+    """
+    cfg = result.config
+    lo, hi, _ = rounds.indices(result.positions.shape[0])
+    width = result.positions.shape[1]
+    rnd, step = np.meshgrid(np.arange(lo, hi), np.arange(width), indexing="ij")
+    valid = step <= result.round_lengths[lo:hi, None]
+    volts = np.concatenate([result.voltages[lo:hi], np.full((hi - lo, 1), np.nan)], axis=1)
+    return pd.DataFrame({
+        "sample": (rnd[valid] // cfg.rounds + 1).astype(np.int32),
+        "round": (rnd[valid] % cfg.rounds + 1).astype(np.int32),
+        "step": step[valid].astype(np.int32),
+        "position": result.positions[lo:hi][valid],
+        "velocity": result.velocities[lo:hi][valid],
+        "voltage": volts[valid],
+    })
+
+
+def trajectory_chunks(result: TrainResult, chunk: int = TRAJECTORY_CHUNK_ROUNDS):
+    """:func:`trajectories_frame` in pieces of ``chunk`` rounds (their CSVs concatenate)."""
+    n = result.positions.shape[0]
+    for lo in range(0, max(n, 1), chunk):
+        yield trajectories_frame(result, slice(lo, min(n, lo + chunk)))
+
+
+SINGLE_RUN_FILES: tuple[str, ...] = ("run.json", "qtable.npz", "trajectories.csv", "rounds.csv")
+"""What :func:`save_run` writes."""
+
+
+def save_run(result: TrainResult, out: Path, record: dict | None = None) -> list[Path]:
+    """Write ``run.json``, ``qtable.npz``, ``trajectories.csv`` and ``rounds.csv`` into ``out``.
+
+    The four replace the folder's previous outputs as one set, or not at all (see
+    :func:`cartpos.infra.io.output_dir`); ``trajectories.csv`` is streamed in chunks of rounds, so
+    writing it needs little memory beyond the run itself.
+    """
+    record = run_record(result) if record is None else record
+    cfg = result.config
+    rounds = pd.DataFrame({
+        "sample": np.repeat(np.arange(1, cfg.samples + 1), cfg.rounds).astype(np.int32),
+        "round": np.tile(np.arange(1, cfg.rounds + 1), cfg.samples).astype(np.int32),
+        "total_reward": result.round_totals,
+        "length": result.round_lengths,
+    })
+    with output_dir(out) as stage:
+        write_json(stage / "run.json", record)
+        write_npz(stage / "qtable.npz", q=result.q, keys=result.keys,
+                  voltages=np.asarray(cfg.voltages))
+        write_csv_chunks(stage / "trajectories.csv", trajectory_chunks(result))
+        write_csv(stage / "rounds.csv", rounds)
+    return [Path(out) / n for n in SINGLE_RUN_FILES]
