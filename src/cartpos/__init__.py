@@ -14,11 +14,10 @@ import importlib
 from cartpos.core.dynamics import INTEGRATORS, CartParams, step
 from cartpos.envs.env import ENV_ID, CartPositionEnv, register
 from cartpos.errors import CartposError, ConfigError, ParameterError, UnstableStepError
+from cartpos.infra.version import __version__
 from cartpos.learn.train_config import TrainConfig, voltage_grid
 from cartpos.learn.trajectory import rollout
 from cartpos.rewards import REWARDS, get_reward
-
-__version__ = "0.1.0"
 
 register()
 

@@ -21,6 +21,7 @@ import pandas as pd
 
 from cartpos.infra.io import check_writable_dir, output_dir, write_csv, write_json, write_text
 from cartpos.infra.resources import usable_cores
+from cartpos.infra.version import __version__
 from cartpos.learn.train_config import PAPER_RUNS
 from cartpos.report import claims as claims_mod
 from cartpos.report.extra_sections import BEYOND_DIR, EXTRA_SECTIONS
@@ -66,8 +67,6 @@ def config_record(study: PaperStudy) -> dict:
         d.pop("integrator")
         d.pop("seed")
         runs[run] = {**d, "keep_samples": list(s.keep(run))}
-    from cartpos import __version__
-
     return {
         "command": "cartpos reproduce",
         "settings": s.to_dict(),

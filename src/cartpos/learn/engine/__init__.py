@@ -13,7 +13,8 @@ user functions (numba ``cfunc`` objects, :mod:`cartpos.learn.engine.user_cfunc`)
 kernels.
 """
 
-from cartpos.learn.engine.batch import BatchResult, train_batch, train_fast
+from cartpos.learn.engine.batch import train_batch, train_fast
+from cartpos.learn.engine.batch_result import BatchResult
 from cartpos.learn.engine.compile import ensure_compiled
 from cartpos.learn.engine.user_cfunc import compiled_reward
 

@@ -6,7 +6,7 @@ greedy policy rolled on every eval cart by :func:`cartpos.learn.trajectory.rollo
 adapter from the reference loop to the engine's arrays: :func:`cartpos.learn.engine.train_batch`
 uses it for a user reward numba cannot compile, and :func:`reference_batch` (the reference
 engine of the study runner) for every run, spread over processes. Both engines give the same
-bits, so a :class:`~cartpos.learn.engine.batch.BatchResult` does not depend on which one ran.
+bits, so a :class:`~cartpos.learn.engine.batch_result.BatchResult` does not depend on which one ran.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from cartpos.errors import NonFiniteError, RewardError
+from cartpos.learn.engine.batch_result import BatchResult
 from cartpos.learn.engine.pack import Outputs
 from cartpos.learn.finite_checks import greedy_label
 from cartpos.learn.qlearning import rollout_reward, train_reference
@@ -112,8 +113,6 @@ def reference_batch(configs: Sequence[TrainConfig], keep_samples: Sequence[int] 
     RewardError, NonFiniteError
         The first run, in config order, that fails a check.
     """
-    from cartpos.learn.engine.batch import BatchResult
-
     t0 = time.perf_counter()
     configs = list(configs)
     kept = tuple(int(s) for s in keep_samples)
@@ -137,19 +136,5 @@ def reference_batch(configs: Sequence[TrainConfig], keep_samples: Sequence[int] 
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
-    curves = np.stack([out.totals[i].reshape(c0.samples, c0.rounds).mean(axis=1)
-                       for i in range(len(configs))])
-    has_eval = carts is not None
-    return BatchResult(
-        configs=configs, learning_curves=curves, round_totals=out.totals,
-        round_lengths=out.lengths, kept_samples=kept, kept_positions=out.kpos,
-        kept_velocities=out.kvel, kept_voltages=out.kvlt, greedy_positions=out.gpos,
-        greedy_velocities=out.gvel, greedy_voltages=out.gvlt, greedy_rewards=out.grew,
-        greedy_terminated=out.gterm,
-        eval_positions=out.epos if has_eval else None,
-        eval_voltages=out.evlt if has_eval else None,
-        eval_terminated=out.eterm if has_eval else None,
-        total_steps=out.tsteps, n_states=out.nstates, q_tables=None,
-        elapsed_s=time.perf_counter() - t0,
-        eval_velocities=out.evel if has_eval else None,
-        eval_rewards=out.erew if has_eval else None)
+    return BatchResult.from_outputs(configs, out, kept, carts is not None, None,
+                                    time.perf_counter() - t0)
