@@ -6,6 +6,10 @@ exhaustive optimum searches, deep agents)::
 
     pytest -m "not slow" -q
 
+Tests marked ``deep`` need the ``[deep]`` extra (torch, stable-baselines3): without it they
+are skipped, with a reason naming the missing package (:func:`pytest_collection_modifyitems`),
+so the quick loop is green with or without the extra.
+
 Constants are imported by name where a test needs them at import time (in a
 ``parametrize`` list): ``from conftest import TINY_ARGS``. Everything else is a fixture.
 Other branches may add fixtures here by appending them at the end.
@@ -13,15 +17,45 @@ Other branches may add fixtures here by appending them at the end.
 
 from __future__ import annotations
 
+import importlib.util
 from typing import NamedTuple
 
 import pytest
 
 from cartpos.cli.main import main
-from cartpos.learn.train_config import TrainConfig
+
+DEEP_PACKAGES: tuple[str, ...] = ("torch", "stable_baselines3")
+"""What a test marked ``deep`` needs: the packages of the ``[deep]`` extra."""
+
+
+def missing_deep_packages() -> list[str]:
+    """The packages of :data:`DEEP_PACKAGES` that cannot be imported here (none is imported)."""
+    missing = []
+    for name in DEEP_PACKAGES:
+        try:
+            found = importlib.util.find_spec(name) is not None
+        except (ImportError, ValueError):  # a finder refused it, or a broken earlier import
+            found = False
+        if not found:
+            missing.append(name)
+    return missing
+
+
+def pytest_collection_modifyitems(config, items):
+    """Skip the tests marked ``deep`` when the ``[deep]`` extra is missing, naming what is."""
+    missing = missing_deep_packages()
+    if not missing:
+        return
+    skip = pytest.mark.skip(reason=f"needs the [deep] extra: {', '.join(missing)} not installed")
+    for item in items:
+        if item.get_closest_marker("deep") is not None:
+            item.add_marker(skip)
 
 TINY_BUDGET: dict[str, int] = {"samples": 3, "rounds": 4, "steps": 10, "n_train": 100}
 """The tiny training budget every quick test uses: 3 samples x 4 rounds x at most 10 steps."""
+
+SMALL_BUDGET: dict[str, int] = {"samples": 6, "rounds": 5, "steps": 20, "n_train": 400}
+"""The small budget of the engine parity tests: long enough that runs leave the start."""
 
 TINY_ARGS: list[str] = ["--samples", "3", "--rounds", "4", "--steps", "10", "--n-train", "100",
                         "--no-progress"]
@@ -55,22 +89,9 @@ def run_main(capsys, *argv: str) -> CliResult:
     return CliResult(code, out, err)
 
 
-@pytest.fixture
-def cli(capsys):
-    """``cli("train", "--seed", "1", ...)`` runs a command and returns a :class:`CliResult`."""
-    return lambda *argv: run_main(capsys, *argv)
-
-
-@pytest.fixture
-def tiny_config() -> TrainConfig:
-    """The default run (R3, euler, seed 0) on :data:`TINY_BUDGET`."""
-    return TrainConfig(**TINY_BUDGET)
-
-
-@pytest.fixture
-def tiny_args() -> list[str]:
-    """A fresh copy of :data:`TINY_ARGS`."""
-    return list(TINY_ARGS)
+def run_train(capsys, *argv: str, budget: tuple[str, ...] | list[str] = ()) -> CliResult:
+    """Run ``cartpos train *budget *ARGV`` in this process (see :func:`run_main`)."""
+    return run_main(capsys, "train", *budget, *argv)
 
 
 # ---------------------------------------------------------------------- study files and stores

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from cartpos.cli.main import main
 
-TINY = """\
+TINY_TOML = """\
 name = "tiny"
 seeds = "0:3"
 [base]

@@ -8,16 +8,10 @@ import pytest
 from cartpos.cli.main import main
 from conftest import TINY_ARGS, run_main
 
-TINY = TINY_ARGS
-
-
-def run_cli(args, capsys):
-    return run_main(capsys, *args)
-
 
 def test_train_json_keys(capsys):
-    code, out, _ = run_cli(["train", "--json", "--seed", "1", "--engine", "reference", *TINY],
-                           capsys)
+    code, out, _ = run_main(capsys, "train", "--json", "--seed", "1", "--engine", "reference",
+                            *TINY_ARGS)
     assert code == 0
     d = json.loads(out)
     assert {"config", "learning_curve", "greedy"} <= set(d)
@@ -33,8 +27,8 @@ def test_train_out_files_and_byte_determinism(tmp_path, capsys):
     outs = []
     for name in ("a", "b"):
         d = tmp_path / name
-        code, _, _ = run_cli(["train", "--out", str(d), "--reward", "quadratic", "--seed", "4",
-                              "--engine", "reference", "--no-progress", *TINY], capsys)
+        code, _, _ = run_main(capsys, "train", "--out", str(d), "--reward", "quadratic", "--seed",
+                              "4", "--engine", "reference", "--no-progress", *TINY_ARGS)
         assert code == 0
         outs.append(d)
     names = sorted(p.name for p in outs[0].iterdir() if not p.name.startswith("."))
@@ -46,8 +40,8 @@ def test_train_out_files_and_byte_determinism(tmp_path, capsys):
 
 
 def test_control_json_paper_numbers(capsys):
-    code, out, _ = run_cli(["control", "--controller", "p", "--kp", "0.2", "--integrator",
-                            "euler", "--json"], capsys)
+    code, out, _ = run_main(capsys, "control", "--controller", "p", "--kp", "0.2", "--integrator",
+                            "euler", "--json")
     d = json.loads(out)
     assert code == 0 and d["metrics"]["settle_step_paper"] == 35
     assert len(d["positions"]) == 51 and len(d["voltages"]) == 50
@@ -70,7 +64,7 @@ def test_control_json_paper_numbers(capsys):
     (["control", "--kp", "-1"], "kp must be"),
 ])
 def test_bad_input_one_line_exit_2(args, match, capsys):
-    code, _out, err = run_cli(args, capsys)
+    code, _out, err = run_main(capsys, *args)
     assert code == 2
     assert err.count("\n") == 1 and "Traceback" not in err
     import re
@@ -88,7 +82,7 @@ def test_argparse_errors_are_one_line(capsys):
 def test_unwritable_out_leaves_no_files(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    code, _, err = run_cli(["train", "--out", str(blocker), *TINY], capsys)
+    code, _, err = run_main(capsys, "train", "--out", str(blocker), *TINY_ARGS)
     assert code == 2 and "not a folder" in err
     assert blocker.read_text() == "x"
 

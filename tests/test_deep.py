@@ -70,7 +70,6 @@ def test_random_baseline_is_poor_and_deterministic():
 @pytest.mark.slow
 @pytest.mark.deep
 def test_dqn_learns_the_easy_task():
-    pytest.importorskip("stable_baselines3")
     # paper-code, alpha = -1: +5 V reaches x = r in one step, then 0 V holds it (reward 250)
     c = DeepConfig(total_timesteps=3000, seed=0, integrator="paper-code")
     state = np.random.get_state()[1].copy()  # noqa: NPY002
@@ -93,7 +92,6 @@ def test_dqn_learns_the_easy_task():
 @pytest.mark.slow
 @pytest.mark.deep
 def test_sac_acts_on_a_continuous_voltage():
-    pytest.importorskip("stable_baselines3")
     from cartpos.deep import train_sac
     from cartpos.report.robustness import robustness_map
 
@@ -108,7 +106,6 @@ def test_sac_acts_on_a_continuous_voltage():
 
 @pytest.mark.deep
 def test_cli_deep_agent_json(capsys):
-    pytest.importorskip("stable_baselines3")
     from cartpos.cli.main import main
 
     code = main(["train", "--agent", "dqn", "--timesteps", "200", "--steps", "10",
@@ -140,8 +137,8 @@ def test_study_summary_from_rows():
             "0.5 [0.5, 0.5] | 2 |") in study_markdown([t])
 
 
+@pytest.mark.deep
 def test_vec_env_adapter_matches_single_envs():
-    pytest.importorskip("stable_baselines3")
     from cartpos.deep import make_vec_env
 
     c = DeepConfig(n_envs=3, integrator="euler", observation="position-velocity", horizon=12)
@@ -174,7 +171,6 @@ def test_vec_env_adapter_matches_single_envs():
 @pytest.mark.slow
 @pytest.mark.deep
 def test_training_on_the_vector_env_equals_sb3_on_the_single_env():
-    pytest.importorskip("stable_baselines3")
     import stable_baselines3 as sb3
     import torch
 
@@ -199,7 +195,6 @@ def test_training_on_the_vector_env_equals_sb3_on_the_single_env():
 @pytest.mark.slow
 @pytest.mark.deep
 def test_ppo_learns_the_easy_task_on_several_envs():
-    pytest.importorskip("stable_baselines3")
     from cartpos.deep import train_ppo
 
     c = DeepConfig.for_algo("ppo", total_timesteps=4096, n_envs=8, n_steps=64,
@@ -217,7 +212,6 @@ def test_ppo_learns_the_easy_task_on_several_envs():
 @pytest.mark.slow
 @pytest.mark.deep
 def test_beyond_deep_section_is_over_seeds_with_intervals(tmp_path):
-    pytest.importorskip("stable_baselines3")
     from cartpos.core.dynamics import CartParams
     from cartpos.report import beyond
     from cartpos.report.robustness import default_axes
@@ -251,7 +245,6 @@ def test_beyond_deep_section_is_over_seeds_with_intervals(tmp_path):
 @pytest.mark.deep
 def test_deep_seed_study_runs_through_the_store_with_the_old_numbers(tmp_path):
     """Deep runs go through the study runner; a rerun reads them back without training."""
-    pytest.importorskip("stable_baselines3")
     from cartpos.learn.train_config import PAPER_RUNS, TrainConfig
     from cartpos.report.beyond import _deep_runs
     from cartpos.report.robustness import default_axes

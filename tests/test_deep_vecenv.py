@@ -15,9 +15,15 @@ from cartpos.envs.vector_env import INFO_KEYS, CartPositionVectorEnv
 from cartpos.envs.wrappers import ScaleObservation
 from cartpos.errors import ConfigError
 
-pytest.importorskip("stable_baselines3")
+pytestmark = pytest.mark.deep  # every test here runs the stable-baselines3 adapter
 
-from cartpos.deep.vecenv import CartposVecEnv
+
+@pytest.fixture
+def CartposVecEnv():
+    """The adapter class, imported only when the test runs (it imports stable-baselines3)."""
+    from cartpos.deep.vecenv import CartposVecEnv
+
+    return CartposVecEnv
 
 
 def _run_against_singles(venv, singles, steps=70, seed=0):
@@ -47,7 +53,7 @@ def _run_against_singles(venv, singles, steps=70, seed=0):
     assert ends > 0
 
 
-def test_adapter_from_env_arguments_has_complete_infos():
+def test_adapter_from_env_arguments_has_complete_infos(CartposVecEnv):
     kw = dict(reward="tent", x0_range=(-5.0, 15.0), dtype="float32")
     venv = CartposVecEnv(num_envs=3, observation="position-velocity", **kw)
     assert venv.observation_space.dtype == np.float32
@@ -55,7 +61,7 @@ def test_adapter_from_env_arguments_has_complete_infos():
     _run_against_singles(venv, singles)
 
 
-def test_adapter_from_a_vector_env_scaled():
+def test_adapter_from_a_vector_env_scaled(CartposVecEnv):
     base = CartPositionVectorEnv(num_envs=2, integrator="exact", max_episode_steps=20,
                                  autoreset_mode=AutoresetMode.SAME_STEP,
                                  observation="position-velocity", v0_range=(-3.0, 3.0))
@@ -69,7 +75,7 @@ def test_adapter_from_a_vector_env_scaled():
     _run_against_singles(venv, singles, seed=4)
 
 
-def test_adapter_refuses_what_it_cannot_use():
+def test_adapter_refuses_what_it_cannot_use(CartposVecEnv):
     base = CartPositionVectorEnv(num_envs=2)
     with pytest.raises(ConfigError, match="needs a vector env in SAME_STEP autoreset mode"):
         CartposVecEnv(base)
@@ -83,7 +89,7 @@ def test_adapter_refuses_what_it_cannot_use():
 
 
 @pytest.mark.deep
-def test_sb3_trains_on_the_adapter_from_arguments():
+def test_sb3_trains_on_the_adapter_from_arguments(CartposVecEnv):
     import stable_baselines3 as sb3
 
     venv = CartposVecEnv(num_envs=4, observation="position-velocity", dtype="float32",

@@ -18,7 +18,6 @@ from cartpos.learn.trajectory import rollout
 from cartpos.study.spec import describe_integrators, study_from_dict
 from conftest import TINY_ARGS, run_main
 
-TINY = TINY_ARGS
 HEAD = "with euler (default), dt 0.2 s"
 """What the human output of train, control, optimal and the deep agents says by default."""
 
@@ -71,22 +70,22 @@ def test_words():
 
 def test_train_names_the_default_in_every_output(capsys, tmp_path):
     # the result is on stdout, whatever stderr says first (a cold cache compiles the engine)
-    out, _ = run(capsys, "train", *TINY, "--seed", "1", "--out", str(tmp_path / "one"))
+    out, _ = run(capsys, "train", *TINY_ARGS, "--seed", "1", "--out", str(tmp_path / "one"))
     assert out.startswith(f"trained R3 (sparse) {HEAD}, seed 1, engine compiled: ")
     saved = json.loads((tmp_path / "one" / "run.json").read_text())
-    out, _ = run(capsys, "train", *TINY, "--seed", "1", "--json")
+    out, _ = run(capsys, "train", *TINY_ARGS, "--seed", "1", "--json")
     printed = json.loads(out)
     assert printed["integrator"] == printed["config"]["integrator"] == "euler"
     assert printed == saved  # run.json and --json are the same record
-    out, _ = run(capsys, "train", *TINY, "--seeds", "0:2", "--out", str(tmp_path / "many"))
+    out, _ = run(capsys, "train", *TINY_ARGS, "--seeds", "0:2", "--out", str(tmp_path / "many"))
     assert out.startswith(f"trained R3 (sparse) {HEAD}, seeds 0:2 (2 runs, engine compiled): ")
-    summary = json.loads(run(capsys, "train", *TINY, "--seeds", "0:2", "--json")[0])
+    summary = json.loads(run(capsys, "train", *TINY_ARGS, "--seeds", "0:2", "--json")[0])
     assert summary["integrator"] == summary["config"]["integrator"] == "euler"
     assert json.loads((tmp_path / "many" / "runs.json").read_text())["integrator"] == "euler"
-    lines = run(capsys, "train", *TINY, "--seeds", "0:2", "--jsonl")[0].splitlines()
+    lines = run(capsys, "train", *TINY_ARGS, "--seeds", "0:2", "--jsonl")[0].splitlines()
     assert [json.loads(line)["integrator"] for line in lines] == ["euler", "euler"]
     # a named integrator is named, without "(default)"
-    out, _ = run(capsys, "train", *TINY, "--seed", "1", "--integrator", "paper-code", "--out",
+    out, _ = run(capsys, "train", *TINY_ARGS, "--seed", "1", "--integrator", "paper-code", "--out",
                  str(tmp_path / "pc"))
     assert out.startswith("trained R3 (sparse) with paper-code, dt 0.2 s, seed 1, ")
 
@@ -95,7 +94,7 @@ def test_train_output_is_the_same_with_a_cold_engine_cache(capsys, tmp_path, mon
     """On a fresh machine the engine compiles first and says so on stderr: stdout is unchanged."""
     import cartpos.learn.engine as engine
 
-    warm = run(capsys, "train", *TINY, "--seed", "1", "--json")[0]
+    warm = run(capsys, "train", *TINY_ARGS, "--seed", "1", "--json")[0]
     real = engine.ensure_compiled
 
     def cold(**kwargs):
@@ -103,9 +102,9 @@ def test_train_output_is_the_same_with_a_cold_engine_cache(capsys, tmp_path, mon
         return real(**kwargs)
 
     monkeypatch.setattr(engine, "ensure_compiled", cold)
-    out, err = run(capsys, "train", *TINY, "--seed", "1", "--json")
+    out, err = run(capsys, "train", *TINY_ARGS, "--seed", "1", "--json")
     assert err.startswith("cartpos: compiling") and out == warm
-    out, err = run(capsys, "train", *TINY, "--seed", "1", "--out", str(tmp_path / "one"))
+    out, err = run(capsys, "train", *TINY_ARGS, "--seed", "1", "--out", str(tmp_path / "one"))
     assert err.startswith("cartpos: compiling")
     assert out.startswith(f"trained R3 (sparse) {HEAD}, seed 1, engine compiled: ")
 
@@ -153,7 +152,6 @@ def test_study_commands_name_the_integrators(capsys, tmp_path):
 
 @pytest.mark.deep
 def test_deep_agent_names_the_default(capsys, tmp_path):
-    pytest.importorskip("stable_baselines3")
     argv = ["train", "--agent", "dqn", "--timesteps", "100", "--steps", "5"]
     out, _ = run(capsys, *argv, "--out", str(tmp_path / "dqn"))
     assert out.startswith(f"trained dqn on R3 (sparse) {HEAD}, observation position, seed 0 ")

@@ -280,7 +280,7 @@ def test_compile_note_quotes_the_measurement(tmp_path):
     assert "load average 0.5" in note
 
 
-TINY_STUDY = """
+DOCS_STUDY_TOML = """
 name = "tiny-shaping"
 seeds = "0:3"
 strata = ["integrator"]
@@ -303,7 +303,7 @@ def test_study_page_renders_from_a_tiny_run(tmp_path, monkeypatch):
     from cartpos.cli.main import main
 
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "tiny.toml").write_text(TINY_STUDY)
+    (tmp_path / "tiny.toml").write_text(DOCS_STUDY_TOML)
     assert main(["study", "run", "tiny.toml", "--no-progress"]) == 0
     assert main(["study", "report", "tiny.toml", "--out", "rep"]) == 0
     root = tmp_path / "root"

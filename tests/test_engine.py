@@ -16,8 +16,8 @@ from cartpos.learn.qlearning import exploration_schedule, train_reference
 from cartpos.learn.train_config import TrainConfig, voltage_grid
 from cartpos.learn.trajectory import rollout
 from cartpos.rewards import REWARDS
+from conftest import SMALL_BUDGET
 
-SMALL = {"samples": 6, "rounds": 5, "steps": 20, "n_train": 400}
 KEYINGS = [
     ("exact", "position"),
     ("bins:0.5", "position"),
@@ -29,7 +29,7 @@ SEEDS = (0, 7)
 
 def small_configs() -> list[TrainConfig]:
     return [
-        TrainConfig(reward=r, integrator=i, state=k, observation=o, seed=s, **SMALL)
+        TrainConfig(reward=r, integrator=i, state=k, observation=o, seed=s, **SMALL_BUDGET)
         for r, i, (k, o), s in itertools.product(REWARDS, INTEGRATORS, KEYINGS, SEEDS)
     ]
 
@@ -82,15 +82,16 @@ def test_many_states_grow_storage():
 def mixed_configs() -> list[TrainConfig]:
     base = small_configs()[::5]
     extra = [
-        TrainConfig(voltages=voltage_grid(5, 0.5), seed=11, **SMALL),
+        TrainConfig(voltages=voltage_grid(5, 0.5), seed=11, **SMALL_BUDGET),
         TrainConfig(voltages=(-1.0, 0.0, 1.0), integrator="exact", reward="tent", seed=12,
-                    **SMALL),
-        TrainConfig(lr=0.3, gamma=0.5, schedule="exponential", eps_min=0.05, seed=13, **SMALL),
+                    **SMALL_BUDGET),
+        TrainConfig(lr=0.3, gamma=0.5, schedule="exponential", eps_min=0.05, seed=13,
+                    **SMALL_BUDGET),
         TrainConfig(schedule="linear", epsilon0=0.5, alpha=-1.5, beta=4.0, dt=0.05,
                     target=5.0, x_min=-3.0, x_max=8.0, integrator="semi-implicit", seed=14,
-                    **SMALL),
-        TrainConfig(x0=1.0, v0=0.5, state="bins:0.25", integrator="exact", seed=15, **SMALL),
-        TrainConfig(epsilon0=0.0, seed=16, **SMALL),
+                    **SMALL_BUDGET),
+        TrainConfig(x0=1.0, v0=0.5, state="bins:0.25", integrator="exact", seed=15, **SMALL_BUDGET),
+        TrainConfig(epsilon0=0.0, seed=16, **SMALL_BUDGET),
     ]
     return base + extra
 
@@ -101,7 +102,7 @@ def test_batch_matches_train_fast():
     b = train_batch(configs, keep_samples=kept, return_q=True, threads=2, chunk_size=4)
     assert isinstance(b, BatchResult) and len(b) == len(configs)
     assert b.kept_samples == kept
-    rounds, steps = SMALL["rounds"], SMALL["steps"]
+    rounds, steps = SMALL_BUDGET["rounds"], SMALL_BUDGET["steps"]
     assert b.kept_positions.shape == (len(configs), 3, rounds, steps + 1)
     assert b.kept_voltages.shape == (len(configs), 3, rounds, steps)
     assert b.round_lengths.dtype == np.int32 and b.total_steps.dtype == np.int64
@@ -128,7 +129,7 @@ def test_batch_matches_train_fast():
 def test_batch_q_overflow_path(monkeypatch):
     # a Q-table larger than the copy buffer is trained again alone: same table
     monkeypatch.setattr(engine_batch, "Q_ARENA_ROWS", 4)
-    configs = [TrainConfig(integrator="exact", seed=s, **SMALL) for s in range(3)]
+    configs = [TrainConfig(integrator="exact", seed=s, **SMALL_BUDGET) for s in range(3)]
     b = train_batch(configs, return_q=True)
     for i, c in enumerate(configs):
         f = train_fast(c)
@@ -138,7 +139,7 @@ def test_batch_q_overflow_path(monkeypatch):
 
 
 def test_batch_deterministic_and_thread_independent():
-    configs = [TrainConfig(seed=s, **SMALL) for s in range(6)] + mixed_configs()[:4]
+    configs = [TrainConfig(seed=s, **SMALL_BUDGET) for s in range(6)] + mixed_configs()[:4]
     a = train_batch(configs, keep_samples=(2,), threads=1)
     b = train_batch(configs, keep_samples=(2,), threads=2, chunk_size=3)
     for name in ("learning_curves", "round_totals", "round_lengths", "kept_positions",
@@ -150,15 +151,15 @@ def test_batch_deterministic_and_thread_independent():
 
 def test_eval_carts_match_rollout_of_greedy_policy():
     configs = [
-        TrainConfig(seed=1, **SMALL),
-        TrainConfig(seed=2, integrator="exact", reward="quadratic", **SMALL),
+        TrainConfig(seed=1, **SMALL_BUDGET),
+        TrainConfig(seed=2, integrator="exact", reward="quadratic", **SMALL_BUDGET),
         TrainConfig(seed=3, integrator="euler", state="bins:0.5,2",
-                    observation="position-velocity", reward="tent", **SMALL),
+                    observation="position-velocity", reward="tent", **SMALL_BUDGET),
     ]
     carts = np.array([[-1.0, 10.0], [-1.01, 10.0], [-0.9, 9.5]])
     b = train_batch(configs, eval_carts=carts, return_q=True)
-    assert b.eval_positions.shape == (3, 3, SMALL["steps"] + 1)
-    assert b.eval_voltages.shape == (3, 3, SMALL["steps"])
+    assert b.eval_positions.shape == (3, 3, SMALL_BUDGET["steps"] + 1)
+    assert b.eval_voltages.shape == (3, 3, SMALL_BUDGET["steps"])
     assert b.eval_terminated.shape == (3, 3)
     for i, c in enumerate(configs):
         policy = train_fast(c).policy()
@@ -198,29 +199,30 @@ def test_fast_schedule_equals_reference_schedule():
 
 def test_progress_callback_counts_runs():
     seen = []
-    train_batch([TrainConfig(seed=s, **SMALL) for s in range(5)], progress=seen.append,
+    train_batch([TrainConfig(seed=s, **SMALL_BUDGET) for s in range(5)], progress=seen.append,
                 chunk_size=2)
     assert seen == [2, 4, 5]
 
 
 def test_batch_errors():
     with pytest.raises(ConfigError, match="samples/rounds/steps"):
-        train_batch([TrainConfig(**SMALL), TrainConfig(**{**SMALL, "samples": 7})])
+        train_batch([TrainConfig(**SMALL_BUDGET), TrainConfig(**{**SMALL_BUDGET, "samples": 7})])
     with pytest.raises(ConfigError, match="at least one config"):
         train_batch([])
     with pytest.raises(ConfigError, match=r"keep_samples entry 7 is outside 1\.\.6"):
-        train_batch([TrainConfig(**SMALL)], keep_samples=(7,))
+        train_batch([TrainConfig(**SMALL_BUDGET)], keep_samples=(7,))
     with pytest.raises(ConfigError, match="duplicates"):
-        train_batch([TrainConfig(**SMALL)], keep_samples=(2, 2))
+        train_batch([TrainConfig(**SMALL_BUDGET)], keep_samples=(2, 2))
     with pytest.raises(ConfigError, match=r"shape \(n, 2\)"):
-        train_batch([TrainConfig(**SMALL)], eval_carts=np.zeros((2, 3)))
+        train_batch([TrainConfig(**SMALL_BUDGET)], eval_carts=np.zeros((2, 3)))
     with pytest.raises(UnstableStepError, match="paper-code"):  # |1 + alpha| = 1.5 > 1
-        train_batch([TrainConfig(**SMALL, integrator="paper-code")], eval_carts=[[-2.5, 10.0]])
+        train_batch([TrainConfig(**SMALL_BUDGET, integrator="paper-code")],
+                    eval_carts=[[-2.5, 10.0]])
     with pytest.raises(ConfigError, match="threads"):
-        train_batch([TrainConfig(**SMALL)], threads=0)
+        train_batch([TrainConfig(**SMALL_BUDGET)], threads=0)
     with pytest.raises(ConfigError, match="expected a TrainConfig"):
         train_batch([{"seed": 1}])
-    b = train_batch([TrainConfig(**SMALL)])
+    b = train_batch([TrainConfig(**SMALL_BUDGET)])
     with pytest.raises(ConfigError, match="without eval_carts"):
         b.eval_rollout(0, 0)
 
@@ -278,12 +280,12 @@ def test_workspace_reuse_across_runs_of_different_shapes():
     # one worker trains them all in turn: a many-state run, then fewer actions, then more
     configs = [
         TrainConfig(integrator="euler", reward="quadratic", voltages=voltage_grid(5, 0.5),
-                    seed=21, **SMALL),
-        TrainConfig(voltages=(-1.0, 0.0, 1.0), seed=22, **SMALL),
+                    seed=21, **SMALL_BUDGET),
+        TrainConfig(voltages=(-1.0, 0.0, 1.0), seed=22, **SMALL_BUDGET),
         TrainConfig(integrator="exact", state="exact", observation="position-velocity",
-                    seed=23, **SMALL),
-        TrainConfig(voltages=voltage_grid(5, 0.25), state="bins:0.5", seed=24, **SMALL),
-        TrainConfig(seed=25, **SMALL),
+                    seed=23, **SMALL_BUDGET),
+        TrainConfig(voltages=voltage_grid(5, 0.25), state="bins:0.5", seed=24, **SMALL_BUDGET),
+        TrainConfig(seed=25, **SMALL_BUDGET),
     ]
     b = train_batch(configs, threads=1, return_q=True, keep_samples=(3,))
     for i, c in enumerate(configs):

@@ -9,38 +9,32 @@ import pandas as pd
 import pytest
 
 from cartpos.cli.main import main
-from conftest import TINY_ARGS, TINY_BUDGET, run_main
-
-TINY = TINY_ARGS
-
-
-def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
-    return run_main(capsys, "train", *argv)
+from conftest import TINY_ARGS, TINY_BUDGET, run_train
 
 
 @pytest.mark.parametrize("engine", ["compiled", "reference"])
 def test_single_seed_json_keys_and_bytes(capsys, engine):
-    code, out, _ = run_cli(capsys, *TINY, "--seed", "3", "--engine", engine, "--json")
+    code, out, _ = run_train(capsys, *TINY_ARGS, "--seed", "3", "--engine", engine, "--json")
     assert code == 0
     rec = json.loads(out)
     assert {"config", "learning_curve", "greedy"} <= set(rec)
     assert {"positions", "voltages", "metrics"} <= set(rec["greedy"])
     assert rec["config"]["seed"] == 3
-    code2, out2, _ = run_cli(capsys, *TINY, "--seed", "3", "--engine", engine, "--json")
+    code2, out2, _ = run_train(capsys, *TINY_ARGS, "--seed", "3", "--engine", engine, "--json")
     assert code2 == 0 and out2 == out
 
 
 def test_engines_print_the_same_record(capsys):
-    outs = [run_cli(capsys, *TINY, "--seed", "1", "--reward", "R1", "--integrator", "exact",
+    outs = [run_train(capsys, *TINY_ARGS, "--seed", "1", "--reward", "R1", "--integrator", "exact",
                     "--engine", e, "--json")[1] for e in ("compiled", "reference")]
     assert outs[0] == outs[1]
-    default = run_cli(capsys, *TINY, "--seed", "1", "--reward", "R1", "--integrator", "exact",
-                      "--json")[1]
+    default = run_train(capsys, *TINY_ARGS, "--seed", "1", "--reward", "R1", "--integrator",
+                        "exact", "--json")[1]
     assert default == outs[0]
 
 
 def test_seeds_json_is_a_summary_and_jsonl_the_runs(capsys):
-    code, out, _ = run_cli(capsys, *TINY, "--seeds", "0:8", "--json")
+    code, out, _ = run_train(capsys, *TINY_ARGS, "--seeds", "0:8", "--json")
     assert code == 0
     rec = json.loads(out)
     for key in ("config", "seeds", "runs", "total_steps", "elapsed_s", "steps_per_s",
@@ -51,7 +45,7 @@ def test_seeds_json_is_a_summary_and_jsonl_the_runs(capsys):
     m = rec["metrics"]["final_average_reward"]
     assert m["runs"] == 8 and m["ci_low"] <= m["median"] <= m["ci_high"]
     assert out.count("\n") < 200  # a summary, not every run
-    code, lines, _ = run_cli(capsys, *TINY, "--seeds", "0:8", "--jsonl")
+    code, lines, _ = run_train(capsys, *TINY_ARGS, "--seeds", "0:8", "--jsonl")
     runs = [json.loads(line) for line in lines.splitlines()]
     assert [r["seed"] for r in runs] == list(range(8))
     assert rec["total_steps"] == sum(r["total_steps"] for r in runs)
@@ -59,20 +53,20 @@ def test_seeds_json_is_a_summary_and_jsonl_the_runs(capsys):
     assert m["median"] == float(np.median([c[-1] for c in curves]))
     # the same runs one at a time, and with the reference engine
     for seed in (0, 5):
-        one = json.loads(run_cli(capsys, *TINY, "--seed", str(seed), "--json")[1])
+        one = json.loads(run_train(capsys, *TINY_ARGS, "--seed", str(seed), "--json")[1])
         assert one["learning_curve"] == runs[seed]["learning_curve"]
         assert one["greedy"]["positions"] == runs[seed]["greedy"]["positions"]
         assert one["greedy"]["metrics"]["steady_start"] == runs[seed]["steady_start"]
-    ref = run_cli(capsys, *TINY, "--seeds", "0:8", "--engine", "reference", "--jsonl")[1]
+    ref = run_train(capsys, *TINY_ARGS, "--seeds", "0:8", "--engine", "reference", "--jsonl")[1]
     assert ref == lines
-    assert run_cli(capsys, *TINY, "--seeds", "0:8", "--jsonl")[1] == lines
+    assert run_train(capsys, *TINY_ARGS, "--seeds", "0:8", "--jsonl")[1] == lines
 
 
 def test_seeds_out_files_identical_twice(tmp_path, capsys):
     outs = []
     for name in ("a", "b"):
         d = tmp_path / name
-        code, out, _ = run_cli(capsys, *TINY, "--seeds", "2:5", "--out", str(d))
+        code, out, _ = run_train(capsys, *TINY_ARGS, "--seeds", "2:5", "--out", str(d))
         assert code == 0 and "3 runs" in out
         outs.append({p.name: p.read_bytes() for p in sorted(d.iterdir())
                      if not p.name.startswith(".") and not p.name.startswith("runs.sqlite")})
@@ -94,10 +88,10 @@ def test_seeds_are_written_chunk_by_chunk_like_one_batch(tmp_path, capsys, monke
     import cartpos.cli.train as train_cli
 
     one = tmp_path / "one"
-    assert run_cli(capsys, *TINY, "--seeds", "0:7", "--out", str(one))[0] == 0
+    assert run_train(capsys, *TINY_ARGS, "--seeds", "0:7", "--out", str(one))[0] == 0
     monkeypatch.setattr(train_cli, "SEEDS_CHUNK", 3)
     chunked = tmp_path / "chunked"
-    assert run_cli(capsys, *TINY, "--seeds", "0:7", "--out", str(chunked))[0] == 0
+    assert run_train(capsys, *TINY_ARGS, "--seeds", "0:7", "--out", str(chunked))[0] == 0
     for name in train_cli.SEEDS_FILES:
         assert (one / name).read_bytes() == (chunked / name).read_bytes(), name
 
@@ -110,27 +104,27 @@ def test_seeds_are_written_chunk_by_chunk_like_one_batch(tmp_path, capsys, monke
      "module 'cartpos.rewards' has no function 'nosuch'"),
 ])
 def test_cli_errors(capsys, argv, message):
-    code, _, err = run_cli(capsys, *TINY, *argv, "--json")
+    code, _, err = run_train(capsys, *TINY_ARGS, *argv, "--json")
     assert code == 2
     assert message in err
 
 
 def test_seed_and_seeds_are_exclusive(capsys):
     with pytest.raises(SystemExit) as exc:
-        main(["train", *TINY, "--seed", "1", "--seeds", "0:2", "--json"])
+        main(["train", *TINY_ARGS, "--seed", "1", "--seeds", "0:2", "--json"])
     assert exc.value.code == 2
     assert "not allowed with" in capsys.readouterr().err
 
 
 def test_user_reward_runs_compiled_and_equals_the_builtin(capsys):
-    code, out, err = run_cli(capsys, *TINY, "--seeds", "1:3", "--reward",
+    code, out, err = run_train(capsys, *TINY_ARGS, "--seeds", "1:3", "--reward",
                              "cartpos.rewards:quadratic", "--json")
     assert code == 0 and err == ""
     rec = json.loads(out)
     assert rec["config"]["reward"] == "cartpos.rewards:quadratic" and rec["engine"] == "compiled"
-    user = run_cli(capsys, *TINY, "--seeds", "1:3", "--reward", "cartpos.rewards:quadratic",
+    user = run_train(capsys, *TINY_ARGS, "--seeds", "1:3", "--reward", "cartpos.rewards:quadratic",
                    "--jsonl")[1]
-    r1 = run_cli(capsys, *TINY, "--seeds", "1:3", "--reward", "R1", "--jsonl")[1]
+    r1 = run_train(capsys, *TINY_ARGS, "--seeds", "1:3", "--reward", "R1", "--jsonl")[1]
     curves = [[json.loads(line)["learning_curve"] for line in text.splitlines()]
               for text in (user, r1)]
     assert len(curves[0]) == 2 and curves[0] == curves[1]
@@ -164,12 +158,12 @@ def test_seeds_through_the_runner_give_the_old_numbers(tmp_path, capsys):
 
 def test_seeds_resume_from_the_store(tmp_path, capsys):
     d = tmp_path / "a"
-    assert main(["train", *TINY, "--seeds", "0:3", "--out", str(d)]) == 0
+    assert main(["train", *TINY_ARGS, "--seeds", "0:3", "--out", str(d)]) == 0
     assert "3 trained now, 0 there before" in capsys.readouterr().out
-    assert main(["train", *TINY, "--seeds", "0:5", "--out", str(d), "--chunk-size", "2"]) == 0
+    assert main(["train", *TINY_ARGS, "--seeds", "0:5", "--out", str(d), "--chunk-size", "2"]) == 0
     assert "2 trained now, 3 there before" in capsys.readouterr().out
     whole = tmp_path / "b"
-    assert main(["train", *TINY, "--seeds", "0:5", "--out", str(whole)]) == 0
+    assert main(["train", *TINY_ARGS, "--seeds", "0:5", "--out", str(whole)]) == 0
     for name in ("runs.csv", "learning_curves.csv", "greedy.csv", "runs.json"):
         assert (d / name).read_bytes() == (whole / name).read_bytes(), name
 
@@ -177,9 +171,9 @@ def test_seeds_resume_from_the_store(tmp_path, capsys):
 def test_seeds_store_and_chunk_size_need_seeds(capsys):
     for extra, word in ((["--store", "x.sqlite"], "--store"), (["--chunk-size", "3"],
                                                                "--chunk-size")):
-        code, _, err = run_cli(capsys, *TINY, "--seed", "1", *extra, "--json")
+        code, _, err = run_train(capsys, *TINY_ARGS, "--seed", "1", *extra, "--json")
         assert code == 2 and f"{word} trains the runs of --seeds" in err
-    code, _, err = run_cli(capsys, *TINY, "--seeds", "0:2", "--chunk-size", "0", "--json")
+    code, _, err = run_train(capsys, *TINY_ARGS, "--seeds", "0:2", "--chunk-size", "0", "--json")
     assert code == 2 and "--chunk-size must be an integer >= 1, got 0" in err
 
 

@@ -282,8 +282,10 @@ def test_render_off_track_and_fps():
 @pytest.mark.parametrize("integrator", cartpos.INTEGRATORS)
 @pytest.mark.parametrize("observation", ["position", "position-velocity"])
 @pytest.mark.parametrize("action_type", ["discrete", "continuous"])
+@pytest.mark.deep
 def test_sb3_check_env_every_variant(integrator, observation, action_type):
-    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    from stable_baselines3.common import env_checker as sb3_checker
+
     env = gym.make(cartpos.ENV_ID, integrator=integrator, observation=observation,
                    action_type=action_type)
     with warnings.catch_warnings():

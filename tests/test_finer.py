@@ -25,8 +25,6 @@ from cartpos.study.spec import load_study
 from cartpos.study.store import count_runs, open_reader
 from conftest import TINY_BUDGET
 
-TINY = dict(TINY_BUDGET)
-
 
 def test_voltage_grids():
     assert [len(voltage_grid(5.0, s)) for s in STEP_SIZES] == [11, 21, 101]
@@ -106,7 +104,7 @@ def test_study_on_the_papers_cart_is_deterministic_and_as_before(tmp_path):
 
 def test_rows_come_from_the_store_with_101_actions(tmp_path):
     store = tmp_path / "s.sqlite"
-    res = finer_voltage_study((0.1,), seeds=1, runs=("R1",), base=TINY, store=store)
+    res = finer_voltage_study((0.1,), seeds=1, runs=("R1",), base=TINY_BUDGET, store=store)
     (row,) = res["rows"]
     assert row["n_actions"] == 101 and row["voltage_step"] == 0.1 and row["run"] == "R1"
     for k in CRITERIA:
@@ -116,7 +114,7 @@ def test_rows_come_from_the_store_with_101_actions(tmp_path):
     ((_, m),) = reader.read(cid, ("metrics",))
     reader.close()
     config = TrainConfig(reward="quadratic", integrator="paper-code",
-                         voltages=voltage_grid(5.0, 0.1), **TINY)
+                         voltages=voltage_grid(5.0, 0.1), **TINY_BUDGET)
     assert n == 1 and cid == config.record_id()
     assert stored_row(config, m) == row
 

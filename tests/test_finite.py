@@ -16,8 +16,7 @@ from cartpos.learn.finite_checks import greedy_label
 from cartpos.learn.qlearning import train_reference
 from cartpos.learn.train_config import TrainConfig
 from cartpos.learn.trajectory import rollout
-
-SMALL = {"samples": 6, "rounds": 5, "steps": 20, "n_train": 400}
+from conftest import SMALL_BUDGET
 
 
 def errors_of(config: TrainConfig) -> list[str]:
@@ -37,20 +36,20 @@ def errors_of(config: TrainConfig) -> list[str]:
 
 
 @pytest.mark.parametrize("config, match", [
-    (TrainConfig(beta=1e308, integrator="paper-code", **SMALL),  # v_next = beta V: inf
+    (TrainConfig(beta=1e308, integrator="paper-code", **SMALL_BUDGET),  # v_next = beta V: inf
      r"^the cart state is not finite after the step x=0 m, v=0 m/s, V=-?\d V -> x_next=-?inf m,"
      r" v_next=-?inf m/s \(training seed 0, sample 1, round 1, step 1\); the cart parameters"),
-    (TrainConfig(reward="expr:x_next if x_next < 14 else 0/0", seed=1, **SMALL),
+    (TrainConfig(reward="expr:x_next if x_next < 14 else 0/0", seed=1, **SMALL_BUDGET),
      r"^reward 'expr:x_next if x_next < 14 else 0 / 0' is nan at .* \(training seed 1, "
      r"sample \d, round \d, step \d+\); a reward must be a finite number$"),
-    (TrainConfig(reward="expr:1e308", seed=2, **SMALL),
+    (TrainConfig(reward="expr:1e308", seed=2, **SMALL_BUDGET),
      r"^the round's total reward reached inf at .* \(training seed 2, sample 1, round 1, step "
      r"2\); the rewards of 'expr:1e\+308' are too large in magnitude$"),
     (TrainConfig(reward="expr:1e307", lr=1.0, gamma=1.0, seed=2,
-                 **{**SMALL, "steps": 5, "rounds": 10}),
+                 **{**SMALL_BUDGET, "steps": 5, "rounds": 10}),
      r"^the Q-value update is inf at .* \(training seed 2, sample \d, round \d+, step \d\); "
      r"the rewards are too large"),
-    (TrainConfig(state="bins:1,1e-300", observation="position-velocity", seed=3, **SMALL),
+    (TrainConfig(state="bins:1,1e-300", observation="position-velocity", seed=3, **SMALL_BUDGET),
      r"^the state key of the step .* lies beyond the 64-bit key range \(\+-2\^62\) with state "
      r"keying 'bins:1,1e-300'; use wider bins$"),
 ])
@@ -62,7 +61,7 @@ def test_both_engines_stop_at_the_same_transition(config, match):
 
 
 def test_non_finite_on_an_eval_cart_reads_as_the_rollout_says():
-    c = TrainConfig(reward="R1", seed=5, **SMALL)
+    c = TrainConfig(reward="R1", seed=5, **SMALL_BUDGET)
     with pytest.raises(NonFiniteError) as exc:
         train_batch([c], eval_carts=[[-1.0, 10.0], [-1.0, 1e308]])
     policy = train_fast(c).policy()

@@ -20,7 +20,7 @@ import pytest
 from cartpos.cli.main import main
 from cartpos.study.spec import study_from_dict
 from cartpos.study.store import MARKER, open_reader, open_writer
-from hostile import TINY, listing, refused, snapshot
+from hostile import TINY_TOML, listing, refused, snapshot
 
 COMMANDS = {
     "run": ["--no-progress", "--engine", "reference"],
@@ -37,7 +37,7 @@ ROOT = os.geteuid() == 0
 def trained(tmp_path_factory) -> Path:
     """A folder with ``tiny.toml`` and its store ``results/tiny.sqlite`` (6 runs)."""
     folder = tmp_path_factory.mktemp("trained")
-    (folder / "tiny.toml").write_text(TINY)
+    (folder / "tiny.toml").write_text(TINY_TOML)
     cwd = os.getcwd()
     os.chdir(folder)
     try:
@@ -324,7 +324,7 @@ def test_a_store_of_the_earlier_cartpos_opens_resumes_and_gets_the_marker(tmp_pa
     by this code with the marker row removed, which is the file the earlier code wrote.
     """
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "tiny.toml").write_text(TINY)
+    (tmp_path / "tiny.toml").write_text(TINY_TOML)
     store = tmp_path / "old.sqlite"
     if EARLIER_SRC:
         code = ("from cartpos.study.runner import run_study; from cartpos.study.spec import "
@@ -355,7 +355,7 @@ def test_a_store_of_the_earlier_cartpos_opens_resumes_and_gets_the_marker(tmp_pa
 
 def test_a_foreign_database_is_never_written_by_run(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "tiny.toml").write_text(TINY)
+    (tmp_path / "tiny.toml").write_text(TINY_TOML)
     db = tmp_path / "mine.db"
     _foreign(db)
     refused(["study", "run", "tiny.toml", "--store", str(db), *COMMANDS["run"]],
@@ -365,13 +365,13 @@ def test_a_foreign_database_is_never_written_by_run(capsys, tmp_path, monkeypatc
 
 def test_an_empty_file_becomes_a_store(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "tiny.toml").write_text(TINY)
+    (tmp_path / "tiny.toml").write_text(TINY_TOML)
     (tmp_path / "s.sqlite").touch()
     assert main(["study", "status", "tiny.toml", "--store", "s.sqlite"]) == 0
     assert main(["study", "run", "tiny.toml", "--store", "s.sqlite", *COMMANDS["run"]]) == 0
     capsys.readouterr()
     r = open_reader(tmp_path / "s.sqlite", study_from_dict(
-        __import__("tomllib").loads(TINY)))
+        __import__("tomllib").loads(TINY_TOML)))
     assert sum(r.counts().values()) == 6
     r.close()
 

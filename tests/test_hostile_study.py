@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 
-from hostile import TINY, refused
+from hostile import TINY_TOML, refused
 
 COMMANDS = {
     "run": ["--no-progress", "--engine", "reference"],
@@ -21,12 +21,12 @@ COMMANDS = {
 
 
 def _replace(old: str, new: str) -> str:
-    assert old in TINY, old
-    return TINY.replace(old, new, 1)
+    assert old in TINY_TOML, old
+    return TINY_TOML.replace(old, new, 1)
 
 
 BAD_FILES = [
-    ("unknown-top", "colour = 3\n" + TINY, r"unknown key 'colour'"),
+    ("unknown-top", "colour = 3\n" + TINY_TOML, r"unknown key 'colour'"),
     ("no-name", _replace('name = "tiny"\n', ""), "name must be a string"),
     ("bad-name", _replace('name = "tiny"', 'name = "../etc"'), "name must be a string of"),
     ("name-int", _replace('name = "tiny"', "name = 3"), "name must be a string"),
@@ -38,7 +38,7 @@ BAD_FILES = [
     ("seeds-arabic", _replace('seeds = "0:3"', 'seeds = "\u0660:\u0663"'), "only the digits"),
     ("seeds-huge", _replace('seeds = "0:3"', 'seeds = "0:99999999999999999999"'),
      r"seeds must be <= 2\*\*63 - 1"),
-    ("title-int", TINY.replace('seeds = "0:3"', 'seeds = "0:3"\ntitle = 5'),
+    ("title-int", TINY_TOML.replace('seeds = "0:3"', 'seeds = "0:3"\ntitle = 5'),
      "title must be a string"),
     ("chunk-zero", _replace('seeds = "0:3"', 'seeds = "0:3"\nchunk_size = 0'),
      "chunk_size must be an integer >= 1"),
@@ -75,18 +75,19 @@ BAD_FILES = [
     ("arm-unknown", _replace('name = "R3"', 'name = "R3"\ncolour = 1'), "unknown key 'colour'"),
     ("exit-within", _replace('name = "R3"', 'name = "R3"\nexit_within = 99'),
      "exit_within 99 exceeds steps 5"),
-    ("grid-empty", TINY + "[grid]\nlr = []\n", "the grid entry is empty"),
-    ("grid-scalar", TINY + "[grid]\nlr = 0.1\n", "a grid entry must be a list"),
-    ("grid-repeat", TINY + "[grid]\nlr = [0.1, 0.1]\n", "repeats a value"),
-    ("grid-and-base", TINY + "[grid]\nsamples = [2, 3]\n", "both in \\[base\\] and in \\[grid\\]"),
-    ("grid-unknown", TINY + "[grid]\ncolour = [1, 2]\n", "unknown key 'colour'"),
-    ("grid-huge", TINY + "[grid]\n" + "".join(
+    ("grid-empty", TINY_TOML + "[grid]\nlr = []\n", "the grid entry is empty"),
+    ("grid-scalar", TINY_TOML + "[grid]\nlr = 0.1\n", "a grid entry must be a list"),
+    ("grid-repeat", TINY_TOML + "[grid]\nlr = [0.1, 0.1]\n", "repeats a value"),
+    ("grid-and-base", TINY_TOML + "[grid]\nsamples = [2, 3]\n",
+     "both in \\[base\\] and in \\[grid\\]"),
+    ("grid-unknown", TINY_TOML + "[grid]\ncolour = [1, 2]\n", "unknown key 'colour'"),
+    ("grid-huge", TINY_TOML + "[grid]\n" + "".join(
         f"{k} = [{', '.join(str(v) for v in vals)}]\n" for k, vals in (
             ("lr", [0.01 * i for i in range(1, 41)]), ("gamma", [0.02 * i for i in range(1, 41)]),
             ("n_train", list(range(1, 41))))), r"has 128,000 cells .* more than the 10,000"),
     ("strata-unknown", _replace('seeds = "0:3"', 'seeds = "0:3"\nstrata = ["lr"]'),
      "not a \\[grid\\] key"),
-    ("measure-unknown", TINY + "colour = 1\n", "unknown key 'colour'"),
+    ("measure-unknown", TINY_TOML + "colour = 1\n", "unknown key 'colour'"),
     ("eval-carts", _replace("eval_carts = [[-1.01, 10.0]]", "eval_carts = [[1, 2, 3]]"),
      "eval_carts must be a list of"),
     ("eval-unstable", _replace("eval_carts = [[-1.01, 10.0]]", "eval_carts = [[-100.0, 10.0]]"),
@@ -149,7 +150,7 @@ def test_a_missing_study_file(command, capsys, folder):
 @pytest.mark.parametrize("seeds", BAD_SEEDS)
 def test_bad_seed_option(seeds, command, capsys, folder):
     f = folder / "tiny.toml"
-    f.write_text(TINY)
+    f.write_text(TINY_TOML)
     refused(["study", command, str(f), f"--seeds={seeds}", *COMMANDS[command]],
             r"--seeds .*(only the digits|reversed or empty|>= 0|<= 2\*\*63)", capsys, folder,
             keep=[f])
@@ -176,7 +177,7 @@ def test_status_report_export_take_a_huge_seed_range_in_their_stride(capsys, fol
     from cartpos.cli.main import main
 
     f = folder / "tiny.toml"
-    f.write_text(TINY)
+    f.write_text(TINY_TOML)
     assert main(["study", "run", str(f), "--no-progress", "--engine", "reference"]) == 0
     huge = ["--seeds", "0:10000000000"]
     assert main(["study", "status", str(f), *huge]) == 0

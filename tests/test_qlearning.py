@@ -5,8 +5,7 @@ from cartpos.core.keying import float_bits, parse_keying
 from cartpos.errors import ConfigError, UnstableStepError
 from cartpos.learn.qlearning import draw_exploration, exploration_arrays, train_reference
 from cartpos.learn.train_config import TrainConfig, voltage_grid
-
-SMALL = dict(samples=4, rounds=5, steps=20, n_train=300)
+from conftest import SMALL_BUDGET
 
 
 def test_exploration_draws_deterministic_and_spawned():
@@ -70,7 +69,7 @@ def test_truncation_bootstraps():
 
 
 def test_bins_keying_shares_rows():
-    cfg = TrainConfig(integrator="euler", state="bins:1", **SMALL)
+    cfg = TrainConfig(integrator="euler", state="bins:1", **SMALL_BUDGET)
     r = train_reference(cfg)
     assert r.q.shape[0] <= 31 + 1  # at most one row per 1-m bin of [-10, 20]
     assert set(r.keys[:, 1].tolist()) == {0}
@@ -78,19 +77,19 @@ def test_bins_keying_shares_rows():
 
 def test_position_velocity_keying():
     cfg = TrainConfig(integrator="exact", state="bins:0.5,2", observation="position-velocity",
-                      **SMALL)
+                      **SMALL_BUDGET)
     r = train_reference(cfg)
     assert len(set(r.keys[:, 1].tolist())) > 1
 
 
 def test_finer_voltages_run():
-    cfg = TrainConfig(voltages=voltage_grid(5, 0.1), **SMALL)
+    cfg = TrainConfig(voltages=voltage_grid(5, 0.1), **SMALL_BUDGET)
     r = train_reference(cfg)
     assert r.q.shape[1] == 101
 
 
 def test_run_twice_identical():
-    cfg = TrainConfig(reward="tent", dt=0.1, integrator="euler", seed=11, **SMALL)
+    cfg = TrainConfig(reward="tent", dt=0.1, integrator="euler", seed=11, **SMALL_BUDGET)
     a, b = train_reference(cfg), train_reference(cfg)
     assert np.array_equal(a.q, b.q) and np.array_equal(a.keys, b.keys)
     assert np.array_equal(a.positions, b.positions, equal_nan=True)

@@ -18,14 +18,13 @@ from cartpos.report.paper_study import Settings, paper_study_spec, run_paper_stu
 from cartpos.study.store import open_reader
 from conftest import TINY_REPRODUCE
 
-TINY = TINY_REPRODUCE
 REQUIRED = {"median", "ci_low", "ci_high", "fraction_holding", "verdict"}
 
 
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("rep") / "results"
-    assert main(["reproduce", "--seeds", "2", "--out", str(out), *TINY[:-1]]) == 0
+    assert main(["reproduce", "--seeds", "2", "--out", str(out), *TINY_REPRODUCE[:-1]]) == 0
     return out
 
 
@@ -97,7 +96,7 @@ def test_report_states_seeds_and_definitions(small_run):
 
 @pytest.mark.slow
 def test_same_seeds_same_claims_bytes_and_resume(tmp_path):
-    args = ["--integrator", "paper-code", *TINY]
+    args = ["--integrator", "paper-code", *TINY_REPRODUCE]
     # "a" trains one seed, then resumes with two: only the second seed is trained
     assert main(["reproduce", "--out", str(tmp_path / "a"), "--seeds", "1", *args]) == 0
     assert main(["reproduce", "--out", str(tmp_path / "a"), "--seeds", "2", *args]) == 0
@@ -141,7 +140,7 @@ def test_bad_input_one_line_exit_2_no_files(tmp_path, capsys, args, match):
 def test_unwritable_out(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    assert main(["reproduce", "--out", str(blocker), "--seeds", "1", *TINY]) == 2
+    assert main(["reproduce", "--out", str(blocker), "--seeds", "1", *TINY_REPRODUCE]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "not a folder" in err
     assert blocker.read_text() == "x"
@@ -157,7 +156,8 @@ def test_failure_while_writing_leaves_no_partial_files(tmp_path, monkeypatch):
         raise RuntimeError("disk on fire")
 
     monkeypatch.setattr(build_mod, "markdown_to_html", boom)
-    args = ["reproduce", "--out", str(out), "--seeds", "1", "--integrator", "paper-code", *TINY]
+    args = ["reproduce", "--out", str(out), "--seeds", "1", "--integrator", "paper-code",
+            *TINY_REPRODUCE]
     with pytest.raises(RuntimeError, match="disk on fire"):
         main(args)
     # no report file, but the study's store keeps the trained runs for the next try

@@ -23,8 +23,6 @@ from cartpos.infra.resources import (
 from cartpos.learn.train_config import TrainConfig, parse_voltages
 from conftest import TINY_ARGS
 
-TINY = TINY_ARGS
-
 
 def test_parse_size_and_the_limit_from_the_environment(monkeypatch):
     assert parse_size("2G") == 2 * 2**30 and parse_size("512M") == 512 * 2**20
@@ -50,7 +48,7 @@ def test_state_bound_is_the_lattice_of_paper_code(capsys):
     assert state_bound(paper.replace(state="bins:0.5")) == 62
     assert state_bound(paper.replace(alpha=-0.5)) == paper.max_steps + 1
     # and a trained run stays within it
-    code = main(["train", "--seed", "2", "--json", "--integrator", "paper-code", *TINY])
+    code = main(["train", "--seed", "2", "--json", "--integrator", "paper-code", *TINY_ARGS])
     assert code == 0 and json.loads(capsys.readouterr().out)["n_states"] <= 16
 
 
@@ -99,12 +97,12 @@ def test_human_output_of_train_and_control(capsys):
     assert out == ("p controller (kp 0.2 V/m) with euler (default), dt 0.2 s, 50 steps: within "
                    "r ± 1 m from step 36 (7.2 s) (paper's count 35); no steady state within 50 "
                    "steps; final x 9.912 m\n")
-    assert main(["train", "--seeds", "0:8", "--out", "/dev/null/x", *TINY]) == 2
+    assert main(["train", "--seeds", "0:8", "--out", "/dev/null/x", *TINY_ARGS]) == 2
     capsys.readouterr()
-    assert main(["train", "--seeds", "0:8", "--jsonl", *TINY]) == 0
+    assert main(["train", "--seeds", "0:8", "--jsonl", *TINY_ARGS]) == 0
     out, err = capsys.readouterr()
     assert len(out.splitlines()) == 8
     assert "None" not in err and "median [95% interval] over runs:" in err
     assert "trained R3 (sparse) with euler (default), dt 0.2 s, seeds 0:8 (8 runs" in err
-    assert main(["train", "--seed", "0", "--json", *TINY]) == 0
+    assert main(["train", "--seed", "0", "--json", *TINY_ARGS]) == 0
     capsys.readouterr()

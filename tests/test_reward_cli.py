@@ -6,24 +6,19 @@ import json
 import os
 import subprocess
 import sys
+from functools import partial
 
 import pytest
 
-from cartpos.cli.main import main
 from cartpos.cli.train import glue_expressions
+from conftest import TINY_ARGS, run_train
 
-TINY = ["--samples", "3", "--rounds", "3", "--steps", "15", "--n-train", "100",
-        "--no-progress", "--seed", "0"]
-
-
-def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
-    code = main(["train", *TINY, *argv])
-    out, err = capsys.readouterr()
-    return code, out, err
+TINY = [*TINY_ARGS, "--seed", "0"]
+train = partial(run_train, budget=TINY)
 
 
 def _record(capsys, *argv: str) -> dict:
-    code, out, err = run_cli(capsys, *argv, "--json")
+    code, out, err = train(capsys, *argv, "--json")
     assert code == 0, err
     rec = json.loads(out)
     for key in ("engine", "elapsed_s", "steps_per_s"):
@@ -74,7 +69,7 @@ def test_potential_option_in_both_forms(capsys):
 ])
 def test_errors_are_one_line_exit_2(capsys, tmp_path, argv, message):
     out = tmp_path / "o"
-    code, _, err = run_cli(capsys, *argv, "--out", str(out))
+    code, _, err = train(capsys, *argv, "--out", str(out))
     assert code == 2, err
     assert err.count("\n") == 1 and err.startswith("cartpos train: error: ")
     assert message in err

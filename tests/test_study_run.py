@@ -16,7 +16,6 @@ from cartpos.study.spec import study_from_dict
 from cartpos.study.store import ARRAYS, count_runs, decode, open_reader, open_writer
 from conftest import TINY_STUDY, dump_store, study_toml
 
-TINY = TINY_STUDY
 _toml = study_toml
 _dump = dump_store
 
@@ -24,7 +23,7 @@ _dump = dump_store
 @pytest.fixture(scope="module")
 def tiny_store(tmp_path_factory):
     path = tmp_path_factory.mktemp("s") / "tiny.sqlite"
-    res = run_study(study_from_dict(TINY), path, progress=False)
+    res = run_study(study_from_dict(TINY_STUDY), path, progress=False)
     assert res.new == 24 and res.total == 24
     return path
 
@@ -32,7 +31,7 @@ def tiny_store(tmp_path_factory):
 def test_rows_round_trip_exactly(tiny_store):
     from cartpos.learn.engine import train_batch
 
-    study = study_from_dict(TINY)
+    study = study_from_dict(TINY_STUDY)
     cell = study.find("R3", integrator="euler")
     r = open_reader(tiny_store)
     (seed, metrics, curve, pos, ev), *_ = list(r.read(
@@ -49,7 +48,7 @@ def test_rows_round_trip_exactly(tiny_store):
 
 
 def test_rows_do_not_depend_on_chunking_order_or_engine(tiny_store, tmp_path):
-    study = study_from_dict(TINY)
+    study = study_from_dict(TINY_STUDY)
     chunks = list(plan_chunks(study, None, chunk_size=5))
     assert [len(c) for c in chunks] == [5, 5, 5, 5, 4]
     rows = {}
@@ -58,7 +57,7 @@ def test_rows_do_not_depend_on_chunking_order_or_engine(tiny_store, tmp_path):
             rows[(row.config_id, row.seed)] = row.values()
     assert sorted(rows.values()) == _dump(tiny_store)
     # the plain-Python reference loop writes the same bytes
-    small = {**TINY, "seeds": "0:2", "grid": {"integrator": ["euler"]}}
+    small = {**TINY_STUDY, "seeds": "0:2", "grid": {"integrator": ["euler"]}}
     ref = tmp_path / "ref.sqlite"
     fast = tmp_path / "fast.sqlite"
     run_study(study_from_dict(small), ref, progress=False, engine="reference")
@@ -68,11 +67,11 @@ def test_rows_do_not_depend_on_chunking_order_or_engine(tiny_store, tmp_path):
 
 def test_resume_adds_only_missing_seeds_and_arms(tmp_path):
     path = tmp_path / "s.sqlite"
-    few = {**TINY, "seeds": "0:2"}
+    few = {**TINY_STUDY, "seeds": "0:2"}
     assert run_study(study_from_dict(few), path, progress=False).new == 8
     assert run_study(study_from_dict(few), path, progress=False).new == 0
     assert run_study(study_from_dict({**few, "seeds": "0:3"}), path, progress=False).new == 4
-    more = {**few, "seeds": "0:3", "arm": [*TINY["arm"], {"name": "R2", "reward": "tent"}]}
+    more = {**few, "seeds": "0:3", "arm": [*TINY_STUDY["arm"], {"name": "R2", "reward": "tent"}]}
     assert run_study(study_from_dict(more), path, progress=False).new == 6
     r = open_reader(path)
     assert sorted(r.counts().values()) == [3] * 6
@@ -81,15 +80,15 @@ def test_resume_adds_only_missing_seeds_and_arms(tmp_path):
 
 def test_changed_eval_carts_and_other_study_are_refused(tiny_store, capsys):
     with pytest.raises(ValueError, match="was written with eval_carts"):
-        run_study(study_from_dict({**TINY, "measure": {"eval_carts": []}}), tiny_store,
+        run_study(study_from_dict({**TINY_STUDY, "measure": {"eval_carts": []}}), tiny_store,
                   progress=False)
     with pytest.raises(ValueError, match="was written with study"):
-        run_study(study_from_dict({**TINY, "name": "other"}), tiny_store, progress=False)
+        run_study(study_from_dict({**TINY_STUDY, "name": "other"}), tiny_store, progress=False)
 
 
 def test_second_writer_is_refused_and_readers_work_meanwhile(tmp_path, monkeypatch, capsys):
     f = tmp_path / "tiny.toml"
-    f.write_text(_toml({**TINY, "seeds": "0:2"}))
+    f.write_text(_toml({**TINY_STUDY, "seeds": "0:2"}))
     store = tmp_path / "s.sqlite"
     monkeypatch.chdir(tmp_path)
     assert main(["study", "run", str(f), "--store", str(store), "--no-progress"]) == 0
@@ -114,7 +113,7 @@ def test_user_reward_runs_in_the_reference_loop(tmp_path, monkeypatch):
         "BONUS = {'near': 1.0}\n\n\ndef near(x, r):\n"
         "    return BONUS['near'] if abs(x - r) < 0.5 else 0.0\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    d = {**TINY, "seeds": "0:2", "grid": {"integrator": ["paper-code"]},
+    d = {**TINY_STUDY, "seeds": "0:2", "grid": {"integrator": ["paper-code"]},
          "arm": [{"name": "near", "reward": "cartpos_study_test_rewards:near"}]}
     study = study_from_dict(d)
     chunks = list(plan_chunks(study))
@@ -129,7 +128,7 @@ def test_user_reward_runs_in_the_reference_loop(tmp_path, monkeypatch):
 
 def test_progress_shows_the_engine_stage_before_the_bar(tmp_path, monkeypatch, capsys):
     f = tmp_path / "tiny.toml"
-    f.write_text(_toml({**TINY, "seeds": "0:2"}))
+    f.write_text(_toml({**TINY_STUDY, "seeds": "0:2"}))
     monkeypatch.chdir(tmp_path)
     assert main(["study", "run", str(f)]) == 0
     err = capsys.readouterr().err
@@ -142,7 +141,7 @@ def test_progress_shows_the_engine_stage_before_the_bar(tmp_path, monkeypatch, c
 @pytest.mark.slow
 def test_sigkill_at_any_moment_loses_nothing_committed(tmp_path):
     """Kill ``cartpos study run`` with SIGKILL at several moments, rerun, compare to the bit."""
-    d = {**TINY, "seeds": "0:100", "chunk_size": 6, "base": {"samples": 100}}
+    d = {**TINY_STUDY, "seeds": "0:100", "chunk_size": 6, "base": {"samples": 100}}
     f = tmp_path / "kill.toml"
     f.write_text(_toml(d))
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
@@ -184,7 +183,7 @@ def test_sigkill_at_any_moment_loses_nothing_committed(tmp_path):
 def test_local_worker_processes_write_the_same_store(tmp_path):
     from cartpos.study.runner import LocalBackend
 
-    study = study_from_dict(TINY)
+    study = study_from_dict(TINY_STUDY)
     one = tmp_path / "one.sqlite"
     two = tmp_path / "two.sqlite"
     run_study(study, one, chunk_size=5, progress=False)

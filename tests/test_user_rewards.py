@@ -6,6 +6,7 @@ import json
 import re
 import sys
 import textwrap
+from functools import partial
 
 import numpy as np
 import pytest
@@ -19,10 +20,8 @@ from cartpos.learn.qlearning import train_reference
 from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import register_reward, transition_reward
 from cartpos.rewards.user import arity
-from conftest import TINY_ARGS, run_main
+from conftest import SMALL_BUDGET, TINY_ARGS, run_train
 
-SMALL = {"samples": 6, "rounds": 5, "steps": 20, "n_train": 400}
-TINY = TINY_ARGS
 EXPR = "expr:-(x_next - r)**2 - 0.1*V**2 - (1 if abs(v_next) > 30 else 0)"
 SOURCE = '''
 import math
@@ -102,7 +101,7 @@ def assert_same_run(a, b) -> None:
 
 @pytest.mark.parametrize("integrator", ["paper-code", "exact"])
 def test_expression_and_function_bit_identical_in_both_engines(integrator):
-    runs = [f(TrainConfig(reward=spec, integrator=integrator, seed=4, **SMALL))
+    runs = [f(TrainConfig(reward=spec, integrator=integrator, seed=4, **SMALL_BUDGET))
             for spec in (EXPR, "cp_user_rewards:effort")
             for f in (train_fast, train_reference)]
     assert runs[0].q.shape[0] > 1
@@ -112,9 +111,9 @@ def test_expression_and_function_bit_identical_in_both_engines(integrator):
 
 
 def test_position_only_function_equals_the_builtin_in_both_engines():
-    ref = train_reference(TrainConfig(reward="R1", seed=2, **SMALL))
+    ref = train_reference(TrainConfig(reward="R1", seed=2, **SMALL_BUDGET))
     for spec in ("cp_user_rewards:quad", "expr:-(x_next - r)**2"):
-        c = TrainConfig(reward=spec, seed=2, **SMALL)
+        c = TrainConfig(reward=spec, seed=2, **SMALL_BUDGET)
         assert_same_run(train_fast(c), ref)
         assert_same_run(train_reference(c), ref)
 
@@ -123,7 +122,7 @@ def test_batch_mixes_every_kind_of_reward(capsys, monkeypatch):
     monkeypatch.setattr(engine_user, "_NOTED", set())
     specs = ["R1", EXPR, "cp_user_rewards:effort", "cp_user_rewards:quad_uncompilable",
              "tent", "cp_user_rewards:quad"]
-    configs = [TrainConfig(reward=s, seed=k, **SMALL) for k in range(2) for s in specs]
+    configs = [TrainConfig(reward=s, seed=k, **SMALL_BUDGET) for k in range(2) for s in specs]
     carts = [[-1.0, 10.0], [-1.01, 10.0]]
     b = train_batch(configs, keep_samples=(2,), eval_carts=carts, return_q=True, chunk_size=3)
     err = capsys.readouterr().err
@@ -173,8 +172,7 @@ def test_signature_is_recognised_by_arity():
 
 
 # ---------------------------------------------------------------------- the CLI
-def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
-    return run_main(capsys, "train", *TINY, *argv)
+train = partial(run_train, budget=TINY_ARGS)
 
 
 @pytest.mark.parametrize("reward, message", [
@@ -201,7 +199,7 @@ def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
 def test_user_reward_failures_are_one_line_exit_2(capsys, tmp_path, reward, message, engine):
     out = tmp_path / "out"
     # the messages quote the trial step from rest at 0 with V = -5 under paper-code
-    code, stdout, err = run_cli(capsys, "--reward", reward, "--seed", "0", *engine,
+    code, stdout, err = train(capsys, "--reward", reward, "--seed", "0", *engine,
                                 "--integrator", "paper-code", "--out", str(out))
     assert code == 2, err
     lines = err.strip().splitlines()
@@ -216,7 +214,7 @@ def test_failures_read_the_same_in_both_engines(capsys):
     msgs = []
     for engine in ("compiled", "reference"):
         for reward in ("cp_user_rewards:raises_far", "cp_user_rewards:nan_far"):
-            code, _, err = run_cli(capsys, "--reward", reward, "--seeds", "0:3", "--engine",
+            code, _, err = train(capsys, "--reward", reward, "--seeds", "0:3", "--engine",
                                    engine, "--json")
             assert code == 2
             msgs.append(err)
@@ -225,18 +223,18 @@ def test_failures_read_the_same_in_both_engines(capsys):
 
 def test_uncompilable_reward_falls_back_with_one_line(capsys, monkeypatch):
     monkeypatch.setattr(engine_user, "_NOTED", set())  # said once per process: reset it
-    code, out, err = run_cli(capsys, "--reward", "cp_user_rewards:quad_uncompilable",
+    code, out, err = train(capsys, "--reward", "cp_user_rewards:quad_uncompilable",
                              "--seeds", "0:2", "--json")
     assert code == 0
     assert err.count("\n") == 1 and "cannot run in the compiled engine (numba: TypingError" \
         in err and "training it with the reference engine" in err
     rec = json.loads(out)
     assert rec["engine"] == "reference"
-    runs = [run_cli(capsys, "--reward", reward, "--seeds", "0:2", "--jsonl")[1]
+    runs = [train(capsys, "--reward", reward, "--seeds", "0:2", "--jsonl")[1]
             for reward in ("cp_user_rewards:quad_uncompilable", "R1")]
     curves = [[json.loads(ln)["learning_curve"] for ln in text.splitlines()] for text in runs]
     assert len(curves[0]) == 2 and curves[0] == curves[1]
-    code, _, err = run_cli(capsys, "--reward", "cp_user_rewards:quad_uncompilable",
+    code, _, err = train(capsys, "--reward", "cp_user_rewards:quad_uncompilable",
                            "--engine", "fast", "--seed", "0", "--json")  # fast: the old word
     assert code == 2 and "--engine compiled: reward 'cp_user_rewards:quad_uncompilable' cannot " \
         "run in the compiled engine" in err and err.count("\n") == 1
@@ -248,7 +246,7 @@ def test_reward_expr_option_works_like_reward(capsys, seeds):
     fmt = "--json" if seeds[0] == "--seed" else "--jsonl"  # --seeds: one record per run
 
     def records(*argv):
-        out = run_cli(capsys, *argv, *seeds, fmt)[1]
+        out = train(capsys, *argv, *seeds, fmt)[1]
         recs = [json.loads(out)] if fmt == "--json" else [json.loads(ln) for ln in out.splitlines()]
         for d in recs:  # records of one run say which engine ran and how long it took
             for key in ("engine", "elapsed_s", "steps_per_s"):
@@ -265,13 +263,13 @@ def test_reward_expr_option_works_like_reward(capsys, seeds):
 
 
 def test_reward_expr_errors_and_exclusivity(capsys, tmp_path):
-    code, _, err = run_cli(capsys, "--reward-expr", "x_next - foo", "--seed", "0", "--out",
+    code, _, err = train(capsys, "--reward-expr", "x_next - foo", "--seed", "0", "--out",
                            str(tmp_path / "o"))
     assert code == 2 and err.count("\n") == 1
     assert "bad reward expression 'x_next - foo' at column 10 ('foo'): unknown name" in err
     assert not (tmp_path / "o").exists()
     with pytest.raises(SystemExit) as exc:
-        main(["train", *TINY, "--reward", "R1", "--reward-expr", "x", "--json"])
+        main(["train", *TINY_ARGS, "--reward", "R1", "--reward-expr", "x", "--json"])
     assert exc.value.code == 2
     assert "not allowed with argument" in capsys.readouterr().err
 
@@ -282,7 +280,7 @@ def test_unknown_names_stay_unknown():
 
 
 def test_reward_expr_starting_with_minus(capsys):
-    code, out, err = run_cli(capsys, "--reward-expr=-abs(x_next-r)", "--seed", "0", "--json")
+    code, out, err = train(capsys, "--reward-expr=-abs(x_next-r)", "--seed", "0", "--json")
     assert code == 0, err
     rec = json.loads(out)
     assert rec["config"]["reward"] == "expr:-abs(x_next - r)"

@@ -26,6 +26,7 @@ from cartpos.learn.qlearning import (
     train_reference,
 )
 from cartpos.learn.train_config import VARIANT_DEFAULTS, TrainConfig
+from conftest import SMALL_BUDGET
 from test_engine import assert_same_result
 
 HAND = dict(integrator="paper-code", alpha=-1.0, beta=10.0, dt=0.1, x0=0.0, target=1.0,
@@ -228,7 +229,6 @@ def test_epsilon_clock_sample_and_units():
 
 
 # ---------------------------------------------------------------------- engine parity
-SMALL = dict(samples=6, rounds=5, steps=20, n_train=300)
 VARIANTS = [
     {}, {"ties": "last"}, {"ties": "random"}, {"reward_of": "left"},
     {"on_leave": "bootstrap"}, {"on_cut": "terminal"}, {"q_init": 1.0}, {"q_init": -2.5},
@@ -249,13 +249,13 @@ VARIANTS = [
 def test_variant_parity(variant, reward, integrator):
     for seed in (0, 5):
         c = TrainConfig(reward=reward, integrator=integrator, seed=seed,
-                        **{**SMALL, **variant})
+                        **{**SMALL_BUDGET, **variant})
         assert_same_result(train_fast(c), train_reference(c))
 
 
 def test_mixed_variant_batch_with_eval_carts():
     configs = [TrainConfig(reward="sparse", integrator="paper-code", seed=s,
-                           **{**SMALL, **v}) for s, v in enumerate(VARIANTS)]
+                           **{**SMALL_BUDGET, **v}) for s, v in enumerate(VARIANTS)]
     carts = np.array([[-1.01, 10.0]])
     b = train_batch(configs, keep_samples=(1,), eval_carts=carts, return_q=True)
     for i, c in enumerate(configs):
