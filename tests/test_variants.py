@@ -14,6 +14,7 @@ import pytest
 
 from cartpos.core.schedules import clock_schedule
 from cartpos.errors import CartposError
+from cartpos.learn import greedy
 from cartpos.learn.engine import kernels as K
 from cartpos.learn.engine import train_batch, train_fast
 from cartpos.learn.qlearning import (
@@ -93,6 +94,19 @@ def test_mix64_is_splitmix64_and_the_kernel_agrees():
     assert mix64(0) == 0xE220A8397B1DCDAF  # SplitMix64's first output from state 0
     for z in (0, 1, 12345, 2**63, 2**64 - 1, tie_key(7)):
         assert int(K.mix64(np.uint64(z))) == mix64(z)
+
+
+def test_the_tie_rules_are_one_source_for_both_engines():
+    # the kernels compile the very functions the reference calls (jit_same), no retyped twin
+    for name in ("row_argmax", "mix64", "tie_pick"):
+        assert getattr(K, name).py_func.__code__ is getattr(greedy, name).__code__, name
+    row = [1.0, 3.0, 0.0, 3.0, 3.0]
+    key = tie_key(3)
+    for ties in (1, 2):
+        for counter in (0, 17, 2**40):
+            want = K.tie_pick(np.array(row), 0, 5, ties, np.uint64(key), counter)
+            assert pick_action(row, ties, key, counter) == want
+    assert K.row_argmax(np.array(row), 0, 5) == pick_action(row, 0, key, 0) == 1
 
 
 def test_tie_key_leaves_the_exploration_streams_alone():

@@ -64,6 +64,7 @@ from cartpos.core.dynamics import advance, integrator_code
 from cartpos.core.keying import Keying, key_in_range
 from cartpos.core.schedules import clock_schedule, epsilon_schedule
 from cartpos.errors import RewardError
+from cartpos.learn import greedy
 from cartpos.learn.finite_checks import (
     KEY,
     POTENTIAL,
@@ -76,6 +77,7 @@ from cartpos.learn.finite_checks import (
     training_where,
     transition_error,
 )
+from cartpos.learn.greedy import row_argmax, tie_pick
 from cartpos.learn.train_config import TrainConfig, variant_codes
 from cartpos.learn.trajectory import Rollout, rollout
 from cartpos.rewards import transition_reward, trial_call
@@ -90,13 +92,10 @@ _M64 = (1 << 64) - 1
 def mix64(z: int) -> int:
     """SplitMix64's output function of ``z`` (mod 2^64): a counter-based random ``uint64``.
 
-    The compiled engine has the same function (:func:`cartpos.learn.engine.kernels.mix64`); a test
-    ties the two together.
+    :func:`cartpos.learn.greedy.mix64`, the source the compiled engine compiles, on an int.
     """
-    z = (z + 0x9E3779B97F4A7C15) & _M64
-    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _M64
-    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _M64
-    return z ^ (z >> 31)
+    with np.errstate(over="ignore"):  # uint64 arithmetic wraps modulo 2^64 by design
+        return int(greedy.mix64(np.uint64(z & _M64)))
 
 
 def tie_key(seed: int) -> int:
@@ -112,15 +111,13 @@ def pick_action(row: list[float], ties: int, key: int, counter: int) -> int:
     """The greedy action of a Q-table row under tie rule ``ties`` (0 first, 1 last, 2 random).
 
     ``key`` and ``counter`` (the global step) give the random rule's draw:
-    ``mix64(key + counter) % m`` picks among the ``m`` tied actions in index order.
+    ``mix64(key + counter) % m`` picks among the ``m`` tied actions in index order. The rules
+    are :mod:`cartpos.learn.greedy`, the source the compiled engine compiles.
     """
     if ties == 0:
-        return _argmax(row)
-    best = max(row)
-    tied = [i for i, q in enumerate(row) if q == best]
-    if ties == 1 or len(tied) == 1:
-        return tied[-1]
-    return tied[mix64((key + counter) & _M64) % len(tied)]
+        return row_argmax(row, 0, len(row))
+    with np.errstate(over="ignore"):  # uint64 arithmetic wraps modulo 2^64 by design
+        return int(tie_pick(row, 0, len(row), ties, np.uint64(key & _M64), counter))
 
 
 def exploration_arrays(config: TrainConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -263,14 +260,6 @@ class GreedyPolicy:
         return self.voltages[self.action(x, v, k)]
 
 
-def _argmax(row: list[float]) -> int:
-    best, arg = row[0], 0
-    for i in range(1, len(row)):
-        if row[i] > best:
-            best, arg = row[i], i
-    return arg
-
-
 def train_reference(
     config: TrainConfig, progress: Callable[[int], None] | None = None
 ) -> TrainResult:
@@ -349,7 +338,8 @@ def train_reference(
             if j < n_eps and u_l[j] <= eps_l[j]:
                 a = a_l[j]
             else:
-                a = _argmax(table[s]) if ties == 0 else pick_action(table[s], ties, tkey, t)
+                a = (row_argmax(table[s], 0, n_a) if ties == 0 else
+                     pick_action(table[s], ties, tkey, t))
             V = volts[a]
             xb, vb = x, v
             x, v = advance(code, x, v, V, dt, alpha, beta, *zoh)

@@ -25,7 +25,7 @@ from numba.extending import intrinsic
 
 from cartpos import rewards
 from cartpos.core import dynamics, keying
-from cartpos.learn import finite_checks
+from cartpos.learn import finite_checks, greedy
 from cartpos.rewards import builtin, libm, potential, program
 
 _JITTED: dict[tuple[int, bool], tuple[types.FunctionType, object]] = {}
@@ -102,8 +102,8 @@ def float_bits(typingctx, x):
 
 
 def physics_fingerprint() -> str:
-    """SHA-256 of the sources the compiled kernels embed (dynamics, rewards, keying, checks)."""
+    """SHA-256 of the sources the kernels embed (dynamics, rewards, keying, checks, greedy)."""
     h = hashlib.sha256()
-    for mod in (dynamics, keying, finite_checks, builtin, program, libm, potential):
+    for mod in (dynamics, keying, finite_checks, greedy, builtin, program, libm, potential):
         h.update(inspect.getsource(mod).encode("utf-8"))
     return h.hexdigest()

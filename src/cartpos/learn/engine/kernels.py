@@ -63,9 +63,11 @@ from numba.core import types as nbtypes
 
 from cartpos.core.keying import KEY_LIMIT, KEY_OVERFLOW
 from cartpos.learn import finite_checks as _checks
+from cartpos.learn import greedy
 from cartpos.learn.engine.jitted import (
     advance,
     float_bits,
+    jit_same,
     reward_value,
     run_body,
     run_prologue,
@@ -283,58 +285,14 @@ def clear_workspace(q, rmax, rarg, rslot, ht, ns, na):
         ht[2 * rslot[r] + 1] = -1
 
 
-@njit(cache=True, inline='always')
-def row_argmax(q, base, na):
-    """Index of the largest of ``q[base:base + na]``, ties to the lowest (``numpy.argmax``)."""
-    best = q[base]
-    arg = 0
-    for j in range(1, na):
-        y = q[base + j]
-        gt = y > best
-        best = y if gt else best
-        arg = j if gt else arg
-    return arg
+row_argmax = jit_same(greedy.row_argmax)
+"""Compiled :func:`cartpos.learn.greedy.row_argmax` (inlined)."""
 
+mix64 = jit_same(greedy.mix64)
+"""Compiled :func:`cartpos.learn.greedy.mix64` (inlined)."""
 
-@njit(cache=True, inline='always')
-def mix64(z):
-    """SplitMix64's output function of ``uint64`` ``z``: :func:`cartpos.learn.qlearning.mix64`."""
-    z = z + np.uint64(0x9E3779B97F4A7C15)
-    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    return z ^ (z >> np.uint64(31))
-
-
-@njit(cache=True)
-def tie_pick(q, base, na, ties, tkey, counter):
-    """Greedy action of ``q[base:base + na]`` under tie rule ``ties`` 1 (last) or 2 (random).
-
-    :func:`cartpos.learn.qlearning.pick_action`: the random rule picks the
-    ``mix64(tkey + counter) % m``-th of the ``m`` tied actions. ``base < 0``: an unseen state
-    (every action tied).
-    """
-    if base < 0:
-        if ties == 1:
-            return na - 1
-        return np.int64(mix64(tkey + np.uint64(counter)) % np.uint64(na))
-    best = q[base]
-    for j in range(1, na):
-        best = max(best, q[base + j])
-    m = 0
-    last = 0
-    for j in range(na):
-        if q[base + j] == best:
-            m += 1
-            last = j
-    if ties == 1 or m == 1:
-        return last
-    c = np.int64(mix64(tkey + np.uint64(counter)) % np.uint64(m))
-    for j in range(na):
-        if q[base + j] == best:
-            if c == 0:
-                return j
-            c -= 1
-    return last
+tie_pick = jit_same(greedy.tie_pick)
+"""Compiled :func:`cartpos.learn.greedy.tie_pick`."""
 
 
 @njit(cache=True)
