@@ -355,6 +355,28 @@ def step_exact(
     return x + xv * v + xV * V, vv * v + vV * V
 
 
+JIT_INLINE = ("off_track",)
+"""Functions numba inlines where the compiled engine calls them (see ``jit_same``)."""
+
+
+def off_track(x, x_min, x_max):
+    """Whether position ``x`` (m) has left the track ``[x_min, x_max]`` (m).
+
+    The one off-track test of every consumer: the reference loop, the compiled kernels (which
+    compile this very function), rollouts, the envs and the vector env, the reward arrays, the
+    stored runs' measures and the optimum's searches over single positions. ``x`` may be a
+    number (a ``bool`` back) or an array (elementwise). A NaN position is not off the track
+    (the finite checks report it first).
+
+    >>> off_track(-0.5, 0.0, 20.0), off_track(20.0, 0.0, 20.0)
+    (True, False)
+    >>> import numpy as np
+    >>> off_track(np.array([-1.0, 5.0, 21.0]), 0.0, 20.0).tolist()
+    [True, False, True]
+    """
+    return (x < x_min) | (x > x_max)
+
+
 def advance(
     code: int,
     x: float,

@@ -27,6 +27,7 @@ from cartpos.core.dynamics import (
     advance,
     check_stable,
     integrator_code,
+    off_track,
 )
 from cartpos.core.keying import OBSERVATIONS
 from cartpos.core.validate import as_float, as_voltages
@@ -450,7 +451,7 @@ class EnvSettings(CartFields):
         lim = self.start_speed_limit
         if "x0" in options:
             x0 = _start_value("x0", options["x0"])
-            if np.any((x0 < p.x_min) | (x0 > p.x_max)):
+            if np.any(off_track(x0, p.x_min, p.x_max)):
                 raise ConfigError(
                     f"reset option x0 must lie on the track [{p.x_min}, {p.x_max}] m, got "
                     f"{options['x0']!r}"
@@ -733,7 +734,7 @@ class CartPositionEnv(gym.Env):
                                    *self._zoh)
         self._k += 1
         reward = float(self.settings.score(xb, vb, V, self._x, self._v, p.target, p.dt))
-        terminated = bool(self._x < p.x_min or self._x > p.x_max)
+        terminated = bool(off_track(self._x, p.x_min, p.x_max))
         truncated = bool(self.horizon is not None and self._k >= self.horizon
                          and not terminated)
         self._ended = self._ended or terminated or truncated
@@ -761,7 +762,7 @@ def render_ansi(params: CartParams, x: float, v: float, k: int, width: int = 61)
     line[round(_frac(params, params.target) * (width - 1))] = "|"
     line[round(_frac(params, x) * (width - 1))] = "#"
     left, right = ("<" if x < params.x_min else "["), (">" if x > params.x_max else "]")
-    off = "  OFF TRACK" if x < params.x_min or x > params.x_max else ""
+    off = "  OFF TRACK" if off_track(x, params.x_min, params.x_max) else ""
     return (f"{left}{''.join(line)}{right} x={x:+.3f} m v={v:+.3f} m/s "
             f"t={k * params.dt:.2f} s{off}")
 

@@ -51,7 +51,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from cartpos.core.dynamics import DEFAULT_INTEGRATOR, advance
+from cartpos.core.dynamics import DEFAULT_INTEGRATOR, advance, off_track
 from cartpos.core.validate import as_int
 from cartpos.envs.env import RENDER_MODES, EnvSettings, Start, render_ansi, render_rgb
 from cartpos.errors import ConfigError
@@ -312,7 +312,7 @@ class CartPositionVectorEnv(VectorEnv):
         self._k = self._k + 1
         if restart is not None:
             self._place(restart, self._default_start)
-        terminated = (self._x < p.x_min) | (self._x > p.x_max)
+        terminated = off_track(self._x, p.x_min, p.x_max)
         truncated = np.zeros(self.num_envs, dtype=bool)
         if s.horizon is not None:
             truncated |= (self._k >= s.horizon) & ~terminated

@@ -23,6 +23,7 @@ from collections.abc import Callable
 import numpy as np
 
 from cartpos import rewards
+from cartpos.core.dynamics import off_track
 from cartpos.rewards import TransitionFn, canonical_reward, transition_reward
 from cartpos.rewards.potential import potential_program, shaped_reward
 
@@ -206,7 +207,7 @@ def env_reward(spec, potential: str | None, gamma: float, x_min: float,
     def shaped(x, v, V, x_next, v_next, r, dt):
         rt = float(base(x, v, V, x_next, v_next, r, dt))
         ps = program_one(pcode, pregs, x, v, 0.0, 0.0, 0.0, r, dt)
-        pn = 0.0 if x_next < x_min or x_next > x_max else \
+        pn = 0.0 if off_track(x_next, x_min, x_max) else \
             program_one(pcode, pregs, x_next, v_next, 0.0, 0.0, 0.0, r, dt)
         return shaped_reward(rt, gamma, ps, pn)
 

@@ -60,7 +60,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cartpos.core.dynamics import advance, integrator_code
+from cartpos.core.dynamics import advance, integrator_code, off_track
 from cartpos.core.keying import Keying, key_in_range
 from cartpos.core.schedules import clock_schedule, epsilon_schedule
 from cartpos.errors import RewardError
@@ -345,7 +345,7 @@ def train_reference(
             x, v = advance(code, x, v, V, dt, alpha, beta, *zoh)
             if not (isfinite(x) and isfinite(v)):
                 raise fail(STATE, 0.0, rnd, k + 1, xb, vb, V, x, v)
-            out = x < x_min or x > x_max
+            out = off_track(x, x_min, x_max)
             if out and before:  # bounds checked before the reward: no reward, no update
                 t += 1
                 k += 1
@@ -366,7 +366,7 @@ def train_reference(
                 raise fail(TOTAL, total, rnd, k + 1, xb, vb, V, x, v)
             rq = rt
             if phi is not None:  # learn from the shaped reward; Phi = 0 off the track
-                pn = 0.0 if x < x_min or x > x_max else phi(x, v, r, dt)
+                pn = 0.0 if off_track(x, x_min, x_max) else phi(x, v, r, dt)
                 if not (isfinite(ps) and isfinite(pn)):
                     raise fail(POTENTIAL, pn if isfinite(ps) else ps, rnd, k + 1, xb, vb, V,
                                x, v)
@@ -435,7 +435,7 @@ def rollout_reward(config: TrainConfig):
     x_min, x_max = config.x_min, config.x_max
 
     def score(x, v, V, x_next, v_next, r, dt):
-        if before and (x_next < x_min or x_next > x_max):
+        if before and off_track(x_next, x_min, x_max):
             return 0.0
         if left:
             return f(x, v, V, x, v, r, dt)

@@ -18,6 +18,7 @@ from cartpos.core.dynamics import (
     advance,
     check_stable,
     integrator_code,
+    off_track,
 )
 from cartpos.errors import ParameterError, RewardError
 from cartpos.learn.finite_checks import REWARD, STATE, rollout_where, transition_error
@@ -139,7 +140,7 @@ def rollout(
         vs.append(v)
         us.append(V)
         rs.append(rt)
-        if x < params.x_min or x > params.x_max:
+        if off_track(x, params.x_min, params.x_max):
             terminated = True
             if stop_out_of_bounds:
                 break

@@ -36,6 +36,7 @@ from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from cartpos.core.dynamics import off_track
 from cartpos.infra.io import write_bytes, write_csv
 from cartpos.report.figstyle import cell_edges, png_bytes
 from cartpos.report.paper_study import EVAL_ALPHA, KEEP_SAMPLES, KPS, SHOWN_SEED, PaperStudy
@@ -249,7 +250,7 @@ def draw_sample(study: PaperStudy, integ: str, run: str, paper_sample: int) -> D
                   label=f"{rounds} rounds" if j == 0 else None)
     last = np.array([np.flatnonzero(np.isfinite(row))[-1] for row in xs])
     end_x = xs[np.arange(rounds), last]
-    out = (end_x < cfg.x_min) | (end_x > cfg.x_max)
+    out = off_track(end_x, cfg.x_min, cfg.x_max)
     if out.any():
         ax_x.plot(last[out], np.clip(end_x[out], cfg.x_min - 1.2, cfg.x_max + 1.2), "x",
                   color="tab:red", ms=5, mew=1.2,

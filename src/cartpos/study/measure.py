@@ -49,6 +49,7 @@ import math
 import numpy as np
 
 from cartpos.analysis.metrics import converged_after, rollout_metrics, trajectory_metrics
+from cartpos.core.dynamics import off_track
 from cartpos.core.schedules import epsilon_schedule
 from cartpos.learn.engine.batch import BatchResult
 from cartpos.learn.train_config import TrainConfig
@@ -170,7 +171,7 @@ def run_row(batch: BatchResult, i: int, config: dict, config_id: str) -> Row:
     lengths = batch.round_lengths[i, :cfg.rounds]
     first = batch.kept_positions[i, 0]
     last = first[np.arange(cfg.rounds), lengths]  # round j ends at positions[lengths[j]]
-    exits = (last < cfg.x_min) | (last > cfg.x_max)
+    exits = off_track(last, cfg.x_min, cfg.x_max)
     n_eval = 0 if batch.eval_positions is None else batch.eval_positions.shape[1]
     arrays = {
         "learning_curve": batch.learning_curves[i],

@@ -25,6 +25,7 @@ from scipy.optimize import lsq_linear
 from cartpos.control.optimal import milp as _milp
 from cartpos.control.optimal.linear import Response, check_problem, response
 from cartpos.control.optimal.verify import score_sequence
+from cartpos.core.dynamics import off_track
 from cartpos.rewards import REWARDS
 
 BANDS: dict[str, float] = {"0.1": 0.1, "1": 1.0}
@@ -42,7 +43,7 @@ def quadratic_bound(resp: Response, voltages, params) -> tuple[float | None, lis
     res = lsq_linear(G, b, bounds=(lo, hi), method="bvls", tol=1e-14, max_iter=100 * G.shape[1])
     V = np.clip(res.x, lo, hi)
     x = resp.cx[1:] + G @ V
-    if np.any(x < params.x_min) or np.any(x > params.x_max):
+    if np.any(off_track(x, params.x_min, params.x_max)):
         return None, None
     stay = float(np.sum((x - r) ** 2))
     # any trajectory that leaves at step k pays at least the interval bound of steps < k

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from cartpos.core.dynamics import CartParams, advance, integrator_code
+from cartpos.core.dynamics import CartParams, advance, integrator_code, off_track
 from cartpos.errors import ParameterError
 
 EXHAUSTIVE_LEAVES = 200_000
@@ -43,7 +43,7 @@ def _children(params: CartParams, integrator: str, volts, score, name: str):
         out = []
         for V in volts:
             x1, v1 = advance(code, x, v, V, p.dt, p.alpha, p.beta, *zoh)
-            out.append((V, x1, v1, rate(x, v, V, x1, v1), x1 < p.x_min or x1 > p.x_max))
+            out.append((V, x1, v1, rate(x, v, V, x1, v1), off_track(x1, p.x_min, p.x_max)))
         return out
 
     return expand

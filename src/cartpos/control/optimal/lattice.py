@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-from cartpos.core.dynamics import CartParams, advance, integrator_code
+from cartpos.core.dynamics import CartParams, advance, integrator_code, off_track
 from cartpos.errors import ParameterError
 
 MAX_STATES = 20_000
@@ -72,7 +72,7 @@ class StateGraph:
             row = []
             for V in self.volts:
                 x1, v1 = advance(code, x, v, V, p.dt, p.alpha, p.beta, *zoh)
-                if x1 < p.x_min or x1 > p.x_max:
+                if off_track(x1, p.x_min, p.x_max):
                     row.append((x1, v1, -1))
                     continue
                 t = index.get((x1, v1))

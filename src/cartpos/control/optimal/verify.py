@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cartpos.core.dynamics import CartParams, simulate
+from cartpos.core.dynamics import CartParams, off_track, simulate
 from cartpos.learn.trajectory import rollout
 
 REST_TOL = 1e-9
@@ -47,7 +47,7 @@ def score_sequence(seq, params: CartParams, integrator: str, reward) -> float:
 def band_ok(seq, params: CartParams, integrator: str, k: int, band: float) -> bool:
     """Re-simulate: in bounds throughout and ``|x_j - r| <= band`` (m) for ``j >= k``."""
     xs = np.asarray(simulate(seq, params, integrator)[0])
-    if np.any(xs[1:] < params.x_min) or np.any(xs[1:] > params.x_max):
+    if np.any(off_track(xs[1:], params.x_min, params.x_max)):
         return False
     return bool(np.all(np.abs(xs[k:] - params.target) <= band))
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from cartpos.learn.engine.jitted import run_body, run_prologue, shaped_reward
+from cartpos.learn.engine.jitted import off_track, run_body, run_prologue, shaped_reward
 
 
 @njit(cache=True)
@@ -109,7 +109,7 @@ def shaped_kernel(reward, potential):
     body = ["for j in range(x.size):", "    xj = x[j]", "    vj = v[j]", "    Vj = V[j]",
             "    xnj = x_next[j]", "    vnj = v_next[j]"]
     glb = {"apply_op": jit_same(P.apply_op), "apply_op3": jit_same(P.apply_op3),
-           "shaped_reward": shaped_reward}
+           "shaped_reward": shaped_reward, "off_track": off_track}
     pre: list[str] = []
     if reward is None:
         body.append("    rt = base[j]")
@@ -130,7 +130,7 @@ def shaped_kernel(reward, potential):
                       n_pro)[:-1]
         body += ["    " + ln for ln in _lines(potential, _namer(potential, "s", here, "p", "KP"),
                                                "ps", n_pro, n)]
-        body += ["    pn = 0.0", "    if not (xnj < x_min or xnj > x_max):"]
+        body += ["    pn = 0.0", "    if not off_track(xnj, x_min, x_max):"]
         body += ["        " + ln for ln in _lines(potential, _namer(potential, "n", there, "p",
                                                                     "KP"), "pn", n_pro, n)]
         body.append("    out[j] = shaped_reward(rt, gamma, ps, pn)")

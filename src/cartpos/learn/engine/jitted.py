@@ -75,6 +75,9 @@ def external(fn):
 advance = jit_same(dynamics.advance)
 """Compiled :func:`cartpos.core.dynamics.advance`."""
 
+off_track = jit_same(dynamics.off_track)
+"""Compiled :func:`cartpos.core.dynamics.off_track` (inlined)."""
+
 reward_value = jit_same(rewards.reward_value)
 """Compiled :func:`cartpos.rewards.reward_value`."""
 

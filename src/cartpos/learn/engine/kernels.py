@@ -68,6 +68,7 @@ from cartpos.learn.engine.jitted import (
     advance,
     float_bits,
     jit_same,
+    off_track,
     reward_value,
     run_body,
     run_prologue,
@@ -352,7 +353,7 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn,
             return False
         xr = xb if left else x
         vr = vb if left else v
-        if before and (x < x_min or x > x_max):
+        if before and off_track(x, x_min, x_max):
             rt = 0.0
         elif progs is None:
             rt = score(rcode, ufn, xb, vb, V, xr, vr, target, dt)
@@ -365,7 +366,7 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn,
         vel[k + 1] = v
         vlt[k] = V
         rew[k] = rt
-        if x < x_min or x > x_max:
+        if off_track(x, x_min, x_max):
             return True
     return False
 
@@ -443,7 +444,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 rq = rt
                 if pprogs is not None:
                     pn = 0.0
-                    if not (x < x_min or x > x_max):
+                    if not off_track(x, x_min, x_max):
                         pn = run_body(pprogs[i], pregs, x, v, 0.0, 0.0, 0.0)
                     if not (math.isfinite(ps) and math.isfinite(pn)):
                         record_error(errs, errv, i, POTENTIAL, TRAINING, rnd, k + 1, xb, vb, V,
@@ -456,7 +457,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                         return rnd, t, ns
                     ps = pn
                 qsa = q[base + a]
-                if x < x_min or x > x_max:
+                if off_track(x, x_min, x_max):
                     new = qsa + lr * (rq - qsa)
                     s2 = -1
                 else:
@@ -507,7 +508,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 if not (math.isfinite(x) and math.isfinite(v)):
                     record_error(errs, errv, i, STATE, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
                     return rnd, t, ns
-                out = x < x_min or x > x_max
+                out = off_track(x, x_min, x_max)
                 if out and before:  # checked before the reward: no reward, no update
                     t += 1
                     k += 1
@@ -533,7 +534,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 rq = rt
                 if pprogs is not None:
                     pn = 0.0
-                    if not (x < x_min or x > x_max):
+                    if not off_track(x, x_min, x_max):
                         pn = run_body(pprogs[i], pregs, x, v, 0.0, 0.0, 0.0)
                     if not (math.isfinite(ps) and math.isfinite(pn)):
                         record_error(errs, errv, i, POTENTIAL, TRAINING, rnd, k + 1, xb, vb, V,
