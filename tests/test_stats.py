@@ -95,7 +95,8 @@ def test_percentile_bootstrap_is_the_claims_interval_bit_for_bit():
 def test_estimate_result_type_and_exact():
     e = cs.estimate([2.0, 2.0, 2.0])
     assert e.exact and e.to_dict() == {"value": 2.0, "low": 2.0, "high": 2.0, "n": 3,
-                                       "method": "stratified bootstrap, 1000 resamples"}
+                                       "method": "stratified bootstrap, 1000 resamples",
+                                       "exact": True, "missing": 0}
     assert cs.estimate([[np.nan]]).value is None
     assert cs.stratified_bootstrap([[1.0, 2.0], [5.0]]).low is None  # a stratum of one run
     with pytest.raises(ParameterError, match="method"):
@@ -171,3 +172,150 @@ def test_iqm_difference_holm_and_power():
     assert cs.seeds_for_power(0.6) == int(np.ceil(z * z / (6 * 0.01)))
     assert cs.seeds_for_power(0.5) is None
     assert cs.bootstrap_pvalue(np.array([0.6, 0.7, 0.4, 0.8])) == 0.5
+
+
+# ------------------------------------------------------- shares, aggregates, tests, power
+def test_share_of_none_of_200_has_a_clopper_pearson_upper_bound_near_1_8_percent():
+    e = cs.binomial_share(np.zeros(200))
+    assert e.value == 0.0 and e.low == 0.0 and 0.017 < e.high < 0.019
+    # Clopper-Pearson by its definition: the beta quantiles of the binomial's confidence set
+    assert e.high == pytest.approx(sps.beta.ppf(0.975, 1, 200), rel=1e-9)
+    assert not e.exact and "Clopper-Pearson" in e.method
+    full = cs.binomial_share(np.ones(200))
+    assert full.high == 1.0 and full.low == pytest.approx(1.0 - e.high, rel=1e-9)
+    # 7 of 40: the two beta quantiles
+    some = cs.binomial_share([1.0] * 7 + [0.0] * 33)
+    assert (some.low, some.high) == pytest.approx((sps.beta.ppf(0.025, 7, 34),
+                                                   sps.beta.ppf(0.975, 8, 33)), rel=1e-9)
+    # undefined entries are dropped and counted; the entry point says "share"
+    assert cs.binomial_share([1.0, 0.0, np.nan]).to_dict()["missing"] == 1
+    assert cs.estimate([np.zeros(100), np.zeros(100)], "share") == e
+    assert cs.binomial_share([np.nan]).value is None
+
+
+def test_share_text_prints_the_bound_of_a_rare_event():
+    from cartpos.report.number_format import share_text
+
+    assert share_text(cs.binomial_share(np.zeros(200))) == "0% [0%, 1.8%]"
+    assert share_text(cs.binomial_share(np.ones(200))) == "100% [98.2%, 100%]"
+
+
+def test_across_strata_median_is_the_median_of_per_stratum_means():
+    a, b, c = np.array([0.0, 0.0, 1.0]), np.ones(4), np.array([0.5, 0.7])
+    e = cs.stratified_bootstrap([a, b, c], "median", seed=3, n_boot=400)
+    # rliable's aggregate_median, by hand: median over tasks of each task's mean
+    assert e.value == pytest.approx(np.median([a.mean(), b.mean(), c.mean()])) == 0.6
+    assert np.median(np.concatenate([a, b, c])) == 1.0  # the pooled median it used to be
+    assert "median of the 3 per-stratum means" in e.method
+    ref = sps.bootstrap((a, b, c), lambda *xs, axis=-1: np.median(
+        np.stack([x.mean(axis=axis) for x in xs]), axis=0), n_resamples=400, paired=False,
+        vectorized=True, method="percentile", batch=250,
+        rng=np.random.default_rng(np.random.SeedSequence(3)))
+    assert (e.low, e.high) == tuple(map(float, ref.confidence_interval))
+    # two strata: the mean of the two means; one stratum: the runs' own median
+    assert cs.stratified_bootstrap([a, c], "median").value == pytest.approx((1 / 3 + 0.6) / 2)
+    assert cs.stratified_bootstrap([a], "median").value == 0.0
+    # the mean across strata weighs strata equally (rliable's aggregate_mean)
+    assert cs.stratified_bootstrap([a, b], "mean").value == pytest.approx((1 / 3 + 1) / 2)
+
+
+def test_rank_test_is_scipys_mann_whitney_on_one_stratum():
+    rng = np.random.default_rng(4)
+    x, y = rng.integers(0, 6, 50).astype(float), rng.integers(1, 7, 40).astype(float)
+    t = cs.rank_test([x], [y])
+    ref = sps.mannwhitneyu(x, y, use_continuity=False, method="asymptotic")
+    assert t.value == pytest.approx(ref.statistic / (50 * 40))
+    assert t.pvalue == pytest.approx(ref.pvalue, rel=1e-9)
+    assert cs.rank_test([x], [y], lower_is_better=True).pvalue == pytest.approx(t.pvalue)
+    # every value tied: nothing to detect
+    same = cs.rank_test([[2.0, 2.0]], [[2.0, 2.0, 2.0]])
+    assert same.pvalue == 1.0 and same.tie_factors == (0.0,)
+    assert same.seeds_for_power() is None
+
+
+def test_power_of_an_across_strata_pair_agrees_with_a_simulation_within_10_percent():
+    """Seeds per arm from the stratified, tie-corrected variance, against Monte Carlo.
+
+    Stratum A: both arms draw 0, 1, 2 with probabilities 0.5, 0.3, 0.2 (no effect, ties);
+    stratum B: X ~ N(delta, 1), Y ~ N(0, 1). The one-sample formula would ask for about
+    4 / (1 + c_A) times as many seeds.
+    """
+    from scipy.stats import rankdata
+
+    probs = np.array([0.5, 0.3, 0.2])
+    c_a = 1.0 - float(np.sum(probs ** 3))
+    delta = 0.457
+    p = 0.5 + (sps.norm.cdf(delta / np.sqrt(2.0)) - 0.5) / 2.0
+    n = cs.seeds_for_power(p, tie_factors=(c_a, 1.0))
+    assert 120 < n < 180
+    assert cs.seeds_for_power(p) > 2.0 * n  # the one-sample variance: the old overestimate
+
+    rng = np.random.default_rng(np.random.SeedSequence(2027))
+    reps = 2000
+    xa = rng.choice(3, size=(reps, n), p=probs)
+    ya = rng.choice(3, size=(reps, n), p=probs)
+    xb, yb = rng.normal(delta, 1.0, (reps, n)), rng.normal(0.0, 1.0, (reps, n))
+    # stratum A from counts; stratum B from ranks (no ties); the test of cs.rank_test
+    cx = np.stack([(xa == v).sum(axis=1) for v in range(3)], axis=1).astype(float)
+    cy = np.stack([(ya == v).sum(axis=1) for v in range(3)], axis=1).astype(float)
+    below = np.cumsum(cy, axis=1) - cy
+    p_a = (cx * (below + 0.5 * cy)).sum(axis=1) / n ** 2
+    ranks = rankdata(np.concatenate([xb, yb], axis=1), axis=1)
+    p_b = (ranks[:, :n].sum(axis=1) - n * (n + 1) / 2) / n ** 2
+    big = 2 * n
+    t = cx + cy
+    var_a = (big + 1) * (1 - (t ** 3 - t).sum(axis=1) / (big ** 3 - big)) / (12.0 * n * n)
+    var_b = (big + 1) / (12.0 * n * n)
+    z = ((p_a + p_b) / 2 - 0.5) / np.sqrt((var_a + var_b) / 4)
+    pvalues = 2 * sps.norm.sf(np.abs(z))
+    first = cs.rank_test([xa[0], xb[0]], [ya[0], yb[0]])
+    assert first.pvalue == pytest.approx(pvalues[0], rel=1e-9)
+    power = float(np.mean(pvalues < 0.05))
+    # the seeds the simulated power implies (power = Phi(sqrt(n) k - z_alpha))
+    za, zb = sps.norm.ppf(0.975), sps.norm.ppf(0.8)
+    n_sim = n * ((za + zb) / (za + sps.norm.ppf(power))) ** 2
+    assert abs(n_sim / n - 1.0) < 0.10, (n, power, n_sim)
+
+
+def test_ranking_uses_the_statistic_it_names_and_exact_needs_every_run():
+    assert cs.ranking({"Y": 4.1, "X": 5.0}, lower_is_better=False) == ["X", "Y"]
+    assert cs.ranking({"Y": 4.1, "X": 5.0, "Z": None}, lower_is_better=True) == ["Y", "X", "Z"]
+    assert cs.constant_value([[1.0, 1.0], [1.0]]) == 1.0
+    assert cs.constant_value([[1.0, np.nan]]) is None  # a run without a value: not exact
+    assert cs.constant_value([[1.0, 2.0]]) is None
+    part = cs.stratified_bootstrap([[1.0, 1.0, np.nan]], "median")
+    assert (part.low, part.high, part.exact, part.missing) == (1.0, 1.0, False, 1)
+
+
+def test_resamples_for_a_holm_level_leave_enough_in_each_tail():
+    assert cs.resamples_for(0.05) == 2000 // (50 // cs.TAIL_RESAMPLES)
+    level = 0.05 / 15
+    n = cs.resamples_for(level)
+    assert n * level / 2 >= cs.TAIL_RESAMPLES and n == 15_000
+    assert cs.resamples_for(0.5) == cs.N_BOOT
+    with pytest.raises(ParameterError, match="level"):
+        cs.resamples_for(0.0)
+
+
+def test_zero_width_interval_prints_as_such():
+    from cartpos.report.number_format import estimate_text
+
+    constant = cs.stratified_bootstrap([[2.0, 2.0, 2.0]], "median")
+    assert estimate_text(constant) == "2"
+    assert estimate_text(constant, exact_words=True) == "2 (exact: all 3 runs equal)"
+    narrow = cs.Estimate(2.0, 2.0, 2.0, 9, "stratified bootstrap")
+    assert estimate_text(narrow) == "2 [2, 2]"
+
+
+def test_one_median_ci_record_serves_every_table():
+    from cartpos.report.findings import ci_summary
+
+    x = [3.0, 1.0, np.nan, 2.0, 7.0]
+    d = cs.median_ci(x, seed=5)
+    e = cs.percentile_bootstrap(x, seed=5)
+    assert d == {"median": e.value, "ci_low": e.low, "ci_high": e.high, "n": 5,
+                 "n_defined": 4}
+    assert ci_summary(x, seed=5) == {k: d[k] for k in ("median", "ci_low", "ci_high",
+                                                       "n_defined", "n")}
+    s = cs.summarize(x, seed=5)
+    assert (s["median"], s["ci_low"], s["n"]) == (d["median"], d["ci_low"], 4)

@@ -163,10 +163,12 @@ def test_per_stratum_first_normalized_aggregate_and_no_pooled_raw(monkeypatch):
             got = a["metrics"]["total_reward"]["median"]["value"]
             assert got == float(np.median(values[(a["arm"], integ)]))
     for arm in ("A", "B"):
-        norm = np.concatenate([(values[(arm, g)] - lo) / (hi - lo) for g, (lo, hi) in
-                               REFS.items()])
+        per = [(values[(arm, g)] - lo) / (hi - lo) for g, (lo, hi) in REFS.items()]
+        norm = np.concatenate(per)
         agg = res["aggregate_normalized"]["arms"][arm]["total_reward_normalized"]
-        assert agg["median"]["value"] == pytest.approx(float(np.median(norm)))
+        # rliable's aggregate median: the median of the per-stratum means, not of the runs
+        assert agg["median"]["value"] == pytest.approx(float(np.median([p.mean() for p in
+                                                                         per])))
         srt = np.sort(norm)
         assert agg["iqm"]["value"] == pytest.approx(float(np.mean(srt[3:9])))
         pooled = float(np.median(np.concatenate([values[(arm, g)] for g in REFS])))

@@ -11,16 +11,24 @@ Point estimates
     :func:`mean`; by name in :data:`STATISTICS`.
 Intervals (:func:`estimate` picks one by ``method``)
     ``"stratified"``: :func:`stratified_bootstrap`, :func:`scipy.stats.bootstrap` with one
-    sample per stratum (each stratum resampled on its own), percentile method, 1000 resamples.
+    sample per stratum (each stratum resampled on its own), percentile method, 1000 resamples;
+    over several strata the aggregates are rliable's (the median: of the per-stratum means).
     ``"percentile"``: :func:`percentile_bootstrap`, the one-sample percentile bootstrap of the
     paper's claims (2000 resamples, the quantiles of the resampled statistic by
     :func:`numpy.quantile`); kept bit for bit, since ``claims.json`` is built from it.
     ``"binomial"``: :func:`binomial_median`, the distribution-free order-statistic interval of a
     median (:func:`scipy.stats.quantile_test`), which draws nothing and costs one sort.
+    Shares (``stat="share"``): :func:`binomial_share`, the Clopper-Pearson interval, for every
+    share of runs (0 of 200 has an upper end of 1.83%, not 0).
+    Every bootstrap goes through one core (``_scipy_bootstrap`` and its guards,
+    ``_interval``); :func:`resamples_for` sizes one for a small level (a Holm level).
 Comparisons
     :func:`probability_of_improvement` (``P(X > Y) + P(X = Y)/2`` per stratum, averaged over
-    strata, with a stratified bootstrap interval), :func:`iqm_difference`, :func:`holm`,
-    :func:`seeds_for_power`, and :func:`performance_profile`.
+    strata, with a stratified bootstrap interval), :func:`rank_test` (its p-value without
+    resampling, ties corrected, over strata), :func:`iqm_difference`, :func:`holm`,
+    :func:`seeds_for_power` (from the stratified variance), :func:`ranking` (by the statistic
+    shown), :func:`constant_value` ("exact" only when every run has a value and all agree)
+    and :func:`performance_profile`.
 
 Randomness (the bootstrap) comes only from a :class:`numpy.random.Generator` built from a
 :class:`numpy.random.SeedSequence` of the ``seed`` argument: the same values and seed give the
@@ -55,10 +63,14 @@ __all__ = [
     "N_BOOT",
     "N_BOOT_PERCENTILE",
     "STATISTICS",
+    "TAIL_RESAMPLES",
     "Estimate",
+    "RankTest",
     "binomial_median",
+    "binomial_share",
     "bootstrap_ci",
     "bootstrap_pvalue",
+    "constant_value",
     "curve_band",
     "estimate",
     "finite",
@@ -70,10 +82,14 @@ __all__ = [
     "iqr",
     "mean",
     "median",
+    "median_ci",
     "percentile_bootstrap",
     "performance_profile",
     "poi_distribution",
     "probability_of_improvement",
+    "rank_test",
+    "ranking",
+    "resamples_for",
     "seeds_for_power",
     "stratified_bootstrap",
     "summarize",
@@ -90,13 +106,20 @@ class Estimate:
         The statistic (``None``: no finite value).
     low, high : float or None
         The interval (``None``: undefined, e.g. a stratum of one run). Equal to ``value``
-        when every run has the same value (see :attr:`exact`).
+        when every run has the same value (see :attr:`exact`); a zero-width interval of
+        runs that are *not* all equal is possible (a bootstrap whose resamples all give the
+        same statistic) and is not exact.
     n : int
         Values used (for a probability of improvement: strata used).
     method : str
         How the interval was made, in words (e.g. ``"stratified bootstrap, 1000 resamples"``).
     confidence : float
         Two-sided coverage of the interval.
+    constant : bool
+        Every run has a value (:attr:`missing` is 0) and all values are equal, so the
+        statistic is known without error.
+    missing : int
+        Runs without a value (NaN, or non-finite where the method drops those), left out.
     """
 
     value: float | None
@@ -105,11 +128,13 @@ class Estimate:
     n: int
     method: str
     confidence: float = CONFIDENCE
+    constant: bool = False
+    missing: int = 0
 
     @property
     def exact(self) -> bool:
-        """True when the interval has zero width because every run gave the same value."""
-        return self.value is not None and self.low == self.value == self.high
+        """True when every run has a value and all are equal (:attr:`constant`)."""
+        return self.constant and self.value is not None
 
     @property
     def has_interval(self) -> bool:
@@ -121,9 +146,9 @@ class Estimate:
         return self.has_interval and self.low <= x <= self.high
 
     def to_dict(self) -> dict:
-        """JSON-ready ``{"value", "low", "high", "n", "method"}``."""
+        """JSON-ready ``{"value", "low", "high", "n", "method", "exact", "missing"}``."""
         return {"value": self.value, "low": self.low, "high": self.high, "n": self.n,
-                "method": self.method}
+                "method": self.method, "exact": self.exact, "missing": self.missing}
 
 
 # ------------------------------------------------------------------------ point estimates
@@ -194,6 +219,42 @@ def _rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(int(seed)))
 
 
+# ------------------------------------------------------------------------- bootstrap core
+def _scipy_bootstrap(samples: tuple, statistic: Callable, *, n_boot: int, confidence: float,
+                     seed: int, axis: int = -1, batch: int = BATCH):
+    """The one call of :func:`scipy.stats.bootstrap`: unpaired, vectorized, percentile.
+
+    Every sample (a stratum, or one arm's runs in one stratum) is resampled on its own.
+    """
+    from scipy import stats
+
+    return stats.bootstrap(samples, statistic, n_resamples=int(n_boot), vectorized=True,
+                           paired=False, confidence_level=confidence, method="percentile",
+                           batch=batch, rng=_rng(seed), axis=axis)
+
+
+def _interval(samples: Sequence[np.ndarray], statistic: Callable, value: float, *,
+              constant: bool, n: int, missing: int, method: str, n_boot: int,
+              confidence: float, seed: int, finite_only: bool = False) -> Estimate:
+    """``value`` with the bootstrap interval of ``statistic`` over ``samples``: the guards.
+
+    ``constant`` (the caller's test that every resample gives ``value``) gives
+    ``low = high = value`` without resampling, :attr:`Estimate.constant` when nothing is
+    missing; a sample of fewer than two values (or, with ``finite_only``, a non-finite value)
+    gives no interval; otherwise :func:`_scipy_bootstrap`.
+    """
+    if constant:
+        return Estimate(value, value, value, n, method, confidence, constant=not missing,
+                        missing=missing)
+    if min(a.size for a in samples) < 2 or (
+            finite_only and not all(np.all(np.isfinite(a)) for a in samples)):
+        return Estimate(value, None, None, n, method, confidence, missing=missing)
+    res = _scipy_bootstrap(tuple(samples), statistic, n_boot=n_boot, confidence=confidence,
+                           seed=seed)
+    lo, hi = res.confidence_interval
+    return Estimate(value, float(lo), float(hi), n, method, confidence, missing=missing)
+
+
 # ------------------------------------------------------------------------------ intervals
 def percentile_bootstrap(values, stat="median", *, n_boot: int = N_BOOT_PERCENTILE,
                          confidence: float = CONFIDENCE, seed: int = 0) -> Estimate:
@@ -208,7 +269,8 @@ def percentile_bootstrap(values, stat="median", *, n_boot: int = N_BOOT_PERCENTI
     Parameters
     ----------
     values : array_like, shape (runs,)
-        One value per run (any unit; the interval has the same unit). Non-finite dropped.
+        One value per run (any unit; the interval has the same unit). Non-finite dropped
+        (counted in :attr:`Estimate.missing`).
     stat : str or callable
         A name of :data:`STATISTICS` or a callable of a 1-D array; it is called on the
         ``(n_boot, n)`` resamples with ``axis=1`` when it accepts it, else row by row.
@@ -233,13 +295,16 @@ def percentile_bootstrap(values, stat="median", *, n_boot: int = N_BOOT_PERCENTI
     _check(n_boot, confidence)
     fn = np.median if stat == "median" else (np.mean if stat == "mean" else _stat_fn(stat))
     method = f"percentile bootstrap, {int(n_boot)} resamples"
+    size = np.asarray(values, dtype=float).size
     a = finite(values)
+    missing = int(size - a.size)
     if a.size == 0:
-        return Estimate(None, None, None, 0, method, confidence)
+        return Estimate(None, None, None, 0, method, confidence, missing=missing)
     value = float(fn(a))
     if np.all(a == a[0]):
         c = float(fn(a))
-        return Estimate(value, c, c, int(a.size), method, confidence)
+        return Estimate(value, c, c, int(a.size), method, confidence, constant=not missing,
+                        missing=missing)
     rng = _rng(seed)
     idx = rng.integers(0, a.size, size=(int(n_boot), a.size))
     samples = a[idx]
@@ -251,33 +316,64 @@ def percentile_bootstrap(values, stat="median", *, n_boot: int = N_BOOT_PERCENTI
         boots = np.array([float(fn(row)) for row in samples])
     alpha = (1.0 - float(confidence)) / 2.0
     lo, hi = np.quantile(boots, [alpha, 1.0 - alpha])
-    return Estimate(value, float(lo), float(hi), int(a.size), method, confidence)
+    return Estimate(value, float(lo), float(hi), int(a.size), method, confidence,
+                    missing=missing)
 
 
-def _clean(strata: Sequence) -> list[np.ndarray]:
-    out = []
+def _clean(strata: Sequence) -> tuple[list[np.ndarray], int]:
+    """The non-NaN values of each non-empty stratum, and how many NaN were dropped."""
+    out, missing = [], 0
     for s in strata:
-        a = _not_nan(s)
+        raw = np.asarray(s, dtype=float).ravel()
+        a = raw[~np.isnan(raw)]
+        missing += int(raw.size - a.size)
         if a.size:
             out.append(a)
-    return out
+    return out, missing
+
+
+def _across(stat, k: int) -> tuple[Callable, str]:
+    """The aggregate of ``k`` strata for ``stat`` (``f(*strata, axis)``) and its words.
+
+    As rliable (Agarwal et al. 2021): the IQM (and any callable) of all runs pooled; the
+    median and the mean of the per-stratum means when there is more than one stratum (a
+    pooled median is a run's value that the strata's sizes pick, not an aggregate of tasks).
+    """
+    fn = _stat_fn(stat)
+    if k > 1 and stat in ("median", "mean"):
+        outer = np.median if stat == "median" else np.mean
+
+        def of_means(*xs, axis=-1):
+            return outer(np.stack([np.mean(x, axis=axis) for x in xs], axis=0), axis=0)
+
+        return of_means, f"{stat} of the {k} per-stratum means"
+    if k == 1:
+        return (lambda x, axis=-1: fn(x, axis=axis)), ""
+
+    def pooled(*xs, axis=-1):
+        return fn(np.concatenate(xs, axis=axis), axis=axis)
+
+    return pooled, f"over the {k} strata's runs pooled"
 
 
 def stratified_bootstrap(strata: Sequence, stat="median", *, n_boot: int = N_BOOT,
                          confidence: float = CONFIDENCE, seed: int = 0) -> Estimate:
-    """``stat`` over all runs of every stratum, with a stratified bootstrap interval.
+    """``stat`` of one stratum's runs, or its aggregate over strata, with a stratified interval.
 
     :func:`scipy.stats.bootstrap` with one sample per stratum and ``paired=False``: each
     stratum is resampled on its own (Agarwal et al. 2021), percentile method. Give it the
     values of ONE stratum (``[values]``) for a per-task interval, or several strata of
     *normalized* scores for an aggregate: raw scores of tasks with different scales are never
-    to be pooled.
+    to be pooled. Over several strata the aggregates are rliable's: ``"median"`` is the median
+    of the per-stratum means (``aggregate_median``), ``"mean"`` the mean of the per-stratum
+    means, ``"iqm"`` the IQM of all runs pooled.
 
     Parameters
     ----------
     strata : sequence of array_like
-        One array of per-run values per stratum (NaN dropped; ``inf`` kept).
-    stat : {"median", "iqm", "mean"} or callable ``f(x, axis)``
+        One array of per-run values per stratum (NaN dropped and counted in
+        :attr:`Estimate.missing`; ``inf`` kept).
+    stat : {"median", "iqm", "mean"} or callable ``f(x, axis)`` (pooled over strata)
 
     Returns
     -------
@@ -286,29 +382,55 @@ def stratified_bootstrap(strata: Sequence, stat="median", *, n_boot: int = N_BOO
         ``value`` when every value is the same.
     """
     _check(n_boot, confidence)
-    from scipy import stats
-
-    fn = _stat_fn(stat)
-    method = f"stratified bootstrap, {int(n_boot)} resamples"
-    data = _clean(strata)
+    data, missing = _clean(strata)
+    fn, words = _across(stat, len(data))
+    method = f"stratified bootstrap, {int(n_boot)} resamples" + (f"; {words}" if words else "")
     n = int(sum(a.size for a in data))
     if not n:
-        return Estimate(None, None, None, 0, method, confidence)
+        return Estimate(None, None, None, 0, method, confidence, missing=missing)
+    value = float(fn(*data, axis=-1))
     pooled = np.concatenate(data)
-    value = float(fn(pooled, axis=-1))
-    if np.all(pooled == pooled[0]):
-        return Estimate(value, value, value, n, method, confidence)
-    if min(a.size for a in data) < 2:
-        return Estimate(value, None, None, n, method, confidence)
+    return _interval(data, fn, value, constant=bool(np.all(pooled == pooled[0])), n=n,
+                     missing=missing, method=method, n_boot=n_boot, confidence=confidence,
+                     seed=seed)
 
-    def pooled_stat(*xs, axis=-1):
-        return fn(np.concatenate(xs, axis=axis), axis=axis)
 
-    res = stats.bootstrap(tuple(data), pooled_stat, n_resamples=int(n_boot), vectorized=True,
-                          paired=False, confidence_level=confidence, method="percentile",
-                          batch=BATCH, rng=_rng(seed))
-    lo, hi = res.confidence_interval
-    return Estimate(value, float(lo), float(hi), n, method, confidence)
+def binomial_share(holds, *, confidence: float = CONFIDENCE) -> Estimate:
+    """The share of runs on which a statement holds, with the Clopper-Pearson interval.
+
+    :meth:`scipy.stats.binomtest(k, n).proportion_ci <scipy.stats.binomtest>` with
+    ``method="exact"`` (Clopper and Pearson 1934): coverage at least ``confidence`` for any
+    true share, and a real interval where the share is 0 or 1 (0 of 200: ``[0, 0.0183]``),
+    where a bootstrap would give ``[0, 0]``. The one interval of every share.
+
+    Parameters
+    ----------
+    holds : array_like
+        One entry per run: nonzero (or True) where the statement holds, 0 where not, NaN
+        where it is undefined (dropped and counted in :attr:`Estimate.missing`).
+    confidence : float
+        In (0, 1).
+
+    Returns
+    -------
+    Estimate
+        ``value = k / n`` (a fraction in [0, 1]), ``n`` the runs with an entry; never
+        :attr:`~Estimate.exact` (the interval is about the probability, not these runs).
+    """
+    from scipy import stats
+
+    _check(1, confidence)
+    a = np.asarray(holds, dtype=float).ravel()
+    kept = a[~np.isnan(a)]
+    missing = int(a.size - kept.size)
+    method = "Clopper-Pearson (exact binomial) interval"
+    if not kept.size:
+        return Estimate(None, None, None, 0, method, confidence, missing=missing)
+    k, n = int(np.count_nonzero(kept)), int(kept.size)
+    ci = stats.binomtest(k, n).proportion_ci(confidence_level=float(confidence),
+                                             method="exact")
+    return Estimate(k / n, float(ci.low), float(ci.high), n, method, confidence,
+                    missing=missing)
 
 
 def binomial_median(values, *, confidence: float = CONFIDENCE) -> Estimate:
@@ -321,14 +443,20 @@ def binomial_median(values, *, confidence: float = CONFIDENCE) -> Estimate:
     from scipy import stats
 
     method = "binomial order-statistic interval"
+    size = np.asarray(values, dtype=float).size
     a = finite(values)
+    missing = int(size - a.size)
     if a.size == 0:
-        return Estimate(None, None, None, 0, method, confidence)
+        return Estimate(None, None, None, 0, method, confidence, missing=missing)
     med = float(np.median(a))
+    if np.all(a == a[0]):
+        return Estimate(med, med, med, int(a.size), method, confidence, constant=not missing,
+                        missing=missing)
     ci = stats.quantile_test(a, q=med, p=0.5).confidence_interval(confidence)
     if np.isfinite(ci.low) and np.isfinite(ci.high):
-        return Estimate(med, float(ci.low), float(ci.high), int(a.size), method, confidence)
-    return Estimate(med, None, None, int(a.size), method, confidence)
+        return Estimate(med, float(ci.low), float(ci.high), int(a.size), method, confidence,
+                        missing=missing)
+    return Estimate(med, None, None, int(a.size), method, confidence, missing=missing)
 
 
 def estimate(values, stat="median", *, method: str = "stratified", n_boot: int | None = None,
@@ -340,12 +468,19 @@ def estimate(values, stat="median", *, method: str = "stratified", n_boot: int |
     values : array_like or sequence of array_like
         ``(runs,)`` values, or (``method="stratified"``) one array per stratum; a 2-D array
         ``(runs, strata)`` is split into its columns.
-    stat : {"median", "iqm", "mean"} or callable
+    stat : {"median", "iqm", "mean", "share"} or callable
+        ``"share"``: the share of nonzero values with its Clopper-Pearson interval
+        (:func:`binomial_share`), whatever ``method``.
     method : {"stratified", "percentile", "binomial"}
-        See the module docstring (``binomial``: the median only).
+        See the module docstring (``binomial``: the median, or a share).
     n_boot : int, optional
         Resamples (default :data:`N_BOOT` or :data:`N_BOOT_PERCENTILE`).
     """
+    if stat == "share":
+        if isinstance(values, np.ndarray) or (len(values) and np.ndim(values[0]) == 0):
+            return binomial_share(values, confidence=confidence)
+        return binomial_share(np.concatenate([np.ravel(v) for v in values]),
+                              confidence=confidence)
     if method == "stratified":
         if isinstance(values, np.ndarray) and values.ndim == 2:
             values = [values[:, j] for j in range(values.shape[1])]
@@ -358,10 +493,39 @@ def estimate(values, stat="median", *, method: str = "stratified", n_boot: int |
                                     confidence=confidence, seed=seed)
     if method == "binomial":
         if stat != "median":
-            raise ParameterError(f"the binomial interval is of the median, not {stat!r}")
+            raise ParameterError("the binomial interval is of the median or a share, not "
+                                 f"{stat!r}")
         return binomial_median(values, confidence=confidence)
     raise ParameterError("method must be 'stratified', 'percentile' or 'binomial', "
                          f"got {method!r}")
+
+
+def constant_value(strata: Sequence) -> float | None:
+    """The one value every run of ``strata`` has, or ``None``.
+
+    ``None`` as soon as a run has no value (NaN) or two runs differ: "exact" is said of
+    runs that all have a value and all agree, never of the subset that has one.
+    """
+    arrays = [np.asarray(s, dtype=float).ravel() for s in strata]
+    a = np.concatenate(arrays) if arrays else np.zeros(0)
+    if not a.size or np.isnan(a).any() or not np.all(a == a[0]):
+        return None
+    return float(a[0])
+
+
+def ranking(values: dict, *, lower_is_better: bool) -> list:
+    """The keys of ``values`` ordered by their value, best first (``None``/NaN last).
+
+    Ties keep the input order. The one ordering of every "ranked by" list: rank by the
+    statistic the list shows, never by another one.
+    """
+    def key(item):
+        v = item[1]
+        if v is None or math.isnan(float(v)):
+            return (1, 0.0)
+        return (0, float(v) if lower_is_better else -float(v))
+
+    return [k for k, _ in sorted(values.items(), key=key)]
 
 
 # ---------------------------------------------------------------------------- comparisons
@@ -398,8 +562,6 @@ def _pairs(x_strata: Sequence, y_strata: Sequence) -> list[tuple[np.ndarray, np.
 
 def _poi(x_strata, y_strata, lower_is_better, seed, n_boot, confidence):
     """(value, bootstrap distribution or None, strata) of the probability of improvement."""
-    from scipy import stats
-
     pairs = _pairs(x_strata, y_strata)
     if not pairs:
         return None, None, 0
@@ -413,13 +575,9 @@ def _poi(x_strata, y_strata, lower_is_better, seed, n_boot, confidence):
     value = float(stat(*cx, *cy))
     if min(min(a.size, b.size) for a, b in pairs) < 2:
         return value, None, k
-    allsame = all(np.all(c == c[0]) for c in (*cx, *cy)) and len({float(c[0]) for c in
-                                                                   (*cx, *cy)}) == 1
-    if allsame:
+    if all(np.all(c == c[0]) for c in (*cx, *cy)):  # every resample gives the value
         return value, np.full(int(n_boot), value), k
-    res = stats.bootstrap((*cx, *cy), stat, n_resamples=int(n_boot), vectorized=True,
-                          paired=False, confidence_level=confidence, method="percentile",
-                          batch=BATCH, rng=_rng(seed))
+    res = _scipy_bootstrap((*cx, *cy), stat, n_boot=n_boot, confidence=confidence, seed=seed)
     return value, res, k
 
 
@@ -446,9 +604,14 @@ def probability_of_improvement(x_strata: Sequence, y_strata: Sequence, *,
     if res is None:
         return Estimate(value, None, None, k, method, confidence)
     if isinstance(res, np.ndarray):
-        return Estimate(value, value, value, k, method, confidence)
+        return Estimate(value, value, value, k, method, confidence,
+                        constant=not _any_nan(x_strata, y_strata))
     lo, hi = res.confidence_interval
     return Estimate(value, float(lo), float(hi), k, method, confidence)
+
+
+def _any_nan(*groups) -> bool:
+    return any(np.isnan(np.asarray(s, dtype=float)).any() for g in groups for s in g)
 
 
 def poi_distribution(x_strata: Sequence, y_strata: Sequence, *, lower_is_better: bool = False,
@@ -467,6 +630,80 @@ def poi_distribution(x_strata: Sequence, y_strata: Sequence, *, lower_is_better:
     return value, np.asarray(res.bootstrap_distribution, dtype=float)
 
 
+@dataclass(frozen=True)
+class RankTest:
+    """The stratified rank test of "X and Y score alike" (van Elteren-style, equal weights).
+
+    Attributes
+    ----------
+    value : float or None
+        The probability of improvement ``P(X better) + P(X = Y)/2`` averaged over strata.
+    pvalue : float
+        Two-sided, normal approximation with the tie-corrected null variance (1 without
+        data, or where every value of every stratum ties).
+    variance : float
+        The null variance of ``value``: ``sum_k var_k / K^2`` with ``var_k =
+        (N_k + 1) c_k / (12 n_k m_k)`` (Mann-Whitney's, ties corrected).
+    tie_factors : tuple of float
+        Per stratum ``c_k = 1 - sum(t^3 - t) / (N_k^3 - N_k)`` over the tie groups of the
+        stratum's pooled values (1: no ties; 0: every value equal).
+    sizes : tuple of (int, int)
+        Runs of X and of Y per stratum used.
+    """
+
+    value: float | None
+    pvalue: float
+    variance: float
+    tie_factors: tuple[float, ...]
+    sizes: tuple[tuple[int, int], ...]
+
+    def seeds_for_power(self, *, alpha: float = 1.0 - CONFIDENCE, power: float = 0.8
+                        ) -> int | None:
+        """Runs per arm per stratum to detect :attr:`value` (:func:`seeds_for_power`)."""
+        if self.value is None:
+            return None
+        return seeds_for_power(self.value, alpha=alpha, power=power,
+                               tie_factors=self.tie_factors)
+
+
+def rank_test(x_strata: Sequence, y_strata: Sequence, *, lower_is_better: bool = False
+              ) -> RankTest:
+    """Whether X and Y differ: a rank test over strata, with no resampling.
+
+    The statistic is the stratified probability of improvement (the mean over strata of
+    ``U_k / (n_k m_k)``); under "no difference" it has mean 1/2 and the variance in
+    :class:`RankTest`, and ``z = (value - 1/2) / sqrt(variance)`` is compared with the normal
+    distribution. With one stratum this is :func:`scipy.stats.mannwhitneyu` with
+    ``method="asymptotic", use_continuity=False``. A decision taken on its p-value (Holm's
+    included) rests on no bootstrap tail. NaN dropped; ``+inf`` counts as worst when
+    ``lower_is_better`` (``-inf`` otherwise).
+    """
+    from scipy import stats
+
+    pairs = _pairs(x_strata, y_strata)
+    if not pairs:
+        return RankTest(None, 1.0, 0.0, (), ())
+    cx, cy, u = _codes([a for a, _ in pairs], [b for _, b in pairs], lower_is_better)
+    ps, variances, ties = [], [], []
+    for a, b in zip(cx, cy, strict=True):
+        n, m = a.size, b.size
+        big_n = n + m
+        t = np.bincount(np.concatenate([a, b]).astype(np.intp), minlength=u).astype(float)
+        c = 1.0 - float(np.sum(t ** 3 - t)) / (big_n ** 3 - big_n) if big_n > 1 else 0.0
+        ps.append(float(_beats(a, b, u)))
+        variances.append((big_n + 1) * c / (12.0 * n * m))
+        ties.append(c)
+    k = len(pairs)
+    value = float(np.mean(ps))
+    var = float(np.sum(variances)) / (k * k)
+    if var <= 0.0:
+        pvalue = 1.0 if abs(value - 0.5) < 1e-12 else 0.0
+    else:
+        pvalue = float(min(1.0, 2.0 * stats.norm.sf(abs(value - 0.5) / math.sqrt(var))))
+    return RankTest(value, pvalue, var, tuple(ties),
+                    tuple((int(a.size), int(b.size)) for a, b in pairs))
+
+
 def iqm_difference(x_strata: Sequence, y_strata: Sequence, *, seed: int = 0,
                    n_boot: int = N_BOOT, confidence: float = CONFIDENCE) -> Estimate:
     """``IQM(X) - IQM(Y)`` over the pooled runs of each arm, with a stratified interval.
@@ -476,32 +713,24 @@ def iqm_difference(x_strata: Sequence, y_strata: Sequence, *, seed: int = 0,
     NaN dropped; a non-finite IQM gives no value.
     """
     _check(n_boot, confidence)
-    from scipy import stats
-
     method = f"stratified bootstrap, {int(n_boot)} resamples"
-    xs, ys = _clean(x_strata), _clean(y_strata)
+    (xs, mx), (ys, my) = _clean(x_strata), _clean(y_strata)
     if not xs or not ys:
-        return Estimate(None, None, None, 0, method, confidence)
+        return Estimate(None, None, None, 0, method, confidence, missing=mx + my)
     nx = len(xs)
     n = int(sum(a.size for a in (*xs, *ys)))
     value = float(iqm(np.concatenate(xs), axis=-1) - iqm(np.concatenate(ys), axis=-1))
     if not math.isfinite(value):
-        return Estimate(None, None, None, n, method, confidence)
-    allv = np.concatenate([*xs, *ys])
-    if all(np.all(a == a[0]) for a in (*xs, *ys)):
-        return Estimate(value, value, value, n, method, confidence)
-    if min(a.size for a in (*xs, *ys)) < 2 or not np.all(np.isfinite(allv)):
-        return Estimate(value, None, None, n, method, confidence)
+        return Estimate(None, None, None, n, method, confidence, missing=mx + my)
 
     def diff(*parts, axis=-1):
         return (iqm(np.concatenate(parts[:nx], axis=axis), axis=axis)
                 - iqm(np.concatenate(parts[nx:], axis=axis), axis=axis))
 
-    res = stats.bootstrap((*xs, *ys), diff, n_resamples=int(n_boot), vectorized=True,
-                          paired=False, confidence_level=confidence, method="percentile",
-                          batch=BATCH, rng=_rng(seed))
-    lo, hi = res.confidence_interval
-    return Estimate(value, float(lo), float(hi), n, method, confidence)
+    return _interval([*xs, *ys], diff, value,
+                     constant=all(np.all(a == a[0]) for a in (*xs, *ys)), n=n,
+                     missing=mx + my, method=method, n_boot=n_boot, confidence=confidence,
+                     seed=seed, finite_only=True)
 
 
 def holm(pvalues: Sequence[float], alpha: float = 1.0 - CONFIDENCE) -> list[bool]:
@@ -541,6 +770,22 @@ def holm_levels(pvalues: Sequence[float], alpha: float = 1.0 - CONFIDENCE) -> li
     return levels
 
 
+TAIL_RESAMPLES = 25
+"""Resamples each tail of a bootstrap interval holds at least (:func:`resamples_for`)."""
+
+
+def resamples_for(level: float, *, tail: int = TAIL_RESAMPLES, least: int = N_BOOT) -> int:
+    """Resamples for a two-sided percentile interval of coverage ``1 - level``.
+
+    ``max(least, ceil(2 tail / level))``: each end of the interval is then a quantile with at
+    least ``tail`` resamples beyond it (at Holm's level 0.05/15: 15,000 resamples, where
+    1000 would leave under 2).
+    """
+    if not (0.0 < float(level) < 1.0):
+        raise ParameterError(f"level must be in (0, 1), got {level!r}")
+    return max(int(least), math.ceil(2.0 * int(tail) / float(level) - 1e-9))
+
+
 def bootstrap_pvalue(boots: np.ndarray, null: float = 0.5) -> float:
     """Two-sided percentile-bootstrap p-value of ``null``: ``2 min(P(b <= null), P(b >= null))``.
 
@@ -553,21 +798,29 @@ def bootstrap_pvalue(boots: np.ndarray, null: float = 0.5) -> float:
     return float(min(1.0, 2.0 * min(np.mean(b <= null), np.mean(b >= null))))
 
 
-def seeds_for_power(p: float, *, alpha: float = 1.0 - CONFIDENCE, power: float = 0.8
-                    ) -> int | None:
-    """Runs per arm for a two-sided rank test to detect ``P(X > Y) = p`` with ``power``.
+def seeds_for_power(p: float, *, alpha: float = 1.0 - CONFIDENCE, power: float = 0.8,
+                    tie_factors: Sequence[float] | None = None) -> int | None:
+    """Runs per arm (per stratum) for the rank test to detect ``P(X > Y) = p`` with ``power``.
 
-    Noether's (1987) normal approximation for the Wilcoxon-Mann-Whitney test with equal arms:
-    ``n = (z_{1 - alpha/2} + z_{power})^2 / (6 (p - 1/2)^2)`` per arm, rounded up. ``None``
-    when ``p = 1/2`` (no difference to detect).
+    Noether's (1987) normal approximation for the Wilcoxon-Mann-Whitney test with equal arms,
+    ``n = (z_{1 - alpha/2} + z_{power})^2 / (6 (p - 1/2)^2)`` per arm, generalised to the
+    stratified statistic of :func:`rank_test`: with ``K`` strata of ``n`` runs per arm and
+    tie factors ``c_k``, ``var = sum_k c_k / (6 n K^2)``, so
+    ``n = z^2 sum_k c_k / (6 K^2 (p - 1/2)^2)`` runs per arm in each stratum (one seed runs
+    in every stratum), rounded up. ``tie_factors=None`` is one stratum without ties.
+    ``None`` when ``p = 1/2`` or every stratum ties entirely (nothing to detect).
     """
     from scipy import stats
 
     d = abs(float(p) - 0.5)
-    if not math.isfinite(d) or d < 1e-12:
+    c = [1.0] if tie_factors is None else [float(x) for x in tie_factors]
+    if not c:
+        raise ParameterError("tie_factors must name at least one stratum")
+    spread = sum(c)
+    if not math.isfinite(d) or d < 1e-12 or spread <= 0.0:
         return None
     z = stats.norm.ppf(1.0 - alpha / 2.0) + stats.norm.ppf(power)
-    return math.ceil(z * z / (6.0 * d * d))
+    return math.ceil(z * z * spread / (6.0 * len(c) ** 2 * d * d) - 1e-9)
 
 
 def performance_profile(strata: Sequence, taus, *, lower_is_better: bool = True) -> np.ndarray:
@@ -607,8 +860,6 @@ def curve_band(strata: Sequence, seed: int = 0, n_boot: int = 200,
         Median, low and high per sample (the band collapses onto the median when a stratum
         has fewer than two runs or every run is the same).
     """
-    from scipy import stats
-
     data = [np.asarray(s, dtype=float) for s in strata if np.asarray(s).shape[0]]
     pooled = np.concatenate(data, axis=0)
     med = np.median(pooled, axis=0)
@@ -618,9 +869,8 @@ def curve_band(strata: Sequence, seed: int = 0, n_boot: int = 200,
     def stat(*xs, axis=-1):
         return np.median(np.concatenate(xs, axis=axis), axis=axis)
 
-    res = stats.bootstrap(tuple(data), stat, n_resamples=n_boot, vectorized=True, paired=False,
-                          confidence_level=confidence, method="percentile", axis=0, batch=20,
-                          rng=_rng(seed))
+    res = _scipy_bootstrap(tuple(data), stat, n_boot=n_boot, confidence=confidence, seed=seed,
+                           axis=0, batch=20)
     lo, hi = res.confidence_interval
     return med, np.asarray(lo, float), np.asarray(hi, float)
 
@@ -659,16 +909,31 @@ def bootstrap_ci(values, stat: Callable = np.median, n_boot: int = N_BOOT_PERCEN
     return (e.low, e.high)
 
 
+def median_ci(values, stat="median", *, n_boot: int = N_BOOT_PERCENTILE,
+              confidence: float = CONFIDENCE, seed: int = 0) -> dict:
+    """:func:`percentile_bootstrap` as the tables' dict: the one "median [interval]" record.
+
+    Returns
+    -------
+    dict
+        ``{"median", "ci_low", "ci_high", "n", "n_defined"}``: ``median`` is ``stat`` of the
+        finite values (``None`` if there is none), the interval ends ``nan`` where undefined,
+        ``n`` the values given and ``n_defined`` the finite ones used.
+    """
+    size = int(np.asarray(values, dtype=float).size)
+    e = percentile_bootstrap(values, stat, n_boot=n_boot, confidence=confidence, seed=seed)
+    nan = float("nan")
+    return {"median": e.value, "ci_low": nan if e.low is None else e.low,
+            "ci_high": nan if e.high is None else e.high, "n": size, "n_defined": e.n}
+
+
 def summarize(values, stat: Callable = np.median, n_boot: int = N_BOOT_PERCENTILE,
               confidence: float = CONFIDENCE, seed: int = 0) -> dict[str, float | int]:
-    """:func:`percentile_bootstrap` as ``{"median", "ci_low", "ci_high", "iqm", "n"}``.
+    """:func:`median_ci` as ``{"median", "ci_low", "ci_high", "iqm", "n"}``.
 
-    ``median`` holds ``stat`` of the finite values; ``nan`` where undefined.
+    ``median`` holds ``stat`` of the finite values (``nan`` if none); ``n`` counts those.
     """
-    f = finite(values)
-    e = percentile_bootstrap(f, stat, n_boot=n_boot, confidence=confidence, seed=seed)
-    nan = float("nan")
-    return {"median": nan if e.value is None else e.value,
-            "ci_low": nan if e.low is None else e.low,
-            "ci_high": nan if e.high is None else e.high,
-            "iqm": iqm(f), "n": int(f.size)}
+    d = median_ci(values, stat, n_boot=n_boot, confidence=confidence, seed=seed)
+    return {"median": float("nan") if d["median"] is None else d["median"],
+            "ci_low": d["ci_low"], "ci_high": d["ci_high"], "iqm": iqm(finite(values)),
+            "n": d["n_defined"]}

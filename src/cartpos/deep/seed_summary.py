@@ -46,12 +46,13 @@ def summarize_study(rows: list[dict], n_boot: int = 2000, seed: int = 0) -> list
 
     Keys: ``algo, integrator, observation, timesteps`` (budget), ``trained_steps`` (the most
     of any seed), ``seeds``; ``settled_share`` (fraction of
-    seeds whose greedy rollout ends, and stays, within +-1 m of r) with its 95 % bootstrap
-    interval ``settled_share_ci_low/high``; ``total_reward_median`` with
+    seeds whose greedy rollout ends, and stays, within +-1 m of r) with its 95 %
+    Clopper-Pearson interval ``settled_share_ci_low/high``
+    (:func:`cartpos.analysis.stats.binomial_share`); ``total_reward_median`` with
     ``total_reward_ci_low/high``; ``final_distance_median`` (m) with
     ``final_distance_ci_low/high``; ``elapsed_s_median`` (s).
     """
-    from cartpos.analysis.stats import bootstrap_ci, summarize
+    from cartpos.analysis.stats import binomial_share, summarize
 
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
@@ -61,7 +62,8 @@ def summarize_study(rows: list[dict], n_boot: int = 2000, seed: int = 0) -> list
         tot = summarize([r["total_reward"] for r in rs], n_boot=n_boot, seed=seed)
         dist = summarize([r["final_distance"] for r in rs], n_boot=n_boot, seed=seed)
         settled = [float(r["settle_step"] is not None) for r in rs]
-        lo, hi = bootstrap_ci(settled, stat=np.mean, n_boot=n_boot, seed=seed)
+        share = binomial_share(settled)
+        lo, hi = share.low, share.high
         out.append({
             "algo": algo, "integrator": integ, "observation": obs,
             "timesteps": rs[0]["timesteps"],

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cartpos.analysis.stats import fraction_holding, percentile_bootstrap
+from cartpos.analysis.stats import CONFIDENCE, N_BOOT_PERCENTILE, fraction_holding, median_ci
 from cartpos.report.paper_study import KPS, same_set
 from cartpos.report.paper_study import PaperStudy as Study
 
@@ -59,11 +59,8 @@ SAMPLES_TOL = 10
 SIGNIFICANT_DEV_M = 1.0
 """Position difference (m) above which a trajectory "changes significantly" (claim 15)."""
 
-N_BOOT = 2000
-"""Bootstrap resamples per interval."""
-
-CONFIDENCE = 0.95
-"""Coverage of the bootstrap intervals."""
+N_BOOT = N_BOOT_PERCENTILE
+"""Bootstrap resamples per interval (:data:`cartpos.analysis.stats.N_BOOT_PERCENTILE`)."""
 
 VERDICTS = ("holds", "partly", "does not hold")
 
@@ -489,17 +486,10 @@ def verdict(fraction: float, ci: tuple[float, float], reference: float | None,
 
 
 def _summary(part: Part, seed: int) -> dict:
-    v = np.asarray(part.values, dtype=float)
-    f = v[np.isfinite(v)]
-    e = percentile_bootstrap(f, "median", n_boot=N_BOOT, confidence=CONFIDENCE, seed=seed)
-    return {
-        "median": e.value,
-        "ci_low": float("nan") if e.low is None else e.low,
-        "ci_high": float("nan") if e.high is None else e.high,
-        "fraction_holding": fraction_holding(part.holds),
-        "n": int(v.size),
-        "n_defined": int(f.size),
-    }
+    d = median_ci(part.values, "median", n_boot=N_BOOT, confidence=CONFIDENCE, seed=seed)
+    return {"median": d["median"], "ci_low": d["ci_low"], "ci_high": d["ci_high"],
+            "fraction_holding": fraction_holding(part.holds), "n": d["n"],
+            "n_defined": d["n_defined"]}
 
 
 def _jsonable(x):

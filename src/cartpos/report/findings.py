@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cartpos.analysis.stats import fraction_holding, percentile_bootstrap
+from cartpos.analysis.stats import fraction_holding, median_ci
 from cartpos.core.dynamics import CartParams, simulate
 from cartpos.learn.train_config import PAPER_RUNS
 from cartpos.report.claims import criteria, paper
@@ -152,13 +152,9 @@ def dynamics_finding(study: PaperStudy) -> dict:
 
 def ci_summary(values, seed: int = 0) -> dict:
     """Median and 95% bootstrap interval of the finite ``values``; counts too."""
-    v = np.asarray(values, dtype=float)
-    f = v[np.isfinite(v)]
-    e = percentile_bootstrap(f, "median", seed=seed)
-    nan = float("nan")
-    return {"median": e.value, "ci_low": nan if e.low is None else e.low,
-            "ci_high": nan if e.high is None else e.high,
-            "n_defined": int(f.size), "n": int(v.size)}
+    d = median_ci(values, "median", seed=seed)
+    return {"median": d["median"], "ci_low": d["ci_low"], "ci_high": d["ci_high"],
+            "n_defined": d["n_defined"], "n": d["n"]}
 
 
 def reward_comparison(study: PaperStudy) -> dict:

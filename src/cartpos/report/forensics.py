@@ -22,9 +22,9 @@ Marks
 with the tolerance the claims report uses for it (:mod:`cartpos.report.claims`: 5% on rewards,
 +-10 samples on "after about k samples", the claims' cycle and step tests), and a per-seed
 quantity whose median is compared with the published value. :func:`evaluate` gives, for every
-variant and mark, the share of seeds that reproduce it (with its bootstrap interval,
-:func:`cartpos.analysis.stats.bootstrap_ci` of the per-seed 0/1) and the distance of the median to
-the published value.
+variant and mark, the share of seeds that reproduce it (with its Clopper-Pearson interval,
+:func:`cartpos.analysis.stats.binomial_share` of the per-seed 0/1: 0 of 200 seeds bounds the share
+below 1.8%, not at 0) and the distance of the median to the published value.
 """
 
 from __future__ import annotations
@@ -36,9 +36,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cartpos.analysis.stats import bootstrap_ci, fraction_holding
+from cartpos.analysis.stats import binomial_share, fraction_holding
 from cartpos.learn.train_config import VARIANT_DEFAULTS, TrainConfig
 from cartpos.report.claims import REWARD_REL_TOL, SAMPLES_TOL, paper
+from cartpos.report.number_format import pct_end
 from cartpos.report.paper_study import per_seed_metrics, same_set
 
 STUDY_NAME = "forensics"
@@ -324,7 +325,8 @@ def score(mark: Mark, per_seed: dict, metrics: list[dict], variant: str, integ: 
     ok = np.asarray(mark.holds(per_seed, metrics), dtype=bool)
     q = np.asarray(mark.quantity(per_seed, metrics), dtype=float)
     share = fraction_holding(ok)
-    ci = bootstrap_ci(ok.astype(float), stat=np.mean, n_boot=1000, seed=seed)
+    e = binomial_share(ok)
+    ci = (math.nan, math.nan) if e.value is None else (e.low, e.high)
     finite = q[~np.isnan(q)]
     med = float(np.median(finite)) if finite.size else math.nan
     if mark.at_least:
@@ -546,7 +548,7 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
     out += ["", "A seed *reproduces* a mark under the tolerance the claims report uses for it "
             "(5% on rewards, ±10 samples on \"after about k samples\", the exact cycle and "
             "step); each table ranks the variants by the share of seeds that reproduce the mark "
-            "(95% bootstrap interval), then by the distance of their median to the published "
+            "(95% Clopper-Pearson interval), then by the distance of their median to the published "
             "value (for a cycle: the median distance, in m, of the steady positions to the "
             "published set).", "", "## The marks", ""]
     for mark in MARKS:
@@ -565,8 +567,8 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
         for s in rows + text_rows:
             rank = scores.index(s) + 1
             tail = f" {_pct(s.part)} |" if mark.part else ""
-            out.append(f"| {rank} | {_label(s)} | {_pct(s.share)} [{_pct(s.ci[0])}, "
-                       f"{_pct(s.ci[1])}] | {_num(s.median)} | {_num(s.distance)} |{tail}")
+            out.append(f"| {rank} | {_label(s)} | {_pct(s.share)} [{pct_end(s.ci[0])}, "
+                       f"{pct_end(s.ci[1])}] | {_num(s.median)} | {_num(s.distance)} |{tail}")
         if mark.part:
             best = max(scores, key=lambda s: (s.part, -s.distance))
             out += ["", f"Most often {mark.part[0]}: {_label(best)}, {_pct(best.part)} of its "

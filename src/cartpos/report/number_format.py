@@ -43,11 +43,39 @@ def pct(x) -> str:
     return f"{100 * float(x):.0f}%"
 
 
+def pct_end(x) -> str:
+    """A fraction as a percentage, with one decimal within 10% of 0 or 1 (``1.8%``, ``98.2%``).
+
+    For the ends of a share's interval, where a whole percent would hide that 0 of 200 is
+    bounded by 1.8%, not 2%.
+    """
+    if x is None or not np.isfinite(x):
+        return "–"
+    f = float(x)
+    return f"{100 * f:.1f}%" if 0 < f < 0.1 or 0.9 < f < 1 else f"{100 * f:.0f}%"
+
+
+def share_text(e: Estimate | dict | None) -> str:
+    """A share and its interval: ``0% [0%, 1.8%]`` (:func:`pct` and :func:`pct_end`)."""
+    if e is None:
+        return "–"
+    if isinstance(e, Estimate):
+        e = e.to_dict()
+    if e.get("value") is None:
+        return "–"
+    if e.get("low") is None or e.get("high") is None:
+        return pct(e["value"])
+    return f"{pct(e['value'])} [{pct_end(e['low'])}, {pct_end(e['high'])}]"
+
+
 def estimate_text(e: Estimate | dict | None, form=fmt, *, exact_words: bool = False) -> str:
     """``value [low, high]`` of a :class:`~cartpos.analysis.stats.Estimate` or its dict, or a dash.
 
-    An interval of zero width (every run equal) prints the value alone, or with
-    ``exact_words`` as ``value (exact: all N runs equal)``.
+    An exact estimate (every run has a value and all are equal, the dict's ``exact``) prints
+    the value alone, or with ``exact_words`` as ``value (exact: all N runs equal)``; any other
+    interval prints its ends, a zero-width one too (``5 [5, 5]``), so that it never reads
+    like "every run equal". A dict without ``exact`` (the paper's tables) prints a zero-width
+    interval as its value alone, as before.
     """
     if e is None:
         return "–"
@@ -58,7 +86,7 @@ def estimate_text(e: Estimate | dict | None, form=fmt, *, exact_words: bool = Fa
         return "–"
     if lo is None or hi is None:
         return form(v)
-    if lo == hi == v:
+    if e.get("exact", lo == hi == v) and lo == hi == v:
         n = e.get("n")
         return f"{form(v)} (exact: all {n} runs equal)" if exact_words and n else form(v)
     return f"{form(v)} [{form(lo)}, {form(hi)}]"

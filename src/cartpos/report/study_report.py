@@ -38,7 +38,7 @@ from cartpos.analysis import criteria, stats
 from cartpos.infra.io import output_dir, write_json, write_text
 from cartpos.report import study_plots
 from cartpos.report.html import markdown_to_html
-from cartpos.report.number_format import estimate_text, fmt, pct
+from cartpos.report.number_format import estimate_text, fmt, share_text
 from cartpos.rewards import PAPER_NAMES
 from cartpos.study.optimum import normalize, normalizer
 from cartpos.study.results import CellRuns, load_cells
@@ -161,16 +161,14 @@ def _est(strata: list, stat: str, seed: int) -> dict:
 
 
 def _summary(strata: list, m: Metric, seed: int) -> dict:
-    if m.stat == "mean":
-        return {"mean": _est(strata, "mean", seed)}
+    if m.stat == "mean":  # a share of runs: its Clopper-Pearson interval
+        return {"mean": stats.estimate(strata, "share").to_dict()}
     return {"median": _est(strata, "median", seed), "iqm": _est(strata, "iqm", seed + 1)}
 
 
 def _constant(strata: list) -> float | None:
-    """The one value every run of ``strata`` has, if there is one (NaN ignored)."""
-    a = np.concatenate([np.asarray(s, float)[~np.isnan(np.asarray(s, float))] for s in strata]
-                       ) if strata else np.zeros(0)
-    return float(a[0]) if a.size and np.all(a == a[0]) else None
+    """The one value every run of ``strata`` has (None if a run has none, or two differ)."""
+    return stats.constant_value(strata)
 
 
 def compare_arms(groups: dict[str, list], key: str, seed: int) -> dict:
@@ -186,43 +184,43 @@ def compare_arms(groups: dict[str, list], key: str, seed: int) -> dict:
     Returns
     -------
     dict
-        ``ranking`` (arms with their IQM estimate, best first; ``exact`` when all their runs
-        are equal) and ``pairs``: per pair ``better``, ``worse``, ``p`` (P(better beats worse),
+        ``ranking`` (arms with their IQM estimate, best first by that IQM; ``exact`` when
+        every run has a value and all are equal; ``runs`` and ``defined``, the runs with a
+        value) and ``pairs``: per pair ``better``, ``worse``, ``p`` (P(better beats worse),
         an estimate with a Holm-adjusted interval), ``level`` (the Holm level used),
-        ``p_value``, ``detectable``, ``iqm_difference`` (better minus worse, in the unit, same
-        level), ``exact`` and ``seeds_for_power``.
+        ``p_value`` (of the stratified rank test, :func:`cartpos.analysis.stats.rank_test`: Holm's
+        decision rests on no bootstrap tail), ``detectable``, ``iqm_difference`` (better
+        minus worse, in the unit, same level), ``exact`` and ``seeds_for_power``.
     """
     m = BY_KEY[key]
     arms = [a for a, g in groups.items() if sum(np.asarray(x).size for x in g)]
     ranked = {a: [_ranked(np.asarray(x, float), key) for x in groups[a]] for a in arms}
     ests = {a: stats.stratified_bootstrap(groups[a], "iqm", seed=seed + k)
             for k, a in enumerate(arms)}
-    sign = 1.0 if m.lower_is_better else -1.0
     ranking = []
     for a in arms:
-        allr = np.concatenate(ranked[a])
-        allr = allr[~np.isnan(allr)]
         ranking.append({"arm": a, "iqm": ests[a].to_dict(),
                         "exact": _constant(groups[a]) is not None,
-                        "runs": int(allr.size), "defined": int(ests[a].n),
-                        "order": float(sign * np.median(allr)) if allr.size else np.inf})
-    ranking.sort(key=lambda r: (r["order"], sign * (r["iqm"]["value"] or 0.0)))
-    for r in ranking:
-        r.pop("order")
+                        "runs": int(sum(np.asarray(x).size for x in groups[a])),
+                        "defined": int(ests[a].n)})
+    order = stats.ranking({r["arm"]: r["iqm"]["value"] for r in ranking},
+                          lower_is_better=m.lower_is_better)
+    ranking.sort(key=lambda r: order.index(r["arm"]))
     raw = []
     for i, (a, b) in enumerate(combinations(arms, 2)):
-        v, boots = stats.poi_distribution(ranked[a], ranked[b],
-                                          lower_is_better=m.lower_is_better,
-                                          seed=seed + 1000 + i)
-        raw.append((a, b, v, boots, i))
-    pvals = [stats.bootstrap_pvalue(bt) if bt is not None else 1.0 for *_, bt, _ in raw]
-    pvals = [1.0 if not np.isfinite(p) else p for p in pvals]
+        test = stats.rank_test(ranked[a], ranked[b], lower_is_better=m.lower_is_better)
+        raw.append((a, b, test, i))
+    pvals = [t.pvalue if t.value is not None else 1.0 for _, _, t, _ in raw]
     rejected = stats.holm(pvals, ALPHA) if raw else []
     levels = stats.holm_levels(pvals, ALPHA) if raw else []
     pairs = []
-    for (a, b, v, boots, i), p, rej, lvl in zip(raw, pvals, rejected, levels, strict=True):
-        if v is None:
+    for (a, b, test, i), p, rej, lvl in zip(raw, pvals, rejected, levels, strict=True):
+        if test.value is None:
             continue
+        n_boot = stats.resamples_for(lvl)
+        v, boots = stats.poi_distribution(ranked[a], ranked[b],
+                                          lower_is_better=m.lower_is_better,
+                                          seed=seed + 1000 + i, n_boot=n_boot)
         flip = v < 0.5
         better, worse = (b, a) if flip else (a, b)
         pv = 1.0 - v if flip else v
@@ -237,17 +235,17 @@ def compare_arms(groups: dict[str, list], key: str, seed: int) -> dict:
         if exact:
             lo = hi = pv
         diff = stats.iqm_difference(groups[better], groups[worse], seed=seed + 5000 + i,
-                                    confidence=1.0 - lvl)
+                                    confidence=1.0 - lvl, n_boot=n_boot)
         detectable = bool(rej) or (exact and ca != cb)
         pairs.append({
             "better": better, "worse": worse,
-            "p": {"value": pv, "low": lo, "high": hi, "n": len(groups[a]),
-                  "method": f"stratified bootstrap, {stats.N_BOOT} resamples, Holm-adjusted"},
+            "p": {"value": pv, "low": lo, "high": hi, "n": len(groups[a]), "exact": exact,
+                  "method": f"stratified bootstrap, {n_boot} resamples, Holm-adjusted; "
+                            "decision by the stratified rank test"},
             "level": float(lvl), "p_value": float(p), "detectable": detectable,
             "exact": exact, "iqm_difference": diff.to_dict(),
             "seeds_for_power": (None if detectable or exact else
-                                stats.seeds_for_power(pv, alpha=ALPHA / len(raw),
-                                                      power=POWER)),
+                                test.seeds_for_power(alpha=ALPHA / len(raw), power=POWER)),
         })
     return {"key": key, "label": m.label, "unit": m.unit, "lower_is_better": m.lower_is_better,
             "ranking": ranking, "pairs": pairs, "family": len(raw)}
@@ -357,11 +355,15 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
             "n_boot": stats.N_BOOT, "confidence": stats.CONFIDENCE, "alpha": ALPHA,
             "power": POWER,
             "methods": {
-                "interval": "percentile stratified bootstrap (scipy.stats.bootstrap)",
-                "correction": "Holm (1979) step-down over the pairs' bootstrap p-values, per "
-                              "criterion and stratum; each pair's interval at its Holm level",
+                "interval": "percentile stratified bootstrap (scipy.stats.bootstrap); shares: "
+                            "Clopper-Pearson; across strata the median is the median of the "
+                            "per-stratum means (rliable's aggregate median)",
+                "correction": "Holm (1979) step-down over the pairs' stratified rank-test "
+                              "p-values, per criterion and stratum; each pair's interval at "
+                              "its Holm level, from cartpos.analysis.stats.resamples_for(level)",
                 "power": "Noether (1987) normal approximation for the rank test, equal arms, "
-                         "at the Bonferroni level alpha / pairs",
+                         "stratified tie-corrected variance, at the Bonferroni level "
+                         "alpha / pairs",
                 "normalization": "(score - low) / (optimum - low); low = mean total of the "
                                  "uniform random policy (cartpos.study.optimum.random_total), "
                                  "optimum = cartpos.control.optimal best total"}}
@@ -427,7 +429,7 @@ def verdict_lines(v: dict, where: str) -> list[str]:
     if all(r["exact"] and r["defined"] == r["runs"] for r in v["ranking"]) and len(vals) == 1:
         n = sum(r["runs"] for r in v["ranking"])
         return [f"- {head}: every run of every arm scores {fmt(vals.pop())} (exact: all {n} "
-                "runs equal); no difference."]
+                "runs have a value and are equal); no difference."]
     rank = []
     for r in v["ranking"]:
         e = r["iqm"]
@@ -437,7 +439,7 @@ def verdict_lines(v: dict, where: str) -> list[str]:
         txt = (f"{fmt(e['value'])} (exact: all {r['defined']} runs equal)" if r["exact"]
                else estimate_text(e))
         if r["defined"] < r["runs"]:
-            txt += f", over the {r['defined']} of {r['runs']} runs with a steady state"
+            txt += f" ({r['defined']} of {r['runs']} runs have a value)"
         rank.append(f"{r['arm']} {txt}")
     lines.append(f"- {head}, ranked by IQM: " + "; ".join(rank) + ".")
     verb = _VERBS[v["key"]]
@@ -471,10 +473,16 @@ def _verdict_section(res: dict) -> list[str]:
              "bootstrap interval, then every pair: P(better) is the probability that a run of "
              "the first arm does better than a run of the second (ties count half; Agarwal et "
              "al. 2021). Pairwise intervals are corrected for the number of pairs by Holm's "
-             "step-down procedure (each pair's interval at the level Holm tests it at); a pair "
+             "step-down procedure over the p-values of the stratified rank test (Mann-Whitney "
+             "per stratum, ties corrected, averaged over strata); each pair's interval is at "
+             "the level Holm tests it at, from enough resamples that each end has at least "
+             f"{stats.TAIL_RESAMPLES} beyond it. A pair "
              "Holm does not separate from P = 0.5 is listed as \"no detectable difference\", "
              f"with the seeds per arm that {POWER:.0%} power would need (Noether's normal "
-             "approximation for the rank test, at the Bonferroni level). The IQM difference "
+             "approximation for the rank test with the stratified, tie-corrected variance, "
+             "at the Bonferroni level; across strata, seeds run in every stratum). \"Exact\" "
+             "means every run has a value and all are equal; an interval printed as "
+             "[v, v] has zero width without that. The IQM difference "
              "is the better arm's minus the other's, in the criterion's unit, at the same "
              "level as its pair's interval. Normalized rewards: "
              "0 = the uniform random policy's mean total, 1 = the cell's optimum.", ""]
@@ -515,10 +523,11 @@ def _stratum_section(s: dict, res: dict, figures: dict) -> list[str]:
         for m in res["metrics"]:
             e = a["metrics"][m["key"]]
             row += ([estimate_text(e["median"]), estimate_text(e["iqm"])]
-                    if m["stat"] == "median" else [estimate_text(e["mean"], pct)])
+                    if m["stat"] == "median" else [share_text(e["mean"])])
         rows.append(row)
     rewards = {a["reward"] for a in s["arms"]}
-    lines += ["Median and IQM over this stratum's runs, 95% bootstrap intervals. Time to "
+    lines += ["Median and IQM over this stratum's runs, 95% bootstrap intervals; shares "
+              "with 95% Clopper-Pearson intervals. Time to "
               "steady state counts a run without one as the horizon; width and distance are "
               "over the runs that have one."
               + ("" if len(rewards) == 1 else " Raw rewards are each in their arm's own "
@@ -579,8 +588,10 @@ def markdown(res: dict, figures: dict[str, str], store: str, notes: dict | None 
               "Each run's reward normalized within its cell, `(score - low) / (optimum - low)`: "
               "`low` is the mean total of the uniform random policy on the cell, `optimum` the "
               "best total `cartpos.control.optimal` gives for it (see the tables above for which "
-              "are proven). Medians and IQMs over every stratum's runs with a stratified bootstrap "
-              "interval (each stratum resampled on its own).", ""]
+              "are proven). The median is rliable's aggregate median, the median over strata of "
+              "each stratum's mean (with two strata: the mean of the two means); the IQM is "
+              "over every stratum's runs pooled; both with a stratified bootstrap interval "
+              "(each stratum resampled on its own).", ""]
     if agg["left_out"]:
         lines += ["Left out of these aggregates: " + "; ".join(agg["left_out"]) + ".", ""]
     metrics = {m["key"]: m for m in res["metrics"]}
@@ -588,7 +599,7 @@ def markdown(res: dict, figures: dict[str, str], store: str, notes: dict | None 
     if agg["arms"]:
         header = ["arm"]
         for k in keys:
-            header += [f"{metrics[k]['label']}: median", "IQM"]
+            header += [f"{metrics[k]['label']}: median of stratum means", "IQM"]
         rows = []
         for a, d in agg["arms"].items():
             row = [a]
