@@ -21,9 +21,9 @@ CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;
 margin:2em auto;padding:0 1em;line-height:1.45;color:#222}
 table{border-collapse:collapse;margin:0.8em 0;font-size:0.88em}
-th,td{border:1px solid #ccc;padding:3px 6px;vertical-align:top}
+th,td{border:1px solid #ccc;padding:3px 6px;vertical-align:top;overflow-wrap:break-word}
 th{background:#f2f2f2}
-code{background:#f4f4f4;padding:0 3px;border-radius:3px}
+code{background:#f4f4f4;padding:0 3px;border-radius:3px;overflow-wrap:break-word}
 pre{background:#f4f4f4;padding:0.6em;overflow-x:auto}
 img{max-width:100%;height:auto;display:block;margin:0.4em 0}
 h1{font-size:1.6em}h2{border-bottom:1px solid #ddd;padding-bottom:0.2em;margin-top:1.6em}

@@ -370,16 +370,46 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
 
 
 # ---------------------------------------------------------------------- markdown
-def _table(header: list[str], rows: list[list[str]]) -> list[str]:
-    """A pipe table; columns whose every cell is a dash are dropped."""
+MAX_COLUMNS = 8
+"""Columns of one table at most; a wider one is split into parts that each repeat its first
+column (the row's name), so that the HTML page fits a 1400 px window without scrolling."""
+
+
+def _column_parts(header: list[str], max_cols: int) -> list[list[int]]:
+    """Column indices of each part of a split table (column 0 leads every part).
+
+    A column headed "IQM" stays with the one before it (its median).
+    """
+    units: list[list[int]] = []
+    for j in range(1, len(header)):
+        if units and header[j] == "IQM":
+            units[-1].append(j)
+        else:
+            units.append([j])
+    parts: list[list[int]] = []
+    for unit in units:
+        if parts and len(parts[-1]) + len(unit) <= max_cols - 1:
+            parts[-1] += unit
+        else:
+            parts.append(list(unit))
+    return [[0, *p] for p in parts] or [[0]]
+
+
+def _table(header: list[str], rows: list[list[str]], max_cols: int = MAX_COLUMNS
+           ) -> list[str]:
+    """A pipe table; columns whose every cell is a dash are dropped; split past ``max_cols``."""
     keep = [j for j in range(len(header))
             if j == 0 or any(str(r[j]) not in ("–", "") for r in rows)]
     header = [header[j] for j in keep]
     rows = [[r[j] for j in keep] for r in rows]
-    esc = [h.replace("|", "\\|") for h in header]
-    out = ["| " + " | ".join(esc) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |" for r in rows]
-    return [*out, ""]
+    out: list[str] = []
+    for cols in _column_parts(header, max_cols):
+        esc = [header[j].replace("|", "\\|") for j in cols]
+        out += ["| " + " | ".join(esc) + " |", "|" + "---|" * len(cols)]
+        out += ["| " + " | ".join(str(r[j]).replace("|", "\\|") for j in cols) + " |"
+                for r in rows]
+        out.append("")
+    return out
 
 
 def _optimum_text(opt: dict) -> str:
