@@ -275,3 +275,42 @@ def test_a_cell_without_an_optimum_is_left_out_and_named(monkeypatch):
     assert [r["arm"] for r in agg["verdict"]["total_reward_normalized"]["ranking"]] == ["A"]
     md = report_mod.markdown(res, {}, "store")
     assert "Left out of these aggregates: B under euler: optimum unknown (test)." in md
+
+
+def test_ranked_by_iqm_means_by_the_iqm_not_the_median():
+    x = np.array([0.0, 0.0, 4.0, 4.0, 5.0, 9.0, 9.0, 9.0])  # median 4.5, IQM 5.5
+    y = np.array([0.0, 0.0, 4.8, 4.8, 4.8, 4.8, 9.0, 9.0])  # median 4.8, IQM 4.8
+    v = report_mod.compare_arms({"Y": [y], "X": [x]}, "total_reward_normalized", 0)
+    assert [r["arm"] for r in v["ranking"]] == ["X", "Y"]
+    assert [r["iqm"]["value"] for r in v["ranking"]] == [5.5, pytest.approx(4.8)]
+    line = report_mod.verdict_lines(v, "")[0]
+    assert line.index("X 5.5") < line.index("Y 4.8")
+
+
+def test_exact_needs_every_run_and_missing_values_are_counted_in_words():
+    v = report_mod.compare_arms({"A": [np.array([1.0, 1.0, np.nan])],
+                                 "B": [np.array([1.0, 1.0, 1.0])]}, "steady_width", 0)
+    ranks = {r["arm"]: r for r in v["ranking"]}
+    assert not ranks["A"]["exact"] and ranks["B"]["exact"]
+    assert (ranks["A"]["defined"], ranks["A"]["runs"]) == (2, 3)
+    assert not v["pairs"][0]["exact"]
+    text = " ".join(report_mod.verdict_lines(v, ""))
+    assert "2 of 3 runs have a value" in text and "exactly tied" not in text
+
+
+def test_across_strata_power_uses_the_stratified_variance():
+    from cartpos import stats
+
+    rng = np.random.default_rng(12)
+    tied = np.ones(200)
+    xa, xb = rng.normal(0.1, 1.0, 200), rng.normal(0.0, 1.0, 200)
+    v = report_mod.compare_arms({"A": [tied, xa], "B": [tied, xb]},
+                                "total_reward_normalized", 0)
+    p = v["pairs"][0]
+    assert not p["detectable"]
+    test = stats.rank_test([tied, xa], [tied, xb])
+    assert p["seeds_for_power"] == test.seeds_for_power(alpha=0.05, power=0.8)
+    # a stratum where every run ties adds no variance: about a quarter of the one-sample
+    # formula's seeds (the 1810 said where about 453 were needed)
+    one = stats.seeds_for_power(p["p"]["value"], alpha=0.05, power=0.8)
+    assert p["seeds_for_power"] == pytest.approx(one / 4, rel=0.02)
