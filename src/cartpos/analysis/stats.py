@@ -449,13 +449,10 @@ def binomial_median(values, *, confidence: float = CONFIDENCE) -> Estimate:
     if a.size == 0:
         return Estimate(None, None, None, 0, method, confidence, missing=missing)
     med = float(np.median(a))
-    if np.all(a == a[0]):
-        return Estimate(med, med, med, int(a.size), method, confidence, constant=not missing,
-                        missing=missing)
     ci = stats.quantile_test(a, q=med, p=0.5).confidence_interval(confidence)
     if np.isfinite(ci.low) and np.isfinite(ci.high):
         return Estimate(med, float(ci.low), float(ci.high), int(a.size), method, confidence,
-                        missing=missing)
+                        constant=bool(not missing and np.all(a == a[0])), missing=missing)
     return Estimate(med, None, None, int(a.size), method, confidence, missing=missing)
 
 
