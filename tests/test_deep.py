@@ -135,8 +135,12 @@ def test_study_summary_from_rows():
     (t,) = summarize_study(rows)
     assert t["seeds"] == 2 and t["settled_share"] == 0.5
     assert t["total_reward_median"] == t["total_reward_ci_low"] == t["total_reward_ci_high"] == 7
-    assert (t["settled_share_ci_low"], t["settled_share_ci_high"]) == (0.0, 1.0)
-    assert ("| DQN | euler | position-velocity | 100 | 2 | 50 [0, 100] % | 7 [7, 7] | "
+    # 1 of 2 seeds: the Clopper-Pearson interval, the beta quantiles
+    from scipy.stats import beta
+
+    assert (t["settled_share_ci_low"], t["settled_share_ci_high"]) == pytest.approx(
+        (beta.ppf(0.025, 1, 2), beta.ppf(0.975, 2, 1)), rel=1e-9)
+    assert ("| DQN | euler | position-velocity | 100 | 2 | 50 [1.26, 98.7] % | 7 [7, 7] | "
             "0.5 [0.5, 0.5] | 2 |") in study_markdown([t])
 
 
