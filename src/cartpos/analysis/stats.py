@@ -557,17 +557,28 @@ def _pairs(x_strata: Sequence, y_strata: Sequence) -> list[tuple[np.ndarray, np.
     return [(a, b) for a, b in pairs if a.size and b.size]
 
 
+def _coded(pairs, lower_is_better: bool):
+    """Per stratum: the codes of X, of Y, and the number of codes (ties share a code)."""
+    cx, cy, us = [], [], []
+    for a, b in pairs:
+        (x,), (y,), u = _codes([a], [b], lower_is_better)
+        cx.append(x)
+        cy.append(y)
+        us.append(u)
+    return cx, cy, us
+
+
 def _poi(x_strata, y_strata, lower_is_better, seed, n_boot, confidence):
     """(value, bootstrap distribution or None, strata) of the probability of improvement."""
     pairs = _pairs(x_strata, y_strata)
     if not pairs:
         return None, None, 0
-    cx, cy, u = _codes([a for a, _ in pairs], [b for _, b in pairs], lower_is_better)
+    cx, cy, us = _coded(pairs, lower_is_better)
     k = len(pairs)
 
     def stat(*codes, axis=-1):
         assert axis == -1
-        return np.mean([_beats(codes[j], codes[k + j], u) for j in range(k)], axis=0)
+        return np.mean([_beats(codes[j], codes[k + j], us[j]) for j in range(k)], axis=0)
 
     value = float(stat(*cx, *cy))
     if min(min(a.size, b.size) for a, b in pairs) < 2:
@@ -680,9 +691,9 @@ def rank_test(x_strata: Sequence, y_strata: Sequence, *, lower_is_better: bool =
     pairs = _pairs(x_strata, y_strata)
     if not pairs:
         return RankTest(None, 1.0, 0.0, (), ())
-    cx, cy, u = _codes([a for a, _ in pairs], [b for _, b in pairs], lower_is_better)
+    cx, cy, us = _coded(pairs, lower_is_better)
     ps, variances, ties = [], [], []
-    for a, b in zip(cx, cy, strict=True):
+    for a, b, u in zip(cx, cy, us, strict=True):
         n, m = a.size, b.size
         big_n = n + m
         t = np.bincount(np.concatenate([a, b]).astype(np.intp), minlength=u).astype(float)
