@@ -218,18 +218,17 @@ def compare_arms(groups: dict[str, list], key: str, seed: int) -> dict:
         if test.value is None:
             continue
         n_boot = stats.resamples_for(lvl)
-        v, boots = stats.poi_distribution(ranked[a], ranked[b],
-                                          lower_is_better=m.lower_is_better,
-                                          seed=seed + 1000 + i, n_boot=n_boot)
+        est = stats.probability_of_improvement(ranked[a], ranked[b],
+                                               lower_is_better=m.lower_is_better,
+                                               seed=seed + 1000 + i, n_boot=n_boot,
+                                               confidence=1.0 - lvl)
+        v = est.value
         flip = v < 0.5
         better, worse = (b, a) if flip else (a, b)
         pv = 1.0 - v if flip else v
-        if boots is not None:
-            lo, hi = np.quantile(boots, [lvl / 2.0, 1.0 - lvl / 2.0])
-            lo, hi = (1.0 - hi, 1.0 - lo) if flip else (lo, hi)
-            lo, hi = float(lo), float(hi)
-        else:
-            lo = hi = None
+        lo = hi = None
+        if est.has_interval:
+            lo, hi = (1.0 - est.high, 1.0 - est.low) if flip else (est.low, est.high)
         ca, cb = _constant(groups[a]), _constant(groups[b])
         exact = ca is not None and cb is not None
         if exact:
