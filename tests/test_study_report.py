@@ -299,7 +299,7 @@ def test_exact_needs_every_run_and_missing_values_are_counted_in_words():
 
 
 def test_across_strata_power_uses_the_stratified_variance():
-    from cartpos import stats
+    from cartpos.analysis import stats
 
     rng = np.random.default_rng(12)
     tied = np.ones(200)
