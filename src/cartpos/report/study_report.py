@@ -598,7 +598,8 @@ def markdown(res: dict, figures: dict[str, str], store: str, notes: dict | None 
              f"{describe_integrators(res['integrators'])}; "
              + (f"strata: {', '.join(res['strata'])}" if res["strata"] else "no strata")
              + f"). Every number below comes from the stored runs; intervals are 95% "
-             f"bootstrap intervals ({res['n_boot']} resamples, `scipy.stats.bootstrap`).", ""]
+             f"bootstrap intervals ({res['n_boot']} resamples, `scipy.stats.bootstrap`; a "
+             "pair's at its Holm level, with more), shares' are Clopper-Pearson intervals.", ""]
     if runs["done"] < runs["total"]:
         lines += [f"**Incomplete**: {runs['total'] - runs['done']} runs are missing; "
                   "`cartpos study run` adds them.", ""]
