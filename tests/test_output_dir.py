@@ -194,15 +194,47 @@ def test_a_failed_run_removes_the_folder_it_created(tmp_path):
     assert existing.is_dir() and not list(existing.iterdir())
 
 
-def test_a_folder_from_before_this_layout_is_taken_over_name_by_name(tmp_path):
+def test_a_folder_from_before_this_layout_is_refused_then_taken_over_with_force(tmp_path):
     out = tmp_path / "legacy"
-    write_set(out, {"run.json": "legacy run", "figures/1.png": "legacy 1",
-                    "figures/mine.png": "my figure", "notes.txt": "mine"})
-    commit(out, NEW)
-    # run.json may be the user's (nothing says it is cartpos's): it stays; figures/1.png is
-    # replaced by this run's; the user's figure is carried into the new figures/
+    before = {"run.json": "legacy run", "figures/1.png": "legacy 1",
+              "figures/mine.png": "my figure", "notes.txt": "mine"}
+    write_set(out, before)
+    # figures/1.png may be the user's (nothing says it is cartpos's): never replaced unasked
+    with pytest.raises(io.OutputConflictError, match=r"holds 'figures/1.png', which cartpos "
+                                                     r"did not write.*--force"):
+        commit(out, NEW)
+    assert visible(out) == before and not (out / AREA).exists()
+    with output_dir(out, force=True) as stage:
+        write_set(stage, NEW)
+    # with force figures/1.png is replaced by this run's; run.json (not written) stays, and
+    # the user's figure is carried into the new figures/
     assert visible(out) == {**NEW, "run.json": "legacy run", **USER}
     assert_clean(out)
+
+
+def test_a_users_file_of_a_name_the_set_writes_is_kept(tmp_path):
+    out = tmp_path / "out"
+    commit(out, OLD)
+    write_set(out, {"figures/1b.png": "mine"})   # inside cartpos's folder, a new name
+    (out / "b.txt").write_text("my b")           # at the top, a name NEW writes
+    with pytest.raises(io.OutputConflictError, match=r"holds 'b.txt', which cartpos did not"):
+        commit(out, NEW)
+    assert visible(out) == {**OLD, "figures/1b.png": "mine", "b.txt": "my b"}
+    (out / "b.txt").unlink()
+    (out / ".cartpos" / "current" / "figures" / "9.png").write_text("my 9")
+    with pytest.raises(io.OutputConflictError, match=r"holds 'figures/9.png'"):
+        commit(out, {**NEW, "figures/9.png": "new 9"})
+    commit(out, NEW)  # no clash: the user's figures are carried over
+    assert visible(out) == {**NEW, "figures/1b.png": "mine", "figures/9.png": "my 9"}
+    with claim_output(out, ("notes.txt", "figures")):
+        pass  # no file of those names: the claim is made
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(io.OutputConflictError, match=r"holds 'notes.txt'"), \
+            claim_output(out, ("notes.txt", "figures")):
+        pytest.fail("the claim must refuse before the work")
+    with claim_output(out, ("notes.txt",), force=True), output_dir(out) as stage:
+        write_set(stage, {"notes.txt": "ours now"})
+    assert visible(out)["notes.txt"] == "ours now"
 
 
 def test_train_never_leaves_one_runs_files_beside_anothers(tmp_path, capsys):

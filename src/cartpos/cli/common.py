@@ -158,6 +158,14 @@ def seed_range(spec: str, option: str = "--seeds") -> range:
     return validate.seed_range(spec, option)
 
 
+def add_force_arg(p: argparse.ArgumentParser) -> None:
+    """``--force``: let ``--out`` replace files cartpos did not write (:mod:`cartpos.io`)."""
+    p.add_argument("--force", action="store_true",
+                   help="replace files in --out that cartpos did not write (by default a "
+                        "file of yours where the command writes one is refused, before any "
+                        "work)")
+
+
 def out_option(out: str | None) -> Path | None:
     """Check ``--out`` without writing anything (:func:`cartpos.infra.io.check_out_path`)."""
     return None if out is None else check_out_path(out)

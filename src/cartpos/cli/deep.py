@@ -64,7 +64,8 @@ def run_cli(args) -> int:
     out = out_option(args.out)
     if out is None and not args.json:
         raise ConfigError("nothing to do: give --out DIR and/or --json")
-    with claim_output(out) if out is not None else contextlib.nullcontext():
+    with claim_output(out, ("run.json",), force=getattr(args, "force", False)) \
+            if out is not None else contextlib.nullcontext():
         result = train_deep(config)
         record = {"integrator": config.integrator, **result.record()}
         if out is not None:

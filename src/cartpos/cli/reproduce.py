@@ -12,6 +12,7 @@ import sys
 
 from cartpos.cli.common import (
     add_engine_arg,
+    add_force_arg,
     engine_option,
     integrators_option,
     out_option,
@@ -61,12 +62,13 @@ def add_parser(sub) -> None:
                    help="the paper study's SQLite store (default <out>/paper.sqlite); a "
                         "rerun trains only the runs it lacks")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    add_force_arg(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``cartpos reproduce``: check every argument, then run the study and the report."""
-    from cartpos.report.build import reproduce
+    from cartpos.report.build import REPRODUCE_FILES, reproduce
     from cartpos.report.paper_study import Settings, default_seeds
 
     out = out_option(args.out)
@@ -90,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     check_memory(study_memory(runs, settings.samples, settings.rounds, settings.steps, kept),
                  f"reproduce --seeds {settings.seeds} ({runs:,} training runs)",
                  "use fewer seeds or integrators")
-    with claim_output(out):
+    with claim_output(out, REPRODUCE_FILES, force=args.force):
         res = reproduce(settings, out, baselines=not args.no_baselines,
                         beyond=not args.no_beyond, deep=args.deep,
                         progress=not args.no_progress, store=args.store,

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import sys
 from pathlib import Path
 
-from cartpos.cli.common import add_engine_arg, engine_option, positive_int
+from cartpos.cli.common import add_engine_arg, add_force_arg, engine_option, positive_int
 
 STUDY_ENGINES = ("auto", "reference")
 """The ``--engine`` words ``study run`` takes (the runner picks compiled where it can)."""
@@ -56,6 +57,7 @@ def add_parser(sub) -> None:
     rep.add_argument("--out", default=None,
                      help="report folder (default results/<study name>-report)")
     rep.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    add_force_arg(rep)
     rep.set_defaults(func=report)
 
     e = ss.add_parser("export", help="every run as one tidy table (CSV or Parquet)")
@@ -71,20 +73,26 @@ def add_parser(sub) -> None:
     e.set_defaults(func=export)
 
 
-def _load(args: argparse.Namespace, check: bool = True):
+def _load(args: argparse.Namespace, check: bool = True, must_exist: bool = False):
     """The study and its store path, the store (if any) checked.
 
     With ``check`` the store must also belong to the study
-    (:meth:`cartpos.study.store.Store.check_study`).
+    (:meth:`cartpos.study.store.Store.check_study`); with ``must_exist`` a store that does
+    not exist is refused (a reader that would write a file from it: ``report``, ``export``;
+    ``status`` says "not created yet" instead).
     """
     from cartpos.study.spec import load_study, parse_seed_range
-    from cartpos.study.store import check_store_path, open_reader
+    from cartpos.study.store import StoreError, check_store_path, open_reader
 
     seeds = parse_seed_range(args.seeds, "--seeds") if args.seeds is not None else None
     if args.store is not None:
         check_store_path(args.store)
     study = load_study(args.file, seeds=seeds)
     store = Path(args.store) if args.store is not None else study.default_store()
+    if must_exist and not os.path.exists(store):
+        raise StoreError(f"store {str(store)!r} does not exist; run 'cartpos study run "
+                         f"{args.file}{'' if args.store is None else ' --store ' + args.store}' "
+                         "first, or give the --store it was run into")
     if check:
         reader = open_reader(store, study)
         if reader is not None:
@@ -178,9 +186,9 @@ def report(args: argparse.Namespace) -> int:
     """Run ``cartpos study report``."""
     from cartpos.report.study_report import write_report
 
-    study, store = _load(args)
+    study, store = _load(args, must_exist=True)
     out = Path(args.out) if args.out else Path("results") / f"{study.name}-report"
-    res = write_report(study, store, out, progress=not args.no_progress)
+    res = write_report(study, store, out, progress=not args.no_progress, force=args.force)
     sys.stdout.write(f"study {study.name} ({_integrators(study)}): report of "
                      f"{res['runs']['done']} of {res['runs']['total']} runs in {out}/report.md "
                      "(and report.html, report.json, figures/)\n")
@@ -191,7 +199,7 @@ def export(args: argparse.Namespace) -> int:
     """Run ``cartpos study export``."""
     from cartpos.study.export import export as do_export
 
-    study, store = _load(args)
+    study, store = _load(args, must_exist=True)
     out = args.out if args.out is not None else \
         str(Path("results") / f"{study.name}.{args.format}")
     path = do_export(study, store, args.format, out, force=args.force)

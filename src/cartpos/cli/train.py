@@ -33,6 +33,7 @@ from cartpos.cli.common import (
     add_agent_args,
     add_cart_args,
     add_engine_arg,
+    add_force_arg,
     config_from_args,
     engine_option,
     grid_size,
@@ -88,6 +89,7 @@ def add_parser(sub) -> None:
                         "--seeds: runs.json (the summary), runs.csv (one row per run), "
                         "learning_curves.csv, greedy.csv); replaced as one set, other files "
                         "in it are kept")
+    add_force_arg(p)
     out = p.add_mutually_exclusive_group()
     out.add_argument("--json", action="store_true",
                      help="print the run record on stdout (with --seeds: the summary)")
@@ -256,7 +258,9 @@ def run(args: argparse.Namespace) -> int:
     config = shaped_config(args, config_from_args(args, first))
     engine = choose_engine(args.engine, config)
     check_sizes(args, config, "fast" if engine == "compiled" else engine, runs)
-    with claim_output(out) if out is not None else contextlib.nullcontext():
+    names = SINGLE_RUN_FILES if seeds is None else SEEDS_FILES
+    with claim_output(out, names, force=args.force) if out is not None else \
+            contextlib.nullcontext():
         if engine == "compiled":  # load or compile the kernels before any progress bar
             from cartpos.learn.engine import ensure_compiled
             from cartpos.learn.engine.pack import has_variants

@@ -27,9 +27,13 @@ sits beside another run's ``runs.json``. Then the old version is deleted.
 
 Files of the user's are kept: anything in ``out`` that is not one of cartpos's symlinks is left
 alone, and files the user put inside a folder cartpos wrote (``figures/``, ``beyond/``) are
-carried (hard-linked) into the new version before the switch. A name cartpos writes is
-cartpos's: a file of that name at the top of ``out`` (for example from a cartpos version
-before this layout) is replaced by the symlink, one name at a time.
+carried (hard-linked) into the new version before the switch. A file cartpos did not write
+is never replaced: when the new set holds a name that, in ``out``, is a file of the user's
+(``report.md`` the user wrote, a file of a cartpos version before this layout, a file the user
+put at ``figures/1.png``), the commit is refused with one line naming it, before anything
+changes (:class:`OutputConflictError`); with ``force`` such a file is replaced (set aside,
+then removed after the switch). A command that knows the names it writes says so to
+:func:`claim_output`, which refuses the same before the work starts.
 
 A folder is locked (:func:`cartpos.infra.locks.lock_folder`) from :func:`claim_output` (before a
 command starts its work) to the end of the commit, so a second writer is refused with one line.
@@ -73,6 +77,10 @@ MANIFEST = ".manifest.json"
 
 INNER_PATH_RESERVE = 200
 """Bytes of path kept free below ``--out`` for the names cartpos creates inside it."""
+
+class OutputConflictError(ConfigError):
+    """``--out`` holds a file of the user's where this command would write one of its own."""
+
 
 _TMP_FILE = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$")
 """Names of this module's temporary files (``.NAME.XXXXXXXX.tmp``)."""
@@ -267,8 +275,8 @@ def check_writable_dir(out: Path) -> Path:
 
 
 # ---------------------------------------------------------------------- claiming a folder
-_CLAIMED: dict[tuple[int, int], int] = {}
-"""Output folders this process has claimed, by ``(st_dev, st_ino)``, with nesting depth."""
+_CLAIMED: dict[tuple[int, int], list] = {}
+"""Output folders this process has claimed, by ``(st_dev, st_ino)``: ``[depth, force]``."""
 
 
 def _make_dirs(out: Path) -> list[Path]:
@@ -375,8 +383,86 @@ def _remove(path: Path) -> None:
         pass
 
 
+def _real_dir(path: Path) -> bool:
+    return path.is_dir() and not path.is_symlink()
+
+
+def _replaced(root: Path, stage: Path, ours: set[str], rel: str = "") -> list[str]:
+    """Entries below ``root`` that the staged set would replace and cartpos did not write.
+
+    ``root`` is a folder whose paths, prefixed with ``rel``, are paths of the set (the old
+    version, or a real folder in ``out``); ``ours`` the paths of it cartpos wrote.
+    """
+    found = []
+    for entry in sorted(root.iterdir()):
+        path = f"{rel}{entry.name}"
+        if not rel and entry.name == MANIFEST:
+            continue
+        target = stage / path
+        if not os.path.lexists(target):
+            continue
+        if _real_dir(entry) and _real_dir(target):
+            found += _replaced(entry, stage, ours, f"{path}/")
+        elif path not in ours:
+            found.append(path)
+    return found
+
+
+def _refuse_conflicts(out: Path, found: list[str]) -> None:
+    if not found:
+        return
+    shown = ", ".join(repr(p) for p in found[:3]) + (f" and {len(found) - 3} more"
+                                                      if len(found) > 3 else "")
+    raise OutputConflictError(
+        f"--out {str(out)!r} holds {shown}, which cartpos did not write; it never replaces a "
+        "file of yours: move it, give another --out, or --force to replace it")
+
+
+def check_names(out: Path | str, names: Iterable[str]) -> None:
+    """Refuse ``out`` if a top-level name the command writes is a file of the user's.
+
+    The check :func:`claim_output` makes before the work (``names``: the files and folders
+    the command will write at the top of ``out``; a real folder of such a name is fine, what
+    is inside it is checked at the commit).
+
+    Raises
+    ------
+    OutputConflictError
+        Naming the files.
+    """
+    out = Path(out)
+    found = []
+    for name in names:
+        entry = out / name
+        if os.path.lexists(entry) and not _is_our_link(entry) and not _real_dir(entry):
+            found.append(name)
+    _refuse_conflicts(out, found)
+
+
+def conflicts(out: Path, stage: Path) -> list[str]:
+    """Paths of ``out`` that committing ``stage`` would replace and cartpos did not write.
+
+    A top-level entry that is not cartpos's symlink, a file the user put inside one of
+    cartpos's folders, a file inside a real folder of a name the set writes: each whose path
+    the staged set also holds (a folder beside a folder is merged, not replaced).
+    """
+    old = _current_version(out / AREA)
+    found = [] if old is None else _replaced(old, stage, _read_manifest(old))
+    for entry in sorted(stage.iterdir()):
+        name = entry.name
+        mine = out / name
+        if not os.path.lexists(mine) or _is_our_link(mine):
+            continue
+        if _real_dir(mine) and _real_dir(entry):
+            found += _replaced(mine, stage, set(), f"{name}/")
+        else:
+            found.append(name)
+    return sorted(set(found))
+
+
 @contextlib.contextmanager
-def claim_output(out: Path | str) -> Iterator[Path]:
+def claim_output(out: Path | str, names: Iterable[str] = (),
+                 force: bool = False) -> Iterator[Path]:
     """Claim ``out`` as this command's output folder for the ``with`` block.
 
     Checks the path (:func:`check_out_path`), creates the folder if needed, locks it against
@@ -386,14 +472,27 @@ def claim_output(out: Path | str) -> Iterator[Path]:
     so that a busy folder is refused at once; :func:`output_dir` inside it reuses the claim.
     Nested claims of the same folder in one process just enter.
 
+    Parameters
+    ----------
+    out : path
+    names : iterable of str
+        The names the command writes at the top of ``out``: one that is a file of the user's
+        is refused now (:func:`check_names`), before the work, unless ``force``.
+    force : bool
+        Let the commits inside the claim replace files cartpos did not write.
+
     Raises
     ------
     ConfigError
         If ``out`` cannot be a writable folder.
+    OutputConflictError
+        If a name of ``names`` is a file of the user's (and not ``force``).
     cartpos.infra.locks.BusyError
         If another process holds the folder.
     """
     out = check_out_path(out)
+    if not force:
+        check_names(out, names)
     created = _make_dirs(out)
     try:
         st = os.stat(out)
@@ -401,16 +500,19 @@ def claim_output(out: Path | str) -> Iterator[Path]:
         raise ConfigError(f"--out {str(out)!r} is not writable ({exc.strerror})") from None
     key = (st.st_dev, st.st_ino)
     if key in _CLAIMED:
-        _CLAIMED[key] += 1
+        _CLAIMED[key][0] += 1
+        saved = _CLAIMED[key][1]
+        _CLAIMED[key][1] = saved or force
         try:
             yield out
         finally:
-            _CLAIMED[key] -= 1
+            _CLAIMED[key][0] -= 1
+            _CLAIMED[key][1] = saved
         return
     # A folder this claim created is removed on failure only while the lock is held: if the
     # lock is refused, another process made the folder its own and it is left alone.
     with lock_folder(out):
-        _CLAIMED[key] = 1
+        _CLAIMED[key] = [1, force]
         try:
             _recover(out)
             yield out
@@ -501,8 +603,21 @@ def _ensure_link(out: Path, name: str, aside: Path) -> None:
     os.replace(tmp, entry)
 
 
-def _commit(out: Path, stage: Path) -> None:
-    """Publish ``stage`` as the committed set of ``out`` (see the module docstring)."""
+def _claimed_force(out: Path) -> bool:
+    with contextlib.suppress(OSError):
+        st = os.stat(out)
+        return bool(_CLAIMED.get((st.st_dev, st.st_ino), [0, False])[1])
+    return False
+
+
+def _commit(out: Path, stage: Path, force: bool = False) -> None:
+    """Publish ``stage`` as the committed set of ``out`` (see the module docstring).
+
+    Refused (:class:`OutputConflictError`, nothing changed) when it would replace a file
+    cartpos did not write (:func:`conflicts`), unless ``force``.
+    """
+    if not force:
+        _refuse_conflicts(out, conflicts(out, stage))
     area = out / AREA
     old = _current_version(area)
     ours = _read_manifest(old) if old is not None else set()
@@ -546,7 +661,7 @@ def _commit(out: Path, stage: Path) -> None:
 
 
 @contextlib.contextmanager
-def output_dir(out: Path, owned: tuple[str, ...] = ()) -> Iterator[Path]:
+def output_dir(out: Path, owned: tuple[str, ...] = (), force: bool = False) -> Iterator[Path]:
     """Stage a group of files and publish them in ``out`` as one set, or not at all.
 
     Yields a staging folder (inside ``out/.cartpos``) to write the files and sub-folders into.
@@ -563,9 +678,18 @@ def output_dir(out: Path, owned: tuple[str, ...] = ()) -> Iterator[Path]:
     owned : tuple of str
         Kept for callers that list the names they may write; every commit replaces the whole
         previous set, so no name needs listing for its old copy to go.
+    force : bool
+        Replace files cartpos did not write (see the module docstring); also on when the
+        claim this block is nested in was made with ``force``.
+
+    Raises
+    ------
+    OutputConflictError
+        If the set would replace a file cartpos did not write (and not ``force``): nothing
+        in ``out`` changed.
     """
     del owned  # every name of the previous set is replaced or dropped by the commit
-    with claim_output(out) as out:
+    with claim_output(out, force=force) as out:
         area = out / AREA
         try:
             area.mkdir(exist_ok=True)
@@ -575,7 +699,7 @@ def output_dir(out: Path, owned: tuple[str, ...] = ()) -> Iterator[Path]:
             raise ConfigError(f"--out {str(out)!r} is not writable ({exc.strerror})") from None
         try:
             yield stage
-            _commit(out, stage)
+            _commit(out, stage, force or _claimed_force(out))
         except BaseException:
             shutil.rmtree(stage, ignore_errors=True)
             if _current_version(area) is None:
@@ -591,11 +715,14 @@ def committed_files(out: Path | str) -> list[str]:
 
 __all__ = [
     "AREA",
+    "OutputConflictError",
     "atomic_file",
+    "check_names",
     "check_out_path",
     "check_writable_dir",
     "claim_output",
     "committed_files",
+    "conflicts",
     "csv_text",
     "dumps",
     "output_dir",

@@ -134,6 +134,11 @@ def study_section(study: PaperStudy, store: Path) -> str:
             f"`{STUDY_DIR}/report.json`).\n")
 
 
+REPRODUCE_FILES: tuple[str, ...] = ("report.md", "report.html", "claims.json", "claims.csv",
+                                    "per_seed.csv", "config.json", "timings.json")
+"""Files :func:`reproduce` writes at the top of its folder (and folders: figures/, ...)."""
+
+
 def reproduce(
     settings: Settings,
     out: Path | str,

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from cartpos.analysis import criteria, stats
-from cartpos.infra.io import output_dir, write_json, write_text
+from cartpos.infra.io import claim_output, output_dir, write_json, write_text
 from cartpos.report import study_plots
 from cartpos.report.html import markdown_to_html
 from cartpos.report.number_format import estimate_text, fmt, pct
@@ -723,12 +723,18 @@ def render(study: Study, cells: dict[str, CellRuns], folder: Path, store_label: 
     return res
 
 
+REPORT_FILES: tuple[str, ...] = ("report.md", "report.html", "report.json", "figures")
+"""What :func:`write_report` writes at the top of its folder."""
+
+
 def write_report(study: Study, store_path: Path | str, out: Path | str, *,
-                 progress: bool = False) -> dict:
+                 progress: bool = False, force: bool = False) -> dict:
     """Write ``report.md``, ``report.html``, ``report.json`` and ``figures/`` into ``out``.
 
     All files appear together or not at all (:func:`cartpos.infra.io.output_dir`). ``progress``:
-    a bar on stderr over loading the runs and each part of the report.
+    a bar on stderr over loading the runs and each part of the report. A file of the user's
+    where the report writes one is refused before the runs are loaded
+    (:class:`cartpos.infra.io.OutputConflictError`), unless ``force``.
 
     Returns
     -------
@@ -741,15 +747,16 @@ def write_report(study: Study, store_path: Path | str, out: Path | str, *,
     bar = StageBar({"loading runs": 1.0, "report": 4.0}, "cartpos study report",
                    disable=not progress)
     try:
-        with bar.stage("loading runs"):
-            store = open_reader(store_path)
-            try:
-                cells = load_cells(study, store, arrays=("learning_curve",))
-            finally:
-                if store is not None:
-                    store.close()
-        with output_dir(Path(out)) as stage, bar.stage("report"):
-            return render(study, cells, stage, str(store_path), progress=bar.part)
+        with claim_output(Path(out), REPORT_FILES, force=force):
+            with bar.stage("loading runs"):
+                store = open_reader(store_path)
+                try:
+                    cells = load_cells(study, store, arrays=("learning_curve",))
+                finally:
+                    if store is not None:
+                        store.close()
+            with output_dir(Path(out), force=force) as stage, bar.stage("report"):
+                return render(study, cells, stage, str(store_path), progress=bar.part)
     finally:
         bar.close()
 

@@ -12,7 +12,8 @@ An export writes a new regular file, or replaces a previous export of cartpos (a
 header starts with the columns above, or a Parquet file holding them); with ``force``, any
 other regular file. It never replaces a folder, a device or other special file (``/dev/null``),
 a symbolic link, a SQLite database, the study's store (or its journal files) or the study file
-(:func:`check_target`): each is refused with one line before anything is read or written.
+(:func:`check_target`): each is refused with one line before anything is read or written. A
+name ending in ``/`` is a folder, so it is refused too (never a file named like the folder).
 """
 
 from __future__ import annotations
@@ -85,6 +86,9 @@ def check_target(out: Path | str, fmt: str, study: Study, store_path: Path | str
         raise ConfigError("--out must not be empty (give the export's file name)")
     if "\0" in text:
         raise ConfigError(f"--out {text!r} contains a NUL byte")
+    if text.endswith(("/", os.sep)) or text.endswith(("/.", "/..")) or text in (".", ".."):
+        raise ConfigError(f"--out {text!r} names a folder; an export is one file: give its "
+                          f"name, such as {os.path.join(text, f'{study.name}.{fmt}')!r}")
     out = Path(text)
     store = Path(store_path)
     protected = [(store, "the study's store")]

@@ -23,6 +23,10 @@ Guarantees
   after the path, so two names would keep two journals of one file); a second writer is refused with
   :class:`~cartpos.infra.locks.BusyError`. Readers (:func:`open_reader`) never take that lock: in
   WAL mode they read the last committed state while a writer runs.
+* **Where we write.** A writer checks at every commit (:meth:`Store.check_in_place`) that the
+  store's path still names the file it opened (device and inode): a store removed or replaced
+  mid-run stops the command with one line (:class:`StoreGoneError`, exit 1), never a success
+  reported on a file that is gone.
 * **Checked on opening.** Every open checks the file (:func:`check_store`): a SQLite header,
   ``PRAGMA quick_check`` (bounded by :data:`QUICK_CHECK_S`), the exact table layout and the
   marker :data:`MARKER` in ``meta``. A damaged, foreign or unreadable file is refused with one
@@ -103,8 +107,10 @@ class StoreError(ConfigError):
     """A store cannot be opened, or does not match the study."""
 
 
-class StoreWriteError(OSError):
-    """Writing a chunk failed (a full disk, an I/O error): the system failed, not the input.
+class StoreSystemError(OSError):
+    """Reading or writing a store failed because of the system, not the input or the file.
+
+    A full disk, the file-size limit, an I/O error: the store itself is not damaged.
 
     An ``OSError``, so the command line exits 1 with its one line (see :mod:`cartpos.cli.main`).
     """
@@ -112,6 +118,52 @@ class StoreWriteError(OSError):
     def __init__(self, message: str):
         super().__init__(message)
         self.strerror = message
+
+
+class StoreWriteError(StoreSystemError):
+    """Writing a chunk failed (a full disk, an I/O error): the system failed, not the input."""
+
+
+_SYSTEM_CODES = {"SQLITE_FULL", "SQLITE_IOERR", "SQLITE_CANTOPEN", "SQLITE_NOMEM",
+                 "SQLITE_READONLY", "SQLITE_BUSY", "SQLITE_LOCKED", "SQLITE_INTERRUPT",
+                 "SQLITE_PERM", "SQLITE_NOLFS"}
+"""SQLite result codes (and their extended ``_*`` forms) that say the system failed."""
+
+
+def _system_reason(folder: Path) -> str:
+    """Why the system may have refused a write in ``folder``: the disk, or the size limit."""
+    import resource
+
+    with contextlib.suppress(OSError, ValueError):
+        soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+        if soft != resource.RLIM_INFINITY:
+            return (f"the file-size limit of this process ({soft:,} bytes, ulimit -f) is "
+                    "in the way")
+    with contextlib.suppress(OSError):
+        vfs = os.statvfs(folder)
+        if vfs.f_bavail * vfs.f_frsize < 1 << 20:
+            return "the disk is full"
+    return "an I/O error"
+
+
+def store_failure(exc: sqlite3.Error, path: Path, doing: str = "read") -> OSError | StoreError:
+    """The one-line error for a SQLite error on the store at ``path``.
+
+    A full disk, the file-size limit or an I/O error (SQLite's ``SQLITE_FULL``,
+    ``SQLITE_IOERR``, ... codes) is :class:`StoreSystemError` (exit 1), saying which; every
+    other error (a decode error such as "Could not decode to UTF-8", ``SQLITE_CORRUPT``,
+    ``SQLITE_NOTADB``, a broken constraint) means the file is damaged: :class:`StoreError`.
+    """
+    name = str(path)
+    code = str(getattr(exc, "sqlite_errorname", "") or "")
+    base = code.split("_")[:2]
+    if "_".join(base) in _SYSTEM_CODES or (not code and isinstance(exc, sqlite3.OperationalError)
+                                           and "disk" in str(exc) and "image" not in str(exc)):
+        return StoreSystemError(f"cannot {doing} store {name!r} ({exc}): "
+                                f"{_system_reason(Path(os.path.abspath(name)).parent)}; the "
+                                "store itself is not damaged")
+    return StoreError(f"store {name!r} is damaged ({type(exc).__name__}: {exc}); restore it "
+                      "from a copy or use another --store")
 
 
 @dataclass(frozen=True)
@@ -144,13 +196,53 @@ def lock_path(path: Path) -> Path:
     return path.with_name(path.name + ".lock")
 
 
-class Store:
-    """An open store (use :func:`open_writer` or :func:`open_reader`)."""
+class StoreGoneError(StoreWriteError):
+    """The store file was removed or replaced while a writer had it open."""
 
-    def __init__(self, conn: sqlite3.Connection, path: Path, writable: bool):
+
+class Store:
+    """An open store (use :func:`open_writer` or :func:`open_reader`).
+
+    A writer knows the file it opened (``real``, its resolved path, and ``ident``, the
+    ``(st_dev, st_ino)`` of the file it holds): :meth:`check_in_place` compares them at every
+    commit.
+    """
+
+    def __init__(self, conn: sqlite3.Connection, path: Path, writable: bool,
+                 real: Path | None = None, ident: tuple[int, int] | None = None):
         self.conn = conn
         self.path = path
         self.writable = writable
+        self.real = real
+        self.ident = ident
+        self.written = 0
+
+    def check_in_place(self) -> None:
+        """Stop unless the store's path still names the file this writer opened.
+
+        SQLite goes on writing a removed file (its open descriptor keeps it alive) and reports
+        success; what it writes then is lost when it closes. So every commit checks the path.
+
+        Raises
+        ------
+        StoreGoneError
+            If the file was removed, or its path now names another file.
+        """
+        if self.ident is None or self.real is None:
+            return
+        try:
+            st = os.stat(self.real)
+        except FileNotFoundError:
+            what = "was removed"
+        except OSError as exc:
+            what = f"cannot be checked ({exc.strerror})"
+        else:
+            if (st.st_dev, st.st_ino) == self.ident:
+                return
+            what = "was replaced by another file"
+        raise StoreGoneError(f"store {str(self.path)!r} {what} while this command wrote it "
+                             f"({self.written} runs written by it); nothing more is written: "
+                             "rerun to train the missing runs into the store at that path")
 
     # ------------------------------------------------------------------ meta
     def meta(self) -> dict[str, str]:
@@ -176,9 +268,12 @@ class Store:
             if key not in have:
                 fresh[key] = text
         if fresh:
-            with self.conn:
-                self.conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)",
-                                      fresh.items())
+            try:
+                with self.conn:
+                    self.conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)",
+                                          fresh.items())
+            except sqlite3.Error as exc:
+                raise store_failure(exc, self.path, "write") from None
 
     def check_study(self, study) -> None:
         """Refuse the store unless it belongs to ``study`` (its name and ``eval_carts``).
@@ -218,9 +313,13 @@ class Store:
     def record_code(self, config_id: str, identity: dict) -> None:
         """Record the code identity of a user reward's runs under ``config_id`` (once)."""
         assert self.writable, "store opened read-only"
-        with self.conn:
-            self.conn.execute("INSERT OR IGNORE INTO meta (key, value) VALUES (?, ?)",
-                              (CODE_PREFIX + config_id, json.dumps(identity, sort_keys=True)))
+        try:
+            with self.conn:
+                self.conn.execute("INSERT OR IGNORE INTO meta (key, value) VALUES (?, ?)",
+                                  (CODE_PREFIX + config_id,
+                                   json.dumps(identity, sort_keys=True)))
+        except sqlite3.Error as exc:
+            raise store_failure(exc, self.path, "write") from None
 
     # ------------------------------------------------------------------ runs
     def done_seeds(self, config_id: str, seeds: range | None = None) -> set[int]:
@@ -232,13 +331,21 @@ class Store:
             args += [seeds.start, min(seeds.stop, 2**63 - 1)]
         return {int(s) for (s,) in self._execute(sql, args)}
 
-    def _execute(self, sql: str, args=()):
-        """``conn.execute`` with a damaged file turned into one line."""
+    def _execute(self, sql: str, args=()) -> Iterator[tuple]:
+        """The rows of ``sql``, fetched with any SQLite error turned into one line.
+
+        A damaged file shows while rows are fetched as well as on ``execute`` ("Could not
+        decode to UTF-8", a malformed page): :func:`store_failure` names it.
+        """
         try:
-            return self.conn.execute(sql, args)
-        except sqlite3.DatabaseError as exc:
-            raise StoreError(f"store {str(self.path)!r} cannot be read ({exc}); it may be "
-                             "damaged: restore it from a copy or use another --store") from None
+            cursor = self.conn.execute(sql, args)
+            while True:
+                batch = cursor.fetchmany(512)
+                if not batch:
+                    return
+                yield from batch
+        except sqlite3.Error as exc:
+            raise store_failure(exc, self.path) from None
 
     def counts(self) -> dict[str, int]:
         """Number of stored runs per ``config_id``."""
@@ -250,12 +357,18 @@ class Store:
         assert self.writable, "store opened read-only"
         cols = ["config_id", "seed", "config", "metrics", *ARRAYS]
         sql = f"INSERT INTO runs ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})"
+        self.check_in_place()
         try:
             with self.conn:
                 self.conn.executemany(sql, (r.values() for r in rows))
-        except sqlite3.OperationalError as exc:  # full disk, I/O error: the system failed
-            raise StoreWriteError(f"cannot write store {str(self.path)!r} ({exc}); the chunks "
-                                  "committed before are kept, rerun to resume") from None
+        except sqlite3.Error as exc:  # full disk, I/O error: the system failed; or damaged
+            err = store_failure(exc, self.path, "write")
+            if isinstance(err, StoreSystemError):
+                raise StoreWriteError(f"{err.strerror}; the chunks committed before are kept, "
+                                      "rerun to resume") from None
+            raise err from None
+        self.written += len(rows)
+        self.check_in_place()  # removed during the commit: its rows are not where we said
 
     def read(self, config_id: str, columns: tuple[str, ...] = ("metrics",),
              seeds: Iterable[int] | None = None) -> Iterator[tuple]:
@@ -308,7 +421,7 @@ class Store:
     def dump(self) -> list[tuple]:
         """Every run row in key order, raw (for comparing two stores to the bit)."""
         cols = ["config_id", "seed", "config", "metrics", *ARRAYS]
-        return list(self.conn.execute(
+        return list(self._execute(
             f"SELECT {', '.join(cols)} FROM runs ORDER BY config_id, seed"))
 
     def integrity(self) -> str:
@@ -416,7 +529,10 @@ def check_store(conn: sqlite3.Connection, path: Path, writable: bool,
             _quick_check(conn, QUICK_CHECK_S)
         tables = {n: sql for n, sql in conn.execute(
             "SELECT name, sql FROM sqlite_master WHERE type = 'table'")}
-    except sqlite3.DatabaseError as exc:
+    except sqlite3.Error as exc:
+        err = store_failure(exc, path)
+        if isinstance(err, StoreSystemError):
+            raise err from None
         raise StoreError(f"store {name!r} is damaged or not a database ({exc}); restore it "
                          "from a copy or use another --store") from None
     if result != "ok":
@@ -434,9 +550,8 @@ def check_store(conn: sqlite3.Connection, path: Path, writable: bool,
     try:
         cols = tuple(r[1] for r in conn.execute("PRAGMA table_info(runs)"))
         meta = dict(conn.execute("SELECT key, value FROM meta"))
-    except sqlite3.DatabaseError as exc:
-        raise StoreError(f"store {name!r} is damaged ({exc}); restore it from a copy or use "
-                         "another --store") from None
+    except sqlite3.Error as exc:
+        raise store_failure(exc, path) from None
     if cols != COLUMNS:
         raise StoreError(f"{name!r} is not a cartpos study store (its runs table has other "
                          "columns); cartpos never writes a foreign database: give another "
@@ -558,11 +673,12 @@ def open_writer(path: Path | str, name: str) -> Iterator[Store]:
                 conn.execute("PRAGMA synchronous = FULL")
                 if kind == "new":
                     conn.executescript(_SCHEMA)
-                store = Store(conn, shown, writable=True)
+                store = Store(conn, shown, writable=True, real=real,
+                              ident=(st.st_dev, st.st_ino))
                 store.check_meta({"schema_version": SCHEMA_VERSION, MARKER_KEY: MARKER,
                                   "study": name})
-            except sqlite3.OperationalError as exc:
-                raise StoreError(f"cannot write store {str(shown)!r} ({exc})") from None
+            except sqlite3.Error as exc:
+                raise store_failure(exc, shown, "write") from None
             yield store
             created = False  # the block ended well: the store is the user's now
         finally:
@@ -612,7 +728,7 @@ def open_reader(path: Path | str, study=None) -> Store | None:
     try:
         try:
             kind = check_store(conn, shown, writable=False, key=_file_key(real))
-        except StoreError:
+        except (StoreError, StoreSystemError):
             wal = real.with_name(real.name + "-wal")
             if os.access(real.parent, os.W_OK) or wal.exists():
                 raise
@@ -645,7 +761,7 @@ def count_runs(path: Path | str) -> int:
             return int(conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
         finally:
             conn.close()
-    except sqlite3.OperationalError:  # no table yet (the writer is creating the file)
+    except sqlite3.Error:  # no table yet (the writer is creating the file), or unreadable
         return 0
 
 
@@ -661,6 +777,7 @@ def row_bytes_estimate(samples: int, rounds: int, steps: int, n_eval: int) -> in
     return int(8 * samples + 32 * (steps + 1) + 16 * n_eval * (steps + 1) + 5 * rounds + 2560)
 
 
-__all__ = ["ARRAYS", "MARKER", "Row", "Store", "StoreError", "StoreWriteError", "check_store",
+__all__ = ["ARRAYS", "MARKER", "Row", "Store", "StoreError", "StoreGoneError", "StoreWriteError",
+           "check_store",
            "check_store_path", "check_writer_path", "count_runs", "decode", "encode",
            "lock_path", "open_reader", "open_writer", "row_bytes_estimate"]
