@@ -17,12 +17,15 @@ Exit codes
 ``143``
     Terminated (``SIGTERM``): handled like ``SIGINT``, so staged files are removed and the
     output folder keeps its previous set (128 + 15, what a shell reports for a SIGTERM).
+
+A signal at any moment gives 130 or 143 and one line, never a traceback and never 0: see
+:func:`main`, and :mod:`cartpos_entry` (the console script), which handles signals from before
+the first heavy import.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib
 import signal
 import sys
@@ -74,43 +77,75 @@ class Terminated(KeyboardInterrupt):
     """Raised in the main thread on ``SIGTERM``, so clean-up runs as for Ctrl-C."""
 
 
-def _on_sigterm(signum, frame) -> None:
-    raise Terminated
+_CAUGHT: list[int] = []
+"""The signals :func:`_on_signal` turned into exceptions during the running command."""
 
 
-@contextlib.contextmanager
-def _sigterm_as_interrupt():
-    """Turn ``SIGTERM`` into :class:`Terminated` for the block (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+def _on_signal(signum, frame) -> None:
+    """While a command works: record the signal, raise it as an exception (clean-up runs)."""
+    _CAUGHT.append(signum)
+    if signum == signal.SIGTERM:
+        raise Terminated
+    raise KeyboardInterrupt
+
+
+def _run(args: argparse.Namespace) -> tuple[int, str | None]:
+    """Run the parsed command; returns its exit code and the one line to print (if any)."""
     try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+        return int(args.func(args) or 0), None
+    except CartposError as exc:
+        return 2, f"cartpos {args.command}: error: {exc}"
+    except Terminated:
+        return 143, "cartpos: terminated"
+    except KeyboardInterrupt:
+        return 130, "cartpos: interrupted"
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename else ""
+        return 1, f"cartpos {args.command}: error: {exc.strerror or exc}{where}"
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit code (see the module docstring)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run the command line; returns the exit code (see the module docstring).
+
+    Signals (main thread only): while the parser is built and the arguments are read (the
+    commands' modules are imported then), ``SIGINT`` and ``SIGTERM`` end the process at once
+    with one line (:func:`cartpos_entry.exit_now`: nothing has been written yet). While the
+    command works they raise ``KeyboardInterrupt`` / :class:`Terminated`, so staged files are
+    removed, and they are recorded: a signal that a library swallowed, or turned into another
+    error, still ends the command with 130 / 143 and the one line, never 0. The previous
+    handlers are restored on return.
+    """
+    from cartpos_entry import EXIT_CODES, WORDS, exit_now
+
+    handled = threading.current_thread() is threading.main_thread()
+    previous = {s: signal.getsignal(s) for s in EXIT_CODES} if handled else {}
     try:
-        with _sigterm_as_interrupt():
-            return int(args.func(args) or 0)
-    except CartposError as exc:
-        sys.stderr.write(f"cartpos {args.command}: error: {exc}\n")
-        return 2
-    except Terminated:
-        sys.stderr.write("cartpos: terminated\n")
-        return 143
-    except KeyboardInterrupt:
-        sys.stderr.write("cartpos: interrupted\n")
-        return 130
-    except OSError as exc:
-        where = f" ({exc.filename})" if exc.filename else ""
-        sys.stderr.write(f"cartpos {args.command}: error: {exc.strerror or exc}{where}\n")
-        return 1
+        if handled:
+            for s in EXIT_CODES:
+                signal.signal(s, exit_now)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        _CAUGHT.clear()
+        if handled:
+            for s in EXIT_CODES:
+                signal.signal(s, _on_signal)
+        try:
+            code, line = _run(args)
+        except KeyboardInterrupt:  # a second signal while the first was handled
+            code, line = 130, "cartpos: interrupted"
+        if handled:  # from here a signal ends the process at once, with its own line
+            for s in EXIT_CODES:
+                signal.signal(s, exit_now)
+        if _CAUGHT:
+            sig = _CAUGHT[0]
+            code, line = EXIT_CODES[sig], f"cartpos: {WORDS[sig]}"
+        if line:
+            sys.stderr.write(line + "\n")
+        return code
+    finally:
+        for s, h in previous.items():
+            if h is not None:  # None: a handler not installed from Python, left as it is
+                signal.signal(s, h)
 
 
 if __name__ == "__main__":  # pragma: no cover
