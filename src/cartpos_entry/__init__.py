@@ -29,13 +29,17 @@ EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 WORDS = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated"}
 """The one line's word for each handled signal."""
 
+_EXIT = os._exit
+"""``os._exit`` as loaded (user code runs with ``os._exit`` replaced: see
+:mod:`cartpos.rewards.user`; a signal must still end the process then)."""
+
 
 def exit_now(signum: int, frame=None) -> None:
     """Signal handler: one line on stderr, then end the process with 128 + ``signum``."""
     try:
         os.write(2, f"cartpos: {WORDS.get(signum, 'interrupted')}\n".encode())
     finally:
-        os._exit(EXIT_CODES.get(signum, 128 + signum))
+        _EXIT(EXIT_CODES.get(signum, 128 + signum))
 
 
 def install_exit_now() -> dict[int, object]:

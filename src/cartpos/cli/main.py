@@ -26,11 +26,13 @@ the first heavy import.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import signal
 import sys
 import threading
 
+from cartpos.cli.stdout import results_only
 from cartpos.errors import CartposError
 
 COMMANDS: tuple[str, ...] = ("train", "control", "optimal", "reproduce", "study")
@@ -130,7 +132,9 @@ def main(argv: list[str] | None = None) -> int:
             for s in EXIT_CODES:
                 signal.signal(s, _on_signal)
         try:
-            code, line = _run(args)
+            clean = getattr(args, "json", False) or getattr(args, "jsonl", False)
+            with results_only() if clean else contextlib.nullcontext():
+                code, line = _run(args)
         except KeyboardInterrupt:  # a second signal while the first was handled
             code, line = 130, "cartpos: interrupted"
         if handled:  # from here a signal ends the process at once, with its own line

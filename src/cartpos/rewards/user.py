@@ -29,6 +29,19 @@ it is imported) prints goes to stderr, so it never mixes with a command's ``--js
 Its first call is made twice: a function that gives two values for one transition (it draws
 random numbers, or keeps state) is named on stderr, once, as making runs irreproducible.
 
+Process state
+-------------
+User code runs with three guards, at import and at every call: what it prints goes to stderr
+(``sys.stdout``; a command with ``--json`` also sends file descriptor 1 there, see
+:mod:`cartpos.cli.stdout`); a change of the working folder (``os.chdir``) is undone when it
+returns, with one notice on stderr, so relative paths (``--out``, ``--store``) keep meaning
+what they meant; and ``os._exit(n)`` raises :class:`ExitCalled` instead of ending the process,
+so it is reported as the function's error, in one line (``os.chdir`` / ``os.fchdir`` and
+``os._exit`` are swapped for guards while user code runs: two attribute stores per call).
+What cannot be caught: a function that kills its own process (``os.kill(os.getpid(),
+SIGKILL)``, ``os.abort()``), or calls ``os._exit`` / ``os.chdir`` through a reference to the C
+function taken before cartpos loaded it.
+
 Identity
 --------
 :func:`code_identity` hashes the function's module source file and the function's own
@@ -53,6 +66,94 @@ import traceback
 from cartpos.errors import RewardError, UnknownNameError
 from cartpos.rewards.transition import TransitionFn, describe_transition
 
+_REAL_EXIT = os._exit
+"""``os._exit`` as loaded: what :func:`_exit_called` calls outside the guarded process."""
+
+_PID = os.getpid()
+
+
+class ExitCalled(SystemExit):
+    """User code called ``os._exit(n)``: raised instead, so it is reported, not obeyed."""
+
+
+def _exit_called(code: int = 0) -> None:
+    """``os._exit`` while user code runs: raise :class:`ExitCalled` (a forked child exits)."""
+    if os.getpid() != _PID:
+        _REAL_EXIT(code)
+    raise ExitCalled(f"called os._exit({code!r}), which would end the process unreported")
+
+
+_REAL_CHDIR = os.chdir
+_REAL_FCHDIR = os.fchdir
+_CWD_BEFORE: list[str | None] = [None]
+"""The working folder before user code first changed it (``None``: not changed)."""
+
+_CWD_NOTED: set[str] = set()
+
+
+def _getcwd() -> str | None:
+    try:
+        return os.getcwd()
+    except OSError:
+        return None
+
+
+def _chdir_called(path) -> None:
+    """``os.chdir`` while user code runs: remember the folder to come back to, then obey."""
+    if _CWD_BEFORE[0] is None:
+        _CWD_BEFORE[0] = _getcwd()
+    _REAL_CHDIR(path)
+
+
+def _fchdir_called(fd) -> None:
+    if _CWD_BEFORE[0] is None:
+        _CWD_BEFORE[0] = _getcwd()
+    _REAL_FCHDIR(fd)
+
+
+def _guard() -> None:
+    os._exit = _exit_called
+    os.chdir = _chdir_called
+    os.fchdir = _fchdir_called
+
+
+def _unguard(name: str) -> None:
+    """Put ``os`` back and undo a change of the working folder (one notice per reward)."""
+    os._exit = _REAL_EXIT
+    os.chdir = _REAL_CHDIR
+    os.fchdir = _REAL_FCHDIR
+    _back_home(name)
+
+
+def _back_home(name: str) -> None:
+    """Undo a change of the working folder by user code (one notice per reward)."""
+    before = _CWD_BEFORE[0]
+    if before is None:
+        return
+    _CWD_BEFORE[0] = None
+    if _getcwd() == before:
+        return
+    with contextlib.suppress(OSError):
+        _REAL_CHDIR(before)
+    if name not in _CWD_NOTED:
+        _CWD_NOTED.add(name)
+        sys.stderr.write(f"cartpos: note: reward {name!r} changed the working folder; cartpos "
+                         f"changed it back to {before!r}, so its outputs stay where asked\n")
+
+
+@contextlib.contextmanager
+def user_code(name: str) -> object:
+    """The guards of user code for the block: stdout, the working folder, ``os._exit``."""
+    saved = sys.stdout
+    sys.stdout = sys.stderr
+    _guard()
+    try:
+        yield
+    finally:
+        _unguard(name)
+        sys.stdout = saved
+
+
 _DOTTED = r"[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*"
 _SPEC = re.compile(rf"({_DOTTED}):({_DOTTED})")
 
@@ -72,6 +173,9 @@ def describe_exception(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     msg = f"{type(exc).__name__}: {text[0][:200]}" if text else type(exc).__name__
     frames = traceback.extract_tb(exc.__traceback__) if exc.__traceback__ else []
+    package = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
+    frames = [f for f in frames if not os.path.abspath(f.filename).startswith(package)] \
+        or frames  # the user's line, not a guard of cartpos's that raised for it
     if frames:
         last = frames[-1]
         msg += f" ({last.filename}:{last.lineno})"
@@ -256,7 +360,7 @@ def load_function(spec: str):
     """
     module_name, _, path = check_spec(spec).partition(":")
     try:
-        with user_stdout():
+        with user_code(spec):
             module = importlib.import_module(module_name)
     except KeyboardInterrupt as exc:
         if not raised_by_code(exc):
@@ -337,6 +441,7 @@ def checked_scorer(fn, n_args: int, name: str) -> TransitionFn:
     def call(x, v, V, x_next, v_next, r, dt):
         saved = sys.stdout
         sys.stdout = sys.stderr
+        os._exit, os.chdir, os.fchdir = _exit_called, _chdir_called, _fchdir_called  # _guard
         try:
             return fn(x_next, r) if n_args == 2 else fn(x, v, V, x_next, v_next, r, dt)
         except KeyboardInterrupt as exc:
@@ -352,7 +457,10 @@ def checked_scorer(fn, n_args: int, name: str) -> TransitionFn:
                 f"{describe_transition(x, v, V, x_next, v_next)}"
             ) from None
         finally:
+            os._exit, os.chdir, os.fchdir = _REAL_EXIT, _REAL_CHDIR, _REAL_FCHDIR  # _unguard
             sys.stdout = saved
+            if _CWD_BEFORE[0] is not None:
+                _back_home(name)
 
     def score(x: float, v: float, V: float, x_next: float, v_next: float, r: float,
               dt: float) -> float:
