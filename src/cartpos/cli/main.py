@@ -26,7 +26,6 @@ the first heavy import.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib
 import signal
 import sys
@@ -132,8 +131,7 @@ def main(argv: list[str] | None = None) -> int:
             for s in EXIT_CODES:
                 signal.signal(s, _on_signal)
         try:
-            clean = getattr(args, "json", False) or getattr(args, "jsonl", False)
-            with results_only() if clean else contextlib.nullcontext():
+            with results_only():  # fd 1 is stderr: only cartpos's results reach stdout
                 code, line = _run(args)
         except KeyboardInterrupt:  # a second signal while the first was handled
             code, line = 130, "cartpos: interrupted"

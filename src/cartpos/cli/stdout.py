@@ -1,11 +1,12 @@
 """A command's results alone on stdout: file descriptor 1 goes to stderr for the command.
 
-With ``--json`` / ``--jsonl`` stdout must hold one parseable document. User code (a reward
-module, at import or at every call) may write to file descriptor 1 directly (``os.write(1,
-...)``, a C library's ``printf``, numba's ``print``, ``sys.__stdout__``), which replacing
-``sys.stdout`` alone does not catch. :func:`results_only` moves descriptor 1 to stderr for the
-block and gives ``sys.stdout`` a stream of its own on the real stdout, so only what cartpos
-writes through ``sys.stdout`` reaches it.
+Stdout holds a command's results (with ``--json`` / ``--jsonl`` one parseable document), and
+nothing else: :func:`cartpos.cli.main.main` runs every command inside :func:`results_only`.
+User code (a reward module, at import or at every call) may write to file descriptor 1
+directly (``os.write(1, ...)``, a C library's ``printf``, numba's ``print``,
+``sys.__stdout__``), which replacing ``sys.stdout`` alone does not catch. :func:`results_only`
+moves descriptor 1 to stderr for the block and gives ``sys.stdout`` a stream of its own on the
+real stdout, so only what cartpos writes through ``sys.stdout`` reaches it.
 """
 
 from __future__ import annotations
