@@ -132,7 +132,7 @@ CHDIRS = {
 @pytest.mark.parametrize("case", CHDIRS)
 @pytest.mark.parametrize("seeds", [[], ["--seeds", "0:2"]])
 def test_a_chdir_in_user_code_cannot_move_the_outputs(case, seeds, capsys, folder):
-    name = _module(folder, "chdir_" + case.replace("-", "_"), CHDIRS[case])
+    name = _module(folder, f"chdir_{case.replace('-', '_')}_{len(seeds)}", CHDIRS[case])
     assert main([*TRAIN, "--engine", "reference", "--reward", f"{name}:reward", *seeds,
                  "--out", "rel"]) == 0
     err = capsys.readouterr().err

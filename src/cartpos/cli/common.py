@@ -159,7 +159,7 @@ def seed_range(spec: str, option: str = "--seeds") -> range:
 
 
 def add_force_arg(p: argparse.ArgumentParser) -> None:
-    """``--force``: let ``--out`` replace files cartpos did not write (:mod:`cartpos.io`)."""
+    """``--force``: let ``--out`` replace files cartpos did not write (:mod:`cartpos.infra.io`)."""
     p.add_argument("--force", action="store_true",
                    help="replace files in --out that cartpos did not write (by default a "
                         "file of yours where the command writes one is refused, before any "
