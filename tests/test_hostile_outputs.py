@@ -10,6 +10,7 @@ such, not as damage.
 
 from __future__ import annotations
 
+import errno
 import os
 import resource
 import shutil
@@ -235,3 +236,20 @@ def test_a_file_size_limit_is_named_not_called_damage(work):
     assert "file-size limit of this process (1,024 bytes" in res.stderr, res.stderr
     assert "damaged" not in res.stderr.replace("not damaged", "")
     assert not (work / "t.csv").exists()
+
+
+@pytest.mark.parametrize("code, words", [
+    (errno.ENOSPC, r"the disk is full: No space left on device \(t.csv\)"),
+    (errno.EFBIG, r"the file-size limit of this process \(ulimit -f\) is reached: File too "
+                  r"large \(t.csv\)"),
+    (errno.EDQUOT, r"the disk quota is full: Disk quota exceeded \(t.csv\)"),
+])
+def test_a_full_disk_during_an_export_says_so(code, words, capsys, work, monkeypatch):
+    from cartpos.study import export as export_mod
+
+    def full(path, frame):
+        raise OSError(code, os.strerror(code), "t.csv")
+
+    monkeypatch.setattr(export_mod, "write_csv", full)
+    refused(["study", "export", "tiny.toml", "--format", "csv", "--out", "t.csv"],
+            rf"^cartpos study: error: {words}$", capsys, work, code=1)

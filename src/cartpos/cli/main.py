@@ -26,6 +26,7 @@ the first heavy import.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import signal
 import sys
@@ -90,6 +91,11 @@ def _on_signal(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
+_SYSTEM_WORDS = {errno.ENOSPC: "the disk is full: ", errno.EDQUOT: "the disk quota is full: ",
+                 errno.EFBIG: "the file-size limit of this process (ulimit -f) is reached: "}
+"""What an ``OSError`` of these codes means, in words, before its own message."""
+
+
 def _run(args: argparse.Namespace) -> tuple[int, str | None]:
     """Run the parsed command; returns its exit code and the one line to print (if any)."""
     try:
@@ -102,7 +108,8 @@ def _run(args: argparse.Namespace) -> tuple[int, str | None]:
         return 130, "cartpos: interrupted"
     except OSError as exc:
         where = f" ({exc.filename})" if exc.filename else ""
-        return 1, f"cartpos {args.command}: error: {exc.strerror or exc}{where}"
+        why = _SYSTEM_WORDS.get(exc.errno, "")
+        return 1, f"cartpos {args.command}: error: {why}{exc.strerror or exc}{where}"
 
 
 def main(argv: list[str] | None = None) -> int:
