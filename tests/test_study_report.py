@@ -232,11 +232,18 @@ def test_report_of_an_empty_store(tmp_path, monkeypatch, capsys):
     f = tmp_path / "rep.toml"
     f.write_text(STUDY)
     monkeypatch.chdir(tmp_path)
+    # no store at all (a typo in --store, or no run yet): refused, nothing created
+    assert main(["study", "report", str(f), "--out", "r"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "store 'results/" in err and "does not exist" in err
+    assert not (tmp_path / "results").exists() and not (tmp_path / "r").exists()
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "rep.sqlite").write_bytes(b"")  # a store with no runs yet
     assert main(["study", "report", str(f), "--out", "r"]) == 0
     res = json.loads((tmp_path / "r" / "report.json").read_text())
     assert res["runs"] == {"done": 0, "total": 64}
     assert "**Incomplete**: 64 runs are missing" in (tmp_path / "r" / "report.md").read_text()
-    assert not (tmp_path / "results").exists()  # a report never creates a store
+    assert (tmp_path / "results" / "rep.sqlite").read_bytes() == b""  # a report never writes
 
 
 def test_normalizer_references_and_unknown_optimum():
