@@ -67,6 +67,8 @@ OUT_CASES = {
     "train-qtable": ([*TRAIN, "--out", "o"], "o", "qtable.npz"),
     "train-seeds-runs-csv": ([*TRAIN, "--seeds", "0:2", "--out", "o"], "o", "runs.csv"),
     "train-seeds-runs-json": ([*TRAIN, "--seeds", "0:2", "--out", "o"], "o", "runs.json"),
+    "train-deep-run-json": (["train", "--agent", "dqn", "--timesteps", "100", "--out", "o"],
+                            "o", "run.json"),
     "reproduce-report-md": (["reproduce", "--out", "res", "--seeds", "1", "--samples", "4",
                              "--no-progress", "--no-baselines", "--no-beyond"], "res",
                             "report.md"),
