@@ -47,8 +47,9 @@ def _env() -> dict[str, str]:
     return env
 
 
-def _signal_at(delay: float, sig: int, tmp_path: Path) -> tuple[int, str, bytes]:
-    proc = subprocess.Popen([sys.executable, "-c", CHILD, *LONG], cwd=tmp_path, env=_env(),
+def _signal_at(delay: float, sig: int, tmp_path: Path,
+               argv: list[str] = LONG) -> tuple[int, str, bytes]:
+    proc = subprocess.Popen([sys.executable, "-c", CHILD, *argv], cwd=tmp_path, env=_env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         assert proc.stdout.read(1) == b"R"
@@ -76,6 +77,23 @@ def test_a_random_sigint_in_the_first_seconds_is_one_line_and_130(delay, tmp_pat
 def test_a_random_sigterm_in_the_first_seconds_is_one_line_and_143(delay, tmp_path):
     code, err, _ = _signal_at(delay, signal.SIGTERM, tmp_path)
     assert (code, err) == (143, "cartpos: terminated\n"), (delay, code, err[-600:])
+
+
+EARLY = np.random.default_rng(33).uniform(0.0, 0.3, 4).round(3).tolist()
+"""Moments (s) inside the imports (which take well over 0.3 s)."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", EARLY)
+@pytest.mark.parametrize("command", ["export", "status", "run"])
+def test_a_sigint_while_a_study_command_imports(command, delay, tmp_path):
+    from hostile import TINY
+
+    (tmp_path / "tiny.toml").write_text(TINY)
+    argv = ["study", command, "tiny.toml", *(["--format", "csv"] if command == "export" else [])]
+    code, err, out = _signal_at(delay, signal.SIGINT, tmp_path, argv)
+    assert (code, err, out) == (130, "cartpos: interrupted\n", b""), (delay, code, err[-600:])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.toml"]
 
 
 def _command(monkeypatch, func) -> None:
