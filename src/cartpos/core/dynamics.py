@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from cartpos.core.validate import as_float
+from cartpos.core.validate import as_float, check_fields
 from cartpos.errors import ParameterError, UnstableStepError, check_choice
 
 INTEGRATORS: tuple[str, ...] = ("euler", "semi-implicit", "exact", "paper-code")
@@ -76,6 +76,14 @@ class CartFields:
         """The validated :class:`CartParams` of these fields."""
         return CartParams(**{f: getattr(self, f) for f in CART_FIELDS})
 
+    def _check_cart(self) -> CartParams:
+        """Validate the cart fields (the schema, :data:`cartpos.validate.FIELDS`) and store
+        them as floats in this (frozen) record; returns the cart."""
+        cart = self.cart
+        for f in CART_FIELDS:
+            object.__setattr__(self, f, getattr(cart, f))
+        return cart
+
 
 @dataclass(frozen=True)
 class CartParams(CartFields):
@@ -92,9 +100,15 @@ class CartParams(CartFields):
     x_min, x_max : float
         Bounds of the track, in m; a round ends when ``x`` leaves ``[x_min, x_max]``.
     dt : float
-        Time step, in s. Must be ``> 0``.
+        Time step, in s, within ``[1e-9, 1e4]`` (:data:`cartpos.validate.DT_MIN`,
+        :data:`~cartpos.validate.DT_MAX`).
     x0, v0 : float
         Starting position (m) and velocity (m/s) of every round.
+
+    Every field is a finite number (not a bool) in its range of the one schema,
+    :data:`cartpos.validate.FIELDS`: positions within ``+-1e9`` m
+    (:data:`~cartpos.validate.POSITION_MAX`), the start velocity within ``+-1e9`` m/s
+    (:data:`~cartpos.validate.SPEED_MAX`).
 
     Notes
     -----
@@ -114,16 +128,7 @@ class CartParams(CartFields):
     """
 
     def __post_init__(self) -> None:
-        for name in CART_FIELDS:
-            object.__setattr__(self, name, _finite(name, getattr(self, name)))
-        if self.alpha >= 0:
-            raise ParameterError(
-                f"alpha must be < 0 (the paper's plant is damped), got {self.alpha!r}"
-            )
-        if self.beta <= 0:
-            raise ParameterError(f"beta must be > 0, got {self.beta!r}")
-        if self.dt <= 0:
-            raise ParameterError(f"dt must be > 0 s, got {self.dt!r}")
+        check_fields(self, CART_FIELDS, ParameterError)  # the schema: cartpos.validate.FIELDS
         if not self.x_min < self.x_max:
             raise ParameterError(
                 f"bounds must satisfy x_min < x_max, got [{self.x_min!r}, {self.x_max!r}]"

@@ -6,7 +6,7 @@ import hashlib
 import json
 import math
 import re
-from dataclasses import asdict, fields
+from dataclasses import asdict, dataclass, fields
 from typing import ClassVar
 
 import numpy as np
@@ -15,7 +15,12 @@ from cartpos.errors import CartposError, ConfigError
 
 
 def as_float(name: str, value, error: type[CartposError] = ConfigError) -> float:
-    """Return ``value`` as a finite ``float``, else raise ``error`` naming it and its value."""
+    """Return ``value`` as a finite ``float``, else raise ``error`` naming it and its value.
+
+    A bool is refused (``True`` is not the number 1 here: ``dt=True`` is a mistake).
+    """
+    if isinstance(value, (bool, np.bool_)):
+        raise error(f"{name} must be a number, got {value!r}")
     try:
         f = float(value)
     except (TypeError, ValueError):
@@ -128,3 +133,186 @@ class Record:
             )
         Record._unknown(cls, record)
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in record.items()})
+
+
+# ---------------------------------------------------------------------- the field schema
+@dataclass(frozen=True)
+class Field:
+    """One number a config, a study file or an environment takes: its type and range.
+
+    The one schema of every such number (:data:`FIELDS`): :class:`~cartpos.dynamics.CartParams`
+    (and so every config and environment built on the cart), :class:`cartpos.config.TrainConfig`,
+    :class:`cartpos.deep.DeepConfig`, :class:`cartpos.env.EnvSettings` and the study file
+    reader check their numbers here, so a value is accepted or refused alike wherever it is
+    given, with the same one-line message.
+
+    Parameters
+    ----------
+    name : str
+        The field's name (as in the configs and study files).
+    kind : {"float", "int"}
+        A finite float (ints accepted and converted) or an integer; a bool is never a number.
+    unit : str
+        SI unit, for messages and docs (``""``: dimensionless).
+    low, high : float or None
+        The range's ends (``None``: unbounded on that side).
+    low_open, high_open : bool
+        Whether that end is excluded.
+    rule : str
+        The range in words, for the message ``"<name> must <rule>, got <value>"``; by default
+        written from the ends.
+    positive : bool
+        Whether a value ``<= 0`` is refused first as "must be > 0" (a positive quantity whose
+        range starts above 0, such as ``dt``).
+    doc : str
+        Why the range is what it is (one sentence).
+    """
+
+    name: str
+    kind: str = "float"
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    rule: str = ""
+    positive: bool = False
+    doc: str = ""
+
+    def range_text(self) -> str:
+        """The range in words: ``"lie in (0, 1]"``, ``"be > 0 s"``, ``"be >= 1"``."""
+        if self.rule:
+            return self.rule
+        u = f" {self.unit}" if self.unit else ""
+        if self.low is not None and self.high is not None:
+            lo, hi = "(" if self.low_open else "[", ")" if self.high_open else "]"
+            return f"lie in {lo}{_num(self.low)}, {_num(self.high)}{hi}{u}"
+        if self.low is not None:
+            return f"be {'>' if self.low_open else '>='} {_num(self.low)}{u}"
+        if self.high is not None:
+            return f"be {'<' if self.high_open else '<='} {_num(self.high)}{u}"
+        return "be finite"
+
+    def contains(self, value: float) -> bool:
+        """Whether the number ``value`` lies in the range."""
+        if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
+            return False
+        return not (self.high is not None and
+                    (value > self.high or (self.high_open and value == self.high)))
+
+    def check(self, value, error: type[CartposError] = ConfigError, label: str = ""):
+        """``value`` as the field's type (a float, or an int) within its range, else ``error``.
+
+        ``label`` (default the field's name) names the value in the one-line message.
+        """
+        label = label or self.name
+        if self.kind == "int":
+            got = as_int(label, value, int(self.low if self.low is not None else -INT_MAX),
+                         error)
+        else:
+            got = as_float(label, value, error) + 0.0
+        if self.positive and got <= 0:
+            raise error(f"{label} must be > 0{' ' + self.unit if self.unit else ''}, got "
+                        f"{value!r}")
+        if not self.contains(got):
+            raise error(f"{label} must {self.range_text()}, got {value!r}")
+        return got
+
+
+def _num(x: float) -> str:
+    """A range end as written in messages: ``1``, ``0.5``, ``1e+06``, ``2**63 - 1``."""
+    if x == INT_MAX:
+        return "2**63 - 1"
+    return f"{x:g}" if isinstance(x, float) else str(x)
+
+
+POSITION_MAX = 1e9
+"""Largest magnitude of a position on the track, in m: ends, target and start.
+
+A million kilometres: far beyond any cart, and small enough that the track's length, a
+squared distance (R1) and a bin count stay finite in double precision."""
+
+SPEED_MAX = 1e9
+"""Largest magnitude of a start velocity, in m/s (a start speed beyond it leaves any
+track within one step and overflows the squared speeds of the rewards' arithmetic)."""
+
+DT_MIN, DT_MAX = 1e-9, 1e4
+"""The time step's range, in s: below a nanosecond a step no longer moves a cart on a track
+of metres in double precision (``x + dt v == x``), above 10^4 s a step is no sampling."""
+
+Q_INIT_MAX = 1e12
+"""Largest magnitude of the initial Q-value (in reward units): the first updates subtract it
+from a target, which must stay finite."""
+
+_UNIT = dict(low=0.0, high=1.0)
+
+FIELDS: dict[str, Field] = {f.name: f for f in (
+    # the cart (CartParams, and every config and environment built on it)
+    Field("alpha", unit="1/s", high=0.0, high_open=True,
+          rule="be < 0 (the paper's plant is damped)",
+          doc="the velocity coefficient of x'' = alpha x' + beta V"),
+    Field("beta", unit="m/(s^2 V)", low=0.0, low_open=True, rule="be > 0",
+          doc="the voltage gain; a cart whose state overflows stops at its first "
+              "non-finite step with a one-line error"),
+    Field("target", unit="m", low=-POSITION_MAX, high=POSITION_MAX,
+          doc="the desired position r, on the track"),
+    Field("x_min", unit="m", low=-POSITION_MAX, high=POSITION_MAX, doc="the track's lower end"),
+    Field("x_max", unit="m", low=-POSITION_MAX, high=POSITION_MAX, doc="the track's upper end"),
+    Field("dt", unit="s", low=DT_MIN, high=DT_MAX, positive=True,
+          doc="the time step (see DT_MIN, DT_MAX)"),
+    Field("x0", unit="m", low=-POSITION_MAX, high=POSITION_MAX,
+          doc="the start position, on the track"),
+    Field("v0", unit="m/s", low=-SPEED_MAX, high=SPEED_MAX, doc="the start velocity"),
+    # tabular Q-learning (TrainConfig)
+    Field("lr", low=0.0, high=1.0, low_open=True, doc="the learning rate zeta"),
+    Field("gamma", **_UNIT, doc="the discount"),
+    Field("epsilon0", **_UNIT, doc="the starting exploration rate"),
+    Field("eps_min", **_UNIT, doc="the exponential schedule's floor, a probability"),
+    Field("q_init", low=-Q_INIT_MAX, high=Q_INIT_MAX, doc="every Q-value's start"),
+    Field("n_train", "int", "steps", low=1, high=INT_MAX, doc="the schedule's horizon"),
+    Field("samples", "int", low=1, high=INT_MAX, doc="samples of the protocol"),
+    Field("rounds", "int", low=1, high=INT_MAX, doc="rounds per sample"),
+    Field("steps", "int", "steps", low=1, high=INT_MAX, doc="most steps of a round"),
+    Field("seed", "int", low=0, high=INT_MAX, doc="the run's root seed"),
+    # the deep agents (DeepConfig)
+    Field("horizon", "int", "steps", low=1, high=INT_MAX, doc="steps of an episode"),
+    Field("total_timesteps", "int", "steps", low=1, high=INT_MAX, doc="the training budget"),
+    Field("n_envs", "int", low=1, high=INT_MAX, doc="environments stepped together"),
+    Field("buffer_size", "int", low=1, high=INT_MAX, doc="replay capacity (transitions)"),
+    Field("learning_starts", "int", "steps", low=0, high=INT_MAX, doc="random steps first"),
+    Field("batch_size", "int", low=1, high=INT_MAX, doc="minibatch size"),
+    Field("train_freq", "int", "steps", low=1, high=INT_MAX, doc="steps between updates"),
+    Field("gradient_steps", "int", low=1, high=INT_MAX, doc="gradient steps per update"),
+    Field("target_update_interval", "int", "steps", low=1, high=INT_MAX,
+          doc="DQN: steps between target copies"),
+    Field("n_steps", "int", "steps", low=1, high=INT_MAX, doc="PPO: steps per rollout"),
+    Field("n_epochs", "int", low=1, high=INT_MAX, doc="PPO: passes over a rollout"),
+    Field("torch_threads", "int", low=1, high=INT_MAX, doc="CPU threads of torch"),
+    Field("learning_rate", low=0.0, high=1.0, low_open=True, doc="Adam's step size"),
+    Field("exploration_fraction", **_UNIT, doc="DQN: share of the budget epsilon falls over"),
+    Field("exploration_final_eps", **_UNIT, doc="DQN: the final epsilon"),
+    Field("tau", **_UNIT, doc="SAC/TD3: the Polyak coefficient"),
+    Field("gae_lambda", **_UNIT, doc="PPO: the GAE parameter"),
+    Field("clip_range", low=0.0, high=1.0, low_open=True, doc="PPO: the clipping parameter"),
+    Field("ent_coef", low=0.0, high=1e6, doc="PPO: the entropy bonus coefficient"),
+)}
+"""Every number of the configs and environments, by name (:class:`Field`): one schema."""
+
+
+def check_fields(record, names, error: type[CartposError] = ConfigError) -> None:
+    """Check the fields ``names`` of the frozen dataclass ``record`` and store their values.
+
+    Each value is replaced by :meth:`Field.check`'s (a float for a float field), so a config
+    never holds ``True`` or ``1`` where it means ``1.0``.
+    """
+    for name in names:
+        object.__setattr__(record, name, FIELDS[name].check(getattr(record, name), error))
+
+
+def schema_table() -> str:
+    """The schema as a Markdown table (name, type, unit, range, meaning), for the docs."""
+    lines = ["| field | type | unit | range | meaning |", "|---|---|---|---|---|"]
+    for f in FIELDS.values():
+        rng = f.range_text().removeprefix("lie in ").removeprefix("be ")
+        lines.append(f"| `{f.name}` | {f.kind} | {f.unit or '-'} | {rng} | {f.doc} |")
+    return "\n".join(lines)

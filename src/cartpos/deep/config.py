@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -14,7 +13,7 @@ from cartpos.core.dynamics import (
     check_stable,
 )
 from cartpos.core.keying import OBSERVATIONS
-from cartpos.core.validate import Record, as_float, as_int, as_voltages
+from cartpos.core.validate import Record, as_voltages, check_fields
 from cartpos.errors import ConfigError, check_choice
 from cartpos.learn.train_config import voltage_grid
 from cartpos.rewards import canonical_reward
@@ -30,6 +29,13 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
     "td3": {"total_timesteps": 10_000},
 }
 """Per-algorithm defaults that :meth:`DeepConfig.for_algo` (the CLI, the studies) applies."""
+
+NUMBER_FIELDS: tuple[str, ...] = (
+    "horizon", "total_timesteps", "seed", "n_envs", "buffer_size", "learning_starts",
+    "batch_size", "train_freq", "gradient_steps", "target_update_interval", "n_steps",
+    "n_epochs", "torch_threads", "gamma", "learning_rate", "exploration_fraction",
+    "exploration_final_eps", "tau", "gae_lambda", "clip_range", "ent_coef")
+"""The deep config's numbers, checked by the schema (:data:`cartpos.validate.FIELDS`)."""
 
 DEFAULT_BUDGETS: dict[str, int] = {a: d["total_timesteps"] for a, d in ALGO_DEFAULTS.items()}
 """Default training budget of each algorithm, in environment steps."""
@@ -145,35 +151,17 @@ class DeepConfig(CartFields, Record):
         object.__setattr__(self, "reward", canonical_reward(self.reward))
         check_choice("integrator", self.integrator, INTEGRATORS)
         check_choice("observation", self.observation, OBSERVATIONS)
-        for name in ("horizon", "total_timesteps", "seed", "n_envs", "buffer_size",
-                     "learning_starts", "batch_size", "train_freq", "gradient_steps",
-                     "target_update_interval", "n_steps", "n_epochs", "torch_threads"):
-            lowest = 0 if name in ("seed", "learning_starts") else 1
-            object.__setattr__(self, name, as_int(name, getattr(self, name), lowest))
-        for name, lo, hi in (("gamma", 0.0, 1.0), ("exploration_fraction", 0.0, 1.0),
-                             ("exploration_final_eps", 0.0, 1.0), ("tau", 0.0, 1.0),
-                             ("gae_lambda", 0.0, 1.0), ("clip_range", 0.0, 1.0),
-                             ("ent_coef", 0.0, math.inf)):
-            value = as_float(name, getattr(self, name))
-            if not lo <= value <= hi:
-                raise ConfigError(f"{name} must lie in [{lo}, {hi}], got {value!r}")
-            object.__setattr__(self, name, value)
-        if self.clip_range == 0.0:
-            raise ConfigError("clip_range must lie in (0, 1], got 0.0")
+        check_fields(self, NUMBER_FIELDS)  # the schema: cartpos.validate.FIELDS
         if self.algo == "ppo" and self.n_steps * self.n_envs < 2:
             raise ConfigError(f"PPO needs n_steps * n_envs >= 2, got {self.n_steps} * "
                               f"{self.n_envs}")
-        lr = self.learning_rate
-        if not (isinstance(lr, (int, float)) and math.isfinite(lr) and lr > 0):
-            raise ConfigError(f"learning_rate must be a finite number > 0, got {lr!r}")
-        object.__setattr__(self, "learning_rate", float(lr))
         object.__setattr__(self, "voltages", as_voltages(self.voltages))
         arch = tuple(int(w) for w in self.net_arch)
         if not arch or min(arch) < 1:
             raise ConfigError(f"net_arch must be positive layer widths, got {self.net_arch!r}")
         object.__setattr__(self, "net_arch", arch)
         object.__setattr__(self, "scale_observations", bool(self.scale_observations))
-        check_stable(self.integrator, self.cart)  # also validates the cart
+        check_stable(self.integrator, self._check_cart())  # the cart fields, stored as floats
 
     @classmethod
     def for_algo(cls, algo: str, **fields: Any) -> DeepConfig:

@@ -29,7 +29,7 @@ from cartpos.core.dynamics import (
     integrator_code,
 )
 from cartpos.core.keying import OBSERVATIONS
-from cartpos.core.validate import as_float, as_voltages
+from cartpos.core.validate import SPEED_MAX, as_float, as_voltages, check_fields
 from cartpos.envs.vector_rewards import ArrayReward, env_array_reward, env_reward
 from cartpos.errors import ConfigError, ParameterError, check_choice
 from cartpos.learn.train_config import voltage_grid
@@ -172,7 +172,7 @@ class EnvSettings(CartFields):
     potential: str | None = None
 
     def __post_init__(self) -> None:
-        params = self.params  # validates the cart fields
+        params = self._check_cart()  # the schema (cartpos.validate.FIELDS), stored as floats
         if not params.x_min <= params.target <= params.x_max:
             raise ParameterError(
                 f"target must lie on the track [{params.x_min}, {params.x_max}], got "
@@ -199,12 +199,33 @@ class EnvSettings(CartFields):
                                   f"{params.x_max}] m, got {self.x0_range!r}")
             object.__setattr__(self, "x0_range", (lo, hi))
         if self.v0_range is not None:
-            object.__setattr__(self, "v0_range", start_range("v0_range", self.v0_range, ""))
-        gamma = as_float("gamma", self.gamma)
-        if not 0.0 <= gamma <= 1.0:
-            raise ConfigError(f"gamma must lie in [0, 1], got {self.gamma!r}")
-        object.__setattr__(self, "gamma", gamma)
+            lo, hi = start_range("v0_range", self.v0_range, "")
+            if max(abs(lo), abs(hi)) > SPEED_MAX:
+                raise ConfigError(f"v0_range must lie within +-{SPEED_MAX:g} m/s (the start "
+                                  f"velocity's range, as v0's), got {self.v0_range!r}")
+            object.__setattr__(self, "v0_range", (lo, hi))
+        check_fields(self, ("gamma",))
         object.__setattr__(self, "potential", canonical_potential(self.potential) or None)
+        self._check_speeds()
+
+    def _check_speeds(self) -> None:
+        """Refuse a cart whose velocity map or speed bound is degenerate in float64.
+
+        ``v' = c v + g V`` must have ``|c| < 1`` as a float (``1 + alpha dt`` rounds to 1 when
+        ``|alpha dt|`` is below about 1e-16: the velocity would never decay and the observation
+        bounds be infinite), and the speed bound (:attr:`speed_limit`) must be finite.
+        """
+        c, g = self._velocity_map
+        if not abs(c) < 1.0:
+            raise ConfigError(
+                f"the velocity factor of integrator {self.integrator!r} rounds to {c!r} with "
+                f"alpha={self.alpha!r} 1/s and dt={self.dt!r} s: the velocity never decays "
+                "in double precision; use a larger |alpha dt|")
+        if not (math.isfinite(g) and math.isfinite(self.speed_limit)):
+            raise ConfigError(
+                f"the cart's speeds are unbounded in double precision (alpha={self.alpha!r}, "
+                f"beta={self.beta!r}, dt={self.dt!r}, largest voltage {self.vmax!r} V); "
+                "use a smaller beta or smaller voltages")
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvSettings:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from cartpos.core.dynamics import DEFAULT_INTEGRATOR, INTEGRATORS, CartFields, check_stable
 from cartpos.core.keying import Keying, parse_keying
 from cartpos.core.schedules import SCHEDULES
-from cartpos.core.validate import Record, as_float, as_int, as_voltages
+from cartpos.core.validate import Record, as_voltages, check_fields
 from cartpos.errors import CartposError, ConfigError, ParameterError, check_choice
 from cartpos.infra.resources import check_memory
 from cartpos.rewards import canonical_reward
@@ -111,7 +111,7 @@ class TrainConfig(CartFields, Record):
     n_train : int
         Schedule horizon in steps (the paper's 30000).
     eps_min : float
-        Floor of the exponential schedule.
+        Floor of the exponential schedule, in [0, 1] (whatever the schedule).
     state : str
         State keying: ``exact`` or ``bins:W[,WV]`` (see :mod:`cartpos.core.keying`).
     observation : str
@@ -143,7 +143,8 @@ class TrainConfig(CartFields, Record):
         The update of the last step of a round cut at ``steps``: ``bootstrap`` (the default)
         or ``terminal`` (target ``r_t``).
     q_init : float
-        Initial value of every Q-table entry (the paper's 0).
+        Initial value of every Q-table entry (the paper's 0), within ``+-1e12``
+        (:data:`cartpos.validate.Q_INIT_MAX`).
     eps_clock : str
         What epsilon's schedule counts: ``step`` (every agent step, the default), ``round`` or
         ``sample``; ``n_train`` is in those units and epsilon is constant within one.
@@ -182,23 +183,12 @@ class TrainConfig(CartFields, Record):
         object.__setattr__(self, "potential", canonical_potential(self.potential))
         for name, allowed in VARIANT_CHOICES.items():
             check_choice(name, getattr(self, name), allowed)
-        object.__setattr__(self, "q_init", as_float("q_init", self.q_init) + 0.0)
         check_choice("integrator", self.integrator, INTEGRATORS)
         check_choice("schedule", self.schedule, SCHEDULES)
         parse_keying(self.state, self.observation)
-        for name in ("lr", "gamma", "epsilon0", "eps_min"):
-            object.__setattr__(self, name, as_float(name, getattr(self, name)))
-        if not 0.0 < self.lr <= 1.0:
-            raise ConfigError(f"lr must lie in (0, 1], got {self.lr!r}")
-        if not 0.0 <= self.gamma <= 1.0:
-            raise ConfigError(f"gamma must lie in [0, 1], got {self.gamma!r}")
-        if not 0.0 <= self.epsilon0 <= 1.0:
-            raise ConfigError(f"epsilon0 must lie in [0, 1], got {self.epsilon0!r}")
-        for name in ("n_train", "samples", "rounds", "steps", "seed"):
-            lowest = 0 if name == "seed" else 1
-            object.__setattr__(self, name, as_int(name, getattr(self, name), lowest))
+        check_fields(self, NUMBER_FIELDS)  # the schema: cartpos.validate.FIELDS
         object.__setattr__(self, "voltages", as_voltages(self.voltages))
-        check_stable(self.integrator, self.cart)  # also validates the cart parameters
+        check_stable(self.integrator, self._check_cart())  # the cart fields, stored as floats
         self.keying.check_span(self.x_min, self.x_max, self.v0)
 
     def to_dict(self) -> dict:
@@ -230,6 +220,11 @@ class TrainConfig(CartFields, Record):
     def max_steps(self) -> int:
         """Upper bound on the number of agent steps of the run (``samples rounds steps``)."""
         return self.samples * self.rounds * self.steps
+
+NUMBER_FIELDS: tuple[str, ...] = ("lr", "gamma", "epsilon0", "eps_min", "q_init", "n_train",
+                                  "samples", "rounds", "steps", "seed")
+"""The config's own numbers, checked by the schema (:data:`cartpos.validate.FIELDS`); the
+cart's are :data:`cartpos.dynamics.CART_FIELDS`."""
 
 VARIANT_CHOICES: dict[str, tuple[str, ...]] = {
     "ties": ("first", "last", "random"),

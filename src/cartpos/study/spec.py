@@ -56,7 +56,7 @@ from importlib import resources
 from pathlib import Path
 
 from cartpos.core.dynamics import CartParams, check_stable
-from cartpos.core.validate import seed_range
+from cartpos.core.validate import FIELDS, seed_range
 from cartpos.errors import CartposError, ConfigError
 from cartpos.learn.train_config import TrainConfig, parse_voltages
 from cartpos.rewards import reward_kind, transition_reward, user_function
@@ -319,14 +319,11 @@ def _field_value(key: str, value, where: str):
     if kind is None:
         raise StudyError(f"{where}: unknown key {key!r} (not a run-config field; allowed: "
                          f"{', '.join([*FIELD_TYPES, EXPR_KEY])})")
-    if kind == "float":
-        if not _is_number(value):
-            raise StudyError(f"{where}: {key} must be a number, got {value!r}")
-        return key, float(value)
-    if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise StudyError(f"{where}: {key} must be an integer, got {value!r}")
-        return key, value
+    if kind in ("float", "int"):  # the one schema, cartpos.validate.FIELDS
+        if not _is_number(value) or (kind == "int" and not isinstance(value, int)):
+            raise StudyError(f"{where}: {key} must be "
+                             f"{'a number' if kind == 'float' else 'an integer'}, got {value!r}")
+        return key, FIELDS[key].check(value, StudyError, f"{where}: {key}")
     if kind == "str":
         if not isinstance(value, str):
             raise StudyError(f"{where}: {key} must be a string, got {value!r}")
