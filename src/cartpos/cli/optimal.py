@@ -15,6 +15,7 @@ from cartpos.cli.common import (
 )
 from cartpos.cli.human_text import physics_words
 from cartpos.core.validate import as_voltages
+from cartpos.errors import ConfigError
 
 UNITS = {"quadratic": "m²", "tent": "m", "sparse": "points"}
 """Units of each built-in reward's total."""
@@ -23,6 +24,12 @@ UNITS = {"quadratic": "m²", "tent": "m", "sparse": "points"}
 VOLTAGES_MAX = 1001
 """Most voltages the optimum's searches take (a 0.01 V grid over +-5 V)."""
 
+STEPS_MAX = 500
+"""Longest horizon the optimum's searches take (ten times the paper's 50 steps): their time
+grows with the horizon (the exact searches hold the states reachable at every step, the
+continuous bounds solve a program of ``steps`` variables), so a longer one is refused at once
+rather than left running for hours."""
+
 def add_parser(sub) -> None:
     """Register the ``optimal`` subcommand."""
     p = sub.add_parser("optimal", help="the exact optimum of the task (min time, best reward)",
@@ -30,7 +37,8 @@ def add_parser(sub) -> None:
     add_cart_args(p)
     p.add_argument("--voltages", default="-5:5:1",
                    help="voltage set: LO:HI:STEP, step:S or a comma list (-5:5:1)")
-    p.add_argument("--steps", type=int, default=50, help="horizon, steps (50)")
+    p.add_argument("--steps", type=int, default=50,
+                   help=f"horizon, steps (50; at most {STEPS_MAX})")
     p.add_argument("--paper-settings", action="store_true",
                    help="score each reward at the paper's dt (R1, R3: 0.2 s; R2: 0.1 s) "
                         "instead of --dt; the minimum times stay at --dt")
@@ -118,6 +126,10 @@ def run(args: argparse.Namespace) -> int:
     from cartpos.control.optimal import optimum_summary
 
     steps = positive_int("--steps", args.steps)
+    if steps > STEPS_MAX:
+        raise ConfigError(f"--steps {steps:,}: cartpos optimal searches horizons of at most "
+                          f"{STEPS_MAX} steps (the time of its exact searches grows with "
+                          "every step of the horizon)")
     integrator_option(args.integrator)
     params = cart_from_args(args)
     volts = as_voltages(voltages_option("--voltages", args.voltages, max_count=VOLTAGES_MAX))

@@ -71,6 +71,10 @@ def run(args: argparse.Namespace) -> int:
 
     out = out_option(args.out)
     engine = engine_option(args.engine)
+    if args.deep:  # the extra first, whatever --seeds: never a run whose deep section vanishes
+        from cartpos.deep.extra import require_deep
+
+        require_deep()
     if args.seeds is None:
         seeds = DEFAULT_SEEDS_REFERENCE if engine == "reference" else default_seeds()
     else:

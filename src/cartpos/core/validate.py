@@ -50,12 +50,17 @@ def as_int(name: str, value, lowest: int, error: type[CartposError] = ConfigErro
     return int(value)
 
 
+MAX_SEEDS = 10**9
+"""Most seeds a seed range may hold: a billion runs, far beyond any study (and within what
+a Python ``range`` can count)."""
+
 _SEED_RANGE = re.compile(r"(-?[0-9]+):(-?[0-9]+)", re.ASCII)
 """The grammar of a seed range: ASCII digits, one colon, ASCII digits (nothing else)."""
 
 
 def seed_range(text, where: str, error: type[CartposError] = ConfigError) -> range:
-    """Parse ``"A:B"`` into ``range(A, B)``: seeds ``A .. B-1``, ``0 <= A < B <= 2**63``.
+    """Parse ``"A:B"`` into ``range(A, B)``: seeds ``A .. B-1``, ``0 <= A < B <= 2**63``,
+    at most :data:`MAX_SEEDS` of them.
 
     The one parser of seed ranges (``cartpos train --seeds``, ``cartpos study run --seeds``,
     a study file's ``seeds``); ``where`` names the value in the message of ``error``.
@@ -75,6 +80,9 @@ def seed_range(text, where: str, error: type[CartposError] = ConfigError) -> ran
         raise error(f"{where} {text!r} is reversed or empty: need A < B")
     if hi - 1 > INT_MAX:
         raise error(f"{where} {text!r}: seeds must be <= 2**63 - 1 (B <= 2**63)")
+    if hi - lo > MAX_SEEDS:
+        raise error(f"{where} {text!r} holds {hi - lo:,} seeds, more than the {MAX_SEEDS:,} a "
+                    "seed range may hold (one run each); give a shorter range")
     return range(lo, hi)
 
 

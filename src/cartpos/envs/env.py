@@ -32,6 +32,7 @@ from cartpos.core.keying import OBSERVATIONS
 from cartpos.core.validate import SPEED_MAX, as_float, as_voltages, check_fields
 from cartpos.envs.vector_rewards import ArrayReward, env_array_reward, env_reward
 from cartpos.errors import ConfigError, ParameterError, check_choice
+from cartpos.learn.finite_checks import REWARD, SHAPED, STATE, rollout_where, transition_error
 from cartpos.learn.train_config import voltage_grid
 from cartpos.rewards import TransitionFn, transition_reward
 from cartpos.rewards.potential import canonical_potential
@@ -226,6 +227,21 @@ class EnvSettings(CartFields):
                 f"the cart's speeds are unbounded in double precision (alpha={self.alpha!r}, "
                 f"beta={self.beta!r}, dt={self.dt!r}, largest voltage {self.vmax!r} V); "
                 "use a smaller beta or smaller voltages")
+
+    def check_transition(self, x: float, v: float, V: float, x_next: float, v_next: float,
+                         reward: float, label: str, step: int) -> None:
+        """Raise the training engines' :class:`~cartpos.errors.NonFiniteError` for a step whose
+        state after it or (shaped) reward is not finite (:mod:`cartpos.finite_checks`).
+
+        The environments end the episode there, as training does, rather than return
+        ``inf`` or ``nan``; the state is left as it was before the step.
+        """
+        if math.isfinite(x_next) and math.isfinite(v_next) and math.isfinite(reward):
+            return
+        kind = (STATE if not (math.isfinite(x_next) and math.isfinite(v_next)) else
+                SHAPED if self.potential else REWARD)
+        raise transition_error(kind, rollout_where(label, step), reward, x, v, V, x_next,
+                               v_next, reward=self.reward, potential=self.potential or "")
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvSettings:
@@ -637,6 +653,10 @@ class CartPositionEnv(gym.Env):
       registered; ``gym.make(..., max_episode_steps=N)`` changes it), or the environment's own
       ``horizon`` if one is given.
     * A step after termination warns once (as CartPole) and keeps integrating.
+    * A step whose state after it or whose (shaped) reward is not finite (``expr:1/0``, a
+      potential ``1/0``, a cart whose state overflows) raises the training engines'
+      one-line :class:`~cartpos.errors.NonFiniteError` (:mod:`cartpos.finite_checks`) and
+      leaves the state as it was: the environment never returns ``inf`` or ``nan``.
 
     ## Info
     ``velocity`` (m/s), ``voltage`` (V) applied, ``time`` (s), ``step`` (int).
@@ -709,6 +729,10 @@ class CartPositionEnv(gym.Env):
             If a discrete action is not in the action space, or a continuous one is not a
             single finite number.
         """
+        if isinstance(action, (bool, np.bool_)) or (
+                isinstance(action, np.ndarray) and action.dtype == np.bool_):
+            raise ConfigError(f"action {action!r} is a bool, not an action of "
+                              f"{self.action_space}")
         if self.action_type == "discrete":
             if not self.action_space.contains(action):
                 raise ConfigError(f"action {action!r} is not in {self.action_space}")
@@ -750,10 +774,12 @@ class CartPositionEnv(gym.Env):
             self._warned = True
         p = self.params
         xb, vb = self._x, self._v
-        self._x, self._v = advance(self._code, self._x, self._v, V, p.dt, p.alpha, p.beta,
-                                   *self._zoh)
+        x, v = advance(self._code, xb, vb, V, p.dt, p.alpha, p.beta, *self._zoh)
+        reward = float(self.settings.score(xb, vb, V, x, v, p.target, p.dt))
+        self.settings.check_transition(xb, vb, V, x, v, reward, "the environment",
+                                       self._k + 1)
+        self._x, self._v = x, v
         self._k += 1
-        reward = float(self.settings.score(xb, vb, V, self._x, self._v, p.target, p.dt))
         terminated = bool(self._x < p.x_min or self._x > p.x_max)
         truncated = bool(self.horizon is not None and self._k >= self.horizon
                          and not terminated)

@@ -55,6 +55,11 @@ from cartpos.core.dynamics import DEFAULT_INTEGRATOR, advance
 from cartpos.core.validate import as_int
 from cartpos.envs.env import RENDER_MODES, EnvSettings, Start, render_ansi, render_rgb
 from cartpos.errors import ConfigError
+from cartpos.infra.resources import check_memory
+
+ENV_BYTES = 400
+"""Bytes one sub-environment costs while it steps: its state, counters, flags, generator
+slots, and a step's observation, reward, info and autoreset arrays (about 40 float64s)."""
 
 INFO_KEYS = ("velocity", "voltage", "time", "step")
 """Keys of the per-step info, as in the single environment."""
@@ -123,6 +128,8 @@ class CartPositionVectorEnv(VectorEnv):
         self.settings = s
         self.params = s.params
         self.num_envs = as_int("num_envs", num_envs, 1)
+        check_memory(ENV_BYTES * self.num_envs, f"a vector environment of {self.num_envs:,} "
+                     "carts", "use a smaller num_envs")
         if max_episode_steps is not None:
             max_episode_steps = as_int("max_episode_steps", max_episode_steps, 1)
         self.max_episode_steps = max_episode_steps
@@ -308,6 +315,14 @@ class CartPositionVectorEnv(VectorEnv):
             V = np.where(restart, 0.0, V)
         else:
             rewards = s.array_score(xb, vb, V, x, v, p.target, p.dt)
+        bad = ~(np.isfinite(x) & np.isfinite(v) & np.isfinite(rewards))
+        if restart is not None:
+            bad &= ~restart
+        if bad.any():  # the first one raises the single env's error; nothing moves
+            i = int(np.flatnonzero(bad)[0])
+            s.check_transition(float(xb[i]), float(vb[i]), float(V[i]), float(x[i]),
+                               float(v[i]), float(rewards[i]), f"sub-environment {i}",
+                               int(self._k[i]) + 1)
         self._x, self._v = x, v
         self._k = self._k + 1
         if restart is not None:

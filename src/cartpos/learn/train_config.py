@@ -15,12 +15,17 @@ from cartpos.core.keying import Keying, parse_keying
 from cartpos.core.schedules import SCHEDULES
 from cartpos.core.validate import Record, as_voltages, check_fields
 from cartpos.errors import CartposError, ConfigError, ParameterError, check_choice
-from cartpos.infra.resources import check_memory
+from cartpos.infra.resources import check_memory, fmt_bytes
 from cartpos.rewards import canonical_reward
 from cartpos.rewards.potential import canonical_potential
 
 VOLTAGE_BYTES = 100
 """Bytes one voltage of a set costs while it is built and checked (floats, tuple, set)."""
+
+MAX_VOLTAGES = 100_001
+"""Most voltages a grid spec (``step:S``, ``LO:HI:STEP``) may give: a 1e-4 V grid over +-5 V.
+Every greedy step of a run scans all of them and every Q-table row holds one value each, so
+a larger set is refused before it is built (in study files as on the command line)."""
 
 
 def voltage_grid(vmax: float = 5.0, step: float = 1.0) -> tuple[float, ...]:
@@ -38,6 +43,12 @@ def voltage_grid(vmax: float = 5.0, step: float = 1.0) -> tuple[float, ...]:
     if not (math.isfinite(step) and step > 0):
         raise ParameterError(f"voltage step must be a finite number > 0 V, got {step!r}")
     count = 2 * vmax / step + 1  # may be inf for a tiny step
+    if count > MAX_VOLTAGES:
+        raise ParameterError(
+            f"a voltage grid with step {step!r} V over +-{vmax:g} V gives {count:,.0f} "
+            f"voltages, more than the {MAX_VOLTAGES:,} a voltage set may have (building it "
+            f"alone needs about {fmt_bytes(VOLTAGE_BYTES * count)}, and every greedy step and "
+            "Q-table row is as long); use a coarser voltage step")
     check_memory(VOLTAGE_BYTES * count,
                  f"a voltage set with step {step!r} V over +-{vmax} V ({count:.3g} voltages)",
                  "use a coarser voltage step")

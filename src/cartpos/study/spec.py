@@ -91,6 +91,10 @@ FIELD_TYPES: dict[str, str] = {
 MAX_CELLS = 10_000
 """Most cells (configs: arms x grid points) a study may have; counted before expanding."""
 
+MAX_EVAL_CARTS = 10_000
+"""Most eval carts (``eval_carts`` plus the ``eval_grid``) a study may have; counted before
+the grid is expanded. Each costs every run a greedy rollout and a map entry in its row."""
+
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 SEP = " · "
 """Separator of the parts of an arm label."""
@@ -380,6 +384,23 @@ def _check_reward(spec: str, where: str, seen: dict[str, None]) -> None:
     seen[spec] = None
 
 
+_EVAL_FIELDS = ("target", "x_min", "x_max", "dt", "x0", "v0")
+
+
+def _check_eval_carts(config: TrainConfig, carts, where: str, seen: set[tuple]) -> None:
+    """Check every eval cart is stable under ``config``'s integrator (once per distinct task)."""
+    key = (config.integrator, *(getattr(config, k) for k in _EVAL_FIELDS))
+    if key in seen or not carts:
+        return
+    task = {k: getattr(config, k) for k in _EVAL_FIELDS}
+    for a, b in carts:
+        try:
+            check_stable(config.integrator, CartParams(**task, alpha=a, beta=b))
+        except CartposError as exc:
+            raise StudyError(f"{where}: eval cart ({a:g}, {b:g}): {exc}") from None
+    seen.add(key)
+
+
 def _eval_carts(value, where: str) -> tuple[tuple[float, float], ...]:
     if not isinstance(value, list) or not all(
             isinstance(c, list) and len(c) == 2 and all(_is_number(x) for x in c)
@@ -389,17 +410,35 @@ def _eval_carts(value, where: str) -> tuple[tuple[float, float], ...]:
     return tuple((float(a), float(b)) for a, b in value)
 
 
-def _eval_grid(value, where: str) -> tuple[tuple[float, float], ...]:
-    """The carts of ``[measure] eval_grid = {alphas = [...], betas = [...]}``, alpha-major."""
+def _eval_grid(value, where: str, before: int = 0) -> tuple[tuple[float, float], ...]:
+    """The carts of ``[measure] eval_grid = {alphas = [...], betas = [...]}``, alpha-major.
+
+    Refused before it is expanded when it, with the ``before`` eval carts listed, holds more
+    than :data:`MAX_EVAL_CARTS`.
+    """
     table = _check_keys(value, ("alphas", "betas"), f"{where} eval_grid")
     axes = []
     for key in ("alphas", "betas"):
         axis = table.get(key)
-        if not isinstance(axis, list) or not axis or not all(_is_number(v) for v in axis):
+        if not isinstance(axis, list) or not axis:
             raise StudyError(f"{where}: eval_grid {key} must be a non-empty list of numbers, "
                              f"got {axis!r}")
-        axes.append([float(v) for v in axis])
-    return tuple(itertools.product(*axes))
+        axes.append(axis)
+    _check_eval_count(before + len(axes[0]) * len(axes[1]), where,
+                      f"{len(axes[0]):,} alphas x {len(axes[1]):,} betas")
+    for key, axis in zip(("alphas", "betas"), axes, strict=True):
+        if not all(_is_number(v) for v in axis):
+            raise StudyError(f"{where}: eval_grid {key} must be a non-empty list of numbers, "
+                             f"got {axis!r}")
+    return tuple(itertools.product(*([float(v) for v in a] for a in axes)))
+
+
+def _check_eval_count(n: int, where: str, what: str) -> None:
+    """Refuse more than :data:`MAX_EVAL_CARTS` eval carts, naming the count."""
+    if n > MAX_EVAL_CARTS:
+        raise StudyError(f"{where}: {n:,} eval carts ({what}) are more than the "
+                         f"{MAX_EVAL_CARTS:,} a study may have: every run rolls its greedy "
+                         f"policy on each ({n:,} rollouts a run) and stores a map entry of each")
 
 
 def _value_label_voltages(value) -> str:
@@ -464,8 +503,9 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
 
     measure = _check_keys(top.get("measure", {}), MEASURE_KEYS, f"{pre}, [measure]")
     carts = _eval_carts(measure.get("eval_carts", []), f"{pre}, [measure]")
+    _check_eval_count(len(carts), f"{pre}, [measure]", "eval_carts")
     if "eval_grid" in measure:
-        carts += _eval_grid(measure["eval_grid"], f"{pre}, [measure]")
+        carts += _eval_grid(measure["eval_grid"], f"{pre}, [measure]", len(carts))
     default_exit = measure.get("exit_within")
     if default_exit is not None:
         default_exit = _exit_within(default_exit, f"{pre}, [measure]")
@@ -504,6 +544,7 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
     cells: list[Cell] = []
     arms: list[str] = []
     rewards_seen: dict[str, None] = {}
+    carts_seen: set[tuple] = set()
     by_id: dict[str, str] = {}
     for aname, fixed, ew in named:
         for combo in itertools.product(*(grid[k] for k in keys)):
@@ -516,14 +557,7 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
             except CartposError as exc:
                 raise StudyError(f"{where}: {exc}") from None
             _check_reward(config.reward, where, rewards_seen)
-            for a, b in carts:
-                try:
-                    check_stable(config.integrator, CartParams(**{
-                        **{k: getattr(config, k) for k in ("target", "x_min", "x_max", "dt",
-                                                            "x0", "v0")},
-                        "alpha": a, "beta": b}))
-                except CartposError as exc:
-                    raise StudyError(f"{where}: eval cart ({a:g}, {b:g}): {exc}") from None
+            _check_eval_carts(config, carts, where, carts_seen)
             exit_within = ew or default_exit or config.steps
             if exit_within > config.steps:
                 raise StudyError(f"{where}: exit_within {exit_within} exceeds steps "

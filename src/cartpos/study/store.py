@@ -228,8 +228,10 @@ class Store:
         sql = "SELECT seed FROM runs WHERE config_id = ?"
         args: list = [config_id]
         if seeds is not None:
-            sql += " AND seed >= ? AND seed < ?"
-            args += [seeds.start, min(seeds.stop, 2**63 - 1)]
+            if not seeds:
+                return set()
+            sql += " AND seed BETWEEN ? AND ?"  # stop - 1: the top seed 2**63 - 1 included
+            args += [seeds.start, seeds[-1]]
         return {int(s) for (s,) in self._execute(sql, args)}
 
     def _execute(self, sql: str, args=()):
@@ -272,8 +274,8 @@ class Store:
         if isinstance(seeds, range) and seeds.step == 1:
             if not seeds:
                 return
-            sql += " AND seed >= ? AND seed < ?"
-            args += [seeds.start, min(seeds.stop, 2**63 - 1)]
+            sql += " AND seed BETWEEN ? AND ?"  # stop - 1: the top seed 2**63 - 1 included
+            args += [seeds.start, seeds[-1]]
         elif seeds is not None:
             wanted = set(seeds)
             if not wanted:
