@@ -58,8 +58,16 @@ def add_parser(sub) -> None:
 
 
 def build_controller(args: argparse.Namespace, params):
-    """The controller named by ``--controller``."""
+    """The controller named by ``--controller``; an option it does not take is refused."""
     check_choice("controller", args.controller, tuple(CONTROLLERS))
+    takes = CONTROLLER_OPTIONS[args.controller]
+    for name in GAIN_OPTIONS:
+        value = getattr(args, name)
+        if value is not None and name not in takes:
+            flag = "--" + name.replace("_", "-")
+            raise ConfigError(f"{flag} {value!r} does not apply to controller "
+                              f"{args.controller!r}, which takes "
+                              f"{', '.join('--' + t.replace('_', '-') for t in takes)}")
     return CONTROLLERS[args.controller](args, params)
 
 
@@ -96,6 +104,16 @@ def _lqr(args: argparse.Namespace, params):
 
 CONTROLLERS = {"p": _p, "pd": _pd, "lqr": _lqr}
 """``--controller`` name -> factory ``f(args, params)``."""
+
+GAIN_OPTIONS: tuple[str, ...] = ("kp", "kd", "q_x", "q_v", "r", "clip", "round_to")
+"""The controller options of ``cartpos control`` (argparse names)."""
+
+CONTROLLER_OPTIONS: dict[str, tuple[str, ...]] = {
+    "p": ("kp", "clip", "round_to"),
+    "pd": ("kp", "kd", "clip", "round_to"),
+    "lqr": ("q_x", "q_v", "r", "clip", "round_to"),
+}
+"""The options each controller takes; any other of :data:`GAIN_OPTIONS` is refused."""
 
 
 def _gains(ctrl) -> dict:

@@ -235,6 +235,12 @@ def check_args(args: argparse.Namespace) -> range | None:
 def run(args: argparse.Namespace) -> int:
     """Run ``cartpos train``: check every argument, then train and report or save."""
     seeds = check_args(args)
+    if getattr(args, "agent", "tabular") == "tabular":
+        for flag, value in (("--timesteps", args.timesteps), ("--n-envs", args.n_envs)):
+            if value is not None:
+                raise ConfigError(f"{flag} {value} is for the deep agents (--agent dqn, ppo, "
+                                  "sac or td3); the tabular agent's budget is --samples, "
+                                  "--rounds and --steps")
     if getattr(args, "agent", "tabular") != "tabular":  # deep agents: cartpos.deep
         from cartpos.cli.deep import run_cli
 

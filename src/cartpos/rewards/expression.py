@@ -15,7 +15,8 @@ v_next, r, dt`` (see :data:`cartpos.rewards.TRANSITION_ARGS`), for example
 * ``a if c else b``, ``and``, ``or``, ``not`` (Python's truth rule: 0.0 is false).
 
 Nothing else: no other names, calls, attributes, indexing, strings, ``%`` or ``//``; at most
-:data:`MAX_DEPTH` levels of nesting. The text is
+:data:`MAX_DEPTH` levels of nesting (a flat chain such as ``a + b - c + ...`` is one level) and
+:data:`MAX_INSTRUCTIONS` operations. The text is
 never evaluated by Python: :func:`compile_expression` walks the checked tree and emits a
 :class:`~cartpos.rewards.program.Program` (constant sub-expressions folded with the program's
 own operations), which both engines run with the same interpreter. :func:`canonical_expression`
@@ -28,6 +29,7 @@ from __future__ import annotations
 import ast
 import functools
 import math
+import sys
 
 from cartpos.errors import ConfigError
 from cartpos.rewards import program as P
@@ -42,7 +44,15 @@ MAX_INSTRUCTIONS = 1000
 """Most instructions a compiled expression may have."""
 
 MAX_DEPTH = 100
-"""Deepest nesting of operations accepted (``not not ... x`` counts one level per ``not``)."""
+"""Deepest nesting of operations accepted (``not not ... x`` counts one level per ``not``).
+
+A flat chain of one precedence level (``a + b - c + ...``, ``a * b / c * ...``; ``and`` /
+``or`` chains, comparison chains) is one level however long it is: Python nests it as a
+left-leaning tree, but nothing in it is nested as written. Its length is bounded by
+:data:`MAX_INSTRUCTIONS` instead."""
+
+_CHAINS = ((ast.Add, ast.Sub), (ast.Mult, ast.Div))
+"""Operator families whose left-leaning chains count as one level of nesting."""
 
 _BINOPS = {ast.Add: P.OP_ADD, ast.Sub: P.OP_SUB, ast.Mult: P.OP_MUL, ast.Div: P.OP_DIV,
            ast.Pow: P.OP_POW}
@@ -98,8 +108,20 @@ def _too_deep(text: str, what: str) -> ConfigError:
     return ConfigError(f"bad {what} {short!r}: nested too deeply (at most {MAX_DEPTH} levels)")
 
 
+def _same_chain(parent: ast.AST, child: ast.AST) -> bool:
+    """Whether ``child`` continues ``parent``'s flat chain (its left operand, same family)."""
+    if not (isinstance(parent, ast.BinOp) and isinstance(child, ast.BinOp)
+            and child is parent.left):
+        return False
+    return any(isinstance(parent.op, fam) and isinstance(child.op, fam) for fam in _CHAINS)
+
+
 def _depth(tree: ast.AST) -> int:
-    """Deepest nesting of expression nodes below ``tree`` (iteratively: no recursion)."""
+    """Deepest nesting of expression nodes below ``tree`` (iteratively: no recursion).
+
+    The left operand of a binary operation of the same family (:data:`_CHAINS`) stays at its
+    parent's level, so a flat chain ``x + 0 + 0 + ...`` is one level (see :data:`MAX_DEPTH`).
+    """
     deepest = 0
     stack = [(tree, 0)]
     while stack:
@@ -109,8 +131,42 @@ def _depth(tree: ast.AST) -> int:
             return deepest
         for child in ast.iter_child_nodes(node):
             if isinstance(child, ast.expr):
-                stack.append((child, d + 1))
+                stack.append((child, d if _same_chain(node, child) else d + 1))
     return deepest
+
+
+def _operations(tree: ast.AST) -> int:
+    """How many operations ``tree`` writes (iteratively): at least its program's length.
+
+    One per binary or unary operation, call argument beyond the first of ``min`` / ``max``
+    (one for any other call), comparison, ``and`` / ``or`` operand beyond the first, and
+    conditional expression; constant folding may compile it to fewer.
+    """
+    n = 0
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.BinOp, ast.UnaryOp, ast.IfExp)):
+            n += 1
+        elif isinstance(node, ast.Call):
+            n += max(1, len(node.args) - 1)
+        elif isinstance(node, ast.Compare):
+            n += 2 * len(node.ops) - 1
+        elif isinstance(node, ast.BoolOp):
+            n += len(node.values) - 1
+    return n
+
+
+class _deep_recursion:
+    """Let the recursive walks (the check, the code generation, ``ast.unparse``) follow a
+    flat chain of up to :data:`MAX_INSTRUCTIONS` operations, which Python nests as deeply."""
+
+    LIMIT = 20 * MAX_INSTRUCTIONS + 20 * MAX_DEPTH
+
+    def __enter__(self) -> None:
+        self.old = sys.getrecursionlimit()
+        sys.setrecursionlimit(max(self.old, self.LIMIT + self.old))
+
+    def __exit__(self, *exc) -> None:
+        sys.setrecursionlimit(self.old)
 
 
 def parse_expression(text: str, names: tuple[str, ...] = NAMES,
@@ -150,10 +206,16 @@ def parse_expression(text: str, names: tuple[str, ...] = NAMES,
         raise ConfigError(f"bad {what} {short!r}{col}: {exc.msg}") from None
     except (RecursionError, MemoryError):
         raise _too_deep(src, what) from None
+    n_ops = _operations(tree.body)
+    if n_ops > MAX_INSTRUCTIONS:
+        short = src if len(src) <= 60 else src[:60] + "..."
+        raise ConfigError(f"bad {what} {short!r}: too long ({n_ops:,} operations, more than "
+                          f"the {MAX_INSTRUCTIONS} allowed)")
     if _depth(tree.body) > MAX_DEPTH:
         raise _too_deep(src, what)
     try:
-        _check(tree.body, names)
+        with _deep_recursion():
+            _check(tree.body, names)
     except _Refused as exc:
         raise _fail(src, exc.problem, exc.node, what) from None
     return tree
@@ -232,7 +294,9 @@ def canonical_expression(text: str, names: tuple[str, ...] = NAMES,
     >>> canonical_expression("-(x_next-r)**2   - 0.1*V**2")
     '-(x_next - r) ** 2 - 0.1 * V ** 2'
     """
-    return ast.unparse(parse_expression(text, names, what))
+    tree = parse_expression(text, names, what)
+    with _deep_recursion():
+        return ast.unparse(tree)
 
 
 # ---------------------------------------------------------------------- code generation
@@ -413,10 +477,11 @@ def compile_expression(text: str, names: tuple[str, ...] = NAMES,
     -4.1
     """
     tree = parse_expression(text, names, what)
-    canon = ast.unparse(tree)
     em = _Emitter()
     try:
-        result = em.node(tree.body)
+        with _deep_recursion():
+            canon = ast.unparse(tree)
+            result = em.node(tree.body)
     except _Refused as exc:
         raise _fail(canon, exc.problem, exc.node, what) from None
     order = em.schedule(result)
