@@ -220,3 +220,6 @@ def trial_call(reward: str, cart, integrator: str, voltage: float) -> None:
     except RewardError as exc:
         raise RewardError(f"{exc} (a trial call before training: the first step from the "
                           f"start with V = {voltage:g})") from None
+    from cartpos.rewards.rng_guard import check_rng
+
+    check_rng(f"reward {reward!r}: its trial call")

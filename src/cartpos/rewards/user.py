@@ -51,6 +51,7 @@ import sys
 import traceback
 
 from cartpos.errors import RewardError, UnknownNameError
+from cartpos.rewards.rng_guard import check_rng
 from cartpos.rewards.transition import TransitionFn, describe_transition
 
 _DOTTED = r"[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*"
@@ -274,6 +275,7 @@ def load_function(spec: str):
     except (Exception, SystemExit) as exc:
         raise RewardError(f"reward {spec!r}: importing module {module_name!r} failed: "
                           f"{describe_exception(exc)}") from None
+    check_rng(f"reward {spec!r}: importing module {module_name!r}")
     obj = module
     for part in path.split("."):
         obj = getattr(obj, part, None)

@@ -142,6 +142,7 @@ def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
         Processes for the reference loop (default: every core; a Ray task passes the CPUs
         it holds), see :func:`train_configs`.
     """
+    from cartpos.rewards.rng_guard import check_rng
     from cartpos.rewards.user import user_stdout_fd
 
     if chunk.engine == DEEP_KIND:
@@ -150,8 +151,11 @@ def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
     users = any(reward_kind(c.reward) == "function" for c in configs)
     if chunk.codes:
         check_codes(chunk.codes)
+    check_rng("a user reward imported before this chunk")
     with user_stdout_fd() if users else contextlib.nullcontext():  # user prints to stderr
         batch = train_configs(configs, (1,), chunk.eval_carts, chunk.engine, workers)
+    if users:  # a user reward's calls: rows drawn with other machinery are never stored
+        check_rng("a user reward called while training a chunk")
     return [run_row(batch, i, chunk.configs[i], chunk.config_ids[i])
             for i in range(len(configs))]
 

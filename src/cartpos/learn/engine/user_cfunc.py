@@ -19,6 +19,11 @@ with a command's ``--json`` output; the reference engine sends it to stderr),
 :func:`compiled_reward` gives ``None`` and the reason; the callers then train with the
 reference engine and say so on stderr in one line (:func:`fallback_note`).
 
+Integer arithmetic: numba's integers are 64-bit and wrap at 2**63 where Python's grow, so a
+function whose typed code does integer ``+ - * ** // %`` (:func:`integer_arithmetic`) is not
+compiled: it trains with the reference engine, as above, and both engines' records stay the
+same bits.
+
 Parity: the compiled engine agrees with the reference to the bit whenever numba computes the
 function's floating-point operations exactly as Python does, which holds for ``+ - * /``,
 comparisons, ``abs``, ``min``, ``max`` and branches. ``**`` and ``math`` functions go through
@@ -89,6 +94,39 @@ def _prints(fn, depth: int = 0) -> bool:
                if isinstance(glob.get(n), types.FunctionType) and glob[n] is not fn)
 
 
+_INT_OPS = ("binop", "inplace_binop", "unary")
+
+
+def integer_arithmetic(dispatcher, depth: int = 0) -> str:
+    """The first integer-typed arithmetic of a compiled function (or a function it calls).
+
+    ``""`` when there is none. numba's integers are 64-bit and wrap on overflow, Python's are
+    unbounded, so a function with integer ``+ - * ** // %`` (or a unary ``-``) could give
+    other bits in the two engines; :func:`compiled_reward` leaves such a function to the
+    reference engine. Read from the typed IR of every compiled signature of ``dispatcher``
+    and, to a depth of 3, of the compiled functions it calls.
+    """
+    from numba.core import ir
+    from numba.core import types as nt
+
+    if depth > 3:
+        return ""
+    for cres in list(getattr(dispatcher, "overloads", {}).values()):
+        ann = cres.type_annotation
+        for expr, sig in ann.calltypes.items():
+            if (isinstance(expr, ir.Expr) and expr.op in _INT_OPS
+                    and isinstance(sig.return_type, nt.Integer)):
+                op = getattr(expr.fn, "__name__", str(expr.fn))
+                line = getattr(expr.loc, "line", "?")
+                return f"integer {op} at line {line} of {ann.func_id.func_qualname}"
+        for typ in ann.typemap.values():
+            if isinstance(typ, nt.Dispatcher) and typ.dispatcher is not dispatcher:
+                found = integer_arithmetic(typ.dispatcher, depth + 1)
+                if found:
+                    return found
+    return ""
+
+
 def compiled_reward(reward: str) -> tuple[object | None, str]:
     """The numba ``cfunc`` of a user reward, or ``(None, reason)`` if numba cannot compile it.
 
@@ -128,6 +166,11 @@ def compiled_reward(reward: str) -> tuple[object | None, str]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             cf = numba.cfunc(REWARD_SIGNATURE)(_wrap(inner, n_args))
+        found = integer_arithmetic(inner)
+        if found:
+            cf = None
+            raise TypeError(f"{found}: compiled integers wrap at 2**63, Python's do not; "
+                            "use floats")
     except Exception as exc:  # numba's errors are many; each means "cannot compile"
         cf, reason = None, _reason(exc)
     _COMPILED[key] = (fn, cf, reason)
