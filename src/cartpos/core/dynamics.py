@@ -77,8 +77,10 @@ class CartFields:
         return CartParams(**{f: getattr(self, f) for f in CART_FIELDS})
 
     def _check_cart(self) -> CartParams:
-        """Validate the cart fields (the schema, :data:`cartpos.validate.FIELDS`) and store
-        them as floats in this (frozen) record; returns the cart."""
+        """Validate the cart fields and store them as floats in this (frozen) record.
+
+        The checks are the schema's (:data:`cartpos.validate.FIELDS`); returns the cart.
+        """
         cart = self.cart
         for f in CART_FIELDS:
             object.__setattr__(self, f, getattr(cart, f))

@@ -59,9 +59,9 @@ _SEED_RANGE = re.compile(r"(-?[0-9]+):(-?[0-9]+)", re.ASCII)
 
 
 def seed_range(text, where: str, error: type[CartposError] = ConfigError) -> range:
-    """Parse ``"A:B"`` into ``range(A, B)``: seeds ``A .. B-1``, ``0 <= A < B <= 2**63``,
-    at most :data:`MAX_SEEDS` of them.
+    """Parse ``"A:B"`` into ``range(A, B)``: seeds ``A .. B-1``, ``0 <= A < B <= 2**63``.
 
+    At most :data:`MAX_SEEDS` seeds.
     The one parser of seed ranges (``cartpos train --seeds``, ``cartpos study run --seeds``,
     a study file's ``seeds``); ``where`` names the value in the message of ``error``.
     """

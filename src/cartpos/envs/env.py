@@ -230,9 +230,10 @@ class EnvSettings(CartFields):
 
     def check_transition(self, x: float, v: float, V: float, x_next: float, v_next: float,
                          reward: float, label: str, step: int) -> None:
-        """Raise the training engines' :class:`~cartpos.errors.NonFiniteError` for a step whose
-        state after it or (shaped) reward is not finite (:mod:`cartpos.finite_checks`).
+        """Raise the engines' error for a step whose state or reward is not finite.
 
+        The error is the training engines' :class:`~cartpos.errors.NonFiniteError`
+        (:mod:`cartpos.finite_checks`), for the state after the step or the (shaped) reward.
         The environments end the episode there, as training does, rather than return
         ``inf`` or ``nan``; the state is left as it was before the step.
         """

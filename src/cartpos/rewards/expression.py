@@ -156,8 +156,11 @@ def _operations(tree: ast.AST) -> int:
 
 
 class _deep_recursion:
-    """Let the recursive walks (the check, the code generation, ``ast.unparse``) follow a
-    flat chain of up to :data:`MAX_INSTRUCTIONS` operations, which Python nests as deeply."""
+    """Raise the recursion limit for the recursive walks of a tree, then restore it.
+
+    The check, the code generation and ``ast.unparse`` recurse once per AST level, and a flat
+    chain of up to :data:`MAX_INSTRUCTIONS` operations is as many levels deep.
+    """
 
     LIMIT = 20 * MAX_INSTRUCTIONS + 20 * MAX_DEPTH
 
