@@ -34,7 +34,7 @@ from cartpos.envs.vector_rewards import ArrayReward, env_array_reward, env_rewar
 from cartpos.errors import ConfigError, ParameterError, check_choice
 from cartpos.learn.finite_checks import REWARD, SHAPED, STATE, rollout_where, transition_error
 from cartpos.learn.train_config import voltage_grid
-from cartpos.rewards import TransitionFn, transition_reward
+from cartpos.rewards import TransitionFn, canonical_reward, transition_reward
 from cartpos.rewards.potential import canonical_potential
 
 ENV_ID = "cartpos/CartPosition-v0"
@@ -242,7 +242,8 @@ class EnvSettings(CartFields):
         kind = (STATE if not (math.isfinite(x_next) and math.isfinite(v_next)) else
                 SHAPED if self.potential else REWARD)
         raise transition_error(kind, rollout_where(label, step), reward, x, v, V, x_next,
-                               v_next, reward=self.reward, potential=self.potential or "")
+                               v_next, reward=canonical_reward(self.reward),
+                               potential=self.potential or "")
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvSettings:

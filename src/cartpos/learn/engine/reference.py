@@ -84,8 +84,12 @@ def _put_rollout(ro, pos: np.ndarray, vel: np.ndarray, vlt: np.ndarray,
 
 def _reference_one(args: tuple[dict, tuple[int, ...], np.ndarray | None]):
     """Train one run (a config record) into :class:`Outputs` (a process-pool job)."""
+    from cartpos.rewards.rng_guard import check_rng
+
     record, kept, carts = args
+    check_rng("a user reward in this worker process")
     out, _, bad = reference_outputs([TrainConfig.from_dict(record)], kept, carts, False)
+    check_rng(f"reward {record.get('reward', 'sparse')!r} called while training")
     return out, (None if bad is None else bad[1])
 
 
