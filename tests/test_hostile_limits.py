@@ -265,7 +265,7 @@ def test_seed_ranges_past_the_limit_refused_in_one_line(seeds, capsys, folder):
             folder)
 
 
-# ---------------------------------------------------------------------- 4. options that do not apply
+# ---------------------------------------------------------------------- 4. options not applying
 @pytest.mark.parametrize("argv, match", [
     (["train", "--json", "--timesteps", "100"], r"--timesteps 100 is for the deep agents"),
     (["train", "--json", "--n-envs", "4"], r"--n-envs 4 is for the deep agents"),
@@ -308,7 +308,7 @@ def test_env_step_refuses_non_finite_rewards(kwargs, match):
 def test_env_step_refuses_a_reward_non_finite_only_somewhere():
     env = gym.make(ENV, reward="expr:1/(x_next - 2)", integrator="paper-code").unwrapped
     env.reset(seed=0)
-    obs, r, *_ = env.step(7)  # V = 2: v' = beta V = 20 m/s, x' = 4 m (paper-code, alpha -1)
+    _, r, *_ = env.step(7)  # V = 2: v' = beta V = 20 m/s, x' = 4 m (paper-code, alpha -1)
     assert r == 0.5
     with pytest.raises(NonFiniteError, match=r"is -?inf at x=4 m, .* -> x_next=2 m,.*step 2\)"):
         env.step(4)  # V = -1: x' = 2 m, where the reward divides by zero
