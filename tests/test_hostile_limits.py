@@ -449,3 +449,21 @@ def test_a_change_during_training_stops_before_rows_are_stored(folder):
         np.random.SeedSequence = saved
     rng_guard.check_rng("nothing")  # back to numpy's own: passes
     assert not (folder / "never.sqlite").exists() or dump_store(folder / "never.sqlite") == []
+
+
+# ---------------------------------------------------------------------- the docs
+def test_the_docs_state_the_schema_and_the_limits():
+    from cartpos.cli.optimal import STEPS_MAX
+    from cartpos.config import MAX_VOLTAGES
+    from cartpos.rewards.expression import MAX_DEPTH, MAX_INSTRUCTIONS
+    from cartpos.study.spec import MAX_EVAL_CARTS
+    from cartpos.vector_env import ENV_BYTES
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "usage.md").read_text()
+    flat = " ".join(text.split())
+    assert schema_table() in text
+    for stated in (f"at most {MAX_VOLTAGES:,} voltages", f"at most {MAX_EVAL_CARTS:,} eval carts",
+                   f"horizons of at most {STEPS_MAX} steps", f"at most {MAX_SEEDS:,} seeds",
+                   f"{ENV_BYTES} bytes a cart", f"at most {MAX_INSTRUCTIONS} operations and "
+                   f"{MAX_DEPTH} levels of nesting"):
+        assert stated in flat, stated
