@@ -20,15 +20,15 @@ import pytest
 
 import cartpos  # noqa: F401  (registers the envs)
 from cartpos.cli.main import main
-from cartpos.config import TrainConfig
+from cartpos.core.validate import FIELDS, MAX_SEEDS, Field, schema_table
 from cartpos.deep import DeepConfig
-from cartpos.env import EnvSettings
+from cartpos.envs.env import EnvSettings
 from cartpos.errors import CartposError, NonFiniteError, RewardError
-from cartpos.resources import ResourceError
+from cartpos.infra.resources import ResourceError
+from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards.expression import compile_expression
 from cartpos.study.runner import run_study
 from cartpos.study.spec import StudyError, study_from_dict
-from cartpos.validate import FIELDS, MAX_SEEDS, Field, schema_table
 from conftest import dump_store
 from hostile import TINY, refused
 
@@ -348,8 +348,8 @@ def floaty(x_next, r):
 
 
 def test_integer_arithmetic_is_left_to_the_reference_engine(folder, capsys):
-    from cartpos.engine.user import compiled_reward
-    from cartpos.single_run import train
+    from cartpos.learn.engine.user_cfunc import compiled_reward
+    from cartpos.learn.single_run import train
 
     name = _module(folder, "limits_intrew", INT_MODULE)
     cf, reason = compiled_reward(f"{name}:ovf")
@@ -454,10 +454,10 @@ def test_a_change_during_training_stops_before_rows_are_stored(folder):
 # ---------------------------------------------------------------------- the docs
 def test_the_docs_state_the_schema_and_the_limits():
     from cartpos.cli.optimal import STEPS_MAX
-    from cartpos.config import MAX_VOLTAGES
+    from cartpos.envs.vector_env import ENV_BYTES
+    from cartpos.learn.train_config import MAX_VOLTAGES
     from cartpos.rewards.expression import MAX_DEPTH, MAX_INSTRUCTIONS
     from cartpos.study.spec import MAX_EVAL_CARTS
-    from cartpos.vector_env import ENV_BYTES
 
     text = (Path(__file__).resolve().parent.parent / "docs" / "usage.md").read_text()
     flat = " ".join(text.split())

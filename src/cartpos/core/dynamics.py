@@ -79,7 +79,7 @@ class CartFields:
     def _check_cart(self) -> CartParams:
         """Validate the cart fields and store them as floats in this (frozen) record.
 
-        The checks are the schema's (:data:`cartpos.validate.FIELDS`); returns the cart.
+        The checks are the schema's (:data:`cartpos.core.validate.FIELDS`); returns the cart.
         """
         cart = self.cart
         for f in CART_FIELDS:
@@ -102,15 +102,15 @@ class CartParams(CartFields):
     x_min, x_max : float
         Bounds of the track, in m; a round ends when ``x`` leaves ``[x_min, x_max]``.
     dt : float
-        Time step, in s, within ``[1e-9, 1e4]`` (:data:`cartpos.validate.DT_MIN`,
-        :data:`~cartpos.validate.DT_MAX`).
+        Time step, in s, within ``[1e-9, 1e4]`` (:data:`cartpos.core.validate.DT_MIN`,
+        :data:`~cartpos.core.validate.DT_MAX`).
     x0, v0 : float
         Starting position (m) and velocity (m/s) of every round.
 
     Every field is a finite number (not a bool) in its range of the one schema,
-    :data:`cartpos.validate.FIELDS`: positions within ``+-1e9`` m
-    (:data:`~cartpos.validate.POSITION_MAX`), the start velocity within ``+-1e9`` m/s
-    (:data:`~cartpos.validate.SPEED_MAX`).
+    :data:`cartpos.core.validate.FIELDS`: positions within ``+-1e9`` m
+    (:data:`~cartpos.core.validate.POSITION_MAX`), the start velocity within ``+-1e9`` m/s
+    (:data:`~cartpos.core.validate.SPEED_MAX`).
 
     Notes
     -----
@@ -130,7 +130,7 @@ class CartParams(CartFields):
     """
 
     def __post_init__(self) -> None:
-        check_fields(self, CART_FIELDS, ParameterError)  # the schema: cartpos.validate.FIELDS
+        check_fields(self, CART_FIELDS, ParameterError)  # the schema: cartpos.core.validate.FIELDS
         if not self.x_min < self.x_max:
             raise ParameterError(
                 f"bounds must satisfy x_min < x_max, got [{self.x_min!r}, {self.x_max!r}]"

@@ -148,11 +148,12 @@ class Record:
 class Field:
     """One number a config, a study file or an environment takes: its type and range.
 
-    The one schema of every such number (:data:`FIELDS`): :class:`~cartpos.dynamics.CartParams`
-    (and so every config and environment built on the cart), :class:`cartpos.config.TrainConfig`,
-    :class:`cartpos.deep.DeepConfig`, :class:`cartpos.env.EnvSettings` and the study file
-    reader check their numbers here, so a value is accepted or refused alike wherever it is
-    given, with the same one-line message.
+    The one schema of every such number (:data:`FIELDS`):
+    :class:`~cartpos.core.dynamics.CartParams` (and so every config and environment built on
+    the cart), :class:`~cartpos.learn.train_config.TrainConfig`,
+    :class:`~cartpos.deep.DeepConfig`, :class:`~cartpos.envs.env.EnvSettings` and the study
+    file reader check their numbers here, so a value is accepted or refused alike wherever it
+    is given, with the same one-line message.
 
     Parameters
     ----------

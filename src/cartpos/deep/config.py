@@ -35,7 +35,7 @@ NUMBER_FIELDS: tuple[str, ...] = (
     "batch_size", "train_freq", "gradient_steps", "target_update_interval", "n_steps",
     "n_epochs", "torch_threads", "gamma", "learning_rate", "exploration_fraction",
     "exploration_final_eps", "tau", "gae_lambda", "clip_range", "ent_coef")
-"""The deep config's numbers, checked by the schema (:data:`cartpos.validate.FIELDS`)."""
+"""The deep config's numbers, checked by the schema (:data:`cartpos.core.validate.FIELDS`)."""
 
 DEFAULT_BUDGETS: dict[str, int] = {a: d["total_timesteps"] for a, d in ALGO_DEFAULTS.items()}
 """Default training budget of each algorithm, in environment steps."""
@@ -151,7 +151,7 @@ class DeepConfig(CartFields, Record):
         object.__setattr__(self, "reward", canonical_reward(self.reward))
         check_choice("integrator", self.integrator, INTEGRATORS)
         check_choice("observation", self.observation, OBSERVATIONS)
-        check_fields(self, NUMBER_FIELDS)  # the schema: cartpos.validate.FIELDS
+        check_fields(self, NUMBER_FIELDS)  # the schema: cartpos.core.validate.FIELDS
         if self.algo == "ppo" and self.n_steps * self.n_envs < 2:
             raise ConfigError(f"PPO needs n_steps * n_envs >= 2, got {self.n_steps} * "
                               f"{self.n_envs}")

@@ -173,7 +173,7 @@ class EnvSettings(CartFields):
     potential: str | None = None
 
     def __post_init__(self) -> None:
-        params = self._check_cart()  # the schema (cartpos.validate.FIELDS), stored as floats
+        params = self._check_cart()  # the schema (cartpos.core.validate.FIELDS), stored as floats
         if not params.x_min <= params.target <= params.x_max:
             raise ParameterError(
                 f"target must lie on the track [{params.x_min}, {params.x_max}], got "
@@ -233,7 +233,7 @@ class EnvSettings(CartFields):
         """Raise the engines' error for a step whose state or reward is not finite.
 
         The error is the training engines' :class:`~cartpos.errors.NonFiniteError`
-        (:mod:`cartpos.finite_checks`), for the state after the step or the (shaped) reward.
+        (:mod:`cartpos.learn.finite_checks`), for the state after the step or the (shaped) reward.
         The environments end the episode there, as training does, rather than return
         ``inf`` or ``nan``; the state is left as it was before the step.
         """
@@ -657,7 +657,7 @@ class CartPositionEnv(gym.Env):
     * A step after termination warns once (as CartPole) and keeps integrating.
     * A step whose state after it or whose (shaped) reward is not finite (``expr:1/0``, a
       potential ``1/0``, a cart whose state overflows) raises the training engines'
-      one-line :class:`~cartpos.errors.NonFiniteError` (:mod:`cartpos.finite_checks`) and
+      one-line :class:`~cartpos.errors.NonFiniteError` (:mod:`cartpos.learn.finite_checks`) and
       leaves the state as it was: the environment never returns ``inf`` or ``nan``.
 
     ## Info

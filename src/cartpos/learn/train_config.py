@@ -155,7 +155,7 @@ class TrainConfig(CartFields, Record):
         or ``terminal`` (target ``r_t``).
     q_init : float
         Initial value of every Q-table entry (the paper's 0), within ``+-1e12``
-        (:data:`cartpos.validate.Q_INIT_MAX`).
+        (:data:`cartpos.core.validate.Q_INIT_MAX`).
     eps_clock : str
         What epsilon's schedule counts: ``step`` (every agent step, the default), ``round`` or
         ``sample``; ``n_train`` is in those units and epsilon is constant within one.
@@ -197,7 +197,7 @@ class TrainConfig(CartFields, Record):
         check_choice("integrator", self.integrator, INTEGRATORS)
         check_choice("schedule", self.schedule, SCHEDULES)
         parse_keying(self.state, self.observation)
-        check_fields(self, NUMBER_FIELDS)  # the schema: cartpos.validate.FIELDS
+        check_fields(self, NUMBER_FIELDS)  # the schema: cartpos.core.validate.FIELDS
         object.__setattr__(self, "voltages", as_voltages(self.voltages))
         check_stable(self.integrator, self._check_cart())  # the cart fields, stored as floats
         self.keying.check_span(self.x_min, self.x_max, self.v0)
@@ -234,8 +234,8 @@ class TrainConfig(CartFields, Record):
 
 NUMBER_FIELDS: tuple[str, ...] = ("lr", "gamma", "epsilon0", "eps_min", "q_init", "n_train",
                                   "samples", "rounds", "steps", "seed")
-"""The config's own numbers, checked by the schema (:data:`cartpos.validate.FIELDS`); the
-cart's are :data:`cartpos.dynamics.CART_FIELDS`."""
+"""The config's own numbers, checked by the schema (:data:`cartpos.core.validate.FIELDS`); the
+cart's are :data:`cartpos.core.dynamics.CART_FIELDS`."""
 
 VARIANT_CHOICES: dict[str, tuple[str, ...]] = {
     "ties": ("first", "last", "random"),

@@ -323,7 +323,7 @@ def _field_value(key: str, value, where: str):
     if kind is None:
         raise StudyError(f"{where}: unknown key {key!r} (not a run-config field; allowed: "
                          f"{', '.join([*FIELD_TYPES, EXPR_KEY])})")
-    if kind in ("float", "int"):  # the one schema, cartpos.validate.FIELDS
+    if kind in ("float", "int"):  # the one schema, cartpos.core.validate.FIELDS
         if not _is_number(value) or (kind == "int" and not isinstance(value, int)):
             raise StudyError(f"{where}: {key} must be "
                              f"{'a number' if kind == 'float' else 'an integer'}, got {value!r}")
