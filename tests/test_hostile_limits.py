@@ -269,6 +269,11 @@ def test_seed_ranges_past_the_limit_refused_in_one_line(seeds, capsys, folder):
 @pytest.mark.parametrize("argv, match", [
     (["train", "--json", "--timesteps", "100"], r"--timesteps 100 is for the deep agents"),
     (["train", "--json", "--n-envs", "4"], r"--n-envs 4 is for the deep agents"),
+    (["train", "--json", "--agent", "dqn", "--lr", "0.1"],
+     r"--lr 0.1 is a tabular Q-learning option; it does not apply to --agent dqn"),
+    (["train", "--json", "--agent", "ppo", "--state", "bins:1"],
+     r"--state 'bins:1' is a tabular Q-learning option; it does not apply to --agent ppo"),
+    (["train", "--json", "--agent", "sac", "--samples", "5"], r"--samples 5 is a tabular"),
     (["control", "--controller", "p", "--kd", "1"],
      r"--kd 1.0 does not apply to controller 'p', which takes --kp, --clip, --round-to"),
     (["control", "--controller", "p", "--q-x", "5"], r"--q-x 5.0 does not apply to controller"),

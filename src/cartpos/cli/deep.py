@@ -28,7 +28,8 @@ def deep_config_from_args(args, seed: int = 0) -> DeepConfig:
     Uses ``--reward``, ``--integrator``, the cart arguments, ``--observation``,
     ``--voltages``, ``--steps`` (the horizon), ``--gamma``, ``--timesteps`` and ``--n-envs``
     (each algorithm's defaults where not given), with ``seed``; the tabular-only arguments
-    (``--lr``, ``--schedule``, ``--state``, ``--engine``, ...) are ignored.
+    (``--lr``, ``--schedule``, ``--state``, ...) are refused by ``cartpos train`` when given a
+    value other than their default (:func:`cartpos.cli.train.check_tabular_only`).
     """
     from cartpos.cli.common import voltages_option
 

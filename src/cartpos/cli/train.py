@@ -232,6 +232,25 @@ def check_args(args: argparse.Namespace) -> range | None:
     return seeds
 
 
+TABULAR_ONLY: tuple[str, ...] = ("lr", "epsilon0", "schedule", "n_train", "state", "samples",
+                                  "rounds")
+"""Options of tabular Q-learning alone (their defaults are :class:`TrainConfig`'s)."""
+
+
+def check_tabular_only(args: argparse.Namespace) -> None:
+    """Refuse a tabular-only option given to a deep agent (a value other than its default).
+
+    An option at its default cannot be told from one not given; any other value would be
+    ignored by the deep agents, so it is refused, naming the option.
+    """
+    defaults = TrainConfig()
+    for name in TABULAR_ONLY:
+        value = getattr(args, name, None)
+        if value is not None and value != getattr(defaults, name):
+            raise ConfigError(f"--{name.replace('_', '-')} {value!r} is a tabular Q-learning "
+                              f"option; it does not apply to --agent {args.agent}")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``cartpos train``: check every argument, then train and report or save."""
     seeds = check_args(args)
@@ -244,6 +263,7 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "agent", "tabular") != "tabular":  # deep agents: cartpos.deep
         from cartpos.cli.deep import run_cli
 
+        check_tabular_only(args)
         if args.potential:
             raise ConfigError("--potential shapes tabular Q-learning; the deep agents take a "
                               "shaped env (cartpos.envs.env: potential=...) instead")
