@@ -255,14 +255,17 @@ def test_top_seeds_run_twice_without_error(capsys, folder):
     assert "8 of 8 runs done, 0 missing" in out
 
 
-@pytest.mark.parametrize("seeds", ["0:9223372036854775808", f"0:{MAX_SEEDS + 1}"])
-def test_seed_ranges_past_the_limit_refused_in_one_line(seeds, capsys, folder):
+def test_a_seed_range_past_the_limit_refused_in_one_line(capsys, folder):
+    seeds = f"0:{MAX_SEEDS + 1}"
+    assert seeds == "0:9223372036854775808"
     Path("s.toml").write_text(TINY.replace('seeds = "0:3"', f'seeds = "{seeds}"'))
+    limit = r"more than the 2\*\*63 - 1 = 9,223,372,036,854,775,807 a seed range may hold"
     refused(["study", "run", "s.toml", "--store", "s.sqlite"],
-            rf"seeds '{seeds}' holds [0-9,]+ seeds, more than the 1,000,000,000 a seed range "
-            "may hold", capsys, folder, keep=["s.toml"])
-    refused(["train", "--json", "--seeds", seeds], r"more than the 1,000,000,000", capsys,
-            folder)
+            rf"seeds '{seeds}' holds 9,223,372,036,854,775,808 seeds, {limit}", capsys, folder,
+            keep=["s.toml"])
+    refused(["study", "status", "s.toml", "--store", "s.sqlite"], limit, capsys, folder,
+            keep=["s.toml"])
+    refused(["train", "--json", "--seeds", seeds], limit, capsys, folder)
 
 
 # ---------------------------------------------------------------------- 4. options not applying
@@ -468,7 +471,7 @@ def test_the_docs_state_the_schema_and_the_limits():
     flat = " ".join(text.split())
     assert schema_table() in text
     for stated in (f"at most {MAX_VOLTAGES:,} voltages", f"at most {MAX_EVAL_CARTS:,} eval carts",
-                   f"horizons of at most {STEPS_MAX} steps", f"at most {MAX_SEEDS:,} seeds",
+                   f"horizons of at most {STEPS_MAX} steps", "at most 2**63 - 1 seeds",
                    f"{ENV_BYTES} bytes a cart", f"at most {MAX_INSTRUCTIONS} operations and "
                    f"{MAX_DEPTH} levels of nesting"):
         assert stated in flat, stated

@@ -50,9 +50,10 @@ def as_int(name: str, value, lowest: int, error: type[CartposError] = ConfigErro
     return int(value)
 
 
-MAX_SEEDS = 10**9
-"""Most seeds a seed range may hold: a billion runs, far beyond any study (and within what
-a Python ``range`` can count)."""
+MAX_SEEDS = 2**63 - 1
+"""Most seeds a seed range may hold: what a Python ``range`` can count (``len``), so only
+``0:2**63`` itself is beyond it. Huge ranges are fine for ``status``, ``export`` and
+``report``; ``run`` sizes its missing runs against the disk and memory first."""
 
 _SEED_RANGE = re.compile(r"(-?[0-9]+):(-?[0-9]+)", re.ASCII)
 """The grammar of a seed range: ASCII digits, one colon, ASCII digits (nothing else)."""
@@ -81,8 +82,9 @@ def seed_range(text, where: str, error: type[CartposError] = ConfigError) -> ran
     if hi - 1 > INT_MAX:
         raise error(f"{where} {text!r}: seeds must be <= 2**63 - 1 (B <= 2**63)")
     if hi - lo > MAX_SEEDS:
-        raise error(f"{where} {text!r} holds {hi - lo:,} seeds, more than the {MAX_SEEDS:,} a "
-                    "seed range may hold (one run each); give a shorter range")
+        raise error(f"{where} {text!r} holds {hi - lo:,} seeds, more than the 2**63 - 1 = "
+                    f"{MAX_SEEDS:,} a seed range may hold; give a shorter range (or start "
+                    "at 1)")
     return range(lo, hi)
 
 
