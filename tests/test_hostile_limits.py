@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -475,3 +476,71 @@ def test_the_docs_state_the_schema_and_the_limits():
                    f"{ENV_BYTES} bytes a cart", f"at most {MAX_INSTRUCTIONS} operations and "
                    f"{MAX_DEPTH} levels of nesting"):
         assert stated in flat, stated
+
+
+# ---------------------------------------------------------------------- the schema as a table
+def _bad_values(f: Field) -> list[tuple[object, str]]:
+    """Values outside ``f``'s type or range, each with the start of its message."""
+    out: list[tuple[object, str]] = [(True, "must be a number" if f.kind == "float" else
+                                      "must be an integer")]
+    if f.kind == "int":
+        out.append((2.5, "must be an integer"))
+        out.append((int(f.low) - 1, f"must be >= {int(f.low)}"))
+        out.append((2**63, "must be <= 2**63 - 1"))
+        return out
+    out.append((math.nan, "must be finite"))
+    out.append((math.inf, "must be finite"))
+    rule = "must " + f.range_text()
+    if f.low is not None:
+        below = f.low if f.low_open else f.low - max(1.0, abs(f.low))
+        out.append((below, "must be > 0" if f.positive and below <= 0 else rule))
+    if f.high is not None:
+        out.append((f.high if f.high_open else f.high + max(1.0, abs(f.high)), rule))
+    if f.positive:
+        out.append((f.low / 2, rule))
+    return out
+
+
+def _owners(name: str) -> list[str]:
+    from cartpos.core.dynamics import CART_FIELDS
+    from cartpos.deep.config import NUMBER_FIELDS as DEEP
+    from cartpos.learn.train_config import NUMBER_FIELDS as TRAIN
+
+    owners = []
+    if name in CART_FIELDS or name in TRAIN:
+        owners += ["TrainConfig", "study"]
+    if name in CART_FIELDS or name == "gamma":
+        owners.append("env")
+    if name in CART_FIELDS or name in DEEP:
+        owners.append("DeepConfig")
+    return owners
+
+
+SCHEMA_CASES = [(owner, name, value, start) for name, f in FIELDS.items()
+                for owner in _owners(name) for value, start in _bad_values(f)
+                if not (owner == "study" and name == "seed")]
+"""Every field of the schema x every place that takes it x every kind of bad value."""
+
+
+@pytest.mark.parametrize("owner, name, value, start", SCHEMA_CASES,
+                         ids=[f"{o}-{n}-{v!r}" for o, n, v, _ in SCHEMA_CASES])
+def test_every_field_refused_alike_everywhere(owner, name, value, start):
+    """One schema: the same message for the same value from a config, an env or a study."""
+    expected = re.escape(f"{name} {start}") + r".*, got " + re.escape(repr(value))
+    with pytest.raises(CartposError, match=expected) as exc:
+        if owner == "TrainConfig":
+            TrainConfig(**{name: value})
+        elif owner == "DeepConfig":
+            DeepConfig(**{name: value})
+        elif owner == "env":
+            EnvSettings.from_kwargs(**{name: value})
+        else:
+            text = TINY.replace("samples = 2\n", "").replace("rounds = 2\n", "").replace(
+                "steps = 5\n", "")
+            literal = {True: "true"}.get(value, None) if isinstance(value, bool) else None
+            if literal is None:
+                literal = ("nan" if value != value else "inf" if value == math.inf else
+                           repr(value))
+            study_from_dict(_study(text, **{"[base]\n": f"[base]\n{name} = {literal}\n"}),
+                            "s.toml")
+    assert "\n" not in str(exc.value)
