@@ -30,11 +30,12 @@ from cartpos.core.dynamics import (
     off_track,
 )
 from cartpos.core.keying import OBSERVATIONS
-from cartpos.core.validate import as_float, as_voltages
+from cartpos.core.validate import SPEED_MAX, as_float, as_voltages, check_fields
 from cartpos.envs.vector_rewards import ArrayReward, env_array_reward, env_reward
 from cartpos.errors import ConfigError, ParameterError, check_choice
+from cartpos.learn.finite_checks import REWARD, SHAPED, STATE, rollout_where, transition_error
 from cartpos.learn.train_config import voltage_grid
-from cartpos.rewards import TransitionFn, transition_reward
+from cartpos.rewards import TransitionFn, canonical_reward, transition_reward
 from cartpos.rewards.potential import canonical_potential
 
 ENV_ID = "cartpos/CartPosition-v0"
@@ -173,7 +174,7 @@ class EnvSettings(CartFields):
     potential: str | None = None
 
     def __post_init__(self) -> None:
-        params = self.params  # validates the cart fields
+        params = self._check_cart()  # the schema (cartpos.core.validate.FIELDS), stored as floats
         if not params.x_min <= params.target <= params.x_max:
             raise ParameterError(
                 f"target must lie on the track [{params.x_min}, {params.x_max}], got "
@@ -200,12 +201,50 @@ class EnvSettings(CartFields):
                                   f"{params.x_max}] m, got {self.x0_range!r}")
             object.__setattr__(self, "x0_range", (lo, hi))
         if self.v0_range is not None:
-            object.__setattr__(self, "v0_range", start_range("v0_range", self.v0_range, ""))
-        gamma = as_float("gamma", self.gamma)
-        if not 0.0 <= gamma <= 1.0:
-            raise ConfigError(f"gamma must lie in [0, 1], got {self.gamma!r}")
-        object.__setattr__(self, "gamma", gamma)
+            lo, hi = start_range("v0_range", self.v0_range, "")
+            if max(abs(lo), abs(hi)) > SPEED_MAX:
+                raise ConfigError(f"v0_range must lie within +-{SPEED_MAX:g} m/s (the start "
+                                  f"velocity's range, as v0's), got {self.v0_range!r}")
+            object.__setattr__(self, "v0_range", (lo, hi))
+        check_fields(self, ("gamma",))
         object.__setattr__(self, "potential", canonical_potential(self.potential) or None)
+        self._check_speeds()
+
+    def _check_speeds(self) -> None:
+        """Refuse a cart whose velocity map or speed bound is degenerate in float64.
+
+        ``v' = c v + g V`` must have ``|c| < 1`` as a float (``1 + alpha dt`` rounds to 1 when
+        ``|alpha dt|`` is below about 1e-16: the velocity would never decay and the observation
+        bounds be infinite), and the speed bound (:attr:`speed_limit`) must be finite.
+        """
+        c, g = self._velocity_map
+        if not abs(c) < 1.0:
+            raise ConfigError(
+                f"the velocity factor of integrator {self.integrator!r} rounds to {c!r} with "
+                f"alpha={self.alpha!r} 1/s and dt={self.dt!r} s: the velocity never decays "
+                "in double precision; use a larger |alpha dt|")
+        if not (math.isfinite(g) and math.isfinite(self.speed_limit)):
+            raise ConfigError(
+                f"the cart's speeds are unbounded in double precision (alpha={self.alpha!r}, "
+                f"beta={self.beta!r}, dt={self.dt!r}, largest voltage {self.vmax!r} V); "
+                "use a smaller beta or smaller voltages")
+
+    def check_transition(self, x: float, v: float, V: float, x_next: float, v_next: float,
+                         reward: float, label: str, step: int) -> None:
+        """Raise the engines' error for a step whose state or reward is not finite.
+
+        The error is the training engines' :class:`~cartpos.errors.NonFiniteError`
+        (:mod:`cartpos.learn.finite_checks`), for the state after the step or the (shaped) reward.
+        The environments end the episode there, as training does, rather than return
+        ``inf`` or ``nan``; the state is left as it was before the step.
+        """
+        if math.isfinite(x_next) and math.isfinite(v_next) and math.isfinite(reward):
+            return
+        kind = (STATE if not (math.isfinite(x_next) and math.isfinite(v_next)) else
+                SHAPED if self.potential else REWARD)
+        raise transition_error(kind, rollout_where(label, step), reward, x, v, V, x_next,
+                               v_next, reward=canonical_reward(self.reward),
+                               potential=self.potential or "")
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvSettings:
@@ -617,6 +656,10 @@ class CartPositionEnv(gym.Env):
       registered; ``gym.make(..., max_episode_steps=N)`` changes it), or the environment's own
       ``horizon`` if one is given.
     * A step after termination warns once (as CartPole) and keeps integrating.
+    * A step whose state after it or whose (shaped) reward is not finite (``expr:1/0``, a
+      potential ``1/0``, a cart whose state overflows) raises the training engines'
+      one-line :class:`~cartpos.errors.NonFiniteError` (:mod:`cartpos.learn.finite_checks`) and
+      leaves the state as it was: the environment never returns ``inf`` or ``nan``.
 
     ## Info
     ``velocity`` (m/s), ``voltage`` (V) applied, ``time`` (s), ``step`` (int).
@@ -689,6 +732,10 @@ class CartPositionEnv(gym.Env):
             If a discrete action is not in the action space, or a continuous one is not a
             single finite number.
         """
+        if isinstance(action, (bool, np.bool_)) or (
+                isinstance(action, np.ndarray) and action.dtype == np.bool_):
+            raise ConfigError(f"action {action!r} is a bool, not an action of "
+                              f"{self.action_space}")
         if self.action_type == "discrete":
             if not self.action_space.contains(action):
                 raise ConfigError(f"action {action!r} is not in {self.action_space}")
@@ -730,10 +777,12 @@ class CartPositionEnv(gym.Env):
             self._warned = True
         p = self.params
         xb, vb = self._x, self._v
-        self._x, self._v = advance(self._code, self._x, self._v, V, p.dt, p.alpha, p.beta,
-                                   *self._zoh)
+        x, v = advance(self._code, xb, vb, V, p.dt, p.alpha, p.beta, *self._zoh)
+        reward = float(self.settings.score(xb, vb, V, x, v, p.target, p.dt))
+        self.settings.check_transition(xb, vb, V, x, v, reward, "the environment",
+                                       self._k + 1)
+        self._x, self._v = x, v
         self._k += 1
-        reward = float(self.settings.score(xb, vb, V, self._x, self._v, p.target, p.dt))
         terminated = bool(off_track(self._x, p.x_min, p.x_max))
         truncated = bool(self.horizon is not None and self._k >= self.horizon
                          and not terminated)
