@@ -18,13 +18,13 @@ def _ro(xs, rewards=None, dt=0.2, terminated=False):
 def test_three_distances_are_three_names():
     # a cycle 8, 10, 12 around r = 10 after two steps: min 0, mean 4/3, final |12 - 10|
     ro = _ro([0, 5, 8, 10, 12, 8, 10, 12, 8, 10, 12])
-    score = {n: criteria.get(n).score(ro, 10.0) for n in
+    score = {n: criteria.get(n).score(ro, criteria.Task(10.0)) for n in
              ("cycle_min_distance", "cycle_mean_distance", "final_distance")}
     assert score == {"cycle_min_distance": 0.0, "cycle_mean_distance": pytest.approx(4 / 3),
                      "final_distance": 2.0}
-    assert criteria.get("steady_start").score(ro, 10.0) == 2.0
-    assert criteria.get("steady_time").score(ro, 10.0) == pytest.approx(0.4)
-    assert criteria.get("steady_width").score(ro, 10.0) == 4.0
+    assert criteria.get("steady_start").score(ro, criteria.Task(10.0)) == 2.0
+    assert criteria.get("steady_time").score(ro, criteria.Task(10.0)) == pytest.approx(0.4)
+    assert criteria.get("steady_width").score(ro, criteria.Task(10.0)) == 4.0
     assert len({c.label for c in criteria.CRITERIA.values()}) == len(criteria.CRITERIA)
 
 
@@ -36,14 +36,14 @@ def test_scores_match_the_stored_metrics():
     for c in criteria.CRITERIA.values():
         if c.score is None:
             continue
-        got = c.score(ro, 10.0)
+        got = c.score(ro, criteria.Task(10.0))
         assert got == pytest.approx(m[c.metric]), c.name
-    assert criteria.get("total_reward").score(ro, 10.0) == -117.0
+    assert criteria.get("total_reward").score(ro, criteria.Task(10.0)) == -117.0
 
 
 def test_undefined_values_and_lookup():
     ro = _ro(np.arange(11.0))  # never repeats
-    assert np.isnan(criteria.get("steady_width").score(ro, 10.0))
+    assert np.isnan(criteria.get("steady_width").score(ro, criteria.Task(10.0)))
     v = np.array([1.0, np.nan])
     np.testing.assert_array_equal(criteria.for_ranking(v, "steady_time", horizon=10.0),
                                   [1.0, 10.0])

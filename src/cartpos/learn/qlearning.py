@@ -437,12 +437,23 @@ def rollout_reward(config: TrainConfig):
     With ``reward_of = "left"`` the reward is scored on the state left; with ``bounds_check =
     "before"`` a step that leaves the bounds scores 0 (training gives it no reward).
     """
-    if config.reward_of == "reached" and config.bounds_check == "after":
-        return config.reward
-    f = transition_reward(config.reward)
-    left = config.reward_of == "left"
-    before = config.bounds_check == "before"
-    x_min, x_max = config.x_min, config.x_max
+    return variant_reward(config.reward, config.reward_of, config.bounds_check,
+                          config.x_min, config.x_max)
+
+
+def variant_reward(reward: str, reward_of: str = "reached", bounds_check: str = "after",
+                   x_min: float = -10.0, x_max: float = 20.0):
+    """:func:`rollout_reward` from its parts (the track ``[x_min, x_max]`` in m).
+
+    ``reward`` itself for the paper's text, else the wrapper scoring it as ``reward_of`` and
+    ``bounds_check`` say. What a variant's references (its optimum, the random policy) are
+    scored with, so that they are on the same scale as its runs.
+    """
+    if reward_of == "reached" and bounds_check == "after":
+        return reward
+    f = transition_reward(reward)
+    left = reward_of == "left"
+    before = bounds_check == "before"
 
     def score(x, v, V, x_next, v_next, r, dt):
         if before and (x_next < x_min or x_next > x_max):
@@ -451,5 +462,5 @@ def rollout_reward(config: TrainConfig):
             return f(x, v, V, x, v, r, dt)
         return f(x, v, V, x_next, v_next, r, dt)
 
-    score.__qualname__ = config.reward
+    score.__qualname__ = reward
     return score

@@ -36,14 +36,15 @@ import numpy as np
 
 from cartpos.analysis import criteria, stats
 from cartpos.infra.io import output_dir, write_json, write_text
-from cartpos.report import study_plots
+from cartpos.report import scorecard, study_plots
 from cartpos.report.html import markdown_to_html
 from cartpos.report.number_format import estimate_text, fmt, pct
 from cartpos.rewards import PAPER_NAMES
 from cartpos.study.optimum import normalize, normalizer
+from cartpos.study.references import reference_totals, task_key, task_references
 from cartpos.study.results import CellRuns, load_cells
 from cartpos.study.spec import Study, describe_config, describe_integrators
-from cartpos.study.store import open_reader
+from cartpos.study.store import StoreError, open_reader
 
 OPT_TOL = 1e-9
 """A run whose gap is at most this is at the optimum (reward units)."""
@@ -95,14 +96,31 @@ METRICS: tuple[Metric, ...] = (
 )
 """The report's per-arm quantities, in table order (labels: :mod:`cartpos.analysis.criteria`)."""
 
-BY_KEY: dict[str, Metric] = {m.key: m for m in METRICS}
+def _task_normalized(name: str) -> Metric:
+    c = criteria.get(name)
+    return Metric(f"{name}_normalized", f"{c.label}, normalized", "", False)
 
-VERDICT_CRITERIA: tuple[str, ...] = ("final_reward_normalized", "total_reward_normalized",
-                                     "steady_time", "steady_width", "cycle_mean_distance")
-"""What the verdict compares: the two normalized rewards and the paper's three criteria."""
 
-PROFILE_CRITERIA: tuple[str, ...] = ("total_reward_normalized", "steady_time", "steady_width",
-                                     "cycle_mean_distance")
+TASK_METRICS: tuple[Metric, ...] = (
+    *(Metric(n, criteria.get(n).label, criteria.get(n).unit, criteria.get(n).lower_is_better,
+             "mean" if n in scorecard.SHARES else "iqm") for n in scorecard.RANKED),
+    *(_task_normalized(n) for n in scorecard.NORMALIZED),
+)
+"""The task criteria the scorecard compares arms on, and their normalized scores."""
+
+BY_KEY: dict[str, Metric] = {m.key: m for m in (*METRICS, *TASK_METRICS)}
+
+VERDICT_CRITERIA: tuple[str, ...] = ("final_reward_normalized", "total_reward_normalized")
+"""What the own-reward verdict compares: each arm's own reward, normalized (how well it
+optimizes its own reward; the task is judged by the scorecard)."""
+
+TASK_VERDICT: tuple[str, ...] = scorecard.RANKED
+"""What the scorecard's pairwise comparisons are on, per stratum."""
+
+AGGREGATE_TASK: tuple[str, ...] = tuple(f"{n}_normalized" for n in scorecard.NORMALIZED)
+"""What the across-strata aggregate compares: the normalized task scores."""
+
+PROFILE_CRITERIA: tuple[str, ...] = ("total_reward_normalized",)
 """Criteria with a performance profile, per stratum."""
 
 _VERBS = {
@@ -111,6 +129,11 @@ _VERBS = {
     "steady_time": "settles earlier than",
     "steady_width": "has a narrower steady cycle than",
     "cycle_mean_distance": "stays closer to r than",
+    "success": "succeeds more often than",
+    "band_share": "spends more of the horizon in the band than",
+    "task_distance": "stays closer to r over the horizon than",
+    "band_share_normalized": "spends more of the horizon in the band (normalized) than",
+    "task_distance_normalized": "stays closer to r (normalized) than",
 }
 
 
@@ -124,10 +147,10 @@ def reward_label(reward: str) -> str:
 def cell_values(runs: CellRuns, norm: dict) -> dict[str, np.ndarray]:
     """The per-run values of every :data:`METRICS` key for one cell (NaN: undefined).
 
-    ``norm`` is the cell's :func:`~cartpos.study.optimum.normalizer`. Time to steady state
-    counts a run without one as the horizon; width and distance are NaN there (ranked worst).
+    ``norm`` is the cell's :func:`~cartpos.study.optimum.normalizer`. Time to steady state,
+    width and distance are NaN for a run without a steady state (a time that did not happen
+    is never a number).
     """
-    cfg = runs.cell.config
     has = ~np.isnan(runs.values("steady_start"))
     total = runs.values("total_reward")
     final = runs.values("final_reward")
@@ -138,9 +161,7 @@ def cell_values(runs: CellRuns, norm: dict) -> dict[str, np.ndarray]:
         "final_reward_normalized": normalize(final, norm),
         "total_reward": total,
         "total_reward_normalized": normalize(total, norm),
-        "steady_time": criteria.for_ranking(
-            np.where(has, runs.values("steady_time_s"), np.nan), "steady_time",
-            horizon=cfg.steps * cfg.dt),
+        "steady_time": np.where(has, runs.values("steady_time_s"), np.nan),
         "steady_width": np.where(has, runs.values("steady_width"), np.nan),
         "cycle_mean_distance": np.where(has, runs.values("mean_distance"), np.nan),
         "has_steady": has.astype(float),
@@ -253,6 +274,46 @@ def compare_arms(groups: dict[str, list], key: str, seed: int) -> dict:
             "ranking": ranking, "pairs": pairs, "family": len(raw)}
 
 
+def _stratum_scorecard(study: Study, cells_here: list, cells: dict[str, CellRuns],
+                       norms: dict, task: dict, seed: int) -> dict:
+    """The scorecard of one stratum (see :mod:`cartpos.report.scorecard`), JSON-ready."""
+    present = [c for c in cells_here if len(cells[c.config_id])]
+    cards, vals, fl = {}, {}, {}
+    for ai, c in enumerate(present):
+        t = task[c.config_id]
+        vals[c.arm] = t["values"]
+        cards[c.arm] = scorecard.arm_card(t["values"], seed + 100 * ai)
+        fl[c.arm] = scorecard.flags(cards[c.arm], t["refs"])
+    lv = scorecard.leaving(cards, vals)
+    order = sorted(cards, key=lambda a: [scorecard.ranking(cards, n).index(a)
+                                         for n in scorecard.RANKED])
+    tasks: dict[tuple, dict] = {}
+    for c in cells_here:
+        key = task_key(c.config)
+        block = tasks.setdefault(key, {"arms": [], "references": task[c.config_id]["refs"],
+                                       "own_reward": {}})
+        block["arms"].append(c.arm)
+        norm = norms[c.config_id]
+        totals = reference_totals(c.config, block["references"])
+        block["own_reward"][c.arm] = {
+            name: (float(normalize([v], norm)[0]) if norm["usable"] else None)
+            for name, v in totals.items()}
+    verdict = {}
+    if not lv["all"]:
+        for k, key in enumerate(TASK_VERDICT):
+            groups = {c.arm: [task[c.config_id]["values"][key]] for c in present}
+            verdict[key] = compare_arms(groups, key, seed + 5000 + 2000 * k)
+    cross = scorecard.cross_evaluation([(c.arm, cells[c.config_id], norms[c.config_id])
+                                        for c in present])
+    return {"arms": {a: cards[a] for a in order}, "flags": fl, "leaving": lv,
+            "tasks": [{"arms": b["arms"],
+                       "references": [{k: v for k, v in r.items() if k != "voltages"}
+                                      for r in b["references"]],
+                       "own_reward_normalized": b["own_reward"]} for b in tasks.values()],
+            "verdict": verdict, "cross": cross,
+            "task_norm": {c.arm: task[c.config_id]["norm"] for c in present}}
+
+
 def _strata(study: Study) -> list[str]:
     return list(dict.fromkeys(c.stratum for c in study.cells))
 
@@ -284,6 +345,14 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
     """Every number of the report, JSON-ready (see the module docstring)."""
     norms = {cid: normalizer(r.cell.config) for cid, r in cells.items()}
     values = {cid: cell_values(r, norms[cid]) for cid, r in cells.items()}
+    task = {}  # per cell: task criteria values, references, normalized task scores
+    for cid, r in cells.items():
+        refs = task_references(r.cell.config, study.band, study.hold)
+        tn = scorecard.task_normalizer(refs)
+        vals = scorecard.run_values(r)
+        task[cid] = {"values": vals, "refs": refs, "norm": tn}
+        for n in scorecard.NORMALIZED:
+            values[cid][f"{n}_normalized"] = scorecard.normalize(vals[n], tn[n])
     strata = _strata(study)
     cell_of = {(c.arm, c.stratum): c for c in study.cells}
     per_stratum = []
@@ -314,12 +383,31 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
             groups = {a: values[cell_of[(a, s)].config_id][key] for a in arms
                       if len(cells[cell_of[(a, s)].config_id])}
             entry["profiles"][key] = _profile(groups, key)
+        entry["scorecard"] = _stratum_scorecard(study, [cell_of[(a, s)] for a in arms], cells,
+                                                norms, task, seed + 500_000 + 20_000 * si)
         per_stratum.append(entry)
 
     # across strata: normalized scores only, usable cells only
     left_out = sorted({f"{c.arm} under {_stratum_name(c.stratum)}: {norms[c.config_id]['why']}"
                        for c in study.cells if not norms[c.config_id]["usable"]})
     aggregate = {"left_out": left_out, "arms": {}, "verdict": {}}
+    task_agg = {"arms": {}, "verdict": {}, "left_out": sorted(
+        {f"{c.arm} under {_stratum_name(c.stratum)}: no reference beats the random policy on "
+         f"{criteria.get(n).label}" for c in study.cells for n in scorecard.NORMALIZED
+         if not task[c.config_id]["norm"][n]["usable"]})}
+    for k, key in enumerate(AGGREGATE_TASK):
+        name = key.removesuffix("_normalized")
+        groups = {}
+        for a in study.arms:
+            g = [values[c.config_id][key] for c in study.arm_cells(a)
+                 if task[c.config_id]["norm"][name]["usable"] and len(cells[c.config_id])]
+            if g:
+                groups[a] = g
+        for ai, (a, g) in enumerate(groups.items()):
+            task_agg["arms"].setdefault(a, {})[key] = _summary(
+                g, BY_KEY[key], seed + 800_000 + 1000 * k + 2 * ai)
+        complete = {a: g for a, g in groups.items() if len(g) == len(strata)}
+        task_agg["verdict"][key] = compare_arms(complete, key, seed + 850_000 + 20_000 * k)
     for k, key in enumerate(("final_reward_normalized", "total_reward_normalized")):
         groups = {}
         for a in study.arms:
@@ -354,6 +442,13 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
                          "lower_is_better": m.lower_is_better, "stat": m.stat,
                          "normalized": m.normalized} for m in METRICS],
             "per_stratum": per_stratum, "aggregate_normalized": aggregate,
+            "aggregate_task": task_agg,
+            "task": {"band": float(study.band), "hold": int(study.hold),
+                     "criteria": {n: {"label": criteria.get(n).label,
+                                      "unit": criteria.get(n).unit,
+                                      "lower_is_better": criteria.get(n).lower_is_better,
+                                      "doc": criteria.get(n).doc}
+                                  for n in (*criteria.TASK_CRITERIA, "steady_time")}},
             "n_boot": stats.N_BOOT, "confidence": stats.CONFIDENCE, "alpha": ALPHA,
             "power": POWER,
             "methods": {
@@ -465,7 +560,11 @@ def verdict_lines(v: dict, where: str) -> list[str]:
 
 
 def _verdict_section(res: dict) -> list[str]:
-    lines = ["## Verdict", "",
+    lines = ["## How well each arm optimizes its own reward", "",
+             "Not the task: each arm's greedy return and final training reward in its own "
+             "reward, normalized (0 = the uniform random policy's mean total, 1 = the cell's "
+             "optimum), which a reward that ends its penalties by leaving the track can score "
+             "well on while the cart crashes (the scorecard above judges the task). "
              "For each criterion, per stratum (a stratum is a task; raw scores of two tasks are "
              "never pooled), the arms ranked by their interquartile mean (IQM) with a 95% "
              "bootstrap interval, then every pair: P(better) is the probability that a run of "
@@ -491,6 +590,130 @@ def _verdict_section(res: dict) -> list[str]:
             lines += verdict_lines(agg["verdict"][key], "across strata (normalized)")
         lines.append("")
     return lines
+
+
+def _scorecard_section(res: dict) -> list[str]:
+    """The report's first section: every arm judged on the task, beside the references."""
+    t = res["task"]
+    crit = t["criteria"]
+    lines = ["## Scorecard: the task", "",
+             "The task is the paper's: bring the cart to r and keep it there. Every run of "
+             "every arm is judged on the same task criteria, whatever reward it learnt from: "
+             f"a **success** is a greedy rollout inside r ± {fmt(t['band'])} m at each of the "
+             f"last {t['hold']} steps of the horizon; the **share of the horizon in the band** "
+             "counts the steps after which the cart lies in that band; the **mean distance to "
+             "r** is " + crit["task_distance"]["doc"][0].lower() + crit["task_distance"]["doc"][1:]
+             + " A time that may not happen (leaving the track, entering the band, a steady "
+             "state) is given as the runs where it happens and its median among them, never "
+             "as a number for the others. Shares have 95% bootstrap intervals, IQMs 95% "
+             "bootstrap intervals over the stratum's runs. Beside the arms, the reference "
+             "policies on the same cart: the uniform random policy, open-loop constant "
+             "voltages, the paper's P-controller and the LQR (both rounded to the action set) "
+             "and the fastest voltage sequence into the band (cartpos.control.optimal.min_time); "
+             "report.json holds every constant voltage.", ""]
+    for s in res["per_stratum"]:
+        sc = s["scorecard"]
+        where = f"Under {s['name']}" if s["stratum"] else "Over all runs"
+        lines += [f"### {where[0].upper() + where[1:]}", ""]
+        if not sc["arms"]:
+            lines += ["No runs yet.", ""]
+            continue
+        lv = sc["leaving"]
+        if lv["all"]:
+            lines += [scorecard.leave_sentence(where, lv), ""]
+        else:
+            lines += scorecard.ranking_lines(sc["arms"])
+            for key in TASK_VERDICT:
+                v = sc["verdict"].get(key)
+                if v is None:
+                    continue
+                lines += [ln for ln in verdict_lines(v, f"under {s['name']}" if s["stratum"]
+                                                     else "")[1:] if ln.startswith("  - ")]
+            if lv["arms_all"]:
+                lines.append("- every greedy rollout of " + ", ".join(lv["arms_all"])
+                             + " leaves the track.")
+        fl = [scorecard.flag_text(a, sc["flags"][a]) for a in sc["arms"]]
+        fl = [f for f in fl if f]
+        lines += [f"- {f}" for f in fl]
+        lines.append("")
+        for block in sc["tasks"]:
+            if len(sc["tasks"]) > 1:
+                lines += [f"References for {', '.join(block['arms'])}:", ""]
+            cards = {a: sc["arms"][a] for a in sc["arms"] if a in block["arms"]}
+            lines += _table(["policy", *(h for _, h in scorecard.COLUMNS)],
+                            scorecard.table_rows(cards, block["references"]))
+    return lines
+
+
+def _task_aggregate_section(res: dict) -> list[str]:
+    agg = res["aggregate_task"]
+    if len(res["per_stratum"]) < 2 or not agg["arms"]:
+        return []
+    lines = ["## Across strata: normalized task scores", "",
+             "Each run's task score normalized within its cell: 0 = the uniform random "
+             "policy's mean, 1 = the best reference policy on that criterion (the tables "
+             "above). Medians and IQMs over every stratum's runs with a stratified bootstrap "
+             "interval (each stratum resampled on its own).", ""]
+    if agg["left_out"]:
+        lines += ["Left out of these aggregates: " + "; ".join(agg["left_out"]) + ".", ""]
+    header = ["arm"]
+    for key in AGGREGATE_TASK:
+        header += [f"{BY_KEY[key].label}: median", "IQM"]
+    rows = []
+    for a, d in agg["arms"].items():
+        row = [a]
+        for key in AGGREGATE_TASK:
+            e = d.get(key)
+            row += [estimate_text(e["median"]), estimate_text(e["iqm"])] if e else ["–", "–"]
+        rows.append(row)
+    lines += _table(header, rows)
+    for key in AGGREGATE_TASK:
+        lines += verdict_lines(agg["verdict"][key], "across strata (normalized)")
+    lines.append("")
+    return lines
+
+
+def _cross_section(res: dict) -> list[str]:
+    lines = ["## Cross-evaluation: each arm's greedy policy under every arm's reward", "",
+             "Row: the arm whose greedy policies are scored; column: the reward they are "
+             "scored with (as that column's runs are scored), normalized by the column arm's "
+             "references (0 = random policy, 1 = its optimum); IQM over the row's runs. The "
+             "diagonal is each arm's own normalized greedy return. A dash: another task (the "
+             "trajectory would differ) or no usable normalization.", ""]
+    shown = False
+    for s in res["per_stratum"]:
+        cr = s["scorecard"].get("cross")
+        if not cr or len(cr["arms"]) < 2:
+            continue
+        shown = True
+        lines += [f"Under {s['name']}:" if s["stratum"] else "Over all runs:", ""]
+        rows = []
+        for a in cr["arms"]:
+            rows.append([a] + [("–" if cr["cells"][a][b] is None
+                                else fmt(cr["cells"][a][b]["iqm"])) for b in cr["arms"]])
+        lines += _table(["policy of (row), reward of (column)", *cr["arms"]], rows)
+    return lines if shown else []
+
+
+def _reference_reward_lines(s: dict) -> list[str]:
+    """The reference policies on each arm's own normalized reward (what crashing can earn)."""
+    rows = []
+    for block in s["scorecard"]["tasks"]:
+        refs = {r["name"]: r for r in block["references"]}
+        for arm, own in block["own_reward_normalized"].items():
+            if not own or all(v is None for v in own.values()):
+                continue
+            consts = {n: v for n, v in own.items() if refs[n]["kind"] == "open loop"}
+            best = max(consts, key=lambda n: consts[n]) if consts else None
+            others = [n for n in own if refs[n]["kind"] in ("controller", "optimum")]
+            rows.append([arm, "–" if best is None else f"{best}: {fmt(consts[best])}",
+                         *(fmt(own[n]) for n in others)])
+            header = ["arm", "best constant voltage", *others]
+    if not rows:
+        return []
+    return ["The reference policies scored on each arm's own reward, normalized as its runs "
+            "are (how much of the arm's normalized reward a policy that never learns "
+            "earns):", "", *_table(header, rows)]
 
 
 def _stratum_section(s: dict, res: dict, figures: dict) -> list[str]:
@@ -519,12 +742,13 @@ def _stratum_section(s: dict, res: dict, figures: dict) -> list[str]:
         rows.append(row)
     rewards = {a["reward"] for a in s["arms"]}
     lines += ["Median and IQM over this stratum's runs, 95% bootstrap intervals. Time to "
-              "steady state counts a run without one as the horizon; width and distance are "
-              "over the runs that have one."
+              "steady state, width and distance are over the runs that have a steady state "
+              "(the share column says how many)."
               + ("" if len(rewards) == 1 else " Raw rewards are each in their arm's own "
                  "reward units and are not compared between arms with different rewards: "
                  "their normalized columns are."), ""]
     lines += _table(header, rows)
+    lines += _reference_reward_lines(s)
     lines += ["Probability of improvement (row better than column; Holm-adjusted interval):", ""]
     names = [a["arm"] for a in s["arms"]]
     for key in VERDICT_CRITERIA:
@@ -564,6 +788,9 @@ def markdown(res: dict, figures: dict[str, str], store: str, notes: dict | None 
     if runs["done"] < runs["total"]:
         lines += [f"**Incomplete**: {runs['total'] - runs['done']} runs are missing; "
                   "`cartpos study run` adds them.", ""]
+    lines += _scorecard_section(res)
+    lines += _task_aggregate_section(res)
+    lines += _cross_section(res)
     lines += _verdict_section(res)
     for s in res["per_stratum"]:
         lines += _stratum_section(s, res, figures)
@@ -744,7 +971,12 @@ def write_report(study: Study, store_path: Path | str, out: Path | str, *,
         with bar.stage("loading runs"):
             store = open_reader(store_path)
             try:
-                cells = load_cells(study, store, arrays=("learning_curve",))
+                if store is not None and store.has_runs() and store.measured() is None:
+                    raise StoreError(
+                        f"store {str(store_path)!r} was measured by an earlier cartpos: its "
+                        "rows lack the task criteria the report judges arms by; rerun the "
+                        "study into a new --store")
+                cells = load_cells(study, store, arrays=("learning_curve", "greedy_voltages"))
             finally:
                 if store is not None:
                     store.close()

@@ -23,6 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from cartpos.analysis.criteria import DEFAULT_BAND, DEFAULT_HOLD, Task, task_metrics
 from cartpos.analysis.metrics import rollout_metrics
 from cartpos.errors import UnstableStepError
 from cartpos.learn.trajectory import rollout
@@ -77,14 +78,21 @@ def _pad(a: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
-def deep_row(record: dict, config_id: str, eval_carts) -> Row:
-    """Train the deep run ``record`` (a ``DeepConfig.to_dict()``) and measure it into a row."""
+def deep_row(record: dict, config_id: str, eval_carts,
+             task: tuple[float, int] = (DEFAULT_BAND, DEFAULT_HOLD)) -> Row:
+    """Train the deep run ``record`` (a ``DeepConfig.to_dict()``) and measure it into a row.
+
+    ``task``: the band (m) and hold (steps) of the greedy rollout's task criteria.
+    """
     from cartpos.deep import DeepConfig, train_deep
     from cartpos.deep.seed_summary import result_row
 
     cfg = DeepConfig.from_dict(record)
     res = train_deep(cfg)
     metrics = {**result_row(res), "train_s": res.elapsed_s}
+    metrics.update(task_metrics(res.greedy, Task(float(cfg.target), float(task[0]),
+                                                 int(task[1]), int(cfg.horizon),
+                                                 float(cfg.x_min), float(cfg.x_max))))
     t0 = time.perf_counter()
     n_eval, steps = len(eval_carts), cfg.horizon
     ev_x = np.full((n_eval, steps + 1), np.nan)
@@ -117,5 +125,5 @@ def deep_row(record: dict, config_id: str, eval_carts) -> Row:
 
 def execute_deep_chunk(chunk) -> list[Row]:
     """Train every deep run of ``chunk`` into store rows (what a backend calls for them)."""
-    return [deep_row(c, cid, chunk.eval_carts)
+    return [deep_row(c, cid, chunk.eval_carts, chunk.task)
             for c, cid in zip(chunk.configs, chunk.config_ids, strict=True)]

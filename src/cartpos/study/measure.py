@@ -28,6 +28,13 @@ shaped runs only (a config with a ``potential``; unshaped rows are unchanged)
     the agent learnt from), ``potential_start`` (``Phi(s_0)``) and ``potential_end``
     (``Phi(s_T)``, 0 if the rollout left the track); the potential itself is in the row's
     config.
+task criteria (:data:`cartpos.analysis.criteria.TASK_CRITERIA`, computed by
+:func:`cartpos.analysis.criteria.task_metrics` from the greedy rollout, the band and the hold)
+    ``task_success``, ``task_band_share``, ``task_mean_distance``, ``task_leaves``,
+    ``task_leave_step`` and ``task_entry_step`` (``None``: the cart never leaves, never
+    enters the band); every run has them, whatever its reward. Rows carry them since
+    :data:`~cartpos.study.store.MEASURE_VERSION` 2 (the store records the version, the band
+    and the hold, and refuses to mix rows of another).
 eval cart ``j`` (``[measure] eval_carts``)
     ``eval{j}_max_dev`` (largest ``|x_eval - x|`` over the common steps, m; a rollout that ends
     earlier than the other counts as the track length), ``eval{j}_terminated``,
@@ -48,6 +55,7 @@ import math
 
 import numpy as np
 
+from cartpos.analysis.criteria import DEFAULT_BAND, DEFAULT_HOLD, Task, task_metrics
 from cartpos.analysis.metrics import converged_after, rollout_metrics, trajectory_metrics
 from cartpos.core.schedules import epsilon_schedule
 from cartpos.learn.engine.batch import BatchResult
@@ -102,12 +110,18 @@ def shaping_metrics(cfg: TrainConfig, ro) -> dict:
             "potential_end": values[-1]}
 
 
-def run_metrics(batch: BatchResult, i: int) -> dict:
-    """The summary metrics of run ``i`` of ``batch`` (see the module docstring)."""
+def run_metrics(batch: BatchResult, i: int, band: float = DEFAULT_BAND,
+                hold: int = DEFAULT_HOLD) -> dict:
+    """The summary metrics of run ``i`` of ``batch`` (see the module docstring).
+
+    ``band`` (m) and ``hold`` (steps) define the task criteria's success (the study's
+    ``[measure] band`` and ``hold``).
+    """
     cfg = batch.configs[i]
     curve = batch.learning_curves[i]
     ro = batch.greedy_rollout(i)
     m = rollout_metrics(ro, cfg.target, band=BAND)
+    m.update(task_metrics(ro, Task.of(cfg, band, hold)))
     m["total_reward"] = float(np.sum(ro.rewards))
     m["cycle_voltages"] = _cycle_voltages(ro.voltages, m)
     cyc = m["steady_positions"]
@@ -151,7 +165,8 @@ def to_json(metrics: dict) -> str:
                       allow_nan=False)
 
 
-def run_row(batch: BatchResult, i: int, config: dict, config_id: str) -> Row:
+def run_row(batch: BatchResult, i: int, config: dict, config_id: str,
+            band: float = DEFAULT_BAND, hold: int = DEFAULT_HOLD) -> Row:
     """Run ``i`` of ``batch`` (trained with ``keep_samples`` holding 1 first) as a store row.
 
     Parameters
@@ -162,6 +177,8 @@ def run_row(batch: BatchResult, i: int, config: dict, config_id: str) -> Row:
         ``batch.configs[i].to_dict()``.
     config_id : str
         Its key: the ``record_id()`` of the config with seed 0.
+    band, hold : float, int
+        The task's band (m) and the steps a success holds it (:func:`run_metrics`).
     """
     cfg = batch.configs[i]
     assert batch.kept_samples and batch.kept_samples[0] == 1, "sample 1 must be kept first"
@@ -187,6 +204,6 @@ def run_row(batch: BatchResult, i: int, config: dict, config_id: str) -> Row:
         config_id=config_id,
         seed=cfg.seed,
         config=json.dumps(config, sort_keys=True, separators=(",", ":")),
-        metrics=to_json(run_metrics(batch, i)),
+        metrics=to_json(run_metrics(batch, i, band, hold)),
         arrays=tuple(encode(name, arrays[name]) for name in ARRAYS),
     )

@@ -25,6 +25,7 @@ from typing import Protocol
 
 import numpy as np
 
+from cartpos.analysis.criteria import DEFAULT_BAND, DEFAULT_HOLD
 from cartpos.errors import ConfigError
 from cartpos.infra.resources import usable_cores
 from cartpos.learn.engine.batch import check_engine_config
@@ -67,6 +68,9 @@ class Chunk:
         ``(reward, code_id)`` of each user reward of the chunk, as the driver found it
         (:func:`cartpos.rewards.user.code_identity`); the process that trains the chunk
         refuses to train a reward whose code differs (another file on a Ray worker).
+    task : (float, int)
+        The study's band (m) and hold (steps) of the task criteria
+        (:func:`cartpos.study.measure.run_metrics`).
     """
 
     index: int
@@ -75,6 +79,7 @@ class Chunk:
     eval_carts: tuple[tuple[float, float], ...]
     engine: str
     codes: tuple[tuple[str, str], ...] = ()
+    task: tuple[float, int] = (DEFAULT_BAND, DEFAULT_HOLD)
 
     @property
     def work(self) -> int:
@@ -152,7 +157,7 @@ def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
         check_codes(chunk.codes)
     with user_stdout_fd() if users else contextlib.nullcontext():  # user prints to stderr
         batch = train_configs(configs, (1,), chunk.eval_carts, chunk.engine, workers)
-    return [run_row(batch, i, chunk.configs[i], chunk.config_ids[i])
+    return [run_row(batch, i, chunk.configs[i], chunk.config_ids[i], *chunk.task)
             for i in range(len(configs))]
 
 
@@ -286,7 +291,8 @@ def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None
     def chunk(eng: str) -> Chunk:
         return Chunk(index, tuple(c for c, _ in pending), tuple(i for _, i in pending),
                      study.eval_carts, eng,
-                     tuple(x for x in codes if x[0] in {c["reward"] for c, _ in pending}))
+                     tuple(x for x in codes if x[0] in {c["reward"] for c, _ in pending}),
+                     (float(study.band), int(study.hold)))
 
     codes = tuple(dict.fromkeys((c.config.reward, c.reward_identity["code_id"])
                                 for c in study.cells if c.reward_identity is not None))

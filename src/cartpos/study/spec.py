@@ -26,6 +26,8 @@ and trained for every seed. Example (``studies/paper.toml`` is the paper's study
     # eval_grid = {alphas = [...], betas = [...]}  # or every (alpha, beta) of a grid, after
     #                                              # eval_carts, alpha-major
     exit_within = 50                    # default of the arms' exit_within (steps)
+    band = 1.0                          # the task's band r +- band (m; default 1, the paper's)
+    hold = 10                           # a success lies in the band for the last 10 steps
 
 Arms and labels
 ---------------
@@ -55,6 +57,7 @@ from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
 
+from cartpos.analysis.criteria import DEFAULT_BAND, DEFAULT_HOLD
 from cartpos.core.dynamics import CartParams, check_stable
 from cartpos.core.validate import seed_range
 from cartpos.errors import CartposError, ConfigError
@@ -71,7 +74,7 @@ TOP_KEYS: tuple[str, ...] = (
 )
 """Keys allowed at the top of a study file."""
 
-MEASURE_KEYS: tuple[str, ...] = ("eval_carts", "eval_grid", "exit_within")
+MEASURE_KEYS: tuple[str, ...] = ("eval_carts", "eval_grid", "exit_within", "band", "hold")
 """Keys allowed in ``[measure]``."""
 
 ARM_EXTRA: tuple[str, ...] = ("name", "exit_within")
@@ -169,6 +172,12 @@ class Study:
         Carts ``(alpha, beta)`` on which every run's greedy policy is also rolled out.
     chunk_size : int
         Runs per chunk.
+    band : float
+        Half-width (m) of the task's band ``r ± band`` (``[measure] band``; default
+        :data:`cartpos.analysis.criteria.DEFAULT_BAND`, the paper's 1 m).
+    hold : int
+        Last steps of the horizon a success spends in the band (``[measure] hold``; default
+        :data:`cartpos.analysis.criteria.DEFAULT_HOLD`).
     """
 
     name: str
@@ -180,6 +189,8 @@ class Study:
     strata_keys: tuple[str, ...]
     eval_carts: tuple[tuple[float, float], ...]
     chunk_size: int
+    band: float = DEFAULT_BAND
+    hold: int = DEFAULT_HOLD
 
     @property
     def n_runs(self) -> int:
@@ -472,6 +483,13 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
     default_exit = measure.get("exit_within")
     if default_exit is not None:
         default_exit = _exit_within(default_exit, f"{pre}, [measure]")
+    band = measure.get("band", DEFAULT_BAND)
+    if not _is_number(band) or not (math.isfinite(band) and band > 0):
+        raise StudyError(f"{pre}, [measure]: band must be a number > 0 (m), got {band!r}")
+    hold = measure.get("hold", DEFAULT_HOLD)
+    if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:
+        raise StudyError(f"{pre}, [measure]: hold must be an integer >= 1 (steps), got "
+                         f"{hold!r}")
 
     arms_t = top.get("arm", [{}])
     if not isinstance(arms_t, list) or not arms_t:
@@ -527,6 +545,9 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
                         "alpha": a, "beta": b}))
                 except CartposError as exc:
                     raise StudyError(f"{where}: eval cart ({a:g}, {b:g}): {exc}") from None
+            if hold > config.steps:
+                raise StudyError(f"{where}: [measure] hold {hold} exceeds steps "
+                                 f"{config.steps}")
             exit_within = ew or default_exit or config.steps
             if exit_within > config.steps:
                 raise StudyError(f"{where}: exit_within {exit_within} exceeds steps "
@@ -546,7 +567,7 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
                 arms.append(label)
     return Study(name=name, title=title, source=source, seeds=seeds, cells=tuple(cells),
                  arms=tuple(arms), strata_keys=tuple(strata), eval_carts=carts,
-                 chunk_size=chunk)
+                 chunk_size=chunk, band=float(band), hold=int(hold))
 
 
 def config_study(name: str, config: TrainConfig, seeds: range, *,

@@ -54,6 +54,11 @@ from cartpos.infra.locks import BusyError, flock_holder
 SCHEMA_VERSION = 1
 """Version of the table layout, stored in ``meta``."""
 
+MEASURE_VERSION = 2
+"""Version of what a row's metrics hold (:mod:`cartpos.study.measure`), stored in ``meta``
+with the task's band and hold (``measure``): 2 added the task criteria. A store whose rows
+were measured otherwise is refused by the writer, so one store never mixes rows of two."""
+
 ARRAYS: dict[str, str] = {
     "learning_curve": "<f8",
     "greedy_positions": "<f8",
@@ -180,21 +185,43 @@ class Store:
                 self.conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)",
                                       fresh.items())
 
+    def has_runs(self) -> bool:
+        """Whether the store holds at least one run."""
+        return self._execute("SELECT 1 FROM runs LIMIT 1").fetchone() is not None
+
+    def measured(self) -> dict | None:
+        """What the rows were measured with: ``{"version", "band", "hold"}``.
+
+        ``None``: a store of an earlier cartpos, whose rows lack the task criteria.
+        """
+        text = self.meta().get("measure")
+        return None if text is None else json.loads(text)
+
     def check_study(self, study) -> None:
-        """Refuse the store unless it belongs to ``study`` (its name and ``eval_carts``).
+        """Refuse the store unless it belongs to ``study`` (name, ``eval_carts``, measure).
 
         The one "does this store belong to this study" check: the runner calls it (and a
         writer records the facts on first use), and so does every reader. ``study`` is a
-        :class:`cartpos.study.spec.Study` (anything with ``name`` and ``eval_carts``).
+        :class:`cartpos.study.spec.Study` (anything with ``name``, ``eval_carts``, ``band``
+        and ``hold``). A writer also refuses a store whose runs were measured by an earlier
+        cartpos (no ``measure`` entry), so new rows never join rows without the task criteria.
 
         Raises
         ------
         StoreError
-            If the store was written by another study or with other ``eval_carts``.
+            If the store was written by another study, with other ``eval_carts``, another
+            band or hold, or (writing) by an earlier measure.
         """
         expected = {"study": study.name,
-                    "eval_carts": [list(c) for c in study.eval_carts]}
+                    "eval_carts": [list(c) for c in study.eval_carts],
+                    "measure": {"version": MEASURE_VERSION, "band": float(study.band),
+                                "hold": int(study.hold)}}
         if self.writable:
+            if "measure" not in self.meta() and self.has_runs():
+                raise StoreError(
+                    f"store {str(self.path)!r} holds runs measured by an earlier cartpos "
+                    f"(without the task criteria of measure version {MEASURE_VERSION}); new "
+                    "runs would mix with them: give another --store (rerun the study there)")
             self.check_meta(expected)
             return
         have = self.meta()
@@ -661,6 +688,7 @@ def row_bytes_estimate(samples: int, rounds: int, steps: int, n_eval: int) -> in
     return int(8 * samples + 32 * (steps + 1) + 16 * n_eval * (steps + 1) + 5 * rounds + 2560)
 
 
-__all__ = ["ARRAYS", "MARKER", "Row", "Store", "StoreError", "StoreWriteError", "check_store",
-           "check_store_path", "check_writer_path", "count_runs", "decode", "encode",
-           "lock_path", "open_reader", "open_writer", "row_bytes_estimate"]
+__all__ = ["ARRAYS", "MARKER", "MEASURE_VERSION", "Row", "Store", "StoreError",
+           "StoreWriteError", "check_store", "check_store_path", "check_writer_path",
+           "count_runs", "decode", "encode", "lock_path", "open_reader", "open_writer",
+           "row_bytes_estimate"]
