@@ -33,10 +33,17 @@ def test_scores_match_the_stored_metrics():
     m = rollout_metrics(ro, 10.0)
     m["mean_distance"] = float(np.mean(np.abs(np.asarray(m["steady_positions"]) - 10.0)))
     m["final_distance"] = abs(float(ro.positions[-1]) - 10.0)
+    task = criteria.Task(10.0, hold=2, steps=6)
+    m.update(criteria.task_metrics(ro, task))
+    assert m["task_success"] == 1.0  # 9 m lies in the band:
+    assert m["task_band_share"] == pytest.approx(5 / 6)
     for c in criteria.CRITERIA.values():
         if c.score is None:
             continue
-        got = c.score(ro, criteria.Task(10.0))
+        got = c.score(ro, task)
+        if m[c.metric] is None:
+            assert np.isnan(got), c.name
+            continue
         assert got == pytest.approx(m[c.metric]), c.name
     assert criteria.get("total_reward").score(ro, criteria.Task(10.0)) == -117.0
 
@@ -45,13 +52,11 @@ def test_undefined_values_and_lookup():
     ro = _ro(np.arange(11.0))  # never repeats
     assert np.isnan(criteria.get("steady_width").score(ro, criteria.Task(10.0)))
     v = np.array([1.0, np.nan])
-    np.testing.assert_array_equal(criteria.for_ranking(v, "steady_time", horizon=10.0),
-                                  [1.0, 10.0])
     np.testing.assert_array_equal(criteria.for_ranking(v, "steady_width"), [1.0, np.inf])
     np.testing.assert_array_equal(criteria.for_ranking(v, "total_reward"), [1.0, -np.inf])
     assert criteria.get("distance_to_target").name == "cycle_min_distance"  # by stored key
     assert criteria.label("steady_width") == "steady-cycle width (m)"
     with pytest.raises(ParameterError, match="unknown criterion 'distance'"):
         criteria.get("distance")
-    with pytest.raises(ParameterError, match="horizon"):
+    with pytest.raises(ParameterError, match="'steady_time' is a time that may not happen"):
         criteria.for_ranking(v, "steady_time")

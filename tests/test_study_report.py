@@ -78,15 +78,22 @@ def test_report_files_and_numbers(study_dir):
             med = a["metrics"]["final_reward"]["median"]
             assert med["value"] == pytest.approx(rows["final_reward"].median())
             assert med["low"] <= med["value"] <= med["high"]
-        pairs = s["verdict"]["steady_time"]["pairs"]
+        pairs = s["verdict"]["total_reward_normalized"]["pairs"]
         assert len(pairs) == 6 and all(p["p"]["value"] >= 0.5 for p in pairs)
+        assert list(s["scorecard"]["arms"]) != [] and set(s["scorecard"]["arms"]) == set(ARMS)
+        for a, card in s["scorecard"]["arms"].items():  # every run has the task criteria
+            rows = frame[(frame["arm"] == a) & (frame["stratum"] == s["stratum"])]
+            assert card["success"]["value"] == pytest.approx(rows["task_success"].mean())
+            assert card["leave_step"]["happened"] == int(rows["task_leaves"].sum())
     r3 = res["per_stratum"][0]["arms"][1]
     assert r3["optimum"] == {"value": 250.0, "proven": True, "bound": 250.0,
                              "note": "state-graph-dp"}
     assert r3["random_policy"]["episodes"] == 1000 and r3["normalized"]
     assert "total_reward_normalized" in res["aggregate_normalized"]["arms"]["R1"]
     md = (out / "report.md").read_text()
-    assert md.index("## Verdict") < md.index("## Stratum: paper-code")
+    assert (md.index("## Scorecard: the task") < md.index("## How well each arm optimizes its "
+                                                          "own reward")
+            < md.index("## Stratum: paper-code"))
     assert "(proven)" in md and "no detectable difference" in md
     html = (out / "report.html").read_text()
     assert html.count('src="data:image/png;base64,') == len(list((out / "figures").glob("*")))

@@ -236,7 +236,7 @@ def table_rows(cards: dict[str, dict], refs: list[dict]) -> list[list[str]]:
     """Rows of the scorecard table: the arms (ranked) first, then the references shown."""
     rows = []
     for arm, card in cards.items():
-        rows.append([f"**{arm}**", *(_value(n, card.get(n)) for n, _ in COLUMNS)])
+        rows.append([arm, *(_value(n, card.get(n)) for n, _ in COLUMNS)])
     for r in shown_references(refs):
         card = reference_card(r)
         name = r["name"] + ("" if r["kind"] != "optimum" else

@@ -4,20 +4,32 @@ A *stratum* is a task (the study's ``strata`` keys, e.g. the integrator): raw sc
 tasks are never pooled. The report (``report.md``, ``report.html``, ``report.json``,
 ``figures/*.png``) gives
 
-1. **Verdict** (first): for each criterion of :data:`VERDICT_CRITERIA`, per stratum (and, for
-   the normalized rewards, across strata), the arms ranked by IQM and every pair's
-   probability of improvement (Agarwal et al. 2021) with an interval corrected for the number
-   of pairs by Holm's step-down procedure, the difference of IQMs in the criterion's unit,
-   "exact: all N runs equal" where an arm's runs all score the same, "no detectable
-   difference" where Holm keeps ``P = 0.5``, with the seeds per arm that 80% power would need
+1. **Scorecard: the task** (first; :mod:`cartpos.report.scorecard`): per stratum, every arm
+   judged on the task criteria that every run has, whatever its reward (success in
+   ``r ± band`` for the last ``hold`` steps, share of the horizon in the band, mean distance to
+   ``r`` over the horizon, leaving the track, entering the band, effort), beside the reference
+   policies of :mod:`cartpos.study.references`; ranked by the statistic each criterion names,
+   with every pair's probability of improvement (Holm-corrected), unless every greedy rollout
+   leaves the track (then one sentence, no ranking); arms no better than an open-loop policy
+   are flagged in words.
+2. **Across strata: normalized task scores** (0 = the uniform random policy, 1 = the best
+   reference) and **cross-evaluation** (each arm's greedy policies under every arm's reward).
+3. **How well each arm optimizes its own reward**: for the two normalized rewards of
+   :data:`VERDICT_CRITERIA`, per stratum and across strata, the arms ranked by IQM and every
+   pair's probability of improvement (Agarwal et al. 2021) with an interval corrected for the
+   number of pairs by Holm's step-down procedure, the difference of IQMs, "exact: all N runs
+   equal" where an arm's runs all score the same, "no detectable difference" where Holm keeps
+   ``P = 0.5``, with the seeds per arm that 80% power would need
    (:func:`cartpos.analysis.stats.seeds_for_power`).
-2. **Per stratum**: a table of every arm (median and IQM with a 95% bootstrap interval over
-   that stratum's runs), the probability of improvement on each criterion, and faceted figures
-   (one panel per stratum): learning curves, performance profiles.
-3. **Across strata, normalized**: each run's reward ``(score - low) / (optimum - low)``, where
-   ``optimum`` is the cell's best total from :mod:`cartpos.control.optimal` (proven or not, said)
-   and ``low`` the mean total of the uniform random policy on the cell
-   (:func:`cartpos.study.optimum.normalizer`); medians, IQMs with stratified bootstrap
+4. **Per stratum**: a table of every arm (median and IQM with a 95% bootstrap interval over
+   that stratum's runs), the reference policies on each arm's own reward, the probability of
+   improvement, and faceted figures (one panel per stratum): learning curves, performance
+   profiles.
+5. **Across strata, normalized rewards**: each run's reward ``(score - low) / (optimum - low)``,
+   where ``optimum`` is the cell's best total from :mod:`cartpos.control.optimal` (proven or
+   not, said) and ``low`` the mean total of the uniform random policy on the cell
+   (:func:`cartpos.study.optimum.normalizer`), both scored as the cell's runs are (a variant's
+   ``reward_of`` and ``bounds_check`` included); medians, IQMs with stratified bootstrap
    intervals and profiles over those. A cell with an unknown optimum is left out, and said.
 
 Criteria come from :mod:`cartpos.analysis.criteria`; statistics from :mod:`cartpos.analysis.stats`.
@@ -599,10 +611,10 @@ def _scorecard_section(res: dict) -> list[str]:
     lines = ["## Scorecard: the task", "",
              "The task is the paper's: bring the cart to r and keep it there. Every run of "
              "every arm is judged on the same task criteria, whatever reward it learnt from: "
-             f"a **success** is a greedy rollout inside r ± {fmt(t['band'])} m at each of the "
-             f"last {t['hold']} steps of the horizon; the **share of the horizon in the band** "
-             "counts the steps after which the cart lies in that band; the **mean distance to "
-             "r** is " + crit["task_distance"]["doc"][0].lower() + crit["task_distance"]["doc"][1:]
+             f"a success is a greedy rollout inside r ± {fmt(t['band'])} m at each of the "
+             f"last {t['hold']} steps of the horizon; the share of the horizon in the band "
+             "counts the steps after which the cart lies in that band; the mean distance to "
+             "r is " + crit["task_distance"]["doc"][0].lower() + crit["task_distance"]["doc"][1:]
              + " A time that may not happen (leaving the track, entering the band, a steady "
              "state) is given as the runs where it happens and its median among them, never "
              "as a number for the others. Shares have 95% bootstrap intervals, IQMs 95% "

@@ -69,7 +69,8 @@ def deep_study(name: str, configs: Sequence, seeds: range,
     return Study(name=name, title=name, source=f"<{name}>", seeds=seeds, cells=tuple(cells),
                  arms=tuple(c.arm for c in cells), strata_keys=(),
                  eval_carts=tuple((float(a), float(b)) for a, b in eval_carts),
-                 chunk_size=int(chunk_size))
+                 chunk_size=int(chunk_size),
+                 hold=min([DEFAULT_HOLD, *(c.config.horizon for c in cells)]))
 
 
 def _pad(a: np.ndarray, n: int) -> np.ndarray:

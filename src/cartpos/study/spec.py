@@ -177,7 +177,8 @@ class Study:
         :data:`cartpos.analysis.criteria.DEFAULT_BAND`, the paper's 1 m).
     hold : int
         Last steps of the horizon a success spends in the band (``[measure] hold``; default
-        :data:`cartpos.analysis.criteria.DEFAULT_HOLD`).
+        :data:`cartpos.analysis.criteria.DEFAULT_HOLD`, or the shortest horizon of the cells if that
+        is shorter).
     """
 
     name: str
@@ -486,8 +487,8 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
     band = measure.get("band", DEFAULT_BAND)
     if not _is_number(band) or not (math.isfinite(band) and band > 0):
         raise StudyError(f"{pre}, [measure]: band must be a number > 0 (m), got {band!r}")
-    hold = measure.get("hold", DEFAULT_HOLD)
-    if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:
+    hold = measure.get("hold")
+    if hold is not None and (isinstance(hold, bool) or not isinstance(hold, int) or hold < 1):
         raise StudyError(f"{pre}, [measure]: hold must be an integer >= 1 (steps), got "
                          f"{hold!r}")
 
@@ -545,7 +546,7 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
                         "alpha": a, "beta": b}))
                 except CartposError as exc:
                     raise StudyError(f"{where}: eval cart ({a:g}, {b:g}): {exc}") from None
-            if hold > config.steps:
+            if hold is not None and hold > config.steps:
                 raise StudyError(f"{where}: [measure] hold {hold} exceeds steps "
                                  f"{config.steps}")
             exit_within = ew or default_exit or config.steps
@@ -565,6 +566,8 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
             cells.append(cell)
             if label not in arms:
                 arms.append(label)
+    if hold is None:  # the default, or the shortest horizon if that is shorter
+        hold = min([DEFAULT_HOLD, *(c.config.steps for c in cells)])
     return Study(name=name, title=title, source=source, seeds=seeds, cells=tuple(cells),
                  arms=tuple(arms), strata_keys=tuple(strata), eval_carts=carts,
                  chunk_size=chunk, band=float(band), hold=int(hold))
@@ -594,7 +597,7 @@ def config_study(name: str, config: TrainConfig, seeds: range, *,
     cell = Cell(name, "", "", (), config, config.steps)
     return Study(name=name, title=name, source=f"<{name}>", seeds=seeds, cells=(cell,),
                  arms=(name,), strata_keys=(), eval_carts=tuple(eval_carts),
-                 chunk_size=int(chunk_size))
+                 chunk_size=int(chunk_size), hold=min(DEFAULT_HOLD, config.steps))
 
 
 def describe_config(config: TrainConfig) -> str:
