@@ -80,7 +80,8 @@ def test_builtin_studies_load():
     assert load_study(checkout).cells == paper.cells
     if _expr_supported():
         shaping = load_study("reward-shaping")
-        assert shaping.strata_keys == ("integrator",) and len(shaping.arms) == 6
+        assert shaping.strata_keys == ("integrator",) and len(shaping.arms) == 9
+        assert shaping.find("R3 binned", integrator="euler").config.state == "bins:0.5,1"
 
 
 BAD = [

@@ -221,13 +221,13 @@ def _value(name: str, v) -> str:
 
 
 COLUMNS: tuple[tuple[str, str], ...] = (
-    ("success", "success: in the band for the last steps (share)"),
-    ("band_share", "share of the horizon in the band (IQM)"),
-    ("task_distance", "mean distance to r (m, IQM)"),
+    ("success", "success (in the band for the last steps): share"),
+    ("band_share", "share of the horizon inside the band: IQM"),
+    ("task_distance", "mean distance to r over the horizon (m): IQM"),
     ("leave_step", "leaves the track: runs; median step"),
     ("entry_step", "enters the band: runs; median step"),
     ("steady_time", "steady state: runs; median time"),
-    ("control_effort", "control effort (V² s, median)"),
+    ("control_effort", "control effort (V² s): median"),
 )
 """The scorecard table's columns (criterion, header)."""
 
@@ -297,24 +297,72 @@ def leave_sentence(where: str, lv: dict) -> str:
             "its penalties by leaving ranks arms by how soon they crash).")
 
 
-def ranking_lines(cards: dict[str, dict]) -> list[str]:
-    """One line per ranked criterion: the arms by the statistic it names."""
+def best_group(cards: dict[str, dict], name: str, verdict: dict | None) -> tuple[list, list]:
+    """The arms no arm beats detectably on ``name``, and those detectably behind the best.
+
+    The first are the first-ranked arm and those Holm does not separate from it; both lists
+    are in ranking order.
+    """
+    order = [a for a in ranking(cards, name) if cards[a][name].get("value") is not None]
+    if not order or verdict is None:
+        return order, []
+    top = order[0]
+    behind = {p["worse"] for p in verdict["pairs"] if p["better"] == top and p["detectable"]}
+    return [a for a in order if a not in behind], [a for a in order if a in behind]
+
+
+def ranking_lines(cards: dict[str, dict], verdicts: dict | None = None) -> list[str]:
+    """One line per ranked criterion: the arms by the statistic it names, best group first.
+
+    ``verdicts``: the pairwise comparisons per criterion (``study_report.compare_arms``);
+    with them each line says which arms no arm beats detectably (Holm-corrected) and which
+    are detectably behind; every pair is in ``report.json`` and the stratum's tables.
+    """
     lines = []
     for name in RANKED:
         c = criteria.get(name)
         stat = "share" if name in SHARES else "IQM"
-        order = ranking(cards, name)
-        items = "; ".join(f"{a} {_value(name, cards[a][name])}" for a in order)
-        lines.append(f"- ranked by {stat} of {c.label}"
-                     f"{' (' + c.unit + ')' if c.unit else ''}, "
-                     f"{'lower' if c.lower_is_better else 'higher'} is better: {items}.")
+        best, behind = best_group(cards, name, (verdicts or {}).get(name))
+        rest = [a for a in ranking(cards, name) if a not in best and a not in behind]
+
+        def items(arms, name=name):
+            return "; ".join(f"{a} {_value(name, cards[a][name])}" for a in arms)
+        text = (f"- {c.label}{' (' + c.unit + ')' if c.unit else ''}, by {stat}, "
+                f"{'lower' if c.lower_is_better else 'higher'} is better: ")
+        if verdicts is None or not behind:
+            word = "ranked" if verdicts is None else "no arm detectably behind the best"
+            text += f"{word}: {items(best + behind)}"
+        else:
+            text += (f"best {items(best)}; detectably behind the best (Holm-corrected): "
+                     f"{items(behind)}")
+        if rest:
+            text += f"; no value: {', '.join(rest)}"
+        lines.append(text + ".")
     return lines
 
 
-__all__ = ["CENSORED", "COLUMNS", "NORMALIZED", "RANKED", "arm_card", "best_reference",
-           "flag_text", "flags", "leave_sentence", "leaving", "normalize", "ranking",
-           "ranking_lines", "reference_card", "run_values", "share_estimate",
-           "shown_references", "table_rows", "task_normalizer"]
+__all__ = [
+    "CENSORED",
+    "COLUMNS",
+    "NORMALIZED",
+    "RANKED",
+    "arm_card",
+    "best_group",
+    "best_reference",
+    "flag_text",
+    "flags",
+    "leave_sentence",
+    "leaving",
+    "normalize",
+    "ranking",
+    "ranking_lines",
+    "reference_card",
+    "run_values",
+    "share_estimate",
+    "shown_references",
+    "table_rows",
+    "task_normalizer",
+]
 
 
 # ---------------------------------------------------------------------- cross-evaluation

@@ -634,13 +634,7 @@ def _scorecard_section(res: dict) -> list[str]:
         if lv["all"]:
             lines += [scorecard.leave_sentence(where, lv), ""]
         else:
-            lines += scorecard.ranking_lines(sc["arms"])
-            for key in TASK_VERDICT:
-                v = sc["verdict"].get(key)
-                if v is None:
-                    continue
-                lines += [ln for ln in verdict_lines(v, f"under {s['name']}" if s["stratum"]
-                                                     else "")[1:] if ln.startswith("  - ")]
+            lines += scorecard.ranking_lines(sc["arms"], sc["verdict"])
             if lv["arms_all"]:
                 lines.append("- every greedy rollout of " + ", ".join(lv["arms_all"])
                              + " leaves the track.")
@@ -763,8 +757,11 @@ def _stratum_section(s: dict, res: dict, figures: dict) -> list[str]:
     lines += _reference_reward_lines(s)
     lines += ["Probability of improvement (row better than column; Holm-adjusted interval):", ""]
     names = [a["arm"] for a in s["arms"]]
-    for key in VERDICT_CRITERIA:
-        v = s["verdict"][key]
+    verdicts = {**s["scorecard"]["verdict"], **s["verdict"]}
+    for key in (*TASK_VERDICT, *VERDICT_CRITERIA):
+        v = verdicts.get(key)
+        if v is None:
+            continue
         if not v["pairs"]:
             continue
         cell = {}
