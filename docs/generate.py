@@ -581,14 +581,15 @@ STUDY_SECTIONS_SKIPPED = ("Files",)
 
 def _best_group(v: dict) -> str | None:
     """"best: A, B (IQM ...); detectably behind: C" for one criterion in one place."""
-    rank = [r for r in v["ranking"] if r["iqm"]["value"] is not None]
+    sign = 1.0 if v["lower_is_better"] else -1.0  # ranked by the IQM it prints
+    rank = sorted((r for r in v["ranking"] if r["iqm"]["value"] is not None),
+                  key=lambda r: sign * r["iqm"]["value"])
     if len(rank) < 2:
         return None
     top = rank[0]["arm"]
-    undetected = {p["worse"] if p["better"] == top else p["better"] for p in v["pairs"]
-                  if top in (p["better"], p["worse"]) and not p["detectable"]}
-    best = [r for r in rank if r["arm"] == top or r["arm"] in undetected]
-    behind = [r["arm"] for r in rank if r not in best]
+    behind_top = {p["worse"] for p in v["pairs"] if p["better"] == top and p["detectable"]}
+    best = [r for r in rank if r["arm"] not in behind_top]
+    behind = [r["arm"] for r in rank if r["arm"] in behind_top]
     if not behind:
         return None
     names = ", ".join(f"{r['arm']} ({r['iqm']['value']:.3g})" for r in best)
@@ -631,11 +632,92 @@ def _shaping_lines(res: dict) -> list[str]:
     return out
 
 
+def _fmt(v: float) -> str:
+    return f"{v:.3g}"
+
+
+def _binned_note(res: dict) -> str | None:
+    """Which arms key the Q-table by bins, and why (from their configs), if any do."""
+    from cartpos.keying import parse_keying
+
+    arms = {}
+    for s in res["per_stratum"]:
+        for a in s["arms"]:
+            cfg = a["config"]
+            m = re.search(r"state=(bins:[0-9.]+(?:,[0-9.]+)?)", cfg)
+            if m and a["arm"] not in arms:
+                k = parse_keying(m.group(1), "position-velocity"
+                                 if "position-velocity" in cfg else "position")
+                widths = f"{k.width:g} m" + (f" and {k.vwidth:g} m/s" if k.use_velocity
+                                             else "")
+                arms[a["arm"]] = (m.group(1), widths, k.use_velocity)
+    if not arms:
+        return None
+    spec, widths, use_v = next(iter(arms.values()))  # the first binned arm's keying
+    what = "position and velocity" if use_v else "position"
+    return (f"- {', '.join(arms)} key the Q-table by bins of {what} (`state = \"{spec}\"`: "
+            f"{widths}): under euler the exact float positions never repeat, so an exact "
+            "Q-table (the paper's) never meets a state twice and no tabular agent learns; "
+            "binned states repeat, and under the paper's own physics the scorecard then ranks "
+            "controllers that were learnt.")
+
+
+def _task_lines(res: dict) -> list[str]:
+    """Per stratum, the scorecard in words: the crash sentence, or who is best on the task."""
+    from cartpos.report import scorecard
+
+    out = []
+    for s in res["per_stratum"]:
+        sc = s.get("scorecard")
+        if not sc or not sc["arms"]:
+            continue
+        where = f"Under {s['name']}" if s["stratum"] else "Over all runs"
+        lv = sc["leaving"]
+        if lv["all"]:
+            out.append("- " + scorecard.leave_sentence(where, lv))
+            continue
+        parts = []
+        for name in scorecard.RANKED:
+            best, behind = scorecard.best_group(sc["arms"], name, sc["verdict"].get(name))
+            label = res["task"]["criteria"][name]["label"]
+            vals = ", ".join(f"{a} ({scorecard._value(name, sc['arms'][a][name]['value'])})"
+                             for a in best)
+            text = f"on {label}, best {vals}"
+            if behind:
+                text += f"; detectably behind: {', '.join(behind)}"
+            parts.append(text)
+        line = f"- {where}: " + "; ".join(parts) + "."
+        if lv["arms_all"]:
+            line += " Every greedy rollout of " + ", ".join(lv["arms_all"]) + " leaves the track."
+        flagged = [a for a in sc["arms"] if sc["flags"][a]]
+        if flagged:
+            line += (" No better than an open-loop policy (a constant voltage) on at least one "
+                     "task criterion: " + ", ".join(flagged) + ".")
+        out.append(line)
+    return out
+
+
 def study_lede(res: dict) -> str:
     """What the study shows, in a few generated sentences (from its ``report.json``)."""
     lines = ["## What it shows", "",
-             "Generated from the verdict below: per stratum and criterion, the arms no other "
-             "arm beats detectably (IQM in parentheses) and those behind them.", ""]
+             "Generated from the report below. First the task (bring the cart to r and keep "
+             "it there), judged on criteria every run has whatever its reward: per stratum, "
+             "the arms no other arm beats detectably (their statistic in parentheses) and "
+             "those behind them; then how well each arm optimizes its own reward, which is "
+             "not the task.", ""]
+    lines += _task_lines(res)
+    note = _binned_note(res)
+    if note:
+        lines.append(note)
+    tagg = res.get("aggregate_task", {})
+    v = tagg.get("verdict", {}).get("task_distance_normalized")
+    if v and len(res["per_stratum"]) > 1:
+        text = _best_group(v)
+        if text:
+            lines.append("- Across strata, on the mean distance to r normalized between the "
+                         f"random policy (0) and the best reference policy (1): {text}.")
+    lines += ["", "How well each arm optimizes its own reward (normalized between the random "
+              "policy and the optimum of that reward; not the task):", ""]
     metrics = [m for m in res["metrics"] if m["key"] in res["per_stratum"][0]["verdict"]] \
         if res["per_stratum"] else []
     for s in res["per_stratum"]:

@@ -315,7 +315,8 @@ def test_study_page_renders_from_a_tiny_run(tmp_path, monkeypatch):
     text = path.read_text(encoding="utf-8")
     heads = _headings(text)
     assert heads[:3] == ["# Study `tiny-shaping`: tiny-shaping", "## What it shows",
-                         "## Verdict"]
+                         "## Scorecard: the task"]
+    assert "## How well each arm optimizes its own reward" in heads
     assert "## Stratum: paper-code" in heads and "## Stratum: euler" in heads
     assert "## Files" not in heads and "commit `abc1234`" in text
     assert "`-(x_next - r) ** 2 - 0.5 * V ** 2`" in text
