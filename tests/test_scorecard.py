@@ -234,3 +234,30 @@ def test_measure_stores_the_task_criteria_with_the_study_band(tmp_path):
         want = criteria.task_metrics(batch.greedy_rollout(i), criteria.Task.of(cfg, 0.5, 5))
         assert {k: m[k] for k in want} == want
         assert set(want) == {criteria.get(n).metric for n in criteria.TASK_CRITERIA}
+
+
+@pytest.mark.slow
+def test_readme_example_study_report_says_euler_rollouts_leave(tmp_path, monkeypatch):
+    """The README's example study (20 of its seeds): under euler every rollout leaves, the
+    reference rows are shown, and under paper-code the arms are ranked on the task."""
+    import re
+    from pathlib import Path
+
+    from cartpos.cli.main import main
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    toml = re.search(r"cat > readme-rewards.toml <<'TOML'\n(.*?)\nTOML", readme, re.S).group(1)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "readme-rewards.toml").write_text(toml + "\n")
+    assert main(["study", "run", "readme-rewards.toml", "--seeds", "0:20", "--no-progress"]) == 0
+    assert main(["study", "report", "readme-rewards.toml", "--seeds", "0:20"]) == 0
+    md = (tmp_path / "results" / "readme-rewards-report" / "report.md").read_text()
+    card = md[md.index("## Scorecard"):md.index("## How well")]
+    euler = card[card.index("### Under euler"):]
+    assert "Under euler, every greedy rollout of every arm leaves the track (60 of 60, 100%)" \
+        in euler and "by share" not in euler
+    for row in ("| uniform random policy", "| constant +5 V |", "| P-controller", "| LQR |",
+                "| fastest into the band (proven) |"):
+        assert row in euler, row
+    paper = card[card.index("### Under paper-code"):card.index("### Under euler")]
+    assert "success (in the band for the last steps), by share, higher is better:" in paper

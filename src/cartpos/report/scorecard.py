@@ -293,8 +293,7 @@ def leave_sentence(where: str, lv: dict) -> str:
     """The one sentence for a stratum whose every greedy rollout leaves the track."""
     return (f"{where}, every greedy rollout of every arm leaves the track ({lv['left']} of "
             f"{lv['runs']}, 100%), at a median step of {fmt(lv['median_step'])}: no arm "
-            "controls the cart, so none is ranked on the task here (and a reward that ends "
-            "its penalties by leaving ranks arms by how soon they crash).")
+            "controls the cart, so none is ranked on the task here.")
 
 
 def best_group(cards: dict[str, dict], name: str, verdict: dict | None) -> tuple[list, list]:
