@@ -638,7 +638,7 @@ def _fmt(v: float) -> str:
 
 def _binned_note(res: dict) -> str | None:
     """Which arms key the Q-table by bins, and why (from their configs), if any do."""
-    from cartpos.keying import parse_keying
+    from cartpos.core.keying import parse_keying
 
     arms = {}
     for s in res["per_stratum"]:
