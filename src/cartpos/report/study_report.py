@@ -811,7 +811,7 @@ def markdown(res: dict, figures: dict[str, str], store: str, notes: dict | None 
         if name in notes:
             lines += [f"{title}: {notes[name]}", ""]
     agg = res["aggregate_normalized"]
-    lines += ["## Across strata: normalized scores", "",
+    lines += ["## Across strata: each arm's own reward, normalized", "",
               "Each run's reward normalized within its cell, `(score - low) / (optimum - low)`: "
               "`low` is the mean total of the uniform random policy on the cell, `optimum` the "
               "best total `cartpos.control.optimal` gives for it (see the tables above for which "
