@@ -34,7 +34,10 @@ with ``s_i`` (``None`` entries keep their generator), exactly as ``SyncVectorEnv
 environments. A start range (``x0_range`` / ``v0_range``, as arguments or reset options) is
 drawn per sub-environment from its generator, position first, so the starts are independent
 across sub-environments and sub-environment ``i`` draws what a single environment seeded
-``s_i`` draws, autoresets included.
+``s_i`` draws, autoresets included. The generators are NumPy's PCG64 streams held as one
+array (:mod:`cartpos.envs.vector_streams`): a reset or an autoreset draws the starts of all the
+sub-environments it restarts in one compiled pass, to the bits of the per-environment
+generators.
 
 Time limit
 ----------
@@ -47,14 +50,14 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from cartpos.core.dynamics import DEFAULT_INTEGRATOR, advance
-from cartpos.core.validate import as_int
 from cartpos.envs.env import RENDER_MODES, EnvSettings, Start, render_ansi, render_rgb
 from cartpos.errors import ConfigError
+from cartpos.core.validate import as_int
+from cartpos.envs.vector_streams import Streams
 
 INFO_KEYS = ("velocity", "voltage", "time", "step")
 """Keys of the per-step info, as in the single environment."""
@@ -143,8 +146,10 @@ class CartPositionVectorEnv(VectorEnv):
         self._everyone = np.ones(n, dtype=bool)
         self._dtype = s.obs_dtype
         self._default_start = s.start(None)
-        self._rngs: list[np.random.Generator | None] = [None] * n
-        self._rng_seeds: list[int | None] = [None] * n
+        s.array_score  # noqa: B018 - builds (compiles, or loads) the reward now, not in step
+        self._streams = Streams(n)
+        if self._default_start.random:
+            self._streams.warm()  # load the draw kernels now, not at the first autoreset
         s.warn_hidden_velocity()
 
     # ------------------------------------------------------------------ helpers
@@ -154,16 +159,13 @@ class CartPositionVectorEnv(VectorEnv):
         return np.stack([self._x, self._v], axis=1).astype(self._dtype, copy=False)
 
     def sub_rng(self, i: int) -> np.random.Generator:
-        """The generator of sub-environment ``i``, created on first use from its seed.
+        """A generator at sub-environment ``i``'s stream position (a copy; see the notes).
 
-        Lazily, so that seeding thousands of fixed-start sub-environments costs nothing;
-        unseeded, it is seeded from fresh entropy, as a single environment's.
+        What it draws is what the sub-environment's next start draws would be, as the
+        ``np_random`` of a single environment seeded alike (unseeded: from fresh entropy).
+        Drawing from it does not advance the sub-environment's stream.
         """
-        rng = self._rngs[i]
-        if rng is None:
-            rng, _ = seeding.np_random(self._rng_seeds[i])
-            self._rngs[i] = rng
-        return rng
+        return self._streams.generator(as_int("i", i, 0))
 
     def _seed(self, seed, mask: np.ndarray) -> None:
         """Seed :attr:`np_random` and the generators of ``mask`` (see the class notes)."""
@@ -185,20 +187,30 @@ class CartPositionVectorEnv(VectorEnv):
         else:
             super().reset(seed=int(seed))
             seeds = [int(seed) + i for i in range(n)]
-        for i in np.flatnonzero(mask):
+        for i in np.flatnonzero(mask).tolist():
             if seeds[i] is not None:
-                self._rngs[i], self._rng_seeds[i] = None, int(seeds[i])
+                self._streams.seed(i, int(seeds[i]))
 
     def _place(self, mask: np.ndarray, start: Start) -> None:
-        """Restart the sub-environments of ``mask`` at ``start`` (drawn per sub-environment)."""
+        """Restart the sub-environments of ``mask`` at ``start``.
+
+        A range is drawn for all of them in one pass over their streams
+        (:meth:`cartpos.envs.vector_streams.Streams.uniform`), the position first, as
+        :meth:`cartpos.envs.env.Start.draw` draws for one environment.
+        """
         if not start.random:
             self._restart(mask, start.x[0], start.v[0])
             return
-        xs, vs = start.x[0], start.v[0]
-        for i in np.flatnonzero(mask):
-            one = Start((xs if np.ndim(xs) == 0 else xs[i], start.x[1]),
-                        (vs if np.ndim(vs) == 0 else vs[i], start.v[1]))
-            self._x[i], self._v[i] = one.draw(self.sub_rng(i))
+        index = np.flatnonzero(mask)
+        ranges = [r for r in (start.x[1], start.v[1]) if r is not None]
+        draws = self._streams.uniform(index, ranges)
+        col = 0
+        for target, (value, bounds) in ((self._x, start.x), (self._v, start.v)):
+            if bounds is not None:
+                target[index] = draws[:, col]
+                col += 1
+            else:
+                target[index] = value if np.ndim(value) == 0 else value[index]
         self._k[mask] = 0
         self._ended[mask] = False
 
