@@ -188,10 +188,11 @@ def test_reward_threshold_is_ninety_percent_of_the_proven_optimum():
 
 
 def test_paper_id_warns_once_that_the_velocity_is_hidden(monkeypatch):
-    monkeypatch.setattr(env_module, "_hidden_velocity_warned", set())
+    monkeypatch.setattr(env_module, "_hidden_velocity_warned", False)
     with pytest.warns(UserWarning, match="'position' observation hides the cart's velocity "
-                                         "under integrator 'euler'"):
+                                         "under integrator 'euler'") as record:
         env = gym.make(ID)
+    assert [w.filename for w in record] == [__file__]  # the user's line, not Gymnasium's
     obs_plus = (env.reset(seed=0), env.step(10))[1][0]
     obs_minus = (env.reset(seed=0), env.step(0))[1][0]
     assert obs_plus.tolist() == obs_minus.tolist() == [0.0]  # +-10 m/s, not seen
@@ -200,8 +201,8 @@ def test_paper_id_warns_once_that_the_velocity_is_hidden(monkeypatch):
         gym.make(ID)  # once
         gym.make(ENV_VEL_ID)  # Markov
         gym.make(ID, integrator="paper-code")  # alpha = -1: v' = 10 V, Markov in x
-    with pytest.warns(UserWarning, match="under integrator 'exact'"):
-        gym.make(ID, integrator="exact")
+        gym.make(ID, integrator="exact")  # once per process, whatever the integrator
+        gym.make_vec(ID, num_envs=2, vectorization_mode="vector_entry_point")
     assert "hides the velocity" in CartPositionEnv.__doc__
 
 

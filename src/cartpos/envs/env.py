@@ -10,16 +10,19 @@ arguments because both pass them to :class:`EnvSettings`.
 from __future__ import annotations
 
 import math
+import sys
 import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass, fields
 from functools import cached_property
+from pathlib import Path
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import logger, spaces
 
+from cartpos.learn.train_config import voltage_grid
 from cartpos.core.dynamics import (
     DEFAULT_INTEGRATOR,
     CartFields,
@@ -28,13 +31,13 @@ from cartpos.core.dynamics import (
     check_stable,
     integrator_code,
 )
+from cartpos.errors import ConfigError, ParameterError, check_choice
 from cartpos.core.keying import OBSERVATIONS
+from cartpos.rewards import TransitionFn, canonical_reward, transition_reward
+from cartpos.rewards.potential import canonical_potential
+from cartpos.envs.task_spec import TaskSpec, task_spec
 from cartpos.core.validate import as_float, as_voltages
 from cartpos.envs.vector_rewards import ArrayReward, env_array_reward, env_reward
-from cartpos.errors import ConfigError, ParameterError, check_choice
-from cartpos.learn.train_config import voltage_grid
-from cartpos.rewards import TransitionFn, transition_reward
-from cartpos.rewards.potential import canonical_potential
 
 ENV_ID = "cartpos/CartPosition-v0"
 """The paper's environment: position observation (float64), a fixed start at rest at 0."""
@@ -46,8 +49,13 @@ VEL_ID_KWARGS: dict[str, Any] = {"observation": "position-velocity", "dtype": "f
 """The keyword arguments :data:`ENV_VEL_ID` registers on top of the paper's defaults."""
 
 REWARD_THRESHOLD = 207.0
-"""``reward_threshold`` of :data:`ENV_VEL_ID`: 90% of the proven best R3 return, 230, of its
-default task (sparse, euler, from rest at 0, 50 steps; ``cartpos optimal``; a test checks)."""
+"""``reward_threshold`` registered for both ids: 90% of the proven best R3 return, 230, of
+their default task (sparse, euler, from rest at 0, 50 steps; ``cartpos optimal``; a test
+checks). A made environment's ``spec.reward_threshold`` is its own task's
+(:mod:`cartpos.envs.task_spec`)."""
+
+SHAPING_GAMMA = 0.9
+"""The shaping discount when a ``potential`` is given without ``gamma`` (the paper's 0.9)."""
 
 MAX_EPISODE_STEPS = 50
 """The time limit registered on the spec (the paper's 50 steps per round)."""
@@ -69,11 +77,27 @@ HIDDEN_VELOCITY_WARNING = (
     "paper. Pass observation='position-velocity', or use 'cartpos/CartPositionVel-v0', "
     "for a Markov state."
 )
-"""Warned once per process when an environment observes only the position of a cart whose
-velocity carries memory (``euler`` and ``exact`` always; see
-:attr:`EnvSettings.markov_position`)."""
+"""Warned once per process (whatever the integrator) when an environment observes only the
+position of a cart whose velocity carries memory (``euler`` and ``exact`` always; see
+:attr:`EnvSettings.markov_position`), at the user's line."""
 
-_hidden_velocity_warned: set[str] = set()
+_hidden_velocity_warned = False
+"""Whether :data:`HIDDEN_VELOCITY_WARNING` was given in this process."""
+
+_SKIPPED_FRAMES = (str(Path(__file__).resolve().parent), str(Path(gym.__file__).resolve().parent))
+"""Folders of the frames a warning skips to reach the user's line: cartpos, Gymnasium."""
+
+
+def user_stacklevel() -> int:
+    """The ``stacklevel`` that points the caller's warning at the user's line.
+
+    That is the first frame outside cartpos and Gymnasium (1 would be the caller itself).
+    """
+    frame, level = sys._getframe(1), 1
+    while frame.f_back is not None and str(Path(frame.f_code.co_filename).resolve()).startswith(
+            _SKIPPED_FRAMES):
+        frame, level = frame.f_back, level + 1
+    return level
 
 _THETAS = (0.25, 0.5, 1.0, 2.0, 4.0)
 """Thresholds ``theta`` (in units of ``u``) of the track's speed bound; the least bound wins."""
@@ -147,9 +171,10 @@ class EnvSettings(CartFields):
     dtype : str or numpy dtype
         ``float64`` (default) or ``float32``: the dtype of observations and of the
         observation space (the state itself is always float64).
-    gamma : float
-        Discount of the shaping term, in [0, 1] (default the paper's 0.9); used only with a
-        ``potential`` (give the agent's own discount).
+    gamma : float or None
+        Discount of the shaping term, in [0, 1]; only with a ``potential`` (give the agent's
+        own discount; default :data:`SHAPING_GAMMA`, the paper's 0.9). Without a potential
+        it is refused, since nothing would use it.
     potential : str or None
         A shaping potential ``Phi(x, v)``, an expression of ``x``, ``v`` and ``r`` such as
         ``"-abs(x - r)"`` (:mod:`cartpos.rewards.potential`): each step then returns
@@ -168,7 +193,7 @@ class EnvSettings(CartFields):
     x0_range: tuple[float, float] | None = None
     v0_range: tuple[float, float] | None = None
     dtype: str = "float64"
-    gamma: float = 0.9
+    gamma: float | None = None
     potential: str | None = None
 
     def __post_init__(self) -> None:
@@ -200,11 +225,16 @@ class EnvSettings(CartFields):
             object.__setattr__(self, "x0_range", (lo, hi))
         if self.v0_range is not None:
             object.__setattr__(self, "v0_range", start_range("v0_range", self.v0_range, ""))
-        gamma = as_float("gamma", self.gamma)
-        if not 0.0 <= gamma <= 1.0:
-            raise ConfigError(f"gamma must lie in [0, 1], got {self.gamma!r}")
-        object.__setattr__(self, "gamma", gamma)
         object.__setattr__(self, "potential", canonical_potential(self.potential) or None)
+        if self.potential is None:
+            if self.gamma is not None:
+                raise ConfigError(f"gamma={self.gamma!r} is the discount of a shaping "
+                                  "potential; pass potential= too, or leave gamma out")
+        else:
+            gamma = SHAPING_GAMMA if self.gamma is None else as_float("gamma", self.gamma)
+            if not 0.0 <= gamma <= 1.0:
+                raise ConfigError(f"gamma must lie in [0, 1], got {self.gamma!r}")
+            object.__setattr__(self, "gamma", gamma)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvSettings:
@@ -244,13 +274,13 @@ class EnvSettings(CartFields):
 
     @cached_property
     def score(self) -> TransitionFn:
-        """The (shaped) reward of one transition (:func:`.vector_rewards.env_reward`)."""
+        """The (shaped) reward of one transition (:func:`cartpos.envs.vector_rewards.env_reward`)."""
         p = self.params
         return env_reward(self.reward, self.potential, self.gamma, p.x_min, p.x_max)
 
     @cached_property
     def array_score(self) -> ArrayReward:
-        """The (shaped) reward over arrays (:func:`.vector_rewards.env_array_reward`)."""
+        """The (shaped) reward over arrays (:func:`cartpos.envs.vector_rewards.env_array_reward`)."""
         p = self.params
         return env_array_reward(self.reward, self.potential, self.gamma, p.x_min, p.x_max)
 
@@ -359,15 +389,30 @@ class EnvSettings(CartFields):
         c, _ = self._velocity_map
         return c == 0.0 and self.integrator in ("paper-code", "semi-implicit")
 
+    def threshold_task(self) -> tuple | None:
+        """What ``spec.reward_threshold`` depends on (:mod:`cartpos.envs.task_spec`), or None.
+
+        ``(params, integrator, reward, potential, gamma, voltages)``; None for random starts
+        or continuous actions, where no one optimum applies.
+        """
+        if self.x0_range is not None or self.v0_range is not None or \
+                self.action_type != "discrete":
+            return None
+        return (self.params, self.integrator, canonical_reward(self.reward), self.potential,
+                self.gamma, self.voltages)
+
     def warn_hidden_velocity(self) -> None:
-        """Warn once per process (and integrator) if the observation hides the velocity."""
-        if self.observation != "position" or self.markov_position:
+        """Warn once per process if the observation hides the velocity.
+
+        The warning points at the user's line: the first caller outside cartpos and
+        Gymnasium (``gym.make``, ``make_vec``, a wrapper's constructor are skipped).
+        """
+        global _hidden_velocity_warned
+        if self.observation != "position" or self.markov_position or _hidden_velocity_warned:
             return
-        if self.integrator in _hidden_velocity_warned:
-            return
-        _hidden_velocity_warned.add(self.integrator)
+        _hidden_velocity_warned = True
         warnings.warn(HIDDEN_VELOCITY_WARNING.format(self.integrator), UserWarning,
-                      stacklevel=3)
+                      stacklevel=user_stacklevel())
 
     @cached_property
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -630,8 +675,8 @@ class CartPositionEnv(gym.Env):
     field (``alpha``, ``beta``, ``target``, ``x_min``, ``x_max``, ``dt``, ``x0``, ``v0``),
     ``horizon=None``, ``voltages=None`` (the integers -5..5), ``observation="position"``,
     ``action_type="discrete"``, ``render_mode=None | "rgb_array" | "ansi"``,
-    ``x0_range=None``, ``v0_range=None``, ``dtype="float64"``, ``gamma=0.9``,
-    ``potential=None``; see :class:`EnvSettings`.
+    ``x0_range=None``, ``v0_range=None``, ``dtype="float64"``, ``potential=None``,
+    ``gamma=None`` (with a potential: its discount, default 0.9); see :class:`EnvSettings`.
 
     Examples
     --------
@@ -646,6 +691,20 @@ class CartPositionEnv(gym.Env):
     """
 
     metadata: ClassVar[dict] = {"render_modes": list(RENDER_MODES), "render_fps": 5}
+    _spec: TaskSpec | None = None
+
+    @property
+    def spec(self) -> TaskSpec | None:  # type: ignore[override]
+        """The spec ``gymnasium.make`` gave, its ``reward_threshold`` this task's.
+
+        (:mod:`cartpos.envs.task_spec`: 90% of the proven optimum over the spec's
+        ``max_episode_steps`` or the own ``horizon``; None where none applies.)
+        """
+        return self._spec
+
+    @spec.setter
+    def spec(self, value) -> None:
+        self._spec = task_spec(value, self.settings.threshold_task(), self.horizon, True)
 
     def __init__(self, reward: str = "sparse", integrator: str = DEFAULT_INTEGRATOR,
                  **kwargs: Any) -> None:
@@ -802,14 +861,15 @@ def register() -> None:
     """Register :data:`ENV_ID` and :data:`ENV_VEL_ID` with Gymnasium (on ``import cartpos``).
 
     The specs carry the time limit (``max_episode_steps = 50``, applied by ``TimeLimit``) and
-    the native vector environment (``vectorization_mode="vector_entry_point"``);
-    :data:`ENV_VEL_ID` also its keyword arguments (:data:`VEL_ID_KWARGS`) and
-    :data:`REWARD_THRESHOLD`.
+    the native vector environment (``vectorization_mode="vector_entry_point"``) and
+    :data:`REWARD_THRESHOLD`, the threshold of the registered defaults' task (a made
+    environment's spec gives its own task's, :mod:`cartpos.envs.task_spec`); :data:`ENV_VEL_ID`
+    also its keyword arguments (:data:`VEL_ID_KWARGS`).
     """
     if ENV_ID not in gym.envs.registry:
         gym.register(id=ENV_ID, entry_point="cartpos.envs.env:CartPositionEnv",
                      vector_entry_point="cartpos.envs.vector_env:CartPositionVectorEnv",
-                     max_episode_steps=MAX_EPISODE_STEPS)
+                     max_episode_steps=MAX_EPISODE_STEPS, reward_threshold=REWARD_THRESHOLD)
     if ENV_VEL_ID not in gym.envs.registry:
         gym.register(id=ENV_VEL_ID, entry_point="cartpos.envs.env:CartPositionEnv",
                      vector_entry_point="cartpos.envs.vector_env:CartPositionVectorEnv",

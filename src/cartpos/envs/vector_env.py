@@ -56,6 +56,7 @@ from gymnasium.vector.utils import batch_space
 from cartpos.core.dynamics import DEFAULT_INTEGRATOR, advance
 from cartpos.envs.env import RENDER_MODES, EnvSettings, Start, render_ansi, render_rgb
 from cartpos.errors import ConfigError
+from cartpos.envs.task_spec import TaskSpec, task_spec
 from cartpos.core.validate import as_int
 from cartpos.envs.vector_streams import Streams
 
@@ -111,6 +112,23 @@ class CartPositionVectorEnv(VectorEnv):
 
     metadata: ClassVar[dict] = {"render_modes": list(RENDER_MODES), "render_fps": 5,
                                 "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    _spec: TaskSpec | None = None
+
+    @property
+    def spec(self) -> TaskSpec | None:  # type: ignore[override]
+        """The spec ``make_vec`` gave, its ``reward_threshold`` this task's.
+
+        (:mod:`cartpos.envs.task_spec`: over the time limit ``max_episode_steps`` or ``horizon``.)
+        """
+        return self._spec
+
+    @spec.setter
+    def spec(self, value) -> None:
+        s = self.settings
+        limits = [h for h in (s.horizon, self.max_episode_steps) if h is not None]
+        self._spec = task_spec(value, s.threshold_task(), min(limits) if limits else None,
+                               False)
 
     def __init__(
         self,

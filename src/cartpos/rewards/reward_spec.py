@@ -3,7 +3,7 @@
 A spec is one of
 
 * a built-in name or the paper's alias: ``quadratic``/``R1``, ``tent``/``R2``,
-  ``sparse``/``R3`` (aliases are case-insensitive);
+  ``sparse``/``R3`` (names and aliases are case-insensitive: ``"Sparse"`` is ``sparse``);
 * a name given to :func:`register_reward`;
 * ``expr:<expression>``: a reward expression (:mod:`cartpos.rewards.expression`);
 * ``module:function``: a user function (:mod:`cartpos.rewards.user`).
@@ -47,7 +47,7 @@ def register_reward(name: str, fn) -> None:
     RewardError
         If ``fn`` takes neither 2 nor 7 arguments.
     """
-    if name in _BUILTIN or name.lower() in _ALIASES:
+    if name.lower() in _BUILTIN or name.lower() in _ALIASES:
         raise UnknownNameError(f"reward name {name!r} is built in and cannot be replaced")
     if ":" in name or not name.strip():
         raise UnknownNameError(f"reward name {name!r} must be a plain name (no ':')")
@@ -73,7 +73,10 @@ def canonical_reward(name: str) -> str:
         raise UnknownNameError(f"a reward must be a name or spec string, got {name!r}")
     if name.startswith(EXPR_PREFIX):
         return EXPR_PREFIX + canonical_expression(name[len(EXPR_PREFIX):])
-    key = _ALIASES.get(name.lower(), name)
+    low = name.lower()
+    if low in _BUILTIN:
+        return low
+    key = _ALIASES.get(low, name)
     if key in _BUILTIN or key in _USER:
         return key
     if ":" in key:
