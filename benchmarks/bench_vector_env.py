@@ -1,32 +1,56 @@
-"""Env steps per second: the native vector env against ``SyncVectorEnv`` of the single env.
+"""Env steps per second of the native vector env, per kind of reward and start, beside CartPole.
 
-Run ``python benchmarks/bench_vector_env.py [--seconds S] [--reward R] [--integrator I]``.
-Both are built by ``gymnasium.make_vec("cartpos/CartPosition-v0", num_envs=N, ...)``, with
-``vectorization_mode="vector_entry_point"`` (:class:`cartpos.envs.vector_env.CartPositionVectorEnv`)
-and ``"sync"`` (``N`` single envs behind ``TimeLimit``), in this one run on this machine, at
-N = 1, 64, 1024 and 4096, stepped with the same pre-drawn uniformly random discrete actions
-(episodes end and autoreset as in training). A figure is env steps (``N`` per ``step`` call)
-per second of wall time, the best of ``--repeat`` timed stretches of about ``--seconds`` s.
-The machine's cores and load average are printed beside the numbers.
+Run ``python benchmarks/bench_vector_env.py [--seconds S] [--repeat K] [--sizes 1,64,4096]
+[--json benchmarks/vector_env.json] [--note TEXT]``.
 
-Then, side by side at ``--reward-envs`` sub-environments (4096) of the native vector env, the
-kinds of reward: the built-in ``sparse``, an expression, a user function (both compiled, by
-:mod:`cartpos.learn.engine.envscore`), and the built-in and the expression shaped by a potential;
-each with its ratio to the built-in's throughput (``--reward-envs 0`` skips this).
+In this one run, at each N of ``--sizes``, every case below is built by
+``gymnasium.make_vec(..., num_envs=N, vectorization_mode="vector_entry_point")`` and stepped
+with pre-drawn uniformly random discrete actions (episodes end at the spec's 50 steps or off
+the track, and autoreset, as in training):
+
+* ``cartpos/CartPositionVel-v0`` (``euler``) with the built-in R3 (``sparse``) from the fixed
+  start, and from random starts (``x0_range=(-10, 20)``; and with ``v0_range`` too);
+* the same with a reward expression, and with the built-in shaped by a potential;
+* ``CartPole-v1``'s own native vector env (and gymnax's CartPole if it is installed; it is
+  never installed for this);
+* with ``--sync``, also ``SyncVectorEnv`` of the single cart env (the built-in, fixed start).
+
+The cases are timed in turns (``--repeat`` rounds, each a stretch of about ``--seconds`` s
+per case), so a change in the machine's load hits them alike; a figure is env steps (``N``
+per ``step`` call) per second of wall time, the best of the rounds, with the CPU time beside
+it. Ratios are to the built-in from the fixed start at the same N. ``--json PATH`` writes the
+record (value: random starts over fixed starts at the largest N; the command, commit, date,
+cores and load average at the start and the end) that ``docs/generate.py`` renders into
+docs/benchmarks.md.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import datetime
+import importlib.util
 import os
 import platform
+import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-SIZES = (1, 64, 1024, 4096)
+SIZES = (1, 64, 4096)
+
+CART_ID = "cartpos/CartPositionVel-v0"
+
+CASES: tuple[tuple[str, str, dict], ...] = (
+    ("built-in", "fixed", {"reward": "sparse"}),
+    ("built-in", "random x0", {"reward": "sparse", "x0_range": (-10.0, 20.0)}),
+    ("built-in", "random x0, v0", {"reward": "sparse", "x0_range": (-10.0, 20.0),
+                                   "v0_range": (-2.0, 2.0)}),
+    ("expression", "fixed", {"reward": "expr:-(x_next - r)**2 - 0.1*V**2"}),
+    ("potential", "fixed", {"reward": "sparse", "potential": "-abs(x - r)", "gamma": 0.9}),
+)
+"""``(reward kind, start, make_vec keyword arguments)`` of the cart cases."""
 
 
 def machine() -> dict:
@@ -40,122 +64,178 @@ def machine() -> dict:
                        if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
-    return {"cores": os.cpu_count(), "load_avg_1_5_15": [round(x, 2) for x in os.getloadavg()],
-            "cpu": cpu, "python": platform.python_version(), "numpy": np.__version__,
-            "gymnasium": gymnasium.__version__}
+    return {"cores": os.cpu_count(), "cpu": cpu, "python": platform.python_version(),
+            "numpy": np.__version__, "gymnasium": gymnasium.__version__}
 
 
-def steps_per_second(envs, actions: np.ndarray, seconds: float, repeat: int) -> list[float]:
-    """Env steps/s of ``envs`` over ``repeat`` stretches of at least ``seconds`` s each."""
-    envs.reset(seed=0)
-    n, rates = envs.num_envs, []
-    for _ in range(repeat):
-        calls, t0 = 0, time.perf_counter()
+def load() -> list[float]:
+    """The 1, 5 and 15 minute load averages."""
+    return [round(x, 2) for x in os.getloadavg()]
+
+
+def commit() -> str:
+    """This checkout's commit (``-dirty`` if the tree has changes), or ``unknown``."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, check=True,
+                              capture_output=True, text=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, check=True, capture_output=True,
+                               text=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("-dirty" if dirty else "")
+
+
+class Case:
+    """One vector env under test, with its pre-drawn actions."""
+
+    def __init__(self, label: dict, envs, actions: np.ndarray) -> None:
+        self.label, self.envs, self.actions = label, envs, actions
+        self.wall: list[float] = []
+        self.cpu: list[float] = []
+        envs.reset(seed=0)
+        for a in actions[:2]:  # anything lazy happens now, not in the timed stretches
+            envs.step(a)
+
+    def stretch(self, seconds: float) -> None:
+        """Step for at least ``seconds`` s; record env steps per wall and per CPU second."""
+        calls, t0, c0 = 0, time.perf_counter(), time.process_time()
         while True:
-            for a in actions:
-                envs.step(a)
-            calls += len(actions)
+            for a in self.actions:
+                self.envs.step(a)
+            calls += len(self.actions)
             wall = time.perf_counter() - t0
             if wall >= seconds:
                 break
-        rates.append(calls * n / wall)
-    return rates
+        cpu = time.process_time() - c0
+        n = self.actions.shape[1]
+        self.wall.append(calls * n / wall)
+        self.cpu.append(calls * n / max(cpu, 1e-9))
+
+    def row(self) -> dict:
+        return {**self.label, "steps_per_s": max(self.wall), "cpu_steps_per_s": max(self.cpu),
+                "all_steps_per_s": self.wall}
 
 
-def effort(x, v, V, x_next, v_next, r, dt):
-    """The user-function reward of the comparison (registered as ``bench_effort``)."""
-    return -((x_next - r) * (x_next - r)) - 0.1 * (V * V)
-
-
-REWARD_KINDS: tuple[tuple[str, dict], ...] = (
-    ("built-in sparse", {"reward": "sparse"}),
-    ("expression", {"reward": "expr:-(x_next - r)**2 - 0.1*V**2"}),
-    ("user function", {"reward": "bench_effort"}),
-    ("built-in + potential", {"reward": "sparse", "potential": "-abs(x - r)"}),
-    ("expression + potential", {"reward": "expr:exp(-(x_next - r)**2)",
-                                "potential": "-(x - r)**2 / 10"}),
-)
-"""The rewards compared at ``--reward-envs`` sub-environments."""
-
-
-def reward_kinds(n: int, integrator: str, seconds: float, repeat: int) -> list[dict]:
-    """Env steps/s of the native vector env for every :data:`REWARD_KINDS` entry, at ``n``."""
+def cases_at(n: int, sync: bool, rng: np.random.Generator) -> list[Case]:
+    """Every case at ``n`` sub-environments (built now: compiles happen at make)."""
     import gymnasium as gym
 
-    import cartpos
-    from cartpos.rewards import register_reward
+    import cartpos  # noqa: F401 - registers the cart ids
 
-    register_reward("bench_effort", effort)
-    rng = np.random.default_rng(np.random.SeedSequence(1))
-    actions = rng.integers(0, 11, size=(16, n))
-    rows = []
-    for label, kw in REWARD_KINDS:
-        envs = gym.make_vec(cartpos.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                            integrator=integrator, **kw)
-        envs.reset(seed=0)
-        for a in actions[:2]:  # compile (or load) the evaluators before timing
-            envs.step(a)
-        rows.append({"kind": label, **kw,
-                     "steps_per_s": max(steps_per_second(envs, actions, seconds, repeat))})
-        envs.close()
-    for row in rows:
-        row["ratio_to_builtin"] = row["steps_per_s"] / rows[0]["steps_per_s"]
-    return rows
+    cart_actions = rng.integers(0, 11, size=(64, n))
+    out = []
+    for kind, start, kw in CASES:
+        envs = gym.make_vec(CART_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                            integrator="euler", **kw)
+        out.append(Case({"env": CART_ID, "mode": "native", "reward": kind, "start": start,
+                         "kwargs": {k: list(v) if isinstance(v, tuple) else v
+                                    for k, v in kw.items()}, "num_envs": n},
+                        envs, cart_actions))
+    if sync:
+        envs = gym.make_vec(CART_ID, num_envs=n, vectorization_mode="sync", integrator="euler")
+        out.append(Case({"env": CART_ID, "mode": "sync", "reward": "built-in",
+                         "start": "fixed", "kwargs": {"reward": "sparse"}, "num_envs": n},
+                        envs, cart_actions))
+    pole = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+    out.append(Case({"env": "CartPole-v1", "mode": "native", "reward": "CartPole's",
+                     "start": "CartPole's", "kwargs": {}, "num_envs": n},
+                    pole, rng.integers(0, 2, size=(64, n))))
+    return out
+
+
+def gymnax_status() -> str:
+    """Whether gymnax is importable here (it is measured only if it already is)."""
+    return "installed" if importlib.util.find_spec("gymnax") else "not installed"
+
+
+def gymnax_case(n: int, seconds: float, repeat: int) -> dict | None:
+    """gymnax's CartPole-v1 under ``jax.vmap`` + ``jit``, if gymnax is installed."""
+    if importlib.util.find_spec("gymnax") is None:
+        return None
+    import gymnax
+    import jax
+
+    env, params = gymnax.make("CartPole-v1")
+    step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))
+    reset = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))
+    keys = jax.random.split(jax.random.PRNGKey(0), n)
+    _, state = reset(keys, params)
+    actions = jax.numpy.asarray(np.random.default_rng(0).integers(0, 2, size=(64, n)))
+    _, state, *_ = step(keys, state, actions[0], params)
+    rates = []
+    for _ in range(repeat):
+        calls, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            for a in actions:
+                _, state, *_ = step(keys, state, a, params)
+            jax.block_until_ready(state)
+            calls += len(actions)
+        rates.append(calls * n / (time.perf_counter() - t0))
+    return {"env": "gymnax CartPole-v1", "mode": "vmap+jit", "reward": "CartPole's",
+            "start": "CartPole's", "kwargs": {}, "num_envs": n, "steps_per_s": max(rates),
+            "all_steps_per_s": rates}
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seconds", type=float, default=1.0, help="length of one timed stretch")
-    p.add_argument("--repeat", type=int, default=3, help="timed stretches per figure (best)")
-    p.add_argument("--reward", default="sparse")
-    p.add_argument("--integrator", default="euler")
+    p.add_argument("--seconds", type=float, default=0.5, help="length of one timed stretch")
+    p.add_argument("--repeat", type=int, default=3, help="rounds of stretches (best counts)")
     p.add_argument("--sizes", default=",".join(map(str, SIZES)), help="comma list of N")
-    p.add_argument("--json", action="store_true", help="print the results as JSON")
-    p.add_argument("--reward-envs", type=int, default=4096,
-                   help="sub-environments of the reward-kind comparison (0: skip it)")
+    p.add_argument("--sync", action="store_true",
+                   help="also SyncVectorEnv of the single env (slow to build at large N)")
+    p.add_argument("--json", type=Path, default=None, metavar="PATH",
+                   help="write the record here (e.g. benchmarks/vector_env.json)")
+    p.add_argument("--note", default="", help="a note kept in the record (e.g. the load)")
     args = p.parse_args(argv)
-
-    import gymnasium as gym
-
-    import cartpos
-
-    kwargs = {"reward": args.reward, "integrator": args.integrator}
+    sizes = [int(s) for s in args.sizes.split(",")]
+    start_load = load()
+    started = datetime.datetime.now(datetime.UTC)
     rng = np.random.default_rng(np.random.SeedSequence(0))
     rows = []
-    for n in (int(s) for s in args.sizes.split(",")):
-        actions = rng.integers(0, 11, size=(16, n))
-        out = {"num_envs": n}
-        for mode in ("vector_entry_point", "sync"):
-            t0 = time.perf_counter()
-            envs = gym.make_vec(cartpos.ENV_ID, num_envs=n, vectorization_mode=mode, **kwargs)
-            build = time.perf_counter() - t0
-            rates = steps_per_second(envs, actions, args.seconds, args.repeat)
-            envs.close()
-            out[mode] = {"steps_per_s": max(rates), "all": rates, "build_s": build}
-        out["speedup"] = out["vector_entry_point"]["steps_per_s"] / out["sync"]["steps_per_s"]
-        rows.append(out)
-        if not args.json:
-            print(f"N={n:5d}  native {out['vector_entry_point']['steps_per_s'] / 1e6:8.2f} M/s"
-                  f"  sync {out['sync']['steps_per_s'] / 1e6:7.3f} M/s"
-                  f"  speedup {out['speedup']:7.1f}x", flush=True)
-    kinds = []
-    if args.reward_envs > 0:
-        kinds = reward_kinds(args.reward_envs, args.integrator, args.seconds, args.repeat)
-        if not args.json:
-            for row in kinds:
-                print(f"N={args.reward_envs:5d}  {row['kind']:<24s} "
-                      f"{row['steps_per_s'] / 1e6:8.2f} M/s  {row['ratio_to_builtin']:5.2f}x "
-                      "the built-in", flush=True)
-    info = {"machine": machine(), "kwargs": kwargs, "seconds": args.seconds,
-            "repeat": args.repeat, "rows": rows, "reward_kinds": kinds}
-    if args.json:
-        json.dump(info, sys.stdout, indent=2)
-        print()
-    else:
-        m = info["machine"]
-        print(f"machine: {m['cores']} cores, load {m['load_avg_1_5_15']} (after the run), "
-              f"{m['cpu']}; Python {m['python']}, NumPy {m['numpy']}, "
-              f"Gymnasium {m['gymnasium']}; {kwargs}")
+    for n in sizes:
+        cases = cases_at(n, args.sync, rng)
+        for _ in range(args.repeat):  # in turns: a change of load hits every case alike
+            for case in cases:
+                case.stretch(args.seconds)
+        got = [c.row() for c in cases]
+        base = next(r for r in got if r["env"] == CART_ID and r["mode"] == "native"
+                    and r["start"] == "fixed" and r["reward"] == "built-in")
+        extra = gymnax_case(n, args.seconds, args.repeat)
+        got += [extra] if extra else []
+        for r in got:
+            r["ratio_to_fixed_builtin"] = r["steps_per_s"] / base["steps_per_s"]
+            print(f"N={n:5d}  {r['env']:<28s} {r['mode']:<8s} {r['reward']:<11s} "
+                  f"{r['start']:<14s} {r['steps_per_s'] / 1e6:8.3f} M/s  "
+                  f"{r['ratio_to_fixed_builtin']:5.2f}x", flush=True)
+        for c in cases:
+            c.envs.close()
+        rows += got
+    big = max(sizes)
+    at_big = [r for r in rows if r["num_envs"] == big and r["env"] == CART_ID
+              and r["mode"] == "native" and r["reward"] == "built-in"]
+    fixed = next(r for r in at_big if r["start"] == "fixed")["steps_per_s"]
+    random_x0 = next(r for r in at_big if r["start"] == "random x0")["steps_per_s"]
+    command = "python benchmarks/bench_vector_env.py " + " ".join(
+        a for a in (argv if argv is not None else sys.argv[1:]))
+    record = {
+        "value": random_x0 / fixed,
+        "unit": f"random starts (x0_range) / fixed starts, env steps per second, N = {big}",
+        "command": command.strip(), "commit": commit(),
+        "date": started.strftime("%Y-%m-%d %H:%M UTC"), "cores": os.cpu_count(),
+        "load_start": start_load, "load_end": load(), "note": args.note,
+        "seconds": args.seconds, "repeat": args.repeat, "sizes": sizes,
+        "gymnax": gymnax_status(), "machine": machine(), "rows": rows,
+    }
+    print(f"random starts / fixed starts at N = {big}: {record['value']:.2f}x; "
+          f"{record['cores']} cores, load {start_load} at the start, {record['load_end']} "
+          f"at the end; gymnax {record['gymnax']}")
+    if args.json is not None:
+        from cartpos.infra.io import write_json
+
+        write_json(args.json, record)
+        print(f"wrote {args.json}")
     return 0
 
 

@@ -17,7 +17,10 @@ What it writes
   findings list (``findings``) and, with ``--install-sizes JSON``, the download sizes of each
   install (``install-size``, from ``python benchmarks/install_size.py --json JSON``).
 * ``docs/benchmarks.md``: the first-compile table (``compile`` block) from
-  ``benchmarks/compile.json`` (``python benchmarks/bench_compile.py --json``).
+  ``benchmarks/compile.json`` (``python benchmarks/bench_compile.py --json``), and the
+  vector-env throughput table (``vector-env`` block) from ``benchmarks/vector_env.json``
+  (``python benchmarks/bench_vector_env.py --json benchmarks/vector_env.json``); both
+  alone, without a run: ``python docs/generate.py --benchmarks``.
 * ``docs/claims.md``, ``docs/findings.md``, ``docs/baselines.md``, ``docs/beyond.md``: whole
   pages, each a few sections of ``report.md`` under a note saying which run they come from;
   the images they show are copied to ``docs/img/``. Without ``--deep`` the ``Deep agents``
@@ -252,6 +255,80 @@ def compile_block(path: Path = COMPILE_TIMES) -> str:
         lines += [f"| {name} | {before[name]:.1f} | {v:.1f} | {before[name] / v:.1f}x |"
                   for name, v in after.items() if name in before]
     return "\n".join(lines)
+
+
+VECTOR_ENV = ROOT / "benchmarks" / "vector_env.json"
+"""The last record of ``python benchmarks/bench_vector_env.py --json``."""
+
+
+def _rate(x: float) -> str:
+    """Env steps per second in M/s, three significant digits."""
+    return f"{x / 1e6:.3g} M/s"
+
+
+def vector_env_block(path: Path = VECTOR_ENV) -> str:
+    """The vector-env throughput table of ``docs/benchmarks.md``, from its benchmark record.
+
+    One row per case (reward kind and start range of the cart, then CartPole-v1's native
+    vector env, and gymnax's if it was installed), one column per N: env steps per second
+    (best of the rounds) and, in brackets, the ratio to the cart's built-in reward from the
+    fixed start at that N, all measured in turns in one run.
+    """
+    rec = json.loads(Path(path).read_text(encoding="utf-8"))
+    sizes = rec["sizes"]
+    order: list[tuple] = []
+    cells: dict[tuple, dict[int, dict]] = {}
+    for r in rec["rows"]:
+        key = (r["env"], r["mode"], r["reward"], r["start"])
+        if key not in cells:
+            order.append(key)
+            cells[key] = {}
+        cells[key][r["num_envs"]] = r
+    note = f" {rec['note'].rstrip('.')}." if rec.get("note") else ""
+    lines = [f"`{rec['command']}` at {rec['commit']} on {rec['date']}: env steps per second "
+             "(N per `step` call; best of "
+             f"{rec['repeat']} rounds of {rec['seconds']:g} s per case, the cases timed in "
+             "turns), random discrete actions, episodes ending at 50 steps or off the track "
+             "and autoresetting; in brackets the ratio to the built-in reward from the fixed "
+             f"start at the same N. {rec['cores']} cores, load average "
+             f"{rec['load_start'][0]:.2g} at the start and {rec['load_end'][0]:.2g} at the "
+             f"end.{note}", "",
+             "| env | reward | start | " + " | ".join(f"N = {n}" for n in sizes) + " |",
+             "|---|---|---|" + "---|" * len(sizes)]
+    for key in order:
+        env, mode, reward, start = key
+        name = f"`{env}`" + ("" if mode == "native" else f" ({mode})")
+        row = [name, reward, start]
+        for n in sizes:
+            c = cells[key].get(n)
+            row.append("" if c is None else
+                       f"{_rate(c['steps_per_s'])} ({c['ratio_to_fixed_builtin']:.2f}x)")
+        lines.append("| " + " | ".join(row) + " |")
+    kwargs = {(r["reward"], r["start"]): r["kwargs"] for r in rec["rows"]
+              if r["env"].startswith("cartpos/")}
+    lines += ["", "The cart cases, all `euler`: " + "; ".join(
+        f"{reward}, {start}: `{kw}`" for (reward, start), kw in kwargs.items()) + "."]
+    big = max(sizes)
+    lines.append(f"Random starts over fixed starts at N = {big}: {rec['value']:.2f}x. "
+                 f"gymnax: {rec['gymnax']}" + (" (not measured)." if rec["gymnax"] !=
+                                               "installed" else "."))
+    return "\n".join(lines)
+
+
+def benchmark_blocks(root: Path = ROOT) -> list[Path]:
+    """Rewrite the generated blocks of ``docs/benchmarks.md`` whose records exist."""
+    bench = Path(root) / "docs" / "benchmarks.md"
+    if not bench.exists():
+        return []
+    text = original = bench.read_text(encoding="utf-8")
+    for name, path, render in (("compile", COMPILE_TIMES, compile_block),
+                               ("vector-env", VECTOR_ENV, vector_env_block)):
+        if path.exists() and BEGIN.format(name=name) in text:
+            text = replace_block(text, name, render(path))
+    if text == original:
+        return []
+    bench.write_text(text, encoding="utf-8")
+    return [bench]
 
 
 def kept_deep_section(page_path: Path) -> str:
@@ -566,12 +643,7 @@ def generate(results: Path, deep: Path | None = None, root: Path = ROOT,
         text = replace_block(text, "install-size", install_sizes(install))
     readme.write_text(text, encoding="utf-8")
     written.append(readme)
-    bench = docs / "benchmarks.md"
-    if COMPILE_TIMES.exists() and bench.exists():
-        btext = bench.read_text(encoding="utf-8")
-        if BEGIN.format(name="compile") in btext:
-            bench.write_text(replace_block(btext, "compile", compile_block()), encoding="utf-8")
-            written.append(bench)
+    written += benchmark_blocks(root)
     return written
 
 
@@ -722,11 +794,15 @@ def main(argv: list[str] | None = None) -> int:
                         "(and nothing else unless RESULTS is given)")
     p.add_argument("--forensics", type=Path, default=None,
                    help="store of `cartpos study run forensics` (adds docs/forensics.md)")
+    p.add_argument("--benchmarks", action="store_true",
+                   help="rewrite docs/benchmarks.md's generated blocks from the benchmark "
+                        "records (and nothing else unless RESULTS is given)")
     p.add_argument("--forensics-study", type=Path, default=None,
                    help="the study file of that store (default: the shipped forensics study)")
     args = p.parse_args(argv)
-    if args.results is None and args.study_report is None:
-        p.error("give RESULTS (a `cartpos reproduce` folder), --study-report DIR, or both")
+    if args.results is None and args.study_report is None and not args.benchmarks:
+        p.error("give RESULTS (a `cartpos reproduce` folder), --study-report DIR, "
+                "--benchmarks, or several")
     if args.results is None and (args.deep is not None or args.forensics is not None):
         p.error("--deep and --forensics need RESULTS")
     if args.forensics is not None and not args.forensics.is_file():
@@ -747,6 +823,8 @@ def main(argv: list[str] | None = None) -> int:
                           forensics=args.forensics, forensics_study=args.forensics_study)
     if args.study_report is not None:
         paths.append(study_page(args.study_report, commit=args.commit))
+    if args.benchmarks and args.results is None:
+        paths += benchmark_blocks()
     for path in paths:
         print(f"wrote {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
     return 0

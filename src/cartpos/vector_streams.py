@@ -114,14 +114,19 @@ class Streams:
         self.state = np.zeros((n, 4), dtype=np.uint64)
         self.ready = np.zeros(n, dtype=bool)
         self.seeds: list[int | None] = [None] * n
+        self._all_ready = False
+        self._bounds: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
     def seed(self, i: int, seed: int | None) -> None:
         """Seed sub-environment ``i``'s generator with ``seed`` (on its next draw)."""
         self.seeds[i] = seed
         self.ready[i] = False
+        self._all_ready = False
 
     def _prepare(self, index: np.ndarray) -> None:
         """Seed the generators of ``index`` that have not drawn since they were seeded."""
+        if self._all_ready:
+            return
         todo = index[~self.ready[index]]
         if not todo.size:
             return
@@ -131,6 +136,7 @@ class Streams:
         seed_states(words, fresh)
         self.state[todo] = fresh
         self.ready[todo] = True
+        self._all_ready = bool(self.ready.all())
 
     def uniform(self, index: np.ndarray, ranges: list[tuple[float, float]]) -> np.ndarray:
         """Draws of shape ``(index.size, len(ranges))``: ``Generator.uniform(low, high)`` each.
@@ -140,8 +146,11 @@ class Streams:
         """
         index = np.ascontiguousarray(index, dtype=np.int64)
         self._prepare(index)
-        lows = np.array([lo for lo, _ in ranges], dtype=np.float64)
-        spans = np.array([hi - lo for lo, hi in ranges], dtype=np.float64)
+        key = tuple(ranges)
+        if key not in self._bounds:
+            self._bounds[key] = (np.array([lo for lo, _ in ranges], dtype=np.float64),
+                                 np.array([hi - lo for lo, hi in ranges], dtype=np.float64))
+        lows, spans = self._bounds[key]
         out = np.empty((index.size, lows.size))
         draw_uniform(self.state, index, lows, spans, out)
         return out
