@@ -17,8 +17,10 @@ the track, and autoreset, as in training):
 
 The cases are timed in turns (``--repeat`` rounds, each a stretch of about ``--seconds`` s
 per case), so a change in the machine's load hits them alike; a figure is env steps (``N``
-per ``step`` call) per second of wall time, the best of the rounds, with the CPU time beside
-it. Ratios are to the built-in from the fixed start at the same N. ``--json PATH`` writes the
+per ``step`` call) per CPU-second of this process (user + system: on a shared machine the
+time the process waits for a core does not count), the best of the rounds, with the same per
+second of wall time beside it. Ratios are to the built-in from the fixed start at the same N,
+per CPU-second (the wall ratios are in the record too). ``--json PATH`` writes the
 record (value: random starts over fixed starts at the largest N; the command, commit, date,
 cores and load average at the start and the end) that ``docs/generate.py`` renders into
 docs/benchmarks.md.
@@ -164,18 +166,19 @@ def gymnax_case(n: int, seconds: float, repeat: int) -> dict | None:
     _, state = reset(keys, params)
     actions = jax.numpy.asarray(np.random.default_rng(0).integers(0, 2, size=(64, n)))
     _, state, *_ = step(keys, state, actions[0], params)
-    rates = []
+    rates, cpu = [], []
     for _ in range(repeat):
-        calls, t0 = 0, time.perf_counter()
+        calls, t0, c0 = 0, time.perf_counter(), time.process_time()
         while time.perf_counter() - t0 < seconds:
             for a in actions:
                 _, state, *_ = step(keys, state, a, params)
             jax.block_until_ready(state)
             calls += len(actions)
         rates.append(calls * n / (time.perf_counter() - t0))
+        cpu.append(calls * n / max(time.process_time() - c0, 1e-9))
     return {"env": "gymnax CartPole-v1", "mode": "vmap+jit", "reward": "CartPole's",
             "start": "CartPole's", "kwargs": {}, "num_envs": n, "steps_per_s": max(rates),
-            "all_steps_per_s": rates}
+            "cpu_steps_per_s": max(cpu), "all_steps_per_s": rates}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -205,23 +208,25 @@ def main(argv: list[str] | None = None) -> int:
         extra = gymnax_case(n, args.seconds, args.repeat)
         got += [extra] if extra else []
         for r in got:
-            r["ratio_to_fixed_builtin"] = r["steps_per_s"] / base["steps_per_s"]
+            r["ratio_to_fixed_builtin"] = r["cpu_steps_per_s"] / base["cpu_steps_per_s"]
+            r["wall_ratio_to_fixed_builtin"] = r["steps_per_s"] / base["steps_per_s"]
             print(f"N={n:5d}  {r['env']:<28s} {r['mode']:<8s} {r['reward']:<11s} "
-                  f"{r['start']:<14s} {r['steps_per_s'] / 1e6:8.3f} M/s  "
-                  f"{r['ratio_to_fixed_builtin']:5.2f}x", flush=True)
+                  f"{r['start']:<14s} {r['cpu_steps_per_s'] / 1e6:8.3f} M/CPU-s "
+                  f"({r['ratio_to_fixed_builtin']:4.2f}x)  wall {r['steps_per_s'] / 1e6:8.3f} "
+                  f"M/s ({r['wall_ratio_to_fixed_builtin']:4.2f}x)", flush=True)
         for c in cases:
             c.envs.close()
         rows += got
     big = max(sizes)
     at_big = [r for r in rows if r["num_envs"] == big and r["env"] == CART_ID
               and r["mode"] == "native" and r["reward"] == "built-in"]
-    fixed = next(r for r in at_big if r["start"] == "fixed")["steps_per_s"]
-    random_x0 = next(r for r in at_big if r["start"] == "random x0")["steps_per_s"]
+    fixed = next(r for r in at_big if r["start"] == "fixed")["cpu_steps_per_s"]
+    random_x0 = next(r for r in at_big if r["start"] == "random x0")["cpu_steps_per_s"]
     command = "python benchmarks/bench_vector_env.py " + " ".join(
         a for a in (argv if argv is not None else sys.argv[1:]))
     record = {
         "value": random_x0 / fixed,
-        "unit": f"random starts (x0_range) / fixed starts, env steps per second, N = {big}",
+        "unit": f"random starts (x0_range) / fixed starts, env steps per CPU-second, N = {big}",
         "command": command.strip(), "commit": commit(),
         "date": started.strftime("%Y-%m-%d %H:%M UTC"), "cores": os.cpu_count(),
         "load_start": start_load, "load_end": load(), "note": args.note,

@@ -262,17 +262,17 @@ VECTOR_ENV = ROOT / "benchmarks" / "vector_env.json"
 
 
 def _rate(x: float) -> str:
-    """Env steps per second in M/s, three significant digits."""
-    return f"{x / 1e6:.3g} M/s"
+    """Env steps per CPU-second in M, three significant digits."""
+    return f"{x / 1e6:.3g} M"
 
 
 def vector_env_block(path: Path = VECTOR_ENV) -> str:
     """The vector-env throughput table of ``docs/benchmarks.md``, from its benchmark record.
 
     One row per case (reward kind and start range of the cart, then CartPole-v1's native
-    vector env, and gymnax's if it was installed), one column per N: env steps per second
-    (best of the rounds) and, in brackets, the ratio to the cart's built-in reward from the
-    fixed start at that N, all measured in turns in one run.
+    vector env, and gymnax's if it was installed), one column per N: env steps per
+    CPU-second (best of the rounds) and, in brackets, the ratio to the cart's built-in
+    reward from the fixed start at that N, all measured in turns in one run.
     """
     rec = json.loads(Path(path).read_text(encoding="utf-8"))
     sizes = rec["sizes"]
@@ -285,12 +285,13 @@ def vector_env_block(path: Path = VECTOR_ENV) -> str:
             cells[key] = {}
         cells[key][r["num_envs"]] = r
     note = f" {rec['note'].rstrip('.')}." if rec.get("note") else ""
-    lines = [f"`{rec['command']}` at {rec['commit']} on {rec['date']}: env steps per second "
-             "(N per `step` call; best of "
+    lines = [f"`{rec['command']}` at {rec['commit']} on {rec['date']}: env steps per "
+             "CPU-second of the benchmark's process (N per `step` call; best of "
              f"{rec['repeat']} rounds of {rec['seconds']:g} s per case, the cases timed in "
-             "turns), random discrete actions, episodes ending at 50 steps or off the track "
-             "and autoresetting; in brackets the ratio to the built-in reward from the fixed "
-             f"start at the same N. {rec['cores']} cores, load average "
+             "turns; per wall second in the record), random discrete actions, episodes "
+             "ending at 50 steps or off the track and autoresetting; in brackets the ratio to "
+             "the built-in reward from the fixed start at the same N. "
+             f"{rec['cores']} cores, load average "
              f"{rec['load_start'][0]:.2g} at the start and {rec['load_end'][0]:.2g} at the "
              f"end.{note}", "",
              "| env | reward | start | " + " | ".join(f"N = {n}" for n in sizes) + " |",
@@ -302,7 +303,7 @@ def vector_env_block(path: Path = VECTOR_ENV) -> str:
         for n in sizes:
             c = cells[key].get(n)
             row.append("" if c is None else
-                       f"{_rate(c['steps_per_s'])} ({c['ratio_to_fixed_builtin']:.2f}x)")
+                       f"{_rate(c['cpu_steps_per_s'])} ({c['ratio_to_fixed_builtin']:.2f}x)")
         lines.append("| " + " | ".join(row) + " |")
     kwargs = {(r["reward"], r["start"]): r["kwargs"] for r in rec["rows"]
               if r["env"].startswith("cartpos/")}
