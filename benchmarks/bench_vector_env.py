@@ -33,6 +33,7 @@ import datetime
 import importlib.util
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import time
@@ -222,12 +223,12 @@ def main(argv: list[str] | None = None) -> int:
               and r["mode"] == "native" and r["reward"] == "built-in"]
     fixed = next(r for r in at_big if r["start"] == "fixed")["cpu_steps_per_s"]
     random_x0 = next(r for r in at_big if r["start"] == "random x0")["cpu_steps_per_s"]
-    command = "python benchmarks/bench_vector_env.py " + " ".join(
-        a for a in (argv if argv is not None else sys.argv[1:]))
+    command = shlex.join(["python", "benchmarks/bench_vector_env.py",
+                          *(argv if argv is not None else sys.argv[1:])])
     record = {
         "value": random_x0 / fixed,
         "unit": f"random starts (x0_range) / fixed starts, env steps per CPU-second, N = {big}",
-        "command": command.strip(), "commit": commit(),
+        "command": command, "commit": commit(),
         "date": started.strftime("%Y-%m-%d %H:%M UTC"), "cores": os.cpu_count(),
         "load_start": start_load, "load_end": load(), "note": args.note,
         "seconds": args.seconds, "repeat": args.repeat, "sizes": sizes,

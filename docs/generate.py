@@ -266,6 +266,11 @@ def _rate(x: float) -> str:
     return f"{x / 1e6:.3g} M"
 
 
+def _ratio(x: float) -> str:
+    """A ratio: two decimals, or two significant digits below 0.1."""
+    return f"{x:.2f}x" if x >= 0.1 else f"{x:.2g}x"
+
+
 def vector_env_block(path: Path = VECTOR_ENV) -> str:
     """The vector-env throughput table of ``docs/benchmarks.md``, from its benchmark record.
 
@@ -303,7 +308,7 @@ def vector_env_block(path: Path = VECTOR_ENV) -> str:
         for n in sizes:
             c = cells[key].get(n)
             row.append("" if c is None else
-                       f"{_rate(c['cpu_steps_per_s'])} ({c['ratio_to_fixed_builtin']:.2f}x)")
+                       f"{_rate(c['cpu_steps_per_s'])} ({_ratio(c['ratio_to_fixed_builtin'])})")
         lines.append("| " + " | ".join(row) + " |")
     kwargs = {(r["reward"], r["start"]): r["kwargs"] for r in rec["rows"]
               if r["env"].startswith("cartpos/")}
