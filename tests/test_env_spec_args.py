@@ -12,12 +12,12 @@ import gymnasium as gym
 import pytest
 
 import cartpos
-from cartpos.dynamics import CartParams
-from cartpos.env import ENV_VEL_ID, REWARD_THRESHOLD, CartPositionEnv
+from cartpos.control.optimal import best_total_reward
+from cartpos.core.dynamics import CartParams
+from cartpos.envs.env import ENV_VEL_ID, REWARD_THRESHOLD, CartPositionEnv
+from cartpos.envs.vector_env import CartPositionVectorEnv
 from cartpos.errors import ConfigError
-from cartpos.optimal import best_total_reward
 from cartpos.rewards import canonical_reward
-from cartpos.vector_env import CartPositionVectorEnv
 
 ID = cartpos.ENV_ID
 

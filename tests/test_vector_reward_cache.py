@@ -13,10 +13,10 @@ import textwrap
 import numpy as np
 import pytest
 
-from cartpos.engine import envscore
+from cartpos.envs.vector_env import CartPositionVectorEnv
+from cartpos.learn.engine import envscore
 from cartpos.rewards import reward_program
 from cartpos.rewards.potential import potential_program
-from cartpos.vector_env import CartPositionVectorEnv
 
 REWARD = "expr:-(x_next - r)**2 - 0.25*V**2 + 0.5"
 POTENTIAL = "-abs(x - r) / 3"
@@ -24,8 +24,8 @@ POTENTIAL = "-abs(x - r) / 3"
 PROBE = textwrap.dedent(f"""
     import json, sys, time
     import numpy as np
-    from cartpos.engine import envscore
-    from cartpos.vector_env import CartPositionVectorEnv
+    from cartpos.learn.engine import envscore
+    from cartpos.envs.vector_env import CartPositionVectorEnv
     t0 = time.process_time()
     envs = CartPositionVectorEnv(num_envs=8, reward={REWARD!r}, potential={POTENTIAL!r},
                                  observation="position-velocity")

@@ -1,7 +1,7 @@
 """The sub-environments' start generators as arrays draw NumPy's bits (issue 29).
 
 Known answers: ``numpy.random.Generator(PCG64(SeedSequence(s))).uniform``, one generator per
-seed, against :class:`cartpos.vector_streams.Streams` drawing for all of them at once; and the
+seed, against :class:`cartpos.envs.vector_streams.Streams` drawing for all of them at once; and the
 vector environment's random starts, resets with masks and options, and autoresets against
 single environments seeded one by one.
 """
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-from cartpos.env import ENV_VEL_ID, CartPositionEnv
-from cartpos.vector_env import CartPositionVectorEnv
-from cartpos.vector_streams import Streams
+from cartpos.envs.env import ENV_VEL_ID, CartPositionEnv
+from cartpos.envs.vector_env import CartPositionVectorEnv
+from cartpos.envs.vector_streams import Streams
 
 SEEDS = [0, 1, 2, 7, 41, 2**31 - 1, 2**32, 2**63 + 11, 2**100 + 5, 123456789]
 

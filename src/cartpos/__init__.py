@@ -12,6 +12,7 @@ into a resumable store, returned as one table), ``cartpos.rollout`` (any policy 
 import importlib
 
 from cartpos.core.dynamics import INTEGRATORS, CartParams, step
+from cartpos.envs import task_spec as _task_spec
 from cartpos.envs.env import ENV_ID, CartPositionEnv, register
 from cartpos.errors import CartposError, ConfigError, ParameterError, UnstableStepError
 from cartpos.learn.train_config import TrainConfig, voltage_grid
@@ -21,6 +22,20 @@ from cartpos.rewards import REWARDS, get_reward
 __version__ = "0.1.0"
 
 register()
+
+
+def _best_total_reward(*args, **kwargs):
+    """:func:`cartpos.control.optimal.best_total_reward`, imported on first use.
+
+    Handed to the envs' reward threshold (:func:`cartpos.envs.task_spec.set_optimizer`), so
+    ``import cartpos`` loads no optimizer and ``envs/`` imports no later layer.
+    """
+    from cartpos.control.optimal import best_total_reward
+
+    return best_total_reward(*args, **kwargs)
+
+
+_task_spec.set_optimizer(_best_total_reward)
 
 _LAZY = {"train": ("cartpos.api", "train"), "run_study": ("cartpos.api", "run_study"),
          "stats": ("cartpos.analysis.stats", None)}

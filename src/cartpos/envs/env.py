@@ -22,7 +22,6 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import logger, spaces
 
-from cartpos.learn.train_config import voltage_grid
 from cartpos.core.dynamics import (
     DEFAULT_INTEGRATOR,
     CartFields,
@@ -31,13 +30,14 @@ from cartpos.core.dynamics import (
     check_stable,
     integrator_code,
 )
-from cartpos.errors import ConfigError, ParameterError, check_choice
 from cartpos.core.keying import OBSERVATIONS
+from cartpos.core.validate import as_float, as_voltages
+from cartpos.envs.task_spec import TaskSpec, task_spec
+from cartpos.envs.vector_rewards import ArrayReward, env_array_reward, env_reward
+from cartpos.errors import ConfigError, ParameterError, check_choice
+from cartpos.learn.train_config import voltage_grid
 from cartpos.rewards import TransitionFn, canonical_reward, transition_reward
 from cartpos.rewards.potential import canonical_potential
-from cartpos.envs.task_spec import TaskSpec, task_spec
-from cartpos.core.validate import as_float, as_voltages
-from cartpos.envs.vector_rewards import ArrayReward, env_array_reward, env_reward
 
 ENV_ID = "cartpos/CartPosition-v0"
 """The paper's environment: position observation (float64), a fixed start at rest at 0."""
@@ -274,13 +274,13 @@ class EnvSettings(CartFields):
 
     @cached_property
     def score(self) -> TransitionFn:
-        """The (shaped) reward of one transition (:func:`cartpos.envs.vector_rewards.env_reward`)."""
+        """The (shaped) reward of one transition (:func:`.vector_rewards.env_reward`)."""
         p = self.params
         return env_reward(self.reward, self.potential, self.gamma, p.x_min, p.x_max)
 
     @cached_property
     def array_score(self) -> ArrayReward:
-        """The (shaped) reward over arrays (:func:`cartpos.envs.vector_rewards.env_array_reward`)."""
+        """The (shaped) reward over arrays (:func:`.vector_rewards.env_array_reward`)."""
         p = self.params
         return env_array_reward(self.reward, self.potential, self.gamma, p.x_min, p.x_max)
 

@@ -54,11 +54,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from cartpos.core.dynamics import DEFAULT_INTEGRATOR, advance
-from cartpos.envs.env import RENDER_MODES, EnvSettings, Start, render_ansi, render_rgb
-from cartpos.errors import ConfigError
-from cartpos.envs.task_spec import TaskSpec, task_spec
 from cartpos.core.validate import as_int
+from cartpos.envs.env import RENDER_MODES, EnvSettings, Start, render_ansi, render_rgb
+from cartpos.envs.task_spec import TaskSpec, task_spec
 from cartpos.envs.vector_streams import Streams
+from cartpos.errors import ConfigError
 
 INFO_KEYS = ("velocity", "voltage", "time", "step")
 """Keys of the per-step info, as in the single environment."""

@@ -205,8 +205,8 @@ def shaped_kernel(reward, potential):
     key = (None if reward is None else reward.text, None if potential is None else potential.text)
     if key in _SOURCES:
         return _SOURCES[key]
-    from cartpos.learn.engine.jitted import physics_fingerprint
     from cartpos.infra.io import write_text
+    from cartpos.learn.engine.jitted import physics_fingerprint
 
     text = kernel_source(reward, potential)
     if not _FINGERPRINT:

@@ -23,6 +23,18 @@ from cartpos.errors import CartposError
 SHARE = 0.9
 """The share of the optimum the threshold asks for (within 10% of it)."""
 
+_OPTIMIZER: list = []
+"""The optimizer :func:`reward_threshold` asks (:func:`set_optimizer`)."""
+
+
+def set_optimizer(fn) -> None:
+    """Use ``fn`` (the signature of :func:`cartpos.control.optimal.best_total_reward`).
+
+    ``import cartpos`` sets it: the optimizer lives in ``control/``, a layer after ``envs/``,
+    so this layer is handed it rather than importing it.
+    """
+    _OPTIMIZER[:] = [fn]
+
 
 @functools.lru_cache(maxsize=256)
 def reward_threshold(task: tuple, steps: int) -> float | None:
@@ -32,7 +44,7 @@ def reward_threshold(task: tuple, steps: int) -> float | None:
     ----------
     task : tuple
         ``(params, integrator, reward, potential, gamma, voltages)``, as
-        :meth:`cartpos.env.EnvSettings.threshold_task` gives it.
+        :meth:`cartpos.envs.env.EnvSettings.threshold_task` gives it.
     steps : int
         The horizon (steps).
 
@@ -41,12 +53,15 @@ def reward_threshold(task: tuple, steps: int) -> float | None:
     float or None
         90% of a positive optimum, or 10% below a negative one (so the threshold is always
         attainable), of the best total reward proven by
-        :func:`cartpos.optimal.best_total_reward` (with a potential: of the shaped
-        reward); ``None`` when the optimum is not proven or the optimizer refuses the task.
+        :func:`cartpos.control.optimal.best_total_reward` (with a potential: of the shaped
+        reward); ``None`` when the optimum is not proven, the optimizer refuses the task, or
+        no optimizer was set.
     """
-    from cartpos.optimal import best_total_reward
-    from cartpos.vector_rewards import env_reward
+    from cartpos.envs.vector_rewards import env_reward
 
+    if not _OPTIMIZER:
+        return None
+    best_total_reward = _OPTIMIZER[0]
     params, integrator, reward, potential, gamma, voltages = task
     score = reward if potential is None else \
         env_reward(reward, potential, gamma, params.x_min, params.x_max)
@@ -95,7 +110,7 @@ def task_spec(spec: EnvSpec | None, task: tuple | None, horizon: int | None,
     spec : EnvSpec or None
         The spec ``make`` assigns (None stays None).
     task : tuple or None
-        :meth:`cartpos.env.EnvSettings.threshold_task` (None: no optimum applies).
+        :meth:`cartpos.envs.env.EnvSettings.threshold_task` (None: no optimum applies).
     horizon : int or None
         The environment's own time limit, in steps.
     spec_limit : bool

@@ -1,6 +1,6 @@
 """The start-state generators of a vector environment's sub-environments, held as arrays.
 
-Each sub-environment of :class:`cartpos.vector_env.CartPositionVectorEnv` has its own
+Each sub-environment of :class:`cartpos.envs.vector_env.CartPositionVectorEnv` has its own
 generator, as each environment of a ``SyncVectorEnv`` has: the ``np_random`` that
 ``gymnasium.utils.seeding.np_random(seed)`` makes, a :class:`numpy.random.PCG64` seeded by
 ``SeedSequence(seed)``. A reset that draws the starts of thousands of sub-environments
