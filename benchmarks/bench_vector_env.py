@@ -104,10 +104,9 @@ class Case:
     def stretch(self, seconds: float) -> None:
         """Step for at least ``seconds`` s; record env steps per wall and per CPU second."""
         calls, t0, c0 = 0, time.perf_counter(), time.process_time()
-        while True:
-            for a in self.actions:
-                self.envs.step(a)
-            calls += len(self.actions)
+        while True:  # time checked after every call: a slow env stops on time too
+            self.envs.step(self.actions[calls % len(self.actions)])
+            calls += 1
             wall = time.perf_counter() - t0
             if wall >= seconds:
                 break
