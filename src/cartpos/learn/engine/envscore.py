@@ -94,8 +94,13 @@ def _lines(program, name, target: str, lo: int, hi: int) -> list[str]:
 
 
 def kernel_globals() -> tuple:
-    """``(apply_op, apply_op3, shaped_reward, off_track)`` compiled: the names a generated kernel
-    calls."""
+    """The compiled names a generated kernel calls.
+
+    Returns
+    -------
+    tuple
+        ``(apply_op, apply_op3, shaped_reward, off_track)``.
+    """
     from cartpos.learn.engine.jitted import jit_same
     from cartpos.rewards import program as P
 
