@@ -31,7 +31,7 @@ from cartpos.rewards.expression import compile_expression
 from cartpos.study.runner import run_study
 from cartpos.study.spec import StudyError, study_from_dict
 from conftest import dump_store
-from hostile import TINY, refused
+from hostile import TINY_TOML, refused
 
 ENV = "cartpos/CartPosition-v0"
 
@@ -106,13 +106,13 @@ def test_env_kwargs_refuse_out_of_range(field, value, match):
                           if not isinstance(b[1], (bool, np.bool_))
                           and math.isfinite(b[1])])
 def test_study_file_refuses_out_of_range(field, value, match):
-    d = _study(TINY, **{"samples = 2": f"samples = 2\n{field} = {value!r}"})
+    d = _study(TINY_TOML, **{"samples = 2": f"samples = 2\n{field} = {value!r}"})
     with pytest.raises(StudyError, match=r"\[base\]: " + match):
         study_from_dict(d, "s.toml")
 
 
 def test_study_file_refuses_a_bool_number():
-    d = _study(TINY, **{"samples = 2": "samples = 2\ndt = true"})
+    d = _study(TINY_TOML, **{"samples = 2": "samples = 2\ndt = true"})
     with pytest.raises(StudyError, match=r"\[base\]: dt must be a number, got True"):
         study_from_dict(d, "s.toml")
 
@@ -198,7 +198,7 @@ def test_optimal_steps_refused_before_work(capsys, folder):
 
 def test_study_eval_grid_refused_before_it_expands():
     axis = [float(i) for i in range(1000)]
-    d = _study(TINY, **{"eval_carts = [[-1.01, 10.0]]":
+    d = _study(TINY_TOML, **{"eval_carts = [[-1.01, 10.0]]":
                         f"eval_grid = {{alphas = {[-1.0 - a / 1e4 for a in axis]}, betas = "
                         f"{[10.0 + a / 1e3 for a in axis]}}}"})
     t0 = time.perf_counter()
@@ -210,7 +210,7 @@ def test_study_eval_grid_refused_before_it_expands():
 
 @pytest.mark.parametrize("spec", ["-5:5:0.0000001", "step:1e-7"])
 def test_study_voltage_range_refused_before_it_is_built(spec, folder, capsys):
-    text = TINY.replace("samples = 2", f'samples = 2\nvoltages = "{spec}"')
+    text = TINY_TOML.replace("samples = 2", f'samples = 2\nvoltages = "{spec}"')
     Path("v.toml").write_text(text)
     t0 = time.perf_counter()
     refused(["study", "run", "v.toml", "--store", "v.sqlite"],
@@ -243,7 +243,7 @@ TOP = f"{2**63 - 4}:{2**63}"
 
 
 def test_top_seeds_run_twice_without_error(capsys, folder):
-    Path("top.toml").write_text(TINY.replace('seeds = "0:3"', f'seeds = "{TOP}"'))
+    Path("top.toml").write_text(TINY_TOML.replace('seeds = "0:3"', f'seeds = "{TOP}"'))
     for _ in range(2):
         assert main(["study", "run", "top.toml", "--store", "top.sqlite", "--engine",
                      "reference", "--no-progress"]) == 0
@@ -259,7 +259,7 @@ def test_top_seeds_run_twice_without_error(capsys, folder):
 def test_a_seed_range_past_the_limit_refused_in_one_line(capsys, folder):
     seeds = f"0:{MAX_SEEDS + 1}"
     assert seeds == "0:9223372036854775808"
-    Path("s.toml").write_text(TINY.replace('seeds = "0:3"', f'seeds = "{seeds}"'))
+    Path("s.toml").write_text(TINY_TOML.replace('seeds = "0:3"', f'seeds = "{seeds}"'))
     limit = r"more than the 2\*\*63 - 1 = 9,223,372,036,854,775,807 a seed range may hold"
     refused(["study", "run", "s.toml", "--store", "s.sqlite"],
             rf"seeds '{seeds}' holds 9,223,372,036,854,775,808 seeds, {limit}", capsys, folder,
@@ -420,7 +420,7 @@ def test_a_reward_that_replaces_numpy_random_is_refused(source, when, folder, ca
 def _replaces_numpy_random(source, when, folder, capsys, saved):
     name = _module(folder, f"limits_rng_{'import' if source is PATCH_AT_IMPORT else 'call'}",
                    source)
-    clean = TINY.replace('name = "tiny"', 'name = "rng"')
+    clean = TINY_TOML.replace('name = "tiny"', 'name = "rng"')
     Path("clean.toml").write_text(clean)
     assert main(["study", "run", "clean.toml", "--store", "clean.sqlite", "--engine",
                  "reference", "--no-progress"]) == 0
@@ -451,7 +451,7 @@ def test_a_change_during_training_stops_before_rows_are_stored(folder):
         with pytest.raises(RewardError, match=r"numpy.random.SeedSequence is no longer numpy's "
                                               r"own"):
             rng_guard.check_rng("a user reward called while training a chunk")
-        study = study_from_dict(_study(TINY), "t.toml")
+        study = study_from_dict(_study(TINY_TOML), "t.toml")
         with pytest.raises(RewardError, match=r"no longer numpy's own"):
             run_study(study, folder / "never.sqlite", progress=False, engine="reference")
     finally:
@@ -535,7 +535,7 @@ def test_every_field_refused_alike_everywhere(owner, name, value, start):
         elif owner == "env":
             EnvSettings.from_kwargs(**{name: value})
         else:
-            text = TINY.replace("samples = 2\n", "").replace("rounds = 2\n", "").replace(
+            text = TINY_TOML.replace("samples = 2\n", "").replace("rounds = 2\n", "").replace(
                 "steps = 5\n", "")
             literal = {True: "true"}.get(value, None) if isinstance(value, bool) else None
             if literal is None:

@@ -25,7 +25,7 @@ from cartpos.cli.main import main
 from cartpos.study.runner import LocalBackend, run_study
 from cartpos.study.spec import load_study
 from cartpos.study.store import StoreGoneError
-from hostile import TINY, refused
+from hostile import TINY_TOML, refused
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
@@ -37,7 +37,7 @@ TRAIN = ["train", "--samples", "2", "--rounds", "2", "--steps", "4", "--engine",
 def trained(tmp_path_factory) -> Path:
     """A folder with ``tiny.toml`` and its store ``results/tiny.sqlite`` (6 runs)."""
     folder = tmp_path_factory.mktemp("trained")
-    (folder / "tiny.toml").write_text(TINY)
+    (folder / "tiny.toml").write_text(TINY_TOML)
     cwd = os.getcwd()
     os.chdir(folder)
     try:
@@ -168,7 +168,7 @@ def _env() -> dict[str, str]:
 
 @pytest.mark.slow
 def test_a_store_deleted_mid_run_gives_a_nonzero_exit(tmp_path):
-    (tmp_path / "big.toml").write_text(TINY.replace('"0:3"', '"0:2000"'))
+    (tmp_path / "big.toml").write_text(TINY_TOML.replace('"0:3"', '"0:2000"'))
     proc = subprocess.Popen([sys.executable, "-m", "cartpos_entry", "study", "run", "big.toml",
                              "--store", "m.sqlite", "--no-progress", "--engine", "reference",
                              "--chunk-size", "2"], cwd=tmp_path, env=_env(),

@@ -87,9 +87,9 @@ EARLY = np.random.default_rng(33).uniform(0.0, 0.3, 4).round(3).tolist()
 @pytest.mark.parametrize("delay", EARLY)
 @pytest.mark.parametrize("command", ["export", "status", "run"])
 def test_a_sigint_while_a_study_command_imports(command, delay, tmp_path):
-    from hostile import TINY
+    from hostile import TINY_TOML
 
-    (tmp_path / "tiny.toml").write_text(TINY)
+    (tmp_path / "tiny.toml").write_text(TINY_TOML)
     argv = ["study", command, "tiny.toml", *(["--format", "csv"] if command == "export" else [])]
     code, err, out = _signal_at(delay, signal.SIGINT, tmp_path, argv)
     assert (code, err, out) == (130, "cartpos: interrupted\n", b""), (delay, code, err[-600:])
