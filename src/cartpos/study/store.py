@@ -282,7 +282,7 @@ class Store:
 
     def has_runs(self) -> bool:
         """Whether the store holds at least one run."""
-        return self._execute("SELECT 1 FROM runs LIMIT 1").fetchone() is not None
+        return next(self._execute("SELECT 1 FROM runs LIMIT 1"), None) is not None
 
     def measured(self) -> dict | None:
         """What the rows were measured with: ``{"version", "band", "hold"}``.
