@@ -232,13 +232,13 @@ class EnvSettings(CartFields):
                                   f"velocity's range, as v0's), got {self.v0_range!r}")
             object.__setattr__(self, "v0_range", (lo, hi))
         object.__setattr__(self, "potential", canonical_potential(self.potential) or None)
-        if self.potential is None:
-            if self.gamma is not None:
+        if self.gamma is not None:  # its range first, then whether it applies
+            object.__setattr__(self, "gamma", FIELDS["gamma"].check(self.gamma, ConfigError))
+            if self.potential is None:
                 raise ConfigError(f"gamma={self.gamma!r} is the discount of a shaping "
                                   "potential; pass potential= too, or leave gamma out")
-        else:
-            gamma = SHAPING_GAMMA if self.gamma is None else self.gamma
-            object.__setattr__(self, "gamma", FIELDS["gamma"].check(gamma, ConfigError))
+        elif self.potential is not None:
+            object.__setattr__(self, "gamma", SHAPING_GAMMA)
         self._check_speeds()
 
     def _check_speeds(self) -> None:
