@@ -129,8 +129,9 @@ def test_an_arm_that_controls_the_cart_is_ranked_and_not_flagged():
     assert sc["arms"]["A"]["success"]["value"] == 1.0
     assert sc["verdict"]["success"]["pairs"][0]["better"] == "A"
     md = report_mod.markdown(res, {}, "store")
-    assert ("success (in the band for the last steps), by share, higher is better: best A 100%; "
-            "detectably behind the best (Holm-corrected): B 0%.") in md
+    # 6 of 6 and 0 of 6 with their Clopper-Pearson intervals (scipy: [0.541, 1] and [0, 0.459])
+    assert ("success (in the band for the last steps), by share, higher is better: best A 100% "
+            "[54%, 100%]; detectably behind the best (Holm-corrected): B 0% [0%, 46%].") in md
     assert "every greedy rollout of B leaves the track" in md
     # normalized task scores: A is the best reference (1), and the cross-evaluation diagonal
     # is each arm's own normalized greedy return

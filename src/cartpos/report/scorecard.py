@@ -64,9 +64,13 @@ def run_values(runs) -> dict[str, np.ndarray]:
     return {n: runs.values(criteria.get(n).metric) for n in names}
 
 
-def share_estimate(values, seed: int) -> dict:
-    """The share of 1s among 0/1 ``values`` with a 95% interval (:mod:`cartpos.analysis.stats`)."""
-    return stats.stratified_bootstrap([np.asarray(values, float)], "mean", seed=seed).to_dict()
+def share_estimate(values) -> dict:
+    """The share of 1s among 0/1 ``values`` with its 95% Clopper-Pearson interval.
+
+    :func:`cartpos.analysis.stats.binomial_share`, the one interval of every share: 0 of 200
+    runs is bounded by about 1.8%, where a bootstrap would say [0%, 0%].
+    """
+    return stats.binomial_share(np.asarray(values, float)).to_dict()
 
 
 def arm_card(values: dict[str, np.ndarray], seed: int) -> dict:
@@ -77,7 +81,7 @@ def arm_card(values: dict[str, np.ndarray], seed: int) -> dict:
         if name in CENSORED:
             out[name] = criteria.censored_summary(v)
         elif name in SHARES:
-            out[name] = share_estimate(v, seed + k)
+            out[name] = share_estimate(v)
         else:
             out[name] = stats.stratified_bootstrap([v], _stat(name), seed=seed + k).to_dict()
     return out
