@@ -58,7 +58,7 @@ def test_single_and_vector_env_rewards_equal_the_python_evaluation(integrator, r
                                                                    potential):
     n, steps, gamma = 6, 30, 0.8
     kwargs = {"reward": reward, "integrator": integrator, "potential": potential,
-              "gamma": gamma}
+              **({} if potential is None else {"gamma": gamma})}  # gamma is the potential's
     rng = np.random.default_rng(np.random.SeedSequence(11))
     actions = rng.integers(0, 11, size=(steps, n))
     venv = gym.make_vec(cartpos.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",

@@ -509,7 +509,11 @@ def _table(header: list[str], rows: list[list[str]], max_cols: int = MAX_COLUMNS
     header = [header[j] for j in keep]
     rows = [[r[j] for j in keep] for r in rows]
     out: list[str] = []
-    for cols in _column_parts(header, max_cols):
+    parts = _column_parts(header, max_cols)
+    for k, cols in enumerate(parts, start=1):
+        if len(parts) > 1:  # a caption, so no table follows another without words between
+            out += [f"*Part {k} of {len(parts)} of the table*" + (" (continued)" if k > 1 else "")
+                    + ":", ""]
         esc = [header[j].replace("|", "\\|") for j in cols]
         out += ["| " + " | ".join(esc) + " |", "|" + "---|" * len(cols)]
         out += ["| " + " | ".join(str(r[j]).replace("|", "\\|") for j in cols) + " |"
