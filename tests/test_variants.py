@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from cartpos.core import keying
 from cartpos.core.schedules import clock_schedule
 from cartpos.errors import CartposError
 from cartpos.learn import greedy
@@ -100,6 +101,11 @@ def test_the_tie_rules_are_one_source_for_both_engines():
     # the kernels compile the very functions the reference calls (jit_same), no retyped twin
     for name in ("row_argmax", "mix64", "tie_pick"):
         assert getattr(K, name).py_func.__code__ is getattr(greedy, name).__code__, name
+    assert K.state_key.py_func.__code__ is keying.state_key.__code__
+    for args in [(1, True, 10.3, -2.5, 0.0, 0.5, 0.25), (2, False, -3.5, 0.0, 0.0, 1.0, 1.0),
+                 (1, False, 1e300, 0.0, 0.0, 1e-10, 1.0), (0, True, -0.0, 7.25, 0.0, 0.0, 0.0)]:
+        assert tuple(map(int, K.state_key(*args))) == tuple(map(int, keying.state_key(*args)))
+    assert keying.state_key(1, False, 1e300, 0.0, 0.0, 1e-10, 1.0)[0] == keying.KEY_OVERFLOW
     row = [1.0, 3.0, 0.0, 3.0, 3.0]
     key = tie_key(3)
     for ties in (1, 2):

@@ -35,6 +35,8 @@ import math
 import struct
 from dataclasses import dataclass
 
+import numpy as np
+
 from cartpos.errors import ConfigError
 
 OBSERVATIONS: tuple[str, ...] = ("position", "position-velocity")
@@ -142,26 +144,42 @@ def float_bits(x: float) -> int:
     return struct.unpack("<q", struct.pack("<d", x))[0]
 
 
-def state_key(
-    code: int, use_velocity: bool, x: float, v: float, x_min: float, width: float, vwidth: float
-) -> tuple[int, int]:
-    """Key pair of ``(x, v)``: reference version of the engine's key function."""
+JIT_INLINE = ("state_key",)
+"""Functions numba inlines where the compiled engine calls them (see ``jit_same``)."""
+
+_KEY_LIMIT = float(KEY_LIMIT)
+_KEY_OVERFLOW = np.int64(KEY_OVERFLOW)
+_ZERO = np.int64(0)
+
+
+def state_key(code, use_velocity, x, v, x_min, width, vwidth):
+    """Key pair ``(k1, k2)`` of state ``(x, v)`` (m, m/s) under keying ``code``: both engines'.
+
+    The compiled engine compiles this very function (``jit_same``, with the bit
+    reinterpretation of :func:`float_bits` as a numba intrinsic). Exact keys are the float bit
+    patterns (``-0.0`` keyed as ``0.0``); a bin index beyond +-:data:`KEY_LIMIT` becomes
+    :data:`KEY_OVERFLOW` (:func:`key_in_range` is then false).
+    """
     if code == 0:
         k1 = float_bits(x + 0.0)
-        k2 = float_bits(v + 0.0) if use_velocity else 0
-    elif code == 1:
-        k1 = math.floor((x - x_min) / width)
-        k2 = math.floor(v / vwidth) if use_velocity else 0
+        k2 = float_bits(v + 0.0) if use_velocity else _ZERO
     else:
-        k1 = math.floor(x / width + 0.5)
-        k2 = math.floor(v / vwidth + 0.5) if use_velocity else 0
+        if code == 1:  # bins
+            f1 = np.floor((x - x_min) / width)
+        else:  # rounded to a multiple of width
+            f1 = np.floor(x / width + 0.5)
+        k1 = np.int64(f1) if abs(f1) < _KEY_LIMIT else _KEY_OVERFLOW
+        k2 = _ZERO
+        if use_velocity:
+            f2 = np.floor(v / vwidth) if code == 1 else np.floor(v / vwidth + 0.5)
+            k2 = np.int64(f2) if abs(f2) < _KEY_LIMIT else _KEY_OVERFLOW
     return k1, k2
 
 
 def key_in_range(key: tuple[int, int]) -> bool:
-    """Whether both integers of a bin key pair lie within +-:data:`KEY_LIMIT`.
+    """Whether a key pair of :func:`state_key` is in range (neither part :data:`KEY_OVERFLOW`).
 
-    Only bin (and rounded) keys are limited: exact keys are float bit patterns and use every
-    ``int64``.
+    Only bin (and rounded) keys can leave the range: exact keys are float bit patterns and
+    never equal :data:`KEY_OVERFLOW` (the bits of ``-0.0``, keyed as ``0.0``).
     """
-    return -KEY_LIMIT < key[0] < KEY_LIMIT and -KEY_LIMIT < key[1] < KEY_LIMIT
+    return key[0] != KEY_OVERFLOW and key[1] != KEY_OVERFLOW

@@ -31,6 +31,24 @@ from cartpos.rewards import builtin, libm, potential, program
 _JITTED: dict[tuple[int, bool], tuple[types.FunctionType, object]] = {}
 
 
+@intrinsic
+def float_bits(typingctx, x):
+    """IEEE-754 bit pattern of a ``float64`` as ``int64`` (compiled ``keying.float_bits``)."""
+    if not isinstance(x, nbtypes.Float):
+        return None
+    sig = nbtypes.int64(nbtypes.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return sig, codegen
+
+
+_NATIVE = {keying.float_bits: float_bits}
+"""Package functions numba cannot compile from their Python source, and what replaces them:
+the bit reinterpretation of :func:`cartpos.core.keying.float_bits` (``struct`` in Python)."""
+
+
 def jit_same(fn: types.FunctionType, *, cache: bool = True):
     """Return ``numba.njit(cache=cache)`` of ``fn`` itself, compiling its helpers the same way.
 
@@ -46,7 +64,9 @@ def jit_same(fn: types.FunctionType, *, cache: bool = True):
     glb = dict(fn.__globals__)
     for name in fn.__code__.co_names:
         g = glb.get(name)
-        if isinstance(g, types.FunctionType):
+        if isinstance(g, types.FunctionType) and g in _NATIVE:
+            glb[name] = _NATIVE[g]
+        elif isinstance(g, types.FunctionType):
             glb[name] = jit_same(g, cache=cache)
         elif libm.is_libm(g):
             glb[name] = external(g)
@@ -90,18 +110,10 @@ run_body = jit_same(program.run_body)
 shaped_reward = jit_same(potential.shaped_reward)
 """Compiled :func:`cartpos.rewards.potential.shaped_reward`."""
 
+state_key = jit_same(keying.state_key)
+"""Compiled :func:`cartpos.core.keying.state_key` (inlined)."""
 
-@intrinsic
-def float_bits(typingctx, x):
-    """IEEE-754 bit pattern of a ``float64`` as ``int64`` (compiled ``keying.float_bits``)."""
-    if not isinstance(x, nbtypes.Float):
-        return None
-    sig = nbtypes.int64(nbtypes.float64)
 
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], ir.IntType(64))
-
-    return sig, codegen
 
 
 def physics_fingerprint() -> str:

@@ -61,18 +61,18 @@ import numpy as np
 from numba import cfunc, njit
 from numba.core import types as nbtypes
 
-from cartpos.core.keying import KEY_LIMIT, KEY_OVERFLOW
+from cartpos.core.keying import KEY_OVERFLOW
 from cartpos.learn import finite_checks as _checks
 from cartpos.learn import greedy
 from cartpos.learn.engine.jitted import (
     advance,
-    float_bits,
     jit_same,
     off_track,
     reward_value,
     run_body,
     run_prologue,
     shaped_reward,
+    state_key,
 )
 
 # columns of the int parameter rows
@@ -107,7 +107,6 @@ EVAL, GREEDY, KEY, POTENTIAL, QVALUE, REWARD, SHAPED, STATE, TOTAL, TRAINING = (
 _ZERO = np.int64(0)
 _EMPTY = np.int64(-1)  # an empty hash slot
 
-_KEY_LIMIT = float(KEY_LIMIT)
 _KEY_OVERFLOW = np.int64(KEY_OVERFLOW)
 
 REWARD_SIGNATURE = nbtypes.float64(*([nbtypes.float64] * 7))
@@ -118,25 +117,6 @@ REWARD_SIGNATURE = nbtypes.float64(*([nbtypes.float64] * 7))
 def no_function(x, v, V, x_next, v_next, r, dt):
     """The ``ufn`` of a kernel call without user functions (never called)."""
     return math.nan
-
-
-@njit(cache=True, inline='always')
-def state_key(kcode, use_v, x, v, x_min, width, vwidth):
-    """Key pair of ``(x, v)``: :func:`cartpos.core.keying.state_key`, compiled."""
-    if kcode == 0:
-        k1 = float_bits(x + 0.0)
-        k2 = float_bits(v + 0.0) if use_v else np.int64(0)
-    else:
-        if kcode == 1:  # bins
-            f1 = np.floor((x - x_min) / width)
-        else:  # rounded to a multiple of width
-            f1 = np.floor(x / width + 0.5)
-        k1 = np.int64(f1) if abs(f1) < _KEY_LIMIT else _KEY_OVERFLOW
-        k2 = np.int64(0)
-        if use_v:
-            f2 = np.floor(v / vwidth) if kcode == 1 else np.floor(v / vwidth + 0.5)
-            k2 = np.int64(f2) if abs(f2) < _KEY_LIMIT else _KEY_OVERFLOW
-    return k1, k2
 
 
 @njit(cache=True, inline='always')
