@@ -23,20 +23,64 @@ def test_shipped_study_is_the_declaration():
     singles = sum(len(a) for a in F.DIMENSIONS.values())
     sizes = [len(a) for a in F.DIMENSIONS.values()]
     pairs = (sum(sizes) ** 2 - sum(n * n for n in sizes)) // 2
-    assert len(F.declared_variants()) == 1 + singles + pairs == 112
-    # R1-R3 for every variant under paper-code, and the text and singles under euler
-    assert len(spec.cells) == 3 * (1 + singles + pairs) + 3 * (1 + singles)
+    assert len(F.declared_variants()) == 1 + singles + pairs == 181
+    # R1-R3 for every variant under paper-code, and the text and singles under euler, but an
+    # arm with the config of an earlier one runs once (R2's dt is 0.1 s already)
+    aliases = F.same_config_aliases()
+    assert len(spec.cells) == 3 * (1 + singles + pairs) + 3 * (1 + singles) - len(aliases)
+    assert aliases[("R2", "paper-code", "dt 0.1 s for every reward")] == F.TEXT
+    assert {r for r, _, _ in aliases} == {"R2"} and len(aliases) == 2 + singles - 1
     assert len(spec.seeds) >= 200
     for cell in spec.cells:
-        run, integ, _ = F.parse_arm(cell.name)
-        assert cell.config.dt == F.RUNS[run]["dt"] and cell.config.integrator == integ
+        run, integ, label = F.parse_arm(cell.name)
+        dt = 0.1 if "dt 0.1 s for every reward" in label else F.RUNS[run]["dt"]
+        assert cell.config.dt == dt and cell.config.integrator == integ
         assert cell.exit_within == F.RUNS[run]["exit_within"]
 
 
 def test_pairs_never_combine_two_alternatives_of_one_detail():
+    dim_of = {label: dim for dim, alts in F.DIMENSIONS.items() for label, _ in alts}
     for v in F.declared_variants():
-        keys = [k for k, _ in v.fields if k != "n_train"]
-        assert len(keys) == len(set(keys)) == v.size or (v.size == 0 and not keys)
+        dims = [dim_of[part] for part in v.label.split(" + ")] if v.fields else []
+        assert len(dims) == len(set(dims)) == v.size
+
+
+def test_the_searched_hypotheses_are_declared():
+    cfg = {(r, v.label): v.config(r, "paper-code") for r, _, v in F.searched_arms()}
+    assert cfg[("R3", "actions -5 .. 4 V, as range(-5, 5) gives")].voltages == tuple(
+        float(x) for x in range(-5, 5))
+    assert cfg[("R1", "state with the velocity")].observation == "position-velocity"
+    swapped = cfg[("R1", "lr and gamma swapped")]
+    assert (swapped.lr, swapped.gamma) == (0.9, 0.05)
+    assert cfg[("R1", "dt 0.1 s for every reward")].dt == 0.1
+    unexpressed = dict(F.not_searched())
+    assert "`first`, `last`, `random`" in unexpressed["argmax and max over the tried actions only"]
+    assert "`position`, `position-velocity`" in unexpressed["the state (step, x)"]
+
+
+def test_zero_of_200_is_bounded_not_zero():
+    s = F.score(F.MARKS[0], {"total_reward": np.zeros(200)}, [], "v", "paper-code")
+    assert s.k == 0 and s.n == 200
+    text = F.share_text(s)
+    assert text.startswith("0% (at most ") and "[0%, 0%]" not in text
+    bound = float(text.removeprefix("0% (at most ").removesuffix("%)"))
+    assert 1.7 <= bound <= 1.9  # Clopper-Pearson: 1 - 0.025 ** (1 / 200) = 1.83%
+    one = F.score(F.MARKS[0], {"total_reward": np.r_[-468.0, np.zeros(199)]}, [], "v", "x")
+    assert F.share_text(one).startswith("0.5% [")  # not "0%"
+
+
+def test_first_step_mark_from_the_dynamics():
+    assert F.first_voltage("R3") == 4.0  # 4 V gives 40 m/s under paper-code at dt 0.2 s
+    mark = next(m for m in F.MARKS if m.key == "R3-first")
+    p = {"greedy_voltages": [np.array([4.0, 1.0]), np.array([5.0, 0.0]), np.array([4.0])],
+         "v1": np.array([40.0, 50.0, 38.0])}
+    assert mark.holds(p, [{}, {}, {}]).tolist() == [True, False, False]
+    cv = next(m for m in F.MARKS if m.key == "R1-cycle-V")
+    p = {"greedy_voltages": [np.array([5.0, 5.0, -1.0, 1.0, -1.0]), np.array([5.0, 0.0])],
+         "has_steady": np.array([1.0, 0.0]), "steady_start": np.array([2.0, 50.0])}
+    m = [{"steady_positions": [8.0, 10.0]}, {"steady_positions": None}]
+    assert cv.holds(p, m).tolist() == [True, False]
+    assert cv.quantity(p, m).tolist() == [0.0, np.inf]
 
 
 def test_set_distance_and_marks_on_known_values():
@@ -67,7 +111,7 @@ def test_page_and_claim_lines_from_a_tiny_run(tmp_path):
     from cartpos.study.runner import run_study
 
     data = tomllib.loads(F.study_toml())
-    keep = {F.TEXT, "ties last", "no 0 V action"}
+    keep = {F.TEXT, "ties last", "no 0 V action", "state rounded to 1 m"}
     data["arm"] = [a for a in data["arm"] if F.parse_arm(a["name"])[2] in keep]
     data["base"]["samples"] = 4
     data["seeds"] = "0:3"
@@ -77,11 +121,23 @@ def test_page_and_claim_lines_from_a_tiny_run(tmp_path):
     gen = _generator()
     text, lines = gen.forensics_page(store, spec, commit="abc1234")
     assert text.startswith("# Forensics")
-    assert "(54 runs: 18 cells of seeds 0-2, commit `abc1234`)" in text
+    assert "(72 runs: 24 cells of seeds 0-2, commit `abc1234`)" in text
     for mark in F.MARKS:
         assert f"### {mark.text}" in text
     assert "## Conclusion" in text and table_problems(text) == []
+    assert "[0%, 0%]" not in text and "R3: first step at 4 V, to 40 m/s" in text
+    # under paper-code every position is a whole metre: rounding to 1 m is the text again
+    spellings = f"{F.TEXT} = state rounded to 1 m"
+    assert f"| {spellings} (`paper-code`) |" in text
+    assert "state rounded to 1 m (`paper-code`)" not in text.replace(spellings, "")
+    assert "| state rounded to 1 m (`euler`) |" in text or \
+        "state rounded to 1 m (`euler`)" in text  # under euler positions are not whole metres
+    assert "Of the 3 alternatives and pairs run under `paper-code` here, 2 are distinct; 1 " \
+        "of them train" in text
+    assert "**None of these 2 distinct alternatives and pairs** (of 3 declared" in text
     assert sorted(lines) == sorted(F.CLAIM_MARKS)
+    assert all("commit `abc1234`" in line and "seeds 0-2" in line for line in lines.values())
+    assert "the text's own reading under `paper-code` already reproduces it" in lines[5]
     claims = "## The claims\n\n#### 3. R1 something\n\ndetail\n\n#### 4. R1 more\n\nx\n" \
              "## Definitions\n"
     out = gen.add_claim_lines(claims, {3: "LINE3", 4: "LINE4"})

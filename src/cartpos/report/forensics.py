@@ -29,16 +29,18 @@ below 1.8%, not at 0) and the distance of the median to the published value.
 
 from __future__ import annotations
 
+import hashlib
 import itertools
+import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from cartpos.analysis.stats import binomial_share, fraction_holding
+from cartpos.analysis.stats import CONFIDENCE, binomial_share, fraction_holding
 from cartpos.learn.train_config import VARIANT_DEFAULTS, TrainConfig
-from cartpos.report.claims import REWARD_REL_TOL, SAMPLES_TOL, paper
+from cartpos.report.claims import HOLD_FRACTION, REWARD_REL_TOL, SAMPLES_TOL, paper
 from cartpos.report.number_format import pct_end
 from cartpos.report.paper_study import per_seed_metrics, same_set
 
@@ -58,6 +60,9 @@ RUNS: dict[str, dict] = {
 NO_ZERO = (-5.0, -4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 4.0, 5.0)
 """The paper's action set without 0 V."""
 
+RANGE_ACTIONS = tuple(float(v) for v in range(-5, 5))
+"""The action set ``range(-5, 5)`` gives: -5 .. 4 V, without +5 V."""
+
 DIMENSIONS: dict[str, tuple[tuple[str, dict], ...]] = {
     "ties": (("ties last", {"ties": "last"}), ("ties random", {"ties": "random"})),
     "reward": (("reward of state left", {"reward_of": "left"}),),
@@ -74,10 +79,38 @@ DIMENSIONS: dict[str, tuple[tuple[str, dict], ...]] = {
     ),
     "state": (("state rounded to 0.1 m", {"state": "round:0.1"}),
               ("state rounded to 1 m", {"state": "round:1"})),
-    "actions": (("no 0 V action", {"voltages": NO_ZERO}),),
+    "actions": (("no 0 V action", {"voltages": NO_ZERO}),
+                ("actions -5 .. 4 V, as range(-5, 5) gives", {"voltages": RANGE_ACTIONS})),
     "bounds": (("bounds checked before the reward", {"bounds_check": "before"}),),
+    "observation": (("state with the velocity", {"observation": "position-velocity"}),),
+    "dt": (("dt 0.1 s for every reward", {"dt": 0.1}),),
+    "rates": (("lr and gamma swapped", {"lr": 0.9, "gamma": 0.05}),),
 }
 """Each open detail of the implementation and its alternatives to the text's reading."""
+
+
+def not_searched() -> tuple[tuple[str, str], ...]:
+    """The hypotheses checked by hand that no :class:`TrainConfig` field can express, and why.
+
+    The reasons name the fields' allowed values as the code defines them.
+    """
+    from cartpos.core.keying import OBSERVATIONS
+    from cartpos.core.schedules import SCHEDULES
+    from cartpos.learn.train_config import VARIANT_CHOICES
+
+    def opts(values) -> str:
+        return ", ".join(f"`{v}`" for v in values)
+
+    return (
+        ("the state (step, x)", f"`observation` is one of {opts(OBSERVATIONS)}: none keys the "
+         "Q-table by the step"),
+        ("argmax and max over the tried actions only", f"`ties` is one of "
+         f"{opts(VARIANT_CHOICES['ties'])}: every choice takes the argmax over all actions"),
+        ("equation 5 coded literally (epsilon 0 at exactly 0.3 and 0.7 n_train)", f"`schedule` "
+         f"is one of {opts(SCHEDULES)}: `lin` is the continuous reading"),
+        ("the round ending at r", "a round ends only off the track or after `steps`; no field "
+         "ends it at the target"),
+    )
 
 TEXT = "as the text reads"
 """Label of the variant with every switch at its default."""
@@ -104,7 +137,7 @@ class Variant:
     def config(self, run: str, integrator: str, seeds: int = 0) -> TrainConfig:
         """The :class:`TrainConfig` of this variant for paper run ``run``."""
         base = {k: v for k, v in RUNS[run].items() if k != "exit_within"}
-        return TrainConfig(integrator=integrator, **base, **dict(self.fields), seed=seeds)
+        return TrainConfig(integrator=integrator, **{**base, **dict(self.fields)}, seed=seeds)
 
 
 def declared_variants() -> list[Variant]:
@@ -134,10 +167,43 @@ def arm_name(run: str, integrator: str, variant: Variant) -> str:
     return f"{run} | {integrator} | {variant.label}"
 
 
+def searched_arms() -> list[tuple[str, str, Variant]]:
+    """``(run, integrator, variant)`` of every arm the search declares, in the file's order.
+
+    The text and every variant for each run under :data:`INTEGRATOR`; the text and the single
+    alternatives also under :data:`CONTRAST`.
+    """
+    out = []
+    for variant in declared_variants():
+        for integ in (INTEGRATOR, CONTRAST):
+            if integ == CONTRAST and variant.size > 1:
+                continue
+            out += [(run, integ, variant) for run in RUNS]
+    return out
+
+
+def same_config_aliases() -> dict[tuple[str, str, str], str]:
+    """Arms whose config equals an earlier arm's: ``{(run, integrator, label): earlier label}``.
+
+    Such a variant trains the very same runs as the earlier one (for R2, whose dt is already
+    0.1 s, "dt 0.1 s for every reward" is the text again), so the study file runs only the
+    earlier arm and the later one is scored from it.
+    """
+    first: dict[tuple[str, str, str], str] = {}
+    out = {}
+    for run, integ, variant in searched_arms():
+        key = (run, integ, variant.config(run, integ).record_id())
+        if key in first:
+            out[(run, integ, variant.label)] = first[key]
+        else:
+            first[key] = variant.label
+    return out
+
+
 def study_toml() -> str:
     """The text of ``studies/forensics.toml``: the declared search as a study file."""
     lines = [
-        "# Forensics (issue 22): which implementation of the described algorithm gives the",
+        "# Forensics (issues 22, 31): which implementation of the described algorithm gives the",
         "# paper's published agents? A declared search, written before any run by",
         "# cartpos.report.forensics.study_toml(): every alternative of DIMENSIONS and every pair",
         "# of alternatives from two different dimensions, for R1-R3 under paper-code; the single",
@@ -155,16 +221,15 @@ def study_toml() -> str:
         'schedule = "lin"',
         "",
     ]
-    for variant in declared_variants():
-        for integ in (INTEGRATOR, CONTRAST):
-            if integ == CONTRAST and variant.size > 1:
-                continue
-            for run, spec in RUNS.items():
-                lines += ["[[arm]]", f'name = "{arm_name(run, integ, variant)}"',
-                          f'integrator = "{integ}"']
-                lines += [f"{k} = {_toml_value(v)}" for k, v in spec.items()]
-                lines += [f"{k} = {_toml_value(v)}" for k, v in variant.fields]
-                lines.append("")
+    aliases = same_config_aliases()
+    for run, integ, variant in searched_arms():
+        if (run, integ, variant.label) in aliases:
+            continue  # the same config as an earlier arm: scored from that arm's runs
+        lines += ["[[arm]]", f'name = "{arm_name(run, integ, variant)}"',
+                  f'integrator = "{integ}"']
+        fields = {**RUNS[run], **dict(variant.fields)}  # a variant may set dt
+        lines += [f"{k} = {_toml_value(v)}" for k, v in fields.items()]
+        lines.append("")
     return "\n".join(lines)
 
 
@@ -283,14 +348,73 @@ def _trained(run: str) -> Mark:
                 lambda p, m: p["converged_after"])
 
 
+def first_voltage(run: str = "R3") -> float:
+    """The voltage whose first ``paper-code`` step from rest gives the published velocity (V).
+
+    The paper states the velocity after the first step (``R3_v1``, m/s); under ``paper-code``
+    at the run's dt one voltage of the paper's action set gives it (40 m/s: 4 V).
+    """
+    from cartpos.core.dynamics import CartParams, step
+    from cartpos.learn.train_config import voltage_grid
+
+    v1 = float(paper(f"{run}_v1"))
+    params = CartParams(dt=RUNS[run]["dt"])
+    hits = [V for V in voltage_grid() if abs(step((0.0, 0.0), V, params, INTEGRATOR)[1] - v1)
+            <= 1e-9 * abs(v1)]
+    return hits[0] if hits else math.nan
+
+
+def _first_step(run: str = "R3") -> Mark:
+    v1 = float(paper(f"{run}_v1"))
+    volt = first_voltage(run)
+
+    def first(p):
+        return np.array([float(v[0]) if len(v) else math.nan for v in p["greedy_voltages"]])
+
+    def holds(p, m):
+        return (first(p) == volt) & _about(p["v1"], v1, 1e-9 * abs(v1))
+
+    return Mark(f"{run}-first", run, f"{run}: first step at {volt:g} V, to {v1:g} m/s", volt, "V",
+                holds, lambda p, m: first(p),
+                part=(f"{v1:g} m/s after the first step", lambda p, m: _about(p["v1"], v1,
+                                                                            1e-9 * abs(v1))))
+
+
+def _steady_voltages(p, m) -> list:
+    """Per seed, the voltages applied from the steady cycle's start on (None: no cycle)."""
+    out = []
+    for i, x in enumerate(m):
+        if not p["has_steady"][i] > 0 or x.get("steady_positions") is None:
+            out.append(None)
+            continue
+        out.append(np.asarray(p["greedy_voltages"][i], dtype=float)[int(p["steady_start"][i]):])
+    return out
+
+
+def _cycle_voltages(run: str) -> Mark:
+    volts = tuple(paper(f"{run}_cycle_voltages"))
+
+    def holds(p, m):
+        return np.array([v is not None and v.size > 0 and same_set(v, volts)
+                         for v in _steady_voltages(p, m)], dtype=bool)
+
+    def quantity(p, m):  # the cycle's voltages' distance to the published set (V; none: inf)
+        return np.array([_set_distance(v if v is not None and v.size else None, volts)
+                         for v in _steady_voltages(p, m)])
+
+    return Mark(f"{run}-cycle-V", run, f"{run}: the steady cycle's voltages "
+                f"{{{', '.join(f'{v:g}' for v in volts)}}}", 0.0, "V", holds, quantity)
+
+
 MARKS: tuple[Mark, ...] = (
-    _total("R1", "R1_total_reward"), _cycle("R1"),
-    _total("R2", "R2_final_reward"), _cycle("R2"),
-    _total("R3", "R3_final_reward"), _r3_at_r(),
+    _total("R1", "R1_total_reward"), _cycle("R1"), _cycle_voltages("R1"),
+    _total("R2", "R2_final_reward"), _cycle("R2"), _cycle_voltages("R2"),
+    _total("R3", "R3_final_reward"), _r3_at_r(), _first_step("R3"),
     _exits("R1"), _exits("R2"), _exits("R3"),
     _trained("R1"), _trained("R2"), _trained("R3"),
 )
-"""The published marks, in the order of the issue."""
+"""The published marks: the issue's first, then the telling ones (each cycle's voltages, R3's
+first step)."""
 
 CLAIM_MARKS: dict[int, tuple[str, ...]] = {
     3: ("R1-trained",), 4: ("R1-total",), 5: ("R1-exits", "R2-exits", "R3-exits"),
@@ -307,7 +431,12 @@ for it.
 
 @dataclass
 class Score:
-    """How one variant fares on one mark under one integrator."""
+    """How one distinct variant fares on one mark under one integrator.
+
+    ``variant`` is its label: its spellings (:attr:`spellings`, the declared variants that
+    train the same runs) joined by " = "; ``size`` the fewest alternatives a spelling combines;
+    ``k`` of ``n`` seeds reproduce the mark.
+    """
 
     variant: str
     integrator: str
@@ -317,6 +446,9 @@ class Score:
     distance: float
     n: int
     part: float = math.nan
+    spellings: tuple[str, ...] = ()
+    size: int = 0
+    k: int = 0
 
 
 def score(mark: Mark, per_seed: dict, metrics: list[dict], variant: str, integ: str,
@@ -336,37 +468,98 @@ def score(mark: Mark, per_seed: dict, metrics: list[dict], variant: str, integ: 
     part = math.nan
     if mark.part is not None:
         part = fraction_holding(np.asarray(mark.part[1](per_seed, metrics), dtype=bool))
-    return Score(variant, integ, share, ci, med, dist, int(ok.size), part)
+    return Score(variant, integ, share, ci, med, dist, int(ok.size), part,
+                 spellings=(variant,), k=int(ok.sum()))
 
 
-def evaluate(spec, cells) -> dict[str, list[Score]]:
-    """Every variant's :class:`Score` on every mark: ``{mark key: scores}``, best first.
+FINGERPRINT_ARRAYS: tuple[str, ...] = ("learning_curve", "greedy_positions", "greedy_voltages",
+                                       "sample1_lengths", "sample1_exits")
+"""The stored arrays two variants must share, with the seeds and every metric, to be merged."""
 
-    ``spec`` is the study (:func:`cartpos.study.spec.load_study` of the forensics file) and
-    ``cells`` its stored runs (:func:`cartpos.study.results.load_cells` with the arrays
-    ``sample1_lengths`` and ``sample1_exits``). Ranked by share of seeds (descending), then
-    by distance of the median (ascending), then by how few alternatives the variant combines.
+ARRAYS: tuple[str, ...] = FINGERPRINT_ARRAYS
+"""The arrays :func:`load_results` reads: the marks' and the fingerprint's."""
+
+
+def cell_fingerprint(runs) -> str:
+    """A digest of one cell's stored runs: seeds, every metric, :data:`FINGERPRINT_ARRAYS`.
+
+    Two cells with the same digest trained the same runs on these seeds as far as the store
+    records them (the Q-tables themselves are not stored; the learning curve, sample 1's rounds
+    and the validation trajectory with its voltages are what they decide).
     """
-    by_run: dict[tuple[str, str], dict[str, tuple[dict, list[dict]]]] = {}
+    h = hashlib.sha256(np.asarray(runs.seeds, dtype=np.int64).tobytes())
+    for m in runs.metrics:
+        h.update(json.dumps(m, sort_keys=True, default=str).encode())
+    for name in FINGERPRINT_ARRAYS:
+        for arr in runs.arrays.get(name, ()):
+            a = np.ascontiguousarray(arr)
+            h.update(f"{name}|{a.dtype}|{a.shape}".encode())
+            h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def distinct_variants(spec, cells) -> dict[tuple[str, tuple[str, ...]], dict[str, object]]:
+    """The distinct variants of a forensics study: ``{(integrator, spellings): {run: runs}}``.
+
+    Declared variants (under one integrator) whose cells hold the same runs for every run R1-R3
+    (:func:`cell_fingerprint`; or the same config, :func:`same_config_aliases`) are one
+    distinct variant, named by all its spellings in the order of the declaration (the text and
+    the fewest alternatives first).
+    """
+    by_arm: dict[tuple[str, str, str], object] = {}
+    order: list[tuple[str, str]] = []
     for cell in spec.cells:
         runs = cells[cell.config_id]
         if len(runs) == 0:
             continue
         run, integ, label = parse_arm(cell.name)
-        by_run.setdefault((run, integ), {})[label] = (per_seed_metrics(runs), runs.metrics)
+        by_arm[(run, integ, label)] = runs
+        if (integ, label) not in order:
+            order.append((integ, label))
+    for (run, integ, label), earlier in same_config_aliases().items():
+        if (integ, label) in order and (run, integ, earlier) in by_arm:
+            by_arm[(run, integ, label)] = by_arm[(run, integ, earlier)]
+    rank = {(i, v.label): j for j, (_, i, v) in enumerate(searched_arms())}
+    order.sort(key=lambda o: rank.get(o, len(rank)))
+    digest: dict[int, str] = {}
+    groups: dict[tuple, list[str]] = {}
+    members: dict[tuple, dict[str, object]] = {}
+    for integ, label in order:
+        runs_of = {run: by_arm[(run, integ, label)] for run in RUNS if (run, integ, label)
+                   in by_arm}
+        key = (integ, tuple(sorted((run, digest.setdefault(id(r), cell_fingerprint(r)))
+                                   for run, r in runs_of.items())))
+        groups.setdefault(key, []).append(label)
+        members.setdefault(key, runs_of)
+    return {(key[0], tuple(labels)): members[key] for key, labels in groups.items()}
+
+
+def evaluate(spec, cells) -> dict[str, list[Score]]:
+    """Every distinct variant's :class:`Score` on every mark: ``{mark key: scores}``, best first.
+
+    ``spec`` is the study (:func:`cartpos.study.spec.load_study` of the forensics file) and
+    ``cells`` its stored runs (:func:`cartpos.study.results.load_cells` with :data:`ARRAYS`).
+    Declared variants that train the same runs are scored once (:func:`distinct_variants`).
+    Ranked by share of seeds (descending), then by distance of the median (ascending), then by
+    how few alternatives the variant combines.
+    """
     sizes = {v.label: v.size for v in declared_variants()}
-    out: dict[str, list[Score]] = {}
-    for j, mark in enumerate(MARKS):
-        scores = []
-        for (run, integ), variants in by_run.items():
-            if run != mark.run:
-                continue
-            for label, (p, m) in variants.items():
-                scores.append(score(mark, p, m, label, integ, seed=j))
-        scores.sort(key=lambda s: (-s.share, s.distance, sizes.get(s.variant, 9), s.variant,
-                                   s.integrator))
-        out[mark.key] = scores
-    return out
+    out: dict[str, list[Score]] = {m.key: [] for m in MARKS}
+    for (integ, spellings), runs_of in distinct_variants(spec, cells).items():
+        label = " = ".join(spellings)
+        for run, runs in runs_of.items():
+            p = per_seed_metrics(runs)
+            p["greedy_voltages"] = runs.arrays.get("greedy_voltages", [])
+            for mark in MARKS:
+                if mark.run != run:
+                    continue
+                sc = score(mark, p, runs.metrics, label, integ)
+                sc.spellings = spellings
+                sc.size = min(sizes.get(x, 9) for x in spellings)
+                out[mark.key].append(sc)
+    for scores in out.values():
+        scores.sort(key=lambda s: (-s.share, s.distance, s.size, s.variant, s.integrator))
+    return {k: v for k, v in out.items() if v}
 
 
 def variant_of(config: TrainConfig) -> dict:
@@ -401,12 +594,30 @@ READINGS: tuple[tuple[str, str, str], ...] = (
     ("bounds check (`bounds_check`)", "after the reward: the leaving step is rewarded",
      "the text computes s_{t+1} and its reward at every time step, then ends the round when "
      "x leaves [-10, 20]"),
+    ("the state's observation (`observation`)", "the position only",
+     "\"the state s refers to the position x of the cart\""),
+    ("the time step (`dt`)", ", ".join(f"{r} {c['dt']:g} s" for r, c in RUNS.items()),
+     "the text gives R2 a smaller dt \"because it leads to better results\""),
+    ("learning rate and discount (`lr`, `gamma`)",
+     f"lr {TrainConfig.lr:g}, gamma {TrainConfig.gamma:g}",
+     "the text's zeta and gamma, in the order it names them"),
 )
 """What cartpos does today for each open detail, and why that is the reading of the text."""
 
 
 def _pct(x: float) -> str:
     return "–" if not math.isfinite(x) else f"{100 * x:.0f}%"
+
+
+def share_text(s: Score) -> str:
+    """A share with its Clopper-Pearson interval: "0% (at most 1.8%)", "0.5% [0.0%, 2.8%]"."""
+    if s.n == 0 or not math.isfinite(s.share):
+        return "–"
+    if s.k == 0:
+        return f"0% (at most {pct_end(s.ci[1])})"
+    if s.k == s.n:
+        return f"100% (at least {pct_end(s.ci[0])})"
+    return f"{pct_end(s.share)} [{pct_end(s.ci[0])}, {pct_end(s.ci[1])}]"
 
 
 def _num(x: float) -> str:
@@ -421,6 +632,11 @@ def _label(s: Score) -> str:
     return f"{s.variant} (`{s.integrator}`)"
 
 
+def is_text(s: Score) -> bool:
+    """Whether ``s`` is the text's own reading under :data:`INTEGRATOR` (or runs the same)."""
+    return TEXT in s.spellings and s.integrator == INTEGRATOR
+
+
 def per_variant(results: dict[str, list[Score]]) -> dict[tuple[str, str], dict[str, Score]]:
     """``{(variant, integrator): {mark key: Score}}``."""
     out: dict[tuple[str, str], dict[str, Score]] = {}
@@ -430,11 +646,26 @@ def per_variant(results: dict[str, list[Score]]) -> dict[tuple[str, str], dict[s
     return out
 
 
+def text_scores(results: dict[str, list[Score]]) -> dict[str, Score]:
+    """The text's own :class:`Score` on each mark, under :data:`INTEGRATOR`."""
+    return {k: s for k, sc in results.items() for s in sc if is_text(s)}
+
+
+def already_reproduced(results: dict[str, list[Score]], hold: float) -> list[str]:
+    """The marks the text's own reading reproduces on at least ``hold`` of its seeds.
+
+    They tell no implementation from another: they are shown apart and count toward no
+    variant's match.
+    """
+    text = text_scores(results)
+    return [m.key for m in MARKS if m.key in text and text[m.key].share >= hold]
+
+
 def best_for_claims(results: dict[str, list[Score]]) -> dict[int, tuple[Score | None, float]]:
     """The best variant of each claim of :data:`CLAIM_MARKS`, and its share.
 
     The best: the largest smallest share over the claim's marks (ties: the smaller total
-    distance, then the fewer alternatives).
+    distance, then the fewer alternatives); its :class:`Score` is that of its weakest mark.
     """
     table = per_variant(results)
     out: dict[int, tuple[Score | None, float]] = {}
@@ -443,60 +674,108 @@ def best_for_claims(results: dict[str, list[Score]]) -> dict[int, tuple[Score | 
         for (variant, integ), marks in table.items():
             if not all(k in marks for k in keys):
                 continue
-            low = min(marks[k].share for k in keys)
+            weakest = min((marks[k] for k in keys), key=lambda s: s.share)
             dist = sum(marks[k].distance for k in keys)
-            key = (-low, dist, variant.count(" + "), variant, integ)
+            key = (-weakest.share, dist, weakest.size, variant, integ)
             if best_key is None or key < best_key:
-                best, best_key = marks[keys[0]], key
+                best, best_key = weakest, key
         out[cid] = (best, -best_key[0] if best_key else 0.0)
     return out
 
 
-def claim_lines(results: dict[str, list[Score]], partly: float) -> dict[int, str]:
+def claim_lines(results: dict[str, list[Score]], partly: float, source: str = "",
+                hold: float = HOLD_FRACTION) -> dict[int, str]:
     """One line per claim about the published agents: its best-matching variant, if any.
 
     A variant matches when it reproduces the claim's marks on at least ``partly`` of the seeds
-    (the claims' "partly" fraction).
+    (the claims' "partly" fraction). Each line gives the text's own share beside it and
+    ``source`` (the forensics store, its seeds and commit), which is not the claims' run. A
+    claim whose marks the text already reproduces on ``hold`` of its seeds
+    (:func:`already_reproduced`) says so: no variant is credited with it.
     """
+    text = text_scores(results)
+    done = set(already_reproduced(results, hold))
+    src = f"; {source}" if source else ""
     out = {}
     for cid, (s, share) in best_for_claims(results).items():
-        if s is not None and share >= partly:
-            out[cid] = (f"Best-matching implementation variant ([forensics](forensics.md)): "
-                        f"{_label(s)}, reproducing it on {_pct(share)} of the seeds.")
+        keys = [k for k in CLAIM_MARKS[cid] if k in text]
+        own = min((text[k] for k in keys), key=lambda x: x.share, default=None)
+        own_text = (f"the text's own reading under `{INTEGRATOR}` gives {share_text(own)}"
+                    if own is not None else f"the text's own reading under `{INTEGRATOR}` "
+                    "was not run")
+        head = f"Best-matching implementation variant ([forensics](forensics.md){src})"
+        if own is not None and set(CLAIM_MARKS[cid]) <= done:
+            alt = "" if s is None or is_text(s) else f" (the best alternative, {_label(s)}: " \
+                f"{share_text(s)})"
+            out[cid] = (f"{head}: the text's own reading under `{INTEGRATOR}` already "
+                        f"reproduces it, on {share_text(own)} of the seeds, so it tells no "
+                        f"implementation from another{alt}.")
+        elif s is not None and share >= partly and is_text(s):
+            out[cid] = (f"{head}: the text's own reading ({_label(s)}), on {share_text(s)} of "
+                        "the seeds; no alternative does better.")
+        elif s is not None and share >= partly:
+            out[cid] = (f"{head}: {_label(s)}, reproducing it on {share_text(s)} of the seeds; "
+                        f"{own_text}.")
         else:
-            out[cid] = (f"Best-matching implementation variant ([forensics](forensics.md)): none "
-                        f"of the declared search reproduces it on {_pct(partly)} of the seeds "
-                        f"(best: {100 * share:.1f}%).")
+            best = f"best: {share_text(s)}" if s is not None else "no runs"
+            out[cid] = (f"{head}: none of the declared search reproduces it on {_pct(partly)} "
+                        f"of the seeds ({best}); {own_text}.")
     return out
 
 
+def search_size(results: dict[str, list[Score]]) -> tuple[int, int]:
+    """``(distinct, declared)``: the alternatives and pairs under :data:`INTEGRATOR`.
+
+    Distinct: the entries of the search that train runs of their own, not the text's; declared:
+    the spellings they merge, the text's own aliases included.
+    """
+    entries = {vi: sc for vi, sc in per_variant(results).items() if vi[1] == INTEGRATOR}
+    spell = {vi: next(iter(m.values())).spellings for vi, m in entries.items()}
+    distinct = sum(TEXT not in sp for sp in spell.values())
+    declared = sum(len(sp) - (TEXT in sp) for sp in spell.values())
+    return distinct, declared
+
+
 def conclusion(results: dict[str, list[Score]], hold: float) -> list[str]:
-    """What was found, plainly: the variants that reproduce every mark, some, or none."""
+    """What was found, plainly, counting only the marks the text does not already reproduce."""
     table = per_variant(results)
-    n_marks = len(MARKS)
-    counts = {vi: sum(s.share >= hold for s in marks.values()) for vi, marks in table.items()}
+    done = set(already_reproduced(results, hold))
+    telling = [m for m in MARKS if m.key not in done]
+    n_marks = len(telling)
+    counts = {vi: sum(s.share >= hold for k, s in marks.items() if k not in done)
+              for vi, marks in table.items()}
     top = max(counts.values()) if counts else 0
     leaders = sorted(vi for vi, c in counts.items() if c == top)
     names = {m.key: m.text for m in MARKS}
-    never = [names[k] for k, sc in results.items() if all(s.share == 0 for s in sc)]
-    some = [names[k] for k, sc in results.items() if sc and sc[0].share >= hold]
+    never = [names[k] for k, sc in results.items() if all(s.k == 0 for s in sc)]
+    some = [names[k] for k, sc in results.items() if k not in done and sc and sc[0].share >= hold]
+    distinct, declared = search_size(results)
     lines = []
-    n_var = len({v for v, _ in table})
-    runs = f"{n_var} variants run ({len(table)} with the contrast under `{CONTRAST}`)"
-    if top == n_marks:
-        lines.append(f"**Found.** Of the {runs}, {len(leaders)} reproduce every one of the "
-                     f"{n_marks} published marks on at least {_pct(hold)} of their seeds: "
+    if done:
+        lines.append(f"The text's own reading under `{INTEGRATOR}` already reproduces "
+                     f"{len(done)} of the {len(MARKS)} marks on at least {_pct(hold)} of its "
+                     "seeds (" + "; ".join(names[k] for k in sorted(done, key=list(names).index))
+                     + f"): they tell no implementation from another and count below for none. "
+                     f"{n_marks} marks remain.")
+    if n_marks and top == n_marks:
+        lines.append(f"**Found.** {len(leaders)} of the variants reproduce every one of the "
+                     f"{n_marks} remaining marks on at least {_pct(hold)} of their seeds: "
                      + "; ".join(f"{v} (`{i}`)" for v, i in leaders) + ".")
+    elif top == 0:
+        lines.append(f"**None of these {distinct} distinct alternatives and pairs** (of "
+                     f"{declared} declared under `{INTEGRATOR}`; the others train the same runs "
+                     f"as one of them) reproduces any of the {n_marks} remaining marks on "
+                     f"{_pct(hold)} of its seeds.")
     else:
         lead = "; ".join(f"{v} (`{i}`)" for v, i in leaders[:5])
         more = f" and {len(leaders) - 5} more" if len(leaders) > 5 else ""
         lines.append(
-            f"**None of the {runs} reproduces the paper's agents.** None reproduces all "
-            f"{n_marks} published marks on {_pct(hold)} of its seeds; the best reproduce "
-            f"{top} of {n_marks}: {lead}{more}.")
-    lines.append(f"Marks that some variant reproduces on at least {_pct(hold)} of its seeds "
-                 f"({len(some)} of {n_marks}): " + ("; ".join(some) or "none") + ".")
-    lines.append(f"Marks that no seed of any variant reproduces ({len(never)} of {n_marks}): "
+            f"**None of these {distinct} distinct alternatives and pairs** (of {declared} "
+            f"declared under `{INTEGRATOR}`) reproduces all {n_marks} remaining marks on "
+            f"{_pct(hold)} of its seeds; the best reproduce {top} of {n_marks}: {lead}{more}.")
+    lines.append(f"Remaining marks that some variant reproduces on at least {_pct(hold)} of its "
+                 f"seeds ({len(some)} of {n_marks}): " + ("; ".join(some) or "none") + ".")
+    lines.append(f"Marks that no seed of any variant reproduces ({len(never)} of {len(MARKS)}): "
                  + ("; ".join(never) or "none") + ".")
     partial = []
     for mark in MARKS:
@@ -511,13 +790,28 @@ def conclusion(results: dict[str, list[Score]], hold: float) -> list[str]:
                      + ".")
     if top < n_marks:
         lines.append(
-            "So no single detail the text leaves open, and no pair of them, turns the "
-            "described algorithm into the published agents: in this search the published "
-            "figures are not what training typically gives under any of these readings. "
-            "Either they show rare seeds (the shares above bound how rare), or the published "
-            "code differs from the text in more than two of these details at once, or in a "
-            "detail outside this search.")
+            f"So none of these {distinct} distinct alternatives and pairs turns the described "
+            "algorithm into the published agents: in this search the published figures are not "
+            "what training typically gives under any of these readings. Either they show rare "
+            "seeds (each share's upper bound above bounds how rare), or the published code "
+            "differs from the text in more than two of these details at once, or in a detail "
+            "outside this search (below).")
     return lines
+
+
+def tolerance_sentence() -> str:
+    """How a seed reproduces a mark, built from the claims' constants."""
+    from cartpos.report.paper_study import STEADY_TOL
+
+    return (f"A seed *reproduces* a mark under the tolerance the claims report uses for it "
+            f"({100 * REWARD_REL_TOL:g}% on rewards, ±{SAMPLES_TOL:g} samples on \"after about "
+            f"k samples\", the exact cycle, its voltages and the step, each position or voltage "
+            f"within {STEADY_TOL:g} m or V); each table ranks the distinct variants by the "
+            f"share of seeds that reproduce the mark (with its {100 * CONFIDENCE:g}% "
+            "Clopper-Pearson interval: 0 of n seeds "
+            "bounds the share from above, never at 0), then by the distance of their median to "
+            "the published value (for a cycle or its voltages: the Hausdorff distance, in m or "
+            "V, of the steady set to the published set).")
 
 
 def render(results: dict[str, list[Score]], note: str, hold: float, partly: float,
@@ -526,6 +820,10 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
     variants = declared_variants()
     n_pairs = sum(v.size == 2 for v in variants)
     n_single = sum(v.size == 1 for v in variants)
+    distinct, declared = search_size(results)
+    table = per_variant(results)
+    merged = sorted({(v, i) for (v, i), m in table.items()
+                     if len(next(iter(m.values())).spellings) > 1})
     out = ["# Forensics: which implementation gives the published agents?", "", note, "",
            "Under `paper-code`, agents that follow the paper's text reach the optimum, not the "
            "behaviour the paper publishes. Which detail of the implementation, left unstated, "
@@ -545,20 +843,42 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
             "| detail | alternatives |", "|---|---|"]
     out += [f"| {dim} | " + "; ".join(label for label, _ in alts) + " |"
             for dim, alts in DIMENSIONS.items()]
-    out += ["", "A seed *reproduces* a mark under the tolerance the claims report uses for it "
-            "(5% on rewards, ±10 samples on \"after about k samples\", the exact cycle and "
-            "step); each table ranks the variants by the share of seeds that reproduce the mark "
-            "(95% Clopper-Pearson interval), then by the distance of their median to the published "
-            "value (for a cycle: the median distance, in m, of the steady positions to the "
-            "published set).", "", "## The marks", ""]
-    for mark in MARKS:
+    out += ["", "### Distinct variants", "",
+            f"Of the {declared} alternatives and pairs run under `{INTEGRATOR}` here, "
+            f"{distinct} are distinct; {declared - distinct} of them train the same runs as the "
+            "text or as another of them on every seed (the same config, or the same stored "
+            "metrics, learning curves, sample-1 rounds and validation trajectory with its "
+            "voltages). Each such group is one entry below, named by all its spellings joined "
+            "by \" = \"."]
+    if merged:
+        out += ["", "| entry | spellings |", "|---|---|"]
+        out += [f"| {v.split(' = ')[0]} (`{i}`) | {len(v.split(' = '))}: {v} |"
+                for v, i in merged]
+    out += ["", "### Not searched", "",
+            "Hypotheses that no `TrainConfig` field can express, so this search cannot run "
+            "them:", "", "| hypothesis | why no field expresses it |", "|---|---|"]
+    out += [f"| {h} | {why} |" for h, why in not_searched()]
+    done = already_reproduced(results, hold)
+    text = text_scores(results)
+    out += ["", tolerance_sentence(), "", "## The marks", ""]
+    marks_order = [m for m in MARKS if m.key not in done] + [m for m in MARKS if m.key in done]
+    shown_apart = False
+    for mark in marks_order:
+        if mark.key in done and not shown_apart:
+            out += ["## Marks the text already reproduces", "",
+                    f"The text's own reading under `{INTEGRATOR}` reproduces these on at least "
+                    f"{_pct(hold)} of its seeds: they tell no implementation from another and "
+                    "count toward no variant's match.", ""]
+            shown_apart = True
         scores = results.get(mark.key, [])
         out += [f"### {mark.text}", ""]
         if not scores:
             out += ["No runs.", ""]
             continue
+        if mark.key in done:
+            out += [f"The text's own reading: {share_text(text[mark.key])} of its seeds.", ""]
         rows = scores[:top]
-        text_rows = [s for s in scores if s.variant == TEXT and s not in rows]
+        text_rows = [s for s in scores if TEXT in s.spellings and s not in rows]
         unit = f" ({mark.unit})" if mark.unit else ""
         extra = f" seeds: {mark.part[0]} |" if mark.part else ""
         out += [f"| rank | variant | seeds reproducing | median{unit} | distance to "
@@ -566,24 +886,25 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
                 "|---|---|---|---|---|" + ("---|" if mark.part else "")]
         for s in rows + text_rows:
             rank = scores.index(s) + 1
-            tail = f" {_pct(s.part)} |" if mark.part else ""
-            out.append(f"| {rank} | {_label(s)} | {_pct(s.share)} [{pct_end(s.ci[0])}, "
-                       f"{pct_end(s.ci[1])}] | {_num(s.median)} | {_num(s.distance)} |{tail}")
+            tail = f" {pct_end(s.part)} |" if mark.part else ""
+            out.append(f"| {rank} | {_label(s)} | {share_text(s)} | {_num(s.median)} | "
+                       f"{_num(s.distance)} |{tail}")
         if mark.part:
             best = max(scores, key=lambda s: (s.part, -s.distance))
-            out += ["", f"Most often {mark.part[0]}: {_label(best)}, {_pct(best.part)} of its "
+            out += ["", f"Most often {mark.part[0]}: {_label(best)}, {pct_end(best.part)} of its "
                     "seeds."]
         out.append("")
-    table = per_variant(results)
-    counts = sorted(((sum(sc.share >= hold for sc in marks.values()), v, i)
+    telling = [m for m in MARKS if m.key not in done]
+    counts = sorted(((sum(sc.share >= hold for k, sc in marks.items() if k not in done), v, i)
                      for (v, i), marks in table.items()), key=lambda c: (-c[0], c[1], c[2]))
     out += ["## Variants by marks reproduced", "",
-            f"The variants that reproduce the most marks, each on at least {_pct(hold)} of its "
-            "seeds:", "", "| variant | marks reproduced | which |", "|---|---|---|"]
+            f"The variants that reproduce the most of the {len(telling)} marks the text does "
+            f"not already reproduce, each on at least {_pct(hold)} of its seeds:", "",
+            "| variant | marks reproduced | which |", "|---|---|---|"]
     for n, v, i in counts[:top * 2]:
-        which = [m.key for m in MARKS if table[(v, i)].get(m.key) is not None
+        which = [m.key for m in telling if table[(v, i)].get(m.key) is not None
                  and table[(v, i)][m.key].share >= hold]
-        out.append(f"| {v} (`{i}`) | {n} of {len(MARKS)} | {', '.join(which) or '–'} |")
+        out.append(f"| {v} (`{i}`) | {n} of {len(telling)} | {', '.join(which) or '–'} |")
     out += ["", "## Conclusion", "", *[line + "\n" for line in conclusion(results, hold)]]
     return "\n".join(out).rstrip() + "\n"
 
@@ -601,7 +922,7 @@ def load_results(store_path, study=STUDY_NAME, seeds: range | None = None):
     spec = study if isinstance(study, Study) else load_study(study, seeds)
     reader = open_reader(store_path)
     try:
-        cells = load_cells(spec, reader, ("sample1_lengths", "sample1_exits"))
+        cells = load_cells(spec, reader, ARRAYS)
     finally:
         reader.close()
     n = sum(len(r) for r in cells.values())
