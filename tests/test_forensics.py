@@ -58,6 +58,30 @@ def test_the_searched_hypotheses_are_declared():
     assert "`position`, `position-velocity`" in unexpressed["the state (step, x)"]
 
 
+def test_variants_with_identical_stored_runs_are_merged():
+    from types import SimpleNamespace
+
+    from cartpos.study.results import CellRuns
+
+    def runs(cell, shift):
+        arrays = {a: [np.arange(4.0) + shift, np.arange(4.0)] for a in F.FINGERPRINT_ARRAYS}
+        return CellRuns(cell, np.array([0, 1]), [{"final_reward": 1.0}] * 2, arrays)
+
+    labels = {F.TEXT: 0.0, "ties last": 0.0, "no 0 V action": 1.0}  # ties last: the same runs
+    cells, stored = [], {}
+    for label, shift in labels.items():
+        for run in F.RUNS:
+            cell = SimpleNamespace(name=f"{run} | paper-code | {label}", config_id=f"{run}{label}")
+            cells.append(cell)
+            stored[cell.config_id] = runs(cell, shift)
+    groups = F.distinct_variants(SimpleNamespace(cells=cells), stored)
+    assert sorted(sp for _, sp in groups) == [(F.TEXT, "ties last"), ("no 0 V action",)]
+    # one array entry apart in one run of one seed: no longer the same runs
+    stored["R3ties last"].arrays["greedy_voltages"][1] = np.array([0.0, 1.0, 2.0, 4.0])
+    groups = F.distinct_variants(SimpleNamespace(cells=cells), stored)
+    assert len(groups) == 3 and all(len(sp) == 1 for _, sp in groups)
+
+
 def test_zero_of_200_is_bounded_not_zero():
     s = F.score(F.MARKS[0], {"total_reward": np.zeros(200)}, [], "v", "paper-code")
     assert s.k == 0 and s.n == 200

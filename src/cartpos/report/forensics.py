@@ -14,17 +14,32 @@ to the paper's numbers). The search is every single alternative and every pair o
 alternatives of two different dimensions (:func:`declared_variants`), each for R1 (dt 0.2 s),
 R2 (dt 0.1 s) and R3 (dt 0.2 s) under ``paper-code``; the single alternatives also run under
 ``euler`` for contrast. ``studies/forensics.toml`` is :func:`study_toml`, written once and
-shipped; a test checks that the file is exactly this declaration.
+shipped; a test checks that the file is exactly this declaration. An arm whose config equals an
+earlier arm's (for R2, "dt 0.1 s for every reward" is the text) is not run twice
+(:func:`same_config_aliases`). The hypotheses no config field can express are
+:func:`not_searched`, each with the reason.
+
+Distinct variants
+-----------------
+Some declared variants train the very runs of another: under ``paper-code`` with alpha = -1
+every position is a whole multiple of the step, so rounding the state to 0.1 m or 1 m changes
+nothing. :func:`distinct_variants` merges the variants whose stored runs are the same on every
+seed (:func:`cell_fingerprint`: every metric, the learning curve, sample 1's rounds and the
+validation trajectory with its voltages) into one entry named by all its spellings, and the
+page counts the distinct ones.
 
 Marks
 -----
-:data:`MARKS` are the paper's published observations of its agents, each a per-seed statement
+:data:`MARKS` are the paper's published observations of its agents (with the telling ones:
+each cycle's voltages and R3's first step, 4 V to 40 m/s), each a per-seed statement
 with the tolerance the claims report uses for it (:mod:`cartpos.report.claims`: 5% on rewards,
 +-10 samples on "after about k samples", the claims' cycle and step tests), and a per-seed
 quantity whose median is compared with the published value. :func:`evaluate` gives, for every
 variant and mark, the share of seeds that reproduce it (with its Clopper-Pearson interval,
 :func:`cartpos.analysis.stats.binomial_share` of the per-seed 0/1: 0 of 200 seeds bounds the share
-below 1.8%, not at 0) and the distance of the median to the published value.
+below 1.8%, not at 0) and the distance of the median to the published value. The marks the
+text's own reading already reproduces (:func:`already_reproduced`) are shown apart and count
+toward no variant's match.
 """
 
 from __future__ import annotations
@@ -848,7 +863,8 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
             f"{distinct} are distinct; {declared - distinct} of them train the same runs as the "
             "text or as another of them on every seed (the same config, or the same stored "
             "metrics, learning curves, sample-1 rounds and validation trajectory with its "
-            "voltages). Each such group is one entry below, named by all its spellings joined "
+            "voltages). Each such group, under either integrator, is one entry below, named by all "
+            "its spellings joined "
             "by \" = \"."]
     if merged:
         out += ["", "| entry | spellings |", "|---|---|"]
