@@ -860,12 +860,13 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
             for dim, alts in DIMENSIONS.items()]
     out += ["", "### Distinct variants", "",
             f"Of the {declared} alternatives and pairs run under `{INTEGRATOR}` here, "
-            f"{distinct} are distinct; {declared - distinct} of them train the same runs as the "
-            "text or as another of them on every seed (the same config, or the same stored "
-            "metrics, learning curves, sample-1 rounds and validation trajectory with its "
-            "voltages). Each such group, under either integrator, is one entry below, named by all "
-            "its spellings joined "
-            "by \" = \"."]
+            f"{distinct} are distinct; "
+            + (f"{declared - distinct} of them train" if declared > distinct else
+               "none of them trains")
+            + " the same runs as the text or as another of them on every seed (the same "
+            "config, or the same stored metrics, learning curves, sample-1 rounds and "
+            "validation trajectory with its voltages). Each such group, under either "
+            "integrator, is one entry below, named by all its spellings joined by \" = \"."]
     if merged:
         out += ["", "| entry | spellings |", "|---|---|"]
         out += [f"| {v.split(' = ')[0]} (`{i}`) | {len(v.split(' = '))}: {v} |"
