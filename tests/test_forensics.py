@@ -162,6 +162,8 @@ def test_page_and_claim_lines_from_a_tiny_run(tmp_path):
     assert sorted(lines) == sorted(F.CLAIM_MARKS)
     assert all("commit `abc1234`" in line and "seeds 0-2" in line for line in lines.values())
     assert "the text's own reading under `paper-code` already reproduces it" in lines[5]
+    assert "; without the published step, at r, from any step on 100% of the seeds of " \
+        in lines[10]
     claims = "## The claims\n\n#### 3. R1 something\n\ndetail\n\n#### 4. R1 more\n\nx\n" \
              "## Definitions\n"
     out = gen.add_claim_lines(claims, {3: "LINE3", 4: "LINE4"})

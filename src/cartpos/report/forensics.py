@@ -735,7 +735,27 @@ def claim_lines(results: dict[str, list[Score]], partly: float, source: str = ""
             best = f"best: {share_text(s)}" if s is not None else "no runs"
             out[cid] = (f"{head}: none of the declared search reproduces it on {_pct(partly)} "
                         f"of the seeds ({best}); {own_text}.")
+        weaker = _weaker(results, CLAIM_MARKS[cid])
+        if weaker:
+            out[cid] = out[cid][:-1] + "; without the published step, " + weaker + "."
     return out
+
+
+def _weaker(results: dict[str, list[Score]], keys) -> str:
+    """The weaker statements of marks ``keys`` (:attr:`Mark.part`): who holds them most often.
+
+    A statement no seed holds is left out (it names no variant).
+    """
+    out = []
+    for mark in MARKS:
+        sc = results.get(mark.key) or []
+        if mark.key not in keys or mark.part is None or not sc:
+            continue
+        best = max(sc, key=lambda x: (x.part, -x.distance, -x.size))
+        if not best.part > 0:
+            continue
+        out.append(f"{mark.part[0]} on {pct_end(best.part)} of the seeds of {_label(best)}")
+    return "; ".join(out)
 
 
 def search_size(results: dict[str, list[Score]]) -> tuple[int, int]:
