@@ -37,7 +37,7 @@ def test_seeds_json_is_a_summary_and_jsonl_the_runs(capsys):
     code, out, _ = run_train(capsys, *TINY_ARGS, "--seeds", "0:8", "--json")
     assert code == 0
     rec = json.loads(out)
-    for key in ("config", "seeds", "runs", "total_steps", "elapsed_s", "steps_per_s",
+    for key in ("config", "seeds", "runs", "total_steps", "train_s", "wall_s", "steps_per_wall_s",
                 "metrics", "engine"):
         assert key in rec, key
     assert "seed" not in rec["config"]

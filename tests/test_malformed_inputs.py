@@ -61,7 +61,6 @@ TRAIN = [
 """``train`` arguments (with ``--json --out OUT``) and what the message must say."""
 
 TRAIN_ALONE = [
-    (["train"], "nothing to do: give --out DIR and/or --json"),
     (["train", "--jsonl"], "--jsonl prints one line per run of --seeds A:B"),
 ]
 

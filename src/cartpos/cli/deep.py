@@ -63,8 +63,6 @@ def run_cli(args) -> int:
     seed = 0 if args.seed is None else args.seed
     config = deep_config_from_args(args, seed)
     out = out_option(args.out)
-    if out is None and not args.json:
-        raise ConfigError("nothing to do: give --out DIR and/or --json")
     with claim_output(out, ("run.json",), force=getattr(args, "force", False)) \
             if out is not None else contextlib.nullcontext():
         result = train_deep(config)
@@ -82,6 +80,7 @@ def run_cli(args) -> int:
             f"{physics_words(config.integrator, config.dt)}, observation {config.observation}, "
             f"seed {config.seed} ({config.n_envs} env(s)): "
             f"{config.total_timesteps} steps in {result.elapsed_s:.1f} s, greedy total reward "
-            f"{m['total_reward']:.6g}, settles within 1 m of r: {settle}; wrote {args.out}\n"
+            f"{m['total_reward']:.6g}, settles within 1 m of r: {settle}"
+            + (f"; wrote {args.out}" if out is not None else "") + "\n"
         )
     return 0

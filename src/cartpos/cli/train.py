@@ -8,9 +8,14 @@ compile; one it cannot is trained with the reference engine, and a line on stder
 With ``--seeds`` the runs are a study of one config, trained by the study runner into a store
 (``--store``, default ``--out/runs.sqlite``) chunk by chunk, so the number of runs does not
 decide the memory and a killed or repeated call trains only the runs the store lacks
-(``--backend ray`` trains the chunks as Ray tasks); the command prints a summary (medians with
-95% intervals), and keeps every run's record in ``--out`` (or prints them as JSON Lines with
-``--jsonl``). Results go to stdout; progress bars and notices to stderr.
+(``--backend ray`` trains the chunks as Ray tasks). With no output option the command prints a
+summary on stdout: one run's final average reward, greedy rollout (total reward, settling,
+steady state) and times; with ``--seeds`` a table of medians with 95% intervals over the runs.
+``--out`` also keeps the files, ``--json`` prints the record (with ``--seeds``: the summary)
+instead, ``--jsonl`` every run's record. Times are wall times of the process (start-up, the
+engine's load or compile and the store included), so a rate per wall second is the command's
+pace, not the engine's (that is in docs/benchmarks.md). Results go to stdout; progress bars and
+notices to stderr.
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ from cartpos.infra.resources import check_disk, check_memory, train_disk, train_
 from cartpos.learn.single_run import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
 from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import reward_kind, trial_call
+from cartpos.wallclock import process_wall_s
 
 SEEDS_CHUNK = 256
 """Runs trained (and written) per engine call with ``--seeds``."""
@@ -92,7 +98,9 @@ def add_parser(sub) -> None:
     add_force_arg(p)
     out = p.add_mutually_exclusive_group()
     out.add_argument("--json", action="store_true",
-                     help="print the run record on stdout (with --seeds: the summary)")
+                     help="print the run record on stdout as JSON instead of the human "
+                          "summary (with --seeds: the summary, its times named for what "
+                          "they measure: train_s, wall_s, steps_per_wall_s)")
     out.add_argument("--jsonl", action="store_true",
                      help="with --seeds: print every run's full record on stdout, one JSON "
                           "line per run, in seed order (the summary then goes to stderr)")
@@ -279,8 +287,6 @@ def run(args: argparse.Namespace) -> int:
         stand_in = shaped_config(args, config_from_args(args, first, voltages=(-1.0, 1.0)))
         sizing_engine = "reference" if engine_option(args.engine) == "reference" else "fast"
         check_sizes(args, stand_in, sizing_engine, runs, voltages=grid)
-    if out is None and not args.json and not args.jsonl:
-        raise ConfigError("nothing to do: give --out DIR and/or --json")
     config = shaped_config(args, config_from_args(args, first))
     engine = choose_engine(args.engine, config)
     check_sizes(args, config, "fast" if engine == "compiled" else engine, runs)
@@ -315,19 +321,41 @@ def run_one(args: argparse.Namespace, config: TrainConfig, engine: str) -> int:
     if args.json:
         print_json(record)
         return 0
+    sys.stdout.write("\n".join(one_run_lines(config, engine, record, elapsed, process_wall_s(),
+                                             args.out)) + "\n")
+    return 0
+
+
+def one_run_lines(config: TrainConfig, engine: str, record: dict, train_s: float,
+                  wall_s: float, out: str | None) -> list[str]:
+    """The human summary of one run: what was trained, its final reward, greedy rollout, times.
+
+    Parameters
+    ----------
+    config, engine, record
+        The run, the engine that trained it and its record (:func:`run_record`).
+    train_s : float
+        Time in the training call, s (the engine's load or compile excluded).
+    wall_s : float
+        Wall time of the process so far, s (start-up and compile included).
+    out : str or None
+        The ``--out`` folder written, if any.
+    """
     m = record["greedy"]["metrics"]
     lines = [
         f"trained {reward_label(config.reward)}{_shaping_words(config)} "
         f"{physics_words(config.integrator, config.dt)}, "
-        f"seed {config.seed}, engine {engine}: {result.total_steps:,} steps in "
-        f"{elapsed:.3g} s, {record['n_states']:,} states",
-        f"  average reward of sample {config.samples}: {result.learning_curve[-1]:.4g}"
-        + _converged_words(record["converged_after"]),
+        f"seed {config.seed}, engine {engine}: {record['total_steps']:,} steps, "
+        f"{record['n_states']:,} states",
+        f"  final reward (average of sample {config.samples}): "
+        f"{record['learning_curve'][-1]:.4g}" + _converged_words(record["converged_after"]),
         "  greedy rollout: " + describe_rollout(m, config.steps, band=1.0),
-        f"  wrote {args.out}/ ({', '.join(SINGLE_RUN_FILES)})",
+        f"  time: {train_s:.3g} s training, {wall_s:.3g} s wall (the process: start-up and "
+        "the engine's load or compile included)",
     ]
-    sys.stdout.write("\n".join(lines) + "\n")
-    return 0
+    if out:
+        lines.append(f"  wrote {out}/ ({', '.join(SINGLE_RUN_FILES)})")
+    return lines
 
 
 def _shaping_words(config: TrainConfig) -> str:
@@ -517,8 +545,12 @@ def summarize_runs(table: dict[str, np.ndarray]) -> dict[str, dict]:
     return out
 
 
-def seeds_summary(config: TrainConfig, seeds: range, engine: str, table: dict) -> dict:
-    """The ``--seeds`` summary: integrator, base config, seeds, work, each metric's median [95%]."""
+def seeds_summary(config: TrainConfig, seeds: range, engine: str, table: dict,
+                  files: tuple[str, ...] = SEEDS_FILES) -> dict:
+    """The ``--seeds`` summary: integrator, base config, seeds, work, each metric's median [95%].
+
+    ``files`` are the files written in ``--out`` (none without it).
+    """
     base = config.to_dict()
     base.pop("seed")
     return {
@@ -529,8 +561,24 @@ def seeds_summary(config: TrainConfig, seeds: range, engine: str, table: dict) -
         "runs": len(seeds),
         "total_steps": int(np.sum(table["total_steps"])),
         "metrics": summarize_runs(table),
-        "files": list(SEEDS_FILES),
+        "files": list(files),
     }
+
+
+def seeds_times(train_s: float, wall_s: float, total_steps: int) -> dict[str, float]:
+    """The times of ``--seeds --json``, each named for what it measures.
+
+    Returns
+    -------
+    dict
+        ``train_s`` (s in the study runner and reading the store back: training and storing,
+        the engine's load or compile excluded), ``wall_s`` (wall time of the process, s:
+        start-up, compile and store included) and ``steps_per_wall_s`` (agent steps per
+        second of ``wall_s``: the command's pace, far below the engine's own speed for a few
+        short runs, where start-up and compile dominate).
+    """
+    return {"train_s": train_s, "wall_s": wall_s,
+            "steps_per_wall_s": total_steps / max(wall_s, 1e-12)}
 
 
 def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engine: str) -> int:
@@ -587,19 +635,25 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
                 for row, r in zip(rows, part, strict=True):
                     print_json(_jsonl_record(config, config_id, row, r), indent=None)
                 sys.stdout.flush()
-        summary = seeds_summary(config, seeds, engine, table)
+        summary = seeds_summary(config, seeds, engine, table,
+                                files=SEEDS_FILES if args.out else ())
         if args.out:
             write_json(stage / "runs.json", summary)
-    elapsed = time.perf_counter() - t0
-    steps_per_s = summary["total_steps"] / max(elapsed, 1e-12)
+    train_s = time.perf_counter() - t0
+    wall_s = process_wall_s()
+    pace = summary["total_steps"] / max(wall_s, 1e-12)
     if args.json:
-        print_json({**summary, "elapsed_s": elapsed, "steps_per_s": steps_per_s})
+        print_json({**summary, **seeds_times(train_s, wall_s, summary["total_steps"])})
         return 0
     head = (f"trained {reward_label(config.reward)}{_shaping_words(config)} "
             f"{physics_words(config.integrator, config.dt)}"
             f", seeds {seeds.start}:{seeds.stop} ({n:,} runs, engine {engine}): "
-            f"{summary['total_steps']:,} steps in {elapsed:.3g} s ({rate(steps_per_s, 'steps/s')})")
-    lines = [head, *summary_lines(summary["metrics"], n)]
+            f"{summary['total_steps']:,} steps")
+    lines = [head, *summary_lines(summary["metrics"], n),
+             f"  time: {train_s:.3g} s training and storing, {wall_s:.3g} s wall (the process: "
+             f"start-up and the engine's load or compile included), "
+             f"{rate(pace, 'steps per wall second')}: the command's pace, not the engine's "
+             "(docs/benchmarks.md)"]
     if args.out:
         lines.append(f"  wrote {args.out}/ ({', '.join(SEEDS_FILES)})")
     if args.out or args.store:
