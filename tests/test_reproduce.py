@@ -285,3 +285,11 @@ def test_paper_study_file_is_the_papers_protocol():
             assert spec.find(run, integrator=integ).config == settings.config(run, integ, 0)
     assert [spec.find(r, integrator="euler").exit_within for r in ("R1", "R2", "R3")] == \
         [10, 40, 10]
+
+
+@pytest.mark.slow
+def test_small_run_leaves_no_journal_beside_its_store(small_run):
+    stores = list(small_run.rglob("*.sqlite"))
+    assert stores, "reproduce keeps its store in --out"
+    left = [p.name for p in small_run.rglob("*") if p.name.endswith(("-wal", "-shm"))]
+    assert left == []

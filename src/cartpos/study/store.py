@@ -458,8 +458,53 @@ class Store:
         return str(self.conn.execute("PRAGMA integrity_check").fetchone()[0])
 
     def close(self) -> None:
-        """Close the connection."""
+        """Close the connection; a reader then tidies the journal (:func:`tidy_journal`)."""
         self.conn.close()
+        if not self.writable:
+            tidy_journal(Path(os.path.realpath(self.path)))
+
+
+def journal_files(path: Path | str) -> list[Path]:
+    """The ``-wal`` and ``-shm`` files beside the store ``path`` that exist now."""
+    path = Path(path)
+    return [q for q in (path.with_name(path.name + "-wal"), path.with_name(path.name + "-shm"))
+            if q.exists()]
+
+
+def tidy_journal(path: Path) -> bool:
+    """Fold the store's write-ahead log into it and remove its ``-wal`` and ``-shm`` files.
+
+    SQLite removes them when the last connection to a store closes, but only a connection
+    that may write can: a read-only reader that closes last (after the writer) leaves them.
+    So a reader, once closed, opens the store for writing just long enough to checkpoint it
+    (which changes no row) and close it. When another connection still holds the store (a
+    writer or reader of this process or of another), that close is not the last and SQLite
+    keeps both files, as it must; the last one to close then removes them.
+
+    Parameters
+    ----------
+    path : Path
+        The store file (symlinks resolved).
+
+    Returns
+    -------
+    bool
+        Whether no ``-wal`` or ``-shm`` file remains. A folder this process cannot write,
+        a busy store or any SQLite error leaves the files and returns ``False``.
+    """
+    if not journal_files(path):
+        return True
+    if not path.is_file() or not os.access(path.parent, os.W_OK):
+        return False
+    try:
+        conn = sqlite3.connect(_uri(path, mode="rw"), uri=True, timeout=1.0)
+        try:
+            conn.execute("PRAGMA wal_checkpoint(PASSIVE)")  # opens the log, folds it in
+        finally:
+            conn.close()  # the last connection: SQLite checkpoints and removes both files
+    except sqlite3.Error:
+        return False
+    return not journal_files(path)
 
 
 def _connect(uri: str, path: Path) -> sqlite3.Connection:
@@ -790,6 +835,7 @@ def count_runs(path: Path | str) -> int:
             return int(conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
         finally:
             conn.close()
+            tidy_journal(Path(os.path.realpath(path)))
     except sqlite3.Error:  # no table yet (the writer is creating the file), or unreadable
         return 0
 
@@ -808,5 +854,5 @@ def row_bytes_estimate(samples: int, rounds: int, steps: int, n_eval: int) -> in
 
 __all__ = ["ARRAYS", "MARKER", "MEASURE_VERSION", "Row", "Store", "StoreError",
            "StoreGoneError", "StoreWriteError", "check_store", "check_store_path",
-           "check_writer_path", "count_runs", "decode", "encode", "lock_path", "open_reader",
-           "open_writer", "row_bytes_estimate"]
+           "check_writer_path", "count_runs", "decode", "encode", "journal_files", "lock_path",
+           "open_reader", "open_writer", "row_bytes_estimate", "tidy_journal"]
