@@ -1,9 +1,11 @@
-"""What every cartpos figure shares: resolution, PNG encoding and heatmap quantisation.
+"""What every cartpos figure shares: resolution, width, PNG encoding and heatmap quantisation.
 
-The report's figures (:mod:`cartpos.report.figures`), the robustness heatmaps
-(:mod:`cartpos.report.robustness`) and the "Beyond the paper" overview
-(:mod:`cartpos.report.beyond`) are all written through :func:`png_bytes`, so they share one
-resolution (:data:`DPI`) and are byte-for-byte reproducible (no software or date stamp in the PNG).
+The report's figures (:mod:`cartpos.report.figures`), the study report's
+(:mod:`cartpos.report.study_plots`), the robustness heatmaps (:mod:`cartpos.report.robustness`) and
+the "Beyond the paper" overview (:mod:`cartpos.report.beyond`) are all written through
+:func:`png_bytes`, so they share one resolution (:data:`DPI`), are at least
+:data:`MIN_WIDTH_PX` wide, clip nothing (:func:`saved_bbox`) and are byte-for-byte
+reproducible (no software or date stamp in the PNG).
 """
 
 from __future__ import annotations
@@ -21,7 +23,11 @@ DPI = 200
 """Resolution of every PNG (dots per inch): a 9-inch-wide figure is 1800 px wide."""
 
 MIN_WIDTH_PX = 1600
-"""Every figure is at least this many pixels wide (sharp on a current screen)."""
+"""Every figure is at least this many pixels wide (sharp on a current screen): a narrower
+figure is widened to it before it is saved (:func:`fit_width`)."""
+
+PAD_INCHES = 0.05
+"""Margin (inches) kept around any text that reaches past the figure's edge when it is saved."""
 
 HEATMAP_TOL_M = 1e-6
 """Heatmap cells in metres are rounded to multiples of this (m) before they are coloured.
@@ -38,17 +44,50 @@ PALETTE_COLOURS = 256
 third of the size of the full-colour one (30-70 kB for a 1800 x 700 figure)."""
 
 
+def fit_width(fig: Figure, min_px: int = MIN_WIDTH_PX) -> Figure:
+    """Widen ``fig`` (its height kept) to at least ``min_px`` pixels at :data:`DPI`; returns it."""
+    w, h = fig.get_size_inches()
+    if w * DPI < min_px:
+        fig.set_size_inches(min_px / DPI, h)
+    return fig
+
+
+def saved_bbox(fig: Figure):
+    """The region of ``fig`` that :func:`png_bytes` saves (a ``Bbox`` in inches).
+
+    The whole figure, grown to hold every artist that reaches past its edge (a long title
+    that the layout cannot fit, a legend outside the axes) with :data:`PAD_INCHES` around it:
+    nothing is clipped, and a figure whose artists fit keeps its exact size (and bytes).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.transforms import Bbox
+
+    if not isinstance(fig.canvas, FigureCanvasAgg):
+        FigureCanvasAgg(fig)
+    fig.draw_without_rendering()  # runs the layout engine, as savefig does
+    tight = fig.get_tightbbox(fig.canvas.get_renderer())
+    whole = Bbox.from_bounds(0.0, 0.0, *fig.get_size_inches())
+    if tight is None or (tight.x0 >= 0 and tight.y0 >= 0 and tight.x1 <= whole.x1
+                         and tight.y1 <= whole.y1):
+        return whole
+    return Bbox.union([whole, tight.padded(PAD_INCHES)])
+
+
 def png_bytes(fig: Figure, palette: bool = True) -> bytes:
     """Encode ``fig`` as a PNG at :data:`DPI`, without metadata (same figure, same bytes).
 
-    With ``palette`` (for line plots) the full-colour rendering is reduced to
-    :data:`PALETTE_COLOURS` colours (fast octree, no dithering), about a third of the size;
-    without it (for heatmaps, whose colour bars are smooth gradients) it stays full colour.
+    The figure is first widened to :data:`MIN_WIDTH_PX` (:func:`fit_width`) and saved with
+    ``bbox_inches`` = :func:`saved_bbox`, so no title or label is clipped. With ``palette``
+    (for line plots) the full-colour rendering is reduced to :data:`PALETTE_COLOURS` colours
+    (fast octree, no dithering), about a third of the size; without it (for heatmaps, whose
+    colour bars are smooth gradients) it stays full colour.
     """
     from PIL import Image
 
+    fit_width(fig)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI, facecolor="white", metadata={"Software": None})
+    fig.savefig(buf, format="png", dpi=DPI, facecolor="white", metadata={"Software": None},
+                bbox_inches=saved_bbox(fig), pad_inches=0)
     if not palette:
         return buf.getvalue()
     buf.seek(0)

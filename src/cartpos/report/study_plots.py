@@ -1,27 +1,26 @@
-"""Figures of the comparison report (PNG, 150 dpi, axes with units)."""
+"""Figures of the comparison report (PNG, axes with units).
+
+Each figure has a builder that returns it (``*_figure``) and a writer that saves it through
+:func:`cartpos.report.figstyle.png_bytes`: the project's resolution and minimum width, nothing clipped.
+"""
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from cartpos.infra.io import write_bytes
-
-DPI = 150
-"""Resolution of the PNGs (dots per inch)."""
+from cartpos.report.figstyle import png_bytes
 
 LINESTYLES = ("-", "--", ":", "-.")
 """Line styles cycled over arms, so that arms whose curves coincide stay visible."""
 
 
 def save(fig: Figure, path: Path) -> Path:
-    """Write ``fig`` as a PNG atomically (no timestamp metadata: same data, same bytes)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
-    return write_bytes(path, buf.getvalue())
+    """Write ``fig`` as a PNG atomically (:func:`cartpos.report.figstyle.png_bytes`)."""
+    return write_bytes(path, png_bytes(fig))
 
 
 def _colors(n: int):
@@ -32,6 +31,11 @@ def _colors(n: int):
 
 
 def learning_curves(panels: dict[str, dict[str, tuple]], path: Path) -> Path:
+    """Write :func:`learning_curves_figure` to ``path``."""
+    return save(learning_curves_figure(panels), path)
+
+
+def learning_curves_figure(panels: dict[str, dict[str, tuple]]) -> Figure:
     """One panel per stratum: each arm's median normalized learning curve with its 95% band.
 
     Parameters
@@ -60,11 +64,17 @@ def learning_curves(panels: dict[str, dict[str, tuple]], path: Path) -> Path:
         ax.set_visible(False)
     fig.suptitle("Learning curves per stratum (0 = random policy, 1 = optimum): median over "
                  "runs, 95% bootstrap band", fontsize=10)
-    return save(fig, path)
+    return fig
 
 
 def profiles(panels: list[tuple[str, str, bool, np.ndarray, dict[str, np.ndarray]]],
              path: Path) -> Path:
+    """Write :func:`profiles_figure` to ``path``."""
+    return save(profiles_figure(panels), path)
+
+
+def profiles_figure(panels: list[tuple[str, str, bool, np.ndarray, dict[str, np.ndarray]]]
+                    ) -> Figure:
     """Performance profiles, one panel per (criterion, stratum), the stratum named.
 
     Parameters
@@ -95,10 +105,15 @@ def profiles(panels: list[tuple[str, str, bool, np.ndarray, dict[str, np.ndarray
     axes[0].legend(fontsize=7, loc="best")
     fig.suptitle("Performance profiles per stratum (runs without a steady state count as "
                  "never)", fontsize=10)
-    return save(fig, path)
+    return fig
 
 
 def intervals(rows: dict[str, tuple[str, dict[str, dict]]], path: Path) -> Path:
+    """Write :func:`intervals_figure` to ``path``."""
+    return save(intervals_figure(rows), path)
+
+
+def intervals_figure(rows: dict[str, tuple[str, dict[str, dict]]]) -> Figure:
     """Per criterion, each arm's IQM with its 95% interval (rliable's aggregate plot).
 
     Parameters
@@ -125,4 +140,4 @@ def intervals(rows: dict[str, tuple[str, dict[str, dict]]], path: Path) -> Path:
         ax.grid(axis="x", alpha=0.3)
     axes[0].set_yticks(y, arms, fontsize=7)
     fig.suptitle("Normalized IQM per arm, 95% stratified bootstrap intervals", fontsize=10)
-    return save(fig, path)
+    return fig
