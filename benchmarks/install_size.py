@@ -27,14 +27,22 @@ DEFAULT_TARGETS = (".", ".[ray]", ".[parquet]", ".[deep]", ".[test,deep]")
 """The installs the README names: the base package, each extra and the test command's."""
 
 
-def resolve(target: str, index: str) -> list[dict]:
-    """Return pip's dry-run install report entries for ``target`` against ``index``."""
+DEFAULT_INDEX = "PyPI"
+"""What the record names when no ``--index`` is given: pip's own default index (an isolated
+pip reads no configuration, so it is PyPI)."""
+
+
+def resolve(target: str, index: str | None) -> list[dict]:
+    """Return pip's dry-run install report entries for ``target`` against ``index``.
+
+    ``None``: pip's default index (PyPI).
+    """
     with tempfile.TemporaryDirectory() as tmp:
         report = os.path.join(tmp, "report.json")
         cmd = [sys.executable, "-m", "pip", "install", "--isolated", "--dry-run",
                "--disable-pip-version-check",
-               "--ignore-installed", "--quiet", "--report", report, "--index-url", index,
-               target]
+               "--ignore-installed", "--quiet", "--report", report,
+               *(["--index-url", index] if index else []), target]
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         with open(report, encoding="utf-8") as f:
             return json.load(f)["install"]
@@ -52,14 +60,15 @@ def size_of(url: str) -> int:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--targets", nargs="+", default=list(DEFAULT_TARGETS))
-    ap.add_argument("--index", default="https://pypi.org/simple")
+    ap.add_argument("--index", default=None, metavar="URL",
+                    help="resolve against this index (default: pip's own, PyPI)")
     ap.add_argument("--top", type=int, default=5, help="heaviest packages to name per target")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
-    record = {"date": dt.date.today().isoformat(), "index": args.index,
+    record = {"date": dt.date.today().isoformat(), "index": args.index or DEFAULT_INDEX,
               "python": sys.version.split()[0],
               "platform": f"{platform.system()} {platform.machine()}", "targets": []}
-    print(f"date {record['date']}, index {args.index}, "
+    print(f"date {record['date']}, index {record['index']}, "
           f"python {record['python']}, platform {record['platform']}")
     print("| install | packages | download | heaviest |")
     print("|---|---|---|---|")

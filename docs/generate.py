@@ -528,10 +528,20 @@ INSTALL_SIZES = ROOT / "benchmarks" / "install_sizes.json"
 """The last output of ``python benchmarks/install_size.py --json``, behind the README's block."""
 
 
+def index_name(index: str) -> str:
+    """The package index of an install-size record, in words: ``"PyPI"``, never a web host.
+
+    A record of pip's default index says ``PyPI``; one made with ``--index URL`` is named
+    "another index" (its address is the record's, not the page's).
+    """
+    return "PyPI" if index == "PyPI" else "another index (install_size.py --index)"
+
+
 def install_sizes(path: Path = INSTALL_SIZES) -> str:
     """The README's install-size table, from ``benchmarks/install_size.py --json`` output."""
     rec = json.loads(Path(path).read_text(encoding="utf-8"))
-    lines = [f"Resolved on {rec['date']} against {rec['index']} for Python {rec['python']} on "
+    lines = [f"Resolved on {rec['date']} against {index_name(rec['index'])} for Python "
+             f"{rec['python']} on "
              f"{rec['platform']}:", "",
              "| install | packages | download | heaviest |", "|---|---|---|---|"]
     for t in rec["targets"]:

@@ -223,7 +223,22 @@ def test_readme_install_sizes_are_the_committed_measurement():
     assert gen.install_sizes().strip() in _block(text, "install-size")
     record = json.loads(gen.INSTALL_SIZES.read_text(encoding="utf-8"))
     assert {t["target"] for t in record["targets"]} >= {".", ".[deep]", ".[test,deep]"}
-    assert record["index"] == "https://pypi.org/simple"
+    assert record["index"] == "PyPI"
+
+
+def test_no_page_or_code_names_a_package_registry_s_web_host():
+    """README, docs, benchmarks and the code say "PyPI", never the index's address."""
+    host = re.compile(r"pypi\.(org|io)|pythonhosted")
+    paths = [ROOT / "README.md", *(ROOT / "docs").rglob("*.md"), *(ROOT / "docs").rglob("*.py"),
+             *(ROOT / "benchmarks").rglob("*.py"), *(ROOT / "benchmarks").rglob("*.json"),
+             *(ROOT / "src").rglob("*.py"), ROOT / "pyproject.toml"]
+    found = [f"{p.relative_to(ROOT)}:{n}" for p in paths if p.is_file()
+             for n, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+             if host.search(line)]
+    assert found == []
+    gen = _generator()
+    assert gen.index_name("PyPI") == "PyPI"
+    assert "://" not in gen.index_name("https://example.invalid/simple")
 
 
 def test_a_resumed_run_does_not_publish_its_time(tmp_path):
