@@ -37,6 +37,8 @@ What it writes
 
   Only the pages asked for are written: ``--study-report`` alone leaves every other page and
   the README as they are.
+* the lists generated from the code, not from a run (:data:`LISTS`: the shipped studies in
+  ``README.md`` and ``docs/studies.md``), with every run, or alone with ``--lists``.
 """
 
 from __future__ import annotations
@@ -551,6 +553,40 @@ def install_sizes(path: Path = INSTALL_SIZES) -> str:
     return "\n".join(lines)
 
 
+def shipped_studies_list() -> str:
+    """docs/studies.md's list of shipped studies: one line each, name and title, from the folder."""
+    from cartpos.study.spec import shipped_titles
+
+    return "\n".join(f"- `{name}`: {title}" for name, title in shipped_titles().items())
+
+
+def shipped_studies_names() -> str:
+    """The README's list of shipped studies: their names, from the folder."""
+    from cartpos.study.spec import shipped_titles
+
+    return ", ".join(f"`{name}`" for name in shipped_titles()) + "."
+
+
+LISTS: dict[str, tuple[str, dict[str, object]]] = {
+    "README.md": ("README.md", {"shipped-studies-names": shipped_studies_names}),
+    "studies.md": ("docs/studies.md", {"shipped-studies": shipped_studies_list}),
+}
+"""Blocks generated from the code, not from a run: page -> (path, block name -> renderer)."""
+
+
+def write_lists(root: Path = ROOT) -> list[Path]:
+    """Rewrite every block of :data:`LISTS` under ``root``; returns the pages written."""
+    written = []
+    for path, blocks in LISTS.values():
+        page_path = Path(root) / path
+        text = page_path.read_text(encoding="utf-8")
+        for name, render in blocks.items():
+            text = replace_block(text, name, render())
+        page_path.write_text(text, encoding="utf-8")
+        written.append(page_path)
+    return written
+
+
 def forensics_page(store: Path, study: str | Path | None = None,
                    commit: str | None = None) -> tuple[str, dict[int, str]]:
     """``docs/forensics.md`` from the forensics study's store, and the claims' variant lines."""
@@ -659,6 +695,7 @@ def generate(results: Path, deep: Path | None = None, root: Path = ROOT,
         text = replace_block(text, "install-size", install_sizes(install))
     readme.write_text(text, encoding="utf-8")
     written.append(readme)
+    written += [p for p in write_lists(root) if p not in written]
     written += benchmark_blocks(root)
     return written
 
@@ -897,7 +934,15 @@ def main(argv: list[str] | None = None) -> int:
                         "records (and nothing else unless RESULTS is given)")
     p.add_argument("--forensics-study", type=Path, default=None,
                    help="the study file of that store (default: the shipped forensics study)")
+    p.add_argument("--lists", action="store_true",
+                   help="rewrite the lists generated from the code (the shipped studies in "
+                        "README.md and docs/studies.md); needs no run")
     args = p.parse_args(argv)
+    if (args.lists and args.results is None and args.study_report is None
+            and not args.benchmarks):
+        for path in write_lists():
+            print(path.relative_to(ROOT))
+        return 0
     if args.results is None and args.study_report is None and not args.benchmarks:
         p.error("give RESULTS (a `cartpos reproduce` folder), --study-report DIR, "
                 "--benchmarks, or several")

@@ -1,7 +1,7 @@
 """``cartpos study``: run a study file into its store, show its status, report, export.
 
 ``FILE`` is a study file (TOML, see :mod:`cartpos.study.spec`) or the name of a built-in study
-(``paper``, ``reward-shaping``, ``hyperparameters``). The store defaults to
+(listed below, from the folder of shipped studies). The store defaults to
 ``results/<study name>.sqlite`` below the current folder.
 """
 
@@ -22,7 +22,14 @@ STUDY_ENGINES = ("auto", "reference")
 def add_parser(sub) -> None:
     """Register the ``study`` subcommand and its own subcommands."""
     p = sub.add_parser("study", help="run, report and export studies (grids of runs over seeds)",
-                       description=__doc__)
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    plain_help = p.format_help
+
+    def format_help() -> str:  # the shipped studies are read when the help is shown
+        p.description = __doc__ + "\n" + shipped_list()
+        return plain_help()
+
+    p.format_help = format_help
     ss = p.add_subparsers(dest="study_command", required=True, parser_class=type(p))
 
     def common(q) -> None:
@@ -71,6 +78,16 @@ def add_parser(sub) -> None:
                    help="also replace a regular file that is not a previous export (never "
                         "a store, a study file, a folder or a device)")
     e.set_defaults(func=export)
+
+
+def shipped_list() -> str:
+    """The built-in studies as help text: one line each, name and title, from the folder."""
+    from cartpos.study.spec import shipped_titles
+
+    titles = shipped_titles()
+    width = max(map(len, titles))
+    return "built-in studies:\n" + "\n".join(f"  {name:<{width}}  {title}"
+                                              for name, title in titles.items())
 
 
 def _load(args: argparse.Namespace, check: bool = True, must_exist: bool = False):

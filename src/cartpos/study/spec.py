@@ -254,6 +254,19 @@ def builtin_studies() -> dict[str, Path]:
             if str(p).endswith(".toml")}
 
 
+def shipped_titles() -> dict[str, str]:
+    """Every shipped study's name -> its title (the file's ``title``), in name order.
+
+    The one list of shipped studies: ``cartpos study --help`` and the docs' lists are made
+    from it, so a file added to the folder is listed everywhere.
+    """
+    out = {}
+    for name, path in sorted(builtin_studies().items()):
+        with open(path, "rb") as f:
+            out[name] = str(tomllib.load(f).get("title", name))
+    return out
+
+
 def resolve_path(spec: str | Path) -> Path:
     """A study file path: ``spec`` if it exists, else the built-in study of that name."""
     path = Path(spec)
