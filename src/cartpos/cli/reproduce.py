@@ -66,12 +66,10 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run ``cartpos reproduce``: check every argument, then run the study and the report."""
-    from cartpos.report.build import REPRODUCE_FILES, reproduce
+def settings_from_args(args: argparse.Namespace):
+    """The checked :class:`~cartpos.report.paper_study.Settings` of the parsed arguments."""
     from cartpos.report.paper_study import Settings, default_seeds
 
-    out = out_option(args.out)
     engine = engine_option(args.engine)
     if args.deep:  # the extra first, whatever --seeds: never a run whose deep section vanishes
         from cartpos.deep.extra import require_deep
@@ -89,8 +87,16 @@ def run(args: argparse.Namespace) -> int:
     if args.integrator is not None and args.integrators_old is not None:
         raise ConfigError("give --integrator (repeatable) or the old --integrators, not both")
     names = args.integrator or args.integrators_old or list(STUDY_INTEGRATORS)
-    settings = Settings(seeds=seeds, integrators=integrators_option(names),
-                        samples=args.samples, engine=engine)
+    return Settings(seeds=seeds, integrators=integrators_option(names),
+                    samples=args.samples, engine=engine)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``cartpos reproduce``: check every argument, then run the study and the report."""
+    from cartpos.report.build import REPRODUCE_FILES, reproduce
+
+    out = out_option(args.out)
+    settings = settings_from_args(args)
     kept = max(len(settings.keep(run)) for run in PAPER_RUNS)
     runs = settings.seeds * len(PAPER_RUNS) * len(settings.integrators)
     check_memory(study_memory(runs, settings.samples, settings.rounds, settings.steps, kept),
@@ -104,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     t = res["timings"]
     lines = [f"cartpos reproduce: {settings.seeds} seeds x {len(settings.integrators)} "
              f"integrators ({t['runs']} runs, engine {t['engine']}, store {res['store']}) "
-             f"in {t['total_s']:.1f} s"]
+             f"in {t.get('wall_s', t['total_s']):.1f} s wall"]
     for integ, c in res["verdicts"].items():
         lines.append(f"  {integ:>13}: " + ", ".join(f"{n} {v}" for v, n in c.items()))
     lines.append(f"report: {res['report']} (and report.html, claims.json, figures/ in "

@@ -64,7 +64,7 @@ from cartpos.infra.resources import check_disk, check_memory, train_disk, train_
 from cartpos.learn.single_run import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
 from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import reward_kind, trial_call
-from cartpos.wallclock import process_wall_s
+from cartpos.wallclock import wall_s as wall_since
 
 SEEDS_CHUNK = 256
 """Runs trained (and written) per engine call with ``--seeds``."""
@@ -263,6 +263,7 @@ def check_tabular_only(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``cartpos train``: check every argument, then train and report or save."""
+    args.t_start = time.perf_counter()
     seeds = check_args(args)
     if getattr(args, "agent", "tabular") == "tabular":
         for flag, value in (("--timesteps", args.timesteps), ("--n-envs", args.n_envs)):
@@ -321,8 +322,8 @@ def run_one(args: argparse.Namespace, config: TrainConfig, engine: str) -> int:
     if args.json:
         print_json(record)
         return 0
-    sys.stdout.write("\n".join(one_run_lines(config, engine, record, elapsed, process_wall_s(),
-                                             args.out)) + "\n")
+    lines = one_run_lines(config, engine, record, elapsed, wall_since(args.t_start), args.out)
+    sys.stdout.write("\n".join(lines) + "\n")
     return 0
 
 
@@ -640,7 +641,7 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
         if args.out:
             write_json(stage / "runs.json", summary)
     train_s = time.perf_counter() - t0
-    wall_s = process_wall_s()
+    wall_s = wall_since(args.t_start)
     pace = summary["total_steps"] / max(wall_s, 1e-12)
     if args.json:
         print_json({**summary, **seeds_times(train_s, wall_s, summary["total_steps"])})

@@ -72,6 +72,22 @@ def controller_factories(params: CartParams, integrator: str) -> dict[str, objec
     return out
 
 
+ROBUSTNESS_DIR = "robustness"
+"""Folder (in the section's own) of the per-metric heatmaps."""
+
+ROBUSTNESS_CELLS = "robustness_cells.csv"
+"""Every map cell of every agent, one row each (in the section's folder)."""
+
+
+def path_link(rel: str) -> str:
+    """A markdown link naming the file or folder ``rel`` it points to (relative to the section).
+
+    The report that places the section in a sub-folder prefixes link and name alike
+    (:func:`cartpos.report.extra_sections.prefix_links`), so the words give the real path.
+    """
+    return f"[`{rel}`]({rel})"
+
+
 def _slug(text: str) -> str:
     return "".join(c if c.isalnum() else "-" for c in text.lower()).strip("-").replace(
         "--", "-")
@@ -384,7 +400,7 @@ def beyond_the_paper(
     for k, ((integ, name), mp) in enumerate(maps.items()):
         starting("figures", k / n_figs)
         for metric in METRICS:
-            rel = f"robustness/{_slug(integ)}_{_slug(name)}_{metric}.png"
+            rel = f"{ROBUSTNESS_DIR}/{_slug(integ)}_{_slug(name)}_{metric}.png"
             plot_robustness(mp, out / rel, metric,
                             title=f"{name} ({integ}): {METRIC_WORDS[metric]}",
                             nominal=nominal)
@@ -398,8 +414,8 @@ def beyond_the_paper(
             by_agent, f"Settle step within ±1 m of r on a grid of carts ({integ})", nominal))
         overview[integ] = rel
     write_csv(out / "robustness_shares.csv", pd.DataFrame(shares))
-    write_csv(out / "robustness_cells.csv", pd.DataFrame(cells))
-    files += ["robustness_shares.csv", "robustness_cells.csv", *overview.values(),
+    write_csv(out / ROBUSTNESS_CELLS, pd.DataFrame(cells))
+    files += ["robustness_shares.csv", ROBUSTNESS_CELLS, *overview.values(),
               *figures.values()]
     fig_s = time.perf_counter() - t_fig
 
@@ -485,7 +501,8 @@ def beyond_markdown(result: dict) -> str:
     for integ, rel in r["overview"].items():
         lines += [f"![settle-step maps, {integ}]({rel})", ""]
     lines += ["Per-metric heatmaps (settle step, steady width, distance to r) for every agent "
-              "are in `robustness/`; every cell is in `robustness_cells.csv`.", ""]
+              f"are in {path_link(ROBUSTNESS_DIR + '/')}; every cell is in "
+              f"{path_link(ROBUSTNESS_CELLS)}.", ""]
     if d is not None:
         lines += [
             "### Deep agents",

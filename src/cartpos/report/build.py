@@ -41,6 +41,7 @@ from cartpos.report.paper_study import (
 )
 from cartpos.report.progress import StageBar, measured_costs
 from cartpos.report.study_report import render as render_study
+from cartpos.wallclock import wall_s
 
 STUDY_DIR = "study"
 """Sub-folder of the report holding the study's comparison report."""
@@ -250,7 +251,8 @@ def reproduce(
                     extra.append(study_section(study, store))
                 hook_s["study"] = time.perf_counter() - t_study
             with bar.stage("report"):
-                timing = {"total_s": time.perf_counter() - t0, "train_s": t_train,
+                timing = {"total_s": time.perf_counter() - t0, "wall_s": wall_s(t0),
+                          "train_s": t_train,
                           "figures_s": t_fig, "sections_s": hook_s,
                           "cores": usable_cores(), "engine": study.engine, "runs": runs,
                           "trained_runs": study.trained_runs, "engine_s": study.engine_s,
@@ -262,6 +264,7 @@ def reproduce(
                            markdown_to_html(md, stage, title=PAPER_TITLE))
                 write_json(stage / "config.json", config_record(study))
                 timing["total_s"] = time.perf_counter() - t0
+                timing["wall_s"] = wall_s(t0)  # the command's: start-up and imports included
                 timing["peak_rss_mib"] = _peak_rss_mib()
                 write_json(stage / "timings.json", timing)
     finally:

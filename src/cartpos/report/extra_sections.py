@@ -59,16 +59,27 @@ BEYOND_MAX_SEEDS = 30
 BEYOND_DIR = "beyond"
 """Sub-folder of the report given to ``beyond_the_paper`` for its files."""
 
-_MD_LINK = re.compile(r"(!?\[[^\]]*\]\()([^)\s]+)(\))")
+_MD_LINK = re.compile(r"(!?\[)([^\]]*)(\]\()([^)\s]+)(\))")
 
 
 def prefix_links(md: str, prefix: str) -> str:
-    """Prefix every relative markdown image/link target in ``md`` with ``prefix/``."""
+    """Prefix every relative markdown image/link target in ``md`` with ``prefix/``.
+
+    A link whose text is its own target in backquotes (``[`robustness/`](robustness/)``)
+    names the path: its text is prefixed too, so the words say where the file is.
+
+    Examples
+    --------
+    >>> prefix_links("see [`maps/`](maps/) and ![a](a.png)", "beyond")
+    'see [`beyond/maps/`](beyond/maps/) and ![a](beyond/a.png)'
+    """
     def fix(m: re.Match) -> str:
-        target = m.group(2)
+        opening, text, middle, target, closing = m.groups()
         if re.match(r"^[a-z][a-z0-9+.-]*:", target, re.I) or target.startswith(("/", "#")):
             return m.group(0)
-        return f"{m.group(1)}{prefix}/{target}{m.group(3)}"
+        if text == f"`{target}`":
+            text = f"`{prefix}/{target}`"
+        return f"{opening}{text}{middle}{prefix}/{target}{closing}"
     return _MD_LINK.sub(fix, md)
 
 

@@ -8,6 +8,8 @@ assembled from those data, so they change when the data do.
 
 from __future__ import annotations
 
+import shlex
+
 from cartpos.analysis import criteria
 from cartpos.report import claims as claims_mod
 from cartpos.report.figures import FigureFile
@@ -86,8 +88,8 @@ def header_section(study: PaperStudy, items: list[dict], timing: dict | None) ->
         load = timing.get("load_average") or {}
         seen = (f"; load average {load['start'][0]:g} at the start, {load['end'][0]:g} at the "
                 "end" if load.get("start") and load.get("end") else "")
-        lines += [f"Run time: {fmt(timing.get('total_s'), 3)} s wall on {timing.get('cores')} "
-                  f"cores ({', '.join(parts)}){seen}.", ""]
+        lines += [f"Run time: {fmt(wall_time(timing), 3)} s wall ({WALL_WORDS}) on "
+                  f"{timing.get('cores')} cores ({', '.join(parts)}){seen}.", ""]
     counts = []
     for integ in s.integrators:
         c = {v: 0 for v in claims_mod.VERDICTS}
@@ -179,6 +181,30 @@ def _tiny(x: float) -> float:
     return 0.0 if abs(x) < 1e-9 else x
 
 
+def orbit_words(orbit: dict, published) -> str:
+    """A table cell saying whether the published cycle is the integrator's orbit, and why not.
+
+    ``orbit`` is :func:`cartpos.report.findings.orbit_matches`'s answer for the published
+    positions ``published``: the positions one cycle of the published voltages gives from the
+    first published position (with the velocity that repeats) and the net drift over it.
+
+    Examples
+    --------
+    >>> orbit_words({"matches": True, "orbit": [10.0, 8.0], "drift": 0.0}, (10, 8))
+    'yes: the orbit is 10, 8'
+    >>> orbit_words({"matches": False, "orbit": [10.0, 10.22], "drift": 1e-12}, (10, 8))
+    'no: its orbit is 10, 10.22, not 10, 8'
+    >>> orbit_words({"matches": False, "orbit": [10.0, 10.5], "drift": 0.5}, (10, 8))
+    'no: no cycle from 10, it drifts 0.5 m per cycle'
+    """
+    if orbit["matches"]:
+        return f"yes: the orbit is {fmt(orbit['orbit'])}"
+    if _tiny(orbit["drift"]) == 0.0:
+        return f"no: its orbit is {fmt(orbit['orbit'])}, not {fmt(list(published))}"
+    return (f"no: no cycle from {fmt(orbit['orbit'][0])}, it drifts "
+            f"{fmt(orbit['drift'])} m per cycle")
+
+
 def dynamics_section(study: PaperStudy, dyn: dict, items: list[dict],
                      figures: list[FigureFile] = ()) -> list[str]:
     """"The dynamics finding": which physics reproduces which published result."""
@@ -204,13 +230,11 @@ def dynamics_section(study: PaperStudy, dyn: dict, items: list[dict],
         f"and the P-controller's band time in the paper's count (paper: "
         f"{fmt(P('kp0.2_steps'))} and {fmt(P('kp0.1_steps'))} steps).", ""]
     rows = []
-    for label, key in (
-        ("R1 cycle is a periodic orbit", "r1_orbit"),
-        ("R2 cycle is a periodic orbit", "r2_orbit"),
+    for label, key, order in (
+        ("R1 cycle is a periodic orbit", "r1_orbit", R1_ORDER),
+        ("R2 cycle is a periodic orbit", "r2_orbit", R2_ORDER),
     ):
-        rows.append([label] + [
-            f"{fmt(dyn[i][key]['matches'])} (orbit {fmt(dyn[i][key]['orbit'])}, drift "
-            f"{fmt(_tiny(dyn[i][key]['drift']))} m)" for i in integs])
+        rows.append([label] + [orbit_words(dyn[i][key], order[0]) for i in integs])
     rows.append([f"largest first-step speed with |V| ≤ 5 (m/s; paper {fmt(P('R3_v1'))})"]
                 + [f"{fmt(dyn[i]['v1_max'])} "
                    f"({'possible' if dyn[i]['v1_40_possible'] else 'impossible'})"
@@ -401,12 +425,18 @@ def figures_section(study: PaperStudy, figures: list[FigureFile]) -> list[str]:
     return lines
 
 
+WALL_WORDS = "the process's, from start-up to the last file"
+"""What "wall" means in a run time: the command's process, start-up and imports included."""
+
+
+def wall_time(timing: dict) -> float | None:
+    """A run's wall time, s: the process's (``wall_s``), or ``total_s`` of an older record."""
+    return timing.get("wall_s", timing.get("total_s"))
+
+
 def files_section(study: PaperStudy) -> list[str]:
     """How to rerun, and what the folder holds."""
-    s = study.settings
-    cmd = f"cartpos reproduce --seeds {s.seeds} --integrators {' '.join(s.integrators)}"
-    if s.samples != 100:
-        cmd += f" --samples {s.samples}"
+    cmd = shlex.join(study.settings.command())
     return ["## Files and how to rerun", "", "```", cmd, "```", "",
             "- `claims.json`, `claims.csv`: every claim, per integrator (same seeds → same "
             "bytes).",

@@ -119,16 +119,36 @@ class Settings:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ConfigError(f"--{name} must be an integer >= 1, got {value!r}")
         if not self.integrators:
-            raise ConfigError("--integrators needs at least one integrator")
+            raise ConfigError("--integrator needs at least one integrator")
         for name in self.integrators:
             check_choice("integrator", name, INTEGRATORS)
         if len(set(self.integrators)) != len(self.integrators):
-            raise ConfigError(f"--integrators repeats a name: {', '.join(self.integrators)}")
+            raise ConfigError(f"--integrator repeats a name: {', '.join(self.integrators)}")
 
     def config(self, run: str, integrator: str, seed: int) -> TrainConfig:
         """The :class:`TrainConfig` of paper run ``run`` (R1/R2/R3) under ``integrator``."""
         return TrainConfig(integrator=integrator, seed=seed, samples=self.samples,
                            rounds=self.rounds, steps=self.steps, **PAPER_RUNS[run])
+
+    def command(self) -> list[str]:
+        """The ``cartpos reproduce`` arguments that rerun these settings, in the current syntax.
+
+        ``--seeds``, ``--integrator`` (one comma list) and, when not the default, the hidden
+        ``--samples`` and ``--engine``; the parser reads them back to these settings (a test
+        does). ``rounds`` and ``steps`` are the protocol's (no option sets them).
+
+        Examples
+        --------
+        >>> Settings(seeds=8, integrators=("euler", "exact")).command()
+        ['cartpos', 'reproduce', '--seeds', '8', '--integrator', 'euler,exact']
+        """
+        argv = ["cartpos", "reproduce", "--seeds", str(self.seeds),
+                "--integrator", ",".join(self.integrators)]
+        if self.samples != Settings.samples:
+            argv += ["--samples", str(self.samples)]
+        if self.engine != Settings.engine:
+            argv += ["--engine", self.engine]
+        return argv
 
     def keep(self, run: str) -> tuple[int, ...]:
         """The paper's kept samples of ``run``, clipped to ``samples``, distinct and sorted."""

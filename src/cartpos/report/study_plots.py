@@ -1,7 +1,8 @@
 """Figures of the comparison report (PNG, axes with units).
 
 Each figure has a builder that returns it (``*_figure``) and a writer that saves it through
-:func:`cartpos.report.figstyle.png_bytes`: the project's resolution and minimum width, nothing clipped.
+:func:`cartpos.report.figstyle.png_bytes`: the project's resolution and minimum width,
+nothing clipped.
 """
 
 from __future__ import annotations
