@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import re
 
 import numpy as np
 import pytest
@@ -264,11 +265,14 @@ def test_ensure_compiled_is_a_stage_that_says_so_only_when_it_compiles(tmp_path,
                         lambda *specialisation: [(tiny.twice, (float64,))])
     monkeypatch.setattr(engine_compile, "_READY", set())
     assert engine_compile._is_cached(tiny.twice, (float64,)) is False
+    monkeypatch.setattr(engine_compile, "_times_path", lambda: tmp_path / "compile_s.json")
     spent = engine_compile.ensure_compiled()
-    err = capsys.readouterr().err.splitlines()
-    assert len(err) == 2 and spent > 0.0
-    assert err[0].startswith("cartpos: compiling the training engine (first use")
-    assert err[1].startswith("cartpos: compiled the training engine in ")
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "so far" not in ln]
+    assert len(err) == 2 and spent > 0.0  # (a heartbeat "... so far" line if it took > 2 s)
+    stamp = r"\d\d:\d\d:\d\d "  # stderr is not a terminal here: timestamped lines
+    assert re.match(stamp + r"cartpos: compiling the default engine \(.+; about \d+ s of wall "
+                    r"time here, from .+\) \.\.\.$", err[0]), err[0]
+    assert re.match(stamp + "cartpos: compiled the default engine in ", err[1]), err[1]
     assert engine_compile._is_cached(tiny.twice, (float64,)) is True
     monkeypatch.setattr(engine_compile, "_READY", set())
     assert engine_compile.ensure_compiled() == 0.0  # loaded: silent

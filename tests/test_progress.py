@@ -10,7 +10,7 @@ from cartpos.report.progress import DEFAULT_COSTS, StageBar, measured_costs
 
 
 def test_stages_move_the_bar_by_their_cost_and_parts_within_them(capsys):
-    bar = StageBar({"short": 1.0, "long": 3.0}, "test", disable=False)
+    bar = StageBar({"short": 1.0, "long": 3.0}, "test", disable=False, lines=False)
     with bar.stage("short"):
         assert bar.bar.n == 0.0
     assert bar.bar.n == pytest.approx(1.0)
@@ -32,7 +32,7 @@ def test_an_exception_in_a_stage_still_ends_it():
     bar = StageBar({"a": 2.0}, "test")
     with pytest.raises(RuntimeError, match="boom"), bar.stage("a"):
         raise RuntimeError("boom")
-    assert bar.bar.n == pytest.approx(2.0)
+    assert bar.n == pytest.approx(2.0)
     bar.close()
 
 
@@ -53,7 +53,7 @@ def test_costs_come_from_a_previous_run_of_the_same_size(tmp_path):
 def test_a_failure_clears_the_bar_so_its_error_stays_one_line(capsys):
     import time
 
-    bar = StageBar({"a": 1.0}, "test")
+    bar = StageBar({"a": 1.0}, "test", lines=False)
     with pytest.raises(RuntimeError, match="bad row"):
         try:
             with bar.stage("a"):

@@ -4,19 +4,28 @@ A stage that takes 18 s must not count as one tick beside figures of half a seco
 the bar stalls on it and its ETA is wrong. :class:`StageBar` counts in *expected seconds*:
 each stage has a cost (measured: :data:`DEFAULT_COSTS` on the default run, or the timings a
 previous run in the same folder recorded), a stage moves the bar by its cost when it ends,
-and a long stage reports how far it is (:meth:`StageBar.part`) so the bar never sits still.
-tqdm's rate then turns the remaining expected seconds into an ETA for this machine.
+and a long stage reports how far it is (:meth:`StageBar.part`). The time left is the remaining
+expected seconds times the pace of the stages done, never more than twice the remaining
+expected seconds (:meth:`StageBar.eta_s`); a thread keeps the output alive through a long
+stage (the bar refreshed on a terminal, timestamped lines elsewhere).
 """
 
 from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Iterator
+import threading
+import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 from tqdm import tqdm
+
+from cartpos import heartbeat
+from cartpos.heartbeat import is_terminal, notice, seconds_words
+
+format_interval = tqdm.format_interval
 
 DEFAULT_COSTS = {"claims": 0.5, "figures": 19.4, "baselines": 3.1, "beyond": 18.5,
                  "study report": 16.2, "report": 1.0}
@@ -52,8 +61,27 @@ def measured_costs(out: Path, runs: int, deep: bool = False,
     return costs
 
 
+class _EtaBar(tqdm):
+    """A tqdm bar whose format has ``{eta}``: the owner's estimate, not tqdm's rate."""
+
+    eta_text: Callable[[], str] = staticmethod(lambda: "?")
+
+    @property
+    def format_dict(self):  # type: ignore[override]
+        d = super().format_dict
+        d["eta"] = self.eta_text()
+        return d
+
+
 class StageBar:
-    """A tqdm bar on stderr whose units are the stages' expected seconds.
+    """Progress over the stages of a command on stderr, in the stages' expected seconds.
+
+    On a terminal, a tqdm bar that a thread refreshes every
+    :data:`cartpos.heartbeat.TTY_EVERY_S`, so its elapsed time runs on through a long stage;
+    elsewhere (a CI log, a pipe) plain timestamped lines: one as each stage starts, one every
+    :data:`cartpos.heartbeat.LINE_EVERY_S` while a stage runs, one at the end. The time left
+    (:meth:`eta_s`) comes from the stages' measured costs, scaled by how fast the finished
+    stages went, and is never more than twice the remaining measured time.
 
     Parameters
     ----------
@@ -62,48 +90,133 @@ class StageBar:
     desc : str
         The bar's label.
     disable : bool
-        No bar (the stages still run). It appears after half a second, so a command that
-        fails at once prints only its error.
+        No output (the stages still run). The bar appears after half a second, so a command
+        that fails at once prints only its error.
+    lines : bool, optional
+        Plain timestamped lines instead of a bar (default: when stderr is not a terminal).
+    clock : callable
+        The clock of the stages' times (s; ``time.monotonic``).
     """
 
-    def __init__(self, stages: dict[str, float], desc: str, *, disable: bool = False) -> None:
+    def __init__(self, stages: dict[str, float], desc: str, *, disable: bool = False,
+                 lines: bool | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.clock = clock
         self.costs = {k: max(float(v), 1e-3) for k, v in stages.items()}
-        self.bar = tqdm(total=sum(self.costs.values()), desc=desc, file=sys.stderr,
-                        disable=disable, dynamic_ncols=True, delay=0.5,
-                        bar_format="{desc}: {percentage:3.0f}%|{bar}| "
-                                   "[{elapsed}<{remaining}{postfix}]")
+        self.desc = desc
+        self.disable = disable
+        self.lines = (not is_terminal()) if lines is None else lines
+        self.bar = _EtaBar(total=sum(self.costs.values()), desc=desc, file=sys.stderr,
+                           disable=disable or self.lines, dynamic_ncols=True, delay=0.5,
+                           bar_format="{desc}: {percentage:3.0f}%|{bar}| "
+                                      "[{elapsed}<{eta}{postfix}]")
+        self.bar.eta_text = lambda: format_interval(self.eta_s())
+        self.n = 0.0  # expected seconds done (the bar's position)
         self._base = 0.0  # expected seconds of the stages already done
         self._current: str | None = None
+        self._what = ""
+        self._fraction = 0.0
+        self._done: list[str] = []
+        self._done_actual = 0.0  # seconds the finished stages took
+        self._t0 = self.clock()
+        self._t_stage = self._t0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        if not disable:
+            self._thread = threading.Thread(target=self._beat, name="cartpos-stagebar",
+                                            daemon=True)
+            self._thread.start()
 
+    # ------------------------------------------------------------------ time left
+    def remaining_cost(self) -> float:
+        """Expected seconds still to run: the stages not started and the current one's rest."""
+        rest = sum(c for k, c in self.costs.items() if k not in self._done and k != self._current)
+        if self._current is not None:
+            rest += (1.0 - self._fraction) * self.costs[self._current]
+        return rest
+
+    def eta_s(self) -> float:
+        """Seconds left: :meth:`remaining_cost` times the finished stages' pace, at most twice it.
+
+        The pace is the finished stages' time over their expected cost (1 before any ends);
+        the bound keeps one slow stage (a compile, a loaded machine) from blowing the
+        estimate up to hours.
+        """
+        rest = self.remaining_cost()
+        done = sum(self.costs[k] for k in self._done)
+        pace = self._done_actual / done if done > 0 else 1.0
+        return min(max(rest * pace, 0.0), 2.0 * rest)
+
+    # ------------------------------------------------------------------ stages
     @contextmanager
     def stage(self, name: str) -> Iterator[StageBar]:
         """Run a stage: its name is shown, and the bar moves by its cost when it ends."""
-        self._current = name
+        self._current, self._what, self._fraction = name, "", 0.0
+        self._t_stage = self.clock()
         self.bar.set_postfix_str(name)
+        if self.lines and not self.disable:
+            notice(f"{self.desc}: {name} (expected about "
+                   f"{seconds_words(self.costs[name] * self._pace())}) ...")
         try:
             yield self
         finally:
+            self._done_actual += self.clock() - self._t_stage
+            self._done.append(name)
             self._base += self.costs[name]
             self._move_to(self._base)
             self._current = None
+
+    def _pace(self) -> float:
+        done = sum(self.costs[k] for k in self._done)
+        return min(self._done_actual / done, 2.0) if done > 0 else 1.0
 
     def part(self, fraction: float, what: str | None = None) -> None:
         """Within the current stage: ``fraction`` (0-1) of it is done; ``what`` it is doing."""
         if self._current is None:
             return
         f = min(max(float(fraction), 0.0), 1.0)
+        self._fraction = max(self._fraction, f)
         if what:
+            self._what = what
             self.bar.set_postfix_str(f"{self._current}: {what}", refresh=False)
         self._move_to(self._base + f * self.costs[self._current])
 
     def _move_to(self, n: float) -> None:
-        if n > self.bar.n:
-            self.bar.update(n - self.bar.n)
+        if n > self.n:
+            self.n = n
+        if self.n > self.bar.n:
+            self.bar.update(self.n - self.bar.n)
         else:
             self.bar.refresh()
 
+    # ------------------------------------------------------------------ output
+    def _line(self) -> str:
+        total = sum(self.costs.values())
+        where = self._current or "between stages"
+        if self._what:
+            where += f": {self._what}"
+        return (f"{self.desc}: {100 * self.n / total:3.0f}%, {where}, "
+                f"{seconds_words(self.clock() - self._t0)} so far, about "
+                f"{seconds_words(self.eta_s())} left")
+
+    def _beat(self) -> None:
+        """The thread: refresh the bar (terminal) or write a timestamped line (elsewhere)."""
+        every = heartbeat.LINE_EVERY_S if self.lines else heartbeat.TTY_EVERY_S
+        while not self._stop.wait(every):
+            try:
+                if not self.lines:
+                    self.bar.refresh()
+                elif self.clock() - self._t_stage >= heartbeat.QUIET_S:
+                    notice(self._line())
+            except (OSError, ValueError):  # stderr went away: stop speaking
+                return
+
     def write(self, text: str) -> None:
         """A line above the bar."""
+        if self.lines:
+            if not self.disable:
+                notice(text)
+            return
         self.bar.write(text, file=sys.stderr)
 
     def close(self) -> None:
@@ -111,9 +224,16 @@ class StageBar:
 
         So a failure's one-line message is not preceded by a half-done bar.
         """
-        if sys.exc_info()[0] is not None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        failed = sys.exc_info()[0] is not None
+        if failed:
             self.bar.leave = False
         self.bar.close()
+        if self.lines and not self.disable and not failed:
+            notice(f"{self.desc}: done in {seconds_words(self.clock() - self._t0)}")
 
 
 __all__ = ["DEFAULT_COSTS", "StageBar", "measured_costs"]

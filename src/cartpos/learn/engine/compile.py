@@ -6,22 +6,26 @@ and each other specialisation the first time it is needed (reward expressions, s
 potentials, variant switches); loading one from the cache takes a fraction of a second.
 :func:`ensure_compiled` does either up front, with the argument types the engine passes
 (built by :mod:`cartpos.learn.engine.pack`), and says so on stderr only when it really compiles: one
-line before (so a progress bar never sits at 0 % while numba works) and one with the time it
-took. :func:`cartpos.learn.engine.train_batch` and :func:`~cartpos.learn.engine.train_fast` call it
-themselves; a command that shows a progress bar calls it first.
+line before naming each specialisation it compiles, why (an install, an engine change, or a
+specialisation not used before) and the wall time to expect on this machine
+(:func:`compile_estimate`); a heartbeat with the elapsed seconds while numba works
+(:class:`cartpos.heartbeat.Heartbeat`); and one line with the time it took, which the next
+estimate uses. :func:`cartpos.learn.engine.train_batch` and
+:func:`~cartpos.learn.engine.train_fast` call it themselves; a command that shows a progress
+bar calls it first.
 """
 
 from __future__ import annotations
 
 import os
-import sys
 import time
 from pathlib import Path
 
 import numba
 import numpy as np
 
-from cartpos.infra.io import write_text
+from cartpos.heartbeat import Heartbeat, notice, seconds_words
+from cartpos.infra.io import write_json, write_text
 from cartpos.learn.engine import kernels as K
 from cartpos.learn.engine.jitted import physics_fingerprint
 from cartpos.learn.engine.pack import (
@@ -37,9 +41,21 @@ from cartpos.learn.engine.pack import (
 
 _CHECKED = False
 _READY: set[tuple[bool, bool, bool]] = set()
+_WHY = "first use of this specialisation"
+"""Why a compile happens, set by :func:`check_cache`: a fresh cache, a changed engine, or a
+specialisation this cache has not held before."""
 
-COMPILE_NOTE = "about 8 CPU-s; a first reward expression about 7 more"
+COMPILE_CPU_S = {"default": 8, "expression": 7}
+"""CPU seconds a first compile takes (the default engine; a first reward expression's
+specialisation), measured by ``benchmarks/bench_compile.py`` on this code (a test checks it
+against ``benchmarks/compile.json``)."""
+
+COMPILE_NOTE = (f"about {COMPILE_CPU_S['default']} CPU-s; a first reward expression about "
+                f"{COMPILE_CPU_S['expression']} more")
 """How long a first compile takes, measured by ``benchmarks/bench_compile.py`` on this code."""
+
+TIMES_FILE = "cartpos_compile_s.json"
+"""Wall seconds the last compile of each specialisation took here (in the cache folder)."""
 
 
 def cache_path() -> str | None:
@@ -74,8 +90,11 @@ def check_cache() -> None:
             old = fh.read().strip()
     except OSError:
         old = None
+    global _WHY
     if old == fp:
         return
+    _WHY = ("first use after an install" if old is None else
+            "the engine changed since its cache was made")
     if old is not None:
         for d in _dispatchers():
             try:
@@ -115,6 +134,97 @@ def kernel_signatures(programs: bool = False, potentials: bool = False,
     typeof = numba.typeof
     return [(d, tuple(typeof(a) for a in args)) for d, args in
             ((K.fold_draws, fold), (K.batch_kernel, batch))]
+
+
+def specialisation_name(programs: bool, potentials: bool, variants: bool) -> str:
+    """What a specialisation of the kernel is for, in words.
+
+    Examples
+    --------
+    >>> specialisation_name(False, False, False)
+    'the default engine'
+    >>> specialisation_name(True, True, False)
+    "the engine's specialisation for reward expressions with shaping"
+    """
+    if not (programs or potentials or variants):
+        return "the default engine"
+    what = "reward expressions" if programs else "built-in and function rewards"
+    extra = [w for w, on in (("shaping", potentials), ("variant switches", variants)) if on]
+    return f"the engine's specialisation for {what}" + (f" with {' and '.join(extra)}"
+                                                         if extra else "")
+
+
+def _load_factor() -> tuple[float, float, int]:
+    """``(factor, load, cores)``: how much longer a one-thread compile takes here than alone.
+
+    A compile runs on one thread; with ``load`` runnable processes on ``cores`` cores it gets
+    about ``cores / (load + 1)`` of a core, so its wall time is its CPU time times
+    ``max(1, (load + 1) / cores)``.
+    """
+    from cartpos.infra.resources import usable_cores
+
+    cores = max(1, usable_cores())
+    try:
+        load = os.getloadavg()[0]
+    except OSError:  # pragma: no cover - no load average on this platform
+        load = 0.0
+    return max(1.0, (load + 1.0) / cores), load, cores
+
+
+def _times_path() -> Path | None:
+    path = cache_path()
+    return None if not path else Path(path) / TIMES_FILE
+
+
+def _measured() -> dict[str, dict[str, float]]:
+    """The last compile of each specialisation here: ``name -> {"wall_s", "factor"}``."""
+    import json
+
+    p = _times_path()
+    try:
+        d = json.loads(p.read_text(encoding="utf-8")) if p is not None else {}
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(d, dict):
+        return {}
+    return {k: {"wall_s": float(v["wall_s"]), "factor": float(v["factor"])}
+            for k, v in d.items() if isinstance(v, dict)
+            and all(isinstance(v.get(f), (int, float)) and v[f] > 0 for f in ("wall_s", "factor"))}
+
+
+def compile_estimate(names: list[str]) -> tuple[float, str]:
+    """Wall seconds to expect for compiling the specialisations ``names`` here, and why.
+
+    The last compile of a specialisation this machine measured (:data:`TIMES_FILE`), scaled
+    by today's load against that day's; else :data:`COMPILE_CPU_S` (its expression figure for
+    an expression's specialisation, the default engine's for every other) times the load
+    factor of :func:`_load_factor`.
+    """
+    measured = _measured()
+    factor, load, cores = _load_factor()
+    total, basis = 0.0, set()
+    for name in names:
+        if name in measured:
+            total += measured[name]["wall_s"] * factor / measured[name]["factor"]
+            basis.add("the last compile here, scaled by the load")
+        else:
+            cpu = COMPILE_CPU_S["expression" if "expressions" in name else "default"]
+            total += cpu * factor
+            basis.add(f"{cpu} CPU-s at load {load:.1f} on {cores} "
+                      f"{'core' if cores == 1 else 'cores'}")
+    return total, "; ".join(sorted(basis))
+
+
+def _remember(times: dict[str, float], factor: float) -> None:
+    """Keep each compile's wall time (s) and the load factor it ran under, for the next estimate."""
+    p = _times_path()
+    if p is None or not times:
+        return
+    try:
+        write_json(p, {**_measured(), **{k: {"wall_s": round(v, 2), "factor": round(factor, 3)}
+                                         for k, v in times.items()}})
+    except OSError:  # pragma: no cover - read-only cache: the estimate stays the default
+        pass
 
 
 def _is_cached(dispatcher, sig: tuple) -> bool | None:
@@ -157,21 +267,33 @@ def ensure_compiled(*, programs: bool = False, quiet: bool = False, potentials: 
     if not todo:
         return 0.0
     check_cache()
-    sigs = [s for w in todo for s in kernel_signatures(*w)]
-    known = [_is_cached(d, s) for d, s in sigs]
-    announce = not quiet and any(k is False for k in known)
+    sigs = {w: kernel_signatures(*w) for w in todo}
+    cold = [w for w in todo if any(_is_cached(d, s) is False for d, s in sigs[w])]
+    names = [specialisation_name(*w) for w in cold]
+    announce = not quiet and bool(cold)
+    estimate = None
     if announce:
-        sys.stderr.write("cartpos: compiling the training engine (first use after an install "
-                         f"or an engine change; {COMPILE_NOTE}) ...\n")
-        sys.stderr.flush()
-    misses = sum(sum(d.stats.cache_misses.values()) for d, _ in sigs)
+        estimate, basis = compile_estimate(names)
+        notice(f"cartpos: compiling {', '.join(names)} ({_WHY}; about "
+               f"{seconds_words(estimate)} of wall time here, from {basis}) ...")
+    factor = _load_factor()[0]
+    all_sigs = [ds for w in todo for ds in sigs[w]]
+    misses = sum(sum(d.stats.cache_misses.values()) for d, _ in all_sigs)
+    times: dict[str, float] = {}
     t0 = time.perf_counter()
-    for d, s in sigs:
-        d.compile(s)
+    with Heartbeat("cartpos: compiling", estimate_s=estimate, enabled=announce):
+        for w in todo:
+            t_w = time.perf_counter()
+            for d, s in sigs[w]:
+                d.compile(s)
+            if w in cold:
+                times[specialisation_name(*w)] = time.perf_counter() - t_w
     elapsed = time.perf_counter() - t0
-    compiled = sum(sum(d.stats.cache_misses.values()) for d, _ in sigs) > misses
+    compiled = sum(sum(d.stats.cache_misses.values()) for d, _ in all_sigs) > misses
     _READY.update(todo)
+    if compiled:
+        _remember(times, factor)
     if compiled and not quiet:
-        sys.stderr.write(f"cartpos: compiled the training engine in {elapsed:.1f} s (cached "
-                         f"in {cache_path()})\n")
+        notice(f"cartpos: compiled {', '.join(names) or 'the training engine'} in "
+               f"{elapsed:.1f} s (cached in {cache_path()})")
     return elapsed if compiled else 0.0

@@ -1,0 +1,144 @@
+"""Waits that speak: a heartbeat beside any step that may take more than a couple of seconds.
+
+A step that makes no progress of its own for a while (numba compiling a kernel, a report's
+statistics) runs inside :class:`Heartbeat`, a thread that shows it is alive: on a terminal a
+spinner with the elapsed seconds, rewritten in place every :data:`TTY_EVERY_S`; on anything
+else (a CI log, a pipe) a plain line with a timestamp every :data:`LINE_EVERY_S`, so the log
+says when each wait began and how long it lasted. A step shorter than :data:`QUIET_S` shows
+nothing. :func:`notice` writes a one-line notice the same way (timestamped off a terminal).
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from typing import TextIO
+
+QUIET_S = 2.0
+"""A step shorter than this (s) shows no heartbeat."""
+
+TTY_EVERY_S = 0.5
+"""The spinner's refresh interval on a terminal (s)."""
+
+LINE_EVERY_S = 5.0
+"""Interval (s) between the timestamped lines written when the stream is not a terminal."""
+
+SPINNER = "|/-\\"
+"""The spinner's frames."""
+
+
+def is_terminal(stream: TextIO | None = None) -> bool:
+    """Whether ``stream`` (default stderr) is a terminal (else: plain timestamped lines)."""
+    stream = sys.stderr if stream is None else stream
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # closed, or not a real file
+        return False
+
+
+def stamp() -> str:
+    """The wall-clock time as ``HH:MM:SS``, the prefix of a plain line."""
+    return time.strftime("%H:%M:%S")
+
+
+def notice(text: str, stream: TextIO | None = None) -> None:
+    """Write ``text`` as one line on ``stream`` (stderr), timestamped when not a terminal."""
+    stream = sys.stderr if stream is None else stream
+    stream.write((text if is_terminal(stream) else f"{stamp()} {text}") + "\n")
+    stream.flush()
+
+
+def seconds_words(s: float) -> str:
+    """``"8 s"``, ``"2 min 5 s"``: a duration for a person."""
+    s = max(0.0, float(s))
+    if s < 60:
+        return f"{s:.0f} s"
+    m, sec = divmod(round(s), 60)
+    return f"{m} min {sec} s" if m < 60 else f"{m // 60} h {m % 60} min"
+
+
+class Heartbeat:
+    """A thread that, while the ``with`` block runs, shows that ``what`` is still going on.
+
+    Parameters
+    ----------
+    what : str
+        What is waited for, in words (``"cartpos: compiling the engine"``).
+    stream : file, optional
+        Where to write (stderr).
+    quiet_s : float, optional
+        Nothing is written before this many seconds (s; default :data:`QUIET_S`).
+    estimate_s : float, optional
+        The expected duration (s), shown beside the elapsed time.
+    enabled : bool
+        ``False``: the block runs with no thread.
+
+    Examples
+    --------
+    >>> import io
+    >>> with Heartbeat("nap", stream=io.StringIO(), quiet_s=0.0) as hb:
+    ...     pass
+    >>> hb.elapsed_s >= 0.0
+    True
+    """
+
+    def __init__(self, what: str, *, stream: TextIO | None = None,
+                 quiet_s: float | None = None, estimate_s: float | None = None,
+                 enabled: bool = True) -> None:
+        self.what = what
+        self.stream = sys.stderr if stream is None else stream
+        self.quiet_s = QUIET_S if quiet_s is None else float(quiet_s)
+        self.estimate_s = estimate_s
+        self.enabled = enabled
+        self.beats = 0
+        self.elapsed_s = 0.0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._t0 = 0.0
+
+    def text(self, elapsed: float) -> str:
+        """The heartbeat's words after ``elapsed`` seconds."""
+        est = ("" if self.estimate_s is None else
+               f" (expected about {seconds_words(self.estimate_s)})")
+        return f"{self.what}: {seconds_words(elapsed)} so far{est}"
+
+    def _run(self) -> None:
+        if self._stop.wait(self.quiet_s):
+            return
+        tty = is_terminal(self.stream)
+        try:
+            while True:
+                el = time.monotonic() - self._t0
+                if tty:
+                    self.stream.write(f"\r{SPINNER[self.beats % len(SPINNER)]} "
+                                      f"{self.text(el)}\033[K")
+                else:
+                    self.stream.write(f"{stamp()} {self.text(el)}\n")
+                self.stream.flush()
+                self.beats += 1
+                if self._stop.wait(TTY_EVERY_S if tty else LINE_EVERY_S):
+                    break
+            if tty:
+                self.stream.write("\r\033[K")  # leave the line to what comes next
+                self.stream.flush()
+        except (OSError, ValueError):  # the stream went away: stay silent
+            return
+
+    def __enter__(self) -> Heartbeat:
+        self._t0 = time.monotonic()
+        if self.enabled:
+            self._thread = threading.Thread(target=self._run, name="cartpos-heartbeat",
+                                            daemon=True)
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        self.elapsed_s = time.monotonic() - self._t0
+
+
+__all__ = ["LINE_EVERY_S", "QUIET_S", "TTY_EVERY_S", "Heartbeat", "is_terminal", "notice",
+           "seconds_words", "stamp"]

@@ -1,0 +1,149 @@
+"""Waits that speak: heartbeats, timestamped lines off a terminal, a bounded time left."""
+
+from __future__ import annotations
+
+import io
+import re
+import time
+from types import SimpleNamespace
+
+import pytest
+
+from cartpos import heartbeat
+from cartpos.engine import compile as engine_compile
+from cartpos.heartbeat import Heartbeat, notice, seconds_words
+from cartpos.report.progress import StageBar
+
+STAMP = r"\d\d:\d\d:\d\d "
+
+
+class Tty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+@pytest.fixture
+def fast(monkeypatch):
+    """Heartbeats every 50 ms, from the start."""
+    monkeypatch.setattr(heartbeat, "LINE_EVERY_S", 0.05)
+    monkeypatch.setattr(heartbeat, "TTY_EVERY_S", 0.05)
+    monkeypatch.setattr(heartbeat, "QUIET_S", 0.0)
+
+
+def test_off_a_terminal_a_wait_writes_timestamped_lines(fast):
+    out = io.StringIO()
+    with Heartbeat("cartpos: compiling", stream=out, estimate_s=40.0):
+        time.sleep(0.3)
+    lines = out.getvalue().splitlines()
+    assert len(lines) >= 3
+    for ln in lines:
+        assert re.fullmatch(STAMP + r"cartpos: compiling: \d+ s so far \(expected about 40 s\)",
+                            ln), ln
+
+
+def test_on_a_terminal_a_spinner_counts_and_clears_its_line(fast):
+    out = Tty()
+    with Heartbeat("cartpos: compiling", stream=out):
+        time.sleep(0.3)
+    text = out.getvalue()
+    assert "\n" not in text and text.count("\r") >= 3 and text.endswith("\r\033[K")
+    assert re.search(r"\r[|/\\-] cartpos: compiling: 0 s so far", text)
+
+
+def test_a_short_step_says_nothing():
+    out = io.StringIO()
+    with Heartbeat("quick", stream=out):  # the default: silent for 2 s
+        time.sleep(0.05)
+    assert out.getvalue() == ""
+
+
+def test_notices_are_stamped_only_off_a_terminal():
+    plain, tty = io.StringIO(), Tty()
+    notice("cartpos: hello", plain)
+    notice("cartpos: hello", tty)
+    assert re.fullmatch(STAMP + "cartpos: hello\n", plain.getvalue())
+    assert tty.getvalue() == "cartpos: hello\n"
+    assert [seconds_words(s) for s in (4.4, 65, 7300)] == ["4 s", "1 min 5 s", "2 h 1 min"]
+
+
+def test_the_time_left_never_exceeds_twice_the_remaining_measured_time():
+    now = [0.0]
+    bar = StageBar({"claims": 0.5, "figures": 19.4, "report": 1.0}, "t", disable=True,
+                   clock=lambda: now[0])
+    assert bar.eta_s() == pytest.approx(20.9)  # nothing done: the measured costs
+    with bar.stage("claims"):
+        now[0] += 13.0  # a stage 26 times slower than measured (a loaded rerun)
+    # tqdm's rate would say 26 x 20.4 s = 9 min; the bound says at most 2 x 20.4 s
+    assert bar.eta_s() == pytest.approx(2 * 20.4)
+    with bar.stage("figures"):
+        bar.part(0.5)
+        now[0] += 2.0
+        assert bar.eta_s() <= 2 * (0.5 * 19.4 + 1.0)
+    fast_bar = StageBar({"a": 10.0, "b": 10.0}, "t", disable=True, clock=lambda: now[0])
+    with fast_bar.stage("a"):
+        now[0] += 5.0  # twice as fast as measured
+    assert fast_bar.eta_s() == pytest.approx(5.0)
+
+
+def test_stage_lines_off_a_terminal(fast, capsys):
+    bar = StageBar({"statistics": 2.0, "figures": 1.0}, "cartpos study report", lines=True)
+    with bar.stage("statistics"):
+        bar.part(0.5, "bootstrap")
+        time.sleep(0.3)
+    with bar.stage("figures"):
+        pass
+    bar.close()
+    lines = capsys.readouterr().err.splitlines()
+    assert all(re.match(STAMP + "cartpos study report: ", ln) for ln in lines), lines
+    assert "cartpos study report: statistics (expected about 2 s) ..." in lines[0]
+    beats = [ln for ln in lines if "so far" in ln]
+    assert beats and all(re.search(r"statistics: bootstrap, \d+ s so far, about \d+ s left", b)
+                         for b in beats[:1])
+    assert "cartpos study report: done in" in lines[-1]
+
+
+class _SlowDispatcher:
+    """A stand-in kernel whose compile takes 0.3 s and counts as a cache miss."""
+
+    def __init__(self) -> None:
+        self.stats = SimpleNamespace(cache_misses={})  # what numba's dispatchers count
+
+    def compile(self, sig) -> None:
+        time.sleep(0.3)
+        self.stats.cache_misses = {sig: 1}
+
+
+def test_the_compile_names_what_it_compiles_why_and_beats(fast, monkeypatch, capsys, tmp_path):
+    slow = _SlowDispatcher()
+    monkeypatch.setattr(engine_compile, "kernel_signatures", lambda *w: [(slow, ("f8",))])
+    monkeypatch.setattr(engine_compile, "_is_cached", lambda d, s: False)
+    monkeypatch.setattr(engine_compile, "_READY", set())
+    monkeypatch.setattr(engine_compile, "_CHECKED", True)
+    monkeypatch.setattr(engine_compile, "_WHY", "first use of this specialisation")
+    monkeypatch.setattr(engine_compile, "_times_path", lambda: tmp_path / "compile_s.json")
+    monkeypatch.setattr(engine_compile, "_load_factor", lambda: (2.0, 3.0, 2))
+    engine_compile.ensure_compiled(programs=True)
+    err = capsys.readouterr().err.splitlines()
+    names = ("the default engine", "the engine's specialisation for reward expressions")
+    assert re.fullmatch(STAMP + rf"cartpos: compiling {names[0]}, {names[1]} \(first use of "
+                        r"this specialisation; about 30 s of wall time here, from 7 CPU-s at "
+                        r"load 3.0 on 2 cores; 8 CPU-s at load 3.0 on 2 cores\) \.\.\.", err[0])
+    assert "after an install" not in err[0]
+    assert any(re.fullmatch(STAMP + r"cartpos: compiling: 0 s so far \(expected about 30 s\)",
+                            ln) for ln in err[1:-1])
+    assert re.fullmatch(STAMP + rf"cartpos: compiled {names[0]}, {names[1]} in 0\.\d s .*",
+                        err[-1])
+    # the next estimate is this machine's measurement, scaled by the load factor
+    monkeypatch.setattr(engine_compile, "_load_factor", lambda: (4.0, 7.0, 2))
+    est, basis = engine_compile.compile_estimate([names[0]])
+    assert 0.5 < est < 1.5 and basis == "the last compile here, scaled by the load"
+    monkeypatch.setattr(engine_compile, "_READY", set())
+    engine_compile.ensure_compiled(programs=True)  # the second time: the same notice, once
+    assert capsys.readouterr().err.count("cartpos: compiling the default engine") == 1
+
+
+def test_specialisations_are_named():
+    name = engine_compile.specialisation_name
+    assert name(False, False, False) == "the default engine"
+    assert name(False, True, True) == ("the engine's specialisation for built-in and function "
+                                       "rewards with shaping and variant switches")
