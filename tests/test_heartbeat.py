@@ -147,3 +147,14 @@ def test_specialisations_are_named():
     assert name(False, False, False) == "the default engine"
     assert name(False, True, True) == ("the engine's specialisation for built-in and function "
                                        "rewards with shaping and variant switches")
+
+
+def test_the_start_up_heartbeat_ends_when_anything_speaks(fast, capsys):
+    with heartbeat.starting("cartpos x: starting"):
+        time.sleep(0.3)
+        notice("cartpos: compiling the default engine ...")
+        time.sleep(0.3)  # the start-up heartbeat is over: no more of its lines
+    lines = capsys.readouterr().err.splitlines()
+    first = lines.index(next(ln for ln in lines if "compiling" in ln))
+    assert first >= 2 and all("cartpos x: starting: " in ln for ln in lines[:first])
+    assert lines[first + 1:] == []

@@ -13,6 +13,8 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import TextIO
 
 QUIET_S = 2.0
@@ -42,8 +44,38 @@ def stamp() -> str:
     return time.strftime("%H:%M:%S")
 
 
+_STARTUP: Heartbeat | None = None
+"""The start-up heartbeat (:func:`starting`) while it runs."""
+
+
+def spoke() -> None:
+    """Something else speaks now: end the start-up heartbeat first (its line cleared)."""
+    global _STARTUP
+    hb, _STARTUP = _STARTUP, None
+    if hb is not None:
+        hb.stop()
+
+
+@contextmanager
+def starting(what: str, enabled: bool = True) -> Iterator[Heartbeat]:
+    """A heartbeat for a command's start (imports, checks) that ends when anything speaks.
+
+    The first :func:`notice`, :class:`Heartbeat` or progress bar (each calls :func:`spoke`)
+    ends it, so it never interleaves with their lines.
+    """
+    global _STARTUP
+    hb = Heartbeat(what, enabled=enabled)
+    with hb:
+        _STARTUP = hb
+        try:
+            yield hb
+        finally:
+            _STARTUP = None
+
+
 def notice(text: str, stream: TextIO | None = None) -> None:
     """Write ``text`` as one line on ``stream`` (stderr), timestamped when not a terminal."""
+    spoke()
     stream = sys.stderr if stream is None else stream
     stream.write((text if is_terminal(stream) else f"{stamp()} {text}") + "\n")
     stream.flush()
@@ -128,17 +160,22 @@ class Heartbeat:
     def __enter__(self) -> Heartbeat:
         self._t0 = time.monotonic()
         if self.enabled:
+            spoke()
             self._thread = threading.Thread(target=self._run, name="cartpos-heartbeat",
                                             daemon=True)
             self._thread.start()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def stop(self) -> None:
+        """End the heartbeat (its spinner line cleared); the block may go on."""
         self._stop.set()
-        if self._thread is not None:
+        if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
         self.elapsed_s = time.monotonic() - self._t0
 
 
 __all__ = ["LINE_EVERY_S", "QUIET_S", "TTY_EVERY_S", "Heartbeat", "is_terminal", "notice",
-           "seconds_words", "stamp"]
+           "seconds_words", "spoke", "stamp", "starting"]

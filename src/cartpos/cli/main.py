@@ -123,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     error, still ends the command with 130 / 143 and the one line, never 0. The previous
     handlers are restored on return.
     """
+    from cartpos.heartbeat import starting
     from cartpos.wallclock import start_command
     from cartpos_entry import EXIT_CODES, WORDS, exit_now
 
@@ -141,7 +142,9 @@ def main(argv: list[str] | None = None) -> int:
             for s in EXIT_CODES:
                 signal.signal(s, _on_signal)
         try:
-            with results_only():  # fd 1 is stderr: only cartpos's results reach stdout
+            with results_only(), starting(  # a start-up heartbeat only when the process is
+                    f"cartpos {args.command}: starting (imports and checks)",  # this command
+                    enabled=argv is None and not getattr(args, "no_progress", False)):
                 code, line = _run(args)
         except KeyboardInterrupt:  # a second signal while the first was handled
             code, line = 130, "cartpos: interrupted"

@@ -104,6 +104,8 @@ class StageBar:
         self.clock = clock
         self.costs = {k: max(float(v), 1e-3) for k, v in stages.items()}
         self.desc = desc
+        if not disable:
+            heartbeat.spoke()
         self.disable = disable
         self.lines = (not is_terminal()) if lines is None else lines
         self.bar = _EtaBar(total=sum(self.costs.values()), desc=desc, file=sys.stderr,
@@ -138,14 +140,12 @@ class StageBar:
     def eta_s(self) -> float:
         """Seconds left: :meth:`remaining_cost` times the finished stages' pace, at most twice it.
 
-        The pace is the finished stages' time over their expected cost (1 before any ends);
-        the bound keeps one slow stage (a compile, a loaded machine) from blowing the
-        estimate up to hours.
+        The pace is the time taken over the expected cost of what is done (the finished
+        stages and the reported part of the current one; 1 before any), and the bound keeps
+        one slow stage (a compile, a loaded machine) from blowing the estimate up to hours.
         """
         rest = self.remaining_cost()
-        done = sum(self.costs[k] for k in self._done)
-        pace = self._done_actual / done if done > 0 else 1.0
-        return min(max(rest * pace, 0.0), 2.0 * rest)
+        return min(max(rest * self._pace(bound=False), 0.0), 2.0 * rest)
 
     # ------------------------------------------------------------------ stages
     @contextmanager
@@ -166,9 +166,19 @@ class StageBar:
             self._move_to(self._base)
             self._current = None
 
-    def _pace(self) -> float:
+    def _pace(self, bound: bool = True) -> float:
+        """Seconds taken per expected second of what is done (1 before anything is).
+
+        What is done: the finished stages and the reported part of the current one;
+        ``bound``: at most 2.
+        """
         done = sum(self.costs[k] for k in self._done)
-        return min(self._done_actual / done, 2.0) if done > 0 else 1.0
+        taken = self._done_actual
+        if self._current is not None and self._fraction > 0:
+            done += self._fraction * self.costs[self._current]
+            taken += self.clock() - self._t_stage
+        pace = taken / done if done > 0 else 1.0
+        return min(pace, 2.0) if bound else pace
 
     def part(self, fraction: float, what: str | None = None) -> None:
         """Within the current stage: ``fraction`` (0-1) of it is done; ``what`` it is doing."""

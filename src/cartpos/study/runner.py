@@ -377,6 +377,10 @@ class Progress:
                  note: Callable[[], str] | None = None):
         from tqdm import tqdm
 
+        from cartpos.heartbeat import spoke
+
+        if show:
+            spoke()
         self.note = note
         self.runs = runs
         self.done = 0
@@ -522,7 +526,9 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
     t0 = time.perf_counter()
     backend = backend or LocalBackend()
     if say is None:
-        say = (lambda s: sys.stderr.write(s + "\n")) if progress else (lambda s: None)
+        from cartpos.heartbeat import notice
+
+        say = notice if progress else (lambda s: None)
     store_path = Path(store_path)
     check_writer_path(store_path)
     before = open_reader(store_path, study)  # checked: sound, ours, this study's
