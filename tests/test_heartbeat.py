@@ -158,3 +158,22 @@ def test_the_start_up_heartbeat_ends_when_anything_speaks(fast, capsys):
     first = lines.index(next(ln for ln in lines if "compiling" in ln))
     assert first >= 2 and all("cartpos x: starting: " in ln for ln in lines[:first])
     assert lines[first + 1:] == []
+
+
+def test_training_progress_off_a_terminal_is_timestamped_lines(fast, capsys):
+    from cartpos.study.runner import Progress
+
+    class Chunk(list):
+        work = 50
+
+    bar = Progress(4, 100, True)
+    time.sleep(0.2)
+    bar.update(Chunk([1, 2]))
+    time.sleep(0.2)
+    bar.update(Chunk([3, 4]))
+    bar.close()
+    lines = capsys.readouterr().err.splitlines()
+    assert "\r" not in "".join(lines) and len(lines) >= 3
+    assert all(re.match(STAMP + r"training: +\d+% \(\d/4 runs\)", ln) for ln in lines), lines
+    assert any(re.search(r" 50% \(2/4 runs\), 0 s so far, about 0 s left$", ln) for ln in lines)
+    assert re.fullmatch(STAMP + r"training: 100% \(4/4 runs\) in 0 s", lines[-1])

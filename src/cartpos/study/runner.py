@@ -370,26 +370,64 @@ class Progress:
     """Progress of a study run on stderr: runs done / total, runs/s, ETA weighted by work.
 
     The bar advances by each chunk's work (its runs' ``max_steps``), so the ETA weighs long
-    and short runs correctly; the counts beside it are runs.
+    and short runs correctly; the counts beside it are runs. A thread keeps it alive through
+    a long chunk: on a terminal it refreshes the bar; elsewhere (a CI log) the bar gives way
+    to a timestamped line every :data:`cartpos.heartbeat.LINE_EVERY_S`.
     """
 
     def __init__(self, runs: int, work: int, show: bool,
                  note: Callable[[], str] | None = None):
+        import threading
+
         from tqdm import tqdm
 
-        from cartpos.heartbeat import spoke
+        from cartpos.heartbeat import is_terminal, spoke
 
         if show:
             spoke()
         self.note = note
         self.runs = runs
+        self.work = work
         self.done = 0
+        self.done_work = 0
         self.t0 = time.perf_counter()
-        self.bar = tqdm(total=work, file=sys.stderr, disable=not show,
+        self.lines = show and not is_terminal()
+        self.bar = tqdm(total=work, file=sys.stderr, disable=not show or self.lines,
                         desc="training", dynamic_ncols=True, unit="step", unit_scale=True,
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| "
                                    "[{elapsed}<{remaining}{postfix}]")
+        self._stop = threading.Event()
+        self._thread = (threading.Thread(target=self._beat, name="cartpos-training", daemon=True)
+                        if show else None)
         self._post()
+        if self._thread is not None:
+            self._thread.start()
+
+    def line(self, final: bool = False) -> str:
+        """The progress in words: share of the work, runs, elapsed, time left (or the total)."""
+        from cartpos.heartbeat import seconds_words
+
+        el = time.perf_counter() - self.t0
+        share = self.done_work / self.work if self.work else 1.0
+        head = f"training: {100 * share:3.0f}% ({self.done:,}/{self.runs:,} runs)"
+        if final:
+            return f"{head} in {seconds_words(el)}"
+        left = el * (1 - share) / share if share > 0 else None
+        return (f"{head}, {seconds_words(el)} so far"
+                + ("" if left is None else f", about {seconds_words(left)} left"))
+
+    def _beat(self) -> None:
+        from cartpos import heartbeat
+
+        every = heartbeat.LINE_EVERY_S if self.lines else heartbeat.TTY_EVERY_S
+        while not self._stop.wait(every):
+            try:
+                if self.lines:
+                    heartbeat.notice(self.line())
+                else:
+                    self.bar.refresh()
+            except (OSError, ValueError):  # stderr went away
+                return
 
     def _post(self) -> None:
         el = time.perf_counter() - self.t0
@@ -401,12 +439,21 @@ class Progress:
     def update(self, chunk: Chunk) -> None:
         """Count one finished chunk."""
         self.done += len(chunk)
+        self.done_work += chunk.work
         self._post()
         self.bar.update(chunk.work)
 
     def close(self) -> None:
-        """Close the bar."""
+        """Close the bar (in line mode: one last line with the total)."""
+        from cartpos import heartbeat
+
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
         self.bar.close()
+        if self.lines and sys.exc_info()[0] is None:
+            heartbeat.notice(self.line(final=True))
 
 
 def check_size(study: Study, store: Store | None, store_path: Path,
