@@ -9,9 +9,9 @@ from types import SimpleNamespace
 
 import pytest
 
-from cartpos import heartbeat
-from cartpos.engine import compile as engine_compile
-from cartpos.heartbeat import Heartbeat, notice, seconds_words
+from cartpos.infra import heartbeat
+from cartpos.infra.heartbeat import Heartbeat, notice, seconds_words
+from cartpos.learn.engine import compile as engine_compile
 from cartpos.report.progress import StageBar
 
 STAMP = r"\d\d:\d\d:\d\d "

@@ -8,10 +8,10 @@ from types import SimpleNamespace
 
 import pytest
 
-from cartpos import wallclock
-from cartpos.beyond import ROBUSTNESS_CELLS, ROBUSTNESS_DIR, path_link
 from cartpos.cli.main import build_parser
 from cartpos.cli.reproduce import settings_from_args
+from cartpos.infra import wallclock
+from cartpos.report.beyond import ROBUSTNESS_CELLS, ROBUSTNESS_DIR, path_link
 from cartpos.report.extra_sections import BEYOND_DIR, prefix_links
 from cartpos.report.findings import R1_ORDER, R2_ORDER, orbit_matches
 from cartpos.report.markdown import files_section, orbit_words, wall_time

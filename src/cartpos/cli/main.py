@@ -123,8 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     error, still ends the command with 130 / 143 and the one line, never 0. The previous
     handlers are restored on return.
     """
-    from cartpos.heartbeat import starting
-    from cartpos.wallclock import start_command
+    from cartpos.infra.heartbeat import starting
+    from cartpos.infra.wallclock import start_command
     from cartpos_entry import EXIT_CODES, WORDS, exit_now
 
     start_command(whole_process=argv is None)  # argv None: the process is this command

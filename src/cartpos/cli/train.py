@@ -61,10 +61,10 @@ from cartpos.cli.human_text import (
 from cartpos.errors import CartposError, ConfigError
 from cartpos.infra.io import atomic_file, claim_output, csv_text, output_dir, write_json
 from cartpos.infra.resources import check_disk, check_memory, train_disk, train_memory, usable_cores
+from cartpos.infra.wallclock import wall_s as wall_since
 from cartpos.learn.single_run import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
 from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import reward_kind, trial_call
-from cartpos.wallclock import wall_s as wall_since
 
 SEEDS_CHUNK = 256
 """Runs trained (and written) per engine call with ``--seeds``."""

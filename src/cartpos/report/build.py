@@ -22,6 +22,7 @@ import pandas as pd
 from cartpos.infra.io import check_writable_dir, output_dir, write_csv, write_json, write_text
 from cartpos.infra.resources import usable_cores
 from cartpos.infra.version import __version__
+from cartpos.infra.wallclock import wall_s
 from cartpos.learn.train_config import PAPER_RUNS
 from cartpos.report import claims as claims_mod
 from cartpos.report.extra_sections import BEYOND_DIR, EXTRA_SECTIONS
@@ -41,7 +42,6 @@ from cartpos.report.paper_study import (
 )
 from cartpos.report.progress import StageBar, measured_costs
 from cartpos.report.study_report import render as render_study
-from cartpos.wallclock import wall_s
 
 STUDY_DIR = "study"
 """Sub-folder of the report holding the study's comparison report."""

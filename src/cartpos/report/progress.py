@@ -22,8 +22,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from cartpos import heartbeat
-from cartpos.heartbeat import is_terminal, notice, seconds_words
+from cartpos.infra import heartbeat
+from cartpos.infra.heartbeat import is_terminal, notice, seconds_words
 
 format_interval = tqdm.format_interval
 
@@ -77,9 +77,9 @@ class StageBar:
     """Progress over the stages of a command on stderr, in the stages' expected seconds.
 
     On a terminal, a tqdm bar that a thread refreshes every
-    :data:`cartpos.heartbeat.TTY_EVERY_S`, so its elapsed time runs on through a long stage;
+    :data:`cartpos.infra.heartbeat.TTY_EVERY_S`, so its elapsed time runs on through a long stage;
     elsewhere (a CI log, a pipe) plain timestamped lines: one as each stage starts, one every
-    :data:`cartpos.heartbeat.LINE_EVERY_S` while a stage runs, one at the end. The time left
+    :data:`cartpos.infra.heartbeat.LINE_EVERY_S` while a stage runs, one at the end. The time left
     (:meth:`eta_s`) comes from the stages' measured costs, scaled by how fast the finished
     stages went, and is never more than twice the remaining measured time.
 

@@ -372,7 +372,7 @@ class Progress:
     The bar advances by each chunk's work (its runs' ``max_steps``), so the ETA weighs long
     and short runs correctly; the counts beside it are runs. A thread keeps it alive through
     a long chunk: on a terminal it refreshes the bar; elsewhere (a CI log) the bar gives way
-    to a timestamped line every :data:`cartpos.heartbeat.LINE_EVERY_S`.
+    to a timestamped line every :data:`cartpos.infra.heartbeat.LINE_EVERY_S`.
     """
 
     def __init__(self, runs: int, work: int, show: bool,
@@ -381,7 +381,7 @@ class Progress:
 
         from tqdm import tqdm
 
-        from cartpos.heartbeat import is_terminal, spoke
+        from cartpos.infra.heartbeat import is_terminal, spoke
 
         if show:
             spoke()
@@ -405,7 +405,7 @@ class Progress:
 
     def line(self, final: bool = False) -> str:
         """The progress in words: share of the work, runs, elapsed, time left (or the total)."""
-        from cartpos.heartbeat import seconds_words
+        from cartpos.infra.heartbeat import seconds_words
 
         el = time.perf_counter() - self.t0
         share = self.done_work / self.work if self.work else 1.0
@@ -417,7 +417,7 @@ class Progress:
                 + ("" if left is None else f", about {seconds_words(left)} left"))
 
     def _beat(self) -> None:
-        from cartpos import heartbeat
+        from cartpos.infra import heartbeat
 
         every = heartbeat.LINE_EVERY_S if self.lines else heartbeat.TTY_EVERY_S
         while not self._stop.wait(every):
@@ -445,7 +445,7 @@ class Progress:
 
     def close(self) -> None:
         """Close the bar (in line mode: one last line with the total)."""
-        from cartpos import heartbeat
+        from cartpos.infra import heartbeat
 
         self._stop.set()
         if self._thread is not None:
@@ -573,7 +573,7 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
     t0 = time.perf_counter()
     backend = backend or LocalBackend()
     if say is None:
-        from cartpos.heartbeat import notice
+        from cartpos.infra.heartbeat import notice
 
         say = notice if progress else (lambda s: None)
     store_path = Path(store_path)

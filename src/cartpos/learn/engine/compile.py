@@ -9,7 +9,7 @@ potentials, variant switches); loading one from the cache takes a fraction of a 
 line before naming each specialisation it compiles, why (an install, an engine change, or a
 specialisation not used before) and the wall time to expect on this machine
 (:func:`compile_estimate`); a heartbeat with the elapsed seconds while numba works
-(:class:`cartpos.heartbeat.Heartbeat`); and one line with the time it took, which the next
+(:class:`cartpos.infra.heartbeat.Heartbeat`); and one line with the time it took, which the next
 estimate uses. :func:`cartpos.learn.engine.train_batch` and
 :func:`~cartpos.learn.engine.train_fast` call it themselves; a command that shows a progress
 bar calls it first.
@@ -24,7 +24,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from cartpos.heartbeat import Heartbeat, notice, seconds_words
+from cartpos.infra.heartbeat import Heartbeat, notice, seconds_words
 from cartpos.infra.io import write_json, write_text
 from cartpos.learn.engine import kernels as K
 from cartpos.learn.engine.jitted import physics_fingerprint
