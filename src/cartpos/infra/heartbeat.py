@@ -23,7 +23,7 @@ QUIET_S = 2.0
 TTY_EVERY_S = 0.5
 """The spinner's refresh interval on a terminal (s)."""
 
-LINE_EVERY_S = 5.0
+LINE_EVERY_S = 4.0
 """Interval (s) between the timestamped lines written when the stream is not a terminal."""
 
 SPINNER = "|/-\\"
