@@ -177,3 +177,26 @@ def test_training_progress_off_a_terminal_is_timestamped_lines(fast, capsys):
     assert all(re.match(STAMP + r"training: +\d+% \(\d/4 runs\)", ln) for ln in lines), lines
     assert any(re.search(r" 50% \(2/4 runs\), 0 s so far, about 0 s left$", ln) for ln in lines)
     assert re.fullmatch(STAMP + r"training: 100% \(4/4 runs\) in 0 s", lines[-1])
+
+
+def test_a_bar_needs_a_terminal_with_a_width():
+    import os
+    import pty
+
+    from cartpos.infra.heartbeat import bar_fits
+
+    assert not bar_fits(io.StringIO()) and not bar_fits(Tty())  # no terminal behind it
+    parent, child = pty.openpty()
+    try:
+        with os.fdopen(os.dup(child), "w") as tty:
+            assert tty.isatty() and os.get_terminal_size(child).columns == 0
+            assert not bar_fits(tty)  # a pseudo-terminal of 0 columns: tqdm draws nothing
+            import fcntl
+            import struct
+            import termios
+
+            fcntl.ioctl(child, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))
+            assert bar_fits(tty)
+    finally:
+        os.close(parent)
+        os.close(child)

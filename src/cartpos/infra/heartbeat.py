@@ -10,6 +10,7 @@ nothing. :func:`notice` writes a one-line notice the same way (timestamped off a
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -36,6 +37,21 @@ def is_terminal(stream: TextIO | None = None) -> bool:
     try:
         return bool(stream.isatty())
     except (AttributeError, ValueError):  # closed, or not a real file
+        return False
+
+
+def bar_fits(stream: TextIO | None = None) -> bool:
+    """Whether a progress bar can be drawn on ``stream`` (stderr): a terminal with a width.
+
+    A pseudo-terminal that reports 0 columns (some harnesses) makes tqdm draw nothing, so
+    the plain timestamped lines are used there as off a terminal.
+    """
+    stream = sys.stderr if stream is None else stream
+    if not is_terminal(stream):
+        return False
+    try:
+        return os.get_terminal_size(stream.fileno()).columns > 0
+    except (AttributeError, ValueError, OSError):
         return False
 
 
@@ -177,5 +193,5 @@ class Heartbeat:
         self.elapsed_s = time.monotonic() - self._t0
 
 
-__all__ = ["LINE_EVERY_S", "QUIET_S", "TTY_EVERY_S", "Heartbeat", "is_terminal", "notice",
-           "seconds_words", "spoke", "stamp", "starting"]
+__all__ = ["LINE_EVERY_S", "QUIET_S", "TTY_EVERY_S", "Heartbeat", "bar_fits", "is_terminal",
+           "notice", "seconds_words", "spoke", "stamp", "starting"]

@@ -23,7 +23,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from cartpos.infra import heartbeat
-from cartpos.infra.heartbeat import is_terminal, notice, seconds_words
+from cartpos.infra.heartbeat import bar_fits, notice, seconds_words
 
 format_interval = tqdm.format_interval
 
@@ -93,7 +93,8 @@ class StageBar:
         No output (the stages still run). The bar appears after half a second, so a command
         that fails at once prints only its error.
     lines : bool, optional
-        Plain timestamped lines instead of a bar (default: when stderr is not a terminal).
+        Plain timestamped lines instead of a bar (default: when stderr is not a terminal with
+        a width, :func:`cartpos.infra.heartbeat.bar_fits`).
     clock : callable
         The clock of the stages' times (s; ``time.monotonic``).
     """
@@ -107,7 +108,7 @@ class StageBar:
         if not disable:
             heartbeat.spoke()
         self.disable = disable
-        self.lines = (not is_terminal()) if lines is None else lines
+        self.lines = (not bar_fits()) if lines is None else lines
         self.bar = _EtaBar(total=sum(self.costs.values()), desc=desc, file=sys.stderr,
                            disable=disable or self.lines, dynamic_ncols=True, delay=0.5,
                            bar_format="{desc}: {percentage:3.0f}%|{bar}| "

@@ -381,7 +381,7 @@ class Progress:
 
         from tqdm import tqdm
 
-        from cartpos.infra.heartbeat import is_terminal, spoke
+        from cartpos.infra.heartbeat import bar_fits, spoke
 
         if show:
             spoke()
@@ -391,7 +391,7 @@ class Progress:
         self.done = 0
         self.done_work = 0
         self.t0 = time.perf_counter()
-        self.lines = show and not is_terminal()
+        self.lines = show and not bar_fits()
         self.bar = tqdm(total=work, file=sys.stderr, disable=not show or self.lines,
                         desc="training", dynamic_ncols=True, unit="step", unit_scale=True,
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| "
