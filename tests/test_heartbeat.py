@@ -95,11 +95,21 @@ def test_stage_lines_off_a_terminal(fast, capsys):
     bar.close()
     lines = capsys.readouterr().err.splitlines()
     assert all(re.match(STAMP + "cartpos study report: ", ln) for ln in lines), lines
-    assert "cartpos study report: statistics (expected about 2 s) ..." in lines[0]
     beats = [ln for ln in lines if "so far" in ln]
     assert beats and all(re.search(r"statistics: bootstrap, \d+ s so far, about \d+ s left", b)
                          for b in beats[:1])
     assert "cartpos study report: done in" in lines[-1]
+
+
+def test_off_a_terminal_a_failing_stage_leaves_only_its_error(capsys):
+    bar = StageBar({"loading runs": 1.0}, "cartpos study report", lines=True)
+    with pytest.raises(RuntimeError, match="bad row"):
+        try:
+            with bar.stage("loading runs"):
+                raise RuntimeError("bad row")
+        finally:
+            bar.close()
+    assert capsys.readouterr().err == ""  # the command's one-line error comes next
 
 
 class _SlowDispatcher:

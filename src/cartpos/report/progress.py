@@ -77,9 +77,11 @@ class StageBar:
     """Progress over the stages of a command on stderr, in the stages' expected seconds.
 
     On a terminal, a tqdm bar that a thread refreshes every
-    :data:`cartpos.infra.heartbeat.TTY_EVERY_S`, so its elapsed time runs on through a long stage;
-    elsewhere (a CI log, a pipe) plain timestamped lines: one as each stage starts, one every
-    :data:`cartpos.infra.heartbeat.LINE_EVERY_S` while a stage runs, one at the end. The time left
+    :data:`cartpos.infra.heartbeat.TTY_EVERY_S`, so its elapsed time runs on through a long
+    stage; elsewhere (a CI log, a pipe) plain timestamped lines: one every
+    :data:`cartpos.infra.heartbeat.LINE_EVERY_S` while a stage has run for
+    :data:`cartpos.infra.heartbeat.QUIET_S` or more, naming it, and one at the end (a command
+    that fails at once thus prints only its error, as with the bar's delay). The time left
     (:meth:`eta_s`) comes from the stages' measured costs, scaled by how fast the finished
     stages went, and is never more than twice the remaining measured time.
 
@@ -155,9 +157,6 @@ class StageBar:
         self._current, self._what, self._fraction = name, "", 0.0
         self._t_stage = self.clock()
         self.bar.set_postfix_str(name)
-        if self.lines and not self.disable:
-            notice(f"{self.desc}: {name} (expected about "
-                   f"{seconds_words(self.costs[name] * self._pace())}) ...")
         try:
             yield self
         finally:
@@ -243,8 +242,9 @@ class StageBar:
         if failed:
             self.bar.leave = False
         self.bar.close()
-        if self.lines and not self.disable and not failed:
-            notice(f"{self.desc}: done in {seconds_words(self.clock() - self._t0)}")
+        took = self.clock() - self._t0
+        if self.lines and not self.disable and not failed and took >= heartbeat.QUIET_S:
+            notice(f"{self.desc}: done in {seconds_words(took)}")
 
 
 __all__ = ["DEFAULT_COSTS", "StageBar", "measured_costs"]
