@@ -78,10 +78,10 @@ class StageBar:
 
     On a terminal, a tqdm bar that a thread refreshes every
     :data:`cartpos.infra.heartbeat.TTY_EVERY_S`, so its elapsed time runs on through a long
-    stage; elsewhere (a CI log, a pipe) plain timestamped lines: one every
-    :data:`cartpos.infra.heartbeat.LINE_EVERY_S` while a stage has run for
-    :data:`cartpos.infra.heartbeat.QUIET_S` or more, naming it, and one at the end (a command
-    that fails at once thus prints only its error, as with the bar's delay). The time left
+    stage; elsewhere (a CI log, a pipe) plain timestamped lines naming the stage: the first
+    once the command has run :data:`cartpos.infra.heartbeat.QUIET_S`, then one every
+    :data:`cartpos.infra.heartbeat.LINE_EVERY_S`, and one at the end (a command that fails at
+    once thus prints only its error, as with the bar's delay). The time left
     (:meth:`eta_s`) comes from the stages' measured costs, scaled by how fast the finished
     stages went, and is never more than twice the remaining measured time.
 
@@ -210,14 +210,25 @@ class StageBar:
                 f"{seconds_words(self.eta_s())} left")
 
     def _beat(self) -> None:
-        """The thread: refresh the bar (terminal) or write a timestamped line (elsewhere)."""
-        every = heartbeat.LINE_EVERY_S if self.lines else heartbeat.TTY_EVERY_S
-        while not self._stop.wait(every):
+        """The thread: refresh the bar (terminal) or write a timestamped line (elsewhere).
+
+        Off a terminal the first line comes once the command has run
+        :data:`~cartpos.infra.heartbeat.QUIET_S`, and the next ones every
+        :data:`~cartpos.infra.heartbeat.LINE_EVERY_S` whatever the stage (the thread looks
+        every :data:`~cartpos.infra.heartbeat.TTY_EVERY_S`).
+        """
+        last = None
+        while not self._stop.wait(heartbeat.TTY_EVERY_S):
             try:
                 if not self.lines:
                     self.bar.refresh()
-                elif self.clock() - self._t_stage >= heartbeat.QUIET_S:
+                    continue
+                now = self.clock()
+                due = (now - self._t0 >= heartbeat.QUIET_S if last is None else
+                       now - last >= heartbeat.LINE_EVERY_S)
+                if due:
                     notice(self._line())
+                    last = now
             except (OSError, ValueError):  # stderr went away: stop speaking
                 return
 
