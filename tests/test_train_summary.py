@@ -8,7 +8,13 @@ import pytest
 
 from cartpos.cli.main import build_parser
 from cartpos.cli.train import SEEDS_FILES, SUMMARY_METRICS
-from conftest import TINY_ARGS
+from conftest import TINY_ARGS, run_main
+
+
+@pytest.fixture
+def cli(capsys):
+    """``cli("train", ...)``: run a command in this process (:func:`conftest.run_main`)."""
+    return lambda *argv: run_main(capsys, *argv)
 
 
 @pytest.fixture
