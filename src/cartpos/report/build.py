@@ -22,6 +22,7 @@ import pandas as pd
 from cartpos.infra.io import check_writable_dir, output_dir, write_csv, write_json, write_text
 from cartpos.infra.resources import usable_cores
 from cartpos.infra.version import __version__
+from cartpos.infra.wallclock import wall_s
 from cartpos.learn.train_config import PAPER_RUNS
 from cartpos.report import claims as claims_mod
 from cartpos.report.extra_sections import BEYOND_DIR, EXTRA_SECTIONS
@@ -250,7 +251,8 @@ def reproduce(
                     extra.append(study_section(study, store))
                 hook_s["study"] = time.perf_counter() - t_study
             with bar.stage("report"):
-                timing = {"total_s": time.perf_counter() - t0, "train_s": t_train,
+                timing = {"total_s": time.perf_counter() - t0, "wall_s": wall_s(t0),
+                          "train_s": t_train,
                           "figures_s": t_fig, "sections_s": hook_s,
                           "cores": usable_cores(), "engine": study.engine, "runs": runs,
                           "trained_runs": study.trained_runs, "engine_s": study.engine_s,
@@ -262,6 +264,7 @@ def reproduce(
                            markdown_to_html(md, stage, title=PAPER_TITLE))
                 write_json(stage / "config.json", config_record(study))
                 timing["total_s"] = time.perf_counter() - t0
+                timing["wall_s"] = wall_s(t0)  # the command's: start-up and imports included
                 timing["peak_rss_mib"] = _peak_rss_mib()
                 write_json(stage / "timings.json", timing)
     finally:
