@@ -919,7 +919,8 @@ def study_page(report_dir: Path, root: Path = ROOT, commit: str | None = None) -
     strata = ", ".join(res["strata"]) or "none"
     intro = (f"{res['runs']['done']} of {res['runs']['total']} runs, seeds {seeds}; strata: "
              f"{strata}. Intervals are 95% bootstrap intervals ({res['n_boot']} resamples, "
-             "`scipy.stats.bootstrap`); [studies.md](studies.md#the-comparison-report) says how "
+             "`scipy.stats.bootstrap`; a pair's at its Holm level, with more), shares' are "
+             "Clopper-Pearson intervals; [studies.md](studies.md#the-comparison-report) says how "
              "each number is made.")
     path = docs / f"{name}.md"
     path.write_text(f"# {title}\n\n{note}\n\n{intro}\n\n{study_lede(res)}\n{body}".rstrip()

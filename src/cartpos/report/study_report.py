@@ -658,7 +658,7 @@ def _scorecard_section(res: dict) -> list[str]:
              "r is " + crit["task_distance"]["doc"][0].lower() + crit["task_distance"]["doc"][1:]
              + " A time that may not happen (leaving the track, entering the band, a steady "
              "state) is given as the runs where it happens and its median among them, never "
-             "as a number for the others. Shares have 95% bootstrap intervals, IQMs 95% "
+             "as a number for the others. Shares have 95% Clopper-Pearson intervals, IQMs 95% "
              "bootstrap intervals over the stratum's runs. Beside the arms, the reference "
              "policies on the same cart: the uniform random policy, open-loop constant "
              "voltages, the paper's P-controller and the LQR (both rounded to the action set) "
