@@ -404,12 +404,17 @@ class Progress:
             self._thread.start()
 
     def line(self, final: bool = False) -> str:
-        """The progress in words: share of the work, runs, elapsed, time left (or the total)."""
+        """The progress in words: share of the work, runs, elapsed, time left (or the total).
+
+        The backend's note (a Ray cluster's nodes) stands beside the runs, as in the bar.
+        """
         from cartpos.infra.heartbeat import seconds_words
 
         el = time.perf_counter() - self.t0
         share = self.done_work / self.work if self.work else 1.0
-        head = f"training: {100 * share:3.0f}% ({self.done:,}/{self.runs:,} runs)"
+        extra = self.note() if self.note is not None else ""  # e.g. the Ray nodes
+        head = (f"training: {100 * share:3.0f}% ({self.done:,}/{self.runs:,} runs"
+                + (f", {extra}" if extra else "") + ")")
         if final:
             return f"{head} in {seconds_words(el)}"
         left = el * (1 - share) / share if share > 0 else None
