@@ -18,6 +18,9 @@ Other branches may add fixtures here by appending them at the end.
 from __future__ import annotations
 
 import importlib.util
+import os
+import shutil
+from pathlib import Path
 from typing import NamedTuple
 
 import pytest
@@ -131,3 +134,29 @@ def local_dump(tmp_path, d: dict) -> list:
     path = tmp_path / f"{d['name']}-local.sqlite"
     run_study(study_from_dict(d), path, progress=False)
     return dump_store(path)
+
+
+# --------------------------------------------------- the hostile suites' trained study folder
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> Path:
+    """A folder with ``tiny.toml`` (``hostile.TINY_TOML``) and its store (6 runs), per module."""
+    from hostile import TINY_TOML
+
+    folder = tmp_path_factory.mktemp("trained")
+    (folder / "tiny.toml").write_text(TINY_TOML)
+    cwd = os.getcwd()
+    os.chdir(folder)
+    try:
+        assert main(["study", "run", "tiny.toml", "--no-progress", "--engine", "reference"]) == 0
+    finally:
+        os.chdir(cwd)
+    return folder
+
+
+@pytest.fixture
+def work(trained, tmp_path, monkeypatch) -> Path:
+    """A fresh copy of the trained folder, as the working folder."""
+    dst = tmp_path / "w"
+    shutil.copytree(trained, dst)
+    monkeypatch.chdir(dst)
+    return dst

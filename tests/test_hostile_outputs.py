@@ -33,28 +33,6 @@ TRAIN = ["train", "--samples", "2", "--rounds", "2", "--steps", "4", "--engine",
          "--no-progress"]
 
 
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory) -> Path:
-    """A folder with ``tiny.toml`` and its store ``results/tiny.sqlite`` (6 runs)."""
-    folder = tmp_path_factory.mktemp("trained")
-    (folder / "tiny.toml").write_text(TINY_TOML)
-    cwd = os.getcwd()
-    os.chdir(folder)
-    try:
-        assert main(["study", "run", "tiny.toml", "--no-progress", "--engine", "reference"]) == 0
-    finally:
-        os.chdir(cwd)
-    return folder
-
-
-@pytest.fixture
-def work(trained, tmp_path, monkeypatch) -> Path:
-    dst = tmp_path / "w"
-    shutil.copytree(trained, dst)
-    monkeypatch.chdir(dst)
-    return dst
-
-
 # ---------------------------------------------------------------------- a user's own files
 OUT_CASES = {
     "report-md": (["study", "report", "tiny.toml", "--out", "rep", "--no-progress"], "rep",

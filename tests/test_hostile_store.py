@@ -33,29 +33,6 @@ ROOT = os.geteuid() == 0
 """Permissions do not bind root: the read-only cases run for other users only."""
 
 
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory) -> Path:
-    """A folder with ``tiny.toml`` and its store ``results/tiny.sqlite`` (6 runs)."""
-    folder = tmp_path_factory.mktemp("trained")
-    (folder / "tiny.toml").write_text(TINY_TOML)
-    cwd = os.getcwd()
-    os.chdir(folder)
-    try:
-        assert main(["study", "run", "tiny.toml", "--no-progress", "--engine", "reference"]) == 0
-    finally:
-        os.chdir(cwd)
-    return folder
-
-
-@pytest.fixture
-def work(trained, tmp_path, monkeypatch) -> Path:
-    """A fresh copy of the trained folder, as the working folder."""
-    dst = tmp_path / "w"
-    shutil.copytree(trained, dst)
-    monkeypatch.chdir(dst)
-    return dst
-
-
 def _sql(path: Path, *statements: str) -> None:
     conn = sqlite3.connect(path)
     for s in statements:
