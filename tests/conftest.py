@@ -20,6 +20,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import shutil
+import sys
 from pathlib import Path
 from typing import NamedTuple
 
@@ -160,3 +161,15 @@ def work(trained, tmp_path, monkeypatch) -> Path:
     shutil.copytree(trained, dst)
     monkeypatch.chdir(dst)
     return dst
+
+
+@pytest.fixture
+def folder(tmp_path, monkeypatch) -> Path:
+    """``tmp_path`` as the working folder, importable (user modules written there load), no .pyc.
+
+    ``test_hostile_study.py`` overrides it with a plain working folder.
+    """
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)
+    return tmp_path

@@ -36,14 +36,6 @@ from hostile import TINY_TOML, refused
 ENV = "cartpos/CartPosition-v0"
 
 
-@pytest.fixture
-def folder(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setattr(sys, "dont_write_bytecode", True)
-    return tmp_path
-
-
 def _study(text: str, **replace: str) -> dict:
     import tomllib
 

@@ -101,14 +101,6 @@ def test_without_json_the_results_stay_on_stdout(tmp_path):
     assert res.returncode == 0 and res.stdout.startswith("trained "), res
 
 
-@pytest.fixture
-def folder(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setattr(sys, "dont_write_bytecode", True)
-    return tmp_path
-
-
 def _module(folder: Path, name: str, source: str) -> str:
     import importlib
 

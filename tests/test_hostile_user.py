@@ -69,14 +69,6 @@ LOADS = {
 """Modules that cannot give a reward at all: (module source, message)."""
 
 
-@pytest.fixture
-def folder(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setattr(sys, "dont_write_bytecode", True)
-    return tmp_path
-
-
 def _module(folder: Path, case: str, source: str) -> str:
     name = "hostile_" + case.replace("-", "_")
     (folder / f"{name}.py").write_text(source)
