@@ -7,20 +7,31 @@ it loads them); the difference of the two CPU times (user + system, from ``wait4
 compile cost. The cases are the first built-in reward run and, after it, the first reward
 expression (which compiles its own kernel specialisation). ``--src`` puts another checkout's
 ``src/`` first on ``PYTHONPATH``; ``--before SRC`` measures that checkout too, in turn with
-this one, so a change is measured side by side (``--label`` names it in the JSON). Prints the
-machine's cores and load average beside the numbers; ``--json PATH`` also writes them, and
-``python docs/generate.py`` quotes that file's figures in the README.
+this one, so a change is measured side by side (``--label`` names it in the JSON).
+
+``--load N`` runs N CPU hogs (busy Python processes) beside the measurement, so the first
+compile is measured on a busy machine as well as on a quiet one; with N = 0 (the default) the
+load is whatever the machine has, which the record states. Prints the machine's cores and
+load average beside the numbers; ``--json [PATH]`` also writes the record
+(:mod:`records`; default ``benchmarks/records/compile.json``, with ``--load N > 0``
+``benchmarks/records/compile-loaded.json``), and ``python docs/generate.py --benchmarks``
+quotes both records in the README and docs/benchmarks.md; the compile notice's CPU-s figures
+(``cartpos.learn.engine.compile.COMPILE_CPU_S``) are checked against them by a test.
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime as dt
+import contextlib
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+
+import records
 
 CLI = ["-c", "import sys; from cartpos.cli.main import main; sys.exit(main(sys.argv[1:]))"]
 """``cartpos`` as ``python -c``, so that ``PYTHONPATH`` decides which cartpos runs."""
@@ -64,6 +75,41 @@ def measure(src: str | None, env: dict[str, str]) -> list[dict]:
     return cases
 
 
+MEASURES = ("src/cartpos/learn/engine", "src/cartpos/core/dynamics.py", "src/cartpos/rewards")
+"""The code a first compile compiles: the engine's kernels and the functions they inline."""
+
+FIGURES = {"built-in reward (first train)": "first_train",
+           "reward expression (after it)": "first_expression"}
+"""Case name -> the prefix of its figures in the record."""
+
+
+@contextlib.contextmanager
+def hogs(n: int) -> Iterator[None]:
+    """Run ``n`` busy Python processes (one core each) for the duration of the block."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    try:
+        if procs:
+            time.sleep(2.0)  # let them take their cores before the first case starts
+        yield
+    finally:
+        for p in procs:
+            p.kill()
+        for p in procs:
+            p.wait()
+
+
+def add_figures(rec: records.Record, cases: list[dict]) -> None:
+    """The median compile CPU-s and cold wall s of each case over the repeats."""
+    for name, key in FIGURES.items():
+        mine = [c for c in cases if c["case"] == name]
+        if not mine:
+            continue
+        rec.figure(f"{key}_compile_cpu_s", statistics.median(c["compile_cpu_s"] for c in mine),
+                   "CPU-s", f"compile CPU-s (cold minus warm) of the {name}")
+        rec.figure(f"{key}_cold_wall_s", statistics.median(c["cold_wall_s"] for c in mine),
+                   "s", f"wall s of the {name} with an empty numba cache")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--src", default=None, help="a checkout's src/ to import cartpos from")
@@ -73,29 +119,35 @@ def main() -> None:
     ap.add_argument("--label", default=None,
                     help="what --before is (e.g. its commit), recorded in the JSON")
     ap.add_argument("--repeat", type=int, default=1, help="fresh caches to measure")
-    ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    ap.add_argument("--load", type=int, default=0, metavar="N",
+                    help="run N CPU hogs beside the compile (default 0: the load it finds)")
+    args, _ = ap.parse_known_args()
+    name = "compile-loaded" if args.load > 0 else "compile"
+    records.add_json_option(ap, name)
     args = ap.parse_args()
+    if args.load < 0:
+        raise SystemExit(f"bench_compile: --load {args.load} is negative")
     cores = len(os.sched_getaffinity(0))
-    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    print(f"cores {cores}, load average {load}")
-    print("case                              cold CPU s   warm CPU s   compile CPU s   "
-          "cold wall s")
-    record = {"date": dt.date.today().isoformat(), "cores": cores,
-              "load_start": list(os.getloadavg()), "cases": []}
-    if args.before:
-        record["before"] = {"src": args.label or args.before, "cases": []}
-    for _ in range(args.repeat):
+    note = (f"{args.load} CPU hog(s) (busy Python processes) ran beside the compile"
+            if args.load else "no hog: the load the machine had")
+    with hogs(args.load):
+        rec = records.Record(name, measures=MEASURES, note=note)
+        print(f"cores {cores}, load average {' '.join(f'{x:.2f}' for x in rec.load_start)}"
+              f"; {note}")
+        print("case                              cold CPU s   warm CPU s   compile CPU s   "
+              "cold wall s")
+        data: dict = {"hogs": args.load, "repeat": args.repeat, "cases": []}
         if args.before:
-            record["before"]["cases"] += measure(args.before, dict(os.environ))
-        record["cases"] += measure(args.src, dict(os.environ))
-    record["load_end"] = list(os.getloadavg())
-    print(f"load average at the end {' '.join(f'{x:.2f}' for x in record['load_end'])}")
-    if args.json:
-        from pathlib import Path
-
-        from cartpos.infra.io import write_json
-
-        write_json(Path(args.json), record)  # atomically
+            data["before"] = {"src": args.label or args.before, "cases": []}
+        for _ in range(args.repeat):
+            if args.before:
+                data["before"]["cases"] += measure(args.before, dict(os.environ))
+            data["cases"] += measure(args.src, dict(os.environ))
+        add_figures(rec, data["cases"])
+        print(f"load average at the end "
+              f"{' '.join(f'{x:.2f}' for x in records.load_average())}")
+        if args.json:  # inside the block: the record's end load is the measurement's
+            print(f"wrote {rec.write(args.json, data)}")
 
 
 if __name__ == "__main__":
