@@ -17,6 +17,11 @@ import sys
 import tempfile
 import time
 
+import records
+
+MEASURES = ("src/cartpos/learn", "src/cartpos/cli/train.py", "src/cartpos/infra/resources.py")
+"""The code the figures depend on (a change to it makes the record stale)."""
+
 
 def peak_of(cmd: list[str]) -> tuple[float, float, int]:
     """Run ``cmd``; return (wall s, peak RSS MB, exit code)."""
@@ -29,7 +34,9 @@ def peak_of(cmd: list[str]) -> tuple[float, float, int]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, nargs="+", default=[256, 2048, 8192])
+    records.add_json_option(ap, "memory")
     args = ap.parse_args()
+    rec = records.Record("memory", measures=MEASURES)
     from cartpos.infra.resources import fmt_bytes, train_memory
     from cartpos.learn.train_config import TrainConfig
 
@@ -44,7 +51,12 @@ def main() -> None:
         est = train_memory(TrainConfig(), "fast", runs=n, chunk=256, threads=cores, out=True)
         flag = "" if code == 0 else f"  (exit {code})"
         print(f"{n:>6}  {wall:>7.1f}  {peak:>6.0f} MB   {fmt_bytes(est)}{flag}")
+        if code == 0:
+            rec.figure(f"peak_mb_{n}", peak, "MB",
+                       f"peak resident memory of cartpos train --seeds 0:{n} --out DIR")
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if args.json:
+        print(f"wrote {rec.write(args.json)}")
 
 
 if __name__ == "__main__":

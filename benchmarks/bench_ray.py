@@ -21,7 +21,6 @@ cores and load average beside every number:
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
@@ -39,6 +38,10 @@ from cartpos.study.ray_backend import RayBackend  # noqa: E402
 from cartpos.study.runner import plan_chunks, run_study  # noqa: E402
 from cartpos.study.spec import load_study  # noqa: E402
 from cartpos.study.store import open_reader  # noqa: E402
+from records import Record, add_json_option  # noqa: E402
+
+MEASURES = ("src/cartpos/study", "src/cartpos/learn")
+"""The code the figures depend on (a change to it makes the record stale)."""
 
 NODE = {"num_cpus": 1, "node_ip_address": "127.0.0.1"}
 CPUS = 2
@@ -145,8 +148,9 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--sweep-seeds", type=int, default=150, help="seeds of the chunk sweep")
     ap.add_argument("--chunks", default="4,16,64,256,1024", help="chunk sizes of the sweep")
-    ap.add_argument("--json", default=None, help="also write the numbers to this file")
+    add_json_option(ap, "ray")
     args = ap.parse_args()
+    rec = Record("ray", measures=MEASURES)
     cores = len(os.sched_getaffinity(0))
     print(f"machine: {cores} cores, {os.cpu_count()} CPUs; load average {load()}", flush=True)
     res: dict = {"cores": cores, "load_before": load()}
@@ -168,7 +172,27 @@ def main() -> None:
     res["load_after"] = load()
     print(f"load average after: {res['load_after']}", flush=True)
     if args.json:
-        Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
+        add_figures(rec, res)
+        print(f"wrote {rec.write(args.json, res)}")
+
+
+def add_figures(rec: Record, res: dict) -> None:
+    """The record's figures: the two backends' median runs/s, their ratio, the sweep's rows."""
+    th = res["throughput"]
+    runs = th["local"][0]["runs"]
+    for backend in ("local", "ray"):
+        rec.figure(f"{backend}_runs_per_s", statistics.median(r["runs_per_s"] for r in th[backend]),
+                   "runs/s", f"{backend} backend: median training runs/s over {len(th[backend])} "
+                   f"repeats of {runs} runs")
+    rec.figure("ray_over_local", th["ratio"], "x", "Ray's median runs/s over the local backend's")
+    rec.figure("identical_stores", float(th["identical"]), "count",
+               "1 if every Ray store equals the local one row for row")
+    for row in res.get("sweep", []):
+        size = row["chunk_size"]
+        rec.figure(f"chunk_{size}_runs_per_s", row["runs_per_s"], "runs/s",
+                   f"Ray, chunks of {size} runs: runs/s")
+        rec.figure(f"chunk_{size}_redone", row["runs_redone"], "count",
+                   f"Ray, chunks of {size} runs: runs trained again after a worker's SIGKILL")
 
 
 if __name__ == "__main__":

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+import records
+
 MODULE = textwrap.dedent('''
     def quadratic(x, r):
         d = x - r
@@ -65,6 +67,9 @@ VARIANTS = [
     ("R3 built-in + potential", "sparse", None),
 ]
 
+MEASURES = ("src/cartpos/learn/engine", "src/cartpos/rewards")
+"""The code the figures depend on (a change to it makes the record stale)."""
+
 POTENTIAL = "-abs(x - r)"
 """The potential of the shaped variants (those whose label says ``+ potential``)."""
 
@@ -74,7 +79,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=500, help="seeds per reward (500)")
     ap.add_argument("--repeat", type=int, default=3, help="timings per reward (3)")
     ap.add_argument("--threads", type=int, default=None, help="numba threads (all)")
+    records.add_json_option(ap, "rewards")
     args = ap.parse_args(argv)
+    args.record = records.Record("rewards", measures=MEASURES)
 
     with tempfile.TemporaryDirectory() as tmp:
         Path(tmp, "bench_rewards_mod.py").write_text(MODULE)
@@ -127,6 +134,8 @@ def run(args) -> int:
         if builtin and label != builtin:
             r = cpu_rate / (steps[builtin] / best_cpu[builtin])
             ratio = f"{r:.2f}x"
+            args.record.figure(_key(label), r, "x", f"{label}: agent-steps per CPU-s over "
+                               f"{builtin}'s ({args.runs} runs, best of {args.repeat})")
             if spec.startswith("expr:") and r < 0.5:
                 ok = False
         same = ""
@@ -134,7 +143,18 @@ def run(args) -> int:
             same = "yes" if np.array_equal(totals[label], totals[label_of[equal_to]]) else "NO"
         print(f"{label:<26}{rate / 1e6:>14.1f} M{cpu_rate / 1e6:>12.1f} M{ratio:>13}  {same}")
     print(f"goal (expressions >= 0.5x the built-in): {'met' if ok else 'NOT met'}")
+    builtin_rate = steps["R1 built-in"] / best_cpu["R1 built-in"]
+    args.record.figure("r1_builtin_m_steps_per_cpu_s", builtin_rate / 1e6, "M steps/CPU-s",
+                       f"R1 built-in: M agent-steps per CPU-s on {threads} threads")
+    if args.json:
+        data = {"runs": args.runs, "repeat": args.repeat, "threads": threads}
+        print(f"wrote {args.record.write(args.json, data)}")
     return 0
+
+
+def _key(label: str) -> str:
+    """A label as a figure key: ``"R1 + effort function"`` -> ``r1_effort_function_ratio``."""
+    return "_".join(w for w in label.lower().replace("+", " ").replace("-", " ").split()) + "_ratio"
 
 
 if __name__ == "__main__":

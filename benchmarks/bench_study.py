@@ -40,8 +40,13 @@ ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"),
 CMD = [sys.executable, "-m", "cartpos.cli.main"]
 sys.path.insert(0, str(ROOT / "src"))
 from cartpos.study.store import count_runs  # noqa: E402
+from records import Record, add_json_option  # noqa: E402
 
 PAPER_RUNS_PER_SEED = 9
+
+MEASURES = ("src/cartpos/study", "src/cartpos/learn", "src/cartpos/analysis",
+            "src/cartpos/cli", "studies/paper.toml")
+"""The code the figures depend on (a change to it makes the record stale)."""
 
 
 def load() -> str:
@@ -169,8 +174,11 @@ def main() -> None:
     ap.add_argument("--kills", type=int, default=3)
     ap.add_argument("--expr-runs", type=int, default=5000)
     ap.add_argument("--reproduce", action="store_true")
-    ap.add_argument("--json", default=None, help="also write the numbers to this file")
+    ap.add_argument("--note", default=None,
+                    help="what a reader of the record must know (a reduced size, say)")
+    add_json_option(ap, "study")
     args = ap.parse_args()
+    rec = Record("study", measures=MEASURES, note=args.note)
     cores = len(os.sched_getaffinity(0))
     print(f"machine: {cores} cores, {os.cpu_count()} CPUs; load average {load()}", flush=True)
     res: dict = {"cores": cores, "load_before": load()}
@@ -197,9 +205,37 @@ def main() -> None:
     res["load_after"] = load()
     print(f"load average after: {res['load_after']}", flush=True)
     if args.json:
-        from cartpos.infra.io import write_json
+        add_figures(rec, res)
+        print(f"wrote {rec.write(args.json, res)}")
 
-        write_json(Path(args.json), res)  # atomically
+
+def add_figures(rec: Record, res: dict) -> None:
+    """The record's figures: the big and small studies, a kill's cost, expressions, reproduce."""
+    th = res["throughput"]
+    for tag, n in (("big", max(th)), ("small", min(th))):
+        r = th[n]
+        rec.figure(f"{tag}_runs", r["runs"], "count", f"runs of the paper's study ({tag})")
+        rec.figure(f"{tag}_wall_s", r["wall_s"], "s", f"wall s of those {r['runs']} runs")
+        rec.figure(f"{tag}_runs_per_s", r["runs_per_s"], "runs/s",
+                   f"runs/s of those {r['runs']} runs")
+        rec.figure(f"{tag}_peak_mib", r["peak_rss_mib"], "MiB",
+                   f"peak memory of the {r['runs']}-run study")
+    big = th[max(th)]
+    rec.figure("big_agent_steps_per_s", big["agent_steps_per_s"] / 1e6, "M agent-steps/s",
+               f"agent-steps per wall second of the {big['runs']}-run study")
+    rec.figure("big_store_mib", big["store_mib"], "MiB", f"store of {big['runs']} runs")
+    kills = [k for k in res.get("kill", {}).get("kills", []) if k.get("lost_chunks") is not None]
+    if kills:
+        rec.figure("kill_lost_chunks", max(k["lost_chunks"] for k in kills), "x",
+                   f"most work a SIGKILL lost, in chunks ({len(kills)} kills)")
+    if res.get("expr"):
+        rec.figure("expr_ratio", res["expr"]["ratio"], "x",
+                   "runs/s of R1 as an expression over the built-in R1")
+    if res.get("reproduce"):
+        rec.figure("reproduce_wall_s", res["reproduce"]["wall_s"], "s",
+                   "wall s of cartpos reproduce --seeds 1000")
+        rec.figure("reproduce_peak_mib", res["reproduce"]["peak_rss_mib"], "MiB",
+                   "peak memory of cartpos reproduce --seeds 1000")
 
 
 if __name__ == "__main__":

@@ -17,9 +17,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
+
+import records
+
+MEASURES = ("src/cartpos/learn/engine",)
+"""The code the figures depend on (a change to it makes the record stale)."""
 
 CHILD = r"""
 import json, sys, time
@@ -56,7 +62,9 @@ def main() -> int:
     p.add_argument("--runs", type=int, default=200)
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--baseline-src", type=Path, default=None)
+    records.add_json_option(p, "variants")
     args = p.parse_args()
+    rec = records.Record("variants", measures=MEASURES)
     here = Path(__file__).resolve().parents[1] / "src"
     print(f"cores {os.cpu_count()}, load average {os.getloadavg()[0]:.2f} at the start")
     if args.baseline_src is not None:
@@ -68,11 +76,18 @@ def main() -> int:
             print(f"default config, {name}: best {min(v):.1f} ns CPU per step "
                   f"({', '.join(f'{x:.1f}' for x in v)})")
         print(f"ratio this tree / baseline: {min(best['this tree']) / min(best['baseline']):.3f}")
+        rec.figure("this_tree_over_baseline", min(best["this tree"]) / min(best["baseline"]),
+                   "x", "best CPU ns per step of this tree over the baseline's (default config)")
     for changes in VARIANTS:
         r = run(here, args.runs, changes)
         label = ", ".join(f"{k}={v}" for k, v in changes.items()) or "default"
         print(f"{label}: {r['ns_per_step']:.1f} ns CPU per step ({r['steps']} steps)")
+        key = "_".join(f"{k}_{v}" for k, v in changes.items()) or "default"
+        rec.figure(re.sub(r"\W+", "_", key) + "_ns_per_step", r["ns_per_step"], "ns",
+                   f"{label}: CPU ns per agent step, one thread, {args.runs} runs")
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
+    if args.json:
+        print(f"wrote {rec.write(args.json)}")
     return 0
 
 

@@ -50,8 +50,8 @@ ROOT = Path(__file__).resolve().parents[1]
 RECORDS = ROOT / "benchmarks" / "records"
 """Where the records live, one ``<name>.json`` each."""
 
-UNITS = ("s", "CPU-s", "ms", "MiB", "MB", "GB", "runs/s", "steps/s", "M steps/s",
-         "M agent-steps/s", "x", "count", "%")
+UNITS = ("s", "CPU-s", "ms", "ns", "MiB", "MB", "GB", "runs/s", "steps/s", "M steps/s",
+         "M steps/CPU-s", "M agent-steps/s", "x", "count", "%")
 """The units a figure may have (a figure with another unit is refused)."""
 
 
