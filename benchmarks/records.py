@@ -4,9 +4,10 @@ A benchmark script builds a :class:`Record` when it starts (which notes the date
 average), adds each figure it measured with :meth:`Record.figure` (value, unit, one line on what
 it is) and, given ``--json``, writes it with :meth:`Record.write`: atomically, as JSON, to
 ``benchmarks/records/<name>.json`` (the newest record of a name replaces the older one; git
-keeps the history). ``docs/generate.py`` renders every speed, size and time figure of the README
-and the docs from these files, and ``tests/test_figures.py`` checks that every such figure on a
-page is found in a record and that no record is older than the code it measures.
+keeps the history). ``docs/generate.py`` renders every speed, size and time figure of the
+README and the docs from these files, and ``tests/test_page_figures.py`` checks that every
+such figure on a page is found in a record and that no record is older than the code it
+measures.
 
 A record is a JSON object::
 

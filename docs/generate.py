@@ -212,60 +212,169 @@ def run_time(results: Path) -> str:
             f"{compile_note(first=first)}")
 
 
-COMPILE_TIMES = ROOT / "benchmarks" / "compile.json"
-"""The last output of ``python benchmarks/bench_compile.py --json``."""
+RECORDS_DIR = ROOT / "benchmarks" / "records"
+"""The benchmark records (``benchmarks/records.py``): one ``NAME.json`` per benchmark."""
 
 
-def compile_medians(cases: list[dict]) -> dict[str, float]:
-    """Case name -> median compile CPU-s over the repeats of ``bench_compile.py``."""
-    import statistics
+def bench_records():
+    """The module ``benchmarks/records.py``, imported by its path (it is not in the package)."""
+    import importlib.util
 
-    by: dict[str, list[float]] = {}
-    for c in cases:
-        by.setdefault(c["case"], []).append(c["compile_cpu_s"])
-    return {name: statistics.median(v) for name, v in by.items()}
+    name = "cartpos_benchmark_records"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / "records.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
 
 
-def compile_note(path: Path = COMPILE_TIMES, first: bool = False) -> str:
+def load_record(name: str, folder: Path | None = None) -> dict | None:
+    """The record ``name`` from ``folder`` (default :data:`RECORDS_DIR`), or None."""
+    path = Path(folder or RECORDS_DIR) / f"{name}.json"
+    return bench_records().read(path) if path.exists() else None
+
+
+def fig(value: float, unit: str) -> str:
+    """A figure as the pages print it: ``13.7 CPU-s``, ``746 runs/s``, ``0.65x``, ``100,008``.
+
+    Three significant digits at most (none after the point from 100 on), a thousands comma
+    from 1000 on; a ratio (``x``) with two decimals and no space; a count as an integer.
+    """
+    if unit == "x":
+        return f"{value:.2f}x"
+    if unit == "count":
+        return f"{value:,.0f}"
+    if abs(value) >= 100:
+        text = f"{value:,.0f}"
+    elif abs(value) >= 10:
+        text = f"{value:.1f}"
+    elif abs(value) >= 0.1:
+        text = f"{value:.2f}"
+    else:
+        text = f"{value:.2g}"
+    return f"{text} {unit}"
+
+
+def figure_of(rec: dict, key: str) -> str:
+    """The figure ``key`` of a record, printed (:func:`fig`)."""
+    f = rec["figures"][key]
+    return fig(f["value"], f["unit"])
+
+
+def record_words(rec: dict) -> str:
+    """Where a record's figures come from: command, commit, date, cores, load, note."""
+    r = bench_records()
+    commit = f" at `{rec['commit']}`" if rec.get("commit") else ""
+    note = f" {rec['note'].rstrip('.')}." if rec.get("note") else ""
+    return (f"`{rec['command']}`{commit} on {rec['date']}, {rec['cores']} cores, "
+            f"{r.load_words(rec)}.{note}")
+
+
+def record_block(name: str, folder: Path | None = None) -> str:
+    """A record as a page shows it: where it comes from, then one row per figure."""
+    rec = load_record(name, folder)
+    if rec is None:
+        return f"No record yet: run the benchmark with `--json` (`benchmarks/records/{name}.json`)."
+    lines = [record_words(rec), "", "| figure | measured |", "|---|---|"]
+    lines += [f"| {f['what']} | {fig(f['value'], f['unit'])} |" for f in rec["figures"].values()]
+    return "\n".join(lines)
+
+
+def _compile_pair(rec: dict) -> str:
+    """``"13.7 CPU-s for a first train, 12.2 CPU-s more for a first expression"``."""
+    return (f"{figure_of(rec, 'first_train_compile_cpu_s')} for a first train, "
+            f"{figure_of(rec, 'first_expression_compile_cpu_s')} more for a first expression")
+
+
+def compile_note(folder: Path | None = None, first: bool = False) -> str:
     """A sentence on what the first run after an install adds: numba compiling the kernels.
 
-    ``first``: the run quoted was such a first run (its time includes the compile).
+    ``first``: the run quoted was such a first run (its time includes the compile). Quotes the
+    quiet record (``compile``) and the loaded one (``compile-loaded``) of
+    ``benchmarks/bench_compile.py``, whichever exist.
     """
     lead = (" Compiling alone costs" if first else
             " The first run after an install also compiles the engine:")
-    if not Path(path).exists():
+    parts = []
+    for name in ("compile", "compile-loaded"):
+        rec = load_record(name, folder)
+        if rec is not None:
+            parts.append(f"{_compile_pair(rec)} at load {rec['load_start'][0]:.2g} "
+                         f"(`{rec['command']}`, {rec['date'][:10]})")
+    if not parts:
         return " The first run after an install also compiles the engine (not measured here)."
-    rec = json.loads(Path(path).read_text(encoding="utf-8"))
-    parts = [f"{v:.0f} CPU-s for the {name.split(' (')[0]}"
-             for name, v in compile_medians(rec["cases"]).items()]
-    load = rec["load_start"][0]
-    return (f"{lead} "
-            f"{' and '.join(parts)} (`python benchmarks/bench_compile.py` with an empty numba "
-            f"cache, {rec['date']}, {rec['cores']} cores, load average {load:.2g} at the start).")
+    return f"{lead} {'; '.join(parts)}."
 
 
-def compile_block(path: Path = COMPILE_TIMES) -> str:
-    """The first-compile table of ``docs/benchmarks.md`` (before and after, if measured)."""
-    rec = json.loads(Path(path).read_text(encoding="utf-8"))
-    after = compile_medians(rec["cases"])
-    before = compile_medians(rec["before"]["cases"]) if rec.get("before") else None
-    repeats = len(rec["cases"]) // max(len(after), 1)
-    load = f"{rec['load_start'][0]:.2g} at the start, {rec['load_end'][0]:.2g} at the end"
-    cmd = "python benchmarks/bench_compile.py"
-    if before is not None:
-        cmd += f" --before SRC --label {rec['before']['src']}"
-    lines = [f"`{cmd} --repeat {repeats}` on {rec['date']}: CPU-seconds (user + system) a "
-             "fresh process spends compiling, with an empty numba cache, before its first "
-             "result (cold CPU time minus the same command's with the cache filled), median "
-             f"of {repeats} fresh cache(s); {rec['cores']} cores, load average {load}.", ""]
-    if before is None:
-        lines += ["| first result | compile CPU-s |", "|---|---|"]
-        lines += [f"| {name} | {v:.1f} |" for name, v in after.items()]
-    else:
-        lines += [f"| first result | before ({rec['before']['src']}) | after | ratio |",
-                  "|---|---|---|---|"]
-        lines += [f"| {name} | {before[name]:.1f} | {v:.1f} | {before[name] / v:.1f}x |"
-                  for name, v in after.items() if name in before]
+def compile_block(folder: Path | None = None) -> str:
+    """The first-compile table of ``docs/benchmarks.md``: quiet and loaded, side by side."""
+    recs = [(label, load_record(name, folder)) for label, name in
+            (("quiet", "compile"), ("loaded", "compile-loaded"))]
+    recs = [(label, rec) for label, rec in recs if rec is not None]
+    if not recs:
+        return "No record yet: run `python benchmarks/bench_compile.py --json`."
+    lines = [f"{label.capitalize()}: {record_words(rec)}" for label, rec in recs]
+    lines += ["", "CPU-seconds (user + system) a fresh process spends compiling with an empty "
+              "numba cache before its first result (cold CPU time minus the same command's "
+              "with the cache filled), median over the fresh caches, and the cold process's "
+              "wall seconds:", "",
+              "| first result | " + " | ".join(f"{label} (load {rec['load_start'][0]:.2g})"
+                                               for label, rec in recs) + " |",
+              "|---|" + "---|" * len(recs)]
+    for key, words in (("first_train", "built-in reward (first train)"),
+                       ("first_expression", "reward expression (after it)")):
+        lines.append(f"| {words} | " + " | ".join(
+            f"{figure_of(rec, key + '_compile_cpu_s')}, {figure_of(rec, key + '_cold_wall_s')}"
+            " wall" for _, rec in recs) + " |")
+    return "\n".join(lines)
+
+
+SPEED_ROWS: tuple[tuple[str, str, tuple[tuple[str, str], ...]], ...] = (
+    ("compile", "first compile, empty numba cache (`bench_compile.py`)",
+     (("first_train_compile_cpu_s", "for a first train"),
+      ("first_expression_compile_cpu_s", "more for a first expression"))),
+    ("compile-loaded", "first compile beside CPU hogs (`bench_compile.py --load N`)",
+     (("first_train_compile_cpu_s", "for a first train"),
+      ("first_expression_compile_cpu_s", "more for a first expression"))),
+    ("train", "training engine, paper's protocol (`bench_train.py`)", ()),
+    ("study", "the paper's study in `cartpos study run` (`bench_study.py`)",
+     (("big_runs", "runs in"), ("big_wall_s", "wall,"), ("big_runs_per_s", ", peak memory"),
+      ("big_peak_mib", ""))),
+    ("rewards", "reward expression against the built-in reward (`bench_rewards.py`)",
+     (("r1_expression_ratio", "the built-in's agent-steps per CPU-second (a function:"),
+      ("r1_function_ratio", ")"))),
+    ("ray", "Ray, two-node cluster on this machine, against the local backend (`bench_ray.py`)",
+     (("ray_runs_per_s", "against"), ("local_runs_per_s", ""), ("ray_over_local", ""))),
+)
+"""The README's Speed table: record, what it measures, and (figure, words after it) in turn;
+no figures named: the record's first three, each after its own words."""
+
+
+def _speed_cell(rec: dict, keys: tuple[tuple[str, str], ...]) -> str:
+    if not keys:
+        return "; ".join(f"{f['what']}: {fig(f['value'], f['unit'])}"
+                         for f in list(rec["figures"].values())[:3])
+    out = []
+    for key, words in keys:
+        if key not in rec["figures"]:
+            continue
+        out.append(f"{figure_of(rec, key)} {words}".strip())
+    return " ".join(out).replace(" ,", ",").replace(" )", ")")
+
+
+def speed_block(folder: Path | None = None) -> str:
+    """The README's Speed table: the newest record of each benchmark, its date and load."""
+    lines = ["| what (script in `benchmarks/`) | measured | date, load |", "|---|---|---|"]
+    for name, what, keys in SPEED_ROWS:
+        rec = load_record(name, folder)
+        if rec is None:
+            continue
+        load = f"{rec['load_start'][0]:.2g}-{rec['load_end'][0]:.2g}"
+        lines.append(f"| {what} | {_speed_cell(rec, keys)} | {rec['date'][:10]}, {load} |")
+    lines.append("| native vector env per reward and start kind (`bench_vector_env.py`) | "
+                 "the table generated from its record in "
+                 "[benchmarks.md](docs/benchmarks.md#vector-environment) | in the table |")
     return "\n".join(lines)
 
 
@@ -333,20 +442,41 @@ def vector_env_block(path: Path = VECTOR_ENV) -> str:
     return "\n".join(lines)
 
 
+RECORD_PAGES = ("README.md", "DEVELOPERS.md", "docs/*.md")
+"""The pages whose record blocks :func:`benchmark_blocks` rewrites."""
+
+RECORD_BLOCK = re.compile(r"<!-- generated: (record:[\w.-]+) -->")
+"""A block showing one record: ``<!-- generated: record:NAME -->``."""
+
+
+def record_renderers(text: str, folder: Path | None = None) -> dict[str, object]:
+    """The blocks of ``text`` generated from benchmark records: block name -> renderer."""
+    out: dict[str, object] = {}
+    for name, render in (("compile", lambda: compile_block(folder)),
+                         ("speed", lambda: speed_block(folder)),
+                         ("vector-env", lambda: vector_env_block(VECTOR_ENV))):
+        if BEGIN.format(name=name) in text:
+            out[name] = render
+    for m in RECORD_BLOCK.finditer(text):
+        rec_name = m.group(1).split(":", 1)[1]
+        out[m.group(1)] = lambda n=rec_name: record_block(n, folder)
+    return out
+
+
 def benchmark_blocks(root: Path = ROOT) -> list[Path]:
-    """Rewrite the generated blocks of ``docs/benchmarks.md`` whose records exist."""
-    bench = Path(root) / "docs" / "benchmarks.md"
-    if not bench.exists():
-        return []
-    text = original = bench.read_text(encoding="utf-8")
-    for name, path, render in (("compile", COMPILE_TIMES, compile_block),
-                               ("vector-env", VECTOR_ENV, vector_env_block)):
-        if path.exists() and BEGIN.format(name=name) in text:
-            text = replace_block(text, name, render(path))
-    if text == original:
-        return []
-    bench.write_text(text, encoding="utf-8")
-    return [bench]
+    """Rewrite every block generated from benchmark records, in every page; the pages written."""
+    written = []
+    pages = sorted({p for pattern in RECORD_PAGES for p in Path(root).glob(pattern)})
+    for page_path in pages:
+        text = original = page_path.read_text(encoding="utf-8")
+        for name, render in record_renderers(text).items():
+            if name == "vector-env" and not VECTOR_ENV.exists():
+                continue
+            text = replace_block(text, name, render())
+        if text != original:
+            page_path.write_text(text, encoding="utf-8")
+            written.append(page_path)
+    return written
 
 
 def kept_deep_section(page_path: Path) -> str:

@@ -268,31 +268,43 @@ def test_a_first_runs_time_says_it_compiled_the_engine(tmp_path):
                                              "2 cores (training 30 s, figures 20 s)")
 
 
-def test_compile_table_puts_before_beside_after(tmp_path):
-    gen = _generator()
-    case = {"cold_cpu_s": 0.0, "warm_cpu_s": 0.0, "cold_wall_s": 0.0}
-    rec = {"date": "2026-12-17", "cores": 2, "load_start": [0.31], "load_end": [0.52],
-           "cases": [{**case, "case": "first train", "compile_cpu_s": v} for v in (9.0, 8.0)],
-           "before": {"src": "6e0d243", "cases": [{**case, "case": "first train",
-                                                   "compile_cpu_s": v} for v in (50.0, 48.0)]}}
-    (tmp_path / "c.json").write_text(json.dumps(rec), encoding="utf-8")
-    table = gen.compile_block(tmp_path / "c.json")
-    assert "--before SRC --label 6e0d243 --repeat 2` on 2026-12-17" in table
-    assert "median of 2 fresh cache(s); 2 cores, load average 0.31 at the start, 0.52" in table
-    assert "| first train | 49.0 | 8.5 | 5.8x |" in table
-    assert "8 CPU-s for the first train" in gen.compile_note(tmp_path / "c.json")
+def _compile_record(folder, name: str, train: float, expr: float, load: float) -> None:
+    figures = {f"{k}_{kind}": {"value": v, "unit": unit, "what": k}
+               for k, cpu in (("first_train", train), ("first_expression", expr))
+               for kind, v, unit in (("compile_cpu_s", cpu, "CPU-s"),
+                                     ("cold_wall_s", 3 * cpu, "s"))}
+    rec = {"name": name, "command": f"python benchmarks/bench_compile.py ({name})",
+           "commit": "abc1234", "date": "2026-12-21 08:30 UTC", "cores": 2,
+           "load_start": [load, 0, 0], "load_end": [load + 1, 0, 0], "note": None,
+           "figures": figures}
+    (folder / f"{name}.json").write_text(json.dumps(rec), encoding="utf-8")
 
 
-def test_compile_note_quotes_the_measurement(tmp_path):
+def test_compile_table_puts_quiet_beside_loaded(tmp_path):
     gen = _generator()
-    assert "not measured" in gen.compile_note(tmp_path / "missing.json")
-    rec = {"date": "2026-12-17", "cores": 2, "load_start": [0.5, 0.4, 0.3],
-           "cases": [{"case": "built-in reward (first train)", "compile_cpu_s": 37.4},
-                     {"case": "reward expression (after it)", "compile_cpu_s": 39.0}]}
-    (tmp_path / "c.json").write_text(json.dumps(rec), encoding="utf-8")
-    note = gen.compile_note(tmp_path / "c.json")
-    assert "37 CPU-s for the built-in reward and 39 CPU-s for the reward expression" in note
-    assert "load average 0.5" in note
+    assert gen.compile_block(tmp_path).startswith("No record yet")
+    _compile_record(tmp_path, "compile", 8.04, 7.0, 0.5)
+    _compile_record(tmp_path, "compile-loaded", 13.7, 12.2, 4.25)
+    table = gen.compile_block(tmp_path)
+    assert table.startswith("Quiet: `python benchmarks/bench_compile.py (compile)` at "
+                            "`abc1234` on 2026-12-21 08:30 UTC, 2 cores, load 0.5 at the "
+                            "start, 1.5 at the end.\nLoaded: ")
+    assert "| first result | quiet (load 0.5) | loaded (load 4.2) |" in table
+    assert ("| built-in reward (first train) | 8.04 CPU-s, 24.1 s wall | 13.7 CPU-s, "
+            "41.1 s wall |") in table
+
+
+def test_compile_note_quotes_quiet_and_loaded(tmp_path):
+    gen = _generator()
+    assert "not measured" in gen.compile_note(tmp_path)
+    _compile_record(tmp_path, "compile", 37.4, 39.0, 0.5)
+    note = gen.compile_note(tmp_path)
+    assert note == (" The first run after an install also compiles the engine: 37.4 CPU-s for "
+                    "a first train, 39.0 CPU-s more for a first expression at load 0.5 "
+                    "(`python benchmarks/bench_compile.py (compile)`, 2026-12-21).")
+    _compile_record(tmp_path, "compile-loaded", 50.0, 45.0, 6.0)
+    assert "; 50.0 CPU-s for a first train, 45.0 CPU-s more for a first expression at load 6" \
+        in gen.compile_note(tmp_path, first=True)
 
 
 DOCS_STUDY_TOML = """

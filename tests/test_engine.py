@@ -299,20 +299,3 @@ def test_workspace_reuse_across_runs_of_different_shapes():
         assert np.array_equal(b.q_tables[i][1], f.keys)
         assert np.array_equal(b.kept_positions[i, 0], f.positions[f.sample_rounds(3)],
                               equal_nan=True)
-
-
-def test_the_compile_message_quotes_the_committed_measurement():
-    import json
-    import statistics
-    from pathlib import Path
-
-    from cartpos.learn.engine.compile import COMPILE_NOTE
-
-    record = json.loads((Path(__file__).resolve().parents[1] / "benchmarks" /
-                         "compile.json").read_text(encoding="utf-8"))
-    by: dict[str, list[float]] = {}
-    for case in record["cases"]:
-        by.setdefault(case["case"], []).append(case["compile_cpu_s"])
-    first, expression = (round(statistics.median(v)) for v in by.values())
-    assert COMPILE_NOTE == (f"about {first} CPU-s; a first reward expression about "
-                            f"{expression} more")

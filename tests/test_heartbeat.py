@@ -132,6 +132,9 @@ def test_the_compile_names_what_it_compiles_why_and_beats(fast, monkeypatch, cap
     monkeypatch.setattr(engine_compile, "_WHY", "first use of this specialisation")
     monkeypatch.setattr(engine_compile, "_times_path", lambda: tmp_path / "compile_s.json")
     monkeypatch.setattr(engine_compile, "_load_factor", lambda: (2.0, 3.0, 2))
+    monkeypatch.setattr(engine_compile, "COMPILE_CPU_S", {"default": 8, "expression": 7})
+    monkeypatch.setattr(engine_compile, "COMPILE_CPU_S_LOADED",  # measured at a higher load
+                        {"default": 14, "expression": 12, "load": 9.0})
     engine_compile.ensure_compiled(programs=True)
     err = capsys.readouterr().err.splitlines()
     names = ("the default engine", "the engine's specialisation for reward expressions")

@@ -47,12 +47,23 @@ specialisation this cache has not held before."""
 
 COMPILE_CPU_S = {"default": 8, "expression": 7}
 """CPU seconds a first compile takes (the default engine; a first reward expression's
-specialisation), measured by ``benchmarks/bench_compile.py`` on this code (a test checks it
-against ``benchmarks/compile.json``)."""
+specialisation), measured by ``benchmarks/bench_compile.py`` on this code with no CPU hog
+beside it (a test checks it against ``benchmarks/records/compile.json``)."""
 
-COMPILE_NOTE = (f"about {COMPILE_CPU_S['default']} CPU-s; a first reward expression about "
-                f"{COMPILE_CPU_S['expression']} more")
+COMPILE_CPU_S_LOADED = {"default": 8, "expression": 7, "load": 0.0}
+"""The same, measured by ``benchmarks/bench_compile.py --load N`` beside N CPU hogs, and the
+1-minute load average at its start (a test checks it against
+``benchmarks/records/compile-loaded.json``): a compile on a busy machine costs more CPU-s."""
+
+COMPILE_NOTE = (f"about {COMPILE_CPU_S['default']} CPU-s ({COMPILE_CPU_S_LOADED['default']} "
+                f"at load {COMPILE_CPU_S_LOADED['load']:g}); a first reward expression about "
+                f"{COMPILE_CPU_S['expression']} ({COMPILE_CPU_S_LOADED['expression']}) more")
 """How long a first compile takes, measured by ``benchmarks/bench_compile.py`` on this code."""
+
+
+def _cpu_table(load: float) -> dict:
+    """The measured CPU-s figures nearer to this load: the loaded ones from their load on."""
+    return COMPILE_CPU_S_LOADED if load >= COMPILE_CPU_S_LOADED["load"] > 0 else COMPILE_CPU_S
 
 TIMES_FILE = "cartpos_compile_s.json"
 """Wall seconds the last compile of each specialisation took here (in the cache folder)."""
@@ -196,9 +207,10 @@ def compile_estimate(names: list[str]) -> tuple[float, str]:
     """Wall seconds to expect for compiling the specialisations ``names`` here, and why.
 
     The last compile of a specialisation this machine measured (:data:`TIMES_FILE`), scaled
-    by today's load against that day's; else :data:`COMPILE_CPU_S` (its expression figure for
-    an expression's specialisation, the default engine's for every other) times the load
-    factor of :func:`_load_factor`.
+    by today's load against that day's; else :data:`COMPILE_CPU_S` (or, from the load it was
+    measured at on, :data:`COMPILE_CPU_S_LOADED`: its expression figure for an expression's
+    specialisation, the default engine's for every other) times the load factor of
+    :func:`_load_factor`.
     """
     measured = _measured()
     factor, load, cores = _load_factor()
@@ -208,7 +220,7 @@ def compile_estimate(names: list[str]) -> tuple[float, str]:
             total += measured[name]["wall_s"] * factor / measured[name]["factor"]
             basis.add("the last compile here, scaled by the load")
         else:
-            cpu = COMPILE_CPU_S["expression" if "expressions" in name else "default"]
+            cpu = _cpu_table(load)["expression" if "expressions" in name else "default"]
             total += cpu * factor
             basis.add(f"{cpu} CPU-s at load {load:.1f} on {cores} "
                       f"{'core' if cores == 1 else 'cores'}")
