@@ -30,6 +30,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import records
 
@@ -75,8 +76,14 @@ def measure(src: str | None, env: dict[str, str]) -> list[dict]:
     return cases
 
 
-MEASURES = ("src/cartpos/learn/engine", "src/cartpos/core/dynamics.py", "src/cartpos/rewards")
-"""The code a first compile compiles: the engine's kernels and the functions they inline."""
+ENGINE = Path(__file__).resolve().parents[1] / "src" / "cartpos" / "learn" / "engine"
+
+MEASURES = (*sorted(f"src/cartpos/learn/engine/{p.name}" for p in ENGINE.glob("*.py")
+                    if p.name != "compile.py"),
+            "src/cartpos/core/dynamics.py", "src/cartpos/rewards")
+"""The code a first compile compiles: the engine's kernels and the functions they inline.
+Not ``compile.py``, which holds the notice quoting these records (the records would otherwise
+go stale by being quoted)."""
 
 FIGURES = {"built-in reward (first train)": "first_train",
            "reward expression (after it)": "first_expression"}
@@ -130,6 +137,8 @@ def main() -> None:
     cores = len(os.sched_getaffinity(0))
     note = (f"{args.load} CPU hog(s) (busy Python processes) ran beside the compile"
             if args.load else "no hog: the load the machine had")
+    if args.note:
+        note = f"{note}; {args.note}"
     with hogs(args.load):
         rec = records.Record(name, measures=MEASURES, note=note)
         print(f"cores {cores}, load average {' '.join(f'{x:.2f}' for x in rec.load_start)}"

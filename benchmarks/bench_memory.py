@@ -36,7 +36,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, nargs="+", default=[256, 2048, 8192])
     records.add_json_option(ap, "memory")
     args = ap.parse_args()
-    rec = records.Record("memory", measures=MEASURES)
+    rec = records.Record("memory", measures=MEASURES, note=args.note)
     from cartpos.infra.resources import fmt_bytes, train_memory
     from cartpos.learn.train_config import TrainConfig
 

@@ -37,7 +37,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="timings per item (best is kept)")
     records.add_json_option(ap, "optimal")
     args = ap.parse_args()
-    rec = records.Record("optimal", measures=MEASURES)
+    rec = records.Record("optimal", measures=MEASURES, note=args.note)
     print(f"machine: {os.cpu_count()} cores, load average "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     p = CartParams()

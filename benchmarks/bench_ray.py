@@ -150,7 +150,7 @@ def main() -> None:
     ap.add_argument("--chunks", default="4,16,64,256,1024", help="chunk sizes of the sweep")
     add_json_option(ap, "ray")
     args = ap.parse_args()
-    rec = Record("ray", measures=MEASURES)
+    rec = Record("ray", measures=MEASURES, note=args.note)
     cores = len(os.sched_getaffinity(0))
     print(f"machine: {cores} cores, {os.cpu_count()} CPUs; load average {load()}", flush=True)
     res: dict = {"cores": cores, "load_before": load()}

@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=None, help="numba threads (all)")
     records.add_json_option(ap, "rewards")
     args = ap.parse_args(argv)
-    args.record = records.Record("rewards", measures=MEASURES)
+    args.record = records.Record("rewards", measures=MEASURES, note=args.note)
 
     with tempfile.TemporaryDirectory() as tmp:
         Path(tmp, "bench_rewards_mod.py").write_text(MODULE)

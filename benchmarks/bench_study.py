@@ -174,8 +174,6 @@ def main() -> None:
     ap.add_argument("--kills", type=int, default=3)
     ap.add_argument("--expr-runs", type=int, default=5000)
     ap.add_argument("--reproduce", action="store_true")
-    ap.add_argument("--note", default=None,
-                    help="what a reader of the record must know (a reduced size, say)")
     add_json_option(ap, "study")
     args = ap.parse_args()
     rec = Record("study", measures=MEASURES, note=args.note)

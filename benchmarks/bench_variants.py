@@ -64,7 +64,7 @@ def main() -> int:
     p.add_argument("--baseline-src", type=Path, default=None)
     records.add_json_option(p, "variants")
     args = p.parse_args()
-    rec = records.Record("variants", measures=MEASURES)
+    rec = records.Record("variants", measures=MEASURES, note=args.note)
     here = Path(__file__).resolve().parents[1] / "src"
     print(f"cores {os.cpu_count()}, load average {os.getloadavg()[0]:.2f} at the start")
     if args.baseline_src is not None:

@@ -130,6 +130,11 @@ class Record:
             own = str(script.relative_to(ROOT))
             if own not in self.measures:
                 self.measures = (*self.measures, own)
+        # the code measured is the code at the start (HEAD may move while a benchmark runs)
+        self._code = code_hashes(self.measures)
+        self._dirty = (None if self._code is None else
+                       bool(_git("status", "--porcelain", "--", *self.measures)))
+        self._commit = _git("rev-parse", "--short", "HEAD")
 
     def figure(self, key: str, value: float, unit: str, what: str) -> None:
         """Add a figure: ``value`` in ``unit`` (one of :data:`UNITS`); ``what`` says what it is."""
@@ -141,14 +146,10 @@ class Record:
         self.figures[key] = {"value": value, "unit": unit, "what": what}
 
     def as_dict(self, data: dict | None = None) -> dict:
-        """The record as written: the load at the end is read now."""
-        code = code_hashes(self.measures)
-        dirty = None
-        if code is not None:
-            dirty = bool(_git("status", "--porcelain", "--", *self.measures))
+        """The record as written: the code and load at the start, the load at the end now."""
         return {"name": self.name, "benchmark": Path(sys.argv[0]).name,
-                "command": self.command, "commit": _git("rev-parse", "--short", "HEAD"),
-                "dirty": dirty, "code": code, "date": self.date,
+                "command": self.command, "commit": self._commit,
+                "dirty": self._dirty, "code": self._code, "date": self.date,
                 "cores": len(os.sched_getaffinity(0)), "load_start": self.load_start,
                 "load_end": load_average(), "note": self.note, "figures": self.figures,
                 "data": data if data is not None else {}}
@@ -167,11 +168,14 @@ class Record:
 
 
 def add_json_option(parser: argparse.ArgumentParser, name: str) -> None:
-    """``--json [PATH]``: write the record (default ``benchmarks/records/<name>.json``)."""
+    """``--json [PATH]``: write the record (default ``benchmarks/records/<name>.json``);
+    ``--note TEXT``: what its reader must know (a reduced size, say), kept in the record."""
     default = RECORDS / f"{name}.json"
     parser.add_argument("--json", nargs="?", const=str(default), default=None, metavar="PATH",
                         help=f"write the benchmark record (default: "
                              f"benchmarks/records/{name}.json)")
+    parser.add_argument("--note", default=None,
+                        help="what a reader of the record must know (e.g. a reduced size)")
 
 
 def read(path: Path | str) -> dict:
