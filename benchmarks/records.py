@@ -229,3 +229,26 @@ def load_words(rec: dict) -> str:
     return (f"load {rec['load_start'][0]:.2g} at the start, {rec['load_end'][0]:.2g} "
             "at the end")
 
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python benchmarks/records.py``: each record, its date and load, fresh or stale, and
+    the command that remakes it; exit 1 when one is stale (so a script can rerun those)."""
+    ap = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
+    ap.add_argument("--stale", action="store_true", help="print only the stale records' commands")
+    args = ap.parse_args(argv)
+    any_stale = False
+    for name, rec in all_records().items():
+        why = stale(rec)
+        any_stale |= why is not None
+        if args.stale:
+            if why is not None:
+                print(rec["command"])
+            continue
+        print(f"{name}: {rec['date']}, {load_words(rec)}: "
+              f"{'fresh' if why is None else 'STALE (' + why + ')'}\n    {rec['command']}")
+    return 1 if any_stale else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

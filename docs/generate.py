@@ -16,11 +16,12 @@ What it writes
   ``<!-- end generated -->``, the run's time and load between the ``run-time`` markers, the
   findings list (``findings``) and, with ``--install-sizes JSON``, the download sizes of each
   install (``install-size``, from ``python benchmarks/install_size.py --json JSON``).
-* ``docs/benchmarks.md``: the first-compile table (``compile`` block) from
-  ``benchmarks/compile.json`` (``python benchmarks/bench_compile.py --json``), and the
-  vector-env throughput table (``vector-env`` block) from ``benchmarks/vector_env.json``
-  (``python benchmarks/bench_vector_env.py --json benchmarks/vector_env.json``); both
-  alone, without a run: ``python docs/generate.py --benchmarks``.
+* every block generated from a benchmark record (``benchmarks/records/NAME.json``, written by
+  each script's ``--json`` through ``benchmarks/records.py``), in README.md, DEVELOPERS.md and
+  every page of ``docs/``: the README's Speed table (``speed``), the first-compile table quiet
+  beside loaded (``compile``, from ``bench_compile.py --json`` and ``--load N --json``), one
+  ``record:NAME`` block per record, and the vector-env throughput table (``vector-env``) from
+  ``benchmarks/vector_env.json``; alone, without a run: ``python docs/generate.py --benchmarks``.
 * ``docs/claims.md``, ``docs/findings.md``, ``docs/baselines.md``, ``docs/beyond.md``: whole
   pages, each a few sections of ``report.md`` under a note saying which run they come from;
   the images they show are copied to ``docs/img/``. Without ``--deep`` the ``Deep agents``
@@ -445,7 +446,7 @@ def vector_env_block(path: Path = VECTOR_ENV) -> str:
 RECORD_PAGES = ("README.md", "DEVELOPERS.md", "docs/*.md")
 """The pages whose record blocks :func:`benchmark_blocks` rewrites."""
 
-RECORD_BLOCK = re.compile(r"<!-- generated: (record:[\w.-]+) -->")
+RECORD_BLOCK = re.compile(r"^<!-- generated: (record:[\w.-]+) -->$", re.M)
 """A block showing one record: ``<!-- generated: record:NAME -->``."""
 
 
@@ -1078,8 +1079,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--forensics", type=Path, default=None,
                    help="store of `cartpos study run forensics` (adds docs/forensics.md)")
     p.add_argument("--benchmarks", action="store_true",
-                   help="rewrite docs/benchmarks.md's generated blocks from the benchmark "
-                        "records (and nothing else unless RESULTS is given)")
+                   help="rewrite every block generated from a benchmark record (README, "
+                        "DEVELOPERS.md, docs/) and nothing else unless RESULTS is given")
     p.add_argument("--forensics-study", type=Path, default=None,
                    help="the study file of that store (default: the shipped forensics study)")
     p.add_argument("--lists", action="store_true",
