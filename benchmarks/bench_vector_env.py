@@ -23,7 +23,9 @@ second of wall time beside it. Ratios are to the built-in from the fixed start a
 per CPU-second (the wall ratios are in the record too). ``--json PATH`` writes the
 record (value: random starts over fixed starts at the largest N; the command, commit, date,
 cores and load average at the start and the end) that ``docs/generate.py`` renders into
-docs/benchmarks.md.
+docs/benchmarks.md, and beside it the benchmark record ``benchmarks/records/vector-env.json``
+(:mod:`records`: the ratio and the env steps per CPU-second of the fixed starts at the
+largest N, with the measured code).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import datetime
 import importlib.util
 import os
 import platform
+import re
 import shlex
 import subprocess
 import sys
@@ -40,6 +43,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+import records
+
+MEASURES = ("src/cartpos/envs", "src/cartpos/core/dynamics.py", "src/cartpos/rewards")
+"""The code the figures depend on (a change to it makes the record stale)."""
 
 SIZES = (1, 64, 4096)
 
@@ -193,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--note", default="", help="a note kept in the record (e.g. the load)")
     args = p.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
+    rec = records.Record("vector-env", measures=MEASURES, note=args.note or None)
     start_load = load()
     started = datetime.datetime.now(datetime.UTC)
     rng = np.random.default_rng(np.random.SeedSequence(0))
@@ -241,6 +250,17 @@ def main(argv: list[str] | None = None) -> int:
 
         write_json(args.json, record)
         print(f"wrote {args.json}")
+        rec.command = command
+        rec.figure("random_over_fixed", record["value"], "x",
+                   f"random starts over fixed starts, env steps per CPU-second, N = {big}")
+        for r in rows:
+            if r["num_envs"] == big and r["mode"] == "native" and r["start"] in (
+                    "fixed", "CartPole's"):
+                key = re.sub(r"\W+", "_", f"{r['env']}_{r['reward']}_{big}").lower()
+                rec.figure(key, r["cpu_steps_per_s"] / 1e6, "M steps/CPU-s",
+                           f"{r['env']}, {r['reward']} reward, fixed start: env steps per "
+                           f"CPU-second at N = {big}")
+        print(f"wrote {rec.write(records.RECORDS / 'vector-env.json', record)}")
     return 0
 
 
