@@ -331,48 +331,53 @@ def compile_block(folder: Path | None = None) -> str:
     return "\n".join(lines)
 
 
-SPEED_ROWS: tuple[tuple[str, str, tuple[tuple[str, str], ...]], ...] = (
-    ("compile", "first compile, empty numba cache (`bench_compile.py`)",
-     (("first_train_compile_cpu_s", "for a first train"),
-      ("first_expression_compile_cpu_s", "more for a first expression"))),
+SPEED_ROWS: tuple[tuple[str, str, str], ...] = (
+    ("compile", "first compile, empty numba cache, no CPU hog (`bench_compile.py`)",
+     "{first_train_compile_cpu_s} for a first train, {first_expression_compile_cpu_s} more "
+     "for a first expression ({first_train_cold_wall_s} and {first_expression_cold_wall_s} "
+     "of wall time)"),
     ("compile-loaded", "first compile beside CPU hogs (`bench_compile.py --load N`)",
-     (("first_train_compile_cpu_s", "for a first train"),
-      ("first_expression_compile_cpu_s", "more for a first expression"))),
-    ("train", "training engine, paper's protocol (`bench_train.py`)", ()),
+     "{first_train_compile_cpu_s} for a first train, {first_expression_compile_cpu_s} more "
+     "for a first expression ({first_train_cold_wall_s} and {first_expression_cold_wall_s} "
+     "of wall time)"),
+    ("train", "training engine, paper's protocol (`bench_train.py`)", ""),
     ("study", "the paper's study in `cartpos study run` (`bench_study.py`)",
-     (("big_runs", "runs in"), ("big_wall_s", "wall,"), ("big_runs_per_s", ", peak memory"),
-      ("big_peak_mib", ""))),
+     "{big_runs} runs in {big_wall_s} wall, {big_runs_per_s}, peak memory {big_peak_mib}"),
     ("rewards", "reward expression against the built-in reward (`bench_rewards.py`)",
-     (("r1_expression_ratio", "the built-in's agent-steps per CPU-second (a function:"),
-      ("r1_function_ratio", ")"))),
+     "{r1_expression_ratio} the built-in's agent-steps per CPU-second (a `module:function`: "
+     "{r1_function_ratio})"),
     ("ray", "Ray, two-node cluster on this machine, against the local backend (`bench_ray.py`)",
-     (("ray_runs_per_s", "against"), ("local_runs_per_s", ""), ("ray_over_local", ""))),
+     "{ray_runs_per_s} against {local_runs_per_s} ({ray_over_local})"),
 )
-"""The README's Speed table: record, what it measures, and (figure, words after it) in turn;
-no figures named: the record's first three, each after its own words."""
+"""The README's Speed table: record, what it measures, and the cell with its figures named
+(``{key}``); an empty cell, or one naming a figure the record lacks, lists the record's first
+three figures, each after what it is."""
 
 
-def _speed_cell(rec: dict, keys: tuple[tuple[str, str], ...]) -> str:
-    if not keys:
-        return "; ".join(f"{f['what']}: {fig(f['value'], f['unit'])}"
+def _speed_cell(rec: dict, template: str) -> str:
+    shown = {key: figure_of(rec, key) for key in rec["figures"]}
+    try:
+        cell = template.format(**shown) if template else ""
+    except KeyError:
+        cell = ""
+    if not cell:
+        cell = "; ".join(f"{f['what']}: {fig(f['value'], f['unit'])}"
                          for f in list(rec["figures"].values())[:3])
-    out = []
-    for key, words in keys:
-        if key not in rec["figures"]:
-            continue
-        out.append(f"{figure_of(rec, key)} {words}".strip())
-    return " ".join(out).replace(" ,", ",").replace(" )", ")")
+    if (rec.get("note") or "").startswith("reduced"):
+        cell += "; a reduced run (its note in benchmarks.md)"
+    return cell
 
 
 def speed_block(folder: Path | None = None) -> str:
     """The README's Speed table: the newest record of each benchmark, its date and load."""
     lines = ["| what (script in `benchmarks/`) | measured | date, load |", "|---|---|---|"]
-    for name, what, keys in SPEED_ROWS:
+    for name, what, template in SPEED_ROWS:
         rec = load_record(name, folder)
         if rec is None:
             continue
         load = f"{rec['load_start'][0]:.2g}-{rec['load_end'][0]:.2g}"
-        lines.append(f"| {what} | {_speed_cell(rec, keys)} | {rec['date'][:10]}, {load} |")
+        lines.append(f"| {what} | {_speed_cell(rec, template)} | {rec['date'][:10]}, "
+                     f"{load} |")
     lines.append("| native vector env per reward and start kind (`bench_vector_env.py`) | "
                  "the table generated from its record in "
                  "[benchmarks.md](docs/benchmarks.md#vector-environment) | in the table |")
