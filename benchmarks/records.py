@@ -164,6 +164,7 @@ class Record:
         if not self.figures:
             raise RecordError(f"record {self.name!r} has no figure to write")
         target = Path(path) if path is not None else RECORDS / f"{self.name}.json"
+        target.parent.mkdir(parents=True, exist_ok=True)
         return write_json(target, self.as_dict(data))
 
 

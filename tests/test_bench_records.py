@@ -31,7 +31,7 @@ def test_record_round_trip(tmp_path):
     rec = records.Record("demo", measures=("src/cartpos/core",), note="reduced: 2 seeds",
                          command="python benchmarks/bench_demo.py --json")
     rec.figure("first_s", 12.5, "s", "wall s of the first run")
-    path = rec.write(tmp_path / "demo.json", data={"rows": [1, 2]})
+    path = rec.write(tmp_path / "new" / "demo.json", data={"rows": [1, 2]})  # makes the folder
     back = records.read(path)
     assert back["figures"] == {"first_s": {"value": 12.5, "unit": "s",
                                            "what": "wall s of the first run"}}
@@ -39,8 +39,8 @@ def test_record_round_trip(tmp_path):
     assert back["note"] == "reduced: 2 seeds" and back["data"] == {"rows": [1, 2]}
     assert len(back["load_start"]) == 3 and len(back["load_end"]) == 3
     assert back["cores"] >= 1 and back["date"].endswith("UTC")
-    assert records.all_records(tmp_path) == {"demo": back}
-    assert records.load("demo", tmp_path) == back
+    assert records.all_records(tmp_path / "new") == {"demo": back}
+    assert records.load("demo", tmp_path / "new") == back
 
 
 def test_bad_figures_and_names_are_refused(tmp_path):
