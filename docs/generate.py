@@ -378,9 +378,6 @@ def speed_block(folder: Path | None = None) -> str:
         load = f"{rec['load_start'][0]:.2g}-{rec['load_end'][0]:.2g}"
         lines.append(f"| {what} | {_speed_cell(rec, template)} | {rec['date'][:10]}, "
                      f"{load} |")
-    lines.append("| native vector env per reward and start kind (`bench_vector_env.py`) | "
-                 "the table generated from its record in "
-                 "[benchmarks.md](docs/benchmarks.md#vector-environment) | in the table |")
     return "\n".join(lines)
 
 
