@@ -267,7 +267,8 @@ def record_words(rec: dict) -> str:
     """Where a record's figures come from: command, commit, date, cores, load, note."""
     r = bench_records()
     commit = f" at `{rec['commit']}`" if rec.get("commit") else ""
-    note = f" {rec['note'].rstrip('.')}." if rec.get("note") else ""
+    note = rec.get("note") or ""
+    note = f" {note[:1].upper()}{note[1:].rstrip('.')}." if note else ""
     return (f"`{rec['command']}`{commit} on {rec['date']}, {rec['cores']} cores, "
             f"{r.load_words(rec)}.{note}")
 
@@ -308,14 +309,20 @@ def compile_note(folder: Path | None = None, first: bool = False) -> str:
     return f"{lead} {'; '.join(parts)}."
 
 
+def _hogs(rec: dict) -> str:
+    """``"no hog"`` or ``"2 CPU hogs"``: what ran beside a compile record's measurement."""
+    n = (rec.get("data") or {}).get("hogs", 0)
+    return "no hog" if not n else f"{n} CPU hog{'s' if n > 1 else ''}"
+
+
 def compile_block(folder: Path | None = None) -> str:
     """The first-compile table of ``docs/benchmarks.md``: quiet and loaded, side by side."""
-    recs = [(label, load_record(name, folder)) for label, name in
-            (("quiet", "compile"), ("loaded", "compile-loaded"))]
-    recs = [(label, rec) for label, rec in recs if rec is not None]
+    recs = [(name, load_record(name, folder)) for name in ("compile", "compile-loaded")]
+    recs = [(_hogs(rec), rec) for _, rec in recs if rec is not None]
     if not recs:
         return "No record yet: run `python benchmarks/bench_compile.py --json`."
-    lines = [f"{label.capitalize()}: {record_words(rec)}" for label, rec in recs]
+    lines = [f"{label[:1].upper()}{label[1:]} beside it: {record_words(rec)}"
+             for label, rec in recs]
     lines += ["", "CPU-seconds (user + system) a fresh process spends compiling with an empty "
               "numba cache before its first result (cold CPU time minus the same command's "
               "with the cache filled), median over the fresh caches, and the cold process's "
@@ -413,7 +420,8 @@ def vector_env_block(path: Path = VECTOR_ENV) -> str:
             order.append(key)
             cells[key] = {}
         cells[key][r["num_envs"]] = r
-    note = f" {rec['note'].rstrip('.')}." if rec.get("note") else ""
+    note = rec.get("note") or ""
+    note = f" {note[:1].upper()}{note[1:].rstrip('.')}." if note else ""
     lines = [f"`{rec['command']}` at {rec['commit']} on {rec['date']}: env steps per "
              "CPU-second of the benchmark's process (N per `step` call; best of "
              f"{rec['repeat']} rounds of {rec['seconds']:g} s per case, the cases timed in "

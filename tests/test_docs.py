@@ -276,7 +276,7 @@ def _compile_record(folder, name: str, train: float, expr: float, load: float) -
     rec = {"name": name, "command": f"python benchmarks/bench_compile.py ({name})",
            "commit": "abc1234", "date": "2026-12-21 08:30 UTC", "cores": 2,
            "load_start": [load, 0, 0], "load_end": [load + 1, 0, 0], "note": None,
-           "figures": figures}
+           "figures": figures, "data": {"hogs": 2 if "loaded" in name else 0}}
     (folder / f"{name}.json").write_text(json.dumps(rec), encoding="utf-8")
 
 
@@ -286,10 +286,10 @@ def test_compile_table_puts_quiet_beside_loaded(tmp_path):
     _compile_record(tmp_path, "compile", 8.04, 7.0, 0.5)
     _compile_record(tmp_path, "compile-loaded", 13.7, 12.2, 4.25)
     table = gen.compile_block(tmp_path)
-    assert table.startswith("Quiet: `python benchmarks/bench_compile.py (compile)` at "
-                            "`abc1234` on 2026-12-21 08:30 UTC, 2 cores, load 0.5 at the "
-                            "start, 1.5 at the end.\nLoaded: ")
-    assert "| first result | quiet (load 0.5) | loaded (load 4.2) |" in table
+    assert table.startswith("No hog beside it: `python benchmarks/bench_compile.py "
+                            "(compile)` at `abc1234` on 2026-12-21 08:30 UTC, 2 cores, load "
+                            "0.5 at the start, 1.5 at the end.\n2 CPU hogs beside it: ")
+    assert "| first result | no hog (load 0.5) | 2 CPU hogs (load 4.2) |" in table
     assert ("| built-in reward (first train) | 8.04 CPU-s, 24.1 s wall | 13.7 CPU-s, "
             "41.1 s wall |") in table
 
