@@ -11,6 +11,11 @@ policy over one episode from the paper's start (rest at 0 m), the task whose pro
 return with a 95% bootstrap interval (:func:`cartpos.analysis.stats.summarize`), the share of the
 optimum, how many seeds reach 90% of it, and the wall time per run beside the machine's
 cores and load average (measured before and after each run).
+
+A held-out rerun (``--seeds A:B --held-out``: seeds fixed before the run and used by no earlier
+run of the recipes) is recorded as such; ``--doc`` renders its table (:func:`held_out_table`): per
+recipe the share of seeds at 90% of the optimum with its Clopper-Pearson interval, the median
+return with its order-statistic interval, and the seeds that stalled.
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
+from cartpos.errors import CartposError, ParameterError
 
 HERE = Path(__file__).resolve().parent
 
@@ -58,8 +65,19 @@ RECIPES: dict[str, dict[str, Any]] = {
 algorithm's settings (everything not named is the library's default) and the budget."""
 
 TASK = {"reward": "sparse", "integrator": "euler"}
+BENCHMARK = HERE / "bench_learn.json"
+"""The benchmark's own runs (seeds 0 to 4)."""
 PROBES = HERE / "bench_learn_probes.json"
 """Runs outside the benchmark that chose its settings (``docs/learning.md`` quotes them)."""
+HELDOUT = HERE / "bench_learn_heldout.json"
+"""The held-out rerun: the recipes on seeds fixed before it ran (``--held-out``)."""
+
+AT = 0.9
+"""A run reaches the target at this share of the optimum (its greedy return, >=)."""
+STALLED = 0.5
+"""A run below this share of the optimum stalled (in the reward's outer band, 1 point a step)."""
+BAR = 0.8
+"""A recipe holds when at least this share of its held-out seeds reach :data:`AT`."""
 
 
 def optimum() -> float:
@@ -142,7 +160,7 @@ def summary(rows: list[dict], best: float) -> dict:
         s = summarize(g)
         loads = [r["load_before"] for r in mine] + [r["load_after"] for r in mine]
         out[name] = {**s, "share_of_optimum": s["median"] / best,
-                     "seeds_at_90pct": int((g >= 0.9 * best).sum()),
+                     "seeds_at_90pct": int((g >= AT * best).sum()),
                      "seeds": [r["seed"] for r in mine], "steps": mine[0]["steps"],
                      "wall_s_median": float(np.median([r["wall_s"] for r in mine])),
                      "load_min": min(loads), "load_max": max(loads)}
@@ -162,10 +180,10 @@ def table(summ: dict, best: float) -> str:
             f"{100 * s['share_of_optimum']:.1f}% of {best:.0f} | "
             f"{s['seeds_at_90pct']}/{len(seeds)} | {s['wall_s_median']:.0f} s "
             f"(load {s['load_min']:.1f}-{s['load_max']:.1f}) |")
-    hit = [n for n, s in summ.items() if s["median"] >= 0.9 * best]
+    hit = [n for n, s in summ.items() if s["median"] >= AT * best]
     miss = [n for n in summ if n not in hit]
     lines.append("")
-    lines.append(f"Median return at or above 90% of the optimum ({0.9 * best:g}): "
+    lines.append(f"Median return at or above 90% of the optimum ({AT * best:g}): "
                  f"{', '.join(hit) or 'none'}; below it: {', '.join(miss) or 'none'}.")
     return "\n".join(lines)
 
@@ -216,10 +234,151 @@ def probes_table(probes: dict, benchmarked: dict) -> str:
              "by seed | seeds >= 90% |", "|---|---|---|---|---|"]
     for pr in probes["probes"]:
         g = [(r["seed"], r["greedy_return"]) for r in pr["runs"]]
-        hit = sum(v >= 0.9 * best for _, v in g)
+        hit = sum(v >= AT * best for _, v in g)
         lines.append(f"| {pr['algo']} | {recipe_change(pr['algo'], pr['recipe'], benchmarked)}"
                      f" | {pr['where']} | {', '.join(f'{s}: {v:.0f}' for s, v in g)} | "
                      f"{hit}/{len(g)} |")
+    return "\n".join(lines)
+
+
+def seeds_used(*records: dict) -> set[int]:
+    """Every seed the runs of ``records`` used (results files, and probes files' probes)."""
+    used: set[int] = set()
+    for record in records:
+        for part in [record, *record.get("probes", [])]:
+            used.update(int(r["seed"]) for r in part.get("runs", []))
+    return used
+
+
+def earlier_seeds() -> set[int]:
+    """The seeds of the committed benchmark (:data:`BENCHMARK`) and probes (:data:`PROBES`)."""
+    return seeds_used(*(json.loads(p.read_text(encoding="utf-8"))
+                        for p in (BENCHMARK, PROBES) if p.exists()))
+
+
+def check_held_out(seeds: list[int], used: set[int]) -> None:
+    """Refuse held-out ``seeds`` that are empty or that an earlier run (``used``) ran.
+
+    Raises
+    ------
+    cartpos.errors.ParameterError
+        Naming the seeds already used.
+    """
+    if not seeds:
+        raise ParameterError("held-out seeds: none given")
+    again = sorted(set(seeds) & used)
+    if again:
+        raise ParameterError(f"held-out seeds {again} were run before (benchmarks/"
+                             f"{BENCHMARK.name} or {PROBES.name}); choose unused seeds")
+
+
+def mark_held_out(data: dict, seeds: list[int], used: set[int], note: str = "") -> dict:
+    """``data`` recorded as a held-out rerun on ``seeds``, fixed before it ran.
+
+    Every algorithm of ``data`` must have run exactly ``seeds`` (no seed dropped or added
+    after the fact), none of which an earlier run of the recipes used (``used``).
+
+    Raises
+    ------
+    cartpos.errors.ParameterError
+        A seed used before, or an algorithm whose seeds are not ``seeds``.
+    """
+    check_held_out(seeds, used)
+    for name in data["recipes"]:
+        got = sorted(r["seed"] for r in data["runs"] if r["algo"] == name)
+        if got != sorted(seeds):
+            raise ParameterError(f"{name} ran seeds {got}, not the held-out seeds "
+                                 f"{sorted(seeds)}")
+    return {**data, "held_out": {
+        "seeds": sorted(seeds), "chosen": "before the run",
+        "unused_by": [f"benchmarks/{BENCHMARK.name}", f"benchmarks/{PROBES.name}"],
+        "note": note}}
+
+
+def held_out_summary(data: dict) -> dict[str, dict]:
+    """Per algorithm of a held-out record: its seeds at :data:`AT`, median, stalled seeds.
+
+    ``share``: the share of seeds whose greedy return reaches ``AT`` times the optimum, with
+    the Clopper-Pearson 95% interval (:func:`cartpos.analysis.stats.binomial_share`);
+    ``median``: the median return with the order-statistic 95% interval
+    (:func:`cartpos.analysis.stats.binomial_median`); ``stalled``: ``(seed, return)`` below
+    ``STALLED`` times the optimum; ``short``: the others below ``AT``; ``holds``: the share
+    is at least :data:`BAR`.
+    """
+    from cartpos.analysis.stats import binomial_median, binomial_share
+
+    best = data["optimum"]
+    out = {}
+    for name in data["recipes"]:
+        runs = sorted((r for r in data["runs"] if r["algo"] == name), key=lambda r: r["seed"])
+        g = np.array([r["greedy_return"] for r in runs], dtype=float)
+        share = binomial_share(g >= AT * best)
+        out[name] = {
+            "seeds": [r["seed"] for r in runs], "at": int((g >= AT * best).sum()),
+            "share": share.to_dict(), "median": binomial_median(g).to_dict(),
+            "stalled": [(r["seed"], r["greedy_return"]) for r in runs
+                        if r["greedy_return"] < STALLED * best],
+            "short": [(r["seed"], r["greedy_return"]) for r in runs
+                      if STALLED * best <= r["greedy_return"] < AT * best],
+            "holds": share.value is not None and share.value >= BAR}
+    return out
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.0f}%"
+
+
+def _seed_span(seeds: list[int]) -> str:
+    if seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ", ".join(map(str, seeds))
+
+
+def _by_seed(pairs: list) -> str:
+    return ", ".join(f"{s}: {g:.0f}" for s, g in pairs) or "none"
+
+
+def held_out_table(data: dict) -> str:
+    """The held-out record as a Markdown table, then one sentence per recipe on the bar."""
+    best = data["optimum"]
+    summ = held_out_summary(data)
+    lines = [f"| algorithm | held-out seeds | seeds >= {_pct(AT)} of {best:g} (>= {AT * best:g}) "
+             "| share [95% Clopper-Pearson] | median return [95% order-statistic] | "
+             f"stalled (< {STALLED * best:g}), seed: return | other seeds below "
+             f"{AT * best:g} | holds (>= {_pct(BAR)} of seeds) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, s in summ.items():
+        sh, med = s["share"], s["median"]
+        mci = (f"[{med['low']:.0f}, {med['high']:.0f}]" if med["low"] is not None
+               else "[no 95% interval below 6 seeds]")
+        lines.append(
+            f"| {name} | {len(s['seeds'])} ({_seed_span(s['seeds'])}) | "
+            f"{s['at']}/{len(s['seeds'])} | {_pct(sh['value'])} [{_pct(sh['low'])}, "
+            f"{_pct(sh['high'])}] | {med['value']:.0f} {mci} | {_by_seed(s['stalled'])} | "
+            f"{_by_seed(s['short'])} | {'yes' if s['holds'] else 'no'} |")
+    lines.append("")
+    for name, s in summ.items():
+        sh, n = s["share"], len(s["seeds"])
+        head = (f"- **{name}** reaches {_pct(AT)} of the optimum on {s['at']} of its {n} "
+                f"held-out seeds ({_pct(sh['value'])}, 95% interval {_pct(sh['low'])} to "
+                f"{_pct(sh['high'])}): ")
+        if s["holds"]:
+            verdict = f"it holds the bar of {_pct(BAR)} of seeds on these seeds"
+        elif sh["high"] < BAR:
+            verdict = (f"it does not hold the bar of {_pct(BAR)}, and even the interval's "
+                       "upper end is below it")
+        else:
+            verdict = f"it does not hold the bar of {_pct(BAR)} of seeds"
+        stalled = "; ".join(f"seed {seed} stalled (return {g:.0f})" for seed, g in s["stalled"])
+        lines.append(head + verdict + "; " + (stalled or "no seed stalled") + ".")
+    lows = sorted({_pct(s["share"]["low"]) for s in summ.values()}, key=lambda t: int(t[:-1]))
+    if all(s["share"]["low"] < BAR for s in summ.values()):
+        span = (f"lower end {lows[0]}" if len(lows) == 1
+                else f"lower ends {lows[0]} to {lows[-1]}")
+        lines.append("")
+        lines.append(f"No recipe's interval lies wholly at or above {_pct(BAR)} ({span}): "
+                     "so few seeds cannot show that a recipe meets the bar on new seeds, "
+                     "only whether it met it on these.")
     return "\n".join(lines)
 
 
@@ -234,6 +393,10 @@ def fill_doc(doc: Path, data: dict) -> str:
     if PROBES.exists():
         blocks["probes"] = probes_table(json.loads(PROBES.read_text(encoding="utf-8")),
                                         data["recipes"])
+    if HELDOUT.exists():
+        held = json.loads(HELDOUT.read_text(encoding="utf-8"))
+        blocks["heldout"] = held_out_table(held)
+        blocks["heldout-machine"] = machine_line(held)
     for name, body in blocks.items():
         text = re.sub(rf"(<!-- {name}: [^>]*-->\n).*?(\n<!-- /{name} -->)",
                       lambda m, body=body: m.group(1) + body + m.group(2), text, flags=re.S)
@@ -301,13 +464,47 @@ def main(argv: list[str] | None = None) -> int:
                         help="merge the new runs into an existing --out: the algorithms run "
                              "replace theirs, the other algorithms' rows are kept")
     parser.add_argument("--doc", type=Path, default=None, metavar="MD",
-                        help="rebuild this page's settings/results/machine blocks from --out")
+                        help="rebuild this page's generated blocks from --out (and the "
+                             "probes and held-out files)")
+    parser.add_argument("--held-out", action="store_true",
+                        help="--seeds were fixed before this run as held-out seeds: refused "
+                             "if the committed benchmark or probes ran any of them; recorded "
+                             "in --out (with --merge: the merged runs must be exactly --seeds)")
+    parser.add_argument("--note", default="",
+                        help="with --held-out: how the seeds were chosen (recorded)")
     args = parser.parse_args(argv)
+    try:
+        return _main(args)
+    except CartposError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _seed_range(text: str) -> list[int]:
+    """``A:B`` as the seeds ``A .. B-1``; refused unless ``0 <= A < B``."""
+    lo, sep, hi = text.partition(":")
+    try:
+        seeds = list(range(int(lo), int(hi)))
+    except ValueError:
+        seeds = []
+    if not sep or not seeds or seeds[0] < 0:
+        raise ParameterError(f"--seeds must be A:B with 0 <= A < B, got {text!r}")
+    return seeds
+
+
+def _main(args: argparse.Namespace) -> int:
     import cartpos  # noqa: F401  (registers the environments)
     from cartpos.infra.io import write_json
 
+    seeds = _seed_range(args.seeds)
+    if args.held_out:
+        if args.out is None or args.into:
+            raise ParameterError("--held-out records its runs alone: give --out, not --into")
+        check_held_out(seeds, earlier_seeds())
     if args.merge:
         data = merge([json.loads(p.read_text(encoding="utf-8")) for p in args.merge])
+        if args.held_out:
+            data = mark_held_out(data, seeds, earlier_seeds(), args.note)
         write_json(args.out, data)
         print(table(data["summary"], data["optimum"]))
     if args.doc is not None:
@@ -327,13 +524,12 @@ def main(argv: list[str] | None = None) -> int:
         node[last] = _value(value)
     for r in recipes.values():  # JSON turned the ranges into lists
         r["env"] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in r["env"].items()}
-    lo, hi = (int(p) for p in args.seeds.split(":"))
     names = args.algos.split(",")
     print(f"cores {os.cpu_count()}, load average {os.getloadavg()}", flush=True)
     best = optimum()
     rows = []
     for name in names:
-        for seed in range(lo, hi):
+        for seed in seeds:
             steps = args.steps or recipes[name]["steps"]
             row = run_one(name, recipes[name], seed, steps)
             rows.append(row)
@@ -347,9 +543,11 @@ def main(argv: list[str] | None = None) -> int:
         data = {"optimum": best, "recipes": {n: recipes[n] for n in names}, "runs": rows,
                 "summary": summ, "cores": os.cpu_count(), "torch": torch.__version__,
                 "sb3": stable_baselines3.__version__, "parallel": args.parallel}
-        if args.into is not None and args.out.exists():
+        if args.into and args.out.exists():
             data = merge([json.loads(args.out.read_text(encoding="utf-8")), data])
             print(table(data["summary"], data["optimum"]))
+        if args.held_out:
+            data = mark_held_out(data, seeds, earlier_seeds(), args.note)
         write_json(args.out, data)
     return 0
 

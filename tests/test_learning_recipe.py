@@ -1,5 +1,6 @@
 """The learning recipe: docs/learning.md quotes bench_learn's settings and results (issue 21)."""
 
+import ast
 import json
 import re
 import sys
@@ -12,6 +13,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import bench_learn  # noqa: E402
 import cleanrl_ppo  # noqa: E402
+from cartpos.errors import CartposError  # noqa: E402
 
 DOC = ROOT / "docs" / "learning.md"
 RESULTS = ROOT / "benchmarks" / "bench_learn.json"
@@ -41,24 +43,50 @@ def test_doc_quotes_the_committed_results():
         assert len(s["seeds"]) >= 5 and s["steps"] <= 50_176, name
 
 
-def _literal(value) -> str:
-    return "1e-3" if value == 1e-3 else str(value)
+def _snippet() -> "ast.Module":
+    code = re.search(r"```python\n(.*?)```", DOC.read_text(encoding="utf-8"), re.S).group(1)
+    return ast.parse(code)
 
 
-@pytest.mark.parametrize("name,skip", [
-    ("sb3-dqn", {"gradient_steps"}),  # SB3's defaults
-    ("sb3-ppo", {"n_epochs", "gae_lambda", "clip_range", "ent_coef"}),
-])
-def test_doc_recipe_code_uses_the_recipe_settings(name, skip):
-    text = DOC.read_text(encoding="utf-8")
-    recipe = bench_learn.RECIPES[name]
-    for key, value in recipe["algo"].items():
-        if key not in skip and key != "policy_kwargs":
-            assert f"{key}={_literal(value)}" in text, (name, key)
-    assert "n_envs=8" in text and recipe.get("n_envs", 8) == 8
-    if recipe["env"].get("x0_range"):
-        lo, hi = recipe["env"]["x0_range"]
-        assert f"x0_range=({lo:g}, {hi:g})" in text
+def _calls(node, name: str) -> list:
+    """The calls of ``name`` (``f`` or ``mod.f``, as written) under ``node``."""
+    return [c for c in ast.walk(node) if isinstance(c, ast.Call)
+            and ast.unparse(c.func) == name]
+
+
+def _assigned(tree, name: str):
+    """The value assigned to ``name`` in the snippet."""
+    (value,) = [n.value for n in ast.walk(tree) if isinstance(n, ast.Assign)
+                and [ast.unparse(t) for t in n.targets] == [name]]
+    return value
+
+
+def _kwargs(call) -> dict:
+    return {k.arg: ast.literal_eval(k.value) for k in call.keywords if k.arg is not None}
+
+
+@pytest.mark.parametrize("name,cls,var", [("sb3-dqn", "sb3.DQN", "dqn"),
+                                          ("sb3-ppo", "sb3.PPO", "ppo")])
+def test_doc_snippet_names_every_setting_of_the_recipe(name, cls, var):
+    """The snippet's model, env, vector env and budget are the benchmark's, key for key."""
+    tree, recipe = _snippet(), bench_learn.RECIPES[name]
+    (model,) = _calls(tree, cls)
+    kw = _kwargs(model)
+    assert kw.pop("device") == "cpu" and "seed" in kw  # as run_sb3 builds it
+    del kw["seed"]
+    assert json.loads(json.dumps(kw)) == json.loads(json.dumps(recipe["algo"]))
+    env_source = _assigned(tree, ast.unparse(model.args[1]))
+    (make,) = _calls(env_source, "gym.make")
+    env_kw = _kwargs(make)
+    assert {k: v for k, v in recipe["env"].items() if v is not None} == env_kw
+    if "n_envs" in recipe:
+        assert _calls(env_source, "make_vec_env") and \
+            _kwargs(_calls(env_source, "make_vec_env")[0])["n_envs"] == recipe["n_envs"]
+    (learn,) = _calls(tree, f"{var}.learn")
+    assert _kwargs(learn) == {"total_timesteps": recipe["steps"]}
+    assert _kwargs(_calls(tree, "dict")[0]) == bench_learn.TASK
+    assert [ast.unparse(c) for c in _calls(tree, "torch.set_num_threads")] == [
+        "torch.set_num_threads(1)"]
 
 
 @pytest.mark.deep
@@ -176,3 +204,103 @@ def test_cleanrl_defaults_are_the_recipe():
     for key, value in {**recipe["algo"], **recipe["env"]}.items():
         assert defaults[key] == value, key
     assert defaults["total_timesteps"] == recipe["steps"]
+
+
+HELDOUT = ROOT / "benchmarks" / "bench_learn_heldout.json"
+FAKE = [230.0, 226.0, 226.0, 222.0, 218.0, 214.0, 210.0, 207.0, 190.0, 50.0]
+"""8 of 10 at >= 207 (90% of 230; 207 itself counts), one short (190), one stalled (50)."""
+
+
+def _held(returns: dict[str, list[float]], first: int = 100) -> dict:
+    runs = [{"algo": a, "seed": first + i, "greedy_return": g, "steps": 100, "wall_s": 1.0,
+             "load_before": 1.0, "load_after": 2.0}
+            for a, gs in returns.items() for i, g in enumerate(gs)]
+    return {"optimum": 230.0, "cores": 2, "parallel": 1, "runs": runs,
+            "recipes": {a: {"env": {}, "algo": {}, "steps": 100} for a in returns}}
+
+
+def test_held_out_table_renders_the_clopper_pearson_share_and_the_median_interval():
+    from scipy.stats import beta
+
+    # Clopper-Pearson by its beta-quantile definition, not through binomtest
+    lo, hi = beta.ppf(0.025, 8, 10 - 8 + 1), beta.ppf(0.975, 8 + 1, 10 - 8)
+    assert (round(100 * lo), round(100 * hi)) == (44, 97)
+    s = bench_learn.held_out_summary(_held({"sb3-dqn": FAKE}))["sb3-dqn"]
+    assert s["share"]["low"] == pytest.approx(lo, abs=1e-12)
+    assert s["share"]["high"] == pytest.approx(hi, abs=1e-12)
+    # the median of 10 values has the order-statistic interval [x(2), x(9)]:
+    # P(Binomial(10, 1/2) <= 1) = 11/1024 <= 0.025 < P(<= 2) = 56/1024
+    srt = sorted(FAKE)
+    assert (s["median"]["value"], s["median"]["low"], s["median"]["high"]) == (
+        216.0, srt[1], srt[8])
+    assert s["stalled"] == [(109, 50.0)] and s["short"] == [(108, 190.0)] and s["holds"]
+    text = bench_learn.held_out_table(_held({"sb3-dqn": FAKE, "sb3-ppo": sorted(FAKE)[:7]}))
+    rows = [r for r in text.splitlines() if r.startswith("| sb3")]
+    assert rows[0] == ("| sb3-dqn | 10 (100-109) | 8/10 | 80% [44%, 97%] | 216 [190, 226] | "
+                       "109: 50 | 108: 190 | yes |")
+    # 5 of 7: [beta.ppf(0.025, 5, 3), beta.ppf(0.975, 6, 2)] = [0.290, 0.963]; the median's
+    # interval of 7 values is [x(1), x(7)] (P(Binomial(7, 1/2) = 0) = 1/128, P(<= 1) = 8/128)
+    assert rows[1].startswith("| sb3-ppo | 7 (100-106) | 5/7 | 71% [29%, 96%] | 210 [50, 222] |")
+    assert rows[1].endswith("| 100: 50 | 101: 190 | no |")
+    assert ("- **sb3-dqn** reaches 90% of the optimum on 8 of its 10 held-out seeds (80%, 95% "
+            "interval 44% to 97%): it holds the bar of 80% of seeds on these seeds; seed 109 "
+            "stalled (return 50).") in text
+    assert ("- **sb3-ppo** reaches 90% of the optimum on 5 of its 7 held-out seeds (71%, 95% "
+            "interval 29% to 96%): it does not hold the bar of 80% of seeds; seed 100") in text
+    assert "lower ends 29% to 44%" in text
+    low = bench_learn.held_out_table(_held({"sb3-dqn": [50.0] * 8 + [230.0] * 2}))
+    assert "(20%, 95% interval 3% to 56%): it does not hold the bar of 80%, and even the " \
+        "interval's upper end is below it; seed 100 stalled (return 50); seed 101" in low
+    few = bench_learn.held_out_table(_held({"sb3-dqn": FAKE[:3]}))
+    assert "[no 95% interval below 6 seeds]" in few and "no seed stalled" in few
+
+
+def test_held_out_seeds_must_be_new_and_complete():
+    data = _held({"sb3-dqn": FAKE, "sb3-ppo": FAKE})
+    marked = bench_learn.mark_held_out(data, list(range(100, 110)), {0, 1, 2}, note="n")
+    assert marked["held_out"]["seeds"] == list(range(100, 110))
+    assert marked["held_out"]["chosen"] == "before the run" and marked["held_out"]["note"] == "n"
+    with pytest.raises(CartposError, match=r"held-out seeds \[100, 105\] were run before"):
+        bench_learn.mark_held_out(data, list(range(100, 110)), {100, 105, 3})
+    data["runs"] = [r for r in data["runs"] if (r["algo"], r["seed"]) != ("sb3-ppo", 104)]
+    with pytest.raises(CartposError, match=r"sb3-ppo ran seeds .*103, 105.*, not the held-out"):
+        bench_learn.mark_held_out(data, list(range(100, 110)), set())
+    assert {0, 4, 9, 14} <= bench_learn.earlier_seeds()
+
+
+def test_held_out_run_refuses_used_seeds_before_any_work(tmp_path, capsys):
+    out = tmp_path / "h.json"
+    assert bench_learn.main(["--seeds", "3:12", "--held-out", "--out", str(out)]) == 2
+    assert "held-out seeds [3, 4, 5, 6, 7, 8, 9, 10, 11] were run before" in \
+        capsys.readouterr().err
+    assert bench_learn.main(["--seeds", "5", "--out", str(out)]) == 2
+    assert "--seeds must be A:B with 0 <= A < B, got '5'" in capsys.readouterr().err
+    assert bench_learn.main(["--seeds", "200:201", "--held-out"]) == 2
+    assert not out.exists()
+
+
+@pytest.mark.deep
+@pytest.mark.slow
+def test_a_run_replaces_its_out_unless_into_is_given(tmp_path, monkeypatch):
+    def fake_run(name, recipe, seed, steps):
+        return {"algo": name, "seed": seed, "greedy_return": 200.0 + seed, "steps": steps,
+                "wall_s": 0.0, "load_before": 0.0, "load_after": 0.0}
+
+    monkeypatch.setattr(bench_learn, "run_one", fake_run)
+    monkeypatch.setattr(bench_learn, "optimum", lambda: 230.0)
+    out = tmp_path / "r.json"
+
+    def seeds_of() -> list:
+        return [(r["algo"], r["seed"]) for r in json.loads(out.read_text())["runs"]]
+
+    assert bench_learn.main(["--algos", "sb3-dqn", "--seeds", "0:2", "--out", str(out)]) == 0
+    assert bench_learn.main(["--algos", "sb3-ppo", "--seeds", "3:4", "--out", str(out)]) == 0
+    assert seeds_of() == [("sb3-ppo", 3)]  # no --into: the file is the new run alone
+    assert bench_learn.main(["--algos", "sb3-dqn", "--seeds", "0:1", "--out", str(out),
+                             "--into"]) == 0
+    assert seeds_of() == [("sb3-dqn", 0), ("sb3-ppo", 3)]
+    assert bench_learn.main(["--algos", "sb3-dqn", "--seeds", "200:202", "--held-out",
+                             "--note", "fixed first", "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert seeds_of() == [("sb3-dqn", 200), ("sb3-dqn", 201)]
+    assert data["held_out"]["seeds"] == [200, 201] and data["held_out"]["note"] == "fixed first"
