@@ -342,7 +342,18 @@ def held_out_table(data: dict) -> str:
     """The held-out record as a Markdown table, then one sentence per recipe on the bar."""
     best = data["optimum"]
     summ = held_out_summary(data)
-    lines = [f"| algorithm | held-out seeds | seeds >= {_pct(AT)} of {best:g} (>= {AT * best:g}) "
+    lines = []
+    if "held_out" in data:
+        held = data["held_out"]
+        note = f" ({held['note']})" if held.get("note") else ""
+        lines += [f"Seeds {_seed_span(held['seeds']).replace('-', ' to ')}, "
+                  f"{len(held['seeds'])} per recipe, fixed {held['chosen']}{note}. A run "
+                  f"reaches the target at a greedy return of at least {AT * best:g} "
+                  f"({_pct(AT)} of the optimum, {best:g}) and stalled below {STALLED * best:g} "
+                  f"({_pct(STALLED)} of it). The intervals are 95%: Clopper-Pearson's for the "
+                  "share (`cartpos.analysis.stats.binomial_share`), the order-statistic "
+                  "interval for the median (`binomial_median`).", ""]
+    lines += [f"| algorithm | held-out seeds | seeds >= {_pct(AT)} of {best:g} (>= {AT * best:g}) "
              "| share [95% Clopper-Pearson] | median return [95% order-statistic] | "
              f"stalled (< {STALLED * best:g}), seed: return | other seeds below "
              f"{AT * best:g} | holds (>= {_pct(BAR)} of seeds) |",
@@ -382,6 +393,29 @@ def held_out_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def held_out_line(data: dict) -> str:
+    """One sentence: which recipes hold the bar on the held-out seeds, with their counts."""
+    summ = held_out_summary(data)
+    seeds = data.get("held_out", {}).get("seeds") or sorted({r["seed"] for r in data["runs"]})
+    hold = [n for n, s in summ.items() if s["holds"]]
+    miss = [n for n in summ if n not in hold]
+
+    def counts(names: list[str]) -> str:
+        return " and ".join(f"{summ[n]['at']} of {len(summ[n]['seeds'])}" for n in names)
+
+    def who(names: list[str], one: str, many: str) -> str:
+        return f"{' and '.join(names)} {one if len(names) == 1 else many}"
+
+    said = ([f"{who(hold, 'reaches', 'reach')} {_pct(AT)} of the optimum on at least "
+             f"{_pct(BAR)} of them ({counts(hold)})"] if hold else [])
+    if miss:
+        said.append(f"{who(miss, 'does', 'do')} not" + (
+            "" if hold else f" reach {_pct(AT)} of the optimum on at least {_pct(BAR)} of them") +
+            f" ({counts(miss)})")
+    return (f"On the held-out seeds {_seed_span(seeds).replace('-', ' to ')} (fixed before the "
+            f"run; no committed run used them), {'; '.join(said)}.")
+
+
 def fill_doc(doc: Path, data: dict) -> str:
     """``doc`` with its settings, results and machine blocks rebuilt from ``data``."""
     import re
@@ -397,6 +431,7 @@ def fill_doc(doc: Path, data: dict) -> str:
         held = json.loads(HELDOUT.read_text(encoding="utf-8"))
         blocks["heldout"] = held_out_table(held)
         blocks["heldout-machine"] = machine_line(held)
+        blocks["heldout-line"] = held_out_line(held)
     for name, body in blocks.items():
         text = re.sub(rf"(<!-- {name}: [^>]*-->\n).*?(\n<!-- /{name} -->)",
                       lambda m, body=body: m.group(1) + body + m.group(2), text, flags=re.S)

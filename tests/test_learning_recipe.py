@@ -204,6 +204,7 @@ def test_cleanrl_defaults_are_the_recipe():
     for key, value in {**recipe["algo"], **recipe["env"]}.items():
         assert defaults[key] == value, key
     assert defaults["total_timesteps"] == recipe["steps"]
+    assert defaults["torch_threads"] == 1  # as the docs say
 
 
 HELDOUT = ROOT / "benchmarks" / "bench_learn_heldout.json"
@@ -251,15 +252,23 @@ def test_held_out_table_renders_the_clopper_pearson_share_and_the_median_interva
     low = bench_learn.held_out_table(_held({"sb3-dqn": [50.0] * 8 + [230.0] * 2}))
     assert "(20%, 95% interval 3% to 56%): it does not hold the bar of 80%, and even the " \
         "interval's upper end is below it; seed 100 stalled (return 50); seed 101" in low
+    assert bench_learn.held_out_line(_held({"sb3-dqn": FAKE, "sb3-ppo": [50.0] * 10})) == (
+        "On the held-out seeds 100 to 109 (fixed before the run; no committed run used them), "
+        "sb3-dqn reaches 90% of the optimum on at least 80% of them (8 of 10); sb3-ppo does not "
+        "(0 of 10).")
     few = bench_learn.held_out_table(_held({"sb3-dqn": FAKE[:3]}))
     assert "[no 95% interval below 6 seeds]" in few and "no seed stalled" in few
 
 
 def test_held_out_seeds_must_be_new_and_complete():
     data = _held({"sb3-dqn": FAKE, "sb3-ppo": FAKE})
-    marked = bench_learn.mark_held_out(data, list(range(100, 110)), {0, 1, 2}, note="n")
+    marked = bench_learn.mark_held_out(data, list(range(100, 110)), {0, 1, 2}, note="by me")
     assert marked["held_out"]["seeds"] == list(range(100, 110))
-    assert marked["held_out"]["chosen"] == "before the run" and marked["held_out"]["note"] == "n"
+    assert marked["held_out"]["chosen"] == "before the run"
+    assert bench_learn.held_out_table(marked).startswith(
+        "Seeds 100 to 109, 10 per recipe, fixed before the run (by me). A run reaches the "
+        "target at a greedy return of at least 207 (90% of the optimum, 230) and stalled "
+        "below 115 (50% of it).")
     with pytest.raises(CartposError, match=r"held-out seeds \[100, 105\] were run before"):
         bench_learn.mark_held_out(data, list(range(100, 110)), {100, 105, 3})
     data["runs"] = [r for r in data["runs"] if (r["algo"], r["seed"]) != ("sb3-ppo", 104)]
@@ -304,3 +313,15 @@ def test_a_run_replaces_its_out_unless_into_is_given(tmp_path, monkeypatch):
     data = json.loads(out.read_text())
     assert seeds_of() == [("sb3-dqn", 200), ("sb3-dqn", 201)]
     assert data["held_out"]["seeds"] == [200, 201] and data["held_out"]["note"] == "fixed first"
+
+
+def test_doc_quotes_the_held_out_record():
+    held = json.loads(HELDOUT.read_text(encoding="utf-8"))
+    assert held["recipes"] == json.loads(json.dumps(bench_learn.RECIPES))  # unchanged recipes
+    seeds = held["held_out"]["seeds"]
+    assert len(seeds) >= 10 and not set(seeds) & bench_learn.earlier_seeds()
+    for name in bench_learn.RECIPES:
+        assert sorted(r["seed"] for r in held["runs"] if r["algo"] == name) == seeds, name
+    assert block("heldout") == bench_learn.held_out_table(held)
+    assert block("heldout-line") == bench_learn.held_out_line(held)
+    assert block("heldout-machine") == bench_learn.machine_line(held)
