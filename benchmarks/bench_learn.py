@@ -272,27 +272,64 @@ def check_held_out(seeds: list[int], used: set[int]) -> None:
                              f"{BENCHMARK.name} or {PROBES.name}); choose unused seeds")
 
 
-def mark_held_out(data: dict, seeds: list[int], used: set[int], note: str = "") -> dict:
+def mark_held_out(data: dict, seeds: list[int], used: set[int], note: str = "",
+                  in_progress: bool = False) -> dict:
     """``data`` recorded as a held-out rerun on ``seeds``, fixed before it ran.
 
     Every algorithm of ``data`` must have run exactly ``seeds`` (no seed dropped or added
-    after the fact), none of which an earlier run of the recipes used (``used``).
+    after the fact), none of which an earlier run of the recipes used (``used``). With
+    ``in_progress`` (a record cut from the log of a run still going) an algorithm may have
+    run only the first seeds so far, in the run's order; it is recorded as ``pending`` and
+    judged by no table until it has run them all.
 
     Raises
     ------
     cartpos.errors.ParameterError
-        A seed used before, or an algorithm whose seeds are not ``seeds``.
+        A seed used before, or an algorithm whose seeds are not ``seeds`` (with
+        ``in_progress``: not their beginning).
     """
     check_held_out(seeds, used)
+    pending = {}
     for name in data["recipes"]:
-        got = sorted(r["seed"] for r in data["runs"] if r["algo"] == name)
-        if got != sorted(seeds):
+        got = [r["seed"] for r in data["runs"] if r["algo"] == name]
+        if got == list(seeds):
+            continue
+        if not (in_progress and got == list(seeds)[:len(got)]):
             raise ParameterError(f"{name} ran seeds {got}, not the held-out seeds "
-                                 f"{sorted(seeds)}")
+                                 f"{list(seeds)}")
+        pending[name] = got
     return {**data, "held_out": {
-        "seeds": sorted(seeds), "chosen": "before the run",
+        "seeds": list(seeds), "chosen": "before the run",
         "unused_by": [f"benchmarks/{BENCHMARK.name}", f"benchmarks/{PROBES.name}"],
-        "note": note}}
+        "note": note, "pending": pending}}
+
+
+def record_from_log(log: Path, names: list[str], parallel: int = 1) -> dict:
+    """The record of a run still going, from its printed lines (one JSON run a line).
+
+    The log names the cores; the recipes are :data:`RECIPES` (the log does not repeat them:
+    the caller vouches that the run is of this file's recipes) and the library versions
+    those installed here. ``names`` are the algorithms the run was started with, ``parallel``
+    its ``--parallel``.
+    """
+    import stable_baselines3
+    import torch
+
+    runs, cores = [], None
+    for line in log.read_text(encoding="utf-8").splitlines():
+        if line.startswith("{"):
+            runs.append(json.loads(line))
+        elif line.startswith("cores "):
+            cores = int(line.split()[1].rstrip(","))
+    unknown = sorted({r["algo"] for r in runs} - set(names))
+    if cores is None or unknown:
+        raise ParameterError(f"{log} is not the log of a run of {names}: "
+                             f"{'no cores line' if cores is None else f'it ran {unknown}'}")
+    recipes = json.loads(json.dumps({n: RECIPES[n] for n in names}))
+    return {"optimum": optimum(), "recipes": recipes, "runs": runs, "cores": cores,
+            "torch": torch.__version__, "sb3": stable_baselines3.__version__,
+            "parallel": parallel,
+            "source": f"the log of a run still going ({len(runs)} runs so far)"}
 
 
 def held_out_summary(data: dict) -> dict[str, dict]:
@@ -303,13 +340,14 @@ def held_out_summary(data: dict) -> dict[str, dict]:
     ``median``: the median return with the order-statistic 95% interval
     (:func:`cartpos.analysis.stats.binomial_median`); ``stalled``: ``(seed, return)`` below
     ``STALLED`` times the optimum; ``short``: the others below ``AT``; ``holds``: the share
-    is at least :data:`BAR`.
+    is at least :data:`BAR`. The algorithms still ``pending`` are left out.
     """
     from cartpos.analysis.stats import binomial_median, binomial_share
 
     best = data["optimum"]
+    pending = data.get("held_out", {}).get("pending", {})
     out = {}
-    for name in data["recipes"]:
+    for name in (n for n in data["recipes"] if n not in pending):
         runs = sorted((r for r in data["runs"] if r["algo"] == name), key=lambda r: r["seed"])
         g = np.array([r["greedy_return"] for r in runs], dtype=float)
         share = binomial_share(g >= AT * best)
@@ -352,12 +390,15 @@ def held_out_table(data: dict) -> str:
                   f"({_pct(AT)} of the optimum, {best:g}) and stalled below {STALLED * best:g} "
                   f"({_pct(STALLED)} of it). The intervals are 95%: Clopper-Pearson's for the "
                   "share (`cartpos.analysis.stats.binomial_share`), the order-statistic "
-                  "interval for the median (`binomial_median`).", ""]
-    lines += [f"| algorithm | held-out seeds | seeds >= {_pct(AT)} of {best:g} (>= {AT * best:g}) "
-             "| share [95% Clopper-Pearson] | median return [95% order-statistic] | "
-             f"stalled (< {STALLED * best:g}), seed: return | other seeds below "
-             f"{AT * best:g} | holds (>= {_pct(BAR)} of seeds) |",
-             "|---|---|---|---|---|---|---|---|"]
+                  "interval for the median (`binomial_median`)." +
+                  (f" This record was cut from {data['source']}." if "source" in data else ""),
+                  ""]
+    header = [f"| algorithm | held-out seeds | seeds >= {_pct(AT)} of {best:g} "
+              f"(>= {AT * best:g}) | share [95% Clopper-Pearson] | median return [95% "
+              f"order-statistic] | stalled (< {STALLED * best:g}), seed: return | other seeds "
+              f"below {AT * best:g} | holds (>= {_pct(BAR)} of seeds) |",
+              "|---|---|---|---|---|---|---|---|"]
+    lines += header if summ else []
     for name, s in summ.items():
         sh, med = s["share"], s["median"]
         mci = (f"[{med['low']:.0f}, {med['high']:.0f}]" if med["low"] is not None
@@ -382,8 +423,14 @@ def held_out_table(data: dict) -> str:
             verdict = f"it does not hold the bar of {_pct(BAR)} of seeds"
         stalled = "; ".join(f"seed {seed} stalled (return {g:.0f})" for seed, g in s["stalled"])
         lines.append(head + verdict + "; " + (stalled or "no seed stalled") + ".")
+    for name, got in data.get("held_out", {}).get("pending", {}).items():
+        runs = {r["seed"]: r["greedy_return"] for r in data["runs"] if r["algo"] == name}
+        so_far = f"seeds run so far: {_by_seed(list(runs.items()))}" if got else "no seed run yet"
+        lines.append(f"- **{name}**: not judged, the record was cut while the run was still "
+                     f"going ({len(got)} of {len(data['held_out']['seeds'])} seeds; "
+                     f"{so_far}).")
     lows = sorted({_pct(s["share"]["low"]) for s in summ.values()}, key=lambda t: int(t[:-1]))
-    if all(s["share"]["low"] < BAR for s in summ.values()):
+    if summ and all(s["share"]["low"] < BAR for s in summ.values()):
         span = (f"lower end {lows[0]}" if len(lows) == 1
                 else f"lower ends {lows[0]} to {lows[-1]}")
         lines.append("")
@@ -399,6 +446,7 @@ def held_out_line(data: dict) -> str:
     seeds = data.get("held_out", {}).get("seeds") or sorted({r["seed"] for r in data["runs"]})
     hold = [n for n, s in summ.items() if s["holds"]]
     miss = [n for n in summ if n not in hold]
+    pending = list(data.get("held_out", {}).get("pending", {}))
 
     def counts(names: list[str]) -> str:
         return " and ".join(f"{summ[n]['at']} of {len(summ[n]['seeds'])}" for n in names)
@@ -412,6 +460,9 @@ def held_out_line(data: dict) -> str:
         said.append(f"{who(miss, 'does', 'do')} not" + (
             "" if hold else f" reach {_pct(AT)} of the optimum on at least {_pct(BAR)} of them") +
             f" ({counts(miss)})")
+    if pending:
+        said.append(f"{' and '.join(pending)}: not yet judged (the run was still going when "
+                    "its record was cut)")
     return (f"On the held-out seeds {_seed_span(seeds).replace('-', ' to ')} (fixed before the "
             f"run; no committed run used them), {'; '.join(said)}.")
 
@@ -507,6 +558,10 @@ def main(argv: list[str] | None = None) -> int:
                              "in --out (with --merge: the merged runs must be exactly --seeds)")
     parser.add_argument("--note", default="",
                         help="with --held-out: how the seeds were chosen (recorded)")
+    parser.add_argument("--from-log", type=Path, default=None, metavar="LOG",
+                        help="with --held-out: record the runs so far of a run still going "
+                             "from its printed lines (its --algos and --seeds), the "
+                             "algorithms not done marked pending")
     args = parser.parse_args(argv)
     try:
         return _main(args)
@@ -536,6 +591,15 @@ def _main(args: argparse.Namespace) -> int:
         if args.out is None or args.into:
             raise ParameterError("--held-out records its runs alone: give --out, not --into")
         check_held_out(seeds, earlier_seeds())
+    if args.from_log is not None:
+        if not args.held_out or args.merge:
+            raise ParameterError("--from-log records a held-out run: give --held-out, "
+                                 "not --merge")
+        record = record_from_log(args.from_log, args.algos.split(","), args.parallel)
+        data = mark_held_out(record, seeds, earlier_seeds(), args.note, in_progress=True)
+        write_json(args.out, data)
+        print(held_out_table(data))
+        return 0
     if args.merge:
         data = merge([json.loads(p.read_text(encoding="utf-8")) for p in args.merge])
         if args.held_out:

@@ -277,6 +277,29 @@ def test_held_out_seeds_must_be_new_and_complete():
     assert {0, 4, 9, 14} <= bench_learn.earlier_seeds()
 
 
+def test_a_run_in_progress_judges_only_the_recipes_done():
+    data = _held({"cleanrl-ppo": FAKE, "sb3-ppo": [226.0, 50.0], "sb3-dqn": []})
+    seeds = list(range(100, 110))
+    with pytest.raises(CartposError, match=r"sb3-ppo ran seeds \[100, 101\], not the held-out"):
+        bench_learn.mark_held_out(data, seeds, set())  # a finished run must be complete
+    marked = bench_learn.mark_held_out(data, seeds, set(), in_progress=True)
+    assert marked["held_out"]["pending"] == {"sb3-ppo": [100, 101], "sb3-dqn": []}
+    assert list(bench_learn.held_out_summary(marked)) == ["cleanrl-ppo"]
+    text = bench_learn.held_out_table(marked)
+    assert [r.split(" | ")[0] for r in text.splitlines() if r.startswith("| ")][1:] == [
+        "| cleanrl-ppo"]
+    assert ("- **sb3-ppo**: not judged, the record was cut while the run was still going "
+            "(2 of 10 seeds; seeds run so far: 100: 226, 101: 50).") in text
+    assert "- **sb3-dqn**: not judged" in text and "no seed run yet" in text
+    assert bench_learn.held_out_line(marked).endswith(
+        "cleanrl-ppo reaches 90% of the optimum on at least 80% of them (8 of 10); sb3-ppo and "
+        "sb3-dqn: not yet judged (the run was still going when its record was cut).")
+    skipped = _held({"sb3-ppo": [226.0, 50.0]})
+    skipped["runs"][1]["seed"] = 102  # seed 101 missing: not the run's order, refused
+    with pytest.raises(CartposError, match=r"sb3-ppo ran seeds \[100, 102\]"):
+        bench_learn.mark_held_out(skipped, seeds, set(), in_progress=True)
+
+
 def test_held_out_run_refuses_used_seeds_before_any_work(tmp_path, capsys):
     out = tmp_path / "h.json"
     assert bench_learn.main(["--seeds", "3:12", "--held-out", "--out", str(out)]) == 2
@@ -313,6 +336,18 @@ def test_a_run_replaces_its_out_unless_into_is_given(tmp_path, monkeypatch):
     data = json.loads(out.read_text())
     assert seeds_of() == [("sb3-dqn", 200), ("sb3-dqn", 201)]
     assert data["held_out"]["seeds"] == [200, 201] and data["held_out"]["note"] == "fixed first"
+    log = tmp_path / "run.log"
+    log.write_text("cores 2, load average (1.0, 1.0, 1.0)\n" + "\n".join(
+        json.dumps(fake_run("sb3-ppo", {}, seed, 100)) for seed in (300, 301)) + "\n| table\n")
+    assert bench_learn.main(["--algos", "sb3-ppo,sb3-dqn", "--seeds", "300:303", "--held-out",
+                             "--from-log", str(log), "--parallel", "2", "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["held_out"]["pending"] == {"sb3-ppo": [300, 301], "sb3-dqn": []}
+    assert data["parallel"] == 2 and data["cores"] == 2 and len(data["runs"]) == 2
+    assert data["recipes"] == json.loads(json.dumps(
+        {n: bench_learn.RECIPES[n] for n in ("sb3-ppo", "sb3-dqn")}))
+    assert bench_learn.main(["--algos", "sb3-dqn", "--seeds", "300:303", "--held-out",
+                             "--from-log", str(log), "--out", str(out)]) == 2  # ran sb3-ppo
 
 
 def test_doc_quotes_the_held_out_record():
