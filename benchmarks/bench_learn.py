@@ -422,7 +422,11 @@ def held_out_table(data: dict) -> str:
         else:
             verdict = f"it does not hold the bar of {_pct(BAR)} of seeds"
         stalled = "; ".join(f"seed {seed} stalled (return {g:.0f})" for seed, g in s["stalled"])
-        lines.append(head + verdict + "; " + (stalled or "no seed stalled") + ".")
+        near = [seed for seed, g in s["short"] if g >= AT * best - 1]
+        close = (f" Of its seeds short of {AT * best:g}, {len(near)} ended within one point "
+                 f"of it (seed{'s' if len(near) > 1 else ''} "
+                 f"{', '.join(map(str, near))}).") if near else ""
+        lines.append(head + verdict + "; " + (stalled or "no seed stalled") + "." + close)
     for name, got in data.get("held_out", {}).get("pending", {}).items():
         runs = {r["seed"]: r["greedy_return"] for r in data["runs"] if r["algo"] == name}
         so_far = f"seeds run so far: {_by_seed(list(runs.items()))}" if got else "no seed run yet"

@@ -256,6 +256,8 @@ def test_held_out_table_renders_the_clopper_pearson_share_and_the_median_interva
         "On the held-out seeds 100 to 109 (fixed before the run; no committed run used them), "
         "sb3-dqn reaches 90% of the optimum on at least 80% of them (8 of 10); sb3-ppo does not "
         "(0 of 10).")
+    near = bench_learn.held_out_table(_held({"sb3-dqn": [206.0, 206.5, 205.9, 230.0]}))
+    assert "Of its seeds short of 207, 2 ended within one point of it (seeds 100, 101)." in near
     few = bench_learn.held_out_table(_held({"sb3-dqn": FAKE[:3]}))
     assert "[no 95% interval below 6 seeds]" in few and "no seed stalled" in few
 
