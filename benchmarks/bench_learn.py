@@ -387,9 +387,10 @@ def held_out_table(data: dict) -> str:
         lines += [f"Seeds {_seed_span(held['seeds']).replace('-', ' to ')}, "
                   f"{len(held['seeds'])} per recipe, fixed {held['chosen']}{note}. A run "
                   f"reaches the target at a greedy return of at least {AT * best:g} "
-                  f"({_pct(AT)} of the optimum, {best:g}) and stalled below {STALLED * best:g} "
-                  f"({_pct(STALLED)} of it). The intervals are 95%: Clopper-Pearson's for the "
-                  "share (`cartpos.analysis.stats.binomial_share`), the order-statistic "
+                  f"({_pct(AT)} of the optimum, {best:g}); it stalled if its return is below "
+                  f"{STALLED * best:g} ({_pct(STALLED)} of it). The intervals are 95%: "
+                  "Clopper-Pearson's for the share (`cartpos.analysis.stats.binomial_share`), "
+                  "the order-statistic "
                   "interval for the median (`binomial_median`)." +
                   (f" This record was cut from {data['source']}." if "source" in data else ""),
                   ""]

@@ -269,8 +269,8 @@ def test_held_out_seeds_must_be_new_and_complete():
     assert marked["held_out"]["chosen"] == "before the run"
     assert bench_learn.held_out_table(marked).startswith(
         "Seeds 100 to 109, 10 per recipe, fixed before the run (by me). A run reaches the "
-        "target at a greedy return of at least 207 (90% of the optimum, 230) and stalled "
-        "below 115 (50% of it).")
+        "target at a greedy return of at least 207 (90% of the optimum, 230); it stalled if "
+        "its return is below 115 (50% of it).")
     with pytest.raises(CartposError, match=r"held-out seeds \[100, 105\] were run before"):
         bench_learn.mark_held_out(data, list(range(100, 110)), {100, 105, 3})
     data["runs"] = [r for r in data["runs"] if (r["algo"], r["seed"]) != ("sb3-ppo", 104)]
@@ -357,8 +357,11 @@ def test_doc_quotes_the_held_out_record():
     assert held["recipes"] == json.loads(json.dumps(bench_learn.RECIPES))  # unchanged recipes
     seeds = held["held_out"]["seeds"]
     assert len(seeds) >= 10 and not set(seeds) & bench_learn.earlier_seeds()
+    pending = held["held_out"].get("pending", {})  # a record cut from a run still going
     for name in bench_learn.RECIPES:
-        assert sorted(r["seed"] for r in held["runs"] if r["algo"] == name) == seeds, name
+        got = [r["seed"] for r in held["runs"] if r["algo"] == name]
+        assert got == pending.get(name, seeds) == seeds[:len(got)], name
+    assert len(pending) < len(bench_learn.RECIPES)  # at least one recipe judged
     assert block("heldout") == bench_learn.held_out_table(held)
     assert block("heldout-line") == bench_learn.held_out_line(held)
     assert block("heldout-machine") == bench_learn.machine_line(held)
