@@ -302,6 +302,18 @@ def test_a_run_in_progress_judges_only_the_recipes_done():
         bench_learn.mark_held_out(skipped, seeds, set(), in_progress=True)
 
 
+def test_a_finished_run_is_recorded_held_out_by_merge(tmp_path):
+    run, out = tmp_path / "run.json", tmp_path / "held.json"
+    run.write_text(json.dumps(_held({"sb3-dqn": FAKE[:2], "sb3-ppo": FAKE[2:4]})))
+    assert bench_learn.main(["--seeds", "100:102", "--held-out", "--merge", str(run),
+                             "--out", str(out), "--note", "n"]) == 0
+    data = json.loads(out.read_text())
+    assert data["held_out"]["pending"] == {} and data["held_out"]["seeds"] == [100, 101]
+    assert [r["greedy_return"] for r in data["runs"]] == FAKE[:4]
+    assert bench_learn.main(["--seeds", "100:103", "--held-out", "--merge", str(run),
+                             "--out", str(out)]) == 2  # seed 102 missing: refused
+
+
 def test_held_out_run_refuses_used_seeds_before_any_work(tmp_path, capsys):
     out = tmp_path / "h.json"
     assert bench_learn.main(["--seeds", "3:12", "--held-out", "--out", str(out)]) == 2
