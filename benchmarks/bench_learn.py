@@ -509,7 +509,7 @@ def merge(parts: list[dict]) -> dict:
     :data:`RECIPES`; ``parallel`` is the most runs any part had at a time.
     """
     if len({p["optimum"] for p in parts}) != 1 or len({p["cores"] for p in parts}) != 1:
-        raise ValueError("cannot merge results of different tasks or machines")
+        raise ParameterError("cannot merge results of different tasks or machines")
     recipes: dict[str, dict] = {}
     for part in parts:
         recipes.update(part["recipes"])
@@ -563,10 +563,11 @@ def main(argv: list[str] | None = None) -> int:
                              "in --out (with --merge: the merged runs must be exactly --seeds)")
     parser.add_argument("--note", default="",
                         help="with --held-out: how the seeds were chosen (recorded)")
-    parser.add_argument("--from-log", type=Path, default=None, metavar="LOG",
-                        help="with --held-out: record the runs so far of a run still going "
-                             "from its printed lines (its --algos and --seeds), the "
-                             "algorithms not done marked pending")
+    parser.add_argument("--from-log", type=Path, nargs="+", default=None, metavar="FILE",
+                        help="with --held-out: record a held-out run still going, from the "
+                             "results files of its finished parts and the printed lines of "
+                             "the parts still running (the run's --algos and --seeds); the "
+                             "algorithms not done are marked pending")
     args = parser.parse_args(argv)
     try:
         return _main(args)
@@ -600,7 +601,16 @@ def _main(args: argparse.Namespace) -> int:
         if not args.held_out or args.merge:
             raise ParameterError("--from-log records a held-out run: give --held-out, "
                                  "not --merge")
-        record = record_from_log(args.from_log, args.algos.split(","), args.parallel)
+        names = args.algos.split(",")
+        parts = [json.loads(f.read_text(encoding="utf-8")) if f.suffix == ".json"
+                 else record_from_log(f, names, args.parallel) for f in args.from_log]
+        for f, part in zip(args.from_log, parts, strict=True):
+            for name, recipe in part["recipes"].items():
+                if name not in names or not _same(recipe, RECIPES.get(name)):
+                    raise ParameterError(f"{f}: {name} did not run with this file's recipe "
+                                         f"of {', '.join(names)}")
+        record = {**merge(parts), "source": f"{len(args.from_log)} files of a run still going "
+                  f"({sum(len(p['runs']) for p in parts)} runs so far)"}
         data = mark_held_out(record, seeds, earlier_seeds(), args.note, in_progress=True)
         write_json(args.out, data)
         print(held_out_table(data))

@@ -360,6 +360,21 @@ def test_a_run_replaces_its_out_unless_into_is_given(tmp_path, monkeypatch):
     assert data["parallel"] == 2 and data["cores"] == 2 and len(data["runs"]) == 2
     assert data["recipes"] == json.loads(json.dumps(
         {n: bench_learn.RECIPES[n] for n in ("sb3-ppo", "sb3-dqn")}))
+    done = tmp_path / "dqn.json"  # a finished part beside the log of a part still going
+    assert bench_learn.main(["--algos", "sb3-dqn", "--seeds", "300:303", "--out",
+                             str(done)]) == 0
+    assert bench_learn.main(["--algos", "sb3-ppo,sb3-dqn", "--seeds", "300:303", "--held-out",
+                             "--from-log", str(done), str(log), "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["held_out"]["pending"] == {"sb3-ppo": [300, 301]}
+    assert [(r["algo"], r["seed"]) for r in data["runs"]] == [
+        ("sb3-dqn", 300), ("sb3-dqn", 301), ("sb3-dqn", 302), ("sb3-ppo", 300), ("sb3-ppo", 301)]
+    assert data["source"] == "2 files of a run still going (5 runs so far)"
+    changed = json.loads(done.read_text())
+    changed["recipes"]["sb3-dqn"]["algo"]["gamma"] = 0.5
+    done.write_text(json.dumps(changed))
+    assert bench_learn.main(["--algos", "sb3-ppo,sb3-dqn", "--seeds", "300:303", "--held-out",
+                             "--from-log", str(done), str(log), "--out", str(out)]) == 2
     assert bench_learn.main(["--algos", "sb3-dqn", "--seeds", "300:303", "--held-out",
                              "--from-log", str(log), "--out", str(out)]) == 2  # ran sb3-ppo
 
