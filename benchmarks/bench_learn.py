@@ -66,7 +66,7 @@ algorithm's settings (everything not named is the library's default) and the bud
 
 TASK = {"reward": "sparse", "integrator": "euler"}
 BENCHMARK = HERE / "bench_learn.json"
-"""The benchmark's own runs (seeds 0 to 4)."""
+"""The benchmark's own runs (its table in ``docs/learning.md``)."""
 PROBES = HERE / "bench_learn_probes.json"
 """Runs outside the benchmark that chose its settings (``docs/learning.md`` quotes them)."""
 HELDOUT = HERE / "bench_learn_heldout.json"

@@ -163,7 +163,8 @@ PROBES = ROOT / "benchmarks" / "bench_learn_probes.json"
 
 def _stalled(probe: dict, optimum: float) -> str:
     runs = probe["runs"]
-    return f"{sum(r['greedy_return'] < 0.5 * optimum for r in runs)} of {len(runs)}"
+    stalled = sum(r["greedy_return"] < bench_learn.STALLED * optimum for r in runs)
+    return f"{stalled} of {len(runs)}"
 
 
 def test_doc_quotes_the_probes_that_chose_the_settings():
