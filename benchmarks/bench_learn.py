@@ -347,7 +347,9 @@ def held_out_summary(data: dict) -> dict[str, dict]:
     best = data["optimum"]
     pending = data.get("held_out", {}).get("pending", {})
     out = {}
-    for name in (n for n in data["recipes"] if n not in pending):
+    names = sorted(data["recipes"], key=lambda n: list(RECIPES).index(n) if n in RECIPES
+                   else len(RECIPES))  # RECIPES' order (a file's keys are sorted)
+    for name in (n for n in names if n not in pending):
         runs = sorted((r for r in data["runs"] if r["algo"] == name), key=lambda r: r["seed"])
         g = np.array([r["greedy_return"] for r in runs], dtype=float)
         share = binomial_share(g >= AT * best)
