@@ -771,47 +771,47 @@ def search_size(results: dict[str, list[Score]]) -> tuple[int, int]:
     return distinct, declared
 
 
-def conclusion(results: dict[str, list[Score]], hold: float) -> list[str]:
-    """What was found, plainly, counting only the marks the text does not already reproduce."""
-    table = per_variant(results)
-    done = set(already_reproduced(results, hold))
-    telling = [m for m in MARKS if m.key not in done]
-    n_marks = len(telling)
+def _leaders(results: dict[str, list[Score]], hold: float,
+             done: set[str]) -> tuple[int, list[tuple[str, str]]]:
+    """The most marks outside ``done`` any variant reproduces on ``hold``, and who does."""
     counts = {vi: sum(s.share >= hold for k, s in marks.items() if k not in done)
-              for vi, marks in table.items()}
+              for vi, marks in per_variant(results).items()}
     top = max(counts.values()) if counts else 0
-    leaders = sorted(vi for vi, c in counts.items() if c == top)
-    names = {m.key: m.text for m in MARKS}
-    never = [names[k] for k, sc in results.items() if all(s.k == 0 for s in sc)]
-    some = [names[k] for k, sc in results.items() if k not in done and sc and sc[0].share >= hold]
+    return top, sorted(vi for vi, c in counts.items() if c == top)
+
+
+def _done_line(done: set[str], names: dict[str, str], n_marks: int, hold: float) -> str:
+    """The conclusion's sentence on the marks the text already reproduces."""
+    return (f"The text's own reading under `{INTEGRATOR}` already reproduces "
+            f"{len(done)} of the {len(MARKS)} marks on at least {_pct(hold)} of its "
+            "seeds (" + "; ".join(names[k] for k in sorted(done, key=list(names).index))
+            + f"): they tell no implementation from another and count below for none. "
+            f"{n_marks} marks remain.")
+
+
+def _verdict_line(results: dict[str, list[Score]], hold: float, done: set[str],
+                  n_marks: int) -> str:
+    """The conclusion's bold sentence: found, none at all, or the best partial match."""
+    top, leaders = _leaders(results, hold, done)
     distinct, declared = search_size(results)
-    lines = []
-    if done:
-        lines.append(f"The text's own reading under `{INTEGRATOR}` already reproduces "
-                     f"{len(done)} of the {len(MARKS)} marks on at least {_pct(hold)} of its "
-                     "seeds (" + "; ".join(names[k] for k in sorted(done, key=list(names).index))
-                     + f"): they tell no implementation from another and count below for none. "
-                     f"{n_marks} marks remain.")
     if n_marks and top == n_marks:
-        lines.append(f"**Found.** {len(leaders)} of the variants reproduce every one of the "
-                     f"{n_marks} remaining marks on at least {_pct(hold)} of their seeds: "
-                     + "; ".join(f"{v} (`{i}`)" for v, i in leaders) + ".")
-    elif top == 0:
-        lines.append(f"**None of these {distinct} distinct alternatives and pairs** (of "
-                     f"{declared} declared under `{INTEGRATOR}`; the others train the same runs "
-                     f"as one of them) reproduces any of the {n_marks} remaining marks on "
-                     f"{_pct(hold)} of its seeds.")
-    else:
-        lead = "; ".join(f"{v} (`{i}`)" for v, i in leaders[:5])
-        more = f" and {len(leaders) - 5} more" if len(leaders) > 5 else ""
-        lines.append(
-            f"**None of these {distinct} distinct alternatives and pairs** (of {declared} "
+        return (f"**Found.** {len(leaders)} of the variants reproduce every one of the "
+                f"{n_marks} remaining marks on at least {_pct(hold)} of their seeds: "
+                + "; ".join(f"{v} (`{i}`)" for v, i in leaders) + ".")
+    if top == 0:
+        return (f"**None of these {distinct} distinct alternatives and pairs** (of "
+                f"{declared} declared under `{INTEGRATOR}`; the others train the same runs "
+                f"as one of them) reproduces any of the {n_marks} remaining marks on "
+                f"{_pct(hold)} of its seeds.")
+    lead = "; ".join(f"{v} (`{i}`)" for v, i in leaders[:5])
+    more = f" and {len(leaders) - 5} more" if len(leaders) > 5 else ""
+    return (f"**None of these {distinct} distinct alternatives and pairs** (of {declared} "
             f"declared under `{INTEGRATOR}`) reproduces all {n_marks} remaining marks on "
             f"{_pct(hold)} of its seeds; the best reproduce {top} of {n_marks}: {lead}{more}.")
-    lines.append(f"Remaining marks that some variant reproduces on at least {_pct(hold)} of its "
-                 f"seeds ({len(some)} of {n_marks}): " + ("; ".join(some) or "none") + ".")
-    lines.append(f"Marks that no seed of any variant reproduces ({len(never)} of {len(MARKS)}): "
-                 + ("; ".join(never) or "none") + ".")
+
+
+def _partial_line(results: dict[str, list[Score]]) -> str | None:
+    """The conclusion's sentence on the weaker statements (:attr:`Mark.part`), if any."""
     partial = []
     for mark in MARKS:
         sc = results.get(mark.key) or []
@@ -820,9 +820,29 @@ def conclusion(results: dict[str, list[Score]], hold: float) -> list[str]:
         best = max(sc, key=lambda x: (x.part, -x.distance))
         partial.append(f"{mark.part[0]} ({mark.text}): {_pct(best.part)} of the seeds of "
                        f"{_label(best)}")
-    if partial:
-        lines.append("The weaker statements, without the published step: " + "; ".join(partial)
-                     + ".")
+    if not partial:
+        return None
+    return "The weaker statements, without the published step: " + "; ".join(partial) + "."
+
+
+def conclusion(results: dict[str, list[Score]], hold: float) -> list[str]:
+    """What was found, plainly, counting only the marks the text does not already reproduce."""
+    done = set(already_reproduced(results, hold))
+    n_marks = sum(m.key not in done for m in MARKS)
+    top, _ = _leaders(results, hold, done)
+    names = {m.key: m.text for m in MARKS}
+    never = [names[k] for k, sc in results.items() if all(s.k == 0 for s in sc)]
+    some = [names[k] for k, sc in results.items() if k not in done and sc and sc[0].share >= hold]
+    distinct, _ = search_size(results)
+    lines = [_done_line(done, names, n_marks, hold)] if done else []
+    lines.append(_verdict_line(results, hold, done, n_marks))
+    lines.append(f"Remaining marks that some variant reproduces on at least {_pct(hold)} of its "
+                 f"seeds ({len(some)} of {n_marks}): " + ("; ".join(some) or "none") + ".")
+    lines.append(f"Marks that no seed of any variant reproduces ({len(never)} of {len(MARKS)}): "
+                 + ("; ".join(never) or "none") + ".")
+    partial = _partial_line(results)
+    if partial is not None:
+        lines.append(partial)
     if top < n_marks:
         lines.append(
             f"So none of these {distinct} distinct alternatives and pairs turns the described "
@@ -849,16 +869,8 @@ def tolerance_sentence() -> str:
             "V, of the steady set to the published set).")
 
 
-def render(results: dict[str, list[Score]], note: str, hold: float, partly: float,
-           top: int = 5) -> str:
-    """The markdown of ``docs/forensics.md``."""
-    variants = declared_variants()
-    n_pairs = sum(v.size == 2 for v in variants)
-    n_single = sum(v.size == 1 for v in variants)
-    distinct, declared = search_size(results)
-    table = per_variant(results)
-    merged = sorted({(v, i) for (v, i), m in table.items()
-                     if len(next(iter(m.values())).spellings) > 1})
+def _intro(note: str) -> list[str]:
+    """The page's title, provenance ``note``, question and the table of today's readings."""
     out = ["# Forensics: which implementation gives the published agents?", "", note, "",
            "Under `paper-code`, agents that follow the paper's text reach the optimum, not the "
            "behaviour the paper publishes. Which detail of the implementation, left unstated, "
@@ -867,37 +879,89 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
            "", "## What cartpos does today, and why", "",
            "| detail | cartpos (the default) | why it is the reading of the text |",
            "|---|---|---|"]
-    out += [f"| {d} | {v} | {w} |" for d, v, w in READINGS]
-    out += ["", "## The declared search", "",
-            f"Fixed before any run (`studies/forensics.toml`, from "
-            f"`cartpos.report.forensics.DIMENSIONS`): the text, {n_single} single alternatives "
-            f"and {n_pairs} pairs of alternatives from two different details, "
-            f"{len(variants)} variants in all, each for R1 (dt 0.2 s), R2 (dt 0.1 s) and R3 "
-            f"(dt 0.2 s) under `{INTEGRATOR}`; the text and the single alternatives also under "
-            f"`{CONTRAST}`. No continuous parameter is tuned to the paper's numbers.", "",
-            "| detail | alternatives |", "|---|---|"]
-    out += [f"| {dim} | " + "; ".join(label for label, _ in alts) + " |"
-            for dim, alts in DIMENSIONS.items()]
-    out += ["", "### Distinct variants", "",
-            f"Of the {declared} alternatives and pairs run under `{INTEGRATOR}` here, "
-            f"{distinct} are distinct; "
-            + (f"{declared - distinct} of them train" if declared > distinct else
-               "none of them trains")
-            + " the same runs as the text or as another of them on every seed (the same "
-            "config, or the same stored metrics, learning curves, sample-1 rounds and "
-            "validation trajectory with its voltages). Each such group, under either "
-            "integrator, is one entry below, named by all its spellings joined by \" = \"."]
+    return out + [f"| {d} | {v} | {w} |" for d, v, w in READINGS]
+
+
+def _search_section() -> list[str]:
+    """"The declared search": its size and every detail's alternatives."""
+    variants = declared_variants()
+    n_pairs = sum(v.size == 2 for v in variants)
+    n_single = sum(v.size == 1 for v in variants)
+    out = ["", "## The declared search", "",
+           f"Fixed before any run (`studies/forensics.toml`, from "
+           f"`cartpos.report.forensics.DIMENSIONS`): the text, {n_single} single alternatives "
+           f"and {n_pairs} pairs of alternatives from two different details, "
+           f"{len(variants)} variants in all, each for R1 (dt 0.2 s), R2 (dt 0.1 s) and R3 "
+           f"(dt 0.2 s) under `{INTEGRATOR}`; the text and the single alternatives also under "
+           f"`{CONTRAST}`. No continuous parameter is tuned to the paper's numbers.", "",
+           "| detail | alternatives |", "|---|---|"]
+    return out + [f"| {dim} | " + "; ".join(label for label, _ in alts) + " |"
+                  for dim, alts in DIMENSIONS.items()]
+
+
+def _distinct_section(results: dict[str, list[Score]]) -> list[str]:
+    """"Distinct variants": how many, and the table of the merged entries' spellings."""
+    distinct, declared = search_size(results)
+    merged = sorted({(v, i) for (v, i), m in per_variant(results).items()
+                     if len(next(iter(m.values())).spellings) > 1})
+    out = ["", "### Distinct variants", "",
+           f"Of the {declared} alternatives and pairs run under `{INTEGRATOR}` here, "
+           f"{distinct} are distinct; "
+           + (f"{declared - distinct} of them train" if declared > distinct else
+              "none of them trains")
+           + " the same runs as the text or as another of them on every seed (the same "
+           "config, or the same stored metrics, learning curves, sample-1 rounds and "
+           "validation trajectory with its voltages). Each such group, under either "
+           "integrator, is one entry below, named by all its spellings joined by \" = \"."]
     if merged:
         out += ["", "| entry | spellings |", "|---|---|"]
         out += [f"| {v.split(' = ')[0]} (`{i}`) | {len(v.split(' = '))}: {v} |"
                 for v, i in merged]
-    out += ["", "### Not searched", "",
-            "Hypotheses that no `TrainConfig` field can express, so this search cannot run "
-            "them:", "", "| hypothesis | why no field expresses it |", "|---|---|"]
-    out += [f"| {h} | {why} |" for h, why in not_searched()]
+    return out
+
+
+def _not_searched_section() -> list[str]:
+    """"Not searched": the hypotheses no config field expresses, with the reason."""
+    out = ["", "### Not searched", "",
+           "Hypotheses that no `TrainConfig` field can express, so this search cannot run "
+           "them:", "", "| hypothesis | why no field expresses it |", "|---|---|"]
+    return out + [f"| {h} | {why} |" for h, why in not_searched()]
+
+
+def _mark_section(mark: Mark, scores: list[Score], text: Score | None, top: int) -> list[str]:
+    """One mark's heading and table: the ``top`` variants, then the text's own rows.
+
+    ``text`` is the text's own score when the mark is one it already reproduces (said first).
+    """
+    out = [f"### {mark.text}", ""]
+    if not scores:
+        return [*out, "No runs.", ""]
+    if text is not None:
+        out += [f"The text's own reading: {share_text(text)} of its seeds.", ""]
+    rows = scores[:top]
+    text_rows = [s for s in scores if TEXT in s.spellings and s not in rows]
+    unit = f" ({mark.unit})" if mark.unit else ""
+    extra = f" seeds: {mark.part[0]} |" if mark.part else ""
+    out += [f"| rank | variant | seeds reproducing | median{unit} | distance to "
+            f"{'> ' if mark.at_least else ''}{mark.published:g} |{extra}",
+            "|---|---|---|---|---|" + ("---|" if mark.part else "")]
+    for s in rows + text_rows:
+        rank = scores.index(s) + 1
+        tail = f" {pct_end(s.part)} |" if mark.part else ""
+        out.append(f"| {rank} | {_label(s)} | {share_text(s)} | {_num(s.median)} | "
+                   f"{_num(s.distance)} |{tail}")
+    if mark.part:
+        best = max(scores, key=lambda s: (s.part, -s.distance))
+        out += ["", f"Most often {mark.part[0]}: {_label(best)}, {pct_end(best.part)} of its "
+                "seeds."]
+    return [*out, ""]
+
+
+def _marks_sections(results: dict[str, list[Score]], hold: float, top: int) -> list[str]:
+    """"The marks", the telling ones first, then those the text already reproduces apart."""
     done = already_reproduced(results, hold)
     text = text_scores(results)
-    out += ["", tolerance_sentence(), "", "## The marks", ""]
+    out = ["", tolerance_sentence(), "", "## The marks", ""]
     marks_order = [m for m in MARKS if m.key not in done] + [m for m in MARKS if m.key in done]
     shown_apart = False
     for mark in marks_order:
@@ -907,42 +971,36 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
                     f"{_pct(hold)} of its seeds: they tell no implementation from another and "
                     "count toward no variant's match.", ""]
             shown_apart = True
-        scores = results.get(mark.key, [])
-        out += [f"### {mark.text}", ""]
-        if not scores:
-            out += ["No runs.", ""]
-            continue
-        if mark.key in done:
-            out += [f"The text's own reading: {share_text(text[mark.key])} of its seeds.", ""]
-        rows = scores[:top]
-        text_rows = [s for s in scores if TEXT in s.spellings and s not in rows]
-        unit = f" ({mark.unit})" if mark.unit else ""
-        extra = f" seeds: {mark.part[0]} |" if mark.part else ""
-        out += [f"| rank | variant | seeds reproducing | median{unit} | distance to "
-                f"{'> ' if mark.at_least else ''}{mark.published:g} |{extra}",
-                "|---|---|---|---|---|" + ("---|" if mark.part else "")]
-        for s in rows + text_rows:
-            rank = scores.index(s) + 1
-            tail = f" {pct_end(s.part)} |" if mark.part else ""
-            out.append(f"| {rank} | {_label(s)} | {share_text(s)} | {_num(s.median)} | "
-                       f"{_num(s.distance)} |{tail}")
-        if mark.part:
-            best = max(scores, key=lambda s: (s.part, -s.distance))
-            out += ["", f"Most often {mark.part[0]}: {_label(best)}, {pct_end(best.part)} of its "
-                    "seeds."]
-        out.append("")
+        out += _mark_section(mark, results.get(mark.key, []),
+                             text[mark.key] if mark.key in done else None, top)
+    return out
+
+
+def _leaders_section(results: dict[str, list[Score]], hold: float, top: int) -> list[str]:
+    """"Variants by marks reproduced": the ``2 top`` variants holding the most telling marks."""
+    table = per_variant(results)
+    done = already_reproduced(results, hold)
     telling = [m for m in MARKS if m.key not in done]
     counts = sorted(((sum(sc.share >= hold for k, sc in marks.items() if k not in done), v, i)
                      for (v, i), marks in table.items()), key=lambda c: (-c[0], c[1], c[2]))
-    out += ["## Variants by marks reproduced", "",
-            f"The variants that reproduce the most of the {len(telling)} marks the text does "
-            f"not already reproduce, each on at least {_pct(hold)} of its seeds:", "",
-            "| variant | marks reproduced | which |", "|---|---|---|"]
+    out = ["## Variants by marks reproduced", "",
+           f"The variants that reproduce the most of the {len(telling)} marks the text does "
+           f"not already reproduce, each on at least {_pct(hold)} of its seeds:", "",
+           "| variant | marks reproduced | which |", "|---|---|---|"]
     for n, v, i in counts[:top * 2]:
         which = [m.key for m in telling if table[(v, i)].get(m.key) is not None
                  and table[(v, i)][m.key].share >= hold]
         out.append(f"| {v} (`{i}`) | {n} of {len(telling)} | {', '.join(which) or '–'} |")
-    out += ["", "## Conclusion", "", *[line + "\n" for line in conclusion(results, hold)]]
+    return out
+
+
+def render(results: dict[str, list[Score]], note: str, hold: float, partly: float,
+           top: int = 5) -> str:
+    """The markdown of ``docs/forensics.md``."""
+    out = [*_intro(note), *_search_section(), *_distinct_section(results),
+           *_not_searched_section(), *_marks_sections(results, hold, top),
+           *_leaders_section(results, hold, top),
+           "", "## Conclusion", "", *[line + "\n" for line in conclusion(results, hold)]]
     return "\n".join(out).rstrip() + "\n"
 
 
