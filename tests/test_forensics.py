@@ -83,13 +83,16 @@ def test_variants_with_identical_stored_runs_are_merged():
 
 
 def test_zero_of_200_is_bounded_not_zero():
-    s = F.score(F.MARKS[0], {"total_reward": np.zeros(200)}, [], "v", "paper-code")
+    ones = np.ones(200)
+    s = F.score(F.MARKS[0], {"total_reward": np.zeros(200), "converged": ones}, [], "v",
+                "paper-code")
     assert s.k == 0 and s.n == 200
     text = F.share_text(s)
     assert text.startswith("0% (at most ") and "[0%, 0%]" not in text
     bound = float(text.removeprefix("0% (at most ").removesuffix("%)"))
     assert 1.7 <= bound <= 1.9  # Clopper-Pearson: 1 - 0.025 ** (1 / 200) = 1.83%
-    one = F.score(F.MARKS[0], {"total_reward": np.r_[-468.0, np.zeros(199)]}, [], "v", "x")
+    one = F.score(F.MARKS[0], {"total_reward": np.r_[-468.0, np.zeros(199)], "converged": ones},
+                  [], "v", "x")
     assert F.share_text(one).startswith("0.5% [")  # not "0%"
 
 
@@ -119,9 +122,55 @@ def test_set_distance_and_marks_on_known_values():
     s = F.score(cyc, per_seed, metrics, "v", "paper-code")
     assert s.share == pytest.approx(1 / 3) and s.median == 0.0 and s.distance == 0.0
     total = next(m for m in F.MARKS if m.key == "R1-total")
-    p = {"total_reward": np.array([-468.0, -490.0, -100.0, -495.0])}
+    p = {"total_reward": np.array([-468.0, -490.0, -100.0, -495.0]), "converged": np.ones(4)}
     assert total.holds(p, []).tolist() == [True, True, False, False]  # 5%: 23.4 of -468
     assert F.score(total, p, [], "v", "x").distance == pytest.approx(11.0)  # median -479
+
+
+def test_a_total_met_by_an_agent_still_learning_does_not_count():
+    # the paper gives -468 once training is complete: an unconverged seed's -468 is chance
+    total = next(m for m in F.MARKS if m.key == "R1-total")
+    p = {"total_reward": np.array([-468.0, -468.0, -460.0, 0.0]),
+         "converged": np.array([1.0, 0.0, 0.0, 1.0])}
+    assert total.reproduced(p, []).tolist() == [True, False, False, False]
+    s = F.score(total, p, [], "v", "euler", seeds=[5, 6, 7, 8])
+    assert (s.k, s.n, s.seeds, s.hits) == (1, 4, (5, 6, 7, 8), (True, False, False, False))
+    assert s.part == 0.75  # the table's aside: within 5%, converged or not
+    assert total.aside[0] == total.loose_text and total.context_text
+
+
+def _scored(variant, integ, hits, seeds=None, distance=0.0, spellings=None):
+    hits = tuple(bool(h) for h in hits)
+    seeds = tuple(range(len(hits))) if seeds is None else tuple(seeds)
+    share = sum(hits) / len(hits)
+    return F.Score(variant, integ, share, (0.0, 1.0), 0.0, distance, len(hits),
+                   spellings=spellings or (variant,), size=1, k=sum(hits), seeds=seeds,
+                   hits=hits)
+
+
+def test_a_claim_holds_on_a_seed_only_where_all_its_marks_do():
+    # claim 6 is R1's cycle and its total: a variant holding each on half the seeds, but
+    # never both on one seed, does not reproduce the claim; one holding both on one seed of
+    # four reproduces it on that one (0.25), and is named
+    assert F.CLAIM_MARKS[6] == ("R1-cycle", "R1-total")
+    apart = {"R1-cycle": [1, 1, 0, 0], "R1-total": [0, 0, 1, 1]}
+    together = {"R1-cycle": [1, 0, 0, 0], "R1-total": [1, 0, 1, 0]}
+    text = {"R1-cycle": [0, 0, 0, 0], "R1-total": [0, 0, 0, 0]}
+    results = {key: [_scored("apart", "euler", apart[key]),
+                     _scored("together", "euler", together[key]),
+                     _scored(F.TEXT, "paper-code", text[key], spellings=(F.TEXT,))]
+               for key in apart}
+    ranked = {s.variant: s for s in F.claim_scores(results)[6]}
+    assert ranked["apart"].k == 0 and ranked["apart"].share == 0.0
+    assert ranked["together"].k == 1 and ranked["together"].share == 0.25
+    assert F.claim_scores(results)[6][0].variant == "together"
+    line = F.claim_lines(results, 0.1)[6]
+    assert "together (`euler`), reproducing it on 25%" in line and "apart" not in line
+    # seeds are matched by value, not by position: seed 3 of one cell is seed 3 of the other
+    a = _scored("x", "euler", [1, 0], seeds=[3, 4])
+    b = _scored("x", "euler", [0, 1, 1], seeds=[4, 3, 9])
+    both = F.claim_score([a, b])
+    assert (both.seeds, both.hits, both.n) == ((3, 4), (True, False), 2)
 
 
 def _generator():
@@ -131,7 +180,9 @@ def _generator():
     return module
 
 
-def test_page_and_claim_lines_from_a_tiny_run(tmp_path):
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """A tiny forensics study (four variants, 4 samples, seeds 0-2) and its store."""
     from cartpos.study.runner import run_study
 
     data = tomllib.loads(F.study_toml())
@@ -140,8 +191,13 @@ def test_page_and_claim_lines_from_a_tiny_run(tmp_path):
     data["base"]["samples"] = 4
     data["seeds"] = "0:3"
     spec = study_from_dict(data, "tiny-forensics")
-    store = tmp_path / "f.sqlite"
+    store = tmp_path_factory.mktemp("forensics") / "f.sqlite"
     run_study(spec, store, progress=False)
+    return spec, store
+
+
+def test_page_and_claim_lines_from_a_tiny_run(tiny):
+    spec, store = tiny
     gen = _generator()
     text, lines = gen.forensics_page(store, spec, commit="abc1234")
     assert text.startswith("# Forensics")
@@ -170,3 +226,30 @@ def test_page_and_claim_lines_from_a_tiny_run(tmp_path):
     assert out.splitlines() == ["## The claims", "", "#### 3. R1 something", "", "detail", "",
                                "LINE3", "", "#### 4. R1 more", "", "x", "", "LINE4", "",
                                "## Definitions"]
+
+
+def test_forensics_only_writes_its_page_and_lines_and_nothing_else(tiny, tmp_path):
+    spec, store = tiny
+    gen = _generator()
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    claims = ("# Claims\n\nGenerated by `python docs/generate.py` from `cartpos reproduce` "
+              "(1000 seeds, commit `0c94255`): 89 s wall on 2 cores. Every number below comes "
+              "from that run; rerun both commands to check it.\n\n## The claims\n\n"
+              "#### 3. R1 trains\n\n| a | b |\n|---|---|\n| 1 | 2 |\n\n"
+              f"{gen.VARIANT_LINE} (old): stale.\n\n#### 4. R1 reward\n\nkept\n")
+    (docs / "claims.md").write_text(claims, encoding="utf-8")
+    written = gen.forensics_only(store, spec, commit="abc1234", root=tmp_path)
+    assert written == [docs / "forensics.md", docs / "claims.md"]
+    assert sorted(p.name for p in docs.iterdir()) == ["claims.md", "forensics.md"]
+    page = (docs / "forensics.md").read_text(encoding="utf-8")
+    assert page == gen.forensics_page(store, spec, commit="abc1234")[0]
+    assert "/tmp" not in page and "cartpos study run forensics" in page
+    out = (docs / "claims.md").read_text(encoding="utf-8")
+    assert "stale" not in out and out.count(gen.VARIANT_LINE) == 3  # in the note, claims 3, 4
+    assert ("Every number below comes from that run, except the lines \"Best-matching "
+            "implementation variant\", which name their own; rerun") in out
+    assert "| 1 | 2 |\n\nBest-matching implementation variant ([forensics](forensics.md); its "\
+        "own store: `cartpos study run forensics`" in out and "\n\nkept\n\nBest-matching" in out
+    gen.forensics_only(store, spec, commit="abc1234", root=tmp_path)  # twice: the same page
+    assert (docs / "claims.md").read_text(encoding="utf-8") == out

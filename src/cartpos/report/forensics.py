@@ -277,6 +277,18 @@ class Mark:
     at_least : bool
         The mark is a threshold (``quantity > published``): the distance is how far the median
         falls short of it (0 when it passes).
+    part : (str, callable) or None
+        A weaker statement of the same meaning, shown beside it: ``(label, holds)`` (for a
+        cycle: from any step).
+    context : callable or None
+        ``context(per_seed, metrics) -> bool array``: what the published value presupposes. A
+        seed reproduces the mark only where it holds too (:meth:`reproduced`), so that a value
+        met by chance, in another situation, does not count (a total the paper gives "then",
+        after training completes, met by an agent whose training never converged).
+    context_text : str
+        What :attr:`context` says, for the page.
+    loose_text : str
+        The label of the share without :attr:`context`, shown beside the share with it.
     """
 
     key: str
@@ -288,18 +300,48 @@ class Mark:
     quantity: Callable
     at_least: bool = False
     part: tuple[str, Callable] | None = None
-    """A weaker statement shown beside it: ``(label, holds)`` (for a cycle: any start)."""
+    context: Callable | None = None
+    context_text: str = ""
+    loose_text: str = ""
+
+    def reproduced(self, per_seed: dict, metrics: list[dict]) -> np.ndarray:
+        """Per seed: :attr:`holds`, where :attr:`context` holds as well (bool array)."""
+        ok = np.asarray(self.holds(per_seed, metrics), dtype=bool)
+        if self.context is not None:
+            ok = ok & np.asarray(self.context(per_seed, metrics), dtype=bool)
+        return ok
+
+    @property
+    def aside(self) -> tuple[str, Callable] | None:
+        """The share shown beside the mark's: :attr:`part`, or :attr:`holds` without context."""
+        if self.part is not None:
+            return self.part
+        if self.context is not None:
+            return self.loose_text, self.holds
+        return None
 
 
 def _about(values, target: float, tol: float) -> np.ndarray:
     return np.abs(np.asarray(values, dtype=float) - target) <= tol + 1e-9
 
 
+def _converged(p, m) -> np.ndarray:
+    return np.asarray(p["converged"]) > 0
+
+
 def _total(run: str, key: str) -> Mark:
+    """A published total: the level training reaches and keeps, so only on converged seeds.
+
+    The paper gives each total once training is complete (R1 "then", after about 70 samples;
+    R2 and R3 "after about k samples every trajectory has"), so a validation total within 5%
+    of it counts only on a seed whose training converged (:func:`_converged`).
+    """
     ref = float(paper(key))
     return Mark(f"{run}-total", run, f"{run}: total reward {ref:g} per trajectory", ref, "",
                 lambda p, m: _about(p["total_reward"], ref, abs(ref) * REWARD_REL_TOL),
-                lambda p, m: p["total_reward"])
+                lambda p, m: p["total_reward"], context=_converged,
+                context_text="the seed's training converged",
+                loose_text="the total, converged or not")
 
 
 def _cycle(run: str) -> Mark:
@@ -450,7 +492,7 @@ class Score:
 
     ``variant`` is its label: its spellings (:attr:`spellings`, the declared variants that
     train the same runs) joined by " = "; ``size`` the fewest alternatives a spelling combines;
-    ``k`` of ``n`` seeds reproduce the mark.
+    ``k`` of ``n`` seeds reproduce the mark: ``hits[i]`` says whether seed ``seeds[i]`` does.
     """
 
     variant: str
@@ -464,12 +506,17 @@ class Score:
     spellings: tuple[str, ...] = ()
     size: int = 0
     k: int = 0
+    seeds: tuple[int, ...] = ()
+    hits: tuple[bool, ...] = ()
 
 
 def score(mark: Mark, per_seed: dict, metrics: list[dict], variant: str, integ: str,
-          seed: int = 0) -> Score:
-    """Share of seeds reproducing ``mark``, its interval, the median and its distance."""
-    ok = np.asarray(mark.holds(per_seed, metrics), dtype=bool)
+          seeds=None) -> Score:
+    """Share of seeds reproducing ``mark``, its interval, the median and its distance.
+
+    ``seeds`` are the seeds of the entries of ``per_seed`` (default ``0, 1, ...``).
+    """
+    ok = mark.reproduced(per_seed, metrics)
     q = np.asarray(mark.quantity(per_seed, metrics), dtype=float)
     share = fraction_holding(ok)
     e = binomial_share(ok)
@@ -481,10 +528,12 @@ def score(mark: Mark, per_seed: dict, metrics: list[dict], variant: str, integ: 
     else:
         dist = abs(med - mark.published) if not math.isnan(med) else math.inf
     part = math.nan
-    if mark.part is not None:
-        part = fraction_holding(np.asarray(mark.part[1](per_seed, metrics), dtype=bool))
+    if mark.aside is not None:
+        part = fraction_holding(np.asarray(mark.aside[1](per_seed, metrics), dtype=bool))
+    seeds = tuple(int(x) for x in (range(ok.size) if seeds is None else seeds))
     return Score(variant, integ, share, ci, med, dist, int(ok.size), part,
-                 spellings=(variant,), k=int(ok.sum()))
+                 spellings=(variant,), k=int(ok.sum()), seeds=seeds,
+                 hits=tuple(bool(x) for x in ok))
 
 
 FINGERPRINT_ARRAYS: tuple[str, ...] = ("learning_curve", "greedy_positions", "greedy_voltages",
@@ -568,7 +617,7 @@ def evaluate(spec, cells) -> dict[str, list[Score]]:
             for mark in MARKS:
                 if mark.run != run:
                     continue
-                sc = score(mark, p, runs.metrics, label, integ)
+                sc = score(mark, p, runs.metrics, label, integ, runs.seeds)
                 sc.spellings = spellings
                 sc.size = min(sizes.get(x, 9) for x in spellings)
                 out[mark.key].append(sc)
@@ -676,25 +725,41 @@ def already_reproduced(results: dict[str, list[Score]], hold: float) -> list[str
     return [m.key for m in MARKS if m.key in text and text[m.key].share >= hold]
 
 
-def best_for_claims(results: dict[str, list[Score]]) -> dict[int, tuple[Score | None, float]]:
-    """The best variant of each claim of :data:`CLAIM_MARKS`, and its share.
+def claim_score(marks: list[Score]) -> Score:
+    """One variant's :class:`Score` on a claim: the seeds on which all of ``marks`` hold at once.
 
-    The best: the largest smallest share over the claim's marks (ties: the smaller total
-    distance, then the fewer alternatives); its :class:`Score` is that of its weakest mark.
+    A claim's marks speak of one seed's agents (the cycle *and* its total; the three runs'
+    sample-1 exits), so a seed holds the claim only when every mark holds on it, as in the
+    claims report: two marks met on different seeds meet no claim. ``distance`` is the sum of
+    the marks' distances; ``median`` is not defined (NaN).
+    """
+    first = marks[0]
+    common = set(first.seeds).intersection(*(s.seeds for s in marks[1:]))
+    seeds = tuple(x for x in first.seeds if x in common)
+    hits = [dict(zip(s.seeds, s.hits, strict=True)) for s in marks]
+    ok = np.array([all(h[x] for h in hits) for x in seeds], dtype=bool)
+    e = binomial_share(ok)
+    ci = (math.nan, math.nan) if e.value is None else (e.low, e.high)
+    return Score(first.variant, first.integrator, fraction_holding(ok), ci, math.nan,
+                 sum(s.distance for s in marks), int(ok.size), spellings=first.spellings,
+                 size=first.size, k=int(ok.sum()), seeds=seeds,
+                 hits=tuple(bool(x) for x in ok))
+
+
+def claim_scores(results: dict[str, list[Score]]) -> dict[int, list[Score]]:
+    """Every variant's :func:`claim_score` on each claim of :data:`CLAIM_MARKS`, best first.
+
+    Ranked as the marks are: by share (descending), then by the total distance, then by how
+    few alternatives the variant combines. A variant missing one of the claim's marks is left
+    out.
     """
     table = per_variant(results)
-    out: dict[int, tuple[Score | None, float]] = {}
+    out: dict[int, list[Score]] = {}
     for cid, keys in CLAIM_MARKS.items():
-        best, best_key = None, None
-        for (variant, integ), marks in table.items():
-            if not all(k in marks for k in keys):
-                continue
-            weakest = min((marks[k] for k in keys), key=lambda s: s.share)
-            dist = sum(marks[k].distance for k in keys)
-            key = (-weakest.share, dist, weakest.size, variant, integ)
-            if best_key is None or key < best_key:
-                best, best_key = weakest, key
-        out[cid] = (best, -best_key[0] if best_key else 0.0)
+        scores = [claim_score([marks[k] for k in keys]) for marks in table.values()
+                  if all(k in marks for k in keys)]
+        scores.sort(key=lambda s: (-s.share, s.distance, s.size, s.variant, s.integrator))
+        out[cid] = scores
     return out
 
 
@@ -702,33 +767,31 @@ def claim_lines(results: dict[str, list[Score]], partly: float, source: str = ""
                 hold: float = HOLD_FRACTION) -> dict[int, str]:
     """One line per claim about the published agents: its best-matching variant, if any.
 
-    A variant matches when it reproduces the claim's marks on at least ``partly`` of the seeds
-    (the claims' "partly" fraction). Each line gives the text's own share beside it and
-    ``source`` (the forensics store, its seeds and commit), which is not the claims' run. A
-    claim whose marks the text already reproduces on ``hold`` of its seeds
-    (:func:`already_reproduced`) says so: no variant is credited with it.
+    A variant matches when it reproduces the claim on at least ``partly`` of the seeds (the
+    claims' "partly" fraction), every mark of the claim on the same seed
+    (:func:`claim_score`). Each line gives the text's own share beside it and ``source`` (the
+    forensics store, its seeds and commit), which is not the claims' run. A claim the text
+    already reproduces on ``hold`` of its seeds says so: no variant is credited with it.
     """
-    text = text_scores(results)
-    done = set(already_reproduced(results, hold))
     src = f"; {source}" if source else ""
     out = {}
-    for cid, (s, share) in best_for_claims(results).items():
-        keys = [k for k in CLAIM_MARKS[cid] if k in text]
-        own = min((text[k] for k in keys), key=lambda x: x.share, default=None)
+    for cid, scores in claim_scores(results).items():
+        s = scores[0] if scores else None
+        own = next((x for x in scores if is_text(x)), None)
         own_text = (f"the text's own reading under `{INTEGRATOR}` gives {share_text(own)}"
                     if own is not None else f"the text's own reading under `{INTEGRATOR}` "
                     "was not run")
         head = f"Best-matching implementation variant ([forensics](forensics.md){src})"
-        if own is not None and set(CLAIM_MARKS[cid]) <= done:
+        if own is not None and own.share >= hold:
             alt = "" if s is None or is_text(s) else f" (the best alternative, {_label(s)}: " \
                 f"{share_text(s)})"
             out[cid] = (f"{head}: the text's own reading under `{INTEGRATOR}` already "
                         f"reproduces it, on {share_text(own)} of the seeds, so it tells no "
                         f"implementation from another{alt}.")
-        elif s is not None and share >= partly and is_text(s):
+        elif s is not None and s.share >= partly and is_text(s):
             out[cid] = (f"{head}: the text's own reading ({_label(s)}), on {share_text(s)} of "
                         "the seeds; no alternative does better.")
-        elif s is not None and share >= partly:
+        elif s is not None and s.share >= partly:
             out[cid] = (f"{head}: {_label(s)}, reproducing it on {share_text(s)} of the seeds; "
                         f"{own_text}.")
         else:
@@ -941,15 +1004,20 @@ def _mark_section(mark: Mark, scores: list[Score], text: Score | None, top: int)
     rows = scores[:top]
     text_rows = [s for s in scores if TEXT in s.spellings and s not in rows]
     unit = f" ({mark.unit})" if mark.unit else ""
-    extra = f" seeds: {mark.part[0]} |" if mark.part else ""
+    aside = mark.aside
+    extra = f" seeds: {aside[0]} |" if aside else ""
     out += [f"| rank | variant | seeds reproducing | median{unit} | distance to "
             f"{'> ' if mark.at_least else ''}{mark.published:g} |{extra}",
-            "|---|---|---|---|---|" + ("---|" if mark.part else "")]
+            "|---|---|---|---|---|" + ("---|" if aside else "")]
     for s in rows + text_rows:
         rank = scores.index(s) + 1
-        tail = f" {pct_end(s.part)} |" if mark.part else ""
+        tail = f" {pct_end(s.part)} |" if aside else ""
         out.append(f"| {rank} | {_label(s)} | {share_text(s)} | {_num(s.median)} | "
                    f"{_num(s.distance)} |{tail}")
+    if mark.context is not None:
+        out += ["", f"A seed reproduces it only where {mark.context_text}: the paper gives this "
+                "value once training is complete, so a value met by an agent still learning "
+                f"does not count (the last column, {mark.loose_text}, counts it)."]
     if mark.part:
         best = max(scores, key=lambda s: (s.part, -s.distance))
         out += ["", f"Most often {mark.part[0]}: {_label(best)}, {pct_end(best.part)} of its "
