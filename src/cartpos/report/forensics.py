@@ -34,12 +34,21 @@ Marks
 each cycle's voltages and R3's first step, 4 V to 40 m/s), each a per-seed statement
 with the tolerance the claims report uses for it (:mod:`cartpos.report.claims`: 5% on rewards,
 +-10 samples on "after about k samples", the claims' cycle and step tests), and a per-seed
-quantity whose median is compared with the published value. :func:`evaluate` gives, for every
-variant and mark, the share of seeds that reproduce it (with its Clopper-Pearson interval,
-:func:`cartpos.analysis.stats.binomial_share` of the per-seed 0/1: 0 of 200 seeds bounds the share
-below 1.8%, not at 0) and the distance of the median to the published value. The marks the
+quantity whose median is compared with the published value; a mark whose value presupposes a
+situation (a total: training complete) counts a seed only in it (:attr:`Mark.context`).
+:func:`evaluate` gives, for every variant and mark, the share of seeds that reproduce it (with
+its Clopper-Pearson interval, :func:`cartpos.analysis.stats.binomial_share` of the per-seed 0/1:
+0 of 200 seeds bounds the share below 1.8%, not at 0) and the distance of the median to the
+published value. The marks the
 text's own reading already reproduces (:func:`already_reproduced`) are shown apart and count
 toward no variant's match.
+
+Claims
+------
+:data:`CLAIM_MARKS` ties each claim of the claims report about the published agents to its
+marks; a variant holds a claim on a seed only where all of them hold on that seed
+(:func:`claim_score`), and :func:`claim_lines` names, per claim, the variant that holds it most
+often beside the text's own share.
 """
 
 from __future__ import annotations
@@ -340,7 +349,8 @@ def _total(run: str, key: str) -> Mark:
     return Mark(f"{run}-total", run, f"{run}: total reward {ref:g} per trajectory", ref, "",
                 lambda p, m: _about(p["total_reward"], ref, abs(ref) * REWARD_REL_TOL),
                 lambda p, m: p["total_reward"], context=_converged,
-                context_text="the seed's training converged",
+                context_text="the seed's training converged: the paper gives the total once "
+                "training is complete, so a total met by an agent still learning is chance",
                 loose_text="the total, converged or not")
 
 
@@ -1015,9 +1025,8 @@ def _mark_section(mark: Mark, scores: list[Score], text: Score | None, top: int)
         out.append(f"| {rank} | {_label(s)} | {share_text(s)} | {_num(s.median)} | "
                    f"{_num(s.distance)} |{tail}")
     if mark.context is not None:
-        out += ["", f"A seed reproduces it only where {mark.context_text}: the paper gives this "
-                "value once training is complete, so a value met by an agent still learning "
-                f"does not count (the last column, {mark.loose_text}, counts it)."]
+        out += ["", f"A seed reproduces it only where {mark.context_text}; the last column "
+                f"({mark.loose_text}) counts it without that."]
     if mark.part:
         best = max(scores, key=lambda s: (s.part, -s.distance))
         out += ["", f"Most often {mark.part[0]}: {_label(best)}, {pct_end(best.part)} of its "
