@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cartpos.analysis.stats import binomial_share
 from cartpos.report import forensics as F
 from cartpos.study.spec import load_study, study_from_dict
 from test_docs import table_problems
@@ -142,10 +143,22 @@ def test_a_total_met_by_an_agent_still_learning_does_not_count():
 def _scored(variant, integ, hits, seeds=None, distance=0.0, spellings=None):
     hits = tuple(bool(h) for h in hits)
     seeds = tuple(range(len(hits))) if seeds is None else tuple(seeds)
-    share = sum(hits) / len(hits)
-    return F.Score(variant, integ, share, (0.0, 1.0), 0.0, distance, len(hits),
+    e = binomial_share(hits)
+    return F.Score(variant, integ, e.value, (e.low, e.high), 0.0, distance, len(hits),
                    spellings=spellings or (variant,), size=1, k=sum(hits), seeds=seeds,
                    hits=hits)
+
+
+def test_a_share_below_partly_does_not_rank_a_variant_above_a_nearer_one():
+    one_seed = _scored("one seed", "euler", [1] + [0] * 199, distance=800.0)
+    near = _scored("near", "euler", [0] * 200, distance=10.0)
+    many = _scored("many", "euler", [1] * 24 + [0] * 176, distance=900.0)  # 12% >= 10%
+    ranked = sorted([one_seed, near, many], key=F.rank_key)
+    assert [s.variant for s in ranked] == ["many", "near", "one seed"]
+    assert F.RANK_FLOOR == 0.1 and F.share_text(one_seed) == "0.5% [0.0%, 2.8%]"
+    # a claim no variant holds on 10% still reports the largest share, not the first ranked
+    results = {"R1-total": [near, one_seed]}
+    assert "(best: 0.5% [" in F.claim_lines(results, 0.1)[4]
 
 
 def test_a_claim_holds_on_a_seed_only_where_all_its_marks_do():
@@ -218,8 +231,7 @@ def test_page_and_claim_lines_from_a_tiny_run(tiny):
     assert sorted(lines) == sorted(F.CLAIM_MARKS)
     assert all("commit `abc1234`" in line and "seeds 0-2" in line for line in lines.values())
     assert "the text's own reading under `paper-code` already reproduces it" in lines[5]
-    assert "; without the published step, at r, from any step on 100% of the seeds of " \
-        in lines[10]
+    assert "; the weaker statement: at r, from any step on 100% of the seeds of " in lines[10]
     claims = "## The claims\n\n#### 3. R1 something\n\ndetail\n\n#### 4. R1 more\n\nx\n" \
              "## Definitions\n"
     out = gen.add_claim_lines(claims, {3: "LINE3", 4: "LINE4"})

@@ -64,7 +64,13 @@ import numpy as np
 
 from cartpos.analysis.stats import CONFIDENCE, binomial_share, fraction_holding
 from cartpos.learn.train_config import VARIANT_DEFAULTS, TrainConfig
-from cartpos.report.claims import HOLD_FRACTION, REWARD_REL_TOL, SAMPLES_TOL, paper
+from cartpos.report.claims import (
+    HOLD_FRACTION,
+    PARTLY_FRACTION,
+    REWARD_REL_TOL,
+    SAMPLES_TOL,
+    paper,
+)
 from cartpos.report.number_format import pct_end
 from cartpos.report.paper_study import per_seed_metrics, same_set
 
@@ -520,6 +526,25 @@ class Score:
     hits: tuple[bool, ...] = ()
 
 
+RANK_FLOOR = PARTLY_FRACTION
+"""Shares below it rank as none (the claims' "partly" fraction, 10%): one seed in 200 is not a
+reason to rank a variant above one whose median lies nearer the published value."""
+
+
+def rank_key(s: Score) -> tuple:
+    """How scores rank: by share from :data:`RANK_FLOOR` up (below it, as 0), then by distance.
+
+    Then by how few alternatives the variant combines, then by name, so the order is total.
+    """
+    share = s.share if s.share >= RANK_FLOOR else 0.0
+    return (-share, s.distance, s.size, s.variant, s.integrator)
+
+
+def most_often(scores: list[Score]) -> Score:
+    """The score whose :attr:`Mark.aside` holds on the most seeds (ties: nearer, fewer)."""
+    return max(scores, key=lambda x: (x.part, -x.distance, -x.size))
+
+
 def score(mark: Mark, per_seed: dict, metrics: list[dict], variant: str, integ: str,
           seeds=None) -> Score:
     """Share of seeds reproducing ``mark``, its interval, the median and its distance.
@@ -614,8 +639,9 @@ def evaluate(spec, cells) -> dict[str, list[Score]]:
     ``spec`` is the study (:func:`cartpos.study.spec.load_study` of the forensics file) and
     ``cells`` its stored runs (:func:`cartpos.study.results.load_cells` with :data:`ARRAYS`).
     Declared variants that train the same runs are scored once (:func:`distinct_variants`).
-    Ranked by share of seeds (descending), then by distance of the median (ascending), then by
-    how few alternatives the variant combines.
+    Ranked by :func:`rank_key`: by share of seeds (descending; a share below
+    :data:`RANK_FLOOR` as none), then by distance of the median (ascending), then by how few
+    alternatives the variant combines.
     """
     sizes = {v.label: v.size for v in declared_variants()}
     out: dict[str, list[Score]] = {m.key: [] for m in MARKS}
@@ -632,7 +658,7 @@ def evaluate(spec, cells) -> dict[str, list[Score]]:
                 sc.size = min(sizes.get(x, 9) for x in spellings)
                 out[mark.key].append(sc)
     for scores in out.values():
-        scores.sort(key=lambda s: (-s.share, s.distance, s.size, s.variant, s.integrator))
+        scores.sort(key=rank_key)
     return {k: v for k, v in out.items() if v}
 
 
@@ -759,16 +785,15 @@ def claim_score(marks: list[Score]) -> Score:
 def claim_scores(results: dict[str, list[Score]]) -> dict[int, list[Score]]:
     """Every variant's :func:`claim_score` on each claim of :data:`CLAIM_MARKS`, best first.
 
-    Ranked as the marks are: by share (descending), then by the total distance, then by how
-    few alternatives the variant combines. A variant missing one of the claim's marks is left
-    out.
+    Ranked as the marks are (:func:`rank_key`), by the total distance after the share. A
+    variant missing one of the claim's marks is left out.
     """
     table = per_variant(results)
     out: dict[int, list[Score]] = {}
     for cid, keys in CLAIM_MARKS.items():
         scores = [claim_score([marks[k] for k in keys]) for marks in table.values()
                   if all(k in marks for k in keys)]
-        scores.sort(key=lambda s: (-s.share, s.distance, s.size, s.variant, s.integrator))
+        scores.sort(key=rank_key)
         out[cid] = scores
     return out
 
@@ -805,12 +830,13 @@ def claim_lines(results: dict[str, list[Score]], partly: float, source: str = ""
             out[cid] = (f"{head}: {_label(s)}, reproducing it on {share_text(s)} of the seeds; "
                         f"{own_text}.")
         else:
-            best = f"best: {share_text(s)}" if s is not None else "no runs"
+            best = (f"best: {share_text(max(scores, key=lambda x: x.share))}" if scores
+                    else "no runs")
             out[cid] = (f"{head}: none of the declared search reproduces it on {_pct(partly)} "
                         f"of the seeds ({best}); {own_text}.")
         weaker = _weaker(results, CLAIM_MARKS[cid])
         if weaker:
-            out[cid] = out[cid][:-1] + "; without the published step, " + weaker + "."
+            out[cid] = out[cid][:-1] + "; the weaker statement: " + weaker + "."
     return out
 
 
@@ -824,7 +850,7 @@ def _weaker(results: dict[str, list[Score]], keys) -> str:
         sc = results.get(mark.key) or []
         if mark.key not in keys or mark.part is None or not sc:
             continue
-        best = max(sc, key=lambda x: (x.part, -x.distance, -x.size))
+        best = most_often(sc)
         if not best.part > 0:
             continue
         out.append(f"{mark.part[0]} on {pct_end(best.part)} of the seeds of {_label(best)}")
@@ -890,12 +916,13 @@ def _partial_line(results: dict[str, list[Score]]) -> str | None:
         sc = results.get(mark.key) or []
         if mark.part is None or not sc:
             continue
-        best = max(sc, key=lambda x: (x.part, -x.distance))
+        best = most_often(sc)
         partial.append(f"{mark.part[0]} ({mark.text}): {_pct(best.part)} of the seeds of "
-                       f"{_label(best)}")
+                       f"{_label(best)}" if best.part > 0 else
+                       f"{mark.part[0]} ({mark.text}): no seed of any variant")
     if not partial:
         return None
-    return "The weaker statements, without the published step: " + "; ".join(partial) + "."
+    return "The weaker statements: " + "; ".join(partial) + "."
 
 
 def conclusion(results: dict[str, list[Score]], hold: float) -> list[str]:
@@ -939,7 +966,9 @@ def tolerance_sentence() -> str:
             "Clopper-Pearson interval: 0 of n seeds "
             "bounds the share from above, never at 0), then by the distance of their median to "
             "the published value (for a cycle or its voltages: the Hausdorff distance, in m or "
-            "V, of the steady set to the published set).")
+            f"V, of the steady set to the published set); a share below {_pct(RANK_FLOOR)} (the "
+            "claims' \"partly\") ranks as none, so that one seed in 200 does not rank a variant "
+            "above one whose median lies nearer.")
 
 
 def _intro(note: str) -> list[str]:
@@ -1028,9 +1057,9 @@ def _mark_section(mark: Mark, scores: list[Score], text: Score | None, top: int)
         out += ["", f"A seed reproduces it only where {mark.context_text}; the last column "
                 f"({mark.loose_text}) counts it without that."]
     if mark.part:
-        best = max(scores, key=lambda s: (s.part, -s.distance))
+        best = most_often(scores)
         out += ["", f"Most often {mark.part[0]}: {_label(best)}, {pct_end(best.part)} of its "
-                "seeds."]
+                "seeds." if best.part > 0 else f"No seed of any variant: {mark.part[0]}."]
     return [*out, ""]
 
 
