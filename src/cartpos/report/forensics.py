@@ -34,12 +34,21 @@ Marks
 each cycle's voltages and R3's first step, 4 V to 40 m/s), each a per-seed statement
 with the tolerance the claims report uses for it (:mod:`cartpos.report.claims`: 5% on rewards,
 +-10 samples on "after about k samples", the claims' cycle and step tests), and a per-seed
-quantity whose median is compared with the published value. :func:`evaluate` gives, for every
-variant and mark, the share of seeds that reproduce it (with its Clopper-Pearson interval,
-:func:`cartpos.analysis.stats.binomial_share` of the per-seed 0/1: 0 of 200 seeds bounds the share
-below 1.8%, not at 0) and the distance of the median to the published value. The marks the
+quantity whose median is compared with the published value; a mark whose value presupposes a
+situation (a total: training complete) counts a seed only in it (:attr:`Mark.context`).
+:func:`evaluate` gives, for every variant and mark, the share of seeds that reproduce it (with
+its Clopper-Pearson interval, :func:`cartpos.analysis.stats.binomial_share` of the per-seed 0/1:
+0 of 200 seeds bounds the share below 1.8%, not at 0) and the distance of the median to the
+published value. The marks the
 text's own reading already reproduces (:func:`already_reproduced`) are shown apart and count
 toward no variant's match.
+
+Claims
+------
+:data:`CLAIM_MARKS` ties each claim of the claims report about the published agents to its
+marks; a variant holds a claim on a seed only where all of them hold on that seed
+(:func:`claim_score`), and :func:`claim_lines` names, per claim, the variant that holds it most
+often beside the text's own share.
 """
 
 from __future__ import annotations
@@ -55,7 +64,13 @@ import numpy as np
 
 from cartpos.analysis.stats import CONFIDENCE, binomial_share, fraction_holding
 from cartpos.learn.train_config import VARIANT_DEFAULTS, TrainConfig
-from cartpos.report.claims import HOLD_FRACTION, REWARD_REL_TOL, SAMPLES_TOL, paper
+from cartpos.report.claims import (
+    HOLD_FRACTION,
+    PARTLY_FRACTION,
+    REWARD_REL_TOL,
+    SAMPLES_TOL,
+    paper,
+)
 from cartpos.report.number_format import pct_end
 from cartpos.report.paper_study import per_seed_metrics, same_set
 
@@ -277,6 +292,18 @@ class Mark:
     at_least : bool
         The mark is a threshold (``quantity > published``): the distance is how far the median
         falls short of it (0 when it passes).
+    part : (str, callable) or None
+        A weaker statement of the same meaning, shown beside it: ``(label, holds)`` (for a
+        cycle: from any step).
+    context : callable or None
+        ``context(per_seed, metrics) -> bool array``: what the published value presupposes. A
+        seed reproduces the mark only where it holds too (:meth:`reproduced`), so that a value
+        met by chance, in another situation, does not count (a total the paper gives "then",
+        after training completes, met by an agent whose training never converged).
+    context_text : str
+        What :attr:`context` says, for the page.
+    loose_text : str
+        The label of the share without :attr:`context`, shown beside the share with it.
     """
 
     key: str
@@ -288,18 +315,49 @@ class Mark:
     quantity: Callable
     at_least: bool = False
     part: tuple[str, Callable] | None = None
-    """A weaker statement shown beside it: ``(label, holds)`` (for a cycle: any start)."""
+    context: Callable | None = None
+    context_text: str = ""
+    loose_text: str = ""
+
+    def reproduced(self, per_seed: dict, metrics: list[dict]) -> np.ndarray:
+        """Per seed: :attr:`holds`, where :attr:`context` holds as well (bool array)."""
+        ok = np.asarray(self.holds(per_seed, metrics), dtype=bool)
+        if self.context is not None:
+            ok = ok & np.asarray(self.context(per_seed, metrics), dtype=bool)
+        return ok
+
+    @property
+    def aside(self) -> tuple[str, Callable] | None:
+        """The share shown beside the mark's: :attr:`part`, or :attr:`holds` without context."""
+        if self.part is not None:
+            return self.part
+        if self.context is not None:
+            return self.loose_text, self.holds
+        return None
 
 
 def _about(values, target: float, tol: float) -> np.ndarray:
     return np.abs(np.asarray(values, dtype=float) - target) <= tol + 1e-9
 
 
+def _converged(p, m) -> np.ndarray:
+    return np.asarray(p["converged"]) > 0
+
+
 def _total(run: str, key: str) -> Mark:
+    """A published total: the level training reaches and keeps, so only on converged seeds.
+
+    The paper gives each total once training is complete (R1 "then", after about 70 samples;
+    R2 and R3 "after about k samples every trajectory has"), so a validation total within 5%
+    of it counts only on a seed whose training converged (:func:`_converged`).
+    """
     ref = float(paper(key))
     return Mark(f"{run}-total", run, f"{run}: total reward {ref:g} per trajectory", ref, "",
                 lambda p, m: _about(p["total_reward"], ref, abs(ref) * REWARD_REL_TOL),
-                lambda p, m: p["total_reward"])
+                lambda p, m: p["total_reward"], context=_converged,
+                context_text="the seed's training converged: the paper gives the total once "
+                "training is complete, so a total met by an agent still learning is chance",
+                loose_text="the total, converged or not")
 
 
 def _cycle(run: str) -> Mark:
@@ -450,7 +508,7 @@ class Score:
 
     ``variant`` is its label: its spellings (:attr:`spellings`, the declared variants that
     train the same runs) joined by " = "; ``size`` the fewest alternatives a spelling combines;
-    ``k`` of ``n`` seeds reproduce the mark.
+    ``k`` of ``n`` seeds reproduce the mark: ``hits[i]`` says whether seed ``seeds[i]`` does.
     """
 
     variant: str
@@ -464,12 +522,36 @@ class Score:
     spellings: tuple[str, ...] = ()
     size: int = 0
     k: int = 0
+    seeds: tuple[int, ...] = ()
+    hits: tuple[bool, ...] = ()
+
+
+RANK_FLOOR = PARTLY_FRACTION
+"""Shares below it rank as none (the claims' "partly" fraction, 10%): one seed in 200 is not a
+reason to rank a variant above one whose median lies nearer the published value."""
+
+
+def rank_key(s: Score) -> tuple:
+    """How scores rank: by share from :data:`RANK_FLOOR` up (below it, as 0), then by distance.
+
+    Then by how few alternatives the variant combines, then by name, so the order is total.
+    """
+    share = s.share if s.share >= RANK_FLOOR else 0.0
+    return (-share, s.distance, s.size, s.variant, s.integrator)
+
+
+def most_often(scores: list[Score]) -> Score:
+    """The score whose :attr:`Mark.aside` holds on the most seeds (ties: nearer, fewer)."""
+    return max(scores, key=lambda x: (x.part, -x.distance, -x.size))
 
 
 def score(mark: Mark, per_seed: dict, metrics: list[dict], variant: str, integ: str,
-          seed: int = 0) -> Score:
-    """Share of seeds reproducing ``mark``, its interval, the median and its distance."""
-    ok = np.asarray(mark.holds(per_seed, metrics), dtype=bool)
+          seeds=None) -> Score:
+    """Share of seeds reproducing ``mark``, its interval, the median and its distance.
+
+    ``seeds`` are the seeds of the entries of ``per_seed`` (default ``0, 1, ...``).
+    """
+    ok = mark.reproduced(per_seed, metrics)
     q = np.asarray(mark.quantity(per_seed, metrics), dtype=float)
     share = fraction_holding(ok)
     e = binomial_share(ok)
@@ -481,10 +563,12 @@ def score(mark: Mark, per_seed: dict, metrics: list[dict], variant: str, integ: 
     else:
         dist = abs(med - mark.published) if not math.isnan(med) else math.inf
     part = math.nan
-    if mark.part is not None:
-        part = fraction_holding(np.asarray(mark.part[1](per_seed, metrics), dtype=bool))
+    if mark.aside is not None:
+        part = fraction_holding(np.asarray(mark.aside[1](per_seed, metrics), dtype=bool))
+    seeds = tuple(int(x) for x in (range(ok.size) if seeds is None else seeds))
     return Score(variant, integ, share, ci, med, dist, int(ok.size), part,
-                 spellings=(variant,), k=int(ok.sum()))
+                 spellings=(variant,), k=int(ok.sum()), seeds=seeds,
+                 hits=tuple(bool(x) for x in ok))
 
 
 FINGERPRINT_ARRAYS: tuple[str, ...] = ("learning_curve", "greedy_positions", "greedy_voltages",
@@ -555,8 +639,9 @@ def evaluate(spec, cells) -> dict[str, list[Score]]:
     ``spec`` is the study (:func:`cartpos.study.spec.load_study` of the forensics file) and
     ``cells`` its stored runs (:func:`cartpos.study.results.load_cells` with :data:`ARRAYS`).
     Declared variants that train the same runs are scored once (:func:`distinct_variants`).
-    Ranked by share of seeds (descending), then by distance of the median (ascending), then by
-    how few alternatives the variant combines.
+    Ranked by :func:`rank_key`: by share of seeds (descending; a share below
+    :data:`RANK_FLOOR` as none), then by distance of the median (ascending), then by how few
+    alternatives the variant combines.
     """
     sizes = {v.label: v.size for v in declared_variants()}
     out: dict[str, list[Score]] = {m.key: [] for m in MARKS}
@@ -568,12 +653,12 @@ def evaluate(spec, cells) -> dict[str, list[Score]]:
             for mark in MARKS:
                 if mark.run != run:
                     continue
-                sc = score(mark, p, runs.metrics, label, integ)
+                sc = score(mark, p, runs.metrics, label, integ, runs.seeds)
                 sc.spellings = spellings
                 sc.size = min(sizes.get(x, 9) for x in spellings)
                 out[mark.key].append(sc)
     for scores in out.values():
-        scores.sort(key=lambda s: (-s.share, s.distance, s.size, s.variant, s.integrator))
+        scores.sort(key=rank_key)
     return {k: v for k, v in out.items() if v}
 
 
@@ -676,25 +761,40 @@ def already_reproduced(results: dict[str, list[Score]], hold: float) -> list[str
     return [m.key for m in MARKS if m.key in text and text[m.key].share >= hold]
 
 
-def best_for_claims(results: dict[str, list[Score]]) -> dict[int, tuple[Score | None, float]]:
-    """The best variant of each claim of :data:`CLAIM_MARKS`, and its share.
+def claim_score(marks: list[Score]) -> Score:
+    """One variant's :class:`Score` on a claim: the seeds on which all of ``marks`` hold at once.
 
-    The best: the largest smallest share over the claim's marks (ties: the smaller total
-    distance, then the fewer alternatives); its :class:`Score` is that of its weakest mark.
+    A claim's marks speak of one seed's agents (the cycle *and* its total; the three runs'
+    sample-1 exits), so a seed holds the claim only when every mark holds on it, as in the
+    claims report: two marks met on different seeds meet no claim. ``distance`` is the sum of
+    the marks' distances; ``median`` is not defined (NaN).
+    """
+    first = marks[0]
+    common = set(first.seeds).intersection(*(s.seeds for s in marks[1:]))
+    seeds = tuple(x for x in first.seeds if x in common)
+    hits = [dict(zip(s.seeds, s.hits, strict=True)) for s in marks]
+    ok = np.array([all(h[x] for h in hits) for x in seeds], dtype=bool)
+    e = binomial_share(ok)
+    ci = (math.nan, math.nan) if e.value is None else (e.low, e.high)
+    return Score(first.variant, first.integrator, fraction_holding(ok), ci, math.nan,
+                 sum(s.distance for s in marks), int(ok.size), spellings=first.spellings,
+                 size=first.size, k=int(ok.sum()), seeds=seeds,
+                 hits=tuple(bool(x) for x in ok))
+
+
+def claim_scores(results: dict[str, list[Score]]) -> dict[int, list[Score]]:
+    """Every variant's :func:`claim_score` on each claim of :data:`CLAIM_MARKS`, best first.
+
+    Ranked as the marks are (:func:`rank_key`), by the total distance after the share. A
+    variant missing one of the claim's marks is left out.
     """
     table = per_variant(results)
-    out: dict[int, tuple[Score | None, float]] = {}
+    out: dict[int, list[Score]] = {}
     for cid, keys in CLAIM_MARKS.items():
-        best, best_key = None, None
-        for (variant, integ), marks in table.items():
-            if not all(k in marks for k in keys):
-                continue
-            weakest = min((marks[k] for k in keys), key=lambda s: s.share)
-            dist = sum(marks[k].distance for k in keys)
-            key = (-weakest.share, dist, weakest.size, variant, integ)
-            if best_key is None or key < best_key:
-                best, best_key = weakest, key
-        out[cid] = (best, -best_key[0] if best_key else 0.0)
+        scores = [claim_score([marks[k] for k in keys]) for marks in table.values()
+                  if all(k in marks for k in keys)]
+        scores.sort(key=rank_key)
+        out[cid] = scores
     return out
 
 
@@ -702,42 +802,41 @@ def claim_lines(results: dict[str, list[Score]], partly: float, source: str = ""
                 hold: float = HOLD_FRACTION) -> dict[int, str]:
     """One line per claim about the published agents: its best-matching variant, if any.
 
-    A variant matches when it reproduces the claim's marks on at least ``partly`` of the seeds
-    (the claims' "partly" fraction). Each line gives the text's own share beside it and
-    ``source`` (the forensics store, its seeds and commit), which is not the claims' run. A
-    claim whose marks the text already reproduces on ``hold`` of its seeds
-    (:func:`already_reproduced`) says so: no variant is credited with it.
+    A variant matches when it reproduces the claim on at least ``partly`` of the seeds (the
+    claims' "partly" fraction), every mark of the claim on the same seed
+    (:func:`claim_score`). Each line gives the text's own share beside it and ``source`` (the
+    forensics store, its seeds and commit), which is not the claims' run. A claim the text
+    already reproduces on ``hold`` of its seeds says so: no variant is credited with it.
     """
-    text = text_scores(results)
-    done = set(already_reproduced(results, hold))
     src = f"; {source}" if source else ""
     out = {}
-    for cid, (s, share) in best_for_claims(results).items():
-        keys = [k for k in CLAIM_MARKS[cid] if k in text]
-        own = min((text[k] for k in keys), key=lambda x: x.share, default=None)
+    for cid, scores in claim_scores(results).items():
+        s = scores[0] if scores else None
+        own = next((x for x in scores if is_text(x)), None)
         own_text = (f"the text's own reading under `{INTEGRATOR}` gives {share_text(own)}"
                     if own is not None else f"the text's own reading under `{INTEGRATOR}` "
                     "was not run")
         head = f"Best-matching implementation variant ([forensics](forensics.md){src})"
-        if own is not None and set(CLAIM_MARKS[cid]) <= done:
+        if own is not None and own.share >= hold:
             alt = "" if s is None or is_text(s) else f" (the best alternative, {_label(s)}: " \
                 f"{share_text(s)})"
             out[cid] = (f"{head}: the text's own reading under `{INTEGRATOR}` already "
                         f"reproduces it, on {share_text(own)} of the seeds, so it tells no "
                         f"implementation from another{alt}.")
-        elif s is not None and share >= partly and is_text(s):
+        elif s is not None and s.share >= partly and is_text(s):
             out[cid] = (f"{head}: the text's own reading ({_label(s)}), on {share_text(s)} of "
                         "the seeds; no alternative does better.")
-        elif s is not None and share >= partly:
+        elif s is not None and s.share >= partly:
             out[cid] = (f"{head}: {_label(s)}, reproducing it on {share_text(s)} of the seeds; "
                         f"{own_text}.")
         else:
-            best = f"best: {share_text(s)}" if s is not None else "no runs"
+            best = (f"best: {share_text(max(scores, key=lambda x: x.share))}" if scores
+                    else "no runs")
             out[cid] = (f"{head}: none of the declared search reproduces it on {_pct(partly)} "
                         f"of the seeds ({best}); {own_text}.")
         weaker = _weaker(results, CLAIM_MARKS[cid])
         if weaker:
-            out[cid] = out[cid][:-1] + "; without the published step, " + weaker + "."
+            out[cid] = out[cid][:-1] + "; the weaker statement: " + weaker + "."
     return out
 
 
@@ -751,7 +850,7 @@ def _weaker(results: dict[str, list[Score]], keys) -> str:
         sc = results.get(mark.key) or []
         if mark.key not in keys or mark.part is None or not sc:
             continue
-        best = max(sc, key=lambda x: (x.part, -x.distance, -x.size))
+        best = most_often(sc)
         if not best.part > 0:
             continue
         out.append(f"{mark.part[0]} on {pct_end(best.part)} of the seeds of {_label(best)}")
@@ -771,58 +870,79 @@ def search_size(results: dict[str, list[Score]]) -> tuple[int, int]:
     return distinct, declared
 
 
-def conclusion(results: dict[str, list[Score]], hold: float) -> list[str]:
-    """What was found, plainly, counting only the marks the text does not already reproduce."""
-    table = per_variant(results)
-    done = set(already_reproduced(results, hold))
-    telling = [m for m in MARKS if m.key not in done]
-    n_marks = len(telling)
+def _leaders(results: dict[str, list[Score]], hold: float,
+             done: set[str]) -> tuple[int, list[tuple[str, str]]]:
+    """The most marks outside ``done`` any variant reproduces on ``hold``, and who does."""
     counts = {vi: sum(s.share >= hold for k, s in marks.items() if k not in done)
-              for vi, marks in table.items()}
+              for vi, marks in per_variant(results).items()}
     top = max(counts.values()) if counts else 0
-    leaders = sorted(vi for vi, c in counts.items() if c == top)
-    names = {m.key: m.text for m in MARKS}
-    never = [names[k] for k, sc in results.items() if all(s.k == 0 for s in sc)]
-    some = [names[k] for k, sc in results.items() if k not in done and sc and sc[0].share >= hold]
+    return top, sorted(vi for vi, c in counts.items() if c == top)
+
+
+def _done_line(done: set[str], names: dict[str, str], n_marks: int, hold: float) -> str:
+    """The conclusion's sentence on the marks the text already reproduces."""
+    return (f"The text's own reading under `{INTEGRATOR}` already reproduces "
+            f"{len(done)} of the {len(MARKS)} marks on at least {_pct(hold)} of its "
+            "seeds (" + "; ".join(names[k] for k in sorted(done, key=list(names).index))
+            + f"): they tell no implementation from another and count below for none. "
+            f"{n_marks} marks remain.")
+
+
+def _verdict_line(results: dict[str, list[Score]], hold: float, done: set[str],
+                  n_marks: int) -> str:
+    """The conclusion's bold sentence: found, none at all, or the best partial match."""
+    top, leaders = _leaders(results, hold, done)
     distinct, declared = search_size(results)
-    lines = []
-    if done:
-        lines.append(f"The text's own reading under `{INTEGRATOR}` already reproduces "
-                     f"{len(done)} of the {len(MARKS)} marks on at least {_pct(hold)} of its "
-                     "seeds (" + "; ".join(names[k] for k in sorted(done, key=list(names).index))
-                     + f"): they tell no implementation from another and count below for none. "
-                     f"{n_marks} marks remain.")
     if n_marks and top == n_marks:
-        lines.append(f"**Found.** {len(leaders)} of the variants reproduce every one of the "
-                     f"{n_marks} remaining marks on at least {_pct(hold)} of their seeds: "
-                     + "; ".join(f"{v} (`{i}`)" for v, i in leaders) + ".")
-    elif top == 0:
-        lines.append(f"**None of these {distinct} distinct alternatives and pairs** (of "
-                     f"{declared} declared under `{INTEGRATOR}`; the others train the same runs "
-                     f"as one of them) reproduces any of the {n_marks} remaining marks on "
-                     f"{_pct(hold)} of its seeds.")
-    else:
-        lead = "; ".join(f"{v} (`{i}`)" for v, i in leaders[:5])
-        more = f" and {len(leaders) - 5} more" if len(leaders) > 5 else ""
-        lines.append(
-            f"**None of these {distinct} distinct alternatives and pairs** (of {declared} "
+        return (f"**Found.** {len(leaders)} of the variants reproduce every one of the "
+                f"{n_marks} remaining marks on at least {_pct(hold)} of their seeds: "
+                + "; ".join(f"{v} (`{i}`)" for v, i in leaders) + ".")
+    if top == 0:
+        return (f"**None of these {distinct} distinct alternatives and pairs** (of "
+                f"{declared} declared under `{INTEGRATOR}`; the others train the same runs "
+                f"as one of them) reproduces any of the {n_marks} remaining marks on "
+                f"{_pct(hold)} of its seeds.")
+    lead = "; ".join(f"{v} (`{i}`)" for v, i in leaders[:5])
+    more = f" and {len(leaders) - 5} more" if len(leaders) > 5 else ""
+    return (f"**None of these {distinct} distinct alternatives and pairs** (of {declared} "
             f"declared under `{INTEGRATOR}`) reproduces all {n_marks} remaining marks on "
             f"{_pct(hold)} of its seeds; the best reproduce {top} of {n_marks}: {lead}{more}.")
-    lines.append(f"Remaining marks that some variant reproduces on at least {_pct(hold)} of its "
-                 f"seeds ({len(some)} of {n_marks}): " + ("; ".join(some) or "none") + ".")
-    lines.append(f"Marks that no seed of any variant reproduces ({len(never)} of {len(MARKS)}): "
-                 + ("; ".join(never) or "none") + ".")
+
+
+def _partial_line(results: dict[str, list[Score]]) -> str | None:
+    """The conclusion's sentence on the weaker statements (:attr:`Mark.part`), if any."""
     partial = []
     for mark in MARKS:
         sc = results.get(mark.key) or []
         if mark.part is None or not sc:
             continue
-        best = max(sc, key=lambda x: (x.part, -x.distance))
+        best = most_often(sc)
         partial.append(f"{mark.part[0]} ({mark.text}): {_pct(best.part)} of the seeds of "
-                       f"{_label(best)}")
-    if partial:
-        lines.append("The weaker statements, without the published step: " + "; ".join(partial)
-                     + ".")
+                       f"{_label(best)}" if best.part > 0 else
+                       f"{mark.part[0]} ({mark.text}): no seed of any variant")
+    if not partial:
+        return None
+    return "The weaker statements: " + "; ".join(partial) + "."
+
+
+def conclusion(results: dict[str, list[Score]], hold: float) -> list[str]:
+    """What was found, plainly, counting only the marks the text does not already reproduce."""
+    done = set(already_reproduced(results, hold))
+    n_marks = sum(m.key not in done for m in MARKS)
+    top, _ = _leaders(results, hold, done)
+    names = {m.key: m.text for m in MARKS}
+    never = [names[k] for k, sc in results.items() if all(s.k == 0 for s in sc)]
+    some = [names[k] for k, sc in results.items() if k not in done and sc and sc[0].share >= hold]
+    distinct, _ = search_size(results)
+    lines = [_done_line(done, names, n_marks, hold)] if done else []
+    lines.append(_verdict_line(results, hold, done, n_marks))
+    lines.append(f"Remaining marks that some variant reproduces on at least {_pct(hold)} of its "
+                 f"seeds ({len(some)} of {n_marks}): " + ("; ".join(some) or "none") + ".")
+    lines.append(f"Marks that no seed of any variant reproduces ({len(never)} of {len(MARKS)}): "
+                 + ("; ".join(never) or "none") + ".")
+    partial = _partial_line(results)
+    if partial is not None:
+        lines.append(partial)
     if top < n_marks:
         lines.append(
             f"So none of these {distinct} distinct alternatives and pairs turns the described "
@@ -846,19 +966,13 @@ def tolerance_sentence() -> str:
             "Clopper-Pearson interval: 0 of n seeds "
             "bounds the share from above, never at 0), then by the distance of their median to "
             "the published value (for a cycle or its voltages: the Hausdorff distance, in m or "
-            "V, of the steady set to the published set).")
+            f"V, of the steady set to the published set); a share below {_pct(RANK_FLOOR)} (the "
+            "claims' \"partly\") ranks as none, so that one seed in 200 does not rank a variant "
+            "above one whose median lies nearer.")
 
 
-def render(results: dict[str, list[Score]], note: str, hold: float, partly: float,
-           top: int = 5) -> str:
-    """The markdown of ``docs/forensics.md``."""
-    variants = declared_variants()
-    n_pairs = sum(v.size == 2 for v in variants)
-    n_single = sum(v.size == 1 for v in variants)
-    distinct, declared = search_size(results)
-    table = per_variant(results)
-    merged = sorted({(v, i) for (v, i), m in table.items()
-                     if len(next(iter(m.values())).spellings) > 1})
+def _intro(note: str) -> list[str]:
+    """The page's title, provenance ``note``, question and the table of today's readings."""
     out = ["# Forensics: which implementation gives the published agents?", "", note, "",
            "Under `paper-code`, agents that follow the paper's text reach the optimum, not the "
            "behaviour the paper publishes. Which detail of the implementation, left unstated, "
@@ -867,37 +981,93 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
            "", "## What cartpos does today, and why", "",
            "| detail | cartpos (the default) | why it is the reading of the text |",
            "|---|---|---|"]
-    out += [f"| {d} | {v} | {w} |" for d, v, w in READINGS]
-    out += ["", "## The declared search", "",
-            f"Fixed before any run (`studies/forensics.toml`, from "
-            f"`cartpos.report.forensics.DIMENSIONS`): the text, {n_single} single alternatives "
-            f"and {n_pairs} pairs of alternatives from two different details, "
-            f"{len(variants)} variants in all, each for R1 (dt 0.2 s), R2 (dt 0.1 s) and R3 "
-            f"(dt 0.2 s) under `{INTEGRATOR}`; the text and the single alternatives also under "
-            f"`{CONTRAST}`. No continuous parameter is tuned to the paper's numbers.", "",
-            "| detail | alternatives |", "|---|---|"]
-    out += [f"| {dim} | " + "; ".join(label for label, _ in alts) + " |"
-            for dim, alts in DIMENSIONS.items()]
-    out += ["", "### Distinct variants", "",
-            f"Of the {declared} alternatives and pairs run under `{INTEGRATOR}` here, "
-            f"{distinct} are distinct; "
-            + (f"{declared - distinct} of them train" if declared > distinct else
-               "none of them trains")
-            + " the same runs as the text or as another of them on every seed (the same "
-            "config, or the same stored metrics, learning curves, sample-1 rounds and "
-            "validation trajectory with its voltages). Each such group, under either "
-            "integrator, is one entry below, named by all its spellings joined by \" = \"."]
+    return out + [f"| {d} | {v} | {w} |" for d, v, w in READINGS]
+
+
+def _search_section() -> list[str]:
+    """"The declared search": its size and every detail's alternatives."""
+    variants = declared_variants()
+    n_pairs = sum(v.size == 2 for v in variants)
+    n_single = sum(v.size == 1 for v in variants)
+    out = ["", "## The declared search", "",
+           f"Fixed before any run (`studies/forensics.toml`, from "
+           f"`cartpos.report.forensics.DIMENSIONS`): the text, {n_single} single alternatives "
+           f"and {n_pairs} pairs of alternatives from two different details, "
+           f"{len(variants)} variants in all, each for R1 (dt 0.2 s), R2 (dt 0.1 s) and R3 "
+           f"(dt 0.2 s) under `{INTEGRATOR}`; the text and the single alternatives also under "
+           f"`{CONTRAST}`. No continuous parameter is tuned to the paper's numbers.", "",
+           "| detail | alternatives |", "|---|---|"]
+    return out + [f"| {dim} | " + "; ".join(label for label, _ in alts) + " |"
+                  for dim, alts in DIMENSIONS.items()]
+
+
+def _distinct_section(results: dict[str, list[Score]]) -> list[str]:
+    """"Distinct variants": how many, and the table of the merged entries' spellings."""
+    distinct, declared = search_size(results)
+    merged = sorted({(v, i) for (v, i), m in per_variant(results).items()
+                     if len(next(iter(m.values())).spellings) > 1})
+    out = ["", "### Distinct variants", "",
+           f"Of the {declared} alternatives and pairs run under `{INTEGRATOR}` here, "
+           f"{distinct} are distinct; "
+           + (f"{declared - distinct} of them train" if declared > distinct else
+              "none of them trains")
+           + " the same runs as the text or as another of them on every seed (the same "
+           "config, or the same stored metrics, learning curves, sample-1 rounds and "
+           "validation trajectory with its voltages). Each such group, under either "
+           "integrator, is one entry below, named by all its spellings joined by \" = \"."]
     if merged:
         out += ["", "| entry | spellings |", "|---|---|"]
         out += [f"| {v.split(' = ')[0]} (`{i}`) | {len(v.split(' = '))}: {v} |"
                 for v, i in merged]
-    out += ["", "### Not searched", "",
-            "Hypotheses that no `TrainConfig` field can express, so this search cannot run "
-            "them:", "", "| hypothesis | why no field expresses it |", "|---|---|"]
-    out += [f"| {h} | {why} |" for h, why in not_searched()]
+    return out
+
+
+def _not_searched_section() -> list[str]:
+    """"Not searched": the hypotheses no config field expresses, with the reason."""
+    out = ["", "### Not searched", "",
+           "Hypotheses that no `TrainConfig` field can express, so this search cannot run "
+           "them:", "", "| hypothesis | why no field expresses it |", "|---|---|"]
+    return out + [f"| {h} | {why} |" for h, why in not_searched()]
+
+
+def _mark_section(mark: Mark, scores: list[Score], text: Score | None, top: int) -> list[str]:
+    """One mark's heading and table: the ``top`` variants, then the text's own rows.
+
+    ``text`` is the text's own score when the mark is one it already reproduces (said first).
+    """
+    out = [f"### {mark.text}", ""]
+    if not scores:
+        return [*out, "No runs.", ""]
+    if text is not None:
+        out += [f"The text's own reading: {share_text(text)} of its seeds.", ""]
+    rows = scores[:top]
+    text_rows = [s for s in scores if TEXT in s.spellings and s not in rows]
+    unit = f" ({mark.unit})" if mark.unit else ""
+    aside = mark.aside
+    extra = f" seeds: {aside[0]} |" if aside else ""
+    out += [f"| rank | variant | seeds reproducing | median{unit} | distance to "
+            f"{'> ' if mark.at_least else ''}{mark.published:g} |{extra}",
+            "|---|---|---|---|---|" + ("---|" if aside else "")]
+    for s in rows + text_rows:
+        rank = scores.index(s) + 1
+        tail = f" {pct_end(s.part)} |" if aside else ""
+        out.append(f"| {rank} | {_label(s)} | {share_text(s)} | {_num(s.median)} | "
+                   f"{_num(s.distance)} |{tail}")
+    if mark.context is not None:
+        out += ["", f"A seed reproduces it only where {mark.context_text}; the last column "
+                f"({mark.loose_text}) counts it without that."]
+    if mark.part:
+        best = most_often(scores)
+        out += ["", f"Most often {mark.part[0]}: {_label(best)}, {pct_end(best.part)} of its "
+                "seeds." if best.part > 0 else f"No seed of any variant: {mark.part[0]}."]
+    return [*out, ""]
+
+
+def _marks_sections(results: dict[str, list[Score]], hold: float, top: int) -> list[str]:
+    """"The marks", the telling ones first, then those the text already reproduces apart."""
     done = already_reproduced(results, hold)
     text = text_scores(results)
-    out += ["", tolerance_sentence(), "", "## The marks", ""]
+    out = ["", tolerance_sentence(), "", "## The marks", ""]
     marks_order = [m for m in MARKS if m.key not in done] + [m for m in MARKS if m.key in done]
     shown_apart = False
     for mark in marks_order:
@@ -907,42 +1077,36 @@ def render(results: dict[str, list[Score]], note: str, hold: float, partly: floa
                     f"{_pct(hold)} of its seeds: they tell no implementation from another and "
                     "count toward no variant's match.", ""]
             shown_apart = True
-        scores = results.get(mark.key, [])
-        out += [f"### {mark.text}", ""]
-        if not scores:
-            out += ["No runs.", ""]
-            continue
-        if mark.key in done:
-            out += [f"The text's own reading: {share_text(text[mark.key])} of its seeds.", ""]
-        rows = scores[:top]
-        text_rows = [s for s in scores if TEXT in s.spellings and s not in rows]
-        unit = f" ({mark.unit})" if mark.unit else ""
-        extra = f" seeds: {mark.part[0]} |" if mark.part else ""
-        out += [f"| rank | variant | seeds reproducing | median{unit} | distance to "
-                f"{'> ' if mark.at_least else ''}{mark.published:g} |{extra}",
-                "|---|---|---|---|---|" + ("---|" if mark.part else "")]
-        for s in rows + text_rows:
-            rank = scores.index(s) + 1
-            tail = f" {pct_end(s.part)} |" if mark.part else ""
-            out.append(f"| {rank} | {_label(s)} | {share_text(s)} | {_num(s.median)} | "
-                       f"{_num(s.distance)} |{tail}")
-        if mark.part:
-            best = max(scores, key=lambda s: (s.part, -s.distance))
-            out += ["", f"Most often {mark.part[0]}: {_label(best)}, {pct_end(best.part)} of its "
-                    "seeds."]
-        out.append("")
+        out += _mark_section(mark, results.get(mark.key, []),
+                             text[mark.key] if mark.key in done else None, top)
+    return out
+
+
+def _leaders_section(results: dict[str, list[Score]], hold: float, top: int) -> list[str]:
+    """"Variants by marks reproduced": the ``2 top`` variants holding the most telling marks."""
+    table = per_variant(results)
+    done = already_reproduced(results, hold)
     telling = [m for m in MARKS if m.key not in done]
     counts = sorted(((sum(sc.share >= hold for k, sc in marks.items() if k not in done), v, i)
                      for (v, i), marks in table.items()), key=lambda c: (-c[0], c[1], c[2]))
-    out += ["## Variants by marks reproduced", "",
-            f"The variants that reproduce the most of the {len(telling)} marks the text does "
-            f"not already reproduce, each on at least {_pct(hold)} of its seeds:", "",
-            "| variant | marks reproduced | which |", "|---|---|---|"]
+    out = ["## Variants by marks reproduced", "",
+           f"The variants that reproduce the most of the {len(telling)} marks the text does "
+           f"not already reproduce, each on at least {_pct(hold)} of its seeds:", "",
+           "| variant | marks reproduced | which |", "|---|---|---|"]
     for n, v, i in counts[:top * 2]:
         which = [m.key for m in telling if table[(v, i)].get(m.key) is not None
                  and table[(v, i)][m.key].share >= hold]
         out.append(f"| {v} (`{i}`) | {n} of {len(telling)} | {', '.join(which) or '–'} |")
-    out += ["", "## Conclusion", "", *[line + "\n" for line in conclusion(results, hold)]]
+    return out
+
+
+def render(results: dict[str, list[Score]], note: str, hold: float, partly: float,
+           top: int = 5) -> str:
+    """The markdown of ``docs/forensics.md``."""
+    out = [*_intro(note), *_search_section(), *_distinct_section(results),
+           *_not_searched_section(), *_marks_sections(results, hold, top),
+           *_leaders_section(results, hold, top),
+           "", "## Conclusion", "", *[line + "\n" for line in conclusion(results, hold)]]
     return "\n".join(out).rstrip() + "\n"
 
 
