@@ -212,8 +212,10 @@ def test_a_file_size_limit_is_named_not_called_damage(work):
     res = subprocess.run([sys.executable, "-m", "cartpos_entry", "study", "export", "tiny.toml",
                           "--format", "csv", "--out", "t.csv"], cwd=work, env=_env(),
                          capture_output=True, text=True, preexec_fn=limit, timeout=300)
-    assert res.returncode == 1 and res.stdout == "" and res.stderr.count("\n") == 1, res
-    assert "file-size limit of this process (1,024 bytes" in res.stderr, res.stderr
+    # a slow start-up on a loaded machine adds heartbeat lines ("...: 2 s so far"): not errors
+    lines = [ln for ln in res.stderr.splitlines() if not ln.endswith(" so far")]
+    assert res.returncode == 1 and res.stdout == "" and len(lines) == 1, res
+    assert "file-size limit of this process (1,024 bytes" in lines[0], res.stderr
     assert "damaged" not in res.stderr.replace("not damaged", "")
     assert not (work / "t.csv").exists()
 
