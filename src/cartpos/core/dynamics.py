@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 from cartpos.core.validate import as_float, check_fields
 from cartpos.errors import ParameterError, UnstableStepError, check_choice
@@ -411,6 +412,50 @@ def advance(
     if code == 2:
         return step_exact(x, v, V, xv, xV, vv, vV)
     return step_paper_code(x, v, V, dt, alpha, beta)
+
+
+class Track(NamedTuple):
+    """The frozen record one transition needs: the integrator, the cart and its track.
+
+    A plain tuple (numba passes it to compiled code as it is): integrator ``code`` (see
+    :data:`INTEGRATORS`), ``dt`` (s), ``alpha`` (1/s), ``beta`` (m/(s^2 V)), the four
+    zero-order-hold coefficients ``xv, xV, vv, vV`` (:attr:`CartParams.zoh`) and the track
+    ``x_min, x_max`` (m). Built by :func:`track_of`; the kernels build it from their packed rows.
+    """
+
+    code: int
+    dt: float
+    alpha: float
+    beta: float
+    xv: float
+    xV: float
+    vv: float
+    vV: float
+    x_min: float
+    x_max: float
+
+
+def track_of(params: CartParams, integrator: str = DEFAULT_INTEGRATOR) -> Track:
+    """The :class:`Track` of cart ``params`` stepped by ``integrator``."""
+    return Track(integrator_code(integrator), params.dt, params.alpha, params.beta,
+                 *params.zoh, params.x_min, params.x_max)
+
+
+def transition(track, x, v, V):
+    """One transition of the cart: ``(x', v', off)`` after ``dt`` s of voltage ``V`` (V).
+
+    The one transition of every consumer: the reference loop, the compiled kernels (which
+    compile this very function, see ``jit_same``), the rollouts, the env and the vector env
+    (which call it on arrays: ``x``, ``v`` and ``V`` may be arrays, elementwise). ``track``
+    is a :class:`Track`; ``off`` is :func:`off_track` of the new position. The reward and the
+    shaping are the caller's (their evaluators differ by engine), on ``(x, v, V, x', v')``.
+
+    >>> transition(track_of(CartParams(), "paper-code"), 0.0, 0.0, 5.0)
+    (10.0, 50.0, False)
+    """
+    code, dt, alpha, beta, xv, xV, vv, vV, x_min, x_max = track
+    x1, v1 = advance(code, x, v, V, dt, alpha, beta, xv, xV, vv, vV)
+    return x1, v1, off_track(x1, x_min, x_max)
 
 
 def step(

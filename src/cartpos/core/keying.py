@@ -139,9 +139,13 @@ def parse_keying(spec: str, observation: str = "position") -> Keying:
                       "'round:W', 'round:W,WV'")
 
 
+_PACK_DOUBLE = struct.Struct("<d").pack
+_UNPACK_INT64 = struct.Struct("<q").unpack
+
+
 def float_bits(x: float) -> int:
     """Return the IEEE-754 bit pattern of ``x`` as a signed 64-bit integer."""
-    return struct.unpack("<q", struct.pack("<d", x))[0]
+    return _UNPACK_INT64(_PACK_DOUBLE(x))[0]
 
 
 JIT_INLINE = ("state_key",)
@@ -164,15 +168,16 @@ def state_key(code, use_velocity, x, v, x_min, width, vwidth):
         k1 = float_bits(x + 0.0)
         k2 = float_bits(v + 0.0) if use_velocity else _ZERO
     else:
-        if code == 1:  # bins
-            f1 = np.floor((x - x_min) / width)
-        else:  # rounded to a multiple of width
-            f1 = np.floor(x / width + 0.5)
-        k1 = np.int64(f1) if abs(f1) < _KEY_LIMIT else _KEY_OVERFLOW
+        # floor(y) of the bin coordinate y, range-checked on y itself: |floor(y)| < 2^62
+        # exactly when |y| < 2^62 (a float that large is an integer; a NaN fails both), so
+        # math.floor only ever sees a finite y, whose floor it gives exactly as an int (in
+        # Python, much faster than numpy's ufunc on a float; int64 when compiled)
+        y1 = (x - x_min) / width if code == 1 else x / width + 0.5
+        k1 = np.int64(math.floor(y1)) if abs(y1) < _KEY_LIMIT else _KEY_OVERFLOW
         k2 = _ZERO
         if use_velocity:
-            f2 = np.floor(v / vwidth) if code == 1 else np.floor(v / vwidth + 0.5)
-            k2 = np.int64(f2) if abs(f2) < _KEY_LIMIT else _KEY_OVERFLOW
+            y2 = v / vwidth if code == 1 else v / vwidth + 0.5
+            k2 = np.int64(math.floor(y2)) if abs(y2) < _KEY_LIMIT else _KEY_OVERFLOW
     return k1, k2
 
 

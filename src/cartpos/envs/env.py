@@ -26,10 +26,12 @@ from cartpos.core.dynamics import (
     DEFAULT_INTEGRATOR,
     CartFields,
     CartParams,
-    advance,
+    Track,
     check_stable,
     integrator_code,
     off_track,
+    track_of,
+    transition,
 )
 from cartpos.core.keying import OBSERVATIONS
 from cartpos.core.validate import FIELDS, SPEED_MAX, as_float, as_voltages
@@ -312,6 +314,11 @@ class EnvSettings(CartFields):
     def zoh(self) -> tuple[float, float, float, float]:
         """Exact-step coefficients of the cart (:attr:`CartParams.zoh`)."""
         return self.params.zoh
+
+    @cached_property
+    def track(self) -> Track:
+        """The cart's :class:`~cartpos.core.dynamics.Track`: what its one transition needs."""
+        return track_of(self.params, self.integrator)
 
     @cached_property
     def score(self) -> TransitionFn:
@@ -768,7 +775,7 @@ class CartPositionEnv(gym.Env):
         self.metadata = {**type(self).metadata, "render_fps": s.render_fps}
         self.observation_space = s.observation_space()
         self.action_space = s.action_space()
-        self._code, self._zoh = s.code, s.zoh
+        self._track = s.track
         self._dtype = s.obs_dtype
         self._x, self._v, self._k = self.params.x0, self.params.v0, 0
         self._ended = self._warned = False
@@ -837,13 +844,13 @@ class CartPositionEnv(gym.Env):
             self._warned = True
         p = self.params
         xb, vb = self._x, self._v
-        x, v = advance(self._code, xb, vb, V, p.dt, p.alpha, p.beta, *self._zoh)
+        x, v, out = transition(self._track, xb, vb, V)
         reward = float(self.settings.score(xb, vb, V, x, v, p.target, p.dt))
         self.settings.check_transition(xb, vb, V, x, v, reward, "the environment",
                                        self._k + 1)
         self._x, self._v = x, v
         self._k += 1
-        terminated = bool(off_track(self._x, p.x_min, p.x_max))
+        terminated = bool(out)
         truncated = bool(self.horizon is not None and self._k >= self.horizon
                          and not terminated)
         self._ended = self._ended or terminated or truncated

@@ -9,7 +9,8 @@ environment's trajectory to the bit under the same actions.
 
 Why the bits agree
 ------------------
-The step is :func:`cartpos.core.dynamics.advance` itself, called on arrays: its scalar formulas
+The step is :func:`cartpos.core.dynamics.transition` itself (the one transition of every
+engine, off-track test included), called on arrays: its scalar formulas
 are elementwise NumPy operations in the same order, and NumPy, like Python, rounds each
 IEEE-754 operation once (no fused multiply-add). Rewards go through
 :func:`cartpos.envs.vector_rewards.array_reward` (array twins of the built-in rewards, or a loop
@@ -53,7 +54,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from cartpos.core.dynamics import DEFAULT_INTEGRATOR, advance, off_track
+from cartpos.core.dynamics import DEFAULT_INTEGRATOR, transition
 from cartpos.core.validate import as_int
 from cartpos.envs.env import RENDER_MODES, EnvSettings, Start, render_ansi, render_rgb
 from cartpos.envs.task_spec import TaskSpec, task_spec
@@ -336,7 +337,7 @@ class CartPositionVectorEnv(VectorEnv):
                 f"sub-environment(s) {np.flatnonzero(self._ended).tolist()} ended; reset them "
                 "with reset(options={'reset_mask': ...}) first (autoreset_mode DISABLED)")
         xb, vb = self._x, self._v
-        x, v = advance(s.code, xb, vb, V, p.dt, p.alpha, p.beta, *s.zoh)
+        x, v, out = transition(s.track, xb, vb, V)
         if restart is not None:
             live = ~restart
             rewards = np.zeros(self.num_envs)
@@ -357,7 +358,8 @@ class CartPositionVectorEnv(VectorEnv):
         self._k = self._k + 1
         if restart is not None:
             self._place(restart, self._default_start)
-        terminated = off_track(self._x, p.x_min, p.x_max)
+        # a restarted sub-environment stands at its start, which lies on the track
+        terminated = out if restart is None else out & ~restart
         truncated = np.zeros(self.num_envs, dtype=bool)
         if s.horizon is not None:
             truncated |= (self._k >= s.horizon) & ~terminated

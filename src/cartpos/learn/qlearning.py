@@ -60,8 +60,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cartpos.core.dynamics import advance, integrator_code, off_track
-from cartpos.core.keying import Keying, key_in_range
+from cartpos.core.dynamics import off_track, track_of, transition
+from cartpos.core.keying import Keying, key_in_range, state_key
 from cartpos.core.schedules import clock_schedule, epsilon_schedule
 from cartpos.errors import RewardError
 from cartpos.learn import greedy
@@ -260,6 +260,53 @@ class GreedyPolicy:
         return self.voltages[self.action(x, v, k)]
 
 
+class _Table:
+    """The reference's Q-table: rows in first-visit order, found by key in a ``dict``."""
+
+    def __init__(self, n_actions: int, q0: float) -> None:
+        self.index: dict[tuple[int, int], int] = {}
+        self.rows: list[list[float]] = []
+        self.keys: list[tuple[int, int]] = []
+        self.n_actions = n_actions
+        self.q0 = q0
+
+    def row_of(self, key: tuple[int, int]) -> int:
+        """Row of ``key``, giving it a new row (all ``q0``) if it is unseen."""
+        row = self.index.get(key)
+        if row is None:
+            row = len(self.rows)
+            self.index[key] = row
+            self.rows.append([self.q0] * self.n_actions)
+            self.keys.append(key)
+        return row
+
+
+def _failure(config: TrainConfig, kind: int, value: float, rnd: int, k: int, xb: float,
+             vb: float, V: float, x: float, v: float):
+    """The error of a failed check at step ``k`` of round ``rnd`` (0-based, over samples)."""
+    where = training_where(config.seed, rnd, config.rounds, k)
+    return transition_error(kind, where, value, xb, vb, V, x, v, reward=config.reward,
+                            state=config.state, potential=config.potential)
+
+
+def _shaped(config: TrainConfig, phi, ps: float, rt: float, x: float, v: float, out: bool,
+            failed: tuple) -> tuple[float, float]:
+    """The shaped reward the update learns from, and ``Phi(s')``: ``(r', pn)``.
+
+    ``Phi(s') = 0`` off the track (:func:`cartpos.rewards.potential.shaped_reward`); raises
+    the check's error (``failed``: the :func:`_failure` arguments after ``kind, value``) if
+    a potential or the shaped reward is not finite.
+    """
+    p = config.cart
+    pn = 0.0 if out else phi(x, v, p.target, p.dt)
+    if not (math.isfinite(ps) and math.isfinite(pn)):
+        raise _failure(config, POTENTIAL, pn if math.isfinite(ps) else ps, *failed)
+    rq = shaped_reward(rt, config.gamma, ps, pn)
+    if not math.isfinite(rq):
+        raise _failure(config, SHAPED, rq, *failed)
+    return rq, pn
+
+
 def train_reference(
     config: TrainConfig, progress: Callable[[int], None] | None = None
 ) -> TrainResult:
@@ -278,11 +325,10 @@ def train_reference(
         Learning curve, every round's trajectory, the Q-table and the greedy rollout.
     """
     p = config.cart
-    code = integrator_code(config.integrator)
-    zoh = p.zoh
-    dt, alpha, beta, r = p.dt, p.alpha, p.beta, p.target
-    x_min, x_max = p.x_min, p.x_max
+    trk = track_of(p, config.integrator)
+    dt, r, x_min = p.dt, p.target, p.x_min
     keying = config.keying
+    kcode, use_v, width, vwidth = keying.code, keying.use_velocity, keying.width, keying.vwidth
     trial_call(config.reward, p, config.integrator, config.voltages[0])
     reward = transition_reward(config.reward)
     phi = potential_function(config.potential) if config.potential else None
@@ -301,34 +347,17 @@ def train_reference(
     totals = np.zeros(n_rounds)
     lengths = np.zeros(n_rounds, dtype=np.int32)
 
-    index: dict[tuple[int, int], int] = {}
-    table: list[list[float]] = []
-    keys: list[tuple[int, int]] = []
-    bins = keying.kind != "exact"
     isfinite = math.isfinite
     ties, left, leave_boot, cut_term, clock, before = variant_codes(config)
-    q0 = config.q_init
-    tkey = tie_key(config.seed) if ties == 2 else 0
-
-    def row_of(k: tuple[int, int]) -> int:
-        row = index.get(k)
-        if row is None:
-            row = len(table)
-            index[k] = row
-            table.append([q0] * n_a)
-            keys.append(k)
-        return row
-
-    def fail(kind: int, value: float, rnd: int, k: int, xb: float, vb: float, V: float,
-             x: float, v: float):
-        where = training_where(config.seed, rnd, config.rounds, k)
-        return transition_error(kind, where, value, xb, vb, V, x, v, reward=config.reward,
-                                state=config.state, potential=config.potential)
+    tkey = tie_key(config.seed)  # used by the random tie rule only
+    bins = kcode != 0
+    tab = _Table(n_a, config.q_init)
+    table, row_of = tab.rows, tab.row_of
 
     t = 0
     for rnd in range(n_rounds):
         x, v = p.x0, p.v0
-        s = row_of(keying.key(x, v, x_min))
+        s = row_of(state_key(kcode, use_v, x, v, x_min, width, vwidth))
         positions[rnd, 0], velocities[rnd, 0] = x, v
         total = 0.0
         ps = 0.0 if phi is None else phi(x, v, r, dt)
@@ -342,17 +371,16 @@ def train_reference(
                      pick_action(table[s], ties, tkey, t))
             V = volts[a]
             xb, vb = x, v
-            x, v = advance(code, x, v, V, dt, alpha, beta, *zoh)
+            x, v, out = transition(trk, x, v, V)
             if not (isfinite(x) and isfinite(v)):
-                raise fail(STATE, 0.0, rnd, k + 1, xb, vb, V, x, v)
-            out = off_track(x, x_min, x_max)
+                raise _failure(config, STATE, 0.0, rnd, k + 1, xb, vb, V, x, v)
             if out and before:  # bounds checked before the reward: no reward, no update
                 t += 1
                 k += 1
                 positions[rnd, k], velocities[rnd, k], voltages[rnd, k - 1] = x, v, V
                 break
             try:
-                if left:
+                if left:  # the reward of the state left (reward_of = "left")
                     rt = float(reward(xb, vb, V, xb, vb, r, dt))
                 else:
                     rt = float(reward(xb, vb, V, x, v, r, dt))
@@ -360,35 +388,28 @@ def train_reference(
                 where = training_where(config.seed, rnd, config.rounds, k + 1)
                 raise RewardError(f"{exc} ({where})") from None
             if not isfinite(rt):
-                raise fail(REWARD, rt, rnd, k + 1, xb, vb, V, x, v)
+                raise _failure(config, REWARD, rt, rnd, k + 1, xb, vb, V, x, v)
             total += rt
             if not isfinite(total):
-                raise fail(TOTAL, total, rnd, k + 1, xb, vb, V, x, v)
+                raise _failure(config, TOTAL, total, rnd, k + 1, xb, vb, V, x, v)
             rq = rt
-            if phi is not None:  # learn from the shaped reward; Phi = 0 off the track
-                pn = 0.0 if off_track(x, x_min, x_max) else phi(x, v, r, dt)
-                if not (isfinite(ps) and isfinite(pn)):
-                    raise fail(POTENTIAL, pn if isfinite(ps) else ps, rnd, k + 1, xb, vb, V,
-                               x, v)
-                rq = shaped_reward(rt, gamma, ps, pn)
-                if not isfinite(rq):
-                    raise fail(SHAPED, rq, rnd, k + 1, xb, vb, V, x, v)
-                ps = pn
+            if phi is not None:  # learn from the shaped reward
+                rq, ps = _shaped(config, phi, ps, rt, x, v, out, (rnd, k + 1, xb, vb, V, x, v))
             q_s = table[s]
             if out and not leave_boot:
                 new = q_s[a] + lr * (rq - q_s[a])
                 s2 = -1
             else:
-                key = keying.key(x, v, x_min)
-                if bins and not key_in_range(key):
-                    raise fail(KEY, 0.0, rnd, k + 1, xb, vb, V, x, v)
+                key = state_key(kcode, use_v, x, v, x_min, width, vwidth)
+                if bins and not key_in_range(key):  # exact keys are always in range
+                    raise _failure(config, KEY, 0.0, rnd, k + 1, xb, vb, V, x, v)
                 s2 = row_of(key)
                 if cut_term and not out and k + 1 == steps:
                     new = q_s[a] + lr * (rq - q_s[a])
                 else:
                     new = q_s[a] + lr * (rq + gamma * max(table[s2]) - q_s[a])
             if not isfinite(new):
-                raise fail(QVALUE, new, rnd, k + 1, xb, vb, V, x, v)
+                raise _failure(config, QVALUE, new, rnd, k + 1, xb, vb, V, x, v)
             q_s[a] = new
             t += 1
             k += 1
@@ -402,7 +423,7 @@ def train_reference(
             progress((rnd + 1) // config.rounds)
 
     q = np.array(table, dtype=np.float64).reshape(len(table), n_a)
-    key_arr = np.array(keys, dtype=np.int64).reshape(len(keys), 2)
+    key_arr = np.array(tab.keys, dtype=np.int64).reshape(len(tab.keys), 2)
     result = TrainResult(
         config=config,
         learning_curve=totals.reshape(config.samples, config.rounds).mean(axis=1),

@@ -15,10 +15,9 @@ import numpy as np
 from cartpos.core.dynamics import (
     DEFAULT_INTEGRATOR,
     CartParams,
-    advance,
     check_stable,
-    integrator_code,
-    off_track,
+    track_of,
+    transition,
 )
 from cartpos.errors import ParameterError, RewardError
 from cartpos.learn.finite_checks import REWARD, STATE, rollout_where, transition_error
@@ -113,18 +112,17 @@ def rollout(
     if int(steps) != steps or steps < 1:
         raise ParameterError(f"steps must be a positive integer, got {steps!r}")
     check_stable(integrator, params)
-    code = integrator_code(integrator)
+    trk = track_of(params, integrator)
     rfn = transition_reward(reward) if isinstance(reward, str) else reward
     name = canonical_reward(reward) if isinstance(reward, str) else \
         getattr(reward, "__qualname__", repr(reward))
-    zoh = params.zoh
     x, v = params.x0, params.v0
     xs, vs, us, rs = [x], [v], [], []
     terminated = False
     for k in range(int(steps)):
         V = float(policy(x, v, k))
         x0, v0 = x, v
-        x, v = advance(code, x, v, V, params.dt, params.alpha, params.beta, *zoh)
+        x, v, out = transition(trk, x, v, V)
         if not (math.isfinite(x) and math.isfinite(v)):
             raise transition_error(STATE, rollout_where(label, k + 1), 0.0, x0, v0, V, x, v)
         rt = 0.0
@@ -140,7 +138,7 @@ def rollout(
         vs.append(v)
         us.append(V)
         rs.append(rt)
-        if off_track(x, params.x_min, params.x_max):
+        if out:
             terminated = True
             if stop_out_of_bounds:
                 break

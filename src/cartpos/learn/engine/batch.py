@@ -142,6 +142,45 @@ def _progress_callback(progress, total: int):
     return (lambda k: None), (lambda: None)
 
 
+def _checked_arguments(configs: list[TrainConfig], keep_samples: Sequence[int],
+                       eval_carts, threads: int | None, chunk_size: int
+                       ) -> tuple[tuple[int, ...], np.ndarray | None]:
+    """Refuse bad :func:`train_batch` arguments; return the kept samples and the eval carts.
+
+    Raises
+    ------
+    ConfigError
+        On mismatched protocols, bad ``keep_samples``/``eval_carts``/``threads``/
+        ``chunk_size``.
+    """
+    c0 = configs[0]
+    samples, rounds, steps = c0.samples, c0.rounds, c0.steps
+    for c in configs:
+        if (c.samples, c.rounds, c.steps) != (samples, rounds, steps):
+            raise ConfigError(
+                "all configs of a batch must share samples/rounds/steps: "
+                f"({samples}, {rounds}, {steps}) vs ({c.samples}, {c.rounds}, {c.steps}) "
+                f"(seed {c.seed})"
+            )
+    kept = tuple(int(s) for s in keep_samples)
+    for s in kept:
+        if not 1 <= s <= samples:
+            raise ConfigError(f"keep_samples entry {s} is outside 1..{samples}")
+    if len(set(kept)) != len(kept):
+        raise ConfigError(f"keep_samples has duplicates: {kept}")
+    if int(chunk_size) != chunk_size or chunk_size < 1:
+        raise ConfigError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    carts = None
+    if eval_carts is not None:
+        carts = np.asarray(eval_carts, dtype=np.float64)
+        if carts.ndim != 2 or carts.shape[1] != 2:
+            raise ConfigError(f"eval_carts must have shape (n, 2) of (alpha, beta), got "
+                              f"{carts.shape}")
+    if threads is not None and (int(threads) != threads or threads < 1):
+        raise ConfigError(f"threads must be a positive integer, got {threads!r}")
+    return kept, carts
+
+
 # ---------------------------------------------------------------------- public API
 def train_batch(
     configs: Sequence[TrainConfig],
@@ -199,31 +238,8 @@ def train_batch(
     if not configs:
         raise ConfigError("train_batch needs at least one config")
     plans = _plans(configs)
-    c0 = configs[0]
-    samples, rounds, steps = c0.samples, c0.rounds, c0.steps
-    for c in configs:
-        if (c.samples, c.rounds, c.steps) != (samples, rounds, steps):
-            raise ConfigError(
-                "all configs of a batch must share samples/rounds/steps: "
-                f"({samples}, {rounds}, {steps}) vs ({c.samples}, {c.rounds}, {c.steps}) "
-                f"(seed {c.seed})"
-            )
-    kept = tuple(int(s) for s in keep_samples)
-    for s in kept:
-        if not 1 <= s <= samples:
-            raise ConfigError(f"keep_samples entry {s} is outside 1..{samples}")
-    if len(set(kept)) != len(kept):
-        raise ConfigError(f"keep_samples has duplicates: {kept}")
-    if int(chunk_size) != chunk_size or chunk_size < 1:
-        raise ConfigError(f"chunk_size must be a positive integer, got {chunk_size!r}")
-    carts = None
-    if eval_carts is not None:
-        carts = np.asarray(eval_carts, dtype=np.float64)
-        if carts.ndim != 2 or carts.shape[1] != 2:
-            raise ConfigError(f"eval_carts must have shape (n, 2) of (alpha, beta), got "
-                              f"{carts.shape}")
-    if threads is not None and (int(threads) != threads or threads < 1):
-        raise ConfigError(f"threads must be a positive integer, got {threads!r}")
+    kept, carts = _checked_arguments(configs, keep_samples, eval_carts, threads, chunk_size)
+    samples, rounds, steps = configs[0].samples, configs[0].rounds, configs[0].steps
     ensure_compiled(programs=any(p.code == K.REWARD_PROGRAM for p in plans.values()),
                     potentials=any(c.potential for c in configs),
                     variants=any(has_variants(c) for c in configs))

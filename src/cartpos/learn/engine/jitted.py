@@ -98,6 +98,9 @@ advance = jit_same(dynamics.advance)
 off_track = jit_same(dynamics.off_track)
 """Compiled :func:`cartpos.core.dynamics.off_track` (inlined)."""
 
+transition = jit_same(dynamics.transition)
+"""Compiled :func:`cartpos.core.dynamics.transition`: the kernels' one transition."""
+
 reward_value = jit_same(rewards.reward_value)
 """Compiled :func:`cartpos.rewards.reward_value`."""
 
@@ -112,8 +115,6 @@ shaped_reward = jit_same(potential.shaped_reward)
 
 state_key = jit_same(keying.state_key)
 """Compiled :func:`cartpos.core.keying.state_key` (inlined)."""
-
-
 
 
 def physics_fingerprint() -> str:

@@ -61,18 +61,18 @@ import numpy as np
 from numba import cfunc, njit
 from numba.core import types as nbtypes
 
+from cartpos.core.dynamics import Track
 from cartpos.core.keying import KEY_OVERFLOW
 from cartpos.learn import finite_checks as _checks
 from cartpos.learn import greedy
 from cartpos.learn.engine.jitted import (
-    advance,
     jit_same,
-    off_track,
     reward_value,
     run_body,
     run_prologue,
     shaped_reward,
     state_key,
+    transition,
 )
 
 # columns of the int parameter rows
@@ -300,17 +300,20 @@ def enter_state(q, keys, rmax, rslot, ht, shift, ns, na, kcode, use_v, x, v, x_m
 
 
 @njit(cache=True)
-def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn, kcode, use_v,
-                   steps, dt, alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0,
-                   width, vwidth, pos, vel, vlt, rew, i, phase, errs, errv, ties, left, before,
-                   tkeys, cbase):
+def greedy_rollout(q, na, keys, ht, shift, volts, trk, rcode, progs, regs, ufn, kcode, use_v,
+                   steps, target, x0, v0, width, vwidth, pos, vel, vlt, rew, i, phase, errs,
+                   errv, ties, left, before, tkeys, cbase):
     """Roll the greedy policy (unseen state: action 0; nothing inserted); True if it left.
 
-    A failed check is recorded in ``errs[i]``/``errv[i]`` with ``phase`` (and False returned).
-    The variant switches (``ties``, ``left``, ``before``, see :func:`play_rounds`) apply as
-    in training; the random tie draw of step ``k`` uses ``tkeys[i]`` and the counter
+    ``trk`` is the cart's :class:`~cartpos.core.dynamics.Track` (its
+    :func:`~cartpos.core.dynamics.transition`). A failed check is recorded in
+    ``errs[i]``/``errv[i]`` with ``phase`` (and False returned). The variant switches
+    (``ties``, ``left``, ``before``, see :func:`play_rounds`) apply as in training, pruned
+    with ``tkeys`` None; the random tie draw of step ``k`` uses ``tkeys[i]`` and the counter
     ``cbase + k``.
     """
+    dt = trk.dt
+    x_min = trk.x_min
     x = x0
     v = v0
     pos[0] = x
@@ -318,22 +321,23 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn,
     for k in range(steps):
         k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
         row = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
-        if tkeys is None:  # the paper's text (numba compiles only this branch for it)
-            a = 0 if row < 0 else row_argmax(q, row * na, na)
-        elif ties == 0:
-            a = 0 if row < 0 else row_argmax(q, row * na, na)
-        else:
+        if tkeys is not None and ties != 0:
             a = tie_pick(q, row * na if row >= 0 else -1, na, ties, tkeys[i], cbase + k)
+        else:
+            a = 0 if row < 0 else row_argmax(q, row * na, na)
         V = volts[a]
         xb = x
         vb = v
-        x, v = advance(code, x, v, V, dt, alpha, beta, xv, xV, vv, vV)
+        x, v, out = transition(trk, x, v, V)
         if not (math.isfinite(x) and math.isfinite(v)):
             record_error(errs, errv, i, STATE, phase, _ZERO, k + 1, xb, vb, V, x, v, 0.0)
             return False
-        xr = xb if left else x
-        vr = vb if left else v
-        if before and off_track(x, x_min, x_max):
+        xr = x
+        vr = v
+        if tkeys is not None and left:
+            xr = xb
+            vr = vb
+        if tkeys is not None and before and out:
             rt = 0.0
         elif progs is None:
             rt = score(rcode, ufn, xb, vb, V, xr, vr, target, dt)
@@ -346,37 +350,42 @@ def greedy_rollout(q, na, keys, ht, shift, volts, code, rcode, progs, regs, ufn,
         vel[k + 1] = v
         vlt[k] = V
         rew[k] = rt
-        if off_track(x, x_min, x_max):
+        if out:
             return True
     return False
 
 
 @njit(cache=True)
 def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t, rnd,
-                n_rounds, rounds, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps, dt,
-                alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
-                vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv, pprogs, pregs,
-                ties, left, leave_boot, cut_term, clock, before, q0, tkeys):
+                n_rounds, rounds, vrow, trk, rcode, progs, regs, ufn, kcode, use_v, steps,
+                target, x0, v0, lr, gamma, width, vwidth, i, keep_slot, totals, lengths, kpos,
+                kvel, kvlt, errs, errv, pprogs, pregs, ties, left, leave_boot, cut_term, clock,
+                before, q0, tkeys):
     """Play training rounds from round ``rnd`` while the storage surely suffices.
 
     A round adds at most ``steps + 1`` rows, so rounds are played while
     ``ns + steps + 1 <= capacity`` (rows and hash slots at load 1/2); the caller grows the
     storage and calls again. ``rmax[s]``/``rarg[s]`` cache the largest entry of row ``s`` and
     its lowest index (what Python's ``max`` and ``numpy.argmax`` give), kept exact after every
-    update. Returns ``(rnd, t, ns)``: next round, global step count and row count. A failed
-    check is recorded in ``errs[i]``/``errv[i]`` and ends the call at once.
+    update. ``trk`` is the cart's :class:`~cartpos.core.dynamics.Track`, stepped by
+    :func:`~cartpos.core.dynamics.transition`. Returns ``(rnd, t, ns)``: next round, global
+    step count and row count. A failed check is recorded in ``errs[i]``/``errv[i]`` and ends
+    the call at once.
 
     Variant switches (runtime scalars, all 0 for the paper's text; see
     :mod:`cartpos.learn.qlearning`): ``ties`` 0 first / 1 last / 2 random (``tkeys[i]``);
     ``left`` reward of the state left; ``leave_boot`` bootstrap after leaving; ``cut_term``
     no bootstrap on the cut last step; ``clock`` 1-2 index the draws by the slot
     ``rnd * steps + k``; ``before`` bounds checked before the reward; ``q0`` initial Q-value.
-    With every switch at 0 the tie keys ``tkeys`` are None
-    (:func:`cartpos.learn.engine.pack.variant_args`) and numba compiles only the loop without the
-    switches (``plain``), so the paper's configs pay nothing for them, neither in speed
-    (``benchmarks/bench_variants.py``) nor in compile time; with them it compiles only the
-    loop with them.
+    One loop serves the paper's text and every variant: each switch is read only behind
+    ``tkeys is not None``, which is None exactly when every switch is 0
+    (:func:`cartpos.learn.engine.pack.variant_args`). numba prunes those branches when it
+    compiles the specialisation for the paper's text, so its loop holds no switch, neither
+    in speed (``benchmarks/bench_variants.py``) nor in compile time; the other
+    specialisation compiles the loop with them.
     """
+    dt = trk.dt
+    x_min = trk.x_min
     cap = min(rarg.size, q.size // na)
     hcap = ht.size // 2
     while rnd < n_rounds and ns + steps + 1 <= cap and 2 * (ns + steps + 1) <= hcap:
@@ -394,180 +403,111 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
         if pprogs is not None:
             ps = run_body(pprogs[i], pregs, x, v, 0.0, 0.0, 0.0)
         k = 0
-        if tkeys is None:  # the paper's text: the loop without the switches
-            while k < steps:
-                base = s * na
-                a = -1
-                if t < n_eps:
-                    a = acts[off + t]
-                if a < 0:
+        while k < steps:
+            base = s * na
+            a = -1
+            j = t
+            if tkeys is not None and clock != 0:  # the draws' index (see eps_clock)
+                j = rnd * steps + k
+            if j < n_eps:
+                a = acts[off + j]
+            if a < 0:
+                if tkeys is not None and ties != 0:
+                    a = tie_pick(q, base, na, ties, tkeys[i], t)
+                else:
                     a = rarg[s]
-                V = vrow[a]
-                xb = x
-                vb = v
-                x, v = advance(code, x, v, V, dt, alpha, beta, xv, xV, vv, vV)
-                if not (math.isfinite(x) and math.isfinite(v)):
-                    record_error(errs, errv, i, STATE, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
+            V = vrow[a]
+            xb = x
+            vb = v
+            x, v, out = transition(trk, x, v, V)
+            if not (math.isfinite(x) and math.isfinite(v)):
+                record_error(errs, errv, i, STATE, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
+                return rnd, t, ns
+            if tkeys is not None and before and out:  # bounds before the reward: no update
+                t += 1
+                k += 1
+                if slot >= 0:
+                    kpos[i, slot, rr, k] = x
+                    kvel[i, slot, rr, k] = v
+                    kvlt[i, slot, rr, k - 1] = V
+                break
+            xr = x
+            vr = v
+            if tkeys is not None and left:
+                xr = xb
+                vr = vb
+            if progs is None:
+                rt = score(rcode, ufn, xb, vb, V, xr, vr, target, dt)
+            else:
+                rt = run_body(progs[i], regs, xb, vb, V, xr, vr)
+            if not math.isfinite(rt):
+                record_error(errs, errv, i, REWARD, TRAINING, rnd, k + 1, xb, vb, V, x, v, rt)
+                return rnd, t, ns
+            total += rt
+            if not math.isfinite(total):
+                record_error(errs, errv, i, TOTAL, TRAINING, rnd, k + 1, xb, vb, V, x, v,
+                             total)
+                return rnd, t, ns
+            rq = rt
+            if pprogs is not None:
+                pn = 0.0
+                if not out:
+                    pn = run_body(pprogs[i], pregs, x, v, 0.0, 0.0, 0.0)
+                if not (math.isfinite(ps) and math.isfinite(pn)):
+                    record_error(errs, errv, i, POTENTIAL, TRAINING, rnd, k + 1, xb, vb, V,
+                                 x, v, pn if math.isfinite(ps) else ps)
                     return rnd, t, ns
-                if progs is None:
-                    rt = score(rcode, ufn, xb, vb, V, x, v, target, dt)
-                else:
-                    rt = run_body(progs[i], regs, xb, vb, V, x, v)
-                if not math.isfinite(rt):
-                    record_error(errs, errv, i, REWARD, TRAINING, rnd, k + 1, xb, vb, V, x, v, rt)
+                rq = shaped_reward(rt, gamma, ps, pn)
+                if not math.isfinite(rq):
+                    record_error(errs, errv, i, SHAPED, TRAINING, rnd, k + 1, xb, vb, V, x,
+                                 v, rq)
                     return rnd, t, ns
-                total += rt
-                if not math.isfinite(total):
-                    record_error(errs, errv, i, TOTAL, TRAINING, rnd, k + 1, xb, vb, V, x, v,
-                                 total)
+                ps = pn
+            qsa = q[base + a]
+            s2 = -1
+            boot = not out
+            if tkeys is not None and leave_boot:
+                boot = True
+            if not boot:
+                new = qsa + lr * (rq - qsa)
+            else:
+                k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
+                if k1 == _KEY_OVERFLOW or k2 == _KEY_OVERFLOW:
+                    record_error(errs, errv, i, KEY, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
                     return rnd, t, ns
-                rq = rt
-                if pprogs is not None:
-                    pn = 0.0
-                    if not off_track(x, x_min, x_max):
-                        pn = run_body(pprogs[i], pregs, x, v, 0.0, 0.0, 0.0)
-                    if not (math.isfinite(ps) and math.isfinite(pn)):
-                        record_error(errs, errv, i, POTENTIAL, TRAINING, rnd, k + 1, xb, vb, V,
-                                     x, v, pn if math.isfinite(ps) else ps)
-                        return rnd, t, ns
-                    rq = shaped_reward(rt, gamma, ps, pn)
-                    if not math.isfinite(rq):
-                        record_error(errs, errv, i, SHAPED, TRAINING, rnd, k + 1, xb, vb, V, x,
-                                     v, rq)
-                        return rnd, t, ns
-                    ps = pn
-                qsa = q[base + a]
-                if off_track(x, x_min, x_max):
+                s2, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+                if tkeys is not None and q0 != 0.0 and ns1 != ns:
+                    fill_row(q, rmax, s2, na, q0)
+                ns = ns1
+                if tkeys is not None and cut_term and not out and k + 1 == steps:
                     new = qsa + lr * (rq - qsa)
-                    s2 = -1
                 else:
-                    k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
-                    if k1 == _KEY_OVERFLOW or k2 == _KEY_OVERFLOW:
-                        record_error(errs, errv, i, KEY, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
-                        return rnd, t, ns
-                    s2, ns = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
                     new = qsa + lr * (rq + gamma * rmax[s2] - qsa)
-                if not math.isfinite(new):
-                    record_error(errs, errv, i, QVALUE, TRAINING, rnd, k + 1, xb, vb, V, x, v, new)
-                    return rnd, t, ns
-                q[base + a] = new
-                m = rmax[s]
-                g = rarg[s]
-                if new > m:
-                    rmax[s] = new
-                    rarg[s] = a
-                elif a == g:
-                    if new < m:
-                        g = row_argmax(q, base, na)
-                        rarg[s] = g
-                        rmax[s] = q[base + g]
-                elif new == m and a < g:
-                    rarg[s] = a
-                t += 1
-                k += 1
-                if slot >= 0:
-                    kpos[i, slot, rr, k] = x
-                    kvel[i, slot, rr, k] = v
-                    kvlt[i, slot, rr, k - 1] = V
-                if s2 < 0:
-                    break
-                s = s2
-        else:
-            while k < steps:
-                base = s * na
-                a = -1
-                j = t if clock == 0 else rnd * steps + k
-                if j < n_eps:
-                    a = acts[off + j]
-                if a < 0:
-                    a = rarg[s] if ties == 0 else tie_pick(q, base, na, ties, tkeys[i], t)
-                V = vrow[a]
-                xb = x
-                vb = v
-                x, v = advance(code, x, v, V, dt, alpha, beta, xv, xV, vv, vV)
-                if not (math.isfinite(x) and math.isfinite(v)):
-                    record_error(errs, errv, i, STATE, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
-                    return rnd, t, ns
-                out = off_track(x, x_min, x_max)
-                if out and before:  # checked before the reward: no reward, no update
-                    t += 1
-                    k += 1
-                    if slot >= 0:
-                        kpos[i, slot, rr, k] = x
-                        kvel[i, slot, rr, k] = v
-                        kvlt[i, slot, rr, k - 1] = V
-                    break
-                xr = xb if left else x
-                vr = vb if left else v
-                if progs is None:
-                    rt = score(rcode, ufn, xb, vb, V, xr, vr, target, dt)
-                else:
-                    rt = run_body(progs[i], regs, xb, vb, V, xr, vr)
-                if not math.isfinite(rt):
-                    record_error(errs, errv, i, REWARD, TRAINING, rnd, k + 1, xb, vb, V, x, v, rt)
-                    return rnd, t, ns
-                total += rt
-                if not math.isfinite(total):
-                    record_error(errs, errv, i, TOTAL, TRAINING, rnd, k + 1, xb, vb, V, x, v,
-                                 total)
-                    return rnd, t, ns
-                rq = rt
-                if pprogs is not None:
-                    pn = 0.0
-                    if not off_track(x, x_min, x_max):
-                        pn = run_body(pprogs[i], pregs, x, v, 0.0, 0.0, 0.0)
-                    if not (math.isfinite(ps) and math.isfinite(pn)):
-                        record_error(errs, errv, i, POTENTIAL, TRAINING, rnd, k + 1, xb, vb, V,
-                                     x, v, pn if math.isfinite(ps) else ps)
-                        return rnd, t, ns
-                    rq = shaped_reward(rt, gamma, ps, pn)
-                    if not math.isfinite(rq):
-                        record_error(errs, errv, i, SHAPED, TRAINING, rnd, k + 1, xb, vb, V, x,
-                                     v, rq)
-                        return rnd, t, ns
-                    ps = pn
-                qsa = q[base + a]
-                s2 = -1
-                if out and not leave_boot:
-                    new = qsa + lr * (rq - qsa)
-                else:
-                    k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
-                    if k1 == _KEY_OVERFLOW or k2 == _KEY_OVERFLOW:
-                        record_error(errs, errv, i, KEY, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
-                        return rnd, t, ns
-                    s2, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
-                    if ns1 != ns and q0 != 0.0:
-                        fill_row(q, rmax, s2, na, q0)
-                    ns = ns1
-                    if cut_term and not out and k + 1 == steps:
-                        new = qsa + lr * (rq - qsa)
-                    else:
-                        new = qsa + lr * (rq + gamma * rmax[s2] - qsa)
-                if not math.isfinite(new):
-                    record_error(errs, errv, i, QVALUE, TRAINING, rnd, k + 1, xb, vb, V, x, v, new)
-                    return rnd, t, ns
-                q[base + a] = new
-                m = rmax[s]
-                g = rarg[s]
-                if new > m:
-                    rmax[s] = new
-                    rarg[s] = a
-                elif a == g:
-                    if new < m:
-                        g = row_argmax(q, base, na)
-                        rarg[s] = g
-                        rmax[s] = q[base + g]
-                elif new == m and a < g:
-                    rarg[s] = a
-                t += 1
-                k += 1
-                if slot >= 0:
-                    kpos[i, slot, rr, k] = x
-                    kvel[i, slot, rr, k] = v
-                    kvlt[i, slot, rr, k - 1] = V
-                if out:
-                    break
-                s = s2
+            if not math.isfinite(new):
+                record_error(errs, errv, i, QVALUE, TRAINING, rnd, k + 1, xb, vb, V, x, v, new)
+                return rnd, t, ns
+            q[base + a] = new
+            m = rmax[s]
+            g = rarg[s]
+            if new > m:
+                rmax[s] = new
+                rarg[s] = a
+            elif a == g:
+                if new < m:
+                    g = row_argmax(q, base, na)
+                    rarg[s] = g
+                    rmax[s] = q[base + g]
+            elif new == m and a < g:
+                rarg[s] = a
+            t += 1
+            k += 1
+            if slot >= 0:
+                kpos[i, slot, rr, k] = x
+                kvel[i, slot, rr, k] = v
+                kvlt[i, slot, rr, k - 1] = V
+            if out:
+                break
+            s = s2
         totals[i, rnd] = total
         lengths[i, rnd] = k
         rnd += 1
@@ -636,6 +576,7 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
         width = fp[i, FP_WIDTH]
         vwidth = fp[i, FP_VWIDTH]
         vrow = volts[i]
+        trk = Track(code, dt, alpha, beta, xv, xV, vv, vV, x_min, x_max)
         if progs is not None:
             for j in range(regs.size):
                 regs[j] = images[i, j]
@@ -661,29 +602,29 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
                 ht, shift = grow_table(keys, rslot, ns, ht, use_v, shift)
             rnd, t, ns = play_rounds(
                 q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t, rnd,
-                n_rounds, rounds, vrow, code, rcode, progs, regs, ufn, kcode, use_v, steps, dt,
-                alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, lr, gamma, width,
-                vwidth, i, keep_slot, totals, lengths, kpos, kvel, kvlt, errs, errv, pprogs,
-                pregs, ties, left, leave_boot, cut_term, clock, before, q0, tkeys)
+                n_rounds, rounds, vrow, trk, rcode, progs, regs, ufn, kcode, use_v, steps,
+                target, x0, v0, lr, gamma, width, vwidth, i, keep_slot, totals, lengths, kpos,
+                kvel, kvlt, errs, errv, pprogs, pregs, ties, left, leave_boot, cut_term, clock,
+                before, q0, tkeys)
             if errs[i, 0] != 0:
                 break
         tsteps[i] = t
         nstates[i] = ns
         if errs[i, 0] == 0:
             gterm[i] = greedy_rollout(
-                q, na, keys, ht, shift, vrow, code, rcode, progs, regs, ufn, kcode, use_v,
-                steps, dt, alpha, beta, xv, xV, vv, vV, target, x_min, x_max, x0, v0, width,
-                vwidth, gpos[i], gvel[i], gvlt[i], grew[i], i, GREEDY, errs, errv, ties, left,
-                before, tkeys, n_rounds * steps)
+                q, na, keys, ht, shift, vrow, trk, rcode, progs, regs, ufn, kcode, use_v,
+                steps, target, x0, v0, width, vwidth, gpos[i], gvel[i], gvlt[i], grew[i], i,
+                GREEDY, errs, errv, ties, left, before, tkeys, n_rounds * steps)
             for e in range(ev.shape[1]):
                 if errs[i, 0] != 0:
                     break
+                etrk = Track(code, dt, ev[i, e, 0], ev[i, e, 1], ev[i, e, 2], ev[i, e, 3],
+                             ev[i, e, 4], ev[i, e, 5], x_min, x_max)
                 eterm[i, e] = greedy_rollout(
-                    q, na, keys, ht, shift, vrow, code, rcode, progs, regs, ufn, kcode, use_v,
-                    steps, dt, ev[i, e, 0], ev[i, e, 1], ev[i, e, 2], ev[i, e, 3], ev[i, e, 4],
-                    ev[i, e, 5], target, x_min, x_max, x0, v0, width, vwidth, epos[i, e],
-                    evel[i, e], evlt[i, e], erew[i, e], i, EVAL + e, errs, errv, ties, left,
-                    before, tkeys, n_rounds * steps)
+                    q, na, keys, ht, shift, vrow, etrk, rcode, progs, regs, ufn, kcode, use_v,
+                    steps, target, x0, v0, width, vwidth, epos[i, e], evel[i, e], evlt[i, e],
+                    erew[i, e], i, EVAL + e, errs, errv, ties, left, before, tkeys,
+                    n_rounds * steps)
         if ns <= cap and errs[i, 0] == 0:
             for r in range(ns):
                 for a in range(na):
