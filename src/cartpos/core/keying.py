@@ -35,8 +35,6 @@ import math
 import struct
 from dataclasses import dataclass
 
-import numpy as np
-
 from cartpos.errors import ConfigError
 
 OBSERVATIONS: tuple[str, ...] = ("position", "position-velocity")
@@ -152,8 +150,6 @@ JIT_INLINE = ("state_key",)
 """Functions numba inlines where the compiled engine calls them (see ``jit_same``)."""
 
 _KEY_LIMIT = float(KEY_LIMIT)
-_KEY_OVERFLOW = np.int64(KEY_OVERFLOW)
-_ZERO = np.int64(0)
 
 
 def state_key(code, use_velocity, x, v, x_min, width, vwidth):
@@ -166,18 +162,18 @@ def state_key(code, use_velocity, x, v, x_min, width, vwidth):
     """
     if code == 0:
         k1 = float_bits(x + 0.0)
-        k2 = float_bits(v + 0.0) if use_velocity else _ZERO
+        k2 = float_bits(v + 0.0) if use_velocity else 0
     else:
         # floor(y) of the bin coordinate y, range-checked on y itself: |floor(y)| < 2^62
         # exactly when |y| < 2^62 (a float that large is an integer; a NaN fails both), so
-        # math.floor only ever sees a finite y, whose floor it gives exactly as an int (in
-        # Python, much faster than numpy's ufunc on a float; int64 when compiled)
+        # math.floor only ever sees a finite y, whose floor it gives exactly: a Python int
+        # (several times faster than numpy's floor of a float and its int64), int64 compiled
         y1 = (x - x_min) / width if code == 1 else x / width + 0.5
-        k1 = np.int64(math.floor(y1)) if abs(y1) < _KEY_LIMIT else _KEY_OVERFLOW
-        k2 = _ZERO
+        k1 = math.floor(y1) if abs(y1) < _KEY_LIMIT else KEY_OVERFLOW
+        k2 = 0
         if use_velocity:
             y2 = v / vwidth if code == 1 else v / vwidth + 0.5
-            k2 = np.int64(math.floor(y2)) if abs(y2) < _KEY_LIMIT else _KEY_OVERFLOW
+            k2 = math.floor(y2) if abs(y2) < _KEY_LIMIT else KEY_OVERFLOW
     return k1, k2
 
 
