@@ -92,9 +92,6 @@ def external(fn):
     return nbtypes.ExternalFunction(fn.__name__, sig)
 
 
-advance = jit_same(dynamics.advance)
-"""Compiled :func:`cartpos.core.dynamics.advance`."""
-
 off_track = jit_same(dynamics.off_track)
 """Compiled :func:`cartpos.core.dynamics.off_track` (inlined)."""
 
