@@ -35,8 +35,6 @@ import math
 import struct
 from dataclasses import dataclass
 
-import numpy as np
-
 from cartpos.errors import ConfigError
 
 OBSERVATIONS: tuple[str, ...] = ("position", "position-velocity")
@@ -139,17 +137,19 @@ def parse_keying(spec: str, observation: str = "position") -> Keying:
                       "'round:W', 'round:W,WV'")
 
 
+_PACK_DOUBLE = struct.Struct("<d").pack
+_UNPACK_INT64 = struct.Struct("<q").unpack
+
+
 def float_bits(x: float) -> int:
     """Return the IEEE-754 bit pattern of ``x`` as a signed 64-bit integer."""
-    return struct.unpack("<q", struct.pack("<d", x))[0]
+    return _UNPACK_INT64(_PACK_DOUBLE(x))[0]
 
 
 JIT_INLINE = ("state_key",)
 """Functions numba inlines where the compiled engine calls them (see ``jit_same``)."""
 
 _KEY_LIMIT = float(KEY_LIMIT)
-_KEY_OVERFLOW = np.int64(KEY_OVERFLOW)
-_ZERO = np.int64(0)
 
 
 def state_key(code, use_velocity, x, v, x_min, width, vwidth):
@@ -162,17 +162,18 @@ def state_key(code, use_velocity, x, v, x_min, width, vwidth):
     """
     if code == 0:
         k1 = float_bits(x + 0.0)
-        k2 = float_bits(v + 0.0) if use_velocity else _ZERO
+        k2 = float_bits(v + 0.0) if use_velocity else 0
     else:
-        if code == 1:  # bins
-            f1 = np.floor((x - x_min) / width)
-        else:  # rounded to a multiple of width
-            f1 = np.floor(x / width + 0.5)
-        k1 = np.int64(f1) if abs(f1) < _KEY_LIMIT else _KEY_OVERFLOW
-        k2 = _ZERO
+        # floor(y) of the bin coordinate y, range-checked on y itself: |floor(y)| < 2^62
+        # exactly when |y| < 2^62 (a float that large is an integer; a NaN fails both), so
+        # math.floor only ever sees a finite y, whose floor it gives exactly: a Python int
+        # (several times faster than numpy's floor of a float and its int64), int64 compiled
+        y1 = (x - x_min) / width if code == 1 else x / width + 0.5
+        k1 = math.floor(y1) if abs(y1) < _KEY_LIMIT else KEY_OVERFLOW
+        k2 = 0
         if use_velocity:
-            f2 = np.floor(v / vwidth) if code == 1 else np.floor(v / vwidth + 0.5)
-            k2 = np.int64(f2) if abs(f2) < _KEY_LIMIT else _KEY_OVERFLOW
+            y2 = v / vwidth if code == 1 else v / vwidth + 0.5
+            k2 = math.floor(y2) if abs(y2) < _KEY_LIMIT else KEY_OVERFLOW
     return k1, k2
 
 
