@@ -155,3 +155,85 @@ def test_eval_grid_adds_every_cart_of_a_grid_after_eval_carts():
 def test_bad_eval_grid_is_one_line(grid, match):
     with pytest.raises(StudyError, match=match):
         study_from_dict({"name": "g", "seeds": "0:1", "measure": {"eval_grid": grid}})
+
+
+# ---------------------------------------------------------------------- the one schema
+def _choice_fields():
+    from cartpos.core.validate import FIELDS
+
+    return [f for f in FIELDS.values() if f.kind == "choice"]
+
+
+@pytest.mark.parametrize("field", _choice_fields(), ids=lambda f: f.name)
+def test_every_word_of_the_schema_is_checked_in_a_study_file_where_it_is_given(field):
+    """A choice field's unknown word (or a non-string) is refused at its place in the file."""
+    text = f'name = "t"\nseeds = "0:4"\n[base]\n{field.name} = "nope"\n'
+    with pytest.raises(StudyError, match=re.escape(
+            f"study file 's.toml', [base]: unknown {field.name} 'nope'; allowed: "
+            + ", ".join(repr(c) for c in field.choices))):
+        study_from_dict(_toml(text), "s.toml")
+    text = f'name = "t"\nseeds = "0:4"\n[grid]\n{field.name} = [3]\n'
+    with pytest.raises(StudyError, match=re.escape(
+            f"study file 's.toml', [grid] {field.name}: {field.name} must be one of")):
+        study_from_dict(_toml(text), "s.toml")
+    for word in field.choices:  # each choice is accepted
+        good = f'name = "t"\nseeds = "0:4"\n[base]\n{field.name} = "{word}"\n'
+        config = study_from_dict(_toml(good), "s.toml").cells[0].config
+        assert getattr(config, field.name) == word
+
+
+STUDY_VALUES = [
+    ("chunk_size = 0\n", "study file 's.toml': chunk_size must be an integer >= 1, got 0"),
+    ("chunk_size = 2.0\n", "chunk_size must be an integer >= 1, got 2.0"),
+    ('chunk_size = "8"\n', "chunk_size must be an integer >= 1, got '8'"),
+    ('title = 5\n', "study file 's.toml': title must be a string, got 5"),
+    ('description = ["x"]\n', "description must be a string, got ['x']"),
+    ("[measure]\nband = 0\n", "[measure]: band must be a number > 0 (m), got 0"),
+    ("[measure]\nband = inf\n", "[measure]: band must be a number > 0 (m), got inf"),
+    ('[measure]\nband = "1"\n', "[measure]: band must be a number > 0 (m), got '1'"),
+    ("[measure]\nhold = 0\n", "[measure]: hold must be an integer >= 1 (steps), got 0"),
+    ("[measure]\nhold = true\n", "[measure]: hold must be an integer >= 1 (steps), got True"),
+    ("[measure]\nexit_within = 1.5\n",
+     "[measure]: exit_within must be an integer >= 1 (steps), got 1.5"),
+    ('[[arm]]\nname = "A"\nexit_within = -2\n',
+     "arm 'A': exit_within must be an integer >= 1 (steps), got -2"),
+    ('[base]\nreward = 3\n', "[base]: reward must be a string, got 3"),
+    ('[base]\nstate = ["exact"]\n', "[base]: state must be a string, got ['exact']"),
+]
+"""A study file's own values, refused by the schema (the text after ``seeds``, the message)."""
+
+
+@pytest.mark.parametrize("text, match", STUDY_VALUES)
+def test_a_study_files_own_values_are_refused_by_the_schema(text, match):
+    with pytest.raises(StudyError, match=re.escape(match)) as exc:
+        study_from_dict(_toml('name = "t"\nseeds = "0:4"\n' + text), "s.toml")
+    assert "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("name", ["x\n", "a b", "../etc", "", "-x"])
+def test_a_study_name_is_matched_whole(name):
+    with pytest.raises(StudyError, match="name must be a string of letters"):
+        study_from_dict({"name": name, "seeds": "0:4"}, "s.toml")
+
+
+def test_the_schema_knows_every_config_field_and_the_switch_words():
+    """Every study-settable config field is a schema entry (the voltage set aside), and the
+    variant switches' words are the schema's."""
+    from cartpos.core.dynamics import INTEGRATORS
+    from cartpos.core.keying import OBSERVATIONS
+    from cartpos.core.schedules import CLOCKS, SCHEDULES
+    from cartpos.core.validate import FIELDS
+    from cartpos.learn.train_config import VARIANT_CHOICES
+    from cartpos.study.spec import FIELD_TYPES
+
+    assert set(FIELD_TYPES) - set(FIELDS) == {"voltages"}
+    for name, choices in VARIANT_CHOICES.items():
+        assert FIELDS[name].choices == choices, name
+    assert (INTEGRATORS, SCHEDULES, OBSERVATIONS, CLOCKS) == tuple(
+        FIELDS[n].choices for n in ("integrator", "schedule", "observation", "eps_clock"))
+
+
+def _toml(text: str) -> dict:
+    import tomllib
+
+    return tomllib.loads(text)

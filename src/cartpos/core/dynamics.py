@@ -26,10 +26,10 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from cartpos.core.validate import as_float, check_fields
+from cartpos.core.validate import FIELDS, as_float, check_fields
 from cartpos.errors import ParameterError, UnstableStepError, check_choice
 
-INTEGRATORS: tuple[str, ...] = ("euler", "semi-implicit", "exact", "paper-code")
+INTEGRATORS: tuple[str, ...] = FIELDS["integrator"].choices
 """Names of the integrators, in the order of their integer codes used by the engine."""
 
 DEFAULT_INTEGRATOR = "euler"

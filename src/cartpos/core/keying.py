@@ -37,9 +37,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cartpos.core.validate import FIELDS
 from cartpos.errors import ConfigError
 
-OBSERVATIONS: tuple[str, ...] = ("position", "position-velocity")
+OBSERVATIONS: tuple[str, ...] = FIELDS["observation"].choices
 
 KEY_LIMIT = 2 ** 62
 """Bin keys must satisfy ``|k| < KEY_LIMIT``."""

@@ -31,11 +31,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from cartpos.core.validate import FIELDS
 from cartpos.errors import ParameterError, check_choice
 
-SCHEDULES: tuple[str, ...] = ("lin", "linear", "exponential")
+SCHEDULES: tuple[str, ...] = FIELDS["schedule"].choices
 
-CLOCKS: tuple[str, ...] = ("step", "round", "sample")
+CLOCKS: tuple[str, ...] = FIELDS["eps_clock"].choices
 """What an epsilon schedule counts (see the module notes)."""
 
 

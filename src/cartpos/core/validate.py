@@ -148,21 +148,22 @@ class Record:
 # ---------------------------------------------------------------------- the field schema
 @dataclass(frozen=True)
 class Field:
-    """One number a config, a study file or an environment takes: its type and range.
+    """One value a config, a study file or an environment takes: its type, range or choices.
 
-    The one schema of every such number (:data:`FIELDS`):
+    The one schema of every such value (:data:`FIELDS`):
     :class:`~cartpos.core.dynamics.CartParams` (and so every config and environment built on
     the cart), :class:`~cartpos.learn.train_config.TrainConfig`,
     :class:`~cartpos.deep.DeepConfig`, :class:`~cartpos.envs.env.EnvSettings` and the study
-    file reader check their numbers here, so a value is accepted or refused alike wherever it
+    file reader check their values here, so a value is accepted or refused alike wherever it
     is given, with the same one-line message.
 
     Parameters
     ----------
     name : str
         The field's name (as in the configs and study files).
-    kind : {"float", "int"}
-        A finite float (ints accepted and converted) or an integer; a bool is never a number.
+    kind : {"float", "int", "choice", "str"}
+        A finite float (ints accepted and converted), an integer (a bool is never a number),
+        one of the words ``choices``, or a string (matching ``pattern`` if one is given).
     unit : str
         SI unit, for messages and docs (``""``: dimensionless).
     low, high : float or None
@@ -171,12 +172,20 @@ class Field:
         Whether that end is excluded.
     rule : str
         The range in words, for the message ``"<name> must <rule>, got <value>"``; by default
-        written from the ends.
+        written from the ends (the choices, for a word).
     positive : bool
         Whether a value ``<= 0`` is refused first as "must be > 0" (a positive quantity whose
         range starts above 0, such as ``dt``).
     doc : str
         Why the range is what it is (one sentence).
+    choices : tuple of str
+        The words a ``"choice"`` field takes, the default first where it has one (an
+        integrator's, schedule's or switch's code is its index here).
+    pattern : str
+        A regular expression the whole of a ``"str"`` field must match (``""``: any string).
+    message : str
+        When given, every refusal of the value reads ``"<name> <message>, got <value>"``
+        (for example ``"must be an integer >= 1 (steps)"``), whatever was wrong with it.
     """
 
     name: str
@@ -189,11 +198,18 @@ class Field:
     rule: str = ""
     positive: bool = False
     doc: str = ""
+    choices: tuple[str, ...] = ()
+    pattern: str = ""
+    message: str = ""
 
     def range_text(self) -> str:
         """The range in words: ``"lie in (0, 1]"``, ``"be > 0 s"``, ``"be >= 1"``."""
         if self.rule:
             return self.rule
+        if self.kind == "choice":
+            return "be one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind == "str":
+            return "be a string"
         u = f" {self.unit}" if self.unit else ""
         if self.low is not None and self.high is not None:
             lo, hi = "(" if self.low_open else "[", ")" if self.high_open else "]"
@@ -211,12 +227,51 @@ class Field:
         return not (self.high is not None and
                     (value > self.high or (self.high_open and value == self.high)))
 
-    def check(self, value, error: type[CartposError] = ConfigError, label: str = ""):
-        """``value`` as the field's type (a float, or an int) within its range, else ``error``.
+    def check(self, value, error: type[CartposError] = ConfigError, label: str = "", *,
+              where: str = "", strict: bool = False):
+        """``value`` as the field's type within its range (or among its choices), else ``error``.
 
-        ``label`` (default the field's name) names the value in the one-line message.
+        Parameters
+        ----------
+        value
+            The value given.
+        error : type of CartposError
+            What a refusal raises (its one-line message names ``label`` and ``value``).
+        label : str
+            Names the value in the message (default the field's name).
+        where : str
+            Where the value was given (a study file's place), put before the message as
+            ``"<where>: ..."``.
+        strict : bool
+            Refuse a string where a number is wanted (a study file's TOML has types; a
+            config's keyword ``lr="0.5"`` is converted).
         """
         label = label or self.name
+        try:
+            return self._check(value, error, label, strict)
+        except CartposError as exc:
+            if not (self.message or where):
+                raise
+            text = f"{label} {self.message}, got {value!r}" if self.message else str(exc)
+            raise error(f"{where}: {text}" if where else text) from None
+
+    def _check(self, value, error: type[CartposError], label: str, strict: bool):
+        """:meth:`check` without the place and the field's own message."""
+        if self.kind == "choice":
+            if not isinstance(value, str):
+                raise error(f"{label} must {self.range_text()}, got {value!r}")
+            if value not in self.choices:
+                raise error(f"unknown {label} {value!r}; allowed: "
+                            f"{', '.join(repr(c) for c in self.choices)}")
+            return value
+        if self.kind == "str":
+            if not isinstance(value, str) or (self.pattern and
+                                              re.fullmatch(self.pattern, value) is None):
+                raise error(f"{label} must {self.rule or 'be a string'}, got {value!r}")
+            return value
+        if strict and not isinstance(value, (int, float)):
+            raise error(f"{label} must be {'an integer' if self.kind == 'int' else 'a number'},"
+                        f" got {value!r}")
         if self.kind == "int":
             got = as_int(label, value, int(self.low if self.low is not None else -INT_MAX),
                          error)
@@ -306,8 +361,47 @@ FIELDS: dict[str, Field] = {f.name: f for f in (
     Field("gae_lambda", **_UNIT, doc="PPO: the GAE parameter"),
     Field("clip_range", low=0.0, high=1.0, low_open=True, doc="PPO: the clipping parameter"),
     Field("ent_coef", low=0.0, high=1e6, doc="PPO: the entropy bonus coefficient"),
+    # the words of a config: the integrator, the schedule, the keying, the variant switches
+    Field("integrator", "choice", choices=("euler", "semi-implicit", "exact", "paper-code"),
+          doc="how a step is integrated (its code is its index; the default is "
+              "cartpos.core.dynamics.DEFAULT_INTEGRATOR)"),
+    Field("schedule", "choice", choices=("lin", "linear", "exponential"),
+          doc="epsilon's schedule (lin: the paper's equation 5)"),
+    Field("observation", "choice", choices=("position", "position-velocity"),
+          doc="what a state key or an observation holds"),
+    Field("state", "str", doc="the state keying: exact or bins:W[,WV] (cartpos.core.keying)"),
+    Field("reward", "str", doc="a built-in, registered, expr: or module:function reward"),
+    Field("potential", "str", doc="a shaping potential Phi(x, v), or empty: none"),
+    Field("ties", "choice", choices=("first", "last", "random"),
+          doc="greedy tie-breaking among equal Q-values"),
+    Field("reward_of", "choice", choices=("reached", "left"),
+          doc="the state a transition's reward is of"),
+    Field("on_leave", "choice", choices=("terminal", "bootstrap"),
+          doc="the update of a step that leaves the bounds"),
+    Field("on_cut", "choice", choices=("bootstrap", "terminal"),
+          doc="the update of a round's last step cut at steps"),
+    Field("eps_clock", "choice", choices=("step", "round", "sample"),
+          doc="what epsilon's schedule counts"),
+    Field("bounds_check", "choice", choices=("after", "before"),
+          doc="whether the bounds check sits after the reward or before it"),
+    # a study file's own values (cartpos.study.spec)
+    Field("name", "str", pattern=r"[A-Za-z0-9][A-Za-z0-9_.-]*",
+          rule="be a string of letters, digits, '-', '_' or '.'",
+          doc="a study's name; it names the study's store"),
+    Field("title", "str", doc="a study's title"),
+    Field("description", "str", doc="a study's description"),
+    Field("chunk_size", "int", "runs", low=1, high=INT_MAX, message="must be an integer >= 1",
+          doc="runs per chunk, the unit of work written in one transaction"),
+    Field("band", unit="m", low=0.0, low_open=True, message="must be a number > 0 (m)",
+          doc="the half-width of the task's band r +- band"),
+    Field("hold", "int", "steps", low=1, high=INT_MAX, message="must be an integer >= 1 (steps)",
+          doc="the last steps of the horizon a success spends in the band"),
+    Field("exit_within", "int", "steps", low=1, high=INT_MAX,
+          message="must be an integer >= 1 (steps)",
+          doc="the steps within which sample 1's exits count (report option)"),
 )}
-"""Every number of the configs and environments, by name (:class:`Field`): one schema."""
+"""Every value of the configs, environments and study files, by name (:class:`Field`): one
+schema."""
 
 
 def check_fields(record, names, error: type[CartposError] = ConfigError) -> None:

@@ -59,7 +59,7 @@ def deep_study(name: str, configs: Sequence, seeds: range,
     chunk_size : int
         Runs per chunk (default 1: a deep run takes seconds to minutes).
     """
-    if not NAME_RE.match(name):
+    if not NAME_RE.fullmatch(name):
         raise StudyError(f"study name {name!r} must be letters, digits, '-', '_' or '.'")
     cells = []
     for c in configs:

@@ -98,7 +98,8 @@ MAX_EVAL_CARTS = 10_000
 """Most eval carts (``eval_carts`` plus the ``eval_grid``) a study may have; counted before
 the grid is expanded. Each costs every run a greedy rollout and a map entry in its row."""
 
-NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+NAME_RE = re.compile(FIELDS["name"].pattern)
+"""A study's name (:data:`FIELDS` ``name``; whole names: ``NAME_RE.fullmatch``)."""
 SEP = " · "
 """Separator of the parts of an arm label."""
 
@@ -339,33 +340,34 @@ def _is_number(v) -> bool:
 
 
 def _field_value(key: str, value, where: str):
-    """Check one config value's type and return it as the config wants it."""
+    """Check one config value against the schema and return it as the config wants it.
+
+    Every config field but the voltage set is a :data:`cartpos.core.validate.FIELDS` entry
+    (its type, range or choices, and its message); a study file's TOML values have types, so
+    a string is never read as a number (``strict``).
+    """
     if key == EXPR_KEY:
         if not isinstance(value, str) or not value.strip():
             raise StudyError(f"{where}: {EXPR_KEY} must be a non-empty string, got {value!r}")
         return "reward", f"expr:{value}"
-    kind = FIELD_TYPES.get(key)
-    if kind is None:
+    if key not in FIELD_TYPES:
         raise StudyError(f"{where}: unknown key {key!r} (not a run-config field; allowed: "
                          f"{', '.join([*FIELD_TYPES, EXPR_KEY])})")
-    if kind in ("float", "int"):  # the one schema, cartpos.core.validate.FIELDS
-        if not _is_number(value) or (kind == "int" and not isinstance(value, int)):
-            raise StudyError(f"{where}: {key} must be "
-                             f"{'a number' if kind == 'float' else 'an integer'}, got {value!r}")
-        return key, FIELDS[key].check(value, StudyError, f"{where}: {key}")
-    if kind == "str":
-        if not isinstance(value, str):
-            raise StudyError(f"{where}: {key} must be a string, got {value!r}")
-        return key, value
-    # the voltage set: a list of numbers or a spec string ("-5:5:1", "step:0.5", "-1,0,1")
+    if key == "voltages":
+        return key, _voltages(value, where)
+    return key, FIELDS[key].check(value, StudyError, where=where, strict=True)
+
+
+def _voltages(value, where: str) -> tuple[float, ...]:
+    """A voltage set: a list of numbers or a spec string (``"-5:5:1"``, ``"step:0.5"``)."""
     if isinstance(value, str):
         try:
-            return key, parse_voltages(value)
+            return parse_voltages(value)
         except CartposError as exc:
             raise StudyError(f"{where}: {exc}") from None
     if isinstance(value, list) and value and all(_is_number(v) for v in value):
-        return key, tuple(float(v) for v in value)
-    raise StudyError(f"{where}: {key} must be a list of numbers or a voltage spec string, "
+        return tuple(float(v) for v in value)
+    raise StudyError(f"{where}: voltages must be a list of numbers or a voltage spec string, "
                      f"got {value!r}")
 
 
@@ -381,10 +383,9 @@ def _fields(table: dict, where: str, skip: tuple[str, ...] = ()) -> dict:
     return out
 
 
-def _exit_within(value, where: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise StudyError(f"{where}: exit_within must be an integer >= 1 (steps), got {value!r}")
-    return value
+def _schema(key: str, value, where: str):
+    """A study file's own value ``key`` checked by the schema (:data:`FIELDS`), at ``where``."""
+    return FIELDS[key].check(value, StudyError, where=where, strict=True)
 
 
 def _value_label(key: str, value) -> str:
@@ -475,33 +476,60 @@ def _value_label_voltages(value) -> str:
     return "voltages=" + ",".join(f"{v:g}" for v in value)
 
 
+@dataclass(frozen=True)
+class _Measure:
+    """A study file's ``[measure]`` table, checked (``hold`` ``None``: not given)."""
+
+    carts: tuple[tuple[float, float], ...]
+    exit_within: int | None
+    band: float
+    hold: int | None
+
+
+@dataclass(frozen=True)
+class _Arm:
+    """A named arm of a study file: its name, its fields over ``[base]``, its exit_within."""
+
+    name: str
+    fields: dict
+    exit_within: int | None
+
+
 def study_from_dict(data: dict, source: str = "<study>") -> Study:
     """Check a study's parsed TOML and expand it into cells (see the module docstring)."""
     top = _check_keys(data, TOP_KEYS, f"study file {source!r}")
     pre = f"study file {source!r}"
-    name = top.get("name")
-    if not isinstance(name, str) or not NAME_RE.match(name):
-        raise StudyError(f"{pre}: name must be a string of letters, digits, '-', '_' or '.', "
-                         f"got {name!r}")
-    title = top.get("title", name)
-    if not isinstance(title, str):
-        raise StudyError(f"{pre}: title must be a string, got {title!r}")
-    if "description" in top and not isinstance(top["description"], str):
-        raise StudyError(f"{pre}: description must be a string, got {top['description']!r}")
+    name = _schema("name", top.get("name"), pre)
+    title = _schema("title", top.get("title", name), pre)
+    if "description" in top:
+        _schema("description", top["description"], pre)
     if "seeds" not in top:
         raise StudyError(f"{pre}: seeds is missing (give seeds = \"A:B\")")
     seeds = parse_seed_range(top["seeds"], f"{pre}: seeds")
-    chunk = top.get("chunk_size", DEFAULT_CHUNK_SIZE)
-    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
-        raise StudyError(f"{pre}: chunk_size must be an integer >= 1, got {chunk!r}")
-
+    chunk = _schema("chunk_size", top.get("chunk_size", DEFAULT_CHUNK_SIZE), pre)
     base = _fields(_check_keys(top.get("base", {}), [*FIELD_TYPES, EXPR_KEY], f"{pre}, [base]"),
                    f"{pre}, [base]")
-    grid_t = top.get("grid", {})
-    if not isinstance(grid_t, dict):
-        raise StudyError(f"{pre}: [grid] must be a table, got {grid_t!r}")
+    grid = _grid(top.get("grid", {}), base, pre)
+    strata = _strata(top.get("strata", []), grid, pre)
+    measure = _measure(top.get("measure", {}), f"{pre}, [measure]")
+    named = _arms(top.get("arm", [{}]), base, grid, pre)
+    _check_cell_count(named, grid, pre)
+    cells = _expand(name, named, grid, strata, measure, pre)
+    hold = measure.hold
+    if hold is None:  # the default, or the shortest horizon if that is shorter
+        hold = min([DEFAULT_HOLD, *(c.config.steps for c in cells)])
+    return Study(name=name, title=title, source=source, seeds=seeds, cells=tuple(cells),
+                 arms=tuple(dict.fromkeys(c.arm for c in cells)), strata_keys=tuple(strata),
+                 eval_carts=measure.carts, chunk_size=chunk, band=measure.band,
+                 hold=int(hold))
+
+
+def _grid(table, base: dict, pre: str) -> dict[str, list]:
+    """``[grid]``: config field -> its checked values (a key set in ``[base]`` is refused)."""
+    if not isinstance(table, dict):
+        raise StudyError(f"{pre}: [grid] must be a table, got {table!r}")
     grid: dict[str, list] = {}
-    for key, values in grid_t.items():
+    for key, values in table.items():
         where = f"{pre}, [grid] {key}"
         if not isinstance(values, list):
             raise StudyError(f"{where}: a grid entry must be a list of values, got {values!r}")
@@ -517,104 +545,127 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
         if len(set(map(repr, vals))) != len(vals):
             raise StudyError(f"{where}: the grid entry repeats a value: {values!r}")
         grid[fname] = vals
+    return grid
 
-    strata = top.get("strata", [])
-    if not isinstance(strata, list) or not all(isinstance(s, str) for s in strata):
-        raise StudyError(f"{pre}: strata must be a list of grid keys, got {strata!r}")
-    strata = ["reward" if s == EXPR_KEY else s for s in strata]
+
+def _strata(value, grid: dict, pre: str) -> list[str]:
+    """``strata``: grid keys whose values are strata (``reward_expr`` read as ``reward``)."""
+    if not isinstance(value, list) or not all(isinstance(s, str) for s in value):
+        raise StudyError(f"{pre}: strata must be a list of grid keys, got {value!r}")
+    strata = ["reward" if s == EXPR_KEY else s for s in value]
     for s in strata:
         if s not in grid:
             raise StudyError(f"{pre}: strata names {s!r}, which is not a [grid] key")
+    return strata
 
-    measure = _check_keys(top.get("measure", {}), MEASURE_KEYS, f"{pre}, [measure]")
-    carts = _eval_carts(measure.get("eval_carts", []), f"{pre}, [measure]")
-    _check_eval_count(len(carts), f"{pre}, [measure]", "eval_carts")
+
+def _measure(table, where: str) -> _Measure:
+    """``[measure]``: the eval carts (listed, then the grid's), exit_within, band and hold."""
+    measure = _check_keys(table, MEASURE_KEYS, where)
+    carts = _eval_carts(measure.get("eval_carts", []), where)
+    _check_eval_count(len(carts), where, "eval_carts")
     if "eval_grid" in measure:
-        carts += _eval_grid(measure["eval_grid"], f"{pre}, [measure]", len(carts))
+        carts += _eval_grid(measure["eval_grid"], where, len(carts))
     default_exit = measure.get("exit_within")
     if default_exit is not None:
-        default_exit = _exit_within(default_exit, f"{pre}, [measure]")
-    band = measure.get("band", DEFAULT_BAND)
-    if not _is_number(band) or not (math.isfinite(band) and band > 0):
-        raise StudyError(f"{pre}, [measure]: band must be a number > 0 (m), got {band!r}")
+        default_exit = _schema("exit_within", default_exit, where)
     hold = measure.get("hold")
-    if hold is not None and (isinstance(hold, bool) or not isinstance(hold, int) or hold < 1):
-        raise StudyError(f"{pre}, [measure]: hold must be an integer >= 1 (steps), got "
-                         f"{hold!r}")
+    return _Measure(carts=carts, exit_within=default_exit,
+                    band=_schema("band", measure.get("band", DEFAULT_BAND), where),
+                    hold=None if hold is None else _schema("hold", hold, where))
 
-    arms_t = top.get("arm", [{}])
-    if not isinstance(arms_t, list) or not arms_t:
+
+def _arms(table, base: dict, grid: dict, pre: str) -> list[_Arm]:
+    """``[[arm]]``: the named arms over ``[base]`` (one unnamed arm when the file has none)."""
+    if not isinstance(table, list) or not table:
         raise StudyError(f"{pre}: [[arm]] must be one or more tables")
-    named: list[tuple[str, dict, int | None]] = []
-    for j, arm in enumerate(arms_t):
-        where = f"{pre}, arm {j + 1}"
-        _check_keys(arm, [*ARM_EXTRA, *FIELD_TYPES, EXPR_KEY], where)
-        aname = arm.get("name", "" if len(arms_t) == 1 and "name" not in arm else None)
-        if not isinstance(aname, str) or (len(arms_t) > 1 and not aname.strip()):
-            raise StudyError(f"{where}: every arm needs a name (a non-empty string), "
-                             f"got {arm.get('name')!r}")
-        if aname:
-            where = f"{pre}, arm {aname!r}"
-        f = _fields(arm, where, skip=ARM_EXTRA)
-        for key in f:
-            if key in grid:
-                raise StudyError(f"{where}: {key} is set both by the arm and in [grid]")
-        ew = _exit_within(arm["exit_within"], where) if "exit_within" in arm else None
-        named.append((aname, {**base, **f}, ew))
-    names = [n for n, _, _ in named]
+    named = [_arm(j, arm, len(table), base, grid, pre) for j, arm in enumerate(table)]
+    names = [a.name for a in named]
     if len(set(names)) != len(names):
         twice = next(n for n in names if names.count(n) > 1)
         raise StudyError(f"{pre}: two arms are named {twice!r}")
+    return named
 
-    keys = list(grid)
+
+def _arm(j: int, arm, n_arms: int, base: dict, grid: dict, pre: str) -> _Arm:
+    """The ``j``-th of ``n_arms`` arms, checked (a lone arm may go unnamed)."""
+    where = f"{pre}, arm {j + 1}"
+    _check_keys(arm, [*ARM_EXTRA, *FIELD_TYPES, EXPR_KEY], where)
+    aname = arm.get("name", "" if n_arms == 1 and "name" not in arm else None)
+    if not isinstance(aname, str) or (n_arms > 1 and not aname.strip()):
+        raise StudyError(f"{where}: every arm needs a name (a non-empty string), "
+                         f"got {arm.get('name')!r}")
+    if aname:
+        where = f"{pre}, arm {aname!r}"
+    f = _fields(arm, where, skip=ARM_EXTRA)
+    for key in f:
+        if key in grid:
+            raise StudyError(f"{where}: {key} is set both by the arm and in [grid]")
+    ew = _schema("exit_within", arm["exit_within"], where) if "exit_within" in arm else None
+    return _Arm(aname, {**base, **f}, ew)
+
+
+def _check_cell_count(named: list[_Arm], grid: dict, pre: str) -> None:
+    """Refuse more than :data:`MAX_CELLS` cells, counted before they are expanded."""
     n_cells = len(named) * math.prod(len(v) for v in grid.values())
     if n_cells > MAX_CELLS:
-        sizes = " x ".join([f"{len(named)} arm(s)", *(f"{len(grid[k])} {k}" for k in keys)])
+        sizes = " x ".join([f"{len(named)} arm(s)", *(f"{len(grid[k])} {k}" for k in grid)])
         raise StudyError(f"{pre}: the study has {n_cells:,} cells ({sizes}), more than the "
                          f"{MAX_CELLS:,} a study may have; split it into several studies")
+
+
+def _expand(name: str, named: list[_Arm], grid: dict, strata: list[str], measure: _Measure,
+            pre: str) -> list[Cell]:
+    """Every arm crossed with every grid point, checked: the study's cells, in order."""
+    keys = list(grid)
     arm_keys = [k for k in keys if k not in strata and len(grid[k]) > 1]
     cells: list[Cell] = []
-    arms: list[str] = []
     rewards_seen: dict[str, None] = {}
     carts_seen: set[tuple] = set()
     by_id: dict[str, str] = {}
-    for aname, fixed, ew in named:
+    for arm in named:
         for combo in itertools.product(*(grid[k] for k in keys)):
             values = tuple(zip(keys, combo, strict=True))
-            where = f"{pre}, arm {aname!r}" if aname else pre
+            where = f"{pre}, arm {arm.name!r}" if arm.name else pre
             if values:
                 where += " at " + ", ".join(f"{k}={v!r}" for k, v in values)
-            try:
-                config = TrainConfig(**{**fixed, **dict(values), "seed": 0})
-            except CartposError as exc:
-                raise StudyError(f"{where}: {exc}") from None
-            _check_reward(config.reward, where, rewards_seen)
-            _check_eval_carts(config, carts, where, carts_seen)
-            if hold is not None and hold > config.steps:
-                raise StudyError(f"{where}: [measure] hold {hold} exceeds steps "
-                                 f"{config.steps}")
-            exit_within = ew or default_exit or config.steps
-            if exit_within > config.steps:
-                raise StudyError(f"{where}: exit_within {exit_within} exceeds steps "
-                                 f"{config.steps}")
-            parts = [aname] if aname else []
+            config = _cell_config(arm, values, measure, where, rewards_seen, carts_seen)
+            parts = [arm.name] if arm.name else []
             parts += [_value_label(k, v) for k, v in values if k in arm_keys]
             label = SEP.join(parts) or name
             stratum = SEP.join(_value_label(k, v) for k, v in values if k in strata)
-            cell = Cell(label, stratum, aname, values, config, exit_within)
+            cell = Cell(label, stratum, arm.name, values, config,
+                        arm.exit_within or measure.exit_within or config.steps)
             cid = cell.config_id
             if cid in by_id:
                 raise StudyError(f"{pre}: arms {by_id[cid]!r} and {label!r} have the same "
                                  "config (each run is stored once per config and seed)")
             by_id[cid] = label
             cells.append(cell)
-            if label not in arms:
-                arms.append(label)
-    if hold is None:  # the default, or the shortest horizon if that is shorter
-        hold = min([DEFAULT_HOLD, *(c.config.steps for c in cells)])
-    return Study(name=name, title=title, source=source, seeds=seeds, cells=tuple(cells),
-                 arms=tuple(arms), strata_keys=tuple(strata), eval_carts=carts,
-                 chunk_size=chunk, band=float(band), hold=int(hold))
+    return cells
+
+
+def _cell_config(arm: _Arm, values: tuple, measure: _Measure, where: str,
+                 rewards_seen: dict[str, None], carts_seen: set[tuple]) -> TrainConfig:
+    """The config of ``arm`` at the grid point ``values`` (seed 0), with what it must satisfy.
+
+    Its reward loads, every eval cart is stable under its integrator, and ``hold`` and
+    ``exit_within`` fit in its horizon.
+    """
+    try:
+        config = TrainConfig(**{**arm.fields, **dict(values), "seed": 0})
+    except CartposError as exc:
+        raise StudyError(f"{where}: {exc}") from None
+    _check_reward(config.reward, where, rewards_seen)
+    _check_eval_carts(config, measure.carts, where, carts_seen)
+    if measure.hold is not None and measure.hold > config.steps:
+        raise StudyError(f"{where}: [measure] hold {measure.hold} exceeds steps "
+                         f"{config.steps}")
+    exit_within = arm.exit_within or measure.exit_within or config.steps
+    if exit_within > config.steps:
+        raise StudyError(f"{where}: exit_within {exit_within} exceeds steps "
+                         f"{config.steps}")
+    return config
 
 
 def config_study(name: str, config: TrainConfig, seeds: range, *,
@@ -635,7 +686,7 @@ def config_study(name: str, config: TrainConfig, seeds: range, *,
     chunk_size : int
         Runs per chunk.
     """
-    if not NAME_RE.match(name):
+    if not NAME_RE.fullmatch(name):
         raise StudyError(f"study name {name!r} must be letters, digits, '-', '_' or '.'")
     config = config.replace(seed=0)
     cell = Cell(name, "", "", (), config, config.steps)
