@@ -315,104 +315,47 @@ def beyond_the_paper(
     f_integrators = integrators[:1] if quick else integrators
     f_seeds = min(int(seeds), 3) if quick else int(seeds)
     n_grid = (11 if quick else 21) if grid_n is None else int(grid_n)
-    files: list[str] = []
-    parts = {k: (0.0 if k == "deep agents" and not deep else v) for k, v in STAGE_COSTS.items()}
-    done = [0.0]
+    stage = _Stages(deep, progress)
+    stores = _stores(store_dir, n_grid)
 
-    def starting(part: str, share: float | None = None) -> None:
-        """Say ``part`` starts, or (``share``) that this much of it, just started, is done."""
-        if share is None:
-            at = done[0]
-            done[0] += parts[part]
-        else:
-            at = done[0] - parts[part] + share * parts[part]
-        if progress is not None:
-            progress(at / sum(parts.values()), part)
-
-    # ---------------------------------------------------------------- finer voltages
-    starting("finer voltages")
-    stores = {}
-    if store_dir is not None:
-        grid_name = "" if n_grid == 21 else f"-{n_grid}x{n_grid}"  # a store holds one grid
-        stores = {FINER_STUDY: Path(store_dir) / f"{FINER_STUDY}.sqlite",
-                  ROBUSTNESS_STUDY: Path(store_dir) / f"{ROBUSTNESS_STUDY}{grid_name}.sqlite",
-                  DEEP_STUDY: Path(store_dir) / f"{DEEP_STUDY}{grid_name}.sqlite"}
+    stage.starting("finer voltages")
     finer = finer_voltage_study(STEP_SIZES, f_seeds, f_integrators, runs, engine=engine,
                                 store=stores.get(FINER_STUDY))
     write_csv(out / "finer_runs.csv", pd.DataFrame(finer["rows"]))
     write_csv(out / "finer_table.csv", pd.DataFrame(finer["table"]))
-    files += ["finer_runs.csv", "finer_table.csv"]
+    files = ["finer_runs.csv", "finer_table.csv"]
 
-    # ---------------------------------------------------------------- robustness maps
-    starting("robustness maps")
+    stage.starting("robustness maps")
     t_rob = time.perf_counter()
     agent_integ = "paper-code" if "paper-code" in integrators else integrators[0]
     n_agents = 1 if quick else min(int(seeds), 3)
     rob_study, tab = trained_maps(n_agents, agent_integ, n_grid, engine=engine,
                                   store=stores.get(ROBUSTNESS_STUDY))
     base = rob_study.cells[0].config
-    cart = base.cart
     grid = grid_axes(rob_study)
-    maps: dict[tuple[str, str], dict] = {
-        (agent_integ, f"R3 tabular seed {seed}"): mp for seed, mp in tab.items()}
-    map_integrators = (agent_integ,) if quick else integrators
-    for integ in map_integrators:
-        for name, factory in controller_factories(cart, integ).items():
-            maps[(integ, name)] = robustness_map(factory, cart, integ, *grid,
-                                                 steps=base.steps, reward=base.reward)
+    maps = _controller_maps(tab, agent_integ, (agent_integ,) if quick else integrators,
+                            base, grid)
     rob_s = time.perf_counter() - t_rob
 
     deep_rows = deep_summary = None
     deep_maps: dict[tuple[str, str], dict] = {}
     t_deep = time.perf_counter()
     if deep:
-        import os
-
-        starting("deep agents")
-        setups = tuple(s for s in deep_setups if s[1] in integrators)
-        workers = (os.cpu_count() or 1) if deep_workers is None else int(deep_workers)
-        deep_rows, deep_summary, deep_maps = _deep_runs(deep_seeds, grid, cart, setups,
-                                                        workers, stores.get(DEEP_STUDY),
-                                                        bar=progress is not None)
-        write_csv(out / "deep_runs.csv", pd.DataFrame(deep_rows))
-        write_csv(out / "deep_summary.csv", pd.DataFrame(deep_summary))
+        stage.starting("deep agents")
+        deep_rows, deep_summary, deep_maps = _deep_part(
+            out, deep_seeds, grid, base.cart, tuple(s for s in deep_setups if s[1] in integrators),
+            deep_workers, stores.get(DEEP_STUDY), progress is not None)
         files += ["deep_runs.csv", "deep_summary.csv"]
     deep_s = time.perf_counter() - t_deep
 
-    starting("figures")
+    stage.starting("figures")
     t_fig = time.perf_counter()
-    nominal = (cart.alpha, cart.beta)
-    shares, cells, figures = [], [], {}
-    (out / "robustness").mkdir(exist_ok=True)
-    for (integ, name), mp in maps.items():  # deep agents: over seeds, in deep_summary
-        at = nominal_index(mp, cart)
-        shares.append({"agent": name, "integrator": integ,
-                       "share_settled": mp["share_settled"],
-                       "settles_at_nominal": None if at is None else bool(mp["settles"][at])})
-    for (integ, name), mp in {**maps, **deep_maps}.items():
-        cells += [{"integrator": integ, **r} for r in map_rows(mp, name)]
+    shares, cells = _map_rows(maps, deep_maps, base.cart)
     # figures: every tabular agent and controller, and seed 0 of each deep setup
     maps = {**maps, **{(r["integrator"], f"{r['agent']} seed 0"):
                        deep_maps[(r["integrator"], f"{r['agent']} seed 0")]
                        for r in (deep_rows or []) if r["seed"] == 0}}
-    overview_integs = list(dict.fromkeys(i for i, _ in maps))
-    n_figs = len(maps) + len(overview_integs)
-    for k, ((integ, name), mp) in enumerate(maps.items()):
-        starting("figures", k / n_figs)
-        for metric in METRICS:
-            rel = f"{ROBUSTNESS_DIR}/{_slug(integ)}_{_slug(name)}_{metric}.png"
-            plot_robustness(mp, out / rel, metric,
-                            title=f"{name} ({integ}): {METRIC_WORDS[metric]}",
-                            nominal=nominal)
-            figures[f"{integ}/{name}/{metric}"] = rel
-    overview = {}
-    for k, integ in enumerate(overview_integs):
-        starting("figures", (len(maps) + k) / n_figs)
-        by_agent = {n: m for (i, n), m in maps.items() if i == integ}
-        rel = f"robustness_overview_{_slug(integ)}.png"
-        write_bytes(out / rel, _overview_png(
-            by_agent, f"Settle step within ±1 m of r on a grid of carts ({integ})", nominal))
-        overview[integ] = rel
+    figures, overview = _map_figures(out, maps, base.cart, stage)
     write_csv(out / "robustness_shares.csv", pd.DataFrame(shares))
     write_csv(out / ROBUSTNESS_CELLS, pd.DataFrame(cells))
     files += ["robustness_shares.csv", ROBUSTNESS_CELLS, *overview.values(),
@@ -439,6 +382,104 @@ def beyond_the_paper(
     }
     result["markdown"] = beyond_markdown(result)
     return result
+
+
+class _Stages:
+    """The progress of :func:`beyond_the_paper`'s parts, weighted by :data:`STAGE_COSTS`."""
+
+    def __init__(self, deep: bool, progress: Callable[..., None] | None) -> None:
+        self.parts = {k: (0.0 if k == "deep agents" and not deep else v)
+                      for k, v in STAGE_COSTS.items()}
+        self.done = 0.0
+        self.progress = progress
+
+    def starting(self, part: str, share: float | None = None) -> None:
+        """Say ``part`` starts, or (``share``) that this much of it, just started, is done."""
+        if share is None:
+            at = self.done
+            self.done += self.parts[part]
+        else:
+            at = self.done - self.parts[part] + share * self.parts[part]
+        if self.progress is not None:
+            self.progress(at / sum(self.parts.values()), part)
+
+
+def _stores(store_dir: Path | str | None, n_grid: int) -> dict[str, Path]:
+    """The stores of the three studies in ``store_dir`` (none: temporary stores)."""
+    if store_dir is None:
+        return {}
+    grid_name = "" if n_grid == 21 else f"-{n_grid}x{n_grid}"  # a store holds one grid
+    return {FINER_STUDY: Path(store_dir) / f"{FINER_STUDY}.sqlite",
+            ROBUSTNESS_STUDY: Path(store_dir) / f"{ROBUSTNESS_STUDY}{grid_name}.sqlite",
+            DEEP_STUDY: Path(store_dir) / f"{DEEP_STUDY}{grid_name}.sqlite"}
+
+
+def _controller_maps(tab: dict, agent_integ: str, map_integrators: Sequence[str], base,
+                     grid) -> dict[tuple[str, str], dict]:
+    """The tabular agents' maps (under ``agent_integ``) and every controller's.
+
+    Keyed by ``(integrator, agent)``: the agents first, then each integrator's controllers.
+    """
+    cart = base.cart
+    maps: dict[tuple[str, str], dict] = {
+        (agent_integ, f"R3 tabular seed {seed}"): mp for seed, mp in tab.items()}
+    for integ in map_integrators:
+        for name, factory in controller_factories(cart, integ).items():
+            maps[(integ, name)] = robustness_map(factory, cart, integ, *grid,
+                                                 steps=base.steps, reward=base.reward)
+    return maps
+
+
+def _deep_part(out: Path, deep_seeds: int, grid, cart, setups: tuple, deep_workers: int | None,
+               store: Path | None, bar: bool) -> tuple[list, list, dict]:
+    """Train and map the deep agents; write ``deep_runs.csv`` and ``deep_summary.csv``."""
+    import os
+
+    workers = (os.cpu_count() or 1) if deep_workers is None else int(deep_workers)
+    deep_rows, deep_summary, deep_maps = _deep_runs(deep_seeds, grid, cart, setups, workers,
+                                                    store, bar=bar)
+    write_csv(out / "deep_runs.csv", pd.DataFrame(deep_rows))
+    write_csv(out / "deep_summary.csv", pd.DataFrame(deep_summary))
+    return deep_rows, deep_summary, deep_maps
+
+
+def _map_rows(maps: dict, deep_maps: dict, cart) -> tuple[list[dict], list[dict]]:
+    """The shares (one row per tabular agent and controller) and every map's cells."""
+    shares, cells = [], []
+    for (integ, name), mp in maps.items():  # deep agents: over seeds, in deep_summary
+        at = nominal_index(mp, cart)
+        shares.append({"agent": name, "integrator": integ,
+                       "share_settled": mp["share_settled"],
+                       "settles_at_nominal": None if at is None else bool(mp["settles"][at])})
+    for (integ, name), mp in {**maps, **deep_maps}.items():
+        cells += [{"integrator": integ, **r} for r in map_rows(mp, name)]
+    return shares, cells
+
+
+def _map_figures(out: Path, maps: dict, cart, stage: _Stages) -> tuple[dict, dict]:
+    """Every map's heatmaps and one overview per integrator; their paths below ``out``."""
+    nominal = (cart.alpha, cart.beta)
+    figures = {}
+    (out / "robustness").mkdir(exist_ok=True)
+    overview_integs = list(dict.fromkeys(i for i, _ in maps))
+    n_figs = len(maps) + len(overview_integs)
+    for k, ((integ, name), mp) in enumerate(maps.items()):
+        stage.starting("figures", k / n_figs)
+        for metric in METRICS:
+            rel = f"{ROBUSTNESS_DIR}/{_slug(integ)}_{_slug(name)}_{metric}.png"
+            plot_robustness(mp, out / rel, metric,
+                            title=f"{name} ({integ}): {METRIC_WORDS[metric]}",
+                            nominal=nominal)
+            figures[f"{integ}/{name}/{metric}"] = rel
+    overview = {}
+    for k, integ in enumerate(overview_integs):
+        stage.starting("figures", (len(maps) + k) / n_figs)
+        by_agent = {n: m for (i, n), m in maps.items() if i == integ}
+        rel = f"robustness_overview_{_slug(integ)}.png"
+        write_bytes(out / rel, _overview_png(
+            by_agent, f"Settle step within ±1 m of r on a grid of carts ({integ})", nominal))
+        overview[integ] = rel
+    return figures, overview
 
 
 def _yes(v) -> str:

@@ -89,9 +89,6 @@ PAPER_TOTALS = {"R1": "R1_total_reward", "R2": "R2_final_reward", "R3": "R3_fina
 
 def baselines_section(context: dict) -> str:
     """The "Baselines" section: optima per integrator and every agent's gap to them."""
-    from cartpos.control.optimal import baseline_rollouts, optimum_summary
-    from cartpos.report.claims import paper
-
     study: PaperStudy = context["study"]
     voltages, steps = context["voltages"], context["steps"]
     lines = ["## Baselines: the best achievable under each integrator", "",
@@ -102,68 +99,96 @@ def baselines_section(context: dict) -> str:
              "optimum, per seed (median [95% bootstrap interval]); \"above optimum\" counts "
              "seeds that beat it (a sanity check: it must be 0). The paper's own agents' totals "
              "are shown beside ours.", ""]
-    header = ["integrator", "run", "dt (s)", "fewest steps to r ± 1",
-              "agents: steps to r ± 1 (share that get there)", "gap (steps)",
-              "best total reward", "paper's agent", "our agents", "gap (reward)",
-              "above optimum"]
-    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_GAP_HEADER) + " |", "|" + "---|" * len(_GAP_HEADER)]
     times: dict[str, dict] = {}
     progress = context.get("progress") or (lambda fraction, what=None: None)
     n_rows = 3 * len(study.settings.integrators)
     for i, integ in enumerate(study.settings.integrators):
         for j, run in enumerate(("R1", "R2", "R3")):
             progress((3 * i + j) / n_rows, f"{integ} {run}")
-            g = study.group(integ, run)
-            params = CartParams(dt=PAPER_RUNS[run]["dt"])
-            try:
-                opt = optimum_summary(params, integ, voltages, steps)
-            except Exception as exc:  # a provider error must not lose the whole report
-                lines.append(f"| {integ} | {run} | {params.dt:g} | error: "
-                             f"{type(exc).__name__}: {exc} |" + " |" * (len(header) - 4))
-                continue
-            opt = opt if isinstance(opt, dict) else {}
-            if run == "R1":
+            line, opt = _gap_row(study, integ, j, run, voltages, steps)
+            lines.append(line)
+            if run == "R1" and opt is not None:
                 times[integ] = opt
-            tmin = (opt.get("min_time_steps") or {}).get(f"{BAND:g}")
-            best = (opt.get("best_total_reward") or {}).get(g.config.reward)
-            p = g.per_seed
-            reached = p["settle_step"] < steps
-            settle = np.where(reached, p["settle_step"], np.nan)
-            nan = np.full(settle.size, np.nan)
-            gap_t = settle - tmin if tmin is not None else nan
-            gap_r = (best - p["total_reward"]) if best is not None else nan
-            above = int(np.sum(p["total_reward"] > best + 1e-9)) if best is not None else None
-            lines.append(
-                f"| {integ} | {run} | {params.dt:g} | {fmt(tmin)} | "
-                f"{med_ci_values(settle, 3000 + j)} ({np.mean(reached):.0%}) | "
-                f"{med_ci_values(gap_t, 3010 + j)} | {fmt(best)} | "
-                f"{fmt(paper(PAPER_TOTALS[run]))} | "
-                f"{med_ci_values(p['total_reward'], 3020 + j)} | "
-                f"{med_ci_values(gap_r, 3030 + j)} | "
-                f"{fmt(above)} |")
     if times:
-        lines += ["", "The fewest steps after which the cart can stay within r ± 0.1 m, within "
-                  "r ± 1 m, or rest exactly at r (v = 0), at dt 0.2 s (`cartpos optimal "
-                  "--integrator I`); \"proven\" says whether a method proved each number "
-                  "(the tests check the methods against an exhaustive search in exact "
-                  "arithmetic):", "",
-                  "| integrator | within r ± 0.1 m | within r ± 1 m | at rest at r | proven |",
-                  "|---|---|---|---|---|"]
-        for integ, opt in times.items():
-            steps_ = opt.get("min_time_steps") or {}
-            proven = opt.get("proven") or {}
-            keys = [k for k in proven if k.startswith("min_time_")]
-            flag = "all" if keys and all(proven[k] for k in keys) else \
-                ", ".join(k.removeprefix("min_time_") for k in keys if proven[k]) or "none"
-            cells = [fmt(steps_.get(k)) if steps_.get(k) is not None else
-                     "impossible" if proven.get(f"min_time_{k}") else "none found"
-                     for k in ("0.1", "1", "rest")]
-            lines.append(f"| {integ} | {' | '.join(cells)} | {flag} |")
-    lines += ["", "Classical controllers on the paper's cart (dt 0.2 s), each under the "
-              f"integrator it runs on; settle step = first step from which the cart stays "
-              f"within r ± {BAND:g} (our count):", "",
-              "| integrator | controller | settle step | steady start | width (m) | "
-              "peak acceleration (m/s²) |", "|---|---|---|---|---|---|"]
+        lines += _min_time_table(times)
+    lines += _controllers_table(study, steps)
+    return "\n".join(lines) + "\n"
+
+
+_GAP_HEADER = ["integrator", "run", "dt (s)", "fewest steps to r ± 1",
+               "agents: steps to r ± 1 (share that get there)", "gap (steps)",
+               "best total reward", "paper's agent", "our agents", "gap (reward)",
+               "above optimum"]
+"""The columns of the Baselines section's first table: each agent's gap to the optimum."""
+
+
+def _gap_row(study: PaperStudy, integ: str, j: int, run: str, voltages, steps: int
+             ) -> tuple[str, dict | None]:
+    """The row of run ``run`` (the ``j``-th) under ``integ``, and its optimum.
+
+    The optimum is ``None`` when its provider failed (the row then says so).
+    """
+    from cartpos.control.optimal import optimum_summary
+    from cartpos.report.claims import paper
+
+    g = study.group(integ, run)
+    params = CartParams(dt=PAPER_RUNS[run]["dt"])
+    try:
+        opt = optimum_summary(params, integ, voltages, steps)
+    except Exception as exc:  # a provider error must not lose the whole report
+        return (f"| {integ} | {run} | {params.dt:g} | error: "
+                f"{type(exc).__name__}: {exc} |" + " |" * (len(_GAP_HEADER) - 4)), None
+    opt = opt if isinstance(opt, dict) else {}
+    tmin = (opt.get("min_time_steps") or {}).get(f"{BAND:g}")
+    best = (opt.get("best_total_reward") or {}).get(g.config.reward)
+    p = g.per_seed
+    reached = p["settle_step"] < steps
+    settle = np.where(reached, p["settle_step"], np.nan)
+    nan = np.full(settle.size, np.nan)
+    gap_t = settle - tmin if tmin is not None else nan
+    gap_r = (best - p["total_reward"]) if best is not None else nan
+    above = int(np.sum(p["total_reward"] > best + 1e-9)) if best is not None else None
+    return (f"| {integ} | {run} | {params.dt:g} | {fmt(tmin)} | "
+            f"{med_ci_values(settle, 3000 + j)} ({np.mean(reached):.0%}) | "
+            f"{med_ci_values(gap_t, 3010 + j)} | {fmt(best)} | "
+            f"{fmt(paper(PAPER_TOTALS[run]))} | "
+            f"{med_ci_values(p['total_reward'], 3020 + j)} | "
+            f"{med_ci_values(gap_r, 3030 + j)} | "
+            f"{fmt(above)} |"), opt
+
+
+def _min_time_table(times: dict[str, dict]) -> list[str]:
+    """The fewest steps to r ± 0.1, r ± 1 and rest under each integrator, and what is proven."""
+    lines = ["", "The fewest steps after which the cart can stay within r ± 0.1 m, within "
+             "r ± 1 m, or rest exactly at r (v = 0), at dt 0.2 s (`cartpos optimal "
+             "--integrator I`); \"proven\" says whether a method proved each number "
+             "(the tests check the methods against an exhaustive search in exact "
+             "arithmetic):", "",
+             "| integrator | within r ± 0.1 m | within r ± 1 m | at rest at r | proven |",
+             "|---|---|---|---|---|"]
+    for integ, opt in times.items():
+        steps_ = opt.get("min_time_steps") or {}
+        proven = opt.get("proven") or {}
+        keys = [k for k in proven if k.startswith("min_time_")]
+        flag = "all" if keys and all(proven[k] for k in keys) else \
+            ", ".join(k.removeprefix("min_time_") for k in keys if proven[k]) or "none"
+        cells = [fmt(steps_.get(k)) if steps_.get(k) is not None else
+                 "impossible" if proven.get(f"min_time_{k}") else "none found"
+                 for k in ("0.1", "1", "rest")]
+        lines.append(f"| {integ} | {' | '.join(cells)} | {flag} |")
+    return lines
+
+
+def _controllers_table(study: PaperStudy, steps: int) -> list[str]:
+    """The classical controllers under each integrator, and the R3 agents beside the best."""
+    from cartpos.control.optimal import baseline_rollouts
+
+    lines = ["", "Classical controllers on the paper's cart (dt 0.2 s), each under the "
+             f"integrator it runs on; settle step = first step from which the cart stays "
+             f"within r ± {BAND:g} (our count):", "",
+             "| integrator | controller | settle step | steady start | width (m) | "
+             "peak acceleration (m/s²) |", "|---|---|---|---|---|---|"]
     verdicts = []
     for integ in study.settings.integrators:
         params = CartParams()
@@ -181,27 +206,33 @@ def baselines_section(context: dict) -> str:
             lines.append(f"| {integ} | {name} | {fmt(s)} | "
                          f"{fmt(m['steady_start'])} | {fmt(m['steady_width'])} | "
                          f"{fmt(m['peak_acceleration'])} |")
-        p3 = study.group(integ, "R3").per_seed
-        reached = p3["settle_step"] < steps
-        med = float(np.median(p3["settle_step"][reached])) if reached.any() else None
         if best_name is not None:
-            if med is None:
-                tail = "while no R3 agent gets there"
-            elif med < best_step:
-                tail = (f"while the R3 agents get there after {fmt(med)} (median of the "
-                        f"{np.mean(reached):.0%} that do): learning is faster")
-            else:
-                tail = (f"while the R3 agents need {fmt(med)} (median of the "
-                        f"{np.mean(reached):.0%} that get there): the controller is at "
-                        "least as fast")
-            verdicts.append(f"- Under `{integ}` the fastest classical controller "
-                            f"(`{best_name}`) stays within r ± {BAND:g} from step "
-                            f"{best_step}, {tail}.")
+            verdicts.append(_controller_verdict(study, integ, steps, best_name, best_step))
     if verdicts:
         lines += ["", "\"Q-learning outperforms the theoretical solutions\", re-examined "
                   "against the best classical controller under the same physics:", "",
                   *verdicts]
-    return "\n".join(lines) + "\n"
+    return lines
+
+
+def _controller_verdict(study: PaperStudy, integ: str, steps: int, best_name: str,
+                        best_step: int) -> str:
+    """One line: the fastest controller under ``integ`` against the R3 agents' median."""
+    p3 = study.group(integ, "R3").per_seed
+    reached = p3["settle_step"] < steps
+    med = float(np.median(p3["settle_step"][reached])) if reached.any() else None
+    if med is None:
+        tail = "while no R3 agent gets there"
+    elif med < best_step:
+        tail = (f"while the R3 agents get there after {fmt(med)} (median of the "
+                f"{np.mean(reached):.0%} that do): learning is faster")
+    else:
+        tail = (f"while the R3 agents need {fmt(med)} (median of the "
+                f"{np.mean(reached):.0%} that get there): the controller is at "
+                "least as fast")
+    return (f"- Under `{integ}` the fastest classical controller "
+            f"(`{best_name}`) stays within r ± {BAND:g} from step "
+            f"{best_step}, {tail}.")
 
 
 def beyond_section(context: dict) -> str | None:

@@ -209,11 +209,24 @@ def dynamics_section(study: PaperStudy, dyn: dict, items: list[dict],
                      figures: list[FigureFile] = ()) -> list[str]:
     """"The dynamics finding": which physics reproduces which published result."""
     integs = list(study.settings.integrators)
-    P = claims_mod.paper
     by_id = {it["id"]: it for it in items}
     ctrl = [i for i in integs if dyn[i]["kp_matches"]]
     traj = [i for i in integs if dyn[i]["trajectories_possible"]]
-    best_runs = max(integs, key=lambda i: (dyn[i]["whole_metres"], dyn[i]["r3_v1_ge_40"]))
+    lines = _dynamics_intro()
+    lines += _table(["", *[f"`{i}`" for i in integs]], _dynamics_rows(dyn, integs))
+    lines += _dynamics_figures(figures)
+    lines += [_dynamics_result(dyn, integs, ctrl, traj), ""]
+    lines += _steady_cycles(dyn, integs, traj)
+    lines += _one_physics_conclusions(integs, by_id)
+    lines += _same_physics_sentences(study, dyn, by_id, ctrl, traj)
+    lines += ["The section \"P-controller against Q-learning\" below puts both on the same "
+              "criteria under each integrator.", ""]
+    return lines
+
+
+def _dynamics_intro() -> list[str]:
+    """The dynamics finding's heading and its two kinds of evidence."""
+    P = claims_mod.paper
     lines = [
         "## The dynamics finding", "",
         "The paper's text integrates the cart with forward Euler at dt = 0.2 s. Its figures "
@@ -229,6 +242,12 @@ def dynamics_section(study: PaperStudy, dyn: dict, items: list[dict],
         f"{', '.join(fmt(x) for x in sorted(set(P('R1_cycle')) | set(P('R2_cycle'))))}); "
         f"and the P-controller's band time in the paper's count (paper: "
         f"{fmt(P('kp0.2_steps'))} and {fmt(P('kp0.1_steps'))} steps).", ""]
+    return lines
+
+
+def _dynamics_rows(dyn: dict, integs: list[str]) -> list[list[str]]:
+    """The finding's table, a column per integrator: orbits, speeds, seed shares, Kp times."""
+    P = claims_mod.paper
     rows = []
     for label, key, order in (
         ("R1 cycle is a periodic orbit", "r1_orbit", R1_ORDER),
@@ -251,12 +270,24 @@ def dynamics_section(study: PaperStudy, dyn: dict, items: list[dict],
         rows.append([f"P-controller Kp {kp:g}: last step outside r ± 1 "
                      f"(paper {fmt(P(f'kp{kp:g}_steps'))})"]
                     + [fmt(dyn[i]["kp"][kp]) for i in integs])
-    lines += _table(["", *[f"`{i}`" for i in integs]], rows)
+    return rows
+
+
+def _dynamics_figures(figures) -> list[str]:
+    """The finding's figure (number 0), with its caption and data file."""
+    lines: list[str] = []
     for f in figures:
         if f.number == 0:
             lines += [f"![{f.title}]({f.png})", "",
                       f"*{f.title}: left, the P-controller of the paper's figure 1; right, "
                       f"the R3 agent of its figure 14.* Data: `{f.csv}`", ""]
+    return lines
+
+
+def _dynamics_result(dyn: dict, integs: list[str], ctrl: list[str], traj: list[str]) -> str:
+    """The finding's **Result.** paragraph: which integrators reproduce which figures."""
+    P = claims_mod.paper
+    best_runs = max(integs, key=lambda i: (dyn[i]["whole_metres"], dyn[i]["r3_v1_ge_40"]))
     result = (f"**Result.** The published controller figures are reproduced by {_names(ctrl)}. "
               f"Of the integrators studied, the published Q-learning trajectories are possible "
               f"only under {_names(traj)}")
@@ -270,7 +301,12 @@ def dynamics_section(study: PaperStudy, dyn: dict, items: list[dict],
     if traj and ctrl and not set(traj) & set(ctrl):
         result += (" No integrator reproduces both: the paper compares a Q-learning agent and a "
                    "controller that ran on different physics.")
-    lines += [result, ""]
+    return result
+
+
+def _steady_cycles(dyn: dict, integs: list[str], traj: list[str]) -> list[str]:
+    """The most frequent steady cycles of each run under each integrator, and their reading."""
+    lines: list[str] = []
     rows = []
     for run in ("R1", "R2", "R3"):
         rows.append([run] + ["; ".join(f"{c} {pct(f)}" for c, f in dyn[i]["cycles"][run])
@@ -284,6 +320,12 @@ def dynamics_section(study: PaperStudy, dyn: dict, items: list[dict],
             f"and the published R2 cycle in {pct(dyn[integ]['r2_cycle'])} of our seeds; the "
             "agents' own cycles lie on the same whole-metre lattice (claims 6, 8 and 10 list "
             "their width, start and reward).", ""]
+    return lines
+
+
+def _one_physics_conclusions(integs: list[str], by_id: dict) -> list[str]:
+    """"What the paper's conclusions become under one physics": claims 11-13 per integrator."""
+    lines: list[str] = []
     lines += ["### What the paper's conclusions become under one physics", ""]
     rows = []
     for integ in integs:
@@ -309,9 +351,6 @@ def dynamics_section(study: PaperStudy, dyn: dict, items: list[dict],
         lines.append(f"- Under `{integ}`, \"Q-learning with R3 beats both P-controllers\" "
                      f"**{v13}** and \"R3 is the best reward\" **{v12}**.")
     lines += [""]
-    lines += _same_physics_sentences(study, dyn, by_id, ctrl, traj)
-    lines += ["The section \"P-controller against Q-learning\" below puts both on the same "
-              "criteria under each integrator.", ""]
     return lines
 
 

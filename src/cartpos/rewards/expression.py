@@ -235,56 +235,82 @@ def _check(node: ast.AST, names: tuple[str, ...] = NAMES) -> None:
 
 def _check_node(node: ast.AST, names: tuple[str, ...]) -> None:
     """Raise :class:`_Refused` if ``node`` itself is outside the whitelist."""
-    if isinstance(node, ast.Constant):
-        if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
-            raise _Refused(node, f"only numbers are allowed, not {node.value!r}")
-        try:
-            finite = math.isfinite(float(node.value))
-        except OverflowError:
-            finite = False
-        if not finite:
-            raise _Refused(node, "number too large for a float")
-    elif isinstance(node, ast.Name):
-        if node.id in _FUNCS:
-            raise _Refused(node, f"{node.id} is a function: call it, as in {node.id}("
-                                 f"{names[-1] if names != NAMES else 'x_next'})")
-        if node.id not in names and node.id not in P.CONSTANTS:
-            extra = "" if names == NAMES else " (a potential is a function of the state)"
-            raise _Refused(node, f"unknown name {node.id!r}{extra} (allowed names: "
-                                 f"{', '.join(names)}, and the constants pi, e)")
-    elif isinstance(node, ast.BinOp):
-        if type(node.op) not in _BINOPS:
-            raise _Refused(node, f"operator {_SYMBOLS.get(type(node.op), '?')!r} is not "
-                                 "allowed (allowed: + - * / **)")
-    elif isinstance(node, ast.UnaryOp):
-        if not isinstance(node.op, (ast.USub, ast.UAdd, ast.Not)):
-            raise _Refused(node, f"operator {_SYMBOLS.get(type(node.op), '?')!r} is not "
-                                 "allowed (allowed unary: -, +, not)")
-    elif isinstance(node, ast.Compare):
-        for op in node.ops:
-            if type(op) not in _CMPOPS:
-                raise _Refused(node, f"comparison {_SYMBOLS.get(type(op), '?')!r} is not "
-                                     "allowed (allowed: < <= > >= == !=)")
-    elif isinstance(node, ast.Call):
-        name = node.func.id if isinstance(node.func, ast.Name) else None
-        if name in P.CONSTANTS:
-            raise _Refused(node, f"{name} is a constant, not a function")
-        if name not in _FUNCS:
-            what = f"unknown function {name!r}" if name else \
-                f"calling {ast.unparse(node.func)!r} is not allowed"
-            raise _Refused(node, f"{what} (allowed: {_FUNC_NAMES})")
-        if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
-            raise _Refused(node, f"{name}() takes plain arguments only")
-        n = len(node.args)
-        if name in _ARITY and n != _ARITY[name]:
-            want = _ARITY[name]
-            raise _Refused(node, f"{name}() takes {want} argument{'s' if want > 1 else ''}, "
-                                 f"got {n}")
-        if name not in _ARITY and n < 2:
-            raise _Refused(node, f"{name}() takes at least 2 arguments, got {n}")
+    check = _NODE_CHECKS.get(type(node))
+    if check is not None:
+        check(node, names)
     elif not isinstance(node, (ast.BoolOp, ast.IfExp)):
         what = _NODES.get(type(node), type(node).__name__)
         raise _Refused(node, f"{what} is not allowed (allowed: {_ALLOWED})")
+
+
+def _check_constant(node: ast.Constant, names: tuple[str, ...]) -> None:
+    """A literal: a finite int or float (a bool, a string or ``1e999`` is refused)."""
+    if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
+        raise _Refused(node, f"only numbers are allowed, not {node.value!r}")
+    try:
+        finite = math.isfinite(float(node.value))
+    except OverflowError:
+        finite = False
+    if not finite:
+        raise _Refused(node, "number too large for a float")
+
+
+def _check_name(node: ast.Name, names: tuple[str, ...]) -> None:
+    """A name: one of ``names`` or a constant (a function's name alone is refused)."""
+    if node.id in _FUNCS:
+        raise _Refused(node, f"{node.id} is a function: call it, as in {node.id}("
+                             f"{names[-1] if names != NAMES else 'x_next'})")
+    if node.id not in names and node.id not in P.CONSTANTS:
+        extra = "" if names == NAMES else " (a potential is a function of the state)"
+        raise _Refused(node, f"unknown name {node.id!r}{extra} (allowed names: "
+                             f"{', '.join(names)}, and the constants pi, e)")
+
+
+def _check_binop(node: ast.BinOp, names: tuple[str, ...]) -> None:
+    """A binary operator: ``+ - * / **``."""
+    if type(node.op) not in _BINOPS:
+        raise _Refused(node, f"operator {_SYMBOLS.get(type(node.op), '?')!r} is not "
+                             "allowed (allowed: + - * / **)")
+
+
+def _check_unaryop(node: ast.UnaryOp, names: tuple[str, ...]) -> None:
+    """A unary operator: ``-``, ``+``, ``not``."""
+    if not isinstance(node.op, (ast.USub, ast.UAdd, ast.Not)):
+        raise _Refused(node, f"operator {_SYMBOLS.get(type(node.op), '?')!r} is not "
+                             "allowed (allowed unary: -, +, not)")
+
+
+def _check_compare(node: ast.Compare, names: tuple[str, ...]) -> None:
+    """A comparison (chain): ``< <= > >= == !=``."""
+    for op in node.ops:
+        if type(op) not in _CMPOPS:
+            raise _Refused(node, f"comparison {_SYMBOLS.get(type(op), '?')!r} is not "
+                                 "allowed (allowed: < <= > >= == !=)")
+
+
+def _check_call(node: ast.Call, names: tuple[str, ...]) -> None:
+    """A call of a whitelisted function by name, with plain arguments of its arity."""
+    name = node.func.id if isinstance(node.func, ast.Name) else None
+    if name in P.CONSTANTS:
+        raise _Refused(node, f"{name} is a constant, not a function")
+    if name not in _FUNCS:
+        what = f"unknown function {name!r}" if name else \
+            f"calling {ast.unparse(node.func)!r} is not allowed"
+        raise _Refused(node, f"{what} (allowed: {_FUNC_NAMES})")
+    if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
+        raise _Refused(node, f"{name}() takes plain arguments only")
+    n = len(node.args)
+    if name in _ARITY and n != _ARITY[name]:
+        want = _ARITY[name]
+        raise _Refused(node, f"{name}() takes {want} argument{'s' if want > 1 else ''}, "
+                             f"got {n}")
+    if name not in _ARITY and n < 2:
+        raise _Refused(node, f"{name}() takes at least 2 arguments, got {n}")
+
+
+_NODE_CHECKS = {ast.Constant: _check_constant, ast.Name: _check_name, ast.BinOp: _check_binop,
+                ast.UnaryOp: _check_unaryop, ast.Compare: _check_compare, ast.Call: _check_call}
+"""The check of each node type that has one (``BoolOp`` and ``IfExp`` need none)."""
 
 
 @functools.lru_cache(maxsize=512)

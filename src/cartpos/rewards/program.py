@@ -80,7 +80,7 @@ no reference counting (they only index the arrays they are given, so a call from
 costs no atomic operations) and IEEE division without a zero check (:func:`divide` tests for
 zero itself, so the result is the same)."""
 
-JIT_INLINE = ("apply_op", "apply_op3")
+JIT_INLINE = ("apply_op", "arithmetic_op", "logic_op", "function_op", "apply_op3")
 """Functions numba inlines where they are called (one dispatch per instruction, no call)."""
 
 MAX_INT_EXPONENT = 64
@@ -177,8 +177,18 @@ def apply_op(op: int, a: float, b: float, n: int) -> float:
     """Apply the two-operand operation ``op`` to ``a`` and ``b``.
 
     ``n`` is the exponent of :data:`OP_IPOW`; see :func:`apply_op3` for
-    :data:`THREE_OPERANDS`.
+    :data:`THREE_OPERANDS`. The codes fall into three runs, each applied by its own function
+    (all three inlined by numba, as this one is: :data:`JIT_INLINE`).
     """
+    if op <= OP_MAX:
+        return arithmetic_op(op, a, b, n)
+    if op <= OP_NOT:
+        return logic_op(op, a, b)
+    return function_op(op, a, b)
+
+
+def arithmetic_op(op: int, a: float, b: float, n: int) -> float:
+    """:data:`OP_ADD` .. :data:`OP_MAX`: ``+ - * / ** -a abs min max`` (``**``: the rest)."""
     if op == OP_ADD:
         return a + b
     if op == OP_SUB:
@@ -199,6 +209,11 @@ def apply_op(op: int, a: float, b: float, n: int) -> float:
         return b if b < a else a
     if op == OP_MAX:
         return b if b > a else a
+    return power(a, b)
+
+
+def logic_op(op: int, a: float, b: float) -> float:
+    """:data:`OP_LT` .. :data:`OP_NOT`: comparisons, ``and``, ``or`` (1.0 or 0.0, or a value)."""
     if op == OP_LT:
         return 1.0 if a < b else 0.0
     if op == OP_LE:
@@ -215,8 +230,11 @@ def apply_op(op: int, a: float, b: float, n: int) -> float:
         return b if a != 0.0 else a
     if op == OP_OR:
         return a if a != 0.0 else b
-    if op == OP_NOT:
-        return 1.0 if a == 0.0 else 0.0
+    return 1.0 if a == 0.0 else 0.0
+
+
+def function_op(op: int, a: float, b: float) -> float:
+    """:data:`OP_EXP` .. :data:`OP_HYPOT`: the functions of one or two arguments."""
     if op == OP_EXP:
         return c_exp(a)
     if op == OP_LOG:

@@ -235,70 +235,118 @@ def exhaustive_reference(params, integrator: str, voltages, steps: int) -> Refer
         return _search(_Cart(params, integrator, voltages), int(steps))
 
 
-def _search(cart: _Cart, steps: int) -> Reference:
-    bands = [float(Fraction(b)) for b in REFERENCE_BANDS.values()]
-    (a00, a01), (a10, a11) = cart.A
-    D = cart.d0
-    x0 = cart.position(cart.start[0], D)
-    # node: [reward lows, reward highs, band last-out (optimistic), (pessimistic), exact-in]
-    klo, khi = [], []
-    for b in bands:
-        s = cart.band(x0, b)
-        klo.append(-1 if s >= 0 else 0)
-        khi.append(-1 if s > 0 else 0)
-    nodes = {cart.start: [[0.0] * 3, [0.0] * 3, klo, khi, True]}
-    best_lo: list = [None] * 3
-    best_hi: list = [None] * 3
-    rest, gap, visited = None, None, 1
+class _Found:
+    """What a search has found so far: the best totals' bounds, the first rest, the gap.
 
-    def check_rest(level_nodes, k, D):
-        nonlocal rest, gap
+    ``best_lo[i]`` / ``best_hi[i]`` bound reward ``i``'s best total (``None``: none yet),
+    ``rest`` is the first step at which a node is exactly at rest on the target, ``gap`` the
+    smallest distance from rest seen (float arithmetic), ``visited`` the nodes made.
+    """
+
+    def __init__(self) -> None:
+        self.best_lo: list = [None] * 3
+        self.best_hi: list = [None] * 3
+        self.rest: int | None = None
+        self.gap: float | None = None
+        self.visited = 1
+
+    def episode_end(self, nlo: list, nhi: list, ended: bool) -> None:
+        """A node where the episode may end: its totals bound the best (lows if it ends)."""
+        for i in range(3):
+            if ended:
+                self.best_lo[i] = _max(self.best_lo[i], nlo[i])
+            self.best_hi[i] = _max(self.best_hi[i], nhi[i])
+
+    def check_rest(self, cart: _Cart, level_nodes: dict, k: int, D, steps: int) -> None:
+        """Note the nodes of step ``k`` that are at rest (or their distance from it)."""
         if not (cart.zero_allowed or k == steps):
             return
         for (X, W), node in level_nodes.items():
             if not node[4]:
                 continue
             if cart.rational:
-                if rest is None and cart.at_rest(X, W, D):
-                    rest = k
+                if self.rest is None and cart.at_rest(X, W, D):
+                    self.rest = k
             else:
                 d = float(abs(X - cart.r) + abs(W))
-                gap = d if gap is None else min(gap, d)
+                self.gap = d if self.gap is None else min(self.gap, d)
 
-    check_rest(nodes, 0, D)
+
+def _search(cart: _Cart, steps: int) -> Reference:
+    """Expand every voltage sequence of ``steps`` steps, merging equal states (see module)."""
+    bands = [float(Fraction(b)) for b in REFERENCE_BANDS.values()]
+    D = cart.d0
+    nodes = {cart.start: _start_node(cart, bands, D)}
+    found = _Found()
+    found.check_rest(cart, nodes, 0, D, steps)
     for k in range(1, steps + 1):
         D1 = D * cart.s
-        nxt: dict = {}
-        for (X, W), (rlo, rhi, lo_k, hi_k, exact_in) in nodes.items():
-            fx_part, fv_part = a00 * X + a01 * W, a10 * X + a11 * W
-            for bx, bw in cart.bv:
-                X1, W1 = fx_part + bx * D, fv_part + bw * D
-                fx = cart.position(X1, D1)
-                visited += 1
-                vals = cart.rewards(fx)
-                nlo = [None if a is None else a + p for a, (p, _o) in zip(rlo, vals, strict=True)]
-                nhi = [a + o for a, (_p, o) in zip(rhi, vals, strict=True)]
-                where = cart.track(fx)
-                if where <= 0 or k == steps:  # the episode may end here
-                    for i in range(3):
-                        if where < 0 or k == steps:
-                            best_lo[i] = _max(best_lo[i], nlo[i])
-                        best_hi[i] = _max(best_hi[i], nhi[i])
-                if where < 0:
-                    continue
-                if where == 0:
-                    nlo = [None] * 3
-                new_lo, new_hi = [], []
-                for b, a_lo, a_hi in zip(bands, lo_k, hi_k, strict=True):
-                    s = cart.band(fx, b)
-                    new_lo.append(a_lo if s >= 0 else k)
-                    new_hi.append(None if where == 0 or a_hi is None
-                                  else (a_hi if s > 0 else k))
-                inside = exact_in and (where > 0 or cart.inside(X1, D1))
-                _merge(nxt, (X1, W1), [nlo, nhi, new_lo, new_hi, inside])
-        nodes, D = nxt, D1
-        if rest is None:
-            check_rest(nodes, k, D)
+        nodes = _next_level(cart, nodes, k, steps, (D, D1), bands, found)
+        D = D1
+        if found.rest is None:
+            found.check_rest(cart, nodes, k, D, steps)
+    return _reference(cart, nodes, steps, found)
+
+
+def _start_node(cart: _Cart, bands: list[float], D) -> list:
+    """The start's node.
+
+    A node is ``[reward lows, reward highs, band last-out (optimistic), (pessimistic),
+    exact-in]``.
+    """
+    x0 = cart.position(cart.start[0], D)
+    klo, khi = [], []
+    for b in bands:
+        s = cart.band(x0, b)
+        klo.append(-1 if s >= 0 else 0)
+        khi.append(-1 if s > 0 else 0)
+    return [[0.0] * 3, [0.0] * 3, klo, khi, True]
+
+
+def _next_level(cart: _Cart, nodes: dict, k: int, steps: int, scales: tuple, bands: list,
+                found: _Found) -> dict:
+    """The nodes of step ``k``: every node of step ``k - 1`` under every voltage, merged."""
+    D, D1 = scales
+    (a00, a01), (a10, a11) = cart.A
+    nxt: dict = {}
+    for (X, W), node in nodes.items():
+        fx_part, fv_part = a00 * X + a01 * W, a10 * X + a11 * W
+        for bx, bw in cart.bv:
+            X1, W1 = fx_part + bx * D, fv_part + bw * D
+            child = _child(cart, node, (X1, W1, D1), k, steps, bands, found)
+            if child is not None:
+                _merge(nxt, (X1, W1), child)
+    return nxt
+
+
+def _child(cart: _Cart, node: list, state: tuple, k: int, steps: int, bands: list,
+           found: _Found) -> list | None:
+    """The node reached from ``node`` at ``state = (X1, W1, D1)`` (``None``: off the track)."""
+    rlo, rhi, lo_k, hi_k, exact_in = node
+    X1, _W1, D1 = state
+    fx = cart.position(X1, D1)
+    found.visited += 1
+    vals = cart.rewards(fx)
+    nlo = [None if a is None else a + p for a, (p, _o) in zip(rlo, vals, strict=True)]
+    nhi = [a + o for a, (_p, o) in zip(rhi, vals, strict=True)]
+    where = cart.track(fx)
+    if where <= 0 or k == steps:  # the episode may end here
+        found.episode_end(nlo, nhi, where < 0 or k == steps)
+    if where < 0:
+        return None
+    if where == 0:
+        nlo = [None] * 3
+    new_lo, new_hi = [], []
+    for b, a_lo, a_hi in zip(bands, lo_k, hi_k, strict=True):
+        s = cart.band(fx, b)
+        new_lo.append(a_lo if s >= 0 else k)
+        new_hi.append(None if where == 0 or a_hi is None else (a_hi if s > 0 else k))
+    inside = exact_in and (where > 0 or cart.inside(X1, D1))
+    return [nlo, nhi, new_lo, new_hi, inside]
+
+
+def _reference(cart: _Cart, nodes: dict, steps: int, found: _Found) -> Reference:
+    """The search's answer: each band's minimum time (bounds), each reward's best total."""
     min_time = {}
     for j, key in enumerate(REFERENCE_BANDS):
         lows = [n[2][j] for n in nodes.values()]
@@ -306,6 +354,6 @@ def _search(cart: _Cart, steps: int) -> Reference:
         lo_k = min(lows) + 1 if lows and min(lows) + 1 <= steps else None
         hi_k = min(highs) + 1 if highs and min(highs) + 1 <= steps else None
         min_time[key] = (lo_k, hi_k)
-    best = {rw: (float(best_lo[i]) if best_lo[i] is not None else float("-inf"),
-                 float(best_hi[i])) for i, rw in enumerate(REFERENCE_REWARDS)}
-    return Reference(min_time, best, rest, gap, visited, cart.arithmetic)
+    best = {rw: (float(found.best_lo[i]) if found.best_lo[i] is not None else float("-inf"),
+                 float(found.best_hi[i])) for i, rw in enumerate(REFERENCE_REWARDS)}
+    return Reference(min_time, best, found.rest, found.gap, found.visited, cart.arithmetic)
