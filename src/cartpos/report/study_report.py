@@ -354,94 +354,13 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
     """Every number of the report, JSON-ready (see the module docstring)."""
     norms = {cid: normalizer(r.cell.config) for cid, r in cells.items()}
     values = {cid: cell_values(r, norms[cid]) for cid, r in cells.items()}
-    task = {}  # per cell: task criteria values, references, normalized task scores
-    for cid, r in cells.items():
-        refs = task_references(r.cell.config, study.band, study.hold)
-        tn = scorecard.task_normalizer(refs)
-        vals = scorecard.run_values(r)
-        task[cid] = {"values": vals, "refs": refs, "norm": tn}
-        for n in scorecard.NORMALIZED:
-            values[cid][f"{n}_normalized"] = scorecard.normalize(vals[n], tn[n])
+    task = _task_scores(study, cells, values)
     strata = _strata(study)
     cell_of = {(c.arm, c.stratum): c for c in study.cells}
-    per_stratum = []
-    for si, s in enumerate(strata):
-        arms = [a for a in study.arms if (a, s) in cell_of]
-        entry = {"stratum": s, "name": _stratum_name(s), "arms": []}
-        for ai, a in enumerate(arms):
-            c = cell_of[(a, s)]
-            r = cells[c.config_id]
-            n = norms[c.config_id]
-            row = {"arm": a, "config_id": c.config_id, "runs": len(r),
-                   "integrator": c.config.integrator, "reward": reward_label(c.config.reward),
-                   "config": describe_config(c.config), "optimum": n["optimum"],
-                   "random_policy": n["low"], "normalized": n["usable"], "why": n["why"],
-                   "metrics": {}}
-            for k, m in enumerate(METRICS):
-                row["metrics"][m.key] = _summary([values[c.config_id][m.key]], m,
-                                                 seed + 10_000 * si + 100 * ai + 2 * k)
-            entry["arms"].append(row)
-        entry["verdict"] = {}
-        entry["profiles"] = {}
-        for k, key in enumerate(VERDICT_CRITERIA):
-            groups = {a: [values[cell_of[(a, s)].config_id][key]] for a in arms
-                      if len(cells[cell_of[(a, s)].config_id])}
-            entry["verdict"][key] = compare_arms(groups, key, seed + 200_000 + 20_000 * si
-                                                 + 2000 * k)
-        for key in PROFILE_CRITERIA:
-            groups = {a: values[cell_of[(a, s)].config_id][key] for a in arms
-                      if len(cells[cell_of[(a, s)].config_id])}
-            entry["profiles"][key] = _profile(groups, key)
-        entry["scorecard"] = _stratum_scorecard(study, [cell_of[(a, s)] for a in arms], cells,
-                                                norms, task, seed + 500_000 + 20_000 * si)
-        per_stratum.append(entry)
-
-    # across strata: normalized scores only, usable cells only
-    left_out = sorted({f"{c.arm} under {_stratum_name(c.stratum)}: {norms[c.config_id]['why']}"
-                       for c in study.cells if not norms[c.config_id]["usable"]})
-    aggregate = {"left_out": left_out, "arms": {}, "verdict": {}}
-    task_agg = {"arms": {}, "verdict": {}, "left_out": sorted(
-        {f"{c.arm} under {_stratum_name(c.stratum)}: no reference beats the random policy on "
-         f"{criteria.get(n).label}" for c in study.cells for n in scorecard.NORMALIZED
-         if not task[c.config_id]["norm"][n]["usable"]})}
-    for k, key in enumerate(AGGREGATE_TASK):
-        name = key.removesuffix("_normalized")
-        groups = {}
-        for a in study.arms:
-            g = [values[c.config_id][key] for c in study.arm_cells(a)
-                 if task[c.config_id]["norm"][name]["usable"] and len(cells[c.config_id])]
-            if g:
-                groups[a] = g
-        for ai, (a, g) in enumerate(groups.items()):
-            task_agg["arms"].setdefault(a, {})[key] = _summary(
-                g, BY_KEY[key], seed + 800_000 + 1000 * k + 2 * ai)
-        complete = {a: g for a, g in groups.items() if len(g) == len(strata)}
-        task_agg["verdict"][key] = compare_arms(complete, key, seed + 850_000 + 20_000 * k)
-    for k, key in enumerate(("final_reward_normalized", "total_reward_normalized")):
-        groups = {}
-        for a in study.arms:
-            g = [values[c.config_id][key] for c in study.arm_cells(a)
-                 if norms[c.config_id]["usable"] and len(cells[c.config_id])]
-            if g:
-                groups[a] = g
-        for ai, (a, g) in enumerate(groups.items()):
-            aggregate["arms"].setdefault(a, {})[key] = _summary(
-                g, BY_KEY[key], seed + 900_000 + 1000 * k + 2 * ai)
-        complete = {a: g for a, g in groups.items() if len(g) == len(strata)}
-        aggregate["verdict"][key] = compare_arms(complete, key, seed + 950_000 + 20_000 * k)
-        if key == "total_reward_normalized" and complete:
-            allv = np.concatenate([np.concatenate(g) for g in complete.values()])
-            fin = allv[np.isfinite(allv)]
-            if fin.size:
-                lo, hi = float(fin.min()), float(fin.max())
-                pad = 0.05 * (hi - lo) if hi > lo else 0.05
-                taus = np.linspace(lo - pad, hi + pad, 101)
-                shares = {a: stats.performance_profile(g, taus, lower_is_better=False)
-                          for a, g in complete.items()}
-                first = next(iter(shares.values()))
-                aggregate["profile_normalized"] = {
-                    "taus": taus.tolist(), "arms": {a: v.tolist() for a, v in shares.items()},
-                    "coincide": all(np.array_equal(v, first) for v in shares.values())}
+    per_stratum = [_stratum_entry(study, cells, norms, values, task, cell_of, si, s, seed)
+                   for si, s in enumerate(strata)]
+    aggregate = _aggregate_normalized(study, cells, norms, values, len(strata), seed)
+    task_agg = _aggregate_task(study, cells, values, task, len(strata), seed)
     done = sum(len(r) for r in cells.values())
     return {"study": study.name, "title": study.title, "source": study.source,
             "integrators": list(study.integrators),
@@ -459,20 +378,147 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
                                       "doc": criteria.get(n).doc}
                                   for n in (*criteria.TASK_CRITERIA, "steady_time")}},
             "n_boot": stats.N_BOOT, "confidence": stats.CONFIDENCE, "alpha": ALPHA,
-            "power": POWER,
-            "methods": {
-                "interval": "percentile stratified bootstrap (scipy.stats.bootstrap); shares: "
-                            "Clopper-Pearson; across strata the median is the median of the "
-                            "per-stratum means (rliable's aggregate median)",
-                "correction": "Holm (1979) step-down over the pairs' stratified rank-test "
-                              "p-values, per criterion and stratum; each pair's interval at "
-                              "its Holm level, from cartpos.analysis.stats.resamples_for(level)",
-                "power": "Noether (1987) normal approximation for the rank test, equal arms, "
-                         "stratified tie-corrected variance, at the Bonferroni level "
-                         "alpha / pairs",
-                "normalization": "(score - low) / (optimum - low); low = mean total of the "
-                                 "uniform random policy (cartpos.study.optimum.random_total), "
-                                 "optimum = cartpos.control.optimal best total"}}
+            "power": POWER, "methods": _METHODS}
+
+
+_METHODS = {
+    "interval": "percentile stratified bootstrap (scipy.stats.bootstrap); shares: "
+                "Clopper-Pearson; across strata the median is the median of the "
+                "per-stratum means (rliable's aggregate median)",
+    "correction": "Holm (1979) step-down over the pairs' stratified rank-test "
+                  "p-values, per criterion and stratum; each pair's interval at "
+                  "its Holm level, from cartpos.analysis.stats.resamples_for(level)",
+    "power": "Noether (1987) normal approximation for the rank test, equal arms, "
+             "stratified tie-corrected variance, at the Bonferroni level "
+             "alpha / pairs",
+    "normalization": "(score - low) / (optimum - low); low = mean total of the "
+                     "uniform random policy (cartpos.study.optimum.random_total), "
+                     "optimum = cartpos.control.optimal best total"}
+"""How the report's numbers are made, in words (the record's ``methods``)."""
+
+
+def _task_scores(study: Study, cells: dict[str, CellRuns], values: dict) -> dict:
+    """Per cell: its task criteria's values, references and normalizers.
+
+    Adds each cell's normalized task scores (``<criterion>_normalized``) to ``values``.
+    """
+    task = {}
+    for cid, r in cells.items():
+        refs = task_references(r.cell.config, study.band, study.hold)
+        tn = scorecard.task_normalizer(refs)
+        vals = scorecard.run_values(r)
+        task[cid] = {"values": vals, "refs": refs, "norm": tn}
+        for n in scorecard.NORMALIZED:
+            values[cid][f"{n}_normalized"] = scorecard.normalize(vals[n], tn[n])
+    return task
+
+
+def _stratum_entry(study: Study, cells: dict[str, CellRuns], norms: dict, values: dict,
+                   task: dict, cell_of: dict, si: int, s: str, seed: int) -> dict:
+    """Stratum ``s`` (the ``si``-th): its arms' rows, verdicts, profiles and scorecard."""
+    arms = [a for a in study.arms if (a, s) in cell_of]
+    entry = {"stratum": s, "name": _stratum_name(s), "arms": []}
+    for ai, a in enumerate(arms):
+        c = cell_of[(a, s)]
+        entry["arms"].append(_arm_row(c, cells[c.config_id], norms[c.config_id],
+                                      values[c.config_id], seed + 10_000 * si + 100 * ai))
+    entry["verdict"] = {}
+    entry["profiles"] = {}
+    for k, key in enumerate(VERDICT_CRITERIA):
+        groups = {a: [values[cell_of[(a, s)].config_id][key]] for a in arms
+                  if len(cells[cell_of[(a, s)].config_id])}
+        entry["verdict"][key] = compare_arms(groups, key, seed + 200_000 + 20_000 * si
+                                             + 2000 * k)
+    for key in PROFILE_CRITERIA:
+        groups = {a: values[cell_of[(a, s)].config_id][key] for a in arms
+                  if len(cells[cell_of[(a, s)].config_id])}
+        entry["profiles"][key] = _profile(groups, key)
+    entry["scorecard"] = _stratum_scorecard(study, [cell_of[(a, s)] for a in arms], cells,
+                                            norms, task, seed + 500_000 + 20_000 * si)
+    return entry
+
+
+def _arm_row(c, r: CellRuns, n: dict, values: dict, seed: int) -> dict:
+    """One arm's row of a stratum: what it is, its normalizer and every metric's summary."""
+    row = {"arm": c.arm, "config_id": c.config_id, "runs": len(r),
+           "integrator": c.config.integrator, "reward": reward_label(c.config.reward),
+           "config": describe_config(c.config), "optimum": n["optimum"],
+           "random_policy": n["low"], "normalized": n["usable"], "why": n["why"],
+           "metrics": {}}
+    for k, m in enumerate(METRICS):
+        row["metrics"][m.key] = _summary([values[m.key]], m, seed + 2 * k)
+    return row
+
+
+def _usable_groups(study: Study, cells: dict[str, CellRuns], values: dict, key: str,
+                   usable) -> dict[str, list]:
+    """Arm -> the values of ``key`` of its cells that have runs and are ``usable(cell)``."""
+    groups = {}
+    for a in study.arms:
+        g = [values[c.config_id][key] for c in study.arm_cells(a)
+             if usable(c) and len(cells[c.config_id])]
+        if g:
+            groups[a] = g
+    return groups
+
+
+def _aggregate_task(study: Study, cells: dict[str, CellRuns], values: dict, task: dict,
+                    n_strata: int, seed: int) -> dict:
+    """Across strata: the normalized task scores of the usable cells, their verdicts."""
+    task_agg = {"arms": {}, "verdict": {}, "left_out": sorted(
+        {f"{c.arm} under {_stratum_name(c.stratum)}: no reference beats the random policy on "
+         f"{criteria.get(n).label}" for c in study.cells for n in scorecard.NORMALIZED
+         if not task[c.config_id]["norm"][n]["usable"]})}
+    for k, key in enumerate(AGGREGATE_TASK):
+        name = key.removesuffix("_normalized")
+        groups = _usable_groups(study, cells, values, key,
+                                lambda c, name=name: task[c.config_id]["norm"][name]["usable"])
+        for ai, (a, g) in enumerate(groups.items()):
+            task_agg["arms"].setdefault(a, {})[key] = _summary(
+                g, BY_KEY[key], seed + 800_000 + 1000 * k + 2 * ai)
+        complete = {a: g for a, g in groups.items() if len(g) == n_strata}
+        task_agg["verdict"][key] = compare_arms(complete, key, seed + 850_000 + 20_000 * k)
+    return task_agg
+
+
+def _aggregate_normalized(study: Study, cells: dict[str, CellRuns], norms: dict, values: dict,
+                          n_strata: int, seed: int) -> dict:
+    """Across strata: the normalized rewards of the usable cells, verdicts, and a profile."""
+    left_out = sorted({f"{c.arm} under {_stratum_name(c.stratum)}: {norms[c.config_id]['why']}"
+                       for c in study.cells if not norms[c.config_id]["usable"]})
+    aggregate = {"left_out": left_out, "arms": {}, "verdict": {}}
+    for k, key in enumerate(("final_reward_normalized", "total_reward_normalized")):
+        groups = _usable_groups(study, cells, values, key,
+                                lambda c: norms[c.config_id]["usable"])
+        for ai, (a, g) in enumerate(groups.items()):
+            aggregate["arms"].setdefault(a, {})[key] = _summary(
+                g, BY_KEY[key], seed + 900_000 + 1000 * k + 2 * ai)
+        complete = {a: g for a, g in groups.items() if len(g) == n_strata}
+        aggregate["verdict"][key] = compare_arms(complete, key, seed + 950_000 + 20_000 * k)
+        if key == "total_reward_normalized" and complete:
+            profile = _normalized_profile(complete)
+            if profile is not None:
+                aggregate["profile_normalized"] = profile
+    return aggregate
+
+
+def _normalized_profile(complete: dict[str, list]) -> dict | None:
+    """The performance profile of the arms' pooled normalized totals.
+
+    ``None`` when no value is finite.
+    """
+    allv = np.concatenate([np.concatenate(g) for g in complete.values()])
+    fin = allv[np.isfinite(allv)]
+    if not fin.size:
+        return None
+    lo, hi = float(fin.min()), float(fin.max())
+    pad = 0.05 * (hi - lo) if hi > lo else 0.05
+    taus = np.linspace(lo - pad, hi + pad, 101)
+    shares = {a: stats.performance_profile(g, taus, lower_is_better=False)
+              for a, g in complete.items()}
+    first = next(iter(shares.values()))
+    return {"taus": taus.tolist(), "arms": {a: v.tolist() for a, v in shares.items()},
+            "coincide": all(np.array_equal(v, first) for v in shares.values())}
 
 
 # ---------------------------------------------------------------------- markdown
@@ -907,21 +953,21 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
     notes: dict[str, str] = {}
     if not res["runs"]["done"]:
         return out, notes
-    # learning curves, one panel per stratum, normalized within each cell
+    _draw_learning_curves(cells, res, figdir, seed, out, notes)
+    _draw_profiles(res, figdir, out, notes)
+    agg = res["aggregate_normalized"]["arms"]
+    if agg:
+        _draw_aggregate(agg, figdir, out)
+    return out, notes
+
+
+def _draw_learning_curves(cells: dict[str, CellRuns], res: dict, figdir: Path, seed: int,
+                          out: dict[str, str], notes: dict[str, str]) -> None:
+    """The learning curves, one panel per stratum, normalized within each cell (or a note)."""
     panels: dict[str, dict[str, tuple]] = {}
     coincide = []
     for si, s in enumerate(res["per_stratum"]):
-        curves = {}
-        for ai, a in enumerate(s["arms"]):
-            r = cells[a["config_id"]]
-            if not len(r) or not a["normalized"]:
-                continue
-            lc = r.stacked("learning_curve")
-            if not lc.size:
-                continue
-            norm = {"usable": True, "low": a["random_policy"], "optimum": a["optimum"]}
-            curves[a["arm"]] = stats.curve_band([normalize(lc, norm)],
-                                                seed=seed + 50_000 + 100 * si + ai)
+        curves = _stratum_curves(cells, s, seed + 50_000 + 100 * si)
         if curves:
             meds = [c[0] for c in curves.values()]
             same = all(np.array_equal(m, meds[0]) for m in meds)
@@ -938,7 +984,25 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
         notes["learning_curves"] = "every arm's median curve coincides in every stratum."
     else:
         notes["learning_curves"] = "no cell has a known optimum to normalize by."
-    # performance profiles: one panel per criterion and stratum
+
+
+def _stratum_curves(cells: dict[str, CellRuns], s: dict, seed: int) -> dict[str, tuple]:
+    """Arm -> the band of its normalized learning curves, for a stratum's usable arms."""
+    curves = {}
+    for ai, a in enumerate(s["arms"]):
+        r = cells[a["config_id"]]
+        if not len(r) or not a["normalized"]:
+            continue
+        lc = r.stacked("learning_curve")
+        if not lc.size:
+            continue
+        norm = {"usable": True, "low": a["random_policy"], "optimum": a["optimum"]}
+        curves[a["arm"]] = stats.curve_band([normalize(lc, norm)], seed=seed + ai)
+    return curves
+
+
+def _draw_profiles(res: dict, figdir: Path, out: dict[str, str], notes: dict[str, str]) -> None:
+    """The performance profiles, one panel per criterion and stratum (and across strata)."""
     grid: list[tuple] = []
     flat = []
     for key in PROFILE_CRITERIA:
@@ -968,17 +1032,18 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
         out["profiles"] = "figures/profiles.png"
     if flat:
         notes["profiles"] = "all arms' profiles coincide for " + "; ".join(flat) + "."
-    agg = res["aggregate_normalized"]["arms"]
-    if agg:
-        rows = {}
-        for key in ("final_reward_normalized", "total_reward_normalized"):
-            est = {a: d[key]["iqm"] for a, d in agg.items() if key in d}
-            if est:
-                short = BY_KEY[key].label.replace(" (mean round total, last sample)", "")
-                rows[key] = (short, est)
-        study_plots.intervals(rows, figdir / "aggregate.png")
-        out["aggregate"] = "figures/aggregate.png"
-    return out, notes
+
+
+def _draw_aggregate(agg: dict, figdir: Path, out: dict[str, str]) -> None:
+    """The across-strata IQMs of the normalized rewards, with their intervals."""
+    rows = {}
+    for key in ("final_reward_normalized", "total_reward_normalized"):
+        est = {a: d[key]["iqm"] for a, d in agg.items() if key in d}
+        if est:
+            short = BY_KEY[key].label.replace(" (mean round total, last sample)", "")
+            rows[key] = (short, est)
+    study_plots.intervals(rows, figdir / "aggregate.png")
+    out["aggregate"] = "figures/aggregate.png"
 
 
 ANALYSIS_SHARE = 0.7
