@@ -13,8 +13,8 @@ from cartpos.analysis.stats import bootstrap_ci
 from cartpos.errors import ConfigError, UnknownNameError
 from cartpos.learn.train_config import TrainConfig, voltage_grid
 from cartpos.report.finer import (
-    CRITERIA,
     STEP_SIZES,
+    TABLE_METRICS,
     finer_study,
     finer_voltage_study,
     stored_row,
@@ -107,7 +107,7 @@ def test_rows_come_from_the_store_with_101_actions(tmp_path):
     res = finer_voltage_study((0.1,), seeds=1, runs=("R1",), base=TINY_BUDGET, store=store)
     (row,) = res["rows"]
     assert row["n_actions"] == 101 and row["voltage_step"] == 0.1 and row["run"] == "R1"
-    for k in CRITERIA:
+    for k in TABLE_METRICS:
         assert k in row
     reader = open_reader(store)
     ((cid, n),) = reader.counts().items()

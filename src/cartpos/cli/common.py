@@ -1,7 +1,7 @@
 """Arguments shared by several subcommands, turning them into configs, and their checks.
 
 Every command validates its arguments with the same functions (:func:`voltages_option`,
-:func:`positive_int`, :func:`seed_option`, :func:`seed_range`, :func:`seeds_option`,
+:func:`positive_int`, :func:`seed_option`, :func:`seeds_option`,
 :func:`engine_option`, :func:`integrator_option`, :func:`out_option` and the configs' own
 checks), all before any work starts, so one value is accepted or refused alike by ``train``
 (every agent), ``control``, ``optimal``, ``reproduce`` and ``study``. The options they share
@@ -153,11 +153,6 @@ def seed_option(option: str, value: int) -> int:
     return value
 
 
-def seed_range(spec: str, option: str = "--seeds") -> range:
-    """Parse ``"A:B"`` into ``range(A, B)`` (:func:`cartpos.core.validate.seed_range`)."""
-    return validate.seed_range(spec, option)
-
-
 def add_force_arg(p: argparse.ArgumentParser) -> None:
     """``--force``: let ``--out`` replace files cartpos did not write (:mod:`cartpos.infra.io`)."""
     p.add_argument("--force", action="store_true",
@@ -214,14 +209,14 @@ def engine_option(value: str, allowed: tuple[str, ...] = ENGINES) -> str:
 def seeds_option(spec: str, option: str = "--seeds", count_ok: bool = False) -> range:
     """Parse ``--seeds``: ``A:B`` (seeds ``A .. B-1``); with ``count_ok``, also ``N`` (``0:N``).
 
-    The same parser (:func:`seed_range`) and messages in every command.
+    The same parser (:func:`cartpos.core.validate.seed_range`) and messages in every command.
     """
     text = str(spec)  # no strip: the grammar is strict (ASCII digits, one ':')
     if count_ok and re.fullmatch(r"[0-9]+", text):
         n = int(text)
         positive_int(option, n)
         return range(0, n)
-    return seed_range(text, option)
+    return validate.seed_range(text, option)
 
 
 # ---------------------------------------------------------------------- help in plain words

@@ -53,8 +53,9 @@ def run_cli(args) -> int:
     import sys
 
     from cartpos.cli.common import out_option, print_json
-    from cartpos.cli.human_text import physics_words, reward_label
+    from cartpos.cli.human_text import physics_words
     from cartpos.infra.io import claim_output, output_dir, write_json
+    from cartpos.rewards import reward_label
 
     check_choice("agent", args.agent, ("tabular", *ALGOS))
     if getattr(args, "seeds", None) is not None:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 from cartpos.core.dynamics import DEFAULT_INTEGRATOR
-from cartpos.rewards import PAPER_NAMES
 
 
 def num(x: float | int | None, unit: str = "", digits: int = 4) -> str:
@@ -24,11 +23,6 @@ def num(x: float | int | None, unit: str = "", digits: int = 4) -> str:
 def plural(n: int, word: str) -> str:
     """``"1 step"``, ``"2 steps"``, ``"1,000 samples"``."""
     return f"{n:,} {word}" if n == 1 else f"{n:,} {word}s"
-
-
-def reward_label(reward: str) -> str:
-    """``"R3 (sparse)"`` for a built-in reward, else the spec itself."""
-    return f"{PAPER_NAMES[reward]} ({reward})" if reward in PAPER_NAMES else reward
 
 
 def integrator_label(name: str) -> str:

@@ -55,7 +55,6 @@ from cartpos.cli.human_text import (
     physics_words,
     plural,
     rate,
-    reward_label,
     summary_lines,
 )
 from cartpos.errors import CartposError, ConfigError
@@ -64,7 +63,7 @@ from cartpos.infra.resources import check_disk, check_memory, train_disk, train_
 from cartpos.infra.wallclock import wall_s as wall_since
 from cartpos.learn.single_run import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
 from cartpos.learn.train_config import TrainConfig
-from cartpos.rewards import reward_kind, trial_call
+from cartpos.rewards import reward_kind, reward_label, trial_call
 
 SEEDS_CHUNK = 256
 """Runs trained (and written) per engine call with ``--seeds``."""
@@ -447,7 +446,7 @@ _INT_COLUMNS = ("seed", "total_steps", "n_states", "converged_after", "n_steps",
                 "settle_step", "settle_step_paper", "steady_start", "steady_period")
 
 
-def runs_frame(rows: list[dict]) -> pd.DataFrame:
+def runs_csv_frame(rows: list[dict]) -> pd.DataFrame:
     """``runs.csv`` rows as a frame (nullable integers, lists as JSON text)."""
     data = {}
     for col in RUNS_COLUMNS:
@@ -627,7 +626,7 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
                                                    for r in rows]
             header = lo == 0
             if files:
-                frames = {"runs.csv": runs_frame(rows),
+                frames = {"runs.csv": runs_csv_frame(rows),
                           "learning_curves.csv": _curves_frame(chunk, [r["curve"] for r in part]),
                           "greedy.csv": _greedy_frame(chunk, [r["greedy"] for r in part])}
                 for name, frame in frames.items():

@@ -155,7 +155,7 @@ def exploration_steps(config) -> int:
     return config.max_steps
 
 
-def grid_step(voltages) -> float | None:
+def common_step(voltages) -> float | None:
     """The step ``s`` if every voltage is an integer multiple of one ``s > 0``, else ``None``."""
     v = np.sort(np.asarray(voltages, dtype=float))
     s = float(np.min(np.diff(v)))
@@ -182,7 +182,7 @@ def state_bound(config, step: float | None = None) -> int:
         return rows
     if k.kind == "bins":
         return min(rows, math.floor((config.x_max - config.x_min) / k.width) + 2)
-    step = grid_step(config.voltages) if step is None else step
+    step = common_step(config.voltages) if step is None else step
     if config.integrator == "paper-code" and config.alpha == -1.0 and step:
         spacing = config.dt * config.beta * step
         return min(rows, math.floor((config.x_max - config.x_min) / spacing) + 1)

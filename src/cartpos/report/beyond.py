@@ -23,8 +23,8 @@ from cartpos.learn.train_config import PAPER_RUNS
 from cartpos.report.figstyle import DPI, MIN_WIDTH_PX, cell_edges, outline_cell, png_bytes
 from cartpos.report.finer import FINER_STUDY, STEP_SIZES, finer_voltage_study, table_markdown
 from cartpos.report.robustness import (
+    MAP_METRICS,
     METRIC_WORDS,
-    METRICS,
     ROBUSTNESS_STUDY,
     grid_axes,
     map_rows,
@@ -465,7 +465,7 @@ def _map_figures(out: Path, maps: dict, cart, stage: _Stages) -> tuple[dict, dic
     n_figs = len(maps) + len(overview_integs)
     for k, ((integ, name), mp) in enumerate(maps.items()):
         stage.starting("figures", k / n_figs)
-        for metric in METRICS:
+        for metric in MAP_METRICS:
             rel = f"{ROBUSTNESS_DIR}/{_slug(integ)}_{_slug(name)}_{metric}.png"
             plot_robustness(mp, out / rel, metric,
                             title=f"{name} ({integ}): {METRIC_WORDS[metric]}",

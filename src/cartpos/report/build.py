@@ -80,7 +80,8 @@ def config_record(study: PaperStudy) -> dict:
         "cartpos_version": __version__,
         "verdict_rule": {"hold_fraction": claims_mod.HOLD_FRACTION,
                          "partly_fraction": claims_mod.PARTLY_FRACTION,
-                         "n_boot": claims_mod.N_BOOT, "confidence": claims_mod.CONFIDENCE},
+                         "n_boot": claims_mod.N_BOOT_PERCENTILE,
+                         "confidence": claims_mod.CONFIDENCE},
     }
 
 

@@ -59,8 +59,6 @@ SAMPLES_TOL = 10
 SIGNIFICANT_DEV_M = 1.0
 """Position difference (m) above which a trajectory "changes significantly" (claim 15)."""
 
-N_BOOT = N_BOOT_PERCENTILE
-"""Bootstrap resamples per interval (:data:`cartpos.analysis.stats.N_BOOT_PERCENTILE`)."""
 
 VERDICTS = ("holds", "partly", "does not hold")
 
@@ -486,7 +484,7 @@ def verdict(fraction: float, ci: tuple[float, float], reference: float | None,
 
 
 def _summary(part: Part, seed: int) -> dict:
-    d = median_ci(part.values, "median", n_boot=N_BOOT, confidence=CONFIDENCE, seed=seed)
+    d = median_ci(part.values, "median", n_boot=N_BOOT_PERCENTILE, confidence=CONFIDENCE, seed=seed)
     return {"median": d["median"], "ci_low": d["ci_low"], "ci_high": d["ci_high"],
             "fraction_holding": fraction_holding(part.holds), "n": d["n"],
             "n_defined": d["n_defined"]}

@@ -47,11 +47,12 @@ from pathlib import Path
 
 import numpy as np
 
+from cartpos.analysis.criteria import DEFAULT_BAND
 from cartpos.analysis.metrics import rollout_metrics
 from cartpos.core.dynamics import CartParams
 from cartpos.learn.train_config import PAPER_RUNS
 from cartpos.report.number_format import fmt, med_ci_values
-from cartpos.report.paper_study import BAND, PaperStudy
+from cartpos.report.paper_study import PaperStudy
 
 BEYOND_MAX_SEEDS = 30
 """At most this many seeds are passed to ``beyond_the_paper`` (it trains its own runs)."""
@@ -94,11 +95,11 @@ def baselines_section(context: dict) -> str:
     lines = ["## Baselines: the best achievable under each integrator", "",
              "The optimum of the paper's own task and voltage set, computed exactly by "
              "`cartpos.control.optimal`: the fewest steps after which the cart can stay within "
-             f"r ± {BAND:g} to the end, and the best total reward of each reward function over "
-             f"{steps} steps. Each agent's gap is its validation rollout's value minus the "
-             "optimum, per seed (median [95% bootstrap interval]); \"above optimum\" counts "
-             "seeds that beat it (a sanity check: it must be 0). The paper's own agents' totals "
-             "are shown beside ours.", ""]
+             f"r ± {DEFAULT_BAND:g} to the end, and the best total reward of each reward "
+             f"function over {steps} steps. Each agent's gap is its validation rollout's value "
+             "minus the optimum, per seed (median [95% bootstrap interval]); \"above "
+             "optimum\" counts seeds that beat it (a sanity check: it must be 0). The paper's "
+             "own agents' totals are shown beside ours.", ""]
     lines += ["| " + " | ".join(_GAP_HEADER) + " |", "|" + "---|" * len(_GAP_HEADER)]
     times: dict[str, dict] = {}
     progress = context.get("progress") or (lambda fraction, what=None: None)
@@ -140,7 +141,7 @@ def _gap_row(study: PaperStudy, integ: str, j: int, run: str, voltages, steps: i
         return (f"| {integ} | {run} | {params.dt:g} | error: "
                 f"{type(exc).__name__}: {exc} |" + " |" * (len(_GAP_HEADER) - 4)), None
     opt = opt if isinstance(opt, dict) else {}
-    tmin = (opt.get("min_time_steps") or {}).get(f"{BAND:g}")
+    tmin = (opt.get("min_time_steps") or {}).get(f"{DEFAULT_BAND:g}")
     best = (opt.get("best_total_reward") or {}).get(g.config.reward)
     p = g.per_seed
     reached = p["settle_step"] < steps
@@ -186,7 +187,7 @@ def _controllers_table(study: PaperStudy, steps: int) -> list[str]:
 
     lines = ["", "Classical controllers on the paper's cart (dt 0.2 s), each under the "
              f"integrator it runs on; settle step = first step from which the cart stays "
-             f"within r ± {BAND:g} (our count):", "",
+             f"within r ± {DEFAULT_BAND:g} (our count):", "",
              "| integrator | controller | settle step | steady start | width (m) | "
              "peak acceleration (m/s²) |", "|---|---|---|---|---|---|"]
     verdicts = []
@@ -199,7 +200,7 @@ def _controllers_table(study: PaperStudy, steps: int) -> list[str]:
             continue
         best_name, best_step = None, None
         for name, ro in ros.items():
-            m = rollout_metrics(ro, params.target, band=BAND)
+            m = rollout_metrics(ro, params.target, band=DEFAULT_BAND)
             s = m["settle_step"]
             if s is not None and (best_step is None or s < best_step):
                 best_name, best_step = name, s
@@ -231,7 +232,7 @@ def _controller_verdict(study: PaperStudy, integ: str, steps: int, best_name: st
                 f"{np.mean(reached):.0%} that get there): the controller is at "
                 "least as fast")
     return (f"- Under `{integ}` the fastest classical controller "
-            f"(`{best_name}`) stays within r ± {BAND:g} from step "
+            f"(`{best_name}`) stays within r ± {DEFAULT_BAND:g} from step "
             f"{best_step}, {tail}.")
 
 

@@ -37,7 +37,7 @@ from cartpos.study.store import open_reader
 STEP_SIZES: tuple[float, ...] = (1.0, 0.5, 0.1)
 """Voltage steps studied, in V (11, 21 and 101 actions over +-5 V)."""
 
-CRITERIA: tuple[str, ...] = tuple(_criteria.get(n).metric for n in (
+TABLE_METRICS: tuple[str, ...] = tuple(_criteria.get(n).metric for n in (
     "steady_start", "steady_width", "cycle_min_distance"))
 """The criteria of the table (:mod:`cartpos.analysis.criteria`), as keys of
 :func:`cartpos.analysis.metrics.rollout_metrics`: steps to steady state, width, and the steady
@@ -104,7 +104,7 @@ def stored_row(config: TrainConfig, metrics: dict) -> dict:
     return {
         "run": _run_name(c), "reward": c.reward, "integrator": c.integrator,
         "voltage_step": step, "n_actions": len(c.voltages), "seed": c.seed,
-        **{k: metrics[k] for k in CRITERIA},
+        **{k: metrics[k] for k in TABLE_METRICS},
         "settle_step": metrics["settle_step"], "target_in_range": metrics["target_in_range"],
         "total_reward": metrics["total_reward"], "terminated": metrics["terminated"],
         "converged_after": metrics["converged_after"], "n_states": metrics["n_states"],
@@ -131,7 +131,7 @@ def summarize_rows(rows: Sequence[dict], n_boot: int = 2000, seed: int = 0) -> l
         row = {"run": run, "integrator": integ, "voltage_step": step,
                "n_actions": rs[0]["n_actions"], "seeds": len(rs),
                "settled_share": float(np.mean([r["settle_step"] is not None for r in rs]))}
-        for c in CRITERIA:
+        for c in TABLE_METRICS:
             s = summarize([_nan(r[c]) for r in rs], n_boot=n_boot, seed=seed)
             row[f"{c}_median"] = s["median"]
             row[f"{c}_ci_low"] = s["ci_low"]
@@ -207,11 +207,11 @@ def _fmt(v, digits: int = 2) -> str:
 def table_markdown(table: Sequence[dict]) -> str:
     """The summary table as GitHub markdown: median [95 % CI] (n defined / seeds)."""
     head = ("| run | integrator | step (V) | actions | settles | "
-            + " | ".join(_criteria.label(c) for c in CRITERIA) + " |")
+            + " | ".join(_criteria.label(c) for c in TABLE_METRICS) + " |")
     lines = [head, "|" + "---|" * 8]
     for r in table:
         cells = []
-        for c in CRITERIA:
+        for c in TABLE_METRICS:
             if r[f"{c}_n"] == 0:
                 cells.append(f"– (0/{r['seeds']})")
                 continue

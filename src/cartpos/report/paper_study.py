@@ -27,12 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
+from cartpos.analysis.criteria import DEFAULT_BAND
 from cartpos.analysis.metrics import STEADY_TOL, rollout_metrics
 from cartpos.control.controllers import PController
 from cartpos.core.dynamics import INTEGRATORS, CartParams
 from cartpos.errors import ConfigError, check_choice
 from cartpos.learn.engine.batch import BatchResult
 from cartpos.learn.qlearning import Rollout
+from cartpos.learn.single_run import ENGINES
 from cartpos.learn.train_config import PAPER_RUNS, TrainConfig
 from cartpos.learn.trajectory import rollout
 from cartpos.report.defaults import (
@@ -56,12 +58,6 @@ CONTROL_DT = 0.2
 
 EVAL_ALPHA = -1.01
 """The perturbed cart of the paper's section 6 (1/s)."""
-
-BAND = 1.0
-"""Half-width (m) of the paper's settling band ``r +- 1``."""
-
-ENGINES: tuple[str, ...] = ("auto", "compiled", "reference")
-"""Choices of :attr:`Settings.engine` (``auto`` is the compiled engine)."""
 
 KEEP_SAMPLES: dict[str, tuple[int, ...]] = {
     "R1": (1, 65, 100),
@@ -235,7 +231,8 @@ def run_control(kp: float, integrator: str, steps: int = 50) -> Control:
     params = CartParams(dt=CONTROL_DT)
     ro = rollout(PController(kp, params.target), params, integrator, steps,
                  stop_out_of_bounds=False)
-    return Control(kp, integrator, params, ro, rollout_metrics(ro, params.target, band=BAND))
+    return Control(kp, integrator, params, ro,
+                   rollout_metrics(ro, params.target, band=DEFAULT_BAND))
 
 
 def _num(value) -> float:

@@ -46,7 +46,7 @@ from cartpos.study.spec import Study, read_toml, resolve_path, study_from_dict
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-METRICS: tuple[str, ...] = ("settle_step", "steady_width", "distance_to_target")
+MAP_METRICS: tuple[str, ...] = ("settle_step", "steady_width", "distance_to_target")
 """The per-cell criteria that :func:`plot_robustness` draws by default."""
 
 _UNITS = {m: _criteria.BY_METRIC[m].unit for m in
@@ -168,7 +168,7 @@ def nominal_index(maps: dict, base_params: CartParams) -> tuple[int, int] | None
     return (int(ia[0]), int(ib[0])) if ia.size and ib.size else None
 
 
-def map_rows(maps: dict, agent: str, metrics: Sequence[str] = (*METRICS, "final_distance")
+def map_rows(maps: dict, agent: str, metrics: Sequence[str] = (*MAP_METRICS, "final_distance")
              ) -> list[dict]:
     """The map in long form: one row ``{agent, alpha, beta, settles, <metrics>}`` per cell."""
     rows = []

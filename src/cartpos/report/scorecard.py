@@ -144,7 +144,7 @@ def task_normalizer(refs: list[dict]) -> dict[str, dict]:
     return out
 
 
-def normalize(values, norm: dict) -> np.ndarray:
+def normalize_task(values, norm: dict) -> np.ndarray:
     """``(values - low) / (best - low)``: 0 for the random policy, 1 for the best reference."""
     v = np.asarray(values, float)
     if not norm["usable"]:
@@ -187,14 +187,13 @@ def leaving(cards: dict[str, dict], values: dict[str, dict]) -> dict:
                          c["leave_step"]["happened"] == c["leave_step"]["runs"]]}
 
 
-def ranking(cards: dict[str, dict], name: str) -> list[str]:
-    """Arms best first by the statistic criterion ``name`` names (arms without a value last)."""
-    sign = 1.0 if criteria.get(name).lower_is_better else -1.0
+def card_ranking(cards: dict[str, dict], name: str) -> list[str]:
+    """Arms best first by the statistic criterion ``name`` names (arms without a value last).
 
-    def key(a):
-        v = cards[a][name].get("value")
-        return (v is None, 0.0 if v is None else sign * v)
-    return sorted(cards, key=key)
+    The one ordering, :func:`cartpos.analysis.stats.ranking`, of the cards' values.
+    """
+    return stats.ranking({a: cards[a][name].get("value") for a in cards},
+                         lower_is_better=criteria.get(name).lower_is_better)
 
 
 # ---------------------------------------------------------------------- markdown
@@ -224,7 +223,7 @@ def _value(name: str, v) -> str:
     return pct(v) if name in SHARES or name == "band_share" else fmt(v)
 
 
-COLUMNS: tuple[tuple[str, str], ...] = (
+CARD_COLUMNS: tuple[tuple[str, str], ...] = (
     ("success", "success (in the band for the last steps): share"),
     ("band_share", "share of the horizon inside the band: IQM"),
     ("task_distance", "mean distance to r over the horizon (m): IQM"),
@@ -240,7 +239,7 @@ def table_rows(cards: dict[str, dict], refs: list[dict]) -> list[list[str]]:
     """Rows of the scorecard table: the arms (ranked) first, then the references shown."""
     rows = []
     for arm, card in cards.items():
-        rows.append([arm, *(_value(n, card.get(n)) for n, _ in COLUMNS)])
+        rows.append([arm, *(_value(n, card.get(n)) for n, _ in CARD_COLUMNS)])
     for r in shown_references(refs):
         card = reference_card(r)
         name = r["name"] + ("" if r["kind"] != "optimum" else
@@ -248,10 +247,10 @@ def table_rows(cards: dict[str, dict], refs: list[dict]) -> list[list[str]]:
         if r["kind"] == "random":
             name += f" (mean of {r['episodes']} episodes)"
         if card is None:
-            rows.append([name, *(["–"] * len(COLUMNS))])
+            rows.append([name, *(["–"] * len(CARD_COLUMNS))])
             continue
         row = [name]
-        for n, _ in COLUMNS:
+        for n, _ in CARD_COLUMNS:
             if n == "steady_time":
                 row.append("–")
             else:
@@ -306,7 +305,7 @@ def best_group(cards: dict[str, dict], name: str, verdict: dict | None) -> tuple
     The first are the first-ranked arm and those Holm does not separate from it; both lists
     are in ranking order.
     """
-    order = [a for a in ranking(cards, name) if cards[a][name].get("value") is not None]
+    order = [a for a in card_ranking(cards, name) if cards[a][name].get("value") is not None]
     if not order or verdict is None:
         return order, []
     top = order[0]
@@ -326,7 +325,7 @@ def ranking_lines(cards: dict[str, dict], verdicts: dict | None = None) -> list[
         c = criteria.get(name)
         stat = "share" if name in SHARES else "IQM"
         best, behind = best_group(cards, name, (verdicts or {}).get(name))
-        rest = [a for a in ranking(cards, name) if a not in best and a not in behind]
+        rest = [a for a in card_ranking(cards, name) if a not in best and a not in behind]
 
         def items(arms, name=name):
             return "; ".join(f"{a} {_value(name, cards[a][name])}" for a in arms)
@@ -345,19 +344,19 @@ def ranking_lines(cards: dict[str, dict], verdicts: dict | None = None) -> list[
 
 
 __all__ = [
+    "CARD_COLUMNS",
     "CENSORED",
-    "COLUMNS",
     "NORMALIZED",
     "RANKED",
     "arm_card",
     "best_group",
     "best_reference",
+    "card_ranking",
     "flag_text",
     "flags",
     "leave_sentence",
     "leaving",
-    "normalize",
-    "ranking",
+    "normalize_task",
     "ranking_lines",
     "reference_card",
     "run_values",

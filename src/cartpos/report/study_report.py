@@ -51,7 +51,7 @@ from cartpos.infra.io import claim_output, output_dir, write_json, write_text
 from cartpos.report import scorecard, study_plots
 from cartpos.report.html import markdown_to_html
 from cartpos.report.number_format import estimate_text, fmt, share_text
-from cartpos.rewards import PAPER_NAMES
+from cartpos.rewards import reward_label
 from cartpos.study.optimum import normalize, normalizer
 from cartpos.study.references import reference_totals, task_key, task_references
 from cartpos.study.results import CellRuns, load_cells
@@ -147,13 +147,6 @@ _VERBS = {
     "band_share_normalized": "spends more of the horizon in the band (normalized) than",
     "task_distance_normalized": "stays closer to r (normalized) than",
 }
-
-
-def reward_label(reward: str) -> str:
-    """``R1 (quadratic)``, the expression of an ``expr:`` reward, or the spec itself."""
-    if reward in PAPER_NAMES:
-        return f"{PAPER_NAMES[reward]} ({reward})"
-    return reward[5:] if reward.startswith("expr:") else reward
 
 
 def cell_values(runs: CellRuns, norm: dict) -> dict[str, np.ndarray]:
@@ -294,7 +287,7 @@ def _stratum_scorecard(study: Study, cells_here: list, cells: dict[str, CellRuns
         cards[c.arm] = scorecard.arm_card(t["values"], seed + 100 * ai)
         fl[c.arm] = scorecard.flags(cards[c.arm], t["refs"])
     lv = scorecard.leaving(cards, vals)
-    order = sorted(cards, key=lambda a: [scorecard.ranking(cards, n).index(a)
+    order = sorted(cards, key=lambda a: [scorecard.card_ranking(cards, n).index(a)
                                          for n in scorecard.RANKED])
     tasks: dict[tuple, dict] = {}
     for c in cells_here:
@@ -409,7 +402,7 @@ def _task_scores(study: Study, cells: dict[str, CellRuns], values: dict) -> dict
         vals = scorecard.run_values(r)
         task[cid] = {"values": vals, "refs": refs, "norm": tn}
         for n in scorecard.NORMALIZED:
-            values[cid][f"{n}_normalized"] = scorecard.normalize(vals[n], tn[n])
+            values[cid][f"{n}_normalized"] = scorecard.normalize_task(vals[n], tn[n])
     return task
 
 
@@ -441,7 +434,8 @@ def _stratum_entry(study: Study, cells: dict[str, CellRuns], norms: dict, values
 def _arm_row(c, r: CellRuns, n: dict, values: dict, seed: int) -> dict:
     """One arm's row of a stratum: what it is, its normalizer and every metric's summary."""
     row = {"arm": c.arm, "config_id": c.config_id, "runs": len(r),
-           "integrator": c.config.integrator, "reward": reward_label(c.config.reward),
+           "integrator": c.config.integrator,
+           "reward": reward_label(c.config.reward, bare_expression=True),
            "config": describe_config(c.config), "optimum": n["optimum"],
            "random_policy": n["low"], "normalized": n["usable"], "why": n["why"],
            "metrics": {}}
@@ -733,7 +727,7 @@ def _scorecard_section(res: dict) -> list[str]:
             if len(sc["tasks"]) > 1:
                 lines += [f"References for {', '.join(block['arms'])}:", ""]
             cards = {a: sc["arms"][a] for a in sc["arms"] if a in block["arms"]}
-            lines += _table(["policy", *(h for _, h in scorecard.COLUMNS)],
+            lines += _table(["policy", *(h for _, h in scorecard.CARD_COLUMNS)],
                             scorecard.table_rows(cards, block["references"]))
     return lines
 

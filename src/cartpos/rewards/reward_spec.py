@@ -16,7 +16,7 @@ so the alias ``R1`` and ``quadratic``, or two spellings of one expression, give 
 from __future__ import annotations
 
 from cartpos.errors import RewardError, UnknownNameError
-from cartpos.rewards.builtin import REWARDS, quadratic, sparse, tent
+from cartpos.rewards.builtin import PAPER_NAMES, REWARDS, quadratic, sparse, tent
 from cartpos.rewards.expression import canonical_expression, compile_expression
 from cartpos.rewards.program import Program
 from cartpos.rewards.transition import RewardFn, TransitionFn
@@ -93,6 +93,22 @@ def reward_kind(name: str) -> str:
     if key in _BUILTIN:
         return "builtin"
     return "expression" if key.startswith(EXPR_PREFIX) else "function"
+
+
+def reward_label(reward: str, *, bare_expression: bool = False) -> str:
+    """A reward spec for people: ``"R3 (sparse)"`` for a paper reward, else the spec itself.
+
+    With ``bare_expression`` an ``expr:`` reward is shown as its expression alone (a
+    report's table, where the column says it is a reward).
+
+    Examples
+    --------
+    >>> reward_label("sparse"), reward_label("expr:-x_next", bare_expression=True)
+    ('R3 (sparse)', '-x_next')
+    """
+    if reward in PAPER_NAMES:
+        return f"{PAPER_NAMES[reward]} ({reward})"
+    return reward.removeprefix(EXPR_PREFIX) if bare_expression else reward
 
 
 def reward_code(name: str) -> int:

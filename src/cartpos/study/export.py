@@ -41,7 +41,7 @@ class MissingExtraError(ConfigError):
     """An optional dependency is not installed."""
 
 
-HEADER = ("study", "arm", "stratum", "config_id", "seed")
+EXPORT_HEADER = ("study", "arm", "stratum", "config_id", "seed")
 """The first columns of every export (how a previous export is recognised)."""
 
 
@@ -53,7 +53,7 @@ def is_export(path: Path, fmt: str) -> bool:
     except OSError:
         return False
     if fmt == "csv":
-        return head.startswith(",".join(HEADER).encode() + b",")
+        return head.startswith(",".join(EXPORT_HEADER).encode() + b",")
     if not head.startswith(b"PAR1"):
         return False
     try:
@@ -62,7 +62,7 @@ def is_export(path: Path, fmt: str) -> bool:
         names = pq.read_schema(path).names
     except Exception:  # not readable as Parquet: not ours
         return False
-    return tuple(names[:len(HEADER)]) == HEADER
+    return tuple(names[:len(EXPORT_HEADER)]) == EXPORT_HEADER
 
 
 def _same(a: Path, b: Path) -> bool:

@@ -58,7 +58,7 @@ from cartpos.study.runner import (
 from cartpos.study.spec import Study
 from cartpos.study.store import Row
 
-INSTALL_HINT = "pip install 'cartpos[ray]'"
+RAY_INSTALL_HINT = "pip install 'cartpos[ray]'"
 """How to get the optional dependency."""
 
 LOOPBACK = "127.0.0.1"
@@ -211,7 +211,7 @@ def import_ray(local: bool = True) -> ModuleType:
         import ray
     except ImportError:
         raise RayMissingError(
-            f"--backend ray needs Ray, which is not installed: {INSTALL_HINT}") from None
+            f"--backend ray needs Ray, which is not installed: {RAY_INSTALL_HINT}") from None
     return ray
 
 

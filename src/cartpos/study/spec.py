@@ -354,11 +354,11 @@ def _field_value(key: str, value, where: str):
         raise StudyError(f"{where}: unknown key {key!r} (not a run-config field; allowed: "
                          f"{', '.join([*FIELD_TYPES, EXPR_KEY])})")
     if key == "voltages":
-        return key, _voltages(value, where)
+        return key, _voltage_set(value, where)
     return key, FIELDS[key].check(value, StudyError, where=where, strict=True)
 
 
-def _voltages(value, where: str) -> tuple[float, ...]:
+def _voltage_set(value, where: str) -> tuple[float, ...]:
     """A voltage set: a list of numbers or a spec string (``"-5:5:1"``, ``"step:0.5"``)."""
     if isinstance(value, str):
         try:
@@ -510,7 +510,7 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
     base = _fields(_check_keys(top.get("base", {}), [*FIELD_TYPES, EXPR_KEY], f"{pre}, [base]"),
                    f"{pre}, [base]")
     grid = _grid(top.get("grid", {}), base, pre)
-    strata = _strata(top.get("strata", []), grid, pre)
+    strata = _strata_keys(top.get("strata", []), grid, pre)
     measure = _measure(top.get("measure", {}), f"{pre}, [measure]")
     named = _arms(top.get("arm", [{}]), base, grid, pre)
     _check_cell_count(named, grid, pre)
@@ -548,7 +548,7 @@ def _grid(table, base: dict, pre: str) -> dict[str, list]:
     return grid
 
 
-def _strata(value, grid: dict, pre: str) -> list[str]:
+def _strata_keys(value, grid: dict, pre: str) -> list[str]:
     """``strata``: grid keys whose values are strata (``reward_expr`` read as ``reward``)."""
     if not isinstance(value, list) or not all(isinstance(s, str) for s in value):
         raise StudyError(f"{pre}: strata must be a list of grid keys, got {value!r}")

@@ -30,7 +30,7 @@ from cartpos.control.optimal.verify import band_ok
 from cartpos.core.dynamics import CartParams, integrator_code
 from cartpos.errors import ParameterError
 
-NODE_LIMIT = 5_000_000
+BAND_NODE_LIMIT = 5_000_000
 """Default node budget of the band search, over all ``k`` (about a second)."""
 
 
@@ -81,7 +81,7 @@ def min_time(
     voltages=None,
     steps: int = 50,
     *,
-    node_limit: int = NODE_LIMIT,
+    node_limit: int = BAND_NODE_LIMIT,
 ) -> OptimumResult:
     """Smallest step from which the cart can stay within ``band`` (m) of ``r`` to ``steps``.
 

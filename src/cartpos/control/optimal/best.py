@@ -40,7 +40,7 @@ from cartpos.control.optimal.verify import score_sequence
 from cartpos.core.dynamics import CartParams
 from cartpos.rewards import REWARDS, canonical_reward, transition_reward
 
-NODE_LIMIT = 20_000_000
+BEST_NODE_LIMIT = 20_000_000
 """Default node budget of the branch and bound (about 15 s); the paper's settings need a few
 thousand."""
 
@@ -99,7 +99,7 @@ def best_total_reward(
     *,
     voltages=None,
     steps: int = 50,
-    node_limit: int = NODE_LIMIT,
+    node_limit: int = BEST_NODE_LIMIT,
     time_limit: float = 30.0,
 ) -> OptimumResult:
     """Best total reward over ``steps`` steps with the allowed voltages, and its proof.

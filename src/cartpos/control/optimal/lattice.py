@@ -4,7 +4,7 @@ Under ``paper-code`` with ``alpha = -1`` the velocity forgets its past (``v' = b
 every step moves the cart by ``dt beta V``: if the voltages share a unit, the positions lie on
 a finite lattice inside the track. :class:`StateGraph` enumerates the states the *float64
 simulator* reaches, breadth first with :func:`cartpos.core.dynamics.advance` from ``(x0, v0)``,
-merging bit-identical states; when that set is finite (at most :data:`MAX_STATES`) the whole
+merging bit-identical states; when that set is finite (at most :data:`MAX_LATTICE_STATES`) the whole
 problem is a finite graph, and :meth:`StateGraph.best` finds the best total of *any* reward of
 the transition ``(x, v, V, x_next, v_next)`` by forward dynamic programming over it, the
 episode ending (with that step's reward) when the cart leaves the track.
@@ -22,7 +22,7 @@ import math
 from cartpos.core.dynamics import CartParams, advance, integrator_code, off_track
 from cartpos.errors import ParameterError
 
-MAX_STATES = 20_000
+MAX_LATTICE_STATES = 20_000
 """Largest state set enumerated before the graph is given up as not finite."""
 
 
@@ -57,7 +57,7 @@ class StateGraph:
     """
 
     def __init__(self, params: CartParams, integrator: str, voltages,
-                 max_states: int = MAX_STATES):
+                 max_states: int = MAX_LATTICE_STATES):
         self.params = params
         self.volts = [float(V) for V in voltages]
         code = integrator_code(integrator)

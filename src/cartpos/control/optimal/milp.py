@@ -67,7 +67,7 @@ class Solution:
     x: np.ndarray | None = field(default=None, repr=False)
 
 
-class Program:
+class MilpProgram:
     """A mixed-integer program over one horizon, built row by row.
 
     Parameters
@@ -226,7 +226,7 @@ class Program:
 # ---------------------------------------------------------------------- the programs
 def band_program(resp: Response, voltages, params, k: int, band: float, continuous: bool):
     """Feasibility: ``|x_j - r| <= band`` for ``j = k..N`` and ``x_j`` in bounds for all ``j``."""
-    prog = Program(resp, voltages, continuous)
+    prog = MilpProgram(resp, voltages, continuous)
     r = params.target
     for j in range(1, prog.n + 1):
         lo, hi = params.x_min, params.x_max
@@ -241,7 +241,7 @@ def rest_program(resp: Response, voltages, params, k: int, continuous: bool, tol
 
     Returns ``None`` if ``V = 0`` is not allowed but needed (``k < N``).
     """
-    prog = Program(resp, voltages, continuous)
+    prog = MilpProgram(resp, voltages, continuous)
     for j in range(k, prog.n):
         if not prog.fix_voltage(j, 0.0):
             return None
@@ -257,7 +257,7 @@ def rest_program(resp: Response, voltages, params, k: int, continuous: bool, tol
     return prog
 
 
-def _alive_vars(prog: Program, params) -> np.ndarray:
+def _alive_vars(prog: MilpProgram, params) -> np.ndarray:
     """Binaries ``a_1..a_N`` (index ``k-1``): ``a_k = 1`` only if ``x_1..x_k`` all in bounds."""
     n = prog.n
     a = prog.add_vars(n, 0.0, 1.0, integer=True)
@@ -274,7 +274,7 @@ def sparse_program(resp: Response, voltages, params, edge: float, continuous: bo
     The episode's end is relaxed (the program may "stop" early, scoring 0 afterwards): as R3
     is never negative this never raises the optimum, and every solution is re-simulated.
     """
-    prog = Program(resp, voltages, continuous)
+    prog = MilpProgram(resp, voltages, continuous)
     n, r = prog.n, params.target
     a = _alive_vars(prog, params)
     w = prog.add_vars(n, 0.0, 1.0, integer=True, cost=1.0)  # within [r-1, r+1]
@@ -293,7 +293,7 @@ def tent_program(resp: Response, voltages, params, continuous: bool):
 
     The episode's end is relaxed as in :func:`sparse_program` (R2 is never negative).
     """
-    prog = Program(resp, voltages, continuous)
+    prog = MilpProgram(resp, voltages, continuous)
     n, r = prog.n, params.target
     half = r / 2.0
     a = _alive_vars(prog, params)

@@ -20,7 +20,7 @@ dt`` or ``1 + alpha``) and ``V = u m`` with a voltage unit ``u`` and integers ``
 of ``a``), and ``|q|^n |w_j| <= max|m| (1 - |q|^n) / (1 - |q|)`` with at most ``n`` steps
 left. The first step at which ``(r, 0)`` is in the set is the minimum; an empty set proves
 that rest is impossible. The search gives up (``proven = False``) beyond
-:data:`MAX_STATES` states at one step.
+:data:`MAX_REST_STATES` states at one step.
 
 ``exact``: ``q = exp(alpha dt)`` is transcendental (Lindemann-Weierstrass, ``alpha dt`` being
 a nonzero rational), and ``v_k`` is a polynomial in ``q`` with rational coefficients, so
@@ -40,7 +40,7 @@ from cartpos.control.optimal.result import OptimumResult
 from cartpos.control.optimal.verify import rest_ok
 from cartpos.core.dynamics import CartParams, advance, integrator_code
 
-MAX_STATES = 200_000
+MAX_REST_STATES = 200_000
 """Largest set of exact states kept at one step before the search gives up."""
 
 
@@ -129,7 +129,7 @@ def _exact_search(params: CartParams, integrator: str, volts, steps: int):
                     continue
                 if model.can_rest(v1, left):
                     nxt[(x1, v1)] = (state, V)
-        if len(nxt) > MAX_STATES:
+        if len(nxt) > MAX_REST_STATES:
             return "limit", k + 1, None
         levels.append(nxt)
     return "impossible", None, None
@@ -175,7 +175,7 @@ def rest_time(params: CartParams, integrator: str, voltages=None, steps: int = 5
     method = "exact-rational-search"
     if status == "limit":
         return OptimumResult(None, None, False, k, method,
-                             f"more than {MAX_STATES} exact states at step {k}")
+                             f"more than {MAX_REST_STATES} exact states at step {k}")
     if status == "impossible":
         return OptimumResult(None, None, True, None, method)
     note = None if rest_ok(seq, params, integrator, k) else (
