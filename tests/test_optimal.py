@@ -198,7 +198,7 @@ def test_budget_exhaustion_is_not_proven():
 
 
 def test_rest_state_limit_is_not_proven(monkeypatch):
-    monkeypatch.setattr(rest, "MAX_STATES", 3)
+    monkeypatch.setattr(rest, "MAX_REST_STATES", 3)
     res = rest_time(P, "euler")
     assert res.value is None and not res.proven and res.bound is not None and res.bound <= 6
 

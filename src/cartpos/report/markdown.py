@@ -11,12 +11,12 @@ from __future__ import annotations
 import shlex
 
 from cartpos.analysis import criteria
+from cartpos.analysis.criteria import DEFAULT_BAND as BAND
 from cartpos.report import claims as claims_mod
 from cartpos.report.figures import FigureFile
 from cartpos.report.findings import R1_ORDER, R2_ORDER
 from cartpos.report.number_format import fmt, med_ci, pct
 from cartpos.report.paper_study import (
-    BAND,
     CONTROL_DT,
     EVAL_ALPHA,
     KEEP_SAMPLES,
