@@ -129,8 +129,8 @@ def definitions_section(study: PaperStudy) -> list[str]:
         "- **Ranking (claim 12)**: R3 is best on a criterion when its value is no worse than "
         "both others' (ties count); a run without a steady state is worst on every criterion.",
         "- **Intervals**: median over seeds with a 95% percentile bootstrap interval "
-        f"({c.N_BOOT} resamples, fixed seeds); medians are over the seeds where the quantity "
-        "is defined. **fraction** = share of seeds on which the statement holds.",
+        f"({c.N_BOOT_PERCENTILE} resamples, fixed seeds); medians are over the seeds where the "
+        "quantity is defined. **fraction** = share of seeds on which the statement holds.",
         f"- **Verdict**: *holds* if the statement holds on at least {c.HOLD_FRACTION:.0%} of "
         "the seeds and, for a claim with a reference number, that number lies in the "
         "interval widened by the claim's tolerance; *partly* if it holds on at least "
