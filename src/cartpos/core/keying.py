@@ -35,9 +35,10 @@ import math
 import struct
 from dataclasses import dataclass
 
+from cartpos.core.validate import FIELDS
 from cartpos.errors import ConfigError
 
-OBSERVATIONS: tuple[str, ...] = ("position", "position-velocity")
+OBSERVATIONS: tuple[str, ...] = FIELDS["observation"].choices
 
 KEY_LIMIT = 2 ** 62
 """Bin keys must satisfy ``|k| < KEY_LIMIT``."""
