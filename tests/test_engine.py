@@ -270,8 +270,8 @@ def test_ensure_compiled_is_a_stage_that_says_so_only_when_it_compiles(tmp_path,
     err = [ln for ln in capsys.readouterr().err.splitlines() if "so far" not in ln]
     assert len(err) == 2 and spent > 0.0  # (a heartbeat "... so far" line if it took > 2 s)
     stamp = r"\d\d:\d\d:\d\d "  # stderr is not a terminal here: timestamped lines
-    assert re.match(stamp + r"cartpos: compiling the default engine \(.+; about (\d+ min )?\d+ s of wall "
-                    r"time here, from .+\) \.\.\.$", err[0]), err[0]
+    assert re.match(stamp + r"cartpos: compiling the default engine \(.+; "
+                    r"about (\d+ min )?\d+ s of wall time here, from .+\) \.\.\.$", err[0]), err[0]
     assert re.match(stamp + "cartpos: compiled the default engine in ", err[1]), err[1]
     assert engine_compile._is_cached(tiny.twice, (float64,)) is True
     monkeypatch.setattr(engine_compile, "_READY", set())

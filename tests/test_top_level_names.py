@@ -23,6 +23,7 @@ ALLOWED: dict[str, str] = {
     "train": "api.train: the public wrapper of learn.single_run.train",
     # the compiled engine's numba twins and the one transition (issue 28's kernel work)
     "advance": "learn.engine.jitted's twin of core.dynamics.advance",
+    "transition": "learn.engine.jitted's twin of core.dynamics.transition (jit_same)",
     "float_bits": "learn.engine.jitted's twin of core.keying.float_bits",
     "off_track": "learn.engine.jitted's twin of core.dynamics.off_track",
     "state_key": "learn.engine.jitted's twin of core.keying.state_key",
