@@ -319,3 +319,25 @@ def test_one_median_ci_record_serves_every_table():
                                                        "n_defined", "n")}
     s = cs.summarize(x, seed=5)
     assert (s["median"], s["ci_low"], s["n"]) == (d["median"], d["ci_low"], 4)
+
+
+@pytest.mark.parametrize("confidence", [0.95, 0.9, 0.99, 0.8])
+def test_median_order_bounds_are_scipys_ranks(confidence):
+    # scipy's quantile_test interval on 0..n-1 is its ranks: ours, for every n up to 150
+    for n in [*range(0, 151), 1999, 10_007, 100_000, 1_000_003]:
+        x = np.arange(float(n))
+        ours = cs.median_order_bounds(n, confidence)
+        if n == 0:
+            assert ours is None
+            continue
+        ci = sps.quantile_test(x, q=np.median(x), p=0.5).confidence_interval(confidence)
+        theirs = None if np.isnan(ci.low) else (int(ci.low), int(ci.high))
+        assert ours == theirs, (n, confidence)
+
+
+def test_median_order_bounds_refuses_bad_levels():
+    with pytest.raises(ParameterError, match=r"strictly between 0 and 1, got 1\.0"):
+        cs.median_order_bounds(10, 1.0)
+    with pytest.raises(ParameterError, match="n must be >= 0, got -1"):
+        cs.median_order_bounds(-1)
+    assert cs.median_order_bounds(5) is None and cs.median_order_bounds(6) == (0, 5)

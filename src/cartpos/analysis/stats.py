@@ -17,7 +17,8 @@ Intervals (:func:`estimate` picks one by ``method``)
     paper's claims (2000 resamples, the quantiles of the resampled statistic by
     :func:`numpy.quantile`); kept bit for bit, since ``claims.json`` is built from it.
     ``"binomial"``: :func:`binomial_median`, the distribution-free order-statistic interval of a
-    median (:func:`scipy.stats.quantile_test`), which draws nothing and costs one sort.
+    median (:func:`scipy.stats.quantile_test`'s, ranks by :func:`median_order_bounds` without
+    importing scipy.stats), which draws nothing and costs one sort.
     Shares (``stat="share"``): :func:`binomial_share`, the Clopper-Pearson interval, for every
     share of runs (0 of 200 has an upper end of 1.83%, not 0).
     Every bootstrap goes through one core (``_scipy_bootstrap`` and its guards,
@@ -83,6 +84,7 @@ __all__ = [
     "mean",
     "median",
     "median_ci",
+    "median_order_bounds",
     "percentile_bootstrap",
     "performance_profile",
     "poi_distribution",
@@ -433,26 +435,71 @@ def binomial_share(holds, *, confidence: float = CONFIDENCE) -> Estimate:
                     missing=missing)
 
 
+def median_order_bounds(n: int, confidence: float = CONFIDENCE) -> tuple[int, int] | None:
+    """0-based ranks of the sorted values bounding a median's order-statistic interval.
+
+    The ranks of :func:`scipy.stats.quantile_test` ``(p = 0.5)``'s two-sided interval without
+    importing scipy.stats (about a second of a command's start-up): with ``X ~ Binomial(n,
+    1/2)`` and ``a = (1 - confidence) / 2``, the low rank ``j`` is the largest with
+    ``P(X <= j) <= a`` and the high rank is ``n - 1 - j`` (the binomial's symmetry), so the
+    interval ``[x_(j), x_(n-1-j)]`` covers the median with probability at least
+    ``confidence``. The tail is summed in log space (``math.lgamma``), relative error about
+    ``1e-13``; ``tests/test_stats.py`` checks the ranks against scipy's (levels 0.8 to 0.99,
+    every ``n`` up to 150 and larger ones up to 10^6). A level whose ``a`` is a power of 2
+    (0.5: ``a = 1/4 = P(X <= 0)`` at ``n = 2``) can tie a tail exactly, where scipy's float
+    quantile may round the other way.
+
+    Returns
+    -------
+    (int, int) or None
+        ``None`` when no rank qualifies (``0.5 ** n > a``: fewer than 6 values at 95%).
+
+    Raises
+    ------
+    ParameterError
+        If ``confidence`` is not strictly between 0 and 1, or ``n`` is negative.
+    """
+    if not 0.0 < confidence < 1.0:
+        raise ParameterError(f"confidence must lie strictly between 0 and 1, got {confidence!r}")
+    if n < 0:
+        raise ParameterError(f"n must be >= 0, got {n!r}")
+    a = (1.0 - confidence) / 2.0
+    if n == 0 or n * math.log(2.0) < -math.log(a):  # P(X <= 0) = 2^-n > a: no rank
+        return None
+    lo = max(0, int(n / 2 - 10.0 * math.sqrt(n) - 10))  # P(X < lo) < 1e-40: negligible
+    hi = (n + 1) // 2
+    k = np.arange(lo, hi + 1, dtype=float)
+    logpmf = (math.lgamma(n + 1) - np.array([math.lgamma(x + 1) for x in k])
+              - np.array([math.lgamma(n - x + 1) for x in k]) - n * math.log(2.0))
+    cdf = np.cumsum(np.exp(logpmf))
+    below = np.flatnonzero(cdf <= a)
+    if below.size == 0:
+        return None
+    j = lo + int(below[-1])
+    return j, n - 1 - j
+
+
 def binomial_median(values, *, confidence: float = CONFIDENCE) -> Estimate:
     """Median with the exact distribution-free (binomial order-statistic) interval.
 
-    :func:`scipy.stats.quantile_test` ``(q = median, p = 0.5)``: coverage at least
-    ``confidence`` whatever the distribution, no resampling (one sort for any number of runs).
-    With fewer than 6 finite values no interval reaches 95% and none is given.
+    :func:`scipy.stats.quantile_test` ``(q = median, p = 0.5)``'s interval, its ranks by
+    :func:`median_order_bounds`: coverage at least ``confidence`` whatever the distribution,
+    no resampling (one sort for any number of runs). With fewer than 6 finite values no
+    interval reaches 95% and none is given.
     """
-    from scipy import stats
-
     method = "binomial order-statistic interval"
     size = np.asarray(values, dtype=float).size
     a = finite(values)
     missing = int(size - a.size)
+    ranks = median_order_bounds(int(a.size), confidence)
     if a.size == 0:
         return Estimate(None, None, None, 0, method, confidence, missing=missing)
     med = float(np.median(a))
-    ci = stats.quantile_test(a, q=med, p=0.5).confidence_interval(confidence)
-    if np.isfinite(ci.low) and np.isfinite(ci.high):
-        return Estimate(med, float(ci.low), float(ci.high), int(a.size), method, confidence,
-                        constant=bool(not missing and np.all(a == a[0])), missing=missing)
+    if ranks is not None:
+        x = np.sort(a)
+        return Estimate(med, float(x[ranks[0]]), float(x[ranks[1]]), int(a.size), method,
+                        confidence, constant=bool(not missing and np.all(a == a[0])),
+                        missing=missing)
     return Estimate(med, None, None, int(a.size), method, confidence, missing=missing)
 
 
