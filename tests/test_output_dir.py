@@ -18,6 +18,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cartpos.cli.main import main
@@ -409,3 +410,23 @@ def test_reproduce_keeps_the_users_files_in_figures_and_beyond(tmp_path, capsys)
     assert "figures/old.png" not in seen and "beyond/maps/old.png" not in seen
     assert seen["report.md"].startswith("#") and len(seen) > 40
     assert_clean(out)
+
+
+def test_columns_csv_text_is_the_frames_csv_text():
+    import pandas as pd
+
+    from cartpos.infra.io import columns_csv_text, csv_text
+
+    rng = np.random.default_rng(7)
+    for n in (0, 1, 37):
+        f = rng.standard_normal(n) * 10.0 ** rng.integers(-300, 300, n)
+        f[rng.random(n) < 0.2] = np.nan
+        f[rng.random(n) < 0.1] = np.inf
+        f[rng.random(n) < 0.1] = -0.0
+        cols = {"seed": rng.integers(-2**62, 2**62, n, dtype=np.int64),
+                "step": np.arange(n, dtype=np.int32), "x": f, "y": np.round(f, 2)}
+        for header in (True, False):
+            assert columns_csv_text(cols, header) == csv_text(pd.DataFrame(cols), header)
+    assert columns_csv_text({"a": np.array([0.1, np.nan])}) == "a\n0.10000000000000001\n\n"
+    with pytest.raises(TypeError, match="integer or float columns, got <U1"):
+        columns_csv_text({"a": np.array(["x"])})

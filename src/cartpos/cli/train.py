@@ -26,10 +26,9 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
-from tqdm import tqdm
 
 from cartpos.analysis import criteria
 from cartpos.analysis.metrics import converged_after, trajectory_metrics
@@ -59,12 +58,21 @@ from cartpos.cli.human_text import (
     summary_lines,
 )
 from cartpos.errors import CartposError, ConfigError
-from cartpos.infra.io import atomic_file, claim_output, csv_text, output_dir, write_json
+from cartpos.infra.io import (
+    atomic_file,
+    claim_output,
+    columns_csv_text,
+    csv_text,
+    output_dir,
+    write_json,
+)
 from cartpos.infra.resources import check_disk, check_memory, train_disk, train_memory, usable_cores
 from cartpos.infra.wallclock import wall_s as wall_since
-from cartpos.learn.single_run import SINGLE_RUN_FILES, resolve_engine, run_record, save_run, train
 from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import reward_kind, trial_call
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 SEEDS_CHUNK = 256
 """Runs trained (and written) per engine call with ``--seeds``."""
@@ -187,6 +195,8 @@ def choose_engine(engine: str | None, config: TrainConfig) -> str:
     """
     engine = engine_option("auto" if engine is None else engine)
     trial_call(config.reward, config.cart, config.integrator, config.voltages[0])
+    from cartpos.learn.single_run import resolve_engine
+
     return resolve_engine(engine, config)
 
 
@@ -291,7 +301,10 @@ def run(args: argparse.Namespace) -> int:
     config = shaped_config(args, config_from_args(args, first))
     engine = choose_engine(args.engine, config)
     check_sizes(args, config, "fast" if engine == "compiled" else engine, runs)
-    names = SINGLE_RUN_FILES if seeds is None else SEEDS_FILES
+    if seeds is None:  # one run: its files (single_run imports pandas, --seeds needs none)
+        from cartpos.learn.single_run import SINGLE_RUN_FILES as names
+    else:
+        names = SEEDS_FILES
     with claim_output(out, names, force=args.force) if out is not None else \
             contextlib.nullcontext():
         if engine == "compiled":  # load or compile the kernels before any progress bar
@@ -308,6 +321,10 @@ def run(args: argparse.Namespace) -> int:
 
 def run_one(args: argparse.Namespace, config: TrainConfig, engine: str) -> int:
     """Train one run; save it to ``--out`` and/or print its record."""
+    from tqdm import tqdm
+
+    from cartpos.learn.single_run import run_record, save_run, train
+
     bar = tqdm(total=config.samples, desc="training", unit="sample", file=sys.stderr,
                delay=0.5, disable=args.no_progress)
     t0 = time.perf_counter()
@@ -355,6 +372,8 @@ def one_run_lines(config: TrainConfig, engine: str, record: dict, train_s: float
         "the engine's load or compile included)",
     ]
     if out:
+        from cartpos.learn.single_run import SINGLE_RUN_FILES
+
         lines.append(f"  wrote {out}/ ({', '.join(SINGLE_RUN_FILES)})")
     return lines
 
@@ -449,6 +468,8 @@ _INT_COLUMNS = ("seed", "total_steps", "n_states", "converged_after", "n_steps",
 
 def runs_frame(rows: list[dict]) -> pd.DataFrame:
     """``runs.csv`` rows as a frame (nullable integers, lists as JSON text)."""
+    import pandas as pd
+
     data = {}
     for col in RUNS_COLUMNS:
         values = [r[col] for r in rows]
@@ -464,28 +485,28 @@ def runs_frame(rows: list[dict]) -> pd.DataFrame:
     return pd.DataFrame(data)
 
 
-def _curves_frame(seeds, curves: list[np.ndarray]) -> pd.DataFrame:
+def _curves_columns(seeds, curves: list[np.ndarray]) -> dict[str, np.ndarray]:
+    """``learning_curves.csv``'s columns: seed, sample (1-based), average reward."""
     n_samples = len(curves[0])
-    return pd.DataFrame({
+    return {
         "seed": np.repeat(np.asarray(seeds, dtype=np.int64), n_samples),
         "sample": np.tile(np.arange(1, n_samples + 1, dtype=np.int32), len(curves)),
         "average_reward": np.concatenate(curves),
-    })
+    }
 
 
-def _greedy_frame(seeds, greedy: list) -> pd.DataFrame:
-    rows = []
-    for seed, g in zip(seeds, greedy, strict=True):
-        n = g.positions.size
-        rows.append(pd.DataFrame({
-            "seed": np.full(n, seed, dtype=np.int64),
-            "step": np.arange(n, dtype=np.int32),
-            "position": g.positions,
-            "velocity": g.velocities,
-            "voltage": np.append(g.voltages, np.nan),
-            "reward": np.append(g.rewards, np.nan),
-        }))
-    return pd.concat(rows, ignore_index=True)
+def _greedy_columns(seeds, greedy: list) -> dict[str, np.ndarray]:
+    """``greedy.csv``'s columns: each run's greedy rollout, one row a step (NaN: no action)."""
+    sizes = [g.positions.size for g in greedy]
+    pad = [np.full(1, np.nan)]
+    return {
+        "seed": np.repeat(np.asarray(list(seeds), dtype=np.int64), sizes),
+        "step": np.concatenate([np.arange(n, dtype=np.int32) for n in sizes]),
+        "position": np.concatenate([g.positions for g in greedy]),
+        "velocity": np.concatenate([g.velocities for g in greedy]),
+        "voltage": np.concatenate([x for g in greedy for x in (g.voltages, *pad)]),
+        "reward": np.concatenate([x for g in greedy for x in (g.rewards, *pad)]),
+    }
 
 
 def _jsonl_record(config: TrainConfig, config_id: str, row: dict, run: dict) -> dict:
@@ -627,11 +648,13 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
                                                    for r in rows]
             header = lo == 0
             if files:
-                frames = {"runs.csv": runs_frame(rows),
-                          "learning_curves.csv": _curves_frame(chunk, [r["curve"] for r in part]),
-                          "greedy.csv": _greedy_frame(chunk, [r["greedy"] for r in part])}
-                for name, frame in frames.items():
-                    files[name].write(csv_text(frame, header=header).encode("utf-8"))
+                texts = {"runs.csv": csv_text(runs_frame(rows), header=header),
+                         "learning_curves.csv": columns_csv_text(
+                             _curves_columns(chunk, [r["curve"] for r in part]), header),
+                         "greedy.csv": columns_csv_text(
+                             _greedy_columns(chunk, [r["greedy"] for r in part]), header)}
+                for name, text in texts.items():
+                    files[name].write(text.encode("utf-8"))
             if args.jsonl:
                 for row, r in zip(rows, part, strict=True):
                     print_json(_jsonl_record(config, config_id, row, r), indent=None)

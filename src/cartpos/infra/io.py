@@ -164,6 +164,36 @@ def csv_text(frame, header: bool = True) -> str:
     return frame.to_csv(index=False, header=header, float_format="%.17g", lineterminator="\n")
 
 
+def columns_csv_text(columns: dict, header: bool = True) -> str:
+    """Numeric columns as CSV text, the bytes :func:`csv_text` gives for their ``DataFrame``.
+
+    For the large numeric tables (learning curves, rollouts), without building a frame:
+    integer columns as decimal integers, float columns as ``%.17g`` with NaN as an empty cell.
+
+    Parameters
+    ----------
+    columns : dict of str to array_like
+        Equal-length 1-D integer or float arrays, in column order.
+    header : bool
+        Start with the line of column names.
+    """
+    import numpy as np
+
+    cells = []
+    for values in columns.values():
+        a = np.asarray(values)
+        if a.dtype.kind in "iu":
+            cells.append([str(v) for v in a.tolist()])
+        elif a.dtype.kind == "f":
+            cells.append(["" if v != v else f"{v:.17g}" for v in a.tolist()])
+        else:
+            raise TypeError(f"columns_csv_text takes integer or float columns, got {a.dtype}")
+    lines = [",".join(row) for row in zip(*cells, strict=True)]
+    if header:
+        lines.insert(0, ",".join(columns))
+    return "\n".join(lines) + "\n" if lines else ""
+
+
 def write_csv(path: Path, frame) -> Path:
     """Write a pandas ``DataFrame`` as CSV atomically (no index, ``%.17g`` floats)."""
     return write_text(path, csv_text(frame))
