@@ -45,6 +45,21 @@ def _foreign(path: Path) -> None:
     _sql(path, "CREATE TABLE t (x)", "INSERT INTO t VALUES (1)")
 
 
+def _schema_1(path: Path) -> None:
+    """A store of schema 1, as cartpos wrote it before the compact rows (one run in it)."""
+    arrays = ("learning_curve", "greedy_positions", "greedy_velocities", "greedy_voltages",
+              "greedy_rewards", "eval_positions", "eval_voltages", "sample1_lengths",
+              "sample1_exits")
+    _sql(path, "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)",
+         "CREATE TABLE runs (config_id TEXT NOT NULL, seed INTEGER NOT NULL, config TEXT NOT "
+         "NULL, metrics TEXT NOT NULL, " + ", ".join(f"{a} BLOB NOT NULL" for a in arrays)
+         + ", UNIQUE (config_id, seed))",
+         "INSERT INTO meta VALUES ('schema_version', '1'), ('format', "
+         "'\"cartpos-study-store\"'), ('study', '\"tiny\"')",
+         "INSERT INTO runs VALUES ('0123456789abcdef', 0, '{}', '{}', "
+         + ", ".join("x''" for _ in arrays) + ")")
+
+
 def _damage(path: Path) -> None:
     with open(path, "r+b") as fh:
         fh.seek(4096)
@@ -73,14 +88,14 @@ BAD_STORES = {
                                 "r.sqlite")[1], "is not a SQLite database"),
     "damaged": (lambda w: _store_copy(w, _damage).name, "is damaged"),
     "extra-table": (lambda w: _store_copy(w, lambda p: _sql(p, "CREATE TABLE mine (a)")).name,
-                    r"not a cartpos study store \(it holds the tables meta, mine, runs\)"),
+                    r"not a cartpos study store \(it holds the tables cells, meta, mine, runs\)"),
     "other-columns": (lambda w: _store_copy(w, lambda p: _sql(
         p, "ALTER TABLE runs ADD COLUMN extra TEXT")).name, "runs table has other columns"),
     "no-schema": (lambda w: _store_copy(w, lambda p: _sql(
         p, "DELETE FROM meta WHERE key = 'schema_version'")).name, "no schema_version"),
     "future-schema": (lambda w: _store_copy(w, lambda p: _sql(
         p, "UPDATE meta SET value = '99' WHERE key = 'schema_version'")).name,
-        "has schema 99, this cartpos reads 1"),
+        "has schema 99, this cartpos reads 2"),
     "bad-marker": (lambda w: _store_copy(w, lambda p: _sql(
         p, "UPDATE meta SET value = '\"other\"' WHERE key = 'format'")).name,
         r"not a cartpos study store \(format \"other\"\)"),
@@ -90,6 +105,9 @@ BAD_STORES = {
     "other-eval-carts": (lambda w: _store_copy(w, lambda p: _sql(
         p, "UPDATE meta SET value = '[[-2.0, 10.0]]' WHERE key = 'eval_carts'")).name,
         "was written with eval_carts"),
+    "schema-1": (lambda w: (_schema_1(w / "old.sqlite"), "old.sqlite")[1],
+                 r"has schema 1 \(an earlier cartpos: a config and uncompressed arrays on every "
+                 r"row\); this cartpos reads schema 2: rerun the study into a new --store"),
 }
 """Stores every command refuses: (make it in the working folder -> --store, message)."""
 
@@ -107,11 +125,10 @@ def test_bad_store(case, command, capsys, work):
 
 
 BAD_ROWS = {
-    "metrics-not-json": ("metrics", "'{not json'", ("report", "export")),
-    "metrics-a-list": ("metrics", "'[1, 2]'", ("report", "export")),
-    "metrics-a-number": ("metrics", "'7'", ("report", "export")),
-    "curve-odd-bytes": ("learning_curve", "x'0102030405'", ("report",)),
-    "curve-text": ("learning_curve", "'abc'", ("report",)),
+    "data-not-zlib": ("data", "x'0102030405'", ("report", "export")),
+    "data-text": ("data", "'abc'", ("report", "export")),
+    "data-a-number": ("data", "7", ("report", "export")),
+    "data-short": ("data", "x'789c030000000001'", ("report", "export")),
 }
 """Malformed rows (column, SQL value): the commands that read that column refuse them."""
 
@@ -315,7 +332,7 @@ def test_a_store_of_the_earlier_cartpos_opens_resumes_and_gets_the_marker(tmp_pa
         _sql(store, "DELETE FROM meta WHERE key = 'format'")
     conn = sqlite3.connect(store)
     assert conn.execute("SELECT value FROM meta WHERE key = 'format'").fetchone() is None
-    rows_before = conn.execute("SELECT * FROM runs ORDER BY config_id, seed").fetchall()
+    rows_before = conn.execute("SELECT * FROM runs ORDER BY cell, seed").fetchall()
     conn.close()
     assert main(["study", "status", "tiny.toml", "--store", str(store)]) == 0
     assert "6 of 6 runs done" in capsys.readouterr().out
@@ -325,7 +342,7 @@ def test_a_store_of_the_earlier_cartpos_opens_resumes_and_gets_the_marker(tmp_pa
     conn = sqlite3.connect(store)
     assert conn.execute("SELECT value FROM meta WHERE key = 'format'").fetchone()[0] == \
         f'"{MARKER}"'
-    rows = conn.execute("SELECT * FROM runs ORDER BY config_id, seed").fetchall()
+    rows = conn.execute("SELECT * FROM runs ORDER BY cell, seed").fetchall()
     conn.close()
     assert len(rows) == 8 and set(rows_before) <= set(rows)
 

@@ -62,7 +62,7 @@ from cartpos.core.schedules import epsilon_schedule
 from cartpos.learn.engine.batch import BatchResult
 from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards.potential import potential_function, shaped_reward
-from cartpos.study.store import ARRAYS, Row, encode
+from cartpos.study.store import ARRAYS, Row, config_text, encode
 
 BAND = 1.0
 """Half-width (m) of the settling band ``r +- 1`` of the metrics."""
@@ -204,7 +204,7 @@ def run_row(batch: BatchResult, i: int, config: dict, config_id: str,
     return Row(
         config_id=config_id,
         seed=cfg.seed,
-        config=json.dumps(config, sort_keys=True, separators=(",", ":")),
+        config=config_text(config),
         metrics=to_json(run_metrics(batch, i, band, hold)),
         arrays=tuple(encode(name, arrays[name]) for name in ARRAYS),
     )

@@ -1,14 +1,21 @@
 """The results store of a study: one SQLite file, one row per run, written in chunks.
 
-Layout
-------
-``runs``: one row per run, unique on ``(config_id, seed)`` (``config_id`` is the
-:meth:`~cartpos.core.validate.Record.record_id` of the run's config with seed 0, so all seeds of
-one config share it). Columns: ``config`` (the full :meth:`TrainConfig.to_dict` as JSON),
-``metrics`` (the run's summary metrics as JSON, :mod:`cartpos.study.measure`), and one BLOB
-per array (:data:`ARRAYS`): little-endian ``float64`` (or ``int32`` / ``uint8``) bytes, which
-round-trip every float exactly. ``meta``: key/value facts of the store (schema version, the
-study's name, its ``eval_carts``).
+Layout (schema 2)
+-----------------
+``cells``: one row per config (``cell``, a small integer; ``config_id``, the
+:meth:`~cartpos.core.validate.Record.record_id` of the config with seed 0, so all seeds of one
+config share it; ``config``, the full :meth:`TrainConfig.to_dict` as JSON, stored once, its
+``seed`` that of the cell's first stored run; ``zdict``, the metrics JSON of that run, the
+preset dictionary of its rows' compression). ``runs``: one row per run, unique on ``(cell,
+seed)``, with one ``data`` BLOB: zlib (preset dictionary ``zdict``) of the run's metrics JSON
+(:mod:`cartpos.study.measure`) and its arrays (:data:`ARRAYS`: little-endian ``float64``, or
+``int32`` / ``uint8``, which round-trip every float exactly), behind a header of their byte
+lengths (:func:`pack_data`). ``meta``: key/value facts of the store (schema version, the study's
+name, its ``eval_carts``). What a run costs is measured in ``docs/benchmarks.md`` (the store's
+bytes per run, generated from ``benchmarks/store_bytes.json``).
+
+A store of schema 1 (cartpos before the compact rows: config JSON and one column per array on
+every row) is refused with one line naming its schema; rerun the study into a new store.
 
 Guarantees
 ----------
@@ -45,7 +52,9 @@ import json
 import os
 import sqlite3
 import stat
+import struct
 import time
+import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,8 +64,9 @@ import numpy as np
 from cartpos.errors import ConfigError
 from cartpos.infra.locks import BusyError, flock_holder
 
-SCHEMA_VERSION = 1
-"""Version of the table layout, stored in ``meta``."""
+SCHEMA_VERSION = 2
+"""Version of the table layout, stored in ``meta``: 2 keeps each config once (``cells``) and a
+run's metrics and arrays in one compressed ``data`` blob; 1 kept them on every row, uncompressed."""
 
 MEASURE_VERSION = 2
 """Version of what a row's metrics hold (:mod:`cartpos.study.measure`), stored in ``meta``
@@ -89,21 +99,42 @@ that long (SQLite checks pages in order), then opened."""
 
 SQLITE_HEADER = b"SQLite format 3\x00"
 
-COLUMNS: tuple[str, ...] = ("config_id", "seed", "config", "metrics", *ARRAYS)
+COLUMNS: tuple[str, ...] = ("cell", "seed", "data")
 """Columns of the ``runs`` table, in order."""
+
+CELL_COLUMNS: tuple[str, ...] = ("cell", "config_id", "config", "zdict")
+"""Columns of the ``cells`` table, in order."""
+
+TABLES = frozenset({"meta", "cells", "runs"})
+"""The tables of a store."""
+
+FIELDS: tuple[str, ...] = ("config", "metrics", *ARRAYS)
+"""What :meth:`Store.read` can give of a run."""
+
+LEVEL = 6
+"""zlib level of a row's ``data``."""
+
+_INDEX = {name: i for i, name in enumerate(ARRAYS)}
+
+_HEADER = struct.Struct(f"<{1 + len(ARRAYS)}I")
+"""The byte lengths of a row's metrics JSON and of each array, ahead of them in ``data``."""
 
 CODE_PREFIX = "reward_code:"
 """``meta`` keys ``reward_code:<config_id>``: the code identity of a user reward's runs."""
 
-_SCHEMA = f"""
+_SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS runs (
-    config_id TEXT NOT NULL,
-    seed INTEGER NOT NULL,
+CREATE TABLE IF NOT EXISTS cells (
+    cell INTEGER PRIMARY KEY,
+    config_id TEXT NOT NULL UNIQUE,
     config TEXT NOT NULL,
-    metrics TEXT NOT NULL,
-    {", ".join(f"{name} BLOB NOT NULL" for name in ARRAYS)},
-    UNIQUE (config_id, seed)
+    zdict BLOB NOT NULL
+);
+CREATE TABLE IF NOT EXISTS runs (
+    cell INTEGER NOT NULL,
+    seed INTEGER NOT NULL,
+    data BLOB NOT NULL,
+    UNIQUE (cell, seed)
 );
 """
 
@@ -182,7 +213,7 @@ class Row:
     arrays: tuple[bytes, ...]
 
     def values(self) -> tuple:
-        """The row in column order of the ``runs`` table."""
+        """The row as :meth:`Store.dump` gives it back: key, config, metrics, arrays."""
         return (self.config_id, self.seed, self.config, self.metrics, *self.arrays)
 
 
@@ -194,6 +225,46 @@ def encode(name: str, values) -> bytes:
 def decode(name: str, blob: bytes) -> np.ndarray:
     """Stored bytes of array column ``name`` as a (read-only) numpy array."""
     return np.frombuffer(blob, dtype=ARRAYS[name])
+
+
+def pack_data(row: Row, zdict: bytes) -> bytes:
+    """A row's ``data``: zlib (preset dictionary ``zdict``) of its lengths, metrics and arrays."""
+    metrics = row.metrics.encode("utf-8")
+    head = _HEADER.pack(len(metrics), *(len(a) for a in row.arrays))
+    z = zlib.compressobj(LEVEL, zdict=zdict)
+    return z.compress(b"".join((head, metrics, *row.arrays))) + z.flush()
+
+
+def unpack_data(data: bytes, zdict: bytes) -> tuple[str, tuple[bytes, ...]]:
+    """``(metrics JSON, array bytes in ARRAYS order)`` of a row's ``data``.
+
+    Raises
+    ------
+    ValueError
+        If ``data`` is not such a blob (not bytes, not zlib, lengths that do not add up).
+    """
+    if not isinstance(data, bytes):
+        raise ValueError(f"a {type(data).__name__}, not bytes")
+    try:
+        z = zlib.decompressobj(zdict=zdict)
+        raw = z.decompress(data) + z.flush()
+    except zlib.error as exc:
+        raise ValueError(f"not a compressed row ({exc})") from None
+    if len(raw) < _HEADER.size:
+        raise ValueError("shorter than its header")
+    sizes = _HEADER.unpack_from(raw)
+    if _HEADER.size + sum(sizes) != len(raw):
+        raise ValueError("its lengths do not add up")
+    parts, at = [], _HEADER.size
+    for n in sizes:
+        parts.append(raw[at:at + n])
+        at += n
+    return parts[0].decode("utf-8"), tuple(parts[1:])
+
+
+def config_text(config: dict) -> str:
+    """A config as stored: compact JSON, keys sorted (the text :class:`Row` carries)."""
+    return json.dumps(config, sort_keys=True, separators=(",", ":"))
 
 
 def lock_path(path: Path) -> Path:
@@ -221,6 +292,7 @@ class Store:
         self.real = real
         self.ident = ident
         self.written = 0
+        self._cells: dict[str, tuple[int, str, bytes]] = {}
 
     def check_in_place(self) -> None:
         """Stop unless the store's path still names the file this writer opened.
@@ -349,10 +421,23 @@ class Store:
             raise store_failure(exc, self.path, "write") from None
 
     # ------------------------------------------------------------------ runs
+    def _cell(self, config_id: str) -> tuple[int, str, bytes] | None:
+        """``(cell, config, zdict)`` of ``config_id`` (``None``: no run of it stored yet)."""
+        if config_id not in self._cells:
+            hit = next(self._execute("SELECT cell, config, zdict FROM cells WHERE config_id = ?",
+                                     (config_id,)), None)
+            if hit is None:
+                return None  # not cached: a writer may add it later
+            self._cells[config_id] = (int(hit[0]), hit[1], bytes(hit[2]))
+        return self._cells[config_id]
+
     def done_seeds(self, config_id: str, seeds: range | None = None) -> set[int]:
         """Seeds of ``config_id`` in the store (within ``seeds`` if given)."""
-        sql = "SELECT seed FROM runs WHERE config_id = ?"
-        args: list = [config_id]
+        cell = self._cell(config_id)
+        if cell is None:
+            return set()
+        sql = "SELECT seed FROM runs WHERE cell = ?"
+        args: list = [cell[0]]
         if seeds is not None:
             if not seeds:
                 return set()
@@ -378,24 +463,54 @@ class Store:
 
     def counts(self) -> dict[str, int]:
         """Number of stored runs per ``config_id``."""
-        return dict(self._execute("SELECT config_id, COUNT(*) FROM runs "
-                                  "GROUP BY config_id"))
+        return dict(self._execute("SELECT c.config_id, COUNT(*) FROM runs AS r JOIN cells AS c "
+                                  "ON r.cell = c.cell GROUP BY c.config_id"))
+
+    def _add_cell(self, row: Row) -> tuple[int, str, bytes]:
+        """Record ``row``'s config as a new cell (inside the chunk's transaction)."""
+        zdict = row.metrics.encode("utf-8")
+        cur = self.conn.execute("INSERT INTO cells (config_id, config, zdict) VALUES (?, ?, ?)",
+                                (row.config_id, row.config, zdict))
+        return int(cur.lastrowid), row.config, zdict
+
+    def _check_config(self, row: Row, config: str) -> None:
+        """Refuse a row whose config (its seed aside) is not its cell's: a wrong key."""
+        mine, cells = json.loads(row.config), json.loads(config)
+        mine.pop("seed", None)
+        cells.pop("seed", None)
+        if mine != cells:
+            raise StoreError(f"store {str(self.path)!r}: the run of seed {row.seed} keyed "
+                             f"{row.config_id} has another config than that key's stored runs")
 
     def write_rows(self, rows: list[Row]) -> None:
-        """Insert one chunk of runs in one transaction (all or nothing)."""
+        """Insert one chunk of runs in one transaction (all or nothing).
+
+        A config seen for the first time becomes a cell (its config and preset dictionary
+        stored once); each run is one compressed ``data`` blob (:func:`pack_data`).
+        """
         assert self.writable, "store opened read-only"
-        cols = ["config_id", "seed", "config", "metrics", *ARRAYS]
-        sql = f"INSERT INTO runs ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})"
         self.check_in_place()
+        added: dict[str, tuple[int, str, bytes]] = {}
         try:
             with self.conn:
-                self.conn.executemany(sql, (r.values() for r in rows))
+                values, checked = [], set()
+                for r in rows:
+                    cell = added.get(r.config_id) or self._cell(r.config_id)
+                    if cell is None:
+                        cell = added[r.config_id] = self._add_cell(r)
+                    if r.config_id not in checked:
+                        self._check_config(r, cell[1])
+                        checked.add(r.config_id)
+                    values.append((cell[0], r.seed, pack_data(r, cell[2])))
+                self.conn.executemany("INSERT INTO runs (cell, seed, data) VALUES (?, ?, ?)",
+                                      values)
         except sqlite3.Error as exc:  # full disk, I/O error: the system failed; or damaged
             err = store_failure(exc, self.path, "write")
             if isinstance(err, StoreSystemError):
                 raise StoreWriteError(f"{err.strerror}; the chunks committed before are kept, "
                                       "rerun to resume") from None
             raise err from None
+        self._cells.update(added)
         self.written += len(rows)
         self.check_in_place()  # removed during the commit: its rows are not where we said
 
@@ -406,10 +521,13 @@ class Store:
         ``columns`` may name ``config``, ``metrics`` and any of :data:`ARRAYS`.
         """
         for c in columns:
-            if c not in ("config", "metrics", *ARRAYS):
+            if c not in FIELDS:
                 raise StoreError(f"unknown store column {c!r}")
-        sql = f"SELECT seed, {', '.join(columns)} FROM runs WHERE config_id = ?"
-        args: list = [config_id]
+        cell = self._cell(config_id)
+        if cell is None:
+            return
+        sql = "SELECT seed, data FROM runs WHERE cell = ?"
+        args: list = [cell[0]]
         wanted = None
         if isinstance(seeds, range) and seeds.step == 1:
             if not seeds:
@@ -423,13 +541,29 @@ class Store:
             sql += " AND seed BETWEEN ? AND ?"
             args += [min(wanted), max(wanted)]
         sql += " ORDER BY seed"
-        for row in self._execute(sql, args):
-            if wanted is not None and row[0] not in wanted:
+        config = json.loads(cell[1]) if "config" in columns else None
+        for seed, data in self._execute(sql, args):
+            if wanted is not None and seed not in wanted:
                 continue
-            out = [int(row[0])]
-            for c, v in zip(columns, row[1:], strict=True):
-                out.append(self._decode(config_id, row[0], c, v))
+            metrics, arrays = self._unpack(config_id, seed, data, cell[2])
+            out: list = [int(seed)]
+            for c in columns:
+                if c == "config":
+                    out.append({**config, "seed": int(seed)})
+                elif c == "metrics":
+                    out.append(self._decode(config_id, seed, c, metrics))
+                else:
+                    out.append(self._decode(config_id, seed, c, arrays[_INDEX[c]]))
             yield tuple(out)
+
+    def _unpack(self, config_id: str, seed, data, zdict: bytes) -> tuple[str, tuple]:
+        """:func:`unpack_data`, or :class:`StoreError` naming the malformed row."""
+        try:
+            return unpack_data(data, zdict)
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise StoreError(f"store {str(self.path)!r}: the row of config {config_id} seed "
+                             f"{seed} has a malformed data ({str(exc)[:80]}); the store is "
+                             "damaged: restore it from a copy or use another --store") from None
 
     def _decode(self, config_id: str, seed, column: str, value):
         """One stored value decoded, or :class:`StoreError` naming the malformed row."""
@@ -448,10 +582,19 @@ class Store:
                              "damaged: restore it from a copy or use another --store") from None
 
     def dump(self) -> list[tuple]:
-        """Every run row in key order, raw (for comparing two stores to the bit)."""
-        cols = ["config_id", "seed", "config", "metrics", *ARRAYS]
-        return list(self._execute(
-            f"SELECT {', '.join(cols)} FROM runs ORDER BY config_id, seed"))
+        """Every run in key order as ``(config_id, seed, config, metrics, *arrays)``, raw.
+
+        The texts and bytes :class:`Row` carried when it was written (for comparing two
+        stores to the bit, whatever the order their runs were written in).
+        """
+        out = []
+        for config_id, config, zdict, seed, data in self._execute(
+                "SELECT c.config_id, c.config, c.zdict, r.seed, r.data FROM runs AS r "
+                "JOIN cells AS c ON r.cell = c.cell ORDER BY c.config_id, r.seed"):
+            metrics, arrays = self._unpack(config_id, seed, data, bytes(zdict))
+            full = {**json.loads(config), "seed": int(seed)}
+            out.append((config_id, int(seed), config_text(full), metrics, *arrays))
+        return out
 
     def integrity(self) -> str:
         """``PRAGMA integrity_check``: ``"ok"`` for a sound file."""
@@ -617,20 +760,30 @@ def check_store(conn: sqlite3.Connection, path: Path, writable: bool,
     user = {t for t in tables if not t.startswith("sqlite_")}
     if not user:
         return "new"
-    if user != {"meta", "runs"}:
+    meta: dict = {}
+    if "meta" in user:
+        try:
+            meta = dict(conn.execute("SELECT key, value FROM meta"))
+        except sqlite3.Error as exc:
+            raise store_failure(exc, path) from None
+    version = meta.get("schema_version")
+    if version == "1" and user == {"meta", "runs"}:
+        raise StoreError(f"store {name!r} has schema 1 (an earlier cartpos: a config and "
+                         "uncompressed arrays on every row); this cartpos reads schema "
+                         f"{SCHEMA_VERSION}: rerun the study into a new --store")
+    if user != TABLES:
         raise StoreError(f"{name!r} is not a cartpos study store (it holds the tables "
                          f"{', '.join(sorted(user))}); cartpos never writes a foreign "
                          "database: give another --store")
     try:
         cols = tuple(r[1] for r in conn.execute("PRAGMA table_info(runs)"))
-        meta = dict(conn.execute("SELECT key, value FROM meta"))
+        cell_cols = tuple(r[1] for r in conn.execute("PRAGMA table_info(cells)"))
     except sqlite3.Error as exc:
         raise store_failure(exc, path) from None
-    if cols != COLUMNS:
+    if cols != COLUMNS or cell_cols != CELL_COLUMNS:
         raise StoreError(f"{name!r} is not a cartpos study store (its runs table has other "
                          "columns); cartpos never writes a foreign database: give another "
                          "--store")
-    version = meta.get("schema_version")
     if version is None:
         raise StoreError(f"{name!r} is not a cartpos study store (no schema_version); "
                          "cartpos never writes a foreign database: give another --store")
@@ -841,18 +994,19 @@ def count_runs(path: Path | str) -> int:
 
 
 def row_bytes_estimate(samples: int, rounds: int, steps: int, n_eval: int) -> int:
-    """Bytes one run takes in the store (its arrays, JSON and SQLite's overhead).
+    """Bytes one run may take in the store: an upper bound (for the disk check).
 
-    The arrays are the learning curve (``samples`` doubles), the greedy rollout (four
-    arrays of at most ``steps + 1`` doubles), the eval rollouts (``2 (steps + 1)`` doubles
-    each) and sample 1's lengths and exits (5 bytes a round); the config and metrics JSON
-    and the row's index entry add about 2.5 kB (measured 4.2 KiB a run for the paper's
-    protocol with one eval cart).
+    Its arrays uncompressed (compression only shrinks them): the learning curve (``samples``
+    doubles), the greedy rollout (four arrays of at most ``steps + 1`` doubles), the eval
+    rollouts (``2 (steps + 1)`` doubles each) and sample 1's lengths and exits (5 bytes a
+    round), plus 1 kB for the metrics, the index entry and SQLite's page slack (a run of the
+    paper's protocol takes far less once compressed: ``docs/benchmarks.md``).
     """
-    return int(8 * samples + 32 * (steps + 1) + 16 * n_eval * (steps + 1) + 5 * rounds + 2560)
+    return int(8 * samples + 32 * (steps + 1) + 16 * n_eval * (steps + 1) + 5 * rounds + 1024)
 
 
-__all__ = ["ARRAYS", "MARKER", "MEASURE_VERSION", "Row", "Store", "StoreError",
+__all__ = ["ARRAYS", "MARKER", "MEASURE_VERSION", "SCHEMA_VERSION", "Row", "Store", "StoreError",
            "StoreGoneError", "StoreWriteError", "check_store", "check_store_path",
-           "check_writer_path", "count_runs", "decode", "encode", "journal_files", "lock_path",
-           "open_reader", "open_writer", "row_bytes_estimate", "tidy_journal"]
+           "check_writer_path", "config_text", "count_runs", "decode", "encode",
+           "journal_files", "lock_path", "open_reader", "open_writer", "pack_data",
+           "row_bytes_estimate", "tidy_journal", "unpack_data"]
