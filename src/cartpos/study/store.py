@@ -116,6 +116,10 @@ LEVEL = 6
 
 _INDEX = {name: i for i, name in enumerate(ARRAYS)}
 
+PAGE_SIZE = 16384
+"""SQLite page size of a new store (bytes): a page holds about 20 rows of the paper's
+protocol, so a page's unused tail costs a run little (SQLite's default, 4096, held 4)."""
+
 _HEADER = struct.Struct(f"<{1 + len(ARRAYS)}I")
 """The byte lengths of a row's metrics JSON and of each array, ahead of them in ``data``."""
 
@@ -896,6 +900,8 @@ def open_writer(path: Path | str, name: str) -> Iterator[Store]:
         try:
             kind = check_store(conn, shown, writable=True, key=_file_key(real))
             try:
+                if kind == "new":  # before WAL: a WAL file keeps its page size
+                    conn.execute(f"PRAGMA page_size = {PAGE_SIZE}")
                 conn.execute("PRAGMA journal_mode = WAL")
                 conn.execute("PRAGMA synchronous = FULL")
                 if kind == "new":
