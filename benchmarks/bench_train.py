@@ -1,6 +1,12 @@
-"""Throughput of the compiled engine against the reference loop and a plain Gymnasium loop.
+"""Throughput of the training paths: the gap to the bare protocol, and the engine's own figures.
 
-Run ``python benchmarks/bench_train.py [--runs N]``. Everything is measured in this one run on
+Run ``python benchmarks/bench_train.py [--gap-runs N] [--rounds R]`` (the default: 2000 runs,
+3 rounds, several minutes on 2 cores): the gap between a bare numba sketch of the protocol,
+``train_batch``, ``cartpos train --seeds`` and ``cartpos study run`` on the same runs, interleaved
+(:mod:`train_gap`; record ``benchmarks/train_gap.json``).
+
+Run ``python benchmarks/bench_train.py --engine-report [--runs N]`` for the engine's figures
+below. Everything is measured in this one run on
 this machine, on the paper's protocol (100 samples x 30 rounds x 50 steps, n_train 30000) with
 R3 (sparse) and the paper-code integrator:
 
@@ -27,6 +33,7 @@ import sys
 import tempfile
 import time
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 
@@ -210,10 +217,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-memory", action="store_true", help="skip the memory probes")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     ap.add_argument("--memory-probe", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--engine-report", action="store_true",
+                    help="the engine's figures (reference, Gymnasium, memory) instead of the gap")
+    ap.add_argument("--gap-runs", type=int, default=2000,
+                    help="runs of the gap benchmark (2000: train --seeds 0:2000)")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the gap (3)")
+    ap.add_argument("--gap-json", default=str(Path(__file__).with_name("train_gap.json")),
+                    help="record of the gap benchmark (benchmarks/train_gap.json)")
     args = ap.parse_args(argv)
     if args.memory_probe is not None:
         print(json.dumps(memory_probe(args.memory_probe)))
         return 0
+    if not args.engine_report:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import train_gap
+
+        return train_gap.main(args.gap_runs, args.rounds, args.gap_json,
+                              sys.argv[1:] if argv is None else argv)
 
     import numba
 

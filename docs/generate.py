@@ -17,9 +17,12 @@ What it writes
   findings list (``findings``) and, with ``--install-sizes JSON``, the download sizes of each
   install (``install-size``, from ``python benchmarks/install_size.py --json JSON``).
 * ``docs/benchmarks.md``: the first-compile table (``compile`` block) from
-  ``benchmarks/compile.json`` (``python benchmarks/bench_compile.py --json``), and the
+  ``benchmarks/compile.json`` (``python benchmarks/bench_compile.py --json``), the
   vector-env throughput table (``vector-env`` block) from ``benchmarks/vector_env.json``
-  (``python benchmarks/bench_vector_env.py --json benchmarks/vector_env.json``); both
+  (``python benchmarks/bench_vector_env.py --json benchmarks/vector_env.json``), the
+  training-gap table (``train-gap``) from ``benchmarks/train_gap.json`` (``python
+  benchmarks/bench_train.py``) and the store's bytes per run (``store-bytes``) from
+  ``benchmarks/store_bytes.json`` (``python benchmarks/store_bytes.py``); all
   alone, without a run: ``python docs/generate.py --benchmarks``.
 * ``docs/claims.md``, ``docs/findings.md``, ``docs/baselines.md``, ``docs/beyond.md``: whole
   pages, each a few sections of ``report.md`` under a note saying which run they come from;
@@ -333,6 +336,55 @@ def vector_env_block(path: Path = VECTOR_ENV) -> str:
     return "\n".join(lines)
 
 
+TRAIN_GAP = ROOT / "benchmarks" / "train_gap.json"
+"""The last record of ``python benchmarks/bench_train.py`` (the gap benchmark)."""
+
+STORE_BYTES = ROOT / "benchmarks" / "store_bytes.json"
+"""The last record of ``python benchmarks/store_bytes.py``."""
+
+
+def _load(rec: dict, key: str) -> str:
+    return f"{rec[key][0]:.2g}"
+
+
+def train_gap_block(path: Path = TRAIN_GAP) -> str:
+    """The gap table of ``docs/benchmarks.md``: each training path against the bare sketch.
+
+    One row per path: agent-steps per second (lowest and highest of the rounds) and the
+    ratio to the sketch's rate in the same round (lowest and highest).
+    """
+    rec = json.loads(Path(path).read_text(encoding="utf-8"))
+    fields = ", ".join(f"{k} {v}" for k, v in rec["fields"].items())
+    lines = [f"`{rec['command'].strip()}` at {rec['commit']} on {rec['date']}: {rec['runs']} "
+             f"runs (seeds 0 to {rec['runs'] - 1}; {fields}; the paper's protocol) by each "
+             f"path, {rec['rounds']} interleaved rounds; {rec['cores']} cores, load average "
+             f"{_load(rec, 'load_start')} at the start and {_load(rec, 'load_end')} at the "
+             "end. The command paths are timed by their process's wall time (start-up, "
+             "store and output files included).", "",
+             "| path | agent-steps/s | of the sketch |", "|---|---|---|"]
+    paths = ("sketch", "train_batch", "train --seeds", "study run")  # the benchmark's order
+    for p in sorted(rec["value"], key=lambda p: paths.index(p) if p in paths else len(paths)):
+        ratios, rates = rec["value"][p], rec["steps_per_s"][p]
+        lines.append(f"| {p} | {min(rates) / 1e6:.1f}-{max(rates) / 1e6:.1f} M | "
+                     f"{min(ratios):.2f}-{max(ratios):.2f} |")
+    return "\n".join(lines)
+
+
+def store_bytes_block(path: Path = STORE_BYTES) -> str:
+    """The bytes-per-run breakdown of ``docs/benchmarks.md``, from its record."""
+    rec = json.loads(Path(path).read_text(encoding="utf-8"))
+    cols = sorted(rec["column_bytes_per_run"].items(), key=lambda kv: -kv[1])
+    lines = [f"`{rec['command'].strip()}` at {rec['commit']} on {rec['date']}: {rec['runs']} "
+             "runs of the paper's study under euler (R1-R3, the paper's protocol, one eval "
+             f"cart), store schema {rec['schema_version']}: "
+             f"{rec['file_bytes_per_run']:.0f} bytes per run in the file "
+             f"({rec['file_bytes_per_run'] / 1024:.2f} KiB), of which the columns hold "
+             f"{rec['columns_total']:.0f} (the rest: the unique index on config and seed, and "
+             "SQLite's pages).", "", "| column | bytes per run |", "|---|---|"]
+    lines += [f"| `{c}` | {v:.0f} |" for c, v in cols]
+    return "\n".join(lines)
+
+
 def benchmark_blocks(root: Path = ROOT) -> list[Path]:
     """Rewrite the generated blocks of ``docs/benchmarks.md`` whose records exist."""
     bench = Path(root) / "docs" / "benchmarks.md"
@@ -340,7 +392,9 @@ def benchmark_blocks(root: Path = ROOT) -> list[Path]:
         return []
     text = original = bench.read_text(encoding="utf-8")
     for name, path, render in (("compile", COMPILE_TIMES, compile_block),
-                               ("vector-env", VECTOR_ENV, vector_env_block)):
+                               ("vector-env", VECTOR_ENV, vector_env_block),
+                               ("train-gap", TRAIN_GAP, train_gap_block),
+                               ("store-bytes", STORE_BYTES, store_bytes_block)):
         if path.exists() and BEGIN.format(name=name) in text:
             text = replace_block(text, name, render(path))
     if text == original:

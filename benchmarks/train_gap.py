@@ -1,0 +1,231 @@
+"""The gap between the bare protocol and the commands a user types (``bench_train.py``'s default).
+
+Four paths train the same runs (seeds ``0 .. N-1``: euler, 0.1 m bins, R3 sparse, the paper's
+protocol of 100 samples x 30 rounds x 50 steps with Lin's schedule), in interleaved rounds so
+the machine's load falls alike on each:
+
+* **sketch**: a throwaway numba sketch of the bare protocol written for this benchmark (a dense
+  binned table, one run per seed, nothing kept but the step count), on every core;
+* **train_batch**: :func:`cartpos.learn.engine.train_batch` on the same configs, in process;
+* **train --seeds**: ``cartpos train --seeds 0:N`` in a fresh process, by its wall time
+  (imports, cache load, the study runner, the store and the outputs included);
+* **study run**: ``cartpos study run FILE`` of a one-cell study of the same runs, likewise.
+
+Figures are agent-steps per second (steps actually taken) and each path's ratio to the sketch
+in the same round. The record (JSON) carries the command, the commit, the date, the cores and
+the load average at start and end.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"),
+                                                    os.environ.get("PYTHONPATH", "")]),
+       "MPLBACKEND": "Agg"}
+CMD = [sys.executable, "-m", "cartpos.cli.main"]
+
+FIELDS = {"reward": "sparse", "integrator": "euler", "state": "bins:0.1"}
+"""The runs' fields (everything else is the paper's protocol, TrainConfig's defaults)."""
+
+PATHS = ("sketch", "train_batch", "train --seeds", "study run")
+
+
+# ---------------------------------------------------------------- the sketch
+@njit(cache=True, nogil=True)
+def _sketch_run(u, a, eps, volts, x_min, x_max, target, dt, alpha, beta, width, n_rounds,
+                steps, lr, gamma):  # pragma: no cover - compiled
+    n_a = volts.size
+    n_bins = int((x_max - x_min) / width) + 2
+    q = np.zeros((n_bins, n_a))
+    n_eps = eps.size
+    t = 0
+    for _rnd in range(n_rounds):
+        x = 0.0
+        v = 0.0
+        s = int(np.floor((x - x_min) / width))
+        for _k in range(steps):
+            if t < n_eps and u[t] <= eps[t]:
+                act = a[t]
+            else:
+                act = 0
+                best = q[s, 0]
+                for j in range(1, n_a):
+                    if q[s, j] > best:
+                        best = q[s, j]
+                        act = j
+            x, v = x + dt * v, v + dt * (alpha * v + beta * volts[act])
+            d = abs(x - target)
+            r = 5.0 if d < 0.1 else (1.0 if d <= 1.0 else 0.0)
+            t += 1
+            if x < x_min or x > x_max:
+                q[s, act] += lr * (r - q[s, act])
+                break
+            s2 = int(np.floor((x - x_min) / width))
+            best = q[s2, 0]
+            for j in range(1, n_a):
+                best = max(best, q[s2, j])
+            q[s, act] += lr * (r + gamma * best - q[s, act])
+            s = s2
+    return t
+
+
+def lin_schedule(n_train: int = 30000) -> np.ndarray:
+    """Lin's epsilon (the paper's equation 5) at every step while it is positive."""
+    eps, out = 1.0, []
+    for t in range(1, 10 * n_train):
+        if t < 0.3 * n_train or 0.7 * n_train <= t < n_train:
+            eps -= 1.0 / (3 * n_train)
+        elif t < 0.7 * n_train:
+            eps -= 2.0 / n_train
+        else:
+            break
+        out.append(max(eps, 0.0))
+        if eps <= 0.0:
+            break
+    return np.array([1.0, *out])
+
+
+def sketch(seeds: range, threads: int) -> int:
+    """Train ``seeds`` with the sketch on ``threads`` threads; returns the steps taken."""
+    eps = lin_schedule()
+    volts = np.linspace(-5.0, 5.0, 11)
+
+    def one(seed: int) -> int:
+        ss_u, ss_a = np.random.SeedSequence(seed).spawn(2)
+        u = np.random.Generator(np.random.PCG64(ss_u)).random(eps.size)
+        a = np.random.Generator(np.random.PCG64(ss_a)).integers(0, 11, eps.size, np.int32)
+        return int(_sketch_run(u, a, eps, volts, -10.0, 20.0, 10.0, 0.2, -1.0, 10.0, 0.1,
+                               3000, 50, 0.05, 0.9))
+
+    with ThreadPoolExecutor(threads) as pool:
+        return sum(pool.map(one, seeds))
+
+
+# ---------------------------------------------------------------- the package's paths
+def configs(seeds: range):
+    from cartpos.learn.train_config import TrainConfig
+
+    base = TrainConfig(**FIELDS)
+    return [base.replace(seed=s) for s in seeds]
+
+
+def engine(seeds: range) -> int:
+    from cartpos.learn.engine import train_batch
+
+    return int(train_batch(configs(seeds)).total_steps.sum())
+
+
+def study_file(folder: Path, seeds: range) -> Path:
+    path = folder / "gap.toml"
+    base = "\n".join(f'{k} = "{v}"' for k, v in FIELDS.items())
+    path.write_text(f'name = "gap"\nseeds = "{seeds.start}:{seeds.stop}"\n\n[base]\n{base}\n',
+                    encoding="utf-8")
+    return path
+
+
+def cli(args: list[str]) -> float:
+    """Wall time of ``cartpos ARGS`` in a fresh process (s)."""
+    t0 = time.perf_counter()
+    proc = subprocess.run([*CMD, *args], env=ENV, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode:
+        raise SystemExit(f"cartpos {' '.join(args)} failed:\n{proc.stderr}")
+    return wall
+
+
+def train_cli(seeds: range, folder: Path) -> float:
+    out = folder / f"train-{time.monotonic_ns()}"
+    flags = [x for k, v in FIELDS.items() for x in (f"--{k}", v)]
+    return cli(["train", "--seeds", f"{seeds.start}:{seeds.stop}", *flags, "--out", str(out),
+                "--no-progress"])
+
+
+def study_cli(seeds: range, folder: Path) -> float:
+    store = folder / f"gap-{time.monotonic_ns()}.sqlite"
+    return cli(["study", "run", str(study_file(folder, seeds)), "--store", str(store),
+                "--no-progress"])
+
+
+def commit() -> str:
+    proc = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+                          capture_output=True, text=True)
+    return proc.stdout.strip() or "unknown"
+
+
+def load() -> list[float]:
+    return [round(x, 2) for x in os.getloadavg()]
+
+
+def run(runs: int, rounds: int, argv: list[str]) -> dict:
+    """Measure the four paths on seeds ``0 .. runs-1``, ``rounds`` interleaved rounds."""
+    import numba
+
+    seeds = range(runs)
+    threads = numba.config.NUMBA_NUM_THREADS
+    start = load()
+    sketch(range(2), threads)  # compile or load the sketch
+    steps = engine(seeds)  # loads the engine; the step count of every package path
+    sketch_steps = sketch(seeds, threads)  # its own count (the same protocol, its own code)
+    rates: dict[str, list[float]] = {p: [] for p in PATHS}
+    ratio: dict[str, list[float]] = {p: [] for p in PATHS}
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        for rnd in range(rounds):
+            order = PATHS[rnd % 4:] + PATHS[:rnd % 4]  # each path in each place in turn
+            secs: dict[str, float] = {}
+            for p in order:
+                t0 = time.perf_counter()
+                if p == "sketch":
+                    n = sketch(seeds, threads)
+                    secs[p] = time.perf_counter() - t0
+                    rates[p].append(n / secs[p])
+                    continue
+                if p == "train_batch":
+                    engine(seeds)
+                    secs[p] = time.perf_counter() - t0
+                else:
+                    secs[p] = (train_cli if p == "train --seeds" else study_cli)(seeds, folder)
+                rates[p].append(steps / secs[p])
+            for p in PATHS:
+                ratio[p].append(rates[p][-1] / rates["sketch"][-1])
+            print(f"round {rnd + 1}: " + ", ".join(
+                f"{p} {rates[p][-1] / 1e6:.1f} M/s ({ratio[p][-1]:.2f})" for p in PATHS)
+                + f"; load {' '.join(map(str, load()))}", flush=True)
+    return {
+        "benchmark": "train_gap",
+        "command": "python benchmarks/bench_train.py " + " ".join(argv),
+        "commit": commit(),
+        "date": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "cores": os.cpu_count(), "numba_threads": threads,
+        "load_start": start, "load_end": load(),
+        "runs": runs, "rounds": rounds, "fields": FIELDS,
+        "unit": "ratio of agent-steps/s to the sketch's in the same round",
+        "value": {p: [round(x, 4) for x in ratio[p]] for p in PATHS},
+        "steps": {"sketch": sketch_steps, "package": steps},
+        "steps_per_s": {p: [round(x) for x in rates[p]] for p in PATHS},
+    }
+
+
+def main(runs: int, rounds: int, out: str | None, argv: list[str]) -> int:
+    res = run(runs, rounds, argv)
+    print(f"runs {runs}, {rounds} rounds, {res['cores']} cores, load {res['load_start']} -> "
+          f"{res['load_end']}")
+    for p in PATHS:
+        v = res["value"][p]
+        print(f"  {p:14s} {min(v):.2f}-{max(v):.2f} of the sketch")
+    if out:
+        Path(out).write_text(json.dumps(res, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    return 0

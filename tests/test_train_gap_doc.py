@@ -1,0 +1,57 @@
+"""docs/benchmarks.md quotes the training-gap and store-bytes records as they are (issue 30)."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RECORDS = {"train-gap": ROOT / "benchmarks" / "train_gap.json",
+           "store-bytes": ROOT / "benchmarks" / "store_bytes.json"}
+
+
+def _generate():
+    spec = importlib.util.spec_from_file_location("docs_generate_gap",
+                                                  ROOT / "docs" / "generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _block(name: str) -> str:
+    text = (ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8")
+    begin = f"<!-- generated: {name} -->\n"
+    start = text.index(begin) + len(begin)
+    return text[start:text.index("\n<!-- end generated -->", start)]
+
+
+@pytest.mark.parametrize("name", sorted(RECORDS))
+def test_benchmarks_page_quotes_the_record(name):
+    gen = _generate()
+    render = {"train-gap": gen.train_gap_block, "store-bytes": gen.store_bytes_block}[name]
+    assert _block(name) == render(RECORDS[name])
+
+
+@pytest.mark.parametrize("name", sorted(RECORDS))
+def test_the_record_says_how_and_where_it_was_measured(name):
+    rec = json.loads(RECORDS[name].read_text(encoding="utf-8"))
+    for key in ("value", "unit", "command", "commit", "date", "cores", "load_start",
+                "load_end"):
+        assert key in rec, key
+
+
+def test_the_gap_record_measures_every_path_in_every_round():
+    rec = json.loads(RECORDS["train-gap"].read_text(encoding="utf-8"))
+    assert set(rec["value"]) == {"sketch", "train_batch", "train --seeds", "study run"}
+    for path, ratios in rec["value"].items():
+        assert len(ratios) == rec["rounds"] == len(rec["steps_per_s"][path])
+    assert rec["value"]["sketch"] == [1.0] * rec["rounds"]
+
+
+def test_the_store_record_adds_up():
+    rec = json.loads(RECORDS["store-bytes"].read_text(encoding="utf-8"))
+    total = sum(rec["column_bytes_per_run"].values())
+    assert abs(total - rec["columns_total"]) < 1.0
+    assert rec["columns_total"] <= rec["file_bytes_per_run"]
+    assert rec["value"] == round(rec["file_bytes"] / rec["runs"], 1)
