@@ -79,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=200, help="seeds of each cell (200)")
     ap.add_argument("--store", default=None, help="measure this store instead of training one")
+    ap.add_argument("--origin", default=None,
+                    help="with --store: the command that wrote it (kept in the record)")
     ap.add_argument("--json", default=str(Path(__file__).with_name("store_bytes.json")),
                     help="record (benchmarks/store_bytes.json)")
     args = ap.parse_args(argv)
@@ -86,10 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     res = breakdown(Path(args.store)) if args.store else measure(args.runs)
     commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
                             capture_output=True, text=True).stdout.strip()
+    words = list(sys.argv[1:] if argv is None else argv)
+    if args.store:  # the store's folder is this machine's: the record names the file only
+        words = [Path(w).name if w == args.store else w for w in words]
     res.update({"benchmark": "store_bytes", "unit": "bytes per run (file size / runs)",
-                "value": res["file_bytes_per_run"],
-                "command": "python benchmarks/store_bytes.py "
-                           + " ".join(sys.argv[1:] if argv is None else argv),
+                "value": res["file_bytes_per_run"], "origin": args.origin or "study run paper",
+                "command": "python benchmarks/store_bytes.py " + " ".join(words),
                 "commit": commit, "date": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
                 "cores": os.cpu_count(), "load_start": start,
                 "load_end": [round(x, 2) for x in os.getloadavg()]})

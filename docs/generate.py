@@ -371,17 +371,35 @@ def train_gap_block(path: Path = TRAIN_GAP) -> str:
 
 
 def store_bytes_block(path: Path = STORE_BYTES) -> str:
-    """The bytes-per-run breakdown of ``docs/benchmarks.md``, from its record."""
+    """The bytes-per-run breakdown of ``docs/benchmarks.md``, from its record.
+
+    Two tables: what the file's pages hold (per table and index, per run), and what one run's
+    ``data`` blob holds before compression, with the blob's compressed size.
+    """
     rec = json.loads(Path(path).read_text(encoding="utf-8"))
-    cols = sorted(rec["column_bytes_per_run"].items(), key=lambda kv: -kv[1])
-    lines = [f"`{rec['command'].strip()}` at {rec['commit']} on {rec['date']}: {rec['runs']} "
-             "runs of the paper's study under euler (R1-R3, the paper's protocol, one eval "
-             f"cart), store schema {rec['schema_version']}: "
-             f"{rec['file_bytes_per_run']:.0f} bytes per run in the file "
-             f"({rec['file_bytes_per_run'] / 1024:.2f} KiB), of which the columns hold "
-             f"{rec['columns_total']:.0f} (the rest: the unique index on config and seed, and "
-             "SQLite's pages).", "", "| column | bytes per run |", "|---|---|"]
-    lines += [f"| `{c}` | {v:.0f} |" for c, v in cols]
+    per = rec["file_bytes_per_run"]
+    lines = [f"`{rec['command'].strip()}` at {rec['commit']} on {rec['date']}, on the store "
+             f"of `{rec['origin']}`: {rec['runs']} runs in {rec['cells']} cells (the paper's "
+             f"protocol), store schema {rec['schema_version']}: "
+             f"{per:.0f} bytes per run in the file ({per / 1024:.2f} KiB; the target is at "
+             f"most 2 KiB); {rec['cores']} cores, load average {_load(rec, 'load_start')} at "
+             "the start.", "", "| the file's pages | bytes per run |", "|---|---|"]
+    names = {"runs": "`runs` (one row a run: cell, seed, `data`)",
+             "sqlite_autoindex_runs_1": "the `(cell, seed)` index",
+             "cells": "`cells` (each config once, with its preset dictionary)",
+             "sqlite_autoindex_cells_1": "the `config_id` index",
+             "meta": "`meta`", "sqlite_autoindex_meta_1": "the `meta` index",
+             "sqlite_schema": "SQLite's schema"}
+    pages = rec["pages_bytes_per_run"]
+    lines += [f"| {names.get(k, f'`{k}`')} | {v:.0f} |"
+              for k, v in sorted(pages.items(), key=lambda kv: -kv[1])]
+    raw = rec["raw_bytes_per_run"]
+    lines += ["", "Every table and index but `runs` fills one page or a few whatever the runs "
+              "(a fixed cost, its share of a run falls as the store grows).", "",
+              f"A run's `data` blob: {rec['data_bytes_per_run']:.0f} bytes compressed "
+              f"(zlib), {sum(raw.values()):.0f} before (every float kept as float64):", "",
+              "| part of a run, before compression | bytes per run |", "|---|---|"]
+    lines += [f"| `{k}` | {v:.0f} |" for k, v in sorted(raw.items(), key=lambda kv: -kv[1])]
     return "\n".join(lines)
 
 

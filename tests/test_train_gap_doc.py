@@ -51,7 +51,8 @@ def test_the_gap_record_measures_every_path_in_every_round():
 
 def test_the_store_record_adds_up():
     rec = json.loads(RECORDS["store-bytes"].read_text(encoding="utf-8"))
-    total = sum(rec["column_bytes_per_run"].values())
-    assert abs(total - rec["columns_total"]) < 1.0
-    assert rec["columns_total"] <= rec["file_bytes_per_run"]
-    assert rec["value"] == round(rec["file_bytes"] / rec["runs"], 1)
+    pages = sum(rec["pages_bytes_per_run"].values())
+    assert abs(pages - rec["file_bytes_per_run"]) < 1.0  # every page is counted
+    assert rec["data_bytes_per_run"] < rec["pages_bytes_per_run"]["runs"]
+    assert rec["value"] == rec["file_bytes_per_run"] == round(rec["file_bytes"] / rec["runs"], 1)
+    assert rec["value"] <= 2048  # issue 30: at most 2 KiB a run for the paper's protocol
