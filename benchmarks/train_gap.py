@@ -220,6 +220,10 @@ def run(runs: int, rounds: int, argv: list[str]) -> dict:
 
 
 def main(runs: int, rounds: int, out: str | None, argv: list[str]) -> int:
+    argv = list(argv)
+    if "--gap-json" in argv:  # where the record goes is not how it was measured
+        at = argv.index("--gap-json")
+        del argv[at:at + 2]
     res = run(runs, rounds, argv)
     print(f"runs {runs}, {rounds} rounds, {res['cores']} cores, load {res['load_start']} -> "
           f"{res['load_end']}")

@@ -360,7 +360,10 @@ def train_gap_block(path: Path = TRAIN_GAP) -> str:
              f"path, {rec['rounds']} interleaved rounds; {rec['cores']} cores, load average "
              f"{_load(rec, 'load_start')} at the start and {_load(rec, 'load_end')} at the "
              "end. The command paths are timed by their process's wall time (start-up, "
-             "store and output files included).", "",
+             "store and output files included)."
+             + (f" The sketch took {rec['steps']['sketch'] / 1e6:.2f} M agent-steps, the "
+                f"package's paths {rec['steps']['package'] / 1e6:.2f} M (the same protocol, "
+                "written twice)." if "steps" in rec else ""), "",
              "| path | agent-steps/s | of the sketch |", "|---|---|---|"]
     paths = ("sketch", "train_batch", "train --seeds", "study run")  # the benchmark's order
     for p in sorted(rec["value"], key=lambda p: paths.index(p) if p in paths else len(paths)):
