@@ -64,12 +64,16 @@ def child(args: list[str]) -> dict:
 
 
 def steps_of(store: Path) -> int:
-    conn = sqlite3.connect(f"file:{store}?mode=ro", uri=True)
+    """Agent steps of every run in ``store`` (its metrics' ``total_steps``), read by cartpos."""
+    sys.path.insert(0, str(ROOT / "src"))
+    from cartpos.study.store import open_reader
+
+    reader = open_reader(store)
     try:
-        return int(conn.execute(
-            "SELECT SUM(json_extract(metrics, '$.total_steps')) FROM runs").fetchone()[0])
+        return sum(int(m["total_steps"]) for cid in reader.counts()
+                   for _, m in reader.read(cid, ("metrics",)))
     finally:
-        conn.close()
+        reader.close()
 
 
 def throughput(tmp: Path, runs: int, small: int) -> dict:
@@ -121,7 +125,7 @@ def kill_cost(tmp: Path, kills: int, seeds: int = 400) -> dict:
             commits.append((t_kill, n))
         conn = sqlite3.connect(f"file:{store}?mode=ro", uri=True)
         ok = conn.execute("PRAGMA integrity_check").fetchone()[0]
-        dup = conn.execute("SELECT COUNT(*) - COUNT(DISTINCT config_id || ':' || seed) "
+        dup = conn.execute("SELECT COUNT(*) - COUNT(DISTINCT cell || ':' || seed) "
                            "FROM runs").fetchone()[0]
         conn.close()
         gaps = [b[0] - a[0] for a, b in itertools.pairwise(commits)]
