@@ -61,9 +61,12 @@ def _schema_1(path: Path) -> None:
 
 
 def _damage(path: Path) -> None:
+    """Overwrite the store's second page (its page size is in the header, bytes 16-17)."""
     with open(path, "r+b") as fh:
-        fh.seek(4096)
-        fh.write(bytes((i * 37 + 11) % 256 for i in range(4096)))
+        fh.seek(16)
+        size = int.from_bytes(fh.read(2), "big")
+        fh.seek(size)
+        fh.write(bytes((i * 37 + 11) % 256 for i in range(size)))
 
 
 def _store_copy(work: Path, edit) -> Path:
