@@ -181,11 +181,12 @@ def test_a_store_deleted_mid_run_gives_a_nonzero_exit(tmp_path):
     assert not store.exists()
 
 
-def _bad_text(work: Path, column: str) -> Path:
+def _bad_text(work: Path) -> Path:
+    """A copy of the tiny store whose cells' config texts are not UTF-8."""
     p = work / "bad.sqlite"
     shutil.copy(work / "results" / "tiny.sqlite", p)
     conn = sqlite3.connect(p)
-    conn.execute(f"UPDATE runs SET {column} = CAST(X'7bff22' AS TEXT) WHERE seed = 1")
+    conn.execute("UPDATE cells SET config = CAST(X'7bff22' AS TEXT)")
     conn.commit()
     conn.close()
     return p
@@ -195,11 +196,7 @@ def _bad_text(work: Path, column: str) -> Path:
                                      ["run", "--no-progress", "--seeds", "0:5",
                                       "--engine", "reference"]])
 def test_a_row_that_cannot_be_decoded_is_a_damaged_store(command, capsys, work):
-    store = _bad_text(work, "metrics")
-    if command[0] == "run":  # run reads no row's text: it trains the missing seeds
-        assert main(["study", "run", "tiny.toml", "--store", str(store), *command[1:]]) == 0
-        capsys.readouterr()
-        command = ["export", "--format", "csv"]
+    store = _bad_text(work)  # run too reads a cell's text (which seeds it holds) first
     refused(["study", command[0], "tiny.toml", "--store", "bad.sqlite", *command[1:]],
             r"store 'bad.sqlite' is damaged \(OperationalError: Could not decode to UTF-8",
             capsys, work, keep=[store])
