@@ -22,7 +22,10 @@ What it writes
   every page of ``docs/``: the README's Speed table (``speed``), the first-compile table quiet
   beside loaded (``compile``, from ``bench_compile.py --json`` and ``--load N --json``), one
   ``record:NAME`` block per record, and the vector-env throughput table (``vector-env``) from
-  ``benchmarks/vector_env.json``; alone, without a run: ``python docs/generate.py --benchmarks``.
+  ``benchmarks/vector_env.json``, the training-gap table (``train-gap``) from
+  ``benchmarks/train_gap.json`` (``python benchmarks/bench_train.py``) and the store's bytes per
+  run (``store-bytes``) from ``benchmarks/store_bytes.json`` (``python benchmarks/store_bytes.py``);
+  alone, without a run: ``python docs/generate.py --benchmarks``.
 * ``docs/claims.md``, ``docs/findings.md``, ``docs/baselines.md``, ``docs/beyond.md``: whole
   pages, each a few sections of ``report.md`` under a note saying which run they come from;
   the images they show are copied to ``docs/img/``. Without ``--deep`` the ``Deep agents``
@@ -456,6 +459,76 @@ def vector_env_block(path: Path = VECTOR_ENV) -> str:
     return "\n".join(lines)
 
 
+TRAIN_GAP = ROOT / "benchmarks" / "train_gap.json"
+"""The last record of ``python benchmarks/bench_train.py`` (the gap benchmark)."""
+
+STORE_BYTES = ROOT / "benchmarks" / "store_bytes.json"
+"""The last record of ``python benchmarks/store_bytes.py``."""
+
+
+def _load(rec: dict, key: str) -> str:
+    return f"{rec[key][0]:.2g}"
+
+
+def train_gap_block(path: Path = TRAIN_GAP) -> str:
+    """The gap table of ``docs/benchmarks.md``: each training path against the bare sketch.
+
+    One row per path: agent-steps per second (lowest and highest of the rounds) and the
+    ratio to the sketch's rate in the same round (lowest and highest).
+    """
+    rec = json.loads(Path(path).read_text(encoding="utf-8"))
+    fields = ", ".join(f"{k} {v}" for k, v in rec["fields"].items())
+    lines = [f"`{rec['command'].strip()}` at {rec['commit']} on {rec['date']}: {rec['runs']} "
+             f"runs (seeds 0 to {rec['runs'] - 1}; {fields}; the paper's protocol) by each "
+             f"path, {rec['rounds']} interleaved rounds; {rec['cores']} cores, load average "
+             f"{_load(rec, 'load_start')} at the start and {_load(rec, 'load_end')} at the "
+             "end. The command paths are timed by their process's wall time (start-up, "
+             "store and output files included)."
+             + (f" The sketch took {rec['steps']['sketch'] / 1e6:.2f} M agent-steps, the "
+                f"package's paths {rec['steps']['package'] / 1e6:.2f} M (the same protocol, "
+                "written twice)." if "steps" in rec else ""), "",
+             "| path | agent-steps/s | of the sketch |", "|---|---|---|"]
+    paths = ("sketch", "train_batch", "train --seeds", "study run")  # the benchmark's order
+    for p in sorted(rec["value"], key=lambda p: paths.index(p) if p in paths else len(paths)):
+        ratios, rates = rec["value"][p], rec["steps_per_s"][p]
+        lines.append(f"| {p} | {min(rates) / 1e6:.1f}-{max(rates) / 1e6:.1f} M | "
+                     f"{min(ratios):.2f}-{max(ratios):.2f} |")
+    return "\n".join(lines)
+
+
+def store_bytes_block(path: Path = STORE_BYTES) -> str:
+    """The bytes-per-run breakdown of ``docs/benchmarks.md``, from its record.
+
+    Two tables: what the file's pages hold (per table and index, per run), and what one run's
+    ``data`` blob holds before compression, with the blob's compressed size.
+    """
+    rec = json.loads(Path(path).read_text(encoding="utf-8"))
+    per = rec["file_bytes_per_run"]
+    lines = [f"`{rec['command'].strip()}` at {rec['commit']} on {rec['date']}, on the store "
+             f"of `{rec['origin']}`: {rec['runs']} runs in {rec['cells']} cells (the paper's "
+             f"protocol), store schema {rec['schema_version']}: "
+             f"{per:.0f} bytes per run in the file ({per / 1024:.2f} KiB; the target is at "
+             f"most 2 KiB); {rec['cores']} cores, load average {_load(rec, 'load_start')} at "
+             "the start.", "", "| the file's pages | bytes per run |", "|---|---|"]
+    names = {"runs": "`runs` (one row a run: cell, seed, `data`)",
+             "sqlite_autoindex_runs_1": "the `(cell, seed)` index",
+             "cells": "`cells` (each config once, with its preset dictionary)",
+             "sqlite_autoindex_cells_1": "the `config_id` index",
+             "meta": "`meta`", "sqlite_autoindex_meta_1": "the `meta` index",
+             "sqlite_schema": "SQLite's schema"}
+    pages = rec["pages_bytes_per_run"]
+    lines += [f"| {names.get(k, f'`{k}`')} | {v:.0f} |"
+              for k, v in sorted(pages.items(), key=lambda kv: -kv[1])]
+    raw = rec["raw_bytes_per_run"]
+    lines += ["", "Every table and index but `runs` fills one page or a few whatever the runs "
+              "(a fixed cost, its share of a run falls as the store grows).", "",
+              f"A run's `data` blob: {rec['data_bytes_per_run']:.0f} bytes compressed "
+              f"(zlib), {sum(raw.values()):.0f} before (every float kept as float64):", "",
+              "| part of a run, before compression | bytes per run |", "|---|---|"]
+    lines += [f"| `{k}` | {v:.0f} |" for k, v in sorted(raw.items(), key=lambda kv: -kv[1])]
+    return "\n".join(lines)
+
+
 RECORD_PAGES = ("README.md", "DEVELOPERS.md", "docs/*.md")
 """The pages whose record blocks :func:`benchmark_blocks` rewrites."""
 
@@ -468,7 +541,9 @@ def record_renderers(text: str, folder: Path | None = None) -> dict[str, object]
     out: dict[str, object] = {}
     for name, render in (("compile", lambda: compile_block(folder)),
                          ("speed", lambda: speed_block(folder)),
-                         ("vector-env", lambda: vector_env_block(VECTOR_ENV))):
+                         ("vector-env", lambda: vector_env_block(VECTOR_ENV)),
+                         ("train-gap", lambda: train_gap_block(TRAIN_GAP)),
+                         ("store-bytes", lambda: store_bytes_block(STORE_BYTES))):
         if BEGIN.format(name=name) in text:
             out[name] = render
     for m in RECORD_BLOCK.finditer(text):
@@ -484,7 +559,9 @@ def benchmark_blocks(root: Path = ROOT) -> list[Path]:
     for page_path in pages:
         text = original = page_path.read_text(encoding="utf-8")
         for name, render in record_renderers(text).items():
-            if name == "vector-env" and not VECTOR_ENV.exists():
+            if ((name == "vector-env" and not VECTOR_ENV.exists())
+                    or (name == "train-gap" and not TRAIN_GAP.exists())
+                    or (name == "store-bytes" and not STORE_BYTES.exists())):
                 continue
             text = replace_block(text, name, render())
         if text != original:
