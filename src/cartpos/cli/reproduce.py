@@ -35,8 +35,10 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "reproduce", help="run the paper's whole study and write the report",
         description=__doc__.splitlines()[0] + " Writes report.md, report.html, claims.json, "
-        "claims.csv, per_seed.csv, config.json, timings.json, figures/ and study/ into --out; "
-        "the runs are stored in --store (default <out>/paper.sqlite), so a rerun resumes.")
+        "claims.csv, per_seed.csv, config.json, timings.json, reuse.json, figures/ and study/ into "
+        "--out; the runs are stored in --store (default <out>/paper.sqlite), so a rerun "
+        "resumes, and a part whose inputs did not change (its key in reuse.json) is reused, "
+        "not built again.")
     p.add_argument("--out", default="results", help="output folder (results)")
     p.add_argument("--seeds", default=None, metavar="0:N",
                    help=f"the seeds 0 .. N-1, written 0:N or just N (default "
@@ -57,7 +59,8 @@ def add_parser(sub) -> None:
                    help="leave out the study's comparison report (study/)")
     p.add_argument("--deep", action="store_true",
                    help="also train the deep agents of the Beyond section: DQN, PPO, SAC and TD3 "
-                        "on 10 seeds each (about 45 minutes on 2 cores; needs cartpos[deep])")
+                        "on 10 seeds each (long: docs/beyond.md gives the measured time of such "
+                        "a run; needs cartpos[deep])")
     p.add_argument("--store", default=None,
                    help="the paper study's SQLite store (default <out>/paper.sqlite); a "
                         "rerun trains only the runs it lacks")

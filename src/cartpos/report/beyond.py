@@ -226,6 +226,21 @@ def summarize_deep(rows: list[dict], n_boot: int = 2000) -> list[dict]:
     return out
 
 
+def store_paths(store_dir: Path | str, quick: bool = False,
+                grid_n: int | None = None) -> dict[str, Path]:
+    """The stores :func:`beyond_the_paper` keeps in ``store_dir``, by study name.
+
+    ``finer-voltages.sqlite``, ``robustness.sqlite`` and ``deep-agents.sqlite``; for a grid
+    of another size than 21 (``quick``: 11) the last two are ``robustness-11x11.sqlite`` etc.,
+    since a store holds one grid.
+    """
+    n_grid = (11 if quick else 21) if grid_n is None else int(grid_n)
+    grid_name = "" if n_grid == 21 else f"-{n_grid}x{n_grid}"
+    return {FINER_STUDY: Path(store_dir) / f"{FINER_STUDY}.sqlite",
+            ROBUSTNESS_STUDY: Path(store_dir) / f"{ROBUSTNESS_STUDY}{grid_name}.sqlite",
+            DEEP_STUDY: Path(store_dir) / f"{DEEP_STUDY}{grid_name}.sqlite"}
+
+
 def beyond_the_paper(
     out_dir: Path,
     seeds: int,
@@ -331,12 +346,7 @@ def beyond_the_paper(
 
     # ---------------------------------------------------------------- finer voltages
     starting("finer voltages")
-    stores = {}
-    if store_dir is not None:
-        grid_name = "" if n_grid == 21 else f"-{n_grid}x{n_grid}"  # a store holds one grid
-        stores = {FINER_STUDY: Path(store_dir) / f"{FINER_STUDY}.sqlite",
-                  ROBUSTNESS_STUDY: Path(store_dir) / f"{ROBUSTNESS_STUDY}{grid_name}.sqlite",
-                  DEEP_STUDY: Path(store_dir) / f"{DEEP_STUDY}{grid_name}.sqlite"}
+    stores = {} if store_dir is None else store_paths(store_dir, quick, grid_n)
     finer = finer_voltage_study(STEP_SIZES, f_seeds, f_integrators, runs, engine=engine,
                                 store=stores.get(FINER_STUDY))
     write_csv(out / "finer_runs.csv", pd.DataFrame(finer["rows"]))

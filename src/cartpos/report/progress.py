@@ -40,7 +40,8 @@ def measured_costs(out: Path, runs: int, deep: bool = False,
 
     A missing or unreadable file, or one of another size of run, leaves the defaults. With
     ``deep`` (``--deep``) the default ``beyond`` cost grows by ``deep_cost`` (s), and a previous
-    run's ``beyond`` counts only if it had the same ``deep`` setting.
+    run's ``beyond`` counts only if it had the same ``deep`` setting, and a stage it reused
+    (its ``reused`` list: linked, not built) not at all.
     """
     costs = dict(DEFAULT_COSTS)
     if deep:
@@ -55,8 +56,9 @@ def measured_costs(out: Path, runs: int, deep: bool = False,
     found = {"figures": old.get("figures_s"), "baselines": sections.get("baselines"),
              "beyond": sections.get("beyond") if bool(old.get("deep")) == deep else None,
              "study report": sections.get("study")}
+    reused = old.get("reused") if isinstance(old.get("reused"), list) else []
     for key, value in found.items():
-        if isinstance(value, (int, float)) and value > 0:
+        if key not in reused and isinstance(value, (int, float)) and value > 0:
             costs[key] = float(value)
     return costs
 
