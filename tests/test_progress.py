@@ -64,3 +64,16 @@ def test_a_failure_clears_the_bar_so_its_error_stays_one_line(capsys):
             bar.close()
     err = capsys.readouterr().err
     assert "reading" in err and "\n" not in err  # drawn, then cleared with \r, no line left
+
+
+def test_the_time_left_falls_through_a_stage_that_reports_no_parts():
+    now = [0.0]
+    bar = StageBar({"statistics": 10.0, "report": 2.0}, "t", disable=True, clock=lambda: now[0])
+    with bar.stage("statistics"):
+        assert bar.eta_s() == pytest.approx(12.0)
+        now[0] += 4.0  # no part() reported: its time says 40 % of it is done
+        assert bar.eta_s() == pytest.approx(6.0 + 2.0)
+        bar.part(0.8)  # a report further than the time wins
+        assert bar.eta_s() == pytest.approx((2.0 + 2.0) * 4.0 / 8.0)
+        now[0] += 100.0  # far over its estimate: still some time left, never none
+        assert bar.eta_s() > 0.0

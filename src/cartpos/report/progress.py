@@ -34,6 +34,10 @@ used until a folder has timings (``--deep`` adds :data:`cartpos.report.beyond.ST
 agents to ``beyond``)."""
 
 
+TIME_FRACTION_CAP = 0.9
+"""How much of a stage its time alone can count as done (:meth:`StageBar.remaining_cost`)."""
+
+
 def measured_costs(out: Path, runs: int, deep: bool = False,
                    deep_cost: float = 0.0) -> dict[str, float]:
     """:data:`DEFAULT_COSTS`, updated by ``out/timings.json`` of a previous run of ``runs`` runs.
@@ -136,10 +140,18 @@ class StageBar:
 
     # ------------------------------------------------------------------ time left
     def remaining_cost(self) -> float:
-        """Expected seconds still to run: the stages not started and the current one's rest."""
+        """Expected seconds still to run: the stages not started and the current one's rest.
+
+        The current stage counts as done by its reported fraction or by its time so far (over
+        its cost at the pace of what is done), whichever is further, the time at most
+        :data:`TIME_FRACTION_CAP`: so the time left falls through a long stage that reports
+        no parts, and a stage that overruns its estimate still shows some time left.
+        """
         rest = sum(c for k, c in self.costs.items() if k not in self._done and k != self._current)
         if self._current is not None:
-            rest += (1.0 - self._fraction) * self.costs[self._current]
+            cost = self.costs[self._current]
+            by_time = (self.clock() - self._t_stage) / (cost * self._pace(bound=False))
+            rest += (1.0 - max(self._fraction, min(by_time, TIME_FRACTION_CAP))) * cost
         return rest
 
     def eta_s(self) -> float:
