@@ -52,6 +52,7 @@ from cartpos.report.paper_study import (
 from cartpos.report.progress import StageBar, measured_costs
 from cartpos.report.reuse import MANIFEST, Reuse, cells_digest, part_key, store_digest
 from cartpos.report.study_report import render as render_study
+from cartpos.report.study_report import render_costs
 
 STUDY_DIR = "study"
 """Sub-folder of the report holding the study's comparison report."""
@@ -257,7 +258,8 @@ def reproduce(
     reuse = Reuse(out)
     keys = part_keys(study, store, quick=quick, deep=deep, baselines=baselines,
                      beyond=beyond, study_report=study_report)
-    costs = measured_costs(out, runs, deep, deep_cost)
+    costs = measured_costs(out, runs, deep, deep_cost, {
+        "study report": sum(render_costs(study.spec, study.cells).values())})
     stages = {name: REUSED_COST if reuse.matches(name, keys[name]) else costs[name]
               for name in ("claims", "figures", "baselines", "beyond", "study report")
               if name in keys}

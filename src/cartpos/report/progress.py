@@ -38,16 +38,17 @@ TIME_FRACTION_CAP = 0.9
 """How much of a stage its time alone can count as done (:meth:`StageBar.remaining_cost`)."""
 
 
-def measured_costs(out: Path, runs: int, deep: bool = False,
-                   deep_cost: float = 0.0) -> dict[str, float]:
+def measured_costs(out: Path, runs: int, deep: bool = False, deep_cost: float = 0.0,
+                   estimates: dict[str, float] | None = None) -> dict[str, float]:
     """:data:`DEFAULT_COSTS`, updated by ``out/timings.json`` of a previous run of ``runs`` runs.
 
-    A missing or unreadable file, or one of another size of run, leaves the defaults. With
+    ``estimates`` (stage -> s, from the run's size) replace the defaults they name. A
+    missing or unreadable file, or one of another size of run, leaves those. With
     ``deep`` (``--deep``) the default ``beyond`` cost grows by ``deep_cost`` (s), and a previous
     run's ``beyond`` counts only if it had the same ``deep`` setting, and a stage it reused
     (its ``reused`` list: linked, not built) not at all.
     """
-    costs = dict(DEFAULT_COSTS)
+    costs = {**DEFAULT_COSTS, **(estimates or {})}
     if deep:
         costs["beyond"] += deep_cost
     try:

@@ -981,22 +981,83 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
     return out, notes
 
 
-ANALYSIS_SHARE = 0.7
-"""The share of :func:`render`'s time its statistics take (the figures most of the rest)."""
+COST_PER_CELL_S = 0.25
+"""CPU seconds of :func:`analyse` per cell beyond its bootstraps (references, scorecard)."""
+
+COST_PER_RUN_S = 4.0e-4
+"""CPU seconds of :func:`analyse` per run and metric summarised (medians, IQMs, shares)."""
+
+COST_PER_RESAMPLED_RUN_S = 2.0e-7
+"""CPU seconds of :func:`compare_arms` per resample and run of a pair (probability of
+improvement and IQM difference)."""
+
+DRAW_PER_CELL_S = 0.3
+"""CPU seconds of :func:`draw` per cell, beyond :data:`DRAW_FIXED_S`."""
+
+DRAW_FIXED_S = 1.0
+"""CPU seconds of :func:`draw` for any study (its figures' set-up)."""
+
+LOAD_PER_RUN_S = 5.0e-4
+"""Seconds to load one stored run's metrics and arrays for the report."""
+
+WRITE_PER_CELL_S = 0.02
+"""CPU seconds of the markdown, HTML and JSON per cell."""
+
+
+def family_resamples(arms: int) -> float:
+    """Resamples one :func:`compare_arms` family of ``arms`` arms draws, over its pairs.
+
+    Each of its ``m = arms (arms - 1) / 2`` pairs takes
+    :func:`~cartpos.analysis.stats.resamples_for` its Holm level: between ``2 tail / alpha``
+    resamples per rank step (every pair rejected: ``tail m (m + 1) / alpha`` in all) and
+    ``2 tail m / alpha`` per pair (Holm stops at the first: ``2 tail m^2 / alpha``); the
+    estimate is the middle, ``1.5 tail m^2 / alpha``, within 1.4x of either end, and never
+    less than :data:`~cartpos.analysis.stats.N_BOOT` per pair.
+    """
+    m = arms * (arms - 1) / 2
+    return max(1.5 * stats.TAIL_RESAMPLES * m * m / ALPHA, stats.N_BOOT * m)
+
+
+def render_costs(study: Study, cells: dict[str, CellRuns] | None = None) -> dict[str, float]:
+    """Expected CPU seconds of :func:`render`'s parts: ``statistics``, ``figures``, ``writing``.
+
+    From the study's size: its cells, arms and strata, the runs per cell (of ``cells``, or
+    the study's seeds before they are loaded), and the resamples
+    of every family of pairwise comparisons (:func:`family_resamples`: per stratum the
+    own-reward and task verdicts; across strata the aggregates, over all strata's runs), with
+    the constants above, measured on this project's 2-core machine (a loaded machine is
+    slower alike in every part: the progress bar scales by the pace of what is done).
+    """
+    strata = max(len(_strata(study)), 1)
+    if cells is None:
+        n_cells, runs = max(len(study.cells), 1), len(study.seeds)
+    else:
+        n_cells = max(len(cells), 1)
+        runs = sum(len(r) for r in cells.values()) / n_cells  # per cell
+    arms = max(len(study.arms), 1)
+    per_stratum = (len(VERDICT_CRITERIA) + len(TASK_VERDICT)) * strata * runs
+    across = (len(AGGREGATE_TASK) + len(VERDICT_CRITERIA)) * strata * runs
+    statistics = (COST_PER_CELL_S * n_cells + COST_PER_RUN_S * n_cells * runs * len(METRICS)
+                  + COST_PER_RESAMPLED_RUN_S * family_resamples(arms) * (per_stratum + across))
+    return {"statistics": statistics, "figures": DRAW_FIXED_S + DRAW_PER_CELL_S * n_cells,
+            "writing": WRITE_PER_CELL_S * n_cells}
 
 
 def render(study: Study, cells: dict[str, CellRuns], folder: Path, store_label: str, *,
            progress: Callable[..., None] | None = None) -> dict:
     """Analyse ``cells`` and write the report's files into ``folder`` (no staging).
 
-    ``progress(fraction, what)``, if given, is called as each part starts.
+    ``progress(fraction, what)``, if given, is called as each part starts, the fractions
+    weighted by :func:`render_costs`.
     """
     say = progress or (lambda fraction, what=None: None)
+    costs = render_costs(study, cells)
+    total = sum(costs.values())
     say(0.0, "statistics")
     res = analyse(study, cells)
-    say(ANALYSIS_SHARE, "figures")
+    say(costs["statistics"] / total, "figures")
     figures, notes = draw(study, cells, res, folder / "figures")
-    say(0.97, "writing")
+    say(1.0 - costs["writing"] / total, "writing")
     md = markdown(res, figures, store_label, notes)
     write_text(folder / "report.md", md)
     write_text(folder / "report.html", markdown_to_html(md, folder, title=study.title))
@@ -1025,7 +1086,8 @@ def write_report(study: Study, store_path: Path | str, out: Path | str, *,
     from cartpos.report.progress import StageBar
 
     store_path = Path(store_path)
-    bar = StageBar({"loading runs": 1.0, "report": 4.0}, "cartpos study report",
+    bar = StageBar({"loading runs": LOAD_PER_RUN_S * study.n_runs,
+                    "report": sum(render_costs(study).values())}, "cartpos study report",
                    disable=not progress)
     try:
         with claim_output(Path(out), REPORT_FILES, force=force):
