@@ -28,6 +28,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from cartpos.infra.heartbeat import Heartbeat
 from cartpos.infra.io import check_writable_dir, output_dir, write_csv, write_json, write_text
 from cartpos.infra.resources import usable_cores
 from cartpos.infra.version import __version__
@@ -255,14 +256,15 @@ def reproduce(
 
         deep_cost = STAGE_COSTS["deep agents"]
     quick = settings.samples < 100 or settings.seeds < 10
-    reuse = Reuse(out)
-    keys = part_keys(study, store, quick=quick, deep=deep, baselines=baselines,
-                     beyond=beyond, study_report=study_report)
-    costs = measured_costs(out, runs, deep, deep_cost, {
-        "study report": sum(render_costs(study.spec, study.cells).values())})
-    stages = {name: REUSED_COST if reuse.matches(name, keys[name]) else costs[name]
-              for name in ("claims", "figures", "baselines", "beyond", "study report")
-              if name in keys}
+    with Heartbeat("cartpos reproduce: checking what the last run built", enabled=progress):
+        reuse = Reuse(out)
+        keys = part_keys(study, store, quick=quick, deep=deep, baselines=baselines,
+                         beyond=beyond, study_report=study_report)
+        costs = measured_costs(out, runs, deep, deep_cost, {
+            "study report": sum(render_costs(study.spec, study.cells).values())})
+        stages = {name: REUSED_COST if reuse.matches(name, keys[name]) else costs[name]
+                  for name in ("claims", "figures", "baselines", "beyond", "study report")
+                  if name in keys}
     stages["report"] = costs["report"]
     bar = StageBar(stages, "cartpos reproduce", disable=not progress)
     try:

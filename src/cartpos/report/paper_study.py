@@ -31,6 +31,7 @@ from cartpos.analysis.metrics import STEADY_TOL, rollout_metrics
 from cartpos.control.controllers import PController
 from cartpos.core.dynamics import INTEGRATORS, CartParams
 from cartpos.errors import ConfigError, check_choice
+from cartpos.infra.heartbeat import Heartbeat
 from cartpos.learn.engine.batch import BatchResult
 from cartpos.learn.qlearning import Rollout
 from cartpos.learn.train_config import PAPER_RUNS, TrainConfig
@@ -401,11 +402,21 @@ def run_paper_study(settings: Settings, store: Path | str, progress: bool = Fals
     import time
 
     from cartpos.study.runner import run_study as run_cells
-    from cartpos.study.runner import train_configs
 
     spec = paper_study_spec(settings)
     t0 = time.perf_counter()
     summary = run_cells(spec, store, progress=progress, engine=settings.engine)
+    with Heartbeat("cartpos reproduce: loading the stored runs", enabled=progress):
+        study = _load_paper_study(settings, spec, store)
+    study.elapsed_train_s = time.perf_counter() - t0
+    study.trained_runs, study.engine_s = summary.new, summary.warm_up_s
+    return study
+
+
+def _load_paper_study(settings: Settings, spec: StudySpec, store: Path | str) -> PaperStudy:
+    """The :class:`PaperStudy` of a trained store: its runs, the controllers, the shown seeds."""
+    from cartpos.study.runner import train_configs
+
     control: dict[str, dict[float, Control]] = {}
     for integ in settings.integrators:
         control[integ] = {kp: run_control(kp, integ, settings.steps) for kp in KPS}
@@ -429,4 +440,4 @@ def run_paper_study(settings: Settings, store: Path | str, progress: bool = Fals
                 per_seed_metrics(runs), runs.metrics, cell.exit_within)
     eps_zero = epsilon_zero_step(groups[settings.integrators[0]]["R1"].config)
     return PaperStudy(settings, engine_name(settings.engine), control, groups, eps_zero,
-                      time.perf_counter() - t0, spec, cells, summary.new, summary.warm_up_s)
+                      0.0, spec, cells)
