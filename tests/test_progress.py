@@ -77,3 +77,13 @@ def test_the_time_left_falls_through_a_stage_that_reports_no_parts():
         assert bar.eta_s() == pytest.approx((2.0 + 2.0) * 4.0 / 8.0)
         now[0] += 100.0  # far over its estimate: still some time left, never none
         assert bar.eta_s() > 0.0
+
+
+def test_a_reused_stage_is_no_measure_of_its_cost_and_estimates_replace_defaults(tmp_path):
+    (tmp_path / "timings.json").write_text(json.dumps(
+        {"runs": 9000, "figures_s": 0.01, "sections_s": {"study": 0.02, "beyond": 40.0},
+         "reused": ["figures", "study report"]}))
+    costs = measured_costs(tmp_path, 9000, estimates={"study report": 90.0})
+    assert costs["figures"] == DEFAULT_COSTS["figures"]  # linked, not drawn: not its cost
+    assert costs["study report"] == 90.0  # the size's estimate, not the link's 0.02 s
+    assert costs["beyond"] == 40.0  # built: measured
