@@ -981,18 +981,27 @@ def draw(study: Study, cells: dict[str, CellRuns], res: dict, figdir: Path,
     return out, notes
 
 
-COST_PER_CELL_S = 0.25
-"""CPU seconds of :func:`analyse` per cell beyond its bootstraps (references, scorecard)."""
+COST_PER_CELL_S = 0.94
+"""CPU seconds of :func:`analyse` per cell beyond its pairwise comparisons (references,
+scorecard, summaries). Measured: :func:`analyse` on studies of 3 and 6 arms of 20 seeds (3.4 and
+20.2 CPU-s) and on the paper's study at 20 seeds (9 cells: 54.3 CPU-s), 2 cores, CPU time of the
+process (the machine's load was 16-28, which a wall time would carry)."""
 
 COST_PER_RUN_S = 4.0e-4
-"""CPU seconds of :func:`analyse` per run and metric summarised (medians, IQMs, shares)."""
+"""CPU seconds of :func:`analyse` per run and metric summarised (medians, IQMs, shares): a
+bound, not a fit (the measurements above could not tell it from the per-cell cost)."""
 
-COST_PER_RESAMPLED_RUN_S = 2.0e-7
-"""CPU seconds of :func:`compare_arms` per resample and run of a pair (probability of
-improvement and IQM difference)."""
+COST_PER_RESAMPLE_S = 5.8e-6
+"""CPU seconds of one resample of one pair (its probability of improvement and IQM
+difference), fitted to the measurements of :data:`COST_PER_CELL_S`. A bootstrap is vectorised
+over its resamples, and in these measurements its cost did not grow with the runs (3 arms:
+60 seeds cost no more than 20), so the runs per arm do not enter; that is the least certain
+part of the estimate (the reward-shaping study, 9 arms, 2 strata, 200 seeds, was reported to
+take 3.5 minutes where this gives about 2)."""
 
-DRAW_PER_CELL_S = 0.3
-"""CPU seconds of :func:`draw` per cell, beyond :data:`DRAW_FIXED_S`."""
+DRAW_PER_CELL_S = 0.2
+"""CPU seconds of :func:`draw` per cell, beyond :data:`DRAW_FIXED_S` (measured: 1.4-2.1 CPU-s
+for 3 cells, 2.3 for 6, 2.8 for the paper's 9)."""
 
 DRAW_FIXED_S = 1.0
 """CPU seconds of :func:`draw` for any study (its figures' set-up)."""
@@ -1035,10 +1044,10 @@ def render_costs(study: Study, cells: dict[str, CellRuns] | None = None) -> dict
         n_cells = max(len(cells), 1)
         runs = sum(len(r) for r in cells.values()) / n_cells  # per cell
     arms = max(len(study.arms), 1)
-    per_stratum = (len(VERDICT_CRITERIA) + len(TASK_VERDICT)) * strata * runs
-    across = (len(AGGREGATE_TASK) + len(VERDICT_CRITERIA)) * strata * runs
+    families = (len(VERDICT_CRITERIA) + len(TASK_VERDICT)) * strata \
+        + len(AGGREGATE_TASK) + len(VERDICT_CRITERIA)  # per stratum, then across strata
     statistics = (COST_PER_CELL_S * n_cells + COST_PER_RUN_S * n_cells * runs * len(METRICS)
-                  + COST_PER_RESAMPLED_RUN_S * family_resamples(arms) * (per_stratum + across))
+                  + COST_PER_RESAMPLE_S * family_resamples(arms) * families)
     return {"statistics": statistics, "figures": DRAW_FIXED_S + DRAW_PER_CELL_S * n_cells,
             "writing": WRITE_PER_CELL_S * n_cells}
 
