@@ -64,3 +64,26 @@ def test_a_failure_clears_the_bar_so_its_error_stays_one_line(capsys):
             bar.close()
     err = capsys.readouterr().err
     assert "reading" in err and "\n" not in err  # drawn, then cleared with \r, no line left
+
+
+def test_the_time_left_falls_through_a_stage_that_reports_no_parts():
+    now = [0.0]
+    bar = StageBar({"statistics": 10.0, "report": 2.0}, "t", disable=True, clock=lambda: now[0])
+    with bar.stage("statistics"):
+        assert bar.eta_s() == pytest.approx(12.0)
+        now[0] += 4.0  # no part() reported: its time says 40 % of it is done
+        assert bar.eta_s() == pytest.approx(6.0 + 2.0)
+        bar.part(0.8)  # a report further than the time wins
+        assert bar.eta_s() == pytest.approx((2.0 + 2.0) * 4.0 / 8.0)
+        now[0] += 100.0  # far over its estimate: still some time left, never none
+        assert bar.eta_s() > 0.0
+
+
+def test_a_reused_stage_is_no_measure_of_its_cost_and_estimates_replace_defaults(tmp_path):
+    (tmp_path / "timings.json").write_text(json.dumps(
+        {"runs": 9000, "figures_s": 0.01, "sections_s": {"study": 0.02, "beyond": 40.0},
+         "reused": ["figures", "study report"]}))
+    costs = measured_costs(tmp_path, 9000, estimates={"study report": 90.0})
+    assert costs["figures"] == DEFAULT_COSTS["figures"]  # linked, not drawn: not its cost
+    assert costs["study report"] == 90.0  # the size's estimate, not the link's 0.02 s
+    assert costs["beyond"] == 40.0  # built: measured

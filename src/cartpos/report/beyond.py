@@ -226,6 +226,21 @@ def summarize_deep(rows: list[dict], n_boot: int = 2000) -> list[dict]:
     return out
 
 
+def store_paths(store_dir: Path | str, quick: bool = False,
+                grid_n: int | None = None) -> dict[str, Path]:
+    """The stores :func:`beyond_the_paper` keeps in ``store_dir``, by study name.
+
+    ``finer-voltages.sqlite``, ``robustness.sqlite`` and ``deep-agents.sqlite``; for a grid
+    of another size than 21 (``quick``: 11) the last two are ``robustness-11x11.sqlite`` etc.,
+    since a store holds one grid.
+    """
+    n_grid = (11 if quick else 21) if grid_n is None else int(grid_n)
+    grid_name = "" if n_grid == 21 else f"-{n_grid}x{n_grid}"
+    return {FINER_STUDY: Path(store_dir) / f"{FINER_STUDY}.sqlite",
+            ROBUSTNESS_STUDY: Path(store_dir) / f"{ROBUSTNESS_STUDY}{grid_name}.sqlite",
+            DEEP_STUDY: Path(store_dir) / f"{DEEP_STUDY}{grid_name}.sqlite"}
+
+
 def beyond_the_paper(
     out_dir: Path,
     seeds: int,
@@ -316,7 +331,7 @@ def beyond_the_paper(
     f_seeds = min(int(seeds), 3) if quick else int(seeds)
     n_grid = (11 if quick else 21) if grid_n is None else int(grid_n)
     stage = _Stages(deep, progress)
-    stores = _stores(store_dir, n_grid)
+    stores = {} if store_dir is None else store_paths(store_dir, quick, grid_n)
 
     stage.starting("finer voltages")
     finer = finer_voltage_study(STEP_SIZES, f_seeds, f_integrators, runs, engine=engine,
@@ -402,16 +417,6 @@ class _Stages:
             at = self.done - self.parts[part] + share * self.parts[part]
         if self.progress is not None:
             self.progress(at / sum(self.parts.values()), part)
-
-
-def _stores(store_dir: Path | str | None, n_grid: int) -> dict[str, Path]:
-    """The stores of the three studies in ``store_dir`` (none: temporary stores)."""
-    if store_dir is None:
-        return {}
-    grid_name = "" if n_grid == 21 else f"-{n_grid}x{n_grid}"  # a store holds one grid
-    return {FINER_STUDY: Path(store_dir) / f"{FINER_STUDY}.sqlite",
-            ROBUSTNESS_STUDY: Path(store_dir) / f"{ROBUSTNESS_STUDY}{grid_name}.sqlite",
-            DEEP_STUDY: Path(store_dir) / f"{DEEP_STUDY}{grid_name}.sqlite"}
 
 
 def _controller_maps(tab: dict, agent_integ: str, map_integrators: Sequence[str], base,

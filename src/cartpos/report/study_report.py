@@ -1040,22 +1040,92 @@ def _draw_aggregate(agg: dict, figdir: Path, out: dict[str, str]) -> None:
     out["aggregate"] = "figures/aggregate.png"
 
 
-ANALYSIS_SHARE = 0.7
-"""The share of :func:`render`'s time its statistics take (the figures most of the rest)."""
+COST_PER_CELL_S = 0.94
+"""CPU seconds of :func:`analyse` per cell beyond its pairwise comparisons (references,
+scorecard, summaries). Measured: :func:`analyse` on studies of 3 and 6 arms of 20 seeds (3.4 and
+20.2 CPU-s) and on the paper's study at 20 seeds (9 cells: 54.3 CPU-s), 2 cores, CPU time of the
+process (the machine's load was 16-28, which a wall time would carry)."""
+
+COST_PER_RUN_S = 4.0e-4
+"""CPU seconds of :func:`analyse` per run and metric summarised (medians, IQMs, shares): a
+bound, not a fit (the measurements above could not tell it from the per-cell cost)."""
+
+COST_PER_RESAMPLE_S = 5.8e-6
+"""CPU seconds of one resample of one pair (its probability of improvement and IQM
+difference), fitted to the measurements of :data:`COST_PER_CELL_S`. A bootstrap is vectorised
+over its resamples, and in these measurements its cost did not grow with the runs (3 arms:
+60 seeds cost no more than 20), so the runs per arm do not enter; that is the least certain
+part of the estimate (the reward-shaping study, 9 arms, 2 strata, 200 seeds, was reported to
+take 3.5 minutes where this gives about 2)."""
+
+DRAW_PER_CELL_S = 0.2
+"""CPU seconds of :func:`draw` per cell, beyond :data:`DRAW_FIXED_S` (measured: 1.4-2.1 CPU-s
+for 3 cells, 2.3 for 6, 2.8 for the paper's 9)."""
+
+DRAW_FIXED_S = 1.0
+"""CPU seconds of :func:`draw` for any study (its figures' set-up)."""
+
+LOAD_PER_RUN_S = 5.0e-4
+"""Seconds to load one stored run's metrics and arrays for the report."""
+
+WRITE_PER_CELL_S = 0.02
+"""CPU seconds of the markdown, HTML and JSON per cell."""
+
+
+def family_resamples(arms: int) -> float:
+    """Resamples one :func:`compare_arms` family of ``arms`` arms draws, over its pairs.
+
+    Each of its ``m = arms (arms - 1) / 2`` pairs takes
+    :func:`~cartpos.analysis.stats.resamples_for` its Holm level: between ``2 tail / alpha``
+    resamples per rank step (every pair rejected: ``tail m (m + 1) / alpha`` in all) and
+    ``2 tail m / alpha`` per pair (Holm stops at the first: ``2 tail m^2 / alpha``); the
+    estimate is the middle, ``1.5 tail m^2 / alpha``, within 1.4x of either end, and never
+    less than :data:`~cartpos.analysis.stats.N_BOOT` per pair.
+    """
+    m = arms * (arms - 1) / 2
+    return max(1.5 * stats.TAIL_RESAMPLES * m * m / ALPHA, stats.N_BOOT * m)
+
+
+def render_costs(study: Study, cells: dict[str, CellRuns] | None = None) -> dict[str, float]:
+    """Expected CPU seconds of :func:`render`'s parts: ``statistics``, ``figures``, ``writing``.
+
+    From the study's size: its cells, arms and strata, the runs per cell (of ``cells``, or
+    the study's seeds before they are loaded), and the resamples
+    of every family of pairwise comparisons (:func:`family_resamples`: per stratum the
+    own-reward and task verdicts; across strata the aggregates, over all strata's runs), with
+    the constants above, measured on this project's 2-core machine (a loaded machine is
+    slower alike in every part: the progress bar scales by the pace of what is done).
+    """
+    strata = max(len(_strata(study)), 1)
+    if cells is None:
+        n_cells, runs = max(len(study.cells), 1), len(study.seeds)
+    else:
+        n_cells = max(len(cells), 1)
+        runs = sum(len(r) for r in cells.values()) / n_cells  # per cell
+    arms = max(len(study.arms), 1)
+    families = (len(VERDICT_CRITERIA) + len(TASK_VERDICT)) * strata \
+        + len(AGGREGATE_TASK) + len(VERDICT_CRITERIA)  # per stratum, then across strata
+    statistics = (COST_PER_CELL_S * n_cells + COST_PER_RUN_S * n_cells * runs * len(METRICS)
+                  + COST_PER_RESAMPLE_S * family_resamples(arms) * families)
+    return {"statistics": statistics, "figures": DRAW_FIXED_S + DRAW_PER_CELL_S * n_cells,
+            "writing": WRITE_PER_CELL_S * n_cells}
 
 
 def render(study: Study, cells: dict[str, CellRuns], folder: Path, store_label: str, *,
            progress: Callable[..., None] | None = None) -> dict:
     """Analyse ``cells`` and write the report's files into ``folder`` (no staging).
 
-    ``progress(fraction, what)``, if given, is called as each part starts.
+    ``progress(fraction, what)``, if given, is called as each part starts, the fractions
+    weighted by :func:`render_costs`.
     """
     say = progress or (lambda fraction, what=None: None)
+    costs = render_costs(study, cells)
+    total = sum(costs.values())
     say(0.0, "statistics")
     res = analyse(study, cells)
-    say(ANALYSIS_SHARE, "figures")
+    say(costs["statistics"] / total, "figures")
     figures, notes = draw(study, cells, res, folder / "figures")
-    say(0.97, "writing")
+    say(1.0 - costs["writing"] / total, "writing")
     md = markdown(res, figures, store_label, notes)
     write_text(folder / "report.md", md)
     write_text(folder / "report.html", markdown_to_html(md, folder, title=study.title))
@@ -1084,7 +1154,8 @@ def write_report(study: Study, store_path: Path | str, out: Path | str, *,
     from cartpos.report.progress import StageBar
 
     store_path = Path(store_path)
-    bar = StageBar({"loading runs": 1.0, "report": 4.0}, "cartpos study report",
+    bar = StageBar({"loading runs": LOAD_PER_RUN_S * study.n_runs,
+                    "report": sum(render_costs(study).values())}, "cartpos study report",
                    disable=not progress)
     try:
         with claim_output(Path(out), REPORT_FILES, force=force):
