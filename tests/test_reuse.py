@@ -8,7 +8,7 @@ import pytest
 from cartpos.cli.main import main
 from cartpos.infra.io import output_dir
 from cartpos.report import reuse as reuse_mod
-from cartpos.report.reuse import MANIFEST, Reuse, part_key, store_digest
+from cartpos.report.reuse import REUSE_MANIFEST, Reuse, part_key, store_digest
 from conftest import TINY_REPRODUCE
 
 
@@ -32,7 +32,7 @@ def test_a_matching_key_links_the_previous_files(tmp_path):
     assert second.reused == ["figures"]
     assert second.data("figures") == {"n": 1}
     assert (out / "figures" / "a.txt").read_text() == "one"
-    manifest = json.loads((out / MANIFEST).read_text())
+    manifest = json.loads((out / REUSE_MANIFEST).read_text())
     assert manifest["parts"]["figures"]["files"]["figures/a.txt"][0] == 3  # bytes
 
 
@@ -52,7 +52,7 @@ def test_another_key_builds_again(tmp_path):
 def test_a_damaged_manifest_means_build_never_a_traceback(tmp_path, damage):
     out = tmp_path / "out"
     publish(out)
-    manifest = out / ".cartpos" / "current" / MANIFEST
+    manifest = out / ".cartpos" / "current" / REUSE_MANIFEST
     os.unlink(manifest)  # a hard link may be shared with nothing; write a new file
     manifest.write_text(damage)
     again = publish(out, text="rebuilt")

@@ -51,7 +51,7 @@ from cartpos.report.paper_study import (
     run_paper_study,
 )
 from cartpos.report.progress import StageBar, measured_costs
-from cartpos.report.reuse import MANIFEST, Reuse, cells_digest, part_key, store_digest
+from cartpos.report.reuse import REUSE_MANIFEST, Reuse, cells_digest, part_key, store_digest
 from cartpos.report.study_report import render as render_study
 from cartpos.report.study_report import render_costs
 
@@ -60,7 +60,7 @@ STUDY_DIR = "study"
 
 OUTPUT_FILES: tuple[str, ...] = (
     "report.md", "report.html", "claims.json", "claims.csv", "per_seed.csv", "config.json",
-    "timings.json", MANIFEST, "figures", "study",
+    "timings.json", REUSE_MANIFEST, "figures", "study",
 )
 """Everything :func:`reproduce` writes into ``out``."""
 
@@ -148,7 +148,7 @@ def study_section(study: PaperStudy, store: Path) -> str:
 
 
 REPRODUCE_FILES: tuple[str, ...] = ("report.md", "report.html", "claims.json", "claims.csv",
-                                    "per_seed.csv", "config.json", "timings.json", MANIFEST)
+                                    "per_seed.csv", "config.json", "timings.json", REUSE_MANIFEST)
 """Files :func:`reproduce` writes at the top of its folder (and folders: figures/, ...)."""
 
 CLAIMS_FILES: tuple[str, ...] = ("claims.json", "claims.csv", "per_seed.csv")

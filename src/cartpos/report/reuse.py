@@ -5,9 +5,9 @@ sections, the study's comparison report) is keyed by the content of its inputs (
 a digest of the stored runs it reads (:func:`cells_digest`, :func:`store_digest`), the code that
 builds it (:func:`code_key`: the package's source and the libraries that draw and compute) and
 its options. The keys, and every file each part wrote with its size and SHA-256, are kept in
-:data:`MANIFEST` inside the output set. A rerun whose key matches the previous run's, and whose
-files in the committed set are intact, hard-links those files into the new set (a copy where
-links fail) instead of building the part again.
+:data:`REUSE_MANIFEST` inside the output set. A rerun whose key matches the previous run's,
+and whose files in the committed set are intact, hard-links those files into the new set (a
+copy where links fail) instead of building the part again.
 
 A missing, damaged or foreign manifest, or a file that changed, only means the part is built
 again: reading the manifest never raises.
@@ -27,7 +27,7 @@ from pathlib import Path, PurePosixPath
 from cartpos.infra.io import AREA, committed_files, write_json
 from cartpos.infra.version import code_fingerprint
 
-MANIFEST = "reuse.json"
+REUSE_MANIFEST = "reuse.json"
 """The manifest of a report folder: each part's key and files."""
 
 FORMAT = 1
@@ -146,11 +146,11 @@ def _checked_parts(raw) -> dict[str, dict]:
 
 
 def read_manifest(out: Path) -> dict[str, dict]:
-    """The parts recorded in ``out``'s committed :data:`MANIFEST`; ``{}`` if missing or damaged."""
-    if MANIFEST not in committed_files(out):
+    """The parts in ``out``'s committed :data:`REUSE_MANIFEST` (``{}``: missing or damaged)."""
+    if REUSE_MANIFEST not in committed_files(out):
         return {}
     try:
-        raw = json.loads((out / AREA / "current" / MANIFEST).read_text(encoding="utf-8"))
+        raw = json.loads((out / AREA / "current" / REUSE_MANIFEST).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return {}
     return _checked_parts(raw)
@@ -237,5 +237,5 @@ class Reuse:
         self.parts[part] = {"key": key, "files": files, "data": data}
 
     def write(self, stage: Path) -> None:
-        """Write this run's :data:`MANIFEST` into ``stage`` (atomically)."""
-        write_json(Path(stage) / MANIFEST, {"format": FORMAT, "parts": self.parts})
+        """Write this run's :data:`REUSE_MANIFEST` into ``stage`` (atomically)."""
+        write_json(Path(stage) / REUSE_MANIFEST, {"format": FORMAT, "parts": self.parts})

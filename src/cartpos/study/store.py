@@ -108,7 +108,7 @@ CELL_COLUMNS: tuple[str, ...] = ("cell", "config_id", "config", "zdict")
 TABLES = frozenset({"meta", "cells", "runs"})
 """The tables of a store."""
 
-FIELDS: tuple[str, ...] = ("config", "metrics", *ARRAYS)
+RUN_FIELDS: tuple[str, ...] = ("config", "metrics", *ARRAYS)
 """What :meth:`Store.read` can give of a run."""
 
 LEVEL = 6
@@ -525,7 +525,7 @@ class Store:
         ``columns`` may name ``config``, ``metrics`` and any of :data:`ARRAYS`.
         """
         for c in columns:
-            if c not in FIELDS:
+            if c not in RUN_FIELDS:
                 raise StoreError(f"unknown store column {c!r}")
         cell = self._cell(config_id)
         if cell is None:
