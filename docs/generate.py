@@ -308,8 +308,9 @@ def compile_note(folder: Path | None = None, first: bool = False) -> str:
     for name in ("compile", "compile-loaded"):
         rec = load_record(name, folder)
         if rec is not None:
-            parts.append(f"{_compile_pair(rec)} at load {rec['load_start'][0]:.2g} "
-                         f"(`{rec['command']}`, {rec['date'][:10]})")
+            parts.append(f"{_compile_pair(rec)} with {_hogs(rec)} beside it, load average "
+                         f"{rec['load_start'][0]:.2g} at the start and {rec['load_end'][0]:.2g} "
+                         f"at the end (`{rec['command']}`, {rec['date'][:10]})")
     if not parts:
         return " The first run after an install also compiles the engine (not measured here)."
     return f"{lead} {'; '.join(parts)}."

@@ -300,10 +300,12 @@ def test_compile_note_quotes_quiet_and_loaded(tmp_path):
     _compile_record(tmp_path, "compile", 37.4, 39.0, 0.5)
     note = gen.compile_note(tmp_path)
     assert note == (" The first run after an install also compiles the engine: 37.4 CPU-s for "
-                    "a first train, 39.0 CPU-s more for a first expression at load 0.5 "
-                    "(`python benchmarks/bench_compile.py (compile)`, 2026-12-21).")
+                    "a first train, 39.0 CPU-s more for a first expression with no hog beside "
+                    "it, load average 0.5 at the start and 1.5 at the end (`python "
+                    "benchmarks/bench_compile.py (compile)`, 2026-12-21).")
     _compile_record(tmp_path, "compile-loaded", 50.0, 45.0, 6.0)
-    assert "; 50.0 CPU-s for a first train, 45.0 CPU-s more for a first expression at load 6" \
+    assert ("; 50.0 CPU-s for a first train, 45.0 CPU-s more for a first expression with 2 "
+            "CPU hogs beside it, load average 6 at the start and 7 at the end") \
         in gen.compile_note(tmp_path, first=True)
 
 

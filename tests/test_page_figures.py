@@ -175,7 +175,7 @@ def test_the_compile_notice_quotes_the_records():
         assert table["default"] == round(figures["first_train_compile_cpu_s"]["value"])
         assert table["expression"] == round(figures["first_expression_compile_cpu_s"]["value"])
     assert COMPILE_CPU_S_LOADED["load"] == round(records.load("compile-loaded")
-                                                 ["load_start"][0], 1)
+                                                 ["load_end"][0], 1)
 
 
 def test_the_estimate_takes_the_loaded_figures_from_their_load_on(monkeypatch):
