@@ -45,6 +45,28 @@ def missing_deep_packages() -> list[str]:
     return missing
 
 
+ROOT = Path(__file__).resolve().parents[1]
+"""The checkout's root (its ``docs/`` and ``benchmarks/`` scripts are not in the package)."""
+
+
+def load_script(rel: str, name: str | None = None, *, cached: bool = False):
+    """Import a script of the checkout (``docs/generate.py``, ``benchmarks/x.py``) by its path.
+
+    A fresh module each call (``cached``: the one already loaded under ``name``), registered
+    in ``sys.modules`` under ``name`` (default ``cartpos_script_<stem>``) before it runs, as
+    its dataclasses need.
+    """
+    path = ROOT / rel
+    name = name or f"cartpos_script_{path.stem}"
+    if cached and name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 def pytest_collection_modifyitems(config, items):
     """Skip the tests marked ``deep`` when the ``[deep]`` extra is missing, naming what is."""
     missing = missing_deep_packages()

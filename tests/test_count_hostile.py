@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
 import re
 from pathlib import Path
 
 import pytest
+
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -21,10 +22,7 @@ def documented_count() -> int:
 
 @pytest.mark.slow
 def test_the_hostile_suite_has_at_least_the_documented_cases():
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "count_hostile.py"
-    spec = importlib.util.spec_from_file_location("count_hostile", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("benchmarks/count_hostile.py", "count_hostile")
     files = mod.suite_files()
     assert {f.name for f in files} >= {"test_hostile_study.py", "test_hostile_store.py",
                                        "test_hostile_user.py", "test_hostile_outputs.py",

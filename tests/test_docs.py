@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import shutil
@@ -11,6 +10,8 @@ from pathlib import Path
 import pytest
 import yaml
 from markdown_it import MarkdownIt
+
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -90,10 +91,7 @@ def test_license_and_citation():
 
 # ---------------------------------------------------------------------- generated pages
 def _generator():
-    spec = importlib.util.spec_from_file_location("docs_generate", ROOT / "docs" / "generate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("docs/generate.py", "docs_generate")
 
 
 def _headings(text: str, stop: str | None = None) -> list[str]:

@@ -1,6 +1,5 @@
 """The figures: units on every axis, the whole episode on every time axis, sharp PNGs."""
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +17,7 @@ from cartpos.report.figstyle import (
 )
 from cartpos.report.paper_study import EVAL_ALPHA, SHOWN_SEED, Settings, run_paper_study
 from cartpos.report.robustness import render_robustness, robustness_figure
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 50
@@ -204,9 +204,7 @@ def test_quantise_and_colour_range():
 
 @pytest.mark.slow
 def test_docs_script_copies_figures_the_report_writes(study, tmp_path):
-    spec = importlib.util.spec_from_file_location("make_images", ROOT / "docs/make_images.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("docs/make_images.py", "make_images")
     written = {F.finding_figure(study, tmp_path).png,
                F.sample_figure(study, "paper-code", "R3", 100, 14, tmp_path).png}
     assert {rel for rel in mod.IMAGES if rel.startswith("figures/")} == written

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import tomllib
 from pathlib import Path
 
@@ -12,6 +11,7 @@ import pytest
 from cartpos.analysis.stats import binomial_share
 from cartpos.report import forensics as F
 from cartpos.study.spec import load_study, study_from_dict
+from conftest import load_script
 from test_docs import table_problems
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -187,10 +187,7 @@ def test_a_claim_holds_on_a_seed_only_where_all_its_marks_do():
 
 
 def _generator():
-    spec = importlib.util.spec_from_file_location("docs_generate", ROOT / "docs" / "generate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("docs/generate.py", "docs_generate")
 
 
 @pytest.fixture(scope="module")

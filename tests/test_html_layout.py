@@ -1,20 +1,15 @@
 """A study report's HTML fits a 1400 px window: split tables (quick) and a real browser (slow)."""
 
-import importlib.util
 import itertools
-from pathlib import Path
 
 import pytest
 
 from cartpos.report import study_report as report_mod
+from conftest import load_script
 
 
 def _layout_module():
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "html_layout.py"
-    spec = importlib.util.spec_from_file_location("html_layout", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks/html_layout.py", "html_layout")
 
 
 def test_a_wide_table_is_split_into_parts_that_keep_median_and_iqm_together():

@@ -2,22 +2,19 @@
 
 from __future__ import annotations
 
-import importlib.util
 import re
 from pathlib import Path
 
 from cartpos.cli.main import build_parser
 from cartpos.study.spec import builtin_studies, shipped_titles
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 FOLDER = ROOT / "src" / "cartpos" / "study" / "studies"
 
 
 def _generator():
-    spec = importlib.util.spec_from_file_location("docs_generate", ROOT / "docs" / "generate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("docs/generate.py", "docs_generate")
 
 
 def _block(text: str, name: str) -> str:

@@ -1,10 +1,11 @@
 """docs/benchmarks.md quotes the training-gap and store-bytes records as they are (issue 30)."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
+
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 RECORDS = {"train-gap": ROOT / "benchmarks" / "train_gap.json",
@@ -12,11 +13,7 @@ RECORDS = {"train-gap": ROOT / "benchmarks" / "train_gap.json",
 
 
 def _generate():
-    spec = importlib.util.spec_from_file_location("docs_generate_gap",
-                                                  ROOT / "docs" / "generate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("docs/generate.py", "docs_generate_gap")
 
 
 def _block(name: str) -> str:

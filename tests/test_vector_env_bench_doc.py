@@ -1,19 +1,16 @@
 """docs/benchmarks.md's vector-env table is the one its committed record gives (issue 29)."""
 
-import importlib.util
 import json
 from pathlib import Path
+
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 RECORD = ROOT / "benchmarks" / "vector_env.json"
 
 
 def _generate():
-    spec = importlib.util.spec_from_file_location("docs_generate_vec",
-                                                  ROOT / "docs" / "generate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("docs/generate.py", "docs_generate_vec")
 
 
 def test_benchmarks_page_quotes_the_vector_env_record():
