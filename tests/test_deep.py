@@ -271,3 +271,17 @@ def test_deep_seed_study_runs_through_the_store_with_the_old_numbers(tmp_path):
     assert mp["settle_step"].shape == (3, 3) and not mp["settles"].any()
     again = _deep_runs(1, grid, cart, setups, workers=1, store=store)
     assert again[0] == rows  # read from the store: the same row, times included
+
+
+@pytest.mark.slow
+@pytest.mark.deep
+def test_training_leaves_no_sb3_folder_in_the_temp_dir(tmp_path, monkeypatch):
+    # SB3's default logger makes an empty SB3-<date> folder per learn(), even at verbose=0
+    import tempfile
+
+    from cartpos.deep import train_dqn
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    train_dqn(DeepConfig(total_timesteps=64, learning_starts=32, seed=0))
+    assert list(tmp_path.iterdir()) == []

@@ -116,18 +116,33 @@ def build_model(config: DeepConfig, env, sb3):
                   gamma=config.gamma, policy_kwargs={"net_arch": list(config.net_arch)},
                   seed=config.seed, verbose=0, device="cpu")
     if config.algo == "ppo":
-        return sb3.PPO("MlpPolicy", env, n_steps=config.n_steps, n_epochs=config.n_epochs,
-                       gae_lambda=config.gae_lambda, clip_range=config.clip_range,
-                       ent_coef=config.ent_coef, **common)
+        model = sb3.PPO("MlpPolicy", env, n_steps=config.n_steps, n_epochs=config.n_epochs,
+                        gae_lambda=config.gae_lambda, clip_range=config.clip_range,
+                        ent_coef=config.ent_coef, **common)
+        return silence_logger(model)
     off_policy = dict(buffer_size=config.buffer_size, learning_starts=config.learning_starts,
                       train_freq=config.train_freq, gradient_steps=config.gradient_steps,
                       **common)
     if config.algo == "dqn":
-        return sb3.DQN("MlpPolicy", env, target_update_interval=config.target_update_interval,
-                       exploration_fraction=config.exploration_fraction,
-                       exploration_final_eps=config.exploration_final_eps, **off_policy)
+        model = sb3.DQN("MlpPolicy", env, target_update_interval=config.target_update_interval,
+                        exploration_fraction=config.exploration_fraction,
+                        exploration_final_eps=config.exploration_final_eps, **off_policy)
+        return silence_logger(model)
     cls = sb3.SAC if config.algo == "sac" else sb3.TD3
-    return cls("MlpPolicy", env, tau=config.tau, **off_policy)
+    return silence_logger(cls("MlpPolicy", env, tau=config.tau, **off_policy))
+
+
+def silence_logger(model):
+    """Give ``model`` a logger with no outputs, and return it.
+
+    With ``verbose=0`` SB3's own logger writes nothing, but still creates an empty
+    ``SB3-<date>`` folder in the temp directory at every ``learn``; a custom logger with
+    no folder and no output formats stops that.
+    """
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 def train_deep(config: DeepConfig) -> DeepResult:
