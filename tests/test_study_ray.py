@@ -249,3 +249,15 @@ def test_ray_logs_are_plain_when_stderr_is_not_a_terminal(monkeypatch):
     monkeypatch.setenv("RAY_COLOR_PREFIX", "1")  # the environment's choice is kept
     plain_logs_unless_tty(io.StringIO())
     assert os.environ["RAY_COLOR_PREFIX"] == "1"
+
+
+def test_a_worker_prints_to_stderr_so_json_stdout_stays_clean():
+    # what a Ray task runs first: fd 1 moved onto fd 2, so a stray print is not on stdout
+    import subprocess
+
+    code = ("from cartpos.study.ray_backend import stdout_to_stderr as m\n"
+            "import os\nm(); m()\nprint('from python'); os.write(1, b'from fd 1\\n')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert out.stdout == ""
+    assert out.stderr.splitlines() == ["from python", "from fd 1"]

@@ -309,8 +309,26 @@ def _where() -> tuple[str, int]:
     return ray.get_runtime_context().get_node_id(), os.getpid()
 
 
+_STDOUT_MOVED: set[int] = set()
+
+
+def stdout_to_stderr() -> None:
+    """Point this process's file descriptor 1 at descriptor 2, once per process.
+
+    Ray forwards a worker's stdout to the driver's stdout, where ``--json`` writes its
+    one document; anything a worker prints (a library's notice, a stray ``print``) goes
+    to stderr instead, beside the workers' log lines.
+    """
+    if os.getpid() in _STDOUT_MOVED:
+        return
+    sys.stdout.flush()
+    os.dup2(sys.stderr.fileno(), 1)
+    _STDOUT_MOVED.add(os.getpid())
+
+
 def warm_worker(programs: bool = False) -> tuple[str, int, float | None]:
     """Ray task: load the engine in this worker; returns ``(node_id, pid, seconds or None)``."""
+    stdout_to_stderr()
     return (*_where(), ensure_engine(programs))
 
 
@@ -322,6 +340,7 @@ def train_chunk(chunk: Chunk, workers: int) -> tuple[str, int, float | None, lis
     tuple
         ``(node_id, pid, seconds the engine took to load here or None, rows)``.
     """
+    stdout_to_stderr()
     warm = (ensure_engine(uses_programs(c["reward"] for c in chunk.configs))
             if chunk.engine == "compiled" else None)
     return (*_where(), warm, execute_chunk(chunk, workers=workers))
