@@ -68,7 +68,8 @@ def test_words():
     assert describe_integrators(("paper-code", "euler")) == "integrators paper-code, euler"
 
 
-def test_train_names_the_default_in_every_output(capsys, tmp_path):
+def test_train_names_the_default_in_every_output(capsys, tmp_path, monkeypatch):
+    monkeypatch.setattr("cartpos.learn.single_run._cold", lambda c: False)  # a warm cache
     # the result is on stdout, whatever stderr says first (a cold cache compiles the engine)
     out, _ = run(capsys, "train", *TINY_ARGS, "--seed", "1", "--out", str(tmp_path / "one"))
     assert out.startswith(f"trained R3 (sparse) {HEAD}, seed 1, engine compiled: ")
@@ -94,6 +95,7 @@ def test_train_output_is_the_same_with_a_cold_engine_cache(capsys, tmp_path, mon
     """On a fresh machine the engine compiles first and says so on stderr: stdout is unchanged."""
     import cartpos.learn.engine as engine
 
+    monkeypatch.setattr("cartpos.learn.single_run._cold", lambda c: False)  # (its own test)
     warm = run(capsys, "train", *TINY_ARGS, "--seed", "1", "--json")[0]
     real = engine.ensure_compiled
 

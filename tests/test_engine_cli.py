@@ -215,3 +215,33 @@ def test_seeds_killed_then_rerun_give_the_uninterrupted_files(tmp_path):
     assert f"{120 - stored} trained now, {stored} there before" in res.stdout
     for name in ("runs.csv", "learning_curves.csv", "greedy.csv", "runs.json"):
         assert (killed / name).read_bytes() == (whole / name).read_bytes(), name
+
+
+@pytest.mark.parametrize("cached", [True, False])
+def test_auto_trains_one_run_in_the_reference_loop_while_the_engine_is_cold(
+        capsys, monkeypatch, cached):
+    from cartpos.learn import single_run
+    from cartpos.learn.engine import compile as engine_compile
+
+    asked = []
+    monkeypatch.setattr(engine_compile, "is_cached", lambda **w: asked.append(w) or cached)
+    code, out, err = run_train(capsys, *TINY_ARGS, "--seed", "2", "--reward-expr=-abs(x_next - r)",
+                               "--json")
+    assert code == 0 and asked == [{"programs": True, "potentials": False, "variants": False}]
+    assert ("not in numba's cache yet; this one run goes to the reference loop" in err) \
+        is not cached
+    compiled = run_train(capsys, *TINY_ARGS, "--seed", "2", "--reward-expr=-abs(x_next - r)",
+                         "--json", "--engine", "compiled")[1]
+    assert out == compiled  # the same record to the byte, either way
+    # --seeds, an explicit engine, or a run over the step bound never take the rule
+    for argv in (("--seeds", "0:2"), ("--engine", "compiled")):
+        asked.clear()
+        assert run_train(capsys, *TINY_ARGS, *argv, "--json")[0] == 0 and asked == []
+    from cartpos.learn.train_config import TrainConfig
+
+    big = TrainConfig(samples=1000, rounds=30, steps=50)
+    asked.clear()
+    assert single_run.skip_cold_compile("auto", "compiled", big) == "compiled" and asked == []
+    # the refusal of bad input comes first, the note only before training
+    code, _, err = run_train(capsys, *TINY_ARGS, "--out", "/proc/no/such/dir")
+    assert code == 2 and "numba's cache" not in err

@@ -195,7 +195,8 @@ def add_engine_arg(p: argparse.ArgumentParser, allowed: tuple[str, ...] = ENGINE
     """Add ``--engine`` (default ``auto``), with the one vocabulary of :data:`ENGINES`."""
     old = ", ".join(f"{a} = {b}" for a, b in ENGINE_ALIASES.items())
     text = (f"{', '.join(allowed)} (default auto: the compiled engine, or the reference loop "
-            f"for a reward function numba cannot compile; results are the same to the bit; "
+            f"for a reward function numba cannot compile, or for one run while the compiled "
+            f"engine is not cached yet; results are the same to the bit; "
             f"{old} is accepted)")
     p.add_argument("--engine", default="auto", metavar="ENGINE",
                    help=argparse.SUPPRESS if hidden else text)

@@ -306,6 +306,10 @@ def run(args: argparse.Namespace) -> int:
         names = SEEDS_FILES
     with claim_output(out, names, force=args.force) if out is not None else \
             contextlib.nullcontext():
+        if engine == "compiled" and seeds is None:  # one small run: no first compile
+            from cartpos.learn.single_run import skip_cold_compile
+
+            engine = skip_cold_compile(args.engine, engine, config)
         if engine == "compiled":  # load or compile the kernels before any progress bar
             from cartpos.learn.engine import ensure_compiled
             from cartpos.learn.engine.pack import has_variants

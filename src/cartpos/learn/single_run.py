@@ -33,6 +33,13 @@ def engine_word(engine: str, allowed: tuple[str, ...] = ENGINES) -> str:
     return check_choice("engine", ENGINE_ALIASES.get(engine, engine), allowed)
 
 
+COLD_ONE_RUN_STEPS = 1_000_000
+"""The most agent-steps (samples x rounds x steps) one run may have for ``auto`` to train it in
+the reference loop while the compiled engine is not cached: the paper's protocol is 150,000 at
+most, which the reference loop trains in a second or a few, where a first compile takes tens of
+seconds of wall time."""
+
+
 def resolve_engine(engine: str, config: TrainConfig) -> str:
     """``"compiled"`` or ``"reference"``: the engine that trains ``config``.
 
@@ -59,6 +66,37 @@ def resolve_engine(engine: str, config: TrainConfig) -> str:
     return "compiled"
 
 
+def skip_cold_compile(asked: str, engine: str, config: TrainConfig, runs: int = 1) -> str:
+    """``engine``, or ``"reference"`` where a first compile would cost more than the run.
+
+    ``auto`` (``asked``) trains ONE run (``runs == 1``) of at most :data:`COLD_ONE_RUN_STEPS`
+    agent-steps in the reference loop when the compiled engine's specialisation it needs is
+    not in numba's cache yet, with one line on stderr saying so: the result is the same to the
+    bit, in seconds instead of a first compile's tens of seconds. Call it just before training,
+    after the checks of the command's other input.
+    """
+    if engine_word(asked) != "auto" or engine != "compiled" or runs != 1 or not _cold(config):
+        return engine
+    from cartpos.infra.heartbeat import notice
+
+    notice("cartpos: the compiled engine is not in numba's cache yet; this one run goes to "
+           "the reference loop (the same result to the bit, without a first compile; "
+           "--engine compiled compiles and caches it)")
+    return "reference"
+
+
+def _cold(config: TrainConfig) -> bool:
+    """Whether ``config`` is small and its compiled specialisation is not cached."""
+    if config.samples * config.rounds * config.steps > COLD_ONE_RUN_STEPS:
+        return False
+    from cartpos.learn.engine.compile import is_cached
+    from cartpos.learn.engine.pack import has_variants
+    from cartpos.rewards import reward_kind
+
+    return not is_cached(programs=reward_kind(config.reward) == "expression",
+                         potentials=bool(config.potential), variants=has_variants(config))
+
+
 def train(
     config: TrainConfig,
     engine: str = "reference",
@@ -76,9 +114,9 @@ def train(
     progress : callable, optional
         Called with the number of samples done (reference engine only).
     """
-    engine = engine_word(engine)
-    if engine != "reference":
-        engine = resolve_engine(engine, config)
+    asked = engine_word(engine)
+    engine = asked if asked == "reference" else resolve_engine(asked, config)
+    engine = skip_cold_compile(asked, engine, config)
     if engine == "compiled":
         from cartpos.learn.engine import train_fast
 

@@ -249,6 +249,21 @@ def _is_cached(dispatcher, sig: tuple) -> bool | None:
         return None
 
 
+def is_cached(*, programs: bool = False, potentials: bool = False,
+              variants: bool = False) -> bool:
+    """Whether the kernel's specialisation is loaded here or held by numba's on-disk cache.
+
+    False when a call of :func:`ensure_compiled` with the same switches would compile
+    (a fresh cache, a changed engine, or a specialisation not used before), or when numba's
+    cache cannot tell.
+    """
+    w = (programs, potentials, variants)
+    if w in _READY:
+        return True
+    check_cache()
+    return all(_is_cached(d, s) is True for d, s in kernel_signatures(*w))
+
+
 def ensure_compiled(*, programs: bool = False, quiet: bool = False, potentials: bool = False,
                     variants: bool = False) -> float:
     """Load the training kernel's specialisations a command needs from the cache, or compile.
