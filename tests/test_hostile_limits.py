@@ -13,6 +13,7 @@ import math
 import re
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -472,7 +473,10 @@ def test_the_docs_state_the_schema_and_the_limits():
 
 # ---------------------------------------------------------------------- the schema as a table
 def _bad_values(f: Field) -> list[tuple[object, str]]:
-    """Values outside ``f``'s type or range, each with the start of its message."""
+    """Values outside ``f``'s type or range, each with the start of its message (the field's
+    own ``message`` for every refusal when it has one)."""
+    if f.message:
+        return [(v, f.message) for v, _ in _bad_values(replace(f, message=""))]
     out: list[tuple[object, str]] = [(True, "must be a number" if f.kind == "float" else
                                       "must be an integer")]
     if f.kind == "int":
@@ -495,15 +499,15 @@ def _bad_values(f: Field) -> list[tuple[object, str]]:
 
 def _owners(name: str) -> list[str]:
     from cartpos.core.dynamics import CART_FIELDS
-    from cartpos.deep.config import NUMBER_FIELDS as DEEP
-    from cartpos.learn.train_config import NUMBER_FIELDS as TRAIN
 
+    if FIELDS[name].kind not in ("float", "int"):
+        return []  # the words: test_the_words_of_each_config_are_the_schemas
     owners = []
-    if name in CART_FIELDS or name in TRAIN:
+    if name in CART_FIELDS or name in TrainConfig.schema_fields:
         owners += ["TrainConfig", "study"]
-    if name in CART_FIELDS or name == "gamma":
+    if name in CART_FIELDS or name in EnvSettings.schema_fields:
         owners.append("env")
-    if name in CART_FIELDS or name in DEEP:
+    if name in CART_FIELDS or name in DeepConfig.schema_fields:
         owners.append("DeepConfig")
     return owners
 

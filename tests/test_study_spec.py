@@ -159,9 +159,11 @@ def test_bad_eval_grid_is_one_line(grid, match):
 
 # ---------------------------------------------------------------------- the one schema
 def _choice_fields():
+    """The schema's words a study file takes (a deep agent's and an environment's not)."""
     from cartpos.core.validate import FIELDS
+    from cartpos.study.spec import FIELD_TYPES
 
-    return [f for f in FIELDS.values() if f.kind == "choice"]
+    return [f for f in FIELDS.values() if f.kind == "choice" and f.name in FIELD_TYPES]
 
 
 @pytest.mark.parametrize("field", _choice_fields(), ids=lambda f: f.name)
@@ -223,12 +225,9 @@ def test_the_schema_knows_every_config_field_and_the_switch_words():
     from cartpos.core.keying import OBSERVATIONS
     from cartpos.core.schedules import CLOCKS, SCHEDULES
     from cartpos.core.validate import FIELDS
-    from cartpos.learn.train_config import VARIANT_CHOICES
     from cartpos.study.spec import FIELD_TYPES
 
-    assert set(FIELD_TYPES) - set(FIELDS) == {"voltages"}
-    for name, choices in VARIANT_CHOICES.items():
-        assert FIELDS[name].choices == choices, name
+    assert set(FIELD_TYPES) - set(FIELDS) == {"voltages"}  # the switches: tests/test_schema.py
     assert (INTEGRATORS, SCHEDULES, OBSERVATIONS, CLOCKS) == tuple(
         FIELDS[n].choices for n in ("integrator", "schedule", "observation", "eps_clock"))
 

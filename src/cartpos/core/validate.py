@@ -11,7 +11,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from cartpos.errors import CartposError, ConfigError
+from cartpos.errors import CartposError, ConfigError, UnknownNameError
 
 
 def as_float(name: str, value, error: type[CartposError] = ConfigError) -> float:
@@ -107,6 +107,10 @@ class Record:
     record_name: ClassVar[str] = "config"
     """What the record is called in error messages."""
 
+    schema_fields: ClassVar[tuple[str, ...]] = ()
+    """The record's fields that the one schema (:data:`FIELDS`) checks, in that order (its
+    words and numbers; a config's ``__post_init__`` calls :func:`check_fields` on them)."""
+
     def _unknown(self_or_cls, keys) -> None:
         unknown = set(keys) - {f.name for f in fields(self_or_cls)}
         if unknown:
@@ -186,6 +190,9 @@ class Field:
     message : str
         When given, every refusal of the value reads ``"<name> <message>, got <value>"``
         (for example ``"must be an integer >= 1 (steps)"``), whatever was wrong with it.
+    label : str
+        What the messages call the value (default ``name``; ``"deep algorithm"`` for
+        ``algo``).
     """
 
     name: str
@@ -201,6 +208,7 @@ class Field:
     choices: tuple[str, ...] = ()
     pattern: str = ""
     message: str = ""
+    label: str = ""
 
     def range_text(self) -> str:
         """The range in words: ``"lie in (0, 1]"``, ``"be > 0 s"``, ``"be >= 1"``."""
@@ -228,7 +236,7 @@ class Field:
                     (value > self.high or (self.high_open and value == self.high)))
 
     def check(self, value, error: type[CartposError] = ConfigError, label: str = "", *,
-              where: str = "", strict: bool = False):
+              where: str = "", strict: bool = False, optional: bool = False):
         """``value`` as the field's type within its range (or among its choices), else ``error``.
 
         Parameters
@@ -245,14 +253,20 @@ class Field:
         strict : bool
             Refuse a string where a number is wanted (a study file's TOML has types; a
             config's keyword ``lr="0.5"`` is converted).
+        optional : bool
+            Accept ``None`` (no value: an environment without a horizon of its own); the
+            field's ``message`` then reads ``"<message> or None"``.
         """
-        label = label or self.name
+        label = label or self.label or self.name
+        if optional and value is None:
+            return None
         try:
             return self._check(value, error, label, strict)
         except CartposError as exc:
             if not (self.message or where):
                 raise
-            text = f"{label} {self.message}, got {value!r}" if self.message else str(exc)
+            text = (f"{label} {self.message}{' or None' if optional else ''}, got {value!r}"
+                    if self.message else str(exc))
             raise error(f"{where}: {text}" if where else text) from None
 
     def _check(self, value, error: type[CartposError], label: str, strict: bool):
@@ -340,8 +354,12 @@ FIELDS: dict[str, Field] = {f.name: f for f in (
     Field("rounds", "int", low=1, high=INT_MAX, doc="rounds per sample"),
     Field("steps", "int", "steps", low=1, high=INT_MAX, doc="most steps of a round"),
     Field("seed", "int", low=0, high=INT_MAX, doc="the run's root seed"),
-    # the deep agents (DeepConfig)
-    Field("horizon", "int", "steps", low=1, high=INT_MAX, doc="steps of an episode"),
+    # the deep agents (DeepConfig) and the environments (EnvSettings)
+    Field("algo", "choice", choices=("dqn", "ppo", "sac", "td3"), label="deep algorithm",
+          doc="the deep agent: DQN and PPO on the voltage set, SAC and TD3 on the continuous "
+              "voltage"),
+    Field("horizon", "int", "steps", low=1, high=INT_MAX, message="must be a positive integer",
+          doc="steps of an episode (an environment's may be None: the spec's time limit)"),
     Field("total_timesteps", "int", "steps", low=1, high=INT_MAX, doc="the training budget"),
     Field("n_envs", "int", low=1, high=INT_MAX, doc="environments stepped together"),
     Field("buffer_size", "int", low=1, high=INT_MAX, doc="replay capacity (transitions)"),
@@ -369,6 +387,10 @@ FIELDS: dict[str, Field] = {f.name: f for f in (
           doc="epsilon's schedule (lin: the paper's equation 5)"),
     Field("observation", "choice", choices=("position", "position-velocity"),
           doc="what a state key or an observation holds"),
+    Field("action_type", "choice", choices=("discrete", "continuous"), label="action type",
+          doc="an environment's actions: the voltage set, or one voltage in [-vmax, vmax]"),
+    Field("render_mode", "choice", choices=("rgb_array", "ansi"), label="render mode",
+          doc="an environment's rendering (or None: none)"),
     Field("state", "str", doc="the state keying: exact or bins:W[,WV] (cartpos.core.keying)"),
     Field("reward", "str", doc="a built-in, registered, expr: or module:function reward"),
     Field("potential", "str", doc="a shaping potential Phi(x, v), or empty: none"),
@@ -404,14 +426,37 @@ FIELDS: dict[str, Field] = {f.name: f for f in (
 schema."""
 
 
-def check_fields(record, names, error: type[CartposError] = ConfigError) -> None:
+VARIANT_SWITCHES: tuple[str, ...] = ("ties", "reward_of", "on_leave", "on_cut", "eps_clock",
+                                     "bounds_check")
+"""The implementation-variant switches of a Q-learning config, in the engine's code order;
+their words are the schema's (the first the default: the paper's text)."""
+
+
+def check_fields(record, names, error: type[CartposError] = ConfigError, *,
+                 word_error: type[CartposError] = UnknownNameError,
+                 optional: tuple[str, ...] = ()) -> None:
     """Check the fields ``names`` of the frozen dataclass ``record`` and store their values.
 
     Each value is replaced by :meth:`Field.check`'s (a float for a float field), so a config
     never holds ``True`` or ``1`` where it means ``1.0``.
+
+    Parameters
+    ----------
+    record : frozen dataclass
+    names : sequence of str
+        Entries of :data:`FIELDS`, checked in this order.
+    error : type of CartposError
+        What a refused number or string raises.
+    word_error : type of CartposError
+        What a refused word of a ``"choice"`` field raises (an unknown name).
+    optional : tuple of str
+        The names that may be ``None`` (:meth:`Field.check`'s ``optional``).
     """
     for name in names:
-        object.__setattr__(record, name, FIELDS[name].check(getattr(record, name), error))
+        f = FIELDS[name]
+        got = f.check(getattr(record, name), word_error if f.kind == "choice" else error,
+                      optional=name in optional)
+        object.__setattr__(record, name, got)
 
 
 def schema_table() -> str:

@@ -8,19 +8,17 @@ from typing import Any, ClassVar
 from cartpos.core.dynamics import (
     CART_FIELDS,
     DEFAULT_INTEGRATOR,
-    INTEGRATORS,
     CartFields,
     check_stable,
 )
-from cartpos.core.keying import OBSERVATIONS
-from cartpos.core.validate import Record, as_voltages, check_fields
-from cartpos.errors import ConfigError, check_choice
+from cartpos.core.validate import FIELDS, Record, as_voltages, check_fields
+from cartpos.errors import ConfigError, UnknownNameError
 from cartpos.learn.train_config import voltage_grid
 from cartpos.rewards import canonical_reward
 
-ALGOS: tuple[str, ...] = ("dqn", "ppo", "sac", "td3")
-"""Deep algorithms: DQN and PPO on the discrete voltage set, SAC and TD3 on the continuous
-voltage."""
+ALGOS: tuple[str, ...] = FIELDS["algo"].choices
+"""Deep algorithms (the schema's words): DQN and PPO on the discrete voltage set, SAC and TD3
+on the continuous voltage."""
 
 ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
     "dqn": {"total_timesteps": 20_000},
@@ -29,13 +27,6 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
     "td3": {"total_timesteps": 10_000},
 }
 """Per-algorithm defaults that :meth:`DeepConfig.for_algo` (the CLI, the studies) applies."""
-
-NUMBER_FIELDS: tuple[str, ...] = (
-    "horizon", "total_timesteps", "seed", "n_envs", "buffer_size", "learning_starts",
-    "batch_size", "train_freq", "gradient_steps", "target_update_interval", "n_steps",
-    "n_epochs", "torch_threads", "gamma", "learning_rate", "exploration_fraction",
-    "exploration_final_eps", "tau", "gae_lambda", "clip_range", "ent_coef")
-"""The deep config's numbers, checked by the schema (:data:`cartpos.core.validate.FIELDS`)."""
 
 DEFAULT_BUDGETS: dict[str, int] = {a: d["total_timesteps"] for a, d in ALGO_DEFAULTS.items()}
 """Default training budget of each algorithm, in environment steps."""
@@ -146,12 +137,20 @@ class DeepConfig(CartFields, Record):
 
     record_name: ClassVar[str] = "deep config"
 
+    schema_fields: ClassVar[tuple[str, ...]] = (
+        "algo", "integrator", "observation", "horizon", "total_timesteps", "seed", "n_envs",
+        "buffer_size", "learning_starts", "batch_size", "train_freq", "gradient_steps",
+        "target_update_interval", "n_steps", "n_epochs", "torch_threads", "gamma",
+        "learning_rate", "exploration_fraction", "exploration_final_eps", "tau", "gae_lambda",
+        "clip_range", "ent_coef")
+    """The deep config's words and numbers, checked by the one schema
+    (:data:`cartpos.core.validate.FIELDS`; an unknown word raises
+    :class:`~cartpos.errors.UnknownNameError`)."""
+
     def __post_init__(self) -> None:
-        check_choice("deep algorithm", self.algo, ALGOS)
+        check_fields(self, self.schema_fields[:1])  # the algorithm first: it names the agent
         object.__setattr__(self, "reward", canonical_reward(self.reward))
-        check_choice("integrator", self.integrator, INTEGRATORS)
-        check_choice("observation", self.observation, OBSERVATIONS)
-        check_fields(self, NUMBER_FIELDS)  # the schema: cartpos.core.validate.FIELDS
+        check_fields(self, self.schema_fields[1:])
         if self.algo == "ppo" and self.n_steps * self.n_envs < 2:
             raise ConfigError(f"PPO needs n_steps * n_envs >= 2, got {self.n_steps} * "
                               f"{self.n_envs}")
@@ -166,7 +165,7 @@ class DeepConfig(CartFields, Record):
     @classmethod
     def for_algo(cls, algo: str, **fields: Any) -> DeepConfig:
         """A config of ``algo`` with its :data:`ALGO_DEFAULTS`, then ``fields`` on top."""
-        check_choice("deep algorithm", algo, ALGOS)
+        FIELDS["algo"].check(algo, UnknownNameError)
         return cls(algo=algo, **{**ALGO_DEFAULTS[algo], **fields})
 
     @property

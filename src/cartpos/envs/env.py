@@ -33,11 +33,10 @@ from cartpos.core.dynamics import (
     track_of,
     transition,
 )
-from cartpos.core.keying import OBSERVATIONS
-from cartpos.core.validate import FIELDS, SPEED_MAX, as_float, as_voltages
+from cartpos.core.validate import FIELDS, SPEED_MAX, as_float, as_voltages, check_fields
 from cartpos.envs.task_spec import TaskSpec, task_spec
 from cartpos.envs.vector_rewards import ArrayReward, env_array_reward, env_reward
-from cartpos.errors import ConfigError, ParameterError, check_choice
+from cartpos.errors import ConfigError, ParameterError
 from cartpos.learn.finite_checks import REWARD, SHAPED, STATE, rollout_where, transition_error
 from cartpos.learn.train_config import voltage_grid
 from cartpos.rewards import TransitionFn, canonical_reward, transition_reward
@@ -64,9 +63,11 @@ SHAPING_GAMMA = 0.9
 MAX_EPISODE_STEPS = 50
 """The time limit registered on the spec (the paper's 50 steps per round)."""
 
-ACTION_TYPES = ("discrete", "continuous")
+ACTION_TYPES: tuple[str, ...] = FIELDS["action_type"].choices
+"""An environment's action types (the schema's words)."""
 
-RENDER_MODES = ("rgb_array", "ansi")
+RENDER_MODES: tuple[str, ...] = FIELDS["render_mode"].choices
+"""An environment's render modes besides None (the schema's words)."""
 
 RESET_OPTIONS = ("x0", "v0", "x0_range", "v0_range")
 """Keys ``reset(options=...)`` accepts: a fixed start position (m) and velocity (m/s), or a
@@ -200,6 +201,12 @@ class EnvSettings(CartFields):
     gamma: float | None = None
     potential: str | None = None
 
+    schema_fields: ClassVar[tuple[str, ...]] = ("horizon", "observation", "action_type",
+                                                "render_mode", "gamma")
+    """The settings' words and numbers checked by the one schema
+    (:data:`cartpos.core.validate.FIELDS`; ``horizon``, ``render_mode`` and ``gamma`` may be
+    None); the cart's are :data:`cartpos.core.dynamics.CART_FIELDS`."""
+
     def __post_init__(self) -> None:
         params = self._check_cart()  # the schema (cartpos.core.validate.FIELDS), stored as floats
         if not params.x_min <= params.target <= params.x_max:
@@ -210,16 +217,8 @@ class EnvSettings(CartFields):
         integrator_code(self.integrator)  # refuses an unknown integrator
         check_stable(self.integrator, params)
         transition_reward(self.reward)  # refuses unknown rewards now, not at the first step
-        h = self.horizon
-        if h is not None and (isinstance(h, bool) or not isinstance(h, (int, np.integer))
-                              or h < 1):
-            raise ConfigError(f"horizon must be a positive integer or None, got {h!r}")
-        object.__setattr__(self, "horizon", None if h is None else int(h))
+        check_fields(self, self.schema_fields, optional=("horizon", "render_mode", "gamma"))
         object.__setattr__(self, "voltages", voltage_set(self.voltages))
-        check_choice("observation", self.observation, OBSERVATIONS)
-        check_choice("action type", self.action_type, ACTION_TYPES)
-        if self.render_mode is not None:
-            check_choice("render mode", self.render_mode, RENDER_MODES)
         object.__setattr__(self, "dtype", dtype_name(self.dtype))
         if self.x0_range is not None:
             lo, hi = start_range("x0_range", self.x0_range, "")
@@ -234,8 +233,7 @@ class EnvSettings(CartFields):
                                   f"velocity's range, as v0's), got {self.v0_range!r}")
             object.__setattr__(self, "v0_range", (lo, hi))
         object.__setattr__(self, "potential", canonical_potential(self.potential) or None)
-        if self.gamma is not None:  # its range first, then whether it applies
-            object.__setattr__(self, "gamma", FIELDS["gamma"].check(self.gamma, ConfigError))
+        if self.gamma is not None:  # its range checked above, now whether it applies
             if self.potential is None:
                 raise ConfigError(f"gamma={self.gamma!r} is the discount of a shaping "
                                   "potential; pass potential= too, or leave gamma out")

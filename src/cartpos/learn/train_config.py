@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
-from cartpos.core.dynamics import DEFAULT_INTEGRATOR, INTEGRATORS, CartFields, check_stable
+from cartpos.core.dynamics import DEFAULT_INTEGRATOR, CartFields, check_stable
 from cartpos.core.keying import Keying, parse_keying
-from cartpos.core.schedules import SCHEDULES
-from cartpos.core.validate import Record, as_voltages, check_fields
-from cartpos.errors import CartposError, ConfigError, ParameterError, check_choice
+from cartpos.core.validate import FIELDS, VARIANT_SWITCHES, Record, as_voltages, check_fields
+from cartpos.errors import CartposError, ConfigError, ParameterError
 from cartpos.infra.resources import check_memory, fmt_bytes
 from cartpos.rewards import canonical_reward
 from cartpos.rewards.potential import canonical_potential
@@ -189,15 +189,19 @@ class TrainConfig(CartFields, Record):
     eps_clock: str = "step"
     bounds_check: str = "after"
 
+    schema_fields: ClassVar[tuple[str, ...]] = (
+        *VARIANT_SWITCHES, "integrator", "schedule", "lr", "gamma", "epsilon0", "eps_min",
+        "q_init", "n_train", "samples", "rounds", "steps", "seed")
+    """The config's own words and numbers, checked by the one schema
+    (:data:`cartpos.core.validate.FIELDS`; an unknown word raises
+    :class:`~cartpos.errors.UnknownNameError`); the cart's are
+    :data:`cartpos.core.dynamics.CART_FIELDS`."""
+
     def __post_init__(self) -> None:
         object.__setattr__(self, "reward", canonical_reward(self.reward))
         object.__setattr__(self, "potential", canonical_potential(self.potential))
-        for name, allowed in VARIANT_CHOICES.items():
-            check_choice(name, getattr(self, name), allowed)
-        check_choice("integrator", self.integrator, INTEGRATORS)
-        check_choice("schedule", self.schedule, SCHEDULES)
+        check_fields(self, self.schema_fields)  # words and numbers: the one schema
         parse_keying(self.state, self.observation)
-        check_fields(self, NUMBER_FIELDS)  # the schema: cartpos.core.validate.FIELDS
         object.__setattr__(self, "voltages", as_voltages(self.voltages))
         check_stable(self.integrator, self._check_cart())  # the cart fields, stored as floats
         self.keying.check_span(self.x_min, self.x_max, self.v0)
@@ -232,20 +236,10 @@ class TrainConfig(CartFields, Record):
         """Upper bound on the number of agent steps of the run (``samples rounds steps``)."""
         return self.samples * self.rounds * self.steps
 
-NUMBER_FIELDS: tuple[str, ...] = ("lr", "gamma", "epsilon0", "eps_min", "q_init", "n_train",
-                                  "samples", "rounds", "steps", "seed")
-"""The config's own numbers, checked by the schema (:data:`cartpos.core.validate.FIELDS`); the
-cart's are :data:`cartpos.core.dynamics.CART_FIELDS`."""
-
-VARIANT_CHOICES: dict[str, tuple[str, ...]] = {
-    "ties": ("first", "last", "random"),
-    "reward_of": ("reached", "left"),
-    "on_leave": ("terminal", "bootstrap"),
-    "on_cut": ("bootstrap", "terminal"),
-    "eps_clock": ("step", "round", "sample"),
-    "bounds_check": ("after", "before"),
-}
-"""The implementation-variant switches and their choices; the first is the default."""
+VARIANT_CHOICES: dict[str, tuple[str, ...]] = {name: FIELDS[name].choices
+                                               for name in VARIANT_SWITCHES}
+"""The implementation-variant switches and their choices (the schema's words); the first is
+the default."""
 
 VARIANT_DEFAULTS: dict[str, object] = {
     **{name: choices[0] for name, choices in VARIANT_CHOICES.items()}, "q_init": 0.0,
