@@ -89,11 +89,11 @@ def run_study(study, store: Path | str | None = None, *, seeds: str | range | No
     -------
     pandas.DataFrame
         One row per run: study, arm, stratum, config id, seed, the config's fields and every
-        measured metric (:func:`cartpos.study.export.runs_frame`).
+        measured metric (:meth:`cartpos.study.results.StudyResults.frame` of the results
+        handle the runner returns).
     """
     from cartpos.core.validate import seed_range
     from cartpos.learn.single_run import engine_word
-    from cartpos.study.export import runs_frame
     from cartpos.study.runner import run_study as run_into_store
     from cartpos.study.spec import Study, load_study, study_from_dict
 
@@ -109,6 +109,5 @@ def run_study(study, store: Path | str | None = None, *, seeds: str | range | No
     elif seeds is not None:
         study = dataclasses.replace(study, seeds=seeds)
     path = Path(store) if store is not None else study.default_store()
-    run_into_store(study, path, backend=backend, chunk_size=chunk_size, progress=progress,
-                   engine=engine)
-    return runs_frame(study, path)
+    return run_into_store(study, path, backend=backend, chunk_size=chunk_size,
+                          progress=progress, engine=engine).frame()

@@ -171,14 +171,11 @@ def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams
         One row per run; one row per setup (medians and 95 % bootstrap intervals over the
         seeds); ``{(integrator, name): map}`` of every run, the name ending in its seed.
     """
-    import contextlib
-    import tempfile
-
     from cartpos.deep import DeepConfig
     from cartpos.deep.seed_summary import RESULT_KEYS
     from cartpos.study.deep_runs import deep_study
+    from cartpos.study.results import study_store
     from cartpos.study.runner import LocalBackend, run_study
-    from cartpos.study.store import open_reader
 
     configs = [DeepConfig.for_algo(algo, integrator=integ, observation=obs,
                                    total_timesteps=budget)
@@ -187,21 +184,17 @@ def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams
                        [(a, b) for a in grid[0] for b in grid[1]])
     rows: list[dict] = []
     maps: dict[tuple[str, str], dict] = {}
-    with contextlib.ExitStack() as stack:
-        if store is None:
-            store = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "deep.sqlite"
-        run_study(study, store, backend=LocalBackend(max(1, int(workers))), progress=bar)
-        reader = stack.enter_context(contextlib.closing(open_reader(store)))
-        for cell in study.cells:
-            for seed, m, pos in reader.read(cell.config_id, ("metrics", "eval_positions"),
-                                            study.seeds):
-                cfg = cell.run_config(seed)
-                mp = stored_map(cfg, m, pos, *grid)
-                row = {"agent": f"{cfg.algo.upper()} {cfg.observation}",
-                       **{k: m[k] for k in RESULT_KEYS}, "train_s": m["train_s"],
-                       "map_s": m["map_s"], "share_settled": mp["share_settled"]}
-                rows.append(row)
-                maps[(row["integrator"], f"{row['agent']} seed {row['seed']}")] = mp
+    with study_store(store, "deep.sqlite") as path:
+        results = run_study(study, path, backend=LocalBackend(max(1, int(workers))),
+                            progress=bar)
+        for cell, seed, m, pos in results.runs(("metrics", "eval_positions")):
+            cfg = cell.run_config(seed)
+            mp = stored_map(cfg, m, pos, *grid)
+            row = {"agent": f"{cfg.algo.upper()} {cfg.observation}",
+                   **{k: m[k] for k in RESULT_KEYS}, "train_s": m["train_s"],
+                   "map_s": m["map_s"], "share_settled": mp["share_settled"]}
+            rows.append(row)
+            maps[(row["integrator"], f"{row['agent']} seed {row['seed']}")] = mp
     return rows, summarize_deep(rows), maps
 
 

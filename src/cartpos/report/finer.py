@@ -17,8 +17,6 @@ so a rerun trains only the runs the store lacks, and ``cartpos study run finer-v
 
 from __future__ import annotations
 
-import contextlib
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -30,9 +28,9 @@ from cartpos.analysis.stats import summarize
 from cartpos.errors import ConfigError, check_choice
 from cartpos.learn.single_run import engine_word
 from cartpos.learn.train_config import PAPER_RUNS, TrainConfig, voltage_grid
+from cartpos.study.results import study_store
 from cartpos.study.runner import run_study
 from cartpos.study.spec import Study, read_toml, resolve_path, study_from_dict
-from cartpos.study.store import open_reader
 
 STEP_SIZES: tuple[float, ...] = (1.0, 0.5, 0.1)
 """Voltage steps studied, in V (11, 21 and 101 actions over +-5 V)."""
@@ -177,15 +175,11 @@ def finer_voltage_study(
     t0 = time.perf_counter()
     used = _engine_word(engine)
     study = finer_study(step_sizes, seeds, integrators, runs, base)
-    with contextlib.ExitStack() as stack:
-        if store is None:
-            store = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "finer.sqlite"
-        run_study(study, store, progress=progress, say=lambda text: None,
-                  chunk_size=chunk_size, engine="reference" if used == "reference" else "auto")
-        reader = stack.enter_context(contextlib.closing(open_reader(store)))
-        rows = [stored_row(cell.run_config(seed), m)
-                for cell in study.cells
-                for seed, m in reader.read(cell.config_id, ("metrics",), study.seeds)]
+    with study_store(store, "finer.sqlite") as path:
+        results = run_study(study, path, progress=progress, say=lambda text: None,
+                            chunk_size=chunk_size,
+                            engine="reference" if used == "reference" else "auto")
+        rows = [stored_row(cell.run_config(seed), m) for cell, seed, m in results.runs()]
     c0 = study.cells[0].config
     return {
         "rows": rows,

@@ -42,11 +42,11 @@ from cartpos.report.defaults import (
     DEFAULT_SEEDS_ENGINE,
     STUDY_INTEGRATORS,
 )
+from cartpos.study.kept_rounds import KeptRounds, keep_rounds
 from cartpos.study.measure import epsilon_zero_step
-from cartpos.study.results import CellRuns, load_cells
+from cartpos.study.results import CellRuns, StudyResults
 from cartpos.study.spec import Study as StudySpec
 from cartpos.study.spec import read_toml, resolve_path, study_from_dict
-from cartpos.study.store import open_reader
 
 SHOWN_SEED = 0
 """The seed whose single run the trajectory figures show."""
@@ -171,9 +171,10 @@ class Group:
         The config of seed 0 (the others differ only in ``seed``).
     batch : BatchResult
         The stored runs, one row per seed (:func:`stored_batch`: no kept rounds).
-    shown : BatchResult
-        The shown seed (:data:`SHOWN_SEED`) trained again, alone, keeping the rounds of
-        every sample the paper plots (identical run: same config, same seed).
+    shown : KeptRounds
+        The shown seed's (:data:`SHOWN_SEED`) rounds of every sample the paper plots, kept
+        whole: a stored artifact of the study (:func:`cartpos.study.kept_rounds.keep_rounds`,
+        the same run as the stored one: same config, same seed).
     per_seed : dict of str to numpy.ndarray
         One value per seed for every metric (see :func:`per_seed_metrics`).
     greedy_metrics : list of dict
@@ -187,7 +188,7 @@ class Group:
     integrator: str
     config: TrainConfig
     batch: BatchResult
-    shown: BatchResult
+    shown: KeptRounds
     per_seed: dict[str, np.ndarray] = field(default_factory=dict)
     greedy_metrics: list[dict] = field(default_factory=list)
     exit_within: int = 50
@@ -378,9 +379,10 @@ def run_paper_study(settings: Settings, store: Path | str, progress: bool = Fals
     """Run the paper's study through its store and load it for the report.
 
     The Q-learning runs go through :func:`cartpos.study.runner.run_study` (only the runs the
-    store lacks are trained: a rerun resumes); the report reads the store alone, plus the
-    shown seed (:data:`SHOWN_SEED`) of each run trained again, alone, keeping the rounds of
-    every sample the paper plots (the same run: same config, same seed). Memory stays
+    store lacks are trained: a rerun resumes); the shown seed's (:data:`SHOWN_SEED`) rounds
+    of every sample the paper plots are the study's stored artifact
+    (:func:`cartpos.study.kept_rounds.keep_rounds`: trained once, the same run as the stored
+    one, then read back). The report reads the store and that artifact alone. Memory stays
     bounded: training holds one chunk at a time and the report about 3.5 KiB per run.
 
     Parameters
@@ -402,26 +404,29 @@ def run_paper_study(settings: Settings, store: Path | str, progress: bool = Fals
 
     spec = paper_study_spec(settings)
     t0 = time.perf_counter()
-    summary = run_cells(spec, store, progress=progress, engine=settings.engine)
+    results = run_cells(spec, store, progress=progress, engine=settings.engine)
+    wanted = {spec.find(run, integrator=integ).config_id: settings.keep(run)
+              for integ in settings.integrators for run in PAPER_RUNS}
+    with Heartbeat("cartpos reproduce: the shown seed's rounds", enabled=progress):
+        kept = keep_rounds(results, wanted, SHOWN_SEED, engine_name(settings.engine))
     with Heartbeat("cartpos reproduce: loading the stored runs", enabled=progress):
-        study = _load_paper_study(settings, spec, store)
+        study = _load_paper_study(settings, results, kept)
     study.elapsed_train_s = time.perf_counter() - t0
-    study.trained_runs, study.engine_s = summary.new, summary.warm_up_s
+    study.trained_runs, study.engine_s = results.new, results.warm_up_s
     return study
 
 
-def _load_paper_study(settings: Settings, spec: StudySpec, store: Path | str) -> PaperStudy:
-    """The :class:`PaperStudy` of a trained store: its runs, the controllers, the shown seeds."""
-    from cartpos.study.runner import train_configs
+def _load_paper_study(settings: Settings, results: StudyResults,
+                      kept: dict[str, KeptRounds]) -> PaperStudy:
+    """The :class:`PaperStudy` of a trained store: its runs, the controllers, the shown seeds.
 
+    Reads only: the store through ``results``, the shown seed's rounds from ``kept``.
+    """
     control: dict[str, dict[float, Control]] = {}
     for integ in settings.integrators:
         control[integ] = {kp: run_control(kp, integ, settings.steps) for kp in KPS}
-    reader = open_reader(store)
-    try:
-        cells = load_cells(spec, reader, ARRAYS_READ)
-    finally:
-        reader.close()
+    spec = results.study
+    cells = results.cells(ARRAYS_READ)
     carts = np.asarray(spec.eval_carts, dtype=float).reshape(-1, 2)
     groups: dict[str, dict[str, Group]] = {}
     for integ in settings.integrators:
@@ -430,10 +435,9 @@ def _load_paper_study(settings: Settings, spec: StudySpec, store: Path | str) ->
             cell = spec.find(run, integrator=integ)
             runs = cells[cell.config_id]
             assert runs.seeds.tolist() == list(range(settings.seeds)), "store lacks runs"
-            shown = train_configs([cell.run_config(SHOWN_SEED)], settings.keep(run), carts,
-                                  engine_name(settings.engine))
             groups[integ][run] = Group(
-                run, integ, cell.config, stored_batch(runs, carts.shape[0]), shown,
+                run, integ, cell.config, stored_batch(runs, carts.shape[0]),
+                kept[cell.config_id],
                 per_seed_metrics(runs), runs.metrics, cell.exit_within)
     eps_zero = epsilon_zero_step(groups[settings.integrators[0]]["R1"].config)
     return PaperStudy(settings, engine_name(settings.engine), control, groups, eps_zero,

@@ -377,22 +377,14 @@ def trained_maps(seeds: int = 3, integrator: str = "paper-code", n: int = 21, *,
     Study, dict
         The study, and ``seed -> map`` (:func:`stored_map`).
     """
-    import contextlib
-    import tempfile
-
+    from cartpos.study.results import study_store
     from cartpos.study.runner import run_study
-    from cartpos.study.store import open_reader
 
     study = robustness_study(seeds, integrator, n, base=base)
-    (cell,) = study.cells
     alphas, betas = grid_axes(study)
-    with contextlib.ExitStack() as stack:
-        if store is None:
-            store = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "robust.sqlite"
-        run_study(study, store, progress=progress, say=lambda text: None,
-                  engine=engine_word(engine))
-        reader = stack.enter_context(contextlib.closing(open_reader(store)))
+    with study_store(store, "robust.sqlite") as path:
+        results = run_study(study, path, progress=progress, say=lambda text: None,
+                            engine=engine_word(engine))
         maps = {seed: stored_map(cell.config, m, pos, alphas, betas)
-                for seed, m, pos in reader.read(cell.config_id, ("metrics", "eval_positions"),
-                                                study.seeds)}
+                for cell, seed, m, pos in results.runs(("metrics", "eval_positions"))}
     return study, maps

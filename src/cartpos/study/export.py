@@ -27,11 +27,8 @@ import pandas as pd
 
 from cartpos.errors import ConfigError
 from cartpos.infra.io import write_bytes, write_csv
-from cartpos.learn.train_config import VARIANT_DEFAULTS
-from cartpos.study.measure import LIST_METRICS
-from cartpos.study.results import load_cells
-from cartpos.study.spec import FIELD_TYPES, Study
-from cartpos.study.store import open_reader
+from cartpos.study.results import open_results
+from cartpos.study.spec import Study
 
 FORMATS: tuple[str, ...] = ("csv", "parquet")
 """Export formats."""
@@ -135,38 +132,11 @@ def check_target(out: Path | str, fmt: str, study: Study, store_path: Path | str
 
 
 def runs_frame(study: Study, store_path: Path | str) -> pd.DataFrame:
-    """The tidy table of the study's stored runs (see the module docstring)."""
-    store = open_reader(store_path, study)
-    try:
-        cells = load_cells(study, store)
-    finally:
-        if store is not None:
-            store.close()
-    records = []
-    keys: set[str] = set()
-    for runs in cells.values():
-        for m in runs.metrics:
-            keys.update(k for k in m if k not in LIST_METRICS)
-    metric_cols = sorted(keys)
-    config_cols = [f for f in FIELD_TYPES]
-    for runs in cells.values():
-        cell = runs.cell
-        cfg = {**VARIANT_DEFAULTS, **cell.config.to_dict()}  # the record omits defaults
-        cfg["voltages"] = ",".join(f"{v:g}" for v in cfg["voltages"])
-        base = {"study": study.name, "arm": cell.arm, "stratum": cell.stratum,
-                "config_id": cell.config_id}
-        for seed, m in zip(runs.seeds.tolist(), runs.metrics, strict=True):
-            rec = {**base, "seed": seed,  # a field left out of the record at its default
-                   **{c: cfg[c] if c in cfg else getattr(cell.config, c) for c in config_cols}}
-            for k in metric_cols:
-                v = m.get(k)
-                rec[k] = float("nan") if v is None else (float(v) if isinstance(v, bool) else v)
-            records.append(rec)
-    columns = ["study", "arm", "stratum", "config_id", "seed", *config_cols, *metric_cols]
-    frame = pd.DataFrame.from_records(records, columns=columns)
-    for k in metric_cols:
-        frame[k] = frame[k].astype(float)
-    return frame
+    """The tidy table of the study's stored runs (see the module docstring).
+
+    :meth:`cartpos.study.results.StudyResults.frame` of the store.
+    """
+    return open_results(study, store_path).frame()
 
 
 def export(study: Study, store_path: Path | str, fmt: str, out: Path | str,

@@ -1,13 +1,30 @@
-"""Reading a study's runs back from its store, per cell, as arrays over seeds."""
+"""A study's stored runs: the one handle every reader reads them through.
+
+:func:`cartpos.study.runner.run_study` returns a :class:`StudyResults` (the study, its store
+and what the call trained); :func:`open_results` gives the same handle of a store trained
+before. Its readers: :meth:`StudyResults.cells` (per cell, metrics and arrays over seeds),
+:meth:`StudyResults.runs` (every run's stored columns, cell by cell, seed by seed) and
+:meth:`StudyResults.frame` (the tidy table of :mod:`cartpos.study.export`).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cartpos.study.spec import Cell, Study
-from cartpos.study.store import Store
+from cartpos.learn.train_config import VARIANT_DEFAULTS
+from cartpos.study.measure import LIST_METRICS
+from cartpos.study.spec import FIELD_TYPES, Cell, Study
+from cartpos.study.store import Store, open_reader
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 @dataclass
@@ -68,3 +85,117 @@ def load_cells(study: Study, store: Store | None,
                     arr[a].append(v)
         out[cell.config_id] = CellRuns(cell, np.asarray(seeds, dtype=np.int64), metrics, arr)
     return out
+
+
+@dataclass(frozen=True)
+class StudyResults:
+    """A study's runs in its store: what :func:`~cartpos.study.runner.run_study` returns.
+
+    Every reader of a study's runs goes through it (the store is opened, checked as the
+    study's, read and closed within each call).
+
+    Attributes
+    ----------
+    study : Study
+    store : pathlib.Path
+        The study's SQLite store.
+    total : int
+        Runs of the study.
+    new : int
+        Runs this call trained (0 for :func:`open_results`).
+    chunks : int
+        Chunks this call trained.
+    seconds : float
+        Wall time of the call (s).
+    warm_up_s : float
+        Of it, the engine's load or compile (s).
+    """
+
+    study: Study
+    store: Path
+    total: int = 0
+    new: int = 0
+    chunks: int = 0
+    seconds: float = 0.0
+    warm_up_s: float = 0.0
+
+    @contextlib.contextmanager
+    def reader(self) -> Iterator[Store | None]:
+        """The store opened read-only and checked as the study's (``None``: no runs yet)."""
+        store = open_reader(self.store, self.study)
+        try:
+            yield store
+        finally:
+            if store is not None:
+                store.close()
+
+    def cells(self, arrays: tuple[str, ...] = ()) -> dict[str, CellRuns]:
+        """Every cell's stored runs (:func:`load_cells`), by ``config_id``."""
+        with self.reader() as store:
+            return load_cells(self.study, store, arrays)
+
+    def runs(self, columns: tuple[str, ...] = ("metrics",)) -> list[tuple]:
+        """Every stored run as ``(cell, seed, *columns)``: cell by cell, seed by seed.
+
+        ``columns`` as :meth:`cartpos.study.store.Store.read` takes them (``metrics``,
+        ``config`` and the array columns); only the study's seeds.
+        """
+        out: list[tuple] = []
+        with self.reader() as store:
+            if store is None:
+                return out
+            for cell in self.study.cells:
+                out.extend((cell, *row) for row in store.read(cell.config_id, columns,
+                                                              self.study.seeds))
+        return out
+
+    def frame(self) -> pd.DataFrame:
+        """The tidy table of the stored runs (the columns of :mod:`cartpos.study.export`)."""
+        import pandas as pd
+
+        cells = self.cells()
+        records = []
+        keys: set[str] = set()
+        for runs in cells.values():
+            for m in runs.metrics:
+                keys.update(k for k in m if k not in LIST_METRICS)
+        metric_cols = sorted(keys)
+        config_cols = list(FIELD_TYPES)
+        for runs in cells.values():
+            cell = runs.cell
+            cfg = {**VARIANT_DEFAULTS, **cell.config.to_dict()}  # the record omits defaults
+            cfg["voltages"] = ",".join(f"{v:g}" for v in cfg["voltages"])
+            base = {"study": self.study.name, "arm": cell.arm, "stratum": cell.stratum,
+                    "config_id": cell.config_id}
+            for seed, m in zip(runs.seeds.tolist(), runs.metrics, strict=True):
+                rec = {**base, "seed": seed,  # a field left out of the record at its default
+                       **{c: cfg[c] if c in cfg else getattr(cell.config, c)
+                          for c in config_cols}}
+                for k in metric_cols:
+                    v = m.get(k)
+                    rec[k] = (float("nan") if v is None else
+                              float(v) if isinstance(v, bool) else v)
+                records.append(rec)
+        columns = ["study", "arm", "stratum", "config_id", "seed", *config_cols, *metric_cols]
+        frame = pd.DataFrame.from_records(records, columns=columns)
+        for k in metric_cols:
+            frame[k] = frame[k].astype(float)
+        return frame
+
+
+def open_results(study: Study, store: Path | str) -> StudyResults:
+    """The handle of a store trained before (nothing trained now: ``new == 0``)."""
+    return StudyResults(study, Path(store), total=study.n_runs)
+
+
+@contextlib.contextmanager
+def study_store(store: Path | str | None, name: str) -> Iterator[Path]:
+    """``store`` as a path, or (``None``) ``name`` in a temporary folder removed on exit.
+
+    Where a report's study keeps its runs when the caller gives no store.
+    """
+    if store is not None:
+        yield Path(store)
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        yield Path(tmp) / name

@@ -33,6 +33,7 @@ from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import reward_kind
 from cartpos.study.deep_runs import DEEP_KIND, execute_deep_chunk, is_deep
 from cartpos.study.measure import run_row
+from cartpos.study.results import StudyResults
 from cartpos.study.spec import Cell, Study
 from cartpos.study.store import (
     Row,
@@ -537,21 +538,13 @@ def _record_codes(study: Study, store: Store, say: Callable[[str], None]) -> Non
         store.record_code(cell.config_id, ident)
 
 
-@dataclass
-class RunSummary:
-    """What :func:`run_study` did."""
-
-    store: Path
-    total: int
-    new: int
-    chunks: int
-    seconds: float
-    warm_up_s: float
+RunSummary = StudyResults
+"""The former name of what :func:`run_study` returns (:class:`StudyResults`)."""
 
 
 def run_study(study: Study, store_path: Path | str, *, backend: Backend | None = None,
               chunk_size: int | None = None, progress: bool = True, engine: str = "auto",
-              say: Callable[[str], None] | None = None) -> RunSummary:
+              say: Callable[[str], None] | None = None) -> StudyResults:
     """Run every missing run of ``study`` into the store at ``store_path``.
 
     Parameters
@@ -573,7 +566,9 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
 
     Returns
     -------
-    RunSummary
+    StudyResults
+        The handle of the study's stored runs (:mod:`cartpos.study.results`), with what the
+        call trained.
     """
     t0 = time.perf_counter()
     backend = backend or LocalBackend()
@@ -606,8 +601,8 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
                 n_chunks += 1
         finally:
             bar.close()
-    return RunSummary(store_path, study.n_runs, new, n_chunks, time.perf_counter() - t0,
-                      warm)
+    return StudyResults(study, store_path, study.n_runs, new, n_chunks,
+                        time.perf_counter() - t0, warm)
 
 
 def trial_calls(study: Study) -> None:
