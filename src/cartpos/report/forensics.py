@@ -637,7 +637,8 @@ def evaluate(spec, cells) -> dict[str, list[Score]]:
     """Every distinct variant's :class:`Score` on every mark: ``{mark key: scores}``, best first.
 
     ``spec`` is the study (:func:`cartpos.study.spec.load_study` of the forensics file) and
-    ``cells`` its stored runs (:func:`cartpos.study.results.load_cells` with :data:`ARRAYS`).
+    ``cells`` its stored runs (:meth:`cartpos.study.results.StudyResults.cells` with
+    :data:`ARRAYS`).
     Declared variants that train the same runs are scored once (:func:`distinct_variants`).
     Ranked by :func:`rank_key`: by share of seeds (descending; a share below
     :data:`RANK_FLOOR` as none), then by distance of the median (ascending), then by how few
@@ -1116,15 +1117,10 @@ def load_results(store_path, study=STUDY_NAME, seeds: range | None = None):
     ``scores`` is :func:`evaluate`'s ``{mark key: [Score, ...]}``; ``runs`` the number of
     stored runs read.
     """
-    from cartpos.study.results import load_cells
+    from cartpos.study.results import open_results
     from cartpos.study.spec import Study, load_study
-    from cartpos.study.store import open_reader
 
     spec = study if isinstance(study, Study) else load_study(study, seeds)
-    reader = open_reader(store_path)
-    try:
-        cells = load_cells(spec, reader, ARRAYS)
-    finally:
-        reader.close()
+    cells = open_results(spec, store_path).cells(ARRAYS)
     n = sum(len(r) for r in cells.values())
     return spec, evaluate(spec, cells), n
