@@ -36,7 +36,6 @@ ALLOWED: dict[str, str] = {
     "tie_pick": "the retyped twins of learn (greedy, kernels)",
     "score": "learn.engine.kernels and report.forensics",
     "draw": "learn.engine.pack's random draws and report.study_report's figures",
-    "NUMBER_FIELDS": "each config's numbers (deep.config, learn.train_config)",
     "step": "control.optimal.dfs's compiled copy of the transition",
     "quadratic": "envs.vector_rewards' array forms of the built-in rewards",
     "sparse": "envs.vector_rewards' array forms of the built-in rewards",
