@@ -60,3 +60,22 @@ def test_undefined_values_and_lookup():
         criteria.get("distance")
     with pytest.raises(ParameterError, match="'steady_time' is a time that may not happen"):
         criteria.for_ranking(v, "steady_time")
+
+
+def test_task_criteria_over_runs_known_answers_and_one_by_one():
+    # r = 10, band 1, the last 2 of 4 steps; the track -10..20, so the worst distance is 20 m
+    task = criteria.Task(10.0, hold=2, steps=4)
+    stays = _ro([0, 9.5, 10, 10.5, 10.2])
+    leaves = _ro([0, 9, 25], terminated=True)  # off the track at step 2: steps 2..4 at 20 m
+    never = _ro([0, 1, 2, 3, 4])
+    many = criteria.task_metrics_many([stays, leaves, never], task)
+    assert many[1] == {"task_success": 0.0, "task_band_share": 0.25,
+                       "task_mean_distance": 15.25, "task_leaves": 1.0, "task_leave_step": 2.0,
+                       "task_entry_step": 1.0, "control_effort": pytest.approx(0.4)}
+    assert many[0]["task_success"] == 1.0 and many[0]["task_leave_step"] is None
+    assert many[0]["task_mean_distance"] == pytest.approx(0.3)
+    assert many[2]["task_entry_step"] is None and many[2]["task_band_share"] == 0.0
+    # the padded array form gives each run the bits it gets alone
+    assert many == [criteria.task_metrics(ro, task) for ro in (stays, leaves, never)]
+    h = criteria.horizon(criteria.Trajectories.of([stays, leaves]), task)
+    assert h.left.tolist() == [-1, 2] and h.entry.tolist() == [1, 1]

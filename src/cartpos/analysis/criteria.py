@@ -58,6 +58,10 @@ class Criterion:
         One sentence: the definition.
     task : bool
         Whether it is a task criterion (every run has it; no arm's reward enters it).
+    over_runs : callable or None
+        ``over_runs(horizon, task) -> ndarray``: the same value for every run of a
+        :class:`Horizon` at once (``score`` is it on one run); None where the criterion has
+        no array form.
     """
 
     name: str
@@ -69,6 +73,7 @@ class Criterion:
     undefined: str
     doc: str
     task: bool = False
+    over_runs: Callable | None = None
 
     def axis_label(self) -> str:
         """``label (unit)``, or the label alone for a unitless quantity."""
@@ -170,9 +175,18 @@ def _cycle_min(ro, task: Task) -> float:
     return float("nan") if c is None else float(np.min(np.abs(c[1] - task.target)))
 
 
+def cycle_mean_distance(cycle, target: float) -> float:
+    """Mean ``|x - r|`` (m) over one period ``cycle`` of the steady positions (m).
+
+    The one computation of the ``cycle_mean_distance`` criterion, for a rollout
+    (its ``score``) and for the steady positions a run's row already holds.
+    """
+    return float(np.mean(np.abs(np.asarray(cycle, dtype=float) - target)))
+
+
 def _cycle_mean(ro, task: Task) -> float:
     c = _cycle(ro)
-    return float("nan") if c is None else float(np.mean(np.abs(c[1] - task.target)))
+    return float("nan") if c is None else cycle_mean_distance(c[1], task.target)
 
 
 def _final_distance(ro, task: Task) -> float:
@@ -199,48 +213,118 @@ def _control_effort(ro, task: Task) -> float:
 
 
 # ---------------------------------------------------------------------- task criteria
-def _horizon(ro, task: Task) -> tuple[np.ndarray, np.ndarray, int | None]:
-    """Distances, in-band flags and the leaving step over the horizon's steps ``k = 1..steps``.
+@dataclass(frozen=True, eq=False)
+class Trajectories:
+    """The greedy positions of many runs, one row each, for the task criteria over arrays.
 
-    ``|x_k - r|`` (the worst distance from the step that leaves the track on), whether ``x_k``
-    lies in the band on the track, and the step at which the cart left (``None``: it did not).
+    Attributes
+    ----------
+    positions : numpy.ndarray
+        ``(n, T)`` positions in m, row ``i`` run ``i``'s ``x(0), x(dt), ...`` followed by NaN
+        padding (a rollout that leaves the track ends early).
+
+    The task criteria of a chunk's runs are computed on it at once (:func:`task_scores`);
+    one rollout is a one-row :class:`Trajectories` (:meth:`of`), so a single run and a chunk
+    take the very same arithmetic.
     """
-    x = _positions(ro)[1:task.steps + 1]
-    outside = np.flatnonzero((x < task.x_min) | (x > task.x_max))
-    alive = int(outside[0]) if outside.size else x.size  # steps 1..alive lie on the track
-    d = np.full(task.steps, task.worst_distance)
-    d[:alive] = np.abs(x[:alive] - task.target)
-    inside = np.zeros(task.steps, dtype=bool)
-    inside[:alive] = d[:alive] <= task.band
-    return d, inside, (alive + 1 if outside.size else None)
+
+    positions: np.ndarray
+
+    @classmethod
+    def of(cls, rollouts) -> Trajectories:
+        """The positions of ``rollouts`` (each with ``positions``), NaN padded to one width."""
+        rows = [_positions(ro) for ro in rollouts]
+        width = max((r.size for r in rows), default=0)
+        x = np.full((len(rows), width), np.nan)
+        for i, r in enumerate(rows):
+            x[i, :r.size] = r
+        return cls(x)
+
+    def __len__(self) -> int:
+        return int(self.positions.shape[0])
 
 
-def _success(ro, task: Task) -> float:
-    return float(bool(np.all(_horizon(ro, task)[1][task.steps - task.hold:])))
+@dataclass(frozen=True)
+class Horizon:
+    """What the task criteria read of runs over the horizon's steps ``k = 1..steps``.
+
+    Attributes
+    ----------
+    distance : numpy.ndarray
+        ``(n, steps)`` ``|x_k - r|`` in m, the worst distance from the step that leaves the
+        track on (:attr:`Task.worst_distance`).
+    inside : numpy.ndarray
+        ``(n, steps)`` whether ``x_k`` lies in the band on the track.
+    left : numpy.ndarray
+        ``(n,)`` the step at which each cart left the track, ``-1`` where it did not.
+    entry : numpy.ndarray
+        ``(n,)`` the first index at which the cart lies within ``r ± band`` before leaving
+        the track, ``-1`` where it never does.
+    """
+
+    distance: np.ndarray
+    inside: np.ndarray
+    left: np.ndarray
+    entry: np.ndarray
 
 
-def _band_share(ro, task: Task) -> float:
-    return float(np.mean(_horizon(ro, task)[1]))
+def horizon(traj: Trajectories, task: Task) -> Horizon:
+    """The :class:`Horizon` of every run of ``traj`` under ``task`` (numpy over the runs)."""
+    n, steps = len(traj), task.steps
+    x = np.full((n, steps + 1), np.nan)
+    width = min(traj.positions.shape[1], steps + 1)
+    x[:, :width] = traj.positions[:, :width]
+    xs = x[:, 1:]
+    off = (xs < task.x_min) | (xs > task.x_max)  # NaN padding is on no side
+    gone = off.any(axis=1)
+    alive = np.where(gone, np.argmax(off, axis=1), np.count_nonzero(~np.isnan(xs), axis=1))
+    on = np.arange(steps)[None, :] < alive[:, None]  # steps 1..alive lie on the track
+    d = np.where(on, np.abs(xs - task.target), task.worst_distance)
+    left = np.where(gone, alive + 1, -1)
+    upto = np.where(gone, left, steps + 1)  # positions before leaving (the horizon's)
+    near = (np.arange(steps + 1)[None, :] < upto[:, None]) & (np.abs(x - task.target)
+                                                              <= task.band)
+    entry = np.where(near.any(axis=1), np.argmax(near, axis=1), -1)
+    return Horizon(d, on & (d <= task.band), left, entry)
 
 
-def _task_distance(ro, task: Task) -> float:
-    return float(np.mean(_horizon(ro, task)[0]))
+def _count(index: np.ndarray) -> np.ndarray:
+    """Step indices as floats, NaN where ``-1`` (did not happen)."""
+    return np.where(index >= 0, index.astype(float), np.nan)
 
 
-def _leaves(ro, task: Task) -> float:
-    return float(_horizon(ro, task)[2] is not None)
+def _success(h: Horizon, task: Task) -> np.ndarray:
+    return np.all(h.inside[:, task.steps - task.hold:], axis=1).astype(float)
 
 
-def _leave_step(ro, task: Task) -> float:
-    left = _horizon(ro, task)[2]
-    return float("nan") if left is None else float(left)
+def _band_share(h: Horizon, task: Task) -> np.ndarray:
+    return np.mean(h.inside, axis=1)
 
 
-def _entry_step(ro, task: Task) -> float:
-    left = _horizon(ro, task)[2]
-    x = _positions(ro)[:task.steps + 1 if left is None else left]
-    hit = np.flatnonzero(np.abs(x - task.target) <= task.band)
-    return float(hit[0]) if hit.size else float("nan")
+def _task_distance(h: Horizon, task: Task) -> np.ndarray:
+    return np.mean(h.distance, axis=1)
+
+
+def _leaves(h: Horizon, task: Task) -> np.ndarray:
+    return (h.left >= 0).astype(float)
+
+
+def _leave_step(h: Horizon, task: Task) -> np.ndarray:
+    return _count(h.left)
+
+
+def _entry_step(h: Horizon, task: Task) -> np.ndarray:
+    return _count(h.entry)
+
+
+def _one(over_runs: Callable) -> Callable:
+    """A task criterion of one rollout: its array form on a one-row :class:`Trajectories`."""
+
+    def score(ro, task: Task) -> float:
+        return float(over_runs(horizon(Trajectories.of([ro]), task), task)[0])
+
+    score.__doc__ = f"{over_runs.__name__} of one rollout."
+    return score
 
 
 _ALL: tuple[Criterion, ...] = (
@@ -281,29 +365,36 @@ _ALL: tuple[Criterion, ...] = (
               "Mean total reward per round of the last training sample (the learning "
               "curve's last point)."),
     Criterion("success", "success (in the band for the last steps)", "", False,
-              "task_success", _success, "worst",
+              "task_success", _one(_success), "worst",
               "1 if the greedy rollout stays on the track and lies within r ± band at each of "
-              "the last hold steps of the horizon, else 0 (a share over runs).", task=True),
+              "the last hold steps of the horizon, else 0 (a share over runs).", task=True,
+              over_runs=_success),
     Criterion("band_share", "share of the horizon inside the band", "", False,
-              "task_band_share", _band_share, "worst",
+              "task_band_share", _one(_band_share), "worst",
               "Share of the horizon's steps 1..steps after which the cart lies within r ± band "
-              "(steps after leaving the track count as outside).", task=True),
+              "(steps after leaving the track count as outside).", task=True,
+              over_runs=_band_share),
     Criterion("task_distance", "mean distance to r over the horizon", "m", True,
-              "task_mean_distance", _task_distance, "worst",
+              "task_mean_distance", _one(_task_distance), "worst",
               "Mean of |x_k - r| over the steps k = 1..steps of the horizon, every step from "
               "the one that leaves the track on counted at the worst distance of the track "
-              "from r (20 m on the paper's track).", task=True),
-    Criterion("leaves", "leaves the track", "", True, "task_leaves", _leaves, "worst",
+              "from r (20 m on the paper's track).", task=True,
+              over_runs=_task_distance),
+    Criterion("leaves", "leaves the track", "", True, "task_leaves", _one(_leaves),
+              "worst",
               "1 if the greedy rollout leaves the track within the horizon, else 0 (a share "
-              "over runs).", task=True),
+              "over runs).", task=True,
+              over_runs=_leaves),
     Criterion("leave_step", "step at which the cart leaves the track", "time steps", False,
-              "task_leave_step", _leave_step, "censored",
+              "task_leave_step", _one(_leave_step), "censored",
               "Index of the first position outside the track; none (censored) for a rollout "
-              "that stays on it.", task=True),
+              "that stays on it.", task=True,
+              over_runs=_leave_step),
     Criterion("entry_step", "step at which the cart first enters the band", "time steps",
-              True, "task_entry_step", _entry_step, "censored",
+              True, "task_entry_step", _one(_entry_step), "censored",
               "First index at which the cart lies within r ± band (before leaving the track); "
-              "none (censored) if it never does.", task=True),
+              "none (censored) if it never does.", task=True,
+              over_runs=_entry_step),
 )
 
 CRITERIA: dict[str, Criterion] = {c.name: c for c in _ALL}
@@ -391,17 +482,32 @@ TASK_CRITERIA: tuple[str, ...] = tuple(c.name for c in _ALL if c.task)
 def task_metrics(ro, task: Task) -> dict[str, float | None]:
     """Every task criterion of one rollout, by its metric key (``None``: did not happen).
 
-    What :mod:`cartpos.study.measure` stores in a run's row, and what a reference policy's
-    rollout scores: the one computation of the task criteria.
+    What a reference policy's rollout scores: :func:`task_metrics_many` of one rollout.
     """
-    out: dict[str, float | None] = {}
+    return task_metrics_many([ro], task)[0]
+
+
+def task_metrics_many(rollouts, task: Task) -> list[dict[str, float | None]]:
+    """Every task criterion of each of ``rollouts``, by its metric key (``None``: did not happen).
+
+    What :mod:`cartpos.study.measure` stores in the rows of a chunk's runs: the one
+    computation of the task criteria. The criteria with an array form
+    (:attr:`Criterion.over_runs`) are computed for all the rollouts at once, on one
+    :func:`horizon`; the others rollout by rollout (their ``score``).
+    """
+    rollouts = list(rollouts)
+    h = horizon(Trajectories.of(rollouts), task)
+    columns: dict[str, list] = {}
     for name in TASK_CRITERIA:
         c = CRITERIA[name]
-        v = c.score(ro, task)
-        out[c.metric] = None if np.isnan(v) else v
-    return out
+        v = (c.over_runs(h, task).tolist() if c.over_runs is not None
+             else [c.score(ro, task) for ro in rollouts])
+        columns[c.metric] = [None if x != x else x for x in v]  # NaN: did not happen
+    return [dict(zip(columns, values, strict=True)) for values in zip(*columns.values(),
+                                                                       strict=True)]
 
 
 __all__ = ["BY_METRIC", "CRITERIA", "DEFAULT_BAND", "DEFAULT_HOLD", "PAPER_CRITERIA",
-           "TASK_CRITERIA", "Criterion", "Task", "censored_summary", "for_ranking", "get",
-           "label", "task_metrics"]
+           "TASK_CRITERIA", "Criterion", "Horizon", "Task", "Trajectories", "censored_summary",
+           "cycle_mean_distance", "for_ranking", "get", "horizon", "label", "task_metrics",
+           "task_metrics_many"]

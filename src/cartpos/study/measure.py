@@ -52,10 +52,17 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
-from cartpos.analysis.criteria import DEFAULT_BAND, DEFAULT_HOLD, Task, task_metrics
+from cartpos.analysis.criteria import (
+    DEFAULT_BAND,
+    DEFAULT_HOLD,
+    Task,
+    cycle_mean_distance,
+    task_metrics_many,
+)
 from cartpos.analysis.metrics import converged_after, rollout_metrics, trajectory_metrics
 from cartpos.core.dynamics import off_track
 from cartpos.core.schedules import epsilon_schedule
@@ -116,18 +123,42 @@ def run_metrics(batch: BatchResult, i: int, band: float = DEFAULT_BAND,
     """The summary metrics of run ``i`` of ``batch`` (see the module docstring).
 
     ``band`` (m) and ``hold`` (steps) define the task criteria's success (the study's
-    ``[measure] band`` and ``hold``).
+    ``[measure] band`` and ``hold``). :func:`chunk_metrics` of the one run.
     """
+    ro = batch.greedy_rollout(i)
+    task = task_metrics_many([ro], Task.of(batch.configs[i], band, hold))[0]
+    return _run_metrics(batch, i, ro, task)
+
+
+def chunk_metrics(batch: BatchResult, band: float = DEFAULT_BAND, hold: int = DEFAULT_HOLD,
+                  rollouts: list | None = None) -> list[dict]:
+    """The summary metrics of every run of ``batch``, in its order (see :func:`run_metrics`).
+
+    The task criteria come from the criteria registry
+    (:func:`cartpos.analysis.criteria.task_metrics_many`), over all the runs of one task at
+    once; ``rollouts`` are the runs' greedy rollouts if already built.
+    """
+    n = len(batch.configs)
+    ros = [batch.greedy_rollout(i) for i in range(n)] if rollouts is None else rollouts
+    groups: dict[Task, list[int]] = {}
+    for i, cfg in enumerate(batch.configs):
+        groups.setdefault(Task.of(cfg, band, hold), []).append(i)
+    task: list[dict] = [{}] * n
+    for t, runs in groups.items():
+        for i, m in zip(runs, task_metrics_many([ros[i] for i in runs], t), strict=True):
+            task[i] = m
+    return [_run_metrics(batch, i, ros[i], task[i]) for i in range(n)]
+
+
+def _run_metrics(batch: BatchResult, i: int, ro, task: dict) -> dict:
+    """Run ``i``'s metrics from its greedy rollout ``ro`` and its task criteria ``task``."""
     cfg = batch.configs[i]
     curve = batch.learning_curves[i]
-    ro = batch.greedy_rollout(i)
     m = rollout_metrics(ro, cfg.target, band=BAND)
-    m.update(task_metrics(ro, Task.of(cfg, band, hold)))
-    m["total_reward"] = float(np.sum(ro.rewards))
+    m.update(task)
     m["cycle_voltages"] = _cycle_voltages(ro.voltages, m)
     cyc = m["steady_positions"]
-    m["mean_distance"] = (None if cyc is None
-                          else float(np.mean(np.abs(np.asarray(cyc) - cfg.target))))
+    m["mean_distance"] = None if cyc is None else cycle_mean_distance(cyc, cfg.target)
     v1 = float(ro.velocities[1]) if ro.velocities.size > 1 else float("nan")
     m["v1"] = v1
     m["a1"] = (v1 - float(ro.velocities[0])) / cfg.dt
@@ -166,25 +197,38 @@ def to_json(metrics: dict) -> str:
                       allow_nan=False)
 
 
-def run_row(batch: BatchResult, i: int, config: dict, config_id: str,
-            band: float = DEFAULT_BAND, hold: int = DEFAULT_HOLD) -> Row:
-    """Run ``i`` of ``batch`` (trained with ``keep_samples`` holding 1 first) as a store row.
+def chunk_rows(batch: BatchResult, configs: Sequence[dict], config_ids: Sequence[str],
+               band: float = DEFAULT_BAND, hold: int = DEFAULT_HOLD) -> list[Row]:
+    """Every run of ``batch`` (trained with ``keep_samples`` holding 1 first) as a store row.
 
     Parameters
     ----------
     batch : BatchResult
-    i : int
-    config : dict
-        ``batch.configs[i].to_dict()``.
-    config_id : str
-        Its key: the ``record_id()`` of the config with seed 0.
+    configs : list of dict
+        ``batch.configs[i].to_dict()`` of each run.
+    config_ids : list of str
+        Their keys: the ``record_id()`` of each config with seed 0.
     band, hold : float, int
-        The task's band (m) and the steps a success holds it (:func:`run_metrics`).
+        The task's band (m) and the steps a success holds it (:func:`chunk_metrics`).
     """
-    cfg = batch.configs[i]
     assert batch.kept_samples and batch.kept_samples[0] == 1, "sample 1 must be kept first"
-    assert config["seed"] == cfg.seed
+    ros = [batch.greedy_rollout(i) for i in range(len(batch.configs))]
+    metrics = chunk_metrics(batch, band, hold, ros)
+    return [_row(batch, i, configs[i], config_ids[i], ros[i], metrics[i])
+            for i in range(len(ros))]
+
+
+def run_row(batch: BatchResult, i: int, config: dict, config_id: str,
+            band: float = DEFAULT_BAND, hold: int = DEFAULT_HOLD) -> Row:
+    """Run ``i`` of ``batch`` as a store row (:func:`chunk_rows` of the one run)."""
     ro = batch.greedy_rollout(i)
+    task = task_metrics_many([ro], Task.of(batch.configs[i], band, hold))[0]
+    return _row(batch, i, config, config_id, ro, _run_metrics(batch, i, ro, task))
+
+
+def _row(batch: BatchResult, i: int, config: dict, config_id: str, ro, metrics: dict) -> Row:
+    cfg = batch.configs[i]
+    assert config["seed"] == cfg.seed
     lengths = batch.round_lengths[i, :cfg.rounds]
     first = batch.kept_positions[i, 0]
     last = first[np.arange(cfg.rounds), lengths]  # round j ends at positions[lengths[j]]
@@ -205,6 +249,6 @@ def run_row(batch: BatchResult, i: int, config: dict, config_id: str,
         config_id=config_id,
         seed=cfg.seed,
         config=config_text(config),
-        metrics=to_json(run_metrics(batch, i, band, hold)),
+        metrics=to_json(metrics),
         arrays=tuple(encode(name, arrays[name]) for name in ARRAYS),
     )

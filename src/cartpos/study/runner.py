@@ -32,7 +32,7 @@ from cartpos.learn.engine.batch import check_engine_config
 from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import reward_kind
 from cartpos.study.deep_runs import DEEP_KIND, execute_deep_chunk, is_deep
-from cartpos.study.measure import run_row
+from cartpos.study.measure import chunk_rows
 from cartpos.study.results import StudyResults
 from cartpos.study.spec import Cell, Study
 from cartpos.study.store import (
@@ -162,8 +162,7 @@ def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
         batch = train_configs(configs, (1,), chunk.eval_carts, chunk.engine, workers)
     if users:  # a user reward's calls: rows drawn with other machinery are never stored
         check_rng("a user reward called while training a chunk")
-    return [run_row(batch, i, chunk.configs[i], chunk.config_ids[i], *chunk.task)
-            for i in range(len(configs))]
+    return chunk_rows(batch, chunk.configs, chunk.config_ids, *chunk.task)
 
 
 def check_codes(codes: Iterable[tuple[str, str]]) -> None:
