@@ -73,6 +73,14 @@ def steady_state(positions, tol: float = STEADY_TOL, max_period: int = MAX_PERIO
     return best if best is not None else (None, None)
 
 
+TRAJECTORY_KEYS: tuple[str, ...] = (
+    "n_steps", "terminated", "settle_step", "settle_time_s", "settle_step_paper", "steady_start",
+    "steady_time_s", "steady_period", "steady_positions", "steady_width", "distance_to_target",
+    "target_in_range", "total_reward", "peak_acceleration", "control_effort",
+)
+"""The keys of :func:`trajectory_metrics`, in its order (a stored row holds every one)."""
+
+
 def trajectory_metrics(
     positions,
     target: float,

@@ -22,16 +22,17 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import csv
+import io
 import json
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cartpos.analysis import criteria
-from cartpos.analysis.metrics import converged_after, trajectory_metrics
+from cartpos.analysis.metrics import TRAJECTORY_KEYS
 from cartpos.analysis.stats import CONFIDENCE, binomial_median
 from cartpos.cli.common import (
     add_agent_args,
@@ -61,7 +62,6 @@ from cartpos.infra.io import (
     atomic_file,
     claim_output,
     columns_csv_text,
-    csv_text,
     output_dir,
     write_json,
 )
@@ -69,9 +69,6 @@ from cartpos.infra.resources import check_disk, check_memory, train_disk, train_
 from cartpos.infra.wallclock import wall_s as wall_since
 from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import reward_kind, reward_label, trial_call
-
-if TYPE_CHECKING:
-    import pandas as pd
 
 SEEDS_CHUNK = 256
 """Runs trained (and written) per engine call with ``--seeds``."""
@@ -400,7 +397,8 @@ def stored_runs(store, config: TrainConfig, seeds: range, cid: str):
     """The runs of ``config`` (store key ``cid``) for ``seeds``, in seed order, one dict each.
 
     Each dict holds what :func:`run_summary_row` needs: ``seed``, ``curve`` (the learning
-    curve), ``greedy`` (the validation rollout), ``steps`` and ``states``.
+    curve), ``greedy`` (the validation rollout), ``steps``, ``states`` and ``metrics`` (the
+    row's stored metrics, :mod:`cartpos.study.measure`).
     """
     from cartpos.learn.trajectory import Rollout
 
@@ -409,7 +407,7 @@ def stored_runs(store, config: TrainConfig, seeds: range, cid: str):
             g = Rollout(positions=x, velocities=v, voltages=volts, rewards=rew,
                         terminated=bool(m["terminated"]), dt=config.dt)
             yield {"seed": seed, "curve": curve, "greedy": g, "steps": int(m["total_steps"]),
-                   "states": int(m["n_states"])}
+                   "states": int(m["n_states"]), "metrics": m}
 
 
 def remove_store(path: Path) -> None:
@@ -448,13 +446,16 @@ def train_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, eng
 
 
 def run_summary_row(config: TrainConfig, seed: int, run: dict) -> dict:
-    """One run of ``--seeds`` as a flat record: seed, work, learning and greedy metrics."""
-    g = run["greedy"]
-    m = trajectory_metrics(g.positions, config.target, g.dt, voltages=g.voltages,
-                           velocities=g.velocities, rewards=g.rewards, terminated=g.terminated)
+    """One run of ``--seeds`` as a flat record: seed, work, learning and greedy metrics.
+
+    The greedy rollout's metrics are the ones its store row holds (measured once, by
+    :mod:`cartpos.study.measure`), in :func:`cartpos.analysis.metrics.trajectory_metrics`'
+    order.
+    """
+    m = run["metrics"]
     return {"seed": seed, "total_steps": run["steps"], "n_states": run["states"],
             "final_average_reward": float(run["curve"][-1]),
-            "converged_after": converged_after(run["curve"]), **m}
+            "converged_after": m["converged_after"], **{k: m[k] for k in TRAJECTORY_KEYS}}
 
 
 RUNS_COLUMNS: tuple[str, ...] = (
@@ -467,25 +468,32 @@ RUNS_COLUMNS: tuple[str, ...] = (
 
 _INT_COLUMNS = ("seed", "total_steps", "n_states", "converged_after", "n_steps",
                 "settle_step", "settle_step_paper", "steady_start", "steady_period")
+_BOOL_COLUMNS = ("terminated", "target_in_range")
 
 
-def runs_csv_frame(rows: list[dict]) -> pd.DataFrame:
-    """``runs.csv`` rows as a frame (nullable integers, lists as JSON text)."""
-    import pandas as pd
+def _csv_cell(col: str, value) -> str:
+    if value is None or (isinstance(value, float) and value != value):
+        return ""  # undefined (pandas' missing value)
+    if col == "steady_positions":
+        return json.dumps(value)
+    if col in _INT_COLUMNS or col in _BOOL_COLUMNS:
+        return str(value)
+    return f"{float(value):.17g}"
 
-    data = {}
-    for col in RUNS_COLUMNS:
-        values = [r[col] for r in rows]
-        if col == "steady_positions":
-            values = [None if v is None else json.dumps(v) for v in values]
-            data[col] = pd.Series(values, dtype="object")
-        elif col in _INT_COLUMNS:
-            data[col] = pd.array(values, dtype="Int64")
-        elif col in ("terminated", "target_in_range"):
-            data[col] = pd.array(values, dtype="boolean")
-        else:
-            data[col] = pd.array([np.nan if v is None else v for v in values], dtype="float64")
-    return pd.DataFrame(data)
+
+def runs_csv_text(rows: list[dict], header: bool = True) -> str:
+    """``runs.csv`` rows as CSV text: the bytes :func:`cartpos.infra.io.csv_text` gives their frame.
+
+    Integers as decimals, booleans as ``True``/``False``, floats as ``%.17g``, the steady
+    positions as JSON text (quoted), an undefined value as an empty cell; built without
+    pandas (``--seeds`` imports none).
+    """
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    if header:
+        writer.writerow(RUNS_COLUMNS)
+    writer.writerows([_csv_cell(c, r[c]) for c in RUNS_COLUMNS] for r in rows)
+    return buf.getvalue()
 
 
 def _curves_columns(seeds, curves: list[np.ndarray]) -> dict[str, np.ndarray]:
@@ -651,7 +659,7 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
                                                    for r in rows]
             header = lo == 0
             if files:
-                texts = {"runs.csv": csv_text(runs_csv_frame(rows), header=header),
+                texts = {"runs.csv": runs_csv_text(rows, header),
                          "learning_curves.csv": columns_csv_text(
                              _curves_columns(chunk, [r["curve"] for r in part]), header),
                          "greedy.csv": columns_csv_text(

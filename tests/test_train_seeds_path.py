@@ -1,0 +1,78 @@
+"""``train --seeds``' own path: runs.csv without pandas, the stored metrics, a lean start-up."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cartpos.analysis.metrics import TRAJECTORY_KEYS, trajectory_metrics
+from cartpos.cli.train import RUNS_COLUMNS, runs_csv_text
+from cartpos.infra.io import csv_text
+
+
+def _pandas_frame(rows):
+    """The frame runs.csv was written from before it needed no pandas (the oracle)."""
+    pd = pytest.importorskip("pandas")
+    ints = ("seed", "total_steps", "n_states", "converged_after", "n_steps", "settle_step",
+            "settle_step_paper", "steady_start", "steady_period")
+    data = {}
+    for col in RUNS_COLUMNS:
+        values = [r[col] for r in rows]
+        if col == "steady_positions":
+            data[col] = pd.Series([None if v is None else json.dumps(v) for v in values],
+                                  dtype="object")
+        elif col in ints:
+            data[col] = pd.array(values, dtype="Int64")
+        elif col in ("terminated", "target_in_range"):
+            data[col] = pd.array(values, dtype="boolean")
+        else:
+            data[col] = pd.array([np.nan if v is None else v for v in values],
+                                 dtype="float64")
+    return pd.DataFrame(data)
+
+
+def _row(seed, xs, **extra):
+    m = trajectory_metrics(np.asarray(xs, float), 10.0, 0.2, voltages=np.ones(len(xs) - 1),
+                           velocities=np.linspace(0, 1.3, len(xs)),
+                           rewards=np.full(len(xs) - 1, 0.1))
+    return {"seed": seed, "total_steps": 3000 + seed, "n_states": 17,
+            "final_average_reward": 1 / 3, "converged_after": extra.get("conv"), **m}
+
+
+def test_runs_csv_text_is_the_bytes_of_the_pandas_frame():
+    rows = [_row(0, [0, 5, 9.7, 10.3, 9.7, 10.3, 9.7, 10.3], conv=4),  # a steady 2-cycle
+            _row(1, [0, 3, 6, 25.0]),  # leaves: no settling, no steady state
+            _row(2, [0, 10.0, 10.0, 10.0, 10.0], conv=0)]
+    assert rows[0]["steady_positions"] is not None and rows[1]["steady_start"] is None
+    text = runs_csv_text(rows)
+    assert text == csv_text(_pandas_frame(rows))
+    assert '"[9.7, 10.3]"' in text  # a list of positions is one quoted cell
+    assert runs_csv_text(rows[1:], header=False) == csv_text(_pandas_frame(rows[1:]),
+                                                             header=False)
+
+
+def test_trajectory_keys_are_trajectory_metrics_order():
+    assert tuple(trajectory_metrics([0.0, 1.0], 10.0, 0.2)) == TRAJECTORY_KEYS
+
+
+HEAVY = ("pandas", "gymnasium", "scipy.stats", "matplotlib")
+
+
+@pytest.mark.slow
+def test_train_seeds_imports_no_pandas_gymnasium_scipy_stats_or_matplotlib(tmp_path):
+    probe = (
+        "import sys\n"
+        "from cartpos.cli.main import main\n"
+        "sys.argv = ['cartpos', 'train', '--seeds', '0:20', '--samples', '2', '--rounds', '3',"
+        f" '--no-progress', '--out', {str(tmp_path / 'out')!r}]\n"
+        "rc = main()\n"
+        f"print([m for m in {HEAVY!r} if m in sys.modules])\n"
+        "raise SystemExit(rc)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "[]"
