@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 
 from cartpos.core.dynamics import CART_FIELDS
-from cartpos.deep.agent import train_deep
 from cartpos.deep.config import ALGO_DEFAULTS, ALGOS, DeepConfig
 from cartpos.errors import ConfigError, check_choice
 
@@ -66,6 +65,8 @@ def run_cli(args) -> int:
     out = out_option(args.out)
     with claim_output(out, ("run.json",), force=getattr(args, "force", False)) \
             if out is not None else contextlib.nullcontext():
+        from cartpos.deep.agent import train_deep
+
         result = train_deep(config)
         record = {"integrator": config.integrator, **result.record()}
         if out is not None:

@@ -40,25 +40,34 @@ the second core busy. DQN's default 20000 steps take 30-60 s, SAC's 10000 steps 
 the easy paper-code task (DQN, 5000 steps) 9-10 s.
 """
 
-from cartpos.deep.agent import (
-    DeepPolicy,
-    DeepResult,
-    build_model,
-    random_baseline,
-    train_deep,
-    train_dqn,
-    train_ppo,
-    train_sac,
-)
-from cartpos.deep.config import ALGO_DEFAULTS, ALGOS, DEFAULT_BUDGETS, DeepConfig
-from cartpos.deep.extra import INSTALL_HINT, deep_available, require_deep
-from cartpos.deep.make_envs import ObservationScaler, make_env, make_vec_env
-from cartpos.deep.seed_summary import (
-    MIN_SEEDS,
-    result_row,
-    study_markdown,
-    summarize_study,
-)
+import importlib
+
+_WHERE = {
+    **dict.fromkeys(("DeepPolicy", "DeepResult", "build_model", "random_baseline", "train_deep",
+                     "train_dqn", "train_ppo", "train_sac"), "cartpos.deep.agent"),
+    **dict.fromkeys(("ALGO_DEFAULTS", "ALGOS", "DEFAULT_BUDGETS", "DeepConfig"),
+                    "cartpos.deep.config"),
+    **dict.fromkeys(("INSTALL_HINT", "deep_available", "require_deep"), "cartpos.deep.extra"),
+    **dict.fromkeys(("ObservationScaler", "make_env", "make_vec_env"), "cartpos.deep.make_envs"),
+    **dict.fromkeys(("MIN_SEEDS", "result_row", "study_markdown", "summarize_study"),
+                    "cartpos.deep.seed_summary"),
+}
+"""Where each public name lives: imported on first use, so ``cartpos.deep.config`` (the
+command line's options) loads no Gymnasium."""
+
+
+def __getattr__(name: str):
+    """Import a :data:`_WHERE` name on first use."""
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_WHERE[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))
+
 
 __all__ = [
     "ALGOS",

@@ -9,15 +9,18 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from cartpos.analysis.metrics import converged_after, rollout_metrics
 from cartpos.errors import ConfigError, check_choice
 from cartpos.infra.io import output_dir, write_csv, write_csv_chunks, write_json, write_npz
 from cartpos.learn.qlearning import TrainResult, train_reference
 from cartpos.learn.train_config import TrainConfig
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 ENGINES: tuple[str, ...] = ("auto", "compiled", "reference")
 """The one engine vocabulary of every command and function: ``compiled`` (the numba engine),
@@ -160,6 +163,8 @@ def trajectories_frame(result: TrainResult, rounds: slice = slice(None)) -> pd.D
     rounds : slice
         The rounds (0-based, over all samples) to include; all by default.
     """
+    import pandas as pd  # only a single run's files need it
+
     cfg = result.config
     lo, hi, _ = rounds.indices(result.positions.shape[0])
     width = result.positions.shape[1]
@@ -194,6 +199,8 @@ def save_run(result: TrainResult, out: Path, record: dict | None = None) -> list
     :func:`cartpos.infra.io.output_dir`); ``trajectories.csv`` is streamed in chunks of rounds, so
     writing it needs little memory beyond the run itself.
     """
+    import pandas as pd  # only a single run's files need it
+
     record = run_record(result) if record is None else record
     cfg = result.config
     rounds = pd.DataFrame({
