@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from cartpos.analysis.metrics import TRAJECTORY_KEYS, trajectory_metrics
-from cartpos.cli.train import RUNS_COLUMNS, runs_csv_text
+from cartpos.cli.train import RUNS_COLUMNS, SEEDS_FILES, runs_csv_text
 from cartpos.infra.io import csv_text
+from cartpos.study.runner import ChunkPace
+from conftest import TINY_ARGS, run_train
 
 
 def _pandas_frame(rows):
@@ -76,3 +78,31 @@ def test_train_seeds_imports_no_pandas_gymnasium_scipy_stats_or_matplotlib(tmp_p
     proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_chunk_pace_fits_the_measured_cost_per_run_into_its_seconds():
+    pace = ChunkPace(seconds=2.0, first=100, low=10, high=500)
+    assert pace.size() == 100  # nothing measured yet
+    pace.record(100, 0.5)  # 5 ms a run: 400 runs in 2 s
+    assert pace.size() == 400
+    pace.record(400, 8.5)  # 9 s for 500 runs: 18 ms a run, 111 runs in 2 s
+    assert pace.size() == 111
+    pace.record(10, 100.0)
+    assert pace.size() == 10  # slow runs: never below low
+    fast = ChunkPace(seconds=2.0, first=100, low=10, high=500)
+    fast.record(100, 0.001)
+    assert fast.size() == 500  # never above high
+
+
+def test_auto_chunks_give_the_files_of_fixed_chunks(tmp_path, capsys, monkeypatch):
+    import cartpos.study.runner as runner
+
+    outs = {}
+    for name, extra in (("fixed", ["--chunk-size", "3"]), ("auto", [])):
+        outs[name] = tmp_path / name
+        argv = [*TINY_ARGS, "--seeds", "0:9", "--out", str(outs[name]), *extra]
+        if name == "auto":  # a pace that changes the chunk size from chunk to chunk
+            monkeypatch.setattr(runner, "ChunkPace", lambda: ChunkPace(0.0, 2, 1, 4))
+        assert run_train(capsys, *argv)[0] == 0
+    for f in SEEDS_FILES:
+        assert (outs["fixed"] / f).read_bytes() == (outs["auto"] / f).read_bytes(), f

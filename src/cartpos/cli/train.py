@@ -71,7 +71,9 @@ from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import reward_kind, reward_label, trial_call
 
 SEEDS_CHUNK = 256
-"""Runs trained (and written) per engine call with ``--seeds``."""
+"""Runs per chunk the ``--seeds`` study records, and per piece of the files written from it
+(the chunks trained are sized from their measured pace unless ``--chunk-size`` is given:
+:class:`cartpos.study.runner.ChunkPace`)."""
 
 SEEDS_FILES: tuple[str, ...] = ("runs.json", "runs.csv", "learning_curves.csv", "greedy.csv")
 """What ``--seeds --out`` writes."""
@@ -114,8 +116,9 @@ def add_parser(sub) -> None:
                         "chunk; a rerun trains only the runs it lacks (default "
                         f"--out/{SEEDS_STORE}; without --out, a temporary store)")
     p.add_argument("--chunk-size", type=int, default=None, metavar="N",
-                   help=f"with --seeds: runs per chunk, trained and stored together "
-                        f"(default {SEEDS_CHUNK}); a kill loses at most the chunks in flight")
+                   help="with --seeds: runs per chunk, trained and stored together (default: "
+                        "as many as a few seconds train, from the pace measured so far); a "
+                        "kill loses at most the chunks in flight")
     p.add_argument("--backend", default="local", choices=("local", "ray"),
                    help="with --seeds: train the chunks in this process (local) or as Ray "
                         "tasks (ray; needs pip install 'cartpos[ray]')")
@@ -424,14 +427,15 @@ def train_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, eng
     """Train every run of ``seeds`` the store lacks, through the study runner.
 
     The runs are the one-cell study :func:`cartpos.study.spec.config_study`: trained chunk
-    by chunk (:data:`SEEDS_CHUNK` runs) and written one chunk per transaction, so a killed
-    run loses at most its chunks in flight and a rerun resumes.
+    by chunk (``--chunk-size`` runs, else as many as the measured pace fits in a few
+    seconds: :class:`cartpos.study.runner.ChunkPace`) and written one chunk per transaction,
+    so a killed run loses at most its chunks in flight and a rerun resumes.
     """
-    from cartpos.study.runner import run_study
+    from cartpos.study.runner import AUTO, run_study
     from cartpos.study.spec import config_study
 
-    size = args.chunk_size or SEEDS_CHUNK
-    study = config_study(SEEDS_STUDY, config, seeds, chunk_size=size)
+    size = args.chunk_size or AUTO
+    study = config_study(SEEDS_STUDY, config, seeds, chunk_size=args.chunk_size or SEEDS_CHUNK)
     with contextlib.ExitStack() as stack:
         backend = None
         if args.backend == "ray":

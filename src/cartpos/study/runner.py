@@ -47,6 +47,50 @@ from cartpos.study.store import (
 REFERENCE_CHUNK = 8
 """Runs per chunk for rewards the compiled engine cannot run (the reference loop is slow)."""
 
+AUTO = "auto"
+"""``chunk_size`` of :func:`run_study` that sizes the chunks from their measured pace."""
+
+
+@dataclass
+class ChunkPace:
+    """Chunk sizes from the measured wall time per run of the chunks done so far.
+
+    The first chunk holds ``first`` runs; each later one as many as the pace of all the
+    chunks before it (training, measuring and storing, s per run) fits into ``seconds``,
+    within ``low .. high`` runs. So a chunk costs about ``seconds`` of wall time whatever a
+    run costs: a kill loses about that much work, and the progress bar moves about that often.
+
+    Attributes
+    ----------
+    seconds : float
+        Wall time a chunk aims at, in s.
+    first, low, high : int
+        Runs of the first chunk; the fewest and most runs of any later one.
+    runs : int
+        Runs done so far.
+    spent : float
+        Their wall time, in s.
+    """
+
+    seconds: float = 4.0
+    first: int = 128
+    low: int = 16
+    high: int = 1024
+    runs: int = 0
+    spent: float = 0.0
+
+    def record(self, runs: int, seconds: float) -> None:
+        """Count a finished chunk of ``runs`` runs that took ``seconds`` (s) of wall time."""
+        self.runs += int(runs)
+        self.spent += float(seconds)
+
+    def size(self) -> int:
+        """Runs of the next chunk."""
+        if self.runs == 0 or self.spent <= 0.0:
+            return self.first
+        per_run = self.spent / self.runs
+        return int(min(self.high, max(self.low, round(self.seconds / per_run))))
+
 
 @dataclass(frozen=True)
 class Chunk:
@@ -267,7 +311,7 @@ def count_missing(study: Study, store: Store | None) -> tuple[int, int]:
 
 
 def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None = None,
-                engine: str = "auto") -> Iterator[Chunk]:
+                engine: str = "auto", pace: ChunkPace | None = None) -> Iterator[Chunk]:
     """Cut the runs the store lacks into chunks, lazily (memory: one chunk at a time).
 
     Runs are taken cell by cell (the file's order), seeds in order; a chunk holds runs of
@@ -284,6 +328,9 @@ def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None
         reference loop).
     engine : {"auto", "reference"}
         ``reference`` forces the plain-Python loop for every run.
+    pace : ChunkPace, optional
+        Sizes the compiled engine's chunks instead of ``chunk_size`` (read as each chunk
+        starts, so the runs timed so far decide it).
     """
     size = int(chunk_size or study.chunk_size)
     if size < 1:
@@ -307,7 +354,6 @@ def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None
         if engine == "reference" and eng != DEEP_KIND:
             eng = "reference"
         cell_key = (eng,) if eng == DEEP_KIND else (eng, c.samples, c.rounds, c.steps)
-        limit = size if eng != "reference" else min(size, REFERENCE_CHUNK)
         if pending and cell_key != key:
             yield chunk(key[0])
             index, pending = index + 1, []
@@ -317,6 +363,9 @@ def plan_chunks(study: Study, store: Store | None = None, chunk_size: int | None
         for seed in study.seeds:
             if seed in done:
                 continue
+            if not pending:
+                limit = (pace.size() if pace is not None and eng == "compiled" else
+                         size if eng != "reference" else min(size, REFERENCE_CHUNK))
             pending.append(({**base, "seed": seed}, cid))
             if len(pending) == limit:
                 yield chunk(eng)
@@ -542,8 +591,8 @@ RunSummary = StudyResults
 
 
 def run_study(study: Study, store_path: Path | str, *, backend: Backend | None = None,
-              chunk_size: int | None = None, progress: bool = True, engine: str = "auto",
-              say: Callable[[str], None] | None = None) -> StudyResults:
+              chunk_size: int | str | None = None, progress: bool = True,
+              engine: str = "auto", say: Callable[[str], None] | None = None) -> StudyResults:
     """Run every missing run of ``study`` into the store at ``store_path``.
 
     Parameters
@@ -554,8 +603,9 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
     backend : Backend, optional
         Default :class:`LocalBackend`; :class:`cartpos.study.ray_backend.RayBackend` runs the
         chunks on a Ray cluster.
-    chunk_size : int, optional
-        Overrides ``study.chunk_size``.
+    chunk_size : int or "auto", optional
+        Overrides ``study.chunk_size``; :data:`AUTO` sizes the compiled engine's chunks from
+        their measured wall time per run (:class:`ChunkPace`).
     progress : bool
         Show the compile stage and a progress bar on stderr.
     engine : {"auto", "reference"}
@@ -575,10 +625,20 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
         from cartpos.infra.heartbeat import notice
 
         say = notice if progress else (lambda s: None)
+    pace = ChunkPace() if chunk_size == AUTO else None
     store_path = Path(store_path)
     check_writer_path(store_path)
     before = open_reader(store_path, study)  # checked: sound, ours, this study's
     try:
+        if pace is not None:  # its largest chunk, if the memory holds it, else the study's
+            from cartpos.infra.resources import ResourceError
+
+            try:
+                check_size(study, before, store_path, pace.high, engine)
+            except ResourceError:
+                pace.high = int(study.chunk_size)
+                pace.first, pace.low = min(pace.first, pace.high), min(pace.low, pace.high)
+            chunk_size = pace.high
         missing, _ = check_size(study, before, store_path, chunk_size, engine)
     finally:
         if before is not None:
@@ -592,12 +652,17 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
         warm = backend.prepare(study, engine, say) if new else 0.0
         bar = Progress(new, work, progress and bool(new), backend.progress_note)
         n_chunks = 0
+        last = time.perf_counter()
         try:
-            for chunk, rows in backend.run(plan_chunks(study, store, chunk_size, engine)):
+            for chunk, rows in backend.run(plan_chunks(study, store, chunk_size, engine, pace)):
                 assert len(rows) == len(chunk), "a backend must return one row per run"
                 store.write_rows(rows)
                 bar.update(chunk)
                 n_chunks += 1
+                if pace is not None:
+                    now = time.perf_counter()
+                    pace.record(len(chunk), now - last)
+                    last = now
         finally:
             bar.close()
     return StudyResults(study, store_path, study.n_runs, new, n_chunks,
