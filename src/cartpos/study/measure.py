@@ -18,8 +18,9 @@ greedy rollout (epsilon 0, no learning, on the training cart)
     ``steady_start``, ``steady_period``, ``steady_positions``, ``steady_width``,
     ``distance_to_target``, ``target_in_range``, ``total_reward``, ``peak_acceleration``,
     ``control_effort``, ``terminated``, ...), plus ``mean_distance`` (mean ``|x - r|`` over one
-    period of the steady cycle), ``cycle_voltages`` (the voltages of that period), ``v1`` (velocity
-    after the first step, m/s) and ``a1`` (``(v1 - v0) / dt``, m/s^2).
+    period of the steady cycle: the registry's
+    :func:`~cartpos.analysis.criteria.cycle_mean_distance`), ``cycle_voltages`` (the voltages
+    of that period), ``v1`` (velocity after the first step, m/s) and ``a1`` (``(v1 - v0) / dt``, m/s^2).
 shaped runs only (a config with a ``potential``; unshaped rows are unchanged)
     ``final_reward``, ``total_reward`` and the greedy rewards are always the *base* reward's
     (the config's ``reward``), so a report's optimum, optimality gap and normalization compare
@@ -28,8 +29,9 @@ shaped runs only (a config with a ``potential``; unshaped rows are unchanged)
     the agent learnt from), ``potential_start`` (``Phi(s_0)``) and ``potential_end``
     (``Phi(s_T)``, 0 if the rollout left the track); the potential itself is in the row's
     config.
-task criteria (:data:`cartpos.analysis.criteria.TASK_CRITERIA`, computed by
-:func:`cartpos.analysis.criteria.task_metrics` from the greedy rollout, the band and the hold)
+task criteria (:data:`cartpos.analysis.criteria.TASK_CRITERIA`, computed by the registry's
+:func:`cartpos.analysis.criteria.task_metrics_many` from the greedy rollouts of a chunk's
+runs at once, the band and the hold)
     ``task_success``, ``task_band_share``, ``task_mean_distance``, ``task_leaves``,
     ``task_leave_step`` and ``task_entry_step`` (``None``: the cart never leaves, never
     enters the band); every run has them, whatever its reward. Rows carry them since
