@@ -20,7 +20,8 @@ greedy rollout (epsilon 0, no learning, on the training cart)
     ``control_effort``, ``terminated``, ...), plus ``mean_distance`` (mean ``|x - r|`` over one
     period of the steady cycle: the registry's
     :func:`~cartpos.analysis.criteria.cycle_mean_distance`), ``cycle_voltages`` (the voltages
-    of that period), ``v1`` (velocity after the first step, m/s) and ``a1`` (``(v1 - v0) / dt``, m/s^2).
+    of that period), ``v1`` (velocity after the first step, m/s) and ``a1``
+    (``(v1 - v0) / dt``, m/s^2).
 shaped runs only (a config with a ``potential``; unshaped rows are unchanged)
     ``final_reward``, ``total_reward`` and the greedy rewards are always the *base* reward's
     (the config's ``reward``), so a report's optimum, optimality gap and normalization compare
