@@ -23,6 +23,7 @@ from cartpos.errors import ConfigError
 from cartpos.learn.engine import kernels as K
 from cartpos.learn.engine.batch_result import BatchResult
 from cartpos.learn.engine.compile import ensure_compiled
+from cartpos.learn.engine.dense import dense_args, dense_cells
 from cartpos.learn.engine.failures import kernel_error
 from cartpos.learn.engine.pack import (
     REFERENCE,
@@ -103,7 +104,7 @@ def _plans(configs: Sequence[TrainConfig]) -> dict[str, RewardPlan]:
 
 
 def _groups(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
-            chunk: int) -> list[tuple[RewardPlan | None, np.ndarray]]:
+            chunk: int, dense: bool = True) -> list[tuple[RewardPlan | None, np.ndarray]]:
     """Chunks of run indices (ascending) sharing one kernel call: ``(plan, idx)``.
 
     ``plan`` is None for built-ins and for expressions (the call's ``ufn`` is unused; each
@@ -119,8 +120,9 @@ def _groups(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
             kind = K.REWARD_PROGRAM
         else:
             kind = c.reward
-        # shaped and unshaped runs, and each set of variant switches, in chunks of their own
-        key = (kind, bool(c.potential), variant_key(c))
+        # shaped and unshaped runs, each set of variant switches, and runs with a dense table
+        # (cartpos.learn.engine.dense) in chunks of their own
+        key = (kind, bool(c.potential), variant_key(c), dense and dense_cells(c) is not None)
         order.setdefault(key, []).append(i)
         plan_of[key] = plan if isinstance(kind, str) else None
     out = []
@@ -191,6 +193,7 @@ def train_batch(
     threads: int | None = None,
     progress: bool | Callable[[int], None] = False,
     chunk_size: int = DEFAULT_CHUNK,
+    dense: bool = True,
 ) -> BatchResult:
     """Train many runs with the compiled engine, in parallel over runs.
 
@@ -218,6 +221,10 @@ def train_batch(
         ``True`` for a tqdm bar on stderr, or a callable given the number of runs done.
     chunk_size : int
         Runs whose random draws are held at once (bounds memory).
+    dense : bool
+        Index the Q-table directly where the runs' states are known to fill a small bounded
+        range (:mod:`cartpos.learn.engine.dense`; binned and integer states); False: always
+        through the hash table. The outputs are the same bits either way.
 
     Returns
     -------
@@ -242,7 +249,8 @@ def train_batch(
     samples, rounds, steps = configs[0].samples, configs[0].rounds, configs[0].steps
     ensure_compiled(programs=any(p.code == K.REWARD_PROGRAM for p in plans.values()),
                     potentials=any(c.potential for c in configs),
-                    variants=any(has_variants(c) for c in configs))
+                    variants=any(has_variants(c) for c in configs),
+                    **_tables(configs if dense else ()))
 
     n = len(configs)
     na_max = max(len(c.voltages) for c in configs)
@@ -260,7 +268,7 @@ def train_batch(
         min(int(threads), numba.config.NUMBA_NUM_THREADS)
     pool = ThreadPoolExecutor(n_threads) if n_threads > 1 and n > 1 else None
     try:
-        for plan, idx in _groups(configs, plans, int(chunk_size)):
+        for plan, idx in _groups(configs, plans, int(chunk_size), dense):
             if failed is not None:  # only runs before the failed one can still fail first
                 idx = idx[idx < failed[0]]
                 if idx.size == 0:
@@ -273,7 +281,7 @@ def train_batch(
             else:
                 part, tables = _kernel_chunk(chunk, plans, plan, na_max, samples, rounds,
                                              steps, keep_slot, carts, return_q, n_threads,
-                                             pool)
+                                             pool, hashed=not dense)
                 bad = np.flatnonzero(part.errs[:, 0])
                 if bad.size:
                     j = int(bad[0])
@@ -297,11 +305,24 @@ def train_batch(
                                     time.perf_counter() - t_start)
 
 
+def _tables(configs: Sequence[TrainConfig]) -> dict[str, bool]:
+    """The ``dense``/``hashed`` arguments of :func:`ensure_compiled` for ``configs``.
+
+    Which tables the runs use (none given: the hash table).
+    """
+    dense = [dense_cells(c) is not None for c in configs]
+    return {"dense": any(dense), "hashed": not all(dense)}
+
+
 def _kernel_chunk(chunk: list[TrainConfig], plans: dict[str, RewardPlan],
                   plan: RewardPlan | None, na_max: int, samples: int, rounds: int, steps: int,
                   keep_slot: np.ndarray, carts: np.ndarray | None, return_q: bool,
-                  n_threads: int, pool) -> tuple[Outputs, list]:
-    """Train one chunk with :func:`~cartpos.learn.engine.kernels.batch_kernel`."""
+                  n_threads: int, pool, hashed: bool = False) -> tuple[Outputs, list]:
+    """Train one chunk with :func:`~cartpos.learn.engine.kernels.batch_kernel`.
+
+    On its dense tables (:mod:`cartpos.learn.engine.dense`) if every run has one, unless
+    ``hashed``; on the hash table otherwise, and again so should a state lack a cell.
+    """
     m = len(chunk)
     ip, fp, volts, progs, images = pack(chunk, plans, na_max)
     acts = draw(chunk, ip, pool)
@@ -313,13 +334,20 @@ def _kernel_chunk(chunk: list[TrainConfig], plans: dict[str, RewardPlan],
     k_out = np.zeros((m, cap, 2), np.int64)
     ufn = K.no_function if plan is None else plan.ufn
     pprogs, pimages = pack_potentials(chunk)
+    dense = None if hashed else dense_args(chunk)
     args = (ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps, keep_slot,
-            *part.kernel_args(ev), q_out, k_out, pprogs, pimages, *variant_args(chunk))
+            *part.kernel_args(ev), q_out, k_out, pprogs, pimages, *variant_args(chunk), dense)
     workers = min(n_threads, m)
     if pool is None or workers == 1:
         K.batch_kernel(0, 1, *args)
     else:  # the kernel runs without the GIL: one thread a worker
         list(pool.map(lambda w: K.batch_kernel(w, workers, *args), range(workers)))
+    if dense is not None and np.any(part.errs[:, 0] == K.DENSE_MISS):
+        # a state without a cell (cartpos.learn.engine.dense guessed wrong): the hash table
+        ensure_compiled(programs=progs is not None, potentials=pprogs is not None,
+                        variants=args[-2] is not None)
+        return _kernel_chunk(chunk, plans, plan, na_max, samples, rounds, steps, keep_slot,
+                             carts, return_q, n_threads, pool, hashed=True)
     tables: list = [None] * m
     if return_q:
         for j in range(m):
@@ -329,18 +357,21 @@ def _kernel_chunk(chunk: list[TrainConfig], plans: dict[str, RewardPlan],
             if ns <= cap:
                 tables[j] = (q_out[j, :ns, :na].copy(), k_out[j, :ns].copy())
             else:  # too big for the copy buffer: train it again, alone, exactly
-                tables[j] = _single(chunk[j])[1:]
+                tables[j] = _single(chunk[j], hashed)[1:]
     return part, tables
 
 
-def _single(config: TrainConfig):
+def _single(config: TrainConfig, hashed: bool = False):
     """Train one run on the calling thread, keeping every round; return arrays and Q.
 
-    The reward must run in the compiled engine (its plan's code is not REFERENCE).
+    The reward must run in the compiled engine (its plan's code is not REFERENCE). On its
+    dense table if it has one (:mod:`cartpos.learn.engine.dense`), unless ``hashed``.
     """
     plan = check_engine_config(config)
+    dense = None if hashed else dense_args([config])
     ensure_compiled(programs=plan.code == K.REWARD_PROGRAM, potentials=bool(config.potential),
-                    variants=has_variants(config))
+                    variants=has_variants(config), dense=dense is not None,
+                    hashed=dense is None)
     S, R, T = config.samples, config.rounds, config.steps
     ip, fp, volts, progs, images = pack([config], {config.reward: plan}, len(config.voltages))
     acts = draw([config], ip)
@@ -352,7 +383,9 @@ def _single(config: TrainConfig):
     flat_q, flat_keys, ns = K.batch_kernel(
         0, 1, ip, fp, volts, acts, progs, images, ufn, S, R, T, keep_slot,
         *part.kernel_args(ev), np.zeros((1, 0, na)), np.zeros((1, 0, 2), np.int64),
-        *pack_potentials([config]), *variant_args([config]))
+        *pack_potentials([config]), *variant_args([config]), dense)
+    if part.errs[0, 0] == K.DENSE_MISS:  # a state without a cell: the hash table
+        return _single(config, hashed=True)
     if part.errs[0, 0] != 0:
         raise kernel_error(config, part.errs[0], part.errv[0], None)
     return part, flat_q[:ns * na].reshape(ns, na).copy(), flat_keys[:2 * ns].reshape(ns, 2).copy()

@@ -106,8 +106,13 @@ EVAL, GREEDY, KEY, POTENTIAL, QVALUE, REWARD, SHAPED, STATE, TOTAL, TRAINING = (
      "TRAINING"))
 _ZERO = np.int64(0)
 _EMPTY = np.int64(-1)  # an empty hash slot
+DENSE_MISS = np.int64(-1)
+"""The kind ``errs[i, 0]`` of a run whose state to be stored had no cell of its dense table
+(:mod:`cartpos.learn.engine.dense`): not an error of the run; its chunk is trained again on
+the hash table."""
 
 _KEY_OVERFLOW = np.int64(KEY_OVERFLOW)
+_INT_EXACT = 2.0 ** 52  # floats below it in magnitude: floor gives an exact int64
 
 REWARD_SIGNATURE = nbtypes.float64(*([nbtypes.float64] * 7))
 """Type of ``ufn``: ``float64(x, v, V, x_next, v_next, r, dt)``."""
@@ -183,6 +188,43 @@ def row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift):
     if row >= 0:
         return row, ns
     insert_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+    return ns, ns + 1
+
+
+@njit(cache=True, inline='always')
+def dense_slot(kcode, x, k1, base, cells):
+    """Slot (cell) of a state in the dense table, or -1 if it has none.
+
+    Bins and rounded keys: ``k1 - base``; exact keys (integer positions): ``x - base``.
+    """
+    if kcode == 0:
+        c = math.floor(x) if abs(x) < _INT_EXACT else base - 1
+        if c != x:
+            return _EMPTY
+    else:
+        c = k1
+    j = c - base
+    if j < 0 or j >= cells:
+        return _EMPTY
+    return j
+
+
+@njit(cache=True, inline='always')
+def dense_row(j, k1, k2, ns, keys, rslot, ht):
+    """Row of the state in cell ``j`` (>= 0) of the dense table, giving it row ``ns`` if new.
+
+    The dense table uses the hash table's slots, slot ``j`` for cell ``j`` (key and row), so
+    the rest of the workspace (``rslot``, clearing) is the hash table's. Returns
+    ``(row, ns')``.
+    """
+    row = ht[2 * j + 1]
+    if row >= 0:
+        return row, ns
+    ht[2 * j] = k1
+    ht[2 * j + 1] = ns
+    keys[2 * ns] = k1
+    keys[2 * ns + 1] = k2
+    rslot[ns] = j
     return ns, ns + 1
 
 
@@ -286,14 +328,21 @@ def fill_row(q, rmax, s, na, q0):
 
 @njit(cache=True)
 def enter_state(q, keys, rmax, rslot, ht, shift, ns, na, kcode, use_v, x, v, x_min, width,
-                vwidth, q0):
+                vwidth, q0, dense, dbase, dcells):
     """Row of state ``(x, v)``, giving it row ``ns`` (at ``q0``) if it is new; ``(row, ns')``.
 
     A call, not inlined: it runs once a round (the start state), and each inlined copy of the
-    key and hash code costs first-compile time.
+    key and hash code costs first-compile time. With ``dense`` (not None) the dense table's
+    cells ``dbase ..`` (``dcells`` of them); row -1 if the state has no cell.
     """
     k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
-    s, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+    if dense is None:
+        s, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+    else:
+        j = dense_slot(kcode, x, k1, dbase, dcells)
+        if j < 0:
+            return _EMPTY, ns
+        s, ns1 = dense_row(j, k1, k2, ns, keys, rslot, ht)
     if ns1 != ns and q0 != 0.0:
         fill_row(q, rmax, s, na, q0)
     return s, ns1
@@ -302,7 +351,7 @@ def enter_state(q, keys, rmax, rslot, ht, shift, ns, na, kcode, use_v, x, v, x_m
 @njit(cache=True)
 def greedy_rollout(q, na, keys, ht, shift, volts, trk, rcode, progs, regs, ufn, kcode, use_v,
                    steps, target, x0, v0, width, vwidth, pos, vel, vlt, rew, i, phase, errs,
-                   errv, ties, left, before, tkeys, cbase):
+                   errv, ties, left, before, tkeys, cbase, dense, dbase, dcells):
     """Roll the greedy policy (unseen state: action 0; nothing inserted); True if it left.
 
     ``trk`` is the cart's :class:`~cartpos.core.dynamics.Track` (its
@@ -310,7 +359,8 @@ def greedy_rollout(q, na, keys, ht, shift, volts, trk, rcode, progs, regs, ufn, 
     ``errs[i]``/``errv[i]`` with ``phase`` (and False returned). The variant switches
     (``ties``, ``left``, ``before``, see :func:`play_rounds`) apply as in training, pruned
     with ``tkeys`` None; the random tie draw of step ``k`` uses ``tkeys[i]`` and the counter
-    ``cbase + k``.
+    ``cbase + k``. With ``dense`` (not None) states are looked up in the dense table
+    (:func:`dense_slot`; a state without a cell is unseen).
     """
     dt = trk.dt
     x_min = trk.x_min
@@ -320,7 +370,11 @@ def greedy_rollout(q, na, keys, ht, shift, volts, trk, rcode, progs, regs, ufn, 
     vel[0] = v
     for k in range(steps):
         k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
-        row = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
+        if dense is None:
+            row = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
+        else:
+            j = dense_slot(kcode, x, k1, dbase, dcells)
+            row = ht[2 * j + 1] if j >= 0 else _EMPTY
         if tkeys is not None and ties != 0:
             a = tie_pick(q, row * na if row >= 0 else -1, na, ties, tkeys[i], cbase + k)
         else:
@@ -360,7 +414,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 n_rounds, rounds, vrow, trk, rcode, progs, regs, ufn, kcode, use_v, steps,
                 target, x0, v0, lr, gamma, width, vwidth, i, keep_slot, totals, lengths, kpos,
                 kvel, kvlt, errs, errv, pprogs, pregs, ties, left, leave_boot, cut_term, clock,
-                before, q0, tkeys):
+                before, q0, tkeys, dense, dbase, dcells):
     """Play training rounds from round ``rnd`` while the storage surely suffices.
 
     A round adds at most ``steps + 1`` rows, so rounds are played while
@@ -383,18 +437,29 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
     compiles the specialisation for the paper's text, so its loop holds no switch, neither
     in speed (``benchmarks/bench_variants.py``) nor in compile time; the other
     specialisation compiles the loop with them.
+
+    Table switch: ``dense`` None keys the rows through the hash table; an array (the chunk's
+    :func:`cartpos.learn.engine.dense.dense_args`) through the dense table of cells
+    ``dbase ..`` (``dcells`` of them, in the hash table's slots; :func:`dense_slot`). numba
+    prunes the other when it compiles each specialisation. A state to be stored without a
+    cell ends the run with kind :data:`DENSE_MISS`.
     """
     dt = trk.dt
     x_min = trk.x_min
     cap = min(rarg.size, q.size // na)
     hcap = ht.size // 2
+    if dense is not None:  # the cells have their slots: only the rows bound a round
+        hcap = 2 * (cap + steps + 1)
     while rnd < n_rounds and ns + steps + 1 <= cap and 2 * (ns + steps + 1) <= hcap:
         slot = keep_slot[rnd // rounds]
         rr = rnd % rounds
         x = x0
         v = v0
         s, ns = enter_state(q, keys, rmax, rslot, ht, shift, ns, na, kcode, use_v, x, v,
-                            x_min, width, vwidth, q0)
+                            x_min, width, vwidth, q0, dense, dbase, dcells)
+        if dense is not None and s < 0:
+            record_error(errs, errv, i, DENSE_MISS, TRAINING, rnd, _ZERO, x, v, 0.0, x, v, 0.0)
+            return rnd, t, ns
         if slot >= 0:
             kpos[i, slot, rr, 0] = x
             kvel[i, slot, rr, 0] = v
@@ -475,7 +540,15 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 if k1 == _KEY_OVERFLOW or k2 == _KEY_OVERFLOW:
                     record_error(errs, errv, i, KEY, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
                     return rnd, t, ns
-                s2, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+                if dense is None:
+                    s2, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
+                else:
+                    j = dense_slot(kcode, x, k1, dbase, dcells)
+                    if j < 0:
+                        record_error(errs, errv, i, DENSE_MISS, TRAINING, rnd, k + 1, xb, vb,
+                                     V, x, v, 0.0)
+                        return rnd, t, ns
+                    s2, ns1 = dense_row(j, k1, k2, ns, keys, rslot, ht)
                 if tkeys is not None and q0 != 0.0 and ns1 != ns:
                     fill_row(q, rmax, s2, na, q0)
                 ns = ns1
@@ -518,7 +591,8 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
 def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps,
                  keep_slot, totals, lengths, kpos, kvel, kvlt, gpos, gvel, gvlt, grew, gterm, ev,
                  epos, evel, evlt, erew, eterm, tsteps, nstates, errs, errv, q_out, k_out,
-                 pprogs, pimages, ties, left, leave_boot, cut_term, clock, before, q0, tkeys):
+                 pprogs, pimages, ties, left, leave_boot, cut_term, clock, before, q0, tkeys,
+                 dense):
     """Train runs ``w, w + workers, ...`` of the packed batch (worker ``w`` of ``workers``).
 
     It runs without the GIL, so :func:`cartpos.learn.engine.batch.train_batch` calls it for every
@@ -531,7 +605,10 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
     its outputs are then incomplete. The Q-table of run ``i`` is copied into
     ``q_out[i]``/``k_out[i]`` when it has at most ``q_out.shape[1]`` rows (``nstates[i]``
     tells the caller whether it fitted). The trailing arguments are the chunk's variant
-    switches (:func:`play_rounds`) and the runs' tie keys (``tkeys`` None: the paper's text).
+    switches (:func:`play_rounds`) and the runs' tie keys (``tkeys`` None: the paper's text),
+    then the table switch ``dense``: None (the hash table) or the runs' dense tables
+    (``base, cells`` per run, :mod:`cartpos.learn.engine.dense`), whose cells take the hash
+    table's slots, one each.
 
     Returns the workspace of the worker's last run, not cleared: ``(q, keys, ns)`` with row
     ``r`` at ``q[r * na:(r + 1) * na]`` and its key pair at ``keys[2 r:2 r + 2]``. So one run
@@ -546,6 +623,12 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
     while rows < 2 * (steps + 1):
         rows *= 2
     q, keys, rmax, rarg, rslot, ht, shift = new_workspace(rows)
+    if dense is not None:  # a slot per cell of the largest table
+        most = _ZERO
+        for i in range(w, n, workers):
+            most = max(most, dense[i, 1])
+        if most > ht.size // 2:
+            ht = filled(2 * most, _EMPTY)
     regs = zeros(images.shape[1])
     pregs = zeros(pimages.shape[1])
     ns = _ZERO
@@ -576,6 +659,11 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
         width = fp[i, FP_WIDTH]
         vwidth = fp[i, FP_VWIDTH]
         vrow = volts[i]
+        dbase = _ZERO
+        dcells = _ZERO
+        if dense is not None:
+            dbase = dense[i, 0]
+            dcells = dense[i, 1]
         trk = Track(code, dt, alpha, beta, xv, xV, vv, vV, x_min, x_max)
         if progs is not None:
             for j in range(regs.size):
@@ -598,14 +686,15 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
             if rows > rarg.size or rows * na > q.size:
                 q, keys, rmax, rarg, rslot = grow_rows(q, keys, rmax, rarg, rslot, ns, na,
                                                        rows)
-            while 2 * need > ht.size // 2:
-                ht, shift = grow_table(keys, rslot, ns, ht, use_v, shift)
+            if dense is None:
+                while 2 * need > ht.size // 2:
+                    ht, shift = grow_table(keys, rslot, ns, ht, use_v, shift)
             rnd, t, ns = play_rounds(
                 q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t, rnd,
                 n_rounds, rounds, vrow, trk, rcode, progs, regs, ufn, kcode, use_v, steps,
                 target, x0, v0, lr, gamma, width, vwidth, i, keep_slot, totals, lengths, kpos,
                 kvel, kvlt, errs, errv, pprogs, pregs, ties, left, leave_boot, cut_term, clock,
-                before, q0, tkeys)
+                before, q0, tkeys, dense, dbase, dcells)
             if errs[i, 0] != 0:
                 break
         tsteps[i] = t
@@ -614,7 +703,8 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
             gterm[i] = greedy_rollout(
                 q, na, keys, ht, shift, vrow, trk, rcode, progs, regs, ufn, kcode, use_v,
                 steps, target, x0, v0, width, vwidth, gpos[i], gvel[i], gvlt[i], grew[i], i,
-                GREEDY, errs, errv, ties, left, before, tkeys, n_rounds * steps)
+                GREEDY, errs, errv, ties, left, before, tkeys, n_rounds * steps, dense, dbase,
+                dcells)
             for e in range(ev.shape[1]):
                 if errs[i, 0] != 0:
                     break
@@ -624,7 +714,7 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
                     q, na, keys, ht, shift, vrow, etrk, rcode, progs, regs, ufn, kcode, use_v,
                     steps, target, x0, v0, width, vwidth, epos[i, e], evel[i, e], evlt[i, e],
                     erew[i, e], i, EVAL + e, errs, errv, ties, left, before, tkeys,
-                    n_rounds * steps)
+                    n_rounds * steps, dense, dbase, dcells)
         if ns <= cap and errs[i, 0] == 0:
             for r in range(ns):
                 for a in range(na):
