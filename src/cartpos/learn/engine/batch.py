@@ -48,6 +48,9 @@ from cartpos.rewards import trial_call
 DEFAULT_CHUNK = 128
 """Runs whose random draws are held in memory at once."""
 
+TASKS_PER_THREAD = 8
+"""Kernel calls a chunk is cut into per worker thread (threads take them as they free up)."""
+
 Q_ARENA_ROWS = 1024
 """Rows per run of the first-pass Q-table copy buffer when ``return_q`` (see train_batch)."""
 
@@ -268,20 +271,36 @@ def train_batch(
         min(int(threads), numba.config.NUMBA_NUM_THREADS)
     pool = ThreadPoolExecutor(n_threads) if n_threads > 1 and n > 1 else None
     try:
-        for plan, idx in _groups(configs, plans, int(chunk_size), dense):
-            if failed is not None:  # only runs before the failed one can still fail first
+        jobs = _groups(configs, plans, int(chunk_size), dense)
+
+        def kernel_job(g: int, draw_pool) -> _KernelChunk:
+            plan, idx = jobs[g]
+            return _KernelChunk(idx, [configs[i] for i in idx], plans, plan, na_max, samples,
+                                rounds, steps, keep_slot, carts, return_q, not dense,
+                                draw_pool).start(pool, n_threads)
+
+        def is_kernel(g: int) -> bool:
+            return g < len(jobs) and (jobs[g][0] is None or jobs[g][0].code != REFERENCE)
+
+        ahead: dict[int, _KernelChunk] = {}
+        for g, (_plan, idx) in enumerate(jobs):
+            if g not in ahead and failed is not None:
+                # only runs before the failed one can still fail first
                 idx = idx[idx < failed[0]]
                 if idx.size == 0:
                     continue
-            chunk = [configs[i] for i in idx]
-            if plan is not None and plan.code == REFERENCE:
+            if not is_kernel(g):
+                chunk = [configs[i] for i in idx]
                 part, tables, bad = reference_outputs(chunk, kept, carts, return_q)
                 if bad is not None:
                     failed = (int(idx[bad[0]]), bad[1])
             else:
-                part, tables = _kernel_chunk(chunk, plans, plan, na_max, samples, rounds,
-                                             steps, keep_slot, carts, return_q, n_threads,
-                                             pool, hashed=not dense)
+                kc = ahead.pop(g, None) or kernel_job(g, pool)
+                if pool is not None and failed is None and is_kernel(g + 1):
+                    # pack and draw the next chunk, and queue it, while this one trains
+                    ahead[g + 1] = kernel_job(g + 1, None)
+                part, tables = kc.finish()
+                idx, chunk = kc.idx, kc.chunk
                 bad = np.flatnonzero(part.errs[:, 0])
                 if bad.size:
                     j = int(bad[0])
@@ -314,51 +333,78 @@ def _tables(configs: Sequence[TrainConfig]) -> dict[str, bool]:
     return {"dense": any(dense), "hashed": not all(dense)}
 
 
-def _kernel_chunk(chunk: list[TrainConfig], plans: dict[str, RewardPlan],
-                  plan: RewardPlan | None, na_max: int, samples: int, rounds: int, steps: int,
-                  keep_slot: np.ndarray, carts: np.ndarray | None, return_q: bool,
-                  n_threads: int, pool, hashed: bool = False) -> tuple[Outputs, list]:
-    """Train one chunk with :func:`~cartpos.learn.engine.kernels.batch_kernel`.
+class _KernelChunk:
+    """One chunk's call of the kernel: packed, started on the worker threads, finished.
 
-    On its dense tables (:mod:`cartpos.learn.engine.dense`) if every run has one, unless
-    ``hashed``; on the hash table otherwise, and again so should a state lack a cell.
+    The kernel is :func:`~cartpos.learn.engine.kernels.batch_kernel`. Packing (and drawing
+    the randomness, on ``draw_pool`` if given) happens at construction;
+    :meth:`start` queues the chunk's runs on ``pool`` as :data:`TASKS_PER_THREAD` tasks per
+    thread (each task trains every ``tasks``-th run, so a thread that ends early takes the
+    next task, and the next chunk's tasks, instead of waiting), or trains them at once
+    without a pool; :meth:`finish` waits for them. A run's outputs do not depend on which task
+    trains it. On the chunk's dense tables (:mod:`cartpos.learn.engine.dense`) if every run
+    has one, unless ``hashed``; on the hash table otherwise, and again should a state lack a
+    cell.
     """
-    m = len(chunk)
-    ip, fp, volts, progs, images = pack(chunk, plans, na_max)
-    acts = draw(chunk, ip, pool)
-    ev = eval_params(chunk, carts)
-    n_kept = int(np.count_nonzero(keep_slot >= 0))
-    part = Outputs.empty(m, samples, rounds, steps, n_kept, ev.shape[1])
-    cap = Q_ARENA_ROWS if return_q else 0
-    q_out = np.zeros((m, cap, na_max))
-    k_out = np.zeros((m, cap, 2), np.int64)
-    ufn = K.no_function if plan is None else plan.ufn
-    pprogs, pimages = pack_potentials(chunk)
-    dense = None if hashed else dense_args(chunk)
-    args = (ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps, keep_slot,
-            *part.kernel_args(ev), q_out, k_out, pprogs, pimages, *variant_args(chunk), dense)
-    workers = min(n_threads, m)
-    if pool is None or workers == 1:
-        K.batch_kernel(0, 1, *args)
-    else:  # the kernel runs without the GIL: one thread a worker
-        list(pool.map(lambda w: K.batch_kernel(w, workers, *args), range(workers)))
-    if dense is not None and np.any(part.errs[:, 0] == K.DENSE_MISS):
-        # a state without a cell (cartpos.learn.engine.dense guessed wrong): the hash table
-        ensure_compiled(programs=progs is not None, potentials=pprogs is not None,
-                        variants=args[-2] is not None)
-        return _kernel_chunk(chunk, plans, plan, na_max, samples, rounds, steps, keep_slot,
-                             carts, return_q, n_threads, pool, hashed=True)
-    tables: list = [None] * m
-    if return_q:
-        for j in range(m):
-            ns, na = int(part.nstates[j]), len(chunk[j].voltages)
-            if part.errs[j, 0] != 0:
-                continue
-            if ns <= cap:
-                tables[j] = (q_out[j, :ns, :na].copy(), k_out[j, :ns].copy())
-            else:  # too big for the copy buffer: train it again, alone, exactly
-                tables[j] = _single(chunk[j], hashed)[1:]
-    return part, tables
+
+    def __init__(self, idx: np.ndarray, chunk: list[TrainConfig], plans: dict[str, RewardPlan],
+                 plan: RewardPlan | None, na_max: int, samples: int, rounds: int, steps: int,
+                 keep_slot: np.ndarray, carts: np.ndarray | None, return_q: bool,
+                 hashed: bool = False, draw_pool=None) -> None:
+        self.idx, self.chunk, self.hashed = idx, chunk, hashed
+        self.redo = (plans, plan, na_max, samples, rounds, steps, keep_slot, carts, return_q)
+        m = len(chunk)
+        ip, fp, volts, progs, images = pack(chunk, plans, na_max)
+        acts = draw(chunk, ip, draw_pool)
+        ev = eval_params(chunk, carts)
+        n_kept = int(np.count_nonzero(keep_slot >= 0))
+        self.part = Outputs.empty(m, samples, rounds, steps, n_kept, ev.shape[1])
+        self.cap = Q_ARENA_ROWS if return_q else 0
+        self.q_out = np.zeros((m, self.cap, na_max))
+        self.k_out = np.zeros((m, self.cap, 2), np.int64)
+        ufn = K.no_function if plan is None else plan.ufn
+        pprogs, pimages = pack_potentials(chunk)
+        self.dense = None if hashed else dense_args(chunk)
+        self.args = (ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps,
+                     keep_slot, *self.part.kernel_args(ev), self.q_out, self.k_out, pprogs,
+                     pimages, *variant_args(chunk), self.dense)
+        self.futures: list = []
+        self.pool, self.n_threads = None, 1
+
+    def start(self, pool, n_threads: int) -> _KernelChunk:
+        """Queue the chunk's tasks on ``pool`` (None: train them now, on this thread)."""
+        self.pool, self.n_threads = pool, n_threads
+        m = len(self.chunk)
+        tasks = min(m, TASKS_PER_THREAD * n_threads)
+        if pool is None or tasks == 1:
+            K.batch_kernel(0, 1, *self.args)
+        else:  # the kernel runs without the GIL
+            self.futures = [pool.submit(K.batch_kernel, t, tasks, *self.args)
+                            for t in range(tasks)]
+        return self
+
+    def finish(self) -> tuple[Outputs, list]:
+        """Wait for the chunk's runs; return their outputs and (``return_q``) Q-tables."""
+        for f in self.futures:
+            f.result()
+        part, chunk = self.part, self.chunk
+        if self.dense is not None and np.any(part.errs[:, 0] == K.DENSE_MISS):
+            # a state without a cell (cartpos.learn.engine.dense guessed wrong): the hash table
+            ensure_compiled(programs=self.args[4] is not None, potentials=bool(chunk[0].potential),
+                            variants=has_variants(chunk[0]))
+            again = _KernelChunk(self.idx, chunk, *self.redo, hashed=True)
+            return again.start(self.pool, self.n_threads).finish()
+        tables: list = [None] * len(chunk)
+        if self.cap:
+            for j in range(len(chunk)):
+                ns, na = int(part.nstates[j]), len(chunk[j].voltages)
+                if part.errs[j, 0] != 0:
+                    continue
+                if ns <= self.cap:
+                    tables[j] = (self.q_out[j, :ns, :na].copy(), self.k_out[j, :ns].copy())
+                else:  # too big for the copy buffer: train it again, alone, exactly
+                    tables[j] = _single(chunk[j], self.hashed)[1:]
+        return part, tables
 
 
 def _single(config: TrainConfig, hashed: bool = False):
