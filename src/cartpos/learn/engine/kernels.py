@@ -8,6 +8,12 @@ match the reference to the bit. :func:`batch_kernel` is one worker of many runni
 (threads, without the GIL, each training every ``workers``-th run in a workspace it reuses);
 called for one run, it returns that run's whole Q-table.
 
+Where every state a run can store is known to be one of a few cells of the track (binned or
+rounded positions, and ``paper-code``'s integer positions: :mod:`cartpos.learn.engine.dense`),
+the kernels' dense specialisation (argument ``dense`` not None) takes the hash table's slot of a
+state straight from its cell, with no hash and no probe; the rows, their numbering and the
+stored keys are the hash table's, so the outputs are the same bits.
+
 Hot-path choices (each measured): rows are contiguous in one flat ``q``; each row's largest
 entry and its lowest index are cached (``rmax``/``rarg``, kept exact, rescanned only when the
 greedy entry decreases), so neither the greedy action nor ``max_a' Q(s', a')`` scans a row;
