@@ -222,6 +222,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gap-runs", type=int, default=2000,
                     help="runs of the gap benchmark (2000: train --seeds 0:2000)")
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the gap (3)")
+    ap.add_argument("--before", default=None, metavar="SRC",
+                    help="also time train_batch of this checkout's src/ (the code before a "
+                         "change) in the gap's rounds, in a process of its own")
     ap.add_argument("--gap-json", default=str(Path(__file__).with_name("train_gap.json")),
                     help="record of the gap benchmark (benchmarks/train_gap.json)")
     args = ap.parse_args(argv)
@@ -233,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
         import train_gap
 
         return train_gap.main(args.gap_runs, args.rounds, args.gap_json,
-                              sys.argv[1:] if argv is None else argv)
+                              sys.argv[1:] if argv is None else argv, args.before)
 
     import numba
 

@@ -11,6 +11,10 @@ the machine's load falls alike on each:
   (imports, cache load, the study runner, the store and the outputs included);
 * **study run**: ``cartpos study run FILE`` of a one-cell study of the same runs, likewise.
 
+With ``--before SRC`` a fifth path, **train_batch (before)**, is ``train_batch`` of another
+checkout's ``src/`` (the code before a change) in a process of its own, started once and
+timed in the same rounds, so a change to the engine is measured side by side.
+
 Figures are agent-steps per second (steps actually taken) and each path's ratio to the sketch
 in the same round. The record (JSON) carries the command, the commit, the date, the cores and
 the load average at start and end.
@@ -159,6 +163,48 @@ def study_cli(seeds: range, folder: Path) -> float:
                 "--no-progress"])
 
 
+_BEFORE_WORKER = """
+import sys, time
+sys.path.insert(0, sys.argv[1])
+import train_gap
+seeds = range(int(sys.argv[2]))
+steps = train_gap.engine(seeds)  # loads the engine, and the steps to compare
+print(steps, flush=True)
+for _ in sys.stdin:
+    t0 = time.perf_counter()
+    train_gap.engine(seeds)
+    print(time.perf_counter() - t0, flush=True)
+"""
+
+
+class Before:
+    """``train_batch`` of the checkout ``src`` in a process of its own, timed on request."""
+
+    def __init__(self, src: str, runs: int) -> None:
+        env = {**os.environ, "PYTHONPATH": str(Path(src).resolve()), "MPLBACKEND": "Agg"}
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", _BEFORE_WORKER, str(Path(__file__).resolve().parent),
+             str(runs)], env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self.steps = int(self._line())
+
+    def _line(self) -> str:
+        line = self.proc.stdout.readline()
+        if not line:
+            raise SystemExit(f"train_batch of the checkout before failed (exit "
+                             f"{self.proc.wait()})")
+        return line
+
+    def seconds(self) -> float:
+        """Wall seconds of one ``train_batch`` of the runs, in that process."""
+        self.proc.stdin.write("go\n")
+        self.proc.stdin.flush()
+        return float(self._line())
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait()
+
+
 def commit() -> str:
     proc = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
                           capture_output=True, text=True)
@@ -169,22 +215,30 @@ def load() -> list[float]:
     return [round(x, 2) for x in os.getloadavg()]
 
 
-def run(runs: int, rounds: int, argv: list[str]) -> dict:
-    """Measure the four paths on seeds ``0 .. runs-1``, ``rounds`` interleaved rounds."""
+def run(runs: int, rounds: int, argv: list[str], before: str | None = None) -> dict:
+    """Measure the paths on seeds ``0 .. runs-1``, ``rounds`` interleaved rounds.
+
+    ``before``: also ``train_batch`` of that checkout's ``src/`` (:class:`Before`).
+    """
     import numba
 
     seeds = range(runs)
+    paths = PATHS + (("train_batch (before)",) if before else ())
     threads = numba.config.NUMBA_NUM_THREADS
     start = load()
     sketch(range(2), threads)  # compile or load the sketch
     steps = engine(seeds)  # loads the engine; the step count of every package path
     sketch_steps = sketch(seeds, threads)  # its own count (the same protocol, its own code)
-    rates: dict[str, list[float]] = {p: [] for p in PATHS}
-    ratio: dict[str, list[float]] = {p: [] for p in PATHS}
+    old = Before(before, runs) if before else None
+    if old is not None and old.steps != steps:
+        raise SystemExit(f"the checkout before took {old.steps} steps, this one {steps}")
+    rates: dict[str, list[float]] = {p: [] for p in paths}
+    ratio: dict[str, list[float]] = {p: [] for p in paths}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for rnd in range(rounds):
-            order = PATHS[rnd % 4:] + PATHS[:rnd % 4]  # each path in each place in turn
+            at = rnd % len(paths)
+            order = paths[at:] + paths[:at]  # each path in each place in turn
             secs: dict[str, float] = {}
             for p in order:
                 t0 = time.perf_counter()
@@ -196,14 +250,18 @@ def run(runs: int, rounds: int, argv: list[str]) -> dict:
                 if p == "train_batch":
                     engine(seeds)
                     secs[p] = time.perf_counter() - t0
+                elif p == "train_batch (before)":
+                    secs[p] = old.seconds()
                 else:
                     secs[p] = (train_cli if p == "train --seeds" else study_cli)(seeds, folder)
                 rates[p].append(steps / secs[p])
-            for p in PATHS:
+            for p in paths:
                 ratio[p].append(rates[p][-1] / rates["sketch"][-1])
             print(f"round {rnd + 1}: " + ", ".join(
-                f"{p} {rates[p][-1] / 1e6:.1f} M/s ({ratio[p][-1]:.2f})" for p in PATHS)
+                f"{p} {rates[p][-1] / 1e6:.1f} M/s ({ratio[p][-1]:.2f})" for p in paths)
                 + f"; load {' '.join(map(str, load()))}", flush=True)
+    if old is not None:
+        old.close()
     return {
         "benchmark": "train_gap",
         "command": "python benchmarks/bench_train.py " + " ".join(argv),
@@ -213,21 +271,22 @@ def run(runs: int, rounds: int, argv: list[str]) -> dict:
         "load_start": start, "load_end": load(),
         "runs": runs, "rounds": rounds, "fields": FIELDS,
         "unit": "ratio of agent-steps/s to the sketch's in the same round",
-        "value": {p: [round(x, 4) for x in ratio[p]] for p in PATHS},
+        "value": {p: [round(x, 4) for x in ratio[p]] for p in paths},
         "steps": {"sketch": sketch_steps, "package": steps},
-        "steps_per_s": {p: [round(x) for x in rates[p]] for p in PATHS},
+        "steps_per_s": {p: [round(x) for x in rates[p]] for p in paths},
     }
 
 
-def main(runs: int, rounds: int, out: str | None, argv: list[str]) -> int:
+def main(runs: int, rounds: int, out: str | None, argv: list[str],
+         before: str | None = None) -> int:
     argv = list(argv)
     if "--gap-json" in argv:  # where the record goes is not how it was measured
         at = argv.index("--gap-json")
         del argv[at:at + 2]
-    res = run(runs, rounds, argv)
+    res = run(runs, rounds, argv, before)
     print(f"runs {runs}, {rounds} rounds, {res['cores']} cores, load {res['load_start']} -> "
           f"{res['load_end']}")
-    for p in PATHS:
+    for p in res["value"]:
         v = res["value"][p]
         print(f"  {p:14s} {min(v):.2f}-{max(v):.2f} of the sketch")
     if out:
