@@ -256,14 +256,15 @@ def _is_cached(dispatcher, sig: tuple) -> bool | None:
 
 
 def is_cached(*, programs: bool = False, potentials: bool = False,
-              variants: bool = False) -> bool:
+              variants: bool = False, dense: bool = False) -> bool:
     """Whether the kernel's specialisation is loaded here or held by numba's on-disk cache.
 
     False when a call of :func:`ensure_compiled` with the same switches would compile
     (a fresh cache, a changed engine, or a specialisation not used before), or when numba's
-    cache cannot tell.
+    cache cannot tell. ``dense``: the specialisation for runs on a dense table
+    (:mod:`cartpos.learn.engine.dense`), else the one for the hash table.
     """
-    w = (programs, potentials, variants)
+    w = (programs, potentials, variants, dense)
     if w in _READY:
         return True
     check_cache()
