@@ -48,8 +48,12 @@ from cartpos.rewards import trial_call
 DEFAULT_CHUNK = 128
 """Runs whose random draws are held in memory at once."""
 
-TASKS_PER_THREAD = 8
+TASKS_PER_THREAD = 4
 """Kernel calls a chunk is cut into per worker thread (threads take them as they free up)."""
+
+RUNS_PER_TASK = 8
+"""Fewest runs of such a call beyond one per thread: each call starts a fresh workspace and
+grows it again (for a large table, as much work as a small run)."""
 
 Q_ARENA_ROWS = 1024
 """Rows per run of the first-pass Q-table copy buffer when ``return_q`` (see train_batch)."""
@@ -337,13 +341,14 @@ class _KernelChunk:
     """One chunk's call of the kernel: packed, started on the worker threads, finished.
 
     The kernel is :func:`~cartpos.learn.engine.kernels.batch_kernel`. Packing (and drawing
-    the randomness, on ``draw_pool`` if given) happens at construction;
-    :meth:`start` queues the chunk's runs on ``pool`` as :data:`TASKS_PER_THREAD` tasks per
-    thread (each task trains every ``tasks``-th run, so a thread that ends early takes the
-    next task, and the next chunk's tasks, instead of waiting), or trains them at once
-    without a pool; :meth:`finish` waits for them. A run's outputs do not depend on which task
-    trains it. On the chunk's dense tables (:mod:`cartpos.learn.engine.dense`) if every run
-    has one, unless ``hashed``; on the hash table otherwise, and again should a state lack a
+    the randomness, on ``draw_pool`` if given) happens at construction; :meth:`start` queues
+    the chunk's runs on ``pool`` as up to :data:`TASKS_PER_THREAD` tasks per thread of at
+    least :data:`RUNS_PER_TASK` runs (each task trains every ``tasks``-th run, so a thread
+    that ends early takes the next task, and the next chunk's tasks, instead of waiting), or
+    trains them at once without a pool; :meth:`finish` waits for them. A run's outputs do not
+    depend on which task trains it. On the chunk's dense tables
+    (:mod:`cartpos.learn.engine.dense`) if every run has one, unless ``hashed``; on the hash
+    table otherwise, and again should a state lack a
     cell.
     """
 
@@ -375,7 +380,7 @@ class _KernelChunk:
         """Queue the chunk's tasks on ``pool`` (None: train them now, on this thread)."""
         self.pool, self.n_threads = pool, n_threads
         m = len(self.chunk)
-        tasks = min(m, TASKS_PER_THREAD * n_threads)
+        tasks = min(m, TASKS_PER_THREAD * n_threads, max(n_threads, m // RUNS_PER_TASK))
         if pool is None or tasks == 1:
             K.batch_kernel(0, 1, *self.args)
         else:  # the kernel runs without the GIL
