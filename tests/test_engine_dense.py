@@ -10,7 +10,7 @@ import pytest
 from cartpos.learn.engine import BatchResult, train_batch, train_fast
 from cartpos.learn.engine import batch as engine_batch
 from cartpos.learn.engine import kernels as K
-from cartpos.learn.engine.dense import MAX_CELLS, dense_args, dense_cells, integer_positions
+from cartpos.learn.engine.dense import DENSE_TABLE_CELLS, dense_args, dense_cells, integer_positions
 from cartpos.learn.qlearning import train_reference
 from cartpos.learn.train_config import TrainConfig
 from conftest import SMALL_BUDGET
@@ -59,7 +59,8 @@ def test_dense_tables_are_known_small_state_spaces():
     assert dense_cells(base.replace(integrator="paper-code", alpha=-0.5)) is None
     assert dense_cells(base.replace(state="bins:0.5,1", observation="position-velocity")) is None
     assert dense_cells(base.replace(state="bins:0.1", on_leave="bootstrap")) is None
-    assert dense_cells(base.replace(state=f"bins:{15 / MAX_CELLS}")) is None  # too many cells
+    too_many = f"bins:{15 / DENSE_TABLE_CELLS}"  # twice the cells a dense table may have
+    assert dense_cells(base.replace(state=too_many)) is None
     assert not integer_positions("paper-code", -1.0, 10.0, 0.1, 0.0, 0.0, (-5.0, 0.5))
     assert integer_positions("paper-code", -1.0, 10.0, 0.1, 0.0, 0.0, (-5.0, 1.0))
     chunk = [base.replace(state="bins:0.1"), base.replace(state="round:1")]

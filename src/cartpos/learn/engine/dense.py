@@ -37,7 +37,7 @@ import numpy as np
 from cartpos.core.keying import parse_keying, state_key
 from cartpos.learn.train_config import TrainConfig, variant_codes
 
-MAX_CELLS = 1 << 16
+DENSE_TABLE_CELLS = 1 << 16
 """Most cells a dense table may have (one 16-byte slot each: 1 MiB per worker)."""
 
 _BOOTSTRAP_ON_LEAVE = 2
@@ -76,7 +76,7 @@ def dense_cells(c: TrainConfig) -> tuple[int, int] | None:
     """``(base, cells)`` of ``c``'s dense table, or None when it needs the hash table.
 
     ``base`` is the key (bins, rounded) or the position (exact integer positions, m) of cell
-    0; ``cells`` how many there are (at most :data:`MAX_CELLS`). Memoised on the fields it
+    0; ``cells`` how many there are (at most :data:`DENSE_TABLE_CELLS`). Memoised on the fields it
     reads (every seed of a config shares one answer).
     """
     return _cells(c.state, c.observation, variant_codes(c)[_BOOTSTRAP_ON_LEAVE], c.integrator,
@@ -98,7 +98,7 @@ def _cells(state: str, observation: str, on_leave: int, integrator: str, alpha: 
         base = state_key(kg.code, False, x_min, 0.0, x_min, kg.width, kg.vwidth)[0]
         top = state_key(kg.code, False, x_max, 0.0, x_min, kg.width, kg.vwidth)[0]
     cells = top - base + 1
-    if not 1 <= cells <= MAX_CELLS:
+    if not 1 <= cells <= DENSE_TABLE_CELLS:
         return None
     return int(base), int(cells)
 
