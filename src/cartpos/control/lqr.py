@@ -2,7 +2,7 @@
 
 Every integrator of :mod:`cartpos.core.dynamics` is linear in ``(x, v, V)``: one step is
 ``s_{k+1} = A s_k + B V_k`` with ``s = (x, v)``. :func:`discrete_model` reads ``A`` and ``B``
-off :func:`cartpos.core.dynamics.advance` applied to unit inputs, so the model is exactly the
+off :func:`cartpos.core.dynamics.transition` applied to unit inputs, so the model is exactly the
 update the agents see (for ``exact`` it equals ``scipy.signal.cont2discrete`` with a
 zero-order hold to rounding).
 
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from cartpos.core.dynamics import CartParams, advance, check_stable, integrator_code
+from cartpos.core.dynamics import CartParams, check_stable, track_of, transition
 from cartpos.errors import ParameterError
 
 DEFAULT_Q_X = 1.0
@@ -49,8 +49,9 @@ def discrete_model(params: CartParams, integrator: str) -> tuple[np.ndarray, np.
 
     Notes
     -----
-    The columns are ``advance`` applied to ``(1, 0, 0)``, ``(0, 1, 0)`` and ``(0, 0, 1)``;
-    every step function is linear with no constant term, so this is exact.
+    The columns are :func:`~cartpos.core.dynamics.transition` applied to ``(1, 0, 0)``,
+    ``(0, 1, 0)`` and ``(0, 0, 1)``; every step function is linear with no constant term, so
+    this is exact.
 
     Examples
     --------
@@ -58,12 +59,10 @@ def discrete_model(params: CartParams, integrator: str) -> tuple[np.ndarray, np.
     >>> A.tolist(), B.tolist()
     ([[1.0, 0.0], [0.0, 0.0]], [2.0, 10.0])
     """
-    code = integrator_code(integrator)
-    p = params
-    zoh = p.zoh
+    track = track_of(params, integrator)
 
     def f(x: float, v: float, V: float) -> np.ndarray:
-        return np.array(advance(code, x, v, V, p.dt, p.alpha, p.beta, *zoh), dtype=float)
+        return np.array(transition(track, x, v, V)[:2], dtype=float)
 
     A = np.column_stack([f(1.0, 0.0, 0.0), f(0.0, 1.0, 0.0)])
     B = f(0.0, 0.0, 1.0)

@@ -228,12 +228,11 @@ def trial_call(reward: str, cart, integrator: str, voltage: float) -> None:
     """
     if reward_kind(reward) != "function":
         return
-    from cartpos.core.dynamics import advance, integrator_code
+    from cartpos.core.dynamics import track_of, transition
 
     score = transition_reward(reward)
     x, v = cart.x0, cart.v0
-    x1, v1 = advance(integrator_code(integrator), x, v, voltage, cart.dt, cart.alpha,
-                     cart.beta, *cart.zoh)
+    x1, v1, _off = transition(track_of(cart, integrator), x, v, voltage)
     try:
         score(x, v, voltage, x1, v1, cart.target, cart.dt)
     except RewardError as exc:

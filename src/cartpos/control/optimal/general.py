@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from cartpos.core.dynamics import CartParams, advance, integrator_code, off_track
+from cartpos.core.dynamics import CartParams, track_of, transition
 from cartpos.errors import ParameterError
 
 EXHAUSTIVE_LEAVES = 200_000
@@ -36,14 +36,14 @@ def _scorer(score, params: CartParams, name: str):
 
 def _children(params: CartParams, integrator: str, volts, score, name: str):
     """``expand(x, v) -> [(V, x1, v1, reward, left_track)]`` in the simulator's arithmetic."""
-    code, p, zoh = integrator_code(integrator), params, params.zoh
+    track = track_of(params, integrator)
     rate = _scorer(score, params, name)
 
     def expand(x, v):
         out = []
         for V in volts:
-            x1, v1 = advance(code, x, v, V, p.dt, p.alpha, p.beta, *zoh)
-            out.append((V, x1, v1, rate(x, v, V, x1, v1), off_track(x1, p.x_min, p.x_max)))
+            x1, v1, left = transition(track, x, v, V)
+            out.append((V, x1, v1, rate(x, v, V, x1, v1), left))
         return out
 
     return expand

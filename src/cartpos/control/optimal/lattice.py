@@ -3,7 +3,7 @@
 Under ``paper-code`` with ``alpha = -1`` the velocity forgets its past (``v' = beta V``) and
 every step moves the cart by ``dt beta V``: if the voltages share a unit, the positions lie on
 a finite lattice inside the track. :class:`StateGraph` enumerates the states the *float64
-simulator* reaches, breadth first with :func:`cartpos.core.dynamics.advance` from ``(x0, v0)``,
+simulator* reaches, breadth first with :func:`cartpos.core.dynamics.transition` from ``(x0, v0)``,
 merging bit-identical states; when that set is finite (at most :data:`MAX_LATTICE_STATES`) the whole
 problem is a finite graph, and :meth:`StateGraph.best` finds the best total of *any* reward of
 the transition ``(x, v, V, x_next, v_next)`` by forward dynamic programming over it, the
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-from cartpos.core.dynamics import CartParams, advance, integrator_code, off_track
+from cartpos.core.dynamics import CartParams, track_of, transition
 from cartpos.errors import ParameterError
 
 MAX_LATTICE_STATES = 20_000
@@ -60,8 +60,8 @@ class StateGraph:
                  max_states: int = MAX_LATTICE_STATES):
         self.params = params
         self.volts = [float(V) for V in voltages]
-        code = integrator_code(integrator)
-        p, zoh = params, params.zoh
+        track = track_of(params, integrator)
+        p = params
         self.states = [(p.x0, p.v0)]
         index = {self.states[0]: 0}
         self.moves: list[list[tuple[float, float, int]]] = []
@@ -71,8 +71,8 @@ class StateGraph:
             x, v = self.states[s]
             row = []
             for V in self.volts:
-                x1, v1 = advance(code, x, v, V, p.dt, p.alpha, p.beta, *zoh)
-                if off_track(x1, p.x_min, p.x_max):
+                x1, v1, off = transition(track, x, v, V)
+                if off:
                     row.append((x1, v1, -1))
                     continue
                 t = index.get((x1, v1))

@@ -10,8 +10,8 @@ Proofs
 ------
 ``euler``, ``semi-implicit``, ``paper-code``: the one-step map is rational, so the search
 is exact: breadth first over the set of states reachable at each step, with the simulator's
-own step (:func:`cartpos.core.dynamics.advance`) run in :class:`fractions.Fraction` arithmetic,
-merging equal states. A state is dropped only when it
+own transition (:func:`cartpos.core.dynamics.transition`) run in :class:`fractions.Fraction`
+arithmetic, merging equal states. A state is dropped only when it
 leaves the track or when rest is provably out of reach from it, by this theorem: the
 velocity obeys ``v' = q v + g V`` with a rational ``q = a/b`` (lowest terms; ``q = 1 + alpha
 dt`` or ``1 + alpha``) and ``V = u m`` with a voltage unit ``u`` and integers ``m``. With
@@ -38,7 +38,7 @@ from fractions import Fraction
 from cartpos.control.optimal.linear import check_problem
 from cartpos.control.optimal.result import OptimumResult
 from cartpos.control.optimal.verify import rest_ok
-from cartpos.core.dynamics import CartParams, advance, integrator_code
+from cartpos.core.dynamics import CartParams, Track, integrator_code, transition
 
 MAX_REST_STATES = 200_000
 """Largest set of exact states kept at one step before the search gives up."""
@@ -74,10 +74,15 @@ class _Model:
         assert unit > 0, "a checked voltage set holds a nonzero voltage"
         self.scale = gain * unit  # velocity per unit of m
         self.m_max = max(abs(V) for V in self.volts) / unit
+        # the rational integrators use no zero-order-hold coefficients
+        self.track = Track(self.code, self.h, self.a, self.b, 0, 0, 0, 0, self.lo, self.hi)
 
-    def step(self, x: Fraction, v: Fraction, V: Fraction) -> tuple[Fraction, Fraction]:
-        """The simulator's own step (:func:`cartpos.core.dynamics.advance`), run on fractions."""
-        return advance(self.code, x, v, V, self.h, self.a, self.b, 0, 0, 0, 0)
+    def step(self, x: Fraction, v: Fraction, V: Fraction) -> tuple[Fraction, Fraction, bool]:
+        """The simulator's own transition (:func:`cartpos.core.dynamics.transition`), on fractions.
+
+        Returns ``(x', v', off)``, ``off`` whether ``x'`` left the track.
+        """
+        return transition(self.track, x, v, V)
 
     def can_rest(self, v: Fraction, left: int) -> bool:
         """Necessary condition (the theorem above) for ``v = 0`` within ``left`` steps."""
@@ -124,8 +129,8 @@ def _exact_search(params: CartParams, integrator: str, volts, steps: int):
         left = steps - k - 1
         for state in cur:
             for V in model.volts:
-                x1, v1 = model.step(*state, V)
-                if (x1, v1) in nxt or not model.lo <= x1 <= model.hi:
+                x1, v1, off = model.step(*state, V)
+                if off or (x1, v1) in nxt:
                     continue
                 if model.can_rest(v1, left):
                     nxt[(x1, v1)] = (state, V)
