@@ -289,6 +289,32 @@ def record_block(name: str, folder: Path | None = None) -> str:
     return "\n".join(lines)
 
 
+def quick_loop_block(folder: Path | None = None) -> str:
+    """DEVELOPERS.md's sentence on the quick loop's time, from ``bench_quick_loop.py``'s records.
+
+    Quotes the record ``quick-loop`` (wall and CPU time, tests passed and skipped, cores, load
+    at both ends, date) and, when it exists, ``quick-loop-nodeep`` (the same loop without the
+    ``[deep]`` extra) in a second sentence.
+    """
+    rec = load_record("quick-loop", folder)
+    if rec is None:
+        return "No record yet: run `python benchmarks/bench_quick_loop.py --json`."
+    r = bench_records()
+
+    def said(rec: dict) -> str:
+        with_deep = "with" if rec.get("data", {}).get("deep_extra", True) else "without"
+        return (f"{figure_of(rec, 'quick_loop_wall_s')} of wall time and "
+                f"{figure_of(rec, 'quick_loop_cpu_s')} {with_deep} the `[deep]` extra, a warm "
+                f"numba cache, {figure_of(rec, 'quick_loop_passed')} tests passed and "
+                f"{figure_of(rec, 'quick_loop_skipped')} skipped, on {rec['cores']} cores "
+                f"at {r.load_words(rec)} ({rec['date']}, `{rec['command']}`")
+    text = f"Measured: the quick loop took {said(rec)})."
+    other = load_record("quick-loop-nodeep", folder)
+    if other is not None:
+        text += f" The same loop took {said(other)})."
+    return text
+
+
 def _compile_pair(rec: dict) -> str:
     """``"13.7 CPU-s for a first train, 12.2 CPU-s more for a first expression"``."""
     return (f"{figure_of(rec, 'first_train_compile_cpu_s')} for a first train, "
@@ -544,7 +570,8 @@ def record_renderers(text: str, folder: Path | None = None) -> dict[str, object]
                          ("speed", lambda: speed_block(folder)),
                          ("vector-env", lambda: vector_env_block(VECTOR_ENV)),
                          ("train-gap", lambda: train_gap_block(TRAIN_GAP)),
-                         ("store-bytes", lambda: store_bytes_block(STORE_BYTES))):
+                         ("store-bytes", lambda: store_bytes_block(STORE_BYTES)),
+                         ("quick-loop", lambda: quick_loop_block(folder))):
         if BEGIN.format(name=name) in text:
             out[name] = render
     for m in RECORD_BLOCK.finditer(text):

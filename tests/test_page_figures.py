@@ -182,3 +182,31 @@ def test_the_estimate_takes_the_loaded_figures_from_their_load_on(monkeypatch):
     monkeypatch.setattr(engine_compile, "_load_factor", lambda: (5.0, 9.0, 2))
     assert engine_compile.compile_estimate(["the default engine"]) == (
         70.0, "14 CPU-s at load 9.0 on 2 cores")
+
+
+def _quick_record(name: str, wall: float, deep: bool) -> dict:
+    figures = {"quick_loop_wall_s": (wall, "s"), "quick_loop_cpu_s": (2 * wall - 1, "CPU-s"),
+               "quick_loop_passed": (800, "count"), "quick_loop_skipped": (12, "count")}
+    return {"name": name, "command": f"python benchmarks/bench_quick_loop.py --name {name}",
+            "date": "2026-12-21 12:00 UTC", "cores": 2, "load_start": [0.31, 0.2, 0.1],
+            "load_end": [1.52, 0.4, 0.2], "data": {"deep_extra": deep},
+            "figures": {k: {"value": v, "unit": u, "what": k} for k, (v, u) in figures.items()}}
+
+
+def test_the_quick_loop_sentence_quotes_its_records(tmp_path):
+    import json
+
+    assert "No record yet" in gen.quick_loop_block(tmp_path)
+    (tmp_path / "quick-loop.json").write_text(json.dumps(_quick_record("quick-loop", 97.44,
+                                                                       True)))
+    one = gen.quick_loop_block(tmp_path)
+    assert one.startswith("Measured: the quick loop took 97.4 s of wall time and 194 CPU-s "
+                          "with the `[deep]` extra")
+    assert "800 tests passed and 12 skipped, on 2 cores at load 0.31 at the start, 1.5 at " \
+           "the end (2026-12-21 12:00 UTC" in one
+    assert "without" not in one
+    (tmp_path / "quick-loop-nodeep.json").write_text(
+        json.dumps(_quick_record("quick-loop-nodeep", 61.0, False)))
+    two = gen.quick_loop_block(tmp_path)
+    assert two.startswith(one) and "The same loop took 61.0 s of wall time and 121 CPU-s " \
+                                   "without the `[deep]` extra" in two
