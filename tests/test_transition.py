@@ -55,8 +55,7 @@ def test_compiled_and_array_transitions_are_the_same_bits(integrator):
 def test_every_consumer_steps_through_the_one_transition():
     consumers = {
         "reference loop": qlearning.train_reference,
-        "kernel training loop": K.play_rounds.py_func,
-        "kernel greedy rollout": K.greedy_rollout.py_func,
+        "kernel checked step": K.checked_step.py_func,
         "rollout": trajectory.rollout,
         "env": CartPositionEnv.step,
         "vector env": CartPositionVectorEnv.step,
@@ -65,6 +64,25 @@ def test_every_consumer_steps_through_the_one_transition():
         names = fn.__code__.co_names
         assert "transition" in names, name
         assert "advance" not in names and "off_track" not in names, name
+    # the kernels' training loop and greedy rollout step through the one checked step
+    for fn in (K.play_rounds.py_func, K.greedy_rollout.py_func):
+        names = fn.__code__.co_names
+        assert "checked_step" in names and "transition" not in names, fn.__name__
+        assert "advance" not in names and "off_track" not in names, fn.__name__
+
+
+def test_the_controllers_and_the_reward_trial_step_through_the_one_transition():
+    import inspect
+
+    from cartpos.control import lqr
+    from cartpos.control.optimal import general, lattice, rest
+    from cartpos.rewards import reward_spec
+
+    for module in (lqr, general, lattice, rest, reward_spec):
+        code = "\n".join(line for line in inspect.getsource(module).splitlines()
+                         if not line.lstrip().startswith(("#", ">>>")))
+        assert "transition(" in code, module.__name__
+        assert "advance(" not in code and "import advance" not in code, module.__name__
 
 
 def _np_floor_key(code, use_v, x, v, x_min, width, vwidth):

@@ -143,6 +143,22 @@ def record_error(errs, errv, i, kind, phase, rnd, step, x, v, V, x_next, v_next,
 
 
 @njit(cache=True, inline='always')
+def checked_step(trk, x, v, V, errs, errv, i, phase, rnd, step):
+    """The cart's transition from ``(x, v)`` under ``V`` and its state check: ``(x', v', off, ok)``.
+
+    :func:`~cartpos.core.dynamics.transition` on the :class:`~cartpos.core.dynamics.Track`
+    ``trk``; a non-finite ``x'`` or ``v'`` is recorded as a ``STATE`` failure of run ``i``
+    (``phase``, round ``rnd``, step ``step``) and ``ok`` is False. The one "transition, finite
+    check, record" of the training loop and the greedy rollout (inlined in both).
+    """
+    x1, v1, out = transition(trk, x, v, V)
+    if math.isfinite(x1) and math.isfinite(v1):
+        return x1, v1, out, True
+    record_error(errs, errv, i, STATE, phase, rnd, step, x, v, V, x1, v1, 0.0)
+    return x1, v1, out, False
+
+
+@njit(cache=True, inline='always')
 def find_slot(ht, keys, use_v, shift, k1, k2):
     """Slot of key ``(k1, k2)`` in the table, or of the empty slot where it would go.
 
@@ -328,9 +344,8 @@ def greedy_rollout(q, na, keys, ht, shift, volts, trk, rcode, progs, regs, ufn, 
         V = volts[a]
         xb = x
         vb = v
-        x, v, out = transition(trk, x, v, V)
-        if not (math.isfinite(x) and math.isfinite(v)):
-            record_error(errs, errv, i, STATE, phase, _ZERO, k + 1, xb, vb, V, x, v, 0.0)
+        x, v, out, ok = checked_step(trk, xb, vb, V, errs, errv, i, phase, _ZERO, k + 1)
+        if not ok:
             return False
         xr = x
         vr = v
@@ -419,9 +434,8 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
             V = vrow[a]
             xb = x
             vb = v
-            x, v, out = transition(trk, x, v, V)
-            if not (math.isfinite(x) and math.isfinite(v)):
-                record_error(errs, errv, i, STATE, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
+            x, v, out, ok = checked_step(trk, xb, vb, V, errs, errv, i, TRAINING, rnd, k + 1)
+            if not ok:
                 return rnd, t, ns
             if tkeys is not None and before and out:  # bounds before the reward: no update
                 t += 1
