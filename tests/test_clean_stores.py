@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sqlite3
 
+import pytest
+
 from cartpos.cli.main import main
 from cartpos.study.store import journal_files, open_reader, tidy_journal
 from conftest import TINY_STUDY, study_toml
@@ -23,13 +25,22 @@ def _left(folder) -> list[str]:
 def test_study_run_and_its_readers_leave_no_journal(tmp_path, monkeypatch, capsys):
     store = _tiny(tmp_path, monkeypatch)
     assert store.is_file() and _left(tmp_path) == []
-    # the commands that read the store: status, export, report (each a read-only connection,
-    # which SQLite alone would leave its -wal and -shm behind for)
+    # the commands that read the store: status, export (each a read-only connection, which
+    # SQLite alone would leave its -wal and -shm behind for); report: the slow test below
     assert main(["study", "status", "tiny.toml", "--store", "s.sqlite"]) == 0
     assert _left(tmp_path) == []
+    assert main(["study", "export", "tiny.toml", "--store", "s.sqlite", "--format", "csv",
+                 "--out", "rows.csv"]) == 0
+    assert (tmp_path / "rows.csv").is_file() and _left(tmp_path) == []
+    capsys.readouterr()
+
+
+@pytest.mark.slow
+def test_study_report_leaves_no_journal(tmp_path, monkeypatch, capsys):
+    _tiny(tmp_path, monkeypatch)
     assert main(["study", "report", "tiny.toml", "--store", "s.sqlite", "--out", "rep",
                  "--no-progress"]) == 0
-    assert _left(tmp_path) == []
+    assert (tmp_path / "rep").is_dir() and _left(tmp_path) == []
     capsys.readouterr()
 
 
