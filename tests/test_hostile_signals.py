@@ -36,8 +36,12 @@ CHILD = ("import os, sys\n"
          "sys.exit(cartpos_entry.main(sys.argv[1:]))\n")
 """The console script's steps, plus one byte on stdout once the interpreter has started."""
 
-DELAYS = np.random.default_rng(32).uniform(0.0, 2.5, 40).round(3).tolist()
-"""40 random moments (s) in the first 2.5 s of the command."""
+N_DELAYS = 16
+DELAYS = ((np.arange(N_DELAYS) + np.random.default_rng(32).uniform(0.0, 1.0, N_DELAYS))
+          * (2.5 / N_DELAYS)).round(3).tolist()
+"""16 random moments (s) in the first 2.5 s of the command, one in each of its sixteen
+0.156 s windows (stratified: every window of imports, parsing and training is hit, which the
+40 uniform draws of before did not promise, at 40 % of their cost)."""
 
 
 def _env() -> dict[str, str]:
@@ -73,7 +77,7 @@ def test_a_random_sigint_in_the_first_seconds_is_one_line_and_130(delay, tmp_pat
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("delay", DELAYS[:8])
+@pytest.mark.parametrize("delay", DELAYS[::2])
 def test_a_random_sigterm_in_the_first_seconds_is_one_line_and_143(delay, tmp_path):
     code, err, _ = _signal_at(delay, signal.SIGTERM, tmp_path)
     assert (code, err) == (143, "cartpos: terminated\n"), (delay, code, err[-600:])
