@@ -273,11 +273,11 @@ def test_a_write_that_fails_midway_is_one_line_and_keeps_the_committed_chunks(ca
         conn = real(uri, path)
         if "mode=rw" in uri:
             pages = conn.execute("PRAGMA page_count").fetchone()[0]
-            conn.execute(f"PRAGMA max_page_count = {pages + 3}")
+            conn.execute(f"PRAGMA max_page_count = {pages + 1}")  # a few chunks fit
         return conn
 
     monkeypatch.setattr(st, "_connect", small)
-    err = refused(["study", "run", "tiny.toml", "--seeds", "0:400", "--chunk-size", "4",
+    err = refused(["study", "run", "tiny.toml", "--seeds", "0:100", "--chunk-size", "4",
                    *COMMANDS["run"]], r"cannot write store .*database or disk is full.*"
                   "committed before are kept, rerun to resume", capsys, work,
                   keep=[work / "tiny.toml"], code=1)
@@ -286,7 +286,8 @@ def test_a_write_that_fails_midway_is_one_line_and_keeps_the_committed_chunks(ca
     r = open_reader(work / "results" / "tiny.sqlite")
     try:
         assert r.integrity() == "ok"
-        assert sum(r.counts().values()) % 2 == 0 and sum(r.counts().values()) >= 6
+        # more than the 6 runs of before: new chunks were committed before the disk was full
+        assert sum(r.counts().values()) % 2 == 0 and sum(r.counts().values()) > 6, r.counts()
     finally:
         r.close()
 
