@@ -302,10 +302,13 @@ def quick_loop_block(folder: Path | None = None) -> str:
     r = bench_records()
 
     def said(rec: dict) -> str:
-        with_deep = "with" if rec.get("data", {}).get("deep_extra", True) else "without"
+        data = rec.get("data", {})
+        with_deep = "with" if data.get("deep_extra", True) else "without"
+        cache = ("a warm numba cache" if data.get("warm_up", True)
+                 else "the numba cache as it was (no warm-up run)")
         return (f"{figure_of(rec, 'quick_loop_wall_s')} of wall time and "
-                f"{figure_of(rec, 'quick_loop_cpu_s')} {with_deep} the `[deep]` extra, a warm "
-                f"numba cache, {figure_of(rec, 'quick_loop_passed')} tests passed and "
+                f"{figure_of(rec, 'quick_loop_cpu_s')} {with_deep} the `[deep]` extra, "
+                f"{cache}, {figure_of(rec, 'quick_loop_passed')} tests passed and "
                 f"{figure_of(rec, 'quick_loop_skipped')} skipped, on {rec['cores']} cores "
                 f"at {r.load_words(rec)} ({rec['date']}, `{rec['command']}`")
     text = f"Measured: the quick loop took {said(rec)})."
