@@ -1,8 +1,8 @@
 """What the test files share: the tiny budgets, the command-line runner, the store helpers.
 
-The quick loop (about a minute on 2 cores once the engine is compiled) leaves out the tests
-marked ``slow`` (each takes more than a few seconds: whole reproduce runs, Ray clusters,
-exhaustive optimum searches, deep agents)::
+The quick loop (its measured time is in DEVELOPERS.md, from benchmarks/bench_quick_loop.py)
+leaves out the tests marked ``slow`` (each takes more than a few seconds: whole reproduce
+runs, Ray clusters, exhaustive optimum searches, deep agents)::
 
     pytest -m "not slow" -q
 
