@@ -227,8 +227,7 @@ def test_auto_trains_one_run_in_the_reference_loop_while_the_engine_is_cold(
     monkeypatch.setattr(engine_compile, "is_cached", lambda **w: asked.append(w) or cached)
     code, out, err = run_train(capsys, *TINY_ARGS, "--seed", "2", "--reward-expr=-abs(x_next - r)",
                                "--json")
-    assert code == 0 and asked == [{"programs": True, "potentials": False, "variants": False,
-                                    "dense": False}]
+    assert code == 0 and asked == [{"programs": True, "potentials": False, "variants": False}]
     assert ("not in numba's cache yet; this one run goes to the reference loop" in err) \
         is not cached
     compiled = run_train(capsys, *TINY_ARGS, "--seed", "2", "--reward-expr=-abs(x_next - r)",

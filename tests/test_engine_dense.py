@@ -105,7 +105,7 @@ def test_a_state_without_a_cell_falls_back_to_the_hash_table(monkeypatch):
 
     def spy(*args):
         out = real(*args)
-        seen.append((args[-1] is not None, int(np.count_nonzero(args[31][:, 0] ==
+        seen.append((args[-1].shape[0] > 0, int(np.count_nonzero(args[31][:, 0] ==
                                                                   K.DENSE_MISS))))
         return out
 

@@ -93,13 +93,11 @@ def _cold(config: TrainConfig) -> bool:
     if config.samples * config.rounds * config.steps > COLD_ONE_RUN_STEPS:
         return False
     from cartpos.learn.engine.compile import is_cached
-    from cartpos.learn.engine.dense import dense_cells
     from cartpos.learn.engine.pack import has_variants
     from cartpos.rewards import reward_kind
 
     return not is_cached(programs=reward_kind(config.reward) == "expression",
-                         potentials=bool(config.potential), variants=has_variants(config),
-                         dense=dense_cells(config) is not None)
+                         potentials=bool(config.potential), variants=has_variants(config))
 
 
 def train(

@@ -256,8 +256,7 @@ def train_batch(
     samples, rounds, steps = configs[0].samples, configs[0].rounds, configs[0].steps
     ensure_compiled(programs=any(p.code == K.REWARD_PROGRAM for p in plans.values()),
                     potentials=any(c.potential for c in configs),
-                    variants=any(has_variants(c) for c in configs),
-                    **_tables(configs if dense else ()))
+                    variants=any(has_variants(c) for c in configs))
 
     n = len(configs)
     na_max = max(len(c.voltages) for c in configs)
@@ -328,15 +327,6 @@ def train_batch(
                                     time.perf_counter() - t_start)
 
 
-def _tables(configs: Sequence[TrainConfig]) -> dict[str, bool]:
-    """The ``dense``/``hashed`` arguments of :func:`ensure_compiled` for ``configs``.
-
-    Which tables the runs use (none given: the hash table).
-    """
-    dense = [dense_cells(c) is not None for c in configs]
-    return {"dense": any(dense), "hashed": not all(dense)}
-
-
 class _KernelChunk:
     """One chunk's call of the kernel: packed, started on the worker threads, finished.
 
@@ -372,7 +362,8 @@ class _KernelChunk:
         self.dense = None if hashed else dense_args(chunk)
         self.args = (ip, fp, volts, acts, progs, images, ufn, samples, rounds, steps,
                      keep_slot, *self.part.kernel_args(ev), self.q_out, self.k_out, pprogs,
-                     pimages, *variant_args(chunk), self.dense)
+                     pimages, *variant_args(chunk),
+                     K.NO_DENSE if self.dense is None else self.dense)
         self.futures: list = []
         self.pool, self.n_threads = None, 1
 
@@ -421,8 +412,7 @@ def _single(config: TrainConfig, hashed: bool = False):
     plan = check_engine_config(config)
     dense = None if hashed else dense_args([config])
     ensure_compiled(programs=plan.code == K.REWARD_PROGRAM, potentials=bool(config.potential),
-                    variants=has_variants(config), dense=dense is not None,
-                    hashed=dense is None)
+                    variants=has_variants(config))
     S, R, T = config.samples, config.rounds, config.steps
     ip, fp, volts, progs, images = pack([config], {config.reward: plan}, len(config.voltages))
     acts = draw([config], ip)
@@ -434,7 +424,8 @@ def _single(config: TrainConfig, hashed: bool = False):
     flat_q, flat_keys, ns = K.batch_kernel(
         0, 1, ip, fp, volts, acts, progs, images, ufn, S, R, T, keep_slot,
         *part.kernel_args(ev), np.zeros((1, 0, na)), np.zeros((1, 0, 2), np.int64),
-        *pack_potentials([config]), *variant_args([config]), dense)
+        *pack_potentials([config]), *variant_args([config]),
+        K.NO_DENSE if dense is None else dense)
     if part.errs[0, 0] == K.DENSE_MISS:  # a state without a cell: the hash table
         return _single(config, hashed=True)
     if part.errs[0, 0] != 0:

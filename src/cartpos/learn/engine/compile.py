@@ -40,7 +40,7 @@ from cartpos.learn.engine.pack import (
 )
 
 _CHECKED = False
-_READY: set[tuple[bool, bool, bool, bool]] = set()
+_READY: set[tuple[bool, bool, bool]] = set()
 _WHY = "first use of this specialisation"
 """Why a compile happens, set by :func:`check_cache`: a fresh cache, a changed engine, or a
 specialisation this cache has not held before."""
@@ -120,14 +120,14 @@ def check_cache() -> None:
 
 
 def kernel_signatures(programs: bool = False, potentials: bool = False,
-                      variants: bool = False, dense: bool = False) -> list[tuple[object, tuple]]:
+                      variants: bool = False) -> list[tuple[object, tuple]]:
     """``(dispatcher, argument types)`` of the kernels the engine calls, as it calls them.
 
     ``programs``: the specialisation for reward expressions, else the one for the others;
     ``potentials``: the one for shaped runs, else the one for unshaped runs; ``variants``: the
     one for runs with variant switches (:mod:`cartpos.learn.qlearning`), else the one for
-    the paper's text; ``dense``: the one for runs on a dense table
-    (:mod:`cartpos.learn.engine.dense`), else the one for the hash table.
+    the paper's text. Each serves the hash table and the dense table
+    (:mod:`cartpos.learn.engine.dense`) alike: the table is a switch read at run time.
     """
     from cartpos.learn.train_config import TrainConfig
 
@@ -142,15 +142,14 @@ def kernel_signatures(programs: bool = False, potentials: bool = False,
     batch = (0, 1, ip, fp, volts, acts, progs, images, K.no_function, 1, 1, 1,
              np.zeros(1, np.int64), *out.kernel_args(ev), np.zeros((1, 0, 1)),
              np.zeros((1, 0, 2), np.int64), *pack_potentials([c]), *variant_args([c]),
-             np.zeros((1, 2), np.int64) if dense else None)
+             K.NO_DENSE)
     fold = (np.zeros(1), schedule(c), np.zeros(1, np.int32))
     typeof = numba.typeof
     return [(d, tuple(typeof(a) for a in args)) for d, args in
             ((K.fold_draws, fold), (K.batch_kernel, batch))]
 
 
-def specialisation_name(programs: bool, potentials: bool, variants: bool,
-                        dense: bool = False) -> str:
+def specialisation_name(programs: bool, potentials: bool, variants: bool) -> str:
     """What a specialisation of the kernel is for, in words.
 
     Examples
@@ -159,14 +158,11 @@ def specialisation_name(programs: bool, potentials: bool, variants: bool,
     'the default engine'
     >>> specialisation_name(True, True, False)
     "the engine's specialisation for reward expressions with shaping"
-    >>> specialisation_name(False, False, False, True)
-    "the engine's specialisation for built-in and function rewards with a dense table"
     """
-    if not (programs or potentials or variants or dense):
+    if not (programs or potentials or variants):
         return "the default engine"
     what = "reward expressions" if programs else "built-in and function rewards"
-    extra = [w for w, on in (("shaping", potentials), ("variant switches", variants),
-                             ("a dense table", dense)) if on]
+    extra = [w for w, on in (("shaping", potentials), ("variant switches", variants)) if on]
     return f"the engine's specialisation for {what}" + (f" with {' and '.join(extra)}"
                                                          if extra else "")
 
@@ -256,15 +252,14 @@ def _is_cached(dispatcher, sig: tuple) -> bool | None:
 
 
 def is_cached(*, programs: bool = False, potentials: bool = False,
-              variants: bool = False, dense: bool = False) -> bool:
+              variants: bool = False) -> bool:
     """Whether the kernel's specialisation is loaded here or held by numba's on-disk cache.
 
     False when a call of :func:`ensure_compiled` with the same switches would compile
     (a fresh cache, a changed engine, or a specialisation not used before), or when numba's
-    cache cannot tell. ``dense``: the specialisation for runs on a dense table
-    (:mod:`cartpos.learn.engine.dense`), else the one for the hash table.
+    cache cannot tell.
     """
-    w = (programs, potentials, variants, dense)
+    w = (programs, potentials, variants)
     if w in _READY:
         return True
     check_cache()
@@ -272,7 +267,7 @@ def is_cached(*, programs: bool = False, potentials: bool = False,
 
 
 def ensure_compiled(*, programs: bool = False, quiet: bool = False, potentials: bool = False,
-                    variants: bool = False, dense: bool = False, hashed: bool = True) -> float:
+                    variants: bool = False) -> float:
     """Load the training kernel's specialisations a command needs from the cache, or compile.
 
     Only what is asked for is compiled: each specialisation is compiled the first time some
@@ -286,11 +281,6 @@ def ensure_compiled(*, programs: bool = False, quiet: bool = False, potentials: 
         Also its specialisations for shaped runs (a ``potential``).
     variants : bool
         Also its specialisations for runs with variant switches.
-    dense : bool
-        Its specialisations for runs on a dense table (:mod:`cartpos.learn.engine.dense`).
-    hashed : bool
-        Its specialisations for runs on the hash table (the default; with neither table
-        asked for, these).
     quiet : bool
         Say nothing on stderr.
 
@@ -299,10 +289,9 @@ def ensure_compiled(*, programs: bool = False, quiet: bool = False, potentials: 
     float
         Seconds spent compiling (0.0 when everything was loaded from the cache, or was ready).
     """
-    tables = [d for d, on in ((False, hashed or not dense), (True, dense)) if on]
-    wanted = [(p, q, v, d) for p in ((False, True) if programs else (False,))
+    wanted = [(p, q, v) for p in ((False, True) if programs else (False,))
               for q in ((False, True) if potentials else (False,))
-              for v in ((False, True) if variants else (False,)) for d in tables]
+              for v in ((False, True) if variants else (False,))]
     todo = [w for w in wanted if w not in _READY]
     if not todo:
         return 0.0

@@ -10,9 +10,11 @@ called for one run, it returns that run's whole Q-table.
 
 Where every state a run can store is known to be one of a few cells of the track (binned or
 rounded positions, and ``paper-code``'s integer positions: :mod:`cartpos.learn.engine.dense`),
-the kernels' dense specialisation (argument ``dense`` not None) takes the hash table's slot of a
+the kernels' dense table (a run with ``dcells`` > 0 cells) takes the hash table's slot of a
 state straight from its cell, with no hash and no probe; the rows, their numbering and the
-stored keys are the hash table's, so the outputs are the same bits.
+stored keys are the hash table's, so the outputs are the same bits. The switch is read at run
+time (one branch a step, the same way every step), so one compiled specialisation serves both
+tables and a command whose runs use both compiles once.
 
 Hot-path choices (each measured): rows are contiguous in one flat ``q``; each row's largest
 entry and its lowest index are cached (``rmax``/``rarg``, kept exact, rescanned only when the
@@ -116,6 +118,9 @@ DENSE_MISS = np.int64(-1)
 """The kind ``errs[i, 0]`` of a run whose state to be stored had no cell of its dense table
 (:mod:`cartpos.learn.engine.dense`): not an error of the run; its chunk is trained again on
 the hash table."""
+
+NO_DENSE = np.zeros((0, 2), np.int64)
+"""The kernels' ``dense`` argument of a chunk on the hash table (no rows)."""
 
 _KEY_OVERFLOW = np.int64(KEY_OVERFLOW)
 _INT_EXACT = 2.0 ** 52  # floats below it in magnitude: floor gives an exact int64
@@ -350,15 +355,15 @@ def fill_row(q, rmax, s, na, q0):
 
 @njit(cache=True)
 def enter_state(q, keys, rmax, rslot, ht, shift, ns, na, kcode, use_v, x, v, x_min, width,
-                vwidth, q0, dense, dbase, dcells):
+                vwidth, q0, dbase, dcells):
     """Row of state ``(x, v)``, giving it row ``ns`` (at ``q0``) if it is new; ``(row, ns')``.
 
     A call, not inlined: it runs once a round (the start state), and each inlined copy of the
-    key and hash code costs first-compile time. With ``dense`` (not None) the dense table's
+    key and hash code costs first-compile time. With ``dcells`` > 0 the dense table's
     cells ``dbase ..`` (``dcells`` of them); row -1 if the state has no cell.
     """
     k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
-    if dense is None:
+    if dcells == 0:
         s, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
     else:
         j = dense_slot(kcode, x, k1, dbase, dcells)
@@ -373,7 +378,7 @@ def enter_state(q, keys, rmax, rslot, ht, shift, ns, na, kcode, use_v, x, v, x_m
 @njit(cache=True)
 def greedy_rollout(q, na, keys, ht, shift, volts, trk, rcode, progs, regs, ufn, kcode, use_v,
                    steps, target, x0, v0, width, vwidth, pos, vel, vlt, rew, i, phase, errs,
-                   errv, ties, left, before, tkeys, cbase, dense, dbase, dcells):
+                   errv, ties, left, before, tkeys, cbase, dbase, dcells):
     """Roll the greedy policy (unseen state: action 0; nothing inserted); True if it left.
 
     ``trk`` is the cart's :class:`~cartpos.core.dynamics.Track` (its
@@ -381,7 +386,7 @@ def greedy_rollout(q, na, keys, ht, shift, volts, trk, rcode, progs, regs, ufn, 
     ``errs[i]``/``errv[i]`` with ``phase`` (and False returned). The variant switches
     (``ties``, ``left``, ``before``, see :func:`play_rounds`) apply as in training, pruned
     with ``tkeys`` None; the random tie draw of step ``k`` uses ``tkeys[i]`` and the counter
-    ``cbase + k``. With ``dense`` (not None) states are looked up in the dense table
+    ``cbase + k``. With ``dcells`` > 0 states are looked up in the dense table
     (:func:`dense_slot`; a state without a cell is unseen).
     """
     dt = trk.dt
@@ -392,7 +397,7 @@ def greedy_rollout(q, na, keys, ht, shift, volts, trk, rcode, progs, regs, ufn, 
     vel[0] = v
     for k in range(steps):
         k1, k2 = state_key(kcode, use_v, x, v, x_min, width, vwidth)
-        if dense is None:
+        if dcells == 0:
             row = ht[2 * find_slot(ht, keys, use_v, shift, k1, k2) + 1]
         else:
             j = dense_slot(kcode, x, k1, dbase, dcells)
@@ -435,7 +440,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 n_rounds, rounds, vrow, trk, rcode, progs, regs, ufn, kcode, use_v, steps,
                 target, x0, v0, lr, gamma, width, vwidth, i, keep_slot, totals, lengths, kpos,
                 kvel, kvlt, errs, errv, pprogs, pregs, ties, left, leave_boot, cut_term, clock,
-                before, q0, tkeys, dense, dbase, dcells):
+                before, q0, tkeys, dbase, dcells):
     """Play training rounds from round ``rnd`` while the storage surely suffices.
 
     A round adds at most ``steps + 1`` rows, so rounds are played while
@@ -459,17 +464,17 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
     in speed (``benchmarks/bench_variants.py``) nor in compile time; the other
     specialisation compiles the loop with them.
 
-    Table switch: ``dense`` None keys the rows through the hash table; an array (the chunk's
-    :func:`cartpos.learn.engine.dense.dense_args`) through the dense table of cells
-    ``dbase ..`` (``dcells`` of them, in the hash table's slots; :func:`dense_slot`). numba
-    prunes the other when it compiles each specialisation. A state to be stored without a
-    cell ends the run with kind :data:`DENSE_MISS`.
+    Table switch: ``dcells`` 0 keys the rows through the hash table; ``dcells`` > 0 (the
+    run's row of :func:`cartpos.learn.engine.dense.dense_args`) through the dense table of
+    cells ``dbase ..`` (``dcells`` of them, in the hash table's slots; :func:`dense_slot`).
+    It is read at run time, so one specialisation serves both tables. A state to be stored
+    without a cell ends the run with kind :data:`DENSE_MISS`.
     """
     dt = trk.dt
     x_min = trk.x_min
     cap = min(rarg.size, q.size // na)
     hcap = ht.size // 2
-    if dense is not None:  # the cells have their slots: only the rows bound a round
+    if dcells != 0:  # the cells have their slots: only the rows bound a round
         hcap = 2 * (cap + steps + 1)
     while rnd < n_rounds and ns + steps + 1 <= cap and 2 * (ns + steps + 1) <= hcap:
         slot = keep_slot[rnd // rounds]
@@ -477,8 +482,8 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
         x = x0
         v = v0
         s, ns = enter_state(q, keys, rmax, rslot, ht, shift, ns, na, kcode, use_v, x, v,
-                            x_min, width, vwidth, q0, dense, dbase, dcells)
-        if dense is not None and s < 0:
+                            x_min, width, vwidth, q0, dbase, dcells)
+        if dcells != 0 and s < 0:
             record_error(errs, errv, i, DENSE_MISS, TRAINING, rnd, _ZERO, x, v, 0.0, x, v, 0.0)
             return rnd, t, ns
         if slot >= 0:
@@ -560,7 +565,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 if k1 == _KEY_OVERFLOW or k2 == _KEY_OVERFLOW:
                     record_error(errs, errv, i, KEY, TRAINING, rnd, k + 1, xb, vb, V, x, v, 0.0)
                     return rnd, t, ns
-                if dense is None:
+                if dcells == 0:
                     s2, ns1 = row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift)
                 else:
                     j = dense_slot(kcode, x, k1, dbase, dcells)
@@ -626,9 +631,10 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
     ``q_out[i]``/``k_out[i]`` when it has at most ``q_out.shape[1]`` rows (``nstates[i]``
     tells the caller whether it fitted). The trailing arguments are the chunk's variant
     switches (:func:`play_rounds`) and the runs' tie keys (``tkeys`` None: the paper's text),
-    then the table switch ``dense``: None (the hash table) or the runs' dense tables
+    then the table switch ``dense``: an ``(n, 2)`` int64 array of the runs' dense tables
     (``base, cells`` per run, :mod:`cartpos.learn.engine.dense`), whose cells take the hash
-    table's slots, one each.
+    table's slots, one each, or :data:`NO_DENSE` (no rows: the hash table). An array either
+    way, so both tables share one specialisation.
 
     Returns the workspace of the worker's last run, not cleared: ``(q, keys, ns)`` with row
     ``r`` at ``q[r * na:(r + 1) * na]`` and its key pair at ``keys[2 r:2 r + 2]``. So one run
@@ -643,7 +649,7 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
     while rows < 2 * (steps + 1):
         rows *= 2
     q, keys, rmax, rarg, rslot, ht, shift = new_workspace(rows)
-    if dense is not None:  # a slot per cell of the largest table
+    if dense.shape[0] > 0:  # a slot per cell of the largest table
         most = _ZERO
         for i in range(w, n, workers):
             most = max(most, dense[i, 1])
@@ -681,7 +687,7 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
         vrow = volts[i]
         dbase = _ZERO
         dcells = _ZERO
-        if dense is not None:
+        if dense.shape[0] > 0:
             dbase = dense[i, 0]
             dcells = dense[i, 1]
         trk = Track(code, dt, alpha, beta, xv, xV, vv, vV, x_min, x_max)
@@ -706,7 +712,7 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
             if rows > rarg.size or rows * na > q.size:
                 q, keys, rmax, rarg, rslot = grow_rows(q, keys, rmax, rarg, rslot, ns, na,
                                                        rows)
-            if dense is None:
+            if dcells == 0:
                 while 2 * need > ht.size // 2:
                     ht, shift = grow_table(keys, rslot, ns, ht, use_v, shift)
             rnd, t, ns = play_rounds(
@@ -714,7 +720,7 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
                 n_rounds, rounds, vrow, trk, rcode, progs, regs, ufn, kcode, use_v, steps,
                 target, x0, v0, lr, gamma, width, vwidth, i, keep_slot, totals, lengths, kpos,
                 kvel, kvlt, errs, errv, pprogs, pregs, ties, left, leave_boot, cut_term, clock,
-                before, q0, tkeys, dense, dbase, dcells)
+                before, q0, tkeys, dbase, dcells)
             if errs[i, 0] != 0:
                 break
         tsteps[i] = t
@@ -723,7 +729,7 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
             gterm[i] = greedy_rollout(
                 q, na, keys, ht, shift, vrow, trk, rcode, progs, regs, ufn, kcode, use_v,
                 steps, target, x0, v0, width, vwidth, gpos[i], gvel[i], gvlt[i], grew[i], i,
-                GREEDY, errs, errv, ties, left, before, tkeys, n_rounds * steps, dense, dbase,
+                GREEDY, errs, errv, ties, left, before, tkeys, n_rounds * steps, dbase,
                 dcells)
             for e in range(ev.shape[1]):
                 if errs[i, 0] != 0:
@@ -734,7 +740,7 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
                     q, na, keys, ht, shift, vrow, etrk, rcode, progs, regs, ufn, kcode, use_v,
                     steps, target, x0, v0, width, vwidth, epos[i, e], evel[i, e], evlt[i, e],
                     erew[i, e], i, EVAL + e, errs, errv, ties, left, before, tkeys,
-                    n_rounds * steps, dense, dbase, dcells)
+                    n_rounds * steps, dbase, dcells)
         if ns <= cap and errs[i, 0] == 0:
             for r in range(ns):
                 for a in range(na):
