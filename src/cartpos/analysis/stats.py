@@ -21,8 +21,9 @@ Intervals (:func:`estimate` picks one by ``method``)
     importing scipy.stats), which draws nothing and costs one sort.
     Shares (``stat="share"``): :func:`binomial_share`, the Clopper-Pearson interval, for every
     share of runs (0 of 200 has an upper end of 1.83%, not 0).
-    Every bootstrap goes through one core (``_scipy_bootstrap`` and its guards,
-    ``_interval``); :func:`resamples_for` sizes one for a small level (a Holm level).
+    Every bootstrap goes through one core: :func:`resample_distribution` (scipy's
+    resamples, bit for bit), :func:`percentile_ends` and the guards of ``_interval``;
+    :func:`resamples_for` sizes one for a small level (a Holm level).
 Comparisons
     :func:`probability_of_improvement` (``P(X > Y) + P(X = Y)/2`` per stratum, averaged over
     strata, with a stratified bootstrap interval), :func:`rank_test` (its p-value without
@@ -180,12 +181,10 @@ def iqm(x, axis: int | None = None):
     for ``n < 4`` this is the plain mean. With ``axis=None`` NaN values are dropped (``nan``
     if none is left); along an ``axis`` the array is used as it is.
     """
-    from scipy import stats
-
     if axis is None:
         a = _not_nan(x)
-        return float(stats.trim_mean(a, 0.25)) if a.size else float("nan")
-    return stats.trim_mean(np.asarray(x, dtype=float), 0.25, axis=axis)
+        return float(_trim_mean(a, 0)) if a.size else float("nan")
+    return _trim_mean(np.asarray(x, dtype=float), axis)
 
 
 def mean(x, axis: int | None = None):
@@ -222,17 +221,100 @@ def _rng(seed: int) -> np.random.Generator:
 
 
 # ------------------------------------------------------------------------- bootstrap core
-def _scipy_bootstrap(samples: tuple, statistic: Callable, *, n_boot: int, confidence: float,
-                     seed: int, axis: int = -1, batch: int = BATCH):
-    """The one call of :func:`scipy.stats.bootstrap`: unpaired, vectorized, percentile.
+CHUNK_VALUES = 1 << 20
+"""Resampled values held at once per sample by :func:`resample_distribution` (memory bound:
+about 8 MiB per sample and array; the statistic is evaluated on that many rows at once)."""
 
-    Every sample (a stratum, or one arm's runs in one stratum) is resampled on its own.
+
+def _trim_mean(a: np.ndarray, axis: int) -> np.ndarray:
+    """:func:`scipy.stats.trim_mean` ``(a, 0.25, axis)`` of a float array, without its wrapper.
+
+    The same operations as scipy's (:func:`numpy.partition` at the two cuts, the mean of
+    the slice between them), so the same bits; the wrapper's checks cost more than the
+    statistic on the small batches of a bootstrap.
     """
+    nobs = a.shape[axis]
+    if nobs == 0 or np.isnan(a).any():
+        from scipy import stats
+
+        return stats.trim_mean(a, 0.25, axis=axis)
+    low = int(0.25 * nobs)
+    high = nobs - low
+    part = np.partition(a, (low, high - 1), axis)
+    sl = [slice(None)] * part.ndim
+    sl[axis] = slice(low, high)
+    return np.mean(part[tuple(sl)], axis=axis)
+
+
+def resample_distribution(samples: Sequence[np.ndarray], statistic: Callable, *, n_boot: int,
+                          seed: int, batch: int = BATCH) -> np.ndarray:
+    """The bootstrap distribution of ``statistic``: the one resampling of every interval.
+
+    The resamples of :func:`scipy.stats.bootstrap` (unpaired, ``vectorized=True``,
+    ``rng`` from ``seed``), bit for bit: per batch of ``batch`` resamples, one
+    ``rng.integers(0, n, (b, n))`` per sample in order, so the same seed draws the same
+    indices. The statistic is then evaluated on many batches at once (up to
+    :data:`CHUNK_VALUES` values per sample), which gives each resample the same value as
+    scipy's batch by batch as long as ``statistic`` reduces each resample on its own (every
+    statistic of this module does); what is saved is scipy's per-batch overhead.
+
+    Parameters
+    ----------
+    samples : sequence of numpy.ndarray
+        Each resampled along its last axis (any leading axes are kept).
+    statistic : callable
+        ``statistic(*resamples, axis=-1)``, resamples of shape ``(..., rows, n)``.
+    n_boot : int
+        Resamples (>= 1).
+    seed : int
+        Seed of the :class:`numpy.random.SeedSequence` of the generator.
+    batch : int
+        Resamples per draw (scipy's ``batch``; changing it changes the draws).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(..., n_boot)``: the statistic of each resample.
+    """
+    rng = _rng(seed)
+    n_boot, batch = int(n_boot), int(batch)
+    samples = [np.asarray(x) for x in samples]
+    sizes = [x.shape[-1] for x in samples]
+    width = max(sum(int(np.prod(x.shape)) for x in samples), 1)
+    rows = max(batch, (CHUNK_VALUES // width) // batch * batch)
+    parts = []
+    for start in range(0, n_boot, rows):
+        stop = min(n_boot, start + rows)
+        idx = [np.empty((stop - start, n), dtype=np.int64) for n in sizes]
+        for k in range(start, stop, batch):  # scipy's batches: k is a multiple of batch
+            b = min(batch, n_boot - k)
+            for j, n in enumerate(sizes):
+                idx[j][k - start:k - start + b] = rng.integers(0, n, size=(b, n),
+                                                               dtype="int64")
+        parts.append(np.asarray(statistic(*[x[..., i] for x, i in zip(samples, idx,
+                                                                     strict=True)],
+                                          axis=-1)))
+    return np.concatenate(parts, axis=-1)
+
+
+def percentile_ends(distribution: np.ndarray, confidence: float, *,
+                    quantile: str = "scipy") -> tuple:
+    """The ``(1 - confidence)/2`` and ``(1 + confidence)/2`` quantiles of a distribution.
+
+    ``quantile="scipy"``: :func:`scipy.stats.quantile` as :func:`scipy.stats.bootstrap`
+    takes them (its percentile method, same bits); ``"numpy"``: :func:`numpy.quantile`
+    (linear), the claims' (:func:`percentile_bootstrap`). Along the last axis.
+    """
+    d = np.asarray(distribution, dtype=float)
+    alpha = (1.0 - float(confidence)) / 2.0
+    if quantile == "numpy":
+        lo, hi = np.quantile(d, [alpha, 1.0 - alpha], axis=-1)
+        return lo, hi
     from scipy import stats
 
-    return stats.bootstrap(samples, statistic, n_resamples=int(n_boot), vectorized=True,
-                           paired=False, confidence_level=confidence, method="percentile",
-                           batch=batch, rng=_rng(seed), axis=axis)
+    a = np.asarray(alpha, dtype=d.dtype)
+    ci = stats.quantile(d, np.stack((a, 1 - a), axis=-1), axis=-1)
+    return ci[..., 0], ci[..., 1]
 
 
 def _interval(samples: Sequence[np.ndarray], statistic: Callable, value: float, *,
@@ -243,7 +325,7 @@ def _interval(samples: Sequence[np.ndarray], statistic: Callable, value: float, 
     ``constant`` (the caller's test that every resample gives ``value``) gives
     ``low = high = value`` without resampling, :attr:`Estimate.constant` when nothing is
     missing; a sample of fewer than two values (or, with ``finite_only``, a non-finite value)
-    gives no interval; otherwise :func:`_scipy_bootstrap`.
+    gives no interval; otherwise :func:`resample_distribution` and :func:`percentile_ends`.
     """
     if constant:
         return Estimate(value, value, value, n, method, confidence, constant=not missing,
@@ -251,9 +333,8 @@ def _interval(samples: Sequence[np.ndarray], statistic: Callable, value: float, 
     if min(a.size for a in samples) < 2 or (
             finite_only and not all(np.all(np.isfinite(a)) for a in samples)):
         return Estimate(value, None, None, n, method, confidence, missing=missing)
-    res = _scipy_bootstrap(tuple(samples), statistic, n_boot=n_boot, confidence=confidence,
-                           seed=seed)
-    lo, hi = res.confidence_interval
+    lo, hi = percentile_ends(resample_distribution(samples, statistic, n_boot=n_boot,
+                                                   seed=seed), confidence)
     return Estimate(value, float(lo), float(hi), n, method, confidence, missing=missing)
 
 
@@ -307,17 +388,18 @@ def percentile_bootstrap(values, stat="median", *, n_boot: int = N_BOOT_PERCENTI
         c = float(fn(a))
         return Estimate(value, c, c, int(a.size), method, confidence, constant=not missing,
                         missing=missing)
-    rng = _rng(seed)
-    idx = rng.integers(0, a.size, size=(int(n_boot), a.size))
-    samples = a[idx]
-    try:
-        boots = np.asarray(fn(samples, axis=1), dtype=float)
-        if boots.shape != (int(n_boot),):
-            raise TypeError
-    except TypeError:
-        boots = np.array([float(fn(row)) for row in samples])
-    alpha = (1.0 - float(confidence)) / 2.0
-    lo, hi = np.quantile(boots, [alpha, 1.0 - alpha])
+    def vectorized(x, axis=-1):
+        try:
+            boots = np.asarray(fn(x, axis=axis), dtype=float)
+            if boots.shape != x.shape[:-1]:
+                raise TypeError
+        except TypeError:
+            boots = np.array([float(fn(row)) for row in x])
+        return boots
+
+    # one draw of all resamples (batch = n_boot) and numpy's quantiles: the claims' interval
+    boots = resample_distribution([a], vectorized, n_boot=n_boot, seed=seed, batch=n_boot)
+    lo, hi = percentile_ends(boots, confidence, quantile="numpy")
     return Estimate(value, float(lo), float(hi), int(a.size), method, confidence,
                     missing=missing)
 
@@ -576,8 +658,8 @@ def ranking(values: dict, *, lower_is_better: bool) -> list:
 def _codes(x: Sequence, y: Sequence, lower_is_better: bool):
     """Integer codes of every value in the sorted union (ties share a code)."""
     union = np.unique(np.concatenate([*x, *y]))
-    cx = [np.searchsorted(union, a).astype(float) for a in x]
-    cy = [np.searchsorted(union, a).astype(float) for a in y]
+    cx = [np.searchsorted(union, a).astype(np.intp) for a in x]
+    cy = [np.searchsorted(union, a).astype(np.intp) for a in y]
     if lower_is_better:
         top = union.size - 1
         cx = [top - a for a in cx]
@@ -591,8 +673,10 @@ def _beats(cx: np.ndarray, cy: np.ndarray, u: int) -> np.ndarray:
     n, m = cx.shape[-1], cy.shape[-1]
     b = int(np.prod(lead)) if lead else 1
     off = (np.arange(b, dtype=np.intp) * u)[:, None]
-    hx = np.bincount((cx.reshape(b, n).astype(np.intp) + off).ravel(), minlength=b * u)
-    hy = np.bincount((cy.reshape(b, m).astype(np.intp) + off).ravel(), minlength=b * u)
+    hx = np.bincount((cx.reshape(b, n).astype(np.intp, copy=False) + off).ravel(),
+                     minlength=b * u)
+    hy = np.bincount((cy.reshape(b, m).astype(np.intp, copy=False) + off).ravel(),
+                     minlength=b * u)
     hx, hy = hx.reshape(b, u), hy.reshape(b, u)
     below = np.cumsum(hy, axis=1) - hy
     wins = (hx * (below + 0.5 * hy)).sum(axis=1)
@@ -615,11 +699,15 @@ def _coded(pairs, lower_is_better: bool):
     return cx, cy, us
 
 
-def _poi(x_strata, y_strata, lower_is_better, seed, n_boot, confidence):
-    """(value, bootstrap distribution or None, strata) of the probability of improvement."""
+def _poi(x_strata, y_strata, lower_is_better, seed, n_boot):
+    """(value, bootstrap distribution or None, strata, constant) of the probability of improvement.
+
+    ``constant``: every stratum of each arm holds one value, so every resample gives the
+    value; the distribution is then ``n_boot`` copies of it, drawn from no generator.
+    """
     pairs = _pairs(x_strata, y_strata)
     if not pairs:
-        return None, None, 0
+        return None, None, 0, False
     cx, cy, us = _coded(pairs, lower_is_better)
     k = len(pairs)
 
@@ -629,11 +717,10 @@ def _poi(x_strata, y_strata, lower_is_better, seed, n_boot, confidence):
 
     value = float(stat(*cx, *cy))
     if min(min(a.size, b.size) for a, b in pairs) < 2:
-        return value, None, k
+        return value, None, k, False
     if all(np.all(c == c[0]) for c in (*cx, *cy)):  # every resample gives the value
-        return value, np.full(int(n_boot), value), k
-    res = _scipy_bootstrap((*cx, *cy), stat, n_boot=n_boot, confidence=confidence, seed=seed)
-    return value, res, k
+        return value, np.full(int(n_boot), value), k, True
+    return value, resample_distribution((*cx, *cy), stat, n_boot=n_boot, seed=seed), k, False
 
 
 def probability_of_improvement(x_strata: Sequence, y_strata: Sequence, *,
@@ -655,13 +742,13 @@ def probability_of_improvement(x_strata: Sequence, y_strata: Sequence, *,
     """
     _check(n_boot, confidence)
     method = f"stratified bootstrap, {int(n_boot)} resamples"
-    value, res, k = _poi(x_strata, y_strata, lower_is_better, seed, n_boot, confidence)
-    if res is None:
+    value, dist, k, constant = _poi(x_strata, y_strata, lower_is_better, seed, n_boot)
+    if dist is None:
         return Estimate(value, None, None, k, method, confidence)
-    if isinstance(res, np.ndarray):
+    if constant:
         return Estimate(value, value, value, k, method, confidence,
                         constant=not _any_nan(x_strata, y_strata))
-    lo, hi = res.confidence_interval
+    lo, hi = percentile_ends(dist, confidence)
     return Estimate(value, float(lo), float(hi), k, method, confidence)
 
 
@@ -677,12 +764,8 @@ def poi_distribution(x_strata: Sequence, y_strata: Sequence, *, lower_is_better:
     take intervals at several levels (multiple-comparison corrections) and p-values.
     ``(None, None)`` without data; ``(value, None)`` when a stratum has fewer than 2 runs.
     """
-    value, res, _ = _poi(x_strata, y_strata, lower_is_better, seed, n_boot, CONFIDENCE)
-    if res is None:
-        return value, None
-    if isinstance(res, np.ndarray):
-        return value, res
-    return value, np.asarray(res.bootstrap_distribution, dtype=float)
+    value, dist, _, _ = _poi(x_strata, y_strata, lower_is_better, seed, n_boot)
+    return value, dist
 
 
 @dataclass(frozen=True)
@@ -924,9 +1007,8 @@ def curve_band(strata: Sequence, seed: int = 0, n_boot: int = 200,
     def stat(*xs, axis=-1):
         return np.median(np.concatenate(xs, axis=axis), axis=axis)
 
-    res = _scipy_bootstrap(tuple(data), stat, n_boot=n_boot, confidence=confidence, seed=seed,
-                           axis=0, batch=20)
-    lo, hi = res.confidence_interval
+    dist = resample_distribution([a.T for a in data], stat, n_boot=n_boot, seed=seed, batch=20)
+    lo, hi = percentile_ends(dist, confidence)
     return med, np.asarray(lo, float), np.asarray(hi, float)
 
 

@@ -55,7 +55,7 @@ from cartpos.rewards import reward_label
 from cartpos.study.optimum import normalize, normalizer
 from cartpos.study.references import reference_totals, task_key, task_references
 from cartpos.study.results import CellRuns, load_cells
-from cartpos.study.spec import Study, describe_config, describe_integrators
+from cartpos.study.spec import Study, describe_config, describe_integrators, source_label
 from cartpos.study.store import StoreError, open_reader
 
 OPT_TOL = 1e-9
@@ -197,8 +197,35 @@ def _constant(strata: list) -> float | None:
     return stats.constant_value(strata)
 
 
-def compare_arms(groups: dict[str, list], key: str, seed: int) -> dict:
+STATS_THREADS = 2
+"""Threads that compute a family's pairwise bootstraps at once (numpy's resampling,
+partitions and reductions release the GIL; each pair draws from its own seed, so the
+numbers do not depend on the threads)."""
+
+
+def _in_threads(fn: Callable, items: list) -> list:
+    """``[fn(x) for x in items]``, in order, over :data:`STATS_THREADS` threads."""
+    workers = min(STATS_THREADS, len(items), _cores())
+    if workers <= 1:
+        return [fn(x) for x in items]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="cartpos-stats") as pool:
+        return list(pool.map(fn, items))
+
+
+def _cores() -> int:
+    from cartpos.infra.resources import usable_cores
+
+    return max(int(usable_cores()), 1)
+
+
+def compare_arms(groups: dict[str, list], key: str, seed: int,
+                 tick: Callable[[int, str], None] | None = None) -> dict:
     """Rank arms and compare every pair on criterion ``key``, Holm-corrected.
+
+    The pairs' bootstraps (each with its own seed) run in :func:`_in_threads`; ``tick``, if
+    given, is called once at the end with the family's arms and the criterion's label.
 
     Parameters
     ----------
@@ -239,15 +266,26 @@ def compare_arms(groups: dict[str, list], key: str, seed: int) -> dict:
     pvals = [t.pvalue if t.value is not None else 1.0 for _, _, t, _ in raw]
     rejected = stats.holm(pvals, ALPHA) if raw else []
     levels = stats.holm_levels(pvals, ALPHA) if raw else []
-    pairs = []
-    for (a, b, test, i), p, rej, lvl in zip(raw, pvals, rejected, levels, strict=True):
-        if test.value is None:
-            continue
+    kept = [(a, b, test, i, p, rej, lvl)
+            for (a, b, test, i), p, rej, lvl in zip(raw, pvals, rejected, levels, strict=True)
+            if test.value is not None]
+
+    def bootstraps(item) -> tuple:
+        """The pair's two intervals at its Holm level (independent draws: own seeds)."""
+        a, b, _, i, _, _, lvl = item
         n_boot = stats.resamples_for(lvl)
         est = stats.probability_of_improvement(ranked[a], ranked[b],
                                                lower_is_better=m.lower_is_better,
                                                seed=seed + 1000 + i, n_boot=n_boot,
                                                confidence=1.0 - lvl)
+        better, worse = (b, a) if est.value < 0.5 else (a, b)
+        diff = stats.iqm_difference(groups[better], groups[worse], seed=seed + 5000 + i,
+                                    confidence=1.0 - lvl, n_boot=n_boot)
+        return n_boot, est, diff
+
+    pairs = []
+    for (a, b, test, _, p, rej, lvl), (n_boot, est, diff) in zip(
+            kept, _in_threads(bootstraps, kept), strict=True):
         v = est.value
         flip = v < 0.5
         better, worse = (b, a) if flip else (a, b)
@@ -259,8 +297,6 @@ def compare_arms(groups: dict[str, list], key: str, seed: int) -> dict:
         exact = ca is not None and cb is not None
         if exact:
             lo = hi = pv
-        diff = stats.iqm_difference(groups[better], groups[worse], seed=seed + 5000 + i,
-                                    confidence=1.0 - lvl, n_boot=n_boot)
         detectable = bool(rej) or (exact and ca != cb)
         pairs.append({
             "better": better, "worse": worse,
@@ -272,12 +308,15 @@ def compare_arms(groups: dict[str, list], key: str, seed: int) -> dict:
             "seeds_for_power": (None if detectable or exact else
                                 test.seeds_for_power(alpha=ALPHA / len(raw), power=POWER)),
         })
+    if tick is not None:
+        tick(len(arms), m.label)
     return {"key": key, "label": m.label, "unit": m.unit, "lower_is_better": m.lower_is_better,
             "ranking": ranking, "pairs": pairs, "family": len(raw)}
 
 
 def _stratum_scorecard(study: Study, cells_here: list, cells: dict[str, CellRuns],
-                       norms: dict, task: dict, seed: int) -> dict:
+                       norms: dict, task: dict, seed: int,
+                       tick: Callable | None = None) -> dict:
     """The scorecard of one stratum (see :mod:`cartpos.report.scorecard`), JSON-ready."""
     present = [c for c in cells_here if len(cells[c.config_id])]
     cards, vals, fl = {}, {}, {}
@@ -304,7 +343,7 @@ def _stratum_scorecard(study: Study, cells_here: list, cells: dict[str, CellRuns
     if not lv["all"]:
         for k, key in enumerate(TASK_VERDICT):
             groups = {c.arm: [task[c.config_id]["values"][key]] for c in present}
-            verdict[key] = compare_arms(groups, key, seed + 5000 + 2000 * k)
+            verdict[key] = compare_arms(groups, key, seed + 5000 + 2000 * k, tick)
     cross = scorecard.cross_evaluation([(c.arm, cells[c.config_id], norms[c.config_id])
                                         for c in present])
     return {"arms": {a: cards[a] for a in order}, "flags": fl, "leaving": lv,
@@ -343,19 +382,44 @@ def _profile(groups: dict[str, np.ndarray], key: str) -> dict | None:
             "coincide": bool(same)}
 
 
-def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0) -> dict:
-    """Every number of the report, JSON-ready (see the module docstring)."""
+class _Ticks:
+    """Progress through :func:`analyse`: each family of pairwise comparisons, by its weight.
+
+    A family of ``a`` arms weighs :func:`family_resamples` ``(a)``; the total is the planned
+    families of :func:`planned_families` (a family that finds fewer arms with runs weighs
+    less, and the fraction never passes 1).
+    """
+
+    def __init__(self, study: Study, progress: Callable[[float, str], None]) -> None:
+        self.progress = progress
+        self.total = sum(family_resamples(a) for a in planned_families(study)) or 1.0
+        self.done = 0.0
+
+    def __call__(self, arms: int, what: str) -> None:
+        self.done += family_resamples(arms)
+        self.progress(min(self.done / self.total, 1.0), what)
+
+
+def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0,
+            progress: Callable[[float, str], None] | None = None) -> dict:
+    """Every number of the report, JSON-ready (see the module docstring).
+
+    ``progress(fraction, what)``, if given, is called after each family of pairwise
+    comparisons (the bulk of the work), ``fraction`` weighted by :func:`family_resamples`.
+    """
+    tick = _Ticks(study, progress) if progress is not None else None
     norms = {cid: normalizer(r.cell.config) for cid, r in cells.items()}
     values = {cid: cell_values(r, norms[cid]) for cid, r in cells.items()}
     task = _task_scores(study, cells, values)
     strata = _strata(study)
     cell_of = {(c.arm, c.stratum): c for c in study.cells}
-    per_stratum = [_stratum_entry(study, cells, norms, values, task, cell_of, si, s, seed)
+    per_stratum = [_stratum_entry(study, cells, norms, values, task, cell_of, si, s, seed,
+                                  tick)
                    for si, s in enumerate(strata)]
-    aggregate = _aggregate_normalized(study, cells, norms, values, len(strata), seed)
-    task_agg = _aggregate_task(study, cells, values, task, len(strata), seed)
+    aggregate = _aggregate_normalized(study, cells, norms, values, len(strata), seed, tick)
+    task_agg = _aggregate_task(study, cells, values, task, len(strata), seed, tick)
     done = sum(len(r) for r in cells.values())
-    return {"study": study.name, "title": study.title, "source": study.source,
+    return {"study": study.name, "title": study.title, "source": source_label(study),
             "integrators": list(study.integrators),
             "seeds": [study.seeds.start, study.seeds.stop], "strata": list(study.strata_keys),
             "runs": {"done": done, "total": study.n_runs},
@@ -407,7 +471,8 @@ def _task_scores(study: Study, cells: dict[str, CellRuns], values: dict) -> dict
 
 
 def _stratum_entry(study: Study, cells: dict[str, CellRuns], norms: dict, values: dict,
-                   task: dict, cell_of: dict, si: int, s: str, seed: int) -> dict:
+                   task: dict, cell_of: dict, si: int, s: str, seed: int,
+                   tick: Callable | None = None) -> dict:
     """Stratum ``s`` (the ``si``-th): its arms' rows, verdicts, profiles and scorecard."""
     arms = [a for a in study.arms if (a, s) in cell_of]
     entry = {"stratum": s, "name": _stratum_name(s), "arms": []}
@@ -421,13 +486,13 @@ def _stratum_entry(study: Study, cells: dict[str, CellRuns], norms: dict, values
         groups = {a: [values[cell_of[(a, s)].config_id][key]] for a in arms
                   if len(cells[cell_of[(a, s)].config_id])}
         entry["verdict"][key] = compare_arms(groups, key, seed + 200_000 + 20_000 * si
-                                             + 2000 * k)
+                                             + 2000 * k, tick)
     for key in PROFILE_CRITERIA:
         groups = {a: values[cell_of[(a, s)].config_id][key] for a in arms
                   if len(cells[cell_of[(a, s)].config_id])}
         entry["profiles"][key] = _profile(groups, key)
     entry["scorecard"] = _stratum_scorecard(study, [cell_of[(a, s)] for a in arms], cells,
-                                            norms, task, seed + 500_000 + 20_000 * si)
+                                            norms, task, seed + 500_000 + 20_000 * si, tick)
     return entry
 
 
@@ -457,7 +522,7 @@ def _usable_groups(study: Study, cells: dict[str, CellRuns], values: dict, key: 
 
 
 def _aggregate_task(study: Study, cells: dict[str, CellRuns], values: dict, task: dict,
-                    n_strata: int, seed: int) -> dict:
+                    n_strata: int, seed: int, tick: Callable | None = None) -> dict:
     """Across strata: the normalized task scores of the usable cells, their verdicts."""
     task_agg = {"arms": {}, "verdict": {}, "left_out": sorted(
         {f"{c.arm} under {_stratum_name(c.stratum)}: no reference beats the random policy on "
@@ -471,12 +536,13 @@ def _aggregate_task(study: Study, cells: dict[str, CellRuns], values: dict, task
             task_agg["arms"].setdefault(a, {})[key] = _summary(
                 g, BY_KEY[key], seed + 800_000 + 1000 * k + 2 * ai)
         complete = {a: g for a, g in groups.items() if len(g) == n_strata}
-        task_agg["verdict"][key] = compare_arms(complete, key, seed + 850_000 + 20_000 * k)
+        task_agg["verdict"][key] = compare_arms(complete, key, seed + 850_000 + 20_000 * k,
+                                                tick)
     return task_agg
 
 
 def _aggregate_normalized(study: Study, cells: dict[str, CellRuns], norms: dict, values: dict,
-                          n_strata: int, seed: int) -> dict:
+                          n_strata: int, seed: int, tick: Callable | None = None) -> dict:
     """Across strata: the normalized rewards of the usable cells, verdicts, and a profile."""
     left_out = sorted({f"{c.arm} under {_stratum_name(c.stratum)}: {norms[c.config_id]['why']}"
                        for c in study.cells if not norms[c.config_id]["usable"]})
@@ -488,7 +554,8 @@ def _aggregate_normalized(study: Study, cells: dict[str, CellRuns], norms: dict,
             aggregate["arms"].setdefault(a, {})[key] = _summary(
                 g, BY_KEY[key], seed + 900_000 + 1000 * k + 2 * ai)
         complete = {a: g for a, g in groups.items() if len(g) == n_strata}
-        aggregate["verdict"][key] = compare_arms(complete, key, seed + 950_000 + 20_000 * k)
+        aggregate["verdict"][key] = compare_arms(complete, key, seed + 950_000 + 20_000 * k,
+                                                 tick)
         if key == "total_reward_normalized" and complete:
             profile = _normalized_profile(complete)
             if profile is not None:
@@ -1051,12 +1118,13 @@ COST_PER_RUN_S = 4.0e-4
 bound, not a fit (the measurements above could not tell it from the per-cell cost)."""
 
 COST_PER_RESAMPLE_S = 5.8e-6
-"""CPU seconds of one resample of one pair (its probability of improvement and IQM
-difference), fitted to the measurements of :data:`COST_PER_CELL_S`. A bootstrap is vectorised
-over its resamples, and in these measurements its cost did not grow with the runs (3 arms:
-60 seeds cost no more than 20), so the runs per arm do not enter; that is the least certain
-part of the estimate (the reward-shaping study, 9 arms, 2 strata, 200 seeds, was reported to
-take 3.5 minutes where this gives about 2)."""
+"""Seconds of one resample of one pair (its probability of improvement and IQM difference)
+beyond its values (:data:`COST_PER_RESAMPLED_VALUE_S`): the per-resample overhead."""
+
+COST_PER_RESAMPLED_VALUE_S = 0.0
+"""Seconds per value of one resample of one pair: each of its two statistics redraws both
+arms' runs (``2 x runs x strata`` values, drawn, gathered and, for the IQM, partitioned), so
+a family's cost grows with the runs per arm (measured: see :func:`render_costs`)."""
 
 DRAW_PER_CELL_S = 0.2
 """CPU seconds of :func:`draw` per cell, beyond :data:`DRAW_FIXED_S` (measured: 1.4-2.1 CPU-s
@@ -1086,6 +1154,23 @@ def family_resamples(arms: int) -> float:
     return max(1.5 * stats.TAIL_RESAMPLES * m * m / ALPHA, stats.N_BOOT * m)
 
 
+def planned_families(study: Study, *, with_strata: bool = False) -> list:
+    """The arms of every family of pairwise comparisons :func:`analyse` plans, in order.
+
+    Per stratum the own-reward and task verdicts over the stratum's arms; across strata
+    the aggregates over all the study's arms. ``with_strata``: ``(arms, strata)`` pairs,
+    the strata whose runs each family's resamples hold.
+    """
+    strata = _strata(study)
+    out = []
+    for s in strata:
+        arms = sum(1 for c in study.cells if c.stratum == s)
+        out += [(arms, 1)] * (len(VERDICT_CRITERIA) + len(TASK_VERDICT))
+    out += [(len(study.arms), max(len(strata), 1))] * (len(AGGREGATE_TASK)
+                                                      + len(VERDICT_CRITERIA))
+    return out if with_strata else [a for a, _ in out]
+
+
 def render_costs(study: Study, cells: dict[str, CellRuns] | None = None) -> dict[str, float]:
     """Expected CPU seconds of :func:`render`'s parts: ``statistics``, ``figures``, ``writing``.
 
@@ -1096,17 +1181,16 @@ def render_costs(study: Study, cells: dict[str, CellRuns] | None = None) -> dict
     the constants above, measured on this project's 2-core machine (a loaded machine is
     slower alike in every part: the progress bar scales by the pace of what is done).
     """
-    strata = max(len(_strata(study)), 1)
     if cells is None:
         n_cells, runs = max(len(study.cells), 1), len(study.seeds)
     else:
         n_cells = max(len(cells), 1)
         runs = sum(len(r) for r in cells.values()) / n_cells  # per cell
-    arms = max(len(study.arms), 1)
-    families = (len(VERDICT_CRITERIA) + len(TASK_VERDICT)) * strata \
-        + len(AGGREGATE_TASK) + len(VERDICT_CRITERIA)  # per stratum, then across strata
+    pairs = sum(family_resamples(arms) * (COST_PER_RESAMPLE_S
+                                          + COST_PER_RESAMPLED_VALUE_S * 2 * runs * strata)
+                for arms, strata in planned_families(study, with_strata=True))
     statistics = (COST_PER_CELL_S * n_cells + COST_PER_RUN_S * n_cells * runs * len(METRICS)
-                  + COST_PER_RESAMPLE_S * family_resamples(arms) * families)
+                  + pairs)
     return {"statistics": statistics, "figures": DRAW_FIXED_S + DRAW_PER_CELL_S * n_cells,
             "writing": WRITE_PER_CELL_S * n_cells}
 
@@ -1121,8 +1205,10 @@ def render(study: Study, cells: dict[str, CellRuns], folder: Path, store_label: 
     say = progress or (lambda fraction, what=None: None)
     costs = render_costs(study, cells)
     total = sum(costs.values())
+    share = costs["statistics"] / total
     say(0.0, "statistics")
-    res = analyse(study, cells)
+    res = analyse(study, cells,
+                  progress=lambda f, what: say(f * share, f"statistics: {what}"))
     say(costs["statistics"] / total, "figures")
     figures, notes = draw(study, cells, res, folder / "figures")
     say(1.0 - costs["writing"] / total, "writing")

@@ -255,6 +255,19 @@ def builtin_studies() -> dict[str, Path]:
             if str(p).endswith(".toml")}
 
 
+def source_label(study: Study) -> str:
+    """How a report names ``study``'s file: the built-in study's name, or the path as given.
+
+    A built-in study is read from inside the installed package, an absolute path that says
+    nothing to the reader (and differs between machines); its name is what the user typed
+    and what ``cartpos study`` accepts. Any other file keeps the path the user gave.
+    """
+    for name, path in builtin_studies().items():
+        if study.source == str(path):
+            return name
+    return study.source
+
+
 def shipped_titles() -> dict[str, str]:
     """Every shipped study's name -> its title (the file's ``title``), in name order.
 
