@@ -213,3 +213,28 @@ def test_a_bar_needs_a_terminal_with_a_width():
     finally:
         os.close(parent)
         os.close(child)
+
+
+def test_the_start_up_quiet_time_counts_from_the_process_start(monkeypatch, capsys):
+    """A process 5 s old when the start-up heartbeat begins speaks at once, saying 5 s."""
+    from cartpos.infra import wallclock
+
+    monkeypatch.setattr(wallclock, "process_start_age", lambda: 5.0)
+    with heartbeat.starting("cartpos x: starting"):
+        time.sleep(0.3)  # QUIET_S is 2 s: without the process's age this would be silent
+    lines = capsys.readouterr().err.splitlines()
+    assert lines and re.fullmatch(STAMP + r"cartpos x: starting: 5 s so far", lines[0])
+
+
+def test_a_new_speaker_is_due_within_a_line_interval_of_the_last_line(monkeypatch):
+    """Quiet time never stretches a log's silence past LINE_EVERY_S after the last line."""
+    monkeypatch.setattr(heartbeat, "_LAST_LINE", [])
+    now = time.monotonic()
+    assert heartbeat.quiet_left(2.0, now) == pytest.approx(2.0, abs=0.05)  # no line yet
+    monkeypatch.setattr(heartbeat, "_LAST_LINE", [now - 3.5])  # a line 3.5 s ago
+    assert heartbeat.quiet_left(2.0, now) == pytest.approx(0.5, abs=0.05)
+    monkeypatch.setattr(heartbeat, "_LAST_LINE", [now - 9.0])
+    assert heartbeat.quiet_left(2.0, now) == 0.0
+    out = io.StringIO()
+    notice("a line", stream=out)  # off a terminal: recorded
+    assert heartbeat._LAST_LINE[0] >= now

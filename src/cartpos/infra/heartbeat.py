@@ -63,6 +63,28 @@ def stamp() -> str:
 _STARTUP: Heartbeat | None = None
 """The start-up heartbeat (:func:`starting`) while it runs."""
 
+_LAST_LINE: list[float] = []
+"""``time.monotonic()`` of the last line written off a terminal (empty: none yet)."""
+
+
+def wrote_line() -> None:
+    """Record that a line was written now (off a terminal): the quiet time counts from it."""
+    _LAST_LINE[:] = [time.monotonic()]
+
+
+def quiet_left(quiet_s: float, since: float) -> float:
+    """Seconds until the next line is due, for a speaker that started at ``since``.
+
+    ``quiet_s`` after ``since``, but never later than :data:`LINE_EVERY_S` after the last
+    line anyone wrote (:func:`wrote_line`): so a new heartbeat or bar that starts just before
+    the old one would have spoken leaves no gap longer than that in a log.
+    """
+    now = time.monotonic()
+    due = since + quiet_s
+    if _LAST_LINE:
+        due = min(due, _LAST_LINE[0] + LINE_EVERY_S)
+    return max(due - now, 0.0)
+
 
 def spoke() -> None:
     """Something else speaks now: end the start-up heartbeat first (its line cleared)."""
@@ -77,10 +99,14 @@ def starting(what: str, enabled: bool = True) -> Iterator[Heartbeat]:
     """A heartbeat for a command's start (imports, checks) that ends when anything speaks.
 
     The first :func:`notice`, :class:`Heartbeat` or progress bar (each calls :func:`spoke`)
-    ends it, so it never interleaves with their lines.
+    ends it, so it never interleaves with their lines. Its quiet time and elapsed seconds
+    count from the process's start (:func:`cartpos.infra.wallclock.process_start_age`): the
+    interpreter's start and the imports before this call are part of the wait.
     """
     global _STARTUP
-    hb = Heartbeat(what, enabled=enabled)
+    from cartpos.infra.wallclock import process_start_age
+
+    hb = Heartbeat(what, enabled=enabled, started_s_ago=process_start_age() or 0.0)
     with hb:
         _STARTUP = hb
         try:
@@ -93,8 +119,11 @@ def notice(text: str, stream: TextIO | None = None) -> None:
     """Write ``text`` as one line on ``stream`` (stderr), timestamped when not a terminal."""
     spoke()
     stream = sys.stderr if stream is None else stream
-    stream.write((text if is_terminal(stream) else f"{stamp()} {text}") + "\n")
+    tty = is_terminal(stream)
+    stream.write((text if tty else f"{stamp()} {text}") + "\n")
     stream.flush()
+    if not tty:
+        wrote_line()
 
 
 def seconds_words(s: float) -> str:
@@ -121,6 +150,9 @@ class Heartbeat:
         The expected duration (s), shown beside the elapsed time.
     enabled : bool
         ``False``: the block runs with no thread.
+    started_s_ago : float
+        The wait began this many seconds before the block (s): its elapsed time and quiet
+        time count from then (the start-up heartbeat: from the process's start).
 
     Examples
     --------
@@ -133,12 +165,13 @@ class Heartbeat:
 
     def __init__(self, what: str, *, stream: TextIO | None = None,
                  quiet_s: float | None = None, estimate_s: float | None = None,
-                 enabled: bool = True) -> None:
+                 enabled: bool = True, started_s_ago: float = 0.0) -> None:
         self.what = what
         self.stream = sys.stderr if stream is None else stream
         self.quiet_s = QUIET_S if quiet_s is None else float(quiet_s)
         self.estimate_s = estimate_s
         self.enabled = enabled
+        self.started_s_ago = max(float(started_s_ago), 0.0)
         self.beats = 0
         self.elapsed_s = 0.0
         self._stop = threading.Event()
@@ -152,9 +185,11 @@ class Heartbeat:
         return f"{self.what}: {seconds_words(elapsed)} so far{est}"
 
     def _run(self) -> None:
-        if self._stop.wait(self.quiet_s):
-            return
         tty = is_terminal(self.stream)
+        quiet = (max(self._t0 + self.quiet_s - time.monotonic(), 0.0) if tty
+                 else quiet_left(self.quiet_s, self._t0))
+        if self._stop.wait(quiet):
+            return
         try:
             while True:
                 el = time.monotonic() - self._t0
@@ -164,6 +199,8 @@ class Heartbeat:
                 else:
                     self.stream.write(f"{stamp()} {self.text(el)}\n")
                 self.stream.flush()
+                if not tty:
+                    wrote_line()
                 self.beats += 1
                 if self._stop.wait(TTY_EVERY_S if tty else LINE_EVERY_S):
                     break
@@ -174,7 +211,7 @@ class Heartbeat:
             return
 
     def __enter__(self) -> Heartbeat:
-        self._t0 = time.monotonic()
+        self._t0 = time.monotonic() - self.started_s_ago
         if self.enabled:
             spoke()
             self._thread = threading.Thread(target=self._run, name="cartpos-heartbeat",
@@ -194,4 +231,4 @@ class Heartbeat:
 
 
 __all__ = ["LINE_EVERY_S", "QUIET_S", "TTY_EVERY_S", "Heartbeat", "bar_fits", "is_terminal",
-           "notice", "seconds_words", "spoke", "stamp", "starting"]
+           "notice", "quiet_left", "seconds_words", "spoke", "stamp", "starting", "wrote_line"]

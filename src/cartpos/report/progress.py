@@ -239,8 +239,8 @@ class StageBar:
                     self.bar.refresh()
                     continue
                 now = self.clock()
-                due = (now - self._t0 >= heartbeat.QUIET_S if last is None else
-                       now - last >= heartbeat.LINE_EVERY_S)
+                due = (heartbeat.quiet_left(heartbeat.QUIET_S, self._t0) <= 0.0
+                       if last is None else now - last >= heartbeat.LINE_EVERY_S)
                 if due:
                     notice(self._line())
                     last = now
