@@ -36,3 +36,28 @@ def test_pair_resamples_grow_with_the_square_of_the_pairs():
         assert 25 * m * (m + 1) / 0.05 <= family_resamples(arms) <= 2 * 25 * m * m / 0.05
     assert family_resamples(2) == pytest.approx(1000)  # one pair: at least N_BOOT
     assert family_resamples(1) == 0
+
+
+def test_the_statistics_cost_grows_with_the_runs_it_resamples():
+    """Every pair's resample redraws both arms' runs: 5x the seeds is about 4x the cost."""
+    from cartpos.study.spec import load_study
+
+    small, large = (render_costs(load_study("paper", seeds=range(n)))["statistics"]
+                    for n in (200, 1000))
+    assert 3.0 < large / small < 5.0
+
+
+def test_planned_families_and_ticks_reach_the_whole_stage():
+    from cartpos.report import study_report as sr
+
+    st = spec(3, 20, strata=2)
+    per_stratum = len(sr.VERDICT_CRITERIA) + len(sr.TASK_VERDICT)
+    across = len(sr.AGGREGATE_TASK) + len(sr.VERDICT_CRITERIA)
+    assert sr.planned_families(st) == [3] * (2 * per_stratum + across)
+    assert sr.planned_families(st, with_strata=True)[-1] == (3, 2)
+    seen = []
+    ticks = sr._Ticks(st, lambda f, what: seen.append((f, what)))
+    for arms in sr.planned_families(st):
+        ticks(arms, "x")
+    fractions = [f for f, _ in seen]
+    assert fractions == sorted(fractions) and fractions[-1] == pytest.approx(1.0)

@@ -1117,14 +1117,19 @@ COST_PER_RUN_S = 4.0e-4
 """CPU seconds of :func:`analyse` per run and metric summarised (medians, IQMs, shares): a
 bound, not a fit (the measurements above could not tell it from the per-cell cost)."""
 
-COST_PER_RESAMPLE_S = 5.8e-6
-"""Seconds of one resample of one pair (its probability of improvement and IQM difference)
-beyond its values (:data:`COST_PER_RESAMPLED_VALUE_S`): the per-resample overhead."""
+COST_PER_RESAMPLE_S = 2.4e-7
+"""CPU seconds of one resample of one pair (its probability of improvement and IQM
+difference) beyond its values (:data:`COST_PER_RESAMPLED_VALUE_S`): the per-resample
+overhead. Fitted with it to :func:`analyse` on the paper's study (9 arms, one stratum) at 20
+and 100 seeds: 16.2 and 38.5 CPU-s on one thread (:data:`STATS_THREADS` = 1), load 5-7 on 2
+cores; the model gives 16.2 and 38.5."""
 
-COST_PER_RESAMPLED_VALUE_S = 0.0
-"""Seconds per value of one resample of one pair: each of its two statistics redraws both
+COST_PER_RESAMPLED_VALUE_S = 1.4e-8
+"""CPU seconds per value of one resample of one pair: each of its two statistics redraws both
 arms' runs (``2 x runs x strata`` values, drawn, gathered and, for the IQM, partitioned), so
-a family's cost grows with the runs per arm (measured: see :func:`render_costs`)."""
+a family's cost grows with the runs per arm. At 1000 seeds the paper's study's families cost
+about 245 CPU-s by this model: the resampling itself (the draws and partitions that give
+scipy's numbers to the bit), not overhead."""
 
 DRAW_PER_CELL_S = 0.2
 """CPU seconds of :func:`draw` per cell, beyond :data:`DRAW_FIXED_S` (measured: 1.4-2.1 CPU-s
@@ -1179,7 +1184,9 @@ def render_costs(study: Study, cells: dict[str, CellRuns] | None = None) -> dict
     of every family of pairwise comparisons (:func:`family_resamples`: per stratum the
     own-reward and task verdicts; across strata the aggregates, over all strata's runs), with
     the constants above, measured on this project's 2-core machine (a loaded machine is
-    slower alike in every part: the progress bar scales by the pace of what is done).
+    slower alike in every part: the progress bar scales by the pace of what is done). The
+    pairs' part is divided by the threads that run it (:data:`STATS_THREADS`, at most the
+    usable cores), an upper bound on what they save.
     """
     if cells is None:
         n_cells, runs = max(len(study.cells), 1), len(study.seeds)
@@ -1189,8 +1196,9 @@ def render_costs(study: Study, cells: dict[str, CellRuns] | None = None) -> dict
     pairs = sum(family_resamples(arms) * (COST_PER_RESAMPLE_S
                                           + COST_PER_RESAMPLED_VALUE_S * 2 * runs * strata)
                 for arms, strata in planned_families(study, with_strata=True))
+    threads = max(min(STATS_THREADS, _cores()), 1)  # the pairs' bootstraps run in threads
     statistics = (COST_PER_CELL_S * n_cells + COST_PER_RUN_S * n_cells * runs * len(METRICS)
-                  + pairs)
+                  + pairs / threads)
     return {"statistics": statistics, "figures": DRAW_FIXED_S + DRAW_PER_CELL_S * n_cells,
             "writing": WRITE_PER_CELL_S * n_cells}
 
