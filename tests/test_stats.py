@@ -308,15 +308,18 @@ def test_zero_width_interval_prints_as_such():
 
 
 def test_one_median_ci_record_serves_every_table():
-    from cartpos.report.findings import ci_summary
+    from cartpos.report import claims, findings
 
     x = [3.0, 1.0, np.nan, 2.0, 7.0]
     d = cs.median_ci(x, seed=5)
     e = cs.percentile_bootstrap(x, seed=5)
     assert d == {"median": e.value, "ci_low": e.low, "ci_high": e.high, "n": 5,
                  "n_defined": 4}
-    assert ci_summary(x, seed=5) == {k: d[k] for k in ("median", "ci_low", "ci_high",
-                                                       "n_defined", "n")}
+    assert not hasattr(findings, "ci_summary")  # the findings use median_ci itself
+    part = claims.Part("x", np.asarray(x), np.array([1.0, 0.0, 1.0, 1.0, 0.0]))
+    c = claims._summary(part, seed=5)
+    assert list(c) == ["median", "ci_low", "ci_high", "fraction_holding", "n", "n_defined"]
+    assert {k: c[k] for k in d} == d and c["fraction_holding"] == 0.6
     s = cs.summarize(x, seed=5)
     assert (s["median"], s["ci_low"], s["n"]) == (d["median"], d["ci_low"], 4)
 

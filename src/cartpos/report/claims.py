@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cartpos.analysis.stats import CONFIDENCE, N_BOOT_PERCENTILE, fraction_holding, median_ci
+from cartpos.analysis.stats import fraction_holding, median_ci
 from cartpos.report.paper_study import KPS, same_set
 from cartpos.report.paper_study import PaperStudy as Study
 
@@ -484,7 +484,12 @@ def verdict(fraction: float, ci: tuple[float, float], reference: float | None,
 
 
 def _summary(part: Part, seed: int) -> dict:
-    d = median_ci(part.values, "median", n_boot=N_BOOT_PERCENTILE, confidence=CONFIDENCE, seed=seed)
+    """A claim's median [interval] record with its share of runs holding.
+
+    :func:`~cartpos.analysis.stats.median_ci` (the one such record; its defaults are the
+    claims' 2000 resamples at 95%), keys in the order ``claims.json`` has always had.
+    """
+    d = median_ci(part.values, seed=seed)
     return {"median": d["median"], "ci_low": d["ci_low"], "ci_high": d["ci_high"],
             "fraction_holding": fraction_holding(part.holds), "n": d["n"],
             "n_defined": d["n_defined"]}

@@ -150,13 +150,6 @@ def dynamics_finding(study: PaperStudy) -> dict:
     return out
 
 
-def ci_summary(values, seed: int = 0) -> dict:
-    """Median and 95% bootstrap interval of the finite ``values``; counts too."""
-    d = median_ci(values, "median", seed=seed)
-    return {"median": d["median"], "ci_low": d["ci_low"], "ci_high": d["ci_high"],
-            "n_defined": d["n_defined"], "n": d["n"]}
-
-
 def reward_comparison(study: PaperStudy) -> dict:
     """The paper's three criteria per integrator and run, over the seeds with a steady state.
 
@@ -176,7 +169,7 @@ def reward_comparison(study: PaperStudy) -> dict:
             row = {"steady": fraction_holding(has)}
             for k, name in enumerate(("time", "width", "closeness")):
                 vals = np.where(has, crit[run][name], np.nan)
-                row[name] = ci_summary(vals, seed=1000 + 10 * j + k)
+                row[name] = median_ci(vals, seed=1000 + 10 * j + k)
             out[integ][run] = row
     return out
 
@@ -202,12 +195,12 @@ def control_vs_q(study: PaperStudy) -> dict:
             s = m["settle_step"]
             rows.append({
                 "who": f"P-controller Kp {kp:g}", "dt": c.params.dt,
-                "settle": ci_summary([(horizon if s is None else s) * c.params.dt]),
-                "steady": ci_summary([np.nan if m["steady_start"] is None
+                "settle": median_ci([(horizon if s is None else s) * c.params.dt]),
+                "steady": median_ci([np.nan if m["steady_start"] is None
                                       else m["steady_start"] * c.params.dt]),
-                "width": ci_summary([np.nan if m["steady_width"] is None
+                "width": median_ci([np.nan if m["steady_width"] is None
                                      else m["steady_width"]]),
-                "peak_acc": ci_summary([m["peak_acceleration"]]),
+                "peak_acc": median_ci([m["peak_acceleration"]]),
                 "ends_in_band": float(s is not None),
             })
         for j, run in enumerate(("R1", "R2", "R3")):
@@ -216,10 +209,10 @@ def control_vs_q(study: PaperStudy) -> dict:
             has = p["has_steady"] > 0
             rows.append({
                 "who": f"Q-learning {run} ({g.config.reward})", "dt": g.config.dt,
-                "settle": ci_summary(p["settle_time_s"], seed=2000 + j),
-                "steady": ci_summary(np.where(has, p["steady_time_s"], np.nan), seed=2010 + j),
-                "width": ci_summary(p["steady_width"], seed=2020 + j),
-                "peak_acc": ci_summary(p["peak_acceleration"], seed=2030 + j),
+                "settle": median_ci(p["settle_time_s"], seed=2000 + j),
+                "steady": median_ci(np.where(has, p["steady_time_s"], np.nan), seed=2010 + j),
+                "width": median_ci(p["steady_width"], seed=2020 + j),
+                "peak_acc": median_ci(p["peak_acceleration"], seed=2030 + j),
                 "ends_in_band": fraction_holding(p["settle_step"] < g.config.steps),
             })
         out[integ] = rows
