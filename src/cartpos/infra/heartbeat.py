@@ -24,8 +24,11 @@ QUIET_S = 2.0
 TTY_EVERY_S = 0.5
 """The spinner's refresh interval on a terminal (s)."""
 
-LINE_EVERY_S = 4.0
-"""Interval (s) between the timestamped lines written when the stream is not a terminal."""
+LINE_EVERY_S = 3.0
+"""Interval (s) between the timestamped lines written when the stream is not a terminal.
+
+Below 5 s with a margin: on a loaded machine a thread wakes a second or more late, and a
+log must show no silence longer than 5 s."""
 
 SPINNER = "|/-\\"
 """The spinner's frames."""
