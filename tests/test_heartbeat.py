@@ -231,6 +231,7 @@ def test_a_new_speaker_is_due_within_a_line_interval_of_the_last_line(monkeypatc
     monkeypatch.setattr(heartbeat, "_LAST_LINE", [])
     now = time.monotonic()
     assert heartbeat.quiet_left(2.0, now) == pytest.approx(2.0, abs=0.05)  # no line yet
+    monkeypatch.setattr(heartbeat, "LINE_EVERY_S", 4.0)
     monkeypatch.setattr(heartbeat, "_LAST_LINE", [now - 3.5])  # a line 3.5 s ago
     assert heartbeat.quiet_left(2.0, now) == pytest.approx(0.5, abs=0.05)
     monkeypatch.setattr(heartbeat, "_LAST_LINE", [now - 9.0])
