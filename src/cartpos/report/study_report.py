@@ -1122,14 +1122,15 @@ COST_PER_RESAMPLE_S = 2.4e-7
 difference) beyond its values (:data:`COST_PER_RESAMPLED_VALUE_S`): the per-resample
 overhead. Fitted with it to :func:`analyse` on the paper's study (9 arms, one stratum) at 20
 and 100 seeds: 16.2 and 38.5 CPU-s on one thread (:data:`STATS_THREADS` = 1), load 5-7 on 2
-cores; the model gives 16.2 and 38.5."""
+cores."""
 
-COST_PER_RESAMPLED_VALUE_S = 1.4e-8
+COST_PER_RESAMPLED_VALUE_S = 1.7e-8
 """CPU seconds per value of one resample of one pair: each of its two statistics redraws both
 arms' runs (``2 x runs x strata`` values, drawn, gathered and, for the IQM, partitioned), so
-a family's cost grows with the runs per arm. At 1000 seeds the paper's study's families cost
-about 245 CPU-s by this model: the resampling itself (the draws and partitions that give
-scipy's numbers to the bit), not overhead."""
+a family's cost grows with the runs per arm. Fitted at 20 and 100 seeds (1.4e-8) and raised
+to the paper's study at 1000 seeds, where one family of 9 arms took 33.4 CPU-s on one thread
+(load 5): its nine families cost about 300 CPU-s, the resampling itself (the draws and
+partitions that give scipy's numbers to the bit), not overhead."""
 
 DRAW_PER_CELL_S = 0.2
 """CPU seconds of :func:`draw` per cell, beyond :data:`DRAW_FIXED_S` (measured: 1.4-2.1 CPU-s
