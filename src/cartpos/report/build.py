@@ -28,6 +28,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from cartpos.analysis.stats import CONFIDENCE, N_BOOT_PERCENTILE
 from cartpos.infra.heartbeat import Heartbeat
 from cartpos.infra.io import check_writable_dir, output_dir, write_csv, write_json, write_text
 from cartpos.infra.resources import usable_cores
@@ -92,8 +93,8 @@ def config_record(study: PaperStudy) -> dict:
         "cartpos_version": __version__,
         "verdict_rule": {"hold_fraction": claims_mod.HOLD_FRACTION,
                          "partly_fraction": claims_mod.PARTLY_FRACTION,
-                         "n_boot": claims_mod.N_BOOT_PERCENTILE,
-                         "confidence": claims_mod.CONFIDENCE},
+                         "n_boot": N_BOOT_PERCENTILE,
+                         "confidence": CONFIDENCE},
     }
 
 

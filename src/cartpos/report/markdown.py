@@ -12,6 +12,7 @@ import shlex
 
 from cartpos.analysis import criteria
 from cartpos.analysis.criteria import DEFAULT_BAND as BAND
+from cartpos.analysis.stats import N_BOOT_PERCENTILE
 from cartpos.report import claims as claims_mod
 from cartpos.report.figures import FigureFile
 from cartpos.report.findings import R1_ORDER, R2_ORDER
@@ -129,7 +130,7 @@ def definitions_section(study: PaperStudy) -> list[str]:
         "- **Ranking (claim 12)**: R3 is best on a criterion when its value is no worse than "
         "both others' (ties count); a run without a steady state is worst on every criterion.",
         "- **Intervals**: median over seeds with a 95% percentile bootstrap interval "
-        f"({c.N_BOOT_PERCENTILE} resamples, fixed seeds); medians are over the seeds where the "
+        f"({N_BOOT_PERCENTILE} resamples, fixed seeds); medians are over the seeds where the "
         "quantity is defined. **fraction** = share of seeds on which the statement holds.",
         f"- **Verdict**: *holds* if the statement holds on at least {c.HOLD_FRACTION:.0%} of "
         "the seeds and, for a claim with a reference number, that number lies in the "
