@@ -87,3 +87,21 @@ def test_a_reused_stage_is_no_measure_of_its_cost_and_estimates_replace_defaults
     assert costs["figures"] == DEFAULT_COSTS["figures"]  # linked, not drawn: not its cost
     assert costs["study report"] == 90.0  # the size's estimate, not the link's 0.02 s
     assert costs["beyond"] == 40.0  # built: measured
+
+
+def test_a_fast_first_stage_does_not_make_a_long_one_read_as_seconds():
+    """Loading took 0.1 s of its 10 s estimate: 100 s of statistics still read >= 50 s."""
+    from cartpos.report.progress import ETA_FLOOR, StageBar
+
+    now = [0.0]
+    bar = StageBar({"loading": 10.0, "statistics": 100.0}, "x", disable=True,
+                   clock=lambda: now[0])
+    with bar.stage("loading"):
+        now[0] += 0.1
+    with bar.stage("statistics"):
+        assert bar.eta_s() == ETA_FLOOR * 100.0
+        now[0] += 1.0
+        bar.part(0.5)  # half done in 1 s: the pace is measured, the floor still holds
+        rest = bar.remaining_cost()
+        assert 40.0 < rest <= 50.0
+        assert bar.eta_s() == ETA_FLOOR * rest

@@ -34,6 +34,10 @@ used until a folder has timings (``--deep`` adds :data:`cartpos.report.beyond.ST
 agents to ``beyond``)."""
 
 
+ETA_FLOOR = 0.5
+"""The time left is never less than this share of the remaining measured time
+(:meth:`StageBar.eta_s`)."""
+
 TIME_FRACTION_CAP = 0.9
 """How much of a stage its time alone can count as done (:meth:`StageBar.remaining_cost`)."""
 
@@ -156,14 +160,17 @@ class StageBar:
         return rest
 
     def eta_s(self) -> float:
-        """Seconds left: :meth:`remaining_cost` times the finished stages' pace, at most twice it.
+        """Seconds left: :meth:`remaining_cost` times the finished stages' pace, within bounds.
 
         The pace is the time taken over the expected cost of what is done (the finished
-        stages and the reported part of the current one; 1 before any), and the bound keeps
-        one slow stage (a compile, a loaded machine) from blowing the estimate up to hours.
+        stages and the reported part of the current one; 1 before any). The time left is at
+        most twice the remaining measured time, so one slow stage (a compile, a loaded
+        machine) cannot blow the estimate up to hours, and at least :data:`ETA_FLOOR` of it,
+        so a short stage that ran far under its estimate (loading runs) cannot make a long
+        one ahead read as seconds.
         """
         rest = self.remaining_cost()
-        return min(max(rest * self._pace(bound=False), 0.0), 2.0 * rest)
+        return min(max(rest * self._pace(bound=False), ETA_FLOOR * rest), 2.0 * rest)
 
     # ------------------------------------------------------------------ stages
     @contextmanager
