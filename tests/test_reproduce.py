@@ -160,9 +160,16 @@ def test_failure_while_writing_leaves_no_partial_files(tmp_path, monkeypatch):
             *TINY_REPRODUCE]
     with pytest.raises(RuntimeError, match="disk on fire"):
         main(args)
-    # no report file, but the study's store keeps the trained runs for the next try
+    # no report file, but the study's store keeps the trained runs for the next try, and
+    # the store's artifact beside it the shown seed's kept rounds (complete: written atomically)
+    from cartpos.study.kept_rounds import kept_path
+
     names = sorted(p.name for p in out.iterdir())
-    assert [n for n in names if not n.startswith("paper.sqlite")] == ["keep.txt"]
+    kept = kept_path(out / "paper.sqlite")
+    assert [n for n in names if not n.startswith("paper.sqlite") and n != kept.name] == \
+        ["keep.txt"]
+    with np.load(kept, allow_pickle=False) as npz:
+        assert npz.files
     reader = open_reader(out / "paper.sqlite")
     assert sum(reader.counts().values()) == 3 and reader.integrity() == "ok"
     reader.close()
