@@ -12,6 +12,11 @@ either way, so the code measured is this checkout's. A run that fails a test rec
 record ``quick-loop``; ``--name quick-loop-nodeep`` keeps a second record for a run without the
 extra (the sentence quotes it too when it exists).
 
+The loop runs as a developer's Python does by default: with its bytecode cache (the warm-up fills
+it, beside numba's), even when ``PYTHONDONTWRITEBYTECODE`` is set here; without it every test
+that starts ``cartpos`` in a subprocess compiles the package's source again. One test is left out
+(:data:`SELF_CHECK`): it fails while this record is stale, which is exactly when it is remade.
+
 Usage::
 
     python benchmarks/bench_quick_loop.py --json
@@ -34,7 +39,11 @@ import records
 
 ROOT = Path(__file__).resolve().parents[1]
 
-COMMAND = ("-m", "pytest", "-m", "not slow", "-q", "-p", "no:cacheprovider")
+SELF_CHECK = "tests/test_page_figures.py::test_no_record_is_older_than_the_code_it_measures"
+"""The one test left out: it fails while this very record is stale, which is when it is remade."""
+
+COMMAND = ("-m", "pytest", "-m", "not slow", "-q", "-p", "no:cacheprovider", "--deselect",
+           SELF_CHECK)
 """The quick loop, as the interpreter's arguments (no cache provider: nothing is written)."""
 
 MEASURES = ("tests", "pyproject.toml", "src/cartpos/learn/engine")
@@ -60,6 +69,7 @@ def run_once(python: str) -> tuple[float, float, dict[str, int]]:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         [str(ROOT / "src"), *filter(None, [os.environ.get("PYTHONPATH")])]),
         MPLBACKEND="Agg")
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # Python's default: the bytecode cache is kept
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     out = subprocess.run([python, *COMMAND], cwd=ROOT, env=env, capture_output=True, text=True,
@@ -107,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
                "CPU time of it (user + system, with its children; median)")
     rec.figure("quick_loop_passed", runs[-1].get("passed", 0), "count", "tests passed")
     rec.figure("quick_loop_skipped", runs[-1].get("skipped", 0), "count", "tests skipped")
-    data = {"runs": runs, "deep_extra": deep, "warm_up": not args.no_warm}
+    data = {"runs": runs, "deep_extra": deep, "warm_up": not args.no_warm,
+            "bytecode_cache": True, "deselected_test": SELF_CHECK}
     if args.json:
         target = Path(args.json)
         if args.name != "quick-loop" and target.name == "quick-loop.json":

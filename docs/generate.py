@@ -306,6 +306,8 @@ def quick_loop_block(folder: Path | None = None) -> str:
         with_deep = "with" if data.get("deep_extra", True) else "without"
         cache = ("a warm numba cache" if data.get("warm_up", True)
                  else "the numba cache as it was (no warm-up run)")
+        if data.get("bytecode_cache"):
+            cache += " and Python's bytecode cache"
         return (f"{figure_of(rec, 'quick_loop_wall_s')} of wall time and "
                 f"{figure_of(rec, 'quick_loop_cpu_s')} {with_deep} the `[deep]` extra, "
                 f"{cache}, {figure_of(rec, 'quick_loop_passed')} tests passed and "

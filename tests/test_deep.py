@@ -105,6 +105,7 @@ def test_sac_acts_on_a_continuous_voltage():
 
 
 @pytest.mark.deep
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_cli_deep_agent_json(capsys):
     from cartpos.cli.main import main
 

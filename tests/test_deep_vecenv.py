@@ -89,6 +89,7 @@ def test_adapter_refuses_what_it_cannot_use(CartposVecEnv):
 
 
 @pytest.mark.deep
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_sb3_trains_on_the_adapter_from_arguments(CartposVecEnv):
     import stable_baselines3 as sb3
 

@@ -124,6 +124,7 @@ def test_control_and_optimal_name_the_default(capsys):
     assert out.startswith("p controller (kp 0.2 V/m) with exact, dt 0.1 s, 50 steps: ")
 
 
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_study_commands_name_the_integrators(capsys, tmp_path):
     path = tmp_path / "plain.toml"
     path.write_text(STUDY)

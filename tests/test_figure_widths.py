@@ -111,6 +111,7 @@ def test_a_figure_that_fits_keeps_its_exact_size():
     assert Image.open(io.BytesIO(png_bytes(fig))).size == (1800, 700)
 
 
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_study_report_writes_its_figures_through_figstyle(tmp_path):
     path = study_plots.learning_curves(_curves(), tmp_path / "learning_curves.png")
     assert path.read_bytes() == png_bytes(study_plots.learning_curves_figure(_curves()))

@@ -149,6 +149,7 @@ finer_voltage_study((1.0, 0.5), seeds=20, runs=("R1", "R3"), store=sys.argv[1], 
 """
 
 
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_killed_study_resumes_to_the_uninterrupted_rows(tmp_path):
     """SIGKILL the finer study after some chunks are stored; the rerun trains only the rest."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(

@@ -237,6 +237,7 @@ def test_page_and_claim_lines_from_a_tiny_run(tiny):
                                "## Definitions"]
 
 
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_forensics_only_writes_its_page_and_lines_and_nothing_else(tiny, tmp_path):
     spec, store = tiny
     gen = _generator()

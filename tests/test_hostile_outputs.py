@@ -67,6 +67,7 @@ def test_a_users_file_in_out_is_kept_and_refused_before_the_work(case, capsys, w
             capsys, work, keep=[mine])
 
 
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_report_with_force_replaces_the_users_file_and_keeps_the_others(capsys, work):
     (work / "rep").mkdir()
     (work / "rep" / "report.md").write_text("mine")
@@ -202,6 +203,7 @@ def test_a_row_that_cannot_be_decoded_is_a_damaged_store(command, capsys, work):
             capsys, work, keep=[store])
 
 
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_a_file_size_limit_is_named_not_called_damage(work):
     def limit():
         resource.setrlimit(resource.RLIMIT_FSIZE, (1024, 1024))

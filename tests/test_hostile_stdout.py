@@ -73,7 +73,12 @@ COMMANDS = {
 }
 
 
-@pytest.mark.parametrize("case", COMMANDS)
+SLOW_COMMANDS = ("train-json-auto", "train-seeds-json", "train-seeds-jsonl", "study-status-json")
+"""Over a CPU-second each (DEVELOPERS.md, the quick loop): the full suite runs them."""
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c in SLOW_COMMANDS
+                                  else c for c in COMMANDS])
 def test_writes_to_fd1_leave_the_json_parseable(case, tmp_path):
     (tmp_path / "noisy_mod.py").write_text(NOISY)
     (tmp_path / "noisy.toml").write_text(STUDY.format(reward="noisy_mod:reward"))
@@ -94,6 +99,7 @@ def test_writes_to_fd1_leave_the_json_parseable(case, tmp_path):
         assert "fd1 at call" in res.stderr and "print at call" in res.stderr
 
 
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_without_json_the_results_stay_on_stdout(tmp_path):
     (tmp_path / "noisy_mod.py").write_text(NOISY)
     res = _cartpos(tmp_path, *TRAIN, "--engine", "reference", "--reward", "noisy_mod:reward",

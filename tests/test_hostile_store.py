@@ -261,6 +261,7 @@ def test_a_full_disk_is_refused_before_the_store_is_created(capsys, work, monkey
     assert not (work / "new").exists()
 
 
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_a_write_that_fails_midway_is_one_line_and_keeps_the_committed_chunks(capsys, work,
                                                                              monkeypatch):
     """SQLite's 'database or disk is full' after the first chunk: one line, exit 1 (the

@@ -172,6 +172,7 @@ def test_sizes_that_cannot_fit_are_refused_before_the_store(case, change, match,
             folder, keep=[f])
 
 
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_status_report_export_take_a_huge_seed_range_in_their_stride(capsys, folder):
     """--seeds 0:10**10 over a store of 6 runs: no MemoryError, and no set of 10**10 seeds."""
     from cartpos.cli.main import main

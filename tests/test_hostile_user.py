@@ -154,6 +154,7 @@ def _rows(store: Path) -> dict[str, list[tuple[int, np.ndarray]]]:
         r.close()
 
 
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_an_edited_function_never_joins_the_rows_of_the_old(capsys, folder):
     """Edit a user function between two runs of one study: no config holds rows of both."""
     mod = folder / "edited_reward.py"

@@ -205,10 +205,14 @@ def test_the_quick_loop_sentence_quotes_its_records(tmp_path):
     assert "800 tests passed and 12 skipped, on 2 cores at load 0.31 at the start, 1.5 at " \
            "the end (2026-12-21 12:00 UTC" in one
     assert "without" not in one
-    assert "a warm numba cache" in one
+    assert "a warm numba cache" in one and "bytecode" not in one
     other = _quick_record("quick-loop-nodeep", 61.0, False)
     other["data"]["warm_up"] = False
     (tmp_path / "quick-loop-nodeep.json").write_text(json.dumps(other))
     two = gen.quick_loop_block(tmp_path)
     assert two.startswith(one) and "The same loop took 61.0 s of wall time and 121 CPU-s " \
                                    "without the `[deep]` extra, the numba cache as it was" in two
+    other["data"]["bytecode_cache"] = True
+    (tmp_path / "quick-loop-nodeep.json").write_text(json.dumps(other))
+    assert "(no warm-up run) and Python's bytecode cache, 800 tests" in gen.quick_loop_block(
+        tmp_path)

@@ -75,6 +75,7 @@ def test_r3_agent_is_fragile_as_the_paper_says():
     assert m["share_settled"] == 0.5
 
 
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_plot_writes_png(tmp_path):
     m = robustness_map(lambda: PController(0.1), NOMINAL, "euler", *default_axes(NOMINAL, 5))
     path = plot_robustness(m, tmp_path / "p.png", "settle_step", title="P", nominal=(-1, 10))

@@ -180,6 +180,7 @@ def test_sigkill_at_any_moment_loses_nothing_committed(tmp_path):
     assert _dump(store) == expected
 
 
+@pytest.mark.slow  # over a CPU-second of its own (DEVELOPERS.md, the quick loop)
 def test_local_worker_processes_write_the_same_store(tmp_path):
     from cartpos.study.runner import LocalBackend
 
