@@ -48,7 +48,7 @@ def main() -> None:
             cmd = [sys.executable, "-m", "cartpos.cli.main", "train", "--seeds", f"0:{n}",
                    "--no-progress", "--out", os.path.join(tmp, "out")]
             wall, peak, code = peak_of(cmd)
-        est = train_memory(TrainConfig(), "fast", runs=n, chunk=256, threads=cores, out=True)
+        est = train_memory(TrainConfig(), "compiled", runs=n, chunk=256, threads=cores, out=True)
         flag = "" if code == 0 else f"  (exit {code})"
         print(f"{n:>6}  {wall:>7.1f}  {peak:>6.0f} MB   {fmt_bytes(est)}{flag}")
         if code == 0:

@@ -54,12 +54,12 @@ def test_state_bound_is_the_lattice_of_paper_code(capsys):
 
 def test_seeds_memory_grows_only_by_the_summary_numbers():
     c = TrainConfig(integrator="paper-code")  # the lattice: a Q-table of 16 rows
-    small = train_memory(c, "fast", runs=1000, chunk=256, threads=2)
-    large = train_memory(c, "fast", runs=1_000_000, chunk=256, threads=2)
+    small = train_memory(c, "compiled", runs=1000, chunk=256, threads=2)
+    large = train_memory(c, "compiled", runs=1_000_000, chunk=256, threads=2)
     assert large - small == 200 * (1_000_000 - 1000)
     # one run keeps every round's trajectory: 24 (steps + 1) + 12 bytes a round; 900 samples
     # x 30 rounds more cost exactly that (the lattice Q-table and the draws are the same)
-    more = train_memory(c.replace(samples=1000), "fast") - train_memory(c, "fast")
+    more = train_memory(c.replace(samples=1000), "compiled") - train_memory(c, "compiled")
     assert more == (24 * 51 + 12) * 900 * 30
 
 

@@ -295,11 +295,11 @@ def run(args: argparse.Namespace) -> int:
     grid = grid_size(args.voltages)
     if grid is not None:  # size a voltage grid before building it (10^7 values take long)
         stand_in = shaped_config(args, config_from_args(args, first, voltages=(-1.0, 1.0)))
-        sizing_engine = "reference" if engine_option(args.engine) == "reference" else "fast"
+        sizing_engine = "reference" if engine_option(args.engine) == "reference" else "compiled"
         check_sizes(args, stand_in, sizing_engine, runs, voltages=grid)
     config = shaped_config(args, config_from_args(args, first))
     engine = choose_engine(args.engine, config)
-    check_sizes(args, config, "fast" if engine == "compiled" else engine, runs)
+    check_sizes(args, config, engine, runs)
     if seeds is None:  # one run: its files (single_run imports pandas, --seeds needs none)
         from cartpos.learn.single_run import SINGLE_RUN_FILES as names
     else:

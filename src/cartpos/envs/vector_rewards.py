@@ -179,24 +179,24 @@ def env_reward(spec, potential: str | None, gamma: float, x_min: float,
     if numba cannot compile it), so the single and the vector environment agree to the bit.
     """
     scalar = transition_reward(spec)
-    fast: TransitionFn | None = None
+    compiled: TransitionFn | None = None
     if isinstance(spec, str) and rewards.reward_kind(spec) == "expression":
         from cartpos.learn.engine.envscore import as_arrays, program_one
 
         code, image = as_arrays(rewards.reward_program(spec))
         regs = image.copy()
 
-        def fast(x, v, V, x_next, v_next, r, dt):
+        def compiled(x, v, V, x_next, v_next, r, dt):
             return program_one(code, regs, x, v, V, x_next, v_next, r, dt)
     elif isinstance(spec, str) and rewards.reward_kind(spec) == "function":
         ufn = _compiled_function(spec)
         if ufn is not None:
             call = ufn.ctypes
 
-            def fast(x, v, V, x_next, v_next, r, dt):
+            def compiled(x, v, V, x_next, v_next, r, dt):
                 y = call(x, v, V, x_next, v_next, r, dt)
                 return y if math.isfinite(y) else float(scalar(x, v, V, x_next, v_next, r, dt))
-    base = scalar if fast is None else fast
+    base = scalar if compiled is None else compiled
     if not potential:
         return base
     from cartpos.learn.engine.envscore import as_arrays, program_one

@@ -202,7 +202,7 @@ def q_table_bytes(config, engine: str, voltages: tuple[float, float | None] | No
     na, step = (len(config.voltages), None) if voltages is None else voltages
     rows = state_bound(config, step)
     final = rows * (F8 * na + 16)
-    if engine == "fast":
+    if engine == "compiled":
         return 2 * (rows + config.steps + 1) * (F8 * na + 72) + final
     return rows * (PY_FLOAT * na + 250) + final
 
@@ -216,7 +216,7 @@ def train_memory(config, engine: str, *, runs: int = 1, chunk: int = 1, threads:
     ----------
     config : TrainConfig
         The run (for ``--seeds``: the first seed's; the others differ only in the seed).
-    engine : {"fast", "reference"}
+    engine : {"compiled", "reference"}
         The engine.
     runs : int
         Number of seeds (1 for ``--seed``).
@@ -258,7 +258,7 @@ def train_memory(config, engine: str, *, runs: int = 1, chunk: int = 1, threads:
             need += 64 * rounds + min(rounds, 5000) * (T + 1) * CSV_ROW  # frames per chunk
         return need
     per_run = 12 * rounds + 4 * n_eps + 64 * (T + 1) + PY_FLOAT * S + (S + T + 1) * CSV_ROW
-    workers = threads if engine == "fast" else 1
+    workers = threads if engine == "compiled" else 1
     return min(chunk, runs) * per_run + workers * (q_table + draws) + 17 * n_eps + 200 * runs
 
 

@@ -550,7 +550,7 @@ def check_size(study: Study, store: Store | None, store_path: Path,
         disk += n * row
         eng = "reference" if engine == "reference" else engine_for(c)
         chunk = min(n, size if eng == "compiled" else min(size, REFERENCE_CHUNK))
-        need = train_memory(c, "fast" if eng == "compiled" else "reference",
+        need = train_memory(c, "compiled" if eng == "compiled" else "reference",
                             runs=max(2, chunk), chunk=chunk,  # a study keeps sample 1 only
                             threads=usable_cores()) + chunk * 4 * row
         if need > memory:
