@@ -146,6 +146,32 @@ def positive_int(option: str, value: int) -> int:
     return value
 
 
+def add_chunk_args(p: argparse.ArgumentParser, chunk_default: str, scope: str = "") -> None:
+    """``--chunk-size``, ``--backend`` and ``--ray-address``: how many runs train together, where.
+
+    ``chunk_default`` says the command's own default chunk size (words for the help);
+    ``scope`` prefixes each help text (``"with --seeds: "`` for ``cartpos train``).
+    """
+    p.add_argument("--chunk-size", type=int, default=None, metavar="N",
+                   help=f"{scope}runs per chunk, trained and stored together in one "
+                        f"transaction (default: {chunk_default}); a kill loses at most the "
+                        "chunks in flight")
+    p.add_argument("--backend", default="local", choices=("local", "ray"),
+                   help=f"{scope}train the chunks in this process (local, default) or as Ray "
+                        "tasks (ray; needs pip install 'cartpos[ray]')")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="with --backend ray: join the Ray cluster at ADDR (its head's "
+                        "host:port, or auto); default: start a local Ray instance")
+
+
+def check_chunk_args(args: argparse.Namespace) -> None:
+    """:func:`add_chunk_args`' checks: a positive ``--chunk-size``, ``--ray-address`` with ray."""
+    if args.chunk_size is not None:
+        positive_int("--chunk-size", args.chunk_size)
+    if args.ray_address is not None and args.backend != "ray":
+        raise ConfigError(f"--ray-address {args.ray_address!r} needs --backend ray")
+
+
 def seed_option(option: str, value: int) -> int:
     """Return ``value`` if it is a seed (an integer in ``[0, 2**63 - 1]``)."""
     if not 0 <= value <= INT_MAX:

@@ -13,7 +13,13 @@ import os
 import sys
 from pathlib import Path
 
-from cartpos.cli.common import add_engine_arg, add_force_arg, engine_option, positive_int
+from cartpos.cli.common import (
+    add_chunk_args,
+    add_engine_arg,
+    add_force_arg,
+    check_chunk_args,
+    engine_option,
+)
 
 STUDY_ENGINES = ("auto", "reference")
 """The ``--engine`` words ``study run`` takes (the runner picks compiled where it can)."""
@@ -41,16 +47,8 @@ def add_parser(sub) -> None:
 
     r = ss.add_parser("run", help="train every missing run into the store (resumable)")
     common(r)
-    r.add_argument("--chunk-size", type=int, default=None,
-                   help="runs per chunk, each written in one transaction (default: the "
-                        "file's chunk_size, 256)")
+    add_chunk_args(r, "the file's chunk_size, 256")
     r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    r.add_argument("--backend", default="local", choices=("local", "ray"),
-                   help="where chunks train: this process (local, default) or Ray tasks "
-                        "(ray; needs pip install 'cartpos[ray]')")
-    r.add_argument("--ray-address", default=None, metavar="ADDR",
-                   help="with --backend ray: join the Ray cluster at ADDR (its head's "
-                        "host:port, or auto); default: start a local Ray instance")
     add_engine_arg(r, STUDY_ENGINES, hidden=True)
     r.set_defaults(func=run)
 
@@ -119,14 +117,10 @@ def _load(args: argparse.Namespace, check: bool = True, must_exist: bool = False
 
 def run(args: argparse.Namespace) -> int:
     """Run ``cartpos study run``."""
-    from cartpos.errors import ConfigError
     from cartpos.study.runner import run_study
 
     study, store = _load(args, check=False)  # run_study checks the store
-    if args.chunk_size is not None:
-        positive_int("--chunk-size", args.chunk_size)
-    if args.ray_address is not None and args.backend != "ray":
-        raise ConfigError(f"--ray-address {args.ray_address!r} needs --backend ray")
+    check_chunk_args(args)
     with contextlib.ExitStack() as stack:
         backend = None
         if args.backend == "ray":

@@ -37,8 +37,10 @@ from cartpos.analysis.stats import CONFIDENCE, binomial_median
 from cartpos.cli.common import (
     add_agent_args,
     add_cart_args,
+    add_chunk_args,
     add_engine_arg,
     add_force_arg,
+    check_chunk_args,
     config_from_args,
     engine_option,
     grid_size,
@@ -115,16 +117,8 @@ def add_parser(sub) -> None:
                    help="with --seeds: the SQLite store the runs are trained into, chunk by "
                         "chunk; a rerun trains only the runs it lacks (default "
                         f"--out/{SEEDS_STORE}; without --out, a temporary store)")
-    p.add_argument("--chunk-size", type=int, default=None, metavar="N",
-                   help="with --seeds: runs per chunk, trained and stored together (default: "
-                        "as many as a few seconds train, from the pace measured so far); a "
-                        "kill loses at most the chunks in flight")
-    p.add_argument("--backend", default="local", choices=("local", "ray"),
-                   help="with --seeds: train the chunks in this process (local) or as Ray "
-                        "tasks (ray; needs pip install 'cartpos[ray]')")
-    p.add_argument("--ray-address", default=None, metavar="ADDR",
-                   help="with --backend ray: join the Ray cluster at ADDR (default: start "
-                        "one on this machine)")
+    add_chunk_args(p, "as many as a few seconds train, from the pace measured so far",
+                   scope="with --seeds: ")
     add_deep_args(p)  # --agent, --timesteps, --n-envs (cartpos.cli.deep)
     p.add_argument("--potential", default="", metavar="PHI",
                    help="shape the reward with the potential PHI, an expression of x, v and r "
@@ -239,15 +233,12 @@ def check_args(args: argparse.Namespace) -> range | None:
     if args.jsonl and seeds is None:
         raise ConfigError("--jsonl prints one line per run of --seeds A:B; for one run use "
                           "--json")
-    if args.chunk_size is not None:
-        positive_int("--chunk-size", args.chunk_size)
+    check_chunk_args(args)
     for flag, given in (("--store", args.store is not None),
                         ("--chunk-size", args.chunk_size is not None),
                         ("--backend ray", args.backend != "local")):
         if given and seeds is None:
             raise ConfigError(f"{flag} trains the runs of --seeds A:B; for one run leave it out")
-    if args.ray_address is not None and args.backend != "ray":
-        raise ConfigError(f"--ray-address {args.ray_address!r} needs --backend ray")
     return seeds
 
 
