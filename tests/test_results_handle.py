@@ -124,3 +124,71 @@ def test_the_report_layer_only_reads_runs():
     trains = [p.name for p in report.glob("*.py")
               if "train_configs(" in p.read_text() or "train_batch(" in p.read_text()]
     assert trains == []
+
+
+def test_rows_stream_the_runs_and_close_the_store(trained, monkeypatch):
+    from cartpos.study.store import Store
+
+    res, _ = trained
+    closed = []
+    real_close = Store.close
+    monkeypatch.setattr(Store, "close", lambda self: (closed.append(1), real_close(self)))
+    it = res.rows(("metrics", "learning_curve"))
+    first = next(it)
+    assert closed == []  # open while the rows stream
+    rest = list(it)
+    assert closed == [1]  # closed at the end
+    listed = res.runs(("metrics", "learning_curve"))
+    assert [(c, s, m) for c, s, m, _ in [first, *rest]] == [(c, s, m) for c, s, m, _ in listed]
+    assert [r[3].tobytes() for r in [first, *rest]] == [r[3].tobytes() for r in listed]
+    part = res.rows()
+    next(part)
+    part.close()  # a reader that stops early closes the store too
+    assert len(closed) == 3
+
+
+def test_cells_measured_refuses_rows_of_an_earlier_measure(tmp_path):
+    from cartpos.report.study_report import write_report
+    from cartpos.study.store import ARRAYS, Row, StoreError, encode, open_writer
+
+    study = study_from_dict(SMALL)
+    path = tmp_path / "old.sqlite"
+    with open_writer(path, study.name) as store:  # an earlier cartpos: rows, no measure entry
+        store.write_rows([Row(study.cells[0].config_id, 0, "{}", "{}",
+                              tuple(encode(n, np.zeros(0)) for n in ARRAYS))])
+    old = open_results(study, path)
+    assert len(old.cells()[study.cells[0].config_id]) == 1  # a plain read reads them
+    with pytest.raises(StoreError, match=r"old\.sqlite' was measured by an earlier cartpos"):
+        old.cells(measured=True)
+    with pytest.raises(StoreError, match="measured by an earlier cartpos"):
+        write_report(study, path, tmp_path / "report")
+    assert not (tmp_path / "report").exists()
+    assert all(len(c) == 0 for c in open_results(study, tmp_path / "none.sqlite")
+               .cells(measured=True).values())
+
+
+def test_train_seeds_reads_its_runs_back_through_the_handle(tmp_path, capsys, monkeypatch):
+    import json
+
+    from conftest import TINY_ARGS, run_train
+
+    store = tmp_path / "runs.sqlite"
+    assert run_train(capsys, *TINY_ARGS, "--seeds", "0:5", "--store", str(store),
+                     "--json")[0] == 0
+    read = []
+    real_rows = StudyResults.rows
+
+    def rows(self, columns=("metrics",)):
+        read.append((self.store, self.study.seeds, columns))
+        return real_rows(self, columns)
+
+    monkeypatch.setattr(StudyResults, "rows", rows)
+    code, out, _ = run_train(capsys, *TINY_ARGS, "--seeds", "1:3", "--store", str(store),
+                             "--jsonl")
+    assert code == 0
+    assert [(p, s) for p, s, _ in read] == [(store, range(1, 3))]
+    got = [json.loads(line) for line in out.splitlines()]
+    assert [r["seed"] for r in got] == [1, 2]  # the store's other seeds are not this call's
+    whole = [json.loads(line) for line in run_train(
+        capsys, *TINY_ARGS, "--seeds", "0:5", "--store", str(store), "--jsonl")[1].splitlines()]
+    assert got == whole[1:3]

@@ -387,21 +387,23 @@ STORE_COLUMNS: tuple[str, ...] = ("metrics", "learning_curve", "greedy_positions
 """What ``--seeds`` reads back of each run from its store."""
 
 
-def stored_runs(store, config: TrainConfig, seeds: range, cid: str):
-    """The runs of ``config`` (store key ``cid``) for ``seeds``, in seed order, one dict each.
+def stored_runs(results, config: TrainConfig):
+    """The runs of the one-cell study ``results`` holds (of ``config``), in seed order.
 
-    Each dict holds what :func:`run_summary_row` needs: ``seed``, ``curve`` (the learning
-    curve), ``greedy`` (the validation rollout), ``steps``, ``states`` and ``metrics`` (the
-    row's stored metrics, :mod:`cartpos.study.measure`).
+    ``results`` is the :class:`cartpos.study.results.StudyResults` of the runs (what the
+    study runner returned); they are streamed through it, one dict each, holding what
+    :func:`run_summary_row` needs: ``seed``, ``curve`` (the learning curve), ``greedy`` (the
+    validation rollout), ``steps``, ``states`` and ``metrics`` (the row's stored metrics,
+    :mod:`cartpos.study.measure`).
     """
     from cartpos.learn.trajectory import Rollout
 
-    for seed, m, curve, x, v, volts, rew in store.read(cid, STORE_COLUMNS):
-        if seed in seeds:
+    with contextlib.closing(results.rows(STORE_COLUMNS)) as rows:  # closed with this one
+        for _cell, seed, m, curve, x, v, volts, rew in rows:
             g = Rollout(positions=x, velocities=v, voltages=volts, rewards=rew,
                         terminated=bool(m["terminated"]), dt=config.dt)
-            yield {"seed": seed, "curve": curve, "greedy": g, "steps": int(m["total_steps"]),
-                   "states": int(m["n_states"]), "metrics": m}
+            yield {"seed": seed, "curve": curve, "greedy": g,
+                   "steps": int(m["total_steps"]), "states": int(m["n_states"]), "metrics": m}
 
 
 def remove_store(path: Path) -> None:
@@ -613,8 +615,6 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
     """Train ``config`` for every seed of ``seeds`` into its store; summarise and save."""
     import tempfile
 
-    from cartpos.study.store import open_reader
-
     n = len(seeds)
     table = {name: np.full(n, np.nan) for name in ("total_steps", *SUMMARY_METRICS)}
     from cartpos.study.spec import config_study
@@ -636,14 +636,12 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
             if fresh:
                 remove_store(store_path)
             raise
-        store = open_reader(store_path)
-        stack.callback(store.close)
         files = {}
         if args.out:
             stage = stack.enter_context(output_dir(args.out))
             files = {name: stack.enter_context(atomic_file(stage / name))
                      for name in SEEDS_FILES[1:]}
-        runs = stored_runs(store, config, seeds, config_id)
+        runs = stack.enter_context(contextlib.closing(stored_runs(done, config)))
         for lo in range(0, n, SEEDS_CHUNK):
             chunk = seeds[lo:lo + SEEDS_CHUNK]
             part = [next(runs) for _ in chunk]

@@ -54,9 +54,8 @@ from cartpos.report.number_format import estimate_text, fmt, share_text
 from cartpos.rewards import reward_label
 from cartpos.study.optimum import normalize, normalizer
 from cartpos.study.references import reference_totals, task_key, task_references
-from cartpos.study.results import CellRuns, load_cells
+from cartpos.study.results import CellRuns, open_results
 from cartpos.study.spec import Study, describe_config, describe_integrators, source_label
-from cartpos.study.store import StoreError, open_reader
 
 OPT_TOL = 1e-9
 """A run whose gap is at most this is at the optimum (reward units)."""
@@ -1255,18 +1254,8 @@ def write_report(study: Study, store_path: Path | str, out: Path | str, *,
     try:
         with claim_output(Path(out), REPORT_FILES, force=force):
             with bar.stage("loading runs"):
-                store = open_reader(store_path)
-                try:
-                    if store is not None and store.has_runs() and store.measured() is None:
-                        raise StoreError(
-                            f"store {str(store_path)!r} was measured by an earlier cartpos: its "
-                            "rows lack the task criteria the report judges arms by; rerun the "
-                            "study into a new --store")
-                    cells = load_cells(study, store,
-                                       arrays=("learning_curve", "greedy_voltages"))
-                finally:
-                    if store is not None:
-                        store.close()
+                cells = open_results(study, store_path).cells(
+                    arrays=("learning_curve", "greedy_voltages"), measured=True)
             with output_dir(Path(out), force=force) as stage, bar.stage("report"):
                 return render(study, cells, stage, str(store_path), progress=bar.part)
     finally:

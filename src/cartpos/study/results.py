@@ -3,7 +3,8 @@
 :func:`cartpos.study.runner.run_study` returns a :class:`StudyResults` (the study, its store
 and what the call trained); :func:`open_results` gives the same handle of a store trained
 before. Its readers: :meth:`StudyResults.cells` (per cell, metrics and arrays over seeds),
-:meth:`StudyResults.runs` (every run's stored columns, cell by cell, seed by seed) and
+:meth:`StudyResults.rows` (every run's stored columns, cell by cell, seed by seed,
+streamed; :meth:`StudyResults.runs` as a list) and
 :meth:`StudyResults.frame` (the tidy table of :mod:`cartpos.study.export`).
 """
 
@@ -21,7 +22,7 @@ import numpy as np
 from cartpos.learn.train_config import VARIANT_DEFAULTS
 from cartpos.study.measure import LIST_METRICS
 from cartpos.study.spec import FIELD_TYPES, Cell, Study
-from cartpos.study.store import Store, open_reader
+from cartpos.study.store import Store, StoreError, open_reader
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -129,25 +130,45 @@ class StudyResults:
             if store is not None:
                 store.close()
 
-    def cells(self, arrays: tuple[str, ...] = ()) -> dict[str, CellRuns]:
-        """Every cell's stored runs (:func:`load_cells`), by ``config_id``."""
+    def cells(self, arrays: tuple[str, ...] = (), *,
+              measured: bool = False) -> dict[str, CellRuns]:
+        """Every cell's stored runs (:func:`load_cells`), by ``config_id``.
+
+        ``measured``: refuse a store whose rows an earlier cartpos measured (without the
+        task criteria a report judges arms by).
+
+        Raises
+        ------
+        StoreError
+            With ``measured``, for a store of runs without a ``measure`` record.
+        """
         with self.reader() as store:
+            if measured and store is not None and store.has_runs() \
+                    and store.measured() is None:
+                raise StoreError(
+                    f"store {str(self.store)!r} was measured by an earlier cartpos: its rows "
+                    "lack the task criteria the report judges arms by; rerun the study into a "
+                    "new --store")
             return load_cells(self.study, store, arrays)
 
-    def runs(self, columns: tuple[str, ...] = ("metrics",)) -> list[tuple]:
-        """Every stored run as ``(cell, seed, *columns)``: cell by cell, seed by seed.
+    def rows(self, columns: tuple[str, ...] = ("metrics",)) -> Iterator[tuple]:
+        """Every stored run as ``(cell, seed, *columns)``, streamed: cell by cell, seed by seed.
 
         ``columns`` as :meth:`cartpos.study.store.Store.read` takes them (``metrics``,
-        ``config`` and the array columns); only the study's seeds.
+        ``config`` and the array columns); only the study's seeds. The store stays open
+        while the iterator runs and closes when it ends or is closed, so a reader of many
+        runs holds one row at a time.
         """
-        out: list[tuple] = []
         with self.reader() as store:
             if store is None:
-                return out
+                return
             for cell in self.study.cells:
-                out.extend((cell, *row) for row in store.read(cell.config_id, columns,
-                                                              self.study.seeds))
-        return out
+                for row in store.read(cell.config_id, columns, self.study.seeds):
+                    yield (cell, *row)
+
+    def runs(self, columns: tuple[str, ...] = ("metrics",)) -> list[tuple]:
+        """Every stored run as ``(cell, seed, *columns)`` (:meth:`rows`, as a list)."""
+        return list(self.rows(columns))
 
     def frame(self) -> pd.DataFrame:
         """The tidy table of the stored runs (the columns of :mod:`cartpos.study.export`)."""
