@@ -79,3 +79,63 @@ def test_task_criteria_over_runs_known_answers_and_one_by_one():
     assert many == [criteria.task_metrics(ro, task) for ro in (stays, leaves, never)]
     h = criteria.horizon(criteria.Trajectories.of([stays, leaves]), task)
     assert h.left.tolist() == [-1, 2] and h.entry.tolist() == [1, 1]
+
+
+# ---------------------------------------------------------------------- over a cell's runs
+def test_has_steady_gap_and_at_optimum_known_answers():
+    nan = float("nan")
+    steady = criteria.has_steady([0.0, nan, 12.0])
+    assert steady.dtype == np.float64 and steady.tolist() == [1.0, 0.0, 1.0]
+    gap = criteria.optimality_gap([40.0, 37.5, nan], 40.0)
+    assert gap.tolist()[:2] == [0.0, 2.5] and np.isnan(gap[2])
+    assert np.isnan(criteria.optimality_gap([1.0, 2.0], None)).all()  # optimum unknown
+    at = criteria.at_optimum([0.0, 1e-9, 2e-9, -1.0, nan])
+    assert at.tolist()[:4] == [1.0, 1.0, 0.0, 1.0] and np.isnan(at[4])  # the tolerance: 1e-9
+    assert criteria.at_optimum([0.5], tol=0.5).tolist() == [1.0]
+
+
+def test_normalized_score_known_answers():
+    v = criteria.normalized_score([-10.0, 0.0, 15.0, 40.0], -10.0, 40.0)
+    assert v.tolist() == [0.0, 0.2, 0.5, 1.0]
+    # lower is better (a distance): the best reference below low still maps to 1
+    assert criteria.normalized_score([20.0, 5.0], 20.0, 5.0).tolist() == [0.0, 1.0]
+    assert np.isnan(criteria.normalized_score([1.0, 2.0], None, 3.0)).all()
+    assert np.isnan(criteria.normalized_score([1.0], 0.0, None)).all()
+
+
+def test_the_normalizers_are_the_registrys_arithmetic():
+    from cartpos.report.scorecard import normalize_task
+    from cartpos.study.optimum import normalize
+
+    x = np.array([-3.0, 0.1, 7.25])
+    reward = {"usable": True, "low": {"value": -3.0}, "optimum": {"value": 9.5}}
+    assert normalize(x, reward).tobytes() == criteria.normalized_score(x, -3.0, 9.5).tobytes()
+    assert np.isnan(normalize(x, {**reward, "usable": False})).all()
+    task = {"usable": True, "low": 4.0, "best": 0.5}
+    assert normalize_task(x, task).tobytes() == criteria.normalized_score(x, 4.0, 0.5).tobytes()
+    assert np.isnan(normalize_task(x, {**task, "usable": False})).all()
+
+
+def test_derived_entries_are_what_the_study_report_shows():
+    from cartpos.report import study_report as R
+    from cartpos.study.results import CellRuns
+
+    assert set(criteria.DERIVED) == {"has_steady", "gap", "at_optimum"}
+    for name, d in criteria.DERIVED.items():
+        m = R.BY_KEY[name]
+        assert (m.label, m.unit, m.lower_is_better, m.stat) == (d.label, d.unit,
+                                                                d.lower_is_better, d.stat)
+    assert R.BY_KEY["band_share_normalized"].label == criteria.normalized_label("band_share")
+    nan = float("nan")
+    metrics = [{"steady_start": 3, "total_reward": 40.0, "final_reward": 1.0},
+               {"steady_start": None, "total_reward": 30.0, "final_reward": 0.5}]
+    runs = CellRuns(None, np.arange(2), metrics)
+    norm = {"usable": True, "low": {"value": 20.0}, "optimum": {"value": 40.0}}
+    v = R.cell_values(runs, norm)
+    assert v["has_steady"].tolist() == [1.0, 0.0]
+    assert v["gap"].tolist() == [0.0, 10.0] and v["at_optimum"].tolist() == [1.0, 0.0]
+    assert v["total_reward_normalized"].tolist() == [1.0, 0.5]
+    assert np.isnan(v["steady_time"][1])
+    unknown = R.cell_values(runs, {"usable": False, "low": {"value": nan},
+                                   "optimum": {"value": None}})
+    assert np.isnan(unknown["gap"]).all() and np.isnan(unknown["at_optimum"]).all()

@@ -22,6 +22,11 @@ Each :class:`Criterion` has
 - ``task``: True for the *task criteria*, defined by the task itself (bring the cart to ``r``
   and keep it within ``r ± band``) and by no arm's reward, so every run of every arm has them
   (:data:`TASK_CRITERIA`); :func:`task_metrics` computes them for a run's stored row.
+
+The quantities reports compute from a cell's stored values rather than from a trajectory are
+registry entries too (:data:`DERIVED`, each a :class:`Derived` with its pure function over
+per-run arrays): :func:`has_steady`, :func:`optimality_gap` and :func:`at_optimum`; every
+normalized score is :func:`normalized_score`.
 """
 
 from __future__ import annotations
@@ -475,6 +480,114 @@ def censored_summary(values) -> dict:
             "median": float(np.median(have)) if have.size else None}
 
 
+# ---------------------------------------------------------------------- over a cell's runs
+OPTIMUM_TOL = 1e-9
+"""A run whose optimality gap is at most this is at the optimum (reward units)."""
+
+
+def has_steady(steady_start) -> np.ndarray:
+    """1.0 for each run with a steady state (a stored ``steady_start``), 0.0 without (NaN).
+
+    Examples
+    --------
+    >>> has_steady([3.0, float("nan")]).tolist()
+    [1.0, 0.0]
+    """
+    return (~np.isnan(np.asarray(steady_start, dtype=float))).astype(float)
+
+
+def optimality_gap(total, optimum: float | None) -> np.ndarray:
+    """``optimum - total`` per run (reward units): how far each greedy return is below the best.
+
+    NaN for every run when the cell's optimum is unknown (``None``).
+
+    Examples
+    --------
+    >>> optimality_gap([8.0, 10.0], 10.0).tolist()
+    [2.0, 0.0]
+    """
+    t = np.asarray(total, dtype=float)
+    return np.full(t.shape, np.nan) if optimum is None else optimum - t
+
+
+def at_optimum(gap, tol: float = OPTIMUM_TOL) -> np.ndarray:
+    """1.0 for each run whose :func:`optimality_gap` is at most ``tol``, 0.0 above, NaN unknown.
+
+    Examples
+    --------
+    >>> at_optimum([0.0, 2.0, float("nan")]).tolist()
+    [1.0, 0.0, nan]
+    """
+    g = np.asarray(gap, dtype=float)
+    return np.where(np.isnan(g), np.nan, (g <= tol).astype(float))
+
+
+def normalized_score(values, low: float | None, best: float | None) -> np.ndarray:
+    """``(values - low) / (best - low)``: 0 at ``low`` (the random policy), 1 at ``best``.
+
+    The one normalization of every normalized score (a reward against the cell's optimum, a
+    task criterion against its best reference); NaN for every run when either end is
+    unknown (``None``: the caller found no usable normalization).
+
+    Examples
+    --------
+    >>> normalized_score([0.0, 5.0, 10.0], 0.0, 10.0).tolist()
+    [0.0, 0.5, 1.0]
+    """
+    v = np.asarray(values, dtype=float)
+    if low is None or best is None:
+        return np.full(v.shape, np.nan)
+    return (v - low) / (best - low)
+
+
+@dataclass(frozen=True)
+class Derived:
+    """A per-run quantity a report shows that is computed from a run's stored values.
+
+    Attributes
+    ----------
+    name : str
+        Registry key (the report's column).
+    label : str
+        Words for tables and axes, without the unit.
+    unit : str
+        As :attr:`Criterion.unit`.
+    lower_is_better : bool
+    stat : {"median", "mean"}
+        The statistic a report gives over runs (``"mean"``: a share of 0/1 values).
+    compute : callable
+        The pure function over arrays of per-run values that computes it.
+    doc : str
+        One sentence: the definition.
+    """
+
+    name: str
+    label: str
+    unit: str
+    lower_is_better: bool
+    stat: str
+    compute: Callable
+    doc: str
+
+
+DERIVED: dict[str, Derived] = {d.name: d for d in (
+    Derived("has_steady", "share with a steady state", "", False, "mean", has_steady,
+            "1 if the greedy rollout reaches a steady state (steady_start is defined), else "
+            "0 (a share over runs)."),
+    Derived("gap", "optimality gap", "reward", True, "median", optimality_gap,
+            "The cell's best greedy total (cartpos.control.optimal) minus the run's."),
+    Derived("at_optimum", "share at the optimum", "", False, "mean", at_optimum,
+            "1 if the run's optimality gap is at most OPTIMUM_TOL, else 0 (a share over "
+            "runs)."),
+)}
+"""The quantities reports compute from stored values (over a cell's runs), by name."""
+
+
+def normalized_label(name: str) -> str:
+    """Words for the normalized score of the criterion ``name`` (unitless, higher is better)."""
+    return f"{get(name).label}, normalized"
+
+
 TASK_CRITERIA: tuple[str, ...] = tuple(c.name for c in _ALL if c.task)
 """The task criteria, in table order: defined by the task, so every run has them."""
 
@@ -507,7 +620,8 @@ def task_metrics_many(rollouts, task: Task) -> list[dict[str, float | None]]:
                                                                        strict=True)]
 
 
-__all__ = ["BY_METRIC", "CRITERIA", "DEFAULT_BAND", "DEFAULT_HOLD", "PAPER_CRITERIA",
-           "TASK_CRITERIA", "Criterion", "Horizon", "Task", "Trajectories", "censored_summary",
-           "cycle_mean_distance", "for_ranking", "get", "horizon", "label", "task_metrics",
-           "task_metrics_many"]
+__all__ = ["BY_METRIC", "CRITERIA", "DEFAULT_BAND", "DEFAULT_HOLD", "DERIVED", "OPTIMUM_TOL",
+           "PAPER_CRITERIA", "TASK_CRITERIA", "Criterion", "Derived", "Horizon", "Task",
+           "Trajectories", "at_optimum", "censored_summary", "cycle_mean_distance",
+           "for_ranking", "get", "has_steady", "horizon", "label", "normalized_label",
+           "normalized_score", "optimality_gap", "task_metrics", "task_metrics_many"]

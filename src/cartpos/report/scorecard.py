@@ -145,11 +145,14 @@ def task_normalizer(refs: list[dict]) -> dict[str, dict]:
 
 
 def normalize_task(values, norm: dict) -> np.ndarray:
-    """``(values - low) / (best - low)``: 0 for the random policy, 1 for the best reference."""
-    v = np.asarray(values, float)
+    """``(values - low) / (best - low)``: 0 for the random policy, 1 for the best reference.
+
+    :func:`cartpos.analysis.criteria.normalized_score` with the :func:`task_normalizer`'s
+    ends (NaN where it is not usable).
+    """
     if not norm["usable"]:
-        return np.full(v.shape, np.nan)
-    return (v - norm["low"]) / (norm["best"] - norm["low"])
+        return criteria.normalized_score(values, None, None)
+    return criteria.normalized_score(values, norm["low"], norm["best"])
 
 
 def flags(card: dict, refs: list[dict]) -> list[dict]:

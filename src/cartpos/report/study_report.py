@@ -57,9 +57,6 @@ from cartpos.study.references import reference_totals, task_key, task_references
 from cartpos.study.results import CellRuns, open_results
 from cartpos.study.spec import Study, describe_config, describe_integrators, source_label
 
-OPT_TOL = 1e-9
-"""A run whose gap is at most this is at the optimum (reward units)."""
-
 ALPHA = 1.0 - stats.CONFIDENCE
 """Family-wise error rate of each family of pairwise comparisons (Holm)."""
 
@@ -89,8 +86,12 @@ def _from_registry(name: str) -> Metric:
 
 
 def _normalized(name: str) -> Metric:
-    c = criteria.get(name)
-    return Metric(f"{name}_normalized", f"{c.label}, normalized", "", False)
+    return Metric(f"{name}_normalized", criteria.normalized_label(name), "", False)
+
+
+def _derived(name: str) -> Metric:
+    d = criteria.DERIVED[name]
+    return Metric(name, d.label, d.unit, d.lower_is_better, d.stat)
 
 
 METRICS: tuple[Metric, ...] = (
@@ -99,23 +100,18 @@ METRICS: tuple[Metric, ...] = (
     _from_registry("total_reward"),
     _normalized("total_reward"),
     _from_registry("steady_time"),
-    Metric("has_steady", "share with a steady state", "", False, "mean"),
+    _derived("has_steady"),
     _from_registry("steady_width"),
     _from_registry("cycle_mean_distance"),
-    Metric("gap", "optimality gap", "reward", True),
-    Metric("at_optimum", "share at the optimum", "", False, "mean"),
+    _derived("gap"),
+    _derived("at_optimum"),
 )
 """The report's per-arm quantities, in table order (labels: :mod:`cartpos.analysis.criteria`)."""
-
-def _task_normalized(name: str) -> Metric:
-    c = criteria.get(name)
-    return Metric(f"{name}_normalized", f"{c.label}, normalized", "", False)
-
 
 TASK_METRICS: tuple[Metric, ...] = (
     *(Metric(n, criteria.get(n).label, criteria.get(n).unit, criteria.get(n).lower_is_better,
              "mean" if n in scorecard.SHARES else "iqm") for n in scorecard.RANKED),
-    *(_task_normalized(n) for n in scorecard.NORMALIZED),
+    *(_normalized(n) for n in scorecard.NORMALIZED),
 )
 """The task criteria the scorecard compares arms on, and their normalized scores."""
 
@@ -153,13 +149,15 @@ def cell_values(runs: CellRuns, norm: dict) -> dict[str, np.ndarray]:
 
     ``norm`` is the cell's :func:`~cartpos.study.optimum.normalizer`. Time to steady state,
     width and distance are NaN for a run without a steady state (a time that did not happen
-    is never a number).
+    is never a number). ``has_steady``, ``gap``, ``at_optimum`` and the normalized rewards
+    are the criteria registry's (:data:`cartpos.analysis.criteria.DERIVED`,
+    :func:`~cartpos.analysis.criteria.normalized_score`).
     """
-    has = ~np.isnan(runs.values("steady_start"))
+    steady = criteria.has_steady(runs.values("steady_start"))
+    has = steady > 0
     total = runs.values("total_reward")
     final = runs.values("final_reward")
-    best = norm["optimum"].get("value")
-    gap = (best - total) if best is not None else np.full(total.shape, np.nan)
+    gap = criteria.optimality_gap(total, norm["optimum"].get("value"))
     return {
         "final_reward": final,
         "final_reward_normalized": normalize(final, norm),
@@ -168,9 +166,9 @@ def cell_values(runs: CellRuns, norm: dict) -> dict[str, np.ndarray]:
         "steady_time": np.where(has, runs.values("steady_time_s"), np.nan),
         "steady_width": np.where(has, runs.values("steady_width"), np.nan),
         "cycle_mean_distance": np.where(has, runs.values("mean_distance"), np.nan),
-        "has_steady": has.astype(float),
+        "has_steady": steady,
         "gap": gap,
-        "at_optimum": np.where(np.isnan(gap), np.nan, (gap <= OPT_TOL).astype(float)),
+        "at_optimum": criteria.at_optimum(gap),
     }
 
 

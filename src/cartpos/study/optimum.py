@@ -146,11 +146,12 @@ def normalizer(config: TrainConfig) -> dict:
 
 
 def normalize(values, norm: dict):
-    """``(values - low) / (optimum - low)`` for a usable :func:`normalizer`, else NaNs."""
-    import numpy as np
+    """``(values - low) / (optimum - low)`` for a usable :func:`normalizer`, else NaNs.
 
-    v = np.asarray(values, dtype=float)
+    :func:`cartpos.analysis.criteria.normalized_score` with the cell's ends.
+    """
+    from cartpos.analysis.criteria import normalized_score
+
     if not norm["usable"]:
-        return np.full(v.shape, np.nan)
-    lo, hi = norm["low"]["value"], norm["optimum"]["value"]
-    return (v - lo) / (hi - lo)
+        return normalized_score(values, None, None)
+    return normalized_score(values, norm["low"]["value"], norm["optimum"]["value"])
