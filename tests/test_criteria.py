@@ -139,3 +139,26 @@ def test_derived_entries_are_what_the_study_report_shows():
     unknown = R.cell_values(runs, {"usable": False, "low": {"value": nan},
                                    "optimum": {"value": None}})
     assert np.isnan(unknown["gap"]).all() and np.isnan(unknown["at_optimum"]).all()
+
+
+def test_final_distance_is_one_definition():
+    from types import SimpleNamespace
+
+    from cartpos.deep.seed_summary import result_row
+
+    nan = float("nan")
+    assert criteria.final_distance([0.0, 4.0, 12.5], 10.0) == 2.5
+    assert criteria.final_distance([0.0, 9.25, nan, nan], 10.0) == 0.75  # padding skipped
+    assert np.isnan(criteria.final_distance([], 10.0))
+    ro = Rollout(positions=np.array([0.0, 3.0, 21.0]), velocities=np.zeros(3),
+                 voltages=np.zeros(2), rewards=np.zeros(2), terminated=True, dt=0.2)
+    assert criteria.get("final_distance").score(ro, criteria.Task()) == 11.0
+    # a deep run's row: the same definition (its greedy rollout NaN padded after leaving)
+    config = SimpleNamespace(algo="dqn", integrator="euler", observation="position",
+                             reward="R1", seed=0, total_timesteps=10, n_envs=1, target=10.0)
+    metrics = dict.fromkeys(("total_reward", "settle_step", "steady_start", "steady_width",
+                             "distance_to_target", "terminated"))
+    res = SimpleNamespace(config=config, metrics=metrics, trained_steps=10, elapsed_s=1.0,
+                          greedy=SimpleNamespace(positions=np.array([0.0, 6.0, 7.5, nan])),
+                          learning_curve=np.zeros(0))
+    assert result_row(res)["final_distance"] == 2.5

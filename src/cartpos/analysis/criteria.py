@@ -194,9 +194,25 @@ def _cycle_mean(ro, task: Task) -> float:
     return float("nan") if c is None else cycle_mean_distance(c[1], task.target)
 
 
+def final_distance(positions, target: float) -> float:
+    """``|x_end - r|`` (m): the distance to ``target`` (m) of the last position (m).
+
+    The one computation of the ``final_distance`` criterion, for a rollout (its ``score``)
+    and for positions a caller holds (a cart map's rollouts, a deep run's greedy rollout).
+    NaN padding (a rollout that left the track early) is skipped; NaN for no positions.
+
+    Examples
+    --------
+    >>> final_distance([0.0, 4.0, 9.5, float("nan")], 10.0)
+    0.5
+    """
+    x = np.asarray(positions, dtype=float)
+    x = x[~np.isnan(x)]
+    return float(abs(x[-1] - target)) if x.size else float("nan")
+
+
 def _final_distance(ro, task: Task) -> float:
-    x = _positions(ro)
-    return float(abs(x[-1] - task.target)) if x.size else float("nan")
+    return final_distance(ro.positions, task.target)
 
 
 def _settle_step(ro, task: Task) -> float:
@@ -623,5 +639,6 @@ def task_metrics_many(rollouts, task: Task) -> list[dict[str, float | None]]:
 __all__ = ["BY_METRIC", "CRITERIA", "DEFAULT_BAND", "DEFAULT_HOLD", "DERIVED", "OPTIMUM_TOL",
            "PAPER_CRITERIA", "TASK_CRITERIA", "Criterion", "Derived", "Horizon", "Task",
            "Trajectories", "at_optimum", "censored_summary", "cycle_mean_distance",
-           "for_ranking", "get", "has_steady", "horizon", "label", "normalized_label",
-           "normalized_score", "optimality_gap", "task_metrics", "task_metrics_many"]
+           "final_distance", "for_ranking", "get", "has_steady", "horizon", "label",
+           "normalized_label", "normalized_score", "optimality_gap", "task_metrics",
+           "task_metrics_many"]

@@ -24,7 +24,6 @@ RESULT_KEYS: tuple[str, ...] = (
 def result_row(res: DeepResult) -> dict:
     """One JSON-ready row of a finished run: its setup and its greedy rollout's metrics."""
     config, m = res.config, res.metrics
-    x_end = float(res.greedy.positions[-1])
     return {
         "algo": config.algo, "integrator": config.integrator,
         "observation": config.observation, "reward": config.reward, "seed": config.seed,
@@ -34,7 +33,7 @@ def result_row(res: DeepResult) -> dict:
         "total_reward": m["total_reward"], "settle_step": m["settle_step"],
         "steady_start": m["steady_start"], "steady_width": m["steady_width"],
         "distance_to_target": m["distance_to_target"], "terminated": m["terminated"],
-        "final_distance": abs(x_end - config.target),
+        "final_distance": criteria.final_distance(res.greedy.positions, config.target),
         "tail_width": float(np.ptp(res.greedy.positions[-10:])),
         "final_return": float(np.mean(res.learning_curve[-10:]))
         if res.learning_curve.size else None,

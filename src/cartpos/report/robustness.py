@@ -154,7 +154,7 @@ def robustness_map(
                     out[name][i, j] = m[name]
             if reward is not None:
                 out["total_reward"][i, j] = m["total_reward"]
-            out["final_distance"][i, j] = abs(float(ro.positions[-1]) - params.target)
+            out["final_distance"][i, j] = _criteria.final_distance(ro.positions, params.target)
             out["settles"][i, j] = m["settle_step"] is not None
             out["terminated"][i, j] = bool(ro.terminated)
     out["share_settled"] = float(np.mean(out["settles"]))
@@ -348,7 +348,7 @@ def stored_map(config, metrics: dict, eval_positions: np.ndarray, alphas: np.nda
             if m[name] is not None:
                 out[name][i, k] = m[name]
         out["total_reward"][i, k] = metrics[f"eval{j}_total_reward"]
-        out["final_distance"][i, k] = abs(float(x[-1]) - target)
+        out["final_distance"][i, k] = _criteria.final_distance(x, target)
         out["settles"][i, k] = m["settle_step"] is not None
         out["terminated"][i, k] = term
     out["share_settled"] = float(np.mean(out["settles"]))
