@@ -1195,7 +1195,8 @@ def study_page(report_dir: Path, root: Path = ROOT, commit: str | None = None) -
                      for k, t in secs.items() if k not in STUDY_SECTIONS_SKIPPED)
     strata = ", ".join(res["strata"]) or "none"
     intro = (f"{res['runs']['done']} of {res['runs']['total']} runs, seeds {seeds}; strata: "
-             f"{strata}. Intervals are 95% bootstrap intervals ({res['n_boot']} resamples, "
+             f"{strata}. Intervals are 95% bootstrap intervals ({res['n_boot']} resamples "
+             "drawn by `cartpos.analysis.stats.resample_distribution`, bit for bit those of "
              "`scipy.stats.bootstrap`; a pair's at its Holm level, with more), shares' are "
              "Clopper-Pearson intervals; [studies.md](studies.md#the-comparison-report) says how "
              "each number is made.")

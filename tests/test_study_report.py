@@ -328,3 +328,17 @@ def test_across_strata_power_uses_the_stratified_variance():
     # formula's seeds (the issue's 1810 said where about 453 were needed)
     one = stats.seeds_for_power(p["p"]["value"], alpha=0.05, power=0.8)
     assert p["seeds_for_power"] == pytest.approx(one / 4, rel=0.02)
+
+
+def test_the_report_names_the_bootstrap_core_that_draws_its_intervals(study_dir):
+    """The intervals come from stats.resample_distribution; the report says so, with its count."""
+    from cartpos.analysis import stats
+
+    out = study_dir / "results" / "rep-report"
+    md = (out / "report.md").read_text()
+    assert (f"bootstrap intervals ({stats.N_BOOT} resamples drawn by "
+            "`cartpos.analysis.stats.resample_distribution`, bit for bit those of "
+            "`scipy.stats.bootstrap`;") in md
+    methods = json.loads((out / "report.json").read_text())["methods"]
+    assert methods["interval"].startswith(
+        "percentile stratified bootstrap (cartpos.analysis.stats.resample_distribution:")

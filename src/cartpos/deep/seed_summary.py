@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from cartpos.analysis import criteria
+from cartpos.analysis.stats import N_BOOT_PERCENTILE
 from cartpos.deep.agent import DeepResult
 
 MIN_SEEDS = 10
@@ -40,7 +41,8 @@ def result_row(res: DeepResult) -> dict:
     }
 
 
-def summarize_study(rows: list[dict], n_boot: int = 2000, seed: int = 0) -> list[dict]:
+def summarize_study(rows: list[dict], n_boot: int = N_BOOT_PERCENTILE,
+                    seed: int = 0) -> list[dict]:
     """Aggregate study rows over seeds: one row per (algo, integrator, observation).
 
     Keys: ``algo, integrator, observation, timesteps`` (budget), ``trained_steps`` (the most

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
+from cartpos.analysis.stats import N_BOOT_PERCENTILE
 from cartpos.control import controllers as control
 from cartpos.core.dynamics import CartParams
 from cartpos.errors import ConfigError
@@ -198,7 +199,7 @@ def _deep_runs(seeds: int, grid: tuple[np.ndarray, np.ndarray], base: CartParams
     return rows, summarize_deep(rows), maps
 
 
-def summarize_deep(rows: list[dict], n_boot: int = 2000) -> list[dict]:
+def summarize_deep(rows: list[dict], n_boot: int = N_BOOT_PERCENTILE) -> list[dict]:
     """One row per deep setup: medians over seeds with 95 % bootstrap intervals.
 
     Keys of :func:`cartpos.deep.summarize_study`, plus ``agent`` and

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from cartpos.analysis import criteria as _criteria
-from cartpos.analysis.stats import summarize
+from cartpos.analysis.stats import N_BOOT_PERCENTILE, summarize
 from cartpos.errors import ConfigError, check_choice
 from cartpos.learn.single_run import engine_word
 from cartpos.learn.train_config import PAPER_RUNS, TrainConfig, voltage_grid
@@ -113,7 +113,8 @@ def _nan(v) -> float:
     return float("nan") if v is None else float(v)
 
 
-def summarize_rows(rows: Sequence[dict], n_boot: int = 2000, seed: int = 0) -> list[dict]:
+def summarize_rows(rows: Sequence[dict], n_boot: int = N_BOOT_PERCENTILE,
+                   seed: int = 0) -> list[dict]:
     """Aggregate per-run rows over seeds: one row per (run, integrator, voltage step).
 
     For every criterion: ``<c>_median``, ``<c>_ci_low``, ``<c>_ci_high`` (95 % percentile

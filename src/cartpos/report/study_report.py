@@ -436,7 +436,9 @@ def analyse(study: Study, cells: dict[str, CellRuns], *, seed: int = 0,
 
 
 _METHODS = {
-    "interval": "percentile stratified bootstrap (scipy.stats.bootstrap); shares: "
+    "interval": "percentile stratified bootstrap (cartpos.analysis.stats."
+                "resample_distribution: the resamples and percentile ends of "
+                "scipy.stats.bootstrap, bit for bit); shares: "
                 "Clopper-Pearson; across strata the median is the median of the "
                 "per-stratum means (rliable's aggregate median)",
     "correction": "Holm (1979) step-down over the pairs' stratified rank-test "
@@ -939,8 +941,10 @@ def markdown(res: dict, figures: dict[str, str], store: str, notes: dict | None 
              f"{describe_integrators(res['integrators'])}; "
              + (f"strata: {', '.join(res['strata'])}" if res["strata"] else "no strata")
              + f"). Every number below comes from the stored runs; intervals are 95% "
-             f"bootstrap intervals ({res['n_boot']} resamples, `scipy.stats.bootstrap`; a "
-             "pair's at its Holm level, with more), shares' are Clopper-Pearson intervals.", ""]
+             f"bootstrap intervals ({res['n_boot']} resamples drawn by "
+             "`cartpos.analysis.stats.resample_distribution`, bit for bit those of "
+             "`scipy.stats.bootstrap`; a pair's at its Holm level, with more), shares' are "
+             "Clopper-Pearson intervals.", ""]
     if runs["done"] < runs["total"]:
         lines += [f"**Incomplete**: {runs['total'] - runs['done']} runs are missing; "
                   "`cartpos study run` adds them.", ""]
