@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
 
 from cartpos.core.validate import FIELDS, VARIANT_SWITCHES, Field, check_fields
@@ -134,3 +135,72 @@ def test_a_field_label_and_message_compose():
                                                     "None, got 11")):
         f.check(11, optional=True)
     assert f.check(None, optional=True) is None
+
+
+# ---------------------------------------------------------------------- an environment's values
+ENV_VALUE_CASES = [
+    ("voltages", 5, "voltages must be a sequence of numbers (V), got 5"),
+    ("voltages", "ab", "voltages must be a sequence of numbers (V), got 'ab'"),
+    ("voltages", ("a", 1), "every entry of voltages must be a number, got 'a'"),
+    ("voltages", (1, float("nan")), "every entry of voltages must be finite, got nan"),
+    ("voltages", (0, 0.0), "voltages must include a nonzero voltage, got (0.0, 0.0)"),
+    ("voltages", (-1, 0, 1, 1), "voltages must be distinct, got 1.0 twice in "
+                                "(-1.0, 0.0, 1.0, 1.0)"),
+    ("voltages", (0, -0.0, 3), "voltages must be distinct, got 0.0 twice in (0.0, 0.0, 3.0)"),
+    ("voltages", (2.0,), "voltages must be at least two distinct finite values, got (2.0,)"),
+    ("dtype", "float16", "dtype must be one of float32, float64, got 'float16'"),
+    ("dtype", int, "dtype must be one of float32, float64, got <class 'int'>"),
+    ("dtype", True, "dtype must be one of float32, float64, got True"),
+    ("dtype", "nonsense", "dtype must be one of float32, float64, got 'nonsense'"),
+    ("x0_range", 3.0, "x0_range must be a (low, high) pair of finite numbers with low <= high,"
+                      " got 3.0"),
+    ("x0_range", (3.0, 1.0), "x0_range must be a (low, high) pair of finite numbers with low "
+                             "<= high, got (3.0, 1.0)"),
+    ("x0_range", (True, 1.0), "x0_range must be a (low, high) pair of finite numbers with low"
+                              " <= high, got (True, 1.0)"),
+    ("v0_range", "fast", "v0_range must be a (low, high) pair of finite numbers with low <= "
+                         "high, got 'fast'"),
+    ("v0_range", (0.0, 1e308), "v0_range must lie within +-1e+09 m/s (the start velocity's "
+                               "range, as v0's), got (0.0, 1e+308)"),
+    ("v0_range", (-2e9, 0), "v0_range must lie within +-1e+09 m/s (the start velocity's "
+                            "range, as v0's), got (-2000000000.0, 0)"),
+]
+"""Each new schema field x a bad value x the one-line message (naming the value) it gets."""
+
+
+@pytest.mark.parametrize("name, value, message", ENV_VALUE_CASES,
+                         ids=[f"{n}-{v!r}" for n, v, _ in ENV_VALUE_CASES])
+def test_an_environments_values_are_refused_by_the_schema(name, value, message):
+    with pytest.raises(ConfigError, match=re.escape(message) + "$"):
+        FIELDS[name].check(value)
+    with pytest.raises(ConfigError, match=re.escape(message) + "$") as exc:
+        EnvSettings.from_kwargs(**{name: value})
+    assert "\n" not in str(exc.value)
+    assert name in EnvSettings.schema_fields
+
+
+@pytest.mark.parametrize("name, value, stored", [
+    ("voltages", [-1, 2], (-1.0, 2.0)),
+    ("dtype", np.float32, "float32"),
+    ("dtype", np.dtype("float64"), "float64"),
+    ("dtype", "float32", "float32"),
+    ("x0_range", [1, 2], (1.0, 2.0)),
+    ("v0_range", (-1e9, 1e9), (-1e9, 1e9)),
+    ("v0_range", None, None),
+])
+def test_an_environments_values_are_stored_as_the_schema_gives_them(name, value, stored):
+    got = getattr(EnvSettings(**{name: value}), name)
+    assert got == stored and type(got) is type(stored)
+    if isinstance(stored, tuple):
+        assert all(type(v) is float for v in got)
+
+
+def test_the_environments_defaults_and_its_cross_field_checks():
+    s = EnvSettings()
+    assert s.voltages == tuple(float(v) for v in range(-5, 6)) and s.dtype == "float64"
+    assert s.x0_range is None and s.v0_range is None
+    # on the track: the cart's ends, not a field's range, so checked after the schema
+    with pytest.raises(ConfigError, match=re.escape(
+            "x0_range must lie on the track [-10.0, 20.0] m, got (-20, 0)")):
+        EnvSettings(x0_range=(-20, 0))
+    assert EnvSettings(x0_range=(-10, 20), x_max=20.0).x0_range == (-10.0, 20.0)

@@ -219,15 +219,16 @@ def test_a_study_name_is_matched_whole(name):
 
 
 def test_the_schema_knows_every_config_field_and_the_switch_words():
-    """Every study-settable config field is a schema entry (the voltage set aside), and the
-    variant switches' words are the schema's."""
+    """Every study-settable config field is a schema entry, and the variant switches' words
+    are the schema's. (A study file's voltage set is read as a list or a spec string first:
+    cartpos.study.spec._voltage_set; the schema's ``voltages`` is the environments'.)"""
     from cartpos.core.dynamics import INTEGRATORS
     from cartpos.core.keying import OBSERVATIONS
     from cartpos.core.schedules import CLOCKS, SCHEDULES
     from cartpos.core.validate import FIELDS
     from cartpos.study.spec import FIELD_TYPES
 
-    assert set(FIELD_TYPES) - set(FIELDS) == {"voltages"}  # the switches: tests/test_schema.py
+    assert set(FIELD_TYPES) <= set(FIELDS)  # the switches: tests/test_schema.py
     assert (INTEGRATORS, SCHEDULES, OBSERVATIONS, CLOCKS) == tuple(
         FIELDS[n].choices for n in ("integrator", "schedule", "observation", "eps_clock"))
 

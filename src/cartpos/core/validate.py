@@ -6,6 +6,7 @@ import hashlib
 import json
 import math
 import re
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, fields
 from typing import ClassVar
 
@@ -88,6 +89,47 @@ def seed_range(text, where: str, error: type[CartposError] = ConfigError) -> ran
     return range(lo, hi)
 
 
+def as_pair(label: str, value, error: type[CartposError] = ConfigError) -> tuple[float, float]:
+    """``value`` as a ``(low, high)`` pair of finite floats with ``low <= high``, else ``error``.
+
+    A start range (m or m/s) of an environment or of a reset; ``label`` names it in the
+    message (``"x0_range"``, ``"reset option x0_range"``).
+    """
+    bad = error(f"{label} must be a (low, high) pair of finite numbers with low <= high, got "
+                f"{value!r}")
+    if isinstance(value, (str, bytes, dict)) or not isinstance(value, Iterable):
+        raise bad
+    items = list(value)
+    if len(items) != 2 or any(isinstance(v, (bool, str, bytes)) for v in items):
+        raise bad
+    try:
+        lo, hi = (float(v) for v in items)
+    except (TypeError, ValueError):
+        raise bad from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+        raise bad
+    return lo + 0.0, hi + 0.0
+
+
+def as_voltage_set(label: str, values, unit: str = "V",
+                   error: type[CartposError] = ConfigError) -> tuple[float, ...]:
+    """``values`` as an action set of voltages: numbers, distinct, not all zero, at least two.
+
+    Each refusal names ``label`` and the bad value (the entry, the repeated voltage).
+    """
+    if isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
+        raise error(f"{label} must be a sequence of numbers ({unit}), got {values!r}")
+    volts = tuple(as_float(f"every entry of {label}", v, error) + 0.0 for v in values)
+    if volts and not any(volts):
+        raise error(f"{label} must include a nonzero voltage, got {volts!r}")
+    seen: set[float] = set()
+    for v in volts:
+        if v in seen:
+            raise error(f"{label} must be distinct, got {v!r} twice in {volts!r}")
+        seen.add(v)
+    return as_voltages(volts)
+
+
 def as_voltages(values) -> tuple[float, ...]:
     """Return a voltage set as a tuple of at least two distinct finite floats (V)."""
     volts = tuple(float(v) + 0.0 for v in values)
@@ -165,9 +207,12 @@ class Field:
     ----------
     name : str
         The field's name (as in the configs and study files).
-    kind : {"float", "int", "choice", "str"}
+    kind : {"float", "int", "choice", "str", "dtype", "pair", "voltages"}
         A finite float (ints accepted and converted), an integer (a bool is never a number),
-        one of the words ``choices``, or a string (matching ``pattern`` if one is given).
+        one of the words ``choices``, a string (matching ``pattern`` if one is given), a
+        numpy dtype or its name among ``choices`` (stored as the name), a ``(low, high)``
+        pair of finite numbers within the range (:func:`as_pair`), or a voltage set
+        (:func:`as_voltage_set`).
     unit : str
         SI unit, for messages and docs (``""``: dimensionless).
     low, high : float or None
@@ -283,6 +328,21 @@ class Field:
                                               re.fullmatch(self.pattern, value) is None):
                 raise error(f"{label} must {self.rule or 'be a string'}, got {value!r}")
             return value
+        if self.kind == "dtype":
+            try:
+                name = None if isinstance(value, bool) else np.dtype(value).name
+            except (TypeError, ValueError):
+                name = None
+            if name not in self.choices:
+                raise error(f"{label} must {self.range_text()}, got {value!r}")
+            return name
+        if self.kind == "pair":
+            lo, hi = as_pair(label, value, error)
+            if not (self.contains(lo) and self.contains(hi)):
+                raise error(f"{label} must {self.range_text()}, got {value!r}")
+            return lo, hi
+        if self.kind == "voltages":
+            return as_voltage_set(label, value, self.unit, error)
         if strict and not isinstance(value, (int, float)):
             raise error(f"{label} must be {'an integer' if self.kind == 'int' else 'a number'},"
                         f" got {value!r}")
@@ -391,6 +451,19 @@ FIELDS: dict[str, Field] = {f.name: f for f in (
           doc="an environment's actions: the voltage set, or one voltage in [-vmax, vmax]"),
     Field("render_mode", "choice", choices=("rgb_array", "ansi"), label="render mode",
           doc="an environment's rendering (or None: none)"),
+    Field("voltages", "voltages", "V",
+          rule="be at least two distinct finite values, not all zero",
+          doc="an environment's discrete action set (or None: the integers -5..5)"),
+    Field("dtype", "dtype", choices=("float32", "float64"),
+          rule="be one of float32, float64",
+          doc="an environment's observation dtype, a name or a numpy dtype (the state is "
+              "always float64)"),
+    Field("x0_range", "pair", "m",
+          rule="be a (low, high) pair of finite numbers with low <= high",
+          doc="an environment's start positions, drawn per reset (or None: x0); on the track"),
+    Field("v0_range", "pair", "m/s", low=-SPEED_MAX, high=SPEED_MAX,
+          rule=f"lie within +-{SPEED_MAX:g} m/s (the start velocity's range, as v0's)",
+          doc="an environment's start velocities, drawn per reset (or None: v0)"),
     Field("state", "str", doc="the state keying: exact or bins:W[,WV] (cartpos.core.keying)"),
     Field("reward", "str", doc="a built-in, registered, expr: or module:function reward"),
     Field("potential", "str", doc="a shaping potential Phi(x, v), or empty: none"),

@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 import sys
 import warnings
-from collections.abc import Iterable
 from dataclasses import dataclass, fields
 from functools import cached_property
 from pathlib import Path
@@ -33,7 +32,7 @@ from cartpos.core.dynamics import (
     track_of,
     transition,
 )
-from cartpos.core.validate import FIELDS, SPEED_MAX, as_float, as_voltages, check_fields
+from cartpos.core.validate import FIELDS, as_pair, check_fields
 from cartpos.envs.task_spec import TaskSpec, task_spec
 from cartpos.envs.vector_rewards import ArrayReward, env_array_reward, env_reward
 from cartpos.errors import ConfigError, ParameterError
@@ -73,8 +72,8 @@ RESET_OPTIONS = ("x0", "v0", "x0_range", "v0_range")
 """Keys ``reset(options=...)`` accepts: a fixed start position (m) and velocity (m/s), or a
 ``(low, high)`` range to draw each uniformly from (for that reset only)."""
 
-DTYPES = ("float32", "float64")
-"""Observation dtypes the environments offer."""
+DTYPES: tuple[str, ...] = FIELDS["dtype"].choices
+"""Observation dtypes the environments offer (the schema's words)."""
 
 HIDDEN_VELOCITY_WARNING = (
     "cartpos: the 'position' observation hides the cart's velocity under integrator {0!r} "
@@ -116,30 +115,6 @@ STEP_AFTER_END_WARNING = (
 """Gymnasium's (CartPole's) warning for a step after the episode ended."""
 
 _EPS = float(np.finfo(np.float64).eps)
-
-
-def voltage_set(values) -> tuple[float, ...]:
-    """Validate an action set of voltages (V); ``None`` gives the integers -5..5.
-
-    Raises
-    ------
-    ConfigError
-        If ``values`` is not a sequence of numbers, holds fewer than two, a repeated or a
-        non-finite value, or only zeros; the message names ``voltages`` and the value.
-    """
-    if values is None:
-        return voltage_grid()
-    if isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
-        raise ConfigError(f"voltages must be a sequence of numbers (V), got {values!r}")
-    volts = tuple(as_float("every entry of voltages", v) + 0.0 for v in values)
-    if volts and not any(volts):
-        raise ConfigError(f"voltages must include a nonzero voltage, got {volts!r}")
-    seen: set[float] = set()
-    for v in volts:
-        if v in seen:
-            raise ConfigError(f"voltages must be distinct, got {v!r} twice in {volts!r}")
-        seen.add(v)
-    return as_voltages(volts)
 
 
 @dataclass(frozen=True)
@@ -202,10 +177,15 @@ class EnvSettings(CartFields):
     potential: str | None = None
 
     schema_fields: ClassVar[tuple[str, ...]] = ("horizon", "observation", "action_type",
-                                                "render_mode", "gamma")
-    """The settings' words and numbers checked by the one schema
-    (:data:`cartpos.core.validate.FIELDS`; ``horizon``, ``render_mode`` and ``gamma`` may be
-    None); the cart's are :data:`cartpos.core.dynamics.CART_FIELDS`."""
+                                                "render_mode", "gamma", "voltages", "dtype",
+                                                "x0_range", "v0_range")
+    """The settings checked by the one schema (:data:`cartpos.core.validate.FIELDS`): words,
+    numbers, the voltage set, the dtype and the start ranges (:data:`OPTIONAL` may be None);
+    the cart's are :data:`cartpos.core.dynamics.CART_FIELDS`."""
+
+    OPTIONAL: ClassVar[tuple[str, ...]] = ("horizon", "render_mode", "gamma", "voltages",
+                                           "x0_range", "v0_range")
+    """The settings that may be None (a default, or nothing, stands in)."""
 
     def __post_init__(self) -> None:
         params = self._check_cart()  # the schema (cartpos.core.validate.FIELDS), stored as floats
@@ -217,21 +197,14 @@ class EnvSettings(CartFields):
         integrator_code(self.integrator)  # refuses an unknown integrator
         check_stable(self.integrator, params)
         transition_reward(self.reward)  # refuses unknown rewards now, not at the first step
-        check_fields(self, self.schema_fields, optional=("horizon", "render_mode", "gamma"))
-        object.__setattr__(self, "voltages", voltage_set(self.voltages))
-        object.__setattr__(self, "dtype", dtype_name(self.dtype))
-        if self.x0_range is not None:
-            lo, hi = start_range("x0_range", self.x0_range, "")
-            if lo < params.x_min or hi > params.x_max:
-                raise ConfigError(f"x0_range must lie on the track [{params.x_min}, "
-                                  f"{params.x_max}] m, got {self.x0_range!r}")
-            object.__setattr__(self, "x0_range", (lo, hi))
-        if self.v0_range is not None:
-            lo, hi = start_range("v0_range", self.v0_range, "")
-            if max(abs(lo), abs(hi)) > SPEED_MAX:
-                raise ConfigError(f"v0_range must lie within +-{SPEED_MAX:g} m/s (the start "
-                                  f"velocity's range, as v0's), got {self.v0_range!r}")
-            object.__setattr__(self, "v0_range", (lo, hi))
+        given = self.x0_range
+        check_fields(self, self.schema_fields, optional=self.OPTIONAL)  # the one schema
+        if self.voltages is None:
+            object.__setattr__(self, "voltages", voltage_grid())
+        if self.x0_range is not None and (self.x0_range[0] < params.x_min
+                                          or self.x0_range[1] > params.x_max):
+            raise ConfigError(f"x0_range must lie on the track [{params.x_min}, "
+                              f"{params.x_max}] m, got {given!r}")  # the cart's: not a field's
         object.__setattr__(self, "potential", canonical_potential(self.potential) or None)
         if self.gamma is not None:  # its range checked above, now whether it applies
             if self.potential is None:
@@ -548,7 +521,7 @@ class EnvSettings(CartFields):
                 )
             x = (x0, None)
         elif "x0_range" in options:
-            lo, hi = start_range("x0_range", options["x0_range"])
+            lo, hi = as_pair("reset option x0_range", options["x0_range"])
             if lo < p.x_min or hi > p.x_max:
                 raise ConfigError(f"reset option x0_range must lie on the track [{p.x_min}, "
                                   f"{p.x_max}] m, got {options['x0_range']!r}")
@@ -563,7 +536,7 @@ class EnvSettings(CartFields):
                 )
             v = (v0, None)
         elif "v0_range" in options:
-            lo, hi = start_range("v0_range", options["v0_range"])
+            lo, hi = as_pair("reset option v0_range", options["v0_range"])
             if max(abs(lo), abs(hi)) > lim:
                 raise ConfigError(
                     f"reset option v0_range must lie within +-{lim:.6g} m/s (the start speeds "
@@ -604,35 +577,6 @@ class Start:
         x = self.x[0] if self.x[1] is None else float(rng.uniform(*self.x[1]))
         v = self.v[0] if self.v[1] is None else float(rng.uniform(*self.v[1]))
         return x, v
-
-
-def dtype_name(value) -> str:
-    """``"float32"`` or ``"float64"`` from a name or a numpy dtype, else a :class:`ConfigError`."""
-    try:
-        name = np.dtype(value).name if not isinstance(value, bool) else None
-    except TypeError:
-        name = None
-    if name not in DTYPES:
-        raise ConfigError(f"dtype must be one of {', '.join(DTYPES)}, got {value!r}")
-    return name
-
-
-def start_range(name: str, value, prefix: str = "reset option ") -> tuple[float, float]:
-    """``value`` as a ``(low, high)`` pair of finite floats with ``low <= high``."""
-    bad = ConfigError(f"{prefix}{name} must be a (low, high) pair of finite numbers with low "
-                      f"<= high, got {value!r}")
-    if isinstance(value, (str, bytes, dict)) or not isinstance(value, Iterable):
-        raise bad
-    items = list(value)
-    if len(items) != 2 or any(isinstance(v, (bool, str, bytes)) for v in items):
-        raise bad
-    try:
-        lo, hi = (float(v) for v in items)
-    except (TypeError, ValueError):
-        raise bad from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
-        raise bad
-    return lo + 0.0, hi + 0.0
 
 
 def _start_value(name: str, value) -> Any:
