@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cartpos.analysis.criteria import DEFAULT_BAND
+from cartpos.analysis.criteria import DEFAULT_BAND, has_steady
 from cartpos.analysis.metrics import STEADY_TOL, rollout_metrics
 from cartpos.control.controllers import PController
 from cartpos.core.dynamics import INTEGRATORS, CartParams
@@ -346,7 +346,7 @@ def per_seed_metrics(runs: CellRuns) -> dict[str, np.ndarray]:
         ss = m["steady_start"]
         ps["steady_start"].append(float(steps if ss is None else ss))
         ps["steady_time_s"].append(ps["steady_start"][-1] * dt)
-        ps["has_steady"].append(float(ss is not None))
+        ps["has_steady"].append(np.nan if ss is None else float(ss))  # has_steady() below
         ps["steady_width"].append(_num(m["steady_width"]))
         ps["mean_distance"].append(_num(m["mean_distance"]))
         ps["distance_to_target"].append(_num(m["distance_to_target"]))
@@ -366,6 +366,7 @@ def per_seed_metrics(runs: CellRuns) -> dict[str, np.ndarray]:
         ps["eval_settles"].append(_num(m.get("eval0_settles")))
         ps["eval_terminated"].append(_num(m.get("eval0_terminated")))
         ps["eval_total_reward"].append(_num(m.get("eval0_total_reward")))
+    ps["has_steady"] = has_steady(ps["has_steady"]).tolist()  # the registry's one definition
     return {k: np.asarray(v, dtype=float) for k, v in ps.items()}
 
 
