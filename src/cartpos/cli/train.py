@@ -70,7 +70,7 @@ from cartpos.infra.io import (
 from cartpos.infra.resources import check_disk, check_memory, train_disk, train_memory, usable_cores
 from cartpos.infra.wallclock import wall_s as wall_since
 from cartpos.learn.train_config import TrainConfig
-from cartpos.rewards import reward_kind, reward_label, trial_call
+from cartpos.rewards import reward_label, trial_call
 
 SEEDS_CHUNK = 256
 """Runs per chunk the ``--seeds`` study records, and per piece of the files written from it
@@ -303,11 +303,9 @@ def run(args: argparse.Namespace) -> int:
             engine = skip_cold_compile(args.engine, engine, config)
         if engine == "compiled":  # load or compile the kernels before any progress bar
             from cartpos.learn.engine import ensure_compiled
-            from cartpos.learn.engine.pack import has_variants
+            from cartpos.learn.engine.compile import specialisation_of
 
-            ensure_compiled(programs=reward_kind(config.reward) == "expression",
-                            potentials=bool(config.potential),
-                            variants=has_variants(config))
+            ensure_compiled(**specialisation_of(config))
         if seeds is not None:
             return run_seeds(args, config, seeds, engine)
         return run_one(args, config, engine)

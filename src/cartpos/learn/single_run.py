@@ -92,12 +92,9 @@ def _cold(config: TrainConfig) -> bool:
     """Whether ``config`` is small and its compiled specialisation is not cached."""
     if config.samples * config.rounds * config.steps > COLD_ONE_RUN_STEPS:
         return False
-    from cartpos.learn.engine.compile import is_cached
-    from cartpos.learn.engine.pack import has_variants
-    from cartpos.rewards import reward_kind
+    from cartpos.learn.engine.compile import is_cached, specialisation_of
 
-    return not is_cached(programs=reward_kind(config.reward) == "expression",
-                         potentials=bool(config.potential), variants=has_variants(config))
+    return not is_cached(**specialisation_of(config))
 
 
 def train(

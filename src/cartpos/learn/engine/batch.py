@@ -22,7 +22,7 @@ import numpy as np
 from cartpos.errors import ConfigError
 from cartpos.learn.engine import kernels as K
 from cartpos.learn.engine.batch_result import BatchResult
-from cartpos.learn.engine.compile import ensure_compiled
+from cartpos.learn.engine.compile import ensure_compiled, specialisation_of
 from cartpos.learn.engine.dense import dense_args, dense_cells
 from cartpos.learn.engine.failures import kernel_error
 from cartpos.learn.engine.pack import (
@@ -31,7 +31,6 @@ from cartpos.learn.engine.pack import (
     RewardPlan,
     draw,
     eval_params,
-    has_variants,
     pack,
     pack_potentials,
     reward_plan,
@@ -254,9 +253,7 @@ def train_batch(
     plans = _plans(configs)
     kept, carts = _checked_arguments(configs, keep_samples, eval_carts, threads, chunk_size)
     samples, rounds, steps = configs[0].samples, configs[0].rounds, configs[0].steps
-    ensure_compiled(programs=any(p.code == K.REWARD_PROGRAM for p in plans.values()),
-                    potentials=any(c.potential for c in configs),
-                    variants=any(has_variants(c) for c in configs))
+    ensure_compiled(**specialisation_of(configs))
 
     n = len(configs)
     na_max = max(len(c.voltages) for c in configs)
@@ -386,8 +383,7 @@ class _KernelChunk:
         part, chunk = self.part, self.chunk
         if self.dense is not None and np.any(part.errs[:, 0] == K.DENSE_MISS):
             # a state without a cell (cartpos.learn.engine.dense guessed wrong): the hash table
-            ensure_compiled(programs=self.args[4] is not None, potentials=bool(chunk[0].potential),
-                            variants=has_variants(chunk[0]))
+            ensure_compiled(**specialisation_of(chunk))
             again = _KernelChunk(self.idx, chunk, *self.redo, hashed=True)
             return again.start(self.pool, self.n_threads).finish()
         tables: list = [None] * len(chunk)
@@ -411,8 +407,7 @@ def _single(config: TrainConfig, hashed: bool = False):
     """
     plan = check_engine_config(config)
     dense = None if hashed else dense_args([config])
-    ensure_compiled(programs=plan.code == K.REWARD_PROGRAM, potentials=bool(config.potential),
-                    variants=has_variants(config))
+    ensure_compiled(**specialisation_of(config))
     S, R, T = config.samples, config.rounds, config.steps
     ip, fp, volts, progs, images = pack([config], {config.reward: plan}, len(config.voltages))
     acts = draw([config], ip)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Iterable
 from pathlib import Path
 
 import numba
@@ -32,12 +33,15 @@ from cartpos.learn.engine.pack import (
     Outputs,
     draw,
     eval_params,
+    has_variants,
     pack,
     pack_potentials,
     reward_plan,
     schedule,
     variant_args,
 )
+from cartpos.learn.train_config import TrainConfig
+from cartpos.rewards import reward_kind
 
 _CHECKED = False
 _READY: set[tuple[bool, bool, bool]] = set()
@@ -129,8 +133,6 @@ def kernel_signatures(programs: bool = False, potentials: bool = False,
     the paper's text. Each serves the hash table and the dense table
     (:mod:`cartpos.learn.engine.dense`) alike: the table is a switch read at run time.
     """
-    from cartpos.learn.train_config import TrainConfig
-
     reward = "expr:x_next" if programs else "sparse"
     c = TrainConfig(reward=reward, samples=1, rounds=1, steps=1, n_train=1,
                     potential="x" if potentials else "", ties="last" if variants else "first")
@@ -147,6 +149,26 @@ def kernel_signatures(programs: bool = False, potentials: bool = False,
     typeof = numba.typeof
     return [(d, tuple(typeof(a) for a in args)) for d, args in
             ((K.fold_draws, fold), (K.batch_kernel, batch))]
+
+
+def specialisation_of(configs: TrainConfig | Iterable[TrainConfig]) -> dict[str, bool]:
+    """Which compiled specialisation of the kernel ``configs`` need: the one place that says.
+
+    The keywords of :func:`ensure_compiled` and :func:`is_cached` (``programs``: a reward
+    expression; ``potentials``: a shaping potential; ``variants``: a variant switch), each
+    True when any of ``configs`` (one config, or several) needs it.
+
+    Examples
+    --------
+    >>> specialisation_of(TrainConfig(reward="expr:-x_next"))
+    {'programs': True, 'potentials': False, 'variants': False}
+    >>> specialisation_of([TrainConfig(), TrainConfig(potential="x")])
+    {'programs': False, 'potentials': True, 'variants': False}
+    """
+    many = [configs] if isinstance(configs, TrainConfig) else list(configs)
+    return {"programs": any(reward_kind(c.reward) == "expression" for c in many),
+            "potentials": any(bool(c.potential) for c in many),
+            "variants": any(has_variants(c) for c in many)}
 
 
 def specialisation_name(programs: bool, potentials: bool, variants: bool) -> str:
