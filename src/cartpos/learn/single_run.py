@@ -69,16 +69,16 @@ def resolve_engine(engine: str, config: TrainConfig) -> str:
     return "compiled"
 
 
-def skip_cold_compile(asked: str, engine: str, config: TrainConfig, runs: int = 1) -> str:
+def skip_cold_compile(asked: str, engine: str, config: TrainConfig) -> str:
     """``engine``, or ``"reference"`` where a first compile would cost more than the run.
 
-    ``auto`` (``asked``) trains ONE run (``runs == 1``) of at most :data:`COLD_ONE_RUN_STEPS`
+    ``auto`` (``asked``) trains the ONE run ``config`` of at most :data:`COLD_ONE_RUN_STEPS`
     agent-steps in the reference loop when the compiled engine's specialisation it needs is
     not in numba's cache yet, with one line on stderr saying so: the result is the same to the
     bit, in seconds instead of a first compile's tens of seconds. Call it just before training,
     after the checks of the command's other input.
     """
-    if engine_word(asked) != "auto" or engine != "compiled" or runs != 1 or not _cold(config):
+    if engine_word(asked) != "auto" or engine != "compiled" or not _cold(config):
         return engine
     from cartpos.infra.heartbeat import notice
 
