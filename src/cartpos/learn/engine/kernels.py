@@ -175,6 +175,26 @@ def checked_step(trk, x, v, V, errs, errv, i, phase, rnd, step):
 
 
 @njit(cache=True, inline='always')
+def step_reward(rcode, ufn, progs, regs, target, dt, xb, vb, V, x, v, tkeys, left, i):
+    """The reward of the step ``(xb, vb) -V-> (x, v)`` of run ``i``.
+
+    The built-in reward ``rcode`` or user function ``ufn`` (:func:`score`), or run ``i``'s
+    expression ``progs[i]`` (registers ``regs``), of the state reached, or of the state left
+    with the variant switch ``left`` (read only behind ``tkeys is not None``, see
+    :func:`play_rounds`). The one reward of the training loop and the greedy rollout (inlined
+    in both; each checks it is finite).
+    """
+    xr = x
+    vr = v
+    if tkeys is not None and left:
+        xr = xb
+        vr = vb
+    if progs is None:
+        return score(rcode, ufn, xb, vb, V, xr, vr, target, dt)
+    return run_body(progs[i], regs, xb, vb, V, xr, vr)
+
+
+@njit(cache=True, inline='always')
 def find_slot(ht, keys, use_v, shift, k1, k2):
     """Slot of key ``(k1, k2)`` in the table, or of the empty slot where it would go.
 
@@ -412,17 +432,10 @@ def greedy_rollout(q, na, keys, ht, shift, volts, trk, rcode, progs, regs, ufn, 
         x, v, out, ok = checked_step(trk, xb, vb, V, errs, errv, i, phase, _ZERO, k + 1)
         if not ok:
             return False
-        xr = x
-        vr = v
-        if tkeys is not None and left:
-            xr = xb
-            vr = vb
         if tkeys is not None and before and out:
             rt = 0.0
-        elif progs is None:
-            rt = score(rcode, ufn, xb, vb, V, xr, vr, target, dt)
         else:
-            rt = run_body(progs[i], regs, xb, vb, V, xr, vr)
+            rt = step_reward(rcode, ufn, progs, regs, target, dt, xb, vb, V, x, v, tkeys, left, i)
         if not math.isfinite(rt):
             record_error(errs, errv, i, REWARD, phase, _ZERO, k + 1, xb, vb, V, x, v, rt)
             return False
@@ -521,15 +534,8 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                     kvel[i, slot, rr, k] = v
                     kvlt[i, slot, rr, k - 1] = V
                 break
-            xr = x
-            vr = v
-            if tkeys is not None and left:
-                xr = xb
-                vr = vb
-            if progs is None:
-                rt = score(rcode, ufn, xb, vb, V, xr, vr, target, dt)
-            else:
-                rt = run_body(progs[i], regs, xb, vb, V, xr, vr)
+            rt = step_reward(rcode, ufn, progs, regs, target, dt, xb, vb, V, x, v, tkeys, left,
+                             i)
             if not math.isfinite(rt):
                 record_error(errs, errv, i, REWARD, TRAINING, rnd, k + 1, xb, vb, V, x, v, rt)
                 return rnd, t, ns
