@@ -10,7 +10,7 @@ import pytest
 
 from cartpos.core.dynamics import INTEGRATORS
 from cartpos.errors import ConfigError, UnstableStepError
-from cartpos.learn.engine import BatchResult, train_batch, train_fast
+from cartpos.learn.engine import BatchResult, train_batch, train_one
 from cartpos.learn.engine import batch as engine_batch
 from cartpos.learn.engine import pack as engine_pack
 from cartpos.learn.qlearning import exploration_schedule, train_reference
@@ -56,8 +56,8 @@ def references() -> dict:
 
 @pytest.mark.parametrize("config", small_configs(), ids=lambda c: (
     f"{c.reward}-{c.integrator}-{c.state}-{c.observation}-s{c.seed}"))
-def test_train_fast_matches_reference(config, references):
-    assert_same_result(train_fast(config), references[config])
+def test_train_one_matches_reference(config, references):
+    assert_same_result(train_one(config), references[config])
 
 
 @pytest.mark.parametrize("reward", ["R1", "R2", "R3"])
@@ -66,7 +66,7 @@ def test_paper_protocol_parity(reward):
     c = TrainConfig(reward=reward, integrator="paper-code", seed=3,
                     dt=0.1 if reward == "R2" else 0.2)
     ref = train_reference(c)
-    fast = train_fast(c)
+    fast = train_one(c)
     assert_same_result(fast, ref)
     assert ref.total_steps > 30000
 
@@ -77,7 +77,7 @@ def test_many_states_grow_storage():
                     n_train=3000, seed=5)
     ref = train_reference(c)
     assert ref.q.shape[0] > 1000
-    assert_same_result(train_fast(c), ref)
+    assert_same_result(train_one(c), ref)
 
 
 def mixed_configs() -> list[TrainConfig]:
@@ -97,7 +97,7 @@ def mixed_configs() -> list[TrainConfig]:
     return base + extra
 
 
-def test_batch_matches_train_fast():
+def test_batch_matches_train_one():
     configs = mixed_configs()
     kept = (1, 4, 6)
     b = train_batch(configs, keep_samples=kept, return_q=True, threads=2, chunk_size=4)
@@ -108,7 +108,7 @@ def test_batch_matches_train_fast():
     assert b.kept_voltages.shape == (len(configs), 3, rounds, steps)
     assert b.round_lengths.dtype == np.int32 and b.total_steps.dtype == np.int64
     for i, c in enumerate(configs):
-        f = train_fast(c)
+        f = train_one(c)
         assert np.array_equal(b.learning_curves[i], f.learning_curve)
         assert np.array_equal(b.round_totals[i], f.round_totals)
         assert np.array_equal(b.round_lengths[i], f.round_lengths)
@@ -133,7 +133,7 @@ def test_batch_q_overflow_path(monkeypatch):
     configs = [TrainConfig(integrator="exact", seed=s, **SMALL_BUDGET) for s in range(3)]
     b = train_batch(configs, return_q=True)
     for i, c in enumerate(configs):
-        f = train_fast(c)
+        f = train_one(c)
         assert f.q.shape[0] > 4
         assert np.array_equal(b.q_tables[i][0], f.q)
         assert np.array_equal(b.q_tables[i][1], f.keys)
@@ -163,7 +163,7 @@ def test_eval_carts_match_rollout_of_greedy_policy():
     assert b.eval_voltages.shape == (3, 3, SMALL_BUDGET["steps"])
     assert b.eval_terminated.shape == (3, 3)
     for i, c in enumerate(configs):
-        policy = train_fast(c).policy()
+        policy = train_one(c).policy()
         for j, (alpha, beta) in enumerate(carts):
             ro = rollout(policy, c.cart.replace(alpha=alpha, beta=beta), c.integrator, c.steps,
                          reward=c.reward)
@@ -185,17 +185,17 @@ def test_unseen_state_uses_action_zero_and_is_not_inserted():
     # cart that starts elsewhere meets only unseen states and applies voltages[0]
     c = TrainConfig(epsilon0=0.0, samples=1, rounds=1, steps=3, n_train=1, x0=0.5)
     b = train_batch([c], eval_carts=[[-1.0, 10.0]], return_q=True)
-    f = train_fast(c)
+    f = train_one(c)
     assert b.n_states[0] == f.q.shape[0]
     assert np.array_equal(b.q_tables[0][0], f.q)
 
 
-def test_fast_schedule_equals_reference_schedule():
+def test_positive_schedule_equals_reference_schedule():
     for kw in ({}, {"n_train": 400, "samples": 6}, {"schedule": "linear", "epsilon0": 0.3},
                {"schedule": "exponential", "n_train": 100, "samples": 2},
                {"epsilon0": 0.0}, {"n_train": 10**6, "samples": 3}):
         c = TrainConfig(**kw)
-        assert np.array_equal(engine_pack.fast_schedule(c), exploration_schedule(c)), kw
+        assert np.array_equal(engine_pack.positive_schedule(c), exploration_schedule(c)), kw
 
 
 def test_progress_callback_counts_runs():
@@ -293,7 +293,7 @@ def test_workspace_reuse_across_runs_of_different_shapes():
     ]
     b = train_batch(configs, threads=1, return_q=True, keep_samples=(3,))
     for i, c in enumerate(configs):
-        f = train_fast(c)
+        f = train_one(c)
         assert np.array_equal(b.round_totals[i], f.round_totals)
         assert np.array_equal(b.q_tables[i][0], f.q)
         assert np.array_equal(b.q_tables[i][1], f.keys)

@@ -7,7 +7,7 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from cartpos.learn.engine import BatchResult, train_batch, train_fast
+from cartpos.learn.engine import BatchResult, train_batch, train_one
 from cartpos.learn.engine import batch as engine_batch
 from cartpos.learn.engine import kernels as K
 from cartpos.learn.engine.dense import DENSE_TABLE_CELLS, dense_args, dense_cells, integer_positions
@@ -82,7 +82,7 @@ def test_dense_runs_match_the_reference():
     for f in DENSE_CONFIGS[::3]:
         c = TrainConfig(**f, **SMALL_BUDGET, seed=5)
         assert dense_cells(c) is not None
-        fast, ref = train_fast(c), train_reference(c)
+        fast, ref = train_one(c), train_reference(c)
         assert fast.q.tobytes() == ref.q.tobytes() and fast.keys.tobytes() == ref.keys.tobytes()
         assert fast.round_totals.tobytes() == ref.round_totals.tobytes()
         assert fast.greedy.positions.tobytes() == ref.greedy.positions.tobytes()

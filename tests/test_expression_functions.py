@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cartpos.errors import ConfigError, NonFiniteError
-from cartpos.learn.engine import train_fast
+from cartpos.learn.engine import train_one
 from cartpos.learn.engine.jitted import jit_same
 from cartpos.learn.qlearning import train_reference
 from cartpos.learn.train_config import TrainConfig
@@ -116,14 +116,14 @@ def test_engines_agree_to_the_bit_with_functions(integrator):
     for seed in (0, 3):
         c = TrainConfig(reward=reward, integrator=integrator, samples=4, rounds=5, steps=20,
                         n_train=300, seed=seed)
-        ref, fast = train_reference(c), train_fast(c)
+        ref, fast = train_reference(c), train_one(c)
         assert np.array_equal(ref.q, fast.q)
         assert np.array_equal(ref.keys, fast.keys)
         assert np.array_equal(ref.round_totals, fast.round_totals)
         assert np.array_equal(ref.greedy.rewards, fast.greedy.rewards)
 
 
-@pytest.mark.parametrize("train", [train_reference, train_fast])
+@pytest.mark.parametrize("train", [train_reference, train_one])
 def test_domain_error_stops_at_the_named_transition(train):
     c = TrainConfig(reward="expr:log(x_next - 1)", samples=2, rounds=2, steps=10, n_train=50)
     with pytest.raises(NonFiniteError, match=r"reward 'expr:log\(x_next - 1\)' is nan at x=0 m, "

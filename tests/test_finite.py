@@ -11,7 +11,7 @@ import pytest
 from cartpos.cli.main import main
 from cartpos.core.dynamics import CartParams
 from cartpos.errors import ConfigError, NonFiniteError
-from cartpos.learn.engine import train_batch, train_fast
+from cartpos.learn.engine import train_batch, train_one
 from cartpos.learn.finite_checks import greedy_label
 from cartpos.learn.qlearning import train_reference
 from cartpos.learn.train_config import TrainConfig
@@ -22,7 +22,7 @@ from conftest import SMALL_BUDGET
 def errors_of(config: TrainConfig) -> list[str]:
     """The error text of each engine (and of a batch of three runs that holds it)."""
     texts = []
-    for train in (train_fast, train_reference):
+    for train in (train_one, train_reference):
         with pytest.raises(NonFiniteError) as exc:
             train(config)
         texts.append(str(exc.value))
@@ -64,7 +64,7 @@ def test_non_finite_on_an_eval_cart_reads_as_the_rollout_says():
     c = TrainConfig(reward="R1", seed=5, **SMALL_BUDGET)
     with pytest.raises(NonFiniteError) as exc:
         train_batch([c], eval_carts=[[-1.0, 10.0], [-1.0, 1e308]])
-    policy = train_fast(c).policy()
+    policy = train_one(c).policy()
     with pytest.raises(NonFiniteError) as ref:
         rollout(policy, c.cart.replace(beta=1e308), c.integrator, c.steps, reward=c.reward,
                 label=greedy_label(c.seed, (-1.0, 1e308)))

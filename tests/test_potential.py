@@ -9,7 +9,7 @@ import pytest
 
 from cartpos.core.dynamics import INTEGRATORS, CartParams, advance, integrator_code
 from cartpos.errors import ConfigError, NonFiniteError
-from cartpos.learn.engine import train_batch, train_fast
+from cartpos.learn.engine import train_batch, train_one
 from cartpos.learn.qlearning import train_reference
 from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards import register_reward, transition_reward
@@ -127,7 +127,7 @@ def test_shaped_runs_bit_identical_in_both_engines(integrator, reward):
     for potential, seed in (("-abs(x - r)", 0), ("-(x - r)**2 / 10 + 0.01*v", 5)):
         c = TrainConfig(reward=reward, integrator=integrator, potential=potential, samples=3,
                         rounds=4, steps=25, n_train=250, seed=seed, dt=0.2)
-        _same_run(train_reference(c), train_fast(c))
+        _same_run(train_reference(c), train_one(c))
 
 
 def test_shaping_changes_learning_but_not_the_recorded_reward():
@@ -159,7 +159,7 @@ def test_batch_mixes_shaped_and_unshaped_runs():
         assert np.array_equal(batch.round_totals[i], ref.round_totals), c
 
 
-@pytest.mark.parametrize("train", [train_reference, train_fast])
+@pytest.mark.parametrize("train", [train_reference, train_one])
 def test_non_finite_potential_names_the_transition(train):
     c = TrainConfig(reward="quadratic", potential="log(x - 1)", samples=2, rounds=2, steps=10,
                     n_train=50)

@@ -13,7 +13,7 @@ import pytest
 
 from cartpos.cli.main import main
 from cartpos.errors import ConfigError, RewardError, UnknownNameError
-from cartpos.learn.engine import compiled_reward, train_batch, train_fast
+from cartpos.learn.engine import compiled_reward, train_batch, train_one
 from cartpos.learn.engine import user_cfunc as engine_user
 from cartpos.learn.engine.batch import check_engine_config
 from cartpos.learn.qlearning import train_reference
@@ -103,7 +103,7 @@ def assert_same_run(a, b) -> None:
 def test_expression_and_function_bit_identical_in_both_engines(integrator):
     runs = [f(TrainConfig(reward=spec, integrator=integrator, seed=4, **SMALL_BUDGET))
             for spec in (EXPR, "cp_user_rewards:effort")
-            for f in (train_fast, train_reference)]
+            for f in (train_one, train_reference)]
     assert runs[0].q.shape[0] > 1
     for other in runs[1:]:
         assert_same_run(runs[0], other)
@@ -114,7 +114,7 @@ def test_position_only_function_equals_the_builtin_in_both_engines():
     ref = train_reference(TrainConfig(reward="R1", seed=2, **SMALL_BUDGET))
     for spec in ("cp_user_rewards:quad", "expr:-(x_next - r)**2"):
         c = TrainConfig(reward=spec, seed=2, **SMALL_BUDGET)
-        assert_same_run(train_fast(c), ref)
+        assert_same_run(train_one(c), ref)
         assert_same_run(train_reference(c), ref)
 
 

@@ -17,7 +17,7 @@ from cartpos.core.schedules import clock_schedule
 from cartpos.errors import CartposError
 from cartpos.learn import greedy
 from cartpos.learn.engine import kernels as K
-from cartpos.learn.engine import train_batch, train_fast
+from cartpos.learn.engine import train_batch, train_one
 from cartpos.learn.qlearning import (
     GreedyPolicy,
     draw_exploration,
@@ -51,7 +51,7 @@ def q_of(result, x: float) -> list[float]:
 
 def both(config: TrainConfig):
     ref = train_reference(config)
-    assert_same_result(train_fast(config), ref)
+    assert_same_result(train_one(config), ref)
     return ref
 
 
@@ -270,7 +270,7 @@ def test_variant_parity(variant, reward, integrator):
     for seed in (0, 5):
         c = TrainConfig(reward=reward, integrator=integrator, seed=seed,
                         **{**SMALL_BUDGET, **variant})
-        assert_same_result(train_fast(c), train_reference(c))
+        assert_same_result(train_one(c), train_reference(c))
 
 
 def test_mixed_variant_batch_with_eval_carts():

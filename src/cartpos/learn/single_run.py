@@ -118,9 +118,9 @@ def train(
     engine = asked if asked == "reference" else resolve_engine(asked, config)
     engine = skip_cold_compile(asked, engine, config)
     if engine == "compiled":
-        from cartpos.learn.engine import train_fast
+        from cartpos.learn.engine import train_one
 
-        return train_fast(config)
+        return train_one(config)
     return train_reference(config, progress=progress)
 
 

@@ -1,6 +1,6 @@
 """The compiled training engine: many Q-learning runs per call, identical to the reference.
 
-:func:`train_fast` trains one run and returns the same
+:func:`train_one` trains one run and returns the same
 :class:`~cartpos.learn.qlearning.TrainResult` as
 :func:`~cartpos.learn.qlearning.train_reference`, to the bit. :func:`train_batch` trains many
 runs (any mix of seeds, rewards, integrators, cart and learning parameters, schedules, keyings
@@ -13,9 +13,9 @@ user functions (numba ``cfunc`` objects, :mod:`cartpos.learn.engine.user_cfunc`)
 kernels.
 """
 
-from cartpos.learn.engine.batch import train_batch, train_fast
+from cartpos.learn.engine.batch import train_batch, train_one
 from cartpos.learn.engine.batch_result import BatchResult
 from cartpos.learn.engine.compile import ensure_compiled
 from cartpos.learn.engine.user_cfunc import compiled_reward
 
-__all__ = ["BatchResult", "compiled_reward", "ensure_compiled", "train_batch", "train_fast"]
+__all__ = ["BatchResult", "compiled_reward", "ensure_compiled", "train_batch", "train_one"]

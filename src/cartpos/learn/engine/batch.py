@@ -1,4 +1,4 @@
-"""Driving the compiled kernels: the public :func:`train_batch` and :func:`train_fast`.
+"""Driving the compiled kernels: the public :func:`train_batch` and :func:`train_one`.
 
 A batch may mix every kind of reward. Built-in rewards run in one kernel call per chunk of
 runs, expressions in calls of their own (the kernels' program specialisation), runs of a user
@@ -428,7 +428,7 @@ def _single(config: TrainConfig, hashed: bool = False):
     return part, flat_q[:ns * na].reshape(ns, na).copy(), flat_keys[:2 * ns].reshape(ns, 2).copy()
 
 
-def train_fast(config: TrainConfig) -> TrainResult:
+def train_one(config: TrainConfig) -> TrainResult:
     """Train one run with the compiled engine: bit-identical to ``train_reference(config)``.
 
     A user reward numba cannot compile is trained by the reference (one line on stderr says

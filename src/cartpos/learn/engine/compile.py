@@ -11,7 +11,7 @@ specialisation not used before) and the wall time to expect on this machine
 (:func:`compile_estimate`); a heartbeat with the elapsed seconds while numba works
 (:class:`cartpos.infra.heartbeat.Heartbeat`); and one line with the time it took, which the next
 estimate uses. :func:`cartpos.learn.engine.train_batch` and
-:func:`~cartpos.learn.engine.train_fast` call it themselves; a command that shows a progress
+:func:`~cartpos.learn.engine.train_one` call it themselves; a command that shows a progress
 bar calls it first.
 """
 

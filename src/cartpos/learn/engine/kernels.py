@@ -645,7 +645,7 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
     Returns the workspace of the worker's last run, not cleared: ``(q, keys, ns)`` with row
     ``r`` at ``q[r * na:(r + 1) * na]`` and its key pair at ``keys[2 r:2 r + 2]``. So one run
     (``workers = 1``, one row of inputs) gives its whole Q-table whatever its size: what
-    :func:`cartpos.learn.engine.train_fast` returns (one kernel serves both). The run's steps are
+    :func:`cartpos.learn.engine.train_one` returns (one kernel serves both). The run's steps are
     in this one function, not a function of their own: each level of compiled calls costs
     its callees' optimisation and machine code once more on the first compile.
     """

@@ -126,7 +126,7 @@ def pack_potentials(configs: Sequence[TrainConfig]) -> tuple[np.ndarray | None, 
     return pprogs, pimages
 
 
-def fast_schedule(c: TrainConfig) -> np.ndarray:
+def positive_schedule(c: TrainConfig) -> np.ndarray:
     """``exploration_schedule(c)``, evaluated only over the steps that can be positive.
 
     The ``lin`` and ``linear`` schedules are 0 from ``t = n_train`` on and every entry is
@@ -148,13 +148,13 @@ _SCHEDULES_MAX = 16
 
 
 def schedule(c: TrainConfig) -> np.ndarray:
-    """Memoised :func:`fast_schedule` (shared by every seed of a config; read-only)."""
+    """Memoised :func:`positive_schedule` (shared by every seed of a config; read-only)."""
     key = (c.schedule, c.max_steps, c.epsilon0, c.n_train, c.eps_min)
     if c.eps_clock != "step":
         key += (c.eps_clock, c.samples, c.rounds, c.steps)
     eps = _SCHEDULES.get(key)
     if eps is None:
-        eps = fast_schedule(c)
+        eps = positive_schedule(c)
         eps.flags.writeable = False
         _SCHEDULES[key] = eps
         while len(_SCHEDULES) > _SCHEDULES_MAX:
