@@ -205,8 +205,9 @@ class Before:
         self.proc.wait()
 
 
-def commit() -> str:
-    proc = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+def commit(checkout: Path = ROOT) -> str:
+    """The short commit of ``checkout`` (this one by default), or ``"unknown"``."""
+    proc = subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"],
                           capture_output=True, text=True)
     return proc.stdout.strip() or "unknown"
 
@@ -284,6 +285,9 @@ def main(runs: int, rounds: int, out: str | None, argv: list[str],
         at = argv.index("--gap-json")
         del argv[at:at + 2]
     res = run(runs, rounds, argv, before)
+    if before:  # the command as a reader reruns it: no path of this machine, the commit named
+        res["command"] = res["command"].replace(before, "BEFORE/src")
+        res["before_commit"] = commit(Path(before).resolve().parent)
     print(f"runs {runs}, {rounds} rounds, {res['cores']} cores, load {res['load_start']} -> "
           f"{res['load_end']}")
     for p in res["value"]:

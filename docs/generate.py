@@ -518,7 +518,10 @@ def train_gap_block(path: Path = TRAIN_GAP) -> str:
              "store and output files included)."
              + (f" The sketch took {rec['steps']['sketch'] / 1e6:.2f} M agent-steps, the "
                 f"package's paths {rec['steps']['package'] / 1e6:.2f} M (the same protocol, "
-                "written twice)." if "steps" in rec else ""), "",
+                "written twice)." if "steps" in rec else "")
+             + (f" BEFORE is a checkout of {rec['before_commit']}: its `train_batch` is the "
+                "row *train_batch (before)*, timed in the same rounds."
+                if "before_commit" in rec else ""), "",
              "| path | agent-steps/s | of the sketch |", "|---|---|---|"]
     paths = ("sketch", "train_batch", "train --seeds", "study run")  # the benchmark's order
     for p in sorted(rec["value"], key=lambda p: paths.index(p) if p in paths else len(paths)):

@@ -40,7 +40,12 @@ def test_the_record_says_how_and_where_it_was_measured(name):
 
 def test_the_gap_record_measures_every_path_in_every_round():
     rec = json.loads(RECORDS["train-gap"].read_text(encoding="utf-8"))
-    assert set(rec["value"]) == {"sketch", "train_batch", "train --seeds", "study run"}
+    paths = {"sketch", "train_batch", "train --seeds", "study run"}
+    if "before_commit" in rec:  # measured with --before: one more path, the checkout named
+        paths.add("train_batch (before)")
+        assert "--before BEFORE/src" in rec["command"]
+    assert set(rec["value"]) == paths
+    assert not any(root in rec["command"] for root in ("/tmp/", "/work/", "/home/", "/root/"))
     for path, ratios in rec["value"].items():
         assert len(ratios) == rec["rounds"] == len(rec["steps_per_s"][path])
     assert rec["value"]["sketch"] == [1.0] * rec["rounds"]
@@ -53,3 +58,16 @@ def test_the_store_record_adds_up():
     assert rec["data_bytes_per_run"] < rec["pages_bytes_per_run"]["runs"]
     assert rec["value"] == rec["file_bytes_per_run"] == round(rec["file_bytes"] / rec["runs"], 1)
     assert rec["value"] <= 2048  # issue 30: at most 2 KiB a run for the paper's protocol
+
+
+def test_a_gap_measured_with_before_names_its_commit_not_its_path(tmp_path):
+    rec = json.loads(RECORDS["train-gap"].read_text(encoding="utf-8"))
+    rec.update(command="python benchmarks/bench_train.py --before BEFORE/src",
+               before_commit="abc1234")
+    rec["value"]["train_batch (before)"] = [0.5] * rec["rounds"]
+    rec["steps_per_s"]["train_batch (before)"] = [1e7] * rec["rounds"]
+    path = tmp_path / "train_gap.json"
+    path.write_text(json.dumps(rec), encoding="utf-8")
+    block = _generate().train_gap_block(path)
+    assert "BEFORE is a checkout of abc1234" in block
+    assert "| train_batch (before) | 10.0-10.0 M | 0.50-0.50 |" in block
