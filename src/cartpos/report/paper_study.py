@@ -336,6 +336,9 @@ def per_seed_metrics(runs: CellRuns) -> dict[str, np.ndarray]:
         "peak_acceleration", "terminated", "total_steps", "n_states", "eps_zero_sample",
         "eval_max_dev", "eval_settles", "eval_terminated", "eval_total_reward")}
     lens_all, exits_all = runs.arrays["sample1_lengths"], runs.arrays["sample1_exits"]
+    starts = [np.nan if m["steady_start"] is None else float(m["steady_start"])
+              for m in runs.metrics]  # NaN: no steady state
+    ps["has_steady"] = has_steady(starts).tolist()  # the registry's one definition
     for i, m in enumerate(runs.metrics):
         k = m["converged_after"]
         ps["final_reward"].append(float(m["final_reward"]))
@@ -346,7 +349,6 @@ def per_seed_metrics(runs: CellRuns) -> dict[str, np.ndarray]:
         ss = m["steady_start"]
         ps["steady_start"].append(float(steps if ss is None else ss))
         ps["steady_time_s"].append(ps["steady_start"][-1] * dt)
-        ps["has_steady"].append(np.nan if ss is None else float(ss))  # has_steady() below
         ps["steady_width"].append(_num(m["steady_width"]))
         ps["mean_distance"].append(_num(m["mean_distance"]))
         ps["distance_to_target"].append(_num(m["distance_to_target"]))
@@ -366,7 +368,6 @@ def per_seed_metrics(runs: CellRuns) -> dict[str, np.ndarray]:
         ps["eval_settles"].append(_num(m.get("eval0_settles")))
         ps["eval_terminated"].append(_num(m.get("eval0_terminated")))
         ps["eval_total_reward"].append(_num(m.get("eval0_total_reward")))
-    ps["has_steady"] = has_steady(ps["has_steady"]).tolist()  # the registry's one definition
     return {k: np.asarray(v, dtype=float) for k, v in ps.items()}
 
 
