@@ -4,8 +4,11 @@ Run ``python benchmarks/bench_compile.py [--src SRC] [--repeat 1]``. Each case r
 ``cartpos train`` in a fresh process with ``NUMBA_CACHE_DIR`` pointing at a new, empty folder
 (so numba compiles every kernel the command needs), then again with that folder filled (so
 it loads them); the difference of the two CPU times (user + system, from ``wait4``) is the
-compile cost. The cases are the first built-in reward run and, after it, the first reward
-expression (which compiles its own kernel specialisation). ``--src`` puts another checkout's
+compile cost; the CPU-s of numba's own compile events in the cold run (``numba CPU s``) is
+the compile itself, without what else the two runs do differently (a checkout whose warm run
+loads more from the cache seems to compile less by the difference). The cases are the first
+built-in reward run and, after it, the first reward expression (which compiles its own kernel
+specialisation). ``--src`` puts another checkout's
 ``src/`` first on ``PYTHONPATH``; ``--before SRC`` measures that checkout too, in turn with
 this one, so a change is measured side by side (``--label`` names it in the JSON).
 
@@ -34,8 +37,31 @@ from pathlib import Path
 
 import records
 
-CLI = ["-c", "import sys; from cartpos.cli.main import main; sys.exit(main(sys.argv[1:]))"]
-"""``cartpos`` as ``python -c``, so that ``PYTHONPATH`` decides which cartpos runs."""
+EVENTS = "CARTPOS_BENCH_COMPILE_EVENTS"
+"""The variable naming the file where a case writes the CPU-s it spent in numba's compiler."""
+
+CLI = ["-c", f"""
+import atexit, os, sys, time
+from numba.core import event
+_depth, _cpu, _t0 = [0], [0.0], [0.0]
+class _Compiles(event.Listener):
+    def on_start(self, e):
+        if _depth[0] == 0:
+            _t0[0] = time.process_time()
+        _depth[0] += 1
+    def on_end(self, e):
+        _depth[0] -= 1
+        if _depth[0] == 0:
+            _cpu[0] += time.process_time() - _t0[0]
+event.register("numba:compile", _Compiles())
+atexit.register(lambda: open(os.environ["{EVENTS}"], "w").write(repr(_cpu[0])))
+from cartpos.cli.main import main
+sys.exit(main(sys.argv[1:]))
+"""]
+"""``cartpos`` as ``python -c``, so that ``PYTHONPATH`` decides which cartpos runs. It adds up
+the CPU-s of numba's outermost ``numba:compile`` events (every function numba compiles, its
+callees within) into the file named by :data:`EVENTS`: the compile itself, whatever the rest
+of the command costs."""
 
 TRAIN = [*CLI, "train", "--integrator", "euler", "--seeds", "0:2", "--json"]
 """A first result: two runs of the paper's R3 protocol (the work itself takes milliseconds)."""
@@ -46,14 +72,20 @@ CASES = (
 )
 
 
-def cpu_of(args: list[str], env: dict[str, str]) -> tuple[float, float, int]:
-    """Run ``python args``; return (CPU s = user + sys, wall s, exit code)."""
-    t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, *args], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t0
-    return usage.ru_utime + usage.ru_stime, wall, os.waitstatus_to_exitcode(status)
+def cpu_of(args: list[str], env: dict[str, str]) -> tuple[float, float, int, float]:
+    """Run ``python args``; return (CPU s = user + sys, wall s, exit code, numba CPU s).
+
+    The last is the CPU-s the run spent compiling in numba (:data:`CLI`; NaN if unknown).
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        events = Path(tmp) / "numba_cpu_s"
+        t0 = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, *args], env={**env, EVENTS: str(events)},
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        numba_s = float(events.read_text()) if events.exists() else float("nan")
+    return usage.ru_utime + usage.ru_stime, wall, os.waitstatus_to_exitcode(status), numba_s
 
 
 def measure(src: str | None, env: dict[str, str]) -> list[dict]:
@@ -65,14 +97,15 @@ def measure(src: str | None, env: dict[str, str]) -> list[dict]:
     with tempfile.TemporaryDirectory() as cache:
         env["NUMBA_CACHE_DIR"] = cache
         for name, case in CASES:
-            cold, wall, rc = cpu_of(case, env)
-            warm, _, rc2 = cpu_of(case, env)
+            cold, wall, rc, numba_s = cpu_of(case, env)
+            warm, _, rc2, _ = cpu_of(case, env)
             if rc or rc2:
                 raise SystemExit(f"bench_compile: {name} exited {rc or rc2} ({src or 'installed'})")
-            print(f"{name:<34}{cold:>10.1f}{warm:>13.1f}{cold - warm:>16.1f}{wall:>14.1f}"
-                  f"   {src or '(installed cartpos)'}", flush=True)
+            print(f"{name:<34}{cold:>10.1f}{warm:>13.1f}{cold - warm:>16.1f}{numba_s:>14.1f}"
+                  f"{wall:>14.1f}   {src or '(installed cartpos)'}", flush=True)
             cases.append({"case": name, "cold_cpu_s": cold, "warm_cpu_s": warm,
-                          "compile_cpu_s": cold - warm, "cold_wall_s": wall})
+                          "compile_cpu_s": cold - warm, "numba_cpu_s": numba_s,
+                          "cold_wall_s": wall})
     return cases
 
 
@@ -113,6 +146,8 @@ def add_figures(rec: records.Record, cases: list[dict]) -> None:
             continue
         rec.figure(f"{key}_compile_cpu_s", statistics.median(c["compile_cpu_s"] for c in mine),
                    "CPU-s", f"compile CPU-s (cold minus warm) of the {name}")
+        rec.figure(f"{key}_numba_cpu_s", statistics.median(c["numba_cpu_s"] for c in mine),
+                   "CPU-s", f"CPU-s inside numba's compiler (its compile events) of the {name}")
         rec.figure(f"{key}_cold_wall_s", statistics.median(c["cold_wall_s"] for c in mine),
                    "s", f"wall s of the {name} with an empty numba cache")
 
@@ -144,7 +179,7 @@ def main() -> None:
         print(f"cores {cores}, load average {' '.join(f'{x:.2f}' for x in rec.load_start)}"
               f"; {note}")
         print("case                              cold CPU s   warm CPU s   compile CPU s   "
-              "cold wall s")
+              "numba CPU s   cold wall s")
         data: dict = {"hogs": args.load, "repeat": args.repeat, "cases": []}
         if args.before:
             data["before"] = {"src": args.label or args.before, "cases": []}

@@ -50,3 +50,14 @@ def test_schedule_errors():
         epsilon_schedule("lin", 10, eps0=1.5)
     with pytest.raises(ParameterError, match="n_train must be a positive integer"):
         epsilon_schedule("lin", 10, n_train=0)
+
+
+@pytest.mark.parametrize("n_steps, n_train, eps0", [(150_000, 30_000, 1.0), (30_001, 30_000, 1.0),
+                                                     (10, 30_000, 0.5), (50, 7, 0.3), (0, 5, 1.0)])
+def test_lin_is_epsilon_at_at_every_step_and_callers_get_their_own_copy(n_steps, n_train, eps0):
+    want = np.array([epsilon_at(k, eps0, n_train) for k in range(n_steps)], dtype=np.float64)
+    got = epsilon_schedule("lin", n_steps, eps0=eps0, n_train=n_train)
+    assert got.dtype == np.float64 and got.shape == (n_steps,)
+    assert got.tobytes() == want.tobytes()
+    got[:] = 7.0  # the memo behind it is not the caller's array
+    assert epsilon_schedule("lin", n_steps, eps0=eps0, n_train=n_train).tobytes() == want.tobytes()

@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 from cartpos.cli.main import main
+from cartpos.errors import ConfigError
 from cartpos.infra.locks import BusyError
+from cartpos.learn.train_config import TrainConfig
 from cartpos.study import spec as spec_mod
-from cartpos.study.runner import execute_chunk, plan_chunks, run_study
+from cartpos.study.runner import chunk_configs, execute_chunk, plan_chunks, run_study
 from cartpos.study.spec import study_from_dict
 from cartpos.study.store import ARRAYS, count_runs, decode, open_reader, open_writer
 from conftest import TINY_STUDY, dump_store, study_toml
@@ -192,3 +194,25 @@ def test_local_worker_processes_write_the_same_store(tmp_path):
     assert res.new == study.n_runs and _dump(two) == _dump(one)
     with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
         LocalBackend(workers=0)
+
+
+def test_chunk_configs_are_from_dict_of_each_record_however_the_seeds_run():
+    base = TrainConfig(reward="sparse", integrator="euler", state="bins:0.1", samples=2)
+    other = base.replace(lr=0.5)
+    records = [base.replace(seed=s).to_dict() for s in (3, 0, 7)] + \
+        [other.replace(seed=1).to_dict(), base.replace(seed=2).to_dict()]
+    got = chunk_configs(records)
+    assert got == [TrainConfig.from_dict(r) for r in records]
+    assert [c.seed for c in got] == [3, 0, 7, 1, 2] and got[3].lr == 0.5
+    assert [c.record_id() for c in got] == [TrainConfig.from_dict(r).record_id() for r in records]
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True, "3"])
+def test_with_seed_checks_the_seed_as_the_constructor_does(seed):
+    base = TrainConfig(samples=2)
+    with pytest.raises(ConfigError, match="seed"):
+        TrainConfig(samples=2, seed=seed)
+    with pytest.raises(ConfigError, match="seed"):
+        base.with_seed(seed)
+    with pytest.raises(ConfigError, match="seed"):
+        chunk_configs([base.to_dict(), {**base.to_dict(), "seed": seed}])

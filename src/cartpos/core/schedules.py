@@ -29,6 +29,8 @@ over the whole run, step ``k`` of the round), the index the learning loops then 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from cartpos.core.validate import FIELDS
@@ -52,6 +54,19 @@ def epsilon_at(t: int, eps0: float, n_train: int) -> float:
     else:
         e = eps0 * (0.1 - (t - 0.7 * n) / (3.0 * n))
     return min(eps0, max(0.0, e))
+
+
+@functools.lru_cache(maxsize=8)
+def _lin(n_steps: int, eps0: float, n_train: int) -> np.ndarray:
+    """Lin's schedule over ``n_steps`` steps (memoised: a Python loop of :func:`epsilon_at`).
+
+    :func:`epsilon_at` is exactly 0 from ``t = n_train`` on, so only the steps before it are
+    evaluated.
+    """
+    out = np.zeros(n_steps)
+    head = min(n_steps, n_train)
+    out[:head] = [epsilon_at(k, eps0, n_train) for k in range(head)]
+    return out
 
 
 def epsilon_schedule(
@@ -97,7 +112,7 @@ def epsilon_schedule(
         raise ParameterError(f"n_steps must be >= 0, got {n_steps!r}")
     t = np.arange(n_steps, dtype=np.float64)
     if name == "lin":
-        return np.array([epsilon_at(int(k), eps0, n_train) for k in range(n_steps)])
+        return _lin(int(n_steps), float(eps0), int(n_train)).copy()
     if name == "linear":
         return np.clip(eps0 * (1.0 - t / n_train), 0.0, eps0)
     if not 0.0 < eps_min <= eps0:

@@ -7,6 +7,7 @@ A :class:`TrainConfig` holds everything that determines a run, including its see
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import ClassVar
@@ -205,6 +206,23 @@ class TrainConfig(CartFields, Record):
         object.__setattr__(self, "voltages", as_voltages(self.voltages))
         check_stable(self.integrator, self._check_cart())  # the cart fields, stored as floats
         self.keying.check_span(self.x_min, self.x_max, self.v0)
+
+    def with_seed(self, seed: int) -> TrainConfig:
+        """Return this config with another ``seed``: :meth:`replace` checking only the seed.
+
+        Nothing else the checks look at depends on the seed, and the other fields are this
+        validated config's, so only the seed is checked (by the schema, as in
+        :meth:`replace`). For the runs of a study cell, which differ only in their seed.
+
+        Raises
+        ------
+        ConfigError
+            If ``seed`` is not an integer >= 0.
+        """
+        new = copy.copy(self)
+        object.__setattr__(new, "seed", seed)
+        check_fields(new, ("seed",))
+        return new
 
     def to_dict(self) -> dict:
         """The record of :meth:`Record.to_dict`, without the fields at their defaults.

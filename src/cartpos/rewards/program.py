@@ -80,7 +80,7 @@ no reference counting (they only index the arrays they are given, so a call from
 costs no atomic operations) and IEEE division without a zero check (:func:`divide` tests for
 zero itself, so the result is the same)."""
 
-JIT_INLINE = ("apply_op", "arithmetic_op", "logic_op", "function_op", "apply_op3")
+JIT_INLINE = ("apply_op", "apply_op3")
 """Functions numba inlines where they are called (one dispatch per instruction, no call)."""
 
 MAX_INT_EXPONENT = 64
@@ -177,18 +177,16 @@ def apply_op(op: int, a: float, b: float, n: int) -> float:
     """Apply the two-operand operation ``op`` to ``a`` and ``b``.
 
     ``n`` is the exponent of :data:`OP_IPOW`; see :func:`apply_op3` for
-    :data:`THREE_OPERANDS`. The codes fall into three runs, each applied by its own function
-    (all three inlined by numba, as this one is: :data:`JIT_INLINE`).
+    :data:`THREE_OPERANDS`. Arithmetic and logic here (inlined by numba where it is called:
+    :data:`JIT_INLINE`), the functions from :data:`OP_EXP` on by :func:`function_op`, a
+    call: a function inlined into one that is itself inlined costs more first-compile time
+    than the call costs at run time, for ops that call the C library anyway (measured with
+    ``benchmarks/bench_compile.py`` and ``bench_rewards.py``). A comparison is 1.0 or 0.0
+    (``1.0 * (a < b)``: numba has no ``float`` of a bool); ``and`` and ``or`` give one of
+    their values, as Python's do.
     """
-    if op <= OP_MAX:
-        return arithmetic_op(op, a, b, n)
-    if op <= OP_NOT:
-        return logic_op(op, a, b)
-    return function_op(op, a, b)
-
-
-def arithmetic_op(op: int, a: float, b: float, n: int) -> float:
-    """:data:`OP_ADD` .. :data:`OP_MAX`: ``+ - * / ** -a abs min max`` (``**``: the rest)."""
+    if op > OP_NOT:
+        return function_op(op, a, b)
     if op == OP_ADD:
         return a + b
     if op == OP_SUB:
@@ -209,28 +207,25 @@ def arithmetic_op(op: int, a: float, b: float, n: int) -> float:
         return b if b < a else a
     if op == OP_MAX:
         return b if b > a else a
-    return power(a, b)
-
-
-def logic_op(op: int, a: float, b: float) -> float:
-    """:data:`OP_LT` .. :data:`OP_NOT`: comparisons, ``and``, ``or`` (1.0 or 0.0, or a value)."""
+    if op == OP_POW:
+        return power(a, b)
     if op == OP_LT:
-        return 1.0 if a < b else 0.0
+        return 1.0 * (a < b)
     if op == OP_LE:
-        return 1.0 if a <= b else 0.0
+        return 1.0 * (a <= b)
     if op == OP_GT:
-        return 1.0 if a > b else 0.0
+        return 1.0 * (a > b)
     if op == OP_GE:
-        return 1.0 if a >= b else 0.0
+        return 1.0 * (a >= b)
     if op == OP_EQ:
-        return 1.0 if a == b else 0.0
+        return 1.0 * (a == b)
     if op == OP_NE:
-        return 1.0 if a != b else 0.0
+        return 1.0 * (a != b)
     if op == OP_AND:
         return b if a != 0.0 else a
     if op == OP_OR:
         return a if a != 0.0 else b
-    return 1.0 if a == 0.0 else 0.0
+    return 1.0 * (a == 0.0)
 
 
 def function_op(op: int, a: float, b: float) -> float:

@@ -18,7 +18,7 @@ import contextlib
 import itertools
 import sys
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -182,6 +182,26 @@ def train_configs(configs: list[TrainConfig], keep_samples=(1,), eval_carts=None
     return train_batch(configs, keep_samples=tuple(keep_samples), eval_carts=carts)
 
 
+def chunk_configs(records: Sequence[dict]) -> list[TrainConfig]:
+    """The :class:`TrainConfig` of each record of a chunk (:meth:`TrainConfig.from_dict`).
+
+    A record equal to the one before it but for its seed (a cell's runs) is that config
+    :meth:`~TrainConfig.with_seed` its seed: the same config, without checking again what
+    the seed leaves alone.
+    """
+    out: list[TrainConfig] = []
+    rest: dict | None = None
+    for record in records:
+        others = {k: v for k, v in record.items() if k != "seed"} \
+            if isinstance(record, dict) else None
+        if out and others is not None and others == rest:
+            out.append(out[-1].with_seed(record.get("seed", 0)))
+        else:
+            out.append(TrainConfig.from_dict(record))
+            rest = others
+    return out
+
+
 def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
     """Train every run of ``chunk`` and measure it into store rows (pure: same chunk, same rows).
 
@@ -197,7 +217,7 @@ def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
 
     if chunk.engine == DEEP_KIND:
         return execute_deep_chunk(chunk)
-    configs = [TrainConfig.from_dict(c) for c in chunk.configs]
+    configs = chunk_configs(chunk.configs)
     users = any(reward_kind(c.reward) == "function" for c in configs)
     if chunk.codes:
         check_codes(chunk.codes)

@@ -49,7 +49,7 @@ _NATIVE = {keying.float_bits: float_bits}
 the bit reinterpretation of :func:`cartpos.core.keying.float_bits` (``struct`` in Python)."""
 
 
-def jit_same(fn: types.FunctionType, *, cache: bool = True):
+def jit_same(fn: types.FunctionType, *, cache: bool = True, python: bool = True):
     """Return ``numba.njit(cache=cache)`` of ``fn`` itself, compiling its helpers the same way.
 
     Every global name of ``fn`` that refers to a plain Python function is replaced, in a copy
@@ -57,8 +57,13 @@ def jit_same(fn: types.FunctionType, *, cache: bool = True):
     The result is memoised per function. A module may declare ``JIT_OPTIONS`` (numba options
     for its functions) and ``JIT_INLINE`` (names of its functions numba should inline), as
     :mod:`cartpos.rewards.program` does.
+
+    ``python`` False compiles ``fn`` without the wrapper that lets Python call it (numba's
+    ``no_cpython_wrapper``): compiled code calls it all the same, and each wrapper, which
+    unboxes every argument, is first-compile time spent for nothing. The helpers are always
+    compiled so; ``python`` is for ``fn`` itself.
     """
-    key = (id(fn), cache)
+    key = (id(fn), cache, python)
     if key in _JITTED:  # the entry holds fn itself, so its id cannot be reused
         return _JITTED[key][1]
     glb = dict(fn.__globals__)
@@ -67,7 +72,7 @@ def jit_same(fn: types.FunctionType, *, cache: bool = True):
         if isinstance(g, types.FunctionType) and g in _NATIVE:
             glb[name] = _NATIVE[g]
         elif isinstance(g, types.FunctionType):
-            glb[name] = jit_same(g, cache=cache)
+            glb[name] = jit_same(g, cache=cache, python=False)
         elif libm.is_libm(g):
             glb[name] = external(g)
     clone = types.FunctionType(fn.__code__, glb, fn.__name__, fn.__defaults__, fn.__closure__)
@@ -77,6 +82,8 @@ def jit_same(fn: types.FunctionType, *, cache: bool = True):
     options = dict(fn.__globals__.get("JIT_OPTIONS", {}))
     if fn.__name__ in fn.__globals__.get("JIT_INLINE", ()):
         options["inline"] = "always"
+    if not python:
+        options["no_cpython_wrapper"] = True
     jitted = numba.njit(cache=cache, **options)(clone)
     _JITTED[key] = (fn, jitted)
     return jitted
@@ -92,22 +99,22 @@ def external(fn):
     return nbtypes.ExternalFunction(fn.__name__, sig)
 
 
-off_track = jit_same(dynamics.off_track)
+off_track = jit_same(dynamics.off_track, python=False)
 """Compiled :func:`cartpos.core.dynamics.off_track` (inlined)."""
 
 transition = jit_same(dynamics.transition)
 """Compiled :func:`cartpos.core.dynamics.transition`: the kernels' one transition."""
 
-reward_value = jit_same(rewards.reward_value)
+reward_value = jit_same(rewards.reward_value, python=False)
 """Compiled :func:`cartpos.rewards.reward_value`."""
 
-run_prologue = jit_same(program.run_prologue)
+run_prologue = jit_same(program.run_prologue, python=False)
 """Compiled :func:`cartpos.rewards.program.run_prologue` (once per run)."""
 
-run_body = jit_same(program.run_body)
+run_body = jit_same(program.run_body, python=False)
 """Compiled :func:`cartpos.rewards.program.run_body` (once per transition)."""
 
-shaped_reward = jit_same(potential.shaped_reward)
+shaped_reward = jit_same(potential.shaped_reward, python=False)
 """Compiled :func:`cartpos.rewards.potential.shaped_reward`."""
 
 state_key = jit_same(keying.state_key)

@@ -24,6 +24,16 @@ only between rounds (a round adds at most ``steps + 1`` rows), so a round runs o
 with no allocation or reference counting; workspaces are reused across runs, so no run pays
 page faults for fresh memory.
 
+First-compile choices (each measured with ``benchmarks/bench_compile.py``): every function
+here that only compiled code calls is compiled with numba's ``no_cpython_wrapper`` (the
+wrapper that lets Python call a function unboxes each of its arguments, dozens of arrays for
+:func:`play_rounds`, and is compiled again into every caller's module), as are the helpers
+:func:`~cartpos.learn.engine.jitted.jit_same` compiles; a helper is inlined by numba
+(``inline='always'``) only where that measured faster, since each inlined copy is compiled
+again. :func:`dense_slot` and :func:`dense_row` are plain calls (LLVM inlines them: the same
+speed). The ones Python calls (:func:`batch_kernel`, :func:`fold_draws`, and the tie and
+argmax twins the tests call) keep their wrapper.
+
 Rewards: codes 0-2 are the built-ins (:func:`cartpos.rewards.reward_value`), code
 :data:`REWARD_FUNCTION` calls ``ufn``, a first-class function ``float64(float64 x 7)`` (a
 numba ``cfunc`` of the user's reward; one per kernel call) (:func:`score`). Expression
@@ -143,7 +153,7 @@ def score(rcode, ufn, x, v, V, x_next, v_next, r, dt):
     return ufn(x, v, V, x_next, v_next, r, dt)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def record_error(errs, errv, i, kind, phase, rnd, step, x, v, V, x_next, v_next, value):
     """Note the first failed check of run ``i`` (see the module notes)."""
     errs[i, 0] = kind
@@ -213,7 +223,7 @@ def find_slot(ht, keys, use_v, shift, k1, k2):
         j = (j + 1) & mask
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def insert_key(k1, k2, ns, keys, rslot, ht, use_v, shift):
     """Give key ``(k1, k2)`` row ``ns`` (capacity must already suffice)."""
     keys[2 * ns + 1] = k2
@@ -238,7 +248,7 @@ def row_of_key(k1, k2, ns, keys, rslot, ht, use_v, shift):
     return ns, ns + 1
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, no_cpython_wrapper=True)
 def dense_slot(kcode, x, k1, base, cells):
     """Slot (cell) of a state in the dense table, or -1 if it has none.
 
@@ -256,7 +266,7 @@ def dense_slot(kcode, x, k1, base, cells):
     return j
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, no_cpython_wrapper=True)
 def dense_row(j, k1, k2, ns, keys, rslot, ht):
     """Row of the state in cell ``j`` (>= 0) of the dense table, giving it row ``ns`` if new.
 
@@ -275,7 +285,7 @@ def dense_row(j, k1, k2, ns, keys, rslot, ht):
     return ns, ns + 1
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def zeros(n):
     """``numpy.zeros(n)`` of ``float64``.
 
@@ -288,7 +298,7 @@ def zeros(n):
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def filled(n, value):
     """``numpy.full(n, value, numpy.int64)`` (see :func:`zeros`)."""
     a = np.empty(n, np.int64)
@@ -297,7 +307,7 @@ def filled(n, value):
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def new_workspace(rows):
     """Empty storage for ``rows`` states: ``q`` (11 actions), keys, row caches, hash table."""
     size = 2 ** _INIT_LOG2
@@ -310,7 +320,7 @@ def new_workspace(rows):
             shift)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def grow_rows(q, keys, rmax, rarg, rslot, ns, na, rows):
     """Return ``q, keys, rmax, rarg, rslot`` with room for ``rows`` rows of ``na`` actions."""
     # element loops, not slice assignments: those compile numba's shape-mismatch error
@@ -335,7 +345,7 @@ def grow_rows(q, keys, rmax, rarg, rslot, ns, na, rows):
     return q, keys, rmax, rarg, rslot
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def grow_table(keys, rslot, ns, ht, use_v, shift):
     """Return ``ht, shift`` with twice the slots, every row re-inserted."""
     ht = filled(2 * ht.size, _EMPTY)
@@ -345,7 +355,7 @@ def grow_table(keys, rslot, ns, ht, use_v, shift):
     return ht, shift
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def clear_workspace(q, rmax, rarg, rslot, ht, ns, na):
     """Zero the ``ns`` rows a run used and empty their hash slots, for the next run."""
     q[:ns * na] = 0.0
@@ -365,7 +375,7 @@ tie_pick = jit_same(greedy.tie_pick)
 """Compiled :func:`cartpos.learn.greedy.tie_pick`."""
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def fill_row(q, rmax, s, na, q0):
     """Start row ``s`` at ``q0`` (its cached maximum too; the argmax cache stays 0)."""
     for j in range(na):
@@ -373,7 +383,7 @@ def fill_row(q, rmax, s, na, q0):
     rmax[s] = q0
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def enter_state(q, keys, rmax, rslot, ht, shift, ns, na, kcode, use_v, x, v, x_min, width,
                 vwidth, q0, dbase, dcells):
     """Row of state ``(x, v)``, giving it row ``ns`` (at ``q0``) if it is new; ``(row, ns')``.
@@ -395,7 +405,7 @@ def enter_state(q, keys, rmax, rslot, ht, shift, ns, na, kcode, use_v, x, v, x_m
     return s, ns1
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def greedy_rollout(q, na, keys, ht, shift, volts, trk, rcode, progs, regs, ufn, kcode, use_v,
                    steps, target, x0, v0, width, vwidth, pos, vel, vlt, rew, i, phase, errs,
                    errv, ties, left, before, tkeys, cbase, dbase, dcells):
@@ -448,7 +458,7 @@ def greedy_rollout(q, na, keys, ht, shift, volts, trk, rcode, progs, regs, ufn, 
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True)
 def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps, t, rnd,
                 n_rounds, rounds, vrow, trk, rcode, progs, regs, ufn, kcode, use_v, steps,
                 target, x0, v0, lr, gamma, width, vwidth, i, keep_slot, totals, lengths, kpos,
