@@ -4,13 +4,12 @@ Run ``python benchmarks/bench_compile.py [--src SRC] [--repeat 1]``. Each case r
 ``cartpos train`` in a fresh process with ``NUMBA_CACHE_DIR`` pointing at a new, empty folder
 (so numba compiles every kernel the command needs), then again with that folder filled (so
 it loads them); the difference of the two CPU times (user + system, from ``wait4``) is the
-compile cost; the CPU-s of numba's own compile events in the cold run (``numba CPU s``) is
-the compile itself, without what else the two runs do differently (a checkout whose warm run
-loads more from the cache seems to compile less by the difference). The cases are the first
-built-in reward run and, after it, the first reward expression (which compiles its own kernel
-specialisation). ``--src`` puts another checkout's
-``src/`` first on ``PYTHONPATH``; ``--before SRC`` measures that checkout too, in turn with
-this one, so a change is measured side by side (``--label`` names it in the JSON).
+compile cost. Beside it, ``numba CPU s`` is the CPU-s of numba's own compile events in the
+cold run: the compile measured directly, not as a difference of two runs. The cases are the
+first built-in reward run and, after it, the first reward expression (which compiles its own
+kernel specialisation). ``--src`` puts another checkout's ``src/`` first on ``PYTHONPATH``;
+``--before SRC`` measures that checkout too, in turn with this one, so a change is measured
+side by side (``--label`` names it in the JSON).
 
 ``--load N`` runs N CPU hogs (busy Python processes) beside the measurement, so the first
 compile is measured on a busy machine as well as on a quiet one; with N = 0 (the default) the

@@ -179,11 +179,11 @@ def apply_op(op: int, a: float, b: float, n: int) -> float:
     ``n`` is the exponent of :data:`OP_IPOW`; see :func:`apply_op3` for
     :data:`THREE_OPERANDS`. Arithmetic and logic here (inlined by numba where it is called:
     :data:`JIT_INLINE`), the functions from :data:`OP_EXP` on by :func:`function_op`, a
-    call: a function inlined into one that is itself inlined costs more first-compile time
-    than the call costs at run time, for ops that call the C library anyway (measured with
-    ``benchmarks/bench_compile.py`` and ``bench_rewards.py``). A comparison is 1.0 or 0.0
-    (``1.0 * (a < b)``: numba has no ``float`` of a bool); ``and`` and ``or`` give one of
-    their values, as Python's do.
+    call: a function numba inlines into one it inlines in turn costs more first-compile time
+    than the call costs at run time, for ops that call the C library anyway (measured: less
+    compile of the expression specialisation, the same training speed). A comparison is 1.0
+    or 0.0 (``1.0 * (a < b)``: numba has no ``float`` of a bool); ``and`` and ``or`` give
+    one of their values, as Python's do.
     """
     if op > OP_NOT:
         return function_op(op, a, b)

@@ -24,15 +24,15 @@ only between rounds (a round adds at most ``steps + 1`` rows), so a round runs o
 with no allocation or reference counting; workspaces are reused across runs, so no run pays
 page faults for fresh memory.
 
-First-compile choices (each measured with ``benchmarks/bench_compile.py``): every function
-here that only compiled code calls is compiled with numba's ``no_cpython_wrapper`` (the
-wrapper that lets Python call a function unboxes each of its arguments, dozens of arrays for
-:func:`play_rounds`, and is compiled again into every caller's module), as are the helpers
-:func:`~cartpos.learn.engine.jitted.jit_same` compiles; a helper is inlined by numba
-(``inline='always'``) only where that measured faster, since each inlined copy is compiled
-again. :func:`dense_slot` and :func:`dense_row` are plain calls (LLVM inlines them: the same
-speed). The ones Python calls (:func:`batch_kernel`, :func:`fold_draws`, and the tie and
-argmax twins the tests call) keep their wrapper.
+First-compile choices (measured with ``benchmarks/bench_compile.py``): every function here
+that only compiled code calls is compiled with numba's ``no_cpython_wrapper``, as are the
+helpers :func:`~cartpos.learn.engine.jitted.jit_same` compiles. The wrapper that lets Python
+call a function unboxes each of its arguments (dozens of arrays for :func:`play_rounds`) and
+is compiled for nothing when only compiled code calls it. Each copy numba inlines
+(``inline='always'``) is compiled again, so :func:`dense_slot` and :func:`dense_row` are
+plain calls (measured: the same training speed, less compile). The functions Python calls
+(:func:`batch_kernel`, :func:`fold_draws`, and the tie and argmax twins the tests call)
+keep their wrapper.
 
 Rewards: codes 0-2 are the built-ins (:func:`cartpos.rewards.reward_value`), code
 :data:`REWARD_FUNCTION` calls ``ufn``, a first-class function ``float64(float64 x 7)`` (a
