@@ -110,9 +110,9 @@ def epsilon_schedule(
         raise ParameterError(f"n_train must be a positive integer, got {n_train!r}")
     if n_steps < 0:
         raise ParameterError(f"n_steps must be >= 0, got {n_steps!r}")
-    t = np.arange(n_steps, dtype=np.float64)
     if name == "lin":
         return _lin(int(n_steps), float(eps0), int(n_train)).copy()
+    t = np.arange(n_steps, dtype=np.float64)
     if name == "linear":
         return np.clip(eps0 * (1.0 - t / n_train), 0.0, eps0)
     if not 0.0 < eps_min <= eps0:
