@@ -134,6 +134,9 @@ NO_DENSE = np.zeros((0, 2), np.int64)
 
 _KEY_OVERFLOW = np.int64(KEY_OVERFLOW)
 _INT_EXACT = 2.0 ** 52  # floats below it in magnitude: floor gives an exact int64
+_ix = np.uint64
+"""An index known to be >= 0, as ``uint64``: numba then emits no negative-index wraparound
+(a shift, a mask and a reload of the array's length per access) in the run's loop."""
 
 REWARD_SIGNATURE = nbtypes.float64(*([nbtypes.float64] * 7))
 """Type of ``ufn``: ``float64(x, v, V, x_next, v_next, r, dt)``."""
@@ -274,11 +277,11 @@ def dense_row(j, k1, k2, ns, keys, rslot, ht):
     the rest of the workspace (``rslot``, clearing) is the hash table's. Returns
     ``(row, ns')``.
     """
-    row = ht[2 * j + 1]
+    row = ht[_ix(2 * j + 1)]
     if row >= 0:
         return row, ns
-    ht[2 * j] = k1
-    ht[2 * j + 1] = ns
+    ht[_ix(2 * j)] = k1
+    ht[_ix(2 * j + 1)] = ns
     keys[2 * ns] = k1
     keys[2 * ns + 1] = k2
     rslot[ns] = j
@@ -524,13 +527,13 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
             if tkeys is not None and clock != 0:  # the draws' index (see eps_clock)
                 j = rnd * steps + k
             if j < n_eps:
-                a = acts[off + j]
+                a = acts[_ix(off + j)]
             if a < 0:
                 if tkeys is not None and ties != 0:
                     a = tie_pick(q, base, na, ties, tkeys[i], t)
                 else:
-                    a = rarg[s]
-            V = vrow[a]
+                    a = rarg[_ix(s)]
+            V = vrow[_ix(a)]
             xb = x
             vb = v
             x, v, out, ok = checked_step(trk, xb, vb, V, errs, errv, i, TRAINING, rnd, k + 1)
@@ -569,7 +572,7 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                                  v, rq)
                     return rnd, t, ns
                 ps = pn
-            qsa = q[base + a]
+            qsa = q[_ix(base + a)]
             s2 = -1
             boot = not out
             if tkeys is not None and leave_boot:
@@ -596,23 +599,23 @@ def play_rounds(q, keys, rmax, rarg, rslot, ht, shift, ns, na, acts, off, n_eps,
                 if tkeys is not None and cut_term and not out and k + 1 == steps:
                     new = qsa + lr * (rq - qsa)
                 else:
-                    new = qsa + lr * (rq + gamma * rmax[s2] - qsa)
+                    new = qsa + lr * (rq + gamma * rmax[_ix(s2)] - qsa)
             if not math.isfinite(new):
                 record_error(errs, errv, i, QVALUE, TRAINING, rnd, k + 1, xb, vb, V, x, v, new)
                 return rnd, t, ns
-            q[base + a] = new
-            m = rmax[s]
-            g = rarg[s]
+            q[_ix(base + a)] = new
+            m = rmax[_ix(s)]
+            g = rarg[_ix(s)]
             if new > m:
-                rmax[s] = new
-                rarg[s] = a
+                rmax[_ix(s)] = new
+                rarg[_ix(s)] = a
             elif a == g:
                 if new < m:
-                    g = row_argmax(q, base, na)
-                    rarg[s] = g
-                    rmax[s] = q[base + g]
+                    g = row_argmax(q[base:base + na], 0, na)
+                    rarg[_ix(s)] = g
+                    rmax[_ix(s)] = q[_ix(base + g)]
             elif new == m and a < g:
-                rarg[s] = a
+                rarg[_ix(s)] = a
             t += 1
             k += 1
             if slot >= 0:
