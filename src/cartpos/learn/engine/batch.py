@@ -273,11 +273,17 @@ def train_batch(
     try:
         jobs = _groups(configs, plans, int(chunk_size), dense)
 
+        # two draw buffers, reused in turn: at most two chunks are in flight (one training,
+        # the next drawn), and fresh memory costs more than the draws on some machines
+        buffers: list[np.ndarray | None] = [None, None]
+
         def kernel_job(g: int, draw_pool) -> _KernelChunk:
             plan, idx = jobs[g]
-            return _KernelChunk(idx, [configs[i] for i in idx], plans, plan, na_max, samples,
-                                rounds, steps, keep_slot, carts, return_q, not dense,
-                                draw_pool).start(pool, n_threads)
+            kc = _KernelChunk(idx, [configs[i] for i in idx], plans, plan, na_max, samples,
+                              rounds, steps, keep_slot, carts, return_q, not dense,
+                              draw_pool, out, buffers[g % 2])
+            buffers[g % 2] = kc.buffer
+            return kc.start(pool, n_threads)
 
         def is_kernel(g: int) -> bool:
             return g < len(jobs) and (jobs[g][0] is None or jobs[g][0].code != REFERENCE)
@@ -307,7 +313,10 @@ def train_batch(
                     if failed is None or idx[j] < failed[0]:
                         failed = (int(idx[j]), kernel_error(chunk[j], part.errs[j],
                                                             part.errv[j], carts))
-            out.put(idx, part)
+                if part is kc.part and kc.in_place:
+                    part = None  # the kernel wrote these rows of out itself
+            if part is not None:
+                out.put(idx, part)
             if return_q:
                 for j, i in enumerate(idx):
                     q_tables[i] = tables[j]
@@ -328,7 +337,10 @@ class _KernelChunk:
     """One chunk's call of the kernel: packed, started on the worker threads, finished.
 
     The kernel is :func:`~cartpos.learn.engine.kernels.batch_kernel`. Packing (and drawing
-    the randomness, on ``draw_pool`` if given) happens at construction; :meth:`start` queues
+    the randomness, on ``draw_pool`` if given, into ``buffer`` if it is large enough; the
+    array used is kept as :attr:`buffer`) happens at construction. The kernel writes the
+    rows of ``out`` itself when the chunk's runs are consecutive rows (:attr:`in_place`),
+    else arrays of the chunk's own. :meth:`start` queues
     the chunk's runs on ``pool`` as up to :data:`TASKS_PER_THREAD` tasks per thread of at
     least :data:`RUNS_PER_TASK` runs (each task trains every ``tasks``-th run, so a thread
     that ends early takes the next task, and the next chunk's tasks, instead of waiting), or
@@ -342,15 +354,20 @@ class _KernelChunk:
     def __init__(self, idx: np.ndarray, chunk: list[TrainConfig], plans: dict[str, RewardPlan],
                  plan: RewardPlan | None, na_max: int, samples: int, rounds: int, steps: int,
                  keep_slot: np.ndarray, carts: np.ndarray | None, return_q: bool,
-                 hashed: bool = False, draw_pool=None) -> None:
+                 hashed: bool = False, draw_pool=None, out: Outputs | None = None,
+                 buffer: np.ndarray | None = None) -> None:
         self.idx, self.chunk, self.hashed = idx, chunk, hashed
         self.redo = (plans, plan, na_max, samples, rounds, steps, keep_slot, carts, return_q)
         m = len(chunk)
         ip, fp, volts, progs, images = pack(chunk, plans, na_max)
-        acts = draw(chunk, ip, draw_pool)
+        acts = draw(chunk, ip, draw_pool, buffer)
+        self.buffer = buffer if buffer is not None and acts.base is buffer else acts
         ev = eval_params(chunk, carts)
         n_kept = int(np.count_nonzero(keep_slot >= 0))
-        self.part = Outputs.empty(m, samples, rounds, steps, n_kept, ev.shape[1])
+        lo = int(idx[0])
+        self.in_place = out is not None and int(idx[-1]) - lo + 1 == m
+        self.part = out.rows(lo, lo + m) if self.in_place else \
+            Outputs.empty(m, samples, rounds, steps, n_kept, ev.shape[1])
         self.cap = Q_ARENA_ROWS if return_q else 0
         self.q_out = np.zeros((m, self.cap, na_max))
         self.k_out = np.zeros((m, self.cap, 2), np.int64)

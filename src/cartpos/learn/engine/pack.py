@@ -200,20 +200,26 @@ def variant_args(configs: Sequence[TrainConfig]) -> tuple:
     return (*codes, float(key[-1]), keys)
 
 
-def draw(configs: Sequence[TrainConfig], ip: np.ndarray, pool=None) -> np.ndarray:
+def draw(configs: Sequence[TrainConfig], ip: np.ndarray, pool=None,
+         buffer: np.ndarray | None = None) -> np.ndarray:
     """Fill the exploration columns of ``ip``; return the flat folded action draws.
 
     ``acts[t]`` is the random action where the reference explores at step ``t``
     (``u[t] <= eps[t]``) and -1 where it acts greedily. Each run's draws go straight into its
-    slice of one preallocated array; with a thread pool the runs are drawn concurrently
-    (numpy releases the GIL while filling). The numbers do not depend on either.
+    slice of one array: the start of ``buffer`` (``int32``) if it is large enough, else a
+    fresh one; with a thread pool the runs are drawn concurrently (numpy releases the GIL
+    while filling). The numbers do not depend on any of these.
     """
     schedules = [schedule(c) for c in configs]
     sizes = np.array([e.size for e in schedules], dtype=np.int64)
     offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
     ip[:, K.IP_N_EPS] = sizes
     ip[:, K.IP_OFFSET] = offsets
-    acts = np.zeros(max(int(sizes.sum()), 1), np.int32)
+    total = max(int(sizes.sum()), 1)
+    if buffer is not None and buffer.size >= total:
+        acts = buffer[:total]
+    else:
+        acts = np.empty(total, np.int32)
 
     def one(i: int) -> None:
         eps = schedules[i]
@@ -310,6 +316,10 @@ class Outputs:
                 self.gvel, self.gvlt, self.grew, self.gterm, ev, self.epos, self.evel,
                 self.evlt, self.erew, self.eterm, self.tsteps, self.nstates, self.errs,
                 self.errv)
+
+    def rows(self, lo: int, hi: int) -> Outputs:
+        """Views of rows ``lo .. hi - 1``: a kernel writing them fills these arrays in place."""
+        return Outputs(**{f.name: getattr(self, f.name)[lo:hi] for f in fields(self)})
 
     def put(self, idx: np.ndarray, part: Outputs) -> None:
         """Copy the runs of ``part`` into rows ``idx`` of these arrays."""
