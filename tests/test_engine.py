@@ -299,3 +299,49 @@ def test_workspace_reuse_across_runs_of_different_shapes():
         assert np.array_equal(b.q_tables[i][1], f.keys)
         assert np.array_equal(b.kept_positions[i, 0], f.positions[f.sample_rounds(3)],
                               equal_nan=True)
+
+
+def test_draws_go_into_a_large_enough_buffer_with_the_same_numbers():
+    configs = [TrainConfig(seed=s, **SMALL_BUDGET) for s in (3, 4, 5)]
+    plans = engine_batch._plans(configs)
+
+    def draws(buffer=None):
+        ip = engine_pack.pack(configs, plans, 11)[0]
+        return engine_pack.draw(configs, ip, None, buffer), ip
+
+    fresh, ip = draws()
+    big = np.full(fresh.size + 5, 7, np.int32)
+    into, ip_big = draws(big)
+    assert into.base is big and np.array_equal(into, fresh)
+    assert np.array_equal(ip, ip_big)
+    small = np.full(fresh.size - 1, 7, np.int32)
+    other, _ = draws(small)
+    assert other.base is not small and np.array_equal(other, fresh)
+    assert np.all(small == 7)  # a buffer too small is left alone
+
+
+def test_consecutive_runs_are_trained_into_the_batch_outputs(monkeypatch):
+    # a chunk of consecutive runs is written by the kernel in place; a chunk whose runs are
+    # interleaved with another table's (dense bins, hashed exact keys) is copied in; both
+    # give the bits of train_one
+    copied: list[int] = []
+    real_put = engine_pack.Outputs.put
+
+    def put(self, idx, part):
+        copied.append(len(idx))
+        return real_put(self, idx, part)
+
+    monkeypatch.setattr(engine_pack.Outputs, "put", put)
+    same = [TrainConfig(seed=s, **SMALL_BUDGET) for s in range(6)]
+    b = train_batch(same, threads=2, chunk_size=2)
+    assert copied == []
+    mixed = [TrainConfig(integrator="euler", state=("bins:0.5", "exact")[s % 2], seed=s,
+                         **SMALL_BUDGET) for s in range(6)]
+    m = train_batch(mixed, threads=2, chunk_size=2)
+    assert copied == [2, 2]  # runs 0, 2 and 1, 3; the chunks of run 4 and of run 5 in place
+    for batch, configs in ((b, same), (m, mixed)):
+        for i, c in enumerate(configs):
+            f = train_one(c)
+            assert np.array_equal(batch.round_totals[i], f.round_totals)
+            assert np.array_equal(batch.round_lengths[i], f.round_lengths)
+            assert np.array_equal(batch.learning_curves[i], f.learning_curve)
