@@ -112,7 +112,8 @@ ENGINE = Path(__file__).resolve().parents[1] / "src" / "cartpos" / "learn" / "en
 
 MEASURES = (*sorted(f"src/cartpos/learn/engine/{p.name}" for p in ENGINE.glob("*.py")
                     if p.name != "compile.py"),
-            "src/cartpos/core/dynamics.py", "src/cartpos/rewards")
+            "src/cartpos/core/dynamics.py", "src/cartpos/core/pcg64.py",
+            "src/cartpos/rewards")
 """The code a first compile compiles: the engine's kernels and the functions they inline.
 Not ``compile.py``, which holds the notice quoting these records (the records would otherwise
 go stale by being quoted)."""

@@ -19,7 +19,8 @@ import time
 
 import records
 
-MEASURES = ("src/cartpos/learn", "src/cartpos/cli/train.py", "src/cartpos/infra/resources.py")
+MEASURES = ("src/cartpos/learn", "src/cartpos/cli/train.py", "src/cartpos/infra/resources.py",
+            "src/cartpos/infra/pages.py", "src/cartpos/core/pcg64.py")
 """The code the figures depend on (a change to it makes the record stale)."""
 
 

@@ -40,7 +40,8 @@ from cartpos.study.spec import load_study  # noqa: E402
 from cartpos.study.store import open_reader  # noqa: E402
 from records import Record, add_json_option  # noqa: E402
 
-MEASURES = ("src/cartpos/study", "src/cartpos/learn")
+MEASURES = ("src/cartpos/study", "src/cartpos/learn", "src/cartpos/infra/pages.py",
+            "src/cartpos/core/pcg64.py")
 """The code the figures depend on (a change to it makes the record stale)."""
 
 NODE = {"num_cpus": 1, "node_ip_address": "127.0.0.1"}

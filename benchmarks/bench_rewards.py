@@ -67,7 +67,8 @@ VARIANTS = [
     ("R3 built-in + potential", "sparse", None),
 ]
 
-MEASURES = ("src/cartpos/learn/engine", "src/cartpos/rewards")
+MEASURES = ("src/cartpos/learn/engine", "src/cartpos/rewards", "src/cartpos/infra/pages.py",
+            "src/cartpos/core/pcg64.py")
 """The code the figures depend on (a change to it makes the record stale)."""
 
 POTENTIAL = "-abs(x - r)"

@@ -45,7 +45,8 @@ from records import Record, add_json_option  # noqa: E402
 PAPER_RUNS_PER_SEED = 9
 
 MEASURES = ("src/cartpos/study", "src/cartpos/learn", "src/cartpos/analysis",
-            "src/cartpos/cli", "studies/paper.toml")
+            "src/cartpos/cli", "studies/paper.toml", "src/cartpos/infra/pages.py",
+            "src/cartpos/core/pcg64.py")
 """The code the figures depend on (a change to it makes the record stale)."""
 
 

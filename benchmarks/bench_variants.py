@@ -24,7 +24,7 @@ from pathlib import Path
 
 import records
 
-MEASURES = ("src/cartpos/learn/engine",)
+MEASURES = ("src/cartpos/learn/engine", "src/cartpos/infra/pages.py", "src/cartpos/core/pcg64.py")
 """The code the figures depend on (a change to it makes the record stale)."""
 
 CHILD = r"""

@@ -46,7 +46,8 @@ import numpy as np
 
 import records
 
-MEASURES = ("src/cartpos/envs", "src/cartpos/core/dynamics.py", "src/cartpos/rewards")
+MEASURES = ("src/cartpos/envs", "src/cartpos/core/dynamics.py", "src/cartpos/core/pcg64.py",
+            "src/cartpos/rewards")
 """The code the figures depend on (a change to it makes the record stale)."""
 
 SIZES = (1, 64, 4096)

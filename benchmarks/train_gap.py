@@ -6,7 +6,10 @@ the machine's load falls alike on each:
 
 * **sketch**: a throwaway numba sketch of the bare protocol written for this benchmark (a dense
   binned table, one run per seed, nothing kept but the step count), on every core;
-* **train_batch**: :func:`cartpos.learn.engine.train_batch` on the same configs, in process;
+* **train_batch**: :func:`cartpos.learn.engine.train_batch` on the same configs, in process
+  (the configs made in the timed call, each with
+  :meth:`~cartpos.learn.train_config.TrainConfig.with_seed`, as the study runner makes a
+  cell's runs);
 * **train --seeds**: ``cartpos train --seeds 0:N`` in a fresh process, by its wall time
   (imports, cache load, the study runner, the store and the outputs included);
 * **study run**: ``cartpos study run FILE`` of a one-cell study of the same runs, likewise.
@@ -123,7 +126,7 @@ def configs(seeds: range):
     from cartpos.learn.train_config import TrainConfig
 
     base = TrainConfig(**FIELDS)
-    return [base.replace(seed=s) for s in seeds]
+    return [base.with_seed(s) for s in seeds]
 
 
 def engine(seeds: range) -> int:

@@ -7,8 +7,8 @@ generator, as each environment of a ``SyncVectorEnv`` has: the ``np_random`` tha
 through thousands of :class:`numpy.random.Generator` objects costs several microseconds per
 sub-environment in Python; :class:`Streams` holds the 128-bit states of all those PCG64
 generators in one array instead and advances the ones a reset needs in one compiled pass
-(:func:`draw_uniform`), with NumPy's own algorithm (the 128-bit LCG step, the XSL-RR output,
-``(u >> 11) * 2**-53`` for a double and ``low + (high - low) * u`` for ``uniform``). So
+(:func:`draw_uniform`), with NumPy's own algorithm (:mod:`cartpos.core.pcg64`, and
+``low + (high - low) * u`` for ``uniform``). So
 sub-environment ``i`` draws, to the bit, what ``Generator(PCG64(SeedSequence(s_i))).uniform``
 draws, in the same order (a test compares them over many seeds).
 
@@ -22,66 +22,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-MULT_HI = np.uint64(2549297995355413924)
-"""High 64 bits of PCG64's 128-bit LCG multiplier (NumPy's ``PCG_DEFAULT_MULTIPLIER_128``)."""
+from cartpos.core.pcg64 import output, seed_states, step, to_double
 
-MULT_LO = np.uint64(4865540595714422341)
-"""Low 64 bits of the multiplier."""
-
-_M32 = np.uint64(0xFFFFFFFF)
-_S32 = np.uint64(32)
-_S58 = np.uint64(58)
-_S11 = np.uint64(11)
-_S63 = np.uint64(63)
-_S64 = np.uint64(64)
-_ONE = np.uint64(1)
-_ZERO = np.uint64(0)
-_TO_DOUBLE = 1.0 / 9007199254740992.0  # 2**-53, NumPy's next_double
-
-
-@njit(cache=True, inline="always")
-def _mulhi(a, b):
-    """High 64 bits of the 128-bit product of two uint64."""
-    a0, a1 = a & _M32, a >> _S32
-    b0, b1 = b & _M32, b >> _S32
-    p00, p01, p10, p11 = a0 * b0, a0 * b1, a1 * b0, a1 * b1
-    mid = (p00 >> _S32) + (p01 & _M32) + (p10 & _M32)
-    return p11 + (p01 >> _S32) + (p10 >> _S32) + (mid >> _S32)
-
-
-@njit(cache=True, inline="always")
-def _step(s_hi, s_lo, i_hi, i_lo):
-    """One LCG step ``state * MULT + inc`` (mod 2**128), as ``(hi, lo)``."""
-    lo = s_lo * MULT_LO
-    hi = s_hi * MULT_LO + s_lo * MULT_HI + _mulhi(s_lo, MULT_LO)
-    new_lo = lo + i_lo
-    carry = _ONE if new_lo < lo else _ZERO
-    return hi + i_hi + carry, new_lo
-
-
-@njit(cache=True, inline="always")
-def _output(s_hi, s_lo):
-    """PCG64's XSL-RR output of a state."""
-    x = s_hi ^ s_lo
-    rot = s_hi >> _S58
-    return (x >> rot) | (x << ((_S64 - rot) & _S63))
-
-
-@njit(cache=True)
-def seed_states(words, state):
-    """Write the PCG64 states seeded by ``words`` (``SeedSequence.generate_state(4)``) rows.
-
-    ``words[k]`` = ``(seed_hi, seed_lo, inc_hi, inc_lo)`` as NumPy's ``pcg64_set_seed``
-    reads them; ``state[k]`` becomes ``(state_hi, state_lo, inc_hi, inc_lo)``.
-    """
-    for k in range(words.shape[0]):
-        i_hi = (words[k, 2] << _ONE) | (words[k, 3] >> _S63)
-        i_lo = (words[k, 3] << _ONE) | _ONE
-        s_hi, s_lo = _step(_ZERO, _ZERO, i_hi, i_lo)
-        lo = s_lo + words[k, 1]
-        carry = _ONE if lo < s_lo else _ZERO
-        s_hi, s_lo = _step(s_hi + words[k, 0] + carry, lo, i_hi, i_lo)
-        state[k, 0], state[k, 1], state[k, 2], state[k, 3] = s_hi, s_lo, i_hi, i_lo
+__all__ = ["Streams", "draw_uniform", "seed_states"]
 
 
 @njit(cache=True)
@@ -95,8 +38,8 @@ def draw_uniform(state, index, lows, spans, out):
         k = index[j]
         s_hi, s_lo, i_hi, i_lo = state[k, 0], state[k, 1], state[k, 2], state[k, 3]
         for c in range(lows.size):
-            s_hi, s_lo = _step(s_hi, s_lo, i_hi, i_lo)
-            u = (_output(s_hi, s_lo) >> _S11) * _TO_DOUBLE
+            s_hi, s_lo = step(s_hi, s_lo, i_hi, i_lo)
+            u = to_double(output(s_hi, s_lo))
             out[j, c] = lows[c] + spans[c] * u
         state[k, 0], state[k, 1] = s_hi, s_lo
 

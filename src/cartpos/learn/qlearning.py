@@ -84,7 +84,8 @@ from cartpos.rewards import transition_reward, trial_call
 from cartpos.rewards.potential import potential_function, shaped_reward
 
 __all__ = ["GreedyPolicy", "Rollout", "TrainResult", "draw_exploration", "exploration_arrays",
-           "exploration_schedule", "mix64", "pick_action", "tie_key", "train_reference"]
+           "exploration_schedule", "exploration_seeds", "mix64", "pick_action", "tie_key",
+           "train_reference"]
 
 _M64 = (1 << 64) - 1
 
@@ -157,13 +158,25 @@ def exploration_schedule(config: TrainConfig) -> np.ndarray:
     return np.ascontiguousarray(eps[:n])
 
 
+UNIFORM_CHILD, ACTION_CHILD = 0, 1
+"""The children of ``SeedSequence(seed)`` that draw a run's exploration uniforms and actions:
+the one place that says so (:func:`exploration_seeds`, and the compiled engine's
+:func:`cartpos.learn.engine.draws.draw_folded`)."""
+
+
+def exploration_seeds(seed: int) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
+    """The run's two exploration streams' seeds: ``(uniforms, actions)``."""
+    children = np.random.SeedSequence(seed).spawn(2)
+    return children[UNIFORM_CHILD], children[ACTION_CHILD]
+
+
 def draw_exploration(seed: int, n: int, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
     """Draw ``n`` exploration uniforms and ``n`` random actions from ``seed``.
 
     Two generators are spawned from ``SeedSequence(seed)``: child 0 draws the uniforms, child
     1 the actions, so changing the action count leaves the uniforms unchanged.
     """
-    ss_u, ss_a = np.random.SeedSequence(seed).spawn(2)
+    ss_u, ss_a = exploration_seeds(seed)
     u = np.random.Generator(np.random.PCG64(ss_u)).random(n)
     a = np.random.Generator(np.random.PCG64(ss_a)).integers(0, n_actions, size=n, dtype=np.int32)
     return u, a

@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import ClassVar
 
 from cartpos.core.dynamics import DEFAULT_INTEGRATOR, CartFields, check_stable
@@ -244,6 +245,11 @@ class TrainConfig(CartFields, Record):
         return {n: getattr(self, n) for n, d in VARIANT_DEFAULTS.items() if getattr(self, n) != d}
 
     # ------------------------------------------------------------------ derived
+    @cached_property
+    def variant_codes(self) -> tuple[int, ...]:
+        """:func:`variant_codes` of this config (kept: the engine asks per run, often)."""
+        return tuple(VARIANT_CHOICES[n].index(getattr(self, n)) for n in VARIANT_CHOICES)
+
     @property
     def keying(self) -> Keying:
         """The parsed state keying."""
@@ -271,7 +277,7 @@ def variant_codes(config: TrainConfig) -> tuple[int, int, int, int, int, int]:
     In the order ``ties, reward_of, on_leave, on_cut, eps_clock, bounds_check``; all 0 for the
     paper's text.
     """
-    return tuple(VARIANT_CHOICES[n].index(getattr(config, n)) for n in VARIANT_CHOICES)
+    return config.variant_codes
 
 
 PAPER_RUNS: dict[str, dict] = {

@@ -20,6 +20,7 @@ import numba
 import numpy as np
 
 from cartpos.errors import ConfigError
+from cartpos.infra.pages import mapped_zeros
 from cartpos.learn.engine import kernels as K
 from cartpos.learn.engine.batch_result import BatchResult
 from cartpos.learn.engine.compile import ensure_compiled, specialisation_of
@@ -369,8 +370,8 @@ class _KernelChunk:
         self.part = out.rows(lo, lo + m) if self.in_place else \
             Outputs.empty(m, samples, rounds, steps, n_kept, ev.shape[1])
         self.cap = Q_ARENA_ROWS if return_q else 0
-        self.q_out = np.zeros((m, self.cap, na_max))
-        self.k_out = np.zeros((m, self.cap, 2), np.int64)
+        self.q_out = mapped_zeros((m, self.cap, na_max))
+        self.k_out = mapped_zeros((m, self.cap, 2), np.int64)
         ufn = K.no_function if plan is None else plan.ufn
         pprogs, pimages = pack_potentials(chunk)
         self.dense = None if hashed else dense_args(chunk)

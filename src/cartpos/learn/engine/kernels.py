@@ -31,7 +31,7 @@ call a function unboxes each of its arguments (dozens of arrays for :func:`play_
 is compiled for nothing when only compiled code calls it. Each copy numba inlines
 (``inline='always'``) is compiled again, so :func:`dense_slot` and :func:`dense_row` are
 plain calls (measured: the same training speed, less compile). The functions Python calls
-(:func:`batch_kernel`, :func:`fold_draws`, and the tie and argmax twins the tests call)
+(:func:`batch_kernel`, and the tie and argmax twins the tests call)
 keep their wrapper.
 
 Rewards: codes 0-2 are the built-ins (:func:`cartpos.rewards.reward_value`), code
@@ -767,11 +767,3 @@ def batch_kernel(w, workers, ip, fp, volts, acts, progs, images, ufn, samples, r
                 k_out[i, r, 0] = keys[2 * r]
                 k_out[i, r, 1] = keys[2 * r + 1]
     return q, keys, ns
-
-
-@njit(cache=True)
-def fold_draws(u, eps, a):
-    """In place: ``a[t] = -1`` wherever the reference acts greedily (``u[t] > eps[t]``)."""
-    for t in range(a.size):
-        if not u[t] <= eps[t]:
-            a[t] = -1

@@ -1,11 +1,11 @@
 """Packing configs into the kernels' arrays: parameters, rewards, randomness, outputs.
 
-Randomness is drawn here, outside the kernels, with the reference's own functions
-(:func:`cartpos.learn.qlearning.exploration_schedule` and
-:func:`~cartpos.learn.qlearning.draw_exploration`), one chunk of runs at a time, so memory
-stays bounded by the chunk size whatever the number of runs. Each draw is folded into one
-``int32`` per exploration step: the random action where the reference explores
-(``u[t] <= eps[t]``), else -1.
+Randomness is drawn here, outside the kernels, one chunk of runs at a time, so memory stays
+bounded by the chunk size whatever the number of runs: the reference's schedule
+(:func:`cartpos.learn.qlearning.exploration_schedule`) and the reference's numbers
+(:func:`~cartpos.learn.qlearning.draw_exploration`), drawn by the compiled
+:func:`cartpos.learn.engine.draws.draw_folded` and folded into one ``int32`` per exploration
+step: the random action where the reference explores (``u[t] <= eps[t]``), else -1.
 
 Every kernel argument is built by the functions of this module, for real calls and for
 :func:`cartpos.learn.engine.compile.ensure_compiled` alike, so the kernels always see the types they
@@ -14,16 +14,19 @@ were compiled (and cached) for.
 
 from __future__ import annotations
 
+import struct
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
 
-from cartpos.core.dynamics import CartParams, check_stable, integrator_code
+from cartpos.core.dynamics import CART_FIELDS, CartParams, check_stable, integrator_code
 from cartpos.core.schedules import epsilon_schedule
+from cartpos.infra.pages import mapped_full, mapped_zeros
 from cartpos.learn.engine import kernels as K
-from cartpos.learn.qlearning import draw_exploration, exploration_schedule, tie_key
+from cartpos.learn.engine.draws import draw_folded, entropy_words
+from cartpos.learn.qlearning import exploration_schedule, tie_key
 from cartpos.learn.train_config import TrainConfig, variant_codes
 from cartpos.rewards import Program, reward_code, reward_kind, reward_program
 from cartpos.rewards.potential import potential_program
@@ -88,18 +91,25 @@ def pack(configs: Sequence[TrainConfig], plans: dict[str, RewardPlan],
     regs = max([N_ARGS] + [len(p.image) for p in programs if p is not None])
     progs = np.zeros((n, width), np.int64)
     images = np.zeros((n, regs), np.float64)
+    # the chunk's runs mostly share all but their seed: each distinct row is made once (the
+    # floats keyed by their bytes, so -0.0 and 0.0 stay apart)
+    rows: dict[tuple, tuple] = {}
     for i, c in enumerate(configs):
-        kg = c.keying
-        ip[i, K.IP_INTEGRATOR] = integrator_code(c.integrator)
-        ip[i, K.IP_REWARD] = plans[c.reward].code
-        ip[i, K.IP_KEYING] = kg.code
-        ip[i, K.IP_USE_V] = int(kg.use_velocity)
-        ip[i, K.IP_N_ACTIONS] = len(c.voltages)
-        p = c.cart
-        xv, xV, vv, vV = p.zoh
-        fp[i] = (p.dt, p.alpha, p.beta, p.target, p.x_min, p.x_max, p.x0, p.v0, xv, xV, vv, vV,
-                 c.lr, c.gamma, kg.width if kg.kind != "exact" else 1.0,
-                 kg.vwidth if kg.kind != "exact" else 1.0)
+        key = (c.integrator, c.reward, c.state, c.observation, len(c.voltages),
+               struct.pack("10d", c.lr, c.gamma, *(getattr(c, f) for f in CART_FIELDS)))
+        row = rows.get(key)
+        if row is None:
+            kg = c.keying
+            p = c.cart
+            xv, xV, vv, vV = p.zoh
+            row = rows[key] = (
+                (integrator_code(c.integrator), plans[c.reward].code, kg.code,
+                 int(kg.use_velocity), len(c.voltages)),
+                (p.dt, p.alpha, p.beta, p.target, p.x_min, p.x_max, p.x0, p.v0, xv, xV, vv,
+                 vV, c.lr, c.gamma, kg.width if kg.kind != "exact" else 1.0,
+                 kg.vwidth if kg.kind != "exact" else 1.0))
+        ip[i, :K.IP_N_ACTIONS + 1] = row[0]
+        fp[i] = row[1]
         volts[i, :len(c.voltages)] = c.voltages
         prog = programs[i]
         if prog is not None:
@@ -207,8 +217,8 @@ def draw(configs: Sequence[TrainConfig], ip: np.ndarray, pool=None,
     ``acts[t]`` is the random action where the reference explores at step ``t``
     (``u[t] <= eps[t]``) and -1 where it acts greedily. Each run's draws go straight into its
     slice of one array: the start of ``buffer`` (``int32``) if it is large enough, else a
-    fresh one; with a thread pool the runs are drawn concurrently (numpy releases the GIL
-    while filling). The numbers do not depend on any of these.
+    fresh one; with a thread pool the runs are drawn concurrently (the compiled draws release
+    the GIL). The numbers do not depend on any of these.
     """
     schedules = [schedule(c) for c in configs]
     sizes = np.array([e.size for e in schedules], dtype=np.int64)
@@ -219,13 +229,12 @@ def draw(configs: Sequence[TrainConfig], ip: np.ndarray, pool=None,
     if buffer is not None and buffer.size >= total:
         acts = buffer[:total]
     else:
-        acts = np.empty(total, np.int32)
+        acts = mapped_zeros(total, np.int32)
 
     def one(i: int) -> None:
         eps = schedules[i]
-        u, a = draw_exploration(configs[i].seed, eps.size, len(configs[i].voltages))
-        K.fold_draws(u, eps, a)
-        acts[offsets[i]:offsets[i] + eps.size] = a
+        draw_folded(entropy_words(configs[i].seed), eps, len(configs[i].voltages),
+                    acts[offsets[i]:offsets[i] + eps.size])
 
     if pool is not None:
         list(pool.map(one, range(len(configs))))
@@ -286,28 +295,32 @@ class Outputs:
     @classmethod
     def empty(cls, n: int, samples: int, rounds: int, steps: int, n_kept: int,
               n_eval: int) -> Outputs:
-        """Fresh arrays for ``n`` runs (NaN where a trajectory may end early)."""
+        """Fresh arrays for ``n`` runs (NaN where a trajectory may end early).
+
+        Large ones in mappings of their own (:mod:`cartpos.infra.pages`): the kernels write
+        them once, and fresh memory under NumPy's huge-page advice can stall its first touch.
+        """
         nan = np.nan
         return cls(
-            totals=np.zeros((n, samples * rounds)),
-            lengths=np.zeros((n, samples * rounds), np.int32),
-            kpos=np.full((n, n_kept, rounds, steps + 1), nan),
-            kvel=np.full((n, n_kept, rounds, steps + 1), nan),
-            kvlt=np.full((n, n_kept, rounds, steps), nan),
-            gpos=np.full((n, steps + 1), nan),
-            gvel=np.full((n, steps + 1), nan),
-            gvlt=np.full((n, steps), nan),
-            grew=np.full((n, steps), nan),
-            gterm=np.zeros(n, np.bool_),
-            epos=np.full((n, n_eval, steps + 1), nan),
-            evel=np.full((n, n_eval, steps + 1), nan),
-            evlt=np.full((n, n_eval, steps), nan),
-            erew=np.full((n, n_eval, steps), nan),
-            eterm=np.zeros((n, n_eval), np.bool_),
-            tsteps=np.zeros(n, np.int64),
-            nstates=np.zeros(n, np.int64),
-            errs=np.zeros((n, K.N_ERR), np.int64),
-            errv=np.zeros((n, K.N_ERRV)),
+            totals=mapped_zeros((n, samples * rounds)),
+            lengths=mapped_zeros((n, samples * rounds), np.int32),
+            kpos=mapped_full((n, n_kept, rounds, steps + 1), nan),
+            kvel=mapped_full((n, n_kept, rounds, steps + 1), nan),
+            kvlt=mapped_full((n, n_kept, rounds, steps), nan),
+            gpos=mapped_full((n, steps + 1), nan),
+            gvel=mapped_full((n, steps + 1), nan),
+            gvlt=mapped_full((n, steps), nan),
+            grew=mapped_full((n, steps), nan),
+            gterm=mapped_zeros(n, np.bool_),
+            epos=mapped_full((n, n_eval, steps + 1), nan),
+            evel=mapped_full((n, n_eval, steps + 1), nan),
+            evlt=mapped_full((n, n_eval, steps), nan),
+            erew=mapped_full((n, n_eval, steps), nan),
+            eterm=mapped_zeros((n, n_eval), np.bool_),
+            tsteps=mapped_zeros(n, np.int64),
+            nstates=mapped_zeros(n, np.int64),
+            errs=mapped_zeros((n, K.N_ERR), np.int64),
+            errv=mapped_zeros((n, K.N_ERRV)),
         )
 
     def kernel_args(self, ev: np.ndarray) -> tuple[np.ndarray, ...]:
