@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from numba import njit
 
-from cartpos.core.pcg64 import child_words, lemire_threshold, mulhi, seed_states, seed_words
-from cartpos.learn.engine.draws import draw_folded, entropy_words
+from cartpos.core.pcg64 import lemire_threshold, mulhi, seed_states, seed_words, spawn_words
+from cartpos.learn.engine.draws import draw_folded, exploration_words
 from cartpos.learn.engine.pack import schedule
 from cartpos.learn.qlearning import draw_exploration
 from cartpos.learn.train_config import TrainConfig
@@ -51,16 +51,17 @@ def test_seeded_state_is_numpys():
         assert int(state[s, 2]) << 64 | int(state[s, 3]) == st["inc"]
 
 
-@pytest.mark.parametrize("seed", [0, 1, 7, 2**32 - 1, 2**32, 2**64 + 5, 2**96 + 3, 2**128 - 1,
-                                  2**128, 2**200 + 12345])
-def test_child_words_are_seedsequence_spawns(seed):
-    # seeds of 1 to 7 32-bit words: padded to the pool of 4, or longer than it
-    entropy = np.array(seed_words(seed), np.uint32)
+def test_spawn_words_are_seedsequence_spawns():
+    # seeds of 1 to 7 32-bit words (padded to the pool of 4, or longer), mixed in one call
+    seeds = [0, 1, 7, 2**32 - 1, 2**32, 2**64 + 5, 2**96 + 3, 2**128 - 1, 2**128,
+             2**200 + 12345, *range(100, 110)]
     for child in range(3):
-        want = np.random.SeedSequence(seed).spawn(child + 1)[child].generate_state(4, np.uint64)
-        out = np.empty(4, np.uint64)
-        child_words(entropy, entropy.size, child, out)
-        np.testing.assert_array_equal(out, want)
+        got = spawn_words(seeds, child)
+        assert got.shape == (len(seeds), 4) and got.dtype == np.uint64
+        for row, seed in zip(got, seeds, strict=True):
+            want = np.random.SeedSequence(seed).spawn(child + 1)[child].generate_state(
+                4, np.uint64)
+            np.testing.assert_array_equal(row, want)
 
 
 def test_seed_words_hand_values():
@@ -83,7 +84,7 @@ def test_fold_matches_the_reference_to_the_bit(n_actions):
         for n in (0, 1, 2, 3, 8, 1001):
             eps = rng.random(n)
             out = np.full(n + 3, 99, np.int32)
-            draw_folded(entropy_words(seed), eps, n_actions, out)
+            draw_folded(exploration_words([seed])[0], eps, n_actions, out)
             np.testing.assert_array_equal(out[:n], reference_fold(seed, eps, n_actions))
             assert (out[n:] == 99).all()  # nothing past the schedule is written
 
@@ -92,7 +93,7 @@ def test_fold_of_the_paper_schedule_matches_over_seeds():
     eps = schedule(TrainConfig())
     out = np.empty(eps.size, np.int32)
     for seed in range(12):
-        draw_folded(entropy_words(seed), eps, 11, out)
+        draw_folded(exploration_words([seed])[0], eps, 11, out)
         ref = reference_fold(seed, eps, 11)
         np.testing.assert_array_equal(out, ref)
     assert (ref >= 0).any() and (ref == -1).any()  # both branches are taken
@@ -116,5 +117,5 @@ def test_rejections_follow_lemire_on_the_raw_32_bit_stream():
         want.append(m >> 32)
     assert rejected >= 5  # about a third of 64 or more
     out = np.empty(n_steps, np.int32)
-    draw_folded(entropy_words(3), np.ones(n_steps), n, out)
+    draw_folded(exploration_words([3])[0], np.ones(n_steps), n, out)
     np.testing.assert_array_equal(out, want)

@@ -9,8 +9,8 @@ NumPy's own algorithms:
   halves, the product's high half from one 64 x 64 -> 128-bit multiply (:func:`mulhi`);
 * seeding: ``pcg64_set_seed`` of the four words ``SeedSequence.generate_state(4, uint64)``
   (:func:`seed_state`), and those words themselves for the children of
-  ``SeedSequence(seed).spawn(n)`` (:func:`child_words`: NumPy's hash mixing of the seed's
-  32-bit words and the child's spawn key);
+  ``SeedSequence(seed).spawn(n)`` (:func:`spawn_words`, in NumPy array arithmetic: NumPy's
+  hash mixing of the seed's 32-bit words and the child's spawn key);
 * a 64-bit output: XSL-RR (:func:`output`); a double: ``(u >> 11) * 2**-53``
   (``Generator.random``);
 * a bounded ``int32`` (``Generator.integers(0, n, dtype=np.int32)``): Lemire's method on
@@ -61,7 +61,7 @@ def mulhi(typingctx, a, b):
     return sig, codegen
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, no_cpython_wrapper=True)
 def step(s_hi, s_lo, i_hi, i_lo):
     """One LCG step ``state * MULT + inc`` (mod 2**128), as ``(hi, lo)``."""
     lo = s_lo * MULT_LO
@@ -71,7 +71,7 @@ def step(s_hi, s_lo, i_hi, i_lo):
     return hi + i_hi + carry, new_lo
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, no_cpython_wrapper=True)
 def output(s_hi, s_lo):
     """PCG64's XSL-RR output of a state (a uint64)."""
     x = s_hi ^ s_lo
@@ -79,13 +79,13 @@ def output(s_hi, s_lo):
     return (x >> rot) | (x << ((_S64 - rot) & _S63))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, no_cpython_wrapper=True)
 def to_double(u):
     """The double in ``[0, 1)`` NumPy makes of a 64-bit output: ``(u >> 11) * 2**-53``."""
     return (u >> _S11) * _TO_DOUBLE
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, no_cpython_wrapper=True)
 def seed_state(w0, w1, w2, w3):
     """The state ``(s_hi, s_lo, i_hi, i_lo)`` NumPy's ``pcg64_set_seed`` makes of four words.
 
@@ -113,7 +113,7 @@ def seed_states(words, state):
                                             words[k, 3])
         state[k, 0], state[k, 1], state[k, 2], state[k, 3] = s_hi, s_lo, i_hi, i_lo
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def lemire_threshold(n):
     """The rejection threshold of Lemire's method for ``integers(0, n)`` on 32 bits (uint64).
 
@@ -130,16 +130,14 @@ def lemire_threshold(n):
 
 
 # ---------------------------------------------------------------- SeedSequence
-# SeedSequence's 32-bit arithmetic, done in uint64 and masked to 32 bits (numba widens
-# small integers, so a uint32 product would not wrap at 2**32)
 _POOL = 4  # SeedSequence's default pool size (32-bit words)
-_INIT_A = np.uint64(0x43B0D7E5)
-_MULT_A = np.uint64(0x931E8875)
-_INIT_B = np.uint64(0x8B51F9DD)
-_MULT_B = np.uint64(0x58F38DED)
-_MIX_L = np.uint64(0xCA01F9DD)
-_MIX_R = np.uint64(0x4973F715)
-_X16 = np.uint64(16)
+_INIT_A = np.uint32(0x43B0D7E5)
+_MULT_A = np.uint32(0x931E8875)
+_INIT_B = np.uint32(0x8B51F9DD)
+_MULT_B = np.uint32(0x58F38DED)
+_MIX_L = np.uint32(0xCA01F9DD)
+_MIX_R = np.uint32(0x4973F715)
+_X16 = np.uint32(16)
 
 
 def seed_words(seed: int) -> list[int]:
@@ -160,54 +158,65 @@ def seed_words(seed: int) -> list[int]:
             return words
 
 
-@njit(cache=True, inline="always")
-def _hashmix(value, h):
-    """NumPy's ``hashmix``: returns the mixed word and the advanced multiplier."""
-    value = value ^ h
-    h = (h * _MULT_A) & M32
-    value = (value * h) & M32
-    return value ^ (value >> _X16), h
+def spawn_words(seeds, child: int) -> np.ndarray:
+    """``SeedSequence(s).spawn(child + 1)[child].generate_state(4, uint64)`` for each seed.
 
-
-@njit(cache=True, inline="always")
-def _mix(x, y):
-    r = (_MIX_L * x - _MIX_R * y) & M32
-    return r ^ (r >> _X16)
-
-
-@njit(cache=True)
-def child_words(entropy, n_words, child, out):
-    """``SeedSequence(seed).spawn(child + 1)[child].generate_state(4, uint64)`` into ``out``.
-
-    ``entropy`` (uint32) is :func:`seed_words` of the seed, its first ``n_words`` used;
-    ``out`` is 4 uint64. The child's entropy is the seed's words, zero-padded to the pool of
-    4, then the spawn key ``child``; the pool is NumPy's ``mix_entropy`` of it and the state
-    its ``generate_state``, pairs of 32-bit words read as little-endian uint64.
+    NumPy's own hashing (``mix_entropy`` of the seed's 32-bit words, zero-padded to the pool
+    of 4, then the spawn key ``child``; then ``generate_state``), done for all the seeds at
+    once in 32-bit array arithmetic (which wraps as NumPy's C code does). Returns
+    ``(len(seeds), 4)`` uint64, pairs of 32-bit words read as little-endian uint64, as PCG64
+    takes them.
     """
-    m = max(n_words, _POOL)
-    ent = np.zeros(m + 1, np.uint64)
-    for k in range(n_words):
-        ent[k] = entropy[k]
-    ent[m] = np.uint64(child)
-    pool = np.zeros(_POOL, np.uint64)
+    out = np.empty((len(seeds), 4), np.uint64)
+    groups: dict[int, list[int]] = {}
+    words = [seed_words(int(s)) for s in seeds]
+    for i, w in enumerate(words):
+        groups.setdefault(max(len(w), _POOL), []).append(i)
+    for m, rows in groups.items():  # seeds of as many words as each other
+        ent = np.zeros((m + 1, len(rows)), np.uint32)
+        for j, i in enumerate(rows):
+            ent[:len(words[i]), j] = words[i]
+        ent[m] = child
+        out[rows] = _generate(_pool(ent))
+    return out
+
+
+def _pool(ent: np.ndarray) -> list[np.ndarray]:
+    """``mix_entropy``: the pool of 4 words mixed from entropy rows ``ent`` (one column a seed)."""
     h = _INIT_A
-    for k in range(_POOL):
-        pool[k], h = _hashmix(ent[k], h)
-    for src in range(_POOL):
-        for dst in range(_POOL):
-            if src != dst:
-                v, h = _hashmix(pool[src], h)
-                pool[dst] = _mix(pool[dst], v)
-    for src in range(_POOL, m + 1):
-        for dst in range(_POOL):
-            v, h = _hashmix(ent[src], h)
-            pool[dst] = _mix(pool[dst], v)
-    hb = _INIT_B
-    for k in range(4):
-        word = _ZERO
-        for half in range(2):
-            v = pool[(2 * k + half) % _POOL] ^ hb
-            hb = (hb * _MULT_B) & M32
-            v = (v * hb) & M32
-            word |= (v ^ (v >> _X16)) << (S32 * np.uint64(half))
-        out[k] = word
+
+    def hashmix(value: np.ndarray) -> np.ndarray:
+        nonlocal h
+        value = value ^ h
+        h = h * _MULT_A
+        value = value * h
+        return value ^ (value >> _X16)
+
+    def mix(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        r = _MIX_L * x - _MIX_R * y
+        return r ^ (r >> _X16)
+
+    with np.errstate(over="ignore"):
+        pool = [hashmix(ent[k]) for k in range(_POOL)]
+        for src in range(_POOL):
+            for dst in range(_POOL):
+                if src != dst:
+                    pool[dst] = mix(pool[dst], hashmix(pool[src]))
+        for src in range(_POOL, ent.shape[0]):
+            for dst in range(_POOL):
+                pool[dst] = mix(pool[dst], hashmix(ent[src]))
+    return pool
+
+
+def _generate(pool: list[np.ndarray]) -> np.ndarray:
+    """``generate_state(4, uint64)`` of the pools: ``(seeds, 4)`` uint64."""
+    h = _INIT_B
+    halves = []
+    with np.errstate(over="ignore"):
+        for k in range(8):
+            v = pool[k % _POOL] ^ h
+            h = h * _MULT_B
+            v = v * h
+            halves.append((v ^ (v >> _X16)).astype(np.uint64))
+    return np.stack([halves[2 * k] | (halves[2 * k + 1] << np.uint64(32)) for k in range(4)],
+                    axis=1)

@@ -161,7 +161,7 @@ def exploration_schedule(config: TrainConfig) -> np.ndarray:
 UNIFORM_CHILD, ACTION_CHILD = 0, 1
 """The children of ``SeedSequence(seed)`` that draw a run's exploration uniforms and actions:
 the one place that says so (:func:`exploration_seeds`, and the compiled engine's
-:func:`cartpos.learn.engine.draws.draw_folded`)."""
+:func:`cartpos.learn.engine.draws.exploration_words`)."""
 
 
 def exploration_seeds(seed: int) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:

@@ -28,7 +28,7 @@ import numpy as np
 from cartpos.infra.heartbeat import Heartbeat, notice, seconds_words
 from cartpos.infra.io import write_json, write_text
 from cartpos.learn.engine import kernels as K
-from cartpos.learn.engine.draws import draw_folded, entropy_words
+from cartpos.learn.engine.draws import draw_folded, exploration_words
 from cartpos.learn.engine.jitted import physics_fingerprint
 from cartpos.learn.engine.pack import (
     Outputs,
@@ -146,7 +146,7 @@ def kernel_signatures(programs: bool = False, potentials: bool = False,
              np.zeros(1, np.int64), *out.kernel_args(ev), np.zeros((1, 0, 1)),
              np.zeros((1, 0, 2), np.int64), *pack_potentials([c]), *variant_args([c]),
              K.NO_DENSE)
-    fold = (entropy_words(0), schedule(c), len(c.voltages), np.zeros(1, np.int32))
+    fold = (exploration_words([0])[0], schedule(c), len(c.voltages), np.zeros(1, np.int32))
     typeof = numba.typeof
     return [(d, tuple(typeof(a) for a in args)) for d, args in
             ((draw_folded, fold), (K.batch_kernel, batch))]

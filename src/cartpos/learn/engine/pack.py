@@ -25,7 +25,7 @@ from cartpos.core.dynamics import CART_FIELDS, CartParams, check_stable, integra
 from cartpos.core.schedules import epsilon_schedule
 from cartpos.infra.pages import mapped_full, mapped_zeros
 from cartpos.learn.engine import kernels as K
-from cartpos.learn.engine.draws import draw_folded, entropy_words
+from cartpos.learn.engine.draws import draw_folded, exploration_words
 from cartpos.learn.qlearning import exploration_schedule, tie_key
 from cartpos.learn.train_config import TrainConfig, variant_codes
 from cartpos.rewards import Program, reward_code, reward_kind, reward_program
@@ -231,9 +231,11 @@ def draw(configs: Sequence[TrainConfig], ip: np.ndarray, pool=None,
     else:
         acts = mapped_zeros(total, np.int32)
 
+    words = exploration_words([c.seed for c in configs])
+
     def one(i: int) -> None:
         eps = schedules[i]
-        draw_folded(entropy_words(configs[i].seed), eps, len(configs[i].voltages),
+        draw_folded(words[i], eps, len(configs[i].voltages),
                     acts[offsets[i]:offsets[i] + eps.size])
 
     if pool is not None:
