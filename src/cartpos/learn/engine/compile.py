@@ -50,12 +50,12 @@ _WHY = "first use of this specialisation"
 """Why a compile happens, set by :func:`check_cache`: a fresh cache, a changed engine, or a
 specialisation this cache has not held before."""
 
-COMPILE_CPU_S = {"default": 8, "expression": 9}
+COMPILE_CPU_S = {"default": 8, "expression": 7}
 """CPU seconds a first compile takes (the default engine; a first reward expression's
 specialisation), measured by ``benchmarks/bench_compile.py`` on this code with no CPU hog
 beside it (a test checks it against ``benchmarks/records/compile.json``)."""
 
-COMPILE_CPU_S_LOADED = {"default": 9, "expression": 9, "load": 1.8}
+COMPILE_CPU_S_LOADED = {"default": 13, "expression": 9, "load": 2.0}
 """The same, measured by ``benchmarks/bench_compile.py --load N`` beside N CPU hogs, and the
 1-minute load average at its end, with the hogs running (a test checks it against
 ``benchmarks/records/compile-loaded.json``): a compile on a busy machine costs more CPU-s."""
