@@ -14,6 +14,12 @@ the machine's load falls alike on each:
   (imports, cache load, the study runner, the store and the outputs included);
 * **study run**: ``cartpos study run FILE`` of a one-cell study of the same runs, likewise.
 
+Each round also times **start-up**: ``cartpos train --seeds 0:1`` with the same fields in a
+fresh process (imports, numba's cache load, the store, one run, its files). The record's
+``ceiling`` is, per round, what ``train --seeds 0:N`` would reach against the sketch if its
+training took ``train_batch``'s time in process and nothing but that start-up came on top:
+``sketch_s / (train_batch_s + startup_s)``.
+
 With ``--before SRC`` a fifth path, **train_batch (before)**, is ``train_batch`` of another
 checkout's ``src/`` (the code before a change) in a process of its own, started once and
 timed in the same rounds, so a change to the engine is measured side by side.
@@ -238,6 +244,8 @@ def run(runs: int, rounds: int, argv: list[str], before: str | None = None) -> d
         raise SystemExit(f"the checkout before took {old.steps} steps, this one {steps}")
     rates: dict[str, list[float]] = {p: [] for p in paths}
     ratio: dict[str, list[float]] = {p: [] for p in paths}
+    seconds: dict[str, list[float]] = {p: [] for p in (*paths, "start-up")}
+    ceiling: list[float] = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for rnd in range(rounds):
@@ -259,10 +267,15 @@ def run(runs: int, rounds: int, argv: list[str], before: str | None = None) -> d
                 else:
                     secs[p] = (train_cli if p == "train --seeds" else study_cli)(seeds, folder)
                 rates[p].append(steps / secs[p])
+            secs["start-up"] = train_cli(range(1), folder)
+            ceiling.append(secs["sketch"] / (secs["train_batch"] + secs["start-up"]))
             for p in paths:
                 ratio[p].append(rates[p][-1] / rates["sketch"][-1])
+            for p in seconds:
+                seconds[p].append(secs[p])
             print(f"round {rnd + 1}: " + ", ".join(
                 f"{p} {rates[p][-1] / 1e6:.1f} M/s ({ratio[p][-1]:.2f})" for p in paths)
+                + f"; start-up {secs['start-up']:.2f} s (ceiling {ceiling[-1]:.2f})"
                 + f"; load {' '.join(map(str, load()))}", flush=True)
     if old is not None:
         old.close()
@@ -278,6 +291,8 @@ def run(runs: int, rounds: int, argv: list[str], before: str | None = None) -> d
         "value": {p: [round(x, 4) for x in ratio[p]] for p in paths},
         "steps": {"sketch": sketch_steps, "package": steps},
         "steps_per_s": {p: [round(x) for x in rates[p]] for p in paths},
+        "seconds": {p: [round(x, 3) for x in seconds[p]] for p in seconds},
+        "ceiling": [round(x, 4) for x in ceiling],
     }
 
 
@@ -296,6 +311,9 @@ def main(runs: int, rounds: int, out: str | None, argv: list[str],
     for p in res["value"]:
         v = res["value"][p]
         print(f"  {p:14s} {min(v):.2f}-{max(v):.2f} of the sketch")
+    print(f"  start-up {min(res['seconds']['start-up']):.2f}-"
+          f"{max(res['seconds']['start-up']):.2f} s: train --seeds could reach at most "
+          f"{min(res['ceiling']):.2f}-{max(res['ceiling']):.2f} of the sketch")
     if out:
         Path(out).write_text(json.dumps(res, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     return 0

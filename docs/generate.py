@@ -528,6 +528,16 @@ def train_gap_block(path: Path = TRAIN_GAP) -> str:
         ratios, rates = rec["value"][p], rec["steps_per_s"][p]
         lines.append(f"| {p} | {min(rates) / 1e6:.1f}-{max(rates) / 1e6:.1f} M | "
                      f"{min(ratios):.2f}-{max(ratios):.2f} |")
+    if "ceiling" in rec:
+        up, top = rec["seconds"]["start-up"], rec["ceiling"]
+        tb = rec["seconds"]["train_batch"]
+        lines += ["", f"Start-up: `cartpos train --seeds 0:1` with the same fields took "
+                  f"{min(up):.2f}-{max(up):.2f} s in the same rounds (imports, numba's cache "
+                  "load, the store, one run and its files); `train_batch` took "
+                  f"{min(tb):.2f}-{max(tb):.2f} s for all {rec['runs']} runs. Were the "
+                  "command's training as fast as `train_batch` in process and nothing but "
+                  f"that start-up on top, it would reach {min(top):.2f}-{max(top):.2f} of the "
+                  "sketch: the ceiling of the *train --seeds* row at this many runs."]
     return "\n".join(lines)
 
 

@@ -428,5 +428,12 @@ def test_columns_csv_text_is_the_frames_csv_text():
         for header in (True, False):
             assert columns_csv_text(cols, header) == csv_text(pd.DataFrame(cols), header)
     assert columns_csv_text({"a": np.array([0.1, np.nan])}) == "a\n0.10000000000000001\n\n"
+    cols = {"u": np.array([2**64 - 1, 0], np.uint64), "x": np.array([-np.inf, np.nan]),
+            "y": np.array([np.nan, 5e-324])}
+    assert columns_csv_text(cols) == ("u,x,y\n18446744073709551615,-inf,\n"
+                                      "0,,4.9406564584124654e-324\n")
+    assert columns_csv_text(cols) == csv_text(pd.DataFrame(cols))
     with pytest.raises(TypeError, match="integer or float columns, got <U1"):
         columns_csv_text({"a": np.array(["x"])})
+    with pytest.raises(ValueError, match=r"equal-length columns, got lengths \[1, 2\]"):
+        columns_csv_text({"a": np.zeros(2), "b": np.zeros(1)})

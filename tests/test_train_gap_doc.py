@@ -71,3 +71,17 @@ def test_a_gap_measured_with_before_names_its_commit_not_its_path(tmp_path):
     block = _generate().train_gap_block(path)
     assert "BEFORE is a checkout of abc1234" in block
     assert "| train_batch (before) | 10.0-10.0 M | 0.50-0.50 |" in block
+
+
+def test_the_gap_record_times_start_up_and_its_ceiling_adds_up():
+    rec = json.loads(RECORDS["train-gap"].read_text(encoding="utf-8"))
+    secs, top = rec["seconds"], rec["ceiling"]
+    assert set(secs) == set(rec["value"]) | {"start-up"}
+    assert all(len(v) == rec["rounds"] for v in (*secs.values(), top))
+    for i in range(rec["rounds"]):
+        sketch, up, engine = secs["sketch"][i], secs["start-up"][i], secs["train_batch"][i]
+        assert top[i] == pytest.approx(sketch / (engine + up), abs=2e-3)
+        assert rec["steps_per_s"]["sketch"][i] == pytest.approx(
+            rec["steps"]["sketch"] / sketch, rel=2e-3)
+    block = _generate().train_gap_block(RECORDS["train-gap"])
+    assert f"{min(top):.2f}-{max(top):.2f} of the sketch" in block

@@ -179,19 +179,26 @@ def columns_csv_text(columns: dict, header: bool = True) -> str:
     """
     import numpy as np
 
-    cells = []
-    for values in columns.values():
-        a = np.asarray(values)
-        if a.dtype.kind in "iu":
-            cells.append([str(v) for v in a.tolist()])
-        elif a.dtype.kind == "f":
-            cells.append(["" if v != v else f"{v:.17g}" for v in a.tolist()])
-        else:
+    arrays = [np.asarray(values) for values in columns.values()]
+    formats = []
+    for a in arrays:
+        if a.dtype.kind not in "iuf":
             raise TypeError(f"columns_csv_text takes integer or float columns, got {a.dtype}")
-    lines = [",".join(row) for row in zip(*cells, strict=True)]
-    if header:
-        lines.insert(0, ",".join(columns))
-    return "\n".join(lines) + "\n" if lines else ""
+        formats.append("%d" if a.dtype.kind in "iu" else "%.17g")
+    n = {a.size for a in arrays}
+    if len(n) > 1:
+        raise ValueError(f"columns_csv_text takes equal-length columns, got lengths {sorted(n)}")
+    n = n.pop() if n else 0
+    head = ",".join(columns) + "\n" if header else ""
+    if n == 0:
+        return head
+    cells = np.empty((n, len(arrays)), dtype=object)  # row-major: the cells in file order
+    for j, a in enumerate(arrays):
+        cells[:, j] = a.tolist()
+    # one formatting call for the whole table; a float NaN prints "nan", the only cell that
+    # can, and becomes an empty cell
+    body = (",".join(formats) + "\n") * n % tuple(cells.ravel().tolist())
+    return head + body.replace("nan", "")
 
 
 def write_csv(path: Path, frame) -> Path:

@@ -47,6 +47,9 @@ from cartpos.study.store import (
 REFERENCE_CHUNK = 8
 """Runs per chunk for rewards the compiled engine cannot run (the reference loop is slow)."""
 
+IN_FLIGHT = 2
+"""Chunks of the compiled engine held at once (:func:`in_turn`: one training, one stored)."""
+
 AUTO = "auto"
 """``chunk_size`` of :func:`run_study` that sizes the chunks from their measured pace."""
 
@@ -55,7 +58,8 @@ AUTO = "auto"
 class ChunkPace:
     """Chunk sizes from the measured wall time per run of the chunks done so far.
 
-    The first chunk holds ``first`` runs; each later one as many as the pace of all the
+    The first chunk holds ``first`` runs (as does one planned before any has finished:
+    :func:`in_turn` plans a chunk ahead); each later one as many as the pace of all the
     chunks before it (training, measuring and storing, s per run) fits into ``seconds``,
     within ``low .. high`` runs. So a chunk costs about ``seconds`` of wall time whatever a
     run costs: a kill loses about that much work, and the progress bar moves about that often.
@@ -75,7 +79,7 @@ class ChunkPace:
     seconds: float = 4.0
     first: int = 128
     low: int = 16
-    high: int = 1024
+    high: int = 512
     runs: int = 0
     spent: float = 0.0
 
@@ -205,6 +209,8 @@ def chunk_configs(records: Sequence[dict]) -> list[TrainConfig]:
 def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
     """Train every run of ``chunk`` and measure it into store rows (pure: same chunk, same rows).
 
+    :func:`measure_chunk` of :func:`train_chunk`, or a deep chunk's own execution.
+
     Parameters
     ----------
     chunk : Chunk
@@ -212,13 +218,28 @@ def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
         Processes for the reference loop (default: every core; a Ray task passes the CPUs
         it holds), see :func:`train_configs`.
     """
+    if chunk.engine == DEEP_KIND:
+        return execute_deep_chunk(chunk)
+    return measure_chunk(chunk, train_chunk(chunk, workers))
+
+
+def has_user_functions(chunk: Chunk) -> bool:
+    """Whether any run of ``chunk`` (a tabular one) has a user function for its reward."""
+    return any(reward_kind(c["reward"]) == "function" for c in chunk.configs)
+
+
+def train_chunk(chunk: Chunk, workers: int | None = None):
+    """Train every run of the tabular ``chunk``: its :class:`~cartpos.learn.engine.BatchResult`.
+
+    The half of :func:`execute_chunk` before measuring. A user reward's code is checked
+    against the driver's first, its prints go to stderr, and the global random state is
+    checked before and after (:mod:`cartpos.rewards.rng_guard`).
+    """
     from cartpos.rewards.rng_guard import check_rng
     from cartpos.rewards.user import user_stdout_fd
 
-    if chunk.engine == DEEP_KIND:
-        return execute_deep_chunk(chunk)
     configs = chunk_configs(chunk.configs)
-    users = any(reward_kind(c.reward) == "function" for c in configs)
+    users = has_user_functions(chunk)
     if chunk.codes:
         check_codes(chunk.codes)
     check_rng("a user reward imported before this chunk")
@@ -226,7 +247,52 @@ def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
         batch = train_configs(configs, (1,), chunk.eval_carts, chunk.engine, workers)
     if users:  # a user reward's calls: rows drawn with other machinery are never stored
         check_rng("a user reward called while training a chunk")
+    return batch
+
+
+def measure_chunk(chunk: Chunk, batch) -> list[Row]:
+    """The store rows of the trained tabular ``chunk``.
+
+    :func:`cartpos.study.measure.chunk_rows` of its runs, with its band and hold.
+    """
     return chunk_rows(batch, chunk.configs, chunk.config_ids, *chunk.task)
+
+
+def overlaps(chunk: Chunk) -> bool:
+    """Whether :func:`in_turn` trains ``chunk`` on its worker thread, beside the caller.
+
+    Chunks of the compiled engine without user functions: a user function's prints are
+    redirected and the global random state checked for the whole process, so those chunks
+    (and the reference loop's, which has processes of its own, and deep ones) run alone.
+    """
+    return chunk.engine == "compiled" and not has_user_functions(chunk)
+
+
+def in_turn(chunks: Iterable[Chunk]) -> Iterator[tuple[Chunk, list[Row]]]:
+    """Execute ``chunks`` in this process, in order, yielding each chunk's rows.
+
+    A chunk that :func:`overlaps` trains on one worker thread (the compiled engine releases
+    the GIL) while this thread measures the chunk before it and the caller stores those rows,
+    so the cores keep training through the measuring and the storing. At most two chunks
+    are in flight (:data:`IN_FLIGHT`); a chunk whose training fails raises here, after
+    every chunk before it was yielded and before the next one starts. The rows are the
+    same as :func:`execute_chunk`'s, one chunk at a time.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1, thread_name_prefix="cartpos-train") as pool:
+        ahead = None  # (chunk, future of its BatchResult): training on the worker
+        for chunk in chunks:
+            trained = None if ahead is None else (ahead[0], ahead[1].result())
+            ahead = None
+            if overlaps(chunk):
+                ahead = (chunk, pool.submit(train_chunk, chunk))
+            if trained is not None:
+                yield trained[0], measure_chunk(*trained)
+            if ahead is None:
+                yield chunk, execute_chunk(chunk)
+        if ahead is not None:
+            yield ahead[0], measure_chunk(ahead[0], ahead[1].result())
 
 
 def check_codes(codes: Iterable[tuple[str, str]]) -> None:
@@ -267,8 +333,9 @@ class Backend(Protocol):
 class LocalBackend:
     """Executes chunks on this machine, in this process or in worker processes.
 
-    With ``workers = 1`` (the default) chunks run one after another here, and the compiled
-    engine uses every core; with more, ``workers`` spawned processes run one chunk each at a
+    With ``workers = 1`` (the default) chunks run one after another here (:func:`in_turn`:
+    the next one trains while the last is measured and stored), and the compiled engine uses
+    every core; with more, ``workers`` spawned processes run one chunk each at a
     time (deep runs train on one core each).
     """
 
@@ -286,8 +353,7 @@ class LocalBackend:
     def run(self, chunks: Iterable[Chunk]) -> Iterator[tuple[Chunk, list[Row]]]:
         """Execute ``chunks``: in order, or as the worker processes finish them."""
         if self.workers == 1:
-            for chunk in chunks:
-                yield chunk, execute_chunk(chunk)
+            yield from in_turn(chunks)
             return
         import multiprocessing as mp
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -537,7 +603,8 @@ def check_size(study: Study, store: Store | None, store_path: Path,
     Counts the runs ``store`` lacks (all, without a store), estimates the store's growth
     (:func:`cartpos.study.store.row_bytes_estimate` per run) against the free disk of its
     folder, and the memory of the largest chunk (:func:`cartpos.infra.resources.train_memory` for
-    the chunk's runs, plus their rows) against the available memory. Nothing is created.
+    the chunk's runs, plus their rows; :data:`IN_FLIGHT` chunks of the compiled engine) against
+    the available memory. Nothing is created.
 
     Returns
     -------
@@ -570,6 +637,8 @@ def check_size(study: Study, store: Store | None, store_path: Path,
         disk += n * row
         eng = "reference" if engine == "reference" else engine_for(c)
         chunk = min(n, size if eng == "compiled" else min(size, REFERENCE_CHUNK))
+        if eng == "compiled":  # one chunk trains while the one before is measured, stored
+            chunk = min(n, IN_FLIGHT * chunk)
         need = train_memory(c, "compiled" if eng == "compiled" else "reference",
                             runs=max(2, chunk), chunk=chunk,  # a study keeps sample 1 only
                             threads=usable_cores()) + chunk * 4 * row
