@@ -19,9 +19,9 @@ def test_the_next_chunk_trains_while_the_last_is_measured(monkeypatch):
     chunks = _chunks()
     started = {c.index: threading.Event() for c in chunks}
     threads, overlapped = {}, {}
-    train, measure = runner.train_chunk, runner.measure_chunk
+    train, measure = runner.chunk_batch, runner.measure_chunk
 
-    def train_chunk(chunk, workers=None):
+    def chunk_batch(chunk, workers=None):
         threads[chunk.index] = threading.current_thread().name
         started[chunk.index].set()
         return train(chunk, workers)
@@ -32,7 +32,7 @@ def test_the_next_chunk_trains_while_the_last_is_measured(monkeypatch):
         overlapped[chunk.index] = nxt is None or nxt.wait(timeout=30)
         return measure(chunk, batch)
 
-    monkeypatch.setattr(runner, "train_chunk", train_chunk)
+    monkeypatch.setattr(runner, "chunk_batch", chunk_batch)
     monkeypatch.setattr(runner, "measure_chunk", measure_chunk)
     got = [(c.index, [r.values() for r in rows]) for c, rows in in_turn(iter(chunks))]
     assert [i for i, _ in got] == [c.index for c in chunks]
@@ -47,15 +47,15 @@ def test_a_failed_chunk_raises_after_those_before_and_no_later_one_starts(monkey
     chunks = _chunks()
     assert len(chunks) >= 4
     calls = []
-    train = runner.train_chunk
+    train = runner.chunk_batch
 
-    def train_chunk(chunk, workers=None):
+    def chunk_batch(chunk, workers=None):
         calls.append(chunk.index)
         if chunk.index == 2:
             raise ConfigError("chunk 2 fails")
         return train(chunk, workers)
 
-    monkeypatch.setattr(runner, "train_chunk", train_chunk)
+    monkeypatch.setattr(runner, "chunk_batch", chunk_batch)
     yielded = []
     with pytest.raises(ConfigError, match="chunk 2 fails"):
         for chunk, _rows in in_turn(iter(chunks)):

@@ -106,3 +106,75 @@ def test_auto_chunks_give_the_files_of_fixed_chunks(tmp_path, capsys, monkeypatc
         assert run_train(capsys, *argv)[0] == 0
     for f in SEEDS_FILES:
         assert (outs["fixed"] / f).read_bytes() == (outs["auto"] / f).read_bytes(), f
+
+
+def test_files_are_written_while_later_chunks_train(tmp_path, capsys, monkeypatch):
+    import cartpos.cli.train as train_cli
+    import cartpos.study.runner as runner
+
+    events = []
+    batch, write = runner.chunk_batch, train_cli.SeedsWriter._write
+    monkeypatch.setattr(runner, "chunk_batch",
+                        lambda chunk, workers=None: events.append(("train", chunk.index))
+                        or batch(chunk, workers))
+    monkeypatch.setattr(train_cli.SeedsWriter, "_write",
+                        lambda self, end: events.append(("write", self.written, end))
+                        or write(self, end))
+    out = tmp_path / "o"
+    assert run_train(capsys, *TINY_ARGS, "--seeds", "0:12", "--chunk-size", "4",
+                     "--out", str(out))[0] == 0
+    trains = [e for e in events if e[0] == "train"]
+    assert trains == [("train", 0), ("train", 1), ("train", 2)]
+    # seeds 0..3 are in the files before the third chunk trains, 4..7 before the run ends
+    assert events.index(("write", 0, 4)) < events.index(("train", 2))
+    assert ("write", 4, 8) in events and events[-1] == ("write", 12, 12)
+    assert len((out / "runs.csv").read_text().splitlines()) == 13
+
+
+def test_resumed_and_out_of_order_stores_give_the_files_of_a_fresh_run(tmp_path, capsys):
+    from types import SimpleNamespace
+
+    import cartpos.cli.train as train_cli
+    from cartpos.study.spec import config_study
+
+    fresh, resumed = tmp_path / "fresh", tmp_path / "resumed"
+    base = [*TINY_ARGS, "--chunk-size", "4"]
+    assert run_train(capsys, *base, "--seeds", "0:12", "--out", str(fresh))[0] == 0
+    store = tmp_path / "s.sqlite"
+    assert run_train(capsys, *base, "--seeds", "4:9", "--store", str(store))[0] == 0
+    assert run_train(capsys, *base, "--seeds", "0:12", "--store", str(store),
+                     "--out", str(resumed))[0] == 0
+    for f in SEEDS_FILES[1:]:
+        assert (fresh / f).read_bytes() == (resumed / f).read_bytes(), f
+    # chunks committed out of seed order (a Ray cluster): each run is written once, in order
+    seeds = range(0, 12)
+    study_cfg = next(iter(_configs_of(fresh)))
+    cid = config_study(train_cli.SEEDS_STUDY, study_cfg, seeds).cells[0].config_id
+    table = {name: np.full(12, np.nan) for name in ("total_steps",)}
+    files = {name: _Sink() for name in SEEDS_FILES[1:4]}
+    w = train_cli.SeedsWriter(SimpleNamespace(jsonl=False), study_cfg, cid, seeds,
+                              fresh / train_cli.SEEDS_STORE, table, files)
+    w.have = set()  # as if the store had held none of these before the call
+    order = []
+    for lo in (8, 0, 4):
+        w.stored(SimpleNamespace(configs=[{"seed": s} for s in range(lo, lo + 4)]))
+        order.append(w.written)
+    w.finish()
+    assert order == [0, 4, 12]
+    for name, sink in files.items():
+        assert bytes(sink.data) == (fresh / name).read_bytes(), name
+
+
+class _Sink:
+    def __init__(self):
+        self.data = bytearray()
+
+    def write(self, b):
+        self.data += b
+
+
+def _configs_of(out):
+    from cartpos.learn.train_config import TrainConfig
+
+    summary = json.loads((out / "runs.json").read_text())
+    yield TrainConfig.from_dict(summary["config"])

@@ -385,23 +385,110 @@ STORE_COLUMNS: tuple[str, ...] = ("metrics", "learning_curve", "greedy_positions
 """What ``--seeds`` reads back of each run from its store."""
 
 
-def stored_runs(results, config: TrainConfig):
-    """The runs of the one-cell study ``results`` holds (of ``config``), in seed order.
+def stored_runs(store, config_id: str, config: TrainConfig, seeds: range):
+    """The runs of ``seeds`` (of ``config``) that ``store`` holds, in seed order.
 
-    ``results`` is the :class:`cartpos.study.results.StudyResults` of the runs (what the
-    study runner returned); they are streamed through it, one dict each, holding what
-    :func:`run_summary_row` needs: ``seed``, ``curve`` (the learning curve), ``greedy`` (the
-    validation rollout), ``steps``, ``states`` and ``metrics`` (the row's stored metrics,
-    :mod:`cartpos.study.measure`).
+    ``store`` is a reader (:func:`cartpos.study.store.open_reader`) of the one-cell study's
+    store and ``config_id`` the cell's key; the runs are streamed, one dict each, holding
+    what :func:`run_summary_row` needs: ``seed``, ``curve`` (the learning curve), ``greedy``
+    (the validation rollout), ``steps``, ``states`` and ``metrics`` (the row's stored
+    metrics, :mod:`cartpos.study.measure`).
     """
     from cartpos.learn.trajectory import Rollout
 
-    with contextlib.closing(results.rows(STORE_COLUMNS)) as rows:  # closed with this one
-        for _cell, seed, m, curve, x, v, volts, rew in rows:
-            g = Rollout(positions=x, velocities=v, voltages=volts, rewards=rew,
-                        terminated=bool(m["terminated"]), dt=config.dt)
-            yield {"seed": seed, "curve": curve, "greedy": g,
-                   "steps": int(m["total_steps"]), "states": int(m["n_states"]), "metrics": m}
+    for seed, m, curve, x, v, volts, rew in store.read(config_id, STORE_COLUMNS, seeds):
+        g = Rollout(positions=x, velocities=v, voltages=volts, rewards=rew,
+                    terminated=bool(m["terminated"]), dt=config.dt)
+        yield {"seed": seed, "curve": curve, "greedy": g,
+               "steps": int(m["total_steps"]), "states": int(m["n_states"]), "metrics": m}
+
+
+class SeedsWriter:
+    """Writes ``--seeds``'s summary table, files and JSONL in seed order as runs are stored.
+
+    :meth:`stored` is the study runner's ``on_stored``: each time a chunk is committed, the
+    runs from the last one written up to the first seed still missing are read back from the
+    store and written, :data:`SEEDS_CHUNK` runs a piece, while the next chunk trains.
+    :meth:`finish` writes the rest (every run, when nothing was trained now).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``--jsonl`` prints each run's record.
+    config : TrainConfig
+    config_id : str
+        The cell's store key.
+    seeds : range
+    store_path : path
+    table : dict of str to ndarray
+        The summary columns, filled in place (one value a seed).
+    files : dict of str to file
+        ``runs.csv``, ``learning_curves.csv`` and ``greedy.csv``, open for writing (bytes),
+        or empty without ``--out``.
+    """
+
+    def __init__(self, args: argparse.Namespace, config: TrainConfig, config_id: str,
+                 seeds: range, store_path: Path, table: dict, files: dict) -> None:
+        self.args, self.config, self.config_id, self.seeds = args, config, config_id, seeds
+        self.store_path, self.table, self.files = store_path, table, files
+        self.written = 0  # seeds[:written] are written
+        self.have: set[int] | None = None  # seeds in the store, once read
+        self.reader = None
+
+    def _open(self):
+        from cartpos.study.store import open_reader
+
+        if self.reader is None:
+            self.reader = open_reader(self.store_path)
+        return self.reader
+
+    def stored(self, chunk) -> None:
+        """A chunk was committed: write every run now in the store after the ones written."""
+        if self.have is None:  # the runs stored before this call, and this chunk's
+            self.have = self._open().done_seeds(self.config_id, self.seeds)
+        self.have.update(int(c["seed"]) for c in chunk.configs)
+        end = self.written
+        while end < len(self.seeds) and self.seeds[end] in self.have:
+            end += 1
+        self._write(end)
+
+    def finish(self) -> None:
+        """Write the runs not written yet (all in the store), then close the reader."""
+        try:
+            self._write(len(self.seeds))
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Close the store's reader (if open)."""
+        if self.reader is not None:
+            self.reader.close()
+            self.reader = None
+
+    def _write(self, end: int) -> None:
+        config, table, files = self.config, self.table, self.files
+        for lo in range(self.written, end, SEEDS_CHUNK):
+            chunk = self.seeds[lo:min(lo + SEEDS_CHUNK, end)]
+            part = list(stored_runs(self._open(), self.config_id, config, chunk))
+            assert [r["seed"] for r in part] == list(chunk), "the store lacks runs"
+            rows = [run_summary_row(config, r["seed"], r) for r in part]
+            for name in table:
+                table[name][lo:lo + len(chunk)] = [np.nan if r[name] is None else r[name]
+                                                   for r in rows]
+            header = lo == 0
+            if files:
+                texts = {"runs.csv": runs_csv_text(rows, header),
+                         "learning_curves.csv": columns_csv_text(
+                             _curves_columns(chunk, [r["curve"] for r in part]), header),
+                         "greedy.csv": columns_csv_text(
+                             _greedy_columns(chunk, [r["greedy"] for r in part]), header)}
+                for name, text in texts.items():
+                    files[name].write(text.encode("utf-8"))
+            if self.args.jsonl:
+                for row, r in zip(rows, part, strict=True):
+                    print_json(_jsonl_record(config, self.config_id, row, r), indent=None)
+                sys.stdout.flush()
+        self.written = max(self.written, end)
 
 
 def remove_store(path: Path) -> None:
@@ -414,7 +501,7 @@ def remove_store(path: Path) -> None:
 
 
 def train_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engine: str,
-                store_path):
+                store_path, on_stored=None):
     """Train every run of ``seeds`` the store lacks, through the study runner.
 
     The runs are the one-cell study :func:`cartpos.study.spec.config_study`: trained chunk
@@ -437,7 +524,7 @@ def train_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, eng
         return run_study(study, store_path, backend=backend, chunk_size=size,
                   progress=not args.no_progress,
                   engine="reference" if engine == "reference" else "auto",
-                  say=lambda text: None)
+                  say=lambda text: None, on_stored=on_stored)
 
 
 def run_summary_row(config: TrainConfig, seed: int, run: dict) -> dict:
@@ -628,39 +715,22 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
         else:
             store_path = Path(stack.enter_context(tempfile.TemporaryDirectory())) / SEEDS_STORE
         fresh = not store_path.exists()
-        try:
-            done = train_seeds(args, config, seeds, engine, store_path)
-        except CartposError:  # a run failed its checks: leave no store this call created
-            if fresh:
-                remove_store(store_path)
-            raise
         files = {}
         if args.out:
             stage = stack.enter_context(output_dir(args.out))
             files = {name: stack.enter_context(atomic_file(stage / name))
                      for name in SEEDS_FILES[1:]}
-        runs = stack.enter_context(contextlib.closing(stored_runs(done, config)))
-        for lo in range(0, n, SEEDS_CHUNK):
-            chunk = seeds[lo:lo + SEEDS_CHUNK]
-            part = [next(runs) for _ in chunk]
-            assert [r["seed"] for r in part] == list(chunk), "the store lacks runs"
-            rows = [run_summary_row(config, r["seed"], r) for r in part]
-            for name in table:
-                table[name][lo:lo + len(chunk)] = [np.nan if r[name] is None else r[name]
-                                                   for r in rows]
-            header = lo == 0
-            if files:
-                texts = {"runs.csv": runs_csv_text(rows, header),
-                         "learning_curves.csv": columns_csv_text(
-                             _curves_columns(chunk, [r["curve"] for r in part]), header),
-                         "greedy.csv": columns_csv_text(
-                             _greedy_columns(chunk, [r["greedy"] for r in part]), header)}
-                for name, text in texts.items():
-                    files[name].write(text.encode("utf-8"))
-            if args.jsonl:
-                for row, r in zip(rows, part, strict=True):
-                    print_json(_jsonl_record(config, config_id, row, r), indent=None)
-                sys.stdout.flush()
+        writer = SeedsWriter(args, config, config_id, seeds, store_path, table, files)
+        stack.callback(writer.close)
+        try:  # the runs are written as they are stored (JSONL only once all are trained)
+            done = train_seeds(args, config, seeds, engine, store_path,
+                               on_stored=None if args.jsonl else writer.stored)
+        except CartposError:  # a run failed its checks: leave no store this call created
+            writer.close()
+            if fresh:
+                remove_store(store_path)
+            raise
+        writer.finish()
         summary = seeds_summary(config, seeds, engine, table,
                                 files=SEEDS_FILES if args.out else ())
         if args.out:

@@ -209,7 +209,7 @@ def chunk_configs(records: Sequence[dict]) -> list[TrainConfig]:
 def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
     """Train every run of ``chunk`` and measure it into store rows (pure: same chunk, same rows).
 
-    :func:`measure_chunk` of :func:`train_chunk`, or a deep chunk's own execution.
+    :func:`measure_chunk` of :func:`chunk_batch`, or a deep chunk's own execution.
 
     Parameters
     ----------
@@ -220,7 +220,7 @@ def execute_chunk(chunk: Chunk, workers: int | None = None) -> list[Row]:
     """
     if chunk.engine == DEEP_KIND:
         return execute_deep_chunk(chunk)
-    return measure_chunk(chunk, train_chunk(chunk, workers))
+    return measure_chunk(chunk, chunk_batch(chunk, workers))
 
 
 def has_user_functions(chunk: Chunk) -> bool:
@@ -228,7 +228,7 @@ def has_user_functions(chunk: Chunk) -> bool:
     return any(reward_kind(c["reward"]) == "function" for c in chunk.configs)
 
 
-def train_chunk(chunk: Chunk, workers: int | None = None):
+def chunk_batch(chunk: Chunk, workers: int | None = None):
     """Train every run of the tabular ``chunk``: its :class:`~cartpos.learn.engine.BatchResult`.
 
     The half of :func:`execute_chunk` before measuring. A user reward's code is checked
@@ -286,7 +286,7 @@ def in_turn(chunks: Iterable[Chunk]) -> Iterator[tuple[Chunk, list[Row]]]:
             trained = None if ahead is None else (ahead[0], ahead[1].result())
             ahead = None
             if overlaps(chunk):
-                ahead = (chunk, pool.submit(train_chunk, chunk))
+                ahead = (chunk, pool.submit(chunk_batch, chunk))
             if trained is not None:
                 yield trained[0], measure_chunk(*trained)
             if ahead is None:
@@ -681,7 +681,8 @@ RunSummary = StudyResults
 
 def run_study(study: Study, store_path: Path | str, *, backend: Backend | None = None,
               chunk_size: int | str | None = None, progress: bool = True,
-              engine: str = "auto", say: Callable[[str], None] | None = None) -> StudyResults:
+              engine: str = "auto", say: Callable[[str], None] | None = None,
+              on_stored: Callable[[Chunk], None] | None = None) -> StudyResults:
     """Run every missing run of ``study`` into the store at ``store_path``.
 
     Parameters
@@ -701,6 +702,9 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
         ``reference`` trains every run with the plain-Python loop (tests, checks).
     say : callable, optional
         Where stage messages go (default stderr when ``progress``).
+    on_stored : callable, optional
+        Called with each chunk once its rows are committed (a reader of the store sees them),
+        on this thread, while the backend trains the next one.
 
     Returns
     -------
@@ -748,6 +752,8 @@ def run_study(study: Study, store_path: Path | str, *, backend: Backend | None =
                 store.write_rows(rows)
                 bar.update(chunk)
                 n_chunks += 1
+                if on_stored is not None:
+                    on_stored(chunk)
                 if pace is not None:
                     now = time.perf_counter()
                     pace.record(len(chunk), now - last)
