@@ -178,15 +178,15 @@ def test_train_seeds_reads_its_runs_back_through_the_handle(tmp_path, capsys, mo
     read = []
     real_rows = StudyResults.rows
 
-    def rows(self, columns=("metrics",)):
-        read.append((self.store, self.study.seeds, columns))
-        return real_rows(self, columns)
+    def rows(self, columns=("metrics",), seeds=None):
+        read.append((self.store, self.study.seeds, seeds))
+        return real_rows(self, columns, seeds)
 
     monkeypatch.setattr(StudyResults, "rows", rows)
     code, out, _ = run_train(capsys, *TINY_ARGS, "--seeds", "1:3", "--store", str(store),
                              "--jsonl")
     assert code == 0
-    assert [(p, s) for p, s, _ in read] == [(store, range(1, 3))]
+    assert read == [(store, range(1, 3), range(1, 3))]
     got = [json.loads(line) for line in out.splitlines()]
     assert [r["seed"] for r in got] == [1, 2]  # the store's other seeds are not this call's
     whole = [json.loads(line) for line in run_train(

@@ -118,8 +118,8 @@ def test_files_are_written_while_later_chunks_train(tmp_path, capsys, monkeypatc
                         lambda chunk, workers=None: events.append(("train", chunk.index))
                         or batch(chunk, workers))
     monkeypatch.setattr(train_cli.SeedsWriter, "_write",
-                        lambda self, end: events.append(("write", self.written, end))
-                        or write(self, end))
+                        lambda self, lo, part: events.append(("write", lo, lo + len(part)))
+                        or write(self, lo, part))
     out = tmp_path / "o"
     assert run_train(capsys, *TINY_ARGS, "--seeds", "0:12", "--chunk-size", "4",
                      "--out", str(out))[0] == 0
@@ -127,7 +127,8 @@ def test_files_are_written_while_later_chunks_train(tmp_path, capsys, monkeypatc
     assert trains == [("train", 0), ("train", 1), ("train", 2)]
     # seeds 0..3 are in the files before the third chunk trains, 4..7 before the run ends
     assert events.index(("write", 0, 4)) < events.index(("train", 2))
-    assert ("write", 4, 8) in events and events[-1] == ("write", 12, 12)
+    assert [e for e in events if e[0] == "write"] == [("write", 0, 4), ("write", 4, 8),
+                                                      ("write", 8, 12)]
     assert len((out / "runs.csv").read_text().splitlines()) == 13
 
 
@@ -135,6 +136,8 @@ def test_resumed_and_out_of_order_stores_give_the_files_of_a_fresh_run(tmp_path,
     from types import SimpleNamespace
 
     import cartpos.cli.train as train_cli
+    from cartpos.learn.train_config import TrainConfig
+    from cartpos.study.results import StudyResults
     from cartpos.study.spec import config_study
 
     fresh, resumed = tmp_path / "fresh", tmp_path / "resumed"
@@ -146,23 +149,26 @@ def test_resumed_and_out_of_order_stores_give_the_files_of_a_fresh_run(tmp_path,
                      "--out", str(resumed))[0] == 0
     for f in SEEDS_FILES[1:]:
         assert (fresh / f).read_bytes() == (resumed / f).read_bytes(), f
-    # chunks committed out of seed order (a Ray cluster): each run is written once, in order
-    seeds = range(0, 12)
-    study_cfg = next(iter(_configs_of(fresh)))
-    cid = config_study(train_cli.SEEDS_STUDY, study_cfg, seeds).cells[0].config_id
-    table = {name: np.full(12, np.nan) for name in ("total_steps",)}
+    # chunks committed out of seed order (a Ray cluster): nothing is written past a gap
+    config = TrainConfig.from_dict(json.loads((fresh / "runs.json").read_text())["config"])
+    seeds = range(12)
+    study = config_study(train_cli.SEEDS_STUDY, config, seeds)
+    late = tmp_path / "late.sqlite"
     files = {name: _Sink() for name in SEEDS_FILES[1:4]}
-    w = train_cli.SeedsWriter(SimpleNamespace(jsonl=False), study_cfg, cid, seeds,
-                              fresh / train_cli.SEEDS_STORE, table, files)
-    w.have = set()  # as if the store had held none of these before the call
-    order = []
-    for lo in (8, 0, 4):
-        w.stored(SimpleNamespace(configs=[{"seed": s} for s in range(lo, lo + 4)]))
-        order.append(w.written)
+    table = {"total_steps": np.full(12, np.nan)}
+    w = train_cli.SeedsWriter(SimpleNamespace(jsonl=False), config, study.cells[0].config_id,
+                              StudyResults(study, late), table, files)
+    written = []
+    for part in ("8:12", "4:8", "0:4"):
+        assert run_train(capsys, *base, "--seeds", part, "--store", str(late))[0] == 0
+        w.stored()
+        written.append(w.written)
     w.finish()
-    assert order == [0, 4, 12]
+    assert written == [0, 0, 12]
     for name, sink in files.items():
         assert bytes(sink.data) == (fresh / name).read_bytes(), name
+    summary = json.loads((fresh / "runs.json").read_text())
+    assert table["total_steps"].sum() == summary["total_steps"]
 
 
 class _Sink:
@@ -171,10 +177,3 @@ class _Sink:
 
     def write(self, b):
         self.data += b
-
-
-def _configs_of(out):
-    from cartpos.learn.train_config import TrainConfig
-
-    summary = json.loads((out / "runs.json").read_text())
-    yield TrainConfig.from_dict(summary["config"])

@@ -385,31 +385,32 @@ STORE_COLUMNS: tuple[str, ...] = ("metrics", "learning_curve", "greedy_positions
 """What ``--seeds`` reads back of each run from its store."""
 
 
-def stored_runs(store, config_id: str, config: TrainConfig, seeds: range):
-    """The runs of ``seeds`` (of ``config``) that ``store`` holds, in seed order.
+def stored_runs(results, config: TrainConfig, seeds: range | None = None):
+    """The runs of the one-cell study ``results`` holds (of ``config``), in seed order.
 
-    ``store`` is a reader (:func:`cartpos.study.store.open_reader`) of the one-cell study's
-    store and ``config_id`` the cell's key; the runs are streamed, one dict each, holding
-    what :func:`run_summary_row` needs: ``seed``, ``curve`` (the learning curve), ``greedy``
-    (the validation rollout), ``steps``, ``states`` and ``metrics`` (the row's stored
-    metrics, :mod:`cartpos.study.measure`).
+    ``results`` is the :class:`cartpos.study.results.StudyResults` handle of the runs; they
+    are streamed through it (all the study's seeds, or those of ``seeds``), one dict each,
+    holding what :func:`run_summary_row` needs: ``seed``, ``curve`` (the learning curve),
+    ``greedy`` (the validation rollout), ``steps``, ``states`` and ``metrics`` (the row's
+    stored metrics, :mod:`cartpos.study.measure`).
     """
     from cartpos.learn.trajectory import Rollout
 
-    for seed, m, curve, x, v, volts, rew in store.read(config_id, STORE_COLUMNS, seeds):
-        g = Rollout(positions=x, velocities=v, voltages=volts, rewards=rew,
-                    terminated=bool(m["terminated"]), dt=config.dt)
-        yield {"seed": seed, "curve": curve, "greedy": g,
-               "steps": int(m["total_steps"]), "states": int(m["n_states"]), "metrics": m}
+    with contextlib.closing(results.rows(STORE_COLUMNS, seeds=seeds)) as rows:
+        for _cell, seed, m, curve, x, v, volts, rew in rows:
+            g = Rollout(positions=x, velocities=v, voltages=volts, rewards=rew,
+                        terminated=bool(m["terminated"]), dt=config.dt)
+            yield {"seed": seed, "curve": curve, "greedy": g,
+                   "steps": int(m["total_steps"]), "states": int(m["n_states"]), "metrics": m}
 
 
 class SeedsWriter:
     """Writes ``--seeds``'s summary table, files and JSONL in seed order as runs are stored.
 
     :meth:`stored` is the study runner's ``on_stored``: each time a chunk is committed, the
-    runs from the last one written up to the first seed still missing are read back from the
-    store and written, :data:`SEEDS_CHUNK` runs a piece, while the next chunk trains.
-    :meth:`finish` writes the rest (every run, when nothing was trained now).
+    runs after the last one written are read back through the study's handle, a piece of
+    :data:`SEEDS_CHUNK` seeds at a time, and written up to the first seed the store still
+    lacks, while the next chunk trains. :meth:`finish` writes the rest.
 
     Parameters
     ----------
@@ -418,8 +419,8 @@ class SeedsWriter:
     config : TrainConfig
     config_id : str
         The cell's store key.
-    seeds : range
-    store_path : path
+    results : cartpos.study.results.StudyResults
+        The handle of the one-cell study's store (its seeds are the command's).
     table : dict of str to ndarray
         The summary columns, filled in place (one value a seed).
     files : dict of str to file
@@ -428,67 +429,56 @@ class SeedsWriter:
     """
 
     def __init__(self, args: argparse.Namespace, config: TrainConfig, config_id: str,
-                 seeds: range, store_path: Path, table: dict, files: dict) -> None:
-        self.args, self.config, self.config_id, self.seeds = args, config, config_id, seeds
-        self.store_path, self.table, self.files = store_path, table, files
+                 results, table: dict, files: dict) -> None:
+        self.args, self.config, self.config_id = args, config, config_id
+        self.results, self.seeds = results, results.study.seeds
+        self.table, self.files = table, files
         self.written = 0  # seeds[:written] are written
-        self.have: set[int] | None = None  # seeds in the store, once read
-        self.reader = None
 
-    def _open(self):
-        from cartpos.study.store import open_reader
-
-        if self.reader is None:
-            self.reader = open_reader(self.store_path)
-        return self.reader
-
-    def stored(self, chunk) -> None:
-        """A chunk was committed: write every run now in the store after the ones written."""
-        if self.have is None:  # the runs stored before this call, and this chunk's
-            self.have = self._open().done_seeds(self.config_id, self.seeds)
-        self.have.update(int(c["seed"]) for c in chunk.configs)
-        end = self.written
-        while end < len(self.seeds) and self.seeds[end] in self.have:
-            end += 1
-        self._write(end)
+    def stored(self, _chunk=None) -> None:
+        """A chunk was committed: write the runs now in the store after those written."""
+        while self.written < len(self.seeds) and self._write_piece():
+            pass
 
     def finish(self) -> None:
-        """Write the runs not written yet (all in the store), then close the reader."""
-        try:
-            self._write(len(self.seeds))
-        finally:
-            self.close()
+        """Write the runs not written yet; every one must be in the store by now."""
+        self.stored()
+        assert self.written == len(self.seeds), "the store lacks runs"
 
-    def close(self) -> None:
-        """Close the store's reader (if open)."""
-        if self.reader is not None:
-            self.reader.close()
-            self.reader = None
+    def _write_piece(self) -> bool:
+        """Write the stored runs of the next piece up to its first gap; True if it was whole."""
+        lo = self.written
+        piece = self.seeds[lo:lo + SEEDS_CHUNK]
+        part = []
+        for run in stored_runs(self.results, self.config, piece):
+            if run["seed"] != piece[len(part)]:
+                break  # a seed the store lacks yet: the rest waits for its chunk
+            part.append(run)
+        if part:
+            self._write(lo, part)
+        return len(part) == len(piece)
 
-    def _write(self, end: int) -> None:
+    def _write(self, lo: int, part: list[dict]) -> None:
         config, table, files = self.config, self.table, self.files
-        for lo in range(self.written, end, SEEDS_CHUNK):
-            chunk = self.seeds[lo:min(lo + SEEDS_CHUNK, end)]
-            part = list(stored_runs(self._open(), self.config_id, config, chunk))
-            assert [r["seed"] for r in part] == list(chunk), "the store lacks runs"
-            rows = [run_summary_row(config, r["seed"], r) for r in part]
-            for name in table:
-                table[name][lo:lo + len(chunk)] = [np.nan if r[name] is None else r[name]
-                                                   for r in rows]
-            header = lo == 0
-            if files:
-                texts = {"runs.csv": runs_csv_text(rows, header),
-                         "learning_curves.csv": columns_csv_text(
-                             _curves_columns(chunk, [r["curve"] for r in part]), header),
-                         "greedy.csv": columns_csv_text(
-                             _greedy_columns(chunk, [r["greedy"] for r in part]), header)}
-                for name, text in texts.items():
-                    files[name].write(text.encode("utf-8"))
-            if self.args.jsonl:
-                for row, r in zip(rows, part, strict=True):
-                    print_json(_jsonl_record(config, self.config_id, row, r), indent=None)
-                sys.stdout.flush()
-        self.written = max(self.written, end)
+        chunk = self.seeds[lo:lo + len(part)]
+        rows = [run_summary_row(config, r["seed"], r) for r in part]
+        for name in table:
+            table[name][lo:lo + len(chunk)] = [np.nan if r[name] is None else r[name]
+                                               for r in rows]
+        header = lo == 0
+        if files:
+            texts = {"runs.csv": runs_csv_text(rows, header),
+                     "learning_curves.csv": columns_csv_text(
+                         _curves_columns(chunk, [r["curve"] for r in part]), header),
+                     "greedy.csv": columns_csv_text(
+                         _greedy_columns(chunk, [r["greedy"] for r in part]), header)}
+            for name, text in texts.items():
+                files[name].write(text.encode("utf-8"))
+        if self.args.jsonl:
+            for row, r in zip(rows, part, strict=True):
+                print_json(_jsonl_record(config, self.config_id, row, r), indent=None)
+            sys.stdout.flush()
+        self.written = lo + len(part)
 
 
 def remove_store(path: Path) -> None:
@@ -702,6 +692,7 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
 
     n = len(seeds)
     table = {name: np.full(n, np.nan) for name in ("total_steps", *SUMMARY_METRICS)}
+    from cartpos.study.results import StudyResults
     from cartpos.study.spec import config_study
 
     # the store's key: the record id, with a user function's code identity folded in
@@ -720,13 +711,12 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
             stage = stack.enter_context(output_dir(args.out))
             files = {name: stack.enter_context(atomic_file(stage / name))
                      for name in SEEDS_FILES[1:]}
-        writer = SeedsWriter(args, config, config_id, seeds, store_path, table, files)
-        stack.callback(writer.close)
+        handle = StudyResults(config_study(SEEDS_STUDY, config, seeds), store_path)
+        writer = SeedsWriter(args, config, config_id, handle, table, files)
         try:  # the runs are written as they are stored (JSONL only once all are trained)
             done = train_seeds(args, config, seeds, engine, store_path,
                                on_stored=None if args.jsonl else writer.stored)
         except CartposError:  # a run failed its checks: leave no store this call created
-            writer.close()
             if fresh:
                 remove_store(store_path)
             raise

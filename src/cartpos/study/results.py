@@ -151,20 +151,24 @@ class StudyResults:
                     "new --store")
             return load_cells(self.study, store, arrays)
 
-    def rows(self, columns: tuple[str, ...] = ("metrics",)) -> Iterator[tuple]:
+    def rows(self, columns: tuple[str, ...] = ("metrics",),
+             seeds: range | None = None) -> Iterator[tuple]:
         """Every stored run as ``(cell, seed, *columns)``, streamed: cell by cell, seed by seed.
 
         ``columns`` as :meth:`cartpos.study.store.Store.read` takes them (``metrics``,
-        ``config`` and the array columns); only the study's seeds. The store stays open
-        while the iterator runs and closes when it ends or is closed, so a reader of many
-        runs holds one row at a time.
+        ``config`` and the array columns); only the study's seeds, or of them only those in
+        ``seeds``. The store stays open while the iterator runs and closes when it ends or is
+        closed, so a reader of many runs holds one row at a time.
         """
+        wanted = self.study.seeds
         with self.reader() as store:
             if store is None:
                 return
             for cell in self.study.cells:
-                for row in store.read(cell.config_id, columns, self.study.seeds):
-                    yield (cell, *row)
+                for row in store.read(cell.config_id, columns,
+                                      wanted if seeds is None else seeds):
+                    if seeds is None or row[0] in wanted:
+                        yield (cell, *row)
 
     def runs(self, columns: tuple[str, ...] = ("metrics",)) -> list[tuple]:
         """Every stored run as ``(cell, seed, *columns)`` (:meth:`rows`, as a list)."""
