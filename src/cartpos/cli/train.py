@@ -696,7 +696,8 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
     from cartpos.study.spec import config_study
 
     # the store's key: the record id, with a user function's code identity folded in
-    config_id = config_study(SEEDS_STUDY, config, seeds).cells[0].config_id
+    study = config_study(SEEDS_STUDY, config, seeds)
+    config_id = study.cells[0].config_id
     t0 = time.perf_counter()
     with contextlib.ExitStack() as stack:
         if args.store is not None:
@@ -711,8 +712,8 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
             stage = stack.enter_context(output_dir(args.out))
             files = {name: stack.enter_context(atomic_file(stage / name))
                      for name in SEEDS_FILES[1:]}
-        handle = StudyResults(config_study(SEEDS_STUDY, config, seeds), store_path)
-        writer = SeedsWriter(args, config, config_id, handle, table, files)
+        writer = SeedsWriter(args, config, config_id, StudyResults(study, store_path), table,
+                             files)
         try:  # the runs are written as they are stored (JSONL only once all are trained)
             done = train_seeds(args, config, seeds, engine, store_path,
                                on_stored=None if args.jsonl else writer.stored)

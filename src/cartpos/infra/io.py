@@ -185,10 +185,11 @@ def columns_csv_text(columns: dict, header: bool = True) -> str:
         if a.dtype.kind not in "iuf":
             raise TypeError(f"columns_csv_text takes integer or float columns, got {a.dtype}")
         formats.append("%d" if a.dtype.kind in "iu" else "%.17g")
-    n = {a.size for a in arrays}
-    if len(n) > 1:
-        raise ValueError(f"columns_csv_text takes equal-length columns, got lengths {sorted(n)}")
-    n = n.pop() if n else 0
+    sizes = {a.size for a in arrays}
+    if len(sizes) > 1:
+        raise ValueError(f"columns_csv_text takes equal-length columns, got lengths "
+                         f"{sorted(sizes)}")
+    n = sizes.pop() if sizes else 0
     head = ",".join(columns) + "\n" if header else ""
     if n == 0:
         return head
