@@ -270,8 +270,8 @@ def test_a_write_that_fails_midway_is_one_line_and_keeps_the_committed_chunks(ca
 
     real = st._connect
 
-    def small(uri, path):
-        conn = real(uri, path)
+    def small(file, uri, path):
+        conn = real(file, uri, path)
         if "mode=rw" in uri:
             pages = conn.execute("PRAGMA page_count").fetchone()[0]
             conn.execute(f"PRAGMA max_page_count = {pages + 1}")  # a few chunks fit
@@ -408,14 +408,14 @@ def test_a_reader_in_a_folder_it_cannot_write_reads_the_store_immutable(capsys, 
     real_connect, real_access = st._connect, os.access
     uris = []
 
-    def connect(uri, path):
+    def connect(file, uri, path):
         uris.append(uri)
         if "mode=ro" in uri and "immutable" not in uri:
             conn = sqlite3.connect(":memory:")
             conn.execute("CREATE TABLE x (y)")  # any query on it now fails like a CANTOPEN
             conn.close()
             return conn
-        return real_connect(uri, path)
+        return real_connect(file, uri, path)
 
     def access(path, mode):
         if Path(path) == work / "results" and mode & os.W_OK:

@@ -30,6 +30,10 @@ Guarantees
   after the path, so two names would keep two journals of one file); a second writer is refused with
   :class:`~cartpos.infra.locks.BusyError`. Readers (:func:`open_reader`) never take that lock: in
   WAL mode they read the last committed state while a writer runs.
+* **Readers beside the writer.** This process's own descriptors of a store (the writer's
+  ``flock``, a reader's header check) close only once its last SQLite connection to the store
+  has closed (:mod:`cartpos.study.held_files`): closing one earlier would drop SQLite's locks,
+  and another process's reader could then remove the journal under a running writer.
 * **Where we write.** A writer checks at every commit (:meth:`Store.check_in_place`) that the
   store's path still names the file it opened (device and inode): a store removed or replaced
   mid-run stops the command with one line (:class:`StoreGoneError`, exit 1), never a success
@@ -63,6 +67,7 @@ import numpy as np
 
 from cartpos.errors import ConfigError
 from cartpos.infra.locks import BusyError, flock_holder
+from cartpos.study import held_files
 
 SCHEMA_VERSION = 2
 """Version of the table layout, stored in ``meta``: 2 keeps each config once (``cells``) and a
@@ -644,20 +649,21 @@ def tidy_journal(path: Path) -> bool:
     if not path.is_file() or not os.access(path.parent, os.W_OK):
         return False
     try:
-        conn = sqlite3.connect(_uri(path, mode="rw"), uri=True, timeout=1.0)
+        conn = held_files.connect(path, _uri(path, mode="rw"), timeout=1.0)
         try:
             conn.execute("PRAGMA wal_checkpoint(PASSIVE)")  # opens the log, folds it in
         finally:
             conn.close()  # the last connection: SQLite checkpoints and removes both files
-    except sqlite3.Error:
+    except (sqlite3.Error, OSError):
         return False
     return not journal_files(path)
 
 
-def _connect(uri: str, path: Path) -> sqlite3.Connection:
+def _connect(real: Path, uri: str, path: Path) -> sqlite3.Connection:
+    """A connection to ``real`` by its ``uri`` (``path`` as the user named it, for errors)."""
     try:
-        conn = sqlite3.connect(uri, uri=True, isolation_level="DEFERRED",
-                               timeout=BUSY_TIMEOUT_MS / 1000)
+        conn = held_files.connect(real, uri, isolation_level="DEFERRED",
+                                  timeout=BUSY_TIMEOUT_MS / 1000)
         conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
         return conn
     except sqlite3.Error as exc:
@@ -896,7 +902,7 @@ def open_writer(path: Path | str, name: str) -> Iterator[Store]:
         if not _header_ok(fd):
             raise StoreError(f"{str(shown)!r} is not a SQLite database, so not a cartpos study "
                              "store; cartpos never overwrites it: give another --store")
-        conn = _connect(_uri(real, mode="rw"), shown)
+        conn = _connect(real, _uri(real, mode="rw"), shown)
         try:
             kind = check_store(conn, shown, writable=True, key=_file_key(real))
             try:
@@ -927,7 +933,8 @@ def open_writer(path: Path | str, name: str) -> Iterator[Store]:
             for folder in folders:
                 with contextlib.suppress(OSError):
                     folder.rmdir()
-        os.close(fd)
+        fcntl.flock(fd, fcntl.LOCK_UN)  # now, even if the close must wait (held_files)
+        held_files.close(fd)
 
 
 def open_reader(path: Path | str, study=None) -> Store | None:
@@ -948,8 +955,7 @@ def open_reader(path: Path | str, study=None) -> Store | None:
     if not real.exists():
         return None
     try:
-        with open(real, "rb") as fh:
-            head = fh.read(len(SQLITE_HEADER))
+        head = held_files.read_head(real, len(SQLITE_HEADER))
     except OSError as exc:
         raise StoreError(f"cannot read store {str(shown)!r} ({exc.strerror})") from None
     if head and head != SQLITE_HEADER:
@@ -957,7 +963,7 @@ def open_reader(path: Path | str, study=None) -> Store | None:
                          "store")
     if not head:
         return None  # an empty file: no runs yet (a writer makes it a store)
-    conn = _connect(_uri(real, mode="ro"), shown)
+    conn = _connect(real, _uri(real, mode="ro"), shown)
     try:
         try:
             kind = check_store(conn, shown, writable=False, key=_file_key(real))
@@ -966,7 +972,7 @@ def open_reader(path: Path | str, study=None) -> Store | None:
             if os.access(real.parent, os.W_OK) or wal.exists():
                 raise
             conn.close()  # a read-only folder: SQLite cannot make the -shm file
-            conn = _connect(_uri(real, mode="ro", immutable="1"), shown)
+            conn = _connect(real, _uri(real, mode="ro", immutable="1"), shown)
             kind = check_store(conn, shown, writable=False, key=_file_key(real))
         if kind == "new":
             conn.close()
@@ -989,13 +995,13 @@ def count_runs(path: Path | str) -> int:
     if not path.exists():
         return 0
     try:
-        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=BUSY_TIMEOUT_MS / 1000)
+        conn = held_files.connect(path, _uri(path, mode="ro"), timeout=BUSY_TIMEOUT_MS / 1000)
         try:
             return int(conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
         finally:
             conn.close()
             tidy_journal(Path(os.path.realpath(path)))
-    except sqlite3.Error:  # no table yet (the writer is creating the file), or unreadable
+    except (sqlite3.Error, OSError):  # no table yet (the writer is creating it), unreadable
         return 0
 
 
