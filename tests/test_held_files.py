@@ -113,3 +113,27 @@ def test_the_writer_lock_is_released_while_its_descriptor_waits(tmp_path):
         writer.write_rows([_row(2)])
     assert [r[1] for r in reader.dump()] == [0, 1, 2]
     reader.close()
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/locks"), reason="needs Linux's /proc/locks")
+def test_train_seeds_reading_back_keeps_its_journal_beside_another_reader(tmp_path, monkeypatch,
+                                                                        capsys):
+    """The CI failure, made deterministic: after each read-back, another process reads."""
+    from cartpos.cli import train
+    from conftest import TINY_ARGS, run_train
+
+    store = tmp_path / "out" / "runs.sqlite"
+    seen = []
+    real_stored = train.SeedsWriter.stored
+
+    def stored(self, chunk=None):
+        real_stored(self, chunk)  # reads the chunks stored so far back (the writer is open)
+        if chunk is not None:
+            seen.append((_count_elsewhere(store), len(journal_files(store))))
+
+    monkeypatch.setattr(train.SeedsWriter, "stored", stored)
+    code, _, err = run_train(capsys, *TINY_ARGS, "--seeds", "0:6", "--chunk-size", "2",
+                             "--out", str(tmp_path / "out"))
+    assert code == 0, err
+    assert seen == [(2, 2), (4, 2), (6, 2)]  # the other reader left the writer's log alone
+    assert count_runs(store) == 6
