@@ -137,3 +137,22 @@ def test_train_seeds_reading_back_keeps_its_journal_beside_another_reader(tmp_pa
     assert code == 0, err
     assert seen == [(2, 2), (4, 2), (6, 2)]  # the other reader left the writer's log alone
     assert count_runs(store) == 6
+
+
+def test_a_store_gone_before_its_connection_is_one_line(tmp_path, monkeypatch):
+    import cartpos.study.store as st
+
+    path = tmp_path / "s.sqlite"
+    with open_writer(path, "tiny") as writer:
+        writer.write_rows([_row(0)])
+    st_ = os.stat(path)
+    real = held_files.connect
+
+    def gone(file, uri, **kwargs):  # removed between open_reader's checks and its connection
+        os.unlink(file)
+        return real(file, uri, **kwargs)
+
+    monkeypatch.setattr(held_files, "connect", gone)
+    with pytest.raises(st.StoreError, match=r"cannot open store '.*s\.sqlite' \(No such file"):
+        open_reader(path)
+    assert (st_.st_dev, st_.st_ino) not in held_files._OPEN  # nothing left counted

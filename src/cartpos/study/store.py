@@ -664,10 +664,16 @@ def _connect(real: Path, uri: str, path: Path) -> sqlite3.Connection:
     try:
         conn = held_files.connect(real, uri, isolation_level="DEFERRED",
                                   timeout=BUSY_TIMEOUT_MS / 1000)
-        conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
-        return conn
+    except OSError as exc:  # the file went between the caller's check and this open
+        raise StoreError(f"cannot open store {str(path)!r} ({exc.strerror})") from None
     except sqlite3.Error as exc:
         raise StoreError(f"cannot open store {str(path)!r}: {exc}") from None
+    try:
+        conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
+    except sqlite3.Error as exc:
+        conn.close()  # counted against the inode until closed (held_files)
+        raise StoreError(f"cannot open store {str(path)!r}: {exc}") from None
+    return conn
 
 
 def _uri(path: Path, **params: str) -> str:
