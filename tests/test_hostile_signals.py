@@ -10,6 +10,7 @@ swallows, or turns into another error, still ends the command with its code and 
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import subprocess
@@ -83,19 +84,42 @@ def test_a_random_sigterm_in_the_first_seconds_is_one_line_and_143(delay, tmp_pa
     assert (code, err) == (143, "cartpos: terminated\n"), (delay, code, err[-600:])
 
 
-EARLY = np.random.default_rng(33).uniform(0.0, 0.3, 4).round(3).tolist()
-"""Moments (s) inside the imports (which take well over 0.3 s)."""
+EARLY = np.random.default_rng(33).uniform(0.0, 0.5, 4).round(3).tolist()
+"""Moments inside a study command's imports, as shares of the whole command's time (the
+readers, ``status`` and ``export``, take well under a second: they never load numba)."""
+
+
+def _study_argv(command: str) -> list[str]:
+    return ["study", command, "tiny.toml", *(["--format", "csv"] if command == "export" else [])]
+
+
+@functools.cache
+def _unsignalled_seconds(command: str) -> float:
+    """Seconds from the child's first byte to its end, for ``command`` left alone."""
+    import tempfile
+
+    from hostile import TINY_TOML
+
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "tiny.toml").write_text(TINY_TOML)
+        proc = subprocess.Popen([sys.executable, "-c", CHILD, *_study_argv(command)], cwd=d,
+                                env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        assert proc.stdout.read(1) == b"R"
+        t0 = time.monotonic()
+        proc.communicate(timeout=120)
+        assert proc.returncode >= 0, (command, proc.returncode)  # export: 2, no store yet
+        return time.monotonic() - t0
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("delay", EARLY)
+@pytest.mark.parametrize("share", EARLY)
 @pytest.mark.parametrize("command", ["export", "status", "run"])
-def test_a_sigint_while_a_study_command_imports(command, delay, tmp_path):
+def test_a_sigint_while_a_study_command_imports(command, share, tmp_path):
     from hostile import TINY_TOML
 
     (tmp_path / "tiny.toml").write_text(TINY_TOML)
-    argv = ["study", command, "tiny.toml", *(["--format", "csv"] if command == "export" else [])]
-    code, err, out = _signal_at(delay, signal.SIGINT, tmp_path, argv)
+    delay = share * min(_unsignalled_seconds(command), 0.6)
+    code, err, out = _signal_at(delay, signal.SIGINT, tmp_path, _study_argv(command))
     assert (code, err, out) == (130, "cartpos: interrupted\n", b""), (delay, code, err[-600:])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.toml"]
 

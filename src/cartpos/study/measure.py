@@ -56,6 +56,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -69,10 +70,12 @@ from cartpos.analysis.criteria import (
 from cartpos.analysis.metrics import converged_after, rollout_metrics, trajectory_metrics
 from cartpos.core.dynamics import off_track
 from cartpos.core.schedules import epsilon_schedule
-from cartpos.learn.engine.batch import BatchResult
 from cartpos.learn.train_config import TrainConfig
 from cartpos.rewards.potential import potential_function, shaped_reward
 from cartpos.study.store import ARRAYS, Row, config_text, encode
+
+if TYPE_CHECKING:  # the engine (numba) loads only where runs are trained, not for readers
+    from cartpos.learn.engine.batch import BatchResult
 
 BAND = 1.0
 """Half-width (m) of the settling band ``r +- 1`` of the metrics."""
