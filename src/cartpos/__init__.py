@@ -17,6 +17,7 @@ import sys
 
 from cartpos.core.dynamics import INTEGRATORS, CartParams, step
 from cartpos.errors import CartposError, ConfigError, ParameterError, UnstableStepError
+from cartpos.infra.lazy import lazy_names
 from cartpos.infra.version import __version__
 from cartpos.learn.train_config import TrainConfig, voltage_grid
 from cartpos.learn.trajectory import rollout
@@ -99,19 +100,7 @@ _LAZY = {"train": ("cartpos.api", "train"), "run_study": ("cartpos.api", "run_st
 """Names imported on first use: (module, attribute of it), or (module, None) the module itself."""
 
 
-def __getattr__(name: str):
-    """Import :data:`_LAZY` names on first use."""
-    if name not in _LAZY:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    where, attribute = _LAZY[name]
-    module = importlib.import_module(where)
-    value = module if attribute is None else getattr(module, attribute)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_names(globals(), _LAZY)
 
 
 __all__ = [

@@ -40,7 +40,7 @@ the second core busy. DQN's default 20000 steps take 30-60 s, SAC's 10000 steps 
 the easy paper-code task (DQN, 5000 steps) 9-10 s.
 """
 
-import importlib
+from cartpos.infra.lazy import lazy_names
 
 _WHERE = {
     **dict.fromkeys(("DeepPolicy", "DeepResult", "build_model", "random_baseline", "train_deep",
@@ -56,17 +56,7 @@ _WHERE = {
 command line's options) loads no Gymnasium."""
 
 
-def __getattr__(name: str):
-    """Import a :data:`_WHERE` name on first use."""
-    if name not in _WHERE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(_WHERE[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
+__getattr__, __dir__ = lazy_names(globals(), _WHERE)
 
 
 __all__ = [

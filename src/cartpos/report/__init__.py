@@ -15,7 +15,7 @@ not load matplotlib and the rest of it.
 
 from __future__ import annotations
 
-import importlib
+from cartpos.infra.lazy import lazy_names
 
 _LAZY = {"OUTPUT_FILES": "cartpos.report.build", "reproduce": "cartpos.report.build",
          "Settings": "cartpos.report.paper_study", "default_seeds": "cartpos.report.paper_study"}
@@ -23,8 +23,4 @@ _LAZY = {"OUTPUT_FILES": "cartpos.report.build", "reproduce": "cartpos.report.bu
 __all__ = ["OUTPUT_FILES", "Settings", "default_seeds", "reproduce"]
 
 
-def __getattr__(name: str):
-    """Import :data:`__all__` names lazily."""
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__ = lazy_names(globals(), _LAZY)

@@ -11,21 +11,17 @@
 an output, :mod:`cartpos.report.study_report`.
 """
 
+from cartpos.infra.lazy import lazy_names
 from cartpos.study.spec import Cell, Study, StudyError, load_study
 from cartpos.study.store import open_reader, open_writer
 
-_RUNNER = ("Chunk", "LocalBackend", "execute_chunk", "plan_chunks", "run_study")
+_LAZY = dict.fromkeys(("Chunk", "LocalBackend", "execute_chunk", "plan_chunks", "run_study"),
+                      "cartpos.study.runner")
 """Names of :mod:`~cartpos.study.runner`, imported on first use: the runner loads the compiled
 engine (numba, about a second), which the readers of a store (``status``, ``export``) never
 need."""
 
-
-def __getattr__(name: str):
-    if name in _RUNNER:
-        from cartpos.study import runner
-
-        return getattr(runner, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__ = lazy_names(globals(), _LAZY)
 
 
 __all__ = [
