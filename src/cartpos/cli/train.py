@@ -490,20 +490,17 @@ def remove_store(path: Path) -> None:
         p.unlink(missing_ok=True)
 
 
-def train_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engine: str,
-                store_path, on_stored=None):
-    """Train every run of ``seeds`` the store lacks, through the study runner.
+def train_seeds(args: argparse.Namespace, study, engine: str, store_path, on_stored=None):
+    """Train every run of the one-cell ``study`` the store lacks, through the study runner.
 
-    The runs are the one-cell study :func:`cartpos.study.spec.config_study`: trained chunk
-    by chunk (``--chunk-size`` runs, else as many as the measured pace fits in a few
+    ``study`` is :func:`run_seeds`' :func:`cartpos.study.spec.config_study`. Its runs are
+    trained chunk by chunk (``--chunk-size`` runs, else as many as the measured pace fits in a few
     seconds: :class:`cartpos.study.runner.ChunkPace`) and written one chunk per transaction,
     so a killed run loses at most its chunks in flight and a rerun resumes.
     """
     from cartpos.study.runner import AUTO, run_study
-    from cartpos.study.spec import config_study
 
     size = args.chunk_size or AUTO
-    study = config_study(SEEDS_STUDY, config, seeds, chunk_size=args.chunk_size or SEEDS_CHUNK)
     with contextlib.ExitStack() as stack:
         backend = None
         if args.backend == "ray":
@@ -695,8 +692,9 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
     from cartpos.study.results import StudyResults
     from cartpos.study.spec import config_study
 
-    # the store's key: the record id, with a user function's code identity folded in
-    study = config_study(SEEDS_STUDY, config, seeds)
+    # one study for the runner, the key and the read-back: the store's key is the record id,
+    # with a user function's code identity folded in (the chunk size is not part of it)
+    study = config_study(SEEDS_STUDY, config, seeds, chunk_size=args.chunk_size or SEEDS_CHUNK)
     config_id = study.cells[0].config_id
     t0 = time.perf_counter()
     with contextlib.ExitStack() as stack:
@@ -715,7 +713,7 @@ def run_seeds(args: argparse.Namespace, config: TrainConfig, seeds: range, engin
         writer = SeedsWriter(args, config, config_id, StudyResults(study, store_path), table,
                              files)
         try:  # the runs are written as they are stored (JSONL only once all are trained)
-            done = train_seeds(args, config, seeds, engine, store_path,
+            done = train_seeds(args, study, engine, store_path,
                                on_stored=None if args.jsonl else writer.stored)
         except CartposError:  # a run failed its checks: leave no store this call created
             if fresh:
